@@ -1,0 +1,53 @@
+//! The `gsnav` command line.
+
+mod bench;
+mod io;
+mod render_cmd;
+mod sim_cli;
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(name = "gsnav", version, about = "3DGSNav in Rust: Gaussian-splat maps, VLM object navigation, and its visual debugger")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Render a Gaussian splat PLY file to PNG (and optionally depth/opacity).
+    Render(render_cmd::RenderArgs),
+    /// Benchmarks: each prints a markdown table, or JSON with --json.
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// The simulator: views, maps and ObjectNav episodes of procedural houses.
+    #[command(subcommand)]
+    Sim(sim_cli::SimCommand),
+}
+
+#[derive(Debug, Subcommand)]
+enum BenchCommand {
+    /// CPU rasteriser speed on the real splat files, against a plain single-threaded baseline.
+    Render(bench::BenchRenderArgs),
+    /// Simulator frame time and episode generation rate.
+    Sim {
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result: Result<()> = match &cli.command {
+        Command::Render(args) => render_cmd::run(args),
+        Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
+        Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
+        Command::Sim(cmd) => sim_cli::run(cmd),
+    };
+    if let Err(e) = result {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}

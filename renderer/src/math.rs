@@ -1,0 +1,99 @@
+//! Small numeric helpers shared by the rasterisers.
+
+/// Logistic sigmoid; `+inf` maps to 1 and `-inf` to 0 (real PLY files store infinite logits).
+#[must_use]
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Inverse of [`sigmoid`].
+#[must_use]
+pub fn logit(p: f32) -> f32 {
+    (p / (1.0 - p)).ln()
+}
+
+/// Rotation matrix (row-major) of a quaternion (w, x, y, z), normalised here.
+/// Returns `None` for a zero or non-finite quaternion.
+#[must_use]
+pub fn quat_to_rotation(q: [f32; 4]) -> Option<[[f32; 3]; 3]> {
+    let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+    if !(n > 0.0) || !n.is_finite() {
+        return None;
+    }
+    let [w, x, y, z] = q.map(|v| v / n);
+    Some([
+        [1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - w * z), 2.0 * (x * z + w * y)],
+        [2.0 * (x * y + w * z), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - w * x)],
+        [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 1.0 - 2.0 * (x * x + y * y)],
+    ])
+}
+
+/// World-space covariance `R S S^T R^T` as its upper triangle `[xx, xy, xz, yy, yz, zz]`.
+#[must_use]
+pub fn covariance_3d(rotation: &[[f32; 3]; 3], scale: [f32; 3]) -> [f32; 6] {
+    // M = R S; Sigma = M M^T.
+    let mut m = [[0.0f32; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            m[i][j] = rotation[i][j] * scale[j];
+        }
+    }
+    let dot = |a: usize, b: usize| m[a][0] * m[b][0] + m[a][1] * m[b][1] + m[a][2] * m[b][2];
+    [dot(0, 0), dot(0, 1), dot(0, 2), dot(1, 1), dot(1, 2), dot(2, 2)]
+}
+
+/// `exp(x)` for `x <= 0`, accurate to about 2e-7 relative, written so that the compiler can
+/// vectorise loops that call it (no libm call). Inputs below -87 return 0.
+#[inline(always)]
+#[must_use]
+pub fn fast_exp_neg(x: f32) -> f32 {
+    let x = x.max(-87.0);
+    let t = x * std::f32::consts::LOG2_E;
+    let n = t.round_ties_even();
+    let f = t - n; // in [-0.5, 0.5]
+    // 2^f by a degree-6 minimax-like Taylor polynomial in f * ln 2.
+    let g = f * std::f32::consts::LN_2;
+    let p = 1.0
+        + g * (1.0 + g * (0.5 + g * (1.0 / 6.0 + g * (1.0 / 24.0 + g * (1.0 / 120.0 + g * (1.0 / 720.0))))));
+    let bits = ((n as i32 + 127) << 23) as u32;
+    p * f32::from_bits(bits)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fast_exp_matches_std() {
+        let mut worst = 0.0f64;
+        for i in 0..=200_000 {
+            let x = -(i as f32) * 80.0 / 200_000.0;
+            let a = f64::from(fast_exp_neg(x));
+            let b = f64::from(x).exp();
+            worst = worst.max(((a - b) / b).abs());
+        }
+        assert!(worst < 5e-7, "worst relative error {worst}");
+        assert!(fast_exp_neg(-1000.0) < 1e-37);
+        assert!((fast_exp_neg(0.0) - 1.0).abs() < 1e-7);
+    }
+
+    #[test]
+    fn quaternion_rotation_is_orthonormal_and_zero_is_rejected() {
+        let r = quat_to_rotation([2.0, 0.3, -1.0, 0.5]).unwrap();
+        for i in 0..3 {
+            for j in 0..3 {
+                let d: f32 = (0..3).map(|k| r[i][k] * r[j][k]).sum();
+                assert!((d - if i == j { 1.0 } else { 0.0 }).abs() < 1e-6);
+            }
+        }
+        assert!(quat_to_rotation([0.0; 4]).is_none());
+        assert!(quat_to_rotation([f32::NAN, 0.0, 0.0, 1.0]).is_none());
+    }
+
+    #[test]
+    fn sigmoid_handles_infinities() {
+        assert_eq!(sigmoid(f32::INFINITY), 1.0);
+        assert_eq!(sigmoid(f32::NEG_INFINITY), 0.0);
+        assert!((logit(sigmoid(0.7)) - 0.7).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,686 @@
+//! The tiled CPU rasteriser. It follows gsplat's conventions (REFERENCE section 2): EWA
+//! projection with the clamped Jacobian and a 0.3 px low-pass dilation, opacity-aware extents,
+//! tile binning with a per-tile depth order, and front-to-back compositing with the 1/255
+//! alpha cutoff, `MAX_ALPHA` clamp and the 1e-4 transmittance stop. Tiles are composited in
+//! parallel (rayon), one tile row per task, each pixel row of a splat's footprint in a
+//! vectorisable inner loop.
+
+use crate::camera::{Camera, OrthographicCamera, PinholeCamera};
+use crate::gaussians::GaussianSet;
+use crate::image::Image;
+use crate::math::{fast_exp_neg, quat_to_rotation, covariance_3d, sigmoid};
+use crate::sh;
+use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
+use rayon::prelude::*;
+
+/// Alpha below this is skipped (gsplat: 1/255).
+pub const ALPHA_THRESHOLD: f32 = 1.0 / 255.0;
+/// Compositing stops at a pixel once its transmittance would fall to this (gsplat: 1e-4).
+pub const TRANSMITTANCE_STOP: f32 = 1e-4;
+/// Upper limit of the opacity-aware extent, in standard deviations.
+pub const MAX_EXTENT_SIGMA: f32 = 3.33;
+
+/// Errors from [`render`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RenderError {
+    #[error(transparent)]
+    Camera(#[from] crate::camera::CameraError),
+    #[error("render option {name} is invalid: {why}")]
+    Option { name: &'static str, why: String },
+    #[error("Gaussian set is inconsistent: {0}")]
+    Gaussians(#[from] crate::gaussians::GaussianError),
+}
+
+/// Rendering settings. The defaults follow gsplat's current behaviour.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Colour composited behind the splats, `C + T * background`.
+    pub background: [f32; 3],
+    /// Per-splat alpha clamp: 0.99 (gsplat >= 1.5), 0.999 (older gsplat, brush).
+    pub max_alpha: f32,
+    /// Splats with camera depth below this are culled (metres).
+    pub near_m: f32,
+    /// Splats with camera depth above this are culled (metres).
+    pub far_m: f32,
+    /// Low-pass dilation added to the 2D covariance diagonal (pixels^2).
+    pub eps2d_px2: f32,
+    /// Clamp SH colours at zero (`max(0, 0.5 + SH)`), as the INRIA viewer does. gsplat's own
+    /// rasteriser does not clamp precomputed colours, so its golden renders need `false`.
+    pub clamp_colours: bool,
+    /// Use at most this SH degree (`None`: all the set has).
+    pub max_sh_degree: Option<u32>,
+    /// Also output the index of the largest-weight (alpha * T) splat per pixel.
+    pub dominant_id: bool,
+    /// Also output the semantic label of the largest-weight splat per pixel (needs labels).
+    pub semantic: bool,
+    /// Tile edge in pixels (`None`: 8 for small images, 16 otherwise).
+    pub tile_size: Option<u32>,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        Self {
+            background: [0.0; 3],
+            max_alpha: 0.99,
+            near_m: 0.01,
+            far_m: 1e10,
+            eps2d_px2: 0.3,
+            clamp_colours: true,
+            max_sh_degree: None,
+            dominant_id: false,
+            semantic: false,
+            tile_size: None,
+        }
+    }
+}
+
+impl RenderOptions {
+    /// Checks ranges; every problem names the option.
+    pub fn validate(&self) -> Result<(), RenderError> {
+        let bad = |name, why: String| Err(RenderError::Option { name, why });
+        if !(self.max_alpha > ALPHA_THRESHOLD && self.max_alpha < 1.0) {
+            return bad("max_alpha", format!("must lie in (1/255, 1), got {}", self.max_alpha));
+        }
+        if !(self.near_m >= 0.0 && self.far_m > self.near_m) {
+            return bad("near_m/far_m", format!("need 0 <= near < far, got {} and {}", self.near_m, self.far_m));
+        }
+        if !(self.eps2d_px2 >= 0.0 && self.eps2d_px2.is_finite()) {
+            return bad("eps2d_px2", format!("must be finite and >= 0, got {}", self.eps2d_px2));
+        }
+        if !self.background.iter().all(|v| v.is_finite()) {
+            return bad("background", format!("must be finite, got {:?}", self.background));
+        }
+        if let Some(t) = self.tile_size
+            && !(t == 8 || t == 16)
+        {
+            return bad("tile_size", format!("must be 8 or 16, got {t}"));
+        }
+        Ok(())
+    }
+}
+
+/// Counters describing one render.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RenderStats {
+    pub splats_total: usize,
+    /// Splats that survived culling.
+    pub splats_visible: usize,
+    /// Entries in all tile lists (splat x tile pairs).
+    pub intersections: usize,
+    /// Sum over pixels of the splats that contributed (alpha >= 1/255, before termination).
+    pub contributions: u64,
+}
+
+impl std::ops::AddAssign for RenderStats {
+    fn add_assign(&mut self, o: Self) {
+        self.splats_total += o.splats_total;
+        self.splats_visible += o.splats_visible;
+        self.intersections += o.intersections;
+        self.contributions += o.contributions;
+    }
+}
+
+/// Per-pixel outputs, row-major, `width * height` entries each.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RenderOutput {
+    pub width: u32,
+    pub height: u32,
+    /// `sum c_i alpha_i T_i + T * background`.
+    pub colour: Vec<[f32; 3]>,
+    /// `1 - T`.
+    pub opacity: Vec<f32>,
+    /// Accumulated depth `sum z_i alpha_i T_i` (gsplat "D").
+    pub depth_acc: Vec<f32>,
+    /// Expected depth `D / (1 - T)` (gsplat "ED"); 0 where nothing was drawn.
+    pub depth_expected: Vec<f32>,
+    /// Index of the splat with the largest weight `alpha T`; `u32::MAX` where none.
+    pub dominant_id: Option<Vec<u32>>,
+    /// Semantic label of that splat; `u32::MAX` where none.
+    pub semantic: Option<Vec<u32>>,
+    pub stats: RenderStats,
+}
+
+impl RenderOutput {
+    fn empty(width: u32, height: u32, opts: &RenderOptions) -> Self {
+        let n = width as usize * height as usize;
+        Self {
+            width,
+            height,
+            colour: vec![opts.background; n],
+            opacity: vec![0.0; n],
+            depth_acc: vec![0.0; n],
+            depth_expected: vec![0.0; n],
+            dominant_id: opts.dominant_id.then(|| vec![u32::MAX; n]),
+            semantic: opts.semantic.then(|| vec![u32::MAX; n]),
+            stats: RenderStats::default(),
+        }
+    }
+
+    /// Colour as an image.
+    #[must_use]
+    pub fn colour_image(&self) -> Image<[f32; 3]> {
+        Image { width: self.width, height: self.height, data: self.colour.clone() }
+    }
+
+    /// Concatenates outputs of equal height left to right (panorama views).
+    #[must_use]
+    pub fn concat_horizontal(parts: &[Self]) -> Self {
+        let height = parts.first().map_or(0, |p| p.height);
+        let width: u32 = parts.iter().map(|p| p.width).sum();
+        let n = width as usize * height as usize;
+        let mut out = Self {
+            width,
+            height,
+            colour: Vec::with_capacity(n),
+            opacity: Vec::with_capacity(n),
+            depth_acc: Vec::with_capacity(n),
+            depth_expected: Vec::with_capacity(n),
+            dominant_id: parts.first().and_then(|p| p.dominant_id.as_ref()).map(|_| Vec::with_capacity(n)),
+            semantic: parts.first().and_then(|p| p.semantic.as_ref()).map(|_| Vec::with_capacity(n)),
+            stats: RenderStats::default(),
+        };
+        for y in 0..height as usize {
+            for p in parts {
+                let w = p.width as usize;
+                let r = y * w..(y + 1) * w;
+                out.colour.extend_from_slice(&p.colour[r.clone()]);
+                out.opacity.extend_from_slice(&p.opacity[r.clone()]);
+                out.depth_acc.extend_from_slice(&p.depth_acc[r.clone()]);
+                out.depth_expected.extend_from_slice(&p.depth_expected[r.clone()]);
+                if let (Some(o), Some(s)) = (&mut out.dominant_id, &p.dominant_id) {
+                    o.extend_from_slice(&s[r.clone()]);
+                }
+                if let (Some(o), Some(s)) = (&mut out.semantic, &p.semantic) {
+                    o.extend_from_slice(&s[r.clone()]);
+                }
+            }
+        }
+        for p in parts {
+            out.stats += p.stats;
+        }
+        out
+    }
+}
+
+/// A splat projected to the image plane: everything the compositing loop reads.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Splat2d {
+    /// Mean in pixel coordinates.
+    pub u: f32,
+    pub v: f32,
+    /// Conic (inverse 2D covariance) entries a, b, c: sigma = 0.5 (a dx^2 + c dy^2) + b dx dy.
+    pub conic: [f32; 3],
+    pub opacity: f32,
+    pub colour: [f32; 3],
+    /// Camera-frame z (metres).
+    pub depth: f32,
+    /// Index into the Gaussian set.
+    pub id: u32,
+    /// Pixel footprint, half-open: x in `x0..x1`, y in `y0..y1`.
+    pub x0: u32,
+    pub y0: u32,
+    pub x1: u32,
+    pub y1: u32,
+}
+
+/// Per-splat world-space quantities shared by every view of one render call.
+pub(crate) struct Prepared {
+    pub cov3d: Vec<[f32; 6]>,
+    pub opacity: Vec<f32>,
+    /// Bounding-sphere radius (3.33 sigma of the largest axis), metres; negative = invalid splat.
+    pub radius_m: Vec<f32>,
+}
+
+pub(crate) fn prepare(g: &GaussianSet, parallel: bool) -> Prepared {
+    let one = |i: usize| {
+        let opacity = sigmoid(g.opacity_logits[i]);
+        let Some(r) = quat_to_rotation(g.rotations[i]) else { return ([0.0; 6], 0.0, -1.0) };
+        let scale = g.log_scales[i].map(f32::exp);
+        let max_scale = scale[0].max(scale[1]).max(scale[2]);
+        let finite = max_scale.is_finite() && g.means[i].iter().all(|v| v.is_finite()) && !opacity.is_nan();
+        if !finite {
+            return ([0.0; 6], 0.0, -1.0);
+        }
+        (covariance_3d(&r, scale), opacity, MAX_EXTENT_SIGMA * max_scale)
+    };
+    let parts: Vec<([f32; 6], f32, f32)> =
+        if parallel { (0..g.len()).into_par_iter().map(one).collect() } else { (0..g.len()).map(one).collect() };
+    let mut p = Prepared { cov3d: Vec::with_capacity(parts.len()), opacity: Vec::with_capacity(parts.len()), radius_m: Vec::with_capacity(parts.len()) };
+    for (c, o, r) in parts {
+        p.cov3d.push(c);
+        p.opacity.push(o);
+        p.radius_m.push(r);
+    }
+    p
+}
+
+/// A single view the projector understands.
+#[derive(Clone, Copy, Debug)]
+pub(crate) enum View {
+    Pinhole(PinholeCamera),
+    Orthographic(OrthographicCamera),
+}
+
+impl View {
+    pub fn size(&self) -> (u32, u32) {
+        match self {
+            Self::Pinhole(c) => (c.intrinsics.width, c.intrinsics.height),
+            Self::Orthographic(c) => (c.width, c.height),
+        }
+    }
+    fn world_from_camera(&self) -> Isometry3<f32> {
+        match self {
+            Self::Pinhole(c) => c.world_from_camera,
+            Self::Orthographic(c) => c.world_from_camera,
+        }
+    }
+}
+
+/// Projects every splat into `view`, culling what cannot touch the image.
+pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptions, parallel: bool) -> Vec<Splat2d> {
+    let world_from_camera = view.world_from_camera();
+    let camera_from_world = world_from_camera.inverse();
+    let rot: Matrix3<f32> = *camera_from_world.rotation.to_rotation_matrix().matrix();
+    let trans = camera_from_world.translation.vector;
+    let cam_pos: Point3<f32> = world_from_camera.translation.vector.into();
+    let cam_forward = world_from_camera.rotation * Vector3::z();
+    let (width, height) = view.size();
+    let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
+    let k = g.coeffs_per_splat();
+    let one = |i: usize| -> Option<Splat2d> {
+        let radius = prep.radius_m[i];
+        if !(radius >= 0.0) || !(prep.opacity[i] >= ALPHA_THRESHOLD) {
+            return None;
+        }
+        let m = Vector3::from(g.means[i]);
+        let p = rot * m + trans;
+        let c = &prep.cov3d[i];
+        let cov_w = Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5]);
+        let cov_c = rot * cov_w * rot.transpose();
+        let (u, v, j) = match view {
+            View::Pinhole(cam) => {
+                let k_ = &cam.intrinsics;
+                if !(p.z >= opts.near_m && p.z <= opts.far_m) {
+                    return None;
+                }
+                // Conservative bounding-sphere frustum test before the 2D covariance.
+                let margin_px = 2.0;
+                let (lxp, lxn) = ((width as f32 - k_.cx + margin_px) / k_.fx, (k_.cx + margin_px) / k_.fx);
+                let (lyp, lyn) = ((height as f32 - k_.cy + margin_px) / k_.fy, (k_.cy + margin_px) / k_.fy);
+                let zr = p.z + radius;
+                if p.x - radius > lxp * zr || p.x + radius < -lxn * zr || p.y - radius > lyp * zr || p.y + radius < -lyn * zr {
+                    return None;
+                }
+                let tan_x = 0.5 * width as f32 / k_.fx;
+                let tan_y = 0.5 * height as f32 / k_.fy;
+                let lim_xp = (width as f32 - k_.cx) / k_.fx + 0.3 * tan_x;
+                let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
+                let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
+                let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
+                let rz = 1.0 / p.z;
+                let tx = p.z * (p.x * rz).clamp(-lim_xn, lim_xp);
+                let ty = p.z * (p.y * rz).clamp(-lim_yn, lim_yp);
+                let j = [[k_.fx * rz, 0.0, -k_.fx * tx * rz * rz], [0.0, k_.fy * rz, -k_.fy * ty * rz * rz]];
+                (k_.fx * p.x * rz + k_.cx, k_.fy * p.y * rz + k_.cy, j)
+            }
+            View::Orthographic(cam) => {
+                if !(p.z >= cam.depth_band_m.0 && p.z <= cam.depth_band_m.1) {
+                    return None;
+                }
+                let s = 1.0 / cam.metres_per_pixel;
+                let (u, v) = cam.project(&p);
+                (u, v, [[s, 0.0, 0.0], [0.0, s, 0.0]])
+            }
+        };
+        // Sigma_2d = J Sigma_c J^T (+ dilation).
+        let jm = nalgebra::Matrix2x3::new(j[0][0], j[0][1], j[0][2], j[1][0], j[1][1], j[1][2]);
+        let s2 = jm * cov_c * jm.transpose();
+        let s00 = s2[(0, 0)] + opts.eps2d_px2;
+        let s01 = s2[(0, 1)];
+        let s11 = s2[(1, 1)] + opts.eps2d_px2;
+        let det = s00 * s11 - s01 * s01;
+        if !(det > 0.0) {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let conic = [s11 * inv, -s01 * inv, s00 * inv];
+        let opacity = prep.opacity[i];
+        let extent = (2.0 * (255.0 * opacity).ln()).sqrt().min(MAX_EXTENT_SIGMA);
+        let rx = extent * s00.sqrt();
+        let ry = extent * s11.sqrt();
+        // Pixels whose centres (x + 0.5) lie within [u - rx, u + rx].
+        let x0 = (u - rx - 0.5).ceil().max(0.0);
+        let x1 = ((u + rx - 0.5).floor() + 1.0).min(width as f32);
+        let y0 = (v - ry - 0.5).ceil().max(0.0);
+        let y1 = ((v + ry - 0.5).floor() + 1.0).min(height as f32);
+        if !(x0 < x1 && y0 < y1) {
+            return None;
+        }
+        let dir = match view {
+            View::Pinhole(_) => {
+                let d = m - cam_pos.coords;
+                let n = d.norm();
+                if n > 0.0 { d / n } else { cam_forward }
+            }
+            View::Orthographic(_) => cam_forward,
+        };
+        let raw = sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z]);
+        let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
+        Some(Splat2d {
+            u,
+            v,
+            conic,
+            opacity,
+            colour,
+            depth: p.z,
+            id: i as u32,
+            x0: x0 as u32,
+            y0: y0 as u32,
+            x1: x1 as u32,
+            y1: y1 as u32,
+        })
+    };
+    if parallel { (0..g.len()).into_par_iter().filter_map(one).collect() } else { (0..g.len()).filter_map(one).collect() }
+}
+
+/// Sorts projected splats front to back; ties broken by id so the order is deterministic.
+pub(crate) fn sort_by_depth(splats: &mut [Splat2d], parallel: bool) {
+    // Depths are positive, so their bit patterns order like the values.
+    let key = |s: &Splat2d| (s.depth.to_bits(), s.id);
+    if parallel { splats.par_sort_unstable_by_key(key) } else { splats.sort_unstable_by_key(key) }
+}
+
+fn auto_tile_size(width: u32, height: u32, opts: &RenderOptions) -> u32 {
+    opts.tile_size.unwrap_or(if width.min(height) < 200 { 8 } else { 16 })
+}
+
+/// Renders `g` through any camera.
+pub fn render(g: &GaussianSet, camera: &Camera, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
+    opts.validate()?;
+    if opts.semantic && g.labels.is_none() {
+        return Err(RenderError::Option { name: "semantic", why: "the Gaussian set has no labels".into() });
+    }
+    let views: Vec<View> = match camera {
+        Camera::Pinhole(c) => {
+            c.intrinsics.validate()?;
+            vec![View::Pinhole(*c)]
+        }
+        Camera::Panorama(p) => p.views().into_iter().map(View::Pinhole).collect(),
+        Camera::Orthographic(o) => vec![View::Orthographic(*o)],
+    };
+    let prep = prepare(g, true);
+    let parts: Vec<RenderOutput> = views.iter().map(|v| render_view(g, &prep, v, opts)).collect();
+    Ok(if parts.len() == 1 { parts.into_iter().next().unwrap_or_else(|| RenderOutput::empty(0, 0, opts)) } else { RenderOutput::concat_horizontal(&parts) })
+}
+
+/// Renders one pinhole view.
+pub fn render_pinhole(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
+    render(g, &Camera::Pinhole(*camera), opts)
+}
+
+fn render_view(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptions) -> RenderOutput {
+    let (width, height) = view.size();
+    let mut out = RenderOutput::empty(width, height, opts);
+    let mut splats = project_all(g, prep, view, opts, true);
+    sort_by_depth(&mut splats, true);
+    let ts = auto_tile_size(width, height, opts);
+    let tiles_x = width.div_ceil(ts) as usize;
+    let tiles_y = height.div_ceil(ts) as usize;
+    // Bin: count, prefix-sum, fill in depth order (so each tile list is already sorted).
+    let mut offsets = vec![0u32; tiles_x * tiles_y + 1];
+    for s in &splats {
+        for ty in (s.y0 / ts) as usize..=((s.y1 - 1) / ts) as usize {
+            for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
+                offsets[ty * tiles_x + tx + 1] += 1;
+            }
+        }
+    }
+    for i in 1..offsets.len() {
+        offsets[i] += offsets[i - 1];
+    }
+    let total = offsets[tiles_x * tiles_y] as usize;
+    let mut lists = vec![0u32; total];
+    let mut cursor: Vec<u32> = offsets[..tiles_x * tiles_y].to_vec();
+    for (si, s) in splats.iter().enumerate() {
+        for ty in (s.y0 / ts) as usize..=((s.y1 - 1) / ts) as usize {
+            for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
+                let c = &mut cursor[ty * tiles_x + tx];
+                lists[*c as usize] = si as u32;
+                *c += 1;
+            }
+        }
+    }
+    out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: total, contributions: 0 };
+
+    let row_px = ts as usize * width as usize;
+    let mut rows: Vec<RowOut<'_>> = Vec::with_capacity(tiles_y);
+    {
+        let mut colour = out.colour.chunks_mut(row_px);
+        let mut opacity = out.opacity.chunks_mut(row_px);
+        let mut depth = out.depth_acc.chunks_mut(row_px);
+        let mut expected = out.depth_expected.chunks_mut(row_px);
+        let mut ids = out.dominant_id.as_mut().map(|v| v.chunks_mut(row_px));
+        let mut labels = out.semantic.as_mut().map(|v| v.chunks_mut(row_px));
+        for ty in 0..tiles_y {
+            let (Some(c), Some(o), Some(d), Some(e)) = (colour.next(), opacity.next(), depth.next(), expected.next()) else { break };
+            rows.push(RowOut {
+                tile_y: ty,
+                colour: c,
+                opacity: o,
+                depth: d,
+                expected: e,
+                ids: ids.as_mut().and_then(Iterator::next),
+                labels: labels.as_mut().and_then(Iterator::next),
+            });
+        }
+    }
+    let ctx = TileContext {
+        splats: &splats,
+        lists: &lists,
+        offsets: &offsets,
+        labels: g.labels.as_deref(),
+        width,
+        height,
+        ts,
+        tiles_x,
+        opts,
+    };
+    let contributions: u64 = rows.into_par_iter().map(|row| ctx.rasterise_row(row)).sum();
+    out.stats.contributions = contributions;
+    out
+}
+
+struct RowOut<'a> {
+    tile_y: usize,
+    colour: &'a mut [[f32; 3]],
+    opacity: &'a mut [f32],
+    depth: &'a mut [f32],
+    expected: &'a mut [f32],
+    ids: Option<&'a mut [u32]>,
+    labels: Option<&'a mut [u32]>,
+}
+
+struct TileContext<'a> {
+    splats: &'a [Splat2d],
+    lists: &'a [u32],
+    offsets: &'a [u32],
+    labels: Option<&'a [u32]>,
+    width: u32,
+    height: u32,
+    ts: u32,
+    tiles_x: usize,
+    opts: &'a RenderOptions,
+}
+
+/// Accumulators of one tile, one entry per pixel (at most 16 x 16).
+struct TileAcc {
+    t: [f32; 256],
+    live: [f32; 256],
+    r: [f32; 256],
+    g: [f32; 256],
+    b: [f32; 256],
+    d: [f32; 256],
+    best_w: [f32; 256],
+    best_id: [u32; 256],
+    n: [u32; 256],
+}
+
+impl TileAcc {
+    fn new() -> Self {
+        Self {
+            t: [1.0; 256],
+            live: [1.0; 256],
+            r: [0.0; 256],
+            g: [0.0; 256],
+            b: [0.0; 256],
+            d: [0.0; 256],
+            best_w: [0.0; 256],
+            best_id: [u32::MAX; 256],
+            n: [0; 256],
+        }
+    }
+}
+
+impl TileContext<'_> {
+    fn rasterise_row(&self, mut row: RowOut<'_>) -> u64 {
+        let mut contributions = 0u64;
+        let mut acc = TileAcc::new();
+        for tx in 0..self.tiles_x {
+            acc.t.fill(1.0);
+            acc.live.fill(1.0);
+            acc.r.fill(0.0);
+            acc.g.fill(0.0);
+            acc.b.fill(0.0);
+            acc.d.fill(0.0);
+            acc.best_w.fill(0.0);
+            acc.best_id.fill(u32::MAX);
+            acc.n.fill(0);
+            let tile = row.tile_y * self.tiles_x + tx;
+            let list = &self.lists[self.offsets[tile] as usize..self.offsets[tile + 1] as usize];
+            let x0 = tx as u32 * self.ts;
+            let y0 = row.tile_y as u32 * self.ts;
+            let x1 = (x0 + self.ts).min(self.width);
+            let y1 = (y0 + self.ts).min(self.height);
+            if self.opts.dominant_id || self.opts.semantic {
+                composite_tile_dispatch::<true>(self, list, (x0, y0, x1, y1), &mut acc);
+            } else {
+                composite_tile_dispatch::<false>(self, list, (x0, y0, x1, y1), &mut acc);
+            }
+            // Write the tile out.
+            let bg = self.opts.background;
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let j = ((y - y0) * self.ts + (x - x0)) as usize;
+                    let o = ((y - y0) * self.width + x) as usize;
+                    let t = acc.t[j];
+                    row.colour[o] = [acc.r[j] + t * bg[0], acc.g[j] + t * bg[1], acc.b[j] + t * bg[2]];
+                    let alpha = 1.0 - t;
+                    row.opacity[o] = alpha;
+                    row.depth[o] = acc.d[j];
+                    row.expected[o] = if alpha > 0.0 { acc.d[j] / alpha } else { 0.0 };
+                    let id = acc.best_id[j];
+                    if let Some(ids) = row.ids.as_deref_mut() {
+                        ids[o] = if id == u32::MAX { u32::MAX } else { self.splats[id as usize].id };
+                    }
+                    if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
+                        out[o] = if id == u32::MAX { u32::MAX } else { labels[self.splats[id as usize].id as usize] };
+                    }
+                    contributions += u64::from(acc.n[j]);
+                }
+            }
+        }
+        contributions
+    }
+}
+
+fn composite_tile_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+            unsafe { composite_tile_avx2::<TRACK>(ctx, list, rect, acc) };
+            return;
+        }
+    }
+    composite_tile::<TRACK>(ctx, list, rect, acc);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn composite_tile_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
+    composite_tile::<TRACK>(ctx, list, rect, acc);
+}
+
+/// Front-to-back compositing of one tile's depth-ordered list.
+#[inline(always)]
+fn composite_tile<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
+    let (tx0, ty0, tx1, ty1) = rect;
+    let ts = ctx.ts;
+    let max_alpha = ctx.opts.max_alpha;
+    let mut alive = ((tx1 - tx0) * (ty1 - ty0)) as i64;
+    for &si in list {
+        let s = &ctx.splats[si as usize];
+        let x0 = s.x0.max(tx0);
+        let x1 = s.x1.min(tx1);
+        let y0 = s.y0.max(ty0);
+        let y1 = s.y1.min(ty1);
+        if x0 >= x1 || y0 >= y1 {
+            continue;
+        }
+        let [a, b, c] = s.conic;
+        let [cr, cg, cb] = s.colour;
+        let (o, z) = (s.opacity, s.depth);
+        let dx0 = x0 as f32 + 0.5 - s.u;
+        let mut terminated = 0i64;
+        for y in y0..y1 {
+            let dy = y as f32 + 0.5 - s.v;
+            let start = ((y - ty0) * ts + (x0 - tx0)) as usize;
+            let len = (x1 - x0) as usize;
+            let t = &mut acc.t[start..start + len];
+            let live = &mut acc.live[start..start + len];
+            let r = &mut acc.r[start..start + len];
+            let g = &mut acc.g[start..start + len];
+            let bb = &mut acc.b[start..start + len];
+            let d = &mut acc.d[start..start + len];
+            let n = &mut acc.n[start..start + len];
+            let best_w = &mut acc.best_w[start..start + len];
+            let best_id = &mut acc.best_id[start..start + len];
+            let cdy = 0.5 * c * dy * dy;
+            let bdy = b * dy;
+            for i in 0..len {
+                let dx = dx0 + i as f32;
+                let sigma = 0.5 * a * dx * dx + cdy + bdy * dx;
+                let alpha = (o * fast_exp_neg(-sigma.max(0.0))).min(max_alpha);
+                let ok = sigma >= 0.0 && alpha >= ALPHA_THRESHOLD && live[i] > 0.0;
+                let ti = t[i];
+                let next_t = ti * (1.0 - alpha);
+                let term = ok && next_t <= TRANSMITTANCE_STOP;
+                let contrib = ok && !term;
+                let w = if contrib { alpha * ti } else { 0.0 };
+                r[i] += w * cr;
+                g[i] += w * cg;
+                bb[i] += w * cb;
+                d[i] += w * z;
+                t[i] = if contrib { next_t } else { ti };
+                live[i] = if term { 0.0 } else { live[i] };
+                n[i] += u32::from(contrib);
+                terminated += i64::from(term);
+                if TRACK {
+                    let better = w > best_w[i];
+                    best_w[i] = if better { w } else { best_w[i] };
+                    best_id[i] = if better { si } else { best_id[i] };
+                }
+            }
+        }
+        alive -= terminated;
+        if alive <= 0 {
+            break;
+        }
+    }
+}
+
+/// World-frame helper used by tests and the CLI: the camera centre of a pinhole pose.
+#[must_use]
+pub fn camera_centre(world_from_camera: &Isometry3<f32>) -> Point3<f32> {
+    world_from_camera.translation.vector.into()
+}

@@ -1,0 +1,1 @@
+//! gsnav-sim: environments for the navigator (work in progress, see issue "Simulator").
