@@ -22,6 +22,15 @@ pub struct BenchRenderArgs {
     /// Folder with the .ply files (default: shared/data/splats).
     #[arg(long)]
     pub splats: Option<PathBuf>,
+    /// Only scenes whose file name contains this.
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Only this camera model (pinhole, panorama, topdown).
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Skip the plain reference renderer (no speed-up column).
+    #[arg(long)]
+    pub no_reference: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -92,6 +101,7 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
         .with_context(|| format!("cannot list {}", dir.display()))?
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "ply"))
+        .filter(|p| args.scene.as_ref().is_none_or(|s| p.file_name().is_some_and(|n| n.to_string_lossy().contains(s.as_str()))))
         .collect();
     files.sort();
     anyhow::ensure!(!files.is_empty(), "no .ply files in {}", dir.display());
@@ -103,11 +113,14 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
         let scene = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
         let g = ply::read_ply(file).with_context(|| format!("loading {}", file.display()))?;
         for (i, (kind, cam)) in cameras(&g, &scene)?.into_iter().enumerate() {
+            if args.camera.as_ref().is_some_and(|c| c != kind) {
+                continue;
+            }
             bar.set_message(format!("{scene} {kind}"));
             let out = render(&g, &cam, &opts)?;
             let ms = median_ms(args.repeats, || render(&g, &cam, &opts).map(|_| ()).map_err(Into::into))?;
             let (w, h) = cam.size();
-            let (reference_ms, speedup) = if i == 0 {
+            let (reference_ms, speedup) = if i == 0 && !args.no_reference {
                 let r = median_ms(2, || render_reference(&g, &cam, &opts).map(|_| ()).map_err(Into::into))?;
                 (Some(r), Some(r / ms))
             } else {

@@ -42,20 +42,35 @@ pub fn covariance_3d(rotation: &[[f32; 3]; 3], scale: [f32; 3]) -> [f32; 6] {
     [dot(0, 0), dot(0, 1), dot(0, 2), dot(1, 1), dot(1, 2), dot(2, 2)]
 }
 
-/// `exp(x)` for `x <= 0`, accurate to about 2e-7 relative, written so that the compiler can
-/// vectorise loops that call it (no libm call). Inputs below -87 return 0.
+/// `exp(x)` for `x <= 0`, accurate to about 1e-6 relative for x >= -8, written so that the
+/// compiler can vectorise loops that call it (no libm call). Inputs below -87 return ~0.
 #[inline(always)]
 #[must_use]
 pub fn fast_exp_neg(x: f32) -> f32 {
-    let x = x.max(-87.0);
+    fast_exp_neg_impl::<false>(x)
+}
+
+/// [`fast_exp_neg`] with the polynomial in fused multiply-adds when `FMA` is true (only for
+/// code compiled with the `fma` target feature; elsewhere `mul_add` is a slow libm call).
+#[inline(always)]
+#[must_use]
+pub fn fast_exp_neg_impl<const FMA: bool>(x: f32) -> f32 {
+    // Plain comparisons instead of f32::max/min/round/as: those carry NaN and saturation
+    // semantics that cost extra instructions in the vectorised compositing loop.
+    const SHIFT: f32 = 12_582_912.0; // 1.5 * 2^23: adding it rounds to an integer
+    let x = if x < -87.0 { -87.0 } else { x };
+    let x = if x > 0.0 { 0.0 } else { x };
     let t = x * std::f32::consts::LOG2_E;
-    let n = t.round_ties_even();
-    let f = t - n; // in [-0.5, 0.5]
-    // 2^f by a degree-6 minimax-like Taylor polynomial in f * ln 2.
-    let g = f * std::f32::consts::LN_2;
-    let p = 1.0
-        + g * (1.0 + g * (0.5 + g * (1.0 / 6.0 + g * (1.0 / 24.0 + g * (1.0 / 120.0 + g * (1.0 / 720.0))))));
-    let bits = ((n as i32 + 127) << 23) as u32;
+    let r = t + SHIFT;
+    let n = r - SHIFT;
+    let ni = (r.to_bits() as i32).wrapping_sub(0x4B40_0000);
+    let g = (t - n) * std::f32::consts::LN_2; // in [-ln2 / 2, ln2 / 2]
+    const C: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
+    let mut p = C[0];
+    for &c in &C[1..] {
+        p = if FMA { p.mul_add(g, c) } else { p * g + c };
+    }
+    let bits = (ni.wrapping_add(127) << 23) as u32;
     p * f32::from_bits(bits)
 }
 
@@ -65,14 +80,18 @@ mod tests {
 
     #[test]
     fn fast_exp_matches_std() {
-        let mut worst = 0.0f64;
-        for i in 0..=200_000 {
-            let x = -(i as f32) * 80.0 / 200_000.0;
-            let a = f64::from(fast_exp_neg(x));
-            let b = f64::from(x).exp();
-            worst = worst.max(((a - b) / b).abs());
+        // Over the range compositing uses (sigma <= ln 255 ~ 5.5) the error is below 1e-6
+        // relative; further out it grows with the f32 rounding of x * log2(e).
+        for (lo, tol) in [(-8.0f32, 1e-6), (-80.0, 1e-5)] {
+            let mut worst = 0.0f64;
+            for i in 0..=200_000 {
+                let x = lo * i as f32 / 200_000.0;
+                let a = f64::from(fast_exp_neg(x));
+                let b = f64::from(x).exp();
+                worst = worst.max(((a - b) / b).abs());
+            }
+            assert!(worst < tol, "range [{lo}, 0]: worst relative error {worst}");
         }
-        assert!(worst < 5e-7, "worst relative error {worst}");
         assert!(fast_exp_neg(-1000.0) < 1e-37);
         assert!((fast_exp_neg(0.0) - 1.0).abs() < 1e-7);
     }

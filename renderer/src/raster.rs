@@ -8,7 +8,7 @@
 use crate::camera::{Camera, OrthographicCamera, PinholeCamera};
 use crate::gaussians::GaussianSet;
 use crate::image::Image;
-use crate::math::{fast_exp_neg, quat_to_rotation, covariance_3d, sigmoid};
+use crate::math::{covariance_3d, fast_exp_neg_impl, quat_to_rotation, sigmoid};
 use crate::sh;
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use rayon::prelude::*;
@@ -214,6 +214,8 @@ pub struct Splat2d {
     pub colour: [f32; 3],
     /// Camera-frame z (metres).
     pub depth: f32,
+    /// `ln(255 opacity)`: where sigma exceeds this, alpha < 1/255.
+    pub max_sigma: f32,
     /// Index into the Gaussian set.
     pub id: u32,
     /// Pixel footprint, half-open: x in `x0..x1`, y in `y0..y1`.
@@ -294,9 +296,6 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         }
         let m = Vector3::from(g.means[i]);
         let p = rot * m + trans;
-        let c = &prep.cov3d[i];
-        let cov_w = Matrix3::new(c[0], c[1], c[2], c[1], c[3], c[4], c[2], c[4], c[5]);
-        let cov_c = rot * cov_w * rot.transpose();
         let (u, v, j) = match view {
             View::Pinhole(cam) => {
                 let k_ = &cam.intrinsics;
@@ -332,12 +331,19 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
                 (u, v, [[s, 0.0, 0.0], [0.0, s, 0.0]])
             }
         };
-        // Sigma_2d = J Sigma_c J^T (+ dilation).
-        let jm = nalgebra::Matrix2x3::new(j[0][0], j[0][1], j[0][2], j[1][0], j[1][1], j[1][2]);
-        let s2 = jm * cov_c * jm.transpose();
-        let s00 = s2[(0, 0)] + opts.eps2d_px2;
-        let s01 = s2[(0, 1)];
-        let s11 = s2[(1, 1)] + opts.eps2d_px2;
+        // Sigma_2d = J R Sigma_w R^T J^T (+ dilation), computed as T Sigma_w T^T with the 2x3
+        // T = J R, which costs a third of forming the camera-frame covariance first.
+        let row = |a: usize| [rot[(a, 0)], rot[(a, 1)], rot[(a, 2)]];
+        let (r0, r1, r2) = (row(0), row(1), row(2));
+        let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
+        let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
+        let c = &prep.cov3d[i];
+        let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
+        let st0 = sig(&t0);
+        let st1 = sig(&t1);
+        let s00 = t0[0] * st0[0] + t0[1] * st0[1] + t0[2] * st0[2] + opts.eps2d_px2;
+        let s01 = t1[0] * st0[0] + t1[1] * st0[1] + t1[2] * st0[2];
+        let s11 = t1[0] * st1[0] + t1[1] * st1[1] + t1[2] * st1[2] + opts.eps2d_px2;
         let det = s00 * s11 - s01 * s01;
         if !(det > 0.0) {
             return None;
@@ -349,10 +355,27 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         let rx = extent * s00.sqrt();
         let ry = extent * s11.sqrt();
         // Pixels whose centres (x + 0.5) lie within [u - rx, u + rx].
-        let x0 = (u - rx - 0.5).ceil().max(0.0);
-        let x1 = ((u + rx - 0.5).floor() + 1.0).min(width as f32);
-        let y0 = (v - ry - 0.5).ceil().max(0.0);
-        let y1 = ((v + ry - 0.5).floor() + 1.0).min(height as f32);
+        // Pixel ranges: ceil(a) and floor(b) + 1 via integer conversion of clamped values
+        // (libm's ceil/floor are calls here).
+        let lo = |a: f32, size: u32| {
+            let a = a.clamp(-1.0, size as f32 + 1.0);
+            let i = a as i64; // truncates toward zero
+            let c = if (i as f32) < a { i + 1 } else { i };
+            c.clamp(0, i64::from(size))
+        };
+        let hi = |b: f32, size: u32| {
+            let b = b.clamp(-2.0, size as f32 + 1.0);
+            let i = b as i64;
+            let f = if (i as f32) > b { i - 1 } else { i };
+            (f + 1).clamp(0, i64::from(size))
+        };
+        if !(u.is_finite() && v.is_finite() && rx.is_finite() && ry.is_finite()) {
+            return None;
+        }
+        let x0 = lo(u - rx - 0.5, width);
+        let x1 = hi(u + rx - 0.5, width);
+        let y0 = lo(v - ry - 0.5, height);
+        let y1 = hi(v + ry - 0.5, height);
         if !(x0 < x1 && y0 < y1) {
             return None;
         }
@@ -373,6 +396,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
             opacity,
             colour,
             depth: p.z,
+            max_sigma: (255.0 * opacity).ln(),
             id: i as u32,
             x0: x0 as u32,
             y0: y0 as u32,
@@ -388,6 +412,42 @@ pub(crate) fn sort_by_depth(splats: &mut [Splat2d], parallel: bool) {
     // Depths are positive, so their bit patterns order like the values.
     let key = |s: &Splat2d| (s.depth.to_bits(), s.id);
     if parallel { splats.par_sort_unstable_by_key(key) } else { splats.sort_unstable_by_key(key) }
+}
+
+/// Front-to-back order of projected splats: a stable LSD radix sort on the depth's bit pattern
+/// (positive floats order like their bits). Ties keep projection order, i.e. splat index
+/// order, so the result is deterministic.
+pub(crate) fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
+    let n = splats.len();
+    let mut keys: Vec<u32> = splats.iter().map(|s| s.depth.to_bits()).collect();
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let mut keys_tmp = vec![0u32; n];
+    let mut order_tmp = vec![0u32; n];
+    for pass in 0..4 {
+        let shift = pass * 8;
+        let mut hist = [0usize; 256];
+        for k in &keys {
+            hist[((k >> shift) & 0xff) as usize] += 1;
+        }
+        if hist.iter().any(|&h| h == n) {
+            continue; // every key has the same byte here
+        }
+        let mut sum = 0;
+        for h in &mut hist {
+            let c = *h;
+            *h = sum;
+            sum += c;
+        }
+        for (k, o) in keys.iter().zip(&order) {
+            let b = ((k >> shift) & 0xff) as usize;
+            keys_tmp[hist[b]] = *k;
+            order_tmp[hist[b]] = *o;
+            hist[b] += 1;
+        }
+        std::mem::swap(&mut keys, &mut keys_tmp);
+        std::mem::swap(&mut order, &mut order_tmp);
+    }
+    order
 }
 
 fn auto_tile_size(width: u32, height: u32, opts: &RenderOptions) -> u32 {
@@ -409,7 +469,8 @@ pub fn render(g: &GaussianSet, camera: &Camera, opts: &RenderOptions) -> Result<
         Camera::Orthographic(o) => vec![View::Orthographic(*o)],
     };
     let prep = prepare(g, true);
-    let parts: Vec<RenderOutput> = views.iter().map(|v| render_view(g, &prep, v, opts)).collect();
+    // Views render concurrently so that their serial steps (binning) overlap.
+    let parts: Vec<RenderOutput> = views.par_iter().map(|v| render_view(g, &prep, v, opts)).collect();
     Ok(if parts.len() == 1 { parts.into_iter().next().unwrap_or_else(|| RenderOutput::empty(0, 0, opts)) } else { RenderOutput::concat_horizontal(&parts) })
 }
 
@@ -421,8 +482,10 @@ pub fn render_pinhole(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOpti
 fn render_view(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptions) -> RenderOutput {
     let (width, height) = view.size();
     let mut out = RenderOutput::empty(width, height, opts);
-    let mut splats = project_all(g, prep, view, opts, true);
-    sort_by_depth(&mut splats, true);
+    let unsorted = project_all(g, prep, view, opts, true);
+    // Store splats in depth order so the compositing loop walks memory forwards.
+    let splats: Vec<Splat2d> = depth_order(&unsorted).into_iter().map(|i| unsorted[i as usize]).collect();
+    drop(unsorted);
     let ts = auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;
@@ -512,80 +575,92 @@ struct TileContext<'a> {
     opts: &'a RenderOptions,
 }
 
-/// Accumulators of one tile, one entry per pixel (at most 16 x 16).
-struct TileAcc {
-    t: [f32; 256],
-    live: [f32; 256],
-    r: [f32; 256],
-    g: [f32; 256],
-    b: [f32; 256],
-    d: [f32; 256],
-    best_w: [f32; 256],
-    best_id: [u32; 256],
-    n: [u32; 256],
+/// Pixels composited together: one row segment of a tile, processed lane by lane in fixed-size
+/// arrays so that the compiler emits 8-wide vector code.
+const LANES: usize = 8;
+
+/// Accumulators of one lane group.
+struct Group {
+    t: [f32; LANES],
+    live: [f32; LANES],
+    r: [f32; LANES],
+    g: [f32; LANES],
+    b: [f32; LANES],
+    d: [f32; LANES],
+    best_w: [f32; LANES],
+    best_id: [u32; LANES],
+    n: [u32; LANES],
 }
 
-impl TileAcc {
-    fn new() -> Self {
-        Self {
-            t: [1.0; 256],
-            live: [1.0; 256],
-            r: [0.0; 256],
-            g: [0.0; 256],
-            b: [0.0; 256],
-            d: [0.0; 256],
-            best_w: [0.0; 256],
-            best_id: [u32::MAX; 256],
-            n: [0; 256],
-        }
+/// Hints the CPU to load `v` into cache.
+#[inline(always)]
+fn prefetch<T>(v: &T) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetching is a hint with no memory effects; the pointer comes from a reference.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(std::ptr::from_ref(v).cast::<i8>());
     }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = v;
+}
+
+#[inline(always)]
+fn select(c: bool, a: f32, b: f32) -> f32 {
+    if c { a } else { b }
 }
 
 impl TileContext<'_> {
     fn rasterise_row(&self, mut row: RowOut<'_>) -> u64 {
         let mut contributions = 0u64;
-        let mut acc = TileAcc::new();
+        let track = self.opts.dominant_id || self.opts.semantic;
+        let bg = self.opts.background;
+        let y0 = row.tile_y as u32 * self.ts;
+        let y1 = (y0 + self.ts).min(self.height);
+        let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
         for tx in 0..self.tiles_x {
-            acc.t.fill(1.0);
-            acc.live.fill(1.0);
-            acc.r.fill(0.0);
-            acc.g.fill(0.0);
-            acc.b.fill(0.0);
-            acc.d.fill(0.0);
-            acc.best_w.fill(0.0);
-            acc.best_id.fill(u32::MAX);
-            acc.n.fill(0);
             let tile = row.tile_y * self.tiles_x + tx;
             let list = &self.lists[self.offsets[tile] as usize..self.offsets[tile + 1] as usize];
             let x0 = tx as u32 * self.ts;
-            let y0 = row.tile_y as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
-            let y1 = (y0 + self.ts).min(self.height);
-            if self.opts.dominant_id || self.opts.semantic {
-                composite_tile_dispatch::<true>(self, list, (x0, y0, x1, y1), &mut acc);
-            } else {
-                composite_tile_dispatch::<false>(self, list, (x0, y0, x1, y1), &mut acc);
+            // Split the tile's list by pixel row (keeping depth order), so that each lane
+            // group only scans the splats that cover its row.
+            for r in &mut row_lists {
+                r.clear();
             }
-            // Write the tile out.
-            let bg = self.opts.background;
+            for (k, &si) in list.iter().enumerate() {
+                // The list's splats are scattered through the depth-sorted array; fetch ahead.
+                if let Some(&ahead) = list.get(k + 8) {
+                    prefetch(&self.splats[ahead as usize]);
+                }
+                let s = &self.splats[si as usize];
+                for y in s.y0.max(y0)..s.y1.min(y1) {
+                    row_lists[(y - y0) as usize].push(si);
+                }
+            }
             for y in y0..y1 {
-                for x in x0..x1 {
-                    let j = ((y - y0) * self.ts + (x - x0)) as usize;
-                    let o = ((y - y0) * self.width + x) as usize;
-                    let t = acc.t[j];
-                    row.colour[o] = [acc.r[j] + t * bg[0], acc.g[j] + t * bg[1], acc.b[j] + t * bg[2]];
-                    let alpha = 1.0 - t;
-                    row.opacity[o] = alpha;
-                    row.depth[o] = acc.d[j];
-                    row.expected[o] = if alpha > 0.0 { acc.d[j] / alpha } else { 0.0 };
-                    let id = acc.best_id[j];
-                    if let Some(ids) = row.ids.as_deref_mut() {
-                        ids[o] = if id == u32::MAX { u32::MAX } else { self.splats[id as usize].id };
+                let row_list = &row_lists[(y - y0) as usize];
+                let mut gx = x0;
+                while gx < x1 {
+                    let lanes = ((x1 - gx) as usize).min(LANES);
+                    let grp = if track { composite_group_dispatch::<true>(self, row_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, row_list, gx, y, lanes) };
+                    for l in 0..lanes {
+                        let o = ((y - y0) * self.width + gx) as usize + l;
+                        let t = grp.t[l];
+                        row.colour[o] = [grp.r[l] + t * bg[0], grp.g[l] + t * bg[1], grp.b[l] + t * bg[2]];
+                        let alpha = 1.0 - t;
+                        row.opacity[o] = alpha;
+                        row.depth[o] = grp.d[l];
+                        row.expected[o] = if alpha > 0.0 { grp.d[l] / alpha } else { 0.0 };
+                        let id = grp.best_id[l];
+                        if let Some(ids) = row.ids.as_deref_mut() {
+                            ids[o] = if id == u32::MAX { u32::MAX } else { self.splats[id as usize].id };
+                        }
+                        if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
+                            out[o] = if id == u32::MAX { u32::MAX } else { labels[self.splats[id as usize].id as usize] };
+                        }
+                        contributions += u64::from(grp.n[l]);
                     }
-                    if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
-                        out[o] = if id == u32::MAX { u32::MAX } else { labels[self.splats[id as usize].id as usize] };
-                    }
-                    contributions += u64::from(acc.n[j]);
+                    gx += LANES as u32;
                 }
             }
         }
@@ -593,90 +668,105 @@ impl TileContext<'_> {
     }
 }
 
-fn composite_tile_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
+fn composite_group_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            unsafe { composite_tile_avx2::<TRACK>(ctx, list, rect, acc) };
-            return;
+            return unsafe { composite_group_avx2::<TRACK>(ctx, list, gx, y, lanes) };
         }
     }
-    composite_tile::<TRACK>(ctx, list, rect, acc);
+    composite_group::<TRACK, false>(ctx, list, gx, y, lanes)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn composite_tile_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
-    composite_tile::<TRACK>(ctx, list, rect, acc);
+unsafe fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
+    composite_group::<TRACK, true>(ctx, list, gx, y, lanes)
 }
 
-/// Front-to-back compositing of one tile's depth-ordered list.
+/// Front-to-back compositing of one lane group (pixels `gx..gx + lanes` of row `y`) over the
+/// depth-ordered list of the tile's splats that cover row `y`. Pixels outside a splat's footprint need no mask: the footprint is
+/// the exact bounding box of the region where alpha >= 1/255, so they fail that test anyway.
 #[inline(always)]
-fn composite_tile<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], rect: (u32, u32, u32, u32), acc: &mut TileAcc) {
-    let (tx0, ty0, tx1, ty1) = rect;
-    let ts = ctx.ts;
+fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
+    let mut grp = Group {
+        t: [1.0; LANES],
+        live: [1.0; LANES],
+        r: [0.0; LANES],
+        g: [0.0; LANES],
+        b: [0.0; LANES],
+        d: [0.0; LANES],
+        best_w: [0.0; LANES],
+        best_id: [u32::MAX; LANES],
+        n: [0; LANES],
+    };
+    for l in lanes..LANES {
+        grp.live[l] = 0.0;
+    }
     let max_alpha = ctx.opts.max_alpha;
-    let mut alive = ((tx1 - tx0) * (ty1 - ty0)) as i64;
+    let py = y as f32 + 0.5;
+    let mut px = [0.0f32; LANES];
+    for (l, p) in px.iter_mut().enumerate() {
+        *p = (gx + l as u32) as f32 + 0.5;
+    }
+    let gx_end = gx + LANES as u32;
+    let mut alive = lanes as u32;
     for &si in list {
         let s = &ctx.splats[si as usize];
-        let x0 = s.x0.max(tx0);
-        let x1 = s.x1.min(tx1);
-        let y0 = s.y0.max(ty0);
-        let y1 = s.y1.min(ty1);
-        if x0 >= x1 || y0 >= y1 {
+        if s.x1 <= gx || s.x0 >= gx_end {
             continue;
         }
         let [a, b, c] = s.conic;
         let [cr, cg, cb] = s.colour;
         let (o, z) = (s.opacity, s.depth);
-        let dx0 = x0 as f32 + 0.5 - s.u;
-        let mut terminated = 0i64;
-        for y in y0..y1 {
-            let dy = y as f32 + 0.5 - s.v;
-            let start = ((y - ty0) * ts + (x0 - tx0)) as usize;
-            let len = (x1 - x0) as usize;
-            let t = &mut acc.t[start..start + len];
-            let live = &mut acc.live[start..start + len];
-            let r = &mut acc.r[start..start + len];
-            let g = &mut acc.g[start..start + len];
-            let bb = &mut acc.b[start..start + len];
-            let d = &mut acc.d[start..start + len];
-            let n = &mut acc.n[start..start + len];
-            let best_w = &mut acc.best_w[start..start + len];
-            let best_id = &mut acc.best_id[start..start + len];
-            let cdy = 0.5 * c * dy * dy;
-            let bdy = b * dy;
-            for i in 0..len {
-                let dx = dx0 + i as f32;
-                let sigma = 0.5 * a * dx * dx + cdy + bdy * dx;
-                let alpha = (o * fast_exp_neg(-sigma.max(0.0))).min(max_alpha);
-                let ok = sigma >= 0.0 && alpha >= ALPHA_THRESHOLD && live[i] > 0.0;
-                let ti = t[i];
-                let next_t = ti * (1.0 - alpha);
-                let term = ok && next_t <= TRANSMITTANCE_STOP;
-                let contrib = ok && !term;
-                let w = if contrib { alpha * ti } else { 0.0 };
-                r[i] += w * cr;
-                g[i] += w * cg;
-                bb[i] += w * cb;
-                d[i] += w * z;
-                t[i] = if contrib { next_t } else { ti };
-                live[i] = if term { 0.0 } else { live[i] };
-                n[i] += u32::from(contrib);
-                terminated += i64::from(term);
-                if TRACK {
-                    let better = w > best_w[i];
-                    best_w[i] = if better { w } else { best_w[i] };
-                    best_id[i] = if better { si } else { best_id[i] };
-                }
+        let dy = py - s.v;
+        let cdy = 0.5 * c * dy * dy;
+        let bdy = b * dy;
+        // Cheap skip before the exponential: no lane can reach alpha >= 1/255 when
+        // sigma > ln(255 o) everywhere (the row segment misses the splat's ellipse).
+        let mut sigma = [0.0f32; LANES];
+        let mut any = false;
+        for l in 0..LANES {
+            let dx = px[l] - s.u;
+            sigma[l] = (0.5 * a * dx + bdy) * dx + cdy;
+            any |= sigma[l] <= s.max_sigma;
+        }
+        if !any {
+            continue;
+        }
+        let mut terminated = 0u32;
+        for l in 0..LANES {
+            let sigma = sigma[l];
+            let e = fast_exp_neg_impl::<FMA>(-sigma);
+            let alpha_raw = o * e;
+            let alpha = if alpha_raw < max_alpha { alpha_raw } else { max_alpha };
+            let ok = (sigma >= 0.0) & (alpha >= ALPHA_THRESHOLD) & (grp.live[l] > 0.0);
+            let ti = grp.t[l];
+            let next_t = ti * (1.0 - alpha);
+            let term = ok & (next_t <= TRANSMITTANCE_STOP);
+            let contrib = ok & !term;
+            let w = select(contrib, alpha * ti, 0.0);
+            grp.r[l] += w * cr;
+            grp.g[l] += w * cg;
+            grp.b[l] += w * cb;
+            grp.d[l] += w * z;
+            grp.t[l] = select(contrib, next_t, ti);
+            grp.live[l] = select(term, 0.0, grp.live[l]);
+            grp.n[l] += u32::from(contrib);
+            terminated += u32::from(term);
+            if TRACK {
+                let better = w > grp.best_w[l];
+                grp.best_w[l] = select(better, w, grp.best_w[l]);
+                grp.best_id[l] = if better { si } else { grp.best_id[l] };
             }
         }
         alive -= terminated;
-        if alive <= 0 {
+        if alive == 0 {
             break;
         }
     }
+    grp
 }
 
 /// World-frame helper used by tests and the CLI: the camera centre of a pinhole pose.
