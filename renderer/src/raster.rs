@@ -231,6 +231,10 @@ pub(crate) struct Prepared {
     pub opacity: Vec<f32>,
     /// Bounding-sphere radius (3.33 sigma of the largest axis), metres; negative = invalid splat.
     pub radius_m: Vec<f32>,
+    /// `ln(255 opacity)`, the sigma beyond which alpha < 1/255.
+    pub max_sigma: Vec<f32>,
+    /// Opacity-aware extent in standard deviations, `min(3.33, sqrt(2 ln(255 o)))`.
+    pub extent_sigma: Vec<f32>,
 }
 
 pub(crate) fn prepare(g: &GaussianSet, parallel: bool) -> Prepared {
@@ -246,12 +250,21 @@ pub(crate) fn prepare(g: &GaussianSet, parallel: bool) -> Prepared {
         (covariance_3d(&r, scale), opacity, MAX_EXTENT_SIGMA * max_scale)
     };
     let parts: Vec<([f32; 6], f32, f32)> =
-        if parallel { (0..g.len()).into_par_iter().map(one).collect() } else { (0..g.len()).map(one).collect() };
-    let mut p = Prepared { cov3d: Vec::with_capacity(parts.len()), opacity: Vec::with_capacity(parts.len()), radius_m: Vec::with_capacity(parts.len()) };
+        if parallel { (0..g.len()).into_par_iter().with_min_len(2048).map(one).collect() } else { (0..g.len()).map(one).collect() };
+    let mut p = Prepared {
+        cov3d: Vec::with_capacity(parts.len()),
+        opacity: Vec::with_capacity(parts.len()),
+        radius_m: Vec::with_capacity(parts.len()),
+        max_sigma: Vec::with_capacity(parts.len()),
+        extent_sigma: Vec::with_capacity(parts.len()),
+    };
     for (c, o, r) in parts {
+        let max_sigma = (255.0 * o).ln();
         p.cov3d.push(c);
         p.opacity.push(o);
         p.radius_m.push(r);
+        p.max_sigma.push(max_sigma);
+        p.extent_sigma.push((2.0 * max_sigma).max(0.0).sqrt().min(MAX_EXTENT_SIGMA));
     }
     p
 }
@@ -284,6 +297,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
     let camera_from_world = world_from_camera.inverse();
     let rot: Matrix3<f32> = *camera_from_world.rotation.to_rotation_matrix().matrix();
     let trans = camera_from_world.translation.vector;
+    let rot_rows: [[f32; 3]; 3] = std::array::from_fn(|a| [rot[(a, 0)], rot[(a, 1)], rot[(a, 2)]]);
     let cam_pos: Point3<f32> = world_from_camera.translation.vector.into();
     let cam_forward = world_from_camera.rotation * Vector3::z();
     let (width, height) = view.size();
@@ -333,8 +347,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         };
         // Sigma_2d = J R Sigma_w R^T J^T (+ dilation), computed as T Sigma_w T^T with the 2x3
         // T = J R, which costs a third of forming the camera-frame covariance first.
-        let row = |a: usize| [rot[(a, 0)], rot[(a, 1)], rot[(a, 2)]];
-        let (r0, r1, r2) = (row(0), row(1), row(2));
+        let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
         let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
         let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
         let c = &prep.cov3d[i];
@@ -351,7 +364,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         let inv = 1.0 / det;
         let conic = [s11 * inv, -s01 * inv, s00 * inv];
         let opacity = prep.opacity[i];
-        let extent = (2.0 * (255.0 * opacity).ln()).sqrt().min(MAX_EXTENT_SIGMA);
+        let extent = prep.extent_sigma[i];
         let rx = extent * s00.sqrt();
         let ry = extent * s11.sqrt();
         // Pixels whose centres (x + 0.5) lie within [u - rx, u + rx].
@@ -396,7 +409,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
             opacity,
             colour,
             depth: p.z,
-            max_sigma: (255.0 * opacity).ln(),
+            max_sigma: prep.max_sigma[i],
             id: i as u32,
             x0: x0 as u32,
             y0: y0 as u32,
@@ -404,7 +417,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
             y1: y1 as u32,
         })
     };
-    if parallel { (0..g.len()).into_par_iter().filter_map(one).collect() } else { (0..g.len()).filter_map(one).collect() }
+    if parallel { (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect() } else { (0..g.len()).filter_map(one).collect() }
 }
 
 /// Sorts projected splats front to back; ties broken by id so the order is deterministic.
@@ -423,11 +436,12 @@ pub(crate) fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
     let mut order: Vec<u32> = (0..n as u32).collect();
     let mut keys_tmp = vec![0u32; n];
     let mut order_tmp = vec![0u32; n];
-    for pass in 0..4 {
-        let shift = pass * 8;
-        let mut hist = [0usize; 256];
+    // Three passes of 11 bits cover the 32-bit keys.
+    for pass in 0..3 {
+        let shift = pass * 11;
+        let mut hist = [0usize; 2048];
         for k in &keys {
-            hist[((k >> shift) & 0xff) as usize] += 1;
+            hist[((k >> shift) & 0x7ff) as usize] += 1;
         }
         if hist.iter().any(|&h| h == n) {
             continue; // every key has the same byte here
@@ -439,7 +453,7 @@ pub(crate) fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
             sum += c;
         }
         for (k, o) in keys.iter().zip(&order) {
-            let b = ((k >> shift) & 0xff) as usize;
+            let b = ((k >> shift) & 0x7ff) as usize;
             keys_tmp[hist[b]] = *k;
             order_tmp[hist[b]] = *o;
             hist[b] += 1;

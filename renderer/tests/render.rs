@@ -1,0 +1,284 @@
+//! Rasteriser behaviour against independent computations: a brute-force f64 per-pixel
+//! evaluator written separately from the tiled code, closed-form depths, and known points
+//! through the top-down and panorama cameras.
+
+use gsnav_renderer::camera::{Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera, frame_all, look_at};
+use gsnav_renderer::raster::{RenderOptions, render};
+use gsnav_renderer::reference::render_reference;
+use gsnav_renderer::{Camera, GaussianSet, data, ply};
+use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
+
+/// Brute force, f64, no tiles: project every splat (EWA, clamped Jacobian, 0.3 px dilation),
+/// sort by depth, then for each pixel walk the whole list with gsplat's compositing rules.
+fn brute_force(g: &GaussianSet, cam: &PinholeCamera, max_alpha: f64, clamp: bool) -> (Vec<[f64; 3]>, Vec<f64>, Vec<f64>, usize) {
+    let k = cam.intrinsics;
+    let (w, h) = (k.width as usize, k.height as usize);
+    let (fx, fy, cx, cy) = (f64::from(k.fx), f64::from(k.fy), f64::from(k.cx), f64::from(k.cy));
+    let cfw = cam.world_from_camera.inverse().to_homogeneous().cast::<f64>();
+    let r = cfw.fixed_view::<3, 3>(0, 0).into_owned();
+    let t = cfw.fixed_view::<3, 1>(0, 3).into_owned();
+    let mut splats = Vec::new();
+    for i in 0..g.len() {
+        let q = g.rotations[i].map(f64::from);
+        let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
+        let rq = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] / n, q[1] / n, q[2] / n, q[3] / n)).to_rotation_matrix().into_inner();
+        let s = nalgebra::Matrix3::from_diagonal(&Vector3::from(g.log_scales[i].map(|v| f64::from(v).exp())));
+        let cov_w = rq * s * s * rq.transpose();
+        let p = r * Vector3::from(g.means[i].map(f64::from)) + t;
+        if p.z < 0.01 {
+            continue;
+        }
+        let cov_c = r * cov_w * r.transpose();
+        let tan_x = 0.5 * w as f64 / fx;
+        let tan_y = 0.5 * h as f64 / fy;
+        let tx = p.z * (p.x / p.z).clamp(-(cx / fx + 0.3 * tan_x), (w as f64 - cx) / fx + 0.3 * tan_x);
+        let ty = p.z * (p.y / p.z).clamp(-(cy / fy + 0.3 * tan_y), (h as f64 - cy) / fy + 0.3 * tan_y);
+        let j = nalgebra::Matrix2x3::new(fx / p.z, 0.0, -fx * tx / (p.z * p.z), 0.0, fy / p.z, -fy * ty / (p.z * p.z));
+        let c2 = j * cov_c * j.transpose() + nalgebra::Matrix2::identity() * 0.3;
+        let conic = c2.try_inverse().unwrap();
+        let opacity = 1.0 / (1.0 + (-f64::from(g.opacity_logits[i])).exp());
+        let dc = g.sh_of(i)[0].map(f64::from);
+        let colour = dc.map(|c| {
+            let v = 0.5 + 0.282_094_791_773_878_14 * c;
+            if clamp { v.max(0.0) } else { v }
+        });
+        splats.push((p.z, fx * p.x / p.z + cx, fy * p.y / p.z + cy, conic, opacity, colour));
+    }
+    splats.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut colour = vec![[0.0; 3]; w * h];
+    let mut opacity = vec![0.0; w * h];
+    let mut depth = vec![0.0; w * h];
+    let mut terminated = 0;
+    for y in 0..h {
+        for x in 0..w {
+            let mut tr = 1.0f64;
+            let p = y * w + x;
+            for (z, u, v, conic, o, c) in &splats {
+                let dx = x as f64 + 0.5 - u;
+                let dy = y as f64 + 0.5 - v;
+                let sigma = 0.5 * (conic[(0, 0)] * dx * dx + conic[(1, 1)] * dy * dy) + conic[(0, 1)] * dx * dy;
+                if sigma < 0.0 {
+                    continue;
+                }
+                let alpha = (o * (-sigma).exp()).min(max_alpha);
+                if alpha < 1.0 / 255.0 {
+                    continue;
+                }
+                let next = tr * (1.0 - alpha);
+                if next <= 1e-4 {
+                    terminated += 1;
+                    break;
+                }
+                for ch in 0..3 {
+                    colour[p][ch] += c[ch] * alpha * tr;
+                }
+                depth[p] += z * alpha * tr;
+                tr = next;
+            }
+            opacity[p] = 1.0 - tr;
+        }
+    }
+    (colour, opacity, depth, terminated)
+}
+
+/// Large, fully opaque splats stacked in depth: alpha is clipped at MAX_ALPHA at their centres
+/// and pixels covered by three of them terminate early.
+fn saturating_scene() -> GaussianSet {
+    let mut g = GaussianSet::with_sh_degree(0);
+    // Six big splats around the optical axis, 3 to 6 m away: near the axis each has
+    // alpha ~ MAX_ALPHA, so pixels there reach T <= 1e-4 before the last splat.
+    let specs = [
+        ([0.0, 0.0, 3.0], [0.5, 0.45, 0.1], [1.0, 0.2, 0.1]),
+        ([0.1, 0.05, 3.6], [0.6, 0.5, 0.2], [0.1, 0.9, 0.2]),
+        ([-0.1, -0.05, 4.2], [0.7, 0.6, 0.3], [0.2, 0.3, 1.0]),
+        ([0.05, 0.1, 4.8], [0.8, 0.7, 0.4], [0.9, 0.9, 0.9]),
+        ([0.4, -0.3, 3.3], [0.15, 0.8, 0.1], [0.5, 0.1, 0.7]),
+        ([-0.05, 0.0, 5.5], [1.0, 0.9, 0.5], [0.3, 0.6, 0.1]),
+    ];
+    for (i, (mean, scale, rgb)) in specs.into_iter().enumerate() {
+        let rot = UnitQuaternion::from_euler_angles(0.3 * i as f32, 0.2, -0.4 * i as f32);
+        let q = rot.quaternion();
+        g.push_rgb(mean, [q.w, q.i, q.j, q.k], scale.map(f32::ln), f32::INFINITY, rgb);
+    }
+    g
+}
+
+fn test_camera(width: u32, height: u32) -> PinholeCamera {
+    PinholeCamera { world_from_camera: Isometry3::identity(), intrinsics: Intrinsics::from_hfov(width, height, 60f32.to_radians()) }
+}
+
+#[test]
+fn saturating_splats_match_a_brute_force_evaluator() {
+    let g = saturating_scene();
+    let cam = test_camera(96, 72);
+    for max_alpha in [0.99f32, 0.999] {
+        let opts = RenderOptions { max_alpha, background: [0.25, 0.5, 0.75], ..RenderOptions::default() };
+        let ours = render(&g, &Camera::Pinhole(cam), &opts).unwrap();
+        let (colour, opacity, depth, terminated) = brute_force(&g, &cam, f64::from(max_alpha), true);
+        let mut worst = 0.0f64;
+        for p in 0..colour.len() {
+            let t = 1.0 - opacity[p];
+            for ch in 0..3 {
+                let expected = colour[p][ch] + t * f64::from(opts.background[ch]);
+                worst = worst.max((f64::from(ours.colour[p][ch]) - expected).abs());
+            }
+            worst = worst.max((f64::from(ours.opacity[p]) - opacity[p]).abs());
+            worst = worst.max((f64::from(ours.depth_acc[p]) - depth[p]).abs() / 6.0);
+        }
+        assert!(worst <= 1e-4, "max_alpha {max_alpha}: worst error {worst}");
+        // The scene really saturates: alpha hits the clamp and pixels stop early.
+        let centre = (36 * 96 + 48) as usize;
+        assert!(ours.opacity[centre] > 0.99, "{}", ours.opacity[centre]);
+        assert!(terminated > 100, "only {terminated} pixels terminated");
+    }
+}
+
+#[test]
+fn tiled_and_plain_renderers_agree_on_real_splats() {
+    let Some(dir) = data::data_dir_or_skip("renderer cross-check on playbot") else { return };
+    let g = ply::read_ply(dir.join("splats/playbot_lod5.ply")).unwrap();
+    let cam = frame_all(&g, &-Vector3::y(), 60f32.to_radians(), 160, 120).unwrap();
+    for tile_size in [Some(8), Some(16)] {
+        let opts = RenderOptions { tile_size, ..RenderOptions::default() };
+        let a = render(&g, &Camera::Pinhole(cam), &opts).unwrap();
+        let b = render_reference(&g, &Camera::Pinhole(cam), &opts).unwrap();
+        let worst = a.colour.iter().zip(&b.colour).flat_map(|(x, y)| (0..3).map(move |c| (x[c] - y[c]).abs())).fold(0.0f32, f32::max);
+        assert!(worst < 2e-5, "tile {tile_size:?}: {worst}");
+        assert_eq!(a.stats.contributions, b.stats.contributions);
+    }
+}
+
+#[test]
+fn expected_depth_of_one_opaque_splat_is_its_distance() {
+    for distance in [0.5f32, 2.0, 7.3, 40.0] {
+        let mut g = GaussianSet::with_sh_degree(0);
+        g.push_rgb([0.0, 0.0, distance], [1.0, 0.0, 0.0, 0.0], [0.05f32.ln(); 3], f32::INFINITY, [1.0, 1.0, 1.0]);
+        let cam = test_camera(64, 48);
+        let out = render(&g, &Camera::Pinhole(cam), &RenderOptions::default()).unwrap();
+        // The centre pixels straddle the optical axis; every covered pixel has ED = z.
+        for p in 0..out.opacity.len() {
+            if out.opacity[p] > 0.01 {
+                let rel = (out.depth_expected[p] - distance).abs() / distance;
+                assert!(rel <= 1e-4, "distance {distance}: pixel {p} ED {} ({rel})", out.depth_expected[p]);
+                assert!((out.depth_acc[p] - out.opacity[p] * distance).abs() <= 1e-4 * distance);
+            }
+        }
+        assert!(out.opacity.iter().any(|&a| a > 0.3));
+    }
+}
+
+/// One small splat at `point`; returns the pixel with the highest opacity.
+fn brightest_pixel(point: [f32; 3], camera: &Camera) -> (u32, u32, f32) {
+    let mut g = GaussianSet::with_sh_degree(0);
+    g.push_rgb(point, [1.0, 0.0, 0.0, 0.0], [0.01f32.ln(); 3], 5.0, [1.0, 1.0, 1.0]);
+    let out = render(&g, camera, &RenderOptions::default()).unwrap();
+    let (i, a) = out.opacity.iter().enumerate().fold((0, 0.0f32), |best, (i, &a)| if a > best.1 { (i, a) } else { best });
+    ((i as u32) % out.width, (i as u32) / out.width, a)
+}
+
+#[test]
+fn top_down_camera_places_a_point_at_its_pixel() {
+    let up = Unit::new_normalize(Vector3::y());
+    // Image x = +X, image down = +Z, 5 cm per pixel, centred on (2, 0, -1).
+    let cam = OrthographicCamera::top_down(&Point3::new(2.0, 0.0, -1.0), &up, &Vector3::z(), 200, 160, 0.05, (-0.5, 2.5)).unwrap();
+    for &(x, y, z) in &[(2.012f32, 1.0f32, -0.987f32), (3.01, 0.2, -1.52), (0.03, 2.4, 2.91), (-2.93, 0.0, -4.79)] {
+        let expected_u = ((x - 2.0) / 0.05 + 100.0).floor() as u32;
+        let expected_v = ((z + 1.0) / 0.05 + 80.0).floor() as u32;
+        let (u, v, a) = brightest_pixel([x, y, z], &Camera::Orthographic(cam));
+        assert!(a > 0.1, "point not drawn");
+        assert_eq!((u, v), (expected_u, expected_v), "point ({x},{y},{z})");
+        let (pu, pv) = cam.project_world(&Point3::new(x, y, z));
+        assert_eq!((pu.floor() as u32, pv.floor() as u32), (u, v));
+    }
+    // Outside the height band the point disappears.
+    let (_, _, a) = brightest_pixel([2.0, 3.0, -1.0], &Camera::Orthographic(cam));
+    assert_eq!(a, 0.0);
+}
+
+#[test]
+fn panorama_places_a_point_at_its_pixel() {
+    // Rig at (1, 0.88, 2), facing world -Z (Y up).
+    let eye = Point3::new(1.0, 0.88, 2.0);
+    let rig = look_at(&eye, &(eye + Vector3::new(0.0, 0.0, -1.0)), &Vector3::y()).unwrap();
+    let pano = PanoramaCamera::paper(rig);
+    for &(yaw_deg, pitch_deg) in &[(0.0f32, 0.0f32), (90.0, 10.0), (-150.0, -30.0), (175.0, 50.0), (-45.0, 60.0)] {
+        let (yaw, pitch) = (yaw_deg.to_radians(), pitch_deg.to_radians());
+        // Direction in the rig frame (x right, y down, z forward), then in the world.
+        let d_rig = Vector3::new(yaw.sin() * pitch.cos(), -pitch.sin(), yaw.cos() * pitch.cos());
+        let point = eye + rig.rotation * d_rig * 3.0;
+        let (u, v) = pano.project_direction(&d_rig).unwrap();
+        let (pu, pv, a) = brightest_pixel([point.x, point.y, point.z], &Camera::Panorama(pano));
+        assert!(a > 0.1, "yaw {yaw_deg} pitch {pitch_deg}: not drawn");
+        assert!((pu as f32 - u.floor()).abs() <= 1.0 && (pv as f32 - v.floor()).abs() <= 1.0, "yaw {yaw_deg} pitch {pitch_deg}: drawn at ({pu},{pv}), expected ({u},{v})");
+        let (_, y2, p2) = pano.pixel_direction(u, v);
+        assert!((y2 - yaw).abs() < 1e-3 && (p2 - pitch).abs() < 1e-3);
+    }
+    // Straight ahead lands in the middle view's centre column.
+    let (u, _, _) = brightest_pixel([1.0, 0.88, -1.0], &Camera::Panorama(pano));
+    assert!((179..=180).contains(&u), "{u}");
+}
+
+#[test]
+fn dominant_id_and_semantic_label_follow_the_largest_weight() {
+    let mut g = GaussianSet::with_sh_degree(0);
+    g.labels = Some(Vec::new());
+    g.push_rgb([0.0, 0.0, 2.0], [1.0, 0.0, 0.0, 0.0], [0.2f32.ln(); 3], 0.5, [1.0, 0.0, 0.0]); // opacity 0.62, front
+    g.push_rgb([0.0, 0.0, 3.0], [1.0, 0.0, 0.0, 0.0], [0.3f32.ln(); 3], f32::INFINITY, [0.0, 1.0, 0.0]); // opaque, behind
+    g.labels = Some(vec![7, 9]);
+    let cam = test_camera(64, 48);
+    let opts = RenderOptions { dominant_id: true, semantic: true, ..RenderOptions::default() };
+    let out = render(&g, &Camera::Pinhole(cam), &opts).unwrap();
+    let centre = (24 * 64 + 32) as usize;
+    // Front weight ~0.62, back weight ~0.99 * 0.38: the front splat dominates at the centre.
+    assert_eq!(out.dominant_id.as_ref().unwrap()[centre], 0);
+    assert_eq!(out.semantic.as_ref().unwrap()[centre], 7);
+    // Near the edge of the front splat the opaque one behind wins.
+    let edge = (24 * 64 + 32 + 12) as usize;
+    assert_eq!(out.semantic.as_ref().unwrap()[edge], 9, "opacity {}", out.opacity[edge]);
+    assert_eq!(out.semantic.as_ref().unwrap()[0], u32::MAX);
+    // Asking for labels on an unlabelled set is an error, not a panic.
+    g.labels = None;
+    assert!(render(&g, &Camera::Pinhole(cam), &opts).is_err());
+}
+
+#[test]
+fn real_splats_render_to_finite_non_empty_images() {
+    let Some(dir) = data::data_dir_or_skip("rendering real splat files") else { return };
+    for (name, up) in [("playbot_lod4.ply", -Vector3::y()), ("donut.ply", Vector3::z()), ("guitar_opacity_gt0.5.ply", -Vector3::y())] {
+        let g = ply::read_ply(dir.join("splats").join(name)).unwrap();
+        let cam = frame_all(&g, &up, 60f32.to_radians(), 320, 240).unwrap();
+        let out = render(&g, &Camera::Pinhole(cam), &RenderOptions::default()).unwrap();
+        assert!(out.colour.iter().all(|c| c.iter().all(|v| v.is_finite())), "{name}");
+        assert!(out.depth_expected.iter().all(|v| v.is_finite()), "{name}");
+        let covered = out.opacity.iter().filter(|&&a| a > 0.5).count() as f32 / out.opacity.len() as f32;
+        assert!((0.02..0.9).contains(&covered), "{name}: {covered} of the image covered");
+        // Not one flat colour: the object has texture.
+        let mean: f32 = out.colour.iter().map(|c| c[0]).sum::<f32>() / out.colour.len() as f32;
+        let var: f32 = out.colour.iter().map(|c| (c[0] - mean).powi(2)).sum::<f32>() / out.colour.len() as f32;
+        assert!(var > 1e-3, "{name}: variance {var}");
+    }
+}
+
+#[test]
+fn invalid_options_and_cameras_are_errors() {
+    let g = saturating_scene();
+    let cam = test_camera(32, 24);
+    for opts in [
+        RenderOptions { max_alpha: 1.5, ..RenderOptions::default() },
+        RenderOptions { near_m: -1.0, ..RenderOptions::default() },
+        RenderOptions { tile_size: Some(7), ..RenderOptions::default() },
+        RenderOptions { background: [f32::NAN, 0.0, 0.0], ..RenderOptions::default() },
+    ] {
+        assert!(render(&g, &Camera::Pinhole(cam), &opts).is_err());
+    }
+    let mut bad = cam;
+    bad.intrinsics.fx = 0.0;
+    assert!(render(&g, &Camera::Pinhole(bad), &RenderOptions::default()).is_err());
+    // NaN splats are skipped by the renderer, never a panic.
+    let mut nan = g.clone();
+    nan.means[0][0] = f32::NAN;
+    nan.rotations[1] = [0.0; 4];
+    let out = render(&nan, &Camera::Pinhole(cam), &RenderOptions::default()).unwrap();
+    assert!(out.colour.iter().all(|c| c.iter().all(|v| v.is_finite())));
+    let _ = Translation3::new(0.0f32, 0.0, 0.0);
+}
