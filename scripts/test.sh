@@ -1,0 +1,27 @@
+#!/usr/bin/env bash
+# The test command (README, .ci/run): installs what the tests need, then builds and runs every
+# workspace test in the release profile (one profile for the tests and the app). Idempotent.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# Build products live outside the clone so later runs (and CI in a fresh clone) reuse them.
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gsnav/target}"
+mkdir -p "$CARGO_TARGET_DIR"
+
+# System packages the tests need, installed only when missing so reruns stay fast. None yet for
+# the CPU-only crates; the GPU renderer's tests will add mesa-vulkan-drivers here.
+apt_packages=()
+need_apt=()
+for pkg in "${apt_packages[@]}"; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
+done
+if [ ${#need_apt[@]} -gt 0 ]; then
+  apt-get update -qq && apt-get install -y -qq "${need_apt[@]}"
+fi
+
+if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
+  echo "note: ../shared/data not found; tests that need real data will say SKIPPED (CI fails them)" >&2
+fi
+
+cargo clippy --release --workspace --all-targets --locked -- -D warnings
+cargo test --release --workspace --locked
