@@ -1,0 +1,383 @@
+//! Collision geometry and navigability.
+//!
+//! - [`Collider`]: exact 2D test of the agent's cylinder (a disc in the floor plane) against
+//!   obstacle rectangles, bucketed in a 1 m grid. Forward motion uses it to find the last
+//!   collision-free point along the step (bisection to 1 mm), so the agent never slides.
+//! - [`NavGrid`]: 5 cm cells; a cell is navigable when its centre is on the floor and the disc
+//!   of the agent radius around it touches no obstacle (the same test the agent's motion uses).
+//! - Geodesic distances: Dijkstra over a 16-neighbourhood (the 8 king moves plus the 8 knight
+//!   moves (1,2), each knight move needing both cells it passes to be navigable). In open space
+//!   its path length exceeds the Euclidean distance by at most 2.7% (worst at 13.3 deg off an
+//!   axis; 8-neighbour Dijkstra would be 8.2%), see the tests for measured numbers. Distances
+//!   between continuous points add the exact offsets from the points to their cell centres.
+
+use crate::scene::{Floor, Rect, Scene};
+use std::cmp::Ordering;
+use std::collections::BinaryHeap;
+
+/// Obstacle rectangles with a bucket grid for fast disc queries.
+#[derive(Clone, Debug)]
+pub struct Collider {
+    rects: Vec<Rect>,
+    origin: [f32; 2],
+    bucket_m: f32,
+    nx: usize,
+    nz: usize,
+    buckets: Vec<Vec<u32>>,
+    floor: Floor,
+}
+
+impl Collider {
+    #[must_use]
+    pub fn new(obstacles: &[Rect], floor: &Floor) -> Self {
+        let fb = floor.bounds();
+        let mut b = obstacles.iter().fold(fb, |a, r| Rect { min: [a.min[0].min(r.min[0]), a.min[1].min(r.min[1])], max: [a.max[0].max(r.max[0]), a.max[1].max(r.max[1])] });
+        if !(b.min[0].is_finite() && b.max[0].is_finite()) {
+            b = Rect::new(0.0, 0.0, 1.0, 1.0);
+        }
+        let bucket_m = 1.0;
+        let origin = [b.min[0] - 1.0, b.min[1] - 1.0];
+        let nx = (((b.max[0] - origin[0]) / bucket_m).ceil() as usize + 2).max(1);
+        let nz = (((b.max[1] - origin[1]) / bucket_m).ceil() as usize + 2).max(1);
+        let mut buckets = vec![Vec::new(); nx * nz];
+        for (k, r) in obstacles.iter().enumerate() {
+            let (i0, j0) = Self::cell(origin, bucket_m, nx, nz, r.min);
+            let (i1, j1) = Self::cell(origin, bucket_m, nx, nz, r.max);
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    buckets[j * nx + i].push(k as u32);
+                }
+            }
+        }
+        Self { rects: obstacles.to_vec(), origin, bucket_m, nx, nz, buckets, floor: floor.clone() }
+    }
+
+    #[must_use]
+    pub fn from_scene(scene: &Scene) -> Self {
+        Self::new(&scene.obstacles, &scene.floor)
+    }
+
+    fn cell(origin: [f32; 2], bucket: f32, nx: usize, nz: usize, p: [f32; 2]) -> (usize, usize) {
+        let i = ((p[0] - origin[0]) / bucket).floor().clamp(0.0, (nx - 1) as f32) as usize;
+        let j = ((p[1] - origin[1]) / bucket).floor().clamp(0.0, (nz - 1) as f32) as usize;
+        (i, j)
+    }
+
+    /// Smallest distance from `p` to any obstacle within `radius + 1 bucket` (infinity if none).
+    #[must_use]
+    pub fn clearance(&self, p: [f32; 2], radius: f32) -> f32 {
+        let (i0, j0) = Self::cell(self.origin, self.bucket_m, self.nx, self.nz, [p[0] - radius, p[1] - radius]);
+        let (i1, j1) = Self::cell(self.origin, self.bucket_m, self.nx, self.nz, [p[0] + radius, p[1] + radius]);
+        let mut best = f32::INFINITY;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                for &k in &self.buckets[j * self.nx + i] {
+                    best = best.min(self.rects[k as usize].distance_to(p));
+                }
+            }
+        }
+        best
+    }
+
+    /// True when a disc of `radius` at `p` stands on the floor and overlaps no obstacle.
+    #[must_use]
+    pub fn disc_free(&self, p: [f32; 2], radius: f32) -> bool {
+        p[0].is_finite() && p[1].is_finite() && self.floor.contains(p) && self.clearance(p, radius) >= radius
+    }
+
+    /// Moves a disc from `from` by `delta`; returns the last collision-free point along the
+    /// straight segment (no sliding) and whether it was stopped early. The result is within 1 mm
+    /// of contact. When `from` itself is not free, the agent stays.
+    #[must_use]
+    pub fn sweep(&self, from: [f32; 2], delta: [f32; 2], radius: f32) -> ([f32; 2], bool) {
+        let at = |t: f32| [from[0] + delta[0] * t, from[1] + delta[1] * t];
+        let len = delta[0].hypot(delta[1]);
+        if len == 0.0 {
+            return (from, false);
+        }
+        if !self.disc_free(from, radius) {
+            return (from, true);
+        }
+        // Walk in 2 cm sub-steps so thin obstacles cannot be tunnelled through, then bisect.
+        let steps = (len / 0.02).ceil().max(1.0) as usize;
+        let mut t_free = 0.0f32;
+        for s in 1..=steps {
+            let t = s as f32 / steps as f32;
+            if self.disc_free(at(t), radius) {
+                t_free = t;
+            } else {
+                let (mut lo, mut hi) = (t_free, t);
+                while (hi - lo) * len > 1e-3 {
+                    let mid = 0.5 * (lo + hi);
+                    if self.disc_free(at(mid), radius) {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                return (at(lo), true);
+            }
+        }
+        (at(1.0), false)
+    }
+
+    #[must_use]
+    pub fn rects(&self) -> &[Rect] {
+        &self.rects
+    }
+}
+
+/// Navigability grid over the floor plane. Cell (i, j) has its centre at
+/// `origin + ((i + 0.5) cell_m, (j + 0.5) cell_m)` in (x, z).
+#[derive(Clone, Debug, PartialEq)]
+pub struct NavGrid {
+    pub origin: [f32; 2],
+    pub cell_m: f32,
+    pub width: usize,
+    pub height: usize,
+    pub navigable: Vec<bool>,
+    /// Connected component (8-connected) id per navigable cell; `u32::MAX` elsewhere.
+    pub island: Vec<u32>,
+    pub island_sizes: Vec<usize>,
+}
+
+/// A distance field: geodesic metres from a set of sources to every cell (`f32::INFINITY` where
+/// unreachable).
+#[derive(Clone, Debug, PartialEq)]
+pub struct DistanceField {
+    pub distance_m: Vec<f32>,
+}
+
+#[derive(Copy, Clone, PartialEq)]
+struct Node(f32, u32);
+impl Eq for Node {}
+impl PartialOrd for Node {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Node {
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.0.total_cmp(&self.0).then(o.1.cmp(&self.1))
+    }
+}
+
+impl NavGrid {
+    /// Builds the grid for an agent of `radius_m` from a collider (cells of `cell_m`).
+    #[must_use]
+    pub fn build(collider: &Collider, radius_m: f32, cell_m: f32) -> Self {
+        let b = collider.floor.bounds();
+        let origin = [b.min[0], b.min[1]];
+        let width = ((b.max[0] - b.min[0]) / cell_m).ceil().max(1.0) as usize;
+        let height = ((b.max[1] - b.min[1]) / cell_m).ceil().max(1.0) as usize;
+        let navigable: Vec<bool> = (0..width * height)
+            .map(|k| {
+                let (i, j) = (k % width, k / width);
+                let p = [origin[0] + (i as f32 + 0.5) * cell_m, origin[1] + (j as f32 + 0.5) * cell_m];
+                collider.disc_free(p, radius_m)
+            })
+            .collect();
+        let mut g = Self { origin, cell_m, width, height, navigable, island: Vec::new(), island_sizes: Vec::new() };
+        g.label_islands();
+        g
+    }
+
+    fn label_islands(&mut self) {
+        self.island = vec![u32::MAX; self.width * self.height];
+        self.island_sizes.clear();
+        let mut stack = Vec::new();
+        for start in 0..self.navigable.len() {
+            if !self.navigable[start] || self.island[start] != u32::MAX {
+                continue;
+            }
+            let id = self.island_sizes.len() as u32;
+            let mut size = 0;
+            self.island[start] = id;
+            stack.push(start);
+            while let Some(k) = stack.pop() {
+                size += 1;
+                let (i, j) = ((k % self.width) as i64, (k / self.width) as i64);
+                for (di, dj) in [(-1, -1), (0, -1), (1, -1), (-1, 0), (1, 0), (-1, 1), (0, 1), (1, 1)] {
+                    if let Some(n) = self.index(i + di, j + dj)
+                        && self.navigable[n]
+                        && self.island[n] == u32::MAX
+                    {
+                        self.island[n] = id;
+                        stack.push(n);
+                    }
+                }
+            }
+            self.island_sizes.push(size);
+        }
+    }
+
+    /// The id of the largest island.
+    #[must_use]
+    pub fn largest_island(&self) -> Option<u32> {
+        self.island_sizes.iter().enumerate().max_by(|a, b| a.1.cmp(b.1).then(b.0.cmp(&a.0))).map(|(i, _)| i as u32)
+    }
+
+    #[must_use]
+    pub fn index(&self, i: i64, j: i64) -> Option<usize> {
+        (i >= 0 && j >= 0 && (i as usize) < self.width && (j as usize) < self.height).then(|| j as usize * self.width + i as usize)
+    }
+
+    /// The cell containing a floor point (x, z).
+    #[must_use]
+    pub fn cell_of(&self, p: [f32; 2]) -> Option<usize> {
+        self.index(((p[0] - self.origin[0]) / self.cell_m).floor() as i64, ((p[1] - self.origin[1]) / self.cell_m).floor() as i64)
+    }
+
+    /// The centre (x, z) of cell `k`.
+    #[must_use]
+    pub fn centre(&self, k: usize) -> [f32; 2] {
+        [self.origin[0] + ((k % self.width) as f32 + 0.5) * self.cell_m, self.origin[1] + ((k / self.width) as f32 + 0.5) * self.cell_m]
+    }
+
+    #[must_use]
+    pub fn is_navigable(&self, p: [f32; 2]) -> bool {
+        self.cell_of(p).is_some_and(|k| self.navigable[k])
+    }
+
+    /// The navigable cell nearest to `p` within `max_m` (searching outward ring by ring).
+    #[must_use]
+    pub fn nearest_navigable(&self, p: [f32; 2], max_m: f32) -> Option<usize> {
+        let ci = ((p[0] - self.origin[0]) / self.cell_m).floor() as i64;
+        let cj = ((p[1] - self.origin[1]) / self.cell_m).floor() as i64;
+        let max_r = (max_m / self.cell_m).ceil() as i64;
+        let mut best: Option<(f32, usize)> = None;
+        for r in 0..=max_r {
+            for dj in -r..=r {
+                for di in -r..=r {
+                    if di.abs() != r && dj.abs() != r {
+                        continue;
+                    }
+                    if let Some(k) = self.index(ci + di, cj + dj)
+                        && self.navigable[k]
+                    {
+                        let c = self.centre(k);
+                        let d = (c[0] - p[0]).hypot(c[1] - p[1]);
+                        if d <= max_m && best.is_none_or(|(bd, bk)| d < bd || (d == bd && k < bk)) {
+                            best = Some((d, k));
+                        }
+                    }
+                }
+            }
+            if best.is_some() && (r as f32 - 1.0) * self.cell_m > best.map_or(0.0, |b| b.0) {
+                break;
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    /// Geodesic distances from the given sources (cell index, initial distance in metres).
+    #[must_use]
+    pub fn distance_field(&self, sources: &[(usize, f32)]) -> DistanceField {
+        let mut dist = vec![f32::INFINITY; self.navigable.len()];
+        let mut heap = BinaryHeap::new();
+        for &(k, d0) in sources {
+            if k < dist.len() && self.navigable[k] && d0 < dist[k] {
+                dist[k] = d0;
+                heap.push(Node(d0, k as u32));
+            }
+        }
+        let c = self.cell_m;
+        let diag = c * std::f32::consts::SQRT_2;
+        let knight = c * 5f32.sqrt();
+        let w = self.width as i64;
+        while let Some(Node(d, k)) = heap.pop() {
+            let k = k as usize;
+            if d > dist[k] {
+                continue;
+            }
+            let (i, j) = ((k as i64) % w, (k as i64) / w);
+            let free = |di: i64, dj: i64| self.index(i + di, j + dj).is_some_and(|n| self.navigable[n]);
+            let mut relax = |n: usize, cost: f32, heap: &mut BinaryHeap<Node>| {
+                let nd = d + cost;
+                if nd < dist[n] {
+                    dist[n] = nd;
+                    heap.push(Node(nd, n as u32));
+                }
+            };
+            for (di, dj) in [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)] {
+                if free(di, dj) {
+                    relax(((j + dj) * w + i + di) as usize, c, &mut heap);
+                }
+            }
+            for (di, dj) in [(1i64, 1i64), (1, -1), (-1, 1), (-1, -1)] {
+                // No corner cutting: both side cells must be navigable.
+                if free(di, dj) && free(di, 0) && free(0, dj) {
+                    relax(((j + dj) * w + i + di) as usize, diag, &mut heap);
+                }
+            }
+            for (di, dj) in [(2i64, 1i64), (2, -1), (-2, 1), (-2, -1), (1, 2), (-1, 2), (1, -2), (-1, -2)] {
+                // A knight move passes through the two cells on its segment's sides.
+                let (si, sj) = (di.signum(), dj.signum());
+                let (a, b) = if di.abs() == 2 { ((si, 0), (si, sj)) } else { ((0, sj), (si, sj)) };
+                if free(di, dj) && free(a.0, a.1) && free(b.0, b.1) {
+                    relax(((j + dj) * w + i + di) as usize, knight, &mut heap);
+                }
+            }
+        }
+        DistanceField { distance_m: dist }
+    }
+
+    /// Geodesic distance between two floor points; `None` when either is off the grid or they
+    /// are not connected. Each point is attached to its nearest navigable cell (within 0.3 m).
+    #[must_use]
+    pub fn geodesic_distance(&self, a: [f32; 2], b: [f32; 2]) -> Option<f32> {
+        let ka = self.nearest_navigable(a, 0.3)?;
+        let kb = self.nearest_navigable(b, 0.3)?;
+        let ca = self.centre(ka);
+        let f = self.distance_field(&[(ka, (ca[0] - a[0]).hypot(ca[1] - a[1]))]);
+        self.lookup(&f, b).filter(|_| kb < self.navigable.len())
+    }
+
+    /// Distance at a continuous point from a field: the nearest navigable cell's value plus the
+    /// offset to its centre (`None` when unreachable or off the grid).
+    #[must_use]
+    pub fn lookup(&self, f: &DistanceField, p: [f32; 2]) -> Option<f32> {
+        let k = self.nearest_navigable(p, 0.3)?;
+        let c = self.centre(k);
+        let d = f.distance_m[k] + (c[0] - p[0]).hypot(c[1] - p[1]);
+        d.is_finite().then_some(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn open(w: f32, h: f32) -> Collider {
+        Collider::new(&[], &Floor::Rects(vec![Rect::new(0.0, 0.0, w, h)]))
+    }
+
+    #[test]
+    fn sweep_stops_at_contact() {
+        // Wall face at x = 2.0; disc radius 0.18 starting at x = 1.0 moving +x by 1.5 m must stop
+        // with its centre at x = 1.82 (within 1 mm), z unchanged.
+        let c = Collider::new(&[Rect::new(2.0, -5.0, 2.2, 5.0)], &Floor::Rects(vec![Rect::new(-5.0, -5.0, 5.0, 5.0)]));
+        let (p, hit) = c.sweep([1.0, 0.3], [1.5, 0.0], 0.18);
+        assert!(hit);
+        assert!((p[0] - 1.82).abs() <= 1e-3 && p[0] <= 1.82, "{p:?}");
+        assert_eq!(p[1], 0.3);
+    }
+
+    #[test]
+    fn open_space_error_is_bounded() {
+        let c = open(10.0, 10.0);
+        let g = NavGrid::build(&c, 0.18, 0.05);
+        let a = [5.025, 5.025];
+        let ka = g.cell_of(a).unwrap();
+        let f = g.distance_field(&[(ka, 0.0)]);
+        let mut worst = 0.0f32;
+        for k in 0..f.distance_m.len() {
+            let p = g.centre(k);
+            let e = (p[0] - a[0]).hypot(p[1] - a[1]);
+            if e > 1.0 && f.distance_m[k].is_finite() {
+                worst = worst.max(f.distance_m[k] / e - 1.0);
+            }
+        }
+        assert!(worst < 0.028 && worst > 0.01, "worst relative error {worst}");
+    }
+}
