@@ -394,6 +394,34 @@ impl From<OrthographicCamera> for Camera {
     }
 }
 
+/// A pinhole camera that frames the central 98% of a splat set's means, looking from an
+/// elevation of 25 degrees above the horizon (horizon = plane orthogonal to `up`).
+pub fn frame_all(
+    g: &crate::gaussians::GaussianSet,
+    up: &Vector3<f32>,
+    hfov_rad: f32,
+    width: u32,
+    height: u32,
+) -> Result<PinholeCamera, CameraError> {
+    let (lo, hi) = g.robust_bounds(0.98).ok_or_else(|| CameraError::Pose("cannot frame an empty splat set".into()))?;
+    let up = up.try_normalize(1e-9).ok_or_else(|| CameraError::Pose("up vector is zero".into()))?;
+    let centre = Point3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
+    let radius = (Vector3::from(hi) - Vector3::from(lo)).norm().max(1e-6) / 2.0;
+    // Forward: the first world axis (z, x, y) that is not close to up, made horizontal.
+    let forward = [Vector3::z(), Vector3::x(), Vector3::y()]
+        .into_iter()
+        .map(|a| a - up * up.dot(&a))
+        .find(|h| h.norm() > 0.5)
+        .map_or_else(Vector3::x, |h| h.normalize());
+    let intrinsics = Intrinsics::from_hfov(width, height, hfov_rad);
+    let vfov = 2.0 * (height as f32 / (2.0 * intrinsics.fy)).atan();
+    let half_fov = (hfov_rad.min(vfov) / 2.0).max(1e-3);
+    let distance = radius / half_fov.sin() * 1.05;
+    let elevation = 25f32.to_radians();
+    let eye = centre - forward * (distance * elevation.cos()) + up * (distance * elevation.sin());
+    Ok(PinholeCamera { world_from_camera: look_at(&eye, &centre, &up)?, intrinsics })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -440,32 +468,4 @@ mod tests {
             assert!((u - u2).abs() < 1e-3 && (v - v2).abs() < 1e-3, "({u},{v}) -> ({u2},{v2})");
         }
     }
-}
-
-/// A pinhole camera that frames the central 98% of a splat set's means, looking from an
-/// elevation of 25 degrees above the horizon (horizon = plane orthogonal to `up`).
-pub fn frame_all(
-    g: &crate::gaussians::GaussianSet,
-    up: &Vector3<f32>,
-    hfov_rad: f32,
-    width: u32,
-    height: u32,
-) -> Result<PinholeCamera, CameraError> {
-    let (lo, hi) = g.robust_bounds(0.98).ok_or_else(|| CameraError::Pose("cannot frame an empty splat set".into()))?;
-    let up = up.try_normalize(1e-9).ok_or_else(|| CameraError::Pose("up vector is zero".into()))?;
-    let centre = Point3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
-    let radius = (Vector3::from(hi) - Vector3::from(lo)).norm().max(1e-6) / 2.0;
-    // Forward: the first world axis (z, x, y) that is not close to up, made horizontal.
-    let forward = [Vector3::z(), Vector3::x(), Vector3::y()]
-        .into_iter()
-        .map(|a| a - up * up.dot(&a))
-        .find(|h| h.norm() > 0.5)
-        .map_or_else(Vector3::x, |h| h.normalize());
-    let intrinsics = Intrinsics::from_hfov(width, height, hfov_rad);
-    let vfov = 2.0 * (height as f32 / (2.0 * intrinsics.fy)).atan();
-    let half_fov = (hfov_rad.min(vfov) / 2.0).max(1e-3);
-    let distance = radius / half_fov.sin() * 1.05;
-    let elevation = 25f32.to_radians();
-    let eye = centre - forward * (distance * elevation.cos()) + up * (distance * elevation.sin());
-    Ok(PinholeCamera { world_from_camera: look_at(&eye, &centre, &up)?, intrinsics })
 }

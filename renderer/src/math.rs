@@ -58,6 +58,7 @@ pub fn fast_exp_neg_impl<const FMA: bool>(x: f32) -> f32 {
     // Plain comparisons instead of f32::max/min/round/as: those carry NaN and saturation
     // semantics that cost extra instructions in the vectorised compositing loop.
     const SHIFT: f32 = 12_582_912.0; // 1.5 * 2^23: adding it rounds to an integer
+    const C: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
     let x = if x < -87.0 { -87.0 } else { x };
     let x = if x > 0.0 { 0.0 } else { x };
     let t = x * std::f32::consts::LOG2_E;
@@ -65,7 +66,6 @@ pub fn fast_exp_neg_impl<const FMA: bool>(x: f32) -> f32 {
     let n = r - SHIFT;
     let ni = (r.to_bits() as i32).wrapping_sub(0x4B40_0000);
     let g = (t - n) * std::f32::consts::LN_2; // in [-ln2 / 2, ln2 / 2]
-    const C: [f32; 7] = [1.0 / 720.0, 1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0];
     let mut p = C[0];
     for &c in &C[1..] {
         p = if FMA { p.mul_add(g, c) } else { p * g + c };

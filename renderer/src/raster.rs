@@ -443,7 +443,7 @@ pub(crate) fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
         for k in &keys {
             hist[((k >> shift) & 0x7ff) as usize] += 1;
         }
-        if hist.iter().any(|&h| h == n) {
+        if hist.contains(&n) {
             continue; // every key has the same byte here
         }
         let mut sum = 0;
@@ -700,8 +700,11 @@ unsafe fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &
 }
 
 /// Front-to-back compositing of one lane group (pixels `gx..gx + lanes` of row `y`) over the
-/// depth-ordered list of the tile's splats that cover row `y`. Pixels outside a splat's footprint need no mask: the footprint is
-/// the exact bounding box of the region where alpha >= 1/255, so they fail that test anyway.
+/// depth-ordered list of the tile's splats that cover row `y`. Booleans combine with `&` (no
+/// short-circuit) so that the lane loop stays branch-free and vectorises. Pixels outside a
+/// splat's footprint need no mask: the footprint is the exact bounding box of the region where
+/// alpha >= 1/255, so they fail that test anyway.
+#[allow(clippy::needless_bitwise_bool)]
 #[inline(always)]
 fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     let mut grp = Group {

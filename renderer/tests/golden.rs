@@ -2,6 +2,8 @@
 //! `shared/data/splats/golden/{tiny,basic}_case.safetensors`, made with gsplat's
 //! `rasterization`, SH degree 3 colours + 0.5 without clamping, black background).
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
 use gsnav_renderer::raster::{RenderOptions, render_pinhole};
 use gsnav_renderer::{GaussianSet, data};

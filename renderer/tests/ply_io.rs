@@ -1,5 +1,7 @@
 //! PLY reading and writing on the real files in `shared/data/splats` and on damaged inputs.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use gsnav_renderer::data;
 use gsnav_renderer::ply::{self, InvalidSplats, PlyError};
 use std::path::PathBuf;

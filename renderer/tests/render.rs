@@ -2,6 +2,8 @@
 //! evaluator written separately from the tiled code, closed-form depths, and known points
 //! through the top-down and panorama cameras.
 
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
 use gsnav_renderer::camera::{Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera, frame_all, look_at};
 use gsnav_renderer::raster::{RenderOptions, render};
 use gsnav_renderer::reference::render_reference;
