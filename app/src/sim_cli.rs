@@ -2,11 +2,15 @@
 //! scenes) and `gsnav bench sim` (sensor frame time, episode generation rate).
 
 use anyhow::{Context, Result};
-use gsnav_sim::env::{AgentState, Env, yaw_towards};
+use gsnav_sim::dataset::{ObjectNavDataset, write_dataset};
+use gsnav_renderer::camera::PinholeCamera;
+use gsnav_sim::env::{AgentState, Env, world_from_camera, yaw_towards};
+use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::scene::{RoomKind, Scene};
 use gsnav_sim::{AgentConfig, HouseConfig, SensorConfig, generate_house};
 use nalgebra::Point3;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
+use std::time::Instant;
 use std::sync::Arc;
 
 /// Simulator subcommands.
@@ -255,9 +259,33 @@ fn map(a: &MapArgs) -> Result<()> {
     Ok(())
 }
 
+/// Episodes of one house: (episodes, goals).
+fn house_episodes(seed: u64, per_house: usize, sampler_seed: u64) -> Result<(Vec<Episode>, SceneGoals)> {
+    let scene = Arc::new(generate_house(seed, &HouseConfig::default()));
+    let env = Env::new(scene, AgentConfig::default(), SensorConfig::default())?;
+    let cfg = EpisodeConfig::default();
+    let goals = SceneGoals::compute(&env, &cfg);
+    let eps = sample_episodes(&env, &goals, per_house, sampler_seed ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15), &cfg);
+    Ok((eps, goals))
+}
+
 fn episodes(a: &EpisodesArgs) -> Result<()> {
-    let _ = (a, Path::new(""));
-    anyhow::bail!("gsnav sim episodes is not implemented yet")
+    anyhow::ensure!(a.houses > 0 && a.per_house > 0, "--houses and --per-house must be positive");
+    let mut d = ObjectNavDataset::new_hm3d();
+    for seed in a.first_house..a.first_house + a.houses {
+        let (eps, goals) = house_episodes(seed, a.per_house, a.seed)?;
+        if eps.len() < a.per_house {
+            eprintln!("house {seed}: only {} of {} episodes could be sampled", eps.len(), a.per_house);
+        }
+        d.add_scene(&eps, &goals);
+    }
+    write_dataset(&a.out, &d)?;
+    let mut per_cat = std::collections::BTreeMap::<&str, usize>::new();
+    for e in &d.episodes {
+        *per_cat.entry(e.object_category.as_str()).or_default() += 1;
+    }
+    eprintln!("wrote {} episodes of {} houses to {} ({per_cat:?})", d.episodes.len(), a.houses, a.out.display());
+    Ok(())
 }
 
 pub fn run(cmd: &SimCommand) -> Result<()> {
@@ -268,7 +296,82 @@ pub fn run(cmd: &SimCommand) -> Result<()> {
     }
 }
 
-/// `gsnav bench sim`.
-pub fn bench(_json: bool) -> Result<()> {
-    anyhow::bail!("gsnav bench sim is not implemented yet")
+fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?;
+    let mut t = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        f()?;
+        t.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
+/// `gsnav bench sim`: frame time of the sensor at 640x480 and 320x240 in house 0 (the living
+/// room view of `gsnav sim view`), and episode generation throughput.
+pub fn bench(json: bool) -> Result<()> {
+    let house_seed = 0;
+    let scene = Arc::new(generate_house(house_seed, &HouseConfig::default()));
+    let triangles = scene.mesh.triangles.len();
+    let mut rows = Vec::new();
+    for (w, h) in [(640u32, 480u32), (320, 240)] {
+        let mut env = Env::new(scene.clone(), AgentConfig::default(), SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
+        let state = default_view(&env, RoomKind::LivingRoom).context("no view")?;
+        env.reset_to(state)?;
+        let views: Vec<_> = (0..12)
+            .map(|k| {
+                let mut s = state;
+                s.yaw_rad += k as f32 * 30f32.to_radians();
+                s
+            })
+            .collect();
+        let mut i = 0;
+        let mut frame = env.render(&env.camera())?;
+        let ms = median_ms(36, || {
+            let s = views[i % views.len()];
+            i += 1;
+            let cam = PinholeCamera { world_from_camera: world_from_camera(&s, env.agent_cfg.camera_height_m), intrinsics: env.sensor_cfg.intrinsics() };
+            env.render_into(&cam, &mut frame)?;
+            Ok(())
+        })?;
+        let input = format!("house {house_seed}, {triangles} triangles, 12 yaws in the living room");
+        rows.push(serde_json::json!({ "what": "sensor frame into reused buffers (rgb + depth + semantic)", "input": input, "width": w, "height": h, "ms_per_frame_median": ms }));
+        let mut i = 0;
+        let ms_obs = median_ms(36, || {
+            let s = views[i % views.len()];
+            i += 1;
+            env.reset_to(s)?;
+            Ok(())
+        })?;
+        rows.push(serde_json::json!({ "what": "Env observation (new image buffers each step)", "input": input, "width": w, "height": h, "ms_per_frame_median": ms_obs }));
+    }
+    let houses = 3u64;
+    let per_house = 20usize;
+    let start = Instant::now();
+    let mut n_eps = 0usize;
+    let mut goal_time = 0.0;
+    for seed in 0..houses {
+        let t0 = Instant::now();
+        let (eps, _) = house_episodes(seed, per_house, 0)?;
+        goal_time += t0.elapsed().as_secs_f64();
+        n_eps += eps.len();
+    }
+    let secs = start.elapsed().as_secs_f64();
+    let ep_row = serde_json::json!({ "what": "episode generation (house + grid + view points + sampling)", "input": format!("houses 0..{houses}, {per_house} episodes each"), "episodes": n_eps, "seconds": secs, "episodes_per_second": n_eps as f64 / secs, "seconds_per_house": goal_time / houses as f64 });
+    let threads = rayon::current_num_threads();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "sim", "threads": threads, "frames": rows, "episodes": ep_row }))?);
+    } else {
+        println!("| what | input | size | ms per frame (median of 36) |");
+        println!("|---|---|---|---:|");
+        for r in &rows {
+            println!("| {} | {} | {}x{} | {:.2} |", r["what"].as_str().unwrap_or(""), r["input"].as_str().unwrap_or(""), r["width"], r["height"], r["ms_per_frame_median"].as_f64().unwrap_or(0.0));
+        }
+        println!("\n| what | input | episodes | seconds | episodes / s | s per house |");
+        println!("|---|---|---:|---:|---:|---:|");
+        println!("| {} | {} | {} | {:.2} | {:.1} | {:.2} |", ep_row["what"].as_str().unwrap_or(""), ep_row["input"].as_str().unwrap_or(""), n_eps, secs, n_eps as f64 / secs, goal_time / houses as f64);
+        println!("\n{threads} rayon threads.");
+    }
+    Ok(())
 }

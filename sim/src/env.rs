@@ -269,6 +269,11 @@ impl Env {
         Ok(self.rasteriser.render(&self.scene, camera, &self.sensor_cfg)?)
     }
 
+    /// Renders a camera into an existing frame (reusing its buffers).
+    pub fn render_into(&self, camera: &PinholeCamera, frame: &mut Frame) -> Result<(), EnvError> {
+        Ok(self.rasteriser.render_into(&self.scene, camera, &self.sensor_cfg, frame)?)
+    }
+
     /// The observation at the current state.
     pub fn observe(&self) -> Result<Observation, EnvError> {
         let cam = self.camera();

@@ -1,4 +1,279 @@
-//! ObjectNav goals and episodes (placeholder, filled in below).
+//! ObjectNav goals and episodes, following Habitat's rules (REFERENCE section 4):
+//!
+//! - View points of a goal object: navigable positions within `max_distance_m` (1.0 m, measured
+//!   in the floor plane) of the object's box from which some of the object is visible. gsnav
+//!   tests visibility by casting rays from the camera (0.88 m above the floor, looking level
+//!   toward the box centre) to sample points on the object's triangles; a sample counts when the
+//!   first surface the ray hits belongs to the object and it lies inside the camera's field of
+//!   view. `iou` in the written file is the visible share of the samples (Habitat writes its own
+//!   rendered-coverage score there).
+//! - Distance to goal: geodesic distance to the nearest view point of any instance of the
+//!   category (one multi-source Dijkstra over the 5 cm grid per category).
+//! - Episode sampling: random navigable start on the goal's island, geodesic distance in
+//!   [1, 30] m, near-straight episodes (geodesic / Euclidean < 1.05) kept only with probability
+//!   20 (ratio - 0.98)^2, random yaw.
 
-/// HM3D ObjectNav categories with their task ids (chair 0 ... sofa 5).
+use crate::bvh::Bvh;
+use crate::env::{Env, yaw_to_xyzw, yaw_towards};
+use crate::mesh::Aabb;
+use crate::nav::{DistanceField, NavGrid};
+use crate::rng::SplitMix64;
+use crate::scene::{Instance, Rect};
+use nalgebra::{Point3, Vector3};
+use std::collections::BTreeMap;
+
+/// HM3D ObjectNav categories in task-id order (chair 0 ... sofa 5).
 pub const HM3D_CATEGORIES: [&str; 6] = ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"];
+
+/// MP3D ObjectNav's 21 categories in task-id order.
+pub const MP3D_CATEGORIES: [&str; 21] = [
+    "chair", "table", "picture", "cabinet", "cushion", "sofa", "bed", "chest_of_drawers", "plant", "sink", "toilet", "stool", "towel", "tv_monitor", "shower", "bathtub", "counter", "fireplace", "gym_equipment", "seating", "clothes",
+];
+
+/// View point and episode rules.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EpisodeConfig {
+    pub categories: Vec<String>,
+    /// View points lie within this distance of the object's box (floor plane).
+    pub view_point_max_distance_m: f32,
+    /// Spacing of candidate view points (Habitat's generator uses about 0.1 m).
+    pub view_point_stride_m: f32,
+    /// Sample points per object for the visibility test.
+    pub visibility_samples: usize,
+    pub min_geodesic_m: f32,
+    pub max_geodesic_m: f32,
+    pub straight_ratio: f32,
+    /// Tries per episode before giving up on a scene.
+    pub max_tries: usize,
+}
+
+impl Default for EpisodeConfig {
+    fn default() -> Self {
+        Self {
+            categories: HM3D_CATEGORIES.iter().map(|s| (*s).to_owned()).collect(),
+            view_point_max_distance_m: 1.0,
+            view_point_stride_m: 0.1,
+            visibility_samples: 32,
+            min_geodesic_m: 1.0,
+            max_geodesic_m: 30.0,
+            straight_ratio: 1.05,
+            max_tries: 5000,
+        }
+    }
+}
+
+/// A view point of a goal object.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ViewPoint {
+    /// On the floor (agent position).
+    pub position: Point3<f32>,
+    /// Facing the object's box centre.
+    pub yaw_rad: f32,
+    /// Share of the object's sample points visible from here.
+    pub visible_fraction: f32,
+}
+
+/// A goal object with its view points.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GoalObject {
+    pub instance_id: u32,
+    pub category: String,
+    pub aabb: Aabb,
+    pub view_points: Vec<ViewPoint>,
+}
+
+/// The goals of one scene: per category, the objects and the distance-to-goal field.
+#[derive(Clone, Debug)]
+pub struct SceneGoals {
+    pub objects: BTreeMap<String, Vec<GoalObject>>,
+    pub fields: BTreeMap<String, DistanceField>,
+    /// Per category and cell: index into `objects[category]` of the nearest goal.
+    pub nearest_object: BTreeMap<String, Vec<u32>>,
+}
+
+/// Sample points on an instance's triangles (centroids of evenly spread triangles, and box-face
+/// points when there are few triangles).
+fn object_samples(env: &Env, inst: &Instance, n: usize) -> Vec<Point3<f32>> {
+    let mesh = &env.scene.mesh;
+    let tris: Vec<usize> = (0..mesh.triangles.len()).filter(|&t| mesh.tri_instance[t] == inst.id).collect();
+    let mut out = Vec::new();
+    if tris.is_empty() {
+        return out;
+    }
+    let take = n.min(tris.len()).max(1);
+    for k in 0..take {
+        let t = tris[k * tris.len() / take];
+        let [a, b, c] = mesh.corners(t);
+        let centroid = Point3::from((a.coords + b.coords + c.coords) / 3.0);
+        let nrm = (b - a).cross(&(c - a));
+        let off = if nrm.norm() > 0.0 { nrm.normalize() * 0.002 } else { Vector3::zeros() };
+        out.push(centroid + off);
+    }
+    out
+}
+
+/// The view points of one object (Habitat's rule, see the module doc).
+#[must_use]
+pub fn view_points(env: &Env, bvh: &Bvh, inst: &Instance, cfg: &EpisodeConfig) -> Vec<ViewPoint> {
+    let samples = object_samples(env, inst, cfg.visibility_samples);
+    if samples.is_empty() {
+        return Vec::new();
+    }
+    let g: &NavGrid = &env.grid;
+    let foot = Rect::from_aabb(&inst.aabb);
+    let area = foot.inflate(cfg.view_point_max_distance_m);
+    let centre = inst.aabb.centre();
+    let stride = ((cfg.view_point_stride_m / g.cell_m).round() as usize).max(1);
+    let intr = env.sensor_cfg.intrinsics();
+    let tan_h = (intr.width as f32 / 2.0) / intr.fx;
+    let tan_v = (intr.height as f32 / 2.0) / intr.fy;
+    let cam_h = env.agent_cfg.camera_height_m;
+    let floor_y = env.scene.floor_y_m;
+    let i0 = (((area.min[0] - g.origin[0]) / g.cell_m).floor().max(0.0)) as usize;
+    let j0 = (((area.min[1] - g.origin[1]) / g.cell_m).floor().max(0.0)) as usize;
+    let i1 = (((area.max[0] - g.origin[0]) / g.cell_m).ceil() as usize).min(g.width);
+    let j1 = (((area.max[1] - g.origin[1]) / g.cell_m).ceil() as usize).min(g.height);
+    let mut out = Vec::new();
+    // Align the stride lattice with the world (cells whose index is a multiple of stride).
+    for j in (j0.div_ceil(stride) * stride..j1).step_by(stride) {
+        for i in (i0.div_ceil(stride) * stride..i1).step_by(stride) {
+            let k = j * g.width + i;
+            if !g.navigable[k] {
+                continue;
+            }
+            let p = g.centre(k);
+            if foot.distance_to(p) > cfg.view_point_max_distance_m {
+                continue;
+            }
+            let yaw = yaw_towards(p, [centre.x, centre.z]);
+            let eye = Point3::new(p[0], floor_y + cam_h, p[1]);
+            let fwd = Vector3::new(-yaw.sin(), 0.0, -yaw.cos());
+            let right = Vector3::new(-fwd.z, 0.0, fwd.x);
+            let mut seen = 0usize;
+            for s in &samples {
+                let d = s - eye;
+                let z = d.dot(&fwd);
+                if z <= 0.05 || (d.dot(&right) / z).abs() > tan_h || (d.y / z).abs() > tan_v {
+                    continue;
+                }
+                if let Some(hit) = bvh.cast(&eye, &d, 1e-4, 1.0 + 1e-3)
+                    && env.scene.mesh.tri_instance[hit.triangle as usize] == inst.id
+                {
+                    seen += 1;
+                }
+            }
+            if seen > 0 {
+                out.push(ViewPoint { position: Point3::new(p[0], floor_y, p[1]), yaw_rad: yaw, visible_fraction: seen as f32 / samples.len() as f32 });
+            }
+        }
+    }
+    out
+}
+
+impl SceneGoals {
+    /// View points and distance fields for every goal category present in the scene.
+    #[must_use]
+    pub fn compute(env: &Env, cfg: &EpisodeConfig) -> Self {
+        let bvh = Bvh::build(&env.scene.mesh);
+        let mut objects: BTreeMap<String, Vec<GoalObject>> = BTreeMap::new();
+        for inst in env.scene.instances.iter().filter(|i| i.is_object && cfg.categories.contains(&i.category)) {
+            let vps = view_points(env, &bvh, inst, cfg);
+            objects.entry(inst.category.clone()).or_default().push(GoalObject { instance_id: inst.id, category: inst.category.clone(), aabb: inst.aabb, view_points: vps });
+        }
+        let mut fields = BTreeMap::new();
+        let mut nearest_object = BTreeMap::new();
+        for (cat, objs) in &objects {
+            let mut sources = Vec::new();
+            let mut labels = Vec::new();
+            for (oi, o) in objs.iter().enumerate() {
+                for v in &o.view_points {
+                    if let Some(k) = env.grid.cell_of([v.position.x, v.position.z]) {
+                        sources.push((k, 0.0));
+                        labels.push(oi as u32);
+                    }
+                }
+            }
+            if sources.is_empty() {
+                continue;
+            }
+            let (f, lab) = env.grid.distance_field_labelled(&sources, &labels);
+            fields.insert(cat.clone(), f);
+            nearest_object.insert(cat.clone(), lab);
+        }
+        Self { objects, fields, nearest_object }
+    }
+
+    /// Geodesic distance from a floor point to the nearest view point of a category.
+    #[must_use]
+    pub fn distance_to_goal(&self, grid: &NavGrid, category: &str, p: [f32; 2]) -> Option<f32> {
+        grid.lookup(self.fields.get(category)?, p)
+    }
+
+    /// Categories that have at least one view point.
+    #[must_use]
+    pub fn reachable_categories(&self) -> Vec<String> {
+        self.fields.keys().cloned().collect()
+    }
+}
+
+/// One ObjectNav episode.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Episode {
+    pub episode_id: String,
+    pub scene_id: String,
+    pub start_position: [f32; 3],
+    pub start_rotation: [f32; 4],
+    pub object_category: String,
+    pub geodesic_distance: f32,
+    pub euclidean_distance: f32,
+    pub closest_goal_object_id: u32,
+}
+
+/// Samples up to `n` episodes (fewer when the scene cannot provide them within the tries).
+#[must_use]
+pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &EpisodeConfig) -> Vec<Episode> {
+    let mut rng = SplitMix64::new(seed ^ 0x0b1e_c7_a5_e9);
+    let cats = goals.reachable_categories();
+    let mut out = Vec::new();
+    if cats.is_empty() {
+        return out;
+    }
+    let g = &env.grid;
+    let nav_cells: Vec<usize> = (0..g.navigable.len()).filter(|&k| g.navigable[k]).collect();
+    if nav_cells.is_empty() {
+        return out;
+    }
+    let mut tries = 0;
+    while out.len() < n && tries < cfg.max_tries * n.max(1) {
+        tries += 1;
+        let cat = &cats[rng.below(cats.len())];
+        let k = nav_cells[rng.below(nav_cells.len())];
+        let field = &goals.fields[cat];
+        let d_geo = field.distance_m[k];
+        if !d_geo.is_finite() || d_geo < cfg.min_geodesic_m || d_geo > cfg.max_geodesic_m {
+            continue;
+        }
+        let oi = goals.nearest_object[cat][k] as usize;
+        let obj = &goals.objects[cat][oi];
+        let p = g.centre(k);
+        // Euclidean distance to the nearest view point of that object.
+        let d_euc = obj.view_points.iter().map(|v| (v.position.x - p[0]).hypot(v.position.z - p[1])).fold(f32::INFINITY, f32::min);
+        let ratio = d_geo / d_euc.max(1e-6);
+        let u = rng.f32();
+        if ratio < cfg.straight_ratio && u > 20.0 * (ratio - 0.98).powi(2) {
+            continue;
+        }
+        let yaw = rng.range(0.0, std::f32::consts::TAU);
+        out.push(Episode {
+            episode_id: out.len().to_string(),
+            scene_id: env.scene.name.clone(),
+            start_position: [p[0], env.scene.floor_y_m, p[1]],
+            start_rotation: yaw_to_xyzw(yaw),
+            object_category: cat.clone(),
+            geodesic_distance: d_geo,
+            euclidean_distance: d_euc,
+            closest_goal_object_id: obj.instance_id,
+        });
+    }
+    out
+}

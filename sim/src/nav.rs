@@ -273,11 +273,21 @@ impl NavGrid {
     /// Geodesic distances from the given sources (cell index, initial distance in metres).
     #[must_use]
     pub fn distance_field(&self, sources: &[(usize, f32)]) -> DistanceField {
+        let labels = vec![0u32; sources.len()];
+        self.distance_field_labelled(sources, &labels).0
+    }
+
+    /// As [`NavGrid::distance_field`], also returning per cell the label of the source it is
+    /// nearest to (`u32::MAX` where unreachable).
+    #[must_use]
+    pub fn distance_field_labelled(&self, sources: &[(usize, f32)], labels: &[u32]) -> (DistanceField, Vec<u32>) {
         let mut dist = vec![f32::INFINITY; self.navigable.len()];
+        let mut label = vec![u32::MAX; self.navigable.len()];
         let mut heap = BinaryHeap::new();
-        for &(k, d0) in sources {
-            if k < dist.len() && self.navigable[k] && d0 < dist[k] {
+        for (&(k, d0), &l) in sources.iter().zip(labels) {
+            if k < dist.len() && self.navigable[k] && (d0 < dist[k] || (d0 == dist[k] && l < label[k])) {
                 dist[k] = d0;
+                label[k] = l;
                 heap.push(Node(d0, k as u32));
             }
         }
@@ -292,10 +302,12 @@ impl NavGrid {
             }
             let (i, j) = ((k as i64) % w, (k as i64) / w);
             let free = |di: i64, dj: i64| self.index(i + di, j + dj).is_some_and(|n| self.navigable[n]);
+            let lk = label[k];
             let mut relax = |n: usize, cost: f32, heap: &mut BinaryHeap<Node>| {
                 let nd = d + cost;
                 if nd < dist[n] {
                     dist[n] = nd;
+                    label[n] = lk;
                     heap.push(Node(nd, n as u32));
                 }
             };
@@ -319,7 +331,7 @@ impl NavGrid {
                 }
             }
         }
-        DistanceField { distance_m: dist }
+        (DistanceField { distance_m: dist }, label)
     }
 
     /// Geodesic distance between two floor points; `None` when either is off the grid or they

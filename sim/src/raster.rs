@@ -103,10 +103,11 @@ struct Setup {
     bbox: [i32; 4],
 }
 
-/// Per-scene data reused across frames (normals and flat lighting per triangle).
+/// Per-scene data reused across frames (triangle normals) and the visibility-buffer scratch.
 #[derive(Debug)]
 pub struct Rasteriser {
     normals: Vec<Vector3<f32>>,
+    scratch: std::sync::Mutex<(Vec<f32>, Vec<u32>)>,
 }
 
 impl Rasteriser {
@@ -121,11 +122,19 @@ impl Rasteriser {
                 if l > 0.0 { n / l } else { Vector3::y() }
             })
             .collect();
-        Self { normals }
+        Self { normals, scratch: std::sync::Mutex::new((Vec::new(), Vec::new())) }
     }
 
-    /// Renders the scene from a camera.
+    /// Renders the scene from a camera into new images.
     pub fn render(&self, scene: &Scene, camera: &PinholeCamera, cfg: &SensorConfig) -> Result<Frame, SensorError> {
+        let mut f = Frame { rgb: Image { width: 0, height: 0, data: Vec::new() }, depth_m: Image { width: 0, height: 0, data: Vec::new() }, semantic: Image { width: 0, height: 0, data: Vec::new() } };
+        self.render_into(scene, camera, cfg, &mut f)?;
+        Ok(f)
+    }
+
+    /// Renders into an existing frame, reusing its buffers (no allocation when the size is
+    /// unchanged; fresh buffers cost page faults that are a large share of a frame).
+    pub fn render_into(&self, scene: &Scene, camera: &PinholeCamera, cfg: &SensorConfig, out: &mut Frame) -> Result<(), SensorError> {
         cfg.validate()?;
         camera.intrinsics.validate().map_err(|e| SensorError::Camera(e.to_string()))?;
         if !camera.world_from_camera.translation.vector.iter().all(|v| v.is_finite()) {
@@ -177,8 +186,12 @@ impl Rasteriser {
                 b.push(i as u32);
             }
         }
-        let mut inv_z = vec![0.0f32; w * h];
-        let mut tri_id = vec![NO_TRI; w * h];
+        let mut guard = self.scratch.lock().unwrap_or_else(std::sync::PoisonError::into_inner);
+        let (inv_z, tri_id) = &mut *guard;
+        inv_z.clear();
+        inv_z.resize(w * h, 0.0);
+        tri_id.clear();
+        tri_id.resize(w * h, NO_TRI);
         inv_z.par_chunks_mut(STRIP_ROWS * w).zip(tri_id.par_chunks_mut(STRIP_ROWS * w)).zip(bins.par_iter()).enumerate().for_each(|(si, ((iz_buf, id_buf), bin))| {
             let y_lo = (si * STRIP_ROWS) as i32;
             let y_hi = y_lo + (iz_buf.len() / w) as i32 - 1;
@@ -189,9 +202,18 @@ impl Rasteriser {
         // Shading.
         let rot = camera.world_from_camera.rotation.to_rotation_matrix();
         let origin = Point3::from(camera.world_from_camera.translation.vector);
-        let mut rgb = vec![[0u8; 3]; w * h];
-        let mut depth = vec![0.0f32; w * h];
-        let mut sem = vec![0u32; w * h];
+        let (wu, hu) = (intr.width, intr.height);
+        for img in [&mut out.rgb.width, &mut out.depth_m.width, &mut out.semantic.width] {
+            *img = wu;
+        }
+        for img in [&mut out.rgb.height, &mut out.depth_m.height, &mut out.semantic.height] {
+            *img = hu;
+        }
+        out.rgb.data.resize(w * h, [0; 3]);
+        out.depth_m.data.resize(w * h, 0.0);
+        out.semantic.data.resize(w * h, 0);
+        let (rgb, depth, sem) = (&mut out.rgb.data, &mut out.depth_m.data, &mut out.semantic.data);
+        let (inv_z, tri_id) = (&*inv_z, &*tri_id);
         let bg = gsnav_renderer::image::colour_to_rgb8(scene.background);
         let shade = Shade { scene, normals: &self.normals, ambient: cfg.ambient };
         rgb.par_chunks_mut(w).zip(depth.par_chunks_mut(w)).zip(sem.par_chunks_mut(w)).enumerate().for_each(|(y, ((rgb_row, d_row), s_row))| {
@@ -200,6 +222,8 @@ impl Rasteriser {
                 let t = tri_id[i];
                 if t == NO_TRI {
                     rgb_row[x] = bg;
+                    d_row[x] = 0.0;
+                    s_row[x] = 0;
                     continue;
                 }
                 let z = 1.0 / inv_z[i];
@@ -217,8 +241,7 @@ impl Rasteriser {
                 };
             }
         });
-        let (wu, hu) = (intr.width, intr.height);
-        Ok(Frame { rgb: Image { width: wu, height: hu, data: rgb }, depth_m: Image { width: wu, height: hu, data: depth }, semantic: Image { width: wu, height: hu, data: sem } })
+        Ok(())
     }
 }
 
@@ -374,10 +397,6 @@ fn value_noise(s: f32, t: f32, salt: u32) -> f32 {
     (a + (b - a) * u) + ((c + (d - c) * u) - (a + (b - a) * u)) * v
 }
 
-fn mix(a: [f32; 3], b: [f32; 3], t: f32) -> [f32; 3] {
-    [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t, a[2] + (b[2] - a[2]) * t]
-}
-
 /// The material's colour at a world point with normal `n` (patterns in the surface's plane).
 #[must_use]
 pub fn pattern_colour(m: &Material, p: &Point3<f32>, n: &Vector3<f32>) -> [f32; 3] {
@@ -413,7 +432,7 @@ pub fn pattern_colour(m: &Material, p: &Point3<f32>, n: &Vector3<f32>) -> [f32; 
             let ft = t / width_m - row;
             let fs = (s + off) / length_m - col;
             let k = 0.82 + 0.3 * hash2(row as i32, col as i32, 5);
-            let grain = 1.0 + 0.06 * (value_noise(s * 30.0, t * 3.0 / width_m, 11) - 0.5);
+            let grain = 1.0 + 0.03 * (s * 23.0 + 6.283 * hash2(row as i32, col as i32, 9)).sin();
             let gap = if ft < 0.04 || fs < 0.006 { 0.55 } else { 1.0 };
             base.map(|c| c * k * grain * gap)
         }
@@ -455,7 +474,6 @@ impl Shade<'_> {
         let light = self.ambient * (0.8 + 0.2 * sky) + (1.0 - self.ambient) * lambert;
         let falloff = 1.0 / (1.0 + 0.04 * z);
         let k = light * (0.75 + 0.25 * falloff) + m.emissive;
-        let c = mix(c, c, 0.0);
         [0, 1, 2].map(|i| ((c[i] * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
     }
 }
