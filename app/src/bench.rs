@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result};
 use gsnav_renderer::camera::{self, OrthographicCamera, PanoramaCamera};
-use gsnav_renderer::raster::{RenderOptions, render};
+use gsnav_renderer::raster::{RenderOptions, render, render_into};
 use gsnav_renderer::reference::render_reference;
 use gsnav_renderer::{Camera, GaussianSet, data, ply};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -117,8 +117,9 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
                 continue;
             }
             bar.set_message(format!("{scene} {kind}"));
-            let out = render(&g, &cam, &opts)?;
-            let ms = median_ms(args.repeats, || render(&g, &cam, &opts).map(|_| ()).map_err(Into::into))?;
+            // Steady state: one output whose buffers every timed render reuses.
+            let mut out = render(&g, &cam, &opts)?;
+            let ms = median_ms(args.repeats, || render_into(&g, &cam, &opts, &mut out).map_err(Into::into))?;
             let (w, h) = cam.size();
             let (reference_ms, speedup) = if i == 0 && !args.no_reference {
                 let r = median_ms(2, || render_reference(&g, &cam, &opts).map(|_| ()).map_err(Into::into))?;

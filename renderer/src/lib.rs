@@ -19,4 +19,4 @@ pub mod sh;
 pub use camera::{Camera, Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera};
 pub use gaussians::GaussianSet;
 pub use image::Image;
-pub use raster::{RenderOptions, RenderOutput, render};
+pub use raster::{RenderOptions, RenderOutput, render, render_into};

@@ -156,6 +156,28 @@ impl RenderOutput {
         }
     }
 
+    /// Sizes the buffers for a `width x height` render with `opts`, reusing their allocations.
+    /// Contents are left as they are: the rasteriser writes every pixel.
+    fn reset(&mut self, width: u32, height: u32, opts: &RenderOptions) {
+        let n = width as usize * height as usize;
+        self.width = width;
+        self.height = height;
+        self.colour.resize(n, opts.background);
+        self.opacity.resize(n, 0.0);
+        self.depth_acc.resize(n, 0.0);
+        self.depth_expected.resize(n, 0.0);
+        let sized = |v: &mut Option<Vec<u32>>, on: bool| {
+            if on {
+                v.get_or_insert_with(Vec::new).resize(n, u32::MAX);
+            } else {
+                *v = None;
+            }
+        };
+        sized(&mut self.dominant_id, opts.dominant_id);
+        sized(&mut self.semantic, opts.semantic);
+        self.stats = RenderStats::default();
+    }
+
     /// Colour as an image.
     #[must_use]
     pub fn colour_image(&self) -> Image<[f32; 3]> {
@@ -226,52 +248,48 @@ pub struct Splat2d {
 }
 
 /// Per-splat world-space quantities shared by every view of one render call.
-pub(crate) struct Prepared {
-    pub cov3d: Vec<[f32; 6]>,
-    pub opacity: Vec<f32>,
+#[derive(Clone, Copy)]
+struct PreparedSplat {
+    cov3d: [f32; 6],
+    opacity: f32,
     /// Bounding-sphere radius (3.33 sigma of the largest axis), metres; negative = invalid splat.
-    pub radius_m: Vec<f32>,
+    radius_m: f32,
     /// `ln(255 opacity)`, the sigma beyond which alpha < 1/255.
-    pub max_sigma: Vec<f32>,
+    max_sigma: f32,
     /// Opacity-aware extent in standard deviations, `min(3.33, sqrt(2 ln(255 o)))`.
-    pub extent_sigma: Vec<f32>,
+    extent_sigma: f32,
 }
 
-pub(crate) fn prepare(g: &GaussianSet, parallel: bool) -> Prepared {
-    let one = |i: usize| {
-        let opacity = sigmoid(g.opacity_logits[i]);
-        let Some(r) = quat_to_rotation(g.rotations[i]) else { return ([0.0; 6], 0.0, -1.0) };
-        let scale = g.log_scales[i].map(f32::exp);
-        let max_scale = scale[0].max(scale[1]).max(scale[2]);
-        let finite = max_scale.is_finite() && g.means[i].iter().all(|v| v.is_finite()) && !opacity.is_nan();
-        if !finite {
-            return ([0.0; 6], 0.0, -1.0);
-        }
-        (covariance_3d(&r, scale), opacity, MAX_EXTENT_SIGMA * max_scale)
-    };
-    let parts: Vec<([f32; 6], f32, f32)> =
-        if parallel { (0..g.len()).into_par_iter().with_min_len(2048).map(one).collect() } else { (0..g.len()).map(one).collect() };
-    let mut p = Prepared {
-        cov3d: Vec::with_capacity(parts.len()),
-        opacity: Vec::with_capacity(parts.len()),
-        radius_m: Vec::with_capacity(parts.len()),
-        max_sigma: Vec::with_capacity(parts.len()),
-        extent_sigma: Vec::with_capacity(parts.len()),
-    };
-    for (c, o, r) in parts {
-        let max_sigma = (255.0 * o).ln();
-        p.cov3d.push(c);
-        p.opacity.push(o);
-        p.radius_m.push(r);
-        p.max_sigma.push(max_sigma);
-        p.extent_sigma.push((2.0 * max_sigma).max(0.0).sqrt().min(MAX_EXTENT_SIGMA));
+const INVALID_SPLAT: PreparedSplat = PreparedSplat { cov3d: [0.0; 6], opacity: 0.0, radius_m: -1.0, max_sigma: 0.0, extent_sigma: 0.0 };
+
+fn prepare_one(g: &GaussianSet, i: usize) -> PreparedSplat {
+    let opacity = sigmoid(g.opacity_logits[i]);
+    let Some(r) = quat_to_rotation(g.rotations[i]) else { return INVALID_SPLAT };
+    let scale = g.log_scales[i].map(f32::exp);
+    let max_scale = scale[0].max(scale[1]).max(scale[2]);
+    let finite = max_scale.is_finite() && g.means[i].iter().all(|v| v.is_finite()) && !opacity.is_nan();
+    if !finite || !(opacity >= ALPHA_THRESHOLD) {
+        return INVALID_SPLAT;
     }
-    p
+    let max_sigma = (255.0 * opacity).ln();
+    PreparedSplat {
+        cov3d: covariance_3d(&r, scale),
+        opacity,
+        radius_m: MAX_EXTENT_SIGMA * max_scale,
+        max_sigma,
+        extent_sigma: (2.0 * max_sigma).max(0.0).sqrt().min(MAX_EXTENT_SIGMA),
+    }
+}
+
+fn prepare(g: &GaussianSet) -> Vec<PreparedSplat> {
+    let mut out = Vec::with_capacity(g.len());
+    (0..g.len()).into_par_iter().with_min_len(2048).map(|i| prepare_one(g, i)).collect_into_vec(&mut out);
+    out
 }
 
 /// A single view the projector understands.
 #[derive(Clone, Copy, Debug)]
-pub(crate) enum View {
+enum View {
     Pinhole(PinholeCamera),
     Orthographic(OrthographicCamera),
 }
@@ -292,7 +310,7 @@ impl View {
 }
 
 /// Projects every splat into `view`, culling what cannot touch the image.
-pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptions, parallel: bool) -> Vec<Splat2d> {
+fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions) -> Vec<Splat2d> {
     let world_from_camera = view.world_from_camera();
     let camera_from_world = world_from_camera.inverse();
     let rot: Matrix3<f32> = *camera_from_world.rotation.to_rotation_matrix().matrix();
@@ -304,8 +322,9 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
     let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
     let k = g.coeffs_per_splat();
     let one = |i: usize| -> Option<Splat2d> {
-        let radius = prep.radius_m[i];
-        if !(radius >= 0.0) || !(prep.opacity[i] >= ALPHA_THRESHOLD) {
+        let ps = &prep[i];
+        let radius = ps.radius_m;
+        if !(radius >= 0.0) {
             return None;
         }
         let m = Vector3::from(g.means[i]);
@@ -350,7 +369,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
         let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
         let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
-        let c = &prep.cov3d[i];
+        let c = &ps.cov3d;
         let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
         let st0 = sig(&t0);
         let st1 = sig(&t1);
@@ -363,8 +382,8 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
         }
         let inv = 1.0 / det;
         let conic = [s11 * inv, -s01 * inv, s00 * inv];
-        let opacity = prep.opacity[i];
-        let extent = prep.extent_sigma[i];
+        let opacity = ps.opacity;
+        let extent = ps.extent_sigma;
         let rx = extent * s00.sqrt();
         let ry = extent * s11.sqrt();
         // Pixels whose centres (x + 0.5) lie within [u - rx, u + rx].
@@ -409,7 +428,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
             opacity,
             colour,
             depth: p.z,
-            max_sigma: prep.max_sigma[i],
+            max_sigma: ps.max_sigma,
             id: i as u32,
             x0: x0 as u32,
             y0: y0 as u32,
@@ -417,20 +436,13 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &Prepared, view: &View, opts: &
             y1: y1 as u32,
         })
     };
-    if parallel { (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect() } else { (0..g.len()).filter_map(one).collect() }
-}
-
-/// Sorts projected splats front to back; ties broken by id so the order is deterministic.
-pub(crate) fn sort_by_depth(splats: &mut [Splat2d], parallel: bool) {
-    // Depths are positive, so their bit patterns order like the values.
-    let key = |s: &Splat2d| (s.depth.to_bits(), s.id);
-    if parallel { splats.par_sort_unstable_by_key(key) } else { splats.sort_unstable_by_key(key) }
+    (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect()
 }
 
 /// Front-to-back order of projected splats: a stable LSD radix sort on the depth's bit pattern
 /// (positive floats order like their bits). Ties keep projection order, i.e. splat index
 /// order, so the result is deterministic.
-pub(crate) fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
+fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
     let n = splats.len();
     let mut keys: Vec<u32> = splats.iter().map(|s| s.depth.to_bits()).collect();
     let mut order: Vec<u32> = (0..n as u32).collect();
@@ -470,22 +482,40 @@ fn auto_tile_size(width: u32, height: u32, opts: &RenderOptions) -> u32 {
 
 /// Renders `g` through any camera.
 pub fn render(g: &GaussianSet, camera: &Camera, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
+    let mut out = RenderOutput::empty(0, 0, opts);
+    render_into(g, camera, opts, &mut out)?;
+    Ok(out)
+}
+
+/// Like [`render`], but writes into `out`, reusing its buffers: repeated renders of one size
+/// (the viewpoint optimiser's iterations, a viewer's frames) then allocate nothing per pixel.
+pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: &mut RenderOutput) -> Result<(), RenderError> {
     opts.validate()?;
     if opts.semantic && g.labels.is_none() {
         return Err(RenderError::Option { name: "semantic", why: "the Gaussian set has no labels".into() });
     }
-    let views: Vec<View> = match camera {
+    let prep = prepare(g);
+    match camera {
         Camera::Pinhole(c) => {
             c.intrinsics.validate()?;
-            vec![View::Pinhole(*c)]
+            render_view(g, &prep, &View::Pinhole(*c), opts, out);
         }
-        Camera::Panorama(p) => p.views().into_iter().map(View::Pinhole).collect(),
-        Camera::Orthographic(o) => vec![View::Orthographic(*o)],
-    };
-    let prep = prepare(g, true);
-    // Views render concurrently so that their serial steps (binning) overlap.
-    let parts: Vec<RenderOutput> = views.par_iter().map(|v| render_view(g, &prep, v, opts)).collect();
-    Ok(if parts.len() == 1 { parts.into_iter().next().unwrap_or_else(|| RenderOutput::empty(0, 0, opts)) } else { RenderOutput::concat_horizontal(&parts) })
+        Camera::Orthographic(o) => render_view(g, &prep, &View::Orthographic(*o), opts, out),
+        Camera::Panorama(p) => {
+            let views: Vec<View> = p.views().into_iter().map(View::Pinhole).collect();
+            // Views render concurrently so that their serial steps (binning) overlap.
+            let parts: Vec<RenderOutput> = views
+                .par_iter()
+                .map(|v| {
+                    let mut part = RenderOutput::empty(0, 0, opts);
+                    render_view(g, &prep, v, opts, &mut part);
+                    part
+                })
+                .collect();
+            *out = RenderOutput::concat_horizontal(&parts);
+        }
+    }
+    Ok(())
 }
 
 /// Renders one pinhole view.
@@ -493,41 +523,23 @@ pub fn render_pinhole(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOpti
     render(g, &Camera::Pinhole(*camera), opts)
 }
 
-fn render_view(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptions) -> RenderOutput {
+fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions, out: &mut RenderOutput) {
     let (width, height) = view.size();
-    let mut out = RenderOutput::empty(width, height, opts);
-    let unsorted = project_all(g, prep, view, opts, true);
+    out.reset(width, height, opts);
+    let unsorted = project_all(g, prep, view, opts);
     // Store splats in depth order so the compositing loop walks memory forwards.
-    let splats: Vec<Splat2d> = depth_order(&unsorted).into_iter().map(|i| unsorted[i as usize]).collect();
+    let order = depth_order(&unsorted);
+    let mut splats: Vec<Splat2d> = Vec::with_capacity(order.len());
+    order.par_iter().with_min_len(4096).map(|&i| unsorted[i as usize]).collect_into_vec(&mut splats);
     drop(unsorted);
     let ts = auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;
-    // Bin: count, prefix-sum, fill in depth order (so each tile list is already sorted).
-    let mut offsets = vec![0u32; tiles_x * tiles_y + 1];
-    for s in &splats {
-        for ty in (s.y0 / ts) as usize..=((s.y1 - 1) / ts) as usize {
-            for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
-                offsets[ty * tiles_x + tx + 1] += 1;
-            }
-        }
-    }
-    for i in 1..offsets.len() {
-        offsets[i] += offsets[i - 1];
-    }
-    let total = offsets[tiles_x * tiles_y] as usize;
-    let mut lists = vec![0u32; total];
-    let mut cursor: Vec<u32> = offsets[..tiles_x * tiles_y].to_vec();
-    for (si, s) in splats.iter().enumerate() {
-        for ty in (s.y0 / ts) as usize..=((s.y1 - 1) / ts) as usize {
-            for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
-                let c = &mut cursor[ty * tiles_x + tx];
-                lists[*c as usize] = si as u32;
-                *c += 1;
-            }
-        }
-    }
-    out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: total, contributions: 0 };
+    // Binning happens per tile row, inside the parallel row tasks: each scans these compact
+    // row ranges (in depth order) and builds its own tile lists, already sorted.
+    let mut y_ranges: Vec<[u32; 2]> = Vec::with_capacity(splats.len());
+    splats.par_iter().with_min_len(4096).map(|s| [s.y0, s.y1]).collect_into_vec(&mut y_ranges);
+    out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
 
     let row_px = ts as usize * width as usize;
     let mut rows: Vec<RowOut<'_>> = Vec::with_capacity(tiles_y);
@@ -553,8 +565,7 @@ fn render_view(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptio
     }
     let ctx = TileContext {
         splats: &splats,
-        lists: &lists,
-        offsets: &offsets,
+        y_ranges: &y_ranges,
         labels: g.labels.as_deref(),
         width,
         height,
@@ -562,9 +573,12 @@ fn render_view(g: &GaussianSet, prep: &Prepared, view: &View, opts: &RenderOptio
         tiles_x,
         opts,
     };
-    let contributions: u64 = rows.into_par_iter().map(|row| ctx.rasterise_row(row)).sum();
+    let (intersections, contributions) = rows
+        .into_par_iter()
+        .map(|row| ctx.rasterise_row(row))
+        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    out.stats.intersections = intersections;
     out.stats.contributions = contributions;
-    out
 }
 
 struct RowOut<'a> {
@@ -579,8 +593,7 @@ struct RowOut<'a> {
 
 struct TileContext<'a> {
     splats: &'a [Splat2d],
-    lists: &'a [u32],
-    offsets: &'a [u32],
+    y_ranges: &'a [[u32; 2]],
     labels: Option<&'a [u32]>,
     width: u32,
     height: u32,
@@ -624,16 +637,28 @@ fn select(c: bool, a: f32, b: f32) -> f32 {
 }
 
 impl TileContext<'_> {
-    fn rasterise_row(&self, mut row: RowOut<'_>) -> u64 {
+    /// Bins, then composites, one row of tiles; returns (tile intersections, contributions).
+    fn rasterise_row(&self, mut row: RowOut<'_>) -> (usize, u64) {
         let mut contributions = 0u64;
         let track = self.opts.dominant_id || self.opts.semantic;
         let bg = self.opts.background;
         let y0 = row.tile_y as u32 * self.ts;
         let y1 = (y0 + self.ts).min(self.height);
         let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
+        let mut local: Vec<Splat2d> = Vec::new();
+        let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
+        for (si, &[sy0, sy1]) in self.y_ranges.iter().enumerate() {
+            if sy1 <= y0 || sy0 >= y1 {
+                continue;
+            }
+            let s = &self.splats[si];
+            for tx in (s.x0 / self.ts) as usize..=((s.x1 - 1) / self.ts) as usize {
+                tile_lists[tx].push(si as u32);
+            }
+        }
+        let intersections = tile_lists.iter().map(Vec::len).sum();
         for tx in 0..self.tiles_x {
-            let tile = row.tile_y * self.tiles_x + tx;
-            let list = &self.lists[self.offsets[tile] as usize..self.offsets[tile + 1] as usize];
+            let list = &tile_lists[tx];
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
             // Split the tile's list by pixel row (keeping depth order), so that each lane
@@ -641,22 +666,41 @@ impl TileContext<'_> {
             for r in &mut row_lists {
                 r.clear();
             }
+            // Gather the tile's splats into one contiguous, cache-resident buffer: the lane
+            // groups of the tile read each of them up to 2 x 16 times, and in the global
+            // depth-sorted array they are scattered.
+            local.clear();
             for (k, &si) in list.iter().enumerate() {
-                // The list's splats are scattered through the depth-sorted array; fetch ahead.
                 if let Some(&ahead) = list.get(k + 8) {
                     prefetch(&self.splats[ahead as usize]);
                 }
-                let s = &self.splats[si as usize];
+                let s = self.splats[si as usize];
                 for y in s.y0.max(y0)..s.y1.min(y1) {
-                    row_lists[(y - y0) as usize].push(si);
+                    row_lists[(y - y0) as usize].push(k as u32);
                 }
+                local.push(s);
             }
             for y in y0..y1 {
                 let row_list = &row_lists[(y - y0) as usize];
+                if row_list.is_empty() {
+                    let start = ((y - y0) * self.width + x0) as usize;
+                    let end = start + (x1 - x0) as usize;
+                    row.colour[start..end].fill(bg);
+                    row.opacity[start..end].fill(0.0);
+                    row.depth[start..end].fill(0.0);
+                    row.expected[start..end].fill(0.0);
+                    if let Some(ids) = row.ids.as_deref_mut() {
+                        ids[start..end].fill(u32::MAX);
+                    }
+                    if let Some(labels) = row.labels.as_deref_mut() {
+                        labels[start..end].fill(u32::MAX);
+                    }
+                    continue;
+                }
                 let mut gx = x0;
                 while gx < x1 {
                     let lanes = ((x1 - gx) as usize).min(LANES);
-                    let grp = if track { composite_group_dispatch::<true>(self, row_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, row_list, gx, y, lanes) };
+                    let grp = if track { composite_group_dispatch::<true>(self, &local, row_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, &local, row_list, gx, y, lanes) };
                     for l in 0..lanes {
                         let o = ((y - y0) * self.width + gx) as usize + l;
                         let t = grp.t[l];
@@ -667,10 +711,10 @@ impl TileContext<'_> {
                         row.expected[o] = if alpha > 0.0 { grp.d[l] / alpha } else { 0.0 };
                         let id = grp.best_id[l];
                         if let Some(ids) = row.ids.as_deref_mut() {
-                            ids[o] = if id == u32::MAX { u32::MAX } else { self.splats[id as usize].id };
+                            ids[o] = if id == u32::MAX { u32::MAX } else { local[id as usize].id };
                         }
                         if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
-                            out[o] = if id == u32::MAX { u32::MAX } else { labels[self.splats[id as usize].id as usize] };
+                            out[o] = if id == u32::MAX { u32::MAX } else { labels[local[id as usize].id as usize] };
                         }
                         contributions += u64::from(grp.n[l]);
                     }
@@ -678,25 +722,111 @@ impl TileContext<'_> {
                 }
             }
         }
-        contributions
+        (intersections, contributions)
     }
 }
 
-fn composite_group_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
+fn composite_group_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     #[cfg(target_arch = "x86_64")]
     {
         if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
             // SAFETY: the CPU supports AVX2 and FMA, checked just above.
-            return unsafe { composite_group_avx2::<TRACK>(ctx, list, gx, y, lanes) };
+            return unsafe { composite_group_avx2::<TRACK>(ctx, splats, list, gx, y, lanes) };
         }
     }
-    composite_group::<TRACK, false>(ctx, list, gx, y, lanes)
+    composite_group::<TRACK, false>(ctx, splats, list, gx, y, lanes)
 }
 
+/// AVX2 + FMA version of [`composite_group`]: the same arithmetic with the eight lanes held in
+/// registers (the array version round-trips its accumulators through memory every splat).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
-    composite_group::<TRACK, true>(ctx, list, gx, y, lanes)
+fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
+    use std::arch::x86_64::{
+        _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, __m256, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
+        _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cvtps_epi32, _mm256_fmadd_ps, _mm256_max_ps,
+        _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_round_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps,
+        _mm256_slli_epi32, _mm256_sub_epi32, _mm256_sub_ps,
+    };
+    let splat = _mm256_set1_ps;
+    let exp_neg = |x: __m256| -> __m256 {
+        let x = _mm256_min_ps(_mm256_max_ps(x, splat(-87.0)), splat(0.0));
+        let t = _mm256_mul_ps(x, splat(std::f32::consts::LOG2_E));
+        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+        let g = _mm256_mul_ps(_mm256_sub_ps(t, n), splat(std::f32::consts::LN_2));
+        let mut p = splat(1.0 / 720.0);
+        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            p = _mm256_fmadd_ps(p, g, splat(c));
+        }
+        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
+        _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+    };
+    let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let px = _mm256_add_ps(splat(gx as f32 + 0.5), lane_index);
+    let mut live = _mm256_cmp_ps::<_CMP_LT_OQ>(lane_index, splat(lanes as f32));
+    let mut t = splat(1.0);
+    let (mut r, mut g, mut b, mut d) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+    let mut best_w = _mm256_setzero_ps();
+    let mut best_id = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    let mut n = _mm256_set1_epi32(0);
+    let (one, zero) = (splat(1.0), _mm256_setzero_ps());
+    let (max_alpha, threshold, stop) = (splat(ctx.opts.max_alpha), splat(ALPHA_THRESHOLD), splat(TRANSMITTANCE_STOP));
+    let py = y as f32 + 0.5;
+    let gx_end = gx + LANES as u32;
+    for &si in list {
+        let s = &splats[si as usize];
+        if s.x1 <= gx || s.x0 >= gx_end {
+            continue;
+        }
+        let [ca, cb, cc] = s.conic;
+        let dy = py - s.v;
+        let dx = _mm256_sub_ps(px, splat(s.u));
+        let sigma = _mm256_fmadd_ps(_mm256_fmadd_ps(splat(0.5 * ca), dx, splat(cb * dy)), dx, splat(0.5 * cc * dy * dy));
+        if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.max_sigma))) == 0 {
+            continue;
+        }
+        let alpha = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), exp_neg(_mm256_sub_ps(zero, sigma))), max_alpha);
+        let ok = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold)), live);
+        let next_t = _mm256_mul_ps(t, _mm256_sub_ps(one, alpha));
+        let term = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, stop));
+        let contrib = _mm256_andnot_ps(term, ok);
+        let w = _mm256_and_ps(contrib, _mm256_mul_ps(alpha, t));
+        r = _mm256_fmadd_ps(w, splat(s.colour[0]), r);
+        g = _mm256_fmadd_ps(w, splat(s.colour[1]), g);
+        b = _mm256_fmadd_ps(w, splat(s.colour[2]), b);
+        d = _mm256_fmadd_ps(w, splat(s.depth), d);
+        t = _mm256_blendv_ps(t, next_t, contrib);
+        live = _mm256_andnot_ps(term, live);
+        // A true mask lane is -1 as an integer.
+        n = _mm256_sub_epi32(n, _mm256_castps_si256(contrib));
+        if TRACK {
+            let better = _mm256_cmp_ps::<_CMP_GT_OQ>(w, best_w);
+            best_w = _mm256_blendv_ps(best_w, w, better);
+            best_id = _mm256_blendv_ps(best_id, _mm256_castsi256_ps(_mm256_set1_epi32(si as i32)), better);
+        }
+        if _mm256_movemask_ps(term) != 0 && _mm256_movemask_ps(live) == 0 {
+            break;
+        }
+    }
+    let f = |v: __m256| -> [f32; LANES] {
+        // SAFETY: __m256 and [f32; 8] have the same size, and every bit pattern is a valid f32.
+        unsafe { std::mem::transmute::<__m256, [f32; LANES]>(v) }
+    };
+    let u = |v: __m256| -> [u32; LANES] {
+        // SAFETY: as above, for u32.
+        unsafe { std::mem::transmute::<__m256, [u32; LANES]>(v) }
+    };
+    Group {
+        t: f(t),
+        live: f(live),
+        r: f(r),
+        g: f(g),
+        b: f(b),
+        d: f(d),
+        best_w: f(best_w),
+        best_id: u(best_id),
+        n: u(_mm256_castsi256_ps(n)),
+    }
 }
 
 /// Front-to-back compositing of one lane group (pixels `gx..gx + lanes` of row `y`) over the
@@ -706,7 +836,7 @@ unsafe fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, list: &
 /// alpha >= 1/255, so they fail that test anyway.
 #[allow(clippy::needless_bitwise_bool)]
 #[inline(always)]
-fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
+fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     let mut grp = Group {
         t: [1.0; LANES],
         live: [1.0; LANES],
@@ -730,7 +860,7 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, li
     let gx_end = gx + LANES as u32;
     let mut alive = lanes as u32;
     for &si in list {
-        let s = &ctx.splats[si as usize];
+        let s = &splats[si as usize];
         if s.x1 <= gx || s.x0 >= gx_end {
             continue;
         }
