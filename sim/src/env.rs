@@ -209,6 +209,28 @@ impl Env {
         self.reset()
     }
 
+    /// Sets the start state and resets to it without rendering (the caller checked it is free).
+    pub fn set_start(&mut self, start: AgentState) {
+        self.start = start;
+        self.state = start;
+        self.step = 0;
+        self.done = false;
+        self.collided = false;
+        self.path_length_m = 0.0;
+    }
+
+    /// STOP was called or the step limit reached.
+    #[must_use]
+    pub fn is_done(&self) -> bool {
+        self.done
+    }
+
+    /// The last MOVE_FORWARD was stopped by an obstacle.
+    #[must_use]
+    pub fn collided(&self) -> bool {
+        self.collided
+    }
+
     /// Back to the start state, step 0.
     pub fn reset(&mut self) -> Result<Observation, EnvError> {
         self.state = self.start;

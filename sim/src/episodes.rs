@@ -277,3 +277,64 @@ pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: 
     }
     out
 }
+
+/// A shortest-path follower (the oracle baseline, and a consistency check between geodesics and
+/// motion): among the headings reachable by whole turns, take the one whose forward step lowers
+/// the distance to goal most; turn toward it, or step forward when it is the current heading;
+/// STOP once within the success distance (or when no step makes progress).
+#[must_use]
+pub fn oracle_action(env: &Env, goals: &SceneGoals, category: &str) -> crate::env::Action {
+    use crate::env::Action;
+    let s = env.state();
+    let p = [s.position.x, s.position.z];
+    let Some(here) = goals.distance_to_goal(&env.grid, category, p) else { return Action::Stop };
+    if here < crate::metrics::SUCCESS_DISTANCE_M {
+        return Action::Stop;
+    }
+    let a = &env.agent_cfg;
+    let n = ((360.0 / a.turn_deg).round() as usize).max(1);
+    let mut best: Option<(f32, usize)> = None;
+    for k in 0..n {
+        let yaw = s.yaw_rad + k as f32 * a.turn_deg.to_radians();
+        let d = [-yaw.sin() * a.forward_step_m, -yaw.cos() * a.forward_step_m];
+        let (q, _) = env.collider.sweep(p, d, a.radius_m);
+        if let Some(v) = goals.distance_to_goal(&env.grid, category, q) {
+            let turns = k.min(n - k);
+            if best.is_none_or(|(bv, bk)| v < bv - 1e-4 || ((v - bv).abs() <= 1e-4 && turns < bk.min(n - bk))) {
+                best = Some((v, k));
+            }
+        }
+    }
+    match best {
+        Some((v, _)) if v >= here - 1e-3 => Action::Stop,
+        Some((_, 0)) => Action::MoveForward,
+        Some((_, k)) if k <= n / 2 => Action::TurnLeft,
+        Some(_) => Action::TurnRight,
+        None => Action::Stop,
+    }
+}
+
+/// Runs one episode without rendering (policies that only need the state), scoring it with
+/// Habitat's metrics.
+pub fn run_episode(env: &mut Env, goals: &SceneGoals, ep: &Episode, mut policy: impl FnMut(&Env) -> crate::env::Action) -> Result<crate::metrics::EpisodeResult, crate::env::EnvError> {
+    use crate::env::{Action, AgentState, xyzw_to_yaw};
+    let start = AgentState { position: Point3::from(ep.start_position), yaw_rad: xyzw_to_yaw(ep.start_rotation), tilt_rad: 0.0 };
+    if !env.collider.disc_free([start.position.x, start.position.z], env.agent_cfg.radius_m) {
+        return Err(crate::env::EnvError::StartNotNavigable(ep.start_position));
+    }
+    env.set_start(start);
+    let d0 = goals.distance_to_goal(&env.grid, &ep.object_category, [start.position.x, start.position.z]).unwrap_or(ep.geodesic_distance);
+    let mut called_stop = false;
+    let mut steps = 0;
+    while !env.is_done() {
+        let a = policy(env);
+        env.apply(a);
+        steps += 1;
+        if a == Action::Stop {
+            called_stop = true;
+        }
+    }
+    let s = env.state();
+    let dt = goals.distance_to_goal(&env.grid, &ep.object_category, [s.position.x, s.position.z]).unwrap_or(f32::INFINITY);
+    Ok(crate::metrics::EpisodeResult::new(&ep.episode_id, &ep.scene_id, &ep.object_category, called_stop, steps, d0, env.path_length_m, dt))
+}

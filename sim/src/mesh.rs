@@ -245,10 +245,10 @@ impl TriangleMesh {
                 let base = self.positions.len() as u32;
                 self.positions.extend_from_slice(&[a, b, c, d]);
                 if i != 0 {
-                    self.push_tri(base, base + 3, base + 1, material, instance);
+                    self.push_tri(base, base + 1, base + 3, material, instance);
                 }
                 if i + 1 != stacks {
-                    self.push_tri(base + 1, base + 3, base + 2, material, instance);
+                    self.push_tri(base + 1, base + 2, base + 3, material, instance);
                 }
             }
         }

@@ -97,7 +97,7 @@ const STRIP_ROWS: usize = 16;
 struct Setup {
     x: [f32; 3],
     y: [f32; 3],
-    /// 1/z plane: iz = a x + b y + c (x, y at pixel centres).
+    /// 1/z plane: iz = a u + b v + c (u, v at pixel centres).
     iz: [f32; 3],
     tri: u32,
     bbox: [i32; 4],
@@ -165,12 +165,13 @@ impl Rasteriser {
                             continue;
                         }
                     }
+                    let Some(plane) = inv_depth_plane(&v, &intr) else { continue };
                     if v.iter().all(|p| p.z >= near) {
-                        push_setup(&mut out, &v, tri, &intr);
+                        push_setup(&mut out, &v, tri, &intr, plane);
                     } else {
                         let poly = clip_near(&v, near);
                         for i in 1..poly.len().saturating_sub(1) {
-                            push_setup(&mut out, &[poly[0], poly[i], poly[i + 1]], tri, &intr);
+                            push_setup(&mut out, &[poly[0], poly[i], poly[i + 1]], tri, &intr, plane);
                         }
                     }
                 }
@@ -254,24 +255,43 @@ fn clip_near(v: &[Vector3<f32>; 3], near: f32) -> Vec<Vector3<f32>> {
             out.push(a);
         }
         if ina != inb {
-            let t = (near - a.z) / (b.z - a.z);
-            let mut p = a + (b - a) * t;
-            p.z = near;
-            out.push(p);
+            // Always interpolate from the inside end (in f64), so the two triangles sharing an
+            // edge get the same clipped point and no crack opens between them.
+            let (p, q) = if ina { (a.cast::<f64>(), b.cast::<f64>()) } else { (b.cast::<f64>(), a.cast::<f64>()) };
+            let t = (f64::from(near) - p.z) / (q.z - p.z);
+            let mut x = (p + (q - p) * t).cast::<f32>();
+            x.z = near;
+            out.push(x);
         }
     }
     out
 }
 
-fn push_setup(out: &mut Vec<Setup>, v: &[Vector3<f32>; 3], tri: u32, intr: &Intrinsics) {
+/// 1/z over the screen for the plane of a camera-space triangle: with the pixel ray
+/// r = ((u - cx) / fx, (v - cy) / fy, 1) and the plane n . X = d, z = d / (n . r), so 1/z is
+/// linear in (u, v). Computed from the unclipped 3D triangle in f64, so near-plane clipping and
+/// far-off-screen vertices cost no precision. `None` when the plane passes through the eye.
+fn inv_depth_plane(v: &[Vector3<f32>; 3], intr: &Intrinsics) -> Option<[f32; 3]> {
+    let (a, b, c) = (v[0].cast::<f64>(), v[1].cast::<f64>(), v[2].cast::<f64>());
+    let n = (b - a).cross(&(c - a));
+    let d = n.dot(&a);
+    if d.abs() <= 1e-12 * n.norm() * a.norm().max(1.0) || d == 0.0 {
+        return None;
+    }
+    let (fx, fy, cx, cy) = (f64::from(intr.fx), f64::from(intr.fy), f64::from(intr.cx), f64::from(intr.cy));
+    let pa = n.x / (fx * d);
+    let pb = n.y / (fy * d);
+    let pc = (n.z - n.x * cx / fx - n.y * cy / fy) / d;
+    Some([pa as f32, pb as f32, pc as f32])
+}
+
+fn push_setup(out: &mut Vec<Setup>, v: &[Vector3<f32>; 3], tri: u32, intr: &Intrinsics, plane: [f32; 3]) {
     let mut x = [0.0f32; 3];
     let mut y = [0.0f32; 3];
-    let mut iz = [0.0f32; 3];
     for i in 0..3 {
         let inv = 1.0 / v[i].z;
         x[i] = intr.fx * v[i].x * inv + intr.cx;
         y[i] = intr.fy * v[i].y * inv + intr.cy;
-        iz[i] = inv;
     }
     let (w, h) = (intr.width as f32, intr.height as f32);
     let min_x = x[0].min(x[1]).min(x[2]);
@@ -281,15 +301,13 @@ fn push_setup(out: &mut Vec<Setup>, v: &[Vector3<f32>; 3], tri: u32, intr: &Intr
     if max_x < 0.0 || max_y < 0.0 || min_x > w || min_y > h || !(min_x.is_finite() && max_x.is_finite() && min_y.is_finite() && max_y.is_finite()) {
         return;
     }
-    let mut area = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0]);
+    let area = (x[1] - x[0]) * (y[2] - y[0]) - (x[2] - x[0]) * (y[1] - y[0]);
     if area.abs() < 1e-12 {
         return;
     }
     if area < 0.0 {
         x.swap(1, 2);
         y.swap(1, 2);
-        iz.swap(1, 2);
-        area = -area;
     }
     // Pixel centres covered: px + 0.5 in [min_x, max_x].
     let bx0 = ((min_x - 0.5).ceil().max(0.0)) as i32;
@@ -299,12 +317,7 @@ fn push_setup(out: &mut Vec<Setup>, v: &[Vector3<f32>; 3], tri: u32, intr: &Intr
     if bx1 < bx0 || by1 < by0 {
         return;
     }
-    // 1/z as a plane over the screen.
-    let inv_area = 1.0 / area;
-    let a = ((iz[1] - iz[0]) * (y[2] - y[0]) - (iz[2] - iz[0]) * (y[1] - y[0])) * inv_area;
-    let b = ((iz[2] - iz[0]) * (x[1] - x[0]) - (iz[1] - iz[0]) * (x[2] - x[0])) * inv_area;
-    let c = iz[0] - a * x[0] - b * y[0];
-    out.push(Setup { x, y, iz: [a, b, c], tri, bbox: [bx0, by0, bx1, by1] });
+    out.push(Setup { x, y, iz: plane, tri, bbox: [bx0, by0, bx1, by1] });
 }
 
 /// Rasterises one triangle into the rows `y_lo..=y_hi` of a strip buffer.
