@@ -5,18 +5,23 @@
 //!   collision-free point along the step (bisection to 1 mm), so the agent never slides.
 //! - [`NavGrid`]: 5 cm cells; a cell is navigable when its centre is on the floor and the disc
 //!   of the agent radius around it touches no obstacle (the same test the agent's motion uses).
-//! - Geodesic distances: Dijkstra over a 16-neighbourhood (the 8 king moves plus the 8 knight
-//!   moves (1,2), each knight move needing both cells it passes to be navigable). In open space
-//!   its path length exceeds the Euclidean distance by at most 2.7% (worst at 13.3 deg off an
-//!   axis; 8-neighbour Dijkstra would be 8.2%), see the tests for measured numbers. Distances
-//!   between continuous points add the exact offsets from the points to their cell centres.
+//! - Geodesic distances ([`GeodesicMethod::AnyAngle`], the default): Basic Theta* over the grid
+//!   from any number of sources: 8-neighbour expansion where a cell may link straight to its
+//!   parent's parent when the agent's disc can slide along that segment (cell walk, or exactly
+//!   against the obstacle rectangles). Paths are polylines through cell centres, so in open space
+//!   distances equal the Euclidean ones (measured max relative excess < 1e-5), and around corners
+//!   the only loss is the 5 cm quantisation of where the path may bend: +0.8% on an L-shaped
+//!   corridor and +1.1% on a door detour against hand-computed exact lengths (tests/motion.rs).
+//!   Continuous points attach to the cells within 0.1 m they see directly.
+//!   [`GeodesicMethod::Dijkstra16`] (king + knight moves) is kept as a reference: up to 2.7%
+//!   longer than Euclidean in open space, +2.1% (L corridor) / +3.2% (door) on the two layouts.
 
 use crate::scene::{Floor, Rect, Scene};
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
 /// Obstacle rectangles with a bucket grid for fast disc queries.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Collider {
     rects: Vec<Rect>,
     origin: [f32; 2],
@@ -125,6 +130,75 @@ impl Collider {
     pub fn rects(&self) -> &[Rect] {
         &self.rects
     }
+
+    /// True when a disc of `radius` can slide along the straight segment a -> b: every point of
+    /// it is on the floor (checked every 2.5 cm) and at least `radius` from every obstacle (exact).
+    #[must_use]
+    pub fn segment_free(&self, a: [f32; 2], b: [f32; 2], radius: f32) -> bool {
+        let len = (b[0] - a[0]).hypot(b[1] - a[1]);
+        let n = (len / 0.025).ceil().max(1.0) as usize;
+        let mut seen: Vec<u32> = Vec::new();
+        let samples_per_bucket = (len / (0.5 * self.bucket_m)).ceil().max(1.0) as usize;
+        for s in 0..=n {
+            let t = s as f32 / n as f32;
+            if !self.floor.contains([a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t]) {
+                return false;
+            }
+        }
+        for s in 0..=samples_per_bucket {
+            let t = s as f32 / samples_per_bucket as f32;
+            let p = [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
+            let (ci, cj) = Self::cell(self.origin, self.bucket_m, self.nx, self.nz, p);
+            for j in cj.saturating_sub(1)..=(cj + 1).min(self.nz - 1) {
+                for i in ci.saturating_sub(1)..=(ci + 1).min(self.nx - 1) {
+                    seen.extend_from_slice(&self.buckets[j * self.nx + i]);
+                }
+            }
+        }
+        seen.sort_unstable();
+        seen.dedup();
+        seen.iter().all(|&k| segment_rect_distance(a, b, &self.rects[k as usize]) >= radius)
+    }
+}
+
+fn point_segment_distance(p: [f32; 2], a: [f32; 2], b: [f32; 2]) -> f32 {
+    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = dx * dx + dz * dz;
+    let t = if l2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dz) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dz)
+}
+
+/// Exact distance between a segment and a rectangle in the plane (0 when they intersect).
+#[must_use]
+pub fn segment_rect_distance(a: [f32; 2], b: [f32; 2], r: &Rect) -> f32 {
+    // Liang-Barsky clip: does the segment enter the rectangle?
+    let (dx, dz) = (b[0] - a[0], b[1] - a[1]);
+    let (mut t0, mut t1) = (0.0f32, 1.0f32);
+    let mut inside = true;
+    for (p, q) in [(-dx, a[0] - r.min[0]), (dx, r.max[0] - a[0]), (-dz, a[1] - r.min[1]), (dz, r.max[1] - a[1])] {
+        if p == 0.0 {
+            if q < 0.0 {
+                inside = false;
+                break;
+            }
+        } else {
+            let t = q / p;
+            if p < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+        }
+    }
+    if inside && t0 <= t1 {
+        return 0.0;
+    }
+    let corners = [[r.min[0], r.min[1]], [r.max[0], r.min[1]], [r.max[0], r.max[1]], [r.min[0], r.max[1]]];
+    let mut d = r.distance_to(a).min(r.distance_to(b));
+    for c in corners {
+        d = d.min(point_segment_distance(c, a, b));
+    }
+    d
 }
 
 /// Navigability grid over the floor plane. Cell (i, j) has its centre at
@@ -139,6 +213,20 @@ pub struct NavGrid {
     /// Connected component (8-connected) id per navigable cell; `u32::MAX` elsewhere.
     pub island: Vec<u32>,
     pub island_sizes: Vec<usize>,
+    pub method: GeodesicMethod,
+    /// The collider and radius the grid was built from; any-angle shortcuts that the cell test
+    /// rejects are re-checked exactly against it.
+    pub collider: Option<(Collider, f32)>,
+}
+
+/// How geodesic distance fields are computed on the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum GeodesicMethod {
+    /// Any-angle paths (Lazy Theta*, 8-neighbour expansion with line-of-sight shortcuts).
+    #[default]
+    AnyAngle,
+    /// Dijkstra over king + knight moves (16 neighbours); up to 2.7% longer than Euclidean in open space.
+    Dijkstra16,
 }
 
 /// A distance field: geodesic metres from a set of sources to every cell (`f32::INFINITY` where
@@ -177,7 +265,7 @@ impl NavGrid {
                 collider.disc_free(p, radius_m)
             })
             .collect();
-        let mut g = Self { origin, cell_m, width, height, navigable, island: Vec::new(), island_sizes: Vec::new() };
+        let mut g = Self { origin, cell_m, width, height, navigable, island: Vec::new(), island_sizes: Vec::new(), method: GeodesicMethod::default(), collider: Some((collider.clone(), radius_m)) };
         g.label_islands();
         g
     }
@@ -281,6 +369,117 @@ impl NavGrid {
     /// nearest to (`u32::MAX` where unreachable).
     #[must_use]
     pub fn distance_field_labelled(&self, sources: &[(usize, f32)], labels: &[u32]) -> (DistanceField, Vec<u32>) {
+        match self.method {
+            GeodesicMethod::AnyAngle => self.any_angle_field(sources, labels),
+            GeodesicMethod::Dijkstra16 => self.dijkstra16_field(sources, labels),
+        }
+    }
+
+    /// True when the straight segment between the centres of cells `a` and `b` only passes
+    /// through navigable cells (Amanatides-Woo traversal; passing exactly through a cell corner
+    /// needs both cells beside it).
+    #[must_use]
+    pub fn line_of_sight(&self, a: usize, b: usize) -> bool {
+        let w = self.width as i64;
+        let (mut i, mut j) = ((a as i64) % w, (a as i64) / w);
+        let (i1, j1) = ((b as i64) % w, (b as i64) / w);
+        let (dx, dy) = ((i1 - i) as f64, (j1 - j) as f64);
+        let (sx, sy) = (dx.signum() as i64, dy.signum() as i64);
+        let t_dx = if dx == 0.0 { f64::INFINITY } else { 1.0 / dx.abs() };
+        let t_dy = if dy == 0.0 { f64::INFINITY } else { 1.0 / dy.abs() };
+        // From a cell centre the first boundary is half a cell away.
+        let (mut tx, mut ty) = (0.5 * t_dx, 0.5 * t_dy);
+        let nav = |i: i64, j: i64| self.index(i, j).is_some_and(|k| self.navigable[k]);
+        loop {
+            if !nav(i, j) {
+                return false;
+            }
+            if i == i1 && j == j1 {
+                return true;
+            }
+            if (tx - ty).abs() < 1e-9 {
+                if !nav(i + sx, j) || !nav(i, j + sy) {
+                    return false;
+                }
+                i += sx;
+                j += sy;
+                tx += t_dx;
+                ty += t_dy;
+            } else if tx < ty {
+                i += sx;
+                tx += t_dx;
+            } else {
+                j += sy;
+                ty += t_dy;
+            }
+        }
+    }
+
+    /// Line of sight between two cell centres for the agent: the cell walk, or failing that the
+    /// exact disc sweep against the obstacles.
+    fn sees(&self, a: usize, b: usize) -> bool {
+        self.line_of_sight(a, b) || self.collider.as_ref().is_some_and(|(c, r)| c.segment_free(self.centre(a), self.centre(b), *r))
+    }
+
+    /// Basic Theta* (Nash, Koenig et al. 2007) from many sources: any-angle paths; a cell's
+    /// parent is the farthest point of its path it sees directly.
+    fn any_angle_field(&self, sources: &[(usize, f32)], labels: &[u32]) -> (DistanceField, Vec<u32>) {
+        let n = self.navigable.len();
+        let mut g = vec![f32::INFINITY; n];
+        let mut label = vec![u32::MAX; n];
+        let mut parent = vec![u32::MAX; n];
+        let mut closed = vec![false; n];
+        let mut heap = BinaryHeap::new();
+        for (&(k, d0), &l) in sources.iter().zip(labels) {
+            if k < n && self.navigable[k] && (d0 < g[k] || (d0 == g[k] && l < label[k])) {
+                g[k] = d0;
+                label[k] = l;
+                parent[k] = k as u32;
+                heap.push(Node(d0, k as u32));
+            }
+        }
+        let w = self.width as i64;
+        let c = self.cell_m;
+        let dist = |a: usize, b: usize| {
+            let (ai, aj, bi, bj) = ((a as i64 % w) as f32, (a as i64 / w) as f32, (b as i64 % w) as f32, (b as i64 / w) as f32);
+            c * (ai - bi).hypot(aj - bj)
+        };
+        const NEIGHBOURS: [(i64, i64); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+        let step_ok = |i: i64, j: i64, di: i64, dj: i64| {
+            let free = |a: i64, b: i64| self.index(i + a, j + b).is_some_and(|m| self.navigable[m]);
+            free(di, dj) && (di == 0 || dj == 0 || (free(di, 0) && free(0, dj)))
+        };
+        while let Some(Node(d, k)) = heap.pop() {
+            let k = k as usize;
+            if closed[k] || d > g[k] {
+                continue;
+            }
+            let (i, j) = ((k as i64) % w, (k as i64) / w);
+            closed[k] = true;
+            let pk = parent[k] as usize;
+            for (di, dj) in NEIGHBOURS {
+                if !step_ok(i, j, di, dj) {
+                    continue;
+                }
+                let Some(m) = self.index(i + di, j + dj) else { continue };
+                if closed[m] {
+                    continue;
+                }
+                // Basic Theta*: go straight from k's parent when it sees m, else via k.
+                let via_parent = g[pk] + dist(pk, m);
+                let (cand, par) = if via_parent < g[m] && (pk == k || self.sees(pk, m)) { (via_parent, pk) } else { (g[k] + dist(k, m), k) };
+                if cand < g[m] {
+                    g[m] = cand;
+                    parent[m] = par as u32;
+                    label[m] = label[k];
+                    heap.push(Node(cand, m as u32));
+                }
+            }
+        }
+        (DistanceField { distance_m: g }, label)
+    }
+
+    fn dijkstra16_field(&self, sources: &[(usize, f32)], labels: &[u32]) -> (DistanceField, Vec<u32>) {
         let mut dist = vec![f32::INFINITY; self.navigable.len()];
         let mut label = vec![u32::MAX; self.navigable.len()];
         let mut heap = BinaryHeap::new();
@@ -334,24 +533,53 @@ impl NavGrid {
         (DistanceField { distance_m: dist }, label)
     }
 
-    /// Geodesic distance between two floor points; `None` when either is off the grid or they
-    /// are not connected. Each point is attached to its nearest navigable cell (within 0.3 m).
+    /// The navigable cells a continuous floor point attaches to, with the straight distance to
+    /// each: cells whose centre is within 0.1 m and reachable in a straight line, or else the
+    /// nearest navigable cell within 0.3 m.
     #[must_use]
-    pub fn geodesic_distance(&self, a: [f32; 2], b: [f32; 2]) -> Option<f32> {
-        let ka = self.nearest_navigable(a, 0.3)?;
-        let kb = self.nearest_navigable(b, 0.3)?;
-        let ca = self.centre(ka);
-        let f = self.distance_field(&[(ka, (ca[0] - a[0]).hypot(ca[1] - a[1]))]);
-        self.lookup(&f, b).filter(|_| kb < self.navigable.len())
+    pub fn attach(&self, p: [f32; 2]) -> Vec<(usize, f32)> {
+        let mut out = Vec::new();
+        let ci = ((p[0] - self.origin[0]) / self.cell_m).floor() as i64;
+        let cj = ((p[1] - self.origin[1]) / self.cell_m).floor() as i64;
+        for dj in -2..=2 {
+            for di in -2..=2 {
+                if let Some(k) = self.index(ci + di, cj + dj)
+                    && self.navigable[k]
+                {
+                    let c = self.centre(k);
+                    let d = (c[0] - p[0]).hypot(c[1] - p[1]);
+                    if d <= 0.1 && self.collider.as_ref().is_none_or(|(col, r)| col.segment_free(p, c, *r)) {
+                        out.push((k, d));
+                    }
+                }
+            }
+        }
+        if out.is_empty()
+            && let Some(k) = self.nearest_navigable(p, 0.3)
+        {
+            let c = self.centre(k);
+            out.push((k, (c[0] - p[0]).hypot(c[1] - p[1])));
+        }
+        out
     }
 
-    /// Distance at a continuous point from a field: the nearest navigable cell's value plus the
-    /// offset to its centre (`None` when unreachable or off the grid).
+    /// Geodesic distance between two floor points; `None` when either is off the grid or they
+    /// are not connected.
+    #[must_use]
+    pub fn geodesic_distance(&self, a: [f32; 2], b: [f32; 2]) -> Option<f32> {
+        let src = self.attach(a);
+        if src.is_empty() {
+            return None;
+        }
+        let f = self.distance_field(&src);
+        self.lookup(&f, b)
+    }
+
+    /// Distance at a continuous point from a field: the best attached cell's value plus the
+    /// straight distance to it (`None` when unreachable or off the grid).
     #[must_use]
     pub fn lookup(&self, f: &DistanceField, p: [f32; 2]) -> Option<f32> {
-        let k = self.nearest_navigable(p, 0.3)?;
-        let c = self.centre(k);
-        let d = f.distance_m[k] + (c[0] - p[0]).hypot(c[1] - p[1]);
+        let d = self.attach(p).iter().map(|&(k, d)| f.distance_m[k] + d).fold(f32::INFINITY, f32::min);
         d.is_finite().then_some(d)
     }
 }
@@ -378,7 +606,8 @@ mod tests {
     #[test]
     fn open_space_error_is_bounded() {
         let c = open(10.0, 10.0);
-        let g = NavGrid::build(&c, 0.18, 0.05);
+        let mut g = NavGrid::build(&c, 0.18, 0.05);
+        g.method = GeodesicMethod::Dijkstra16;
         let a = [5.025, 5.025];
         let ka = g.cell_of(a).unwrap();
         let f = g.distance_field(&[(ka, 0.0)]);
