@@ -1,0 +1,221 @@
+//! Mesh scenes: the real PLY and GLB files load, render and give a navigable floor that agrees
+//! with Habitat's own top-down navigability; bad files give clear errors.
+
+mod common;
+
+use gsnav_renderer::camera::PinholeCamera;
+use gsnav_renderer::data::data_dir_or_skip;
+use gsnav_sim::env::{AgentState, Env, world_from_camera};
+use gsnav_sim::meshio::{MeshError, MeshSceneOptions, UpAxis, load_mesh, load_mesh_scene};
+use gsnav_sim::nav::{Collider, NavGrid};
+use gsnav_sim::{AgentConfig, SensorConfig};
+use nalgebra::Point3;
+use std::sync::Arc;
+
+fn z_up() -> MeshSceneOptions {
+    MeshSceneOptions { up: UpAxis::Z, ..MeshSceneOptions::default() }
+}
+
+/// Reads a 2-D boolean .npy (Habitat's top-down maps are Fortran-ordered `|b1`).
+fn read_npy_bool(path: &std::path::Path) -> (usize, usize, Vec<bool>) {
+    let b = std::fs::read(path).unwrap();
+    assert_eq!(&b[..6], b"\x93NUMPY");
+    let hl = u16::from_le_bytes([b[8], b[9]]) as usize;
+    let header = std::str::from_utf8(&b[10..10 + hl]).unwrap();
+    assert!(header.contains("'|b1'"), "{header}");
+    let fortran = header.contains("'fortran_order': True");
+    let shape: Vec<usize> = header.split("'shape': (").nth(1).unwrap().split(')').next().unwrap().split(',').filter_map(|s| s.trim().parse().ok()).collect();
+    let (rows, cols) = (shape[0], shape[1]);
+    let data = &b[10 + hl..];
+    let mut out = vec![false; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            out[r * cols + c] = data[if fortran { c * rows + r } else { r * cols + c }] != 0;
+        }
+    }
+    (rows, cols, out)
+}
+
+#[test]
+fn real_meshes_load_with_their_element_counts() {
+    let Some(root) = data_dir_or_skip("real PLY/GLB meshes") else { return };
+    let vg = load_mesh(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply")).unwrap();
+    assert_eq!(vg.positions.len(), 12_064);
+    assert!(vg.triangles.len() >= 11_272);
+    assert!(vg.colours.is_none(), "the van-gogh PLY has normals and uv, no colours");
+    let office = load_mesh(&root.join("rgbd/replica_office0/office0_mesh.ply")).unwrap();
+    assert_eq!(office.positions.len(), 25_149);
+    assert_eq!(office.triangles.len(), 50_000);
+    let cols = office.colours.as_ref().unwrap();
+    assert!(cols.iter().any(|c| c[0] != c[2]), "vertex colours are read");
+    // GLB triangle counts from the files' accessors (python3 json + struct).
+    let chair = load_mesh(&root.join("meshes/habitat_sim/chair.glb")).unwrap();
+    assert_eq!(chair.triangles.len(), 1008);
+    let stage = load_mesh(&root.join("meshes/habitat_sim/stage_floor1.glb")).unwrap();
+    assert_eq!(stage.triangles.len(), 2048);
+    let room = load_mesh(&root.join("meshes/habitat_sim/simple_room.glb")).unwrap();
+    assert!(room.triangles.len() >= 84);
+    // The stage's material colour (baseColorFactor 0.425, 0.8, 0.531) reaches the vertices.
+    let c = stage.colours.as_ref().unwrap()[0];
+    assert!((c[0] - 0.4249).abs() < 1e-3 && (c[1] - 0.8).abs() < 1e-3);
+}
+
+#[test]
+fn van_gogh_navigability_agrees_with_habitats_topdown_map() {
+    let Some(root) = data_dir_or_skip("van-gogh room vs Habitat top-down map") else { return };
+    let scene = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
+    // Habitat's test map: 0.1 m cells, navmesh agent radius 0.1 m (habitat-sim's default).
+    let (rows, cols, cells) = read_npy_bool(&root.join("habitat/topdown/van-gogh-room_topdown_binary.npy"));
+    let habitat_area = cells.iter().filter(|&&c| c).count() as f32 * 0.01;
+    let c = Collider::from_scene(&scene);
+    let g = NavGrid::build(&c, 0.1, 0.05);
+    let island = g.largest_island().unwrap();
+    let ours: Vec<usize> = (0..g.navigable.len()).filter(|&k| g.island[k] == island).collect();
+    let area = ours.len() as f32 * 0.05 * 0.05;
+    let (mut x0, mut x1, mut z0, mut z1) = (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
+    for &k in &ours {
+        let p = g.centre(k);
+        (x0, x1, z0, z1) = (x0.min(p[0]), x1.max(p[0]), z0.min(p[1]), z1.max(p[1]));
+    }
+    eprintln!("navigable: gsnav {area:.2} m^2 over {:.2} x {:.2} m, Habitat {habitat_area:.2} m^2 over a {rows} x {cols} grid at 0.1 m", x1 - x0, z1 - z0);
+    assert!((area / habitat_area - 1.0).abs() < 0.25, "{area} vs {habitat_area}");
+    // Shape: our cells pooled to 0.1 m (navigable when 2 of 4 are), aligned with Habitat's map by
+    // the corner of the navigable bounding box, best of the 8 axis flips/transposes and shifts of
+    // up to 2 cells (the map's origin is not stored).
+    let nx = ((x1 - x0) / 0.1).ceil() as usize + 1;
+    let nz = ((z1 - z0) / 0.1).ceil() as usize + 1;
+    let mut pooled = vec![0u8; nx * nz];
+    for &k in &ours {
+        let p = g.centre(k);
+        pooled[((p[1] - z0) / 0.1) as usize * nx + ((p[0] - x0) / 0.1) as usize] += 1;
+    }
+    let mine: Vec<(i64, i64)> = (0..nx * nz).filter(|&k| pooled[k] >= 2).map(|k| ((k % nx) as i64, (k / nx) as i64)).collect();
+    let theirs: Vec<(i64, i64)> = (0..rows * cols).filter(|&k| cells[k]).map(|k| ((k % cols) as i64, (k / cols) as i64)).collect();
+    let norm = |v: &[(i64, i64)]| -> Vec<(i64, i64)> {
+        let (mx, my) = (v.iter().map(|p| p.0).min().unwrap(), v.iter().map(|p| p.1).min().unwrap());
+        v.iter().map(|p| (p.0 - mx, p.1 - my)).collect()
+    };
+    let theirs: std::collections::HashSet<(i64, i64)> = norm(&theirs).into_iter().collect();
+    let mut best = 0.0f32;
+    for variant in 0..8 {
+        let t: Vec<(i64, i64)> = mine
+            .iter()
+            .map(|&(x, y)| {
+                let (x, y) = if variant & 4 != 0 { (y, x) } else { (x, y) };
+                (if variant & 1 != 0 { -x } else { x }, if variant & 2 != 0 { -y } else { y })
+            })
+            .collect();
+        let t = norm(&t);
+        for dx in -2..=2 {
+            for dy in -2..=2 {
+                let inter = t.iter().filter(|p| theirs.contains(&(p.0 + dx, p.1 + dy))).count();
+                let iou = inter as f32 / (t.len() + theirs.len() - inter) as f32;
+                best = best.max(iou);
+            }
+        }
+    }
+    eprintln!("navigable-area IoU with Habitat's top-down map: {best:.3}");
+    assert!(best > 0.75, "IoU {best}");
+}
+
+#[test]
+fn mesh_scenes_render_with_depth_on_their_surfaces() {
+    let Some(root) = data_dir_or_skip("rendering real meshes") else { return };
+    for (file, opts) in [("meshes/habitat_sim/van-gogh-room.mesh.ply", z_up()), ("rgbd/replica_office0/office0_mesh.ply", z_up())] {
+        let scene = Arc::new(load_mesh_scene(&root.join(file), None, &opts).unwrap());
+        let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
+        let states = common::states(&env, 3, 4);
+        let mesh = &scene.mesh;
+        let mut hit = 0usize;
+        let mut total = 0usize;
+        for s in states {
+            let s = AgentState { position: Point3::new(s.position.x, scene.floor_y_m, s.position.z), ..s };
+            let obs = env.reset_to(s).unwrap();
+            total += obs.semantic.as_ref().unwrap().len();
+            hit += obs.semantic.as_ref().unwrap().data.iter().filter(|&&i| i != 0).count();
+            // A few unprojected pixels lie on the mesh (nearest triangle by brute force).
+            let cam = PinholeCamera { world_from_camera: world_from_camera(&s, 0.88), intrinsics: env.sensor_cfg.intrinsics() };
+            for (x, y) in [(80u32, 60u32), (20, 100), (140, 30), (100, 90)] {
+                let d = *obs.depth.get(x, y).unwrap();
+                if d == 0.0 {
+                    continue;
+                }
+                let p = cam.world_from_camera * Point3::from(cam.intrinsics.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
+                let e = (0..mesh.triangles.len())
+                    .map(|t| {
+                        let [a, b, c] = mesh.corners(t);
+                        let n = (b - a).cross(&(c - a));
+                        if n.norm() == 0.0 {
+                            return f32::INFINITY;
+                        }
+                        let n = n.normalize();
+                        // Plane distance, counted only when the foot point is inside the triangle.
+                        let dist = (p - a).dot(&n);
+                        let q = p - n * dist;
+                        let inside = [(a, b), (b, c), (c, a)].iter().all(|(u, v)| (v - u).cross(&(q - u)).dot(&n) >= -1e-6);
+                        if inside { dist.abs() } else { f32::INFINITY }
+                    })
+                    .fold(f32::INFINITY, f32::min);
+                assert!(e < 0.01, "{file}: pixel {x},{y} is {e} m off the mesh");
+            }
+        }
+        eprintln!("{file}: {:.3} of pixels hit geometry", hit as f32 / total as f32);
+        assert!(hit as f32 > 0.9 * total as f32);
+    }
+}
+
+#[test]
+fn bad_mesh_files_give_clear_errors() {
+    let write = |name: &str, bytes: &[u8]| {
+        let p = common::temp_path(name);
+        std::fs::write(&p, bytes).unwrap();
+        p
+    };
+    let msg = |r: Result<gsnav_sim::mesh::TriangleMesh, MeshError>| r.unwrap_err().to_string();
+    let truncated = write("trunc.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n\x00\x00\x00\x00");
+    assert!(msg(load_mesh(&truncated)).contains("truncated"), "{}", msg(load_mesh(&truncated)));
+    let not_ply = write("junk.ply", b"hello world, not a mesh");
+    assert!(msg(load_mesh(&not_ply)).contains("not a valid PLY"));
+    let bad_index = write("idx.ply", b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n");
+    assert!(msg(load_mesh(&bad_index)).contains("indexes vertex"), "{}", msg(load_mesh(&bad_index)));
+    let bad_obj = write("bad.obj", b"v 0 0 0\nv 1 0 0\nf 1 2 9\n");
+    assert!(msg(load_mesh(&bad_obj)).contains("out of range"));
+    let bad_glb = write("bad.glb", b"glTX\x02\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00\x00");
+    assert!(msg(load_mesh(&bad_glb)).contains("magic"));
+    let ext = write("mesh.stl", b"solid");
+    assert!(matches!(load_mesh(&ext), Err(MeshError::Extension { .. })));
+    assert!(matches!(load_mesh(std::path::Path::new("/nonexistent/x.ply")), Err(MeshError::Io { .. })));
+    // A good ASCII PLY and OBJ (a unit square) load.
+    let ok = write("ok.ply", b"ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\nproperty uchar red\nproperty uchar green\nproperty uchar blue\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0 255 0 0\n1 0 0 255 0 0\n1 0 1 255 0 0\n0 0 1 255 0 0\n4 0 1 2 3\n");
+    let m = load_mesh(&ok).unwrap();
+    assert_eq!((m.positions.len(), m.triangles.len()), (4, 2));
+    assert_eq!(m.colours.as_ref().unwrap()[0], [1.0, 0.0, 0.0]);
+    let obj = write("ok.obj", b"# square\nv 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1/1/1 2/2/2 3/3/3 4/4/4\nf -4 -3 -2\n");
+    let m = load_mesh(&obj).unwrap();
+    assert_eq!(m.triangles.len(), 3);
+    assert_eq!(m.triangles[2], [0, 1, 2]);
+    // An objects file with an inverted box is rejected with its category named.
+    let objects = write("objs.json", br#"[{"category": "bed", "min": [0, 0, 0], "max": [1, -1, 1]}]"#);
+    let e = load_mesh_scene(&ok, Some(&objects), &MeshSceneOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("bed"), "{e}");
+}
+
+#[test]
+fn objects_file_gives_semantic_ids_and_goals() {
+    let Some(root) = data_dir_or_skip("van-gogh objects") else { return };
+    // A box around the bed region (Y-up frame, read off `gsnav sim map --mesh ... --up z`).
+    let p = common::temp_path("vg_objects.json");
+    let scene0 = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
+    let b = scene0.mesh.bounds();
+    let bed = serde_json::json!([{ "category": "bed", "min": [b.min.x, b.min.y, b.min.z], "max": [b.min.x + 1.0, b.min.y + 1.0, b.min.z + 1.0] }]);
+    std::fs::write(&p, bed.to_string()).unwrap();
+    let scene = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), Some(&p), &z_up()).unwrap();
+    let inst = scene.objects_of("bed").next().unwrap();
+    let n = scene.mesh.tri_instance.iter().filter(|&&i| i == inst.id).count();
+    assert!(n > 0, "some triangles fall in the box");
+    let centroid_inside = (0..scene.mesh.triangles.len()).filter(|&t| scene.mesh.tri_instance[t] == inst.id).all(|t| {
+        let [a, b2, c] = scene.mesh.corners(t);
+        inst.aabb.distance_to(&Point3::from((a.coords + b2.coords + c.coords) / 3.0)) <= 0.02 + 1e-6
+    });
+    assert!(centroid_inside);
+}
