@@ -10,6 +10,7 @@ pub mod camera;
 pub mod data;
 pub mod gaussians;
 pub mod image;
+pub mod loss;
 pub mod math;
 pub mod ply;
 pub mod raster;
