@@ -208,7 +208,7 @@ pub fn write_dataset(path: &Path, d: &ObjectNavDataset) -> Result<(), DatasetErr
     let io = |source| DatasetError::Io { path: name.clone(), source };
     let f = std::fs::File::create(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(f);
-    if name.ends_with(".gz") {
+    if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz")) {
         let mut gz = flate2::write::GzEncoder::new(w, flate2::Compression::default());
         gz.write_all(&json).map_err(|source| DatasetError::Io { path: name.clone(), source })?;
         gz.finish().map_err(|source| DatasetError::Io { path: name.clone(), source })?;
@@ -221,7 +221,7 @@ pub fn write_dataset(path: &Path, d: &ObjectNavDataset) -> Result<(), DatasetErr
 /// Reads a Habitat split: the top-level file plus every `content/*.json.gz` beside it, merged.
 pub fn load_split(top: &Path) -> Result<ObjectNavDataset, DatasetError> {
     let mut d = read_dataset(top)?;
-    let content = top.parent().map(|p| p.join("content")).unwrap_or_else(|| PathBuf::from("content"));
+    let content = top.parent().map_or_else(|| PathBuf::from("content"), |p| p.join("content"));
     if content.is_dir() {
         let mut files: Vec<PathBuf> = std::fs::read_dir(&content)
             .map_err(|source| DatasetError::Io { path: content.display().to_string(), source })?

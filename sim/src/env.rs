@@ -355,7 +355,7 @@ mod tests {
             assert!((xyzw_to_yaw(yaw_to_xyzw(yaw)) - yaw).abs() < 1e-5);
         }
         // Habitat: rotation [0, 0.7071, 0, 0.7071] is +90 deg about Y (facing -X).
-        assert!((xyzw_to_yaw([0.0, 0.707_106_8, 0.0, 0.707_106_8]) - std::f32::consts::FRAC_PI_2).abs() < 1e-5);
+        assert!((xyzw_to_yaw([0.0, std::f32::consts::FRAC_1_SQRT_2, 0.0, std::f32::consts::FRAC_1_SQRT_2]) - std::f32::consts::FRAC_PI_2).abs() < 1e-5);
         assert!((yaw_towards([0.0, 0.0], [-1.0, 0.0]) - std::f32::consts::FRAC_PI_2).abs() < 1e-6);
     }
 }

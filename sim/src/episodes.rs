@@ -232,7 +232,7 @@ pub struct Episode {
 /// Samples up to `n` episodes (fewer when the scene cannot provide them within the tries).
 #[must_use]
 pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &EpisodeConfig) -> Vec<Episode> {
-    let mut rng = SplitMix64::new(seed ^ 0x0b1e_c7_a5_e9);
+    let mut rng = SplitMix64::new(seed ^ 0x000b_1ec7_a5e9);
     let cats = goals.reachable_categories();
     let mut out = Vec::new();
     if cats.is_empty() {

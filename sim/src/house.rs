@@ -420,7 +420,7 @@ impl Builder<'_> {
 
 /// The footprint a piece covers when placed (world rectangle).
 fn footprint(piece: &Piece, at: [f32; 2], quarter_turns: u32) -> Rect {
-    let (hw, hd) = if quarter_turns % 2 == 0 { (piece.half_w, piece.half_d) } else { (piece.half_d, piece.half_w) };
+    let (hw, hd) = if quarter_turns.is_multiple_of(2) { (piece.half_w, piece.half_d) } else { (piece.half_d, piece.half_w) };
     Rect::new(at[0] - hw, at[1] - hd, at[0] + hw, at[1] + hd)
 }
 
@@ -445,7 +445,7 @@ impl RoomSpace {
             let side = rng.below(4);
             // Back (+z local) toward: 0 = +z wall (no turn), 1 = +x wall, 2 = -z wall, 3 = -x wall.
             let turns = side as u32;
-            let (hw, hd) = if turns % 2 == 0 { (piece.half_w, piece.half_d) } else { (piece.half_d, piece.half_w) };
+            let (hw, hd) = if turns.is_multiple_of(2) { (piece.half_w, piece.half_d) } else { (piece.half_d, piece.half_w) };
             let i = &self.inner;
             let at = match side {
                 0 => [rng.range(i.min[0] + hw, (i.max[0] - hw).max(i.min[0] + hw)), i.max[1] - hd - gap],

@@ -206,7 +206,7 @@ pub fn read_ply(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
                 let el = elements.last_mut().ok_or_else(|| e("property before any element"))?;
                 el.props.push(Prop { name: (*name).to_owned(), scalar: Scalar::parse(s).ok_or_else(|| e(&format!("unknown type '{s}'")))?, list: None });
             }
-            [] | ["comment", ..] | ["obj_info", ..] => {}
+            [] | ["comment" | "obj_info", ..] => {}
             other => return Err(e(&format!("unexpected header line '{}'", other.join(" ")))),
         }
     }

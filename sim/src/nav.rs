@@ -250,6 +250,8 @@ impl Ord for Node {
     }
 }
 
+const NEIGHBOURS: [(i64, i64); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
+
 impl NavGrid {
     /// Builds the grid for an agent of `radius_m` from a collider (cells of `cell_m`).
     #[must_use]
@@ -444,7 +446,6 @@ impl NavGrid {
             let (ai, aj, bi, bj) = ((a as i64 % w) as f32, (a as i64 / w) as f32, (b as i64 % w) as f32, (b as i64 / w) as f32);
             c * (ai - bi).hypot(aj - bj)
         };
-        const NEIGHBOURS: [(i64, i64); 8] = [(1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)];
         let step_ok = |i: i64, j: i64, di: i64, dj: i64| {
             let free = |a: i64, b: i64| self.index(i + a, j + b).is_some_and(|m| self.navigable[m]);
             free(di, dj) && (di == 0 || dj == 0 || (free(di, 0) && free(0, dj)))

@@ -445,7 +445,7 @@ pub fn pattern_colour(m: &Material, p: &Point3<f32>, n: &Vector3<f32>) -> [f32; 
             let ft = t / width_m - row;
             let fs = (s + off) / length_m - col;
             let k = 0.82 + 0.3 * hash2(row as i32, col as i32, 5);
-            let grain = 1.0 + 0.03 * (s * 23.0 + 6.283 * hash2(row as i32, col as i32, 9)).sin();
+            let grain = 1.0 + 0.03 * (s * 23.0 + std::f32::consts::TAU * hash2(row as i32, col as i32, 9)).sin();
             let gap = if ft < 0.04 || fs < 0.006 { 0.55 } else { 1.0 };
             base.map(|c| c * k * grain * gap)
         }

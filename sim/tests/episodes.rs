@@ -44,7 +44,7 @@ fn view_points_are_navigable_near_the_box_and_see_the_object_when_rendered() {
     let env = common::house_env(2, 160, 120);
     let cfg = EpisodeConfig::default();
     let goals = SceneGoals::compute(&env, &cfg);
-    let (mut checked, mut seen) = (0, 0);
+    let (mut checked, mut seen) = (0u32, 0u32);
     for objs in goals.objects.values() {
         for o in objs {
             let foot = Rect::from_aabb(&o.aabb);
@@ -61,13 +61,13 @@ fn view_points_are_navigable_near_the_box_and_see_the_object_when_rendered() {
                 let cam = PinholeCamera { world_from_camera: world_from_camera(&s, 0.88), intrinsics: env.sensor_cfg.intrinsics() };
                 let f = env.render(&cam).unwrap();
                 checked += 1;
-                seen += usize::from(f.semantic.data.contains(&o.instance_id));
+                seen += u32::from(f.semantic.data.contains(&o.instance_id));
             }
         }
     }
     eprintln!("{seen} of {checked} sampled view points show their object when rendered");
     assert!(checked > 50);
-    assert!(seen as f64 >= 0.97 * checked as f64, "{seen}/{checked}");
+    assert!(f64::from(seen) >= 0.97 * f64::from(checked), "{seen}/{checked}");
 }
 
 #[test]

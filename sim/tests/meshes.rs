@@ -17,6 +17,7 @@ fn z_up() -> MeshSceneOptions {
 }
 
 /// Reads a 2-D boolean .npy (Habitat's top-down maps are Fortran-ordered `|b1`).
+#[allow(clippy::unwrap_used)] // test helper
 fn read_npy_bool(path: &std::path::Path) -> (usize, usize, Vec<bool>) {
     let b = std::fs::read(path).unwrap();
     assert_eq!(&b[..6], b"\x93NUMPY");

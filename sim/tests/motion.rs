@@ -106,9 +106,11 @@ fn forward_into_a_wall_stops_at_contact_without_sliding() {
     assert!((env.path_length_m - 1.82 / yaw.cos()).abs() < 2e-3, "path {}", env.path_length_m);
 }
 
-/// The geodesic from a to b on a grid built from these obstacles, with the open-space bound.
-fn geodesic(obstacles: Vec<Rect>, floor: Vec<Rect>, a: [f32; 2], b: [f32; 2]) -> f32 {
-    let c = Collider::new(&obstacles, &Floor::Rects(floor));
+/// The geodesic from a to b on a grid built from these obstacles (any-angle; prints the
+/// 16-neighbour Dijkstra value for comparison).
+#[allow(clippy::unwrap_used)] // test helper
+fn geodesic(obstacles: &[Rect], floor: Vec<Rect>, a: [f32; 2], b: [f32; 2]) -> f32 {
+    let c = Collider::new(obstacles, &Floor::Rects(floor));
     let mut g = NavGrid::build(&c, 0.18, 0.05);
     let any_angle = g.geodesic_distance(a, b).unwrap();
     g.method = gsnav_sim::nav::GeodesicMethod::Dijkstra16;
@@ -130,7 +132,7 @@ fn l_shaped_corridor_matches_hand_computed_length() {
         Rect::new(-1.0, -1.0, 0.0, 1.0),
         Rect::new(5.0, 6.0, 7.0, 7.0),
     ];
-    let d = geodesic(walls, floor, [0.5, 0.5], [5.5, 5.5]);
+    let d = geodesic(&walls, floor, [0.5, 0.5], [5.5, 5.5]);
     let expected = 9.305_449;
     let rel = d / expected - 1.0;
     eprintln!("L corridor: grid {d:.4} m, exact {expected:.4} m, relative error {rel:+.4}");
@@ -145,7 +147,7 @@ fn door_detour_matches_hand_computed_length() {
     // top of the wall: 7.216440 m. The Euclidean distance is 3.1 m.
     let floor = vec![Rect::new(0.0, 0.0, 6.1, 6.0)];
     let walls = vec![Rect::new(3.0, 0.0, 3.1, 4.0), Rect::new(3.0, 5.0, 3.1, 6.0)];
-    let d = geodesic(walls, floor, [1.5, 1.0], [4.6, 1.0]);
+    let d = geodesic(&walls, floor, [1.5, 1.0], [4.6, 1.0]);
     let expected = 7.216_44;
     let rel = d / expected - 1.0;
     eprintln!("door detour: grid {d:.4} m, exact {expected:.4} m, relative error {rel:+.4}");
