@@ -6,12 +6,14 @@
 //! - [`reference`]: a deliberately plain single-threaded renderer used as a speed baseline.
 //! - [`ply`]: INRIA-layout PLY reading and writing.
 
+pub mod backward;
 pub mod camera;
 pub mod data;
 pub mod gaussians;
 pub mod image;
 pub mod loss;
 pub mod math;
+pub mod optim;
 pub mod ply;
 pub mod raster;
 pub mod reference;

@@ -55,6 +55,12 @@ pub struct RenderOptions {
     pub semantic: bool,
     /// Tile edge in pixels (`None`: 8 for small images, 16 otherwise).
     pub tile_size: Option<u32>,
+    /// Smoothed cutoff for gradient checks: the alpha threshold drops from 1/255 to 1e-7 (the
+    /// footprint grows to match) and compositing stops only at T = 1e-12, so the image is a smooth
+    /// function of every parameter to within 1e-7 and central finite differences mean something.
+    pub smooth_cutoff: bool,
+    /// Keep per-pixel state (the last contributing splat) that [`crate::backward`] needs.
+    pub keep_backward_state: bool,
 }
 
 impl Default for RenderOptions {
@@ -70,11 +76,33 @@ impl Default for RenderOptions {
             dominant_id: false,
             semantic: false,
             tile_size: None,
+            smooth_cutoff: false,
+            keep_backward_state: false,
         }
     }
 }
 
 impl RenderOptions {
+    /// Alpha below this is skipped: 1/255, or 1e-7 with [`Self::smooth_cutoff`].
+    #[must_use]
+    pub fn alpha_threshold(&self) -> f32 {
+        if self.smooth_cutoff { 1e-7 } else { ALPHA_THRESHOLD }
+    }
+
+    /// Transmittance at which a pixel stops: 1e-4, or 1e-12 with [`Self::smooth_cutoff`] (where
+    /// the jump is far below finite-difference resolution, and T stays far above f32 underflow,
+    /// which the backward pass's T recovery by division needs).
+    #[must_use]
+    pub fn transmittance_stop(&self) -> f32 {
+        if self.smooth_cutoff { 1e-12 } else { TRANSMITTANCE_STOP }
+    }
+
+    /// Largest footprint in standard deviations.
+    #[must_use]
+    pub fn extent_cap_sigma(&self) -> f32 {
+        if self.smooth_cutoff { 6.0 } else { MAX_EXTENT_SIGMA }
+    }
+
     /// Checks ranges; every problem names the option.
     pub fn validate(&self) -> Result<(), RenderError> {
         let bad = |name, why: String| Err(RenderError::Option { name, why });
@@ -137,6 +165,12 @@ pub struct RenderOutput {
     pub dominant_id: Option<Vec<u32>>,
     /// Semantic label of that splat; `u32::MAX` where none.
     pub semantic: Option<Vec<u32>>,
+    /// With `keep_backward_state`: 1 + the position, in the pixel row's depth-ordered splat
+    /// list, of the last splat that contributed (0: none).
+    pub last_contributor: Option<Vec<u32>>,
+    /// With `keep_backward_state`: the final transmittance T (stored, since 1 - opacity loses
+    /// precision where T is small).
+    pub transmittance: Option<Vec<f32>>,
     pub stats: RenderStats,
 }
 
@@ -152,6 +186,8 @@ impl RenderOutput {
             depth_expected: vec![0.0; n],
             dominant_id: opts.dominant_id.then(|| vec![u32::MAX; n]),
             semantic: opts.semantic.then(|| vec![u32::MAX; n]),
+            last_contributor: opts.keep_backward_state.then(|| vec![0; n]),
+            transmittance: opts.keep_backward_state.then(|| vec![1.0; n]),
             stats: RenderStats::default(),
         }
     }
@@ -175,6 +211,12 @@ impl RenderOutput {
         };
         sized(&mut self.dominant_id, opts.dominant_id);
         sized(&mut self.semantic, opts.semantic);
+        sized(&mut self.last_contributor, opts.keep_backward_state);
+        if opts.keep_backward_state {
+            self.transmittance.get_or_insert_with(Vec::new).resize(n, 1.0);
+        } else {
+            self.transmittance = None;
+        }
         self.stats = RenderStats::default();
     }
 
@@ -199,6 +241,8 @@ impl RenderOutput {
             depth_expected: Vec::with_capacity(n),
             dominant_id: parts.first().and_then(|p| p.dominant_id.as_ref()).map(|_| Vec::with_capacity(n)),
             semantic: parts.first().and_then(|p| p.semantic.as_ref()).map(|_| Vec::with_capacity(n)),
+            last_contributor: None,
+            transmittance: None,
             stats: RenderStats::default(),
         };
         for y in 0..height as usize {
@@ -249,47 +293,49 @@ pub struct Splat2d {
 
 /// Per-splat world-space quantities shared by every view of one render call.
 #[derive(Clone, Copy)]
-struct PreparedSplat {
-    cov3d: [f32; 6],
-    opacity: f32,
+pub(crate) struct PreparedSplat {
+    pub cov3d: [f32; 6],
+    pub opacity: f32,
     /// Bounding-sphere radius (3.33 sigma of the largest axis), metres; negative = invalid splat.
-    radius_m: f32,
+    pub radius_m: f32,
     /// `ln(255 opacity)`, the sigma beyond which alpha < 1/255.
-    max_sigma: f32,
+    pub max_sigma: f32,
     /// Opacity-aware extent in standard deviations, `min(3.33, sqrt(2 ln(255 o)))`.
-    extent_sigma: f32,
+    pub extent_sigma: f32,
 }
 
 const INVALID_SPLAT: PreparedSplat = PreparedSplat { cov3d: [0.0; 6], opacity: 0.0, radius_m: -1.0, max_sigma: 0.0, extent_sigma: 0.0 };
 
-fn prepare_one(g: &GaussianSet, i: usize) -> PreparedSplat {
+pub(crate) fn prepare_one(g: &GaussianSet, i: usize, opts: &RenderOptions) -> PreparedSplat {
+    let threshold = opts.alpha_threshold();
     let opacity = sigmoid(g.opacity_logits[i]);
     let Some(r) = quat_to_rotation(g.rotations[i]) else { return INVALID_SPLAT };
     let scale = g.log_scales[i].map(f32::exp);
     let max_scale = scale[0].max(scale[1]).max(scale[2]);
     let finite = max_scale.is_finite() && g.means[i].iter().all(|v| v.is_finite()) && !opacity.is_nan();
-    if !finite || !(opacity >= ALPHA_THRESHOLD) {
+    if !finite || !(opacity >= threshold) {
         return INVALID_SPLAT;
     }
-    let max_sigma = (255.0 * opacity).ln();
+    let max_sigma = (opacity / threshold).ln();
+    let cap = opts.extent_cap_sigma();
     PreparedSplat {
         cov3d: covariance_3d(&r, scale),
         opacity,
-        radius_m: MAX_EXTENT_SIGMA * max_scale,
+        radius_m: cap * max_scale,
         max_sigma,
-        extent_sigma: (2.0 * max_sigma).max(0.0).sqrt().min(MAX_EXTENT_SIGMA),
+        extent_sigma: (2.0 * max_sigma).max(0.0).sqrt().min(cap),
     }
 }
 
-fn prepare(g: &GaussianSet) -> Vec<PreparedSplat> {
+pub(crate) fn prepare(g: &GaussianSet, opts: &RenderOptions) -> Vec<PreparedSplat> {
     let mut out = Vec::with_capacity(g.len());
-    (0..g.len()).into_par_iter().with_min_len(2048).map(|i| prepare_one(g, i)).collect_into_vec(&mut out);
+    (0..g.len()).into_par_iter().with_min_len(2048).map(|i| prepare_one(g, i, opts)).collect_into_vec(&mut out);
     out
 }
 
 /// A single view the projector understands.
 #[derive(Clone, Copy, Debug)]
-enum View {
+pub(crate) enum View {
     Pinhole(PinholeCamera),
     Orthographic(OrthographicCamera),
 }
@@ -310,7 +356,7 @@ impl View {
 }
 
 /// Projects every splat into `view`, culling what cannot touch the image.
-fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions) -> Vec<Splat2d> {
+pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions) -> Vec<Splat2d> {
     let world_from_camera = view.world_from_camera();
     let camera_from_world = world_from_camera.inverse();
     let rot: Matrix3<f32> = *camera_from_world.rotation.to_rotation_matrix().matrix();
@@ -442,9 +488,12 @@ fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &Rend
 /// Front-to-back order of projected splats: a stable LSD radix sort on the depth's bit pattern
 /// (positive floats order like their bits). Ties keep projection order, i.e. splat index
 /// order, so the result is deterministic.
-fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
+pub(crate) fn depth_order(splats: &[Splat2d], ranks: Option<&[u32]>) -> Vec<u32> {
     let n = splats.len();
-    let mut keys: Vec<u32> = splats.iter().map(|s| s.depth.to_bits()).collect();
+    let mut keys: Vec<u32> = match ranks {
+        Some(r) => splats.iter().map(|s| r.get(s.id as usize).copied().unwrap_or(u32::MAX)).collect(),
+        None => splats.iter().map(|s| s.depth.to_bits()).collect(),
+    };
     let mut order: Vec<u32> = (0..n as u32).collect();
     let mut keys_tmp = vec![0u32; n];
     let mut order_tmp = vec![0u32; n];
@@ -476,7 +525,7 @@ fn depth_order(splats: &[Splat2d]) -> Vec<u32> {
     order
 }
 
-fn auto_tile_size(width: u32, height: u32, opts: &RenderOptions) -> u32 {
+pub(crate) fn auto_tile_size(width: u32, height: u32, opts: &RenderOptions) -> u32 {
     opts.tile_size.unwrap_or(if width.min(height) < 200 { 8 } else { 16 })
 }
 
@@ -494,7 +543,7 @@ pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: 
     if opts.semantic && g.labels.is_none() {
         return Err(RenderError::Option { name: "semantic", why: "the Gaussian set has no labels".into() });
     }
-    let prep = prepare(g);
+    let prep = prepare(g, opts);
     match camera {
         Camera::Pinhole(c) => {
             c.intrinsics.validate()?;
@@ -518,17 +567,49 @@ pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: 
     Ok(())
 }
 
+/// Each splat's position in the front-to-back order a camera sees (by camera-frame depth of its
+/// mean, ties by index).
+#[must_use]
+pub fn depth_ranks(g: &GaussianSet, camera: &PinholeCamera) -> Vec<u32> {
+    let camera_from_world = camera.world_from_camera.inverse();
+    let z: Vec<f32> = g.means.iter().map(|m| (camera_from_world * Point3::from(*m)).z).collect();
+    let mut order: Vec<u32> = (0..g.len() as u32).collect();
+    order.sort_by(|&a, &b| z[a as usize].total_cmp(&z[b as usize]).then(a.cmp(&b)));
+    let mut ranks = vec![0u32; g.len()];
+    for (r, &i) in order.iter().enumerate() {
+        ranks[i as usize] = r as u32;
+    }
+    ranks
+}
+
+/// Renders with a fixed compositing order (`ranks` from [`depth_ranks`]) instead of sorting by
+/// depth. Sorting makes a render discontinuous wherever two splats swap depth order; finite
+/// differences of the camera rotation on real scenes need the order held fixed, which is what the
+/// analytic gradient differentiates (as in gsplat).
+pub fn render_ranked(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions, ranks: &[u32]) -> Result<RenderOutput, RenderError> {
+    opts.validate()?;
+    camera.intrinsics.validate()?;
+    let prep = prepare(g, opts);
+    let mut out = RenderOutput::empty(0, 0, opts);
+    render_view_ranked(g, &prep, &View::Pinhole(*camera), opts, &mut out, Some(ranks));
+    Ok(out)
+}
+
 /// Renders one pinhole view.
 pub fn render_pinhole(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions) -> Result<RenderOutput, RenderError> {
     render(g, &Camera::Pinhole(*camera), opts)
 }
 
 fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions, out: &mut RenderOutput) {
+    render_view_ranked(g, prep, view, opts, out, None);
+}
+
+fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions, out: &mut RenderOutput, ranks: Option<&[u32]>) {
     let (width, height) = view.size();
     out.reset(width, height, opts);
     let unsorted = project_all(g, prep, view, opts);
     // Store splats in depth order so the compositing loop walks memory forwards.
-    let order = depth_order(&unsorted);
+    let order = depth_order(&unsorted, ranks);
     let mut splats: Vec<Splat2d> = Vec::with_capacity(order.len());
     order.par_iter().with_min_len(4096).map(|&i| unsorted[i as usize]).collect_into_vec(&mut splats);
     drop(unsorted);
@@ -550,6 +631,8 @@ fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &Rend
         let mut expected = out.depth_expected.chunks_mut(row_px);
         let mut ids = out.dominant_id.as_mut().map(|v| v.chunks_mut(row_px));
         let mut labels = out.semantic.as_mut().map(|v| v.chunks_mut(row_px));
+        let mut last = out.last_contributor.as_mut().map(|v| v.chunks_mut(row_px));
+        let mut transmittance = out.transmittance.as_mut().map(|v| v.chunks_mut(row_px));
         for ty in 0..tiles_y {
             let (Some(c), Some(o), Some(d), Some(e)) = (colour.next(), opacity.next(), depth.next(), expected.next()) else { break };
             rows.push(RowOut {
@@ -560,6 +643,8 @@ fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &Rend
                 expected: e,
                 ids: ids.as_mut().and_then(Iterator::next),
                 labels: labels.as_mut().and_then(Iterator::next),
+                last: last.as_mut().and_then(Iterator::next),
+                transmittance: transmittance.as_mut().and_then(Iterator::next),
             });
         }
     }
@@ -567,6 +652,8 @@ fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &Rend
         splats: &splats,
         y_ranges: &y_ranges,
         labels: g.labels.as_deref(),
+        threshold: opts.alpha_threshold(),
+        stop: opts.transmittance_stop(),
         width,
         height,
         ts,
@@ -589,12 +676,16 @@ struct RowOut<'a> {
     expected: &'a mut [f32],
     ids: Option<&'a mut [u32]>,
     labels: Option<&'a mut [u32]>,
+    last: Option<&'a mut [u32]>,
+    transmittance: Option<&'a mut [f32]>,
 }
 
 struct TileContext<'a> {
     splats: &'a [Splat2d],
     y_ranges: &'a [[u32; 2]],
     labels: Option<&'a [u32]>,
+    threshold: f32,
+    stop: f32,
     width: u32,
     height: u32,
     ts: u32,
@@ -602,9 +693,47 @@ struct TileContext<'a> {
     opts: &'a RenderOptions,
 }
 
+/// Tile lists of one row of tiles (pixel rows `y0..y1`), each in depth order: the splats whose
+/// footprint overlaps the row band and the tile's columns.
+pub(crate) fn bin_row(splats: &[Splat2d], y_ranges: &[[u32; 2]], ts: u32, y0: u32, y1: u32, tile_lists: &mut [Vec<u32>]) {
+    for l in tile_lists.iter_mut() {
+        l.clear();
+    }
+    for (si, &[sy0, sy1]) in y_ranges.iter().enumerate() {
+        if sy1 <= y0 || sy0 >= y1 {
+            continue;
+        }
+        let s = &splats[si];
+        for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
+            tile_lists[tx].push(si as u32);
+        }
+    }
+}
+
+/// Gathers a tile's splats into one contiguous, cache-resident buffer (the tile's lane groups
+/// read each of them many times, and in the global depth-sorted array they are scattered), and
+/// splits the list by pixel row so that each lane group only scans the splats covering its row.
+/// `row_lists[y - y0]` holds indices into `local`, in depth order.
+pub(crate) fn gather_tile(splats: &[Splat2d], list: &[u32], y0: u32, y1: u32, local: &mut Vec<Splat2d>, row_lists: &mut [Vec<u32>]) {
+    for r in row_lists.iter_mut() {
+        r.clear();
+    }
+    local.clear();
+    for (k, &si) in list.iter().enumerate() {
+        if let Some(&ahead) = list.get(k + 8) {
+            prefetch(&splats[ahead as usize]);
+        }
+        let s = splats[si as usize];
+        for y in s.y0.max(y0)..s.y1.min(y1) {
+            row_lists[(y - y0) as usize].push(k as u32);
+        }
+        local.push(s);
+    }
+}
+
 /// Pixels composited together: one row segment of a tile, processed lane by lane in fixed-size
 /// arrays so that the compiler emits 8-wide vector code.
-const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 
 /// Accumulators of one lane group.
 struct Group {
@@ -617,6 +746,7 @@ struct Group {
     best_w: [f32; LANES],
     best_id: [u32; LANES],
     n: [u32; LANES],
+    last: [u32; LANES],
 }
 
 /// Hints the CPU to load `v` into cache.
@@ -647,39 +777,12 @@ impl TileContext<'_> {
         let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
         let mut local: Vec<Splat2d> = Vec::new();
         let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
-        for (si, &[sy0, sy1]) in self.y_ranges.iter().enumerate() {
-            if sy1 <= y0 || sy0 >= y1 {
-                continue;
-            }
-            let s = &self.splats[si];
-            for tx in (s.x0 / self.ts) as usize..=((s.x1 - 1) / self.ts) as usize {
-                tile_lists[tx].push(si as u32);
-            }
-        }
+        bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
         let intersections = tile_lists.iter().map(Vec::len).sum();
         for tx in 0..self.tiles_x {
-            let list = &tile_lists[tx];
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
-            // Split the tile's list by pixel row (keeping depth order), so that each lane
-            // group only scans the splats that cover its row.
-            for r in &mut row_lists {
-                r.clear();
-            }
-            // Gather the tile's splats into one contiguous, cache-resident buffer: the lane
-            // groups of the tile read each of them up to 2 x 16 times, and in the global
-            // depth-sorted array they are scattered.
-            local.clear();
-            for (k, &si) in list.iter().enumerate() {
-                if let Some(&ahead) = list.get(k + 8) {
-                    prefetch(&self.splats[ahead as usize]);
-                }
-                let s = self.splats[si as usize];
-                for y in s.y0.max(y0)..s.y1.min(y1) {
-                    row_lists[(y - y0) as usize].push(k as u32);
-                }
-                local.push(s);
-            }
+            gather_tile(self.splats, &tile_lists[tx], y0, y1, &mut local, &mut row_lists);
             for y in y0..y1 {
                 let row_list = &row_lists[(y - y0) as usize];
                 if row_list.is_empty() {
@@ -694,6 +797,12 @@ impl TileContext<'_> {
                     }
                     if let Some(labels) = row.labels.as_deref_mut() {
                         labels[start..end].fill(u32::MAX);
+                    }
+                    if let Some(last) = row.last.as_deref_mut() {
+                        last[start..end].fill(0);
+                    }
+                    if let Some(t) = row.transmittance.as_deref_mut() {
+                        t[start..end].fill(1.0);
                     }
                     continue;
                 }
@@ -715,6 +824,12 @@ impl TileContext<'_> {
                         }
                         if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
                             out[o] = if id == u32::MAX { u32::MAX } else { labels[local[id as usize].id as usize] };
+                        }
+                        if let Some(last) = row.last.as_deref_mut() {
+                            last[o] = grp.last[l];
+                        }
+                        if let Some(tr) = row.transmittance.as_deref_mut() {
+                            tr[o] = t;
                         }
                         contributions += u64::from(grp.n[l]);
                     }
@@ -770,10 +885,11 @@ fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Spla
     let mut best_id = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
     let mut n = _mm256_set1_epi32(0);
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
-    let (max_alpha, threshold, stop) = (splat(ctx.opts.max_alpha), splat(ALPHA_THRESHOLD), splat(TRANSMITTANCE_STOP));
+    let (max_alpha, threshold, stop) = (splat(ctx.opts.max_alpha), splat(ctx.threshold), splat(ctx.stop));
+    let mut last = _mm256_setzero_ps();
     let py = y as f32 + 0.5;
     let gx_end = gx + LANES as u32;
-    for &si in list {
+    for (j, &si) in list.iter().enumerate() {
         let s = &splats[si as usize];
         if s.x1 <= gx || s.x0 >= gx_end {
             continue;
@@ -799,6 +915,7 @@ fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Spla
         live = _mm256_andnot_ps(term, live);
         // A true mask lane is -1 as an integer.
         n = _mm256_sub_epi32(n, _mm256_castps_si256(contrib));
+        last = _mm256_blendv_ps(last, _mm256_castsi256_ps(_mm256_set1_epi32(j as i32 + 1)), contrib);
         if TRACK {
             let better = _mm256_cmp_ps::<_CMP_GT_OQ>(w, best_w);
             best_w = _mm256_blendv_ps(best_w, w, better);
@@ -826,6 +943,7 @@ fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Spla
         best_w: f(best_w),
         best_id: u(best_id),
         n: u(_mm256_castsi256_ps(n)),
+        last: u(last),
     }
 }
 
@@ -847,11 +965,13 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, sp
         best_w: [0.0; LANES],
         best_id: [u32::MAX; LANES],
         n: [0; LANES],
+        last: [0; LANES],
     };
     for l in lanes..LANES {
         grp.live[l] = 0.0;
     }
     let max_alpha = ctx.opts.max_alpha;
+    let (threshold, stop) = (ctx.threshold, ctx.stop);
     let py = y as f32 + 0.5;
     let mut px = [0.0f32; LANES];
     for (l, p) in px.iter_mut().enumerate() {
@@ -859,7 +979,7 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, sp
     }
     let gx_end = gx + LANES as u32;
     let mut alive = lanes as u32;
-    for &si in list {
+    for (j, &si) in list.iter().enumerate() {
         let s = &splats[si as usize];
         if s.x1 <= gx || s.x0 >= gx_end {
             continue;
@@ -888,10 +1008,10 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, sp
             let e = fast_exp_neg_impl::<FMA>(-sigma);
             let alpha_raw = o * e;
             let alpha = if alpha_raw < max_alpha { alpha_raw } else { max_alpha };
-            let ok = (sigma >= 0.0) & (alpha >= ALPHA_THRESHOLD) & (grp.live[l] > 0.0);
+            let ok = (sigma >= 0.0) & (alpha >= threshold) & (grp.live[l] > 0.0);
             let ti = grp.t[l];
             let next_t = ti * (1.0 - alpha);
-            let term = ok & (next_t <= TRANSMITTANCE_STOP);
+            let term = ok & (next_t <= stop);
             let contrib = ok & !term;
             let w = select(contrib, alpha * ti, 0.0);
             grp.r[l] += w * cr;
@@ -901,6 +1021,7 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, sp
             grp.t[l] = select(contrib, next_t, ti);
             grp.live[l] = select(term, 0.0, grp.live[l]);
             grp.n[l] += u32::from(contrib);
+            grp.last[l] = if contrib { j as u32 + 1 } else { grp.last[l] };
             terminated += u32::from(term);
             if TRACK {
                 let better = w > grp.best_w[l];

@@ -5,7 +5,7 @@
 
 use crate::camera::{Camera, Intrinsics, OrthographicCamera, PinholeCamera};
 use crate::gaussians::GaussianSet;
-use crate::raster::{ALPHA_THRESHOLD, MAX_EXTENT_SIGMA, RenderError, RenderOptions, RenderOutput, RenderStats, TRANSMITTANCE_STOP};
+use crate::raster::{RenderError, RenderOptions, RenderOutput, RenderStats};
 use crate::sh;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Quaternion, UnitQuaternion, Vector2, Vector3};
 
@@ -78,10 +78,10 @@ fn project(g: &GaussianSet, i: usize, view: &PlainView, opts: &RenderOptions) ->
         return None;
     }
     let opacity = 1.0 / (1.0 + (-g.opacity_logits[i]).exp());
-    if !(opacity >= ALPHA_THRESHOLD) {
+    if !(opacity >= opts.alpha_threshold()) {
         return None;
     }
-    let extent = (2.0 * (255.0 * opacity).ln()).sqrt().min(MAX_EXTENT_SIGMA);
+    let extent = (2.0 * (opacity / opts.alpha_threshold()).ln()).sqrt().min(opts.extent_cap_sigma());
     let dir = match view {
         PlainView::Pinhole(_) => (mean_world - world_from_camera.translation.vector).try_normalize(0.0).unwrap_or_else(Vector3::z),
         PlainView::Ortho(_) => world_from_camera.rotation * Vector3::z(),
@@ -130,11 +130,11 @@ fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> Render
                     continue;
                 }
                 let alpha = (s.opacity * (-sigma).exp()).min(opts.max_alpha);
-                if alpha < ALPHA_THRESHOLD {
+                if alpha < opts.alpha_threshold() {
                     continue;
                 }
                 let next_t = t[p] * (1.0 - alpha);
-                if next_t <= TRANSMITTANCE_STOP {
+                if next_t <= opts.transmittance_stop() {
                     done[p] = true;
                     continue;
                 }
@@ -164,6 +164,8 @@ fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> Render
         depth_expected: expected,
         dominant_id: None,
         semantic: None,
+        last_contributor: None,
+        transmittance: None,
         stats: RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions },
     }
 }

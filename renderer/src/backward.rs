@@ -1,0 +1,518 @@
+//! Backward passes of the CPU rasteriser: gradients of a loss on the rendered images with
+//! respect to the camera pose (camera-to-world position p and unit quaternion q) and to the
+//! Gaussian parameters (means, log-scales, quaternions, logit opacities, SH coefficients).
+//!
+//! The caller renders with `keep_backward_state` (which records each pixel's final
+//! transmittance and last contributing splat), computes dL/d(image) for any of colour, opacity,
+//! accumulated depth and expected depth, and calls [`backward`]. Per pixel, splats are walked
+//! back to front from the last contributor, recovering T by dividing by (1 - alpha), exactly as
+//! gsplat's `rasterize_to_pixels` backward does. The pass needs no float atomics: each tile
+//! writes one gradient record per (tile, splat) pair, records are reduced per splat in a fixed
+//! order, then chained to the 7 pose parameters and to each splat's parameters, so results are
+//! deterministic.
+//!
+//! Conventions and limits:
+//! - The lane arithmetic mirrors the forward pass bit for bit (same FMA use, same fast exp),
+//!   so the same splats pass the alpha tests in both directions.
+//! - Where alpha was clamped at `max_alpha` the gradient through sigma and opacity is zero
+//!   (as in gsplat). Clamped-at-zero SH colours pass no gradient.
+//! - View-dependent colour is treated as fixed with respect to the camera position and the
+//!   means (gsplat detaches the SH view directions the same way); with SH degree 0 this is exact.
+
+use crate::camera::PinholeCamera;
+use crate::gaussians::GaussianSet;
+use crate::math::fast_exp_neg_impl;
+use crate::raster::{self, LANES, RenderError, RenderOptions, RenderOutput, Splat2d, View};
+use crate::sh;
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector3};
+use rayon::prelude::*;
+
+/// Errors from [`backward`].
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum BackwardError {
+    #[error("the forward render was made without keep_backward_state")]
+    NoBackwardState,
+    #[error("pixel gradient '{name}' has {actual} entries, the render has {expected}")]
+    SizeMismatch { name: &'static str, expected: usize, actual: usize },
+    #[error(transparent)]
+    Render(#[from] RenderError),
+}
+
+/// dL/d(rendered image) for each output the loss uses (`None`: the loss ignores it).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct PixelGradients<'a> {
+    pub colour: Option<&'a [[f32; 3]]>,
+    pub opacity: Option<&'a [f32]>,
+    pub depth_acc: Option<&'a [f32]>,
+    pub depth_expected: Option<&'a [f32]>,
+}
+
+/// What to differentiate.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Wants {
+    pub pose: bool,
+    pub gaussians: bool,
+}
+
+/// Gradient with respect to the camera: position p (world, metres) and the world_from_camera
+/// quaternion q (w, x, y, z), projected onto the tangent space of the unit sphere.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PoseGradient {
+    pub position: [f32; 3],
+    pub rotation: [f32; 4],
+}
+
+impl PoseGradient {
+    /// The 7 numbers `[px, py, pz, qw, qx, qy, qz]`.
+    #[must_use]
+    pub fn as_array(&self) -> [f32; 7] {
+        let [a, b, c] = self.position;
+        let [w, x, y, z] = self.rotation;
+        [a, b, c, w, x, y, z]
+    }
+}
+
+/// Gradients with respect to every Gaussian parameter, shaped like [`GaussianSet`]'s arrays.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GaussianGradients {
+    pub means: Vec<[f32; 3]>,
+    pub log_scales: Vec<[f32; 3]>,
+    /// With respect to the stored (unnormalised) quaternions.
+    pub rotations: Vec<[f32; 4]>,
+    pub opacity_logits: Vec<f32>,
+    pub sh: Vec<[f32; 3]>,
+}
+
+/// Result of [`backward`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Gradients {
+    pub pose: Option<PoseGradient>,
+    pub gaussians: Option<GaussianGradients>,
+}
+
+/// Per-splat image-space gradient: d/d(u, v), d/d(conic a, b, c), d/d(depth z), d/d(colour),
+/// d/d(opacity).
+const RECORD: usize = 10;
+type Record = [f32; RECORD];
+
+/// Back-propagates pixel gradients of a pinhole render (`forward` must come from
+/// [`raster::render_into`] with the same `g`, `camera` and `opts`, with `keep_backward_state`).
+pub fn backward(
+    g: &GaussianSet,
+    camera: &PinholeCamera,
+    opts: &RenderOptions,
+    forward: &RenderOutput,
+    grads: &PixelGradients<'_>,
+    wants: Wants,
+) -> Result<Gradients, BackwardError> {
+    opts.validate()?;
+    camera.intrinsics.validate().map_err(RenderError::from)?;
+    let (Some(last), Some(transmittance)) = (&forward.last_contributor, &forward.transmittance) else {
+        return Err(BackwardError::NoBackwardState);
+    };
+    let (width, height) = (camera.intrinsics.width, camera.intrinsics.height);
+    let n = width as usize * height as usize;
+    let check = |name: &'static str, len: usize| if len == n { Ok(()) } else { Err(BackwardError::SizeMismatch { name, expected: n, actual: len }) };
+    check("forward", last.len())?;
+    if let Some(v) = grads.colour {
+        check("colour", v.len())?;
+    }
+    for (name, v) in [("opacity", grads.opacity), ("depth_acc", grads.depth_acc), ("depth_expected", grads.depth_expected)] {
+        if let Some(v) = v {
+            check(name, v.len())?;
+        }
+    }
+    // Fold dL/d(expected depth) into dL/dD and dL/dA (ED = D / A, A = 1 - T).
+    let mut v_a = vec![0.0f32; n];
+    let mut v_d = vec![0.0f32; n];
+    for p in 0..n {
+        v_a[p] = grads.opacity.map_or(0.0, |v| v[p]);
+        v_d[p] = grads.depth_acc.map_or(0.0, |v| v[p]);
+        if let Some(ved) = grads.depth_expected {
+            let a = 1.0 - transmittance[p];
+            if a > 0.0 {
+                v_d[p] += ved[p] / a;
+                v_a[p] -= ved[p] * forward.depth_acc[p] / (a * a);
+            }
+        }
+    }
+    let zero_colour = vec![[0.0f32; 3]; 0];
+    let pixel = PixelInputs {
+        v_colour: grads.colour.unwrap_or(&zero_colour),
+        v_a: &v_a,
+        v_d: &v_d,
+        last,
+        transmittance,
+    };
+
+    // Recompute the forward's projection, order and bins (deterministic, so identical).
+    let prep = raster::prepare(g, opts);
+    let view = View::Pinhole(*camera);
+    let unsorted = raster::project_all(g, &prep, &view, opts);
+    let order = raster::depth_order(&unsorted, None);
+    let splats: Vec<Splat2d> = order.iter().map(|&i| unsorted[i as usize]).collect();
+    let y_ranges: Vec<[u32; 2]> = splats.iter().map(|s| [s.y0, s.y1]).collect();
+    let ts = raster::auto_tile_size(width, height, opts);
+    let tiles_x = width.div_ceil(ts) as usize;
+    let tiles_y = height.div_ceil(ts) as usize;
+    let ctx = BackwardContext { splats: &splats, y_ranges: &y_ranges, pixel: &pixel, opts, width, height, ts, tiles_x };
+    let rows: Vec<Vec<(u32, Record)>> = (0..tiles_y).into_par_iter().map(|ty| ctx.row(ty)).collect();
+    // Reduce per splat in a fixed order.
+    let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
+    for row in &rows {
+        for (id, rec) in row {
+            let acc = &mut per_splat[*id as usize];
+            for k in 0..RECORD {
+                acc[k] += rec[k];
+            }
+        }
+    }
+    drop(rows);
+    Ok(chain(g, &prep, camera, opts, &per_splat, wants))
+}
+
+struct PixelInputs<'a> {
+    v_colour: &'a [[f32; 3]],
+    v_a: &'a [f32],
+    v_d: &'a [f32],
+    last: &'a [u32],
+    transmittance: &'a [f32],
+}
+
+struct BackwardContext<'a> {
+    splats: &'a [Splat2d],
+    y_ranges: &'a [[u32; 2]],
+    pixel: &'a PixelInputs<'a>,
+    opts: &'a RenderOptions,
+    width: u32,
+    height: u32,
+    ts: u32,
+    tiles_x: usize,
+}
+
+impl BackwardContext<'_> {
+    /// One row of tiles: gradient records (splat id, image-space gradient).
+    fn row(&self, ty: usize) -> Vec<(u32, Record)> {
+        let y0 = ty as u32 * self.ts;
+        let y1 = (y0 + self.ts).min(self.height);
+        let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
+        let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
+        let mut local: Vec<Splat2d> = Vec::new();
+        let mut acc: Vec<Record> = Vec::new();
+        let mut records = Vec::new();
+        raster::bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
+        for tx in 0..self.tiles_x {
+            let x0 = tx as u32 * self.ts;
+            let x1 = (x0 + self.ts).min(self.width);
+            raster::gather_tile(self.splats, &tile_lists[tx], y0, y1, &mut local, &mut row_lists);
+            acc.clear();
+            acc.resize(local.len(), [0.0; RECORD]);
+            for y in y0..y1 {
+                let row_list = &row_lists[(y - y0) as usize];
+                if row_list.is_empty() {
+                    continue;
+                }
+                let mut gx = x0;
+                while gx < x1 {
+                    let lanes = ((x1 - gx) as usize).min(LANES);
+                    group_dispatch(self, &local, row_list, gx, y, lanes, &mut acc);
+                    gx += LANES as u32;
+                }
+            }
+            for (k, rec) in acc.iter().enumerate() {
+                if rec.iter().any(|v| *v != 0.0) {
+                    records.push((local[k].id, *rec));
+                }
+            }
+        }
+        records
+    }
+}
+
+fn group_dispatch(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU supports AVX2 and FMA, checked just above. The forward pass took
+            // its AVX2 + FMA path under the same test, so the arithmetic matches.
+            unsafe { group_fma(ctx, local, list, gx, y, lanes, acc) };
+            return;
+        }
+    }
+    group::<false>(ctx, local, list, gx, y, lanes, acc);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn group_fma(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
+    group::<true>(ctx, local, list, gx, y, lanes, acc);
+}
+
+/// Back to front over one lane group, mirroring the forward's per-group decisions.
+#[inline(always)]
+fn group<const FMA: bool>(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
+    let px = ctx.pixel;
+    let bg = ctx.opts.background;
+    let (max_alpha, threshold) = (ctx.opts.max_alpha, ctx.opts.alpha_threshold());
+    let mut t = [0.0f32; LANES];
+    let mut t_final = [0.0f32; LANES];
+    let mut last = [0u32; LANES];
+    let mut v_c = [[0.0f32; 3]; LANES];
+    let mut v_d = [0.0f32; LANES];
+    // Per lane: ra * T_final * (dL/dA - bg . dL/dC), the part of dL/dalpha from A and the background.
+    let mut v_tail = [0.0f32; LANES];
+    let mut buf_c = [[0.0f32; 3]; LANES];
+    let mut buf_d = [0.0f32; LANES];
+    let mut any = false;
+    for l in 0..lanes {
+        let p = (y * ctx.width + gx) as usize + l;
+        let vc = px.v_colour.get(p).copied().unwrap_or([0.0; 3]);
+        let nonzero = vc.iter().any(|v| *v != 0.0) || px.v_a[p] != 0.0 || px.v_d[p] != 0.0;
+        if !nonzero {
+            continue;
+        }
+        last[l] = px.last[p];
+        t_final[l] = px.transmittance[p];
+        t[l] = t_final[l];
+        v_c[l] = vc;
+        v_d[l] = px.v_d[p];
+        v_tail[l] = px.v_a[p] - (bg[0] * vc[0] + bg[1] * vc[1] + bg[2] * vc[2]);
+        any |= last[l] > 0;
+    }
+    if !any {
+        return;
+    }
+    let max_last = last.iter().copied().max().unwrap_or(0) as usize;
+    let gx_end = gx + LANES as u32;
+    let py = y as f32 + 0.5;
+    for j in (0..max_last).rev() {
+        let k = list[j] as usize;
+        let s = &local[k];
+        if s.x1 <= gx || s.x0 >= gx_end {
+            continue;
+        }
+        let [ca, cb, cc] = s.conic;
+        let dy = py - s.v;
+        let mut sigma = [0.0f32; LANES];
+        let mut in_range = false;
+        for l in 0..LANES {
+            let dx = (gx + l as u32) as f32 + 0.5 - s.u;
+            sigma[l] = if FMA {
+                (0.5 * ca).mul_add(dx, cb * dy).mul_add(dx, 0.5 * cc * dy * dy)
+            } else {
+                (0.5 * ca * dx + cb * dy) * dx + 0.5 * cc * dy * dy
+            };
+            in_range |= sigma[l] <= s.max_sigma;
+        }
+        if !in_range {
+            continue;
+        }
+        let rec = &mut acc[k];
+        for l in 0..lanes {
+            if j as u32 >= last[l] || sigma[l] < 0.0 {
+                continue;
+            }
+            let vis = fast_exp_neg_impl::<FMA>(-sigma[l]);
+            let raw = s.opacity * vis;
+            let alpha = if raw < max_alpha { raw } else { max_alpha };
+            if !(alpha >= threshold) {
+                continue;
+            }
+            let ra = 1.0 / (1.0 - alpha);
+            t[l] *= ra;
+            let tl = t[l];
+            let fac = alpha * tl;
+            let mut v_alpha = ra * t_final[l] * v_tail[l];
+            for ch in 0..3 {
+                rec[6 + ch] += fac * v_c[l][ch];
+                v_alpha += (s.colour[ch] * tl - buf_c[l][ch] * ra) * v_c[l][ch];
+                buf_c[l][ch] += s.colour[ch] * fac;
+            }
+            rec[5] += fac * v_d[l];
+            v_alpha += (s.depth * tl - buf_d[l] * ra) * v_d[l];
+            buf_d[l] += s.depth * fac;
+            if raw < max_alpha {
+                let dx = (gx + l as u32) as f32 + 0.5 - s.u;
+                let v_sigma = -raw * v_alpha;
+                rec[2] += 0.5 * dx * dx * v_sigma;
+                rec[3] += dx * dy * v_sigma;
+                rec[4] += 0.5 * dy * dy * v_sigma;
+                // sigma depends on the mean through dx = px - u, dy = py - v.
+                rec[0] -= v_sigma * (ca * dx + cb * dy);
+                rec[1] -= v_sigma * (cb * dx + cc * dy);
+                rec[9] += vis * v_alpha;
+            }
+        }
+    }
+}
+
+/// d R(q) / d q_k for a unit quaternion (w, x, y, z), as four 3x3 matrices.
+fn rotation_jacobians(q: [f32; 4]) -> [Matrix3<f32>; 4] {
+    let [w, x, y, z] = q;
+    [
+        Matrix3::new(0.0, -2.0 * z, 2.0 * y, 2.0 * z, 0.0, -2.0 * x, -2.0 * y, 2.0 * x, 0.0),
+        Matrix3::new(0.0, 2.0 * y, 2.0 * z, 2.0 * y, -4.0 * x, -2.0 * w, 2.0 * z, 2.0 * w, -4.0 * x),
+        Matrix3::new(-4.0 * y, 2.0 * x, 2.0 * w, 2.0 * x, 0.0, 2.0 * z, -2.0 * w, 2.0 * z, -4.0 * y),
+        Matrix3::new(-4.0 * z, -2.0 * w, 2.0 * x, 2.0 * w, -4.0 * z, 2.0 * y, 2.0 * x, 2.0 * y, 0.0),
+    ]
+}
+
+/// dL/dq for a unit quaternion given dL/dR(q).
+fn quaternion_vjp(q: [f32; 4], v_r: &Matrix3<f32>) -> [f32; 4] {
+    let jac = rotation_jacobians(q);
+    std::array::from_fn(|k| jac[k].component_mul(v_r).sum())
+}
+
+fn symmetric(m: [f32; 6]) -> Matrix3<f32> {
+    Matrix3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5])
+}
+
+/// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
+fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
+    let k_ = camera.intrinsics;
+    let (width, height) = (k_.width as f32, k_.height as f32);
+    let camera_from_world = camera.world_from_camera.inverse();
+    let r_cw: Matrix3<f32> = camera_from_world.rotation.to_rotation_matrix().into_inner();
+    let t_cw = camera_from_world.translation.vector;
+    let cam_pos = camera.world_from_camera.translation.vector;
+    let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
+    let coeffs = g.coeffs_per_splat();
+    let tan_x = 0.5 * width / k_.fx;
+    let tan_y = 0.5 * height / k_.fy;
+    let lim_xp = (width - k_.cx) / k_.fx + 0.3 * tan_x;
+    let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
+    let lim_yp = (height - k_.cy) / k_.fy + 0.3 * tan_y;
+    let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
+
+    struct One {
+        v_r_cw: Matrix3<f32>,
+        v_t_cw: Vector3<f32>,
+        mean: [f32; 3],
+        log_scale: [f32; 3],
+        rotation: [f32; 4],
+        opacity_logit: f32,
+        sh: Vec<[f32; 3]>,
+    }
+    let one = |i: usize| -> Option<One> {
+        let rec = &per_splat[i];
+        if rec.iter().all(|v| *v == 0.0) || !(prep[i].radius_m >= 0.0) {
+            return None;
+        }
+        let mu = Vector3::from(g.means[i]);
+        let p = r_cw * mu + t_cw;
+        let cov_w = symmetric(prep[i].cov3d);
+        let cov_c = r_cw * cov_w * r_cw.transpose();
+        let rz = 1.0 / p.z;
+        let (ux, uy) = (p.x * rz, p.y * rz);
+        let x_clamped = ux < -lim_xn || ux > lim_xp;
+        let y_clamped = uy < -lim_yn || uy > lim_yp;
+        let tx = p.z * ux.clamp(-lim_xn, lim_xp);
+        let ty = p.z * uy.clamp(-lim_yn, lim_yp);
+        let j = Matrix2x3::new(k_.fx * rz, 0.0, -k_.fx * tx * rz * rz, 0.0, k_.fy * rz, -k_.fy * ty * rz * rz);
+        let cov2 = j * cov_c * j.transpose() + Matrix2::identity() * opts.eps2d_px2;
+        let conic = cov2.try_inverse()?;
+        // Image-space gradient.
+        let (v_u, v_v) = (rec[0], rec[1]);
+        let v_q = Matrix2::new(rec[2], 0.5 * rec[3], 0.5 * rec[3], rec[4]);
+        let v_cov2 = -(conic * v_q * conic);
+        let v_cov_c = j.transpose() * v_cov2 * j;
+        let v_j = 2.0 * v_cov2 * j * cov_c;
+        let mut v_p = Vector3::new(v_u * k_.fx * rz, v_v * k_.fy * rz, -(v_u * k_.fx * p.x + v_v * k_.fy * p.y) * rz * rz + rec[5]);
+        // Jacobian entries' dependence on the camera-frame mean.
+        v_p.z += -(v_j[(0, 0)] * k_.fx + v_j[(1, 1)] * k_.fy) * rz * rz;
+        if x_clamped {
+            v_p.z += v_j[(0, 2)] * k_.fx * (tx * rz) * rz * rz; // d(-fx L / z)/dz = fx L / z^2
+        } else {
+            v_p.x += v_j[(0, 2)] * -k_.fx * rz * rz;
+            v_p.z += v_j[(0, 2)] * 2.0 * k_.fx * p.x * rz * rz * rz;
+        }
+        if y_clamped {
+            v_p.z += v_j[(1, 2)] * k_.fy * (ty * rz) * rz * rz;
+        } else {
+            v_p.y += v_j[(1, 2)] * -k_.fy * rz * rz;
+            v_p.z += v_j[(1, 2)] * 2.0 * k_.fy * p.y * rz * rz * rz;
+        }
+        let v_r_cw = v_p * mu.transpose() + 2.0 * v_cov_c * r_cw * cov_w;
+        let mut out = One {
+            v_r_cw,
+            v_t_cw: v_p,
+            mean: [0.0; 3],
+            log_scale: [0.0; 3],
+            rotation: [0.0; 4],
+            opacity_logit: 0.0,
+            sh: Vec::new(),
+        };
+        if wants.gaussians {
+            let v_mu = r_cw.transpose() * v_p;
+            out.mean = [v_mu.x, v_mu.y, v_mu.z];
+            let v_cov_w = r_cw.transpose() * v_cov_c * r_cw;
+            let q_raw = g.rotations[i];
+            let norm = (q_raw.iter().map(|v| v * v).sum::<f32>()).sqrt();
+            let qn = q_raw.map(|v| v / norm);
+            let rq = crate::math::quat_to_rotation(qn).map_or_else(Matrix3::identity, |m| Matrix3::from_fn(|a, b| m[a][b]));
+            let scale = Vector3::from(g.log_scales[i].map(f32::exp));
+            let m = rq * Matrix3::from_diagonal(&scale);
+            let v_m = 2.0 * v_cov_w * m;
+            let mut v_rq = v_m;
+            for col in 0..3 {
+                let v_s: f32 = (0..3).map(|row| v_m[(row, col)] * rq[(row, col)]).sum();
+                out.log_scale[col] = v_s * scale[col];
+                for row in 0..3 {
+                    v_rq[(row, col)] = v_m[(row, col)] * scale[col];
+                }
+            }
+            let v_qn = quaternion_vjp(qn, &v_rq);
+            let dot: f32 = (0..4).map(|a| v_qn[a] * qn[a]).sum();
+            out.rotation = std::array::from_fn(|a| (v_qn[a] - dot * qn[a]) / norm);
+            let o = prep[i].opacity;
+            out.opacity_logit = rec[9] * o * (1.0 - o);
+            let dir = (mu - cam_pos).try_normalize(0.0).unwrap_or_else(|| camera.world_from_camera.rotation * Vector3::z());
+            let basis = sh::basis(degree, [dir.x, dir.y, dir.z]);
+            let raw = sh::eval(degree, g.sh_of(i), [dir.x, dir.y, dir.z]);
+            let mask = raw.map(|c| if opts.clamp_colours && c + 0.5 < 0.0 { 0.0 } else { 1.0 });
+            out.sh = (0..coeffs).map(|kk| if kk < sh::coeff_count(degree) { std::array::from_fn(|ch| basis[kk] * rec[6 + ch] * mask[ch]) } else { [0.0; 3] }).collect();
+        }
+        Some(out)
+    };
+    let parts: Vec<Option<One>> = (0..g.len()).into_par_iter().with_min_len(1024).map(one).collect();
+    let mut result = Gradients::default();
+    if wants.pose {
+        let mut v_r_cw = Matrix3::zeros();
+        let mut v_t_cw = Vector3::zeros();
+        for o in parts.iter().flatten() {
+            v_r_cw += o.v_r_cw;
+            v_t_cw += o.v_t_cw;
+        }
+        // R_cw = R(q)^T, t_cw = -R(q)^T p.
+        let r_q: Matrix3<f32> = camera.world_from_camera.rotation.to_rotation_matrix().into_inner();
+        let pos = camera.world_from_camera.translation.vector;
+        let v_pos = -(r_q * v_t_cw);
+        let v_rq = v_r_cw.transpose() - pos * v_t_cw.transpose();
+        let q = camera.world_from_camera.rotation.quaternion();
+        let qv = [q.w, q.i, q.j, q.k];
+        let v_q = quaternion_vjp(qv, &v_rq);
+        let dot: f32 = (0..4).map(|a| v_q[a] * qv[a]).sum();
+        result.pose = Some(PoseGradient { position: [v_pos.x, v_pos.y, v_pos.z], rotation: std::array::from_fn(|a| v_q[a] - dot * qv[a]) });
+    }
+    if wants.gaussians {
+        let n = g.len();
+        let mut gg = GaussianGradients {
+            means: vec![[0.0; 3]; n],
+            log_scales: vec![[0.0; 3]; n],
+            rotations: vec![[0.0; 4]; n],
+            opacity_logits: vec![0.0; n],
+            sh: vec![[0.0; 3]; n * coeffs],
+        };
+        for (i, o) in parts.into_iter().enumerate() {
+            if let Some(o) = o {
+                gg.means[i] = o.mean;
+                gg.log_scales[i] = o.log_scale;
+                gg.rotations[i] = o.rotation;
+                gg.opacity_logits[i] = o.opacity_logit;
+                gg.sh[i * coeffs..(i + 1) * coeffs].copy_from_slice(&o.sh);
+            }
+        }
+        result.gaussians = Some(gg);
+    }
+    result
+}

@@ -1,0 +1,329 @@
+//! Analytic gradients of the rasteriser against central finite differences (smoothed cutoff,
+//! so the image is a smooth function of the parameters): the 7 pose parameters and every
+//! Gaussian parameter class, for losses on opacity, accumulated depth, expected depth and
+//! colour, on constructed scenes and on a crop of a real splat file.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gsnav_renderer::backward::{PixelGradients, Wants, backward};
+use gsnav_renderer::camera::{Intrinsics, PinholeCamera, look_at};
+use gsnav_renderer::raster::{RenderOptions, RenderOutput, depth_ranks, render, render_ranked};
+use gsnav_renderer::{Camera, GaussianSet, data, ply};
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Output {
+    Opacity,
+    DepthAcc,
+    DepthExpected,
+    Colour,
+}
+
+/// Deterministic pseudo-random numbers in [0, 1).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f32 {
+        self.0 = self.0.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((self.0 >> 40) as f32) / (1u64 << 24) as f32
+    }
+}
+
+/// A linear loss sum_p w_p * out_p with fixed random weights (its image gradient is w).
+struct Loss {
+    output: Output,
+    w: Vec<f32>,
+    w_rgb: Vec<[f32; 3]>,
+}
+
+impl Loss {
+    fn new(output: Output, n: usize, seed: u64) -> Self {
+        let mut r = Lcg(seed);
+        Self { output, w: (0..n).map(|_| r.next() - 0.3).collect(), w_rgb: (0..n).map(|_| [r.next() - 0.3, r.next() - 0.3, r.next() - 0.3]).collect() }
+    }
+    /// Expected depth D / A is ill-conditioned where A is tiny (the smoothed cutoff leaves
+    /// A ~ 1e-7 far from every splat); like the ray-occlusion loss, weigh only covered pixels.
+    fn masked_for(mut self, fwd: &RenderOutput) -> Self {
+        if self.output == Output::DepthExpected {
+            for (w, a) in self.w.iter_mut().zip(&fwd.opacity) {
+                if *a < 0.3 {
+                    *w = 0.0;
+                }
+            }
+        }
+        self
+    }
+    fn value(&self, out: &RenderOutput) -> f64 {
+        let dot = |v: &[f32]| v.iter().zip(&self.w).map(|(a, b)| f64::from(*a) * f64::from(*b)).sum::<f64>();
+        match self.output {
+            Output::Opacity => dot(&out.opacity),
+            Output::DepthAcc => dot(&out.depth_acc),
+            Output::DepthExpected => dot(&out.depth_expected),
+            Output::Colour => out.colour.iter().zip(&self.w_rgb).map(|(c, w)| (0..3).map(|k| f64::from(c[k]) * f64::from(w[k])).sum::<f64>()).sum(),
+        }
+    }
+    fn pixel_gradients(&self) -> PixelGradients<'_> {
+        match self.output {
+            Output::Opacity => PixelGradients { opacity: Some(&self.w), ..PixelGradients::default() },
+            Output::DepthAcc => PixelGradients { depth_acc: Some(&self.w), ..PixelGradients::default() },
+            Output::DepthExpected => PixelGradients { depth_expected: Some(&self.w), ..PixelGradients::default() },
+            Output::Colour => PixelGradients { colour: Some(&self.w_rgb), ..PixelGradients::default() },
+        }
+    }
+}
+
+fn opts() -> RenderOptions {
+    RenderOptions { smooth_cutoff: true, keep_backward_state: true, background: [0.2, 0.3, 0.4], ..RenderOptions::default() }
+}
+
+fn constructed_scene() -> GaussianSet {
+    let mut g = GaussianSet::with_sh_degree(0);
+    let mut r = Lcg(7);
+    for i in 0..14 {
+        let mean = [(r.next() - 0.5) * 1.6, (r.next() - 0.5) * 1.2, 2.0 + r.next() * 3.0];
+        let q = [r.next() - 0.5, r.next() - 0.5, r.next() - 0.5, r.next() - 0.5];
+        let scale = [0.08 + 0.3 * r.next(), 0.08 + 0.3 * r.next(), 0.05 + 0.2 * r.next()].map(f32::ln);
+        // Opacities 0.25-0.85: alpha stays below the MAX_ALPHA clamp.
+        let o: f32 = 0.25 + 0.6 * r.next();
+        g.push_rgb(mean, q, scale, (o / (1.0 - o)).ln(), [r.next(), r.next(), r.next()]);
+        let _ = i;
+    }
+    g
+}
+
+fn camera_at(p: [f64; 3], q: [f64; 4], intrinsics: Intrinsics) -> PinholeCamera {
+    let rot = UnitQuaternion::from_quaternion(Quaternion::new(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32));
+    PinholeCamera { world_from_camera: Isometry3::from_parts(Translation3::new(p[0] as f32, p[1] as f32, p[2] as f32), rot), intrinsics }
+}
+
+/// The relative error of the whole vector, ||analytic - fd|| / ||fd||, and the worst relative
+/// error over the significant components (|fd| above 10% of the largest). Smaller components sit
+/// near the finite differences' f32 noise floor (about 1e-4 absolute here), so they are judged
+/// through the vector error only.
+fn compare(name: &str, analytic: &[f64], fd: &[f64]) -> (f64, f64) {
+    let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0, "{name}: finite differences are all zero (test cannot fail)");
+    let mut worst = 0.0f64;
+    for (a, f) in analytic.iter().zip(fd) {
+        if f.abs() > 0.1 * scale {
+            worst = worst.max((a - f).abs() / f.abs());
+        }
+    }
+    let num: f64 = analytic.iter().zip(fd).map(|(a, f)| (a - f).powi(2)).sum::<f64>().sqrt();
+    let den: f64 = fd.iter().map(|f| f * f).sum::<f64>().sqrt();
+    (worst, num / den)
+}
+
+/// A derivative from central differences `central(h)`: Richardson steps at several h, keeping
+/// the estimate whose neighbours agree best (Ridders' idea). Large steps carry truncation error
+/// from small splats, small ones carry f32 rendering noise; this picks between them per entry.
+fn derivative(central: impl Fn(f64) -> f64) -> f64 {
+    let hs = [4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4];
+    let d: Vec<f64> = hs.iter().map(|&h| central(h)).collect();
+    if std::env::var_os("GRAD_DEBUG").is_some() {
+        eprintln!("    central differences by h: {d:.5?}");
+    }
+    let r: Vec<f64> = (0..hs.len() - 1).map(|i| (4.0 * d[i + 1] - d[i]) / 3.0).collect();
+    // Keep the Richardson estimate that agrees best with both neighbours: a lone pair can
+    // agree by chance when the smaller steps are noise-dominated.
+    let mut best = (f64::INFINITY, r[0]);
+    for i in 1..r.len() - 1 {
+        let err = (r[i] - r[i - 1]).abs().max((r[i] - r[i + 1]).abs());
+        if err < best.0 {
+            best = (err, r[i]);
+        }
+    }
+    best.1
+}
+
+fn pose_check(g: &GaussianSet, base: &PinholeCamera, output: Output, seed: u64) -> (f64, f64) {
+    let o = opts();
+    let n = (base.intrinsics.width * base.intrinsics.height) as usize;
+    let fwd = render(g, &Camera::Pinhole(*base), &o).unwrap();
+    let loss = Loss::new(output, n, seed).masked_for(&fwd);
+    let grads = backward(g, base, &o, &fwd, &loss.pixel_gradients(), Wants { pose: true, gaussians: false }).unwrap();
+    let analytic: Vec<f64> = grads.pose.unwrap().as_array().iter().map(|v| f64::from(*v)).collect();
+    let t = base.world_from_camera.translation.vector;
+    let q = base.world_from_camera.rotation.quaternion();
+    let x0 = [f64::from(t.x), f64::from(t.y), f64::from(t.z), f64::from(q.w), f64::from(q.i), f64::from(q.j), f64::from(q.k)];
+    // Hold the compositing order of the base pose: rotating the camera changes which of two
+    // splats at similar depth is in front, a jump the gradient (like gsplat's) does not see.
+    let ranks = depth_ranks(g, base);
+    let f = |x: &[f64; 7]| {
+        let cam = camera_at([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]], base.intrinsics);
+        loss.value(&render_ranked(g, &cam, &o, &ranks).unwrap())
+    };
+    let central = |k: usize, h: f64| {
+        let (mut a, mut b) = (x0, x0);
+        a[k] += h;
+        b[k] -= h;
+        (f(&a) - f(&b)) / (2.0 * h)
+    };
+    let fd: Vec<f64> = (0..7).map(|k| derivative(|h| central(k, h))).collect();
+    let r = compare(&format!("pose {output:?}"), &analytic, &fd);
+    eprintln!("pose {output:?}: worst component {:.2e}, vector {:.2e}\n  analytic {analytic:.5?}\n  fd       {fd:.5?}", r.0, r.1);
+    r
+}
+
+fn test_intrinsics() -> Intrinsics {
+    Intrinsics::from_hfov(64, 48, 70f32.to_radians())
+}
+
+#[test]
+fn pose_gradients_match_finite_differences_on_a_constructed_scene() {
+    let g = constructed_scene();
+    let eye = Point3::new(0.3, -0.2, -0.4);
+    let pose = look_at(&eye, &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
+    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    for (i, output) in [Output::Opacity, Output::DepthAcc, Output::DepthExpected, Output::Colour].into_iter().enumerate() {
+        let (worst, vector) = pose_check(&g, &cam, output, 100 + i as u64);
+        assert!(worst <= 1e-3 && vector <= 1e-3, "{output:?}: worst {worst:.2e}, vector {vector:.2e}");
+    }
+}
+
+fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, splats: &[usize]) -> Vec<(&'static str, f64, f64)> {
+    let o = opts();
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    let fwd = render(g, &Camera::Pinhole(*cam), &o).unwrap();
+    let loss = Loss::new(output, n, seed).masked_for(&fwd);
+    let grads = backward(g, cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap();
+    let f = |gg: &GaussianSet| loss.value(&render(gg, &Camera::Pinhole(*cam), &o).unwrap());
+    let mut results = Vec::new();
+    let k = g.coeffs_per_splat();
+    type Getter = fn(&mut GaussianSet, usize, usize) -> &mut f32;
+    let classes: [(&'static str, usize, Getter); 5] = [
+        ("means", 3, |g, i, c| &mut g.means[i][c]),
+        ("log_scales", 3, |g, i, c| &mut g.log_scales[i][c]),
+        ("rotations", 4, |g, i, c| &mut g.rotations[i][c]),
+        ("opacity_logits", 1, |g, i, _| &mut g.opacity_logits[i]),
+        ("sh_dc", 3, |g, i, c| {
+            let k = g.coeffs_per_splat();
+            &mut g.sh[i * k][c]
+        }),
+    ];
+    for (name, dims, get) in classes {
+        if output != Output::Colour && name == "sh_dc" {
+            continue; // colour coefficients do not affect opacity or depth
+        }
+        let mut analytic = Vec::new();
+        let mut fd = Vec::new();
+        for &i in splats {
+            for c in 0..dims {
+                let a = match name {
+                    "means" => grads.means[i][c],
+                    "log_scales" => grads.log_scales[i][c],
+                    "rotations" => grads.rotations[i][c],
+                    "opacity_logits" => grads.opacity_logits[i],
+                    _ => grads.sh[i * k][c],
+                };
+                // Representable f32 steps.
+                let central = |h: f64| {
+                    let mut plus = g.clone();
+                    *get(&mut plus, i, c) += h as f32;
+                    let mut minus = g.clone();
+                    *get(&mut minus, i, c) -= h as f32;
+                    let step = f64::from(*get(&mut plus, i, c)) - f64::from(*get(&mut minus, i, c));
+                    (f(&plus) - f(&minus)) / step
+                };
+                let d = derivative(central);
+                analytic.push(f64::from(a));
+                fd.push(d);
+            }
+        }
+        let (worst, vector) = compare(name, &analytic, &fd);
+        eprintln!("{output:?} {name}: worst {worst:.2e} vector {vector:.2e}");
+        if std::env::var_os("GRAD_DEBUG").is_some() {
+            for (a, f) in analytic.iter().zip(&fd) {
+                eprintln!("    {a:12.6} {f:12.6} {:.2e}", (a - f).abs() / f.abs().max(1e-12));
+            }
+        }
+        results.push((name, worst, vector));
+    }
+    results
+}
+
+#[test]
+fn gaussian_gradients_match_finite_differences_on_a_constructed_scene() {
+    let g = constructed_scene();
+    let pose = look_at(&Point3::new(0.1, 0.0, -0.5), &Point3::new(0.0, 0.0, 3.0), &-Vector3::y()).unwrap();
+    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let splats: Vec<usize> = (0..g.len()).collect();
+    for (i, output) in [Output::Opacity, Output::DepthAcc, Output::DepthExpected, Output::Colour].into_iter().enumerate() {
+        for (name, worst, vector) in param_check(&g, &cam, output, 200 + i as u64, &splats) {
+            if output != Output::Colour && name == "sh_dc" {
+                continue; // colour coefficients do not affect opacity or depth
+            }
+            assert!(worst <= 1e-3 && vector <= 1e-3, "{output:?} {name}: worst {worst:.2e}, vector {vector:.2e}");
+        }
+    }
+}
+
+/// Playbot splats inside a box around its head, rendered with SH degree 0 (the pose gradient
+/// treats view-dependent colour as fixed, like gsplat).
+fn real_crop() -> Option<(GaussianSet, PinholeCamera)> {
+    let dir = data::data_dir_or_skip("gradient checks on a real splat crop")?;
+    let g = ply::read_ply(dir.join("splats/playbot_lod5.ply")).unwrap();
+    let (lo, hi) = g.robust_bounds(0.98).unwrap();
+    let centre = Vector3::from(lo).lerp(&Vector3::from(hi), 0.5);
+    let keep: Vec<usize> = (0..g.len()).filter(|&i| (Vector3::from(g.means[i]) - centre).norm() < 0.35).collect();
+    assert!(keep.len() > 100, "crop has only {} splats", keep.len());
+    let mut crop = g.subset(&keep);
+    // Keep opacities below the MAX_ALPHA clamp so every splat passes gradient.
+    for o in &mut crop.opacity_logits {
+        *o = o.min(3.0);
+    }
+    let eye = Point3::from(centre + Vector3::new(0.1, -0.15, -1.2));
+    let pose = look_at(&eye, &Point3::from(centre), &-Vector3::y()).unwrap();
+    Some((crop, PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() }))
+}
+
+#[test]
+fn pose_gradients_match_finite_differences_on_a_real_crop() {
+    let Some((g, cam)) = real_crop() else { return };
+    let mut g0 = g;
+    g0.sh = (0..g0.len()).map(|i| g0.sh_of(i)[0]).collect();
+    g0.sh_degree = 0;
+    for (i, output) in [Output::Opacity, Output::DepthExpected, Output::Colour].into_iter().enumerate() {
+        let (worst, vector) = pose_check(&g0, &cam, output, 300 + i as u64);
+        assert!(vector <= 1e-3 && worst <= 1e-3, "{output:?}: worst {worst:.2e}, vector {vector:.2e}");
+    }
+}
+
+#[test]
+fn gaussian_gradients_match_finite_differences_on_a_real_crop() {
+    let Some((g, cam)) = real_crop() else { return };
+    let mut g0 = g;
+    g0.sh = (0..g0.len()).map(|i| g0.sh_of(i)[0]).collect();
+    g0.sh_degree = 0;
+    // Check the splats that matter most: the 12 with the largest opacity gradient.
+    let o = opts();
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    let loss = Loss::new(Output::Colour, n, 400);
+    let fwd = render(&g0, &Camera::Pinhole(cam), &o).unwrap();
+    let gr = backward(&g0, &cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap();
+    let mut idx: Vec<usize> = (0..g0.len()).collect();
+    idx.sort_by(|&a, &b| gr.opacity_logits[b].abs().total_cmp(&gr.opacity_logits[a].abs()));
+    idx.truncate(12);
+    for (i, output) in [Output::Opacity, Output::DepthExpected, Output::Colour].into_iter().enumerate() {
+        for (name, worst, vector) in param_check(&g0, &cam, output, 400 + i as u64, &idx) {
+            if output != Output::Colour && name == "sh_dc" {
+                continue;
+            }
+            assert!(worst <= 1e-3 && vector <= 1e-3, "{output:?} {name}: worst {worst:.2e}, vector {vector:.2e}");
+        }
+    }
+}
+
+#[test]
+fn backward_needs_the_forward_state() {
+    let g = constructed_scene();
+    let cam = PinholeCamera { world_from_camera: Isometry3::identity(), intrinsics: test_intrinsics() };
+    let plain = RenderOptions::default();
+    let fwd = render(&g, &Camera::Pinhole(cam), &plain).unwrap();
+    let w = vec![1.0f32; fwd.opacity.len()];
+    let pg = PixelGradients { opacity: Some(&w), ..PixelGradients::default() };
+    assert!(backward(&g, &cam, &plain, &fwd, &pg, Wants { pose: true, gaussians: false }).is_err());
+    let short = vec![1.0f32; 3];
+    let fwd2 = render(&g, &Camera::Pinhole(cam), &opts()).unwrap();
+    let bad = PixelGradients { opacity: Some(&short), ..PixelGradients::default() };
+    assert!(backward(&g, &cam, &opts(), &fwd2, &bad, Wants { pose: true, gaussians: false }).is_err());
+}
