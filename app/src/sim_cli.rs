@@ -49,6 +49,9 @@ pub struct ViewArgs {
     /// Depth as 16-bit PNG in millimetres.
     #[arg(long)]
     pub depth: Option<PathBuf>,
+    /// Depth as an 8-bit picture (black = 0 or invalid, brighter = nearer, white at the minimum range).
+    #[arg(long)]
+    pub depth_vis: Option<PathBuf>,
     /// Semantic instance ids as a colour PNG (one colour per id).
     #[arg(long)]
     pub semantic: Option<PathBuf>,
@@ -64,6 +67,9 @@ pub struct ViewArgs {
     /// Room type to look into when no position is given.
     #[arg(long, default_value = "living_room")]
     pub room: String,
+    /// Stand on the best ObjectNav view point of the first object of this category instead.
+    #[arg(long)]
+    pub look_at: Option<String>,
     #[arg(long, default_value_t = 640)]
     pub width: u32,
     #[arg(long, default_value_t = 480)]
@@ -156,7 +162,22 @@ fn view(a: &ViewArgs) -> Result<()> {
     let agent = AgentConfig::preset(&a.preset).with_context(|| format!("unknown preset '{}' (paper or habitat)", a.preset))?;
     let sensor = SensorConfig { width: a.width, height: a.height, ..SensorConfig::default() };
     let mut env = Env::new(scene, agent, sensor)?;
-    let mut state = if let Some(pos) = &a.pos {
+    let mut state = if let Some(cat) = &a.look_at {
+        let cfg = EpisodeConfig { categories: vec![cat.clone()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &cfg);
+        let obj = goals.objects.get(cat).and_then(|o| o.iter().find(|o| !o.view_points.is_empty())).with_context(|| format!("no '{cat}' with a view point in this scene"))?;
+        let centre = obj.aabb.centre();
+        // Much of the object visible from not too close (a view, not a close-up).
+        let vp = obj
+            .view_points
+            .iter()
+            .max_by(|p, q| {
+                let d = |v: &gsnav_sim::episodes::ViewPoint| (v.position.x - centre.x).hypot(v.position.z - centre.z);
+                (p.visible_fraction + 0.3 * d(p)).total_cmp(&(q.visible_fraction + 0.3 * d(q)))
+            })
+            .context("no view point")?;
+        AgentState { position: vp.position, yaw_rad: vp.yaw_rad, tilt_rad: 0.0 }
+    } else if let Some(pos) = &a.pos {
         let [x, z] = crate::io::parse_floats::<2>("--pos", pos)?;
         AgentState { position: Point3::new(x, env.scene.floor_y_m, z), yaw_rad: 0.0, tilt_rad: 0.0 }
     } else {
@@ -172,6 +193,11 @@ fn view(a: &ViewArgs) -> Result<()> {
     if let Some(p) = &a.depth {
         let mm: Vec<u16> = obs.depth.data.iter().map(|d| (d * 1000.0).round().clamp(0.0, 65535.0) as u16).collect();
         crate::io::write_grey16_png(p, obs.depth.width, obs.depth.height, &mm)?;
+    }
+    if let Some(p) = &a.depth_vis {
+        let max = env.sensor_cfg.max_depth_m;
+        let g: Vec<u8> = obs.depth.data.iter().map(|&d| if d > 0.0 { (255.0 * (1.0 - 0.85 * d / max)).round() as u8 } else { 0 }).collect();
+        crate::io::write_grey_png(p, obs.depth.width, obs.depth.height, &g)?;
     }
     if let (Some(p), Some(sem)) = (&a.semantic, &obs.semantic) {
         let c: Vec<u8> = sem.data.iter().flat_map(|&id| palette(id)).collect();

@@ -591,20 +591,22 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
         rects.push((Rect::new(x, z_hall1, x + w, z_south1), false));
         x += w;
     }
-    // Room kinds: the largest room is the living room; then kitchen, bedroom, bathroom; the rest
-    // from bedroom / bathroom / dining room / office.
+    // Room kinds: the largest room is the living room, the smallest a bathroom; then a kitchen
+    // and a bedroom; the rest from bedroom / bathroom / dining room / office.
     let mut order: Vec<usize> = (0..rects.len()).collect();
     order.sort_by(|&a, &b| rects[b].0.area().total_cmp(&rects[a].0.area()).then(a.cmp(&b)));
+    // The smallest room is a bathroom; the kitchen and a bedroom go to random others.
     let mut kinds = vec![RoomKind::Bedroom; rects.len()];
-    let mut required = vec![RoomKind::Kitchen, RoomKind::Bedroom, RoomKind::Bathroom];
+    let mut required = vec![RoomKind::Kitchen, RoomKind::Bedroom];
     rng.shuffle(&mut required);
     let optional = [RoomKind::Bedroom, RoomKind::DiningRoom, RoomKind::Office, RoomKind::Bathroom];
-    for (rank, &room) in order.iter().enumerate() {
-        kinds[room] = match rank {
-            0 => RoomKind::LivingRoom,
-            r if r <= required.len() => required[r - 1],
-            _ => pick(&mut rng, &optional),
-        };
+    let last = order.len() - 1;
+    let mut middle: Vec<usize> = order[1..last].to_vec();
+    rng.shuffle(&mut middle);
+    kinds[order[0]] = RoomKind::LivingRoom;
+    kinds[order[last]] = RoomKind::Bathroom;
+    for (rank, &room) in middle.iter().enumerate() {
+        kinds[room] = if rank < required.len() { required[rank] } else { pick(&mut rng, &optional) };
     }
     let mut rooms: Vec<Room> = rects.iter().zip(&kinds).map(|((r, _), k)| Room { kind: *k, rect: *r }).collect();
     rooms.push(Room { kind: RoomKind::Hallway, rect: Rect::new(0.0, z_hall0, length, z_hall1) });

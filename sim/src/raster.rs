@@ -483,8 +483,9 @@ impl Shade<'_> {
             c = [c[0] * vc[0], c[1] * vc[1], c[2] * vc[2]];
         }
         let lambert = n.dot(&self.scene.light_dir).max(0.0);
-        let sky = 0.5 + 0.5 * n.y; // hemisphere term: up-facing surfaces get more ambient
-        let light = self.ambient * (0.8 + 0.2 * sky) + (1.0 - self.ambient) * lambert;
+        // Ambient plus Lambert from the main light, plus light bounced up from the floor onto
+        // down-facing surfaces (ceilings would otherwise be flat grey).
+        let light = self.ambient + (1.0 - self.ambient) * lambert + 0.25 * (-n.y).max(0.0);
         let falloff = 1.0 / (1.0 + 0.04 * z);
         let k = light * (0.75 + 0.25 * falloff) + m.emissive;
         [0, 1, 2].map(|i| ((c[i] * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
