@@ -1,8 +1,9 @@
 //! Collision geometry and navigability.
 //!
 //! - [`Collider`]: exact 2D test of the agent's cylinder (a disc in the floor plane) against
-//!   obstacle rectangles, bucketed in a 1 m grid. Forward motion uses it to find the last
-//!   collision-free point along the step (bisection to 1 mm), so the agent never slides.
+//!   obstacle rectangles, bucketed in a 1 m grid. Forward motion tests the swept disc exactly
+//!   (segment-to-rectangle distances) and bisects to the last collision-free point (1 mm), so
+//!   the agent never slides and never grazes a corner between samples.
 //! - [`NavGrid`]: 5 cm cells; a cell is navigable when its centre is on the floor and the disc
 //!   of the agent radius around it touches no obstacle (the same test the agent's motion uses).
 //! - Geodesic distances ([`GeodesicMethod::AnyAngle`], the default): Basic Theta* over the grid
@@ -103,27 +104,20 @@ impl Collider {
         if !self.disc_free(from, radius) {
             return (from, true);
         }
-        // Walk in 2 cm sub-steps so thin obstacles cannot be tunnelled through, then bisect.
-        let steps = (len / 0.02).ceil().max(1.0) as usize;
-        let mut t_free = 0.0f32;
-        for s in 1..=steps {
-            let t = s as f32 / steps as f32;
-            if self.disc_free(at(t), radius) {
-                t_free = t;
+        // The exact swept-disc test decides; bisection finds the last free point to 1 mm.
+        if self.segment_free(from, at(1.0), radius) {
+            return (at(1.0), false);
+        }
+        let (mut lo, mut hi) = (0.0f32, 1.0f32);
+        while (hi - lo) * len > 1e-3 {
+            let mid = 0.5 * (lo + hi);
+            if self.segment_free(from, at(mid), radius) {
+                lo = mid;
             } else {
-                let (mut lo, mut hi) = (t_free, t);
-                while (hi - lo) * len > 1e-3 {
-                    let mid = 0.5 * (lo + hi);
-                    if self.disc_free(at(mid), radius) {
-                        lo = mid;
-                    } else {
-                        hi = mid;
-                    }
-                }
-                return (at(lo), true);
+                hi = mid;
             }
         }
-        (at(1.0), false)
+        (at(lo), true)
     }
 
     #[must_use]

@@ -42,13 +42,13 @@ fn thousands_of_random_actions_never_enter_obstacles_or_cross_walls() {
                 let after = env.state().position;
                 let p = [after.x, after.z];
                 let c = brute_clearance(&scene, p);
-                assert!(c >= r - 1e-4, "seed {seed}: agent at {p:?} is {c} m from an obstacle (radius {r})");
+                assert!(c >= r - 1e-5, "seed {seed}: agent at {p:?} is {c} m from an obstacle (radius {r})");
                 assert!(scene.floor.contains(p), "left the floor at {p:?}");
                 // The straight segment walked never passed through an obstacle either.
-                for k in 0..=20 {
-                    let t = k as f32 / 20.0;
+                for k in 0..=50 {
+                    let t = k as f32 / 50.0;
                     let q = [before.x + (after.x - before.x) * t, before.z + (after.z - before.z) * t];
-                    assert!(brute_clearance(&scene, q) >= r - 1e-4, "segment {before:?} -> {after:?} crosses an obstacle");
+                    assert!(brute_clearance(&scene, q) >= r - 1e-5, "segment {before:?} -> {after:?} crosses an obstacle");
                 }
                 if a == Action::MoveForward {
                     total_moves += 1;
