@@ -367,6 +367,17 @@ fn symmetric(m: [f32; 6]) -> Matrix3<f32> {
     Matrix3::new(m[0], m[1], m[2], m[1], m[3], m[4], m[2], m[4], m[5])
 }
 
+/// One splat's share of the gradients.
+struct One {
+    v_r_cw: Matrix3<f32>,
+    v_t_cw: Vector3<f32>,
+    mean: [f32; 3],
+    log_scale: [f32; 3],
+    rotation: [f32; 4],
+    opacity_logit: f32,
+    sh: Vec<[f32; 3]>,
+}
+
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
 fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
     let k_ = camera.intrinsics;
@@ -384,15 +395,6 @@ fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera
     let lim_yp = (height - k_.cy) / k_.fy + 0.3 * tan_y;
     let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
 
-    struct One {
-        v_r_cw: Matrix3<f32>,
-        v_t_cw: Vector3<f32>,
-        mean: [f32; 3],
-        log_scale: [f32; 3],
-        rotation: [f32; 4],
-        opacity_logit: f32,
-        sh: Vec<[f32; 3]>,
-    }
     let one = |i: usize| -> Option<One> {
         let rec = &per_splat[i];
         if rec.iter().all(|v| *v == 0.0) || !(prep[i].radius_m >= 0.0) {

@@ -32,6 +32,7 @@ pub enum RenderError {
 }
 
 /// Rendering settings. The defaults follow gsplat's current behaviour.
+#[allow(clippy::struct_excessive_bools)] // independent output switches, as in gsplat's API
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RenderOptions {
     /// Colour composited behind the splats, `C + T * background`.

@@ -1,15 +1,23 @@
-//! Analytic gradients of the rasteriser against central finite differences (smoothed cutoff,
-//! so the image is a smooth function of the parameters): the 7 pose parameters and every
-//! Gaussian parameter class, for losses on opacity, accumulated depth, expected depth and
-//! colour, on constructed scenes and on a crop of a real splat file.
+//! Analytic gradients of the rasteriser against central finite differences: the 7 pose
+//! parameters and every Gaussian parameter class, for losses on opacity, accumulated depth,
+//! expected depth and colour, on constructed scenes and on a crop of a real splat file.
+//!
+//! The analytic side is the f32 renderer in its smoothed-cutoff mode. The finite differences
+//! are taken of the independent f64 renderer in `common` (no alpha cutoff at all, no early
+//! stop), with the compositing order of the base camera held fixed: f32 central differences
+//! drown in rendering noise at the 1e-3 level, and re-sorting by depth makes the image jump
+//! where two splats swap order, which no gradient describes.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera, look_at};
-use gsnav_renderer::raster::{RenderOptions, RenderOutput, depth_ranks, render, render_ranked};
+use gsnav_renderer::raster::{RenderOptions, RenderOutput, depth_ranks, render};
 use gsnav_renderer::{Camera, GaussianSet, data, ply};
-use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+mod common;
+use common::{Pose64, Render64, Rules, render64};
 
 #[derive(Clone, Copy, Debug, PartialEq)]
 enum Output {
@@ -52,13 +60,13 @@ impl Loss {
         }
         self
     }
-    fn value(&self, out: &RenderOutput) -> f64 {
-        let dot = |v: &[f32]| v.iter().zip(&self.w).map(|(a, b)| f64::from(*a) * f64::from(*b)).sum::<f64>();
+    fn value(&self, out: &Render64) -> f64 {
+        let dot = |v: &[f64]| v.iter().zip(&self.w).map(|(a, b)| a * f64::from(*b)).sum::<f64>();
         match self.output {
             Output::Opacity => dot(&out.opacity),
             Output::DepthAcc => dot(&out.depth_acc),
             Output::DepthExpected => dot(&out.depth_expected),
-            Output::Colour => out.colour.iter().zip(&self.w_rgb).map(|(c, w)| (0..3).map(|k| f64::from(c[k]) * f64::from(w[k])).sum::<f64>()).sum(),
+            Output::Colour => out.colour.iter().zip(&self.w_rgb).map(|(c, w)| (0..3).map(|k| c[k] * f64::from(w[k])).sum::<f64>()).sum(),
         }
     }
     fn pixel_gradients(&self) -> PixelGradients<'_> {
@@ -90,21 +98,15 @@ fn constructed_scene() -> GaussianSet {
     g
 }
 
-fn camera_at(p: [f64; 3], q: [f64; 4], intrinsics: Intrinsics) -> PinholeCamera {
-    let rot = UnitQuaternion::from_quaternion(Quaternion::new(q[0] as f32, q[1] as f32, q[2] as f32, q[3] as f32));
-    PinholeCamera { world_from_camera: Isometry3::from_parts(Translation3::new(p[0] as f32, p[1] as f32, p[2] as f32), rot), intrinsics }
-}
-
 /// The relative error of the whole vector, ||analytic - fd|| / ||fd||, and the worst relative
-/// error over the significant components (|fd| above 10% of the largest). Smaller components sit
-/// near the finite differences' f32 noise floor (about 1e-4 absolute here), so they are judged
-/// through the vector error only.
+/// error over the components above 1% of the largest (tinier ones are judged through the vector
+/// error, since the f32 analytic gradient itself carries ~1e-7 absolute noise).
 fn compare(name: &str, analytic: &[f64], fd: &[f64]) -> (f64, f64) {
     let scale = fd.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     assert!(scale > 0.0, "{name}: finite differences are all zero (test cannot fail)");
     let mut worst = 0.0f64;
     for (a, f) in analytic.iter().zip(fd) {
-        if f.abs() > 0.1 * scale {
+        if f.abs() > 1e-2 * scale {
             worst = worst.max((a - f).abs() / f.abs());
         }
     }
@@ -113,26 +115,9 @@ fn compare(name: &str, analytic: &[f64], fd: &[f64]) -> (f64, f64) {
     (worst, num / den)
 }
 
-/// A derivative from central differences `central(h)`: Richardson steps at several h, keeping
-/// the estimate whose neighbours agree best (Ridders' idea). Large steps carry truncation error
-/// from small splats, small ones carry f32 rendering noise; this picks between them per entry.
-fn derivative(central: impl Fn(f64) -> f64) -> f64 {
-    let hs = [4e-3, 2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4];
-    let d: Vec<f64> = hs.iter().map(|&h| central(h)).collect();
-    if std::env::var_os("GRAD_DEBUG").is_some() {
-        eprintln!("    central differences by h: {d:.5?}");
-    }
-    let r: Vec<f64> = (0..hs.len() - 1).map(|i| (4.0 * d[i + 1] - d[i]) / 3.0).collect();
-    // Keep the Richardson estimate that agrees best with both neighbours: a lone pair can
-    // agree by chance when the smaller steps are noise-dominated.
-    let mut best = (f64::INFINITY, r[0]);
-    for i in 1..r.len() - 1 {
-        let err = (r[i] - r[i - 1]).abs().max((r[i] - r[i + 1]).abs());
-        if err < best.0 {
-            best = (err, r[i]);
-        }
-    }
-    best.1
+/// Rules of the f64 reference for finite differences: no cutoff, no early stop, so it is smooth.
+fn fd_rules() -> Rules {
+    Rules { alpha_threshold: 0.0, transmittance_stop: 0.0, ..Rules::smooth([0.2, 0.3, 0.4]) }
 }
 
 fn pose_check(g: &GaussianSet, base: &PinholeCamera, output: Output, seed: u64) -> (f64, f64) {
@@ -142,23 +127,22 @@ fn pose_check(g: &GaussianSet, base: &PinholeCamera, output: Output, seed: u64) 
     let loss = Loss::new(output, n, seed).masked_for(&fwd);
     let grads = backward(g, base, &o, &fwd, &loss.pixel_gradients(), Wants { pose: true, gaussians: false }).unwrap();
     let analytic: Vec<f64> = grads.pose.unwrap().as_array().iter().map(|v| f64::from(*v)).collect();
-    let t = base.world_from_camera.translation.vector;
-    let q = base.world_from_camera.rotation.quaternion();
-    let x0 = [f64::from(t.x), f64::from(t.y), f64::from(t.z), f64::from(q.w), f64::from(q.i), f64::from(q.j), f64::from(q.k)];
-    // Hold the compositing order of the base pose: rotating the camera changes which of two
-    // splats at similar depth is in front, a jump the gradient (like gsplat's) does not see.
     let ranks = depth_ranks(g, base);
+    let base64 = Pose64::from_isometry(&base.world_from_camera);
+    let x0 = [base64.position[0], base64.position[1], base64.position[2], base64.rotation[0], base64.rotation[1], base64.rotation[2], base64.rotation[3]];
     let f = |x: &[f64; 7]| {
-        let cam = camera_at([x[0], x[1], x[2]], [x[3], x[4], x[5], x[6]], base.intrinsics);
-        loss.value(&render_ranked(g, &cam, &o, &ranks).unwrap())
+        let pose = Pose64 { position: [x[0], x[1], x[2]], rotation: [x[3], x[4], x[5], x[6]] };
+        loss.value(&render64(g, &pose, &base.intrinsics, &fd_rules(), Some(&ranks)))
     };
-    let central = |k: usize, h: f64| {
-        let (mut a, mut b) = (x0, x0);
-        a[k] += h;
-        b[k] -= h;
-        (f(&a) - f(&b)) / (2.0 * h)
-    };
-    let fd: Vec<f64> = (0..7).map(|k| derivative(|h| central(k, h))).collect();
+    let h = 1e-6;
+    let fd: Vec<f64> = (0..7)
+        .map(|k| {
+            let (mut a, mut b) = (x0, x0);
+            a[k] += h;
+            b[k] -= h;
+            (f(&a) - f(&b)) / (2.0 * h)
+        })
+        .collect();
     let r = compare(&format!("pose {output:?}"), &analytic, &fd);
     eprintln!("pose {output:?}: worst component {:.2e}, vector {:.2e}\n  analytic {analytic:.5?}\n  fd       {fd:.5?}", r.0, r.1);
     r
@@ -180,16 +164,19 @@ fn pose_gradients_match_finite_differences_on_a_constructed_scene() {
     }
 }
 
+type Getter = fn(&mut GaussianSet, usize, usize) -> &mut f32;
+
 fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, splats: &[usize]) -> Vec<(&'static str, f64, f64)> {
     let o = opts();
     let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
     let fwd = render(g, &Camera::Pinhole(*cam), &o).unwrap();
     let loss = Loss::new(output, n, seed).masked_for(&fwd);
     let grads = backward(g, cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap();
-    let f = |gg: &GaussianSet| loss.value(&render(gg, &Camera::Pinhole(*cam), &o).unwrap());
+    let ranks = depth_ranks(g, cam);
+    let pose = Pose64::from_isometry(&cam.world_from_camera);
+    let f = |gg: &GaussianSet| loss.value(&render64(gg, &pose, &cam.intrinsics, &fd_rules(), Some(&ranks)));
     let mut results = Vec::new();
     let k = g.coeffs_per_splat();
-    type Getter = fn(&mut GaussianSet, usize, usize) -> &mut f32;
     let classes: [(&'static str, usize, Getter); 5] = [
         ("means", 3, |g, i, c| &mut g.means[i][c]),
         ("log_scales", 3, |g, i, c| &mut g.log_scales[i][c]),
@@ -215,16 +202,14 @@ fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, 
                     "opacity_logits" => grads.opacity_logits[i],
                     _ => grads.sh[i * k][c],
                 };
-                // Representable f32 steps.
-                let central = |h: f64| {
-                    let mut plus = g.clone();
-                    *get(&mut plus, i, c) += h as f32;
-                    let mut minus = g.clone();
-                    *get(&mut minus, i, c) -= h as f32;
-                    let step = f64::from(*get(&mut plus, i, c)) - f64::from(*get(&mut minus, i, c));
-                    (f(&plus) - f(&minus)) / step
-                };
-                let d = derivative(central);
+                // Central difference over the representable f32 step.
+                let h = 1e-4f32;
+                let mut plus = g.clone();
+                *get(&mut plus, i, c) += h;
+                let mut minus = g.clone();
+                *get(&mut minus, i, c) -= h;
+                let step = f64::from(*get(&mut plus, i, c)) - f64::from(*get(&mut minus, i, c));
+                let d = (f(&plus) - f(&minus)) / step;
                 analytic.push(f64::from(a));
                 fd.push(d);
             }

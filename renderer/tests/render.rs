@@ -10,78 +10,8 @@ use gsnav_renderer::reference::render_reference;
 use gsnav_renderer::{Camera, GaussianSet, data, ply};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 
-/// Brute force, f64, no tiles: project every splat (EWA, clamped Jacobian, 0.3 px dilation),
-/// sort by depth, then for each pixel walk the whole list with gsplat's compositing rules.
-fn brute_force(g: &GaussianSet, cam: &PinholeCamera, max_alpha: f64, clamp: bool) -> (Vec<[f64; 3]>, Vec<f64>, Vec<f64>, usize) {
-    let k = cam.intrinsics;
-    let (w, h) = (k.width as usize, k.height as usize);
-    let (fx, fy, cx, cy) = (f64::from(k.fx), f64::from(k.fy), f64::from(k.cx), f64::from(k.cy));
-    let cfw = cam.world_from_camera.inverse().to_homogeneous().cast::<f64>();
-    let r = cfw.fixed_view::<3, 3>(0, 0).into_owned();
-    let t = cfw.fixed_view::<3, 1>(0, 3).into_owned();
-    let mut splats = Vec::new();
-    for i in 0..g.len() {
-        let q = g.rotations[i].map(f64::from);
-        let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
-        let rq = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q[0] / n, q[1] / n, q[2] / n, q[3] / n)).to_rotation_matrix().into_inner();
-        let s = nalgebra::Matrix3::from_diagonal(&Vector3::from(g.log_scales[i].map(|v| f64::from(v).exp())));
-        let cov_w = rq * s * s * rq.transpose();
-        let p = r * Vector3::from(g.means[i].map(f64::from)) + t;
-        if p.z < 0.01 {
-            continue;
-        }
-        let cov_c = r * cov_w * r.transpose();
-        let tan_x = 0.5 * w as f64 / fx;
-        let tan_y = 0.5 * h as f64 / fy;
-        let tx = p.z * (p.x / p.z).clamp(-(cx / fx + 0.3 * tan_x), (w as f64 - cx) / fx + 0.3 * tan_x);
-        let ty = p.z * (p.y / p.z).clamp(-(cy / fy + 0.3 * tan_y), (h as f64 - cy) / fy + 0.3 * tan_y);
-        let j = nalgebra::Matrix2x3::new(fx / p.z, 0.0, -fx * tx / (p.z * p.z), 0.0, fy / p.z, -fy * ty / (p.z * p.z));
-        let c2 = j * cov_c * j.transpose() + nalgebra::Matrix2::identity() * 0.3;
-        let conic = c2.try_inverse().unwrap();
-        let opacity = 1.0 / (1.0 + (-f64::from(g.opacity_logits[i])).exp());
-        let dc = g.sh_of(i)[0].map(f64::from);
-        let colour = dc.map(|c| {
-            let v = 0.5 + 0.282_094_791_773_878_14 * c;
-            if clamp { v.max(0.0) } else { v }
-        });
-        splats.push((p.z, fx * p.x / p.z + cx, fy * p.y / p.z + cy, conic, opacity, colour));
-    }
-    splats.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let mut colour = vec![[0.0; 3]; w * h];
-    let mut opacity = vec![0.0; w * h];
-    let mut depth = vec![0.0; w * h];
-    let mut terminated = 0;
-    for y in 0..h {
-        for x in 0..w {
-            let mut tr = 1.0f64;
-            let p = y * w + x;
-            for (z, u, v, conic, o, c) in &splats {
-                let dx = x as f64 + 0.5 - u;
-                let dy = y as f64 + 0.5 - v;
-                let sigma = 0.5 * (conic[(0, 0)] * dx * dx + conic[(1, 1)] * dy * dy) + conic[(0, 1)] * dx * dy;
-                if sigma < 0.0 {
-                    continue;
-                }
-                let alpha = (o * (-sigma).exp()).min(max_alpha);
-                if alpha < 1.0 / 255.0 {
-                    continue;
-                }
-                let next = tr * (1.0 - alpha);
-                if next <= 1e-4 {
-                    terminated += 1;
-                    break;
-                }
-                for ch in 0..3 {
-                    colour[p][ch] += c[ch] * alpha * tr;
-                }
-                depth[p] += z * alpha * tr;
-                tr = next;
-            }
-            opacity[p] = 1.0 - tr;
-        }
-    }
-    (colour, opacity, depth, terminated)
-}
+mod common;
+use common::{Pose64, Rules, render64};
 
 /// Large, fully opaque splats stacked in depth: alpha is clipped at MAX_ALPHA at their centres
 /// and pixels covered by three of them terminate early.
@@ -116,16 +46,16 @@ fn saturating_splats_match_a_brute_force_evaluator() {
     for max_alpha in [0.99f32, 0.999] {
         let opts = RenderOptions { max_alpha, background: [0.25, 0.5, 0.75], ..RenderOptions::default() };
         let ours = render(&g, &Camera::Pinhole(cam), &opts).unwrap();
-        let (colour, opacity, depth, terminated) = brute_force(&g, &cam, f64::from(max_alpha), true);
+        let bg = opts.background.map(f64::from);
+        let reference = render64(&g, &Pose64::from_isometry(&cam.world_from_camera), &cam.intrinsics, &Rules::hard(f64::from(max_alpha), bg), None);
+        let terminated = reference.terminated;
         let mut worst = 0.0f64;
-        for p in 0..colour.len() {
-            let t = 1.0 - opacity[p];
+        for p in 0..reference.colour.len() {
             for ch in 0..3 {
-                let expected = colour[p][ch] + t * f64::from(opts.background[ch]);
-                worst = worst.max((f64::from(ours.colour[p][ch]) - expected).abs());
+                worst = worst.max((f64::from(ours.colour[p][ch]) - reference.colour[p][ch]).abs());
             }
-            worst = worst.max((f64::from(ours.opacity[p]) - opacity[p]).abs());
-            worst = worst.max((f64::from(ours.depth_acc[p]) - depth[p]).abs() / 6.0);
+            worst = worst.max((f64::from(ours.opacity[p]) - reference.opacity[p]).abs());
+            worst = worst.max((f64::from(ours.depth_acc[p]) - reference.depth_acc[p]).abs() / 6.0);
         }
         assert!(worst <= 1e-4, "max_alpha {max_alpha}: worst error {worst}");
         // The scene really saturates: alpha hits the clamp and pixels stop early.
