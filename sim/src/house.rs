@@ -592,14 +592,14 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
         x += w;
     }
     // Room kinds: the largest room is the living room, the smallest a bathroom; then a kitchen
-    // and a bedroom; the rest from bedroom / bathroom / dining room / office.
+    // and a bedroom; the rest from bedroom / dining room / office.
     let mut order: Vec<usize> = (0..rects.len()).collect();
     order.sort_by(|&a, &b| rects[b].0.area().total_cmp(&rects[a].0.area()).then(a.cmp(&b)));
     // The smallest room is a bathroom; the kitchen and a bedroom go to random others.
     let mut kinds = vec![RoomKind::Bedroom; rects.len()];
     let mut required = vec![RoomKind::Kitchen, RoomKind::Bedroom];
     rng.shuffle(&mut required);
-    let optional = [RoomKind::Bedroom, RoomKind::DiningRoom, RoomKind::Office, RoomKind::Bathroom];
+    let optional = [RoomKind::Bedroom, RoomKind::DiningRoom, RoomKind::Office];
     let last = order.len() - 1;
     let mut middle: Vec<usize> = order[1..last].to_vec();
     rng.shuffle(&mut middle);
@@ -821,11 +821,13 @@ fn place_item(b: &mut Builder, space: &mut RoomSpace, ri: usize, item: Item, rng
             }
         }
         Item::DiningSet => {
-            let n_side = 1 + rng.below(2);
-            let half_w = 0.35 + 0.3 * n_side as f32;
-            let t = table(rng, half_w, 0.45, 0.75);
-            let reach = 0.75;
-            if let Some(at) = space.anywhere([half_w + 0.2, 0.45 + reach], rng, 0.5) {
+            // The largest set that fits: 4 chairs, then 2 (tables of 1.3 m and 0.7 m).
+            let wanted = 1 + rng.below(2);
+            for n_side in (1..=wanted).rev() {
+                let half_w = 0.35 + 0.3 * n_side as f32;
+                let (reach, margin) = if n_side == wanted { (0.75, 0.4) } else { (0.62, 0.2) };
+                let Some(at) = space.anywhere([half_w + 0.2, 0.45 + reach], rng, margin) else { continue };
+                let t = table(rng, half_w, 0.45, 0.75);
                 space.taken.push(Rect::new(at[0] - half_w - 0.2, at[1] - 0.45 - reach, at[0] + half_w + 0.2, at[1] + 0.45 + reach));
                 b.place(&t, at, 0, Some(ri));
                 let m = wood(rng);
@@ -835,6 +837,7 @@ fn place_item(b: &mut Builder, space: &mut RoomSpace, ri: usize, item: Item, rng
                     b.place(&chair(rng, m), [at[0] + x, at[1] - 0.45 - 0.12], 2, Some(ri));
                     b.place(&chair(rng, m), [at[0] + x, at[1] + 0.45 + 0.12], 0, Some(ri));
                 }
+                break;
             }
         }
     }

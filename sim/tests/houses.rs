@@ -1,0 +1,96 @@
+//! Procedural houses: real-home priors and the prior-breaking share, instance bookkeeping, and
+//! that furniture never cuts a room off.
+
+mod common;
+
+use gsnav_sim::nav::{Collider, NavGrid};
+use gsnav_sim::scene::{RoomKind, Scene};
+use gsnav_sim::{HouseConfig, generate_house};
+
+fn room_of(scene: &Scene, category: &str) -> Vec<(RoomKind, bool)> {
+    scene
+        .objects_of(category)
+        .map(|i| {
+            let c = i.aabb.centre();
+            let r = scene.room_at([c.x, c.z]).map(|r| scene.rooms[r].kind).unwrap();
+            (r, i.breaks_prior)
+        })
+        .collect()
+}
+
+#[test]
+fn goal_objects_follow_priors_unless_told_to_break_them() {
+    let keep = HouseConfig { prior_break_share: 0.0, ..HouseConfig::default() };
+    let (mut beds, mut toilets) = (0, 0);
+    for seed in 0..20 {
+        let s = generate_house(seed, &keep);
+        for (k, broke) in room_of(&s, "bed") {
+            assert_eq!(k, RoomKind::Bedroom, "seed {seed}");
+            assert!(!broke);
+            beds += 1;
+        }
+        for (k, _) in room_of(&s, "toilet") {
+            assert_eq!(k, RoomKind::Bathroom, "seed {seed}");
+            toilets += 1;
+        }
+        for (k, _) in room_of(&s, "sofa") {
+            assert!(matches!(k, RoomKind::LivingRoom | RoomKind::Office), "seed {seed}: sofa in {k:?}");
+        }
+        for (k, _) in room_of(&s, "tv_monitor") {
+            assert!(matches!(k, RoomKind::LivingRoom | RoomKind::Bedroom), "seed {seed}: tv in {k:?}");
+        }
+        assert!(s.instances.iter().all(|i| !i.breaks_prior));
+    }
+    assert!(beds >= 20 && toilets >= 20, "{beds} beds, {toilets} toilets");
+    let break_all = HouseConfig { prior_break_share: 1.0, ..HouseConfig::default() };
+    let mut moved = 0;
+    for seed in 0..20 {
+        let s = generate_house(seed, &break_all);
+        for (k, broke) in room_of(&s, "bed") {
+            assert_ne!(k, RoomKind::Bedroom, "seed {seed}");
+            assert!(broke);
+            moved += 1;
+        }
+        for (k, _) in room_of(&s, "toilet") {
+            assert_ne!(k, RoomKind::Bathroom, "seed {seed}");
+        }
+    }
+    assert!(moved > 5, "{moved} beds placed against the prior");
+}
+
+#[test]
+fn instances_are_unique_and_boxes_hold_their_triangles() {
+    for seed in 0..10 {
+        let s = generate_house(seed, &HouseConfig::default());
+        let mut ids: Vec<u32> = s.instances.iter().map(|i| i.id).collect();
+        ids.sort_unstable();
+        ids.dedup();
+        assert_eq!(ids.len(), s.instances.len());
+        for t in 0..s.mesh.triangles.len() {
+            let id = s.mesh.tri_instance[t];
+            let inst = s.instance(id).unwrap();
+            for p in s.mesh.corners(t) {
+                assert!(inst.aabb.distance_to(&p) < 1e-4, "seed {seed}: triangle {t} of {} outside its box", inst.category);
+            }
+        }
+        for cat in ["bed", "chair", "sofa", "toilet", "tv_monitor", "plant", "table", "cabinet", "sink", "shelf"] {
+            let _ = s.objects_of(cat).count();
+        }
+        assert!(s.objects_of("chair").count() >= 1, "seed {seed}");
+    }
+}
+
+#[test]
+fn every_room_stays_reachable() {
+    for seed in 0..20 {
+        let s = generate_house(seed, &HouseConfig::default());
+        let c = Collider::from_scene(&s);
+        let g = NavGrid::build(&c, 0.18, 0.05);
+        let island = g.largest_island().unwrap();
+        for (ri, room) in s.rooms.iter().enumerate() {
+            let reachable = (0..g.navigable.len()).filter(|&k| g.island[k] == island && s.room_at(g.centre(k)) == Some(ri)).count();
+            let area = reachable as f32 * 0.0025;
+            assert!(area > 1.0, "seed {seed}: only {area:.2} m^2 of the {} reachable", room.kind.name());
+        }
+    }
+}
