@@ -54,3 +54,21 @@ fn episode_files_are_byte_identical() {
     };
     assert_eq!(write("a.json.gz"), write("b.json.gz"));
 }
+
+#[test]
+fn frames_do_not_depend_on_the_thread_count() {
+    let env = common::house_env(6, 320, 240);
+    let s = common::states(&env, 3, 2);
+    let render_all = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            s.iter()
+                .map(|st| {
+                    let cam = gsnav_renderer::camera::PinholeCamera { world_from_camera: gsnav_sim::env::world_from_camera(st, 0.88), intrinsics: env.sensor_cfg.intrinsics() };
+                    env.render(&cam).unwrap()
+                })
+                .collect::<Vec<_>>()
+        })
+    };
+    assert_eq!(render_all(1), render_all(3));
+}
