@@ -93,7 +93,7 @@ pub struct MapArgs {
 #[derive(Debug, clap::Args)]
 pub struct EpisodesArgs {
     /// Number of houses (seeds first-house .. first-house + houses - 1).
-    #[arg(long)]
+    #[arg(long, default_value_t = 1)]
     pub houses: u64,
     #[arg(long, default_value_t = 0)]
     pub first_house: u64,
@@ -105,6 +105,18 @@ pub struct EpisodesArgs {
     /// Seed of the episode sampler (per house it is combined with the house seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Episodes for a mesh scene (needs --objects) instead of houses.
+    #[arg(long)]
+    pub mesh: Option<PathBuf>,
+    /// Objects of the mesh scene (JSON list of {category, min, max}).
+    #[arg(long)]
+    pub objects: Option<PathBuf>,
+    /// Up axis of the mesh file (y or z).
+    #[arg(long, default_value = "y")]
+    pub up: String,
+    /// Goal categories (comma-separated; default: HM3D's six).
+    #[arg(long)]
+    pub categories: Option<String>,
 }
 
 fn load_scene(a: &SceneArgs) -> Result<Scene> {
@@ -298,6 +310,22 @@ fn house_episodes(seed: u64, per_house: usize, sampler_seed: u64) -> Result<(Vec
 fn episodes(a: &EpisodesArgs) -> Result<()> {
     anyhow::ensure!(a.houses > 0 && a.per_house > 0, "--houses and --per-house must be positive");
     let mut d = ObjectNavDataset::new_hm3d();
+    if let Some(mesh) = &a.mesh {
+        anyhow::ensure!(a.objects.is_some(), "--mesh needs --objects (the goal objects' boxes and categories)");
+        let scene = load_scene(&SceneArgs { house: 0, mesh: Some(mesh.clone()), objects: a.objects.clone(), up: a.up.clone() })?;
+        let env = Env::new(Arc::new(scene), AgentConfig::default(), SensorConfig::default())?;
+        let mut cfg = EpisodeConfig::default();
+        if let Some(c) = &a.categories {
+            cfg.categories = c.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
+        }
+        let goals = SceneGoals::compute(&env, &cfg);
+        let eps = sample_episodes(&env, &goals, a.per_house, a.seed, &cfg);
+        anyhow::ensure!(!eps.is_empty(), "no episode could be sampled (no goal object with a reachable view point 1-30 m from a start)");
+        d.add_scene(&eps, &goals);
+        write_dataset(&a.out, &d)?;
+        eprintln!("wrote {} episodes of {} to {}", d.episodes.len(), mesh.display(), a.out.display());
+        return Ok(());
+    }
     for seed in a.first_house..a.first_house + a.houses {
         let (eps, goals) = house_episodes(seed, a.per_house, a.seed)?;
         if eps.len() < a.per_house {
@@ -386,18 +414,23 @@ pub fn bench(json: bool) -> Result<()> {
     let secs = start.elapsed().as_secs_f64();
     let ep_row = serde_json::json!({ "what": "episode generation (house + grid + view points + sampling)", "input": format!("houses 0..{houses}, {per_house} episodes each"), "episodes": n_eps, "seconds": secs, "episodes_per_second": n_eps as f64 / secs, "seconds_per_house": goal_time / houses as f64 });
     let threads = rayon::current_num_threads();
+    let mut out = String::new();
     if json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "sim", "threads": threads, "frames": rows, "episodes": ep_row }))?);
+        out = serde_json::to_string_pretty(&serde_json::json!({ "bench": "sim", "threads": threads, "frames": rows, "episodes": ep_row }))?;
+        out.push('\n');
     } else {
-        println!("| what | input | size | ms per frame (median of 36) |");
-        println!("|---|---|---|---:|");
+        out.push_str("| what | input | size | ms per frame (median of 36) |\n|---|---|---|---:|\n");
         for r in &rows {
-            println!("| {} | {} | {}x{} | {:.2} |", r["what"].as_str().unwrap_or(""), r["input"].as_str().unwrap_or(""), r["width"], r["height"], r["ms_per_frame_median"].as_f64().unwrap_or(0.0));
+            out.push_str(&format!("| {} | {} | {}x{} | {:.2} |\n", r["what"].as_str().unwrap_or(""), r["input"].as_str().unwrap_or(""), r["width"], r["height"], r["ms_per_frame_median"].as_f64().unwrap_or(0.0)));
         }
-        println!("\n| what | input | episodes | seconds | episodes / s | s per house |");
-        println!("|---|---|---:|---:|---:|---:|");
-        println!("| {} | {} | {} | {:.2} | {:.1} | {:.2} |", ep_row["what"].as_str().unwrap_or(""), ep_row["input"].as_str().unwrap_or(""), n_eps, secs, n_eps as f64 / secs, goal_time / houses as f64);
-        println!("\n{threads} rayon threads.");
+        out.push_str("\n| what | input | episodes | seconds | episodes / s | s per house |\n|---|---|---:|---:|---:|---:|\n");
+        out.push_str(&format!("| {} | {} | {} | {:.2} | {:.1} | {:.2} |\n", ep_row["what"].as_str().unwrap_or(""), ep_row["input"].as_str().unwrap_or(""), n_eps, secs, n_eps as f64 / secs, goal_time / houses as f64));
+        out.push_str(&format!("\n{threads} rayon threads.\n"));
+    }
+    // A closed pipe (`| head`) is not an error worth a panic.
+    match std::io::Write::write_all(&mut std::io::stdout().lock(), out.as_bytes()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => return Err(e.into()),
+        _ => {}
     }
     Ok(())
 }
