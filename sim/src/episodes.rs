@@ -229,6 +229,29 @@ pub struct Episode {
     pub closest_goal_object_id: u32,
 }
 
+impl Episode {
+    /// The agent state the episode starts in (level camera).
+    #[must_use]
+    pub fn start_state(&self) -> crate::env::AgentState {
+        crate::env::AgentState { position: Point3::from(self.start_position), yaw_rad: crate::env::xyzw_to_yaw(self.start_rotation), tilt_rad: 0.0 }
+    }
+
+    /// An episode from a dataset record (real Habitat files or gsnav's own).
+    #[must_use]
+    pub fn from_record(r: &crate::dataset::EpisodeRecord) -> Self {
+        Self {
+            episode_id: r.episode_id.clone(),
+            scene_id: r.scene_id.clone(),
+            start_position: r.start_position,
+            start_rotation: r.start_rotation,
+            object_category: r.object_category.clone(),
+            geodesic_distance: r.info.geodesic_distance,
+            euclidean_distance: r.info.euclidean_distance.unwrap_or(f32::NAN),
+            closest_goal_object_id: r.info.closest_goal_object_id.as_ref().and_then(serde_json::Value::as_u64).map_or(0, |v| v as u32),
+        }
+    }
+}
+
 /// Samples up to `n` episodes (fewer when the scene cannot provide them within the tries).
 #[must_use]
 pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &EpisodeConfig) -> Vec<Episode> {
@@ -317,8 +340,8 @@ pub fn oracle_action(env: &Env, goals: &SceneGoals, category: &str) -> crate::en
 /// Runs one episode without rendering (policies that only need the state), scoring it with
 /// Habitat's metrics.
 pub fn run_episode(env: &mut Env, goals: &SceneGoals, ep: &Episode, mut policy: impl FnMut(&Env) -> crate::env::Action) -> Result<crate::metrics::EpisodeResult, crate::env::EnvError> {
-    use crate::env::{Action, AgentState, xyzw_to_yaw};
-    let start = AgentState { position: Point3::from(ep.start_position), yaw_rad: xyzw_to_yaw(ep.start_rotation), tilt_rad: 0.0 };
+    use crate::env::Action;
+    let start = ep.start_state();
     if !env.collider.disc_free([start.position.x, start.position.z], env.agent_cfg.radius_m) {
         return Err(crate::env::EnvError::StartNotNavigable(ep.start_position));
     }
