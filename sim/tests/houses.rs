@@ -7,6 +7,7 @@ use gsnav_sim::nav::{Collider, NavGrid};
 use gsnav_sim::scene::{RoomKind, Scene};
 use gsnav_sim::{HouseConfig, generate_house};
 
+#[allow(clippy::unwrap_used)] // test helper
 fn room_of(scene: &Scene, category: &str) -> Vec<(RoomKind, bool)> {
     scene
         .objects_of(category)
