@@ -74,7 +74,8 @@ fn pixel_count(width_px: usize, height_px: usize) -> Result<usize, LossError> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Separable Gaussian filtering with scipy's 'reflect' border, and its adjoint.
+// Separable Gaussian filtering with scipy's 'reflect' border, and its adjoint, fused with the
+// SSIM statistics so that each pass reads the images once.
 
 /// scipy's `_gaussian_kernel1d(1.5, 0, 5)`.
 fn gaussian_kernel() -> [f64; SSIM_WINDOW_PX] {
@@ -121,7 +122,7 @@ impl Taps {
     }
 }
 
-/// Precomputed filter geometry for one image size.
+/// Precomputed filter geometry for one image size (sides >= [`SSIM_WINDOW_PX`]).
 struct Filter {
     width_px: usize,
     height_px: usize,
@@ -129,6 +130,15 @@ struct Filter {
     rows: Taps,
     cols: Taps,
 }
+
+/// Number of local moments per pixel: `G x, G y, G x^2, G y^2, G xy`.
+const MOMENTS: usize = 5;
+/// Number of moment gradients per pixel: `d/d(G x)`, `d/d(G x^2)`, `d/d(G xy)`.
+const MOMENT_GRADS: usize = 3;
+
+// Planes are stored row-blocked: row `r` of plane `m` (of `M` planes) is
+// `data[(r * M + m) * w..][..w]`, so one row of every plane is one contiguous block and the
+// vertical passes are single long axpys.
 
 impl Filter {
     fn new(width_px: usize, height_px: usize) -> Self {
@@ -138,113 +148,85 @@ impl Filter {
 
     /// Columns whose 11 taps lie inside the row (no reflection): `r..w-r`.
     fn interior_cols(&self) -> std::ops::Range<usize> {
-        SSIM_RADIUS_PX..self.width_px.saturating_sub(SSIM_RADIUS_PX).max(SSIM_RADIUS_PX)
+        SSIM_RADIUS_PX..self.width_px - SSIM_RADIUS_PX
     }
 
-    /// `out = G src`, where G is the separable reflect-padded Gaussian (scipy `gaussian_filter`).
-    fn apply(&self, src: &[f64], out: &mut [f64]) {
+    /// `dst = src` filtered along the row (reflect border); `dst` must be zero on entry.
+    fn row_filter(&self, src: &[f64], dst: &mut [f64]) {
+        let inner = self.interior_cols();
+        let n_inner = inner.len();
+        for c in (0..inner.start).chain(inner.end..self.width_px) {
+            dst[c] = self.cols.gather[c].iter().map(|&(j, k)| k * src[j]).sum();
+        }
+        let d = &mut dst[inner];
+        for (t, &k) in self.kernel.iter().enumerate() {
+            for (o, &v) in d.iter_mut().zip(&src[t..t + n_inner]) {
+                *o += k * v;
+            }
+        }
+    }
+
+    /// `dst += R^T src`, the adjoint of [`Filter::row_filter`] (reflected taps fold back).
+    fn row_filter_adjoint(&self, src: &[f64], dst: &mut [f64]) {
+        let inner = self.interior_cols();
+        let n_inner = inner.len();
+        for (t, &k) in self.kernel.iter().enumerate() {
+            for (o, &v) in dst[t..t + n_inner].iter_mut().zip(&src[inner.clone()]) {
+                *o += k * v;
+            }
+        }
+        for c in (0..inner.start).chain(inner.end..self.width_px) {
+            for &(j, k) in &self.cols.gather[c] {
+                dst[j] += k * src[c];
+            }
+        }
+    }
+
+    /// Horizontal pass of the five moments, row-blocked.
+    fn horizontal_moments(&self, x: &[f64], y: &[f64]) -> Vec<f64> {
         let w = self.width_px;
-        let mut tmp = vec![0.0; src.len()];
-        // Horizontal pass (rows are independent).
-        tmp.par_chunks_mut(w).zip(src.par_chunks(w)).for_each(|(dst, row)| {
-            for x in (0..w).filter(|x| !self.interior_cols().contains(x)) {
-                dst[x] = self.cols.gather[x].iter().map(|&(j, k)| k * row[j]).sum();
-            }
-            let inner = self.interior_cols();
-            let n_inner = inner.len();
-            let d = &mut dst[inner.clone()];
-            d.fill(0.0);
-            for (t, &k) in self.kernel.iter().enumerate() {
-                for (o, &s) in d.iter_mut().zip(&row[t..t + n_inner]) {
-                    *o += k * s;
+        let mut out = vec![0.0; MOMENTS * x.len()];
+        out.par_chunks_mut(MOMENTS * w).enumerate().for_each_init(
+            || vec![0.0; MOMENTS * w],
+            |products, (row, dst)| {
+                let (xr, yr) = (&x[row * w..(row + 1) * w], &y[row * w..(row + 1) * w]);
+                for c in 0..w {
+                    let (a, b) = (xr[c], yr[c]);
+                    products[c] = a;
+                    products[w + c] = b;
+                    products[2 * w + c] = a * a;
+                    products[3 * w + c] = b * b;
+                    products[4 * w + c] = a * b;
                 }
-            }
-        });
-        // Vertical pass (each output row is a weighted sum of 11 rows of `tmp`).
-        out.par_chunks_mut(w).enumerate().for_each(|(y, dst)| {
-            dst.fill(0.0);
-            for &(yy, k) in &self.rows.gather[y] {
-                for (o, &s) in dst.iter_mut().zip(&tmp[yy * w..(yy + 1) * w]) {
-                    *o += k * s;
+                for (src, d) in products.chunks_exact(w).zip(dst.chunks_exact_mut(w)) {
+                    self.row_filter(src, d);
                 }
-            }
-        });
-    }
-
-    /// `out = G^T g`, the adjoint of [`Filter::apply`] (reflected taps fold back onto the pixel
-    /// they read).
-    fn apply_adjoint(&self, g: &[f64], out: &mut [f64]) {
-        let w = self.width_px;
-        let mut tmp = vec![0.0; g.len()];
-        // Adjoint of the vertical pass: a gather over the transposed row taps.
-        tmp.par_chunks_mut(w).enumerate().for_each(|(yy, dst)| {
-            dst.fill(0.0);
-            for &(y, k) in &self.rows.scatter[yy] {
-                for (o, &s) in dst.iter_mut().zip(&g[y * w..(y + 1) * w]) {
-                    *o += k * s;
-                }
-            }
-        });
-        // Adjoint of the horizontal pass: a scatter within each row.
-        out.par_chunks_mut(w).zip(tmp.par_chunks(w)).for_each(|(dst, row)| {
-            dst.fill(0.0);
-            let inner = self.interior_cols();
-            let n_inner = inner.len();
-            for (t, &k) in self.kernel.iter().enumerate() {
-                for (o, &s) in dst[t..t + n_inner].iter_mut().zip(&row[inner.clone()]) {
-                    *o += k * s;
-                }
-            }
-            for x in (0..w).filter(|x| !inner.contains(x)) {
-                for &(j, k) in &self.cols.gather[x] {
-                    dst[j] += k * row[x];
-                }
-            }
-        });
-    }
-}
-
-// ---------------------------------------------------------------------------------------------
-// SSIM core (f64, one channel).
-
-/// Local statistics and the SSIM map of one channel.
-struct SsimStats {
-    mu_x: Vec<f64>,
-    mu_y: Vec<f64>,
-    /// `A1 = 2 mu_x mu_y + C1`, `A2 = 2 cov_xy + C2`, `B1 = mu_x^2 + mu_y^2 + C1`,
-    /// `B2 = var_x + var_y + C2`.
-    a1: Vec<f64>,
-    a2: Vec<f64>,
-    b1: Vec<f64>,
-    b2: Vec<f64>,
-    map: Vec<f64>,
-}
-
-fn ssim_stats(filter: &Filter, x: &[f64], y: &[f64]) -> SsimStats {
-    let n = x.len();
-    let filt = |v: Vec<f64>| {
-        let mut out = vec![0.0; n];
-        filter.apply(&v, &mut out);
+            },
+        );
         out
-    };
-    let mu_x = filt(x.to_vec());
-    let mu_y = filt(y.to_vec());
-    let e_xx = filt(x.iter().map(|v| v * v).collect());
-    let e_yy = filt(y.iter().map(|v| v * v).collect());
-    let e_xy = filt(x.iter().zip(y).map(|(a, b)| a * b).collect());
-    let (mut a1, mut a2, mut b1, mut b2, mut map) = (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    for p in 0..n {
-        let (mx, my) = (mu_x[p], mu_y[p]);
-        let var_x = e_xx[p] - mx * mx;
-        let var_y = e_yy[p] - my * my;
-        let cov = e_xy[p] - mx * my;
-        a1[p] = 2.0 * mx * my + SSIM_C1;
-        a2[p] = 2.0 * cov + SSIM_C2;
-        b1[p] = mx * mx + my * my + SSIM_C1;
-        b2[p] = var_x + var_y + SSIM_C2;
-        map[p] = a1[p] * a2[p] / (b1[p] * b2[p]);
     }
-    SsimStats { mu_x, mu_y, a1, a2, b1, b2, map }
+
+    /// Vertical pass: the row-blocked moments of output row `y`, into `acc` (`MOMENTS * w`).
+    fn vertical_moments(&self, horizontal: &[f64], y: usize, acc: &mut [f64]) {
+        let block = MOMENTS * self.width_px;
+        acc.fill(0.0);
+        for &(yy, k) in &self.rows.gather[y] {
+            for (a, &h) in acc.iter_mut().zip(&horizontal[yy * block..(yy + 1) * block]) {
+                *a += k * h;
+            }
+        }
+    }
+}
+
+/// SSIM's pieces at pixel `c` of a row-blocked moments row: `(A1, A2, B1, B2)` with
+/// `A1 = 2 mu_x mu_y + C1`, `A2 = 2 cov_xy + C2`, `B1 = mu_x^2 + mu_y^2 + C1`,
+/// `B2 = var_x + var_y + C2`, and `(mu_x, mu_y)`.
+fn ssim_terms(acc: &[f64], w: usize, c: usize) -> ([f64; 4], f64, f64) {
+    let (mx, my) = (acc[c], acc[w + c]);
+    let var_x = acc[2 * w + c] - mx * mx;
+    let var_y = acc[3 * w + c] - my * my;
+    let cov = acc[4 * w + c] - mx * my;
+    ([2.0 * mx * my + SSIM_C1, 2.0 * cov + SSIM_C2, mx * mx + my * my + SSIM_C1, var_x + var_y + SSIM_C2], mx, my)
 }
 
 /// The pixels the mean SSIM averages: `pad..w-pad` x `pad..h-pad`.
@@ -252,49 +234,94 @@ fn crop_ranges(width_px: usize, height_px: usize) -> (std::ops::Range<usize>, st
     (SSIM_RADIUS_PX..width_px - SSIM_RADIUS_PX, SSIM_RADIUS_PX..height_px - SSIM_RADIUS_PX)
 }
 
-fn cropped_mean(map: &[f64], width_px: usize, height_px: usize) -> f64 {
-    let (xs, ys) = crop_ranges(width_px, height_px);
-    let count = xs.len() * ys.len();
-    let sum: f64 = ys.map(|y| map[y * width_px + xs.start..y * width_px + xs.end].iter().sum::<f64>()).sum();
-    sum / count as f64
+/// The full SSIM map of one channel.
+fn ssim_map(filter: &Filter, x: &[f64], y: &[f64]) -> Vec<f64> {
+    let w = filter.width_px;
+    let horizontal = filter.horizontal_moments(x, y);
+    let mut map = vec![0.0; x.len()];
+    map.par_chunks_mut(w).enumerate().for_each_init(
+        || vec![0.0; MOMENTS * w],
+        |acc, (row, dst)| {
+            filter.vertical_moments(&horizontal, row, acc);
+            for (c, d) in dst.iter_mut().enumerate() {
+                let ([a1, a2, b1, b2], _, _) = ssim_terms(acc, w, c);
+                *d = a1 * a2 / (b1 * b2);
+            }
+        },
+    );
+    map
 }
 
 /// Mean SSIM of one channel and, if asked, its gradient with respect to `x`. Sizes checked by
 /// the caller.
 fn ssim_channel(filter: &Filter, x: &[f64], y: &[f64], want_grad: bool) -> (f64, Option<Vec<f64>>) {
     let (w, h) = (filter.width_px, filter.height_px);
-    let s = ssim_stats(filter, x, y);
-    let value = cropped_mean(&s.map, w, h);
-    if !want_grad {
-        return (value, None);
-    }
-    // d(mean)/d(map) = 1/count inside the crop, 0 outside. Chain through the filtered moments
-    // mu_x = G x, E_xx = G x^2, E_xy = G (x y):
-    //   dS/dmu_x = 2 mu_y (A2 - A1) / D + 2 mu_x S (1/B2 - 1/B1),  D = B1 B2,
-    //   dS/dE_xx = -S / B2,   dS/dE_xy = 2 A1 / D,
-    // and dL/dx = G^T(dL/dmu_x) + 2 x G^T(dL/dE_xx) + y G^T(dL/dE_xy).
-    let n = x.len();
     let (xs, ys) = crop_ranges(w, h);
     let inv_count = 1.0 / (xs.len() * ys.len()) as f64;
-    let (mut g_mu, mut g_xx, mut g_xy) = (vec![0.0; n], vec![0.0; n], vec![0.0; n]);
-    for yy in ys {
-        for xx in xs.clone() {
-            let p = yy * w + xx;
-            let d = s.b1[p] * s.b2[p];
-            let sv = s.map[p];
-            g_mu[p] = inv_count * (2.0 * s.mu_y[p] * (s.a2[p] - s.a1[p]) / d + 2.0 * s.mu_x[p] * sv * (1.0 / s.b2[p] - 1.0 / s.b1[p]));
-            g_xx[p] = inv_count * (-sv / s.b2[p]);
-            g_xy[p] = inv_count * (2.0 * s.a1[p] / d);
+    let horizontal = filter.horizontal_moments(x, y);
+    // Only the cropped rows matter for the mean. With the gradient, each cropped pixel also
+    // yields d(mean)/d(moments): with D = B1 B2 and S = A1 A2 / D,
+    //   dS/dmu_x = 2 mu_y (A2 - A1) / D + 2 mu_x S (1/B2 - 1/B1),
+    //   dS/dE_xx = -S / B2,   dS/dE_xy = 2 A1 / D
+    // (E_xx = G x^2, E_xy = G xy), and dL/dx = G^T(dL/dmu_x) + 2 x G^T(dL/dE_xx) + y G^T(dL/dE_xy).
+    let row_sum = |acc: &mut Vec<f64>, row: usize, coef_row: Option<&mut [f64]>| -> f64 {
+        filter.vertical_moments(&horizontal, row, acc);
+        let mut sum = 0.0;
+        match coef_row {
+            None => {
+                for c in xs.clone() {
+                    let ([a1, a2, b1, b2], _, _) = ssim_terms(acc, w, c);
+                    sum += a1 * a2 / (b1 * b2);
+                }
+            }
+            Some(coef_row) => {
+                for c in xs.clone() {
+                    let ([a1, a2, b1, b2], mx, my) = ssim_terms(acc, w, c);
+                    let d = b1 * b2;
+                    let s = a1 * a2 / d;
+                    sum += s;
+                    coef_row[c] = inv_count * (2.0 * my * (a2 - a1) / d + 2.0 * mx * s * (1.0 / b2 - 1.0 / b1));
+                    coef_row[w + c] = inv_count * (-s / b2);
+                    coef_row[2 * w + c] = inv_count * (2.0 * a1 / d);
+                }
+            }
         }
+        sum
+    };
+    let new_acc = || vec![0.0; MOMENTS * w];
+    if !want_grad {
+        let sum: f64 = ys.into_par_iter().map_init(new_acc, |acc, row| row_sum(acc, row, None)).sum();
+        return (sum * inv_count, None);
     }
-    let mut t_mu = vec![0.0; n];
-    let mut t_xx = vec![0.0; n];
-    let mut t_xy = vec![0.0; n];
-    filter.apply_adjoint(&g_mu, &mut t_mu);
-    filter.apply_adjoint(&g_xx, &mut t_xx);
-    filter.apply_adjoint(&g_xy, &mut t_xy);
-    let grad = (0..n).map(|p| t_mu[p] + 2.0 * x[p] * t_xx[p] + y[p] * t_xy[p]).collect();
-    (value, Some(grad))
+    let block = MOMENT_GRADS * w;
+    let mut coef = vec![0.0; MOMENT_GRADS * x.len()];
+    let sum: f64 = coef.par_chunks_mut(block).enumerate().filter(|(row, _)| ys.contains(row)).map_init(new_acc, |acc, (row, c)| row_sum(acc, row, Some(c))).sum();
+    // Adjoint of the vertical pass (a gather over the transposed row taps) ...
+    let mut vertical = vec![0.0; MOMENT_GRADS * x.len()];
+    vertical.par_chunks_mut(block).enumerate().for_each(|(yy, dst)| {
+        for &(row, k) in filter.rows.scatter[yy].iter().filter(|(row, _)| ys.contains(row)) {
+            for (o, &v) in dst.iter_mut().zip(&coef[row * block..(row + 1) * block]) {
+                *o += k * v;
+            }
+        }
+    });
+    drop(coef);
+    // ... then of the horizontal pass (a scatter within each row), combined into dL/dx.
+    let mut grad = vec![0.0; x.len()];
+    grad.par_chunks_mut(w).enumerate().for_each_init(
+        || vec![0.0; block],
+        |acc, (row, dst)| {
+            acc.fill(0.0);
+            for (src, a) in vertical[row * block..(row + 1) * block].chunks_exact(w).zip(acc.chunks_exact_mut(w)) {
+                filter.row_filter_adjoint(src, a);
+            }
+            let (xr, yr) = (&x[row * w..(row + 1) * w], &y[row * w..(row + 1) * w]);
+            for c in 0..w {
+                dst[c] = acc[c] + 2.0 * xr[c] * acc[w + c] + yr[c] * acc[2 * w + c];
+            }
+        },
+    );
+    (sum * inv_count, Some(grad))
 }
 
 fn ssim_checked(rendered: &[f64], target: &[f64], width_px: usize, height_px: usize) -> Result<Filter, LossError> {
@@ -338,7 +365,7 @@ pub fn ssim_gray_with_grad(rendered: &[f32], target: &[f32], width_px: usize, he
 pub fn ssim_map_gray(rendered: &[f32], target: &[f32], width_px: usize, height_px: usize) -> Result<Vec<f64>, LossError> {
     let (x, y) = (to_f64(rendered), to_f64(target));
     let filter = ssim_checked(&x, &y, width_px, height_px)?;
-    Ok(ssim_stats(&filter, &x, &y).map)
+    Ok(ssim_map(&filter, &x, &y))
 }
 
 /// The RGB mean SSIM; the gradient is empty unless `want_grad`.
