@@ -220,3 +220,41 @@ fn objects_file_gives_semantic_ids_and_goals() {
     });
     assert!(centroid_inside);
 }
+
+#[test]
+fn van_gogh_depth_matches_habitats_own_render() {
+    // habitat-sim's tests/gt_data: depth rendered by Habitat in the van-gogh room (640x480,
+    // HFOV 90 deg, sensor 1.5 m above the agent) after `move_forward` (0.25 m) from the saved
+    // state. gsnav renders the same view from the PLY of the same room.
+    let Some(root) = data_dir_or_skip("van-gogh depth vs Habitat's render") else { return };
+    let scene = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
+    let state: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(root.join("habitat/gt_data/van-gogh-room-state.json")).unwrap()).unwrap();
+    let num = |k: &str, i: usize| state[k][i].as_f64().unwrap() as f32;
+    let yaw = gsnav_sim::env::xyzw_to_yaw([num("rot", 0), num("rot", 1), num("rot", 2), num("rot", 3)]);
+    let mut s = AgentState { position: Point3::new(num("pos", 0), num("pos", 1), num("pos", 2)), yaw_rad: yaw, tilt_rad: 0.0 };
+    let f = s.forward_xz();
+    s.position.x += 0.25 * f[0];
+    s.position.z += 0.25 * f[1];
+    let b = std::fs::read(root.join("habitat/gt_data/van-gogh-room-depth_sensor.npy")).unwrap();
+    let hl = u16::from_le_bytes([b[8], b[9]]) as usize;
+    assert!(std::str::from_utf8(&b[10..10 + hl]).unwrap().contains("(480, 640)"));
+    let gt: Vec<f32> = b[10 + hl..].chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+    let cfg = SensorConfig { hfov_deg: 90.0, min_depth_m: 0.0, max_depth_m: 100.0, ..SensorConfig::default() };
+    let cam = PinholeCamera { world_from_camera: world_from_camera(&s, 1.5), intrinsics: cfg.intrinsics() };
+    let frame = gsnav_sim::raster::Rasteriser::new(&scene).render(&scene, &cam, &cfg).unwrap();
+    let mut err: Vec<f32> = frame.depth_m.data.iter().zip(&gt).filter(|(_, g)| **g > 0.0).map(|(a, g)| (a - g).abs()).collect();
+    err.sort_by(f32::total_cmp);
+    let within_2cm = err.iter().filter(|&&e| e < 0.02).count() as f32 / err.len() as f32;
+    let p99 = err[err.len() * 99 / 100];
+    eprintln!(
+        "depth vs Habitat over {} pixels: median {:.2e} m, p99 {:.2e} m, max {:.3} m, {:.4} within 2 cm",
+        err.len(),
+        err[err.len() / 2],
+        p99,
+        err[err.len() - 1],
+        within_2cm
+    );
+    assert!(err[err.len() / 2] < 1e-3);
+    assert!(p99 < 0.01);
+    assert!(within_2cm > 0.99);
+}
