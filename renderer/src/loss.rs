@@ -22,8 +22,12 @@
 //!   mean of the three per-channel means (skimage's `channel_axis`).
 //!
 //! Because of that crop, the averaged SSIM never reads a reflected pixel: every window centred
-//! in the cropped region lies inside the image. The border mode still matters for the full
-//! SSIM map ([`ssim_map_gray`]), and is implemented (and its adjoint) for that reason.
+//! in the cropped region lies inside the image (border pixels still get gradient, through the
+//! windows that reach them). The border mode matters for the full SSIM map ([`ssim_map_gray`]),
+//! which is why the filter implements it in general. This is not the original 3DGS training
+//! code's SSIM (zero padding, mean over the whole map); the two differ only in border handling.
+//! The `*_with_grad` SSIM functions return `d SSIM / d rendered` (of the similarity itself).
+//! SSIM works in `f64` throughout, which is what lets it match skimage to ~1e-8.
 
 use rayon::prelude::*;
 
@@ -290,12 +294,15 @@ fn ssim_channel(filter: &Filter, x: &[f64], y: &[f64], want_grad: bool) -> (f64,
     };
     let new_acc = || vec![0.0; MOMENTS * w];
     if !want_grad {
-        let sum: f64 = ys.into_par_iter().map_init(new_acc, |acc, row| row_sum(acc, row, None)).sum();
-        return (sum * inv_count, None);
+        // Row sums are collected in order and added sequentially: the value does not depend on
+        // how rayon splits the work.
+        let rows: Vec<f64> = ys.into_par_iter().map_init(new_acc, |acc, row| row_sum(acc, row, None)).collect();
+        return (rows.iter().sum::<f64>() * inv_count, None);
     }
     let block = MOMENT_GRADS * w;
     let mut coef = vec![0.0; MOMENT_GRADS * x.len()];
-    let sum: f64 = coef.par_chunks_mut(block).enumerate().filter(|(row, _)| ys.contains(row)).map_init(new_acc, |acc, (row, c)| row_sum(acc, row, Some(c))).sum();
+    let rows: Vec<f64> = coef.par_chunks_mut(block).enumerate().filter(|(row, _)| ys.contains(row)).map_init(new_acc, |acc, (row, c)| row_sum(acc, row, Some(c))).collect();
+    let sum: f64 = rows.iter().sum();
     // Adjoint of the vertical pass (a gather over the transposed row taps) ...
     let mut vertical = vec![0.0; MOMENT_GRADS * x.len()];
     vertical.par_chunks_mut(block).enumerate().for_each(|(yy, dst)| {
