@@ -258,3 +258,47 @@ fn van_gogh_depth_matches_habitats_own_render() {
     assert!(p99 < 0.01);
     assert!(within_2cm > 0.99);
 }
+
+#[test]
+fn van_gogh_geodesics_match_habitats_golden_values() {
+    // habitat-lab's test-sim-geodesic-distance golden file: navmesh geodesics in the van-gogh room
+    // (agent radius 0.1 m). Points on top of furniture (Habitat's navmesh has islands there;
+    // gsnav walks the floor only) must be unreachable from the floor in both.
+    let Some(root) = data_dir_or_skip("van-gogh geodesics vs Habitat") else { return };
+    let scene = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
+    let text = std::fs::read_to_string(root.join("habitat/habitat_lab_test_data/test-sim-geodesic-distance-test-golden.json")).unwrap().replace("Infinity", "null");
+    let golden: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let grid = NavGrid::build(&Collider::from_scene(&scene), 0.1, 0.05);
+    let xz = |v: &serde_json::Value| [v[0].as_f64().unwrap() as f32, v[2].as_f64().unwrap() as f32];
+    let on_floor = |v: &serde_json::Value| (v[1].as_f64().unwrap() - 0.1767).abs() < 0.05;
+    let mut worst = 0.0f64;
+    let mut compared = 0;
+    for e in golden["single_end"].as_array().unwrap() {
+        let ours = grid.geodesic_distance(xz(&e["start"]), xz(&e["end"]));
+        match e["expected"].as_f64() {
+            None => assert!(ours.is_none(), "{e}: Habitat says unreachable, gsnav {ours:?}"),
+            Some(expected) if on_floor(&e["start"]) && on_floor(&e["end"]) => {
+                let diff = (f64::from(ours.unwrap()) - expected).abs();
+                worst = worst.max(diff / expected.max(1.0));
+                compared += 1;
+            }
+            Some(_) => assert!(ours.is_none(), "furniture-top island"),
+        }
+    }
+    for e in golden["multi_end"].as_array().unwrap() {
+        let Some(expected) = e["expected"].as_f64() else { continue };
+        if !on_floor(&e["start"]) {
+            continue;
+        }
+        let field = grid.distance_field(&grid.attach(xz(&e["start"])));
+        let ours = e["ends"].as_array().unwrap().iter().filter_map(|p| grid.lookup(&field, xz(p))).fold(f32::INFINITY, f32::min);
+        let diff = (f64::from(ours) - expected).abs();
+        eprintln!("multi-end: gsnav {ours:.4} m, Habitat {expected:.4} m");
+        worst = worst.max(diff / expected.max(1.0));
+        compared += 1;
+    }
+    // Difference relative to max(distance, 1 m): under 1% (or 1 cm for paths shorter than 1 m).
+    eprintln!("{compared} golden geodesics compared, worst |gsnav - Habitat| / max(d, 1 m) = {worst:.4}");
+    assert!(compared >= 12);
+    assert!(worst < 0.01, "{worst}");
+}
