@@ -1,6 +1,7 @@
 //! The `gsnav` command line.
 
 mod bench;
+mod bench_grad;
 mod io;
 mod render_cmd;
 mod sim_cli;
@@ -31,6 +32,8 @@ enum Command {
 enum BenchCommand {
     /// CPU rasteriser speed on the real splat files, against a plain single-threaded baseline.
     Render(bench::BenchRenderArgs),
+    /// Forward vs backward (pose, parameters) times and one free-viewpoint iteration.
+    Grad(bench_grad::BenchGradArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -43,6 +46,7 @@ fn main() {
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
+        Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
         Command::Sim(cmd) => sim_cli::run(cmd),
     };

@@ -145,17 +145,23 @@ pub fn backward(
         transmittance,
     };
 
-    // Recompute the forward's projection, order and bins (deterministic, so identical).
-    let prep = raster::prepare(g, opts);
-    let view = View::Pinhole(*camera);
-    let unsorted = raster::project_all(g, &prep, &view, opts);
-    let order = raster::depth_order(&unsorted, None);
-    let splats: Vec<Splat2d> = order.iter().map(|&i| unsorted[i as usize]).collect();
+    // The forward's projected splats in compositing order (recomputed if it did not keep them;
+    // projection and ordering are deterministic, so the result is identical).
+    let recomputed;
+    let splats: &[Splat2d] = if let Some(p) = &forward.projected {
+        p
+    } else {
+        let prep = raster::prepare(g, opts);
+        let unsorted = raster::project_all(g, &prep, &View::Pinhole(*camera), opts);
+        let order = raster::depth_order(&unsorted, None);
+        recomputed = order.iter().map(|&i| unsorted[i as usize]).collect::<Vec<_>>();
+        &recomputed
+    };
     let y_ranges: Vec<[u32; 2]> = splats.iter().map(|s| [s.y0, s.y1]).collect();
     let ts = raster::auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;
-    let ctx = BackwardContext { splats: &splats, y_ranges: &y_ranges, pixel: &pixel, opts, width, height, ts, tiles_x };
+    let ctx = BackwardContext { splats, y_ranges: &y_ranges, pixel: &pixel, opts, width, height, ts, tiles_x };
     let rows: Vec<Vec<(u32, Record)>> = (0..tiles_y).into_par_iter().map(|ty| ctx.row(ty)).collect();
     // Reduce per splat in a fixed order.
     let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
@@ -168,7 +174,7 @@ pub fn backward(
         }
     }
     drop(rows);
-    Ok(chain(g, &prep, camera, opts, &per_splat, wants))
+    Ok(chain(g, camera, opts, &per_splat, wants))
 }
 
 struct PixelInputs<'a> {
@@ -379,7 +385,7 @@ struct One {
 }
 
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
-fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
+fn chain(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
     let k_ = camera.intrinsics;
     let (width, height) = (k_.width as f32, k_.height as f32);
     let camera_from_world = camera.world_from_camera.inverse();
@@ -397,12 +403,16 @@ fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera
 
     let one = |i: usize| -> Option<One> {
         let rec = &per_splat[i];
-        if rec.iter().all(|v| *v == 0.0) || !(prep[i].radius_m >= 0.0) {
+        if rec.iter().all(|v| *v == 0.0) {
+            return None;
+        }
+        let prep = raster::prepare_one(g, i, opts);
+        if !(prep.radius_m >= 0.0) {
             return None;
         }
         let mu = Vector3::from(g.means[i]);
         let p = r_cw * mu + t_cw;
-        let cov_w = symmetric(prep[i].cov3d);
+        let cov_w = symmetric(prep.cov3d);
         let cov_c = r_cw * cov_w * r_cw.transpose();
         let rz = 1.0 / p.z;
         let (ux, uy) = (p.x * rz, p.y * rz);
@@ -466,7 +476,7 @@ fn chain(g: &GaussianSet, prep: &[raster::PreparedSplat], camera: &PinholeCamera
             let v_qn = quaternion_vjp(qn, &v_rq);
             let dot: f32 = (0..4).map(|a| v_qn[a] * qn[a]).sum();
             out.rotation = std::array::from_fn(|a| (v_qn[a] - dot * qn[a]) / norm);
-            let o = prep[i].opacity;
+            let o = prep.opacity;
             out.opacity_logit = rec[9] * o * (1.0 - o);
             let dir = (mu - cam_pos).try_normalize(0.0).unwrap_or_else(|| camera.world_from_camera.rotation * Vector3::z());
             let basis = sh::basis(degree, [dir.x, dir.y, dir.z]);

@@ -172,6 +172,9 @@ pub struct RenderOutput {
     /// With `keep_backward_state`: the final transmittance T (stored, since 1 - opacity loses
     /// precision where T is small).
     pub transmittance: Option<Vec<f32>>,
+    /// With `keep_backward_state`: the projected splats in compositing order, so the backward
+    /// pass need not project and sort again.
+    pub projected: Option<Vec<Splat2d>>,
     pub stats: RenderStats,
 }
 
@@ -189,6 +192,7 @@ impl RenderOutput {
             semantic: opts.semantic.then(|| vec![u32::MAX; n]),
             last_contributor: opts.keep_backward_state.then(|| vec![0; n]),
             transmittance: opts.keep_backward_state.then(|| vec![1.0; n]),
+            projected: None,
             stats: RenderStats::default(),
         }
     }
@@ -244,6 +248,7 @@ impl RenderOutput {
             semantic: parts.first().and_then(|p| p.semantic.as_ref()).map(|_| Vec::with_capacity(n)),
             last_contributor: None,
             transmittance: None,
+            projected: None,
             stats: RenderStats::default(),
         };
         for y in 0..height as usize {
@@ -667,6 +672,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
         .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     out.stats.intersections = intersections;
     out.stats.contributions = contributions;
+    out.projected = opts.keep_backward_state.then_some(splats);
 }
 
 struct RowOut<'a> {

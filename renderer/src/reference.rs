@@ -166,6 +166,7 @@ fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> Render
         semantic: None,
         last_contributor: None,
         transmittance: None,
+        projected: None,
         stats: RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions },
     }
 }

@@ -1,0 +1,106 @@
+//! `gsnav bench grad`: forward vs pose-backward vs parameter-backward times on real splat files,
+//! and one free-viewpoint iteration (render + pose backward + Adam update).
+
+use anyhow::{Context, Result};
+use gsnav_renderer::backward::{PixelGradients, Wants, backward};
+use gsnav_renderer::camera::frame_all;
+use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
+use gsnav_renderer::raster::{RenderOptions, render, render_into};
+use gsnav_renderer::{Camera, data, ply};
+use nalgebra::Vector3;
+use serde::Serialize;
+use std::time::Instant;
+
+#[derive(Debug, clap::Args)]
+pub struct BenchGradArgs {
+    /// Print JSON instead of the markdown table.
+    #[arg(long)]
+    pub json: bool,
+    /// Timed repetitions per case (the median is reported).
+    #[arg(long, default_value_t = 9)]
+    pub repeats: usize,
+}
+
+#[derive(Debug, Serialize)]
+struct Row {
+    scene: String,
+    size: String,
+    splats: usize,
+    forward_ms: f64,
+    pose_backward_ms: f64,
+    param_backward_ms: f64,
+    pose_backward_over_forward: f64,
+    /// Render + pose backward + Adam step, the free-viewpoint optimiser's inner loop.
+    viewpoint_iteration_ms: f64,
+}
+
+fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+    f()?;
+    let mut t = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let start = Instant::now();
+        f()?;
+        t.push(start.elapsed().as_secs_f64() * 1e3);
+    }
+    t.sort_by(f64::total_cmp);
+    Ok(t[t.len() / 2])
+}
+
+pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
+    let dir = data::shared_data_dir().context("shared/data not found: set GSNAV_DATA_DIR")?.join("splats");
+    let mut rows = Vec::new();
+    for (scene, up) in [("playbot_lod4", -Vector3::y()), ("guitar_opacity_gt0.5", -Vector3::y()), ("donut", Vector3::z())] {
+        let g = ply::read_ply(dir.join(format!("{scene}.ply"))).with_context(|| format!("loading {scene}"))?;
+        for (w, h) in [(160u32, 120u32), (640, 480)] {
+            let cam = frame_all(&g, &up, 60f32.to_radians(), w, h)?;
+            let opts = RenderOptions { keep_backward_state: true, ..RenderOptions::default() };
+            let plain = RenderOptions::default();
+            let mut out = render(&g, &Camera::Pinhole(cam), &opts)?;
+            let forward_ms = median_ms(args.repeats, || render_into(&g, &Camera::Pinhole(cam), &plain, &mut out).map_err(Into::into))?;
+            let out = render(&g, &Camera::Pinhole(cam), &opts)?;
+            // A loss on opacity, depth and colour (all pixels weighted), as the viewpoint optimiser uses.
+            let n = (w * h) as usize;
+            let v_c = vec![[0.1f32, -0.2, 0.05]; n];
+            let v_a = vec![-0.5f32; n];
+            let v_d = vec![0.01f32; n];
+            let pg = PixelGradients { colour: Some(&v_c), opacity: Some(&v_a), depth_expected: Some(&v_d), ..PixelGradients::default() };
+            let pose_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: true, gaussians: false }).map(|_| ()).map_err(Into::into))?;
+            let param_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true }).map(|_| ()).map_err(Into::into))?;
+            let mut pose = PoseParams::from_isometry(&cam.world_from_camera);
+            let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: 1e-4, quaternion: 1e-4 });
+            let mut frame = render(&g, &Camera::Pinhole(cam), &opts)?;
+            let viewpoint_iteration_ms = median_ms(args.repeats, || {
+                let c = gsnav_renderer::PinholeCamera { world_from_camera: pose.to_isometry(), intrinsics: cam.intrinsics };
+                render_into(&g, &Camera::Pinhole(c), &opts, &mut frame)?;
+                let grads = backward(&g, &c, &opts, &frame, &pg, Wants { pose: true, gaussians: false })?;
+                let gp = grads.pose.context("no pose gradient")?;
+                adam.step(&mut pose, gp.position, gp.rotation)?;
+                Ok(())
+            })?;
+            rows.push(Row {
+                scene: scene.to_string(),
+                size: format!("{w}x{h}"),
+                splats: g.len(),
+                forward_ms,
+                pose_backward_ms,
+                param_backward_ms,
+                pose_backward_over_forward: pose_backward_ms / forward_ms,
+                viewpoint_iteration_ms,
+            });
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "unit": "ms (median)", "results": rows }))?);
+    } else {
+        println!("| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms |");
+        println!("|---|---|---:|---:|---:|---:|---:|---:|");
+        for r in &rows {
+            println!(
+                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2}x | {:.2} |",
+                r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms
+            );
+        }
+        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = render + pose backward + Adam step.", rayon::current_num_threads(), args.repeats);
+    }
+    Ok(())
+}
