@@ -24,6 +24,8 @@ enum Output {
     Opacity,
     DepthAcc,
     DepthExpected,
+    /// Expected depth at a few chosen pixels only (what the ray-occlusion loss samples).
+    DepthAtPixels,
     Colour,
 }
 
@@ -51,12 +53,28 @@ impl Loss {
     /// Expected depth D / A is ill-conditioned where A is tiny (the smoothed cutoff leaves
     /// A ~ 1e-7 far from every splat); like the ray-occlusion loss, weigh only covered pixels.
     fn masked_for(mut self, fwd: &RenderOutput) -> Self {
-        if self.output == Output::DepthExpected {
+        if matches!(self.output, Output::DepthExpected | Output::DepthAtPixels) {
             for (w, a) in self.w.iter_mut().zip(&fwd.opacity) {
                 if *a < 0.3 {
                     *w = 0.0;
                 }
             }
+        }
+        if self.output == Output::DepthAtPixels {
+            // Keep every 25th covered pixel: a sparse set, as L_vis samples along a ray.
+            let mut covered = 0;
+            let mut kept = 0;
+            for w in &mut self.w {
+                if *w != 0.0 {
+                    covered += 1;
+                    if covered % 25 != 0 {
+                        *w = 0.0;
+                    } else {
+                        kept += 1;
+                    }
+                }
+            }
+            assert!(kept >= 5, "only {kept} sampled pixels");
         }
         self
     }
@@ -65,7 +83,7 @@ impl Loss {
         match self.output {
             Output::Opacity => dot(&out.opacity),
             Output::DepthAcc => dot(&out.depth_acc),
-            Output::DepthExpected => dot(&out.depth_expected),
+            Output::DepthExpected | Output::DepthAtPixels => dot(&out.depth_expected),
             Output::Colour => out.colour.iter().zip(&self.w_rgb).map(|(c, w)| (0..3).map(|k| c[k] * f64::from(w[k])).sum::<f64>()).sum(),
         }
     }
@@ -73,7 +91,7 @@ impl Loss {
         match self.output {
             Output::Opacity => PixelGradients { opacity: Some(&self.w), ..PixelGradients::default() },
             Output::DepthAcc => PixelGradients { depth_acc: Some(&self.w), ..PixelGradients::default() },
-            Output::DepthExpected => PixelGradients { depth_expected: Some(&self.w), ..PixelGradients::default() },
+            Output::DepthExpected | Output::DepthAtPixels => PixelGradients { depth_expected: Some(&self.w), ..PixelGradients::default() },
             Output::Colour => PixelGradients { colour: Some(&self.w_rgb), ..PixelGradients::default() },
         }
     }
@@ -158,7 +176,7 @@ fn pose_gradients_match_finite_differences_on_a_constructed_scene() {
     let eye = Point3::new(0.3, -0.2, -0.4);
     let pose = look_at(&eye, &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
     let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
-    for (i, output) in [Output::Opacity, Output::DepthAcc, Output::DepthExpected, Output::Colour].into_iter().enumerate() {
+    for (i, output) in [Output::Opacity, Output::DepthAcc, Output::DepthExpected, Output::DepthAtPixels, Output::Colour].into_iter().enumerate() {
         let (worst, vector) = pose_check(&g, &cam, output, 100 + i as u64);
         assert!(worst <= 1e-3 && vector <= 1e-3, "{output:?}: worst {worst:.2e}, vector {vector:.2e}");
     }
