@@ -350,6 +350,48 @@ mod tests {
     }
 
     #[test]
+    fn presets_and_tilt_limits() {
+        let p = AgentConfig::paper();
+        assert_eq!((p.forward_step_m, p.turn_deg, p.tilt_deg), (0.2, 30.0, 40.0));
+        let h = AgentConfig::habitat();
+        assert_eq!((h.forward_step_m, h.turn_deg, h.tilt_deg, h.radius_m, h.camera_height_m, h.max_steps), (0.25, 30.0, 30.0, 0.18, 0.88, 500));
+        assert!(AgentConfig::preset("nope").is_none());
+        assert_eq!(Action::from_id(5), Some(Action::LookDown));
+        assert_eq!(Action::from_id(6), None);
+        assert_eq!(Action::MoveForward.id(), 1);
+        let scene = Arc::new(crate::house::generate_house(0, &crate::house::HouseConfig::default()));
+        let mut env = Env::new(scene, p, SensorConfig { width: 8, height: 6, ..SensorConfig::default() }).unwrap();
+        for _ in 0..3 {
+            env.apply(Action::LookUp);
+        }
+        assert!((env.state().tilt_rad.to_degrees() - 80.0).abs() < 1e-4);
+        for _ in 0..6 {
+            env.apply(Action::LookDown);
+        }
+        assert!((env.state().tilt_rad.to_degrees() + 80.0).abs() < 1e-4);
+        // Twelve left turns of 30 deg come back to the start heading.
+        let yaw0 = env.state().yaw_rad;
+        for _ in 0..12 {
+            env.apply(Action::TurnLeft);
+        }
+        assert!(wrap_angle(env.state().yaw_rad - yaw0).abs() < 1e-4);
+        // STOP ends the episode; later actions are ignored.
+        env.apply(Action::Stop);
+        assert!(env.is_done());
+        let before = env.state();
+        env.apply(Action::MoveForward);
+        assert_eq!(env.state(), before);
+        // Habitat's 500-step limit.
+        env.set_start(before);
+        for _ in 0..499 {
+            env.apply(Action::TurnLeft);
+        }
+        assert!(!env.is_done());
+        env.apply(Action::TurnLeft);
+        assert!(env.is_done());
+    }
+
+    #[test]
     fn yaw_quaternion_round_trip() {
         for yaw in [-3.0f32, -1.0, 0.0, 0.5, 2.9] {
             assert!((xyzw_to_yaw(yaw_to_xyzw(yaw)) - yaw).abs() < 1e-5);
