@@ -651,7 +651,7 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
         );
         b.grow(floor_id, &Aabb::new(Point3::new(r.min[0], 0.0, r.min[1]), Point3::new(r.max[0], 0.0, r.max[1])), false);
         let ceiling_id = b.new_instance("ceiling", Some(ri), false);
-        let cm = b.mesh.add_material(Material::with([0.92, 0.92, 0.9], Pattern::Noise { scale_m: 0.4, amplitude: 0.03 }));
+        let cm = b.mesh.add_material(Material::plain([0.92, 0.92, 0.9]));
         b.mesh.add_quad(
             [Point3::new(r.min[0], h, r.min[1]), Point3::new(r.max[0], h, r.min[1]), Point3::new(r.max[0], h, r.max[1]), Point3::new(r.min[0], h, r.max[1])],
             cm,

@@ -390,6 +390,18 @@ struct Shade<'a> {
     ambient: f32,
 }
 
+/// Floor without a libm call (the x86-64 baseline has no SSE4.1 round); exact for |x| < 2^31.
+#[inline]
+fn ffloor(x: f32) -> f32 {
+    let i = x as i32 as f32;
+    if i > x { i - 1.0 } else { i }
+}
+
+#[inline]
+fn scale3(c: [f32; 3], k: f32) -> [f32; 3] {
+    [c[0] * k, c[1] * k, c[2] * k]
+}
+
 fn hash2(i: i32, j: i32, salt: u32) -> f32 {
     let mut h = (i as u32).wrapping_mul(0x8DA6_B343) ^ (j as u32).wrapping_mul(0xD816_3841) ^ salt.wrapping_mul(0xCB1A_B31F);
     h ^= h >> 13;
@@ -399,7 +411,7 @@ fn hash2(i: i32, j: i32, salt: u32) -> f32 {
 }
 
 fn value_noise(s: f32, t: f32, salt: u32) -> f32 {
-    let (fs, ft) = (s.floor(), t.floor());
+    let (fs, ft) = (ffloor(s), ffloor(t));
     let (i, j) = (fs as i32, ft as i32);
     let (u, v) = (s - fs, t - ft);
     let (u, v) = (u * u * (3.0 - 2.0 * u), v * v * (3.0 - 2.0 * v));
@@ -424,38 +436,38 @@ pub fn pattern_colour(m: &Material, p: &Point3<f32>, n: &Vector3<f32>) -> [f32; 
     match m.pattern {
         Pattern::Plain => base,
         Pattern::Checker { cell_m, other } => {
-            let k = ((s / cell_m).floor() as i64 + (t / cell_m).floor() as i64) & 1;
+            let k = (ffloor(s / cell_m) as i64 + ffloor(t / cell_m) as i64) & 1;
             if k == 0 { base } else { other }
         }
         Pattern::Tiles { cell_m, grout } => {
             let (u, v) = (s / cell_m, t / cell_m);
-            let (fu, fv) = (u - u.floor(), v - v.floor());
+            let (fu, fv) = (u - ffloor(u), v - ffloor(v));
             let g = 0.006 / cell_m;
             if fu < g || fv < g {
                 grout
             } else {
-                let k = 0.95 + 0.08 * hash2(u.floor() as i32, v.floor() as i32, 7);
-                base.map(|c| c * k)
+                let k = 0.95 + 0.08 * hash2(ffloor(u) as i32, ffloor(v) as i32, 7);
+                scale3(base, k)
             }
         }
         Pattern::Planks { width_m, length_m } => {
-            let row = (t / width_m).floor();
+            let row = ffloor(t / width_m);
             let off = hash2(row as i32, 0, 3) * length_m;
-            let col = ((s + off) / length_m).floor();
+            let col = ffloor((s + off) / length_m);
             let ft = t / width_m - row;
             let fs = (s + off) / length_m - col;
             let k = 0.82 + 0.3 * hash2(row as i32, col as i32, 5);
             let grain = 1.0 + 0.03 * (s * 23.0 + std::f32::consts::TAU * hash2(row as i32, col as i32, 9)).sin();
             let gap = if ft < 0.04 || fs < 0.006 { 0.55 } else { 1.0 };
-            base.map(|c| c * k * grain * gap)
+            scale3(base, k * grain * gap)
         }
         Pattern::Stripes { width_m, other } => {
-            if ((s / width_m).floor() as i64) & 1 == 0 { base } else { other }
+            if (ffloor(s / width_m) as i64) & 1 == 0 { base } else { other }
         }
         Pattern::Noise { scale_m, amplitude } => {
             let n1 = value_noise(s / scale_m, t / scale_m, 1);
             let k = 1.0 + amplitude * 2.0 * (n1 - 0.5);
-            base.map(|c| c * k)
+            scale3(base, k)
         }
     }
 }
@@ -479,8 +491,8 @@ impl Shade<'_> {
             let w0 = 1.0 - w1 - w2;
             let tri = mesh.triangles[t];
             let (ca, cb, ccc) = (cols[tri[0] as usize], cols[tri[1] as usize], cols[tri[2] as usize]);
-            let vc = [0, 1, 2].map(|k| (ca[k] * w0 + cb[k] * w1 + ccc[k] * w2).clamp(0.0, 1.0));
-            c = [c[0] * vc[0], c[1] * vc[1], c[2] * vc[2]];
+            let v = |k: usize| (ca[k] * w0 + cb[k] * w1 + ccc[k] * w2).clamp(0.0, 1.0);
+            c = [c[0] * v(0), c[1] * v(1), c[2] * v(2)];
         }
         let lambert = n.dot(&self.scene.light_dir).max(0.0);
         // Ambient plus Lambert from the main light, plus light bounced up from the floor onto
@@ -488,6 +500,7 @@ impl Shade<'_> {
         let light = self.ambient + (1.0 - self.ambient) * lambert + 0.25 * (-n.y).max(0.0);
         let falloff = 1.0 / (1.0 + 0.04 * z);
         let k = light * (0.75 + 0.25 * falloff) + m.emissive;
-        [0, 1, 2].map(|i| ((c[i] * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8)
+        let q = |v: f32| ((v * k).clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
+        [q(c[0]), q(c[1]), q(c[2])]
     }
 }
