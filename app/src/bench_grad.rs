@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
 use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
-use gsnav_renderer::raster::{RenderOptions, render, render_into};
+use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, render, render_into, render_prepared_into};
 use gsnav_renderer::{Camera, data, ply};
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -69,9 +69,11 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
             let mut pose = PoseParams::from_isometry(&cam.world_from_camera);
             let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: 1e-4, quaternion: 1e-4 });
             let mut frame = render(&g, &Camera::Pinhole(cam), &opts)?;
+            // The map is fixed during viewpoint optimisation: prepare it once.
+            let prepared = PreparedGaussians::new(&g, &opts);
             let viewpoint_iteration_ms = median_ms(args.repeats, || {
                 let c = gsnav_renderer::PinholeCamera { world_from_camera: pose.to_isometry(), intrinsics: cam.intrinsics };
-                render_into(&g, &Camera::Pinhole(c), &opts, &mut frame)?;
+                render_prepared_into(&prepared, &Camera::Pinhole(c), &opts, &mut frame)?;
                 let grads = backward(&g, &c, &opts, &frame, &pg, Wants { pose: true, gaussians: false })?;
                 let gp = grads.pose.context("no pose gradient")?;
                 adam.step(&mut pose, gp.position, gp.rotation)?;

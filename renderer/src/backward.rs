@@ -205,6 +205,9 @@ impl BackwardContext<'_> {
         let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
         let mut local: Vec<Splat2d> = Vec::new();
         let mut acc: Vec<Record> = Vec::new();
+        let mut acc8: Vec<[[f32; LANES]; RECORD]> = Vec::new();
+        // The same path as the forward pass took.
+        let simd = raster::simd_available(self.opts);
         let mut records = Vec::new();
         raster::bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
         for tx in 0..self.tiles_x {
@@ -213,6 +216,10 @@ impl BackwardContext<'_> {
             raster::gather_tile(self.splats, &tile_lists[tx], y0, y1, &mut local, &mut row_lists);
             acc.clear();
             acc.resize(local.len(), [0.0; RECORD]);
+            if simd {
+                acc8.clear();
+                acc8.resize(local.len(), [[0.0; LANES]; RECORD]);
+            }
             for y in y0..y1 {
                 let row_list = &row_lists[(y - y0) as usize];
                 if row_list.is_empty() {
@@ -221,8 +228,23 @@ impl BackwardContext<'_> {
                 let mut gx = x0;
                 while gx < x1 {
                     let lanes = ((x1 - gx) as usize).min(LANES);
-                    group_dispatch(self, &local, row_list, gx, y, lanes, &mut acc);
+                    if simd {
+                        #[cfg(target_arch = "x86_64")]
+                        // SAFETY: `simd` is true only when the CPU has AVX2 and FMA.
+                        unsafe {
+                            group_avx2(self, &local, row_list, gx, y, lanes, &mut acc8);
+                        }
+                    } else {
+                        group::<false>(self, &local, row_list, gx, y, lanes, &mut acc);
+                    }
                     gx += LANES as u32;
+                }
+            }
+            if simd {
+                for (rec, lanes8) in acc.iter_mut().zip(&acc8) {
+                    for (r, lane_values) in rec.iter_mut().zip(lanes8) {
+                        *r = lane_values.iter().sum();
+                    }
                 }
             }
             for (k, rec) in acc.iter().enumerate() {
@@ -235,26 +257,133 @@ impl BackwardContext<'_> {
     }
 }
 
-fn group_dispatch(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above. The forward pass took
-            // its AVX2 + FMA path under the same test, so the arithmetic matches.
-            unsafe { group_fma(ctx, local, list, gx, y, lanes, acc) };
-            return;
-        }
-    }
-    group::<false>(ctx, local, list, gx, y, lanes, acc);
-}
-
+/// AVX2 + FMA version of [`group`], with the same arithmetic as the forward's AVX2 path. Each
+/// splat's gradient is accumulated per lane into `acc8` and summed over lanes once per tile.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn group_fma(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
-    group::<true>(ctx, local, list, gx, y, lanes, acc);
+#[allow(clippy::too_many_lines)]
+fn group_avx2(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc8: &mut [[[f32; LANES]; RECORD]]) {
+    use std::arch::x86_64::{
+        _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, __m256, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
+        _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_cvtps_epi32, _mm256_div_ps, _mm256_fmadd_ps,
+        _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_max_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_round_ps, _mm256_set1_epi32,
+        _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_slli_epi32, _mm256_storeu_ps, _mm256_sub_ps,
+    };
+    let splat = _mm256_set1_ps;
+    let exp_neg = |x: __m256| -> __m256 {
+        let x = _mm256_min_ps(_mm256_max_ps(x, splat(-87.0)), splat(0.0));
+        let t = _mm256_mul_ps(x, splat(std::f32::consts::LOG2_E));
+        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+        let g = _mm256_mul_ps(_mm256_sub_ps(t, n), splat(std::f32::consts::LN_2));
+        let mut p = splat(1.0 / 720.0);
+        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+            p = _mm256_fmadd_ps(p, g, splat(c));
+        }
+        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
+        _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+    };
+    let px = ctx.pixel;
+    let bg = ctx.opts.background;
+    let mut last = [0i32; LANES];
+    let (mut t_final, mut v_d, mut v_tail) = ([0.0f32; LANES], [0.0f32; LANES], [0.0f32; LANES]);
+    let mut v_c = [[0.0f32; LANES]; 3];
+    let mut max_last = 0u32;
+    for l in 0..lanes {
+        let p = (y * ctx.width + gx) as usize + l;
+        let vc = px.v_colour.get(p).copied().unwrap_or([0.0; 3]);
+        if !(vc.iter().any(|v| *v != 0.0) || px.v_a[p] != 0.0 || px.v_d[p] != 0.0) {
+            continue;
+        }
+        last[l] = px.last[p] as i32;
+        max_last = max_last.max(px.last[p]);
+        t_final[l] = px.transmittance[p];
+        for ch in 0..3 {
+            v_c[ch][l] = vc[ch];
+        }
+        v_d[l] = px.v_d[p];
+        v_tail[l] = px.v_a[p] - (bg[0] * vc[0] + bg[1] * vc[1] + bg[2] * vc[2]);
+    }
+    if max_last == 0 {
+        return;
+    }
+    // SAFETY (all loads below): the arrays hold exactly LANES = 8 values.
+    let load = |a: &[f32; LANES]| unsafe { _mm256_loadu_ps(a.as_ptr()) };
+    let last_v = unsafe { _mm256_loadu_si256(last.as_ptr().cast()) };
+    let t_final_v = load(&t_final);
+    let mut t = t_final_v;
+    let (vc0, vc1, vc2, vd, vtail) = (load(&v_c[0]), load(&v_c[1]), load(&v_c[2]), load(&v_d), load(&v_tail));
+    let (mut buf0, mut buf1, mut buf2, mut bufd) = (_mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps(), _mm256_setzero_ps());
+    let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let pxv = _mm256_add_ps(splat(gx as f32 + 0.5), lane_index);
+    let (one, zero) = (splat(1.0), _mm256_setzero_ps());
+    let (max_alpha, threshold) = (splat(ctx.opts.max_alpha), splat(ctx.opts.alpha_threshold()));
+    let py = y as f32 + 0.5;
+    let gx_end = gx + LANES as u32;
+    for j in (0..max_last as usize).rev() {
+        let k = list[j] as usize;
+        let s = &local[k];
+        if s.x1 <= gx || s.x0 >= gx_end {
+            continue;
+        }
+        let [ca, cb, cc] = s.conic;
+        let dy = py - s.v;
+        let dx = _mm256_sub_ps(pxv, splat(s.u));
+        let sigma = _mm256_fmadd_ps(_mm256_fmadd_ps(splat(0.5 * ca), dx, splat(cb * dy)), dx, splat(0.5 * cc * dy * dy));
+        if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.max_sigma))) == 0 {
+            continue;
+        }
+        let vis = exp_neg(_mm256_sub_ps(zero, sigma));
+        let raw = _mm256_mul_ps(splat(s.opacity), vis);
+        let alpha = _mm256_min_ps(raw, max_alpha);
+        let before_last = _mm256_castsi256_ps(_mm256_cmpgt_epi32(last_v, _mm256_set1_epi32(j as i32)));
+        let mask = _mm256_and_ps(
+            _mm256_and_ps(before_last, _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero)),
+            _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold),
+        );
+        if _mm256_movemask_ps(mask) == 0 {
+            continue;
+        }
+        let ra = _mm256_div_ps(one, _mm256_sub_ps(one, alpha));
+        t = _mm256_blendv_ps(t, _mm256_mul_ps(t, ra), mask);
+        let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
+        let (c0, c1, c2, z) = (splat(s.colour[0]), splat(s.colour[1]), splat(s.colour[2]), splat(s.depth));
+        // v_alpha = ra T_final v_tail + sum_ch (c T - buf ra) v_c + (z T - buf_d ra) v_d
+        let mut v_alpha = _mm256_mul_ps(_mm256_mul_ps(ra, t_final_v), vtail);
+        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
+        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
+        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
+        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
+        v_alpha = _mm256_and_ps(mask, v_alpha);
+        buf0 = _mm256_fmadd_ps(c0, fac, buf0);
+        buf1 = _mm256_fmadd_ps(c1, fac, buf1);
+        buf2 = _mm256_fmadd_ps(c2, fac, buf2);
+        bufd = _mm256_fmadd_ps(z, fac, bufd);
+        let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
+        let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
+        let dyv = splat(dy);
+        let rec = &mut acc8[k];
+        let mut add = |r: usize, v: __m256| {
+            // SAFETY: rec[r] holds exactly 8 floats.
+            unsafe {
+                let cur = _mm256_loadu_ps(rec[r].as_ptr());
+                _mm256_storeu_ps(rec[r].as_mut_ptr(), _mm256_add_ps(cur, v));
+            }
+        };
+        add(0, _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(ca), dx, splat(cb * dy)))));
+        add(1, _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(cb), dx, splat(cc * dy)))));
+        add(2, _mm256_mul_ps(_mm256_mul_ps(splat(0.5), _mm256_mul_ps(dx, dx)), v_sigma));
+        add(3, _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma));
+        add(4, _mm256_mul_ps(splat(0.5 * dy * dy), v_sigma));
+        add(5, _mm256_mul_ps(fac, vd));
+        add(6, _mm256_mul_ps(fac, vc0));
+        add(7, _mm256_mul_ps(fac, vc1));
+        add(8, _mm256_mul_ps(fac, vc2));
+        add(9, _mm256_and_ps(unclamped, _mm256_mul_ps(vis, v_alpha)));
+    }
 }
 
-/// Back to front over one lane group, mirroring the forward's per-group decisions.
+/// Back to front over one lane group, mirroring the forward's per-group decisions (portable
+/// version, matching the forward's portable path).
 #[inline(always)]
 fn group<const FMA: bool>(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc: &mut [Record]) {
     let px = ctx.pixel;

@@ -22,4 +22,4 @@ pub mod sh;
 pub use camera::{Camera, Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera};
 pub use gaussians::GaussianSet;
 pub use image::Image;
-pub use raster::{RenderOptions, RenderOutput, render, render_into};
+pub use raster::{PreparedGaussians, RenderOptions, RenderOutput, render, render_into, render_prepared_into};

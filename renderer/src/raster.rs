@@ -62,6 +62,9 @@ pub struct RenderOptions {
     pub smooth_cutoff: bool,
     /// Keep per-pixel state (the last contributing splat) that [`crate::backward`] needs.
     pub keep_backward_state: bool,
+    /// Use the AVX2 + FMA code paths when the CPU has them (`false` forces the portable ones,
+    /// so tests can check both on one machine). Forward and backward must agree on it.
+    pub simd: bool,
 }
 
 impl Default for RenderOptions {
@@ -79,6 +82,7 @@ impl Default for RenderOptions {
             tile_size: None,
             smooth_cutoff: false,
             keep_backward_state: false,
+            simd: true,
         }
     }
 }
@@ -298,7 +302,7 @@ pub struct Splat2d {
 }
 
 /// Per-splat world-space quantities shared by every view of one render call.
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug)]
 pub(crate) struct PreparedSplat {
     pub cov3d: [f32; 6],
     pub opacity: f32,
@@ -546,16 +550,50 @@ pub fn render(g: &GaussianSet, camera: &Camera, opts: &RenderOptions) -> Result<
 /// (the viewpoint optimiser's iterations, a viewer's frames) then allocate nothing per pixel.
 pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: &mut RenderOutput) -> Result<(), RenderError> {
     opts.validate()?;
+    let prepared = PreparedGaussians::new(g, opts);
+    render_prepared_into(&prepared, camera, opts, out)
+}
+
+/// The camera-independent part of rendering a Gaussian set (3D covariances, activated
+/// opacities, footprint limits), computed once and reused while the set does not change: the
+/// free-viewpoint optimiser renders one map 40 times per frontier, a viewer every frame.
+#[derive(Debug)]
+pub struct PreparedGaussians<'a> {
+    gaussians: &'a GaussianSet,
+    splats: Vec<PreparedSplat>,
+    smooth_cutoff: bool,
+}
+
+impl<'a> PreparedGaussians<'a> {
+    /// Prepares `g` for rendering with `opts` (only its cutoff mode matters here).
+    #[must_use]
+    pub fn new(g: &'a GaussianSet, opts: &RenderOptions) -> Self {
+        Self { gaussians: g, splats: prepare(g, opts), smooth_cutoff: opts.smooth_cutoff }
+    }
+
+    #[must_use]
+    pub fn gaussians(&self) -> &'a GaussianSet {
+        self.gaussians
+    }
+}
+
+/// [`render_into`] with the camera-independent work done once in `prepared`.
+pub fn render_prepared_into(prepared: &PreparedGaussians<'_>, camera: &Camera, opts: &RenderOptions, out: &mut RenderOutput) -> Result<(), RenderError> {
+    opts.validate()?;
+    let g = prepared.gaussians;
+    if prepared.smooth_cutoff != opts.smooth_cutoff {
+        return Err(RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were prepared with".into() });
+    }
     if opts.semantic && g.labels.is_none() {
         return Err(RenderError::Option { name: "semantic", why: "the Gaussian set has no labels".into() });
     }
-    let prep = prepare(g, opts);
+    let prep = &prepared.splats;
     match camera {
         Camera::Pinhole(c) => {
             c.intrinsics.validate()?;
-            render_view(g, &prep, &View::Pinhole(*c), opts, out);
+            render_view(g, prep, &View::Pinhole(*c), opts, out);
         }
-        Camera::Orthographic(o) => render_view(g, &prep, &View::Orthographic(*o), opts, out),
+        Camera::Orthographic(o) => render_view(g, prep, &View::Orthographic(*o), opts, out),
         Camera::Panorama(p) => {
             let views: Vec<View> = p.views().into_iter().map(View::Pinhole).collect();
             // Views render concurrently so that their serial steps (binning) overlap.
@@ -563,7 +601,7 @@ pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: 
                 .par_iter()
                 .map(|v| {
                     let mut part = RenderOutput::empty(0, 0, opts);
-                    render_view(g, &prep, v, opts, &mut part);
+                    render_view(g, prep, v, opts, &mut part);
                     part
                 })
                 .collect();
@@ -848,11 +886,24 @@ impl TileContext<'_> {
     }
 }
 
+/// Whether the AVX2 + FMA paths run: the CPU has both and `opts.simd` allows them.
+pub(crate) fn simd_available(opts: &RenderOptions) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        opts.simd && std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        let _ = opts;
+        false
+    }
+}
+
 fn composite_group_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma") {
-            // SAFETY: the CPU supports AVX2 and FMA, checked just above.
+        if simd_available(ctx.opts) {
+            // SAFETY: the CPU supports AVX2 and FMA (checked by simd_available).
             return unsafe { composite_group_avx2::<TRACK>(ctx, splats, list, gx, y, lanes) };
         }
     }

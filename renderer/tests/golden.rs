@@ -58,10 +58,10 @@ fn golden_camera(width: usize, height: usize) -> PinholeCamera {
     }
 }
 
-fn max_error(case: &str, max_alpha: f32, tile_size: Option<u32>) -> Option<f32> {
+fn max_error(case: &str, max_alpha: f32, tile_size: Option<u32>, simd: bool) -> Option<f32> {
     let dir = data::data_dir_or_skip("gsplat golden renders")?;
     let (g, golden, (w, h)) = load_case(&dir.join(format!("splats/golden/{case}.safetensors")));
-    let opts = RenderOptions { clamp_colours: false, max_alpha, tile_size, ..RenderOptions::default() };
+    let opts = RenderOptions { clamp_colours: false, max_alpha, tile_size, simd, ..RenderOptions::default() };
     let out = render_pinhole(&g, &golden_camera(w, h), &opts).unwrap();
     let mut worst = 0.0f32;
     for p in 0..w * h {
@@ -76,8 +76,10 @@ fn max_error(case: &str, max_alpha: f32, tile_size: Option<u32>) -> Option<f32> 
 #[test]
 fn tiny_case_matches_gsplat() {
     for tile in [None, Some(8), Some(16)] {
-        if let Some(e) = max_error("tiny_case", 0.999, tile) {
-            assert!(e <= 1e-4, "tiny_case tile {tile:?}: max abs error {e}");
+        for simd in [true, false] {
+            if let Some(e) = max_error("tiny_case", 0.999, tile, simd) {
+                assert!(e <= 1e-4, "tiny_case tile {tile:?} simd {simd}: max abs error {e}");
+            }
         }
     }
 }
@@ -85,8 +87,10 @@ fn tiny_case_matches_gsplat() {
 #[test]
 fn basic_case_matches_gsplat() {
     for tile in [None, Some(8), Some(16)] {
-        if let Some(e) = max_error("basic_case", 0.999, tile) {
-            assert!(e <= 1e-4, "basic_case tile {tile:?}: max abs error {e}");
+        for simd in [true, false] {
+            if let Some(e) = max_error("basic_case", 0.999, tile, simd) {
+                assert!(e <= 1e-4, "basic_case tile {tile:?} simd {simd}: max abs error {e}");
+            }
         }
     }
 }
@@ -95,7 +99,7 @@ fn basic_case_matches_gsplat() {
 fn print_errors_for_both_alpha_clamps() {
     for case in ["tiny_case", "basic_case"] {
         for a in [0.99, 0.999] {
-            if let Some(e) = max_error(case, a, None) {
+            if let Some(e) = max_error(case, a, None, true) {
                 eprintln!("{case} max_alpha {a}: max abs error {e:.3e}");
             }
         }

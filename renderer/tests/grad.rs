@@ -317,6 +317,37 @@ fn gaussian_gradients_match_finite_differences_on_a_real_crop() {
 }
 
 #[test]
+fn portable_paths_give_the_same_gradients() {
+    // Forward and backward without AVX2: the same gradients as the SIMD paths (to f32 rounding).
+    let g = constructed_scene();
+    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
+    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    let run = |simd: bool| {
+        let o = RenderOptions { simd, ..opts() };
+        let fwd = render(&g, &Camera::Pinhole(cam), &o).unwrap();
+        let loss = Loss::new(Output::Colour, n, 9);
+        let gr = backward(&g, &cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: true, gaussians: true }).unwrap();
+        (fwd, gr)
+    };
+    let (fa, ga) = run(true);
+    let (fb, gb) = run(false);
+    let img = fa.colour.iter().zip(&fb.colour).flat_map(|(a, b)| (0..3).map(move |c| (a[c] - b[c]).abs())).fold(0.0f32, f32::max);
+    assert!(img < 1e-5, "images differ by {img}");
+    let pa = ga.pose.unwrap().as_array();
+    let pb = gb.pose.unwrap().as_array();
+    let scale = pa.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    for k in 0..7 {
+        assert!((pa[k] - pb[k]).abs() <= 1e-4 * scale, "pose component {k}: {} vs {}", pa[k], pb[k]);
+    }
+    let (ma, mb) = (ga.gaussians.unwrap().means, gb.gaussians.unwrap().means);
+    let scale = ma.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+    for (a, b) in ma.iter().flatten().zip(mb.iter().flatten()) {
+        assert!((a - b).abs() <= 1e-4 * scale, "{a} vs {b}");
+    }
+}
+
+#[test]
 fn backward_needs_the_forward_state() {
     let g = constructed_scene();
     let cam = PinholeCamera { world_from_camera: Isometry3::identity(), intrinsics: test_intrinsics() };
