@@ -19,6 +19,12 @@ pub struct BenchGradArgs {
     /// Timed repetitions per case (the median is reported).
     #[arg(long, default_value_t = 9)]
     pub repeats: usize,
+    /// Only scenes whose name contains this.
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Only this size (e.g. 160x120).
+    #[arg(long)]
+    pub size: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -50,8 +56,14 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
     let dir = data::shared_data_dir().context("shared/data not found: set GSNAV_DATA_DIR")?.join("splats");
     let mut rows = Vec::new();
     for (scene, up) in [("playbot_lod4", -Vector3::y()), ("guitar_opacity_gt0.5", -Vector3::y()), ("donut", Vector3::z())] {
+        if args.scene.as_ref().is_some_and(|s| !scene.contains(s.as_str())) {
+            continue;
+        }
         let g = ply::read_ply(dir.join(format!("{scene}.ply"))).with_context(|| format!("loading {scene}"))?;
         for (w, h) in [(160u32, 120u32), (640, 480)] {
+            if args.size.as_ref().is_some_and(|s| *s != format!("{w}x{h}")) {
+                continue;
+            }
             let cam = frame_all(&g, &up, 60f32.to_radians(), w, h)?;
             let opts = RenderOptions { keep_backward_state: true, ..RenderOptions::default() };
             let plain = RenderOptions::default();
