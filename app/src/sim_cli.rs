@@ -121,7 +121,7 @@ pub struct EpisodesArgs {
 
 fn load_scene(a: &SceneArgs) -> Result<Scene> {
     match &a.mesh {
-        None => Ok(generate_house(a.house, &HouseConfig::default())),
+        None => Ok(generate_house(a.house, &HouseConfig::default())?),
         Some(path) => {
             let up = match a.up.as_str() {
                 "y" => gsnav_sim::meshio::UpAxis::Y,
@@ -299,7 +299,7 @@ fn map(a: &MapArgs) -> Result<()> {
 
 /// Episodes of one house: (episodes, goals).
 fn house_episodes(seed: u64, per_house: usize, sampler_seed: u64) -> Result<(Vec<Episode>, SceneGoals)> {
-    let scene = Arc::new(generate_house(seed, &HouseConfig::default()));
+    let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
     let env = Env::new(scene, AgentConfig::default(), SensorConfig::default())?;
     let cfg = EpisodeConfig::default();
     let goals = SceneGoals::compute(&env, &cfg);
@@ -366,7 +366,7 @@ fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
 /// room view of `gsnav sim view`), and episode generation throughput.
 pub fn bench(json: bool) -> Result<()> {
     let house_seed = 0;
-    let scene = Arc::new(generate_house(house_seed, &HouseConfig::default()));
+    let scene = Arc::new(generate_house(house_seed, &HouseConfig::default())?);
     let triangles = scene.mesh.triangles.len();
     let mut rows = Vec::new();
     for (w, h) in [(640u32, 480u32), (320, 240)] {

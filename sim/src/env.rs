@@ -359,7 +359,7 @@ mod tests {
         assert_eq!(Action::from_id(5), Some(Action::LookDown));
         assert_eq!(Action::from_id(6), None);
         assert_eq!(Action::MoveForward.id(), 1);
-        let scene = Arc::new(crate::house::generate_house(0, &crate::house::HouseConfig::default()));
+        let scene = Arc::new(crate::house::generate_house(0, &crate::house::HouseConfig::default()).unwrap());
         let mut env = Env::new(scene, p, SensorConfig { width: 8, height: 6, ..SensorConfig::default() }).unwrap();
         for _ in 0..3 {
             env.apply(Action::LookUp);

@@ -33,6 +33,51 @@ pub struct HouseConfig {
     pub agent_height_m: f32,
 }
 
+/// A house configuration that cannot give a house.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("house config is invalid: {0}")]
+pub struct HouseError(pub String);
+
+impl HouseConfig {
+    /// Checks ranges: positive finite sizes, ordered (min, max) pairs, shares in [0, 1], rooms
+    /// at least as wide as a door and deep enough for furniture.
+    pub fn validate(&self) -> Result<(), HouseError> {
+        let bad = |w: String| Err(HouseError(w));
+        let pairs = [("hallway_width_m", self.hallway_width_m), ("room_width_m", self.room_width_m), ("room_depth_m", self.room_depth_m)];
+        for (name, (lo, hi)) in pairs {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi) {
+                return bad(format!("{name} = ({lo}, {hi}) must be 0 < min <= max"));
+            }
+        }
+        if !(self.room_width_m.0 >= self.door_width_m + 2.0 * self.wall_thickness_m + 0.6 && self.room_depth_m.0 >= 2.5) {
+            return bad(format!("rooms must be at least door width + 0.6 m wide and 2.5 m deep, got width {:?} depth {:?}", self.room_width_m, self.room_depth_m));
+        }
+        if !(self.hallway_width_m.0 >= 1.0) {
+            return bad(format!("hallway_width_m {:?} must be at least 1 m", self.hallway_width_m));
+        }
+        for (name, v) in [("wall_height_m", self.wall_height_m), ("wall_thickness_m", self.wall_thickness_m), ("door_width_m", self.door_width_m), ("door_height_m", self.door_height_m), ("agent_height_m", self.agent_height_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} = {v} must be positive"));
+            }
+        }
+        if !(self.door_height_m <= self.wall_height_m && self.wall_thickness_m < 1.0) {
+            return bad(format!("door height {} must not exceed wall height {}", self.door_height_m, self.wall_height_m));
+        }
+        if !(self.rooms_per_side.0 >= 2 && self.rooms_per_side.0 <= self.rooms_per_side.1 && self.rooms_per_side.1 <= 8) {
+            return bad(format!("rooms_per_side {:?} must satisfy 2 <= min <= max <= 8", self.rooms_per_side));
+        }
+        for (name, v) in [("extra_door_probability", self.extra_door_probability), ("prior_break_share", self.prior_break_share)] {
+            if !(0.0..=1.0).contains(&v) {
+                return bad(format!("{name} = {v} must be in [0, 1]"));
+            }
+        }
+        if !(self.max_climb_m.is_finite() && self.max_climb_m >= 0.0 && self.max_climb_m < self.agent_height_m) {
+            return bad(format!("max_climb_m {} must be in [0, agent height)", self.max_climb_m));
+        }
+        Ok(())
+    }
+}
+
 impl Default for HouseConfig {
     fn default() -> Self {
         Self {
@@ -555,12 +600,12 @@ fn is_goal_item(i: Item) -> bool {
     matches!(i, Item::Bed | Item::Toilet | Item::Sofa | Item::TvOnStand | Item::Plant | Item::Armchair)
 }
 
-/// Generates the house for `seed`.
+/// Generates the house for `seed` (an error only for an invalid config).
 ///
 /// Layout: a hallway along +x with `rooms_per_side` rooms to its north (-z) and south (+z);
 /// every room has a door to the hallway, neighbours sometimes share a door.
-#[must_use]
-pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
+pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError> {
+    cfg.validate()?;
     let root = SplitMix64::new(seed ^ 0x6773_6E61_765F_686F);
     let mut rng = root.fork(1);
     let hall_w = rng.range(cfg.hallway_width_m.0, cfg.hallway_width_m.1);
@@ -720,7 +765,7 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
     }
 
     let light_dir = Vector3::new(0.35, 0.85, 0.4).normalize();
-    Scene {
+    Ok(Scene {
         name: format!("gsnav/house_{seed:08}.house"),
         mesh: b.mesh,
         instances: b.instances,
@@ -730,7 +775,7 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Scene {
         floor_y_m: 0.0,
         light_dir,
         background: [0.0, 0.0, 0.0],
-    }
+    })
 }
 
 fn place_against(b: &mut Builder, space: &mut RoomSpace, ri: usize, piece: &Piece, rng: &mut SplitMix64, gap: f32) -> Option<([f32; 2], u32)> {

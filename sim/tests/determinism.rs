@@ -8,10 +8,10 @@ use gsnav_sim::{HouseConfig, generate_house};
 
 #[test]
 fn same_seed_same_house_different_seed_different_house() {
-    let a = generate_house(17, &HouseConfig::default());
-    let b = generate_house(17, &HouseConfig::default());
+    let a = generate_house(17, &HouseConfig::default()).unwrap();
+    let b = generate_house(17, &HouseConfig::default()).unwrap();
     assert_eq!(a, b);
-    let c = generate_house(18, &HouseConfig::default());
+    let c = generate_house(18, &HouseConfig::default()).unwrap();
     assert_ne!(a.mesh.positions, c.mesh.positions);
     // A house has every required room type and goal objects.
     let kinds: Vec<_> = a.rooms.iter().map(|r| r.kind.name()).collect();

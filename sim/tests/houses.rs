@@ -24,7 +24,7 @@ fn goal_objects_follow_priors_unless_told_to_break_them() {
     let keep = HouseConfig { prior_break_share: 0.0, ..HouseConfig::default() };
     let (mut beds, mut toilets) = (0, 0);
     for seed in 0..20 {
-        let s = generate_house(seed, &keep);
+        let s = generate_house(seed, &keep).unwrap();
         for (k, broke) in room_of(&s, "bed") {
             assert_eq!(k, RoomKind::Bedroom, "seed {seed}");
             assert!(!broke);
@@ -46,7 +46,7 @@ fn goal_objects_follow_priors_unless_told_to_break_them() {
     let break_all = HouseConfig { prior_break_share: 1.0, ..HouseConfig::default() };
     let mut moved = 0;
     for seed in 0..20 {
-        let s = generate_house(seed, &break_all);
+        let s = generate_house(seed, &break_all).unwrap();
         for (k, broke) in room_of(&s, "bed") {
             assert_ne!(k, RoomKind::Bedroom, "seed {seed}");
             assert!(broke);
@@ -62,7 +62,7 @@ fn goal_objects_follow_priors_unless_told_to_break_them() {
 #[test]
 fn instances_are_unique_and_boxes_hold_their_triangles() {
     for seed in 0..10 {
-        let s = generate_house(seed, &HouseConfig::default());
+        let s = generate_house(seed, &HouseConfig::default()).unwrap();
         let mut ids: Vec<u32> = s.instances.iter().map(|i| i.id).collect();
         ids.sort_unstable();
         ids.dedup();
@@ -84,7 +84,7 @@ fn instances_are_unique_and_boxes_hold_their_triangles() {
 #[test]
 fn every_room_stays_reachable() {
     for seed in 0..20 {
-        let s = generate_house(seed, &HouseConfig::default());
+        let s = generate_house(seed, &HouseConfig::default()).unwrap();
         let c = Collider::from_scene(&s);
         let g = NavGrid::build(&c, 0.18, 0.05);
         let island = g.largest_island().unwrap();
@@ -94,4 +94,20 @@ fn every_room_stays_reachable() {
             assert!(area > 1.0, "seed {seed}: only {area:.2} m^2 of the {} reachable", room.kind.name());
         }
     }
+}
+
+#[test]
+fn invalid_house_configs_are_rejected_with_the_field_named() {
+    let cases = [
+        (HouseConfig { room_width_m: (5.0, 3.0), ..HouseConfig::default() }, "room_width_m"),
+        (HouseConfig { prior_break_share: 1.5, ..HouseConfig::default() }, "prior_break_share"),
+        (HouseConfig { rooms_per_side: (1, 3), ..HouseConfig::default() }, "rooms_per_side"),
+        (HouseConfig { wall_height_m: f32::NAN, ..HouseConfig::default() }, "wall_height_m"),
+        (HouseConfig { room_depth_m: (1.0, 2.0), ..HouseConfig::default() }, "deep"),
+    ];
+    for (cfg, field) in cases {
+        let e = generate_house(0, &cfg).unwrap_err().to_string();
+        assert!(e.contains(field), "{e}");
+    }
+    assert!(HouseConfig::default().validate().is_ok());
 }

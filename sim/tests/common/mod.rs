@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 #[must_use]
 pub fn house_env(seed: u64, w: u32, h: u32) -> Env {
-    let scene = Arc::new(generate_house(seed, &HouseConfig::default()));
+    let scene = Arc::new(generate_house(seed, &HouseConfig::default()).unwrap());
     Env::new(scene, AgentConfig::habitat(), SensorConfig { width: w, height: h, ..SensorConfig::default() }).unwrap()
 }
 
