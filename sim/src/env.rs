@@ -81,6 +81,25 @@ impl AgentConfig {
     }
 }
 
+impl AgentConfig {
+    /// Positive finite sizes, tilt limits around level, at least one step.
+    pub fn validate(&self) -> Result<(), EnvError> {
+        let bad = |w: String| Err(EnvError::Agent(w));
+        for (name, v) in [("radius_m", self.radius_m), ("height_m", self.height_m), ("camera_height_m", self.camera_height_m), ("forward_step_m", self.forward_step_m), ("turn_deg", self.turn_deg), ("tilt_deg", self.tilt_deg)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(format!("{name} = {v} must be positive and finite"));
+            }
+        }
+        if !(self.tilt_min_deg <= 0.0 && self.tilt_max_deg >= 0.0 && self.tilt_min_deg >= -90.0 && self.tilt_max_deg <= 90.0) {
+            return bad(format!("tilt limits [{}, {}] must contain 0 and lie in [-90, 90]", self.tilt_min_deg, self.tilt_max_deg));
+        }
+        if self.max_steps == 0 {
+            return bad("max_steps must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
 impl Default for AgentConfig {
     fn default() -> Self {
         Self::habitat()
@@ -165,6 +184,8 @@ pub enum EnvError {
     StartNotNavigable([f32; 3]),
     #[error("the scene has no navigable floor")]
     NoFloor,
+    #[error("agent config is invalid: {0}")]
+    Agent(String),
 }
 
 /// The environment: a scene, its collider and grid, an agent and the sensor.
@@ -190,6 +211,7 @@ impl Env {
     /// cell of the largest island until [`Env::reset_to`] says otherwise.
     pub fn new(scene: Arc<Scene>, agent_cfg: AgentConfig, sensor_cfg: SensorConfig) -> Result<Self, EnvError> {
         sensor_cfg.validate()?;
+        agent_cfg.validate()?;
         let collider = Collider::from_scene(&scene);
         let grid = NavGrid::build(&collider, agent_cfg.radius_m, 0.05);
         let island = grid.largest_island().ok_or(EnvError::NoFloor)?;
@@ -356,6 +378,9 @@ mod tests {
         let h = AgentConfig::habitat();
         assert_eq!((h.forward_step_m, h.turn_deg, h.tilt_deg, h.radius_m, h.camera_height_m, h.max_steps), (0.25, 30.0, 30.0, 0.18, 0.88, 500));
         assert!(AgentConfig::preset("nope").is_none());
+        assert!(AgentConfig { radius_m: -0.1, ..p }.validate().unwrap_err().to_string().contains("radius_m"));
+        assert!(AgentConfig { tilt_min_deg: 10.0, ..p }.validate().is_err());
+        assert!(p.validate().is_ok() && h.validate().is_ok());
         assert_eq!(Action::from_id(5), Some(Action::LookDown));
         assert_eq!(Action::from_id(6), None);
         assert_eq!(Action::MoveForward.id(), 1);
