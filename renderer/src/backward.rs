@@ -202,7 +202,8 @@ impl BackwardContext<'_> {
         let y0 = ty as u32 * self.ts;
         let y1 = (y0 + self.ts).min(self.height);
         let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
-        let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
+        let gpr = raster::groups_per_row(self.ts);
+        let mut group_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize * gpr];
         let mut local: Vec<Splat2d> = Vec::new();
         let mut acc: Vec<Record> = Vec::new();
         let mut acc8: Vec<[[f32; LANES]; RECORD]> = Vec::new();
@@ -213,7 +214,7 @@ impl BackwardContext<'_> {
         for tx in 0..self.tiles_x {
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
-            raster::gather_tile(self.splats, &tile_lists[tx], y0, y1, &mut local, &mut row_lists);
+            raster::gather_tile(self.splats, &tile_lists[tx], x0, (y0, y1), self.ts, &mut local, &mut group_lists);
             acc.clear();
             acc.resize(local.len(), [0.0; RECORD]);
             if simd {
@@ -221,13 +222,14 @@ impl BackwardContext<'_> {
                 acc8.resize(local.len(), [[0.0; LANES]; RECORD]);
             }
             for y in y0..y1 {
-                let row_list = &row_lists[(y - y0) as usize];
-                if row_list.is_empty() {
-                    continue;
-                }
                 let mut gx = x0;
                 while gx < x1 {
                     let lanes = ((x1 - gx) as usize).min(LANES);
+                    let row_list = &group_lists[(y - y0) as usize * gpr + ((gx - x0) as usize) / LANES];
+                    if row_list.is_empty() {
+                        gx += LANES as u32;
+                        continue;
+                    }
                     if simd {
                         #[cfg(target_arch = "x86_64")]
                         // SAFETY: `simd` is true only when the CPU has AVX2 and FMA.
@@ -318,13 +320,9 @@ fn group_avx2(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u3
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
     let (max_alpha, threshold) = (splat(ctx.opts.max_alpha), splat(ctx.opts.alpha_threshold()));
     let py = y as f32 + 0.5;
-    let gx_end = gx + LANES as u32;
     for j in (0..max_last as usize).rev() {
         let k = list[j] as usize;
         let s = &local[k];
-        if s.x1 <= gx || s.x0 >= gx_end {
-            continue;
-        }
         let [ca, cb, cc] = s.conic;
         let dy = py - s.v;
         let dx = _mm256_sub_ps(pxv, splat(s.u));
@@ -418,14 +416,10 @@ fn group<const FMA: bool>(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[
         return;
     }
     let max_last = last.iter().copied().max().unwrap_or(0) as usize;
-    let gx_end = gx + LANES as u32;
     let py = y as f32 + 0.5;
     for j in (0..max_last).rev() {
         let k = list[j] as usize;
         let s = &local[k];
-        if s.x1 <= gx || s.x0 >= gx_end {
-            continue;
-        }
         let [ca, cb, cc] = s.conic;
         let dy = py - s.v;
         let mut sigma = [0.0f32; LANES];

@@ -755,22 +755,36 @@ pub(crate) fn bin_row(splats: &[Splat2d], y_ranges: &[[u32; 2]], ts: u32, y0: u3
     }
 }
 
+/// Lane groups per tile row: 16-pixel tiles hold two 8-lane groups per pixel row.
+pub(crate) fn groups_per_row(ts: u32) -> usize {
+    (ts as usize).div_ceil(LANES)
+}
+
 /// Gathers a tile's splats into one contiguous, cache-resident buffer (the tile's lane groups
 /// read each of them many times, and in the global depth-sorted array they are scattered), and
-/// splits the list by pixel row so that each lane group only scans the splats covering its row.
-/// `row_lists[y - y0]` holds indices into `local`, in depth order.
-pub(crate) fn gather_tile(splats: &[Splat2d], list: &[u32], y0: u32, y1: u32, local: &mut Vec<Splat2d>, row_lists: &mut [Vec<u32>]) {
-    for r in row_lists.iter_mut() {
+/// splits the list by lane group (pixel row x 8-pixel span), so that each group scans only the
+/// splats whose footprint covers it and needs no branch to reject the others.
+/// `group_lists[(y - y0) * groups_per_row(ts) + (gx - x0) / 8]` holds indices into `local`, in
+/// depth order.
+pub(crate) fn gather_tile(splats: &[Splat2d], list: &[u32], x0: u32, (y0, y1): (u32, u32), ts: u32, local: &mut Vec<Splat2d>, group_lists: &mut [Vec<u32>]) {
+    for r in group_lists.iter_mut() {
         r.clear();
     }
     local.clear();
+    let gpr = groups_per_row(ts);
+    let x1 = x0 + ts;
     for (k, &si) in list.iter().enumerate() {
         if let Some(&ahead) = list.get(k + 8) {
             prefetch(&splats[ahead as usize]);
         }
         let s = splats[si as usize];
+        let g_lo = ((s.x0.max(x0) - x0) as usize) / LANES;
+        let g_hi = ((s.x1.min(x1) - 1 - x0) as usize) / LANES;
         for y in s.y0.max(y0)..s.y1.min(y1) {
-            row_lists[(y - y0) as usize].push(k as u32);
+            let row = (y - y0) as usize * gpr;
+            for gi in g_lo..=g_hi {
+                group_lists[row + gi].push(k as u32);
+            }
         }
         local.push(s);
     }
@@ -819,7 +833,8 @@ impl TileContext<'_> {
         let bg = self.opts.background;
         let y0 = row.tile_y as u32 * self.ts;
         let y1 = (y0 + self.ts).min(self.height);
-        let mut row_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize];
+        let gpr = groups_per_row(self.ts);
+        let mut group_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize * gpr];
         let mut local: Vec<Splat2d> = Vec::new();
         let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
         bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
@@ -827,34 +842,35 @@ impl TileContext<'_> {
         for tx in 0..self.tiles_x {
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
-            gather_tile(self.splats, &tile_lists[tx], y0, y1, &mut local, &mut row_lists);
+            gather_tile(self.splats, &tile_lists[tx], x0, (y0, y1), self.ts, &mut local, &mut group_lists);
             for y in y0..y1 {
-                let row_list = &row_lists[(y - y0) as usize];
-                if row_list.is_empty() {
-                    let start = ((y - y0) * self.width + x0) as usize;
-                    let end = start + (x1 - x0) as usize;
-                    row.colour[start..end].fill(bg);
-                    row.opacity[start..end].fill(0.0);
-                    row.depth[start..end].fill(0.0);
-                    row.expected[start..end].fill(0.0);
-                    if let Some(ids) = row.ids.as_deref_mut() {
-                        ids[start..end].fill(u32::MAX);
-                    }
-                    if let Some(labels) = row.labels.as_deref_mut() {
-                        labels[start..end].fill(u32::MAX);
-                    }
-                    if let Some(last) = row.last.as_deref_mut() {
-                        last[start..end].fill(0);
-                    }
-                    if let Some(t) = row.transmittance.as_deref_mut() {
-                        t[start..end].fill(1.0);
-                    }
-                    continue;
-                }
                 let mut gx = x0;
                 while gx < x1 {
                     let lanes = ((x1 - gx) as usize).min(LANES);
-                    let grp = if track { composite_group_dispatch::<true>(self, &local, row_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, &local, row_list, gx, y, lanes) };
+                    let group_list = &group_lists[(y - y0) as usize * gpr + ((gx - x0) as usize) / LANES];
+                    if group_list.is_empty() {
+                        let start = ((y - y0) * self.width + gx) as usize;
+                        let end = start + lanes;
+                        row.colour[start..end].fill(bg);
+                        row.opacity[start..end].fill(0.0);
+                        row.depth[start..end].fill(0.0);
+                        row.expected[start..end].fill(0.0);
+                        if let Some(ids) = row.ids.as_deref_mut() {
+                            ids[start..end].fill(u32::MAX);
+                        }
+                        if let Some(labels) = row.labels.as_deref_mut() {
+                            labels[start..end].fill(u32::MAX);
+                        }
+                        if let Some(last) = row.last.as_deref_mut() {
+                            last[start..end].fill(0);
+                        }
+                        if let Some(t) = row.transmittance.as_deref_mut() {
+                            t[start..end].fill(1.0);
+                        }
+                        gx += LANES as u32;
+                        continue;
+                    }
+                    let grp = if track { composite_group_dispatch::<true>(self, &local, group_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, &local, group_list, gx, y, lanes) };
                     for l in 0..lanes {
                         let o = ((y - y0) * self.width + gx) as usize + l;
                         let t = grp.t[l];
@@ -946,12 +962,8 @@ fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Spla
     let (max_alpha, threshold, stop) = (splat(ctx.opts.max_alpha), splat(ctx.threshold), splat(ctx.stop));
     let mut last = _mm256_setzero_ps();
     let py = y as f32 + 0.5;
-    let gx_end = gx + LANES as u32;
     for (j, &si) in list.iter().enumerate() {
         let s = &splats[si as usize];
-        if s.x1 <= gx || s.x0 >= gx_end {
-            continue;
-        }
         let [ca, cb, cc] = s.conic;
         let dy = py - s.v;
         let dx = _mm256_sub_ps(px, splat(s.u));
@@ -1035,13 +1047,9 @@ fn composite_group<const TRACK: bool, const FMA: bool>(ctx: &TileContext<'_>, sp
     for (l, p) in px.iter_mut().enumerate() {
         *p = (gx + l as u32) as f32 + 0.5;
     }
-    let gx_end = gx + LANES as u32;
     let mut alive = lanes as u32;
     for (j, &si) in list.iter().enumerate() {
         let s = &splats[si as usize];
-        if s.x1 <= gx || s.x0 >= gx_end {
-            continue;
-        }
         let [a, b, c] = s.conic;
         let [cr, cg, cb] = s.colour;
         let (o, z) = (s.opacity, s.depth);
