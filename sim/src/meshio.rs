@@ -400,6 +400,11 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
         let v = views.get(vi).ok_or_else(|| e(format!("bufferView {vi} missing")))?;
         let base = jget(v, "byteOffset").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize + jget(a, "byteOffset").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize;
         let stride = jget(v, "byteStride").and_then(serde_json::Value::as_u64).map_or(size * comps, |s| s as usize);
+        // Check the extent before allocating, so a corrupt count cannot ask for terabytes.
+        let end = count.checked_sub(1).and_then(|c| c.checked_mul(stride)).and_then(|x| x.checked_add(base + size * comps)).unwrap_or(base);
+        if count > 0 && end > bin.len() {
+            return Err(e(format!("accessor {ai} ({count} x {comps} values) reads past the binary chunk ({} bytes)", bin.len())));
+        }
         let mut out = Vec::with_capacity(count * comps);
         for i in 0..count {
             for c in 0..comps {

@@ -302,3 +302,29 @@ fn van_gogh_geodesics_match_habitats_golden_values() {
     assert!(compared >= 12);
     assert!(worst < 0.01, "{worst}");
 }
+
+#[test]
+fn damaged_real_glb_gives_an_error_not_a_crash() {
+    let Some(root) = data_dir_or_skip("damaged GLB") else { return };
+    let bytes = std::fs::read(root.join("meshes/habitat_sim/stage_floor1.glb")).unwrap();
+    for keep in [bytes.len() * 3 / 5, bytes.len() - 100, 40] {
+        let p = common::temp_path(&format!("cut_{keep}.glb"));
+        std::fs::write(&p, &bytes[..keep]).unwrap();
+        let e = load_mesh(&p).unwrap_err().to_string();
+        assert!(e.contains("GLB") || e.contains("glb"), "{e}");
+    }
+    // A count far beyond the buffer: patch the first accessor's count in the JSON chunk.
+    let json_len = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
+    let json = std::str::from_utf8(&bytes[20..20 + json_len]).unwrap();
+    let patched = json.replacen("\"count\":", "\"count\":99999999", 1);
+    let patched = format!("{patched:<width$}", width = patched.len().div_ceil(4) * 4);
+    let mut out = bytes[..12].to_vec();
+    out.extend_from_slice(&(patched.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(patched.as_bytes());
+    out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
+    let p = common::temp_path("huge_count.glb");
+    std::fs::write(&p, &out).unwrap();
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains("past the binary chunk"), "{e}");
+}
