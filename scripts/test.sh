@@ -24,4 +24,16 @@ if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
 fi
 
 cargo clippy --release --workspace --all-targets --locked -- -D warnings
-cargo test --release --workspace --locked
+
+# Run every test binary (no fail-fast, so one failure does not hide the others), then print one
+# closing line with the totals: cargo's own last line is the doc-tests', which have none.
+log=$(mktemp)
+set +e
+cargo test --release --workspace --locked --no-fail-fast 2>&1 | tee "$log"
+status=${PIPESTATUS[0]}
+set -e
+passed=$(grep -E '^test result:' "$log" | awk '{s += $4} END {print s + 0}')
+failed=$(grep -E '^test result:' "$log" | awk '{s += $6} END {print s + 0}')
+rm -f "$log"
+echo "tests: $passed passed, $failed failed"
+exit "$status"
