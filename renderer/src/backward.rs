@@ -157,11 +157,11 @@ pub fn backward(
         recomputed = order.iter().map(|&i| unsorted[i as usize]).collect::<Vec<_>>();
         &recomputed
     };
-    let y_ranges: Vec<[u32; 2]> = splats.iter().map(|s| [s.y0, s.y1]).collect();
     let ts = raster::auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;
-    let ctx = BackwardContext { splats, y_ranges: &y_ranges, pixel: &pixel, opts, width, height, ts, tiles_x };
+    let buckets = raster::row_buckets(splats, ts, tiles_y);
+    let ctx = BackwardContext { splats, buckets: &buckets, pixel: &pixel, opts, width, height, ts, tiles_x };
     let rows: Vec<Vec<(u32, Record)>> = (0..tiles_y).into_par_iter().map(|ty| ctx.row(ty)).collect();
     // Reduce per splat in a fixed order.
     let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
@@ -187,7 +187,7 @@ struct PixelInputs<'a> {
 
 struct BackwardContext<'a> {
     splats: &'a [Splat2d],
-    y_ranges: &'a [[u32; 2]],
+    buckets: &'a [Vec<u32>],
     pixel: &'a PixelInputs<'a>,
     opts: &'a RenderOptions,
     width: u32,
@@ -210,7 +210,7 @@ impl BackwardContext<'_> {
         // The same path as the forward pass took.
         let simd = raster::simd_available(self.opts);
         let mut records = Vec::new();
-        raster::bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
+        raster::bin_row(self.splats, &self.buckets[ty], self.ts, &mut tile_lists);
         for tx in 0..self.tiles_x {
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);

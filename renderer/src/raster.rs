@@ -662,8 +662,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     let tiles_y = height.div_ceil(ts) as usize;
     // Binning happens per tile row, inside the parallel row tasks: each scans these compact
     // row ranges (in depth order) and builds its own tile lists, already sorted.
-    let mut y_ranges: Vec<[u32; 2]> = Vec::with_capacity(splats.len());
-    splats.par_iter().with_min_len(4096).map(|s| [s.y0, s.y1]).collect_into_vec(&mut y_ranges);
+    let buckets = row_buckets(&splats, ts, tiles_y);
     out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
 
     let row_px = ts as usize * width as usize;
@@ -694,7 +693,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     }
     let ctx = TileContext {
         splats: &splats,
-        y_ranges: &y_ranges,
+        buckets: &buckets,
         labels: g.labels.as_deref(),
         threshold: opts.alpha_threshold(),
         stop: opts.transmittance_stop(),
@@ -727,7 +726,7 @@ struct RowOut<'a> {
 
 struct TileContext<'a> {
     splats: &'a [Splat2d],
-    y_ranges: &'a [[u32; 2]],
+    buckets: &'a [Vec<u32>],
     labels: Option<&'a [u32]>,
     threshold: f32,
     stop: f32,
@@ -738,19 +737,28 @@ struct TileContext<'a> {
     opts: &'a RenderOptions,
 }
 
-/// Tile lists of one row of tiles (pixel rows `y0..y1`), each in depth order: the splats whose
-/// footprint overlaps the row band and the tile's columns.
-pub(crate) fn bin_row(splats: &[Splat2d], y_ranges: &[[u32; 2]], ts: u32, y0: u32, y1: u32, tile_lists: &mut [Vec<u32>]) {
+/// For each row of tiles, the splats (indices, in depth order) whose footprint reaches it: one
+/// serial pass, so that each row task bins only its own splats.
+pub(crate) fn row_buckets(splats: &[Splat2d], ts: u32, tiles_y: usize) -> Vec<Vec<u32>> {
+    let mut buckets = vec![Vec::new(); tiles_y];
+    for (si, s) in splats.iter().enumerate() {
+        for b in &mut buckets[(s.y0 / ts) as usize..=((s.y1 - 1) / ts) as usize] {
+            b.push(si as u32);
+        }
+    }
+    buckets
+}
+
+/// Tile lists of one row of tiles, each in depth order: the splats of the row's bucket whose
+/// footprint overlaps the tile's columns.
+pub(crate) fn bin_row(splats: &[Splat2d], bucket: &[u32], ts: u32, tile_lists: &mut [Vec<u32>]) {
     for l in tile_lists.iter_mut() {
         l.clear();
     }
-    for (si, &[sy0, sy1]) in y_ranges.iter().enumerate() {
-        if sy1 <= y0 || sy0 >= y1 {
-            continue;
-        }
-        let s = &splats[si];
+    for &si in bucket {
+        let s = &splats[si as usize];
         for tx in (s.x0 / ts) as usize..=((s.x1 - 1) / ts) as usize {
-            tile_lists[tx].push(si as u32);
+            tile_lists[tx].push(si);
         }
     }
 }
@@ -837,7 +845,7 @@ impl TileContext<'_> {
         let mut group_lists: Vec<Vec<u32>> = vec![Vec::new(); self.ts as usize * gpr];
         let mut local: Vec<Splat2d> = Vec::new();
         let mut tile_lists: Vec<Vec<u32>> = vec![Vec::new(); self.tiles_x];
-        bin_row(self.splats, self.y_ranges, self.ts, y0, y1, &mut tile_lists);
+        bin_row(self.splats, &self.buckets[row.tile_y], self.ts, &mut tile_lists);
         let intersections = tile_lists.iter().map(Vec::len).sum();
         for tx in 0..self.tiles_x {
             let x0 = tx as u32 * self.ts;
