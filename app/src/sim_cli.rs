@@ -2,10 +2,12 @@
 //! scenes) and `gsnav bench sim` (sensor frame time, episode generation rate).
 
 use anyhow::{Context, Result};
-use gsnav_sim::dataset::{ObjectNavDataset, write_dataset};
+use gsnav_sim::dataset::{ObjectNavDataset, read_dataset, write_dataset};
 use gsnav_renderer::camera::PinholeCamera;
 use gsnav_sim::env::{AgentState, Env, world_from_camera, yaw_towards};
-use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
+use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, oracle_action, run_episode, sample_episodes};
+use gsnav_sim::house::house_seed_from_scene_id;
+use gsnav_sim::metrics::{summarize, write_jsonl};
 use gsnav_sim::scene::{RoomKind, Scene};
 use gsnav_sim::{AgentConfig, HouseConfig, SensorConfig, generate_house};
 use nalgebra::Point3;
@@ -22,6 +24,21 @@ pub enum SimCommand {
     Map(MapArgs),
     /// Generate an ObjectNav v1 dataset (JSON, gzip when the name ends in .gz).
     Episodes(EpisodesArgs),
+    /// Run the shortest-path oracle on a gsnav dataset and score it (JSON lines + summary).
+    Oracle(OracleArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct OracleArgs {
+    /// A dataset written by `gsnav sim episodes` (houses are rebuilt from their scene ids).
+    #[arg(long)]
+    pub dataset: PathBuf,
+    /// Per-episode results as JSON lines.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Action preset: paper or habitat.
+    #[arg(long, default_value = "habitat")]
+    pub preset: String,
 }
 
 #[derive(Debug, clap::Args)]
@@ -342,11 +359,42 @@ fn episodes(a: &EpisodesArgs) -> Result<()> {
     Ok(())
 }
 
+fn oracle(a: &OracleArgs) -> Result<()> {
+    let d = read_dataset(&a.dataset)?;
+    let agent = AgentConfig::preset(&a.preset).with_context(|| format!("unknown preset '{}' (paper or habitat)", a.preset))?;
+    let mut scenes: Vec<&str> = d.episodes.iter().map(|e| e.scene_id.as_str()).collect();
+    scenes.sort_unstable();
+    scenes.dedup();
+    let mut results = Vec::new();
+    for scene_id in scenes {
+        let seed = house_seed_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house"))?;
+        let mut env = Env::new(Arc::new(generate_house(seed, &HouseConfig::default())?), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
+        let goals = SceneGoals::from_dataset(&env, &d, scene_id);
+        for rec in d.episodes.iter().filter(|e| e.scene_id == scene_id) {
+            let ep = Episode::from_record(rec);
+            let r = run_episode(&mut env, &goals, &ep, |env| oracle_action(env, &goals, &ep.object_category))?;
+            results.push(r);
+        }
+    }
+    if let Some(p) = &a.out {
+        let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
+        write_jsonl(std::io::BufWriter::new(f), &results)?;
+    }
+    let s = summarize(&results);
+    let mut out = String::from("| category | episodes | success | SPL | SoftSPL | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
+    for (c, m) in s.per_category.iter().chain(std::iter::once((&"all".to_owned(), &s.overall))) {
+        out.push_str(&format!("| {c} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n", m.episodes, m.success, m.spl, m.soft_spl, m.distance_to_goal_m));
+    }
+    print!("{out}");
+    Ok(())
+}
+
 pub fn run(cmd: &SimCommand) -> Result<()> {
     match cmd {
         SimCommand::View(a) => view(a),
         SimCommand::Map(a) => map(a),
         SimCommand::Episodes(a) => episodes(a),
+        SimCommand::Oracle(a) => oracle(a),
     }
 }
 

@@ -180,6 +180,47 @@ impl SceneGoals {
             let vps = view_points(env, &bvh, inst, cfg);
             objects.entry(inst.category.clone()).or_default().push(GoalObject { instance_id: inst.id, category: inst.category.clone(), aabb: inst.aabb, view_points: vps });
         }
+        Self::with_objects(env, objects)
+    }
+
+    /// Geodesic distance from a floor point to the nearest view point of a category.
+    #[must_use]
+    pub fn distance_to_goal(&self, grid: &NavGrid, category: &str, p: [f32; 2]) -> Option<f32> {
+        grid.lookup(self.fields.get(category)?, p)
+    }
+
+    /// Categories that have at least one view point.
+    #[must_use]
+    pub fn reachable_categories(&self) -> Vec<String> {
+        self.fields.keys().cloned().collect()
+    }
+
+    /// The goals a dataset file gives for one scene (its `goals_by_category` entries whose key
+    /// starts with the scene file's name), with distance fields from their view points; used to
+    /// score episodes exactly against the view points the file was written with.
+    #[must_use]
+    pub fn from_dataset(env: &Env, dataset: &crate::dataset::ObjectNavDataset, scene_id: &str) -> Self {
+        let base = scene_id.rsplit('/').next().unwrap_or(scene_id);
+        let mut objects: BTreeMap<String, Vec<GoalObject>> = BTreeMap::new();
+        for (key, goals) in &dataset.goals_by_category {
+            let Some(cat) = key.strip_prefix(base).and_then(|k| k.strip_prefix('_')) else { continue };
+            for g in goals {
+                let id = g.object_id.as_u64().map_or(0, |v| v as u32);
+                let aabb = env.scene.instance(id).map_or_else(|| Aabb::new(Point3::from(g.position), Point3::from(g.position)), |i| i.aabb);
+                let view_points = g
+                    .view_points
+                    .iter()
+                    .map(|v| ViewPoint { position: Point3::from(v.agent_state.position), yaw_rad: crate::env::xyzw_to_yaw(v.agent_state.rotation), visible_fraction: v.iou })
+                    .collect();
+                objects.entry(cat.to_owned()).or_default().push(GoalObject { instance_id: id, category: cat.to_owned(), aabb, view_points });
+            }
+        }
+        Self::with_objects(env, objects)
+    }
+
+    /// Distance fields for the given objects' view points.
+    #[must_use]
+    pub fn with_objects(env: &Env, objects: BTreeMap<String, Vec<GoalObject>>) -> Self {
         let mut fields = BTreeMap::new();
         let mut nearest_object = BTreeMap::new();
         for (cat, objs) in &objects {
@@ -201,18 +242,6 @@ impl SceneGoals {
             nearest_object.insert(cat.clone(), lab);
         }
         Self { objects, fields, nearest_object }
-    }
-
-    /// Geodesic distance from a floor point to the nearest view point of a category.
-    #[must_use]
-    pub fn distance_to_goal(&self, grid: &NavGrid, category: &str, p: [f32; 2]) -> Option<f32> {
-        grid.lookup(self.fields.get(category)?, p)
-    }
-
-    /// Categories that have at least one view point.
-    #[must_use]
-    pub fn reachable_categories(&self) -> Vec<String> {
-        self.fields.keys().cloned().collect()
     }
 }
 

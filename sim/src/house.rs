@@ -600,6 +600,13 @@ fn is_goal_item(i: Item) -> bool {
     matches!(i, Item::Bed | Item::Toilet | Item::Sofa | Item::TvOnStand | Item::Plant | Item::Armchair)
 }
 
+/// The seed of a gsnav house from its scene id (`gsnav/house_00000042.house` -> 42).
+#[must_use]
+pub fn house_seed_from_scene_id(scene_id: &str) -> Option<u64> {
+    let base = scene_id.rsplit('/').next()?;
+    base.strip_prefix("house_")?.strip_suffix(".house")?.parse().ok()
+}
+
 /// Generates the house for `seed` (an error only for an invalid config).
 ///
 /// Layout: a hallway along +x with `rooms_per_side` rooms to its north (-z) and south (+z);

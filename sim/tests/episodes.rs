@@ -214,3 +214,27 @@ fn oracle_follower_succeeds_and_metrics_are_consistent() {
     assert!((r.distance_to_goal_m - eps[0].geodesic_distance).abs() < 1e-3);
     let _ = Point3::<f32>::origin();
 }
+
+#[test]
+fn goals_rebuilt_from_a_written_file_score_like_the_originals() {
+    let env = common::house_env(13, 32, 24);
+    let cfg = EpisodeConfig::default();
+    let goals = SceneGoals::compute(&env, &cfg);
+    let eps = sample_episodes(&env, &goals, 10, 1, &cfg);
+    let mut d = ObjectNavDataset::new_hm3d();
+    d.add_scene(&eps, &goals);
+    let p = common::temp_path("rebuild.json.gz");
+    write_dataset(&p, &d).unwrap();
+    let back = read_dataset(&p).unwrap();
+    assert_eq!(gsnav_sim::house::house_seed_from_scene_id(&back.episodes[0].scene_id), Some(13));
+    let from_file = SceneGoals::from_dataset(&env, &back, &back.episodes[0].scene_id);
+    // Only categories some episode uses are written; their fields are the same.
+    for e in &back.episodes {
+        let a = goals.fields.get(&e.object_category).unwrap();
+        let b = from_file.fields.get(&e.object_category).unwrap();
+        assert_eq!(a, b, "{}", e.object_category);
+        let ep = gsnav_sim::episodes::Episode::from_record(e);
+        let p = [ep.start_position[0], ep.start_position[2]];
+        assert!((from_file.distance_to_goal(&env.grid, &ep.object_category, p).unwrap() - ep.geodesic_distance).abs() < 1e-4);
+    }
+}
