@@ -8,6 +8,32 @@
 //! - [`bvh`]: ray casting (visibility of goal objects).
 //! - [`episodes`], [`dataset`], [`metrics`]: view points, episode sampling, ObjectNav v1 JSON,
 //!   Success / SPL / SoftSPL / DTG.
+//!
+//! An episode loop as a navigator would run it:
+//!
+//! ```
+//! use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+//! use gsnav_sim::metrics::EpisodeResult;
+//! use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+//! use std::sync::Arc;
+//!
+//! let scene = Arc::new(generate_house(7, &HouseConfig::default()).unwrap());
+//! let sensor = SensorConfig { width: 160, height: 120, ..SensorConfig::default() };
+//! let mut env = Env::new(scene, AgentConfig::habitat(), sensor).unwrap();
+//! let cfg = EpisodeConfig::default();
+//! let goals = SceneGoals::compute(&env, &cfg);
+//! let episode = &sample_episodes(&env, &goals, 1, 0, &cfg)[0];
+//! let mut obs = env.reset_to(episode.start_state()).unwrap();
+//! while !obs.done {
+//!     // obs.rgb, obs.depth (metres), obs.semantic, obs.world_from_camera, obs.intrinsics
+//!     let action = if obs.step < 3 { Action::TurnLeft } else { Action::Stop };
+//!     obs = env.step(action).unwrap();
+//! }
+//! let p = [obs.agent.position.x, obs.agent.position.z];
+//! let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, p).unwrap();
+//! let r = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, true, obs.step, episode.geodesic_distance, env.path_length_m, dtg);
+//! assert!(!r.success && r.spl == 0.0); // turning in place does not reach a goal 1-30 m away
+//! ```
 
 pub mod bvh;
 pub mod dataset;
