@@ -328,3 +328,39 @@ fn damaged_real_glb_gives_an_error_not_a_crash() {
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("past the binary chunk"), "{e}");
 }
+
+#[test]
+fn replica_office_depth_matches_the_real_frames() {
+    // nvblox's Replica office0 sample: 4 depth frames (16-bit PNG, scale 6553.5) with
+    // camera-to-world poses (row-major 4x4, OpenCV axes, the mesh's Z-up frame), 1200x680,
+    // fx = fy = 600, cx = 599.5, cy = 339.5 (integer pixel centres; gsnav's centres are at +0.5).
+    // The 50k-face mesh is a decimation of the one the frames were rendered from.
+    let Some(root) = data_dir_or_skip("Replica office0 depth frames") else { return };
+    let dir = root.join("rgbd/replica_office0");
+    let scene = load_mesh_scene(&dir.join("office0_mesh.ply"), None, &z_up()).unwrap();
+    let r = gsnav_sim::raster::Rasteriser::new(&scene);
+    // The Z-up -> Y-up conversion (x, y, z) -> (x, z, -y) as a rotation applied to the poses.
+    let yup_from_zup = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), -std::f32::consts::FRAC_PI_2);
+    let intr = gsnav_renderer::camera::Intrinsics { fx: 600.0, fy: 600.0, cx: 600.0, cy: 340.0, width: 1200, height: 680 };
+    let cfg = SensorConfig { width: 1200, height: 680, min_depth_m: 0.0, max_depth_m: 100.0, ..SensorConfig::default() };
+    let traj = std::fs::read_to_string(dir.join("office0/traj.txt")).unwrap();
+    for (i, line) in traj.lines().take(4).enumerate() {
+        let v: Vec<f32> = line.split_whitespace().map(|x| x.parse().unwrap()).collect();
+        let zup = gsnav_renderer::camera::pose_from_row_major(&v.try_into().unwrap()).unwrap();
+        let pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::identity(), yup_from_zup) * zup;
+        let f = r.render(&scene, &PinholeCamera { world_from_camera: pose, intrinsics: intr }, &cfg).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(dir.join(format!("office0/results/depth{i:06}.png"))).unwrap()));
+        let mut reader = dec.read_info().unwrap();
+        let mut buf = vec![0u8; reader.output_buffer_size().unwrap()];
+        reader.next_frame(&mut buf).unwrap();
+        let real: Vec<f32> = buf.chunks_exact(2).map(|c| f32::from(u16::from_be_bytes([c[0], c[1]])) / 6553.5).collect();
+        assert_eq!(real.len(), f.depth_m.len());
+        let mut err: Vec<f32> = f.depth_m.data.iter().zip(&real).filter(|(a, b)| **a > 0.0 && **b > 0.0).map(|(a, b)| (a - b).abs()).collect();
+        err.sort_by(f32::total_cmp);
+        let missing = f.depth_m.data.iter().zip(&real).filter(|(a, b)| **b > 0.0 && **a == 0.0).count();
+        let (median, p99) = (err[err.len() / 2], err[err.len() * 99 / 100]);
+        eprintln!("Replica frame {i}: {} pixels, median {median:.4} m, p99 {p99:.4} m, {missing} real pixels gsnav misses", err.len());
+        assert!(median < 0.005 && p99 < 0.02);
+        assert!(missing < real.len() / 1000);
+    }
+}
