@@ -207,6 +207,9 @@ impl BackwardContext<'_> {
         let mut local: Vec<Splat2d> = Vec::new();
         let mut acc: Vec<Record> = Vec::new();
         let mut acc8: Vec<[[f32; LANES]; RECORD]> = Vec::new();
+        // SIMD path: accumulators are zeroed on first touch, and only touched splats reduced.
+        let mut touched_flag: Vec<bool> = Vec::new();
+        let mut touched: Vec<u32> = Vec::new();
         // The same path as the forward pass took.
         let simd = raster::simd_available(self.opts);
         let mut records = Vec::new();
@@ -215,11 +218,16 @@ impl BackwardContext<'_> {
             let x0 = tx as u32 * self.ts;
             let x1 = (x0 + self.ts).min(self.width);
             raster::gather_tile(self.splats, &tile_lists[tx], x0, (y0, y1), self.ts, &mut local, &mut group_lists);
-            acc.clear();
-            acc.resize(local.len(), [0.0; RECORD]);
             if simd {
-                acc8.clear();
-                acc8.resize(local.len(), [[0.0; LANES]; RECORD]);
+                if acc8.len() < local.len() {
+                    acc8.resize(local.len(), [[0.0; LANES]; RECORD]);
+                }
+                touched_flag.clear();
+                touched_flag.resize(local.len(), false);
+                touched.clear();
+            } else {
+                acc.clear();
+                acc.resize(local.len(), [0.0; RECORD]);
             }
             for y in y0..y1 {
                 let mut gx = x0;
@@ -234,7 +242,7 @@ impl BackwardContext<'_> {
                         #[cfg(target_arch = "x86_64")]
                         // SAFETY: `simd` is true only when the CPU has AVX2 and FMA.
                         unsafe {
-                            group_avx2(self, &local, row_list, gx, y, lanes, &mut acc8);
+                            group_avx2(self, &local, row_list, gx, y, lanes, &mut acc8, &mut touched_flag, &mut touched);
                         }
                     } else {
                         group::<false>(self, &local, row_list, gx, y, lanes, &mut acc);
@@ -243,15 +251,17 @@ impl BackwardContext<'_> {
                 }
             }
             if simd {
-                for (rec, lanes8) in acc.iter_mut().zip(&acc8) {
-                    for (r, lane_values) in rec.iter_mut().zip(lanes8) {
-                        *r = lane_values.iter().sum();
+                for &k in &touched {
+                    let rec: Record = std::array::from_fn(|r| acc8[k as usize][r].iter().sum());
+                    if rec.iter().any(|v| *v != 0.0) {
+                        records.push((local[k as usize].id, rec));
                     }
                 }
-            }
-            for (k, rec) in acc.iter().enumerate() {
-                if rec.iter().any(|v| *v != 0.0) {
-                    records.push((local[k].id, *rec));
+            } else {
+                for (k, rec) in acc.iter().enumerate() {
+                    if rec.iter().any(|v| *v != 0.0) {
+                        records.push((local[k].id, *rec));
+                    }
                 }
             }
         }
@@ -264,7 +274,17 @@ impl BackwardContext<'_> {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_lines)]
-fn group_avx2(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize, acc8: &mut [[[f32; LANES]; RECORD]]) {
+fn group_avx2(
+    ctx: &BackwardContext<'_>,
+    local: &[Splat2d],
+    list: &[u32],
+    gx: u32,
+    y: u32,
+    lanes: usize,
+    acc8: &mut [[[f32; LANES]; RECORD]],
+    touched_flag: &mut [bool],
+    touched: &mut Vec<u32>,
+) {
     use std::arch::x86_64::{
         _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, __m256, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
         _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_cvtps_epi32, _mm256_div_ps, _mm256_fmadd_ps,
@@ -359,6 +379,11 @@ fn group_avx2(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[u32], gx: u3
         let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
         let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
         let dyv = splat(dy);
+        if !touched_flag[k] {
+            touched_flag[k] = true;
+            touched.push(k as u32);
+            acc8[k] = [[0.0; LANES]; RECORD];
+        }
         let rec = &mut acc8[k];
         let mut add = |r: usize, v: __m256| {
             // SAFETY: rec[r] holds exactly 8 floats.
