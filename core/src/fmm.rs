@@ -1,0 +1,521 @@
+//! Fast Marching Method on a 2-D grid, following scikit-fmm's `distance` step for step.
+//!
+//! [`signed_distance`] is `skfmm.distance(phi, dx=cell_size_m, order=...)` with an optional
+//! mask (masked cells are never traversed): the same frozen-band initialisation from the zero
+//! level set (linear interpolation of `phi` along each axis), the same first- and second-order
+//! upwind updates (including scikit-fmm's fallback from second to first order when the
+//! quadratic has no root, and its "jump over a frozen neighbour" refresh of second-order
+//! stencils), the same binary heap with the same tie behaviour, and equal values frozen together.
+//! The result therefore matches scikit-fmm to rounding, not only to discretisation error.
+//!
+//! [`distance_from_sources`] is the navigation use (distance from source cells through
+//! traversable cells) and [`planner_distance_cells`] is the L3MVN local planner's field
+//! (REFERENCE section 3).
+
+use thiserror::Error;
+
+use crate::grid::{Grid, GridError};
+use crate::morphology::dilate_disk;
+
+/// Distance of cells that the march never reached: masked cells, cells cut off from the zero
+/// level set by masked cells. (scikit-fmm returns these masked.)
+pub const UNREACHED: f64 = f64::INFINITY;
+
+/// Stencil order of the upwind update. scikit-fmm's default is [`FmmOrder::Second`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FmmOrder {
+    First,
+    #[default]
+    Second,
+}
+
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum FmmError {
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    #[error("phi is not finite at cell ({row}, {col})")]
+    NonFinitePhi { row: usize, col: usize },
+    #[error("phi has no zero level set outside the mask (no source cell)")]
+    NoZeroContour,
+}
+
+const FAR: u8 = 0;
+const NARROW: u8 = 1;
+const FROZEN: u8 = 2;
+const MASK: u8 = 3;
+
+/// Signed distance from the zero level set of `phi`, in metres (`phi.cell_size_m()` per cell),
+/// positive where `phi > 0` and negative where `phi < 0`. Cells where `mask` is true are not
+/// traversed; they and every cell the march cannot reach hold [`UNREACHED`].
+///
+/// Equivalent to `skfmm.distance(np.ma.MaskedArray(phi, mask), dx=cell_size_m, order=order)`.
+pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder) -> Result<Grid<f64>, FmmError> {
+    if let Some(mask) = mask {
+        phi.check_same_shape(mask, "mask")?;
+    }
+    if let Some(i) = phi.as_slice().iter().position(|v| !v.is_finite()) {
+        let (row, col) = phi.row_col(i);
+        return Err(FmmError::NonFinitePhi { row, col });
+    }
+    let flag = match mask {
+        Some(m) => m.as_slice().iter().map(|&masked| if masked { MASK } else { FAR }).collect(),
+        None => vec![FAR; phi.len()],
+    };
+    let mut marcher = Marcher::new(phi, flag, order);
+    marcher.march()?;
+    let distance: Vec<f64> = marcher
+        .flag
+        .iter()
+        .zip(&marcher.distance)
+        .map(|(&f, &d)| if f == FROZEN { d } else { UNREACHED })
+        .collect();
+    Ok(phi.with_cells(distance))
+}
+
+/// Distance in metres from the `sources` cells through `traversable` cells (second order).
+/// Source cells count as traversable even where `traversable` is false (as assigning 0 into a
+/// numpy masked array unmasks the cell). Non-traversable and unreachable cells hold
+/// [`UNREACHED`].
+///
+/// Equivalent to L3MVN's `set_multi_goal`: `phi = ma.masked_values(traversable * 1, 0);
+/// phi[sources] = 0; skfmm.distance(phi, dx=cell_size_m)`.
+pub fn distance_from_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> Result<Grid<f64>, FmmError> {
+    traversable.check_same_shape(sources, "sources")?;
+    let phi = sources.map(|&s| if s { 0.0 } else { 1.0 });
+    let mask = traversable.map(|&t| !t);
+    let mut mask = mask;
+    for (m, &s) in mask.as_mut_slice().iter_mut().zip(sources.as_slice()) {
+        if s {
+            *m = false;
+        }
+    }
+    signed_distance(&phi, Some(&mask), FmmOrder::Second)
+}
+
+/// Dilation radii of the L3MVN local planner (REFERENCE section 3), in cells.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PlannerFieldConfig {
+    /// Obstacles grow by a disk of this radius before the rest counts as traversable (L3MVN: 3).
+    pub obstacle_dilation_cells: usize,
+    /// The goal grows by a disk of this radius (L3MVN: 10).
+    pub goal_dilation_cells: usize,
+}
+
+impl Default for PlannerFieldConfig {
+    fn default() -> Self {
+        Self { obstacle_dilation_cells: 3, goal_dilation_cells: 10 }
+    }
+}
+
+/// The L3MVN local planner's distance-from-goal field, in cells (L3MVN marches with `dx = 1`):
+/// traversable = not (obstacles dilated by a disk of `obstacle_dilation_cells`); goal = goal
+/// dilated by a disk of `goal_dilation_cells`; second-order FMM from the goal cells through
+/// traversable cells; every cell not reached gets (largest reached distance) + 1.
+pub fn planner_distance_cells(obstacles: &Grid<bool>, goal: &Grid<bool>, config: PlannerFieldConfig) -> Result<Grid<f64>, FmmError> {
+    obstacles.check_same_shape(goal, "goal")?;
+    let traversable = dilate_disk(obstacles, config.obstacle_dilation_cells).map(|&o| !o);
+    let goal = dilate_disk(goal, config.goal_dilation_cells);
+    let unit = |g: &Grid<bool>| Grid::from_vec(g.width(), g.height(), 1.0, g.as_slice().to_vec());
+    let mut field = distance_from_sources(&unit(&traversable)?, &unit(&goal)?)?;
+    let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(f64::NEG_INFINITY, f64::max);
+    for d in field.as_mut_slice() {
+        if !d.is_finite() {
+            *d = max_reached + 1.0;
+        }
+    }
+    Ok(obstacles.with_cells(field.into_vec()))
+}
+
+/// scikit-fmm's binary min-heap (`heap.cpp`), ported so that ties pop in the same order.
+struct Heap {
+    distance: Vec<f64>,
+    back_pointer: Vec<usize>,
+    /// Heap order: handles into `distance` / `address` (heap.cpp's `heap_`).
+    slots: Vec<usize>,
+    address: Vec<usize>,
+    len: usize,
+}
+
+impl Heap {
+    fn with_capacity(n: usize) -> Self {
+        Self { distance: Vec::with_capacity(n), back_pointer: Vec::with_capacity(n), slots: Vec::with_capacity(n), address: Vec::with_capacity(n), len: 0 }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Pushes and returns the element's handle for [`Heap::set`].
+    fn push(&mut self, address: usize, value: f64) -> usize {
+        let id = self.distance.len();
+        self.address.push(address);
+        self.distance.push(value);
+        self.back_pointer.push(self.len);
+        if self.slots.len() == self.len {
+            self.slots.push(id);
+        } else {
+            self.slots[self.len] = id;
+        }
+        self.len += 1;
+        self.sift_toward_root(0, self.len - 1);
+        id
+    }
+
+    fn peek(&self) -> f64 {
+        self.distance[self.slots[0]]
+    }
+
+    fn pop(&mut self) -> (usize, f64) {
+        let top = self.slots[0];
+        let out = (self.address[top], self.distance[top]);
+        self.slots[0] = self.slots[self.len - 1];
+        self.back_pointer[self.slots[0]] = 0;
+        self.len -= 1;
+        if self.len > 0 {
+            self.sift_toward_leaf(0);
+        }
+        out
+    }
+
+    fn set(&mut self, id: usize, new_distance: f64) {
+        let old = self.distance[id];
+        let pos = self.back_pointer[id];
+        self.distance[id] = new_distance;
+        if new_distance > old {
+            self.sift_toward_leaf(pos);
+        }
+        if self.distance[self.slots[pos]] != new_distance {
+            return;
+        }
+        self.sift_toward_root(0, pos);
+    }
+
+    /// heap.cpp's `_siftDown`: move the item at `pos` up while it is smaller than its parent.
+    fn sift_toward_root(&mut self, start: usize, mut pos: usize) {
+        let item = self.slots[pos];
+        while pos > start {
+            let parent_pos = (pos - 1) >> 1;
+            let parent = self.slots[parent_pos];
+            if self.distance[item] < self.distance[parent] {
+                self.slots[pos] = parent;
+                self.back_pointer[parent] = pos;
+                pos = parent_pos;
+                continue;
+            }
+            break;
+        }
+        self.slots[pos] = item;
+        self.back_pointer[item] = pos;
+    }
+
+    /// heap.cpp's `_siftUp`: move the smaller child up to the leaves, then sift back.
+    fn sift_toward_leaf(&mut self, mut pos: usize) {
+        let end = self.len;
+        let start = pos;
+        let item = self.slots[pos];
+        let mut child = 2 * pos + 1;
+        while child < end {
+            let right = child + 1;
+            if right < end && !(self.distance[self.slots[child]] < self.distance[self.slots[right]]) {
+                child = right;
+            }
+            self.slots[pos] = self.slots[child];
+            self.back_pointer[self.slots[child]] = pos;
+            pos = child;
+            child = 2 * pos + 1;
+        }
+        self.slots[pos] = item;
+        self.sift_toward_root(start, pos);
+    }
+}
+
+struct Marcher<'a> {
+    phi: &'a [f64],
+    flag: Vec<u8>,
+    distance: Vec<f64>,
+    width: usize,
+    height: usize,
+    dx: f64,
+    idx2: f64,
+    order: FmmOrder,
+    heap: Heap,
+    heap_id: Vec<usize>,
+}
+
+impl<'a> Marcher<'a> {
+    fn new(phi: &'a Grid<f64>, flag: Vec<u8>, order: FmmOrder) -> Self {
+        let dx = phi.cell_size_m();
+        Self {
+            phi: phi.as_slice(),
+            distance: vec![0.0; flag.len()],
+            flag,
+            width: phi.width(),
+            height: phi.height(),
+            dx,
+            idx2: 1.0 / dx / dx,
+            order,
+            heap: Heap::with_capacity(0),
+            heap_id: Vec::new(),
+        }
+    }
+
+    /// scikit-fmm's `_getN`: the neighbour `dir` steps along `dim` (0: rows, 1: columns), or
+    /// `None` when it is outside the grid or its flag equals `excluded`.
+    #[inline]
+    fn neighbour(&self, i: usize, dim: usize, dir: isize, excluded: u8) -> Option<usize> {
+        let (coord, extent, shift) = if dim == 0 { (i / self.width, self.height, self.width) } else { (i % self.width, self.width, 1) };
+        let new_coord = coord as isize + dir;
+        if new_coord < 0 || new_coord >= extent as isize {
+            return None;
+        }
+        let n = (i as isize + dir * shift as isize) as usize;
+        (self.flag[n] != excluded).then_some(n)
+    }
+
+    fn march(&mut self) -> Result<(), FmmError> {
+        self.initialize_frozen();
+        self.heap = Heap::with_capacity(self.flag.len() / 8);
+        self.heap_id = vec![usize::MAX; self.flag.len()];
+        self.initialize_narrow();
+        self.solve()
+    }
+
+    fn update(&self, i: usize) -> f64 {
+        match self.order {
+            FmmOrder::First => self.update_order_one(i),
+            FmmOrder::Second => self.update_order_two(i),
+        }
+    }
+
+    fn initialize_frozen(&mut self) {
+        for i in 0..self.flag.len() {
+            if self.flag[i] != MASK && self.phi[i] == 0.0 {
+                self.flag[i] = FROZEN;
+                self.distance[i] = 0.0;
+            }
+        }
+        for i in 0..self.flag.len() {
+            if self.flag[i] != FAR {
+                continue;
+            }
+            let mut ldistance = [0.0_f64; 2];
+            let mut borders = false;
+            let phi_i = self.phi[i];
+            for (dim, ld) in ldistance.iter_mut().enumerate() {
+                for dir in [-1, 1] {
+                    if let Some(n) = self.neighbour(i, dim, dir, MASK) {
+                        let phi_n = self.phi[n];
+                        if phi_i * phi_n < 0.0 {
+                            borders = true;
+                            let d = self.dx * phi_i / (phi_i - phi_n);
+                            if *ld == 0.0 || *ld > d {
+                                *ld = d;
+                            }
+                        }
+                    }
+                }
+            }
+            if borders {
+                let mut dsum = 0.0;
+                for &ld in &ldistance {
+                    if ld > 0.0 {
+                        dsum += 1.0 / ld / ld;
+                    }
+                }
+                let d = (1.0 / dsum).sqrt();
+                self.distance[i] = if phi_i < 0.0 { -d } else { d };
+                self.flag[i] = FROZEN;
+            }
+        }
+    }
+
+    fn initialize_narrow(&mut self) {
+        for i in 0..self.flag.len() {
+            if self.flag[i] != FAR {
+                continue;
+            }
+            'dims: for dim in 0..2 {
+                for dir in [-1, 1] {
+                    if let Some(n) = self.neighbour(i, dim, dir, MASK)
+                        && self.flag[n] == FROZEN
+                    {
+                        self.flag[i] = NARROW;
+                        let d = self.update(i);
+                        self.distance[i] = d;
+                        self.heap_id[i] = self.heap.push(i, d.abs());
+                        break 'dims;
+                    }
+                }
+            }
+        }
+    }
+
+    fn solve(&mut self) -> Result<(), FmmError> {
+        if !self.flag.contains(&FROZEN) {
+            return Err(FmmError::NoZeroContour);
+        }
+        let mut to_freeze = Vec::new();
+        while !self.heap.is_empty() {
+            to_freeze.clear();
+            let (addr, value) = self.heap.pop();
+            self.flag[addr] = FROZEN;
+            to_freeze.push(addr);
+            while !self.heap.is_empty() && value == self.heap.peek() {
+                let (a, _) = self.heap.pop();
+                self.flag[a] = FROZEN;
+                to_freeze.push(a);
+            }
+            for &addr in &to_freeze {
+                for dim in 0..2 {
+                    for dir in [-1, 1] {
+                        if let Some(n) = self.neighbour(addr, dim, dir, FROZEN) {
+                            if self.flag[n] == NARROW {
+                                let d = self.update(n);
+                                if d != 0.0 {
+                                    self.heap.set(self.heap_id[n], d.abs());
+                                    self.distance[n] = d;
+                                }
+                            } else if self.flag[n] == FAR {
+                                let d = self.update(n);
+                                if d != 0.0 {
+                                    self.distance[n] = d;
+                                    self.flag[n] = NARROW;
+                                    self.heap_id[n] = self.heap.push(n, d.abs());
+                                }
+                            }
+                        }
+                        // Second order: refresh the narrow cell two steps away, whose stencil
+                        // reaches over the frozen neighbour.
+                        if self.order == FmmOrder::Second
+                            && let Some(n1) = self.neighbour(addr, dim, dir, MASK)
+                            && self.flag[n1] == FROZEN
+                            && let Some(n2) = self.neighbour(addr, dim, 2 * dir, FROZEN)
+                            && self.flag[n2] == NARROW
+                        {
+                            let d = self.update_order_two(n2);
+                            if d != 0.0 {
+                                self.heap.set(self.heap_id[n2], d.abs());
+                                self.distance[n2] = d;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn update_order_one(&self, i: usize) -> f64 {
+        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+        for dim in 0..2 {
+            let mut value = f64::MAX;
+            for dir in [-1, 1] {
+                if let Some(n) = self.neighbour(i, dim, dir, MASK)
+                    && self.flag[n] == FROZEN
+                    && self.distance[n].abs() < value.abs()
+                {
+                    value = self.distance[n];
+                }
+            }
+            if value < f64::MAX {
+                a += self.idx2;
+                b -= self.idx2 * 2.0 * value;
+                c += self.idx2 * (value * value);
+            }
+        }
+        // No real root: the position of the parabola's minimum, as scikit-fmm does.
+        self.solve_quadratic(i, a, b, c).unwrap_or(-b / (2.0 * a))
+    }
+
+    fn update_order_two(&self, i: usize) -> f64 {
+        const AA: f64 = 9.0 / 4.0;
+        const ONE_THIRD: f64 = 1.0 / 3.0;
+        let (mut a, mut b, mut c) = (0.0, 0.0, 0.0);
+        for dim in 0..2 {
+            let mut value1 = f64::MAX;
+            let mut value2 = f64::MAX;
+            for dir in [-1, 1] {
+                if let Some(n) = self.neighbour(i, dim, dir, MASK)
+                    && self.flag[n] == FROZEN
+                    && self.distance[n].abs() < value1.abs()
+                {
+                    value1 = self.distance[n];
+                    // scikit-fmm keeps a value2 found on the other side when this side has
+                    // none; kept as is, to match it.
+                    if let Some(n2) = self.neighbour(i, dim, 2 * dir, MASK)
+                        && self.flag[n2] == FROZEN
+                    {
+                        let d2 = self.distance[n2];
+                        if (d2 <= value1 && value1 >= 0.0) || (d2 >= value1 && value1 <= 0.0) {
+                            value2 = d2;
+                        }
+                    }
+                }
+            }
+            if value2 < f64::MAX {
+                let tp = ONE_THIRD * (4.0 * value1 - value2);
+                a += self.idx2 * AA;
+                b -= self.idx2 * 2.0 * AA * tp;
+                c += self.idx2 * AA * (tp * tp);
+            } else if value1 < f64::MAX {
+                a += self.idx2;
+                b -= self.idx2 * 2.0 * value1;
+                c += self.idx2 * (value1 * value1);
+            }
+        }
+        match self.solve_quadratic(i, a, b, c) {
+            Some(d) => d,
+            None => self.update_order_one(i),
+        }
+    }
+
+    fn solve_quadratic(&self, i: usize, a: f64, b: f64, c: f64) -> Option<f64> {
+        let c = c - 1.0;
+        let det = b * b - 4.0 * a * c;
+        if det >= 0.0 {
+            if self.phi[i] > f64::EPSILON { Some((-b + det.sqrt()) / 2.0 / a) } else { Some((-b - det.sqrt()) / 2.0 / a) }
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_section_3_vectors() {
+        // REFERENCE section 3: skfmm.distance([-1,-1,-1,1,1,1]) and the 3x3 case.
+        let Ok(phi) = Grid::from_vec(6, 1, 1.0, vec![-1.0, -1.0, -1.0, 1.0, 1.0, 1.0]) else { panic!("grid") };
+        let Ok(d) = signed_distance(&phi, None, FmmOrder::Second) else { panic!("fmm") };
+        for (got, want) in d.as_slice().iter().zip([-2.5, -1.5, -0.5, 0.5, 1.5, 2.5]) {
+            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+        }
+        let mut cells = vec![1.0; 9];
+        cells[4] = -1.0;
+        let Ok(phi) = Grid::from_vec(3, 3, 1.0, cells) else { panic!("grid") };
+        let Ok(d) = signed_distance(&phi, None, FmmOrder::Second) else { panic!("fmm") };
+        let want = [1.2071, 0.5, 1.2071, 0.5, -0.3536, 0.5, 1.2071, 0.5, 1.2071];
+        for (got, want) in d.as_slice().iter().zip(want) {
+            assert!((got - want).abs() < 1e-4, "{got} vs {want}");
+        }
+    }
+
+    #[test]
+    fn bad_inputs_are_typed_errors() {
+        let Ok(phi) = Grid::new(4, 3, 1.0, 1.0) else { panic!("grid") };
+        assert_eq!(signed_distance(&phi, None, FmmOrder::Second), Err(FmmError::NoZeroContour));
+        let mut nan = phi.clone();
+        nan[(2, 1)] = f64::NAN;
+        assert_eq!(signed_distance(&nan, None, FmmOrder::Second), Err(FmmError::NonFinitePhi { row: 2, col: 1 }));
+        let Ok(mask) = Grid::new(3, 4, 1.0, false) else { panic!("grid") };
+        assert!(matches!(signed_distance(&phi, Some(&mask), FmmOrder::Second), Err(FmmError::Grid(GridError::ShapeMismatch { .. }))));
+        // The only zero is masked: no source.
+        let mut phi0 = phi.clone();
+        phi0[(0, 0)] = 0.0;
+        let mut m = phi.map(|_| false);
+        m[(0, 0)] = true;
+        assert_eq!(signed_distance(&phi0, Some(&m), FmmOrder::Second), Err(FmmError::NoZeroContour));
+    }
+}

@@ -1,0 +1,23 @@
+//! gsnav-core: the navigator's algorithms, environment-agnostic.
+//!
+//! So far the grid algorithms the perception stage builds on, each matching the library the
+//! 3DGSNav / L3MVN code uses, so results compare one to one (see `scripts/reference/` and
+//! `core/tests/`):
+//! - [`grid`]: the typed 2-D grid (cell size in metres, world origin) everything else uses.
+//! - [`fmm`]: Fast Marching Method like scikit-fmm (`skfmm.distance`, second order, masks,
+//!   several sources) and the L3MVN local planner's distance-from-goal field.
+//! - [`edt`]: exact Euclidean distance transform like `scipy.ndimage.distance_transform_edt`.
+//! - [`dbscan`]: DBSCAN like scikit-learn's, with a grid neighbour search.
+//! - [`watershed`]: marker-based watershed like `skimage.segmentation.watershed`.
+//! - [`morphology`]: disk dilation like `skimage.morphology.binary_dilation(_, disk(r))`.
+//! - [`npy`]: reading numpy `.npy` arrays (habitat top-down grids, reference outputs).
+
+pub mod dbscan;
+pub mod edt;
+pub mod fmm;
+pub mod grid;
+pub mod morphology;
+pub mod npy;
+pub mod watershed;
+
+pub use grid::{Grid, GridError};

@@ -1,0 +1,85 @@
+//! Shared helpers for the reference-comparison tests: the expected files in `core/tests/data`
+//! come from `scripts/reference/grid_algorithms.py` (rerun it from the repository root to
+//! regenerate them; its header pins the Python package versions).
+
+#![allow(dead_code, clippy::unwrap_used, clippy::expect_used)]
+
+use std::path::{Path, PathBuf};
+
+use gsnav_core::Grid;
+use gsnav_core::npy::{NpyArray, NpyData, load_npy};
+
+pub fn data_file(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
+}
+
+pub fn npy(name: &str) -> NpyArray {
+    load_npy(&data_file(name)).unwrap_or_else(|e| panic!("{name}: {e} (regenerate with scripts/reference/grid_algorithms.py)"))
+}
+
+pub fn npy_f64(name: &str, cell_size_m: f64) -> Grid<f64> {
+    npy(name).to_grid_f64(cell_size_m).unwrap()
+}
+
+pub fn npy_i32(name: &str) -> Grid<i32> {
+    npy(name).to_grid_i32(1.0).unwrap()
+}
+
+pub fn npy_bool(name: &str) -> Grid<bool> {
+    npy(name).to_grid_bool(1.0).unwrap()
+}
+
+/// An `N x 2` float64 array as points.
+pub fn npy_points(name: &str) -> Vec<[f64; 2]> {
+    let a = npy(name);
+    assert_eq!(a.shape.len(), 2);
+    assert_eq!(a.shape[1], 2);
+    let NpyData::F64(v) = a.data else { panic!("{name}: expected float64") };
+    v.chunks_exact(2).map(|c| [c[0], c[1]]).collect()
+}
+
+/// A 1-D int32 array.
+pub fn npy_labels(name: &str) -> Vec<i32> {
+    let a = npy(name);
+    let NpyData::I32(v) = a.data else { panic!("{name}: expected int32") };
+    v
+}
+
+pub fn summary() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(data_file("summary.json")).unwrap()).unwrap()
+}
+
+/// A habitat top-down navigability grid (`true` = navigable) from the shared data set, or
+/// `None` (test skipped) when the data set is absent outside CI.
+pub fn habitat_topdown(name: &str, cell_size_m: f64) -> Option<Grid<bool>> {
+    let dir = gsnav_renderer::data::data_dir_or_skip(&format!("habitat top-down grid {name}"))?;
+    let path = dir.join("habitat/topdown").join(format!("{name}_topdown_binary.npy"));
+    Some(load_npy(&path).unwrap().to_grid_bool(cell_size_m).unwrap())
+}
+
+/// The navigable cell nearest the grid centre (ties: first in row-major order); the script's
+/// `source_cell`.
+pub fn source_cell(navigable: &Grid<bool>) -> (usize, usize) {
+    let (h, w) = (navigable.height() as i64, navigable.width() as i64);
+    let mut best = (i64::MAX, (0, 0));
+    for row in 0..navigable.height() {
+        for col in 0..navigable.width() {
+            if navigable[(row, col)] {
+                let d2 = (2 * row as i64 - (h - 1)).pow(2) + (2 * col as i64 - (w - 1)).pow(2);
+                if d2 < best.0 {
+                    best = (d2, (row, col));
+                }
+            }
+        }
+    }
+    best.1
+}
+
+/// The script's `resample_nearest`: `out[r, c] = grid[r * H / height, c * W / width]`.
+pub fn resample_nearest(grid: &Grid<bool>, width: usize, height: usize) -> Grid<bool> {
+    let cells = (0..height)
+        .flat_map(|r| (0..width).map(move |c| (r, c)))
+        .map(|(r, c)| grid[(r * grid.height() / height, c * grid.width() / width)])
+        .collect();
+    Grid::from_vec(width, height, grid.cell_size_m(), cells).unwrap()
+}
