@@ -77,8 +77,12 @@ impl Bvh {
         let inv = Vector3::new(1.0 / dir.x, 1.0 / dir.y, 1.0 / dir.z);
         let mut best: Option<Hit> = None;
         let mut t_best = t_max;
-        let mut stack = vec![0u32];
-        while let Some(n) = stack.pop() {
+        // A fixed stack: the tree is balanced (median splits), so its depth is about log2(n / 4).
+        let mut stack = [0u32; 64];
+        let mut top = 1usize;
+        while top > 0 {
+            top -= 1;
+            let n = stack[top];
             let node = &self.nodes[n as usize];
             if !slab(&node.bounds, origin, &inv, t_min, t_best) {
                 continue;
@@ -93,9 +97,10 @@ impl Bvh {
                         best = Some(Hit { t: d, triangle: t });
                     }
                 }
-            } else {
-                stack.push(node.right);
-                stack.push(n + 1);
+            } else if top + 2 <= stack.len() {
+                stack[top] = node.right;
+                stack[top + 1] = n + 1;
+                top += 2;
             }
         }
         best

@@ -174,10 +174,13 @@ impl SceneGoals {
     /// View points and distance fields for every goal category present in the scene.
     #[must_use]
     pub fn compute(env: &Env, cfg: &EpisodeConfig) -> Self {
+        use rayon::prelude::*;
         let bvh = Bvh::build(&env.scene.mesh);
+        let goal_instances: Vec<&Instance> = env.scene.instances.iter().filter(|i| i.is_object && cfg.categories.contains(&i.category)).collect();
+        // Objects in parallel; collected in instance order, so the result does not depend on threads.
+        let per_object: Vec<Vec<ViewPoint>> = goal_instances.par_iter().map(|inst| view_points(env, &bvh, inst, cfg)).collect();
         let mut objects: BTreeMap<String, Vec<GoalObject>> = BTreeMap::new();
-        for inst in env.scene.instances.iter().filter(|i| i.is_object && cfg.categories.contains(&i.category)) {
-            let vps = view_points(env, &bvh, inst, cfg);
+        for (inst, vps) in goal_instances.into_iter().zip(per_object) {
             objects.entry(inst.category.clone()).or_default().push(GoalObject { instance_id: inst.id, category: inst.category.clone(), aabb: inst.aabb, view_points: vps });
         }
         Self::with_objects(env, objects)
@@ -221,25 +224,34 @@ impl SceneGoals {
     /// Distance fields for the given objects' view points.
     #[must_use]
     pub fn with_objects(env: &Env, objects: BTreeMap<String, Vec<GoalObject>>) -> Self {
-        let mut fields = BTreeMap::new();
-        let mut nearest_object = BTreeMap::new();
-        for (cat, objs) in &objects {
-            let mut sources = Vec::new();
-            let mut labels = Vec::new();
-            for (oi, o) in objs.iter().enumerate() {
-                for v in &o.view_points {
-                    if let Some(k) = env.grid.cell_of([v.position.x, v.position.z]) {
-                        sources.push((k, 0.0));
-                        labels.push(oi as u32);
+        use rayon::prelude::*;
+        let cats: Vec<(&String, &Vec<GoalObject>)> = objects.iter().collect();
+        // One field per category, in parallel (each is a sequential, deterministic search).
+        let computed: Vec<Option<(String, DistanceField, Vec<u32>)>> = cats
+            .par_iter()
+            .map(|(cat, objs)| {
+                let mut sources = Vec::new();
+                let mut labels = Vec::new();
+                for (oi, o) in objs.iter().enumerate() {
+                    for v in &o.view_points {
+                        if let Some(k) = env.grid.cell_of([v.position.x, v.position.z]) {
+                            sources.push((k, 0.0));
+                            labels.push(oi as u32);
+                        }
                     }
                 }
-            }
-            if sources.is_empty() {
-                continue;
-            }
-            let (f, lab) = env.grid.distance_field_labelled(&sources, &labels);
+                if sources.is_empty() {
+                    return None;
+                }
+                let (f, lab) = env.grid.distance_field_labelled(&sources, &labels);
+                Some(((*cat).clone(), f, lab))
+            })
+            .collect();
+        let mut fields = BTreeMap::new();
+        let mut nearest_object = BTreeMap::new();
+        for (cat, f, lab) in computed.into_iter().flatten() {
             fields.insert(cat.clone(), f);
-            nearest_object.insert(cat.clone(), lab);
+            nearest_object.insert(cat, lab);
         }
         Self { objects, fields, nearest_object }
     }

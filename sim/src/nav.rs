@@ -131,7 +131,6 @@ impl Collider {
     pub fn segment_free(&self, a: [f32; 2], b: [f32; 2], radius: f32) -> bool {
         let len = (b[0] - a[0]).hypot(b[1] - a[1]);
         let n = (len / 0.025).ceil().max(1.0) as usize;
-        let mut seen: Vec<u32> = Vec::new();
         let samples_per_bucket = (len / (0.5 * self.bucket_m)).ceil().max(1.0) as usize;
         for s in 0..=n {
             let t = s as f32 / n as f32;
@@ -139,19 +138,26 @@ impl Collider {
                 return false;
             }
         }
+        // Rectangles near the segment: the 3x3 buckets around samples every half bucket. A
+        // rectangle listed twice is simply tested twice (cheaper than collecting and sorting).
+        let mut last_bucket = usize::MAX;
         for s in 0..=samples_per_bucket {
             let t = s as f32 / samples_per_bucket as f32;
             let p = [a[0] + (b[0] - a[0]) * t, a[1] + (b[1] - a[1]) * t];
             let (ci, cj) = Self::cell(self.origin, self.bucket_m, self.nx, self.nz, p);
+            if cj * self.nx + ci == last_bucket {
+                continue;
+            }
+            last_bucket = cj * self.nx + ci;
             for j in cj.saturating_sub(1)..=(cj + 1).min(self.nz - 1) {
                 for i in ci.saturating_sub(1)..=(ci + 1).min(self.nx - 1) {
-                    seen.extend_from_slice(&self.buckets[j * self.nx + i]);
+                    if self.buckets[j * self.nx + i].iter().any(|&k| segment_rect_distance(a, b, &self.rects[k as usize]) < radius) {
+                        return false;
+                    }
                 }
             }
         }
-        seen.sort_unstable();
-        seen.dedup();
-        seen.iter().all(|&k| segment_rect_distance(a, b, &self.rects[k as usize]) >= radius)
+        true
     }
 }
 

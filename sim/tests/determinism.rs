@@ -72,3 +72,14 @@ fn frames_do_not_depend_on_the_thread_count() {
     };
     assert_eq!(render_all(1), render_all(3));
 }
+
+#[test]
+fn goals_do_not_depend_on_the_thread_count() {
+    let env = common::house_env(8, 16, 12);
+    let cfg = EpisodeConfig::default();
+    let in_pool = |threads: usize| rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap().install(|| SceneGoals::compute(&env, &cfg));
+    let (a, b) = (in_pool(1), in_pool(3));
+    assert_eq!(a.objects, b.objects);
+    assert_eq!(a.fields, b.fields);
+    assert_eq!(a.nearest_object, b.nearest_object);
+}
