@@ -57,18 +57,15 @@ pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrd
         let (row, col) = phi.row_col(i);
         return Err(FmmError::NonFinitePhi { row, col });
     }
-    let flag = match mask {
-        Some(m) => m.as_slice().iter().map(|&masked| if masked { MASK } else { FAR }).collect(),
-        None => vec![FAR; phi.len()],
-    };
-    let mut marcher = Marcher::new(phi, flag, order);
+    let mut marcher = Marcher::new(phi, mask, order);
     marcher.march()?;
-    let distance: Vec<f64> = marcher
-        .flag
-        .iter()
-        .zip(&marcher.distance)
-        .map(|(&f, &d)| if f == FROZEN { d } else { UNREACHED })
-        .collect();
+    let (w, pw) = (phi.width(), marcher.stride[0] as usize);
+    let mut distance = Vec::with_capacity(phi.len());
+    for row in 0..phi.height() {
+        let start = (row + PAD) * pw + PAD;
+        let cells = marcher.flag[start..start + w].iter().zip(&marcher.distance[start..start + w]);
+        distance.extend(cells.map(|(&f, &d)| if f == FROZEN { d } else { UNREACHED }));
+    }
     Ok(phi.with_cells(distance))
 }
 
@@ -126,101 +123,94 @@ pub fn planner_distance_cells(obstacles: &Grid<bool>, goal: &Grid<bool>, config:
     Ok(obstacles.with_cells(field.into_vec()))
 }
 
-/// scikit-fmm's binary min-heap (`heap.cpp`), ported so that ties pop in the same order.
+/// scikit-fmm's binary min-heap (`heap.cpp`), ported so that ties pop in the same order: the
+/// same sift steps and comparisons. Values sit beside their cell in the heap array (heap.cpp
+/// keeps them in a side array reached through handles), which changes no comparison. Each
+/// cell enters at most once, so the cell index doubles as heap.cpp's handle.
 struct Heap {
-    distance: Vec<f64>,
-    back_pointer: Vec<usize>,
-    /// Heap order: handles into `distance` / `address` (heap.cpp's `heap_`).
-    slots: Vec<usize>,
-    address: Vec<usize>,
-    len: usize,
+    /// Heap order: (value, cell).
+    slots: Vec<(f64, u32)>,
+    /// Per cell: its position in `slots` while queued.
+    back_pointer: Vec<u32>,
 }
 
 impl Heap {
-    fn with_capacity(n: usize) -> Self {
-        Self { distance: Vec::with_capacity(n), back_pointer: Vec::with_capacity(n), slots: Vec::with_capacity(n), address: Vec::with_capacity(n), len: 0 }
+    fn new(cells: usize) -> Self {
+        Self { slots: Vec::new(), back_pointer: vec![0; cells] }
     }
 
     fn is_empty(&self) -> bool {
-        self.len == 0
+        self.slots.is_empty()
     }
 
-    /// Pushes and returns the element's handle for [`Heap::set`].
-    fn push(&mut self, address: usize, value: f64) -> usize {
-        let id = self.distance.len();
-        self.address.push(address);
-        self.distance.push(value);
-        self.back_pointer.push(self.len);
-        if self.slots.len() == self.len {
-            self.slots.push(id);
-        } else {
-            self.slots[self.len] = id;
-        }
-        self.len += 1;
-        self.sift_toward_root(0, self.len - 1);
-        id
+    fn push(&mut self, cell: usize, value: f64) {
+        let pos = self.slots.len();
+        self.slots.push((value, cell as u32));
+        self.back_pointer[cell] = pos as u32;
+        self.sift_toward_root(0, pos);
     }
 
     fn peek(&self) -> f64 {
-        self.distance[self.slots[0]]
+        self.slots[0].0
     }
 
     fn pop(&mut self) -> (usize, f64) {
-        let top = self.slots[0];
-        let out = (self.address[top], self.distance[top]);
-        self.slots[0] = self.slots[self.len - 1];
-        self.back_pointer[self.slots[0]] = 0;
-        self.len -= 1;
-        if self.len > 0 {
+        let (value, cell) = self.slots.swap_remove(0);
+        if !self.slots.is_empty() {
+            self.back_pointer[self.slots[0].1 as usize] = 0;
             self.sift_toward_leaf(0);
         }
-        out
+        (cell as usize, value)
     }
 
-    fn set(&mut self, id: usize, new_distance: f64) {
-        let old = self.distance[id];
-        let pos = self.back_pointer[id];
-        self.distance[id] = new_distance;
-        if new_distance > old {
+    /// heap.cpp's `set`: change a queued cell's value and restore the heap.
+    fn set(&mut self, cell: usize, new_value: f64) {
+        let pos = self.back_pointer[cell] as usize;
+        let old = self.slots[pos].0;
+        self.slots[pos].0 = new_value;
+        if new_value > old {
             self.sift_toward_leaf(pos);
         }
-        if self.distance[self.slots[pos]] != new_distance {
+        if self.slots[pos].0 != new_value {
             return;
         }
         self.sift_toward_root(0, pos);
     }
 
     /// heap.cpp's `_siftDown`: move the item at `pos` up while it is smaller than its parent.
+    #[inline]
     fn sift_toward_root(&mut self, start: usize, mut pos: usize) {
         let item = self.slots[pos];
         while pos > start {
             let parent_pos = (pos - 1) >> 1;
             let parent = self.slots[parent_pos];
-            if self.distance[item] < self.distance[parent] {
+            if item.0 < parent.0 {
                 self.slots[pos] = parent;
-                self.back_pointer[parent] = pos;
+                self.back_pointer[parent.1 as usize] = pos as u32;
                 pos = parent_pos;
                 continue;
             }
             break;
         }
         self.slots[pos] = item;
-        self.back_pointer[item] = pos;
+        self.back_pointer[item.1 as usize] = pos as u32;
     }
 
     /// heap.cpp's `_siftUp`: move the smaller child up to the leaves, then sift back.
+    #[inline]
     fn sift_toward_leaf(&mut self, mut pos: usize) {
-        let end = self.len;
+        let end = self.slots.len();
         let start = pos;
         let item = self.slots[pos];
         let mut child = 2 * pos + 1;
         while child < end {
             let right = child + 1;
-            if right < end && !(self.distance[self.slots[child]] < self.distance[self.slots[right]]) {
+            if right < end && !(self.slots[child].0 < self.slots[right].0) {
                 child = right;
             }
-            self.slots[pos] = self.slots[child];
-            self.back_pointer[self.slots[child]] = pos;
+            let moved = self.slots[child];
+            self.slots[pos] = moved;
+            self.back_pointer[moved.1 as usize] = pos as u32;
             pos = child;
             child = 2 * pos + 1;
         }
@@ -229,57 +219,67 @@ impl Heap {
     }
 }
 
-struct Marcher<'a> {
-    phi: &'a [f64],
+/// Masked border added around the grid: scikit-fmm's stencils reach two cells out, and a
+/// masked cell behaves exactly like one outside the grid at every place the marcher looks, so
+/// the border replaces all bounds checks without changing any result.
+const PAD: usize = 2;
+
+/// The marcher works on the grid padded by [`PAD`] masked cells on every side.
+struct Marcher {
+    phi: Vec<f64>,
     flag: Vec<u8>,
     distance: Vec<f64>,
-    width: usize,
-    height: usize,
+    /// Index step along each dimension: rows, columns.
+    stride: [isize; 2],
     dx: f64,
     idx2: f64,
     order: FmmOrder,
     heap: Heap,
-    heap_id: Vec<usize>,
 }
 
-impl<'a> Marcher<'a> {
-    fn new(phi: &'a Grid<f64>, flag: Vec<u8>, order: FmmOrder) -> Self {
+impl Marcher {
+    fn new(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder) -> Self {
+        let (w, h) = (phi.width(), phi.height());
+        let (pw, ph) = (w + 2 * PAD, h + 2 * PAD);
+        let mut padded_phi = vec![0.0; pw * ph];
+        let mut flag = vec![MASK; pw * ph];
+        for row in 0..h {
+            for col in 0..w {
+                let (i, p) = (row * w + col, (row + PAD) * pw + col + PAD);
+                padded_phi[p] = phi.as_slice()[i];
+                flag[p] = if mask.is_some_and(|m| m.as_slice()[i]) { MASK } else { FAR };
+            }
+        }
         let dx = phi.cell_size_m();
         Self {
-            phi: phi.as_slice(),
+            phi: padded_phi,
             distance: vec![0.0; flag.len()],
             flag,
-            width: phi.width(),
-            height: phi.height(),
+            stride: [pw as isize, 1],
             dx,
             idx2: 1.0 / dx / dx,
             order,
-            heap: Heap::with_capacity(0),
-            heap_id: Vec::new(),
+            heap: Heap::new(0),
         }
     }
 
     /// scikit-fmm's `_getN`: the neighbour `dir` steps along `dim` (0: rows, 1: columns), or
-    /// `None` when it is outside the grid or its flag equals `excluded`.
-    #[inline]
+    /// `None` when its flag equals `excluded` (outside the grid is masked border here, and
+    /// every caller treats a masked cell as scikit-fmm treats an out-of-bounds one).
+    #[inline(always)]
     fn neighbour(&self, i: usize, dim: usize, dir: isize, excluded: u8) -> Option<usize> {
-        let (coord, extent, shift) = if dim == 0 { (i / self.width, self.height, self.width) } else { (i % self.width, self.width, 1) };
-        let new_coord = coord as isize + dir;
-        if new_coord < 0 || new_coord >= extent as isize {
-            return None;
-        }
-        let n = (i as isize + dir * shift as isize) as usize;
+        let n = (i as isize + dir * self.stride[dim]) as usize;
         (self.flag[n] != excluded).then_some(n)
     }
 
     fn march(&mut self) -> Result<(), FmmError> {
         self.initialize_frozen();
-        self.heap = Heap::with_capacity(self.flag.len() / 8);
-        self.heap_id = vec![usize::MAX; self.flag.len()];
+        self.heap = Heap::new(self.flag.len());
         self.initialize_narrow();
         self.solve()
     }
 
+    #[inline(always)]
     fn update(&self, i: usize) -> f64 {
         match self.order {
             FmmOrder::First => self.update_order_one(i),
@@ -342,7 +342,7 @@ impl<'a> Marcher<'a> {
                         self.flag[i] = NARROW;
                         let d = self.update(i);
                         self.distance[i] = d;
-                        self.heap_id[i] = self.heap.push(i, d.abs());
+                        self.heap.push(i, d.abs());
                         break 'dims;
                     }
                 }
@@ -372,7 +372,7 @@ impl<'a> Marcher<'a> {
                             if self.flag[n] == NARROW {
                                 let d = self.update(n);
                                 if d != 0.0 {
-                                    self.heap.set(self.heap_id[n], d.abs());
+                                    self.heap.set(n, d.abs());
                                     self.distance[n] = d;
                                 }
                             } else if self.flag[n] == FAR {
@@ -380,7 +380,7 @@ impl<'a> Marcher<'a> {
                                 if d != 0.0 {
                                     self.distance[n] = d;
                                     self.flag[n] = NARROW;
-                                    self.heap_id[n] = self.heap.push(n, d.abs());
+                                    self.heap.push(n, d.abs());
                                 }
                             }
                         }
@@ -394,7 +394,7 @@ impl<'a> Marcher<'a> {
                         {
                             let d = self.update_order_two(n2);
                             if d != 0.0 {
-                                self.heap.set(self.heap_id[n2], d.abs());
+                                self.heap.set(n2, d.abs());
                                 self.distance[n2] = d;
                             }
                         }
