@@ -1,4 +1,5 @@
-//! gsnav's FMM against scikit-fmm (`skfmm.distance`, order 2) and the L3MVN planner field.
+//! gsnav's FMM against scikit-fmm (`skfmm.distance`, order 2, and order 1 on two small cases)
+//! and the L3MVN planner field.
 //!
 //! Expected outputs: `core/tests/data/fmm_*.{json,npy}` and `l3mvn_*.npy`, written by
 //! `python3 scripts/reference/grid_algorithms.py` (run from the repository root; pinned
@@ -55,14 +56,18 @@ fn json_bools(v: &serde_json::Value) -> Vec<bool> {
 fn small_grids_match_scikit_fmm_including_reference_vectors() {
     let cases: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(common::data_file("fmm_small.json")).unwrap()).unwrap();
     let cases = cases.as_array().unwrap();
-    assert!(cases.len() >= 6);
+    assert!(cases.len() >= 8);
     for case in cases {
         let name = case["name"].as_str().unwrap();
         let dx = case["dx"].as_f64().unwrap();
         let (w, h, phi) = json_grid(&case["phi"]);
         let phi = Grid::from_vec(w, h, dx, phi).unwrap();
         let mask = (!case["mask"].is_null()).then(|| Grid::from_vec(w, h, dx, json_bools(&case["mask"])).unwrap());
-        let got = signed_distance(&phi, mask.as_ref(), FmmOrder::Second).unwrap();
+        let order = match case["order"].as_u64().unwrap() {
+            1 => FmmOrder::First,
+            _ => FmmOrder::Second,
+        };
+        let got = signed_distance(&phi, mask.as_ref(), order).unwrap();
         let (_, _, want) = json_grid(&case["expected"]);
         let reached = json_bools(&case["reached"]);
         compare(name, &got, &want, &reached, 1e-9);

@@ -116,11 +116,14 @@ def small_fmm_cases():
     phi = rng.normal(size=(9, 13))
     mask = rng.random((9, 13)) < 0.15
     cases.append({"name": "random_signed", "phi": phi.tolist(), "mask": mask.tolist(), "dx": 0.5})
+    # First-order variants of two cases.
+    cases += [dict(c, name=c["name"] + "_order1", order=1) for c in cases if c["name"] in ("circle", "masked_point")]
     for c in cases:
+        c.setdefault("order", 2)
         phi = np.array(c["phi"], float)
         if c["mask"] is not None:
             phi = np.ma.MaskedArray(phi, mask=np.array(c["mask"], bool))
-        d = skfmm.distance(phi, dx=c["dx"])
+        d = skfmm.distance(phi, dx=c["dx"], order=c["order"])
         c["expected"] = filled(d).tolist()
         c["reached"] = (~np.ma.getmaskarray(d)).tolist()
     return cases
