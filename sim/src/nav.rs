@@ -18,6 +18,7 @@
 //!   longer than Euclidean in open space, +2.1% (L corridor) / +3.2% (door) on the two layouts.
 
 use crate::scene::{Floor, Rect, Scene};
+use rayon::prelude::*;
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
@@ -261,6 +262,8 @@ impl NavGrid {
         let width = ((b.max[0] - b.min[0]) / cell_m).ceil().max(1.0) as usize;
         let height = ((b.max[1] - b.min[1]) / cell_m).ceil().max(1.0) as usize;
         let navigable: Vec<bool> = (0..width * height)
+            .into_par_iter()
+            .with_min_len(4096)
             .map(|k| {
                 let (i, j) = (k % width, k / width);
                 let p = [origin[0] + (i as f32 + 0.5) * cell_m, origin[1] + (j as f32 + 0.5) * cell_m];
