@@ -1,9 +1,10 @@
 //! `gsnav sim ...` (views, top-down maps and ObjectNav datasets of procedural houses and mesh
-//! scenes) and `gsnav bench sim` (sensor frame time, episode generation rate).
+//! scenes, and the shortest-path oracle scored on a dataset) and `gsnav bench sim` (sensor frame
+//! time, episode generation rate). The simulator itself lives in the gsnav-sim crate.
 
 use anyhow::{Context, Result};
-use gsnav_sim::dataset::{ObjectNavDataset, read_dataset, write_dataset};
 use gsnav_renderer::camera::PinholeCamera;
+use gsnav_sim::dataset::{ObjectNavDataset, read_dataset, write_dataset};
 use gsnav_sim::env::{AgentState, Env, world_from_camera, yaw_towards};
 use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, oracle_action, run_episode, sample_episodes};
 use gsnav_sim::house::house_seed_from_scene_id;
@@ -12,8 +13,8 @@ use gsnav_sim::scene::{RoomKind, Scene};
 use gsnav_sim::{AgentConfig, HouseConfig, SensorConfig, generate_house};
 use nalgebra::Point3;
 use std::path::PathBuf;
-use std::time::Instant;
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Simulator subcommands.
 #[derive(Debug, clap::Subcommand)]
