@@ -11,11 +11,14 @@
 //! - [`watershed`]: marker-based watershed like `skimage.segmentation.watershed`.
 //! - [`morphology`]: disk dilation like `skimage.morphology.binary_dilation(_, disk(r))`.
 //! - [`npy`]: reading numpy `.npy` arrays (habitat top-down grids, reference outputs).
+//! - [`mapping`]: online Gaussian mapping from posed RGB-D frames (SplaTAM insertion, the
+//!   paper's backend loss over a keyframe window, pruning).
 
 pub mod dbscan;
 pub mod edt;
 pub mod fmm;
 pub mod grid;
+pub mod mapping;
 pub mod morphology;
 pub mod npy;
 pub mod watershed;
