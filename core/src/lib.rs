@@ -14,6 +14,7 @@
 //! - [`mapping`]: online Gaussian mapping from posed RGB-D frames (SplaTAM insertion, the
 //!   paper's backend loss over a keyframe window, pruning).
 
+pub mod active;
 pub mod dbscan;
 pub mod edt;
 pub mod fmm;
