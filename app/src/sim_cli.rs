@@ -53,8 +53,9 @@ pub struct SceneArgs {
     /// Objects of the mesh scene (JSON: [{"category": "bed", "min": [x,y,z], "max": [x,y,z]}, ...]).
     #[arg(long)]
     pub objects: Option<PathBuf>,
-    /// The mesh file's up axis: y (glTF, Habitat) or z (scans).
-    #[arg(long, default_value = "y")]
+    /// The mesh file's up axis: y, z, or auto (a Habitat stage config beside the file, else z
+    /// for PLY scans and y for glTF/OBJ).
+    #[arg(long, default_value = "auto")]
     pub up: String,
 }
 
@@ -88,6 +89,12 @@ pub struct ViewArgs {
     /// Stand on the best ObjectNav view point of the first object of this category instead.
     #[arg(long)]
     pub look_at: Option<String>,
+    /// Stand at the start of this episode of --dataset (its house replaces --house).
+    #[arg(long, requires = "dataset")]
+    pub episode: Option<String>,
+    /// A dataset written by `gsnav sim episodes` (for --episode).
+    #[arg(long)]
+    pub dataset: Option<PathBuf>,
     #[arg(long, default_value_t = 640)]
     pub width: u32,
     #[arg(long, default_value_t = 480)]
@@ -129,8 +136,8 @@ pub struct EpisodesArgs {
     /// Objects of the mesh scene (JSON list of {category, min, max}).
     #[arg(long)]
     pub objects: Option<PathBuf>,
-    /// Up axis of the mesh file (y or z).
-    #[arg(long, default_value = "y")]
+    /// Up axis of the mesh file (y, z or auto).
+    #[arg(long, default_value = "auto")]
     pub up: String,
     /// Goal categories (comma-separated; default: HM3D's six).
     #[arg(long)]
@@ -144,7 +151,8 @@ fn load_scene(a: &SceneArgs) -> Result<Scene> {
             let up = match a.up.as_str() {
                 "y" => gsnav_sim::meshio::UpAxis::Y,
                 "z" => gsnav_sim::meshio::UpAxis::Z,
-                other => anyhow::bail!("--up must be y or z, got '{other}'"),
+                "auto" => gsnav_sim::meshio::UpAxis::Auto,
+                other => anyhow::bail!("--up must be y, z or auto, got '{other}'"),
             };
             let opts = gsnav_sim::meshio::MeshSceneOptions { up, ..Default::default() };
             let scene = gsnav_sim::meshio::load_mesh_scene(path, a.objects.as_deref(), &opts).with_context(|| format!("cannot load mesh scene {}", path.display()))?;
@@ -188,11 +196,28 @@ fn palette(id: u32) -> [u8; 3] {
 }
 
 fn view(a: &ViewArgs) -> Result<()> {
-    let scene = Arc::new(load_scene(&a.scene)?);
+    let episode = match (&a.episode, &a.dataset) {
+        (Some(id), Some(path)) => {
+            let d = read_dataset(path)?;
+            let rec = d.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("no episode '{id}' in {}", path.display()))?;
+            Some(Episode::from_record(rec))
+        }
+        _ => None,
+    };
+    let scene = match &episode {
+        Some(ep) => {
+            let seed = house_seed_from_scene_id(&ep.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", ep.scene_id))?;
+            eprintln!("episode {}: find a {} ({:.2} m away)", ep.episode_id, ep.object_category, ep.geodesic_distance);
+            Arc::new(generate_house(seed, &HouseConfig::default())?)
+        }
+        None => Arc::new(load_scene(&a.scene)?),
+    };
     let agent = AgentConfig::preset(&a.preset).with_context(|| format!("unknown preset '{}' (paper or habitat)", a.preset))?;
     let sensor = SensorConfig { width: a.width, height: a.height, ..SensorConfig::default() };
     let mut env = Env::new(scene, agent, sensor)?;
-    let mut state = if let Some(cat) = &a.look_at {
+    let mut state = if let Some(ep) = &episode {
+        ep.start_state()
+    } else if let Some(cat) = &a.look_at {
         let cfg = EpisodeConfig { categories: vec![cat.clone()], ..EpisodeConfig::default() };
         let goals = SceneGoals::compute(&env, &cfg);
         let obj = goals.objects.get(cat).and_then(|o| o.iter().find(|o| !o.view_points.is_empty())).with_context(|| format!("no '{cat}' with a view point in this scene"))?;

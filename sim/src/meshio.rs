@@ -40,6 +40,28 @@ pub enum UpAxis {
     Y,
     /// Z up (scans such as Replica): converted with (x, y, z) -> (x, z, -y).
     Z,
+    /// From a Habitat stage config beside the file (`<stem>.stage_config.json`, its `"up"`),
+    /// else by format: PLY scans Z up (Habitat's and Replica's convention), glTF and OBJ Y up.
+    Auto,
+}
+
+/// The up axis [`UpAxis::Auto`] picks for a file.
+#[must_use]
+pub fn resolve_up_axis(path: &Path) -> UpAxis {
+    let name = path.file_name().and_then(|n| n.to_str()).unwrap_or("");
+    let stem = name.split('.').next().unwrap_or(name);
+    let config = path.with_file_name(format!("{stem}.stage_config.json"));
+    if let Ok(text) = std::fs::read_to_string(&config)
+        && let Ok(v) = serde_json::from_str::<serde_json::Value>(&text)
+        && let Some(up) = v.get("up").and_then(|u| u.as_array())
+    {
+        let c: Vec<f64> = up.iter().filter_map(serde_json::Value::as_f64).collect();
+        if c.len() == 3 {
+            return if c[2].abs() > c[1].abs() { UpAxis::Z } else { UpAxis::Y };
+        }
+    }
+    let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    if ext.as_deref() == Some("ply") { UpAxis::Z } else { UpAxis::Y }
 }
 
 /// How a mesh becomes a scene.
@@ -528,7 +550,8 @@ pub struct ObjectBox {
 pub fn load_mesh_scene(path: &Path, objects: Option<&Path>, opts: &MeshSceneOptions) -> Result<Scene, MeshError> {
     let mut mesh = load_mesh(path)?;
     let name = path.display().to_string();
-    if opts.up == UpAxis::Z {
+    let up = if opts.up == UpAxis::Auto { resolve_up_axis(path) } else { opts.up };
+    if up == UpAxis::Z {
         for p in &mut mesh.positions {
             *p = Point3::new(p.x, p.z, -p.y);
         }

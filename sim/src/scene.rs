@@ -169,6 +169,12 @@ impl Scene {
         self.instances.iter().find(|i| i.id == id)
     }
 
+    /// The category of an instance id (semantic pixel value), if any.
+    #[must_use]
+    pub fn category_of(&self, id: u32) -> Option<&str> {
+        self.instance(id).map(|i| i.category.as_str())
+    }
+
     /// Objects (not structure) of a category.
     pub fn objects_of<'a>(&'a self, category: &'a str) -> impl Iterator<Item = &'a Instance> + 'a {
         self.instances.iter().filter(move |i| i.is_object && i.category == category)

@@ -364,3 +364,18 @@ fn replica_office_depth_matches_the_real_frames() {
         assert!(missing < real.len() / 1000);
     }
 }
+
+#[test]
+fn up_axis_is_resolved_from_stage_configs_and_formats() {
+    let Some(root) = data_dir_or_skip("up-axis resolution") else { return };
+    let m = root.join("meshes/habitat_sim");
+    // simple_room.stage_config.json says "up": [0, 0, 1].
+    assert_eq!(gsnav_sim::meshio::resolve_up_axis(&m.join("simple_room.glb")), UpAxis::Z);
+    assert_eq!(gsnav_sim::meshio::resolve_up_axis(&m.join("stage_floor1.glb")), UpAxis::Y);
+    assert_eq!(gsnav_sim::meshio::resolve_up_axis(&m.join("van-gogh-room.mesh.ply")), UpAxis::Z);
+    // Auto gives the same scene as the explicit axis.
+    let auto = load_mesh_scene(&m.join("van-gogh-room.mesh.ply"), None, &MeshSceneOptions { up: UpAxis::Auto, ..MeshSceneOptions::default() }).unwrap();
+    let z = load_mesh_scene(&m.join("van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
+    assert_eq!(auto.mesh.positions, z.mesh.positions);
+    assert_eq!(auto.category_of(1), Some("structure"));
+}
