@@ -45,6 +45,7 @@ pub mod meshio;
 pub mod metrics;
 pub mod nav;
 pub mod raster;
+pub mod rgbd;
 pub mod rng;
 pub mod scene;
 
