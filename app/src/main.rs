@@ -3,6 +3,7 @@
 mod bench;
 mod bench_grad;
 mod io;
+mod map_cmd;
 mod render_cmd;
 mod sim_cli;
 
@@ -20,6 +21,8 @@ struct Cli {
 enum Command {
     /// Render a Gaussian splat PLY file to PNG (and optionally depth/opacity).
     Render(render_cmd::RenderArgs),
+    /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
+    Map(map_cmd::MapArgs),
     /// Benchmarks: each prints a markdown table, or JSON with --json.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -45,6 +48,7 @@ fn main() {
     let cli = Cli::parse();
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),
+        Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),

@@ -1,5 +1,6 @@
 //! Online mapping on a real RGB-D sequence: ICL-NUIM living room 1 (shared/data/rgbd/
-//! icl_livingroom1: 640x480, fx = fy = 525, cx = 319.5, cy = 239.5, depth PNG in mm, poses from
+//! icl_livingroom1: 640x480, fx = fy = 525, cx = 319.5, cy = 239.5 with OpenCV's integer pixel
+//! centres, i.e. 320, 240 in gsnav's (x + 0.5) convention; depth PNG in mm, poses from
 //! Open3D's `trajectory.log`, camera-to-world). Every 5th frame is mapped; frames in between
 //! are held out and rendered from the map.
 
@@ -60,7 +61,7 @@ fn frame(dir: &Path, poses: &[[f32; 16]], i: usize) -> RgbdFrame {
         rgb: rgb2,
         depth_m: depth2,
         semantic: None,
-        intrinsics: Intrinsics { fx: 262.5, fy: 262.5, cx: 159.75, cy: 119.75, width: 320, height: 240 },
+        intrinsics: Intrinsics { fx: 262.5, fy: 262.5, cx: 160.0, cy: 120.0, width: 320, height: 240 },
         world_from_camera: pose_from_row_major(&poses[i]).unwrap(),
     }
 }

@@ -110,11 +110,12 @@ fn map_fitting_raises_psnr_of_a_real_rgbd_frame() {
     let (w0, h0, rgb_full) = read_jpeg_rgb(&seq.join("image/00000.jpg"));
     let (dw, dh, depth_full) = read_png_depth_m(&seq.join("depth/00000.png"), 1000.0);
     assert_eq!((w0, h0, dw, dh), (640, 480, 640, 480));
-    // Fit at 320 x 240 (intrinsics halved: fx = fy = 262.5, c = 159.75, 119.75).
+    // Fit at 320 x 240. ICL's cx, cy = 319.5, 239.5 count pixel centres at integers (OpenCV);
+    // in gsnav's convention (centres at x + 0.5) they are 320, 240, halved to 160, 120.
     let (w, h) = (320usize, 240usize);
     let rgb = half_rgb(w0, h0, &rgb_full);
     let depth = half_depth(w0, h0, &depth_full);
-    let intrinsics = Intrinsics { fx: 262.5, fy: 262.5, cx: 159.75, cy: 119.75, width: w as u32, height: h as u32 };
+    let intrinsics = Intrinsics { fx: 262.5, fy: 262.5, cx: 160.0, cy: 120.0, width: w as u32, height: h as u32 };
     let cam = PinholeCamera { world_from_camera: nalgebra::Isometry3::identity(), intrinsics };
     // SplaTAM-style initialisation from every 2nd pixel of the half-size depth image:
     // isotropic scale = depth / focal * stride, opacity 0.5, colour from the image.

@@ -11,6 +11,9 @@
 //!   invalid) and `frame-NNNNNN.pose.txt` (4x4 camera-to-world), `camera-intrinsics.txt` (3x3 K).
 //!
 //! Poses use OpenCV camera axes. Depth 0 (or the format's invalid code) becomes 0 = invalid.
+//! These datasets give intrinsics with pixel centres at integer coordinates (OpenCV); gsnav's
+//! renderer puts them at (x + 0.5, y + 0.5) (gsplat), so the principal point is shifted by +0.5 px
+//! on reading: [`RgbdSequence::intrinsics`] is in gsnav's convention.
 
 use gsnav_renderer::camera::{Intrinsics, pose_from_row_major};
 use nalgebra::Isometry3;
@@ -53,6 +56,7 @@ struct FrameFiles {
 pub struct RgbdSequence {
     pub root: PathBuf,
     pub layout: RgbdLayout,
+    /// In gsnav's convention (pixel centres at x + 0.5): the files' cx, cy plus 0.5.
     pub intrinsics: Intrinsics,
     /// Raw depth units per metre.
     pub depth_units_per_m: f32,
@@ -153,6 +157,7 @@ impl RgbdSequence {
             }
         }
         let frames = colours.into_iter().zip(depths).zip(poses).map(|((colour, depth), world_from_camera)| FrameFiles { colour, depth, world_from_camera }).collect();
+        let intrinsics = opencv_to_gsnav(intrinsics);
         Ok(Self { root, layout: RgbdLayout::Open3dLog, intrinsics, depth_units_per_m: 1000.0, invalid_depth: None, frames })
     }
 
@@ -186,6 +191,7 @@ impl RgbdSequence {
             let m = values.get(index * 16..index * 16 + 16).ok_or(RgbdError::PoseCount { frames: index + 1, poses: values.len() / 16 })?;
             frames.push(FrameFiles { colour, depth, world_from_camera: pose(&traj, m)? });
         }
+        let intrinsics = opencv_to_gsnav(intrinsics);
         Ok(Self { root, layout: RgbdLayout::NiceSlam, intrinsics, depth_units_per_m: scale, invalid_depth: None, frames })
     }
 
@@ -211,7 +217,7 @@ impl RgbdSequence {
             return Err(RgbdError::UnknownLayout(root.display().to_string()));
         }
         let (w, h) = png_size(&frames[0].depth)?;
-        let intrinsics = Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5], width: w, height: h };
+        let intrinsics = opencv_to_gsnav(Intrinsics { fx: k[0], fy: k[4], cx: k[2], cy: k[5], width: w, height: h });
         Ok(Self { root, layout: RgbdLayout::SevenScenes, intrinsics, depth_units_per_m: 1000.0, invalid_depth: Some(65535), frames })
     }
 
@@ -237,6 +243,11 @@ impl RgbdSequence {
         let depth_m = raw.iter().map(|&d| if d == 0 || Some(d) == self.invalid_depth { 0.0 } else { f32::from(d) / self.depth_units_per_m }).collect();
         Ok(RgbdObservation { index: k, rgb, depth_m, intrinsics: self.intrinsics, world_from_camera: f.world_from_camera })
     }
+}
+
+/// From pixel centres at integers (OpenCV, these datasets) to pixel centres at +0.5 (gsnav).
+fn opencv_to_gsnav(k: Intrinsics) -> Intrinsics {
+    Intrinsics { cx: k.cx + 0.5, cy: k.cy + 0.5, ..k }
 }
 
 fn png_size(path: &Path) -> Result<(u32, u32), RgbdError> {

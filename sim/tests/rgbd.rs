@@ -41,7 +41,8 @@ fn icl_livingroom_reads_as_an_open3d_log_sequence() {
     let seq = RgbdSequence::open(root.join("rgbd/icl_livingroom1")).unwrap();
     assert_eq!(seq.layout, RgbdLayout::Open3dLog);
     assert_eq!(seq.len(), 211);
-    assert_eq!((seq.intrinsics.fx, seq.intrinsics.cx, seq.intrinsics.width), (525.0, 319.5, 640));
+    // The file's cx = 319.5 (OpenCV pixel centres) is 320.0 in gsnav's convention.
+    assert_eq!((seq.intrinsics.fx, seq.intrinsics.cx, seq.intrinsics.width), (525.0, 320.0, 640));
     let (a, b) = (seq.load(0).unwrap(), seq.load(5).unwrap());
     assert!(a.world_from_camera.translation.vector.norm() < 1e-6, "first pose is identity");
     let (err, n) = reprojection_median_error(&a, &b);
@@ -55,7 +56,7 @@ fn open3d_rgbd_folder_reads_with_its_camera_json() {
     let seq = RgbdSequence::open(root.join("rgbd/open3d_rgbd")).unwrap();
     assert_eq!(seq.layout, RgbdLayout::Open3dLog);
     assert_eq!(seq.len(), 5);
-    assert_eq!((seq.intrinsics.fx, seq.intrinsics.fy, seq.intrinsics.cx, seq.intrinsics.cy), (525.0, 525.0, 319.5, 239.5));
+    assert_eq!((seq.intrinsics.fx, seq.intrinsics.fy, seq.intrinsics.cx, seq.intrinsics.cy), (525.0, 525.0, 320.0, 240.0));
     let f = seq.load(0).unwrap();
     let valid = f.depth_m.iter().filter(|d| **d > 0.0).count();
     assert!(valid > 100_000, "{valid} valid depth pixels");
@@ -81,7 +82,7 @@ fn replica_office_reads_as_nice_slam_with_its_depth_scale() {
 fn seven_scenes_and_3dmatch_read_per_frame_poses() {
     let Some(root) = data::data_dir_or_skip("RGB-D readers") else { return };
     let heads = RgbdSequence::open(root.join("rgbd/sevenscenes_heads20")).unwrap();
-    assert_eq!((heads.layout, heads.len(), heads.intrinsics.fx, heads.intrinsics.cx), (RgbdLayout::SevenScenes, 20, 585.0, 320.0));
+    assert_eq!((heads.layout, heads.len(), heads.intrinsics.fx, heads.intrinsics.cx), (RgbdLayout::SevenScenes, 20, 585.0, 320.5));
     let f = heads.load(0).unwrap();
     assert!(f.depth_m.iter().all(|d| *d < 60.0), "65535 (invalid) must read as 0, not 65.5 m");
     let (err, n) = reprojection_median_error(&heads.load(0).unwrap(), &heads.load(1).unwrap());
