@@ -17,11 +17,15 @@
 pub mod active;
 pub mod dbscan;
 pub mod edt;
+pub mod exploration;
 pub mod fmm;
+pub mod frontiers;
 pub mod grid;
+pub mod local_planner;
 pub mod mapping;
 pub mod morphology;
 pub mod npy;
+pub mod trajectory;
 pub mod watershed;
 
 pub use grid::{Grid, GridError};

@@ -1,0 +1,226 @@
+//! The exploration map (paper appendix B): a top-down opacity render of the Gaussian map with
+//! floor and ceiling removed by height relative to the agent, split into obstacles, traversable
+//! floor and unknown cells.
+//!
+//! Frame: the world is Y up. The map is a [`Grid`] whose columns grow with world `x` and rows
+//! with world `z`, so grid `(x, y)` in metres is world `(x, z)` and the grid drawn as an image
+//! (row 0 at the top) is the scene seen from above, not mirrored. Turning left (counterclockwise
+//! seen from above) therefore *decreases* the grid angle `atan2(d_row, d_col)`; see
+//! [`heading_in_map_rad`].
+//!
+//! Two top-down orthographic renders at one pixel per cell (`OrthographicCamera::top_down`
+//! draws only Gaussians whose mean height lies in its band):
+//! - floor band: heights in `floor_band_m` relative to the agent's feet; its opacity says where
+//!   floor has been observed;
+//! - obstacle band: heights in `obstacle_band_m` relative to the feet (above the floor, below
+//!   the ceiling); its opacity says where something stands.
+//!
+//! Reading of appendix B (REFERENCE section 1): the paper's sentence "regions with opacity
+//! values below tau are regarded as obstacles" reads inverted once floor and ceiling are gone,
+//! since high top-down opacity is where things stand. gsnav's default
+//! ([`ObstacleRule::OpacityAtLeastTau`]): obstacle = obstacle-band opacity >= tau;
+//! traversable = floor-band opacity >= tau and not obstacle; unknown otherwise. The literal
+//! reading is [`ObstacleRule::LiteralBelowTau`] (obstacle = obstacle-band opacity < tau).
+
+use gsnav_renderer::camera::{CameraError, OrthographicCamera};
+use gsnav_renderer::raster::{RenderError, RenderOptions, render};
+use gsnav_renderer::{Camera, GaussianSet};
+use nalgebra::{Point3, Unit, Vector3};
+use thiserror::Error;
+
+use crate::grid::{Grid, GridError};
+
+/// How the obstacle-band opacity becomes obstacles (see the module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ObstacleRule {
+    /// gsnav's reading: obstacle where the obstacle-band opacity is >= tau.
+    #[default]
+    OpacityAtLeastTau,
+    /// The paper's sentence taken literally: obstacle where the obstacle-band opacity is < tau.
+    LiteralBelowTau,
+}
+
+/// Parameters of the exploration map. Heights are metres relative to the agent's feet.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExplorationConfig {
+    /// Map cell size (paper / L3MVN: 5 cm).
+    pub cell_size_m: f64,
+    /// Opacity threshold tau (paper: 0.3).
+    pub opacity_threshold: f32,
+    /// Gaussians with mean height in this band are floor (default: -0.15 .. 0.10 m).
+    pub floor_band_m: (f32, f32),
+    /// Gaussians with mean height in this band are obstacles; above it is ceiling, which is
+    /// dropped (default: 0.10 .. 1.50 m; the agent is 0.88 m tall).
+    pub obstacle_band_m: (f32, f32),
+    pub obstacle_rule: ObstacleRule,
+}
+
+impl Default for ExplorationConfig {
+    fn default() -> Self {
+        Self {
+            cell_size_m: 0.05,
+            opacity_threshold: 0.3,
+            floor_band_m: (-0.15, 0.10),
+            obstacle_band_m: (0.10, 1.50),
+            obstacle_rule: ObstacleRule::default(),
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum ExplorationError {
+    #[error("exploration config field {field} is invalid: {why}")]
+    Config { field: &'static str, why: String },
+    #[error("map extent is invalid: {0}")]
+    Extent(String),
+    #[error("agent feet height must be finite, got {0} m")]
+    AgentHeight(f32),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
+    #[error(transparent)]
+    Render(#[from] RenderError),
+    #[error(transparent)]
+    Grid(#[from] GridError),
+}
+
+impl ExplorationConfig {
+    /// Checks every field; the error names the first bad one.
+    pub fn validate(&self) -> Result<(), ExplorationError> {
+        let bad = |field: &'static str, why: String| Err(ExplorationError::Config { field, why });
+        if !(self.cell_size_m > 0.0 && self.cell_size_m.is_finite()) {
+            return bad("cell_size_m", format!("{} must be positive and finite", self.cell_size_m));
+        }
+        if !(self.opacity_threshold > 0.0 && self.opacity_threshold < 1.0) {
+            return bad("opacity_threshold", format!("{} must lie in (0, 1)", self.opacity_threshold));
+        }
+        for (field, (lo, hi)) in [("floor_band_m", self.floor_band_m), ("obstacle_band_m", self.obstacle_band_m)] {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return bad(field, format!("({lo}, {hi}) must be finite with min < max"));
+            }
+        }
+        if self.obstacle_band_m.0 < self.floor_band_m.1 {
+            return bad("obstacle_band_m", format!("starts at {} m, inside the floor band ending at {} m", self.obstacle_band_m.0, self.floor_band_m.1));
+        }
+        Ok(())
+    }
+}
+
+/// Where the map lies: world `(x, z)` of the outer corner of cell `(0, 0)` and its size in
+/// cells (the cell size comes from [`ExplorationConfig::cell_size_m`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MapExtent {
+    pub origin_xz_m: [f64; 2],
+    pub width_cells: usize,
+    pub height_cells: usize,
+}
+
+impl MapExtent {
+    /// A square map of `size_m` on a side centred on world `(x, z)` = `centre_xz_m`.
+    #[must_use]
+    pub fn centred(centre_xz_m: [f64; 2], size_m: f64, cell_size_m: f64) -> Self {
+        let cells = (size_m / cell_size_m).round().max(1.0) as usize;
+        let half = cells as f64 * cell_size_m / 2.0;
+        Self { origin_xz_m: [centre_xz_m[0] - half, centre_xz_m[1] - half], width_cells: cells, height_cells: cells }
+    }
+}
+
+/// Which of the three classes a cell is in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CellClass {
+    Unknown,
+    Traversable,
+    Obstacle,
+}
+
+/// The exploration map and the renders it came from, all on the same grid.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExplorationMap {
+    /// Top-down opacity of the floor band.
+    pub floor_opacity: Grid<f32>,
+    /// Top-down opacity of the obstacle band (floor and ceiling removed).
+    pub obstacle_opacity: Grid<f32>,
+    pub obstacles: Grid<bool>,
+    /// Observed floor that is not an obstacle.
+    pub traversable: Grid<bool>,
+}
+
+impl ExplorationMap {
+    /// Observed cells: obstacle or traversable.
+    #[must_use]
+    pub fn explored(&self) -> Grid<bool> {
+        let cells = self.obstacles.as_slice().iter().zip(self.traversable.as_slice()).map(|(&o, &t)| o || t).collect();
+        self.obstacles.with_cells(cells)
+    }
+
+    /// Per-cell class, for viewers.
+    #[must_use]
+    pub fn classes(&self) -> Grid<CellClass> {
+        let cells = self
+            .obstacles
+            .as_slice()
+            .iter()
+            .zip(self.traversable.as_slice())
+            .map(|(&o, &t)| if o {
+                CellClass::Obstacle
+            } else if t {
+                CellClass::Traversable
+            } else {
+                CellClass::Unknown
+            })
+            .collect();
+        self.obstacles.with_cells(cells)
+    }
+}
+
+/// The grid angle `atan2(d_row, d_col)` of a world floor direction `(x, z)`.
+#[must_use]
+pub fn heading_in_map_rad(forward_xz: [f64; 2]) -> f64 {
+    forward_xz[1].atan2(forward_xz[0])
+}
+
+/// Renders the exploration map of `gaussians` over `extent`, with the agent's feet at world
+/// height `agent_feet_y_m` (floor and ceiling are found relative to it).
+pub fn build_exploration_map(gaussians: &GaussianSet, agent_feet_y_m: f32, extent: &MapExtent, config: &ExplorationConfig) -> Result<ExplorationMap, ExplorationError> {
+    config.validate()?;
+    if !agent_feet_y_m.is_finite() {
+        return Err(ExplorationError::AgentHeight(agent_feet_y_m));
+    }
+    let (w, h) = (extent.width_cells, extent.height_cells);
+    if w == 0 || h == 0 || w > u32::MAX as usize || h > u32::MAX as usize {
+        return Err(ExplorationError::Extent(format!("{w} x {h} cells")));
+    }
+    let cell = config.cell_size_m;
+    let centre = Point3::new(
+        (extent.origin_xz_m[0] + w as f64 * cell / 2.0) as f32,
+        agent_feet_y_m,
+        (extent.origin_xz_m[1] + h as f64 * cell / 2.0) as f32,
+    );
+    if !(centre.x.is_finite() && centre.z.is_finite()) {
+        return Err(ExplorationError::Extent(format!("origin {:?} is not finite", extent.origin_xz_m)));
+    }
+    let up = Unit::new_normalize(Vector3::y());
+    let image_down = Vector3::z();
+    let options = RenderOptions { background: [0.0; 3], ..RenderOptions::default() };
+    let band_render = |band: (f32, f32)| -> Result<Vec<f32>, ExplorationError> {
+        let camera = OrthographicCamera::top_down(&centre, &up, &image_down, w as u32, h as u32, cell as f32, (agent_feet_y_m + band.0, agent_feet_y_m + band.1))?;
+        Ok(render(gaussians, &Camera::Orthographic(camera), &options)?.opacity)
+    };
+    let floor = band_render(config.floor_band_m)?;
+    let obstacle = band_render(config.obstacle_band_m)?;
+    let template = Grid::new(w, h, cell, false)?.with_origin_m(extent.origin_xz_m)?;
+    let tau = config.opacity_threshold;
+    let obstacles: Vec<bool> = obstacle
+        .iter()
+        .map(|&o| match config.obstacle_rule {
+            ObstacleRule::OpacityAtLeastTau => o >= tau,
+            ObstacleRule::LiteralBelowTau => o < tau,
+        })
+        .collect();
+    let traversable = floor.iter().zip(&obstacles).map(|(&f, &o)| f >= tau && !o).collect();
+    Ok(ExplorationMap {
+        floor_opacity: template.with_cells(floor),
+        obstacle_opacity: template.with_cells(obstacle),
+        obstacles: template.with_cells(obstacles),
+        traversable: template.with_cells(traversable),
+    })
+}

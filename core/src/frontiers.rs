@@ -1,0 +1,413 @@
+//! Frontiers of the exploration map following L3MVN (REFERENCE section 3), refined into observed
+//! free space by Chebyshev distance (paper 3.1.3), and clustered by the paper's watershed over
+//! the distance field of the explored free map.
+//!
+//! Extraction ([`extract_frontiers`]), step for step as REFERENCE section 3 lists L3MVN's:
+//! 1. dilate the obstacles with a 3 x 3 square;
+//! 2. explored = the explored map (> 0.1 in L3MVN's float map; here the explored cells);
+//! 3. close it with a 5 x 5 square (OpenCV's border rule: outside counts as unset for the
+//!    dilation and as set for the erosion, so closing never eats in from the map edge);
+//! 4. take the outline of its largest 8-connected region (`cv2.findContours(RETR_EXTERNAL)` +
+//!    `drawContours(thickness=1)`): cells of the region with a 4-neighbour outside the grid or
+//!    in the background that is 4-connected to the outside (holes do not count). The largest
+//!    region is the one with most cells (OpenCV ranks by contour polygon area; the two agree
+//!    except for regions of nearly equal size);
+//! 5. remove the dilated obstacle cells; 6. clear a 2-cell border;
+//! 7. group the rest into 8-connected pieces and keep pieces of more than 4 cells whose FMM
+//!    distance from the agent (the smallest over the piece's cells, marched through cells that
+//!    are not dilated obstacles) lies in 0.5 .. 5 m.
+//!
+//! Refinement: every kept frontier cell that is not observed free (traversable) moves to the
+//! nearest traversable cell by Chebyshev distance (ties: smallest Euclidean distance, then
+//! row-major order), searched up to `refine_radius_cells`; a cell with none is dropped.
+//!
+//! Clustering ([`cluster_frontiers`]): the exact EDT of the traversable map (distance to the
+//! nearest non-traversable cell); seeds = traversable cells whose distance is at least
+//! `seed_min_clearance_cells` and is the maximum of the `(2 k + 1)^2` window around them
+//! (`k = seed_window_cells`, as `skimage.feature.peak_local_max(min_distance=k)` but keeping
+//! plateaus), 8-connected seed cells forming one marker; marker watershed of `-EDT` restricted to
+//! the traversable map; frontier points grouped by the region they lie in; each group's centroid
+//! is the cluster's position and the group's point nearest to it its representative frontier
+//! (a point that lies in observed free space). Points in no region (a free pocket without a
+//! seed) form one cluster per frontier piece.
+
+use thiserror::Error;
+
+use crate::edt::distance_transform_cells;
+use crate::fmm::{FmmError, distance_from_sources};
+use crate::grid::{Grid, GridError};
+use crate::watershed::{Connectivity, WatershedError, watershed};
+
+/// A cell as `(row, col)`.
+pub type Cell = (usize, usize);
+
+/// Parameters of frontier extraction and refinement (L3MVN / paper defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FrontierConfig {
+    /// Half-size of the square that dilates obstacles (L3MVN: 1, a 3 x 3 square).
+    pub obstacle_dilation_half_cells: usize,
+    /// Half-size of the closing square (L3MVN: 2, a 5 x 5 square).
+    pub closing_half_cells: usize,
+    /// Cleared border width (L3MVN: 2).
+    pub border_cells: usize,
+    /// Pieces need more than this many cells (L3MVN: 4).
+    pub min_piece_cells: usize,
+    /// Kept pieces lie this far from the agent by FMM distance (L3MVN: 0.5 .. 5 m).
+    pub distance_range_m: (f64, f64),
+    /// Chebyshev search radius of the refinement into observed free space (cells).
+    pub refine_radius_cells: usize,
+}
+
+impl Default for FrontierConfig {
+    fn default() -> Self {
+        Self { obstacle_dilation_half_cells: 1, closing_half_cells: 2, border_cells: 2, min_piece_cells: 4, distance_range_m: (0.5, 5.0), refine_radius_cells: 5 }
+    }
+}
+
+/// Parameters of frontier clustering.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ClusterConfig {
+    /// Seeds are maxima of the EDT over a window of `2 k + 1` cells (k = this; 10 = 0.5 m).
+    pub seed_window_cells: usize,
+    /// Seeds need at least this clearance (cells).
+    pub seed_min_clearance_cells: f64,
+}
+
+impl Default for ClusterConfig {
+    fn default() -> Self {
+        Self { seed_window_cells: 10, seed_min_clearance_cells: 2.0 }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum FrontierError {
+    #[error("frontier config field {field} is invalid: {why}")]
+    Config { field: &'static str, why: String },
+    #[error("agent cell ({row}, {col}) lies outside the {width} x {height} map")]
+    AgentOutside { row: usize, col: usize, width: usize, height: usize },
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    #[error(transparent)]
+    Fmm(#[from] FmmError),
+    #[error(transparent)]
+    Watershed(#[from] WatershedError),
+}
+
+impl FrontierConfig {
+    pub fn validate(&self) -> Result<(), FrontierError> {
+        let (lo, hi) = self.distance_range_m;
+        if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
+            return Err(FrontierError::Config { field: "distance_range_m", why: format!("({lo}, {hi}) must be finite with 0 <= min <= max") });
+        }
+        Ok(())
+    }
+}
+
+impl ClusterConfig {
+    pub fn validate(&self) -> Result<(), FrontierError> {
+        if !(self.seed_min_clearance_cells.is_finite() && self.seed_min_clearance_cells > 0.0) {
+            return Err(FrontierError::Config { field: "seed_min_clearance_cells", why: format!("{} must be positive and finite", self.seed_min_clearance_cells) });
+        }
+        Ok(())
+    }
+}
+
+/// One kept frontier piece.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierPiece {
+    /// The piece's cells before refinement, row-major order.
+    pub cells: Vec<Cell>,
+    /// Its refined points (observed free cells), row-major order, without repeats.
+    pub points: Vec<Cell>,
+    /// Smallest FMM distance from the agent over its cells (metres).
+    pub distance_m: f64,
+}
+
+/// What [`extract_frontiers`] found, with its intermediate grids for viewers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Frontiers {
+    /// The outline of the largest closed explored region, obstacles and border removed (step 6).
+    pub candidates: Grid<bool>,
+    /// FMM distance from the agent in metres (`f64::INFINITY` where not reached).
+    pub agent_distance_m: Grid<f64>,
+    pub pieces: Vec<FrontierPiece>,
+    /// Every piece's refined points, row-major order, without repeats.
+    pub points: Vec<Cell>,
+}
+
+/// Square dilation (`outside = false`) or erosion (`outside = true`) with a `(2 r + 1)^2`
+/// square, separably.
+fn square_filter(grid: &Grid<bool>, r: usize, erode: bool) -> Grid<bool> {
+    if r == 0 {
+        return grid.clone();
+    }
+    let (w, h) = (grid.width(), grid.height());
+    let src = grid.as_slice();
+    let pick = |a: bool, b: bool| if erode { a && b } else { a || b };
+    let mut rows = vec![erode; w * h];
+    for row in 0..h {
+        for col in 0..w {
+            let (lo, hi) = (col.saturating_sub(r), (col + r).min(w - 1));
+            rows[row * w + col] = src[row * w + lo..=row * w + hi].iter().fold(erode, |acc, &v| pick(acc, v));
+        }
+    }
+    let mut out = vec![erode; w * h];
+    for row in 0..h {
+        let (lo, hi) = (row.saturating_sub(r), (row + r).min(h - 1));
+        for col in 0..w {
+            out[row * w + col] = (lo..=hi).fold(erode, |acc, rr| pick(acc, rows[rr * w + col]));
+        }
+    }
+    grid.with_cells(out)
+}
+
+const N8: [(isize, isize); 8] = [(-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1)];
+const N4: [(isize, isize); 4] = [(-1, 0), (0, -1), (0, 1), (1, 0)];
+
+fn neighbour(w: usize, h: usize, row: usize, col: usize, d: (isize, isize)) -> Option<usize> {
+    let (r, c) = (row as isize + d.0, col as isize + d.1);
+    (r >= 0 && c >= 0 && (r as usize) < h && (c as usize) < w).then(|| r as usize * w + c as usize)
+}
+
+/// 8-connected components of the set cells: per-cell label (0 = unset, 1.. in row-major order
+/// of each component's first cell) and the components' cells (row-major within a component
+/// after sorting).
+fn components8(grid: &Grid<bool>) -> (Vec<u32>, Vec<Vec<usize>>) {
+    let (w, h) = (grid.width(), grid.height());
+    let set = grid.as_slice();
+    let mut label = vec![0_u32; set.len()];
+    let mut comps = Vec::new();
+    let mut stack = Vec::new();
+    for start in 0..set.len() {
+        if !set[start] || label[start] != 0 {
+            continue;
+        }
+        let id = comps.len() as u32 + 1;
+        label[start] = id;
+        stack.push(start);
+        let mut cells = Vec::new();
+        while let Some(k) = stack.pop() {
+            cells.push(k);
+            for d in N8 {
+                if let Some(n) = neighbour(w, h, k / w, k % w, d)
+                    && set[n]
+                    && label[n] == 0
+                {
+                    label[n] = id;
+                    stack.push(n);
+                }
+            }
+        }
+        cells.sort_unstable();
+        comps.push(cells);
+    }
+    (label, comps)
+}
+
+/// Step 4: the outer outline of the largest 8-connected region of `closed`.
+fn outline_of_largest(closed: &Grid<bool>) -> Grid<bool> {
+    let (w, h) = (closed.width(), closed.height());
+    let (_, comps) = components8(closed);
+    let mut out = closed.filled_like(false);
+    let Some(largest) = comps.iter().enumerate().max_by(|a, b| a.1.len().cmp(&b.1.len()).then(b.0.cmp(&a.0))).map(|(_, c)| c) else {
+        return out;
+    };
+    let mut region = vec![false; w * h];
+    for &k in largest {
+        region[k] = true;
+    }
+    // Background 4-connected to the outside of the grid.
+    let mut outside = vec![false; w * h];
+    let mut stack: Vec<usize> = (0..w * h).filter(|&k| !region[k] && (k / w == 0 || k / w == h - 1 || k % w == 0 || k % w == w - 1)).collect();
+    for &k in &stack {
+        outside[k] = true;
+    }
+    while let Some(k) = stack.pop() {
+        for d in N4 {
+            if let Some(n) = neighbour(w, h, k / w, k % w, d)
+                && !region[n]
+                && !outside[n]
+            {
+                outside[n] = true;
+                stack.push(n);
+            }
+        }
+    }
+    let cells = out.as_mut_slice();
+    for &k in largest {
+        let (row, col) = (k / w, k % w);
+        cells[k] = N4.iter().any(|&d| neighbour(w, h, row, col, d).is_none_or(|n| outside[n]));
+    }
+    out
+}
+
+/// The nearest `free` cell to `(row, col)` by Chebyshev distance, up to `radius` (see the
+/// module docs for ties).
+fn refine(free: &Grid<bool>, row: usize, col: usize, radius: usize) -> Option<Cell> {
+    if free[(row, col)] {
+        return Some((row, col));
+    }
+    let (w, h) = (free.width() as isize, free.height() as isize);
+    for r in 1..=radius as isize {
+        let mut best: Option<(isize, Cell)> = None;
+        for dr in -r..=r {
+            for dc in -r..=r {
+                if dr.abs() != r && dc.abs() != r {
+                    continue;
+                }
+                let (rr, cc) = (row as isize + dr, col as isize + dc);
+                if rr < 0 || cc < 0 || rr >= h || cc >= w || !free[(rr as usize, cc as usize)] {
+                    continue;
+                }
+                let d2 = dr * dr + dc * dc;
+                if best.is_none_or(|(b, _)| d2 < b) {
+                    best = Some((d2, (rr as usize, cc as usize)));
+                }
+            }
+        }
+        if let Some((_, cell)) = best {
+            return Some(cell);
+        }
+    }
+    None
+}
+
+/// L3MVN frontiers of an exploration map (see the module docs): `obstacles`, `explored`
+/// (observed cells) and `traversable` (observed free cells) on one grid, the agent at cell
+/// `agent`.
+pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversable: &Grid<bool>, agent: Cell, config: &FrontierConfig) -> Result<Frontiers, FrontierError> {
+    config.validate()?;
+    obstacles.check_same_shape(explored, "explored")?;
+    obstacles.check_same_shape(traversable, "traversable")?;
+    let (w, h) = (obstacles.width(), obstacles.height());
+    if agent.0 >= h || agent.1 >= w {
+        return Err(FrontierError::AgentOutside { row: agent.0, col: agent.1, width: w, height: h });
+    }
+    let dilated = square_filter(obstacles, config.obstacle_dilation_half_cells, false);
+    let closed = square_filter(&square_filter(explored, config.closing_half_cells, false), config.closing_half_cells, true);
+    let mut candidates = outline_of_largest(&closed);
+    let b = config.border_cells;
+    for (k, c) in candidates.as_mut_slice().iter_mut().enumerate() {
+        let (row, col) = (k / w, k % w);
+        if dilated.as_slice()[k] || row < b || col < b || row + b >= h || col + b >= w {
+            *c = false;
+        }
+    }
+    let mut sources = obstacles.filled_like(false);
+    sources[agent] = true;
+    let agent_distance_m = distance_from_sources(&dilated.map(|&o| !o), &sources)?;
+    let (_, comps) = components8(&candidates);
+    let mut taken = obstacles.filled_like(false);
+    let mut pieces = Vec::new();
+    let mut points = Vec::new();
+    for comp in comps {
+        if comp.len() <= config.min_piece_cells {
+            continue;
+        }
+        let distance_m = comp.iter().map(|&k| agent_distance_m.as_slice()[k]).fold(f64::INFINITY, f64::min);
+        if !(distance_m >= config.distance_range_m.0 && distance_m <= config.distance_range_m.1) {
+            continue;
+        }
+        let cells: Vec<Cell> = comp.iter().map(|&k| (k / w, k % w)).collect();
+        let mut piece_points: Vec<Cell> = cells.iter().filter_map(|&(r, c)| refine(traversable, r, c, config.refine_radius_cells)).collect();
+        piece_points.sort_unstable();
+        piece_points.dedup();
+        for &p in &piece_points {
+            if !taken[p] {
+                taken[p] = true;
+                points.push(p);
+            }
+        }
+        pieces.push(FrontierPiece { cells, points: piece_points, distance_m });
+    }
+    points.sort_unstable();
+    Ok(Frontiers { candidates, agent_distance_m, pieces, points })
+}
+
+/// One cluster of frontier points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierCluster {
+    /// Watershed region label (> 0), or `-(piece index + 1)` for points in no region.
+    pub label: i32,
+    /// Its frontier points, row-major order.
+    pub points: Vec<Cell>,
+    /// Mean `(row, col)` of the points, in (fractional) cell indices.
+    pub centroid_cell: [f64; 2],
+    /// The point nearest to the centroid: the representative frontier.
+    pub representative: Cell,
+}
+
+/// The clustering and its intermediate grids.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrontierClustering {
+    /// EDT of the traversable map, in cells.
+    pub distance_cells: Grid<f64>,
+    /// Seed markers (0: none).
+    pub seeds: Grid<i32>,
+    /// Watershed regions (0: outside the traversable map or not reached).
+    pub regions: Grid<i32>,
+    /// Clusters ordered by label (regions first, then unlabelled pieces).
+    pub clusters: Vec<FrontierCluster>,
+}
+
+/// Local maxima of the EDT as seed markers (see the module docs).
+fn seed_markers(distance: &Grid<f64>, free: &Grid<bool>, config: &ClusterConfig) -> Grid<i32> {
+    let (w, h) = (distance.width(), distance.height());
+    let d = distance.as_slice();
+    let k = config.seed_window_cells;
+    // Separable window maximum.
+    let mut row_max = vec![f64::NEG_INFINITY; w * h];
+    for row in 0..h {
+        for col in 0..w {
+            let (lo, hi) = (col.saturating_sub(k), (col + k).min(w - 1));
+            row_max[row * w + col] = d[row * w + lo..=row * w + hi].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        }
+    }
+    let mut is_seed = free.filled_like(false);
+    for row in 0..h {
+        let (lo, hi) = (row.saturating_sub(k), (row + k).min(h - 1));
+        for col in 0..w {
+            let i = row * w + col;
+            if !free.as_slice()[i] || !(d[i] >= config.seed_min_clearance_cells) {
+                continue;
+            }
+            let m = (lo..=hi).map(|rr| row_max[rr * w + col]).fold(f64::NEG_INFINITY, f64::max);
+            is_seed.as_mut_slice()[i] = d[i] >= m;
+        }
+    }
+    let (label, _) = components8(&is_seed);
+    free.with_cells(label.into_iter().map(|l| l as i32).collect())
+}
+
+/// Clusters frontier `pieces` (from [`extract_frontiers`]) over the `traversable` map.
+pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], config: &ClusterConfig) -> Result<FrontierClustering, FrontierError> {
+    config.validate()?;
+    let distance_cells = distance_transform_cells(traversable);
+    // A map without any non-traversable cell has infinite EDT; clamp for the watershed.
+    let finite_max = (traversable.width() + traversable.height()) as f64;
+    let image = distance_cells.map(|&d| -d.min(finite_max));
+    let seeds = seed_markers(&distance_cells, traversable, config);
+    let regions = watershed(&image, &seeds, Some(traversable), Connectivity::Four)?;
+    let mut groups: std::collections::BTreeMap<i32, Vec<Cell>> = std::collections::BTreeMap::new();
+    for (index, piece) in pieces.iter().enumerate() {
+        for &p in &piece.points {
+            let label = regions.get(p.0, p.1).copied().unwrap_or(0);
+            let key = if label > 0 { label } else { -(index as i32 + 1) };
+            groups.entry(key).or_default().push(p);
+        }
+    }
+    let mut clusters: Vec<FrontierCluster> = groups
+        .into_iter()
+        .filter_map(|(label, mut points)| {
+            points.sort_unstable();
+            points.dedup();
+            let n = points.len() as f64;
+            let centroid_cell = [points.iter().map(|p| p.0 as f64).sum::<f64>() / n, points.iter().map(|p| p.1 as f64).sum::<f64>() / n];
+            let d2 = |p: &Cell| (p.0 as f64 - centroid_cell[0]).powi(2) + (p.1 as f64 - centroid_cell[1]).powi(2);
+            let representative = *points.iter().min_by(|a, b| d2(a).total_cmp(&d2(b)))?;
+            Some(FrontierCluster { label, points, centroid_cell, representative })
+        })
+        .collect();
+    clusters.sort_by_key(|c| (c.label < 0, c.label.abs()));
+    Ok(FrontierClustering { distance_cells, seeds, regions, clusters })
+}

@@ -1,0 +1,300 @@
+//! The L3MVN / SemExp-style FMM local planner (REFERENCE section 3): from an obstacle map, a
+//! goal map and the agent pose to one discrete action.
+//!
+//! Per call:
+//! 1. collision marking: when the previous action was [`Action::Forward`] and the agent moved
+//!    less than `collision_threshold_m`, cells ahead of the previous pose are marked blocked
+//!    (SemExp's rule: `collision_length_cells` rows starting `collision_buffer_cells` ahead, a
+//!    band `width` cells wide across the heading; `width` starts at 1 and grows by 2 per
+//!    consecutive collision without any motion, up to `collision_max_width_cells`);
+//! 2. traversable = not (obstacles or blocked cells dilated by a disk of
+//!    `obstacle_dilation_cells`), with the agent's 3 x 3 cells forced traversable (SemExp);
+//!    goal = goal dilated by a disk of `goal_dilation_cells`; distance = second-order FMM in
+//!    cells from the goal through traversable cells, unreached cells = max + 1 (as
+//!    [`crate::fmm::planner_distance_cells`]);
+//! 3. stop when the distance at the agent's cell is below `stop_distance_cells` (SemExp:
+//!    25 cm = 5 cells);
+//! 4. short-term goal = the cell of smallest distance among the agent's cell and the ring of
+//!    cells whose centres lie at `(ring - 1, ring]` cells from the agent (SemExp's `get_mask`;
+//!    cells off the map count as the maximum; ties keep the agent's cell, then the first ring
+//!    cell in row-major order; when the agent's cell wins, the agent turns left);
+//! 5. heading error = angle to the short-term goal minus the heading; turn when its size
+//!    exceeds half of `turn_angle_deg`, else forward.
+//!
+//! Frame: positions are grid-world metres (`Grid::cell_at_m`: `x` along columns, `y` along
+//! rows); headings are the grid angle `atan2(d_row, d_col)`. For a grid drawn with row 0 at the
+//! top that is a top-down view seen from above and not mirrored (the exploration map is one),
+//! turning left (counterclockwise seen from above) decreases the grid angle, so a positive heading
+//! error (goal at a larger grid angle) means [`Action::TurnRight`].
+
+use thiserror::Error;
+
+use crate::fmm::{FmmError, distance_from_sources};
+use crate::frontiers::Cell;
+use crate::grid::{Grid, GridError};
+use crate::morphology::dilate_disk;
+
+/// The agent's discrete actions (core's own; environments map them to theirs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Action {
+    Stop,
+    Forward,
+    TurnLeft,
+    TurnRight,
+    LookUp,
+    LookDown,
+}
+
+/// Local planner parameters (L3MVN / SemExp defaults at 5 cm cells).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LocalPlannerConfig {
+    /// Obstacles grow by a disk of this radius (L3MVN: 3 cells).
+    pub obstacle_dilation_cells: usize,
+    /// The goal grows by a disk of this radius (L3MVN: 10 cells).
+    pub goal_dilation_cells: usize,
+    /// Radius of the short-term goal ring (L3MVN: 5 cells = 25 cm).
+    pub step_ring_cells: f64,
+    /// The agent's turn angle (paper and Habitat: 30 deg).
+    pub turn_angle_deg: f64,
+    /// A forward step that moves less than this is a collision (10 cm).
+    pub collision_threshold_m: f64,
+    /// Blocked cells start this many cells ahead of the agent (SemExp: 4).
+    pub collision_buffer_cells: usize,
+    /// Rows of blocked cells marked per collision (SemExp: 2).
+    pub collision_length_cells: usize,
+    /// Largest width of the blocked band (SemExp: 5).
+    pub collision_max_width_cells: usize,
+    /// Stop when the distance to the dilated goal is below this (SemExp: 5 cells = 25 cm).
+    pub stop_distance_cells: f64,
+}
+
+impl Default for LocalPlannerConfig {
+    fn default() -> Self {
+        Self {
+            obstacle_dilation_cells: 3,
+            goal_dilation_cells: 10,
+            step_ring_cells: 5.0,
+            turn_angle_deg: 30.0,
+            collision_threshold_m: 0.10,
+            collision_buffer_cells: 4,
+            collision_length_cells: 2,
+            collision_max_width_cells: 5,
+            stop_distance_cells: 5.0,
+        }
+    }
+}
+
+#[derive(Debug, Error)]
+pub enum PlannerError {
+    #[error("local planner config field {field} is invalid: {why}")]
+    Config { field: &'static str, why: String },
+    #[error("agent position ({x}, {y}) m is outside the map or not finite")]
+    AgentOutside { x: f64, y: f64 },
+    #[error("heading {0} rad is not finite")]
+    BadHeading(f64),
+    #[error("the goal map has no goal cell")]
+    NoGoal,
+    #[error("map geometry changed between calls (call reset() for a new map)")]
+    MapChanged,
+    #[error(transparent)]
+    Grid(#[from] GridError),
+    #[error(transparent)]
+    Fmm(#[from] FmmError),
+}
+
+impl LocalPlannerConfig {
+    pub fn validate(&self) -> Result<(), PlannerError> {
+        let bad = |field: &'static str, why: String| Err(PlannerError::Config { field, why });
+        for (field, v) in [("step_ring_cells", self.step_ring_cells), ("turn_angle_deg", self.turn_angle_deg), ("collision_threshold_m", self.collision_threshold_m), ("stop_distance_cells", self.stop_distance_cells)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(field, format!("{v} must be finite and >= 0"));
+            }
+        }
+        if self.step_ring_cells < 1.0 {
+            return bad("step_ring_cells", format!("{} must be at least 1", self.step_ring_cells));
+        }
+        if !(self.turn_angle_deg > 0.0 && self.turn_angle_deg <= 180.0) {
+            return bad("turn_angle_deg", format!("{} must lie in (0, 180]", self.turn_angle_deg));
+        }
+        if self.collision_max_width_cells == 0 {
+            return bad("collision_max_width_cells", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
+/// One planning step's decision and what led to it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlanStep {
+    pub action: Action,
+    pub short_term_goal: Cell,
+    /// Heading error toward the short-term goal (rad, in (-pi, pi]); 0 when stopping.
+    pub heading_error_rad: f64,
+    /// The FMM distance field (cells).
+    pub distance_cells: Grid<f64>,
+    /// Whether this call marked a collision.
+    pub collision_marked: bool,
+}
+
+/// The local planner with its memory: blocked cells and the previous pose and action.
+#[derive(Debug, Clone)]
+pub struct LocalPlanner {
+    config: LocalPlannerConfig,
+    blocked: Option<Grid<bool>>,
+    last: Option<([f64; 2], f64, Action)>,
+    collision_width_cells: usize,
+}
+
+fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = a.rem_euclid(t);
+    if r > std::f64::consts::PI { r - t } else { r }
+}
+
+impl LocalPlanner {
+    pub fn new(config: LocalPlannerConfig) -> Result<Self, PlannerError> {
+        config.validate()?;
+        Ok(Self { config, blocked: None, last: None, collision_width_cells: 1 })
+    }
+
+    #[must_use]
+    pub fn config(&self) -> &LocalPlannerConfig {
+        &self.config
+    }
+
+    /// Cells marked blocked by collisions so far (`None` before the first call).
+    #[must_use]
+    pub fn blocked(&self) -> Option<&Grid<bool>> {
+        self.blocked.as_ref()
+    }
+
+    /// Forgets blocked cells and the previous step (a new episode or map).
+    pub fn reset(&mut self) {
+        self.blocked = None;
+        self.last = None;
+        self.collision_width_cells = 1;
+    }
+
+    fn mark_collision(&mut self, blocked: &mut Grid<bool>, from_m: [f64; 2], heading_rad: f64, moved_m: f64) {
+        let cell = blocked.cell_size_m();
+        if moved_m < 0.05 {
+            self.collision_width_cells = (self.collision_width_cells + 2).min(self.config.collision_max_width_cells);
+        } else {
+            self.collision_width_cells = 1;
+        }
+        let width = self.collision_width_cells;
+        let (c, s) = (heading_rad.cos(), heading_rad.sin());
+        for i in 0..self.config.collision_length_cells {
+            for j in 0..width {
+                let along = (i + self.config.collision_buffer_cells) as f64;
+                let across = j as f64 - (width / 2) as f64;
+                // Along the heading (c, s) and across it (-s, c), in grid (x, y).
+                let p = [from_m[0] + cell * (along * c - across * s), from_m[1] + cell * (along * s + across * c)];
+                if let Some(rc) = blocked.cell_at_m(p) {
+                    blocked[rc] = true;
+                }
+            }
+        }
+    }
+
+    /// One step toward `goal` (set cells) on `obstacles`, the agent at grid-world `agent_m`
+    /// heading `heading_rad` (grid angle). See the module docs.
+    pub fn plan(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64) -> Result<PlanStep, PlannerError> {
+        obstacles.check_same_shape(goal, "goal")?;
+        if !heading_rad.is_finite() {
+            return Err(PlannerError::BadHeading(heading_rad));
+        }
+        let agent = obstacles.cell_at_m(agent_m).ok_or(PlannerError::AgentOutside { x: agent_m[0], y: agent_m[1] })?;
+        if !goal.as_slice().iter().any(|&g| g) {
+            return Err(PlannerError::NoGoal);
+        }
+        let mut blocked = match self.blocked.take() {
+            Some(b) if b.same_shape(obstacles) && b.cell_size_m() == obstacles.cell_size_m() && b.origin_m() == obstacles.origin_m() => b,
+            Some(b) => {
+                self.blocked = Some(b);
+                return Err(PlannerError::MapChanged);
+            }
+            None => obstacles.filled_like(false),
+        };
+        let mut collision_marked = false;
+        if let Some((last_m, last_heading, Action::Forward)) = self.last {
+            let moved_m = (agent_m[0] - last_m[0]).hypot(agent_m[1] - last_m[1]);
+            if moved_m < self.config.collision_threshold_m {
+                self.mark_collision(&mut blocked, last_m, last_heading, moved_m);
+                collision_marked = true;
+            } else {
+                self.collision_width_cells = 1;
+            }
+        }
+        let cfg = self.config;
+        let all_obstacles = obstacles.with_cells(obstacles.as_slice().iter().zip(blocked.as_slice()).map(|(&o, &b)| o || b).collect());
+        let (w, h) = (obstacles.width(), obstacles.height());
+        let mut traversable = dilate_disk(&all_obstacles, cfg.obstacle_dilation_cells).map(|&o| !o);
+        for r in agent.0.saturating_sub(1)..=(agent.0 + 1).min(h - 1) {
+            for c in agent.1.saturating_sub(1)..=(agent.1 + 1).min(w - 1) {
+                if !blocked[(r, c)] {
+                    traversable[(r, c)] = true;
+                }
+            }
+        }
+        let goal_cells = dilate_disk(goal, cfg.goal_dilation_cells);
+        let unit = |g: &Grid<bool>| Grid::from_vec(w, h, 1.0, g.as_slice().to_vec());
+        let mut field = distance_from_sources(&unit(&traversable)?, &unit(&goal_cells)?)?;
+        let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
+        for d in field.as_mut_slice() {
+            if !d.is_finite() {
+                *d = max_reached + 1.0;
+            }
+        }
+        let distance_cells = obstacles.with_cells(field.into_vec());
+        self.blocked = Some(blocked);
+
+        let finish = |this: &mut Self, action: Action, short_term_goal: Cell, heading_error_rad: f64, distance_cells: Grid<f64>| {
+            this.last = Some((agent_m, heading_rad, action));
+            Ok(PlanStep { action, short_term_goal, heading_error_rad, distance_cells, collision_marked })
+        };
+        if distance_cells[agent] < cfg.stop_distance_cells {
+            return finish(self, Action::Stop, agent, 0.0, distance_cells);
+        }
+        // Agent position in continuous cell coordinates (row, col).
+        let origin = obstacles.origin_m();
+        let cell = obstacles.cell_size_m();
+        let (pr, pc) = ((agent_m[1] - origin[1]) / cell, (agent_m[0] - origin[0]) / cell);
+        let ring = cfg.step_ring_cells;
+        let reach = ring.ceil() as isize + 1;
+        let mut best = (distance_cells[agent], agent);
+        let outside = max_reached + 1.0;
+        for dr in -reach..=reach {
+            for dc in -reach..=reach {
+                let (r, c) = (agent.0 as isize + dr, agent.1 as isize + dc);
+                let (cr, cc) = (r as f64 + 0.5 - pr, c as f64 + 0.5 - pc);
+                let d2 = cr * cr + cc * cc;
+                if !(d2 <= ring * ring && d2 > (ring - 1.0) * (ring - 1.0)) {
+                    continue;
+                }
+                let value = if r >= 0 && c >= 0 && (r as usize) < h && (c as usize) < w { distance_cells[(r as usize, c as usize)] } else { outside };
+                let candidate = (value, (r.max(0) as usize, c.max(0) as usize));
+                // Row-major first among equals: the scan is row-major, so keep strict improvements.
+                if value < best.0 {
+                    best = candidate;
+                }
+            }
+        }
+        let stg = best.1;
+        if stg == agent {
+            // A local minimum of the field on the ring: turn to look for a way out.
+            return finish(self, Action::TurnLeft, stg, 0.0, distance_cells);
+        }
+        let angle = (stg.0 as f64 + 0.5 - pr).atan2(stg.1 as f64 + 0.5 - pc);
+        let error = wrap_pi(angle - heading_rad);
+        let half = cfg.turn_angle_deg.to_radians() / 2.0;
+        let action = if error > half {
+            Action::TurnRight
+        } else if error < -half {
+            Action::TurnLeft
+        } else {
+            Action::Forward
+        };
+        finish(self, action, stg, error, distance_cells)
+    }
+}

@@ -1,0 +1,420 @@
+//! Exploration map, frontiers, clustering, guidance trajectories and the local planner on small
+//! constructed inputs whose answers can be worked out by hand.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gsnav_core::exploration::{ExplorationConfig, ExplorationError, MapExtent, ObstacleRule, build_exploration_map};
+use gsnav_core::fmm::{PlannerFieldConfig, planner_distance_cells};
+use gsnav_core::frontiers::{ClusterConfig, FrontierConfig, FrontierError, cluster_frontiers, extract_frontiers};
+use gsnav_core::local_planner::{Action, LocalPlanner, LocalPlannerConfig, PlannerError};
+use gsnav_core::trajectory::{TrajectoryConfig, TrajectoryError, clearance_cells, guidance_trajectory};
+use gsnav_core::Grid;
+use gsnav_renderer::GaussianSet;
+
+const CELL: f64 = 0.05;
+
+fn grid(w: usize, h: usize, fill: bool) -> Grid<bool> {
+    Grid::new(w, h, CELL, fill).unwrap()
+}
+
+fn set_rect(g: &mut Grid<bool>, rows: std::ops::Range<usize>, cols: std::ops::Range<usize>, v: bool) {
+    for r in rows {
+        for c in cols.clone() {
+            g[(r, c)] = v;
+        }
+    }
+}
+
+// ---------------------------------------------------------------- exploration map
+
+/// An isotropic Gaussian of radius `s_m` and opacity `o` at world `p`.
+fn push(set: &mut GaussianSet, p: [f32; 3], s_m: f32, o: f32) {
+    set.push_rgb(p, [1.0, 0.0, 0.0, 0.0], [s_m.ln(); 3], (o / (1.0 - o)).ln(), [0.5, 0.5, 0.5]);
+}
+
+#[test]
+fn exploration_map_splits_floor_obstacles_and_drops_the_ceiling() {
+    // Floor: x, z in [0, 1) m at y = 0 (the agent's feet), a wall of Gaussians at x = 0.525 m
+    // spanning heights 0.3 .. 1.2 m, a ceiling at 2.4 m over everything. Map: 1.5 m x 1.5 m
+    // from (-0.25, -0.25).
+    let mut set = GaussianSet::with_sh_degree(0);
+    for i in 0..40 {
+        for j in 0..40 {
+            let (x, z) = (0.0125 + 0.025 * i as f32, 0.0125 + 0.025 * j as f32);
+            push(&mut set, [x, 0.0, z], 0.02, 0.9);
+            push(&mut set, [x, 2.4, z], 0.02, 0.9);
+        }
+    }
+    for j in 0..40 {
+        for k in 0..4 {
+            push(&mut set, [0.525, 0.3 + 0.3 * k as f32, 0.0125 + 0.025 * j as f32], 0.02, 0.9);
+        }
+    }
+    let config = ExplorationConfig::default();
+    let extent = MapExtent { origin_xz_m: [-0.25, -0.25], width_cells: 30, height_cells: 30 };
+    let map = build_exploration_map(&set, 0.0, &extent, &config).unwrap();
+    assert_eq!(map.obstacles.origin_m(), [-0.25, -0.25]);
+    // Hand-worked: floor covers cells 5..25 (x, z in [0, 1)), the wall lies in column
+    // (0.525 + 0.25) / 0.05 = 15.5 -> 15.
+    let wall_col = map.obstacles.cell_at_m([0.525, 0.5]).unwrap().1;
+    assert_eq!(wall_col, 15);
+    for r in 0..30 {
+        for c in 0..30 {
+            let on_floor = (5..25).contains(&r) && (5..25).contains(&c);
+            let on_wall = c == 15 && (5..25).contains(&r);
+            // Interior cells away from the edges are clear-cut; skip the one-cell blur band.
+            let edge = [4, 5, 24, 25].contains(&r) || [4, 5, 24, 25, 14, 16].contains(&c);
+            if edge {
+                continue;
+            }
+            assert_eq!(map.obstacles[(r, c)], on_wall, "obstacle at ({r}, {c})");
+            assert_eq!(map.traversable[(r, c)], on_floor && !on_wall, "traversable at ({r}, {c})");
+        }
+    }
+    // The ceiling (2.4 m) is outside the obstacle band: if it counted, every floor cell would be
+    // an obstacle. Widening the band to include it shows the render does see it.
+    let with_ceiling = ExplorationConfig { obstacle_band_m: (0.1, 3.0), ..config };
+    let map_c = build_exploration_map(&set, 0.0, &extent, &with_ceiling).unwrap();
+    assert!(map_c.obstacles[(10, 10)] && !map_c.traversable[(10, 10)]);
+    // Feet height matters: the same scene seen by an agent 2.4 m up (on the "ceiling" floor)
+    // has the ceiling Gaussians as its floor and the y = 0 floor below its floor band.
+    let upstairs = build_exploration_map(&set, 2.4, &extent, &config).unwrap();
+    assert!(upstairs.traversable[(10, 10)] && !upstairs.obstacles[(10, 15)]);
+    // The literal reading: obstacles exactly where the default reading has none.
+    let literal = build_exploration_map(&set, 0.0, &extent, &ExplorationConfig { obstacle_rule: ObstacleRule::LiteralBelowTau, ..config }).unwrap();
+    for (a, b) in literal.obstacles.as_slice().iter().zip(map.obstacles.as_slice()) {
+        assert_eq!(*a, !*b);
+    }
+    // ... so its traversable floor is the floor under the wall only.
+    assert!(literal.traversable[(10, 15)] && !literal.traversable[(10, 10)]);
+    // Unknown outside the floor.
+    assert!(!map.explored()[(1, 1)] && map.explored()[(10, 10)] && map.explored()[(10, 15)]);
+}
+
+#[test]
+fn exploration_map_cells_are_placed_by_pixel_centres() {
+    // One small obstacle Gaussian at the centre of cell (row, col) = (13, 6) of a map from
+    // (0, 0): world (x, z) = ((6 + 0.5) 0.05, (13 + 0.5) 0.05). Its top-down opacity peaks there
+    // and falls off equally on both sides along each axis (a half-cell offset would not).
+    let mut set = GaussianSet::with_sh_degree(0);
+    push(&mut set, [0.325, 0.5, 0.675], 0.03, 0.9);
+    let extent = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 20, height_cells: 20 };
+    let map = build_exploration_map(&set, 0.0, &extent, &ExplorationConfig::default()).unwrap();
+    let o = &map.obstacle_opacity;
+    assert_eq!(map.obstacles.cell_at_m([0.325, 0.675]), Some((13, 6)));
+    let peak = o.as_slice().iter().copied().fold(0.0_f32, f32::max);
+    assert_eq!(o[(13, 6)], peak);
+    assert!(peak > 0.8);
+    assert!((o[(13, 5)] - o[(13, 7)]).abs() < 1e-5 && (o[(12, 6)] - o[(14, 6)]).abs() < 1e-5);
+    assert!(o[(13, 5)] > 0.1 && o[(13, 5)] < peak);
+    // Nothing in the floor band.
+    assert!(map.floor_opacity.as_slice().iter().all(|&f| f == 0.0));
+}
+
+#[test]
+fn exploration_config_errors_name_the_field() {
+    let bad = |c: ExplorationConfig| match c.validate() {
+        Err(ExplorationError::Config { field, .. }) => field,
+        other => panic!("expected a config error, got {other:?}"),
+    };
+    let d = ExplorationConfig::default();
+    assert_eq!(bad(ExplorationConfig { opacity_threshold: 1.5, ..d }), "opacity_threshold");
+    assert_eq!(bad(ExplorationConfig { cell_size_m: 0.0, ..d }), "cell_size_m");
+    assert_eq!(bad(ExplorationConfig { floor_band_m: (0.2, 0.1), ..d }), "floor_band_m");
+    assert_eq!(bad(ExplorationConfig { obstacle_band_m: (0.0, 1.0), ..d }), "obstacle_band_m");
+    let set = GaussianSet::with_sh_degree(0);
+    let empty = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 0, height_cells: 4 };
+    assert!(matches!(build_exploration_map(&set, 0.0, &empty, &d), Err(ExplorationError::Extent(_))));
+    let ok = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 4, height_cells: 4 };
+    assert!(matches!(build_exploration_map(&set, f32::NAN, &ok, &d), Err(ExplorationError::AgentHeight(_))));
+}
+
+// ---------------------------------------------------------------- frontiers and clusters
+
+/// Room A (interior rows 10..40, cols 10..40) and room B (interior rows 10..40, cols 41..71)
+/// share the wall at column 40, with a door at rows 22..29. A's top wall (row 9) has an opening
+/// at columns 20..30 and B's bottom wall (row 40) one at columns 50..60, both into unknown.
+fn two_rooms() -> (Grid<bool>, Grid<bool>, Grid<bool>) {
+    let (w, h) = (90, 60);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 10..40, 10..71, true);
+    set_rect(&mut obstacles, 9..10, 9..72, true);
+    set_rect(&mut obstacles, 40..41, 9..72, true);
+    set_rect(&mut obstacles, 9..41, 9..10, true);
+    set_rect(&mut obstacles, 9..41, 71..72, true);
+    set_rect(&mut obstacles, 9..41, 40..41, true);
+    set_rect(&mut free, 10..40, 40..41, false);
+    // Door between the rooms (explored free), openings to unknown (neither free nor obstacle).
+    set_rect(&mut obstacles, 22..29, 40..41, false);
+    set_rect(&mut free, 22..29, 40..41, true);
+    set_rect(&mut obstacles, 9..10, 20..30, false);
+    set_rect(&mut obstacles, 40..41, 50..60, false);
+    let explored = obstacles.map(|&o| o);
+    let explored = Grid::from_vec(w, h, CELL, explored.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
+    (obstacles, explored, free)
+}
+
+#[test]
+fn frontiers_lie_at_the_openings_and_are_refined_into_free_space() {
+    let (obstacles, explored, free) = two_rooms();
+    let f = extract_frontiers(&obstacles, &explored, &free, (25, 25), &FrontierConfig::default()).unwrap();
+    // Hand-worked: a 5 x 5 closing does not fill a 10-cell opening, so the outline there runs
+    // along the room's first row inside it; the 3x3-dilated walls at the opening's ends remove
+    // one cell each side: 8 cells per opening.
+    assert_eq!(f.pieces.len(), 2);
+    let a: Vec<_> = (21..29).map(|c| (10, c)).collect();
+    let b: Vec<_> = (51..59).map(|c| (39, c)).collect();
+    assert_eq!(f.pieces[0].cells, a);
+    assert_eq!(f.pieces[1].cells, b);
+    // Candidates are exactly those 16 cells (walls removed, nothing else on the outline).
+    assert_eq!(f.candidates.as_slice().iter().filter(|&&c| c).count(), 16);
+    // These cells are observed free already: refinement keeps them.
+    assert_eq!(f.pieces[0].points, a);
+    assert_eq!(f.pieces[1].points, b);
+    assert!(f.points.iter().all(|&p| free[p]));
+    // Distances: A's nearest cell (10, 25) is 15 cells straight up = 0.75 m; B's nearest,
+    // (39, 51), is reached around the door's lower corner (about (27.5, 40.5)):
+    // 15.7 + 15.6 cells = 1.57 m (FMM is a few per cent long on diagonals).
+    assert!((f.pieces[0].distance_m - 0.75).abs() < 0.01, "{}", f.pieces[0].distance_m);
+    assert!(f.pieces[1].distance_m > 1.55 && f.pieces[1].distance_m < 1.70, "{}", f.pieces[1].distance_m);
+    // The distance window drops B's piece.
+    let near = FrontierConfig { distance_range_m: (0.5, 1.0), ..FrontierConfig::default() };
+    let f_near = extract_frontiers(&obstacles, &explored, &free, (25, 25), &near).unwrap();
+    assert_eq!(f_near.pieces.len(), 1);
+    assert_eq!(f_near.pieces[0].cells, a);
+
+    // Clustering: one seed per room (EDT maximum 15 at each room's centre), the watershed splits
+    // at the door, each opening's points fall in its room's region: two clusters, representatives
+    // the points nearest the centroids (10, 24.5) and (39, 54.5) (first of the tied pair).
+    let c = cluster_frontiers(&free, &f.pieces, &ClusterConfig::default()).unwrap();
+    let seed_labels: std::collections::BTreeSet<i32> = c.seeds.as_slice().iter().copied().filter(|&l| l > 0).collect();
+    assert_eq!(seed_labels.len(), 2, "seeds {seed_labels:?}");
+    assert_eq!(c.clusters.len(), 2);
+    assert_eq!(c.clusters[0].centroid_cell, [10.0, 24.5]);
+    assert_eq!(c.clusters[0].representative, (10, 24));
+    assert_eq!(c.clusters[1].centroid_cell, [39.0, 54.5]);
+    assert_eq!(c.clusters[1].representative, (39, 54));
+    assert_ne!(c.regions[(25, 25)], c.regions[(25, 55)]);
+    assert_eq!(c.regions[(10, 24)], c.regions[(25, 25)]);
+}
+
+#[test]
+fn a_room_with_one_opening_gives_one_cluster() {
+    // Room A alone, with its top opening: every frontier point in one cluster at the opening.
+    let (w, h) = (50, 50);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 10..40, 10..40, true);
+    for (rows, cols) in [(9..10, 9..41), (40..41, 9..41), (9..41, 9..10), (9..41, 40..41)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    set_rect(&mut obstacles, 9..10, 15..35, false);
+    let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
+    let f = extract_frontiers(&obstacles, &explored, &free, (30, 25), &FrontierConfig::default()).unwrap();
+    // 20-cell opening, minus one dilated cell each end: cells 16..34 of row 10, one piece.
+    assert_eq!(f.pieces.len(), 1);
+    assert_eq!(f.pieces[0].cells, (16..34).map(|c| (10, c)).collect::<Vec<_>>());
+    let c = cluster_frontiers(&free, &f.pieces, &ClusterConfig::default()).unwrap();
+    assert_eq!(c.clusters.len(), 1);
+    assert_eq!(c.clusters[0].points.len(), 18);
+    assert_eq!(c.clusters[0].centroid_cell, [10.0, 24.5]);
+}
+
+#[test]
+fn refinement_moves_closed_in_cells_into_observed_free_space() {
+    // Free rows 5..35, columns 5..=30, and column 31 in odd rows only: a one-cell sawtooth edge
+    // that the 5 x 5 closing fills, so the outline's right edge is column 31 in every row. In
+    // even rows that cell is unobserved; its Chebyshev-1 free neighbours at Euclidean distance 1
+    // are (r - 1, 31), (r, 30) and (r + 1, 31), and row-major order picks (r - 1, 31).
+    let mut free = grid(40, 40, false);
+    set_rect(&mut free, 5..35, 5..31, true);
+    for r in (5..35).step_by(2) {
+        free[(r, 31)] = true;
+    }
+    let obstacles = grid(40, 40, false);
+    let f = extract_frontiers(&obstacles, &free, &free, (20, 15), &FrontierConfig::default()).unwrap();
+    assert_eq!(f.pieces.len(), 1, "the outline is one closed loop");
+    for r in 8..=30 {
+        assert!(f.candidates[(r, 31)] && !f.candidates[(r, 30)], "outline at row {r}");
+    }
+    let right: Vec<_> = f.points.iter().copied().filter(|&(r, c)| (8..=30).contains(&r) && c >= 30).collect();
+    assert_eq!(right, (9..=29).step_by(2).map(|r| (r, 31)).collect::<Vec<_>>());
+    assert!(f.points.iter().all(|&p| free[p]));
+    // With no search radius the unobserved cells are dropped instead.
+    let none = FrontierConfig { refine_radius_cells: 0, ..FrontierConfig::default() };
+    let g = extract_frontiers(&obstacles, &free, &free, (20, 15), &none).unwrap();
+    assert_eq!(g.points, f.points);
+    assert!(g.pieces[0].points.len() < g.pieces[0].cells.len());
+}
+
+#[test]
+fn frontier_errors_are_typed() {
+    let (obstacles, explored, free) = two_rooms();
+    assert!(matches!(extract_frontiers(&obstacles, &explored, &free, (60, 0), &FrontierConfig::default()), Err(FrontierError::AgentOutside { .. })));
+    let bad = FrontierConfig { distance_range_m: (3.0, 1.0), ..FrontierConfig::default() };
+    assert!(matches!(extract_frontiers(&obstacles, &explored, &free, (25, 25), &bad), Err(FrontierError::Config { field: "distance_range_m", .. })));
+    let small = grid(5, 5, false);
+    assert!(matches!(extract_frontiers(&obstacles, &small, &free, (25, 25), &FrontierConfig::default()), Err(FrontierError::Grid(_))));
+    let bad_c = ClusterConfig { seed_min_clearance_cells: f64::NAN, ..ClusterConfig::default() };
+    assert!(matches!(cluster_frontiers(&free, &[], &bad_c), Err(FrontierError::Config { field: "seed_min_clearance_cells", .. })));
+}
+
+// ---------------------------------------------------------------- guidance trajectories
+
+#[test]
+fn trajectory_cost_matches_the_formula_in_a_corridor() {
+    // Corridor rows 10..13 between obstacle rows 9 and 13: the middle row 11 has clearance 2.
+    let mut obstacles = grid(20, 20, false);
+    set_rect(&mut obstacles, 9..10, 0..20, true);
+    set_rect(&mut obstacles, 13..14, 0..20, true);
+    let mut passable = grid(20, 20, false);
+    set_rect(&mut passable, 10..13, 0..20, true);
+    let clearance = clearance_cells(&obstacles);
+    assert_eq!(clearance[(11, 5)], 2.0);
+    let t = guidance_trajectory(&passable, &clearance, (11, 1), (11, 8), &TrajectoryConfig::default()).unwrap();
+    assert_eq!(t.cells, (1..=8).map(|c| (11, c)).collect::<Vec<_>>());
+    // C = 7 steps x (dL + w exp(2 (d_s - 2))) = 7 (4 + 5 e^16).
+    let expected = 7.0 * (4.0 + 5.0 * 16.0_f64.exp());
+    assert!((t.cost - expected).abs() < 1e-9 * expected, "{} vs {expected}", t.cost);
+    assert_eq!(t.length_cells, 7.0);
+    assert_eq!(t.min_clearance_cells, 2.0);
+}
+
+#[test]
+fn trajectory_keeps_clear_of_a_pillar() {
+    // A 60 x 60 open map with a pillar at rows 20..40, cols 26..34; start left, goal right.
+    let mut obstacles = grid(60, 60, false);
+    set_rect(&mut obstacles, 20..40, 26..34, true);
+    let passable = obstacles.map(|&o| !o);
+    let clearance = clearance_cells(&obstacles);
+    let (start, goal) = ((30, 5), (30, 54));
+    let paper = guidance_trajectory(&passable, &clearance, start, goal, &TrajectoryConfig::default()).unwrap();
+    let plain = guidance_trajectory(&passable, &clearance, start, goal, &TrajectoryConfig { penalty_weight: 0.0, ..TrajectoryConfig::default() }).unwrap();
+    // Without the penalty the shortest 8-connected path grazes the pillar (clearance 1 cell);
+    // with the paper's cost it stays at d_s = 10 cells or more around it, except near the start
+    // and goal, which lie 20 cells from the pillar anyway.
+    assert_eq!(plain.min_clearance_cells, 1.0);
+    assert!(paper.min_clearance_cells >= 9.0, "paper clearance {}", paper.min_clearance_cells);
+    assert!(paper.length_cells > plain.length_cells);
+    // Path is 8-connected, starts and ends where asked, and avoids obstacles.
+    assert_eq!((paper.cells[0], *paper.cells.last().unwrap()), (start, goal));
+    for p in paper.cells.windows(2) {
+        assert!(p[0].0.abs_diff(p[1].0) <= 1 && p[0].1.abs_diff(p[1].1) <= 1);
+        assert!(!obstacles[p[1]]);
+    }
+}
+
+#[test]
+fn trajectory_errors_are_typed() {
+    let mut obstacles = grid(20, 20, false);
+    set_rect(&mut obstacles, 0..20, 10..11, true);
+    let passable = obstacles.map(|&o| !o);
+    let clearance = clearance_cells(&obstacles);
+    let cfg = TrajectoryConfig::default();
+    assert!(matches!(guidance_trajectory(&passable, &clearance, (5, 5), (5, 15), &cfg), Err(TrajectoryError::Unreachable { .. })));
+    assert!(matches!(guidance_trajectory(&passable, &clearance, (5, 10), (5, 15), &cfg), Err(TrajectoryError::NotPassable { what: "start", .. })));
+    assert!(matches!(guidance_trajectory(&passable, &clearance, (5, 5), (25, 5), &cfg), Err(TrajectoryError::NotPassable { what: "goal", .. })));
+    let bad = TrajectoryConfig { penalty_weight: -1.0, ..cfg };
+    assert!(matches!(guidance_trajectory(&passable, &clearance, (5, 5), (6, 6), &bad), Err(TrajectoryError::Config { field: "penalty_weight", .. })));
+    let t = guidance_trajectory(&passable, &clearance, (5, 5), (5, 5), &cfg).unwrap();
+    assert_eq!((t.cells, t.cost), (vec![(5, 5)], 0.0));
+}
+
+// ---------------------------------------------------------------- local planner
+
+/// The centre of cell (row, col) in grid-world metres (x, y).
+fn centre(row: usize, col: usize) -> [f64; 2] {
+    [(col as f64 + 0.5) * CELL, (row as f64 + 0.5) * CELL]
+}
+
+fn goal_at(row: usize, col: usize) -> Grid<bool> {
+    let mut g = grid(60, 60, false);
+    g[(row, col)] = true;
+    g
+}
+
+#[test]
+fn planner_moves_toward_a_goal_ahead_and_turns_toward_others() {
+    let obstacles = grid(60, 60, false);
+    let plan = |goal: (usize, usize), heading: f64| {
+        let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+        p.plan(&obstacles, &goal_at(goal.0, goal.1), centre(30, 30), heading).unwrap()
+    };
+    // Heading 0 = +col. Goal straight ahead: forward, short-term goal 5 cells ahead on the ring.
+    let ahead = plan((30, 55), 0.0);
+    assert_eq!(ahead.action, Action::Forward);
+    assert_eq!(ahead.short_term_goal, (30, 35));
+    assert!(ahead.heading_error_rad.abs() < 1e-12);
+    // Goal behind: the error is about pi, a turn.
+    let behind = plan((30, 3), 0.0);
+    assert!(matches!(behind.action, Action::TurnLeft | Action::TurnRight), "{:?}", behind.action);
+    assert!(behind.heading_error_rad.abs() > 3.0);
+    // Facing +col in a top-down image (rows down), a goal at larger rows is on the right.
+    assert_eq!(plan((55, 30), 0.0).action, Action::TurnRight);
+    assert_eq!(plan((5, 30), 0.0).action, Action::TurnLeft);
+    // Within half the turn angle (15 deg) of the heading: forward; the goal is 40 deg off: turn.
+    assert_eq!(plan((55, 30), 80.0_f64.to_radians()).action, Action::Forward);
+    assert_eq!(plan((55, 30), 50.0_f64.to_radians()).action, Action::TurnRight);
+    // At the goal: stop.
+    assert_eq!(plan((30, 33), 0.0).action, Action::Stop);
+}
+
+#[test]
+fn planner_field_matches_the_fmm_module() {
+    let mut obstacles = grid(60, 60, false);
+    set_rect(&mut obstacles, 10..50, 40..42, true);
+    let goal = goal_at(30, 55);
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let step = p.plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap();
+    let reference = planner_distance_cells(&obstacles, &goal, PlannerFieldConfig::default()).unwrap();
+    assert_eq!(step.distance_cells, reference);
+    // The wall is in the way: the short-term goal leads around one of its ends, a turn.
+    assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
+}
+
+#[test]
+fn planner_marks_cells_ahead_after_a_failed_forward_step() {
+    let obstacles = grid(60, 60, false);
+    let goal = goal_at(30, 55);
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    assert_eq!(p.plan(&obstacles, &goal, centre(30, 30), 0.0).unwrap().action, Action::Forward);
+    // The agent did not move: a collision. First collision without motion: band width 1 + 2 = 3,
+    // rows 29..=31, 2 cells deep starting 4 cells ahead: columns 34 and 35.
+    let step = p.plan(&obstacles, &goal, centre(30, 30), 0.0).unwrap();
+    assert!(step.collision_marked);
+    let blocked = p.blocked().unwrap();
+    let marked: Vec<_> = (0..60).flat_map(|r| (0..60).map(move |c| (r, c))).filter(|&rc| blocked[rc]).collect();
+    assert_eq!(marked, vec![(29, 34), (29, 35), (30, 34), (30, 35), (31, 34), (31, 35)]);
+    // The blocked band now lies across the straight way: the planner turns to go around.
+    assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
+    // A forward step that moves 15 cm is no collision.
+    let mut q = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    q.plan(&obstacles, &goal, centre(30, 30), 0.0).unwrap();
+    let moved = q.plan(&obstacles, &goal, centre(30, 33), 0.0).unwrap();
+    assert!(!moved.collision_marked);
+    assert!(q.blocked().unwrap().as_slice().iter().all(|&b| !b));
+    // Turning is never a collision.
+    let mut t = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    assert_eq!(t.plan(&obstacles, &goal_at(30, 3), centre(30, 30), 0.0).unwrap().action, Action::TurnRight);
+    assert!(!t.plan(&obstacles, &goal_at(30, 3), centre(30, 30), 0.5).unwrap().collision_marked);
+}
+
+#[test]
+fn planner_errors_are_typed() {
+    let bad = |c: LocalPlannerConfig| match LocalPlanner::new(c) {
+        Err(PlannerError::Config { field, .. }) => field,
+        other => panic!("expected a config error, got {other:?}"),
+    };
+    let d = LocalPlannerConfig::default();
+    assert_eq!(bad(LocalPlannerConfig { turn_angle_deg: 0.0, ..d }), "turn_angle_deg");
+    assert_eq!(bad(LocalPlannerConfig { step_ring_cells: 0.5, ..d }), "step_ring_cells");
+    assert_eq!(bad(LocalPlannerConfig { collision_threshold_m: f64::NAN, ..d }), "collision_threshold_m");
+    assert_eq!(bad(LocalPlannerConfig { collision_max_width_cells: 0, ..d }), "collision_max_width_cells");
+    let obstacles = grid(60, 60, false);
+    let mut p = LocalPlanner::new(d).unwrap();
+    assert!(matches!(p.plan(&obstacles, &goal_at(1, 1), [-1.0, 0.5], 0.0), Err(PlannerError::AgentOutside { .. })));
+    assert!(matches!(p.plan(&obstacles, &grid(60, 60, false), centre(3, 3), 0.0), Err(PlannerError::NoGoal)));
+    assert!(matches!(p.plan(&obstacles, &goal_at(1, 1), centre(3, 3), f64::INFINITY), Err(PlannerError::BadHeading(_))));
+    assert!(matches!(p.plan(&obstacles, &grid(5, 5, true), centre(3, 3), 0.0), Err(PlannerError::Grid(_))));
+}
