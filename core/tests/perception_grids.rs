@@ -222,6 +222,33 @@ fn a_room_with_one_opening_gives_one_cluster() {
 }
 
 #[test]
+fn a_post_in_the_opening_splits_the_frontier_but_not_the_cluster() {
+    // The one-opening room with a post (obstacle) at (9, 25) in the middle of the opening: the
+    // dilated post removes cells 24..=26 of row 10, leaving pieces 16..=23 (8 cells) and
+    // 27..=33 (7 cells). Both lie in the room's one watershed region: one cluster of 15 points,
+    // centroid column (156 + 210) / 15 = 24.4, representative (10, 23) (1.4 cells away).
+    let (w, h) = (50, 50);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 10..40, 10..40, true);
+    for (rows, cols) in [(9..10, 9..41), (40..41, 9..41), (9..41, 9..10), (9..41, 40..41)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    set_rect(&mut obstacles, 9..10, 15..35, false);
+    obstacles[(9, 25)] = true;
+    let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
+    let f = extract_frontiers(&obstacles, &explored, &free, (30, 25), &FrontierConfig::default()).unwrap();
+    assert_eq!(f.pieces.len(), 2);
+    assert_eq!(f.pieces[0].cells, (16..24).map(|c| (10, c)).collect::<Vec<_>>());
+    assert_eq!(f.pieces[1].cells, (27..34).map(|c| (10, c)).collect::<Vec<_>>());
+    let c = cluster_frontiers(&free, &f.pieces, &ClusterConfig::default()).unwrap();
+    assert_eq!(c.clusters.len(), 1);
+    assert_eq!(c.clusters[0].points.len(), 15);
+    assert!((c.clusters[0].centroid_cell[1] - 24.4).abs() < 1e-12);
+    assert_eq!(c.clusters[0].representative, (10, 23));
+}
+
+#[test]
 fn refinement_moves_closed_in_cells_into_observed_free_space() {
     // Free rows 5..35, columns 5..=30, and column 31 in odd rows only: a one-cell sawtooth edge
     // that the 5 x 5 closing fills, so the outline's right edge is column 31 in every row. In
