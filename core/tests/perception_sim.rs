@@ -9,7 +9,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_core::Grid;
-use gsnav_core::exploration::{CellClass, ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map};
+use gsnav_core::exploration::{CellClass, ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
+use gsnav_core::local_planner::{Action as CoreAction, LocalPlanner, LocalPlannerConfig};
 use gsnav_core::frontiers::{ClusterConfig, FrontierClustering, FrontierConfig, Frontiers, cluster_frontiers, extract_frontiers};
 use gsnav_core::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use gsnav_core::trajectory::{Trajectory, TrajectoryConfig, clearance_cells, guidance_trajectories};
@@ -182,6 +183,63 @@ fn exploration_map_frontiers_and_trajectories_in_a_simulated_house() {
     if let Ok(path) = std::env::var("GSNAV_PERCEPTION_IMAGE") {
         write_picture(&path, &map, &frontiers, &clustering, &trajectories, agent_cell);
     }
+}
+
+#[test]
+fn local_planner_drives_the_simulated_agent_to_a_frontier() {
+    // From the end of the scripted exploration, drive the simulator's agent with the local
+    // planner (on the fixed exploration map) to the representative frontier farthest from the
+    // agent (FMM distance) that it can reach. This also checks the heading convention end to end: the sim's
+    // TurnLeft (yaw + 30 deg) must be core's TurnLeft.
+    let Explored { mut env, map, agent, .. } = explore(7);
+    let explored = map.explored();
+    let agent_cell = map.obstacles.cell_at_m([f64::from(agent.position.x), f64::from(agent.position.z)]).unwrap();
+    let frontiers = extract_frontiers(&map.obstacles, &explored, &map.traversable, agent_cell, &FrontierConfig::default()).unwrap();
+    let clustering = cluster_frontiers(&map.traversable, &frontiers.pieces, &ClusterConfig::default()).unwrap();
+    let goal_cell = clustering
+        .clusters
+        .iter()
+        .map(|c| c.representative)
+        .filter(|p| frontiers.agent_distance_m[*p].is_finite())
+        .max_by(|a, b| {
+            let d = |p: &(usize, usize)| frontiers.agent_distance_m[*p];
+            d(a).total_cmp(&d(b))
+        })
+        .unwrap();
+    let mut goal = map.obstacles.filled_like(false);
+    goal[goal_cell] = true;
+    let goal_m = map.obstacles.cell_centre_m(goal_cell.0, goal_cell.1);
+    let start_m = [f64::from(agent.position.x), f64::from(agent.position.z)];
+    let mut planner = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let mut obs = env.observe().unwrap();
+    let (mut steps, mut stopped, mut collisions) = (0, false, 0);
+    while steps < 200 {
+        let p = [f64::from(obs.agent.position.x), f64::from(obs.agent.position.z)];
+        let f = obs.agent.forward_xz();
+        let step = planner.plan(&map.obstacles, &goal, p, heading_in_map_rad([f64::from(f[0]), f64::from(f[1])])).unwrap();
+        collisions += usize::from(step.collision_marked);
+        let action = match step.action {
+            CoreAction::Stop => {
+                stopped = true;
+                break;
+            }
+            CoreAction::Forward => Action::MoveForward,
+            CoreAction::TurnLeft => Action::TurnLeft,
+            CoreAction::TurnRight => Action::TurnRight,
+            CoreAction::LookUp => Action::LookUp,
+            CoreAction::LookDown => Action::LookDown,
+        };
+        obs = env.step(action).unwrap();
+        steps += 1;
+    }
+    let end_m = [f64::from(obs.agent.position.x), f64::from(obs.agent.position.z)];
+    let start_dist = (start_m[0] - goal_m[0]).hypot(start_m[1] - goal_m[1]);
+    let end_dist = (end_m[0] - goal_m[0]).hypot(end_m[1] - goal_m[1]);
+    println!("local planner: goal {start_dist:.2} m away at the start, {end_dist:.2} m at the end; {steps} steps, stopped {stopped}, {collisions} collisions marked, path {:.2} m", env.path_length_m);
+    assert!(stopped, "no stop within 200 steps");
+    // Stop rule: within 5 cells of the goal dilated by 10 cells, so within 0.75 m (+ a cell).
+    assert!(end_dist <= 0.80, "stopped {end_dist} m from the goal");
+    assert!(start_dist > 3.0, "goal only {start_dist} m away");
 }
 
 /// The exploration map (unknown dark grey, free light, obstacles black) with watershed regions
