@@ -105,6 +105,13 @@ impl Ord for Node {
 /// from [`clearance_cells`]: one Dijkstra for all goals. `None` for a goal no path reaches;
 /// an error when the start or a goal is not passable.
 pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goals: &[Cell], config: &TrajectoryConfig) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
+    search(passable, clearance, start, goals, config, false)
+}
+
+/// Dijkstra (`guided = false`) or, for a single goal, A* with the admissible and consistent
+/// heuristic `dL` x octile distance to the goal (`Omega >= 0`), which finds a path of the same
+/// (least) cost while expanding far fewer cells.
+fn search(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goals: &[Cell], config: &TrajectoryConfig, guided: bool) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
     config.validate()?;
     passable.check_same_shape(clearance, "clearance")?;
     let (w, h) = (passable.width(), passable.height());
@@ -117,7 +124,14 @@ pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start
         return Err(TrajectoryError::BadClearance { row: i / w, col: i % w });
     }
     let pass = passable.as_slice();
-    let penalty: Vec<f64> = clearance.as_slice().iter().map(|&d| config.penalty(d)).collect();
+    let d = clearance.as_slice();
+    let target = if guided && goal_index.len() == 1 { Some((goal_index[0] / w, goal_index[0] % w)) } else { None };
+    let heuristic = |k: usize| {
+        target.map_or(0.0, |(gr, gc)| {
+            let (dr, dc) = ((k / w).abs_diff(gr) as f64, (k % w).abs_diff(gc) as f64);
+            config.step_cost * (dr.max(dc) + (std::f64::consts::SQRT_2 - 1.0) * dr.min(dc))
+        })
+    };
     let mut cost = vec![f64::INFINITY; w * h];
     let mut parent = vec![usize::MAX; w * h];
     let mut done = vec![false; w * h];
@@ -131,14 +145,15 @@ pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start
     if goals_left == 0 {
         done[s] = true;
     } else {
-        heap.push(Node(0.0, s));
+        heap.push(Node(heuristic(s), s));
     }
     let diagonal = std::f64::consts::SQRT_2;
-    while let Some(Node(c, k)) = heap.pop() {
+    while let Some(Node(_, k)) = heap.pop() {
         if done[k] {
             continue;
         }
         done[k] = true;
+        let c = cost[k];
         if is_goal[k] && k != s {
             goals_left -= 1;
             if goals_left == 0 {
@@ -156,15 +171,14 @@ pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start
                 continue;
             }
             let step = if dr != 0 && dc != 0 { diagonal } else { 1.0 };
-            let next = c + config.step_cost * step + penalty[n];
+            let next = c + config.step_cost * step + config.penalty(d[n]);
             if next < cost[n] {
                 cost[n] = next;
                 parent[n] = k;
-                heap.push(Node(next, n));
+                heap.push(Node(next + heuristic(n), n));
             }
         }
     }
-    let d = clearance.as_slice();
     Ok(goal_index
         .iter()
         .map(|&g| {
@@ -191,7 +205,8 @@ pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start
         .collect())
 }
 
-/// One guidance trajectory; [`TrajectoryError::Unreachable`] when no path exists.
+/// One guidance trajectory (A*, same least cost as Dijkstra); [`TrajectoryError::Unreachable`]
+/// when no path exists.
 pub fn guidance_trajectory(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goal: Cell, config: &TrajectoryConfig) -> Result<Trajectory, TrajectoryError> {
-    guidance_trajectories(passable, clearance, start, &[goal], config)?.pop().flatten().ok_or(TrajectoryError::Unreachable { from: start, to: goal })
+    search(passable, clearance, start, &[goal], config, true)?.pop().flatten().ok_or(TrajectoryError::Unreachable { from: start, to: goal })
 }

@@ -7,7 +7,7 @@ use gsnav_core::exploration::{ExplorationConfig, ExplorationError, MapExtent, Ob
 use gsnav_core::fmm::{PlannerFieldConfig, planner_distance_cells};
 use gsnav_core::frontiers::{ClusterConfig, FrontierConfig, FrontierError, cluster_frontiers, extract_frontiers};
 use gsnav_core::local_planner::{Action, LocalPlanner, LocalPlannerConfig, PlannerError};
-use gsnav_core::trajectory::{TrajectoryConfig, TrajectoryError, clearance_cells, guidance_trajectory};
+use gsnav_core::trajectory::{TrajectoryConfig, TrajectoryError, clearance_cells, guidance_trajectories, guidance_trajectory};
 use gsnav_core::Grid;
 use gsnav_renderer::GaussianSet;
 
@@ -324,6 +324,15 @@ fn trajectory_keeps_clear_of_a_pillar() {
     assert_eq!(plain.min_clearance_cells, 1.0);
     assert!(paper.min_clearance_cells >= 9.0, "paper clearance {}", paper.min_clearance_cells);
     assert!(paper.length_cells > plain.length_cells);
+    // A* (one goal) and Dijkstra (several goals in one search) find the same least costs.
+    let goals = [goal, (5, 30), (55, 30), (30, 36), (45, 50)];
+    let all = guidance_trajectories(&passable, &clearance, start, &goals, &TrajectoryConfig::default()).unwrap();
+    for (g, t) in goals.iter().zip(&all) {
+        let t = t.as_ref().unwrap();
+        let single = guidance_trajectory(&passable, &clearance, start, *g, &TrajectoryConfig::default()).unwrap();
+        assert!((single.cost - t.cost).abs() <= 1e-9 * t.cost, "goal {g:?}: A* {} vs Dijkstra {}", single.cost, t.cost);
+        assert_eq!(*t.cells.last().unwrap(), *g);
+    }
     // Path is 8-connected, starts and ends where asked, and avoids obstacles.
     assert_eq!((paper.cells[0], *paper.cells.last().unwrap()), (start, goal));
     for p in paper.cells.windows(2) {
