@@ -105,6 +105,9 @@ impl ExplorationConfig {
     }
 }
 
+/// Largest map accepted, in cells (2^26 = 8192 x 8192: about 410 m on a side at 5 cm).
+pub const MAX_MAP_CELLS: usize = 1 << 26;
+
 /// Where the map lies: world `(x, z)` of the outer corner of cell `(0, 0)` and its size in
 /// cells (the cell size comes from [`ExplorationConfig::cell_size_m`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -186,8 +189,8 @@ pub fn build_exploration_map(gaussians: &GaussianSet, agent_feet_y_m: f32, exten
         return Err(ExplorationError::AgentHeight(agent_feet_y_m));
     }
     let (w, h) = (extent.width_cells, extent.height_cells);
-    if w == 0 || h == 0 || w > u32::MAX as usize || h > u32::MAX as usize {
-        return Err(ExplorationError::Extent(format!("{w} x {h} cells")));
+    if w == 0 || h == 0 || w.checked_mul(h).is_none_or(|n| n > MAX_MAP_CELLS) {
+        return Err(ExplorationError::Extent(format!("{w} x {h} cells (at least 1 x 1, at most {MAX_MAP_CELLS} cells)")));
     }
     let cell = config.cell_size_m;
     let centre = Point3::new(

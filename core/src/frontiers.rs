@@ -93,8 +93,22 @@ pub enum FrontierError {
     Watershed(#[from] WatershedError),
 }
 
+/// Largest window, radius or border accepted in cells (far beyond any map's use; keeps the
+/// arithmetic from overflowing).
+pub const MAX_RADIUS_CELLS: usize = 4096;
+
 impl FrontierConfig {
     pub fn validate(&self) -> Result<(), FrontierError> {
+        for (field, v) in [
+            ("obstacle_dilation_half_cells", self.obstacle_dilation_half_cells),
+            ("closing_half_cells", self.closing_half_cells),
+            ("border_cells", self.border_cells),
+            ("refine_radius_cells", self.refine_radius_cells),
+        ] {
+            if v > MAX_RADIUS_CELLS {
+                return Err(FrontierError::Config { field, why: format!("{v} exceeds {MAX_RADIUS_CELLS}") });
+            }
+        }
         let (lo, hi) = self.distance_range_m;
         if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
             return Err(FrontierError::Config { field: "distance_range_m", why: format!("({lo}, {hi}) must be finite with 0 <= min <= max") });
@@ -105,6 +119,9 @@ impl FrontierConfig {
 
 impl ClusterConfig {
     pub fn validate(&self) -> Result<(), FrontierError> {
+        if self.seed_window_cells > MAX_RADIUS_CELLS {
+            return Err(FrontierError::Config { field: "seed_window_cells", why: format!("{} exceeds {MAX_RADIUS_CELLS}", self.seed_window_cells) });
+        }
         if !(self.seed_min_clearance_cells.is_finite() && self.seed_min_clearance_cells > 0.0) {
             return Err(FrontierError::Config { field: "seed_min_clearance_cells", why: format!("{} must be positive and finite", self.seed_min_clearance_cells) });
         }

@@ -30,7 +30,7 @@
 use thiserror::Error;
 
 use crate::fmm::{FmmError, distance_from_sources};
-use crate::frontiers::Cell;
+use crate::frontiers::{Cell, MAX_RADIUS_CELLS};
 use crate::grid::{Grid, GridError};
 use crate::morphology::dilate_disk;
 
@@ -109,6 +109,20 @@ impl LocalPlannerConfig {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, format!("{v} must be finite and >= 0"));
             }
+        }
+        for (field, v) in [
+            ("obstacle_dilation_cells", self.obstacle_dilation_cells),
+            ("goal_dilation_cells", self.goal_dilation_cells),
+            ("collision_buffer_cells", self.collision_buffer_cells),
+            ("collision_length_cells", self.collision_length_cells),
+            ("collision_max_width_cells", self.collision_max_width_cells),
+        ] {
+            if v > MAX_RADIUS_CELLS {
+                return bad(field, format!("{v} exceeds {MAX_RADIUS_CELLS}"));
+            }
+        }
+        if self.step_ring_cells > MAX_RADIUS_CELLS as f64 {
+            return bad("step_ring_cells", format!("{} exceeds {MAX_RADIUS_CELLS}", self.step_ring_cells));
         }
         if self.step_ring_cells < 1.0 {
             return bad("step_ring_cells", format!("{} must be at least 1", self.step_ring_cells));

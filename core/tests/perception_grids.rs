@@ -125,6 +125,8 @@ fn exploration_config_errors_name_the_field() {
     let set = GaussianSet::with_sh_degree(0);
     let empty = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 0, height_cells: 4 };
     assert!(matches!(build_exploration_map(&set, 0.0, &empty, &d), Err(ExplorationError::Extent(_))));
+    let huge = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 1 << 20, height_cells: 1 << 20 };
+    assert!(matches!(build_exploration_map(&set, 0.0, &huge, &d), Err(ExplorationError::Extent(_))));
     let ok = MapExtent { origin_xz_m: [0.0, 0.0], width_cells: 4, height_cells: 4 };
     assert!(matches!(build_exploration_map(&set, f32::NAN, &ok, &d), Err(ExplorationError::AgentHeight(_))));
 }
@@ -281,6 +283,8 @@ fn frontier_errors_are_typed() {
     assert!(matches!(extract_frontiers(&obstacles, &explored, &free, (60, 0), &FrontierConfig::default()), Err(FrontierError::AgentOutside { .. })));
     let bad = FrontierConfig { distance_range_m: (3.0, 1.0), ..FrontierConfig::default() };
     assert!(matches!(extract_frontiers(&obstacles, &explored, &free, (25, 25), &bad), Err(FrontierError::Config { field: "distance_range_m", .. })));
+    let wide = FrontierConfig { closing_half_cells: usize::MAX, ..FrontierConfig::default() };
+    assert!(matches!(extract_frontiers(&obstacles, &explored, &free, (25, 25), &wide), Err(FrontierError::Config { field: "closing_half_cells", .. })));
     let small = grid(5, 5, false);
     assert!(matches!(extract_frontiers(&obstacles, &small, &free, (25, 25), &FrontierConfig::default()), Err(FrontierError::Grid(_))));
     let bad_c = ClusterConfig { seed_min_clearance_cells: f64::NAN, ..ClusterConfig::default() };
@@ -447,6 +451,8 @@ fn planner_errors_are_typed() {
     assert_eq!(bad(LocalPlannerConfig { step_ring_cells: 0.5, ..d }), "step_ring_cells");
     assert_eq!(bad(LocalPlannerConfig { collision_threshold_m: f64::NAN, ..d }), "collision_threshold_m");
     assert_eq!(bad(LocalPlannerConfig { collision_max_width_cells: 0, ..d }), "collision_max_width_cells");
+    assert_eq!(bad(LocalPlannerConfig { goal_dilation_cells: usize::MAX, ..d }), "goal_dilation_cells");
+    assert_eq!(bad(LocalPlannerConfig { step_ring_cells: 1e12, ..d }), "step_ring_cells");
     let obstacles = grid(60, 60, false);
     let mut p = LocalPlanner::new(d).unwrap();
     assert!(matches!(p.plan(&obstacles, &goal_at(1, 1), [-1.0, 0.5], 0.0), Err(PlannerError::AgentOutside { .. })));
