@@ -27,5 +27,6 @@ pub mod morphology;
 pub mod npy;
 pub mod trajectory;
 pub mod watershed;
+pub mod viewpoint;
 
 pub use grid::{Grid, GridError};

@@ -154,7 +154,7 @@ impl std::ops::AddAssign for RenderStats {
 }
 
 /// Per-pixel outputs, row-major, `width * height` entries each.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct RenderOutput {
     pub width: u32,
     pub height: u32,

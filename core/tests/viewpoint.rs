@@ -1,0 +1,121 @@
+//! Virtual viewpoints: initialisation on the guidance trajectory, the analytic gradient of the
+//! viewpoint loss against finite differences, and the optimiser clearing an occluded view.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gsnav_core::viewpoint::{ViewpointConfig, ViewpointMode, evaluate_view, initial_viewpoint, select_viewpoint};
+use gsnav_renderer::camera::{Intrinsics, look_at};
+use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, RenderOutput};
+use gsnav_renderer::GaussianSet;
+use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+
+fn intrinsics() -> Intrinsics {
+    Intrinsics::from_hfov(64, 48, 79f32.to_radians())
+}
+
+#[test]
+fn initial_viewpoint_prefers_the_turn_closest_to_the_frontier() {
+    let traj: Vec<Point3<f32>> = [(0.0, 0.0), (0.0, -1.0), (0.0, -2.0), (0.0, -3.0), (-1.0, -3.0), (-2.0, -3.0), (-3.0, -3.0)]
+        .iter()
+        .map(|&(x, z)| Point3::new(x, 0.88, z))
+        .collect();
+    let frontier = Point3::new(-4.0, 0.88, -3.0);
+    let init = initial_viewpoint(&traj, &frontier, &Vector3::y(), &ViewpointConfig::default()).unwrap();
+    // The turn at (0, -3) is 4 m away (inside r_max = 4) with the only non-zero curvature.
+    assert_eq!(init.index, 3, "{init:?}");
+    assert!((init.curvature - 1.0).abs() < 1e-6);
+    // It looks at the frontier.
+    let f = init.world_from_camera.rotation * Vector3::z();
+    assert!((f - (frontier - traj[3]).normalize()).norm() < 1e-5);
+    // No candidate inside (r_min, r_max] is an error, not a panic.
+    assert!(initial_viewpoint(&traj[..1], &Point3::new(0.0, 0.88, -10.0), &Vector3::y(), &ViewpointConfig::default()).is_err());
+}
+
+fn pose_at(x: [f64; 7]) -> Isometry3<f32> {
+    Isometry3::from_parts(
+        Translation3::new(x[0] as f32, x[1] as f32, x[2] as f32),
+        UnitQuaternion::from_quaternion(Quaternion::new(x[3] as f32, x[4] as f32, x[5] as f32, x[6] as f32)),
+    )
+}
+
+#[test]
+fn viewpoint_loss_gradient_matches_finite_differences() {
+    // An empty map renders depth 0 and opacity 0, so every term is a smooth function of the pose
+    // (Pr_v = sigmoid(-z_s) through the samples' camera depths, alignment, trajectory); the
+    // rendered-image terms use the renderer's own backward pass, checked in gsnav-renderer.
+    let g = GaussianSet::with_sh_degree(0);
+    let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
+    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
+    let frontier = Point3::new(1.0, 0.9, -5.0);
+    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.1, ..ViewpointConfig::default() };
+    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
+    let mut frame = RenderOutput::default();
+    let (_, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, &cfg, &mut frame).unwrap();
+    let t = start.translation.vector;
+    let q = start.rotation.quaternion();
+    let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
+    let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
+    let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
+    let h = 1e-3;
+    for k in 0..7 {
+        let (mut a, mut b) = (x0, x0);
+        a[k] += h;
+        b[k] -= h;
+        let fd = (f(a) - f(b)) / (2.0 * h);
+        let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        eprintln!("component {k}: analytic {:.6} fd {fd:.6}", analytic[k]);
+        assert!((analytic[k] - fd).abs() <= 2e-3 * scale.max(1e-3), "component {k}: analytic {} vs fd {fd}", analytic[k]);
+    }
+}
+
+/// A floor-to-ceiling post of splats at z = -2.5 in front of the frontier, and a back wall
+/// behind the frontier.
+fn occluded_scene() -> GaussianSet {
+    let mut g = GaussianSet::with_sh_degree(0);
+    for iy in 0..30 {
+        let y = 0.1 + 0.06 * iy as f32;
+        for ix in 0..6 {
+            let x = -0.12 + 0.05 * ix as f32;
+            g.push_rgb([x, y, -2.5], [1.0, 0.0, 0.0, 0.0], [0.035f32.ln(); 3], 3.0, [0.8, 0.2, 0.2]);
+        }
+        for ix in 0..80 {
+            let x = -2.0 + 0.05 * ix as f32;
+            g.push_rgb([x, y, -6.0], [1.0, 0.0, 0.0, 0.0], [0.04f32.ln(); 3], 3.0, [0.2, 0.6, 0.3]);
+        }
+    }
+    g
+}
+
+#[test]
+fn optimisation_clears_an_occluded_view_of_the_frontier() {
+    let g = occluded_scene();
+    let frontier = Point3::new(0.0, 0.9, -4.5);
+    // Guidance trajectory: straight toward the frontier, then stepping aside around the post.
+    let traj: Vec<Point3<f32>> = (0..12).map(|i| Point3::new(if i < 4 { 0.0 } else { -0.15 * (i - 3) as f32 }, 0.9, -0.25 * i as f32)).collect();
+    let cfg = ViewpointConfig { keep_fpvs: true, ..ViewpointConfig::default() };
+    let k = Intrinsics::from_hfov(96, 72, 79f32.to_radians());
+    let agent = Point3::new(0.0, 0.9, 0.0);
+    let result = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &cfg).unwrap();
+    let first = result.iterations.first().unwrap().losses;
+    let last = result.iterations.last().unwrap().losses;
+    eprintln!("initial {:?}\nstart {first:?}\nend   {last:?}", result.initial);
+    for (i, it) in result.iterations.iter().enumerate().step_by(5) {
+        eprintln!("  {i}: t {:?} L {:.4} vis {:.3} opa {:.3}", it.world_from_camera.translation.vector.as_slice(), it.losses.total, it.losses.visible_share, it.losses.opacity);
+    }
+    assert_eq!(result.iterations.len(), 41);
+    assert!(result.iterations.iter().all(|i| i.fpv.is_some()));
+    assert!(last.total < first.total, "L {} -> {}", first.total, last.total);
+    assert!(last.visible_share > first.visible_share, "visible share {} -> {}", first.visible_share, last.visible_share);
+    // The gaze point (the frontier's projection, where the annotation draws it) lies inside the
+    // final FPV. (With the paper's lambda_c = 0.01 the view is not pulled to centre it.)
+    let cam_from_world = result.world_from_camera.inverse();
+    let (u, v) = k.project(&(cam_from_world * frontier).coords).unwrap();
+    eprintln!("frontier projects to ({u:.1}, {v:.1}) in the {}x{} FPV", k.width, k.height);
+    assert!(u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32, "({u}, {v})");
+    // Ablation modes.
+    let no_opt = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::InitialOnly, ..cfg }).unwrap();
+    assert_eq!(no_opt.iterations.len(), 1);
+    let from_agent = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::FromAgent, ..cfg }).unwrap();
+    assert!(from_agent.initial.is_none());
+    assert!((from_agent.world_from_camera.translation.vector - agent.coords).norm() < 1e-6);
+}
