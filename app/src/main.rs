@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_grad;
+mod bench_perception;
 mod io;
 mod map_cmd;
 mod render_cmd;
@@ -37,6 +38,9 @@ enum BenchCommand {
     Render(bench::BenchRenderArgs),
     /// Forward vs backward (pose, parameters) times and one free-viewpoint iteration.
     Grad(bench_grad::BenchGradArgs),
+    /// Perception stage timings (mapping, panorama + DBSCAN, exploration map, frontiers,
+    /// clustering, trajectories, FMM), with scikit-fmm / scikit-learn when python3 has them.
+    Perception(bench_perception::BenchPerceptionArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -51,6 +55,7 @@ fn main() {
         Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
+        Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
         Command::Sim(cmd) => sim_cli::run(cmd),
     };
