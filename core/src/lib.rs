@@ -25,6 +25,7 @@ pub mod local_planner;
 pub mod mapping;
 pub mod morphology;
 pub mod npy;
+pub mod policy;
 pub mod trajectory;
 pub mod watershed;
 pub mod viewpoint;

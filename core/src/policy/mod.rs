@@ -1,0 +1,196 @@
+//! Policy: the planners that pick the next frontier, behind one trait with one answer type.
+//!
+//! Every planner (the VLM client, and later `replay`, `prior`, `nearest`, `random`) takes a
+//! [`PlanningQuery`] and returns a [`PlannerAnswer`], so the viewer can compare any two answers
+//! side by side (DESIGN.md, "Planners").
+//!
+//! - [`vlm`]: an OpenAI-compatible chat-completions client (Gemini, GLM-4.5V, vLLM, Ollama presets).
+//! - [`parse`]: the lenient answer parser (REFERENCE.md section 5).
+//! - [`prompts`]: the versioned prompt templates in `core/prompts/`, loaded at run time.
+
+pub mod parse;
+pub mod prompts;
+pub mod vlm;
+
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+pub use parse::{
+    ParseMethod, ParsedAnswer, VerifierAction, parse_planner_answer, parse_verifier_answer,
+};
+pub use prompts::{PromptError, PromptKind, PromptTemplate};
+pub use vlm::{ApiKey, InvalidChoicePolicy, RetryPolicy, VlmConfig, VlmPlanner, VlmPreset};
+
+/// The image encodings the planners accept.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ImageMime {
+    Png,
+    Jpeg,
+}
+
+impl ImageMime {
+    /// The MIME type, as written in a data URL.
+    #[must_use]
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Png => "image/png",
+            Self::Jpeg => "image/jpeg",
+        }
+    }
+}
+
+/// One image of a planning query: the composite image X, or any extra view.
+#[derive(Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct QueryImage {
+    /// What the image is, e.g. "composite X: frontier FPVs + BEV" (sent as text before the image).
+    pub label: String,
+    /// The encoded image (PNG or JPEG bytes, as `mime` says).
+    pub bytes: Vec<u8>,
+    pub mime: ImageMime,
+}
+
+impl QueryImage {
+    #[must_use]
+    pub fn png(label: impl Into<String>, bytes: Vec<u8>) -> Self {
+        Self {
+            label: label.into(),
+            bytes,
+            mime: ImageMime::Png,
+        }
+    }
+
+    #[must_use]
+    pub fn jpeg(label: impl Into<String>, bytes: Vec<u8>) -> Self {
+        Self {
+            label: label.into(),
+            bytes,
+            mime: ImageMime::Jpeg,
+        }
+    }
+
+    /// The image as a `data:image/...;base64,...` URL.
+    #[must_use]
+    pub fn data_url(&self) -> String {
+        use base64::Engine as _;
+        format!(
+            "data:{};base64,{}",
+            self.mime.as_str(),
+            base64::engine::general_purpose::STANDARD.encode(&self.bytes)
+        )
+    }
+}
+
+/// Debug prints the size, not the bytes (queries end up in logs and events).
+impl fmt::Debug for QueryImage {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("QueryImage")
+            .field("label", &self.label)
+            .field("mime", &self.mime)
+            .field("bytes", &format_args!("<{} bytes>", self.bytes.len()))
+            .finish()
+    }
+}
+
+/// What a planner is asked: which frontier to explore next in search of `target_category`.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct PlanningQuery {
+    /// The ObjectNav goal category, e.g. "chair".
+    pub target_category: String,
+    /// The frontier ids offered (the labels drawn on the FPVs and the BEV). An answer naming any
+    /// other id is never trusted.
+    pub frontier_ids: Vec<usize>,
+    /// The images, in the order they are sent; the composite image X is one of them.
+    pub images: Vec<QueryImage>,
+    /// The prompt, already filled in (see [`prompts`]).
+    pub prompt: String,
+}
+
+/// What a planner says about one frontier.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct FrontierObservation {
+    pub frontier_id: usize,
+    /// What the frontier's FPV shows / why it is promising or not.
+    pub description: String,
+    /// The planner's score for the frontier (the prompt asks for 0-10), when it gave one.
+    pub score: Option<f32>,
+}
+
+/// The one answer type every planner returns, VLM or not.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlannerAnswer {
+    /// Per-frontier observations, only for offered frontier ids.
+    pub per_frontier: Vec<FrontierObservation>,
+    /// The planner's reasoning text.
+    pub reasoning: String,
+    /// The chosen frontier, always one of the offered ids; `None` when the planner made no
+    /// usable choice and the configuration says to leave the fallback to the caller.
+    pub chosen_frontier: Option<usize>,
+    /// Confidence in the choice, in [0, 1] when given.
+    pub confidence: Option<f32>,
+    /// The raw response text (for a VLM: the message content, reasoning included if any).
+    pub raw_text: String,
+    /// Which planner answered, e.g. "vlm:gemini-3-pro", "prior", "nearest".
+    pub planner: String,
+}
+
+/// A planner: picks the next frontier for a query.
+pub trait Planner {
+    /// A short label, as written in [`PlannerAnswer::planner`].
+    fn name(&self) -> String;
+
+    /// Answers one planning query.
+    fn choose(&mut self, query: &PlanningQuery) -> Result<PlannerAnswer, PlannerError>;
+}
+
+/// Why a planner gave no answer. Messages never contain API keys.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum PlannerError {
+    #[error("the query offers no frontiers")]
+    NoFrontiers,
+    #[error("API key missing: environment variable {var} is not set or empty")]
+    MissingApiKey { var: String },
+    #[error(
+        "{url} needs HTTPS, but gsnav-core was built without the `tls` feature (plain HTTP only)"
+    )]
+    TlsUnavailable { url: String },
+    #[error("request to {url} timed out after {timeout_ms} ms ({attempts} attempt(s))")]
+    Timeout {
+        url: String,
+        timeout_ms: u128,
+        attempts: u32,
+    },
+    #[error("HTTP {status} from {url} after {attempts} attempt(s): {body_excerpt}")]
+    HttpStatus {
+        url: String,
+        status: u16,
+        body_excerpt: String,
+        attempts: u32,
+    },
+    #[error("transport error talking to {url} after {attempts} attempt(s): {message}")]
+    Transport {
+        url: String,
+        message: String,
+        attempts: u32,
+    },
+    #[error("the response is not a chat completion: {reason}: {excerpt}")]
+    MalformedResponse { reason: String, excerpt: String },
+    #[error("the model returned an empty answer ({attempts} attempt(s))")]
+    EmptyAnswer { attempts: u32 },
+    #[error("could not read a frontier choice from the answer ({attempts} attempt(s)): {excerpt}")]
+    Unparseable { excerpt: String, attempts: u32 },
+    #[error("the answer chose frontier {chosen}, which was not offered (offered: {offered:?})")]
+    FrontierOutOfRange { chosen: i64, offered: Vec<usize> },
+    #[error(transparent)]
+    Prompt(#[from] PromptError),
+}
+
+/// The first `max_chars` characters of `text` (on a char boundary), with "..." when cut.
+#[must_use]
+pub fn excerpt(text: &str, max_chars: usize) -> String {
+    let trimmed = text.trim();
+    match trimmed.char_indices().nth(max_chars) {
+        Some((cut, _)) => format!("{}...", &trimmed[..cut]),
+        None => trimmed.to_owned(),
+    }
+}

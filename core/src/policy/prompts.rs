@@ -1,0 +1,324 @@
+//! Prompt templates: versioned text files in `core/prompts/`, loaded at run time so they can be
+//! edited without rebuilding.
+//!
+//! Syntax: `{name}` (a lower-case identifier in braces) is a placeholder; every other brace is
+//! literal, so JSON examples can be written as they are. Lines starting with `%` are comments for
+//! the people editing the file and are not sent to the model. Each template kind has a fixed
+//! vocabulary of placeholders: loading a file that uses an unknown one fails (with file and line),
+//! and filling fails when a placeholder the template uses has no value. Values the template does
+//! not use are fine (a prompt editor may drop a placeholder).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The planner template shipped with gsnav (`core/prompts/planner_v1.txt`).
+pub const PLANNER_V1: &str = "planner_v1.txt";
+/// The re-verification (action-decision) template (`core/prompts/verifier_v1.txt`).
+pub const VERIFIER_V1: &str = "verifier_v1.txt";
+
+/// The folder holding the shipped templates, as found in this source tree.
+#[must_use]
+pub fn default_prompt_dir() -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/prompts"))
+}
+
+/// What a template is for; fixes its placeholder vocabulary.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PromptKind {
+    /// Frontier selection: `{target}`, `{frontier_ids}`, `{n_frontiers}`, `{image_list}`.
+    Planner,
+    /// Re-verification: `{target}`, `{detection}`, `{action_index}`, `{max_actions}`,
+    /// `{history}`.
+    Verifier,
+}
+
+impl PromptKind {
+    /// The placeholders a template of this kind may use.
+    #[must_use]
+    pub fn placeholders(self) -> &'static [&'static str] {
+        match self {
+            Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list"],
+            Self::Verifier => &[
+                "target",
+                "detection",
+                "action_index",
+                "max_actions",
+                "history",
+            ],
+        }
+    }
+}
+
+/// Why a template could not be loaded or filled.
+#[derive(Debug, thiserror::Error)]
+pub enum PromptError {
+    #[error("cannot read prompt template {path}: {source}")]
+    Io {
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    #[error(
+        "prompt template {template}, line {line}: unknown placeholder {{{name}}} (known: {known})"
+    )]
+    UnknownPlaceholder {
+        template: String,
+        line: usize,
+        name: String,
+        known: String,
+    },
+    #[error("prompt template {template}: no value for placeholder {{{name}}}")]
+    MissingValue { template: String, name: String },
+    #[error("prompt template {template} is empty")]
+    Empty { template: String },
+}
+
+/// One loaded template.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct PromptTemplate {
+    name: String,
+    kind: PromptKind,
+    /// The text without comment lines.
+    text: String,
+}
+
+impl PromptTemplate {
+    /// Loads a template file and checks its placeholders against `kind`.
+    pub fn load(path: &Path, kind: PromptKind) -> Result<Self, PromptError> {
+        let text = std::fs::read_to_string(path).map_err(|source| PromptError::Io {
+            path: path.to_owned(),
+            source,
+        })?;
+        Self::from_text(path.display().to_string(), &text, kind)
+    }
+
+    /// Loads one of the shipped templates (e.g. [`PLANNER_V1`]) from `dir`.
+    pub fn load_named(dir: &Path, file_name: &str, kind: PromptKind) -> Result<Self, PromptError> {
+        Self::load(&dir.join(file_name), kind)
+    }
+
+    /// A template from text; `name` is used in error messages.
+    pub fn from_text(
+        name: impl Into<String>,
+        text: &str,
+        kind: PromptKind,
+    ) -> Result<Self, PromptError> {
+        let name = name.into();
+        let known = kind.placeholders();
+        let mut kept = String::with_capacity(text.len());
+        for (i, line) in text.lines().enumerate() {
+            if line.starts_with('%') {
+                continue;
+            }
+            for placeholder in placeholders_in(line) {
+                if !known.contains(&placeholder) {
+                    return Err(PromptError::UnknownPlaceholder {
+                        template: name,
+                        line: i + 1,
+                        name: placeholder.to_owned(),
+                        known: known
+                            .iter()
+                            .map(|k| format!("{{{k}}}"))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                    });
+                }
+            }
+            kept.push_str(line);
+            kept.push('\n');
+        }
+        let text = kept.trim().to_owned();
+        if text.is_empty() {
+            return Err(PromptError::Empty { template: name });
+        }
+        Ok(Self { name, kind, text })
+    }
+
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    #[must_use]
+    pub fn kind(&self) -> PromptKind {
+        self.kind
+    }
+
+    /// The template text (comments removed, placeholders unfilled).
+    #[must_use]
+    pub fn text(&self) -> &str {
+        &self.text
+    }
+
+    /// The distinct placeholders the template uses, in order of first use.
+    #[must_use]
+    pub fn used_placeholders(&self) -> Vec<&str> {
+        let mut used: Vec<&str> = Vec::new();
+        for p in placeholders_in(&self.text) {
+            if !used.contains(&p) {
+                used.push(p);
+            }
+        }
+        used
+    }
+
+    /// Fills the placeholders; every placeholder the template uses needs a value.
+    pub fn fill(&self, values: &BTreeMap<&str, String>) -> Result<String, PromptError> {
+        let mut out = String::with_capacity(self.text.len() + 256);
+        let mut rest = self.text.as_str();
+        while let Some((start, name, end)) = next_placeholder(rest) {
+            let value = values.get(name).ok_or_else(|| PromptError::MissingValue {
+                template: self.name.clone(),
+                name: name.to_owned(),
+            })?;
+            out.push_str(&rest[..start]);
+            out.push_str(value);
+            rest = &rest[end..];
+        }
+        out.push_str(rest);
+        Ok(out)
+    }
+
+    /// Fills a planner template: `target`, the offered ids ("1, 2, 5"), their count and a
+    /// description of the images in the order they are sent.
+    pub fn fill_planner(
+        &self,
+        target: &str,
+        frontier_ids: &[usize],
+        image_list: &str,
+    ) -> Result<String, PromptError> {
+        let ids = frontier_ids
+            .iter()
+            .map(ToString::to_string)
+            .collect::<Vec<_>>()
+            .join(", ");
+        let values = BTreeMap::from([
+            ("target", target.to_owned()),
+            ("frontier_ids", ids),
+            ("n_frontiers", frontier_ids.len().to_string()),
+            ("image_list", image_list.to_owned()),
+        ]);
+        self.fill(&values)
+    }
+
+    /// Fills a verifier template. `history` lists the actions taken so far in this cycle
+    /// ("none" when empty); `action_index` is 1-based.
+    pub fn fill_verifier(
+        &self,
+        target: &str,
+        detection: &str,
+        action_index: usize,
+        max_actions: usize,
+        history: &[&str],
+    ) -> Result<String, PromptError> {
+        let history = if history.is_empty() {
+            "none".to_owned()
+        } else {
+            history.join(", ")
+        };
+        let values = BTreeMap::from([
+            ("target", target.to_owned()),
+            ("detection", detection.to_owned()),
+            ("action_index", action_index.to_string()),
+            ("max_actions", max_actions.to_string()),
+            ("history", history),
+        ]);
+        self.fill(&values)
+    }
+}
+
+/// The next `{ident}` in `text`: (start, name, end) in bytes.
+fn next_placeholder(text: &str) -> Option<(usize, &str, usize)> {
+    let mut from = 0;
+    while let Some(rel) = text[from..].find('{') {
+        let start = from + rel;
+        let after = &text[start + 1..];
+        let len = after
+            .bytes()
+            .take_while(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || *b == b'_')
+            .count();
+        if len > 0
+            && after.as_bytes()[0].is_ascii_lowercase()
+            && after.as_bytes().get(len) == Some(&b'}')
+        {
+            return Some((start, &after[..len], start + 1 + len + 1));
+        }
+        from = start + 1;
+    }
+    None
+}
+
+fn placeholders_in(text: &str) -> Vec<&str> {
+    let mut out = Vec::new();
+    let mut rest = text;
+    while let Some((_, name, end)) = next_placeholder(rest) {
+        out.push(name);
+        rest = &rest[end..];
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fills_and_keeps_json_braces() {
+        let t = PromptTemplate::from_text(
+            "t",
+            "% comment {not_a_placeholder_check}\nFind a {target} among {n_frontiers}: {frontier_ids}.\n{\"chosen_frontier\": <one of {frontier_ids}>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}",
+            PromptKind::Planner,
+        )
+        .unwrap();
+        assert_eq!(
+            t.used_placeholders(),
+            vec!["target", "n_frontiers", "frontier_ids"]
+        );
+        let filled = t.fill_planner("bed", &[1, 4], "one composite").unwrap();
+        assert_eq!(
+            filled,
+            "Find a bed among 2: 1, 4.\n{\"chosen_frontier\": <one of 1, 4>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}"
+        );
+    }
+
+    #[test]
+    fn unknown_placeholder_names_line() {
+        let err = PromptTemplate::from_text(
+            "p.txt",
+            "ok {target}\n\nbad {frontier_id}",
+            PromptKind::Planner,
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            matches!(err, PromptError::UnknownPlaceholder { line: 3, .. }),
+            "{msg}"
+        );
+        assert!(
+            msg.contains("{frontier_id}")
+                && msg.contains("{frontier_ids}")
+                && msg.contains("p.txt"),
+            "{msg}"
+        );
+        // A verifier placeholder in a planner template is unknown too.
+        assert!(PromptTemplate::from_text("p", "{detection}", PromptKind::Planner).is_err());
+    }
+
+    #[test]
+    fn missing_value_and_empty() {
+        let t = PromptTemplate::from_text("v", "{target} {history}", PromptKind::Verifier).unwrap();
+        let err = t
+            .fill(&BTreeMap::from([("target", "chair".to_owned())]))
+            .unwrap_err();
+        assert!(
+            matches!(&err, PromptError::MissingValue { name, .. } if name == "history"),
+            "{err}"
+        );
+        assert!(matches!(
+            PromptTemplate::from_text("e", "% only a comment\n\n", PromptKind::Verifier),
+            Err(PromptError::Empty { .. })
+        ));
+        let err = PromptTemplate::load(Path::new("/nonexistent/prompt.txt"), PromptKind::Planner)
+            .unwrap_err();
+        assert!(err.to_string().contains("/nonexistent/prompt.txt"));
+    }
+}

@@ -1,0 +1,859 @@
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+//! The VLM planner client against a loopback mock server speaking the OpenAI chat-completions
+//! protocol over real HTTP/1.1 (std::net on 127.0.0.1, one thread per connection, a scripted list
+//! of replies, stops by itself after the script or a deadline), plus the shipped prompt templates.
+
+use base64::Engine as _;
+use gsnav_core::policy::parse::parse_verifier_answer;
+use gsnav_core::policy::prompts::{PLANNER_V1, VERIFIER_V1, default_prompt_dir};
+use gsnav_core::policy::vlm::{planner_answer_schema, verifier_answer_schema};
+use gsnav_core::policy::{
+    ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate,
+    QueryImage, RetryPolicy, VerifierAction, VlmConfig, VlmPlanner, VlmPreset,
+};
+use serde_json::{Value, json};
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+const KEY: &str = "sk-gsnav-TEST-9f8e7d6c5b4a";
+
+/// One scripted reply.
+#[derive(Clone)]
+struct Reply {
+    status: u16,
+    body: String,
+    headers: Vec<(String, String)>,
+    delay: Duration,
+}
+
+impl Reply {
+    fn status(status: u16, body: &str) -> Self {
+        Self {
+            status,
+            body: body.to_owned(),
+            headers: Vec::new(),
+            delay: Duration::ZERO,
+        }
+    }
+    /// A chat completion whose message is `message` (content, reasoning_content, ...).
+    fn message(message: &Value) -> Self {
+        // Some servers omit `object`; this mock does too.
+        let body = json!({
+            "id": "chatcmpl-mock",
+            "model": "test-model",
+            "choices": [{"index": 0, "message": message, "finish_reason": "stop"}],
+        });
+        Self::status(200, &body.to_string())
+    }
+    fn content(content: &str) -> Self {
+        Self::message(&json!({"role": "assistant", "content": content}))
+    }
+    fn delayed(mut self, delay: Duration) -> Self {
+        self.delay = delay;
+        self
+    }
+    fn header(mut self, name: &str, value: &str) -> Self {
+        self.headers.push((name.to_owned(), value.to_owned()));
+        self
+    }
+}
+
+#[derive(Clone, Debug)]
+struct Recorded {
+    request_line: String,
+    headers: Vec<(String, String)>,
+    body: Vec<u8>,
+}
+
+impl Recorded {
+    fn header(&self, name: &str) -> Option<&str> {
+        self.headers
+            .iter()
+            .find(|(n, _)| n.eq_ignore_ascii_case(name))
+            .map(|(_, v)| v.as_str())
+    }
+    fn json(&self) -> Value {
+        serde_json::from_slice(&self.body).unwrap()
+    }
+}
+
+struct Mock {
+    base: String,
+    stop: Arc<AtomicBool>,
+    recorded: Arc<Mutex<Vec<Recorded>>>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl Mock {
+    /// Serves `script` in order, one reply per connection (`Connection: close`), then stops; also
+    /// stops after 20 s or when `finish` is called.
+    fn serve(script: Vec<Reply>) -> Self {
+        let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+        listener.set_nonblocking(true).unwrap();
+        let base = format!("http://{}", listener.local_addr().unwrap());
+        let stop = Arc::new(AtomicBool::new(false));
+        let recorded = Arc::new(Mutex::new(Vec::new()));
+        let (stop2, recorded2) = (stop.clone(), recorded.clone());
+        let thread = std::thread::spawn(move || {
+            let deadline = Instant::now() + Duration::from_secs(20);
+            let mut handlers = Vec::new();
+            let mut script = script.into_iter();
+            let mut next = script.next();
+            while let Some(reply) = next.take() {
+                if stop2.load(Ordering::SeqCst) || Instant::now() > deadline {
+                    break;
+                }
+                match listener.accept() {
+                    Ok((stream, _)) => {
+                        let recorded = recorded2.clone();
+                        handlers.push(std::thread::spawn(move || {
+                            handle(stream, &reply, &recorded);
+                        }));
+                        next = script.next();
+                    }
+                    Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
+                        std::thread::sleep(Duration::from_millis(2));
+                        next = Some(reply);
+                    }
+                    Err(e) => panic!("accept: {e}"),
+                }
+            }
+            for h in handlers {
+                h.join().unwrap();
+            }
+        });
+        Self {
+            base,
+            stop,
+            recorded,
+            thread: Some(thread),
+        }
+    }
+
+    /// Stops the server and returns the requests it received, in order.
+    fn finish(mut self) -> Vec<Recorded> {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(t) = self.thread.take() {
+            t.join().unwrap();
+        }
+        self.recorded.lock().unwrap().clone()
+    }
+}
+
+fn handle(mut stream: TcpStream, reply: &Reply, recorded: &Mutex<Vec<Recorded>>) {
+    stream.set_nonblocking(false).unwrap();
+    stream
+        .set_read_timeout(Some(Duration::from_secs(5)))
+        .unwrap();
+    let mut data = Vec::new();
+    let mut buf = [0_u8; 8192];
+    let header_end = loop {
+        if let Some(pos) = data.windows(4).position(|w| w == b"\r\n\r\n") {
+            break pos + 4;
+        }
+        let n = stream.read(&mut buf).unwrap();
+        assert!(n > 0, "connection closed before the request headers ended");
+        data.extend_from_slice(&buf[..n]);
+    };
+    let head = String::from_utf8(data[..header_end].to_vec()).unwrap();
+    let mut lines = head.split("\r\n");
+    let request_line = lines.next().unwrap().to_owned();
+    let headers: Vec<(String, String)> = lines
+        .filter(|l| !l.is_empty())
+        .map(|l| {
+            let (n, v) = l.split_once(':').unwrap();
+            (n.trim().to_owned(), v.trim().to_owned())
+        })
+        .collect();
+    let length: usize = headers
+        .iter()
+        .find(|(n, _)| n.eq_ignore_ascii_case("content-length"))
+        .map_or(0, |(_, v)| v.parse().unwrap());
+    while data.len() < header_end + length {
+        let n = stream.read(&mut buf).unwrap();
+        assert!(n > 0, "connection closed before the request body ended");
+        data.extend_from_slice(&buf[..n]);
+    }
+    let body = data[header_end..header_end + length].to_vec();
+    recorded.lock().unwrap().push(Recorded {
+        request_line,
+        headers,
+        body,
+    });
+    std::thread::sleep(reply.delay);
+    let reason = match reply.status {
+        200 => "OK",
+        400 => "Bad Request",
+        401 => "Unauthorized",
+        429 => "Too Many Requests",
+        500 => "Internal Server Error",
+        503 => "Service Unavailable",
+        _ => "Status",
+    };
+    let mut response = format!(
+        "HTTP/1.1 {} {reason}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n",
+        reply.status,
+        reply.body.len()
+    );
+    for (n, v) in &reply.headers {
+        response.push_str(&format!("{n}: {v}\r\n"));
+    }
+    response.push_str("\r\n");
+    response.push_str(&reply.body);
+    // The client may have given up (timeouts): ignore write errors.
+    let _ = stream.write_all(response.as_bytes());
+    let _ = stream.flush();
+}
+
+fn config(mock: &Mock) -> VlmConfig {
+    let mut c = VlmPreset::Vllm.config();
+    c.base_url = format!("{}/v1", mock.base);
+    c.model = "test-model".into();
+    c.api_key_env = None;
+    c.timeout = Duration::from_secs(3);
+    c.retry = RetryPolicy {
+        max_attempts: 3,
+        initial_delay: Duration::from_millis(5),
+        max_delay: Duration::from_millis(20),
+        multiplier: 2.0,
+    };
+    c.answer_retries = 0;
+    c
+}
+
+fn planner(c: VlmConfig) -> VlmPlanner {
+    VlmPlanner::with_api_key(c, ApiKey::new(KEY)).unwrap()
+}
+
+const PNG_BYTES: &[u8] = b"\x89PNG\r\n\x1a\nnot-really-a-png-but-bytes";
+const JPEG_BYTES: &[u8] = b"\xff\xd8\xff\xe0jpeg-bytes\xff\xd9";
+
+fn query() -> PlanningQuery {
+    PlanningQuery {
+        target_category: "bed".into(),
+        frontier_ids: vec![1, 2, 3],
+        images: vec![
+            QueryImage::png(
+                "composite X: frontier FPVs 1-3 and the BEV",
+                PNG_BYTES.to_vec(),
+            ),
+            QueryImage::jpeg("current observation", JPEG_BYTES.to_vec()),
+        ],
+        prompt: "Find a bed. Frontiers: 1, 2, 3. Answer in JSON.".into(),
+    }
+}
+
+fn answer_json(chosen: i64) -> String {
+    json!({
+        "frontiers": [
+            {"frontier_id": 1, "description": "kitchen, mostly explored", "score": 2},
+            {"frontier_id": 2, "description": "hallway toward closed doors, much purple", "score": 7.5},
+            {"frontier_id": 3, "description": "uncertain", "score": 4},
+            {"frontier_id": 9, "description": "not offered", "score": 10}
+        ],
+        "reasoning": "Bedrooms open off hallways.",
+        "chosen_frontier": chosen,
+        "confidence": 0.7
+    })
+    .to_string()
+}
+
+#[test]
+fn request_carries_model_text_images_schema_and_key() {
+    let mock = Mock::serve(vec![Reply::content(&answer_json(2))]);
+    let mut p = planner(config(&mock));
+    let answer = p.choose(&query()).unwrap();
+    let requests = mock.finish();
+    assert_eq!(requests.len(), 1);
+    let r = &requests[0];
+    assert_eq!(r.request_line, "POST /v1/chat/completions HTTP/1.1");
+    assert_eq!(
+        r.header("authorization"),
+        Some(format!("Bearer {KEY}").as_str())
+    );
+    assert!(
+        r.header("content-type")
+            .unwrap()
+            .starts_with("application/json")
+    );
+    let body = r.json();
+    assert_eq!(body["model"], "test-model");
+    let parts = body["messages"][0]["content"].as_array().unwrap();
+    assert_eq!(body["messages"][0]["role"], "user");
+    assert_eq!(parts[0], json!({"type": "text", "text": query().prompt}));
+    let urls: Vec<&str> = parts
+        .iter()
+        .filter(|p| p["type"] == "image_url")
+        .map(|p| p["image_url"]["url"].as_str().unwrap())
+        .collect();
+    assert_eq!(urls.len(), 2, "every image is sent");
+    let b64 = base64::engine::general_purpose::STANDARD;
+    let png = urls[0].strip_prefix("data:image/png;base64,").unwrap();
+    assert_eq!(b64.decode(png).unwrap(), PNG_BYTES);
+    let jpeg = urls[1].strip_prefix("data:image/jpeg;base64,").unwrap();
+    assert_eq!(b64.decode(jpeg).unwrap(), JPEG_BYTES);
+    // Each image is preceded by its label.
+    assert!(parts.iter().any(|p| {
+        p["text"]
+            .as_str()
+            .is_some_and(|t| t.contains("composite X"))
+    }));
+    assert_eq!(body["response_format"]["type"], "json_schema");
+    assert_eq!(
+        body["response_format"]["json_schema"]["schema"],
+        planner_answer_schema()
+    );
+    assert!(body.get("thinking").is_none());
+
+    assert_eq!(answer.chosen_frontier, Some(2));
+    assert_eq!(answer.confidence, Some(0.7));
+    assert_eq!(answer.reasoning, "Bedrooms open off hallways.");
+    assert_eq!(answer.planner, "vlm:test-model");
+    assert_eq!(answer.raw_text, answer_json(2));
+    let ids: Vec<usize> = answer.per_frontier.iter().map(|f| f.frontier_id).collect();
+    assert_eq!(ids, vec![1, 2, 3], "the id that was not offered is dropped");
+    assert_eq!(answer.per_frontier[1].score, Some(7.5));
+}
+
+#[test]
+fn glm_thinking_without_structured_output() {
+    let mock = Mock::serve(vec![Reply::content(&answer_json(3))]);
+    let mut c = config(&mock);
+    c.thinking = Some(true);
+    c.structured_output = false;
+    let answer = planner(c).choose(&query()).unwrap();
+    let body = mock.finish()[0].json();
+    assert_eq!(body["thinking"], json!({"type": "enabled"}));
+    assert!(body.get("response_format").is_none());
+    assert_eq!(answer.chosen_frontier, Some(3));
+}
+
+#[test]
+fn retries_429_and_500_then_succeeds() {
+    let mock = Mock::serve(vec![
+        Reply::status(429, r#"{"error": {"message": "rate limited"}}"#).header("Retry-After", "0"),
+        Reply::status(500, "internal"),
+        Reply::status(503, "overloaded"),
+        Reply::content(&answer_json(1)),
+    ]);
+    let mut c = config(&mock);
+    c.retry.max_attempts = 4;
+    let start = Instant::now();
+    let answer = planner(c).choose(&query()).unwrap();
+    assert_eq!(answer.chosen_frontier, Some(1));
+    assert_eq!(mock.finish().len(), 4);
+    assert!(
+        start.elapsed() < Duration::from_secs(2),
+        "tiny backoff delays: {:?}",
+        start.elapsed()
+    );
+}
+
+#[test]
+fn persistent_5xx_ends_in_http_status_error() {
+    let mock = Mock::serve(vec![Reply::status(500, "upstream overloaded"); 3]);
+    let err = planner(config(&mock)).choose(&query()).unwrap_err();
+    assert_eq!(mock.finish().len(), 3, "max_attempts bounds the requests");
+    match &err {
+        PlannerError::HttpStatus {
+            status: 500,
+            attempts: 3,
+            body_excerpt,
+            ..
+        } => {
+            assert!(body_excerpt.contains("upstream overloaded"));
+        }
+        other => panic!("expected HttpStatus 500, got {other:?}"),
+    }
+    assert!(err.to_string().contains("HTTP 500"), "{err}");
+}
+
+#[test]
+fn client_errors_are_not_retried() {
+    let mock = Mock::serve(vec![
+        Reply::status(400, r#"{"error": "bad schema"}"#),
+        Reply::content(&answer_json(1)),
+    ]);
+    let err = planner(config(&mock)).choose(&query()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PlannerError::HttpStatus {
+                status: 400,
+                attempts: 1,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert_eq!(mock.finish().len(), 1);
+}
+
+#[test]
+fn timeout_is_retried_then_succeeds() {
+    let mock = Mock::serve(vec![
+        Reply::content(&answer_json(1)).delayed(Duration::from_millis(800)),
+        Reply::content(&answer_json(2)),
+    ]);
+    let mut c = config(&mock);
+    c.timeout = Duration::from_millis(250);
+    let answer = planner(c).choose(&query()).unwrap();
+    assert_eq!(
+        answer.chosen_frontier,
+        Some(2),
+        "the late first reply is not used"
+    );
+    assert_eq!(mock.finish().len(), 2);
+}
+
+#[test]
+fn timeouts_exhaust_attempts() {
+    let mock = Mock::serve(vec![
+        Reply::content(&answer_json(1))
+            .delayed(Duration::from_millis(600));
+        2
+    ]);
+    let mut c = config(&mock);
+    c.timeout = Duration::from_millis(150);
+    c.retry.max_attempts = 2;
+    let start = Instant::now();
+    let err = planner(c).choose(&query()).unwrap_err();
+    assert!(
+        matches!(
+            err,
+            PlannerError::Timeout {
+                attempts: 2,
+                timeout_ms: 150,
+                ..
+            }
+        ),
+        "{err:?}"
+    );
+    assert!(
+        start.elapsed() < Duration::from_secs(1),
+        "{:?}",
+        start.elapsed()
+    );
+    assert_eq!(mock.finish().len(), 2);
+}
+
+#[test]
+fn connection_refused_is_a_transport_error() {
+    let port = TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let mut c = VlmPreset::Ollama.config();
+    c.base_url = format!("http://127.0.0.1:{port}/v1/");
+    c.retry = RetryPolicy {
+        max_attempts: 2,
+        initial_delay: Duration::from_millis(1),
+        max_delay: Duration::from_millis(2),
+        multiplier: 2.0,
+    };
+    let err = VlmPlanner::with_api_key(c, ApiKey::new(KEY))
+        .unwrap()
+        .choose(&query())
+        .unwrap_err();
+    assert!(
+        matches!(err, PlannerError::Transport { attempts: 2, .. }),
+        "{err:?}"
+    );
+    assert!(!format!("{err} {err:?}").contains(KEY));
+}
+
+#[test]
+fn non_json_answer_falls_back_to_frontier_pattern() {
+    let mock = Mock::serve(vec![Reply::content(
+        "Frontier 1 is a kitchen. Frontier 3 shows a doorway with a lot of purple behind it, \
+         likely a bedroom. I choose Frontier 3.",
+    )]);
+    let answer = planner(config(&mock)).choose(&query()).unwrap();
+    mock.finish();
+    assert_eq!(answer.chosen_frontier, Some(3));
+    assert!(answer.reasoning.contains("doorway"));
+    assert!(answer.per_frontier.is_empty());
+    assert_eq!(answer.confidence, None);
+}
+
+#[test]
+fn unparseable_answer_is_retried_then_errors() {
+    // Retried once, then a clear error.
+    let mock = Mock::serve(vec![
+        Reply::content("I cannot decide."),
+        Reply::content("Still no idea, sorry."),
+    ]);
+    let mut c = config(&mock);
+    c.answer_retries = 1;
+    let err = planner(c.clone()).choose(&query()).unwrap_err();
+    assert_eq!(mock.finish().len(), 2);
+    match &err {
+        PlannerError::Unparseable {
+            excerpt,
+            attempts: 2,
+        } => assert!(excerpt.contains("Still no idea")),
+        other => panic!("expected Unparseable, got {other:?}"),
+    }
+    // Retried once, then a good answer.
+    let mock = Mock::serve(vec![
+        Reply::content("I cannot decide."),
+        Reply::content(&answer_json(2)),
+    ]);
+    c.base_url = format!("{}/v1", mock.base);
+    assert_eq!(
+        planner(c).choose(&query()).unwrap().chosen_frontier,
+        Some(2)
+    );
+    assert_eq!(mock.finish().len(), 2);
+}
+
+#[test]
+fn think_wrappers_box_tokens_and_reasoning_content() {
+    let mock = Mock::serve(vec![
+        // GLM-4.5V style: thoughts inline, the answer in a box.
+        Reply::content(&format!(
+            "<think>Frontier 1 is a kitchen; maybe {{\"chosen_frontier\": 1}}? No: frontier 3.</think>\n<|begin_of_box|>{}<|end_of_box|>",
+            json!({"chosen_frontier": 3, "confidence": 0.9})
+        )),
+        // Reasoning in a separate field, JSON content without reasoning.
+        Reply::message(
+            &json!({"role": "assistant", "content": "{\"chosen_frontier\": 2}", "reasoning_content": "The hallway leads to bedrooms."}),
+        ),
+        // Everything in reasoning_content, content empty (some servers when the budget ran out).
+        Reply::message(
+            &json!({"role": "assistant", "content": "", "reasoning_content": "... so the answer is Frontier 1."}),
+        ),
+        // Content as a list of parts, `reasoning` instead of `reasoning_content`.
+        Reply::message(
+            &json!({"role": "assistant", "content": [{"type": "text", "text": "{\"chosen_frontier\": 2,"}, {"type": "text", "text": "\"reasoning\": \"parts\"}"}], "reasoning": "r"}),
+        ),
+    ]);
+    let mut p = planner(config(&mock));
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(a.chosen_frontier, Some(3));
+    assert!(
+        a.reasoning.contains("kitchen"),
+        "the thoughts become the reasoning: {}",
+        a.reasoning
+    );
+    assert_eq!(a.confidence, Some(0.9));
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(
+        (a.chosen_frontier, a.reasoning.as_str()),
+        (Some(2), "The hallway leads to bedrooms.")
+    );
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(a.chosen_frontier, Some(1));
+    assert!(a.raw_text.contains("Frontier 1"));
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(
+        (a.chosen_frontier, a.reasoning.as_str()),
+        (Some(2), "parts")
+    );
+    assert_eq!(mock.finish().len(), 4);
+}
+
+#[test]
+fn out_of_range_frontier_ids() {
+    let serve = || Mock::serve(vec![Reply::content(&answer_json(9))]);
+    // Error policy (the default).
+    let mock = serve();
+    let err = planner(config(&mock)).choose(&query()).unwrap_err();
+    mock.finish();
+    match &err {
+        PlannerError::FrontierOutOfRange { chosen: 9, offered } => {
+            assert_eq!(offered, &vec![1, 2, 3]);
+        }
+        other => panic!("expected FrontierOutOfRange, got {other:?}"),
+    }
+    assert!(err.to_string().contains("not offered"), "{err}");
+    // BestScored: the best-scored offered frontier (9 scored 10 but was not offered).
+    let mock = serve();
+    let mut c = config(&mock);
+    c.on_invalid_choice = InvalidChoicePolicy::BestScored;
+    let a = planner(c).choose(&query()).unwrap();
+    mock.finish();
+    assert_eq!(a.chosen_frontier, Some(2));
+    assert!(a.reasoning.contains("not offered"), "{}", a.reasoning);
+    // Unchosen: an answer with no choice, for the caller to fall back.
+    let mock = serve();
+    let mut c = config(&mock);
+    c.on_invalid_choice = InvalidChoicePolicy::Unchosen;
+    let a = planner(c).choose(&query()).unwrap();
+    mock.finish();
+    assert_eq!(a.chosen_frontier, None);
+    assert_eq!(a.per_frontier.len(), 3);
+    // Negative and huge ids never wrap into the offered set.
+    for bad in [
+        "{\"chosen_frontier\": -1}",
+        "{\"chosen_frontier\": 18446744073709551617}",
+        "Frontier -2 it is",
+    ] {
+        let mock = Mock::serve(vec![Reply::content(bad)]);
+        let err = planner(config(&mock)).choose(&query()).unwrap_err();
+        mock.finish();
+        assert!(
+            matches!(
+                err,
+                PlannerError::FrontierOutOfRange { .. } | PlannerError::Unparseable { .. }
+            ),
+            "{bad}: {err:?}"
+        );
+    }
+    // A retry can fix it.
+    let mock = Mock::serve(vec![
+        Reply::content(&answer_json(9)),
+        Reply::content(&answer_json(3)),
+    ]);
+    let mut c = config(&mock);
+    c.answer_retries = 1;
+    assert_eq!(
+        planner(c).choose(&query()).unwrap().chosen_frontier,
+        Some(3)
+    );
+    assert_eq!(mock.finish().len(), 2);
+}
+
+#[test]
+fn empty_answers_end_in_empty_answer_error() {
+    let mock = Mock::serve(vec![
+        Reply::content(""),
+        Reply::message(&json!({"role": "assistant", "content": null})),
+        Reply::status(200, r#"{"choices": []}"#),
+        Reply::content("  <think> </think> <|begin_of_box|><|end_of_box|> "),
+    ]);
+    let mut c = config(&mock);
+    c.answer_retries = 3;
+    let err = planner(c).choose(&query()).unwrap_err();
+    assert!(
+        matches!(err, PlannerError::EmptyAnswer { attempts: 4 }),
+        "{err:?}"
+    );
+    assert_eq!(mock.finish().len(), 4);
+}
+
+#[test]
+fn malformed_responses_are_errors() {
+    let mock = Mock::serve(vec![
+        Reply::status(200, "<html>gateway</html>"),
+        Reply::status(200, r#"{"error": {"message": "model not found"}}"#),
+        Reply::status(200, r#"{"object": "list", "data": []}"#),
+    ]);
+    let mut p = planner(config(&mock));
+    for expected in ["not JSON", "error object", "no `choices`"] {
+        let err = p.choose(&query()).unwrap_err();
+        assert!(
+            matches!(&err, PlannerError::MalformedResponse { reason, .. } if reason.contains(expected)),
+            "{expected}: {err:?}"
+        );
+    }
+    assert_eq!(mock.finish().len(), 3);
+}
+
+#[test]
+fn no_frontiers_sends_nothing() {
+    let mock = Mock::serve(vec![Reply::content(&answer_json(1))]);
+    let mut q = query();
+    q.frontier_ids.clear();
+    let err = planner(config(&mock)).choose(&q).unwrap_err();
+    assert!(matches!(err, PlannerError::NoFrontiers));
+    assert!(mock.finish().is_empty());
+}
+
+#[test]
+fn api_key_never_appears_in_errors_or_debug() {
+    let echo = format!("invalid api key: Bearer {KEY} (key {KEY})");
+    let mock = Mock::serve(vec![
+        Reply::status(401, &echo),
+        Reply::status(500, &echo),
+        Reply::status(500, &echo),
+        Reply::status(500, &echo),
+        Reply::status(200, &format!("not json {KEY}")),
+        Reply::content(&format!("I refuse. Your key is {KEY}")),
+        Reply::content(&format!(
+            "{{\"chosen_frontier\": 2, \"reasoning\": \"ok\"}} {KEY}"
+        )),
+    ]);
+    let c = config(&mock);
+    let mut p = planner(c.clone());
+    let mut texts = vec![
+        format!("{p:?}"),
+        format!("{c:?}"),
+        format!("{:?}", ApiKey::new(KEY)),
+        format!("{}", ApiKey::new(KEY).unwrap()),
+    ];
+    let mut errors = Vec::new();
+    for _ in 0..4 {
+        // 401 (no retry), 500 x3 (retried), non-JSON body, an unparseable answer echoing the key.
+        match p.choose(&query()) {
+            Err(e) => errors.push(e),
+            Ok(a) => panic!("expected an error, got {a:?}"),
+        }
+    }
+    assert!(matches!(
+        errors[0],
+        PlannerError::HttpStatus { status: 401, .. }
+    ));
+    assert!(matches!(
+        errors[1],
+        PlannerError::HttpStatus {
+            status: 500,
+            attempts: 3,
+            ..
+        }
+    ));
+    assert!(matches!(errors[2], PlannerError::MalformedResponse { .. }));
+    assert!(matches!(errors[3], PlannerError::Unparseable { .. }));
+    for e in &errors {
+        texts.push(format!("{e}"));
+        texts.push(format!("{e:?}"));
+    }
+    // The request did carry the key, so the redaction is doing the work.
+    assert!(texts.iter().any(|t| t.contains("<redacted>")));
+    // A good answer whose text echoes the key: redacted in the answer too.
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2));
+    assert!(a.raw_text.ends_with("<redacted>"), "{}", a.raw_text);
+    texts.push(a.raw_text.clone());
+    texts.push(format!("{a:?}"));
+    texts.push(format!("{:?}", a.per_frontier));
+    texts.push(a.reasoning.clone());
+    texts.push(a.planner.clone());
+    let requests = mock.finish();
+    assert_eq!(requests.len(), 7);
+    assert!(
+        requests
+            .iter()
+            .all(|r| r.header("authorization") == Some(format!("Bearer {KEY}").as_str()))
+    );
+    for t in &texts {
+        assert!(!t.contains(KEY), "the key leaked into: {t}");
+        assert!(
+            !t.contains("9f8e7d6c5b4a"),
+            "part of the key leaked into: {t}"
+        );
+    }
+}
+
+#[test]
+fn missing_key_variable_is_a_clear_error() {
+    let mut c = VlmPreset::Gemini.config();
+    c.api_key_env = Some("GSNAV_VLM_TEST_UNSET_KEY_VARIABLE".into());
+    let err = VlmPlanner::from_env(c).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("GSNAV_VLM_TEST_UNSET_KEY_VARIABLE"),
+        "{err}"
+    );
+    assert!(matches!(err, PlannerError::MissingApiKey { .. }));
+}
+
+#[test]
+fn verifier_roundtrip_through_ask() {
+    let mock = Mock::serve(vec![Reply::content(
+        r#"<think>the chair is cut off on the left</think>{"observation": "a chair back at the left edge", "reasoning": "need to see more", "action": "turn_left", "confidence": 0.4}"#,
+    )]);
+    let template =
+        PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V1, PromptKind::Verifier)
+            .unwrap();
+    let prompt = template
+        .fill_verifier("chair", "chair 0.62 at (40, 80)-(120, 200)", 1, 5, &[])
+        .unwrap();
+    let p = planner(config(&mock));
+    let view = QueryImage::png("candidate view", PNG_BYTES.to_vec());
+    let reply = p
+        .ask(
+            &prompt,
+            std::slice::from_ref(&view),
+            Some(("gsnav_verifier_action", verifier_answer_schema())),
+        )
+        .unwrap();
+    let parsed = parse_verifier_answer(&reply.content).unwrap();
+    assert_eq!(parsed.action, VerifierAction::TurnLeft);
+    assert_eq!(parsed.confidence, Some(0.4));
+    let body = mock.finish()[0].json();
+    assert_eq!(
+        body["response_format"]["json_schema"]["name"],
+        "gsnav_verifier_action"
+    );
+    assert!(
+        body["messages"][0]["content"][0]["text"]
+            .as_str()
+            .unwrap()
+            .contains("chair 0.62")
+    );
+}
+
+#[test]
+fn shipped_prompts_load_fill_and_match_the_schemas() {
+    let dir = default_prompt_dir();
+    let planner_t = PromptTemplate::load_named(&dir, PLANNER_V1, PromptKind::Planner).unwrap();
+    let mut used = planner_t.used_placeholders();
+    used.sort_unstable();
+    assert_eq!(
+        used,
+        vec!["frontier_ids", "image_list", "n_frontiers", "target"]
+    );
+    let text = planner_t
+        .fill_planner(
+            "potted plant",
+            &[2, 5, 7],
+            "Image 1: the composite image X.",
+        )
+        .unwrap();
+    for needle in [
+        "potted plant",
+        "2, 5, 7",
+        "3 candidate frontiers",
+        "Image 1: the composite image X.",
+        "RED DOT",
+        "PURPLE",
+        "BLUE",
+    ] {
+        assert!(text.contains(needle), "planner prompt lacks {needle:?}");
+    }
+    assert!(!text.contains("{target}") && !text.starts_with('%') && !text.contains("\n%"));
+    let schema = planner_answer_schema();
+    for key in schema["properties"].as_object().unwrap().keys() {
+        assert!(
+            text.contains(&format!("\"{key}\"")),
+            "the planner prompt's JSON spec lacks {key}"
+        );
+    }
+    for key in schema["properties"]["frontiers"]["items"]["properties"]
+        .as_object()
+        .unwrap()
+        .keys()
+    {
+        assert!(
+            text.contains(&format!("\"{key}\"")),
+            "the planner prompt's JSON spec lacks {key}"
+        );
+    }
+
+    let verifier_t = PromptTemplate::load_named(&dir, VERIFIER_V1, PromptKind::Verifier).unwrap();
+    let text = verifier_t
+        .fill_verifier("chair", "chair 0.62", 5, 5, &["forward", "turn_left"])
+        .unwrap();
+    assert!(text.contains("decision 5 of at most 5") && text.contains("forward, turn_left"));
+    let schema = verifier_answer_schema();
+    for token in schema["properties"]["action"]["enum"].as_array().unwrap() {
+        let token = token.as_str().unwrap();
+        assert!(
+            text.contains(token),
+            "the verifier prompt lacks action {token}"
+        );
+        assert!(VerifierAction::from_token(token).is_some());
+    }
+    for key in schema["properties"].as_object().unwrap().keys() {
+        assert!(
+            text.contains(&format!("\"{key}\"")),
+            "the verifier prompt's JSON spec lacks {key}"
+        );
+    }
+}
