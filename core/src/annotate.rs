@@ -1,0 +1,263 @@
+//! Structured visual prompts (paper section 3.3): annotated frontier FPVs, the annotated BEV and
+//! the composite image X given to the planner.
+//!
+//! - FPV: unobserved pixels (rendered opacity below tau) painted in the configured colour
+//!   (purple by default; black, gray or any RGB), and the gaze point (a red dot at the
+//!   frontier's projection).
+//! - BEV: the exploration map (free, obstacle, unknown), the agent's history trajectory in blue,
+//!   its current position as a purple triangle pointing along its heading, each frontier's label
+//!   and its guidance trajectory.
+//! - Composite X: the FPVs in a grid, each labelled with its frontier id, beside the BEV.
+//!
+//! Every annotation can be switched off (the paper's ablations).
+
+use crate::Grid;
+use crate::exploration::{CellClass, ExplorationMap};
+use gsnav_renderer::image::{Image, Rgb8, colour_to_rgb8};
+
+/// Named colours.
+pub const RED: Rgb8 = [230, 30, 30];
+pub const BLUE: Rgb8 = [40, 90, 230];
+pub const PURPLE: Rgb8 = [150, 40, 190];
+pub const GREEN: Rgb8 = [40, 170, 70];
+pub const WHITE: Rgb8 = [255, 255, 255];
+pub const BLACK: Rgb8 = [0, 0, 0];
+
+/// Which annotations are drawn, and how.
+#[allow(clippy::struct_excessive_bools)] // one switch per annotation, as the paper's ablations
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AnnotationConfig {
+    /// Paint unobserved FPV pixels; `None` leaves them as rendered.
+    pub unobserved_colour: Option<Rgb8>,
+    /// Rendered opacity below this is unobserved (paper: tau = 0.3).
+    pub unobserved_below: f32,
+    pub gaze_point: bool,
+    pub gaze_radius_px: f32,
+    pub history_trajectory: bool,
+    pub agent_marker: bool,
+    pub frontier_labels: bool,
+    pub guidance_trajectories: bool,
+    /// BEV pixels per map cell (integer upscaling).
+    pub bev_scale: usize,
+}
+
+impl Default for AnnotationConfig {
+    fn default() -> Self {
+        Self {
+            unobserved_colour: Some(PURPLE),
+            unobserved_below: 0.3,
+            gaze_point: true,
+            gaze_radius_px: 4.0,
+            history_trajectory: true,
+            agent_marker: true,
+            frontier_labels: true,
+            guidance_trajectories: true,
+            bev_scale: 2,
+        }
+    }
+}
+
+/// An annotated first-person view of one frontier.
+#[must_use]
+pub fn annotate_fpv(width: u32, height: u32, colour: &[[f32; 3]], opacity: &[f32], gaze_px: Option<(f32, f32)>, config: &AnnotationConfig) -> Image<Rgb8> {
+    let mut img = Image { width, height, data: colour.iter().map(|c| colour_to_rgb8(*c)).collect() };
+    if let Some(c) = config.unobserved_colour {
+        for (p, &a) in img.data.iter_mut().zip(opacity) {
+            if a < config.unobserved_below {
+                *p = c;
+            }
+        }
+    }
+    if config.gaze_point
+        && let Some((u, v)) = gaze_px
+    {
+        fill_disc(&mut img, u, v, config.gaze_radius_px + 1.0, WHITE);
+        fill_disc(&mut img, u, v, config.gaze_radius_px, RED);
+    }
+    img
+}
+
+fn fill_disc(img: &mut Image<Rgb8>, u: f32, v: f32, r: f32, c: Rgb8) {
+    let (x0, x1) = ((u - r).floor().max(0.0) as u32, (u + r).ceil().max(0.0) as u32);
+    let (y0, y1) = ((v - r).floor().max(0.0) as u32, (v + r).ceil().max(0.0) as u32);
+    for y in y0..y1.min(img.height) {
+        for x in x0..x1.min(img.width) {
+            let (dx, dy) = (x as f32 + 0.5 - u, y as f32 + 0.5 - v);
+            if dx * dx + dy * dy <= r * r
+                && let Some(p) = img.get_mut(x, y)
+            {
+                *p = c;
+            }
+        }
+    }
+}
+
+/// A frontier to label on the BEV.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BevFrontier {
+    pub id: usize,
+    /// (row, col) in the exploration map.
+    pub cell: (usize, usize),
+    /// Its guidance trajectory, (row, col) cells.
+    pub trajectory: Vec<(usize, usize)>,
+}
+
+/// The annotated bird's-eye view. Cells are (row, col) of the exploration map; the agent's
+/// heading is the map angle of its forward direction (radians, atan2(row, col) convention, as
+/// `exploration::heading_in_map_rad` gives it).
+#[must_use]
+pub fn annotate_bev(map: &ExplorationMap, history: &[(usize, usize)], agent: (usize, usize), heading_rad: f64, frontiers: &[BevFrontier], config: &AnnotationConfig) -> Image<Rgb8> {
+    let classes: Grid<CellClass> = map.classes();
+    let s = config.bev_scale.max(1);
+    let (w, h) = (classes.width() * s, classes.height() * s);
+    let mut img = Image::new(w as u32, h as u32, [128, 128, 128]);
+    for r in 0..classes.height() {
+        for c in 0..classes.width() {
+            let colour = match classes[(r, c)] {
+                CellClass::Traversable => [235, 235, 225],
+                CellClass::Obstacle => [40, 40, 40],
+                CellClass::Unknown => [128, 128, 128],
+            };
+            for dy in 0..s {
+                for dx in 0..s {
+                    img.data[(r * s + dy) * w + c * s + dx] = colour;
+                }
+            }
+        }
+    }
+    let centre = |cell: (usize, usize)| ((cell.1 * s) as f32 + s as f32 / 2.0, (cell.0 * s) as f32 + s as f32 / 2.0);
+    if config.guidance_trajectories {
+        for f in frontiers {
+            draw_polyline(&mut img, &f.trajectory.iter().map(|&c| centre(c)).collect::<Vec<_>>(), GREEN, s as f32 * 0.5);
+        }
+    }
+    if config.history_trajectory {
+        draw_polyline(&mut img, &history.iter().map(|&c| centre(c)).collect::<Vec<_>>(), BLUE, s as f32 * 0.75);
+    }
+    if config.frontier_labels {
+        for f in frontiers {
+            let (u, v) = centre(f.cell);
+            fill_disc(&mut img, u, v, 3.0 * s as f32, RED);
+            draw_number(&mut img, f.id, u + 3.5 * s as f32, v - 3.5 * s as f32, s.max(2) / 2 + 1, BLACK);
+        }
+    }
+    if config.agent_marker {
+        let (u, v) = centre(agent);
+        draw_triangle(&mut img, u, v, heading_rad as f32, 5.0 * s as f32, PURPLE);
+    }
+    img
+}
+
+fn draw_polyline(img: &mut Image<Rgb8>, pts: &[(f32, f32)], c: Rgb8, r: f32) {
+    for seg in pts.windows(2) {
+        let ((x0, y0), (x1, y1)) = (seg[0], seg[1]);
+        let n = ((x1 - x0).hypot(y1 - y0).ceil() as usize).max(1);
+        for k in 0..=n {
+            let t = k as f32 / n as f32;
+            fill_disc(img, x0 + (x1 - x0) * t, y0 + (y1 - y0) * t, r.max(0.75), c);
+        }
+    }
+    if pts.len() == 1 {
+        fill_disc(img, pts[0].0, pts[0].1, r.max(0.75), c);
+    }
+}
+
+/// A filled triangle centred at (u, v) pointing along `heading` (image x right, y down).
+fn draw_triangle(img: &mut Image<Rgb8>, u: f32, v: f32, heading: f32, size: f32, c: Rgb8) {
+    let (fx, fy) = (heading.cos(), heading.sin());
+    let tip = (u + fx * size, v + fy * size);
+    let back = (u - fx * size * 0.6, v - fy * size * 0.6);
+    let left = (back.0 - fy * size * 0.6, back.1 + fx * size * 0.6);
+    let right = (back.0 + fy * size * 0.6, back.1 - fx * size * 0.6);
+    let tri = [tip, left, right];
+    let (xmin, xmax) = (tri.iter().map(|p| p.0).fold(f32::INFINITY, f32::min), tri.iter().map(|p| p.0).fold(f32::NEG_INFINITY, f32::max));
+    let (ymin, ymax) = (tri.iter().map(|p| p.1).fold(f32::INFINITY, f32::min), tri.iter().map(|p| p.1).fold(f32::NEG_INFINITY, f32::max));
+    let edge = |a: (f32, f32), b: (f32, f32), p: (f32, f32)| (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0);
+    for y in ymin.floor().max(0.0) as u32..(ymax.ceil().max(0.0) as u32).min(img.height) {
+        for x in xmin.floor().max(0.0) as u32..(xmax.ceil().max(0.0) as u32).min(img.width) {
+            let p = (x as f32 + 0.5, y as f32 + 0.5);
+            let (e0, e1, e2) = (edge(tri[0], tri[1], p), edge(tri[1], tri[2], p), edge(tri[2], tri[0], p));
+            if ((e0 >= 0.0 && e1 >= 0.0 && e2 >= 0.0) || (e0 <= 0.0 && e1 <= 0.0 && e2 <= 0.0))
+                && let Some(px) = img.get_mut(x, y)
+            {
+                *px = c;
+            }
+        }
+    }
+}
+
+/// 3x5 digit glyphs, rows top to bottom, 3 bits each (MSB = left).
+const DIGITS: [[u8; 5]; 10] = [
+    [0b111, 0b101, 0b101, 0b101, 0b111],
+    [0b010, 0b110, 0b010, 0b010, 0b111],
+    [0b111, 0b001, 0b111, 0b100, 0b111],
+    [0b111, 0b001, 0b111, 0b001, 0b111],
+    [0b101, 0b101, 0b111, 0b001, 0b001],
+    [0b111, 0b100, 0b111, 0b001, 0b111],
+    [0b111, 0b100, 0b111, 0b101, 0b111],
+    [0b111, 0b001, 0b010, 0b010, 0b010],
+    [0b111, 0b101, 0b111, 0b101, 0b111],
+    [0b111, 0b101, 0b111, 0b001, 0b111],
+];
+
+/// Draws a non-negative number with its top-left at (u, v), `scale` pixels per glyph pixel, on a
+/// white box so it reads on any background.
+pub fn draw_number(img: &mut Image<Rgb8>, n: usize, u: f32, v: f32, scale: usize, c: Rgb8) {
+    let text = n.to_string();
+    let s = scale.max(1);
+    let (x0, y0) = (u.max(0.0) as usize, v.max(0.0) as usize);
+    let w = text.len() * 4 * s + s;
+    let h = 7 * s;
+    for y in y0..(y0 + h).min(img.height as usize) {
+        for x in x0..(x0 + w).min(img.width as usize) {
+            img.data[y * img.width as usize + x] = WHITE;
+        }
+    }
+    for (i, ch) in text.bytes().enumerate() {
+        let glyph = DIGITS[(ch - b'0') as usize];
+        for (gy, bits) in glyph.iter().enumerate() {
+            for gx in 0..3 {
+                if bits & (0b100 >> gx) != 0 {
+                    for dy in 0..s {
+                        for dx in 0..s {
+                            let (x, y) = (x0 + s + (i * 4 + gx) * s + dx, y0 + s + gy * s + dy);
+                            if x < img.width as usize && y < img.height as usize {
+                                img.data[y * img.width as usize + x] = c;
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The composite image X: FPVs (all the same size) in a grid of `columns`, each labelled with
+/// its frontier id, and the BEV to their right (scaled to the grid's height if taller).
+#[must_use]
+pub fn composite(fpvs: &[(usize, Image<Rgb8>)], bev: &Image<Rgb8>, columns: usize) -> Image<Rgb8> {
+    let columns = columns.max(1);
+    let (fw, fh) = fpvs.first().map_or((0, 0), |(_, f)| (f.width as usize, f.height as usize));
+    let rows = fpvs.len().div_ceil(columns);
+    let gap = 4;
+    let grid_w = if fpvs.is_empty() { 0 } else { columns.min(fpvs.len()) * (fw + gap) };
+    let grid_h = rows * (fh + gap);
+    let out_w = grid_w + bev.width as usize;
+    let out_h = grid_h.max(bev.height as usize);
+    let mut out = Image::new(out_w as u32, out_h as u32, WHITE);
+    for (k, (id, f)) in fpvs.iter().enumerate() {
+        let (ox, oy) = ((k % columns) * (fw + gap), (k / columns) * (fh + gap));
+        for y in 0..(f.height as usize).min(fh) {
+            for x in 0..(f.width as usize).min(fw) {
+                out.data[(oy + y) * out_w + ox + x] = f.data[y * f.width as usize + x];
+            }
+        }
+        draw_number(&mut out, *id, ox as f32 + 2.0, oy as f32 + 2.0, 2, BLACK);
+    }
+    for y in 0..bev.height as usize {
+        for x in 0..bev.width as usize {
+            out.data[y * out_w + grid_w + x] = bev.data[y * bev.width as usize + x];
+        }
+    }
+    out
+}

@@ -1,0 +1,71 @@
+//! Visual prompts: the FPV's unobserved colour and gaze point, the BEV's marks, the composite,
+//! and every switch (the paper's annotation ablations).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use gsnav_core::Grid;
+use gsnav_core::annotate::{AnnotationConfig, BLUE, BevFrontier, PURPLE, RED, annotate_bev, annotate_fpv, composite};
+use gsnav_core::exploration::ExplorationMap;
+
+#[test]
+fn fpv_paints_unobserved_pixels_and_the_gaze_point() {
+    let (w, h) = (40u32, 30u32);
+    let colour = vec![[0.5f32, 0.5, 0.5]; (w * h) as usize];
+    // Left half observed, right half not.
+    let opacity: Vec<f32> = (0..w * h).map(|p| if p % w < 20 { 0.9 } else { 0.1 }).collect();
+    let img = annotate_fpv(w, h, &colour, &opacity, Some((10.5, 15.5)), &AnnotationConfig::default());
+    assert_eq!(*img.get(35, 5).unwrap(), PURPLE);
+    assert_eq!(*img.get(5, 5).unwrap(), [128, 128, 128]);
+    assert_eq!(*img.get(10, 15).unwrap(), RED, "gaze dot at the frontier's projection");
+    assert_ne!(*img.get(18, 15).unwrap(), RED, "the dot stays small");
+    let black = AnnotationConfig { unobserved_colour: Some([0, 0, 0]), ..AnnotationConfig::default() };
+    assert_eq!(*annotate_fpv(w, h, &colour, &opacity, None, &black).get(35, 5).unwrap(), [0, 0, 0]);
+    let off = AnnotationConfig { unobserved_colour: None, gaze_point: false, ..AnnotationConfig::default() };
+    let plain = annotate_fpv(w, h, &colour, &opacity, Some((10.5, 15.5)), &off);
+    assert!(plain.data.iter().all(|p| *p == [128, 128, 128]), "switched off: the render as it is");
+}
+
+fn small_map() -> ExplorationMap {
+    let (w, h) = (60, 40);
+    let traversable = Grid::from_vec(w, h, 0.05, (0..w * h).map(|i| (i % w) < 40).collect()).unwrap();
+    let obstacles = Grid::from_vec(w, h, 0.05, (0..w * h).map(|i| (i % w) == 40).collect()).unwrap();
+    let zeros = Grid::new(w, h, 0.05, 0.0f32).unwrap();
+    ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable }
+}
+
+#[test]
+fn bev_draws_history_agent_frontiers_and_trajectories() {
+    let map = small_map();
+    let history: Vec<(usize, usize)> = (5..25).map(|c| (20, c)).collect();
+    let frontier = BevFrontier { id: 3, cell: (10, 38), trajectory: (25..38).map(|c| (20 - (c - 25) * 10 / 13, c)).collect() };
+    let cfg = AnnotationConfig::default();
+    let s = cfg.bev_scale;
+    let img = annotate_bev(&map, &history, (20, 25), 0.0, std::slice::from_ref(&frontier), &cfg);
+    assert_eq!((img.width as usize, img.height as usize), (60 * s, 40 * s));
+    let at = |r: usize, c: usize| *img.get((c * s) as u32, (r * s) as u32).unwrap();
+    assert_eq!(at(20, 12), BLUE, "history trajectory in blue");
+    assert_eq!(at(20, 26), PURPLE, "agent triangle, pointing along +col");
+    assert_eq!(at(20, 21), BLUE, "the triangle does not extend far behind the agent");
+    assert_eq!(at(10, 38), RED, "frontier marker");
+    assert_eq!(at(5, 50), [128, 128, 128], "unknown stays gray");
+    assert_eq!(at(5, 40), [40, 40, 40], "obstacles dark");
+    // Label digits are drawn beside the marker.
+    let label_area: usize = (0..12 * s).flat_map(|dy| (0..12 * s).map(move |dx| (dx, dy))).filter(|&(dx, dy)| *img.get((38 * s + 3 * s + dx) as u32, (10 * s - 4 * s + dy) as u32).unwrap_or(&[0, 0, 0]) == [0, 0, 0]).count();
+    assert!(label_area > 5, "digit pixels: {label_area}");
+    let off = AnnotationConfig { history_trajectory: false, agent_marker: false, frontier_labels: false, guidance_trajectories: false, ..cfg };
+    let bare = annotate_bev(&map, &history, (20, 25), 0.0, &[frontier], &off);
+    assert!(bare.data.iter().all(|p| [[235, 235, 225], [40, 40, 40], [128, 128, 128]].contains(p)), "switched off: only the map");
+}
+
+#[test]
+fn composite_places_fpvs_in_a_grid_beside_the_bev() {
+    let fpv = |v: u8| gsnav_renderer::image::Image::new(32, 24, [v, v, v]);
+    let bev = gsnav_renderer::image::Image::new(50, 70, [9, 9, 9]);
+    let x = composite(&[(0, fpv(200)), (1, fpv(100)), (2, fpv(50))], &bev, 2);
+    // 2 columns x 2 rows of 32x24 (+4 px gaps), then the BEV.
+    assert_eq!((x.width, x.height), (2 * 36 + 50, 70));
+    assert_eq!(*x.get(20, 20).unwrap(), [200; 3]);
+    assert_eq!(*x.get(36 + 20, 20).unwrap(), [100; 3]);
+    assert_eq!(*x.get(20, 28 + 20).unwrap(), [50; 3]);
+    assert_eq!(*x.get(72 + 10, 10).unwrap(), [9; 3]);
+}
