@@ -467,15 +467,20 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
         if !(x0 < x1 && y0 < y1) {
             return None;
         }
-        let dir = match view {
-            View::Pinhole(_) => {
-                let d = m - cam_pos.coords;
-                let n = d.norm();
-                if n > 0.0 { d / n } else { cam_forward }
-            }
-            View::Orthographic(_) => cam_forward,
+        let raw = if degree == 0 {
+            // Degree 0 does not depend on the view direction.
+            g.sh[i * k].map(|c| sh::C0 * c)
+        } else {
+            let dir = match view {
+                View::Pinhole(_) => {
+                    let d = m - cam_pos.coords;
+                    let n = d.norm();
+                    if n > 0.0 { d / n } else { cam_forward }
+                }
+                View::Orthographic(_) => cam_forward,
+            };
+            sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z])
         };
-        let raw = sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z]);
         let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
         Some(Splat2d {
             u,
