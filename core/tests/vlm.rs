@@ -244,6 +244,7 @@ fn query() -> PlanningQuery {
             QueryImage::jpeg("current observation", JPEG_BYTES.to_vec()),
         ],
         prompt: "Find a bed. Frontiers: 1, 2, 3. Answer in JSON.".into(),
+        frontiers: Vec::new(),
     }
 }
 

@@ -8,6 +8,7 @@
 //! - [`parse`]: the lenient answer parser (REFERENCE.md section 5).
 //! - [`prompts`]: the versioned prompt templates in `core/prompts/`, loaded at run time.
 
+pub mod baselines;
 pub mod parse;
 pub mod prompts;
 pub mod vlm;
@@ -91,8 +92,22 @@ impl fmt::Debug for QueryImage {
     }
 }
 
+/// What the map and the detector tell about one frontier (what the offline planners read; a VLM
+/// reads the images instead).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrontierFacts {
+    pub frontier_id: usize,
+    /// Length of the guidance trajectory to the frontier, metres.
+    pub path_length_m: f32,
+    /// Share of the frontier's FPV that is unobserved (rendered opacity below tau).
+    pub unobserved_share: f32,
+    /// Categories visible in the frontier's FPV (from the detector or the map's semantic
+    /// channel) with the share of the FPV's pixels they cover.
+    pub categories_seen: Vec<(String, f32)>,
+}
+
 /// What a planner is asked: which frontier to explore next in search of `target_category`.
-#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PlanningQuery {
     /// The ObjectNav goal category, e.g. "chair".
     pub target_category: String,
@@ -103,6 +118,9 @@ pub struct PlanningQuery {
     pub images: Vec<QueryImage>,
     /// The prompt, already filled in (see [`prompts`]).
     pub prompt: String,
+    /// Per-frontier facts for the offline planners (may be empty for a VLM).
+    #[serde(default)]
+    pub frontiers: Vec<FrontierFacts>,
 }
 
 /// What a planner says about one frontier.
