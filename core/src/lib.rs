@@ -23,11 +23,14 @@
 //! Planning (paper sections 3.2-3.3):
 //! - [`viewpoint`]: virtual viewpoint initialisation and free-viewpoint optimisation.
 //! - [`annotate`]: annotated FPVs, the BEV and the composite image X.
-//! - [`policy`]: the planner trait and answer type, the OpenAI-compatible VLM client, prompts.
+//! - [`policy`]: the planner trait and answer type, the OpenAI-compatible VLM client, prompts,
+//!   and the offline planners (`prior`, `nearest`, `random`).
+//! - [`detect`]: detectors (the semantic oracle with an error model).
 
 pub mod active;
 pub mod annotate;
 pub mod dbscan;
+pub mod detect;
 pub mod edt;
 pub mod exploration;
 pub mod fmm;
