@@ -6,6 +6,7 @@ mod bench_perception;
 mod io;
 mod map_cmd;
 mod render_cmd;
+mod run_cmd;
 mod sim_cli;
 
 use anyhow::Result;
@@ -20,6 +21,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run one ObjectNav episode headless (default: house 1, chair, prior planner).
+    Run(run_cmd::RunArgs),
     /// Render a Gaussian splat PLY file to PNG (and optionally depth/opacity).
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
@@ -52,6 +55,7 @@ fn main() {
     let cli = Cli::parse();
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),
+        Command::Run(args) => run_cmd::run(args),
         Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),

@@ -26,6 +26,7 @@
 //! - [`policy`]: the planner trait and answer type, the OpenAI-compatible VLM client, prompts,
 //!   and the offline planners (`prior`, `nearest`, `random`).
 //! - [`detect`]: detectors (the semantic oracle with an error model).
+//! - [`navigator`]: the episode loop, `Navigator::step(observation) -> action`.
 
 pub mod active;
 pub mod annotate;
@@ -39,6 +40,7 @@ pub mod grid;
 pub mod local_planner;
 pub mod mapping;
 pub mod morphology;
+pub mod navigator;
 pub mod npy;
 pub mod policy;
 pub mod trajectory;
