@@ -49,7 +49,8 @@ struct Row {
     speedup_vs_reference: Option<f64>,
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
+/// Median wall time (ms) of `repeats` runs of `f` after one warm-up run; shared by the benches.
+pub(crate) fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
     f()?; // warm-up
     let mut t = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {

@@ -1,6 +1,7 @@
 //! `gsnav bench grad`: forward vs pose-backward vs parameter-backward times on real splat files,
 //! and one free-viewpoint iteration (render + pose backward + Adam update).
 
+use crate::bench::median_ms;
 use anyhow::{Context, Result};
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
@@ -9,7 +10,6 @@ use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, render, render_in
 use gsnav_renderer::{Camera, data, ply};
 use nalgebra::Vector3;
 use serde::Serialize;
-use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchGradArgs {
@@ -40,17 +40,6 @@ struct Row {
     viewpoint_iteration_ms: f64,
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    f()?;
-    let mut t = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64() * 1e3);
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
-}
 
 pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
     let dir = data::shared_data_dir().context("shared/data not found: set GSNAV_DATA_DIR")?.join("splats");

@@ -4,6 +4,7 @@
 //! low-opacity pixels; scikit-fmm and scikit-learn on the same inputs in the same run when
 //! python3 has them.
 
+use crate::bench::median_ms;
 use anyhow::{Context, Result};
 use gsnav_core::Grid;
 use gsnav_core::active::{ActiveConfig, plan_view};
@@ -43,17 +44,6 @@ struct Row {
     paper_ms: Option<f64>,
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    f()?;
-    let mut t = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64() * 1e3);
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
-}
 
 fn frame(obs: &Observation) -> RgbdFrame {
     RgbdFrame {

@@ -2,6 +2,7 @@
 //! scenes, and the shortest-path oracle scored on a dataset) and `gsnav bench sim` (sensor frame
 //! time, episode generation rate). The simulator itself lives in the gsnav-sim crate.
 
+use crate::bench::median_ms;
 use anyhow::{Context, Result};
 use gsnav_renderer::camera::PinholeCamera;
 use gsnav_sim::dataset::{ObjectNavDataset, read_dataset, write_dataset};
@@ -424,17 +425,6 @@ pub fn run(cmd: &SimCommand) -> Result<()> {
     }
 }
 
-fn median_ms(repeats: usize, mut f: impl FnMut() -> Result<()>) -> Result<f64> {
-    f()?;
-    let mut t = Vec::with_capacity(repeats);
-    for _ in 0..repeats.max(1) {
-        let start = Instant::now();
-        f()?;
-        t.push(start.elapsed().as_secs_f64() * 1e3);
-    }
-    t.sort_by(f64::total_cmp);
-    Ok(t[t.len() / 2])
-}
 
 /// `gsnav bench sim`: frame time of the sensor at 640x480 and 320x240 in house 0 (the living
 /// room view of `gsnav sim view`), and episode generation throughput.

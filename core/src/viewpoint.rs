@@ -344,7 +344,7 @@ pub fn evaluate_view(
     v_rwc += v_forward * Vector3::z().transpose();
     let q = world_from_camera.rotation.quaternion();
     let qv = [q.w, q.i, q.j, q.k];
-    let jac = rotation_jacobians(qv);
+    let jac = gsnav_renderer::math::rotation_jacobians(qv);
     let mut v_q: [f32; 4] = std::array::from_fn(|a| jac[a].component_mul(&v_rwc).sum());
     let dot: f32 = (0..4).map(|a| v_q[a] * qv[a]).sum();
     for a in 0..4 {
@@ -353,17 +353,6 @@ pub fn evaluate_view(
     let position = [gp.position[0] + v_pos.x, gp.position[1] + v_pos.y, gp.position[2] + v_pos.z];
     let rotation = std::array::from_fn(|a| gp.rotation[a] + v_q[a]);
     Ok((ViewLosses { opacity: l_opa, visibility: l_vis, alignment: l_cos, trajectory: l_traj, total, visible_share: e_pr }, position, rotation))
-}
-
-/// d R(q) / d q_k for a unit quaternion (w, x, y, z).
-fn rotation_jacobians(q: [f32; 4]) -> [Matrix3<f32>; 4] {
-    let [w, x, y, z] = q;
-    [
-        Matrix3::new(0.0, -2.0 * z, 2.0 * y, 2.0 * z, 0.0, -2.0 * x, -2.0 * y, 2.0 * x, 0.0),
-        Matrix3::new(0.0, 2.0 * y, 2.0 * z, 2.0 * y, -4.0 * x, -2.0 * w, 2.0 * z, 2.0 * w, -4.0 * x),
-        Matrix3::new(-4.0 * y, 2.0 * x, 2.0 * w, 2.0 * x, 0.0, 2.0 * z, -2.0 * w, 2.0 * z, -4.0 * y),
-        Matrix3::new(-4.0 * z, -2.0 * w, 2.0 * x, 2.0 * w, -4.0 * z, 2.0 * y, 2.0 * x, 2.0 * y, 0.0),
-    ]
 }
 
 /// Chooses the FPV camera for one frontier: initial viewpoint on the guidance trajectory (or the

@@ -286,24 +286,10 @@ fn group_avx2(
     touched: &mut Vec<u32>,
 ) {
     use std::arch::x86_64::{
-        _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, __m256, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
-        _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_cvtps_epi32, _mm256_div_ps, _mm256_fmadd_ps,
-        _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_max_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_round_ps, _mm256_set1_epi32,
-        _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_slli_epi32, _mm256_storeu_ps, _mm256_sub_ps,
+        _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps,
     };
     let splat = _mm256_set1_ps;
-    let exp_neg = |x: __m256| -> __m256 {
-        let x = _mm256_min_ps(_mm256_max_ps(x, splat(-87.0)), splat(0.0));
-        let t = _mm256_mul_ps(x, splat(std::f32::consts::LOG2_E));
-        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-        let g = _mm256_mul_ps(_mm256_sub_ps(t, n), splat(std::f32::consts::LN_2));
-        let mut p = splat(1.0 / 720.0);
-        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-            p = _mm256_fmadd_ps(p, g, splat(c));
-        }
-        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
-        _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
-    };
+    let exp_neg = |x: __m256| raster::exp_neg_avx2(x);
     let px = ctx.pixel;
     let bg = ctx.opts.background;
     let mut last = [0i32; LANES];
@@ -500,20 +486,9 @@ fn group<const FMA: bool>(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[
     }
 }
 
-/// d R(q) / d q_k for a unit quaternion (w, x, y, z), as four 3x3 matrices.
-fn rotation_jacobians(q: [f32; 4]) -> [Matrix3<f32>; 4] {
-    let [w, x, y, z] = q;
-    [
-        Matrix3::new(0.0, -2.0 * z, 2.0 * y, 2.0 * z, 0.0, -2.0 * x, -2.0 * y, 2.0 * x, 0.0),
-        Matrix3::new(0.0, 2.0 * y, 2.0 * z, 2.0 * y, -4.0 * x, -2.0 * w, 2.0 * z, 2.0 * w, -4.0 * x),
-        Matrix3::new(-4.0 * y, 2.0 * x, 2.0 * w, 2.0 * x, 0.0, 2.0 * z, -2.0 * w, 2.0 * z, -4.0 * y),
-        Matrix3::new(-4.0 * z, -2.0 * w, 2.0 * x, 2.0 * w, -4.0 * z, 2.0 * y, 2.0 * x, 2.0 * y, 0.0),
-    ]
-}
-
 /// dL/dq for a unit quaternion given dL/dR(q).
 fn quaternion_vjp(q: [f32; 4], v_r: &Matrix3<f32>) -> [f32; 4] {
-    let jac = rotation_jacobians(q);
+    let jac = crate::math::rotation_jacobians(q);
     std::array::from_fn(|k| jac[k].component_mul(v_r).sum())
 }
 

@@ -74,6 +74,18 @@ pub fn fast_exp_neg_impl<const FMA: bool>(x: f32) -> f32 {
     p * f32::from_bits(bits)
 }
 
+/// d R(q) / d q_k for a unit quaternion (w, x, y, z), as four 3x3 matrices.
+#[must_use]
+pub fn rotation_jacobians(q: [f32; 4]) -> [nalgebra::Matrix3<f32>; 4] {
+    let [w, x, y, z] = q;
+    [
+        nalgebra::Matrix3::new(0.0, -2.0 * z, 2.0 * y, 2.0 * z, 0.0, -2.0 * x, -2.0 * y, 2.0 * x, 0.0),
+        nalgebra::Matrix3::new(0.0, 2.0 * y, 2.0 * z, 2.0 * y, -4.0 * x, -2.0 * w, 2.0 * z, 2.0 * w, -4.0 * x),
+        nalgebra::Matrix3::new(-4.0 * y, 2.0 * x, 2.0 * w, 2.0 * x, 0.0, 2.0 * z, -2.0 * w, 2.0 * z, -4.0 * y),
+        nalgebra::Matrix3::new(-4.0 * z, -2.0 * w, 2.0 * x, 2.0 * w, -4.0 * z, 2.0 * y, 2.0 * x, 2.0 * y, 0.0),
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -939,30 +939,39 @@ fn composite_group_dispatch<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[
     composite_group::<TRACK, false>(ctx, splats, list, gx, y, lanes)
 }
 
+/// `exp(x)` for `x <= 0` on eight lanes: the same arithmetic as
+/// [`crate::math::fast_exp_neg_impl`] with FMA, so forward and backward passes agree bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+pub(crate) fn exp_neg_avx2(x: std::arch::x86_64::__m256) -> std::arch::x86_64::__m256 {
+    use std::arch::x86_64::{
+        _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, _mm256_add_epi32, _mm256_castsi256_ps, _mm256_cvtps_epi32, _mm256_fmadd_ps, _mm256_max_ps, _mm256_min_ps,
+        _mm256_mul_ps, _mm256_round_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_slli_epi32, _mm256_sub_ps,
+    };
+    let splat = _mm256_set1_ps;
+    let x = _mm256_min_ps(_mm256_max_ps(x, splat(-87.0)), splat(0.0));
+    let t = _mm256_mul_ps(x, splat(std::f32::consts::LOG2_E));
+    let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
+    let g = _mm256_mul_ps(_mm256_sub_ps(t, n), splat(std::f32::consts::LN_2));
+    let mut p = splat(1.0 / 720.0);
+    for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
+        p = _mm256_fmadd_ps(p, g, splat(c));
+    }
+    let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
+    _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
+}
+
 /// AVX2 + FMA version of [`composite_group`]: the same arithmetic with the eight lanes held in
 /// registers (the array version round-trips its accumulators through memory every splat).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     use std::arch::x86_64::{
-        _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEAREST_INT, __m256, _mm256_add_epi32, _mm256_add_ps, _mm256_and_ps,
-        _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cvtps_epi32, _mm256_fmadd_ps, _mm256_max_ps,
-        _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_round_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps,
-        _mm256_slli_epi32, _mm256_sub_epi32, _mm256_sub_ps,
+        _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_sub_epi32, _mm256_sub_ps,
     };
     let splat = _mm256_set1_ps;
-    let exp_neg = |x: __m256| -> __m256 {
-        let x = _mm256_min_ps(_mm256_max_ps(x, splat(-87.0)), splat(0.0));
-        let t = _mm256_mul_ps(x, splat(std::f32::consts::LOG2_E));
-        let n = _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(t);
-        let g = _mm256_mul_ps(_mm256_sub_ps(t, n), splat(std::f32::consts::LN_2));
-        let mut p = splat(1.0 / 720.0);
-        for c in [1.0 / 120.0, 1.0 / 24.0, 1.0 / 6.0, 0.5, 1.0, 1.0] {
-            p = _mm256_fmadd_ps(p, g, splat(c));
-        }
-        let bits = _mm256_slli_epi32::<23>(_mm256_add_epi32(_mm256_cvtps_epi32(n), _mm256_set1_epi32(127)));
-        _mm256_mul_ps(p, _mm256_castsi256_ps(bits))
-    };
+    let exp_neg = |x: __m256| exp_neg_avx2(x);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let px = _mm256_add_ps(splat(gx as f32 + 0.5), lane_index);
     let mut live = _mm256_cmp_ps::<_CMP_LT_OQ>(lane_index, splat(lanes as f32));
