@@ -159,6 +159,8 @@ pub struct Navigator {
     failed_frontiers: Vec<[f64; 2]>,
     /// Targets given up on (unreachable or no progress); detections near them are ignored.
     failed_targets: Vec<[f64; 2]>,
+    /// Centre of the target object being approached.
+    target_centre_xz_m: Option<[f64; 2]>,
     /// Steps since the distance to the current goal last improved, and the best distance.
     stalled_steps: u32,
     best_goal_distance_m: f64,
@@ -191,6 +193,7 @@ impl Navigator {
             need_look_around: true,
             failed_frontiers: Vec::new(),
             failed_targets: Vec::new(),
+            target_centre_xz_m: None,
             stalled_steps: 0,
             best_goal_distance_m: f64::INFINITY,
         })
@@ -270,7 +273,7 @@ impl Navigator {
                     if d <= f64::from(self.config.stall_stop_distance_m) {
                         return Ok(Action::Stop);
                     }
-                    self.failed_targets.push(xz);
+                    self.failed_targets.push(self.target_centre_xz_m.unwrap_or(xz));
                     self.set_goal(None);
                     continue;
                 }
@@ -303,7 +306,7 @@ impl Navigator {
                     // Unreachable on the current map: drop it and plan again.
                     match goal {
                         Goal::Frontier { xz_m, .. } => self.failed_frontiers.push(xz_m),
-                        Goal::Target { xz_m } => self.failed_targets.push(xz_m),
+                        Goal::Target { xz_m } => self.failed_targets.push(self.target_centre_xz_m.unwrap_or(xz_m)),
                     }
                     self.set_goal(None);
                 }
@@ -345,6 +348,8 @@ impl Navigator {
         // instance mask when the detector knows it, else of its box).
         let [x0, y0, x1, y1] = best.bbox;
         let (mut xs, mut zs) = (Vec::new(), Vec::new());
+        let agent = Self::agent_xz(obs);
+        let mut nearest = (f64::INFINITY, [0.0f64; 2]);
         for y in y0..y1 {
             for x in x0..x1 {
                 let p = (y * k.width + x) as usize;
@@ -357,6 +362,10 @@ impl Navigator {
                     let w = obs.world_from_camera * Point3::from(k.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
                     xs.push(w.x);
                     zs.push(w.z);
+                    let dist = (f64::from(w.x) - agent[0]).hypot(f64::from(w.z) - agent[1]);
+                    if dist < nearest.0 {
+                        nearest = (dist, [f64::from(w.x), f64::from(w.z)]);
+                    }
                 }
             }
         }
@@ -364,10 +373,14 @@ impl Navigator {
             return;
         }
         let mid = xs.len() / 2;
-        let xz = [f64::from(*xs.select_nth_unstable_by(mid, f32::total_cmp).1), f64::from(*zs.select_nth_unstable_by(mid, f32::total_cmp).1)];
-        if self.failed_targets.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 1.0) {
+        let centre = [f64::from(*xs.select_nth_unstable_by(mid, f32::total_cmp).1), f64::from(*zs.select_nth_unstable_by(mid, f32::total_cmp).1)];
+        if self.failed_targets.iter().any(|f| (f[0] - centre[0]).hypot(f[1] - centre[1]) < 1.0) {
             return;
         }
+        // Head for the object's nearest visible point (success is measured to the object's
+        // extent, not its centre), remembering the centre to recognise the object again.
+        self.target_centre_xz_m = Some(centre);
+        let xz = nearest.1;
         self.events.push(NavEvent::Detected { step: self.steps, category: best.category.clone(), pixels: best.pixels, xz_m: xz });
         if matches!(self.goal, Some(Goal::Target { .. })) {
             // Refine the position of the target already being approached.
@@ -427,7 +440,13 @@ impl Navigator {
         }
         let clearance = clearance_cells(&emap.obstacles);
         let goals: Vec<_> = reps.iter().map(|(_, c)| *c).collect();
-        let trajectories = guidance_trajectories(&passable, &clearance, agent_cell, &goals, &self.config.trajectory)?;
+        let mut trajectories = guidance_trajectories(&passable, &clearance, agent_cell, &goals, &self.config.trajectory)?;
+        if trajectories.iter().all(Option::is_none) {
+            // Nothing reachable over observed floor: allow unobserved cells that are not
+            // obstacles (the local planner treats them as passable too).
+            let open = emap.obstacles.map(|&o| !o);
+            trajectories = guidance_trajectories(&open, &clearance, agent_cell, &goals, &self.config.trajectory)?;
+        }
         let cam_y = obs.world_from_camera.translation.vector.y;
         let fpv_k = Intrinsics::from_hfov(self.config.fpv_width, self.config.fpv_height, 79f32.to_radians());
         let mut facts = Vec::new();
