@@ -99,26 +99,30 @@ pub fn parse_planner_answer(text: &str) -> Option<ParsedAnswer> {
     Some(parsed)
 }
 
+/// The whole text as JSON, else the last balanced `{...}` in it (trailing commas repaired) that
+/// `read` accepts.
+fn parse_json_like<T>(text: &str, read: impl Fn(&Value, ParseMethod) -> Option<T>) -> Option<T> {
+    if let Ok(value) = serde_json::from_str::<Value>(text)
+        && let Some(parsed) = read(&value, ParseMethod::Json)
+    {
+        return Some(parsed);
+    }
+    balanced_objects(text).into_iter().rev().find_map(|span| {
+        let candidate = &text[span.0..span.1];
+        let value = serde_json::from_str::<Value>(candidate)
+            .ok()
+            .or_else(|| serde_json::from_str::<Value>(&remove_trailing_commas(candidate)).ok())?;
+        read(&value, ParseMethod::BalancedObject)
+    })
+}
+
 fn parse_section(text: &str) -> Option<ParsedAnswer> {
     let text = text.trim();
     if text.is_empty() {
         return None;
     }
-    if let Ok(value) = serde_json::from_str::<Value>(text)
-        && let Some(parsed) = answer_from_json(&value, ParseMethod::Json)
-    {
+    if let Some(parsed) = parse_json_like(text, answer_from_json) {
         return Some(parsed);
-    }
-    for span in balanced_objects(text).into_iter().rev() {
-        let candidate = &text[span.0..span.1];
-        let value = serde_json::from_str::<Value>(candidate)
-            .ok()
-            .or_else(|| serde_json::from_str::<Value>(&remove_trailing_commas(candidate)).ok());
-        if let Some(value) = value
-            && let Some(parsed) = answer_from_json(&value, ParseMethod::BalancedObject)
-        {
-            return Some(parsed);
-        }
     }
     let chosen = chosen_from_prose(text)?;
     Some(ParsedAnswer {
@@ -543,21 +547,8 @@ fn verifier_section(text: &str) -> Option<VerifierAnswer> {
             method,
         })
     };
-    if let Ok(value) = serde_json::from_str::<Value>(text)
-        && let Some(parsed) = from_json(&value, ParseMethod::Json)
-    {
+    if let Some(parsed) = parse_json_like(text, from_json) {
         return Some(parsed);
-    }
-    for span in balanced_objects(text).into_iter().rev() {
-        let candidate = &text[span.0..span.1];
-        let value = serde_json::from_str::<Value>(candidate)
-            .ok()
-            .or_else(|| serde_json::from_str::<Value>(&remove_trailing_commas(candidate)).ok());
-        if let Some(value) = value
-            && let Some(parsed) = from_json(&value, ParseMethod::BalancedObject)
-        {
-            return Some(parsed);
-        }
     }
     let lower = text.to_ascii_lowercase();
     let tokens = [
