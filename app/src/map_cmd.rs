@@ -2,7 +2,6 @@
 
 use anyhow::{Context, Result};
 use gsnav_core::mapping::{GaussianMap, MappingConfig, RgbdFrame};
-use gsnav_renderer::camera::Intrinsics;
 use gsnav_renderer::ply;
 use gsnav_sim::rgbd::{RgbdObservation, RgbdSequence};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -45,36 +44,8 @@ fn parse_frames(text: &str, len: usize) -> Result<Vec<usize>> {
     Ok((start..end).step_by(step).collect())
 }
 
-/// Box-filters an observation by `factor` (colour: mean; depth: mean of the valid samples).
-fn downsample(o: &RgbdObservation, factor: u32) -> RgbdFrame {
-    let k = o.intrinsics;
-    let (w, h) = (k.width / factor, k.height / factor);
-    let f = factor as usize;
-    let mut rgb = Vec::with_capacity((w * h) as usize);
-    let mut depth_m = Vec::with_capacity((w * h) as usize);
-    for y in 0..h as usize {
-        for x in 0..w as usize {
-            let (mut c, mut d, mut nd) = ([0.0f32; 3], 0.0f32, 0u32);
-            for dy in 0..f {
-                for dx in 0..f {
-                    let p = (y * f + dy) * k.width as usize + x * f + dx;
-                    for ch in 0..3 {
-                        c[ch] += o.rgb[p][ch];
-                    }
-                    if o.depth_m[p] > 0.0 {
-                        d += o.depth_m[p];
-                        nd += 1;
-                    }
-                }
-            }
-            rgb.push(c.map(|v| v / (f * f) as f32));
-            depth_m.push(if nd > 0 { d / nd as f32 } else { 0.0 });
-        }
-    }
-    let s = factor as f32;
-    // gsnav's pixel coordinates (centres at x + 0.5) simply scale.
-    let intrinsics = Intrinsics { fx: k.fx / s, fy: k.fy / s, cx: k.cx / s, cy: k.cy / s, width: w, height: h };
-    RgbdFrame { rgb, depth_m, semantic: None, intrinsics, world_from_camera: o.world_from_camera }
+fn frame(o: RgbdObservation) -> RgbdFrame {
+    RgbdFrame { rgb: o.rgb, depth_m: o.depth_m, semantic: None, intrinsics: o.intrinsics, world_from_camera: o.world_from_camera }
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
@@ -91,7 +62,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()));
     for &i in &frames {
         let obs = seq.load(i).with_context(|| format!("loading frame {i}"))?;
-        let report = map.insert(downsample(&obs, args.downsample)).with_context(|| format!("mapping frame {i}"))?;
+        let report = map.insert(frame(obs.downsampled(args.downsample))).with_context(|| format!("mapping frame {i}"))?;
         bar.set_message(format!("{} Gaussians, L_g {:.3}", map.gaussians.len(), report.loss_after));
         bar.inc(1);
     }

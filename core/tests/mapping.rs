@@ -1,80 +1,32 @@
 //! Online mapping on a real RGB-D sequence: ICL-NUIM living room 1 (shared/data/rgbd/
 //! icl_livingroom1: 640x480, fx = fy = 525, cx = 319.5, cy = 239.5 with OpenCV's integer pixel
 //! centres, i.e. 320, 240 in gsnav's (x + 0.5) convention; depth PNG in mm, poses from
-//! Open3D's `trajectory.log`, camera-to-world). Every 5th frame is mapped; frames in between
-//! are held out and rendered from the map.
+//! Open3D's `trajectory.log`, camera-to-world; read by gsnav-sim's RGB-D reader). Every 5th frame
+//! is mapped; frames in between are held out and rendered from the map.
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_core::mapping::{GaussianMap, MappingConfig, RgbdFrame};
-use gsnav_renderer::camera::{Intrinsics, pose_from_row_major};
+use gsnav_renderer::camera::Intrinsics;
 use gsnav_renderer::data;
+use gsnav_sim::rgbd::RgbdSequence;
 use std::path::Path;
 
-fn read_trajectory(path: &Path) -> Vec<[f32; 16]> {
-    let text = std::fs::read_to_string(path).unwrap();
-    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
-    lines
-        .chunks(5)
-        .map(|block| {
-            let mut m = [0.0f32; 16];
-            for (r, line) in block[1..].iter().enumerate() {
-                for (c, v) in line.split_whitespace().enumerate() {
-                    m[r * 4 + c] = v.parse().unwrap();
-                }
-            }
-            m
-        })
-        .collect()
-}
-
-fn read_rgb(path: &Path) -> Vec<[f32; 3]> {
-    let mut decoder = jpeg_decoder::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let pixels = decoder.decode().unwrap();
-    pixels.chunks_exact(3).map(|c| [f32::from(c[0]) / 255.0, f32::from(c[1]) / 255.0, f32::from(c[2]) / 255.0]).collect()
-}
-
-fn read_depth_m(path: &Path) -> Vec<f32> {
-    let decoder = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(path).unwrap()));
-    let mut reader = decoder.read_info().unwrap();
-    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
-    let info = reader.next_frame(&mut buf).unwrap();
-    buf[..info.buffer_size()].chunks_exact(2).map(|c| f32::from(u16::from_be_bytes([c[0], c[1]])) / 1000.0).collect()
-}
-
-/// Frame `i` at half resolution (2x2 colour means, valid-depth means).
-fn frame(dir: &Path, poses: &[[f32; 16]], i: usize) -> RgbdFrame {
-    let rgb = read_rgb(&dir.join(format!("image/{i:05}.jpg")));
-    let depth = read_depth_m(&dir.join(format!("depth/{i:05}.png")));
-    let (w, h) = (320usize, 240usize);
-    let mut rgb2 = Vec::with_capacity(w * h);
-    let mut depth2 = Vec::with_capacity(w * h);
-    for y in 0..h {
-        for x in 0..w {
-            let idx = [(0, 0), (1, 0), (0, 1), (1, 1)].map(|(dx, dy)| (2 * y + dy) * 640 + 2 * x + dx);
-            rgb2.push(std::array::from_fn(|c| idx.iter().map(|&p| rgb[p][c]).sum::<f32>() / 4.0));
-            let valid: Vec<f32> = idx.iter().map(|&p| depth[p]).filter(|d| *d > 0.0).collect();
-            depth2.push(if valid.is_empty() { 0.0 } else { valid.iter().sum::<f32>() / valid.len() as f32 });
-        }
-    }
-    RgbdFrame {
-        rgb: rgb2,
-        depth_m: depth2,
-        semantic: None,
-        intrinsics: Intrinsics { fx: 262.5, fy: 262.5, cx: 160.0, cy: 120.0, width: 320, height: 240 },
-        world_from_camera: pose_from_row_major(&poses[i]).unwrap(),
-    }
+/// Frame `i` at half resolution, read with gsnav-sim's RGB-D sequence reader.
+fn frame(seq: &RgbdSequence, i: usize) -> RgbdFrame {
+    let o = seq.load(i).unwrap().downsampled(2);
+    assert_eq!((o.intrinsics.width, o.intrinsics.cx), (320, 160.0));
+    RgbdFrame { rgb: o.rgb, depth_m: o.depth_m, semantic: None, intrinsics: o.intrinsics, world_from_camera: o.world_from_camera }
 }
 
 #[test]
 fn mapping_icl_livingroom_renders_held_out_frames() {
     let Some(root) = data::data_dir_or_skip("mapping on icl_livingroom1") else { return };
-    let dir = root.join("rgbd/icl_livingroom1");
-    let poses = read_trajectory(&dir.join("test_scene/trajectory.log"));
-    assert_eq!(poses.len(), 211);
+    let seq = RgbdSequence::open(root.join("rgbd/icl_livingroom1")).unwrap();
+    assert_eq!(seq.len(), 211);
     let mut map = GaussianMap::new(MappingConfig::default()).unwrap();
     for i in (0..=60).step_by(5) {
-        let report = map.insert(frame(&dir, &poses, i)).unwrap();
+        let report = map.insert(frame(&seq, i)).unwrap();
         eprintln!("frame {i}: +{} Gaussians, -{} pruned, L_g {:.4} -> {:.4}, {:.0} ms", report.added, report.pruned, report.loss_before, report.loss_after, report.duration_ms);
         assert!(report.loss_after <= report.loss_before + 1e-6, "the backend must not raise the loss on the new frame");
     }
@@ -83,7 +35,7 @@ fn mapping_icl_livingroom_renders_held_out_frames() {
     let mut psnrs = Vec::new();
     let mut depth_errors = Vec::new();
     for i in [2usize, 12, 22, 33, 47, 58] {
-        let held_out = frame(&dir, &poses, i);
+        let held_out = frame(&seq, i);
         let (psnr, depth_err) = map.evaluate(&held_out).unwrap();
         // With GSNAV_PICTURES=<folder>: the held-out frame beside its render from the map.
         if let Some(out) = std::env::var_os("GSNAV_PICTURES") {

@@ -77,6 +77,42 @@ pub struct RgbdObservation {
     pub world_from_camera: Isometry3<f32>,
 }
 
+impl RgbdObservation {
+    /// Box-filtered by `factor` (colour: mean; depth: mean of the valid samples), with the
+    /// intrinsics scaled (gsnav's pixel coordinates, centres at x + 0.5, simply scale).
+    #[must_use]
+    pub fn downsampled(&self, factor: u32) -> Self {
+        let factor = factor.max(1);
+        let k = self.intrinsics;
+        let (w, h) = (k.width / factor, k.height / factor);
+        let f = factor as usize;
+        let mut rgb = Vec::with_capacity((w * h) as usize);
+        let mut depth_m = Vec::with_capacity((w * h) as usize);
+        for y in 0..h as usize {
+            for x in 0..w as usize {
+                let (mut c, mut d, mut nd) = ([0.0f32; 3], 0.0f32, 0u32);
+                for dy in 0..f {
+                    for dx in 0..f {
+                        let p = (y * f + dy) * k.width as usize + x * f + dx;
+                        for ch in 0..3 {
+                            c[ch] += self.rgb[p][ch];
+                        }
+                        if self.depth_m[p] > 0.0 {
+                            d += self.depth_m[p];
+                            nd += 1;
+                        }
+                    }
+                }
+                rgb.push(c.map(|v| v / (f * f) as f32));
+                depth_m.push(if nd > 0 { d / nd as f32 } else { 0.0 });
+            }
+        }
+        let s = factor as f32;
+        let intrinsics = Intrinsics { fx: k.fx / s, fy: k.fy / s, cx: k.cx / s, cy: k.cy / s, width: w, height: h };
+        Self { index: self.index, rgb, depth_m, intrinsics, world_from_camera: self.world_from_camera }
+    }
+}
+
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RgbdError + '_ {
     move |source| RgbdError::Io { path: path.display().to_string(), source }
 }

@@ -108,3 +108,21 @@ fn unknown_or_damaged_folders_give_errors() {
     assert!(RgbdSequence::open(&tmp).is_err(), "short intrinsics");
     std::fs::remove_dir_all(&tmp).ok();
 }
+
+#[test]
+fn downsampling_averages_colour_and_valid_depth_and_scales_intrinsics() {
+    use gsnav_renderer::camera::Intrinsics;
+    // 4x2 image, row-major: two 2x2 blocks. Left block (pixels 0, 1, 4, 5): depths 1, 2, 3 m and one invalid 0.
+    let rgb = [[0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.2, 0.4, 0.6], [0.5, 0.5, 0.5], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], [0.2, 0.4, 0.6], [0.5, 0.5, 0.5]].to_vec();
+    let depth_m = vec![1.0, 2.0, 0.0, 0.0, 3.0, 0.0, 0.0, 0.0];
+    let intrinsics = Intrinsics { fx: 4.0, fy: 4.0, cx: 2.0, cy: 1.0, width: 4, height: 2 };
+    let o = RgbdObservation { index: 7, rgb, depth_m, intrinsics, world_from_camera: nalgebra::Isometry3::identity() };
+    let d = o.downsampled(2);
+    assert_eq!((d.intrinsics.width, d.intrinsics.height), (2, 1));
+    assert_eq!((d.intrinsics.fx, d.intrinsics.cx, d.intrinsics.cy), (2.0, 1.0, 0.5));
+    assert_eq!(d.rgb[0], [0.5, 0.5, 0.5]);
+    assert!((d.rgb[1][1] - 0.45).abs() < 1e-6);
+    assert_eq!(d.depth_m, vec![2.0, 0.0], "mean of the valid samples; an all-invalid block stays invalid");
+    assert_eq!(d.index, 7);
+    assert_eq!(o.downsampled(1).rgb, o.rgb);
+}
