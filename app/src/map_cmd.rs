@@ -63,7 +63,10 @@ pub fn run(args: &MapArgs) -> Result<()> {
     for &i in &frames {
         let obs = seq.load(i).with_context(|| format!("loading frame {i}"))?;
         let report = map.insert(frame(obs.downsampled(args.downsample))).with_context(|| format!("mapping frame {i}"))?;
-        bar.set_message(format!("{} Gaussians, L_g {:.3}", map.gaussians.len(), report.loss_after));
+        bar.set_message(match report.loss_after {
+            Some(l) => format!("{} Gaussians, L_g {l:.3}", map.gaussians.len()),
+            None => format!("{} Gaussians", map.gaussians.len()),
+        });
         bar.inc(1);
     }
     bar.finish_and_clear();

@@ -66,6 +66,11 @@ pub struct LocalPlannerConfig {
     pub collision_max_width_cells: usize,
     /// Stop when the distance to the dilated goal is below this (SemExp: 5 cells = 25 cm).
     pub stop_distance_cells: f64,
+    /// March only inside the bounding box of the obstacles, the goal and the agent grown by this
+    /// many cells (`None`: the whole map). Paths that leave everything seen by more than this
+    /// are not considered; the field outside the box reads as unreachable. gsnav's choice: on a
+    /// 30 m map the whole-map march is most of a step's time while the observed house is small.
+    pub fmm_margin_cells: Option<usize>,
 }
 
 impl Default for LocalPlannerConfig {
@@ -80,6 +85,7 @@ impl Default for LocalPlannerConfig {
             collision_length_cells: 2,
             collision_max_width_cells: 5,
             stop_distance_cells: 5.0,
+            fmm_margin_cells: Some(40),
         }
     }
 }
@@ -252,8 +258,36 @@ impl LocalPlanner {
             }
         }
         let goal_cells = dilate_disk(goal, cfg.goal_dilation_cells);
-        let unit = |g: &Grid<bool>| Grid::from_vec(w, h, 1.0, g.as_slice().to_vec());
-        let mut field = distance_from_sources(&unit(&traversable)?, &unit(&goal_cells)?)?;
+        // The marching box: everything seen (obstacles, blocked cells), the goal and the agent,
+        // grown by the margin.
+        let (r0, r1, c0, c1) = match cfg.fmm_margin_cells {
+            None => (0, h, 0, w),
+            Some(margin) => {
+                let (mut r0, mut r1, mut c0, mut c1) = (agent.0, agent.0, agent.1, agent.1);
+                for (i, (&o, &g)) in all_obstacles.as_slice().iter().zip(goal_cells.as_slice()).enumerate() {
+                    if o || g {
+                        let (r, c) = (i / w, i % w);
+                        r0 = r0.min(r);
+                        r1 = r1.max(r);
+                        c0 = c0.min(c);
+                        c1 = c1.max(c);
+                    }
+                }
+                (r0.saturating_sub(margin), (r1 + margin + 1).min(h), c0.saturating_sub(margin), (c1 + margin + 1).min(w))
+            }
+        };
+        let crop = |g: &Grid<bool>| -> Result<Grid<bool>, GridError> {
+            let mut cells = Vec::with_capacity((r1 - r0) * (c1 - c0));
+            for r in r0..r1 {
+                cells.extend_from_slice(&g.as_slice()[r * w + c0..r * w + c1]);
+            }
+            Grid::from_vec(c1 - c0, r1 - r0, 1.0, cells)
+        };
+        let boxed = distance_from_sources(&crop(&traversable)?, &crop(&goal_cells)?)?;
+        let mut field = obstacles.filled_like(f64::INFINITY);
+        for r in r0..r1 {
+            field.as_mut_slice()[r * w + c0..r * w + c1].copy_from_slice(&boxed.as_slice()[(r - r0) * (c1 - c0)..(r - r0 + 1) * (c1 - c0)]);
+        }
         let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
         for d in field.as_mut_slice() {
             if !d.is_finite() {

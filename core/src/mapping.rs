@@ -157,9 +157,10 @@ pub struct InsertReport {
     pub added: usize,
     pub pruned: usize,
     pub iterations: u32,
-    /// L_g on the new frame before and after the backend.
-    pub loss_before: f64,
-    pub loss_after: f64,
+    /// L_g on the new frame before and after the backend; `None` when the backend ran no
+    /// iterations (the loss is then not computed: it costs two renders and an SSIM).
+    pub loss_before: Option<f64>,
+    pub loss_after: Option<f64>,
     pub duration_ms: f64,
 }
 
@@ -210,10 +211,11 @@ impl GaussianMap {
         }
         self.frames += 1;
         let newest = self.keyframes.len() - 1;
-        let loss_before = self.loss_on(newest)?;
+        let backend = self.config.iterations > 0 && !self.gaussians.is_empty();
+        let loss_before = if backend { Some(self.loss_on(newest)?) } else { None };
         let iterations = self.optimise(start)?;
         let pruned = self.prune();
-        let loss_after = self.loss_on(newest)?;
+        let loss_after = if backend { Some(self.loss_on(newest)?) } else { None };
         Ok(InsertReport { added, pruned, iterations, loss_before, loss_after, duration_ms: start.elapsed().as_secs_f64() * 1e3 })
     }
 

@@ -27,8 +27,9 @@ fn mapping_icl_livingroom_renders_held_out_frames() {
     let mut map = GaussianMap::new(MappingConfig::default()).unwrap();
     for i in (0..=60).step_by(5) {
         let report = map.insert(frame(&seq, i)).unwrap();
-        eprintln!("frame {i}: +{} Gaussians, -{} pruned, L_g {:.4} -> {:.4}, {:.0} ms", report.added, report.pruned, report.loss_before, report.loss_after, report.duration_ms);
-        assert!(report.loss_after <= report.loss_before + 1e-6, "the backend must not raise the loss on the new frame");
+        let (Some(before), Some(after)) = (report.loss_before, report.loss_after) else { panic!("the backend ran, so the loss must be reported") };
+        eprintln!("frame {i}: +{} Gaussians, -{} pruned, L_g {before:.4} -> {after:.4}, {:.0} ms", report.added, report.pruned, report.duration_ms);
+        assert!(after <= before + 1e-6, "the backend must not raise the loss on the new frame");
     }
     let stats = map.stats();
     eprintln!("map: {stats:?}");

@@ -413,6 +413,40 @@ fn planner_field_matches_the_fmm_module() {
     assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
 }
 
+/// The marching box (obstacles, goal and agent grown by `fmm_margin_cells`) changes nothing
+/// inside a closed room: the field there and the action equal the whole-map march, and outside
+/// the box the field reads as unreachable (larger than anything reached).
+#[test]
+fn planner_box_march_equals_the_whole_map_inside_a_closed_room() {
+    let mut obstacles = grid(300, 300, false);
+    // A room with walls at rows/cols 100 and 160, an inner wall with a gap.
+    set_rect(&mut obstacles, 100..161, 100..102, true);
+    set_rect(&mut obstacles, 100..161, 159..161, true);
+    set_rect(&mut obstacles, 100..102, 100..161, true);
+    set_rect(&mut obstacles, 159..161, 100..161, true);
+    set_rect(&mut obstacles, 102..145, 130..132, true);
+    let mut goal = grid(300, 300, false);
+    goal[(120, 150)] = true;
+    let agent = centre(120, 110);
+    let whole = LocalPlannerConfig { fmm_margin_cells: None, ..LocalPlannerConfig::default() };
+    let boxed = LocalPlannerConfig { fmm_margin_cells: Some(10), ..LocalPlannerConfig::default() };
+    let a = LocalPlanner::new(whole).unwrap().plan(&obstacles, &goal, agent, 0.3).unwrap();
+    let b = LocalPlanner::new(boxed).unwrap().plan(&obstacles, &goal, agent, 0.3).unwrap();
+    assert_eq!(a.action, b.action);
+    assert_eq!(a.short_term_goal, b.short_term_goal);
+    for r in 102..159 {
+        for c in 102..159 {
+            assert_eq!(a.distance_cells[(r, c)], b.distance_cells[(r, c)], "cell ({r}, {c})");
+        }
+    }
+    // Unreachable cells (walls, and here everything outside the closed room) read as the
+    // largest distance reached + 1, in both marches.
+    let unreachable = |f: &Grid<f64>| f.as_slice().iter().copied().fold(0.0, f64::max);
+    assert_eq!(b.distance_cells[(10, 10)], unreachable(&b.distance_cells), "outside the box reads as unreachable");
+    assert_eq!(a.distance_cells[(10, 10)], unreachable(&a.distance_cells));
+    assert_eq!(unreachable(&a.distance_cells), unreachable(&b.distance_cells));
+}
+
 #[test]
 fn planner_marks_cells_ahead_after_a_failed_forward_step() {
     let obstacles = grid(60, 60, false);
