@@ -3,6 +3,9 @@
 mod bench;
 mod bench_grad;
 mod bench_perception;
+mod config;
+mod episode;
+mod eval_cmd;
 mod io;
 mod map_cmd;
 mod render_cmd;
@@ -23,6 +26,11 @@ struct Cli {
 enum Command {
     /// Run one ObjectNav episode headless (default: house 1, chair, prior planner).
     Run(run_cmd::RunArgs),
+    /// Run many ObjectNav episodes from a dataset: JSON lines per episode and a table of SR,
+    /// SPL, SoftSPL and DTG per category.
+    Eval(eval_cmd::EvalArgs),
+    /// Merge the JSON lines of `gsnav eval` shards and print their tables.
+    EvalMerge(eval_cmd::MergeArgs),
     /// Render a Gaussian splat PLY file to PNG (and optionally depth/opacity).
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
@@ -56,6 +64,8 @@ fn main() {
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),
         Command::Run(args) => run_cmd::run(args),
+        Command::Eval(args) => eval_cmd::run(args),
+        Command::EvalMerge(args) => eval_cmd::merge(args),
         Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),

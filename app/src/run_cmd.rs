@@ -3,28 +3,17 @@
 //! detector. Prints the outcome (Habitat's Success / SPL / SoftSPL / DTG) and writes a BEV picture
 //! of the episode (exploration map, history, chosen frontiers).
 
+use crate::episode::{NavArgs, count_events, run_episode};
 use crate::io::write_rgb_png;
 use anyhow::{Context, Result};
 use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
-use gsnav_core::detect::{ErrorModel, SemanticDetector};
-use gsnav_core::local_planner::Action as CoreAction;
-use gsnav_core::navigator::{NavEvent, NavObservation, Navigator, NavigatorConfig};
-use gsnav_core::policy::Planner;
-use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
+use gsnav_core::navigator::NavEvent;
 use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
-use gsnav_sim::metrics::EpisodeResult;
-use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, Observation, SensorConfig, generate_house};
+use gsnav_sim::{AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlannerKind {
-    Prior,
-    Nearest,
-    Random,
-}
 
 #[derive(Debug, clap::Args)]
 pub struct RunArgs {
@@ -34,8 +23,8 @@ pub struct RunArgs {
     /// Target category (HM3D: chair, bed, plant, toilet, tv_monitor, sofa).
     #[arg(long, default_value = "chair")]
     pub target: String,
-    #[arg(long, value_enum, default_value_t = PlannerKind::Prior)]
-    pub planner: PlannerKind,
+    #[command(flatten)]
+    pub nav: NavArgs,
     /// Episode step limit (Habitat: 500).
     #[arg(long, default_value_t = 500)]
     pub max_steps: u32,
@@ -45,72 +34,50 @@ pub struct RunArgs {
     /// Sensor size WxH given to the navigator.
     #[arg(long, default_value = "320x240")]
     pub size: String,
+    /// Agent preset: habitat or paper.
+    #[arg(long, default_value = "habitat")]
+    pub agent: String,
     /// Episode picture (BEV with the trajectory and chosen frontiers).
     #[arg(long, default_value = "episode.png")]
     pub out: PathBuf,
-}
-
-fn to_nav(obs: &Observation) -> NavObservation {
-    NavObservation {
-        rgb: obs.rgb.data.clone(),
-        depth_m: obs.depth.data.clone(),
-        semantic: obs.semantic.as_ref().map(|s| s.data.clone()),
-        intrinsics: obs.intrinsics,
-        world_from_camera: obs.world_from_camera,
-    }
+    /// Also write the planner's composite images X and the FPVs of each planning step (before
+    /// and after viewpoint optimisation) into this folder.
+    #[arg(long)]
+    pub frames: Option<PathBuf>,
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
-    let (w, h) = args.size.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).context("--size must look like 320x240")?;
+    let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
+    let agent = AgentConfig::preset(&args.agent).with_context(|| format!("unknown --agent '{}' (habitat or paper)", args.agent))?;
     let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
-    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), sensor)?;
+    let mut env = Env::new(scene.clone(), agent, sensor)?;
     let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
     let goals = SceneGoals::compute(&env, &ecfg);
     let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-    let planner: Box<dyn Planner> = match args.planner {
-        PlannerKind::Prior => Box::new(PriorPlanner::default()),
-        PlannerKind::Nearest => Box::new(NearestPlanner),
-        PlannerKind::Random => Box::new(RandomPlanner::new(args.seed)),
-    };
-    let detector = Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default()));
-    let config = NavigatorConfig { mapping: gsnav_core::mapping::MappingConfig { iterations: 0, stride: 4, ..Default::default() }, ..NavigatorConfig::default() };
-    let mut nav = Navigator::new(config, &args.target, planner, detector, categories)?;
+    let mut config = args.nav.navigator_config()?;
+    if args.frames.is_some() {
+        // Keep every optimiser iteration's FPV, to write the views before and after.
+        config.viewpoint.keep_fpvs = true;
+    }
+    let fpv_size = (config.fpv_width, config.fpv_height);
+    let nav = args.nav.navigator(config, &args.target, args.seed, &categories)?;
     println!(
-        "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, semantic detector, {}x{} sensor",
-        args.house, args.target, episode.geodesic_distance, args.planner, w, h
+        "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
+        args.house, args.target, episode.geodesic_distance, args.nav.planner, args.nav.verifier, args.nav.ablation_label(), args.nav.detector_errors, w, h
     );
     let bar = ProgressBar::new(u64::from(args.max_steps));
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
-    let mut obs = env.reset_to(episode.start_state())?;
-    let mut called_stop = false;
-    let mut steps = 0;
-    while steps < args.max_steps {
-        let action = nav.step(&to_nav(&obs)).context("navigator step")?;
-        let a = match action {
-            CoreAction::Stop => Action::Stop,
-            CoreAction::Forward => Action::MoveForward,
-            CoreAction::TurnLeft => Action::TurnLeft,
-            CoreAction::TurnRight => Action::TurnRight,
-            CoreAction::LookUp => Action::LookUp,
-            CoreAction::LookDown => Action::LookDown,
-        };
-        obs = env.step(a)?;
-        steps += 1;
+    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |nav, steps| {
+        bar.set_position(u64::from(steps));
         bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal.map(|g| format!("{g:?}"))));
-        bar.inc(1);
-        if a == Action::Stop {
-            called_stop = true;
-            break;
-        }
-    }
+    })?;
     bar.finish_and_clear();
+    let (nav, obs, result) = (&run.navigator, &run.final_observation, &run.result);
     let p = obs.agent.position;
-    let dtg = goals.distance_to_goal(&env.grid, &args.target, [p.x, p.z]).unwrap_or(f32::INFINITY);
-    let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &args.target, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
     println!(
-        "{}: success {}, SPL {:.3}, SoftSPL {:.3}, distance to goal {:.2} m, {} steps, path {:.1} m, {} planning decisions, {} Gaussians",
+        "{}: success {}, SPL {:.3}, SoftSPL {:.3}, distance to goal {:.2} m, {} steps, path {:.1} m, {} planning decisions, {} Gaussians, {:.1} s",
         if result.success { "SUCCESS" } else { "FAILURE" },
         result.success,
         result.spl,
@@ -118,8 +85,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         result.distance_to_goal_m,
         result.steps,
         result.path_length_m,
-        nav.events.iter().filter(|e| matches!(e, NavEvent::Planned { .. })).count(),
-        nav.map.gaussians.len()
+        count_events(nav).planning_steps,
+        nav.map.gaussians.len(),
+        run.timing.total_ms / 1e3
     );
     let count = |f: fn(&NavEvent) -> bool| nav.events.iter().filter(|e| f(e)).count();
     println!(
@@ -130,7 +98,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
         count(|e| matches!(e, NavEvent::Unreachable { .. })),
         count(|e| matches!(e, NavEvent::Detected { .. }))
     );
-    println!("{}", serde_json::to_string(&result)?);
+    for e in &nav.events {
+        if let NavEvent::Verified { step, detection, verification, .. } = e {
+            let actions: Vec<String> = verification.steps.iter().map(|s| format!("{} ({})", s.answer.action.token(), s.answer.reasoning)).collect();
+            println!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" });
+        }
+    }
+    let c = count_events(nav);
+    println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
+    println!("{}", serde_json::to_string(result)?);
+    if let Some(dir) = &args.frames {
+        write_frames(nav, dir, fpv_size)?;
+    }
     // The episode picture.
     if let Some(emap) = nav.exploration_map(obs.agent.position.y)? {
         let cell = |xz: [f64; 2]| emap.obstacles.cell_at_m(xz);
@@ -151,5 +130,45 @@ pub fn run(args: &RunArgs) -> Result<()> {
         write_rgb_png(&args.out, bev.width, bev.height, &rgb)?;
         println!("episode picture -> {}", args.out.display());
     }
+    Ok(())
+}
+
+/// Per planning step: the composite image X and, per frontier, its FPV before and after the
+/// viewpoint optimisation side by side (`step_NNN_X.png`, `step_NNN_frontier_K.png`).
+fn write_frames(nav: &gsnav_core::navigator::Navigator, dir: &std::path::Path, (fw, fh): (u32, u32)) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let mut written = 0;
+    for e in &nav.events {
+        match e {
+            NavEvent::Composite { step, image, .. } => {
+                let rgb: Vec<u8> = image.data.iter().flatten().copied().collect();
+                write_rgb_png(&dir.join(format!("step_{step:03}_X.png")), image.width, image.height, &rgb)?;
+                written += 1;
+            }
+            NavEvent::FrontierViews { step, views } => {
+                for v in views {
+                    let Some(vp) = &v.viewpoint else { continue };
+                    let (Some(first), Some(last)) = (vp.iterations.first().and_then(|i| i.fpv.as_ref()), vp.iterations.last().and_then(|i| i.fpv.as_ref())) else { continue };
+                    let gap = 4usize;
+                    let (w, h) = (fw as usize, fh as usize);
+                    let out_w = 2 * w + gap;
+                    let mut rgb = vec![255u8; out_w * h * 3];
+                    for (k, img) in [first, last].into_iter().enumerate() {
+                        for y in 0..h {
+                            for x in 0..w {
+                                let c = gsnav_renderer::image::colour_to_rgb8(img[y * w + x]);
+                                let o = (y * out_w + k * (w + gap) + x) * 3;
+                                rgb[o..o + 3].copy_from_slice(&c);
+                            }
+                        }
+                    }
+                    write_rgb_png(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), out_w as u32, h as u32, &rgb)?;
+                    written += 1;
+                }
+            }
+            _ => {}
+        }
+    }
+    println!("{written} planning images -> {}", dir.display());
     Ok(())
 }

@@ -261,3 +261,18 @@ pub fn composite(fpvs: &[(usize, Image<Rgb8>)], bev: &Image<Rgb8>, columns: usiz
     }
     out
 }
+
+/// Encodes an RGB image as PNG bytes (for the VLM's data URLs and recordings).
+#[must_use]
+pub fn encode_png(img: &Image<Rgb8>) -> Vec<u8> {
+    let mut out = Vec::new();
+    let bytes: Vec<u8> = img.data.iter().flatten().copied().collect();
+    let ok = {
+        let mut encoder = png::Encoder::new(&mut out, img.width, img.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        // Writing to a Vec cannot fail for a well-formed image (width * height * 3 bytes).
+        encoder.write_header().is_ok_and(|mut w| w.write_image_data(&bytes).is_ok() && w.finish().is_ok())
+    };
+    if ok { out } else { Vec::new() }
+}

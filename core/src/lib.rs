@@ -45,6 +45,7 @@ pub mod npy;
 pub mod policy;
 pub mod trajectory;
 pub mod watershed;
+pub mod verify;
 pub mod viewpoint;
 
 pub use grid::{Grid, GridError};

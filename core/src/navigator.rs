@@ -12,17 +12,22 @@
 //! events are in memory only (no recording yet).
 
 use crate::active::{ActiveConfig, plan_view};
-use crate::detect::{Detector, DetectorInput};
+use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, encode_png};
+use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
-use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery};
+use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
+use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
-use crate::viewpoint::{ViewpointConfig, ViewpointMode, initial_viewpoint};
-use gsnav_renderer::camera::{Intrinsics, PinholeCamera, look_at};
+use crate::verify::{MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate};
+use crate::viewpoint::{ViewpointConfig, ViewpointMode, ViewpointResult, select_viewpoint};
+use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
+use gsnav_renderer::image::{Image, Rgb8};
 use gsnav_renderer::raster::{RenderOptions, render};
 use gsnav_renderer::Camera;
+use std::path::PathBuf;
 use nalgebra::{Isometry3, Point3, Vector3};
 use std::collections::{HashMap, VecDeque};
 
@@ -45,6 +50,12 @@ pub enum NavError {
     Render(#[from] gsnav_renderer::raster::RenderError),
     #[error(transparent)]
     Camera(#[from] gsnav_renderer::camera::CameraError),
+    #[error(transparent)]
+    Viewpoint(#[from] crate::viewpoint::ViewpointError),
+    #[error(transparent)]
+    Verify(#[from] crate::verify::VerifyError),
+    #[error(transparent)]
+    Prompt(#[from] crate::policy::prompts::PromptError),
     #[error("planner failed: {0}")]
     Planner(String),
 }
@@ -91,19 +102,40 @@ pub struct NavigatorConfig {
     /// FPV size for the planner's frontier views.
     pub fpv_width: u32,
     pub fpv_height: u32,
+    /// Horizontal field of view of the FPVs (Habitat's camera: 79 deg).
+    pub fpv_hfov_deg: f32,
+    /// Visual prompts: the unobserved colour, the gaze point and the BEV annotations.
+    pub annotation: AnnotationConfig,
+    /// Frontier clustering (off: every L3MVN frontier piece is offered; the paper's ablation).
+    pub clustering: bool,
+    /// At most this many frontiers are offered, the shortest guidance trajectories first.
+    pub max_frontiers: usize,
+    /// Re-verify detections by rendered view changes (off: a detection with
+    /// `min_target_pixels` is trusted; the paper's ablation).
+    pub reverification: bool,
+    pub verify: VerifyConfig,
+    /// The offline planners weigh what an FPV shows by closeness to the gaze point (a Gaussian
+    /// of this many FPV widths); with the gaze point switched off, all pixels weigh the same.
+    pub gaze_sigma_share: f32,
+    /// Keep the annotated FPVs and the composite image in the events (for the viewer).
+    pub keep_images: bool,
+    /// Folder with the prompt templates (`None`: the shipped `core/prompts`).
+    pub prompt_dir: Option<PathBuf>,
 }
 
 impl Default for NavigatorConfig {
     fn default() -> Self {
         Self {
-            mapping: MappingConfig { iterations: 0, stride: 2, ..MappingConfig::default() },
+            // Insertion only, one candidate per 4x4 pixels: the backend (20 iterations) costs ~170 ms
+            // per frame on 2 cores; enable it with `mapping.iterations` in a config file.
+            mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() },
             exploration: ExplorationConfig::default(),
             frontiers: FrontierConfig::default(),
             clusters: ClusterConfig::default(),
             trajectory: TrajectoryConfig::default(),
             local: LocalPlannerConfig::default(),
             active: ActiveConfig::default(),
-            viewpoint: ViewpointConfig { mode: ViewpointMode::InitialOnly, ..ViewpointConfig::default() },
+            viewpoint: ViewpointConfig::default(),
             active_perception: true,
             map_size_m: 30.0,
             camera_height_m: 0.88,
@@ -114,6 +146,15 @@ impl Default for NavigatorConfig {
             stall_stop_distance_m: 1.5,
             fpv_width: 96,
             fpv_height: 72,
+            fpv_hfov_deg: 79.0,
+            annotation: AnnotationConfig::default(),
+            clustering: true,
+            max_frontiers: 12,
+            reverification: true,
+            verify: VerifyConfig::default(),
+            gaze_sigma_share: 0.25,
+            keep_images: true,
+            prompt_dir: None,
         }
     }
 }
@@ -127,12 +168,41 @@ pub enum Goal {
     Target { xz_m: [f64; 2] },
 }
 
+/// One offered frontier as the planner saw it.
+#[derive(Clone, Debug)]
+pub struct FrontierView {
+    pub frontier_id: usize,
+    /// The representative frontier point on the floor (x, z).
+    pub xz_m: [f64; 2],
+    /// Its guidance trajectory (map cells) and length.
+    pub trajectory_cells: Vec<(usize, usize)>,
+    pub path_length_m: f32,
+    /// The virtual viewpoint: initialisation and every optimiser iteration (`None` when the
+    /// planner does not read views and no images are kept).
+    pub viewpoint: Option<ViewpointResult>,
+    /// The gaze point (the frontier's projection) in the FPV, when in front of the camera.
+    pub gaze_px: Option<(f32, f32)>,
+    /// The annotated FPV (when `keep_images` or the planner reads images).
+    pub fpv: Option<Image<Rgb8>>,
+    pub facts: FrontierFacts,
+}
+
 /// What happened, for the viewer and the episode picture.
 #[derive(Clone, Debug)]
 pub enum NavEvent {
     ActivePerception { step: u32, yaw_steps: i32, pitch_steps: i32, unobserved_share: f32 },
+    /// The frontiers of one planning step with their views (before the planner answered).
+    FrontierViews { step: u32, views: Vec<FrontierView> },
+    /// The composite image X and the prompt given to the planner.
+    Composite { step: u32, image: Image<Rgb8>, prompt: String },
     Planned { step: u32, frontiers: Vec<(usize, [f64; 2])>, answer: PlannerAnswer },
+    /// The planner gave no answer (the message never contains API keys); the nearest frontier
+    /// was taken instead.
+    PlannerFailed { step: u32, error: String },
+    /// A detection that became (or, re-verified, was considered for) the target goal.
     Detected { step: u32, category: String, pixels: u32, xz_m: [f64; 2] },
+    /// A re-verification cycle on a candidate.
+    Verified { step: u32, detection: Detection, centre_m: [f32; 3], verification: Verification },
     NoFrontiers { step: u32 },
     /// Frontiers exist but no guidance trajectory reaches any of them.
     Unreachable { step: u32, frontiers: usize },
@@ -149,6 +219,8 @@ pub struct Navigator {
     pub goal: Option<Goal>,
     planner: Box<dyn Planner>,
     detector: Box<dyn Detector>,
+    verifier: Box<dyn Verifier>,
+    planner_prompt: Option<PromptTemplate>,
     /// Instance id -> category, to read the map's semantic labels in FPVs.
     instance_categories: HashMap<u32, String>,
     local: LocalPlanner,
@@ -159,11 +231,17 @@ pub struct Navigator {
     failed_frontiers: Vec<[f64; 2]>,
     /// Targets given up on (unreachable or no progress); detections near them are ignored.
     failed_targets: Vec<[f64; 2]>,
-    /// Centre of the target object being approached.
+    /// Centre of the target object being approached, and its instance when known.
     target_centre_xz_m: Option<[f64; 2]>,
+    target_instance: Option<u32>,
+    /// Candidates the verifier left: instances, and centres of detections without one.
+    rejected_instances: Vec<u32>,
+    rejected_centres: Vec<[f64; 2]>,
     /// Steps since the distance to the current goal last improved, and the best distance.
     stalled_steps: u32,
     best_goal_distance_m: f64,
+    /// Turns in place in a row with nothing to explore.
+    idle_turns: u32,
 }
 
 impl std::fmt::Debug for Navigator {
@@ -176,6 +254,15 @@ impl Navigator {
     pub fn new(config: NavigatorConfig, target: &str, planner: Box<dyn Planner>, detector: Box<dyn Detector>, instance_categories: HashMap<u32, String>) -> Result<Self, NavError> {
         let map = GaussianMap::new(config.mapping)?;
         let local = LocalPlanner::new(config.local)?;
+        config.viewpoint.validate()?;
+        config.verify.validate()?;
+        let planner_prompt = if planner.wants_images() {
+            let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
+            Some(PromptTemplate::load_named(&dir, PLANNER_V1, PromptKind::Planner)?)
+        } else {
+            None
+        };
+        let verifier: Box<dyn Verifier> = Box::new(MapVerifier::new(instance_categories.clone()));
         Ok(Self {
             config,
             target: target.to_string(),
@@ -185,6 +272,8 @@ impl Navigator {
             goal: None,
             planner,
             detector,
+            verifier,
+            planner_prompt,
             instance_categories,
             local,
             pending: VecDeque::new(),
@@ -194,9 +283,30 @@ impl Navigator {
             failed_frontiers: Vec::new(),
             failed_targets: Vec::new(),
             target_centre_xz_m: None,
+            target_instance: None,
+            rejected_instances: Vec::new(),
+            rejected_centres: Vec::new(),
             stalled_steps: 0,
             best_goal_distance_m: f64::INFINITY,
+            idle_turns: 0,
         })
+    }
+
+    /// Replaces the verifier (default: [`MapVerifier`] over the map's semantic channel).
+    #[must_use]
+    pub fn with_verifier(mut self, verifier: Box<dyn Verifier>) -> Self {
+        self.verifier = verifier;
+        self
+    }
+
+    /// The planner's name, as its answers carry it.
+    pub fn planner_name(&self) -> String {
+        self.planner.name()
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u32 {
+        self.steps
     }
 
     fn agent_xz(obs: &NavObservation) -> [f64; 2] {
@@ -234,7 +344,7 @@ impl Navigator {
             intrinsics: obs.intrinsics,
             world_from_camera: obs.world_from_camera,
         })?;
-        self.detect_target(obs);
+        self.detect_target(obs)?;
         if let Some(a) = self.pending.pop_front() {
             return Ok(a);
         }
@@ -249,9 +359,20 @@ impl Navigator {
                     }
                 }
                 if !self.plan(obs)? {
-                    // Nothing to explore: look around again, else give up.
+                    // Nothing to explore: forget given-up frontiers and look around once
+                    // more (a full turn); with still nothing to explore, give up (STOP).
+                    if !self.failed_frontiers.is_empty() {
+                        self.failed_frontiers.clear();
+                        continue;
+                    }
+                    self.idle_turns += 1;
+                    let full_turn = (360.0 / self.config.local.turn_angle_deg).round() as u32;
+                    if self.idle_turns > full_turn {
+                        return Ok(Action::Stop);
+                    }
                     return Ok(Action::TurnLeft);
                 }
+                self.idle_turns = 0;
             }
             let Some(goal) = self.goal else { continue };
             let xz = match goal {
@@ -338,60 +459,104 @@ impl Navigator {
         }
     }
 
-    /// A detection of the target with enough pixels becomes the goal.
-    fn detect_target(&mut self, obs: &NavObservation) {
+    /// A detection of the target with enough pixels becomes a candidate; re-verified (or
+    /// trusted, with re-verification off) it becomes the goal.
+    fn detect_target(&mut self, obs: &NavObservation) -> Result<(), NavError> {
         let k = obs.intrinsics;
         let input = DetectorInput { width: k.width, height: k.height, rgb: &obs.rgb, semantic: obs.semantic.as_deref() };
         let dets = self.detector.detect(&input, std::slice::from_ref(&self.target));
-        let Some(best) = dets.iter().filter(|d| d.pixels >= self.config.min_target_pixels).max_by_key(|d| d.pixels) else { return };
-        // The target's floor position: the median (x, z) of its back-projected pixels (of its
-        // instance mask when the detector knows it, else of its box).
-        let [x0, y0, x1, y1] = best.bbox;
-        let (mut xs, mut zs) = (Vec::new(), Vec::new());
-        let agent = Self::agent_xz(obs);
-        let mut nearest = (f64::INFINITY, [0.0f64; 2]);
-        for y in y0..y1 {
-            for x in x0..x1 {
-                let p = (y * k.width + x) as usize;
-                let on_object = match (best.instance_id, obs.semantic.as_deref()) {
-                    (Some(id), Some(sem)) => sem[p] == id,
-                    _ => true,
-                };
-                let d = obs.depth_m[p];
-                if on_object && d > 0.0 {
-                    let w = obs.world_from_camera * Point3::from(k.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
-                    xs.push(w.x);
-                    zs.push(w.z);
-                    let dist = (f64::from(w.x) - agent[0]).hypot(f64::from(w.z) - agent[1]);
-                    if dist < nearest.0 {
-                        nearest = (dist, [f64::from(w.x), f64::from(w.z)]);
+        let approaching = matches!(self.goal, Some(Goal::Target { .. }));
+        let mut candidates: Vec<&Detection> = dets.iter().filter(|d| d.pixels >= self.config.min_target_pixels).collect();
+        candidates.sort_by(|a, b| b.pixels.cmp(&a.pixels));
+        for best in candidates {
+            // The target's position: the median of its back-projected pixels (of its instance
+            // mask when the detector knows it, else of its box) and its nearest visible point.
+            let [x0, y0, x1, y1] = best.bbox;
+            let (mut xs, mut ys, mut zs) = (Vec::new(), Vec::new(), Vec::new());
+            let agent = Self::agent_xz(obs);
+            let mut nearest = (f64::INFINITY, [0.0f64; 2]);
+            for y in y0..y1.min(k.height) {
+                for x in x0..x1.min(k.width) {
+                    let p = (y * k.width + x) as usize;
+                    let on_object = match (best.instance_id, obs.semantic.as_deref()) {
+                        (Some(id), Some(sem)) => sem[p] == id,
+                        _ => true,
+                    };
+                    let d = obs.depth_m[p];
+                    if on_object && d > 0.0 && d.is_finite() {
+                        let w = obs.world_from_camera * Point3::from(k.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
+                        xs.push(w.x);
+                        ys.push(w.y);
+                        zs.push(w.z);
+                        let dist = (f64::from(w.x) - agent[0]).hypot(f64::from(w.z) - agent[1]);
+                        if dist < nearest.0 {
+                            nearest = (dist, [f64::from(w.x), f64::from(w.z)]);
+                        }
                     }
                 }
             }
+            if xs.is_empty() {
+                continue;
+            }
+            let mid = xs.len() / 2;
+            let median = |v: &mut Vec<f32>| *v.select_nth_unstable_by(mid, f32::total_cmp).1;
+            let centre_m = [median(&mut xs), median(&mut ys), median(&mut zs)];
+            let centre = [f64::from(centre_m[0]), f64::from(centre_m[2])];
+            let near = |list: &[[f64; 2]], r: f64| list.iter().any(|f| (f[0] - centre[0]).hypot(f[1] - centre[1]) < r);
+            if near(&self.failed_targets, 1.0) {
+                continue;
+            }
+            if approaching {
+                // Refine the target being approached; other detections wait until it is done.
+                let same = match (best.instance_id, self.target_instance) {
+                    (Some(a), Some(b)) => a == b,
+                    _ => self.target_centre_xz_m.is_some_and(|c| (c[0] - centre[0]).hypot(c[1] - centre[1]) < 1.0),
+                };
+                if same || !self.config.reverification {
+                    self.target_centre_xz_m = Some(centre);
+                    self.goal = Some(Goal::Target { xz_m: nearest.1 });
+                    return Ok(());
+                }
+                continue;
+            }
+            if self.config.reverification {
+                let rejected = match best.instance_id {
+                    Some(id) => self.rejected_instances.contains(&id),
+                    None => near(&self.rejected_centres, 0.5),
+                };
+                if rejected {
+                    continue;
+                }
+                let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
+                let verification = verify_candidate(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), self.verifier.as_mut(), &self.config.verify)?;
+                let confirmed = verification.confirmed;
+                let verification = if self.config.keep_images {
+                    verification
+                } else {
+                    Verification { steps: verification.steps.into_iter().map(|mut s| { s.view.colour.clear(); s.view.opacity.clear(); s.view.semantic = None; s }).collect(), ..verification }
+                };
+                self.events.push(NavEvent::Verified { step: self.steps, detection: best.clone(), centre_m, verification });
+                if !confirmed {
+                    match best.instance_id {
+                        Some(id) => self.rejected_instances.push(id),
+                        None => self.rejected_centres.push(centre),
+                    }
+                    continue;
+                }
+            }
+            // Head for the object's nearest visible point (success is measured to the object's
+            // extent, not its centre), remembering the centre to recognise the object again.
+            self.target_centre_xz_m = Some(centre);
+            self.target_instance = best.instance_id;
+            self.events.push(NavEvent::Detected { step: self.steps, category: best.category.clone(), pixels: best.pixels, xz_m: nearest.1 });
+            self.set_goal(Some(Goal::Target { xz_m: nearest.1 }));
+            return Ok(());
         }
-        if xs.is_empty() {
-            return;
-        }
-        let mid = xs.len() / 2;
-        let centre = [f64::from(*xs.select_nth_unstable_by(mid, f32::total_cmp).1), f64::from(*zs.select_nth_unstable_by(mid, f32::total_cmp).1)];
-        if self.failed_targets.iter().any(|f| (f[0] - centre[0]).hypot(f[1] - centre[1]) < 1.0) {
-            return;
-        }
-        // Head for the object's nearest visible point (success is measured to the object's
-        // extent, not its centre), remembering the centre to recognise the object again.
-        self.target_centre_xz_m = Some(centre);
-        let xz = nearest.1;
-        self.events.push(NavEvent::Detected { step: self.steps, category: best.category.clone(), pixels: best.pixels, xz_m: xz });
-        if matches!(self.goal, Some(Goal::Target { .. })) {
-            // Refine the position of the target already being approached.
-            self.goal = Some(Goal::Target { xz_m: xz });
-        } else {
-            self.set_goal(Some(Goal::Target { xz_m: xz }));
-        }
+        Ok(())
     }
 
-    /// Frontiers -> clusters -> trajectories -> FPV facts -> planner. False when there is nothing
-    /// to explore.
+    /// Frontiers -> clusters -> trajectories -> virtual viewpoints and FPVs -> visual prompt ->
+    /// planner. False when there is nothing to explore.
     fn plan(&mut self, obs: &NavObservation) -> Result<bool, NavError> {
         let feet = self.feet_y(obs);
         let Some(emap) = self.exploration_map(feet)? else { return Ok(false) };
@@ -399,15 +564,32 @@ impl Navigator {
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(false) };
         let explored = emap.explored();
         let frontiers = extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers)?;
-        let clustering = cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?;
+        let representatives: Vec<(usize, usize)> = if self.config.clustering {
+            cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.iter().map(|c| c.representative).collect()
+        } else {
+            // No clustering: each frontier piece, represented by its point nearest its centroid.
+            frontiers
+                .pieces
+                .iter()
+                .filter_map(|p| {
+                    let n = p.points.len().max(1) as f64;
+                    let (mr, mc) = p.points.iter().fold((0.0, 0.0), |(r, c), q| (r + q.0 as f64 / n, c + q.1 as f64 / n));
+                    p.points.iter().copied().min_by(|a, b| {
+                        let da = (a.0 as f64 - mr).powi(2) + (a.1 as f64 - mc).powi(2);
+                        let db = (b.0 as f64 - mr).powi(2) + (b.1 as f64 - mc).powi(2);
+                        da.total_cmp(&db)
+                    })
+                })
+                .collect()
+        };
         let cell_m = emap.obstacles.cell_size_m();
         let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
-        for c in &clustering.clusters {
-            let xz = emap.obstacles.cell_centre_m(c.representative.0, c.representative.1);
+        for rep in representatives {
+            let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if self.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5) {
                 continue;
             }
-            reps.push((reps.len(), c.representative));
+            reps.push((reps.len() + 1, rep));
         }
         if reps.is_empty() {
             self.events.push(NavEvent::NoFrontiers { step: self.steps });
@@ -447,53 +629,115 @@ impl Navigator {
             let open = emap.obstacles.map(|&o| !o);
             trajectories = guidance_trajectories(&open, &clearance, agent_cell, &goals, &self.config.trajectory)?;
         }
-        let cam_y = obs.world_from_camera.translation.vector.y;
-        let fpv_k = Intrinsics::from_hfov(self.config.fpv_width, self.config.fpv_height, 79f32.to_radians());
-        let mut facts = Vec::new();
-        let mut offered = Vec::new();
-        for ((id, rep), traj) in reps.iter().zip(&trajectories) {
-            let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
-            let frontier = Point3::new(rep_xz[0] as f32, cam_y, rep_xz[1] as f32);
-            let (path_m, points): (f32, Vec<Point3<f32>>) = match traj {
-                Some(t) => (
-                    (t.length_cells * cell_m) as f32,
-                    t.cells.iter().map(|c| {
-                        let xz = emap.obstacles.cell_centre_m(c.0, c.1);
-                        Point3::new(xz[0] as f32, cam_y, xz[1] as f32)
-                    }).collect(),
-                ),
-                None => continue,
-            };
-            let pose = if let Ok(v) = initial_viewpoint(&points, &frontier, &Vector3::y(), &self.config.viewpoint) {
-                v.world_from_camera
-            } else {
-                // No trajectory point in (r_min, r_max]: view from the agent.
-                let eye = Point3::new(agent[0] as f32, cam_y, agent[1] as f32);
-                let Ok(p) = look_at(&eye, &frontier, &Vector3::y()) else { continue };
-                p
-            };
-            let fpv = render(&self.map.gaussians, &Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: fpv_k }), &RenderOptions { semantic: self.map.gaussians.labels.is_some(), ..RenderOptions::default() })?;
-            let n = fpv.opacity.len() as f32;
-            let unobserved = fpv.opacity.iter().filter(|a| **a < self.config.active.tau).count() as f32 / n;
-            let mut counts: HashMap<String, u32> = HashMap::new();
-            if let Some(labels) = &fpv.semantic {
-                for l in labels {
-                    if let Some(cat) = self.instance_categories.get(l) {
-                        *counts.entry(cat.clone()).or_insert(0) += 1;
-                    }
-                }
-            }
-            let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k as f32 / n)).collect();
-            seen.sort_by(|a, b| a.0.cmp(&b.0));
-            facts.push(FrontierFacts { frontier_id: *id, path_length_m: path_m, unobserved_share: unobserved, categories_seen: seen });
-            offered.push((*id, rep_xz));
-        }
-        if offered.is_empty() {
+        // The reachable frontiers, shortest trajectories first, at most `max_frontiers`.
+        let mut reachable: Vec<(usize, (usize, usize), crate::trajectory::Trajectory)> = reps.iter().zip(trajectories).filter_map(|((id, rep), t)| t.map(|t| (*id, *rep, t))).collect();
+        if reachable.is_empty() {
             self.events.push(NavEvent::Unreachable { step: self.steps, frontiers: reps.len() });
             return Ok(false);
         }
-        let query = PlanningQuery { target_category: self.target.clone(), frontier_ids: offered.iter().map(|(id, _)| *id).collect(), images: Vec::new(), prompt: String::new(), frontiers: facts };
-        let answer = self.planner.choose(&query).map_err(|e| NavError::Planner(e.to_string()))?;
+        reachable.sort_by(|a, b| a.2.length_cells.total_cmp(&b.2.length_cells));
+        reachable.truncate(self.config.max_frontiers.max(1));
+        reachable.sort_by_key(|r| r.0);
+        let cam_y = obs.world_from_camera.translation.vector.y;
+        let fpv_k = Intrinsics::from_hfov(self.config.fpv_width, self.config.fpv_height, self.config.fpv_hfov_deg.to_radians());
+        let agent_eye = Point3::new(agent[0] as f32, cam_y, agent[1] as f32);
+        let wants_images = self.planner.wants_images();
+        let needs_views = wants_images || self.config.keep_images || self.planner.reads_views();
+        let mut views = Vec::new();
+        for (id, rep, traj) in &reachable {
+            let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
+            if !needs_views {
+                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new() };
+                views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
+                continue;
+            }
+            let frontier = Point3::new(rep_xz[0] as f32, cam_y, rep_xz[1] as f32);
+            let points: Vec<Point3<f32>> = traj
+                .cells
+                .iter()
+                .map(|c| {
+                    let xz = emap.obstacles.cell_centre_m(c.0, c.1);
+                    Point3::new(xz[0] as f32, cam_y, xz[1] as f32)
+                })
+                .collect();
+            let viewpoint = match select_viewpoint(&self.map.gaussians, &fpv_k, &agent_eye, &points, &frontier, &Vector3::y(), &self.config.viewpoint) {
+                Ok(v) => v,
+                // No trajectory point in (r_min, r_max] (the frontier is close): view from the agent.
+                Err(crate::viewpoint::ViewpointError::NoCandidate) => {
+                    let from_agent = ViewpointConfig { mode: ViewpointMode::FromAgent, ..self.config.viewpoint };
+                    match select_viewpoint(&self.map.gaussians, &fpv_k, &agent_eye, &points, &frontier, &Vector3::y(), &from_agent) {
+                        Ok(v) => v,
+                        Err(_) => continue,
+                    }
+                }
+                Err(_) => continue,
+            };
+            let pose = viewpoint.world_from_camera;
+            let fpv = render(&self.map.gaussians, &Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: fpv_k }), &RenderOptions { semantic: self.map.gaussians.labels.is_some(), ..RenderOptions::default() })?;
+            let gaze_px = fpv_k.project(&(pose.inverse() * frontier).coords);
+            let (w, h) = (fpv_k.width as usize, fpv_k.height as usize);
+            let n = (w * h) as f32;
+            let unobserved = fpv.opacity.iter().filter(|a| **a < self.config.active.tau).count() as f32 / n;
+            // Category shares, weighted toward the gaze point when it is drawn.
+            let sigma = self.config.gaze_sigma_share * w as f32;
+            let weight = |p: usize| -> f32 {
+                match gaze_px.filter(|_| self.config.annotation.gaze_point) {
+                    Some((gu, gv)) => {
+                        let (du, dv) = ((p % w) as f32 + 0.5 - gu, (p / w) as f32 + 0.5 - gv);
+                        (-(du * du + dv * dv) / (2.0 * sigma * sigma)).exp()
+                    }
+                    None => 1.0,
+                }
+            };
+            let total_weight: f32 = (0..w * h).map(weight).sum::<f32>().max(1e-6);
+            let mut counts: HashMap<String, f32> = HashMap::new();
+            if let Some(labels) = &fpv.semantic {
+                for (p, l) in labels.iter().enumerate() {
+                    if let Some(cat) = self.instance_categories.get(l) {
+                        *counts.entry(cat.clone()).or_insert(0.0) += weight(p);
+                    }
+                }
+            }
+            let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
+            seen.sort_by(|a, b| a.0.cmp(&b.0));
+            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen };
+            let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
+            views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
+        }
+        if views.is_empty() {
+            self.events.push(NavEvent::Unreachable { step: self.steps, frontiers: reps.len() });
+            return Ok(false);
+        }
+        let offered: Vec<(usize, [f64; 2])> = views.iter().map(|v| (v.frontier_id, v.xz_m)).collect();
+        let ids: Vec<usize> = offered.iter().map(|(id, _)| *id).collect();
+        // The visual prompt: annotated FPVs beside the annotated BEV, one composite image X.
+        let (mut images, mut prompt) = (Vec::new(), String::new());
+        if self.config.keep_images || wants_images {
+            let history: Vec<(usize, usize)> = self.history_xz_m.iter().filter_map(|&xz| emap.obstacles.cell_at_m(xz)).collect();
+            let bev_frontiers: Vec<BevFrontier> = views.iter().filter_map(|v| emap.obstacles.cell_at_m(v.xz_m).map(|cell| BevFrontier { id: v.frontier_id, cell, trajectory: v.trajectory_cells.clone() })).collect();
+            let bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
+            let fpvs: Vec<(usize, Image<Rgb8>)> = views.iter().filter_map(|v| v.fpv.clone().map(|f| (v.frontier_id, f))).collect();
+            let x = composite(&fpvs, &bev, 3);
+            if let Some(template) = &self.planner_prompt {
+                let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
+                prompt = template.fill_planner(&self.target, &ids, &image_list)?;
+                images.push(QueryImage::png("composite X", encode_png(&x)));
+            }
+            self.events.push(NavEvent::Composite { step: self.steps, image: x, prompt: prompt.clone() });
+        }
+        let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
+        self.events.push(NavEvent::FrontierViews { step: self.steps, views });
+        let query = PlanningQuery { target_category: self.target.clone(), frontier_ids: ids, images, prompt, frontiers: facts };
+        let answer = match self.planner.choose(&query) {
+            Ok(a) => a,
+            Err(e) => {
+                // A planner that fails (timeout, HTTP error, unusable answer) does not end the
+                // episode: the shortest trajectory's frontier is taken, and the failure is kept.
+                let nearest = query.frontiers.iter().min_by(|a, b| a.path_length_m.total_cmp(&b.path_length_m)).map(|f| f.frontier_id);
+                self.events.push(NavEvent::PlannerFailed { step: self.steps, error: e.to_string() });
+                PlannerAnswer { per_frontier: Vec::new(), reasoning: format!("planner failed ({e}); fell back to the nearest frontier"), chosen_frontier: nearest, confidence: None, raw_text: String::new(), planner: format!("{} (failed, nearest fallback)", self.planner.name()) }
+            }
+        };
         let chosen = answer.chosen_frontier.and_then(|id| offered.iter().find(|(i, _)| *i == id)).copied().unwrap_or(offered[0]);
         self.events.push(NavEvent::Planned { step: self.steps, frontiers: offered, answer });
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));

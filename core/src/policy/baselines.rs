@@ -125,6 +125,10 @@ impl Planner for PriorPlanner {
 pub struct NearestPlanner;
 
 impl Planner for NearestPlanner {
+    fn reads_views(&self) -> bool {
+        false
+    }
+
     fn name(&self) -> String {
         "nearest".into()
     }
@@ -170,6 +174,10 @@ impl RandomPlanner {
 }
 
 impl Planner for RandomPlanner {
+    fn reads_views(&self) -> bool {
+        false
+    }
+
     fn name(&self) -> String {
         "random".into()
     }

@@ -158,6 +158,19 @@ pub trait Planner {
 
     /// Answers one planning query.
     fn choose(&mut self, query: &PlanningQuery) -> Result<PlannerAnswer, PlannerError>;
+
+    /// Whether the planner reads the images and the prompt (a VLM) rather than only the
+    /// per-frontier facts; the navigator encodes the composite image X only for such planners.
+    fn wants_images(&self) -> bool {
+        false
+    }
+
+    /// Whether the choice depends on the frontiers' views at all (`nearest` and `random` only
+    /// read path lengths); the navigator skips viewpoint optimisation and FPV renders for
+    /// planners that do not, unless it keeps images for the viewer.
+    fn reads_views(&self) -> bool {
+        true
+    }
 }
 
 /// Why a planner gave no answer. Messages never contain API keys.

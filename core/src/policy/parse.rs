@@ -22,6 +22,10 @@ pub enum ParseMethod {
     BalancedObject,
     /// A `chosen_frontier: n` / `Frontier n` pattern in prose.
     Pattern,
+    /// Nothing usable in the text: the caller's fallback was taken.
+    Fallback,
+    /// Not parsed from text: an offline model decided.
+    Offline,
 }
 
 /// One per-frontier entry as the text gave it (id not yet checked).

@@ -745,6 +745,10 @@ impl Planner for VlmPlanner {
         format!("vlm:{}", self.config.model)
     }
 
+    fn wants_images(&self) -> bool {
+        true
+    }
+
     fn choose(&mut self, query: &PlanningQuery) -> Result<PlannerAnswer, PlannerError> {
         if query.frontier_ids.is_empty() {
             return Err(PlannerError::NoFrontiers);

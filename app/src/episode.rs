@@ -1,0 +1,287 @@
+//! What `gsnav run`, `gsnav eval` and `gsnav bench episode` share: the navigator's setup from
+//! command-line options (planner, verifier, detector error model, ablations, config file) and
+//! the loop that drives one episode in the simulator.
+
+use anyhow::{Context, Result};
+use gsnav_core::detect::{ErrorModel, SemanticDetector};
+use gsnav_core::local_planner::Action as CoreAction;
+use gsnav_core::navigator::{NavEvent, NavObservation, Navigator, NavigatorConfig};
+use gsnav_core::policy::Planner;
+use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
+use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, VERIFIER_V1, default_prompt_dir};
+use gsnav_core::policy::vlm::{VlmPlanner, VlmPreset};
+use gsnav_core::verify::VlmVerifier;
+use gsnav_core::viewpoint::ViewpointMode;
+use gsnav_sim::episodes::{Episode, SceneGoals};
+use gsnav_sim::metrics::EpisodeResult;
+use gsnav_sim::{Action, Env, Observation};
+use std::collections::HashMap;
+use std::time::Instant;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlannerKind {
+    /// Offline co-occurrence heuristic over what each frontier's FPV shows (the default).
+    Prior,
+    /// The frontier with the shortest guidance trajectory.
+    Nearest,
+    /// A uniformly random frontier (seeded).
+    Random,
+    /// A VLM behind an OpenAI-compatible endpoint (see --vlm-preset).
+    Vlm,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum VerifierKind {
+    /// Offline: the map's semantic channel in the rendered views.
+    Map,
+    /// The action-decision VLM (same endpoint options as the planner).
+    Vlm,
+}
+
+/// The paper's ablations (Table 3), plus the viewpoint variants.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Ablation {
+    /// The full method.
+    None,
+    /// Every frontier piece offered, no clustering.
+    NoClustering,
+    /// Virtual viewpoints initialised on the trajectory, not optimised.
+    NoViewpointOpt,
+    /// FPVs from the agent's own position.
+    NoVirtualViewpoint,
+    /// Detections trusted without re-verification.
+    NoReverification,
+    /// No gaze point on the FPVs.
+    NoGazePoint,
+    /// No history trajectory on the BEV.
+    NoHistory,
+    /// Full turn in place instead of active perception.
+    NoActivePerception,
+}
+
+impl Ablation {
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::None => "none",
+            Self::NoClustering => "no-clustering",
+            Self::NoViewpointOpt => "no-viewpoint-opt",
+            Self::NoVirtualViewpoint => "no-virtual-viewpoint",
+            Self::NoReverification => "no-reverification",
+            Self::NoGazePoint => "no-gaze-point",
+            Self::NoHistory => "no-history",
+            Self::NoActivePerception => "no-active-perception",
+        }
+    }
+
+    pub fn apply(self, c: &mut NavigatorConfig) {
+        match self {
+            Self::None => {}
+            Self::NoClustering => c.clustering = false,
+            Self::NoViewpointOpt => c.viewpoint.mode = ViewpointMode::InitialOnly,
+            Self::NoVirtualViewpoint => c.viewpoint.mode = ViewpointMode::FromAgent,
+            Self::NoReverification => c.reverification = false,
+            Self::NoGazePoint => c.annotation.gaze_point = false,
+            Self::NoHistory => c.annotation.history_trajectory = false,
+            Self::NoActivePerception => c.active_perception = false,
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DetectorErrors {
+    /// A perfect oracle over the simulator's instance ids.
+    Perfect,
+    /// 10 % misses, 5 % confusions, a false positive in 3 % of frames (a stand-in for an
+    /// open-vocabulary detector's mistakes, which re-verification exists to catch).
+    Noisy,
+}
+
+/// Navigator options shared by `run`, `eval` and `bench episode`.
+#[derive(Clone, Debug, clap::Args)]
+pub struct NavArgs {
+    #[arg(long, value_enum, default_value_t = PlannerKind::Prior)]
+    pub planner: PlannerKind,
+    /// Re-verification model.
+    #[arg(long, value_enum, default_value_t = VerifierKind::Map)]
+    pub verifier: VerifierKind,
+    /// VLM endpoint preset: gemini, glm-4.5v, vllm, ollama (keys from GEMINI_API_KEY,
+    /// ZHIPUAI_API_KEY, VLLM_API_KEY).
+    #[arg(long, default_value = "vllm")]
+    pub vlm_preset: String,
+    /// Override the preset's model name.
+    #[arg(long)]
+    pub vlm_model: Option<String>,
+    /// Override the preset's base URL.
+    #[arg(long)]
+    pub vlm_url: Option<String>,
+    /// Ablations (repeatable, e.g. --ablation no-clustering --ablation no-gaze-point).
+    #[arg(long, value_enum)]
+    pub ablation: Vec<Ablation>,
+    /// The semantic detector's error model.
+    #[arg(long, value_enum, default_value_t = DetectorErrors::Perfect)]
+    pub detector_errors: DetectorErrors,
+    /// Navigator configuration (TOML; `preset = "paper"` or `"habitat"` plus overrides).
+    #[arg(long)]
+    pub config: Option<std::path::PathBuf>,
+}
+
+impl NavArgs {
+    /// The ablations as one label ("none" when there are none).
+    pub fn ablation_label(&self) -> String {
+        let names: Vec<&str> = self.ablation.iter().filter(|a| **a != Ablation::None).map(|a| a.name()).collect();
+        if names.is_empty() { "none".into() } else { names.join("+") }
+    }
+
+    fn vlm_config(&self) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+        let preset = VlmPreset::from_name(&self.vlm_preset).with_context(|| format!("unknown --vlm-preset '{}' (gemini, glm-4.5v, vllm, ollama)", self.vlm_preset))?;
+        let mut c = preset.config();
+        if let Some(m) = &self.vlm_model {
+            c.model.clone_from(m);
+        }
+        if let Some(u) = &self.vlm_url {
+            c.base_url.clone_from(u);
+        }
+        Ok(c)
+    }
+
+    /// The navigator configuration: file (if any), then the ablations.
+    pub fn navigator_config(&self) -> Result<NavigatorConfig> {
+        let mut config = match &self.config {
+            Some(path) => crate::config::load(path)?,
+            None => NavigatorConfig::default(),
+        };
+        for a in &self.ablation {
+            a.apply(&mut config);
+        }
+        Ok(config)
+    }
+
+    /// A navigator for one episode.
+    pub fn navigator(&self, config: NavigatorConfig, target: &str, seed: u64, categories: &HashMap<u32, String>) -> Result<Navigator> {
+        let planner: Box<dyn Planner> = match self.planner {
+            PlannerKind::Prior => Box::new(PriorPlanner::default()),
+            PlannerKind::Nearest => Box::new(NearestPlanner),
+            PlannerKind::Random => Box::new(RandomPlanner::new(seed)),
+            PlannerKind::Vlm => Box::new(VlmPlanner::from_env(self.vlm_config()?)?),
+        };
+        let errors = match self.detector_errors {
+            DetectorErrors::Perfect => ErrorModel::default(),
+            DetectorErrors::Noisy => ErrorModel { miss_rate: 0.1, false_positive_rate: 0.03, confusion_rate: 0.05, seed: seed ^ 0x5eed },
+        };
+        let detector = Box::new(SemanticDetector::new(categories.clone(), errors));
+        let prompt_dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
+        let annotation = config.annotation;
+        let mut nav = Navigator::new(config, target, planner, detector, categories.clone())?;
+        if self.verifier == VerifierKind::Vlm {
+            let template = PromptTemplate::load_named(&prompt_dir, VERIFIER_V1, PromptKind::Verifier)?;
+            nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.vlm_config()?)?, template, annotation }));
+        }
+        Ok(nav)
+    }
+}
+
+/// The navigator's view of a simulator observation.
+pub fn to_nav(obs: &Observation) -> NavObservation {
+    NavObservation {
+        rgb: obs.rgb.data.clone(),
+        depth_m: obs.depth.data.clone(),
+        semantic: obs.semantic.as_ref().map(|s| s.data.clone()),
+        intrinsics: obs.intrinsics,
+        world_from_camera: obs.world_from_camera,
+    }
+}
+
+fn to_sim(a: CoreAction) -> Action {
+    match a {
+        CoreAction::Stop => Action::Stop,
+        CoreAction::Forward => Action::MoveForward,
+        CoreAction::TurnLeft => Action::TurnLeft,
+        CoreAction::TurnRight => Action::TurnRight,
+        CoreAction::LookUp => Action::LookUp,
+        CoreAction::LookDown => Action::LookDown,
+    }
+}
+
+/// Wall time of an episode by stage.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct EpisodeTiming {
+    pub total_ms: f64,
+    /// Navigator steps (mapping, detection, planning, local planner).
+    pub navigator_ms: f64,
+    /// Simulator steps (rendering the observation).
+    pub simulator_ms: f64,
+    /// The slowest navigator step (a planning step).
+    pub slowest_step_ms: f64,
+}
+
+/// How one episode ended.
+#[derive(Debug)]
+pub struct EpisodeRun {
+    pub result: EpisodeResult,
+    pub navigator: Navigator,
+    pub final_observation: Observation,
+    pub timing: EpisodeTiming,
+    /// Per-step navigator time (ms).
+    pub step_ms: Vec<f64>,
+}
+
+/// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
+pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
+    let start = Instant::now();
+    let mut obs = env.reset_to(episode.start_state())?;
+    let mut timing = EpisodeTiming::default();
+    let mut step_ms = Vec::new();
+    let mut called_stop = false;
+    let mut steps = 0;
+    while steps < max_steps {
+        let t = Instant::now();
+        let action = to_sim(nav.step(&to_nav(&obs)).with_context(|| format!("navigator step {}", steps + 1))?);
+        let dt = t.elapsed().as_secs_f64() * 1e3;
+        step_ms.push(dt);
+        timing.navigator_ms += dt;
+        timing.slowest_step_ms = timing.slowest_step_ms.max(dt);
+        let t = Instant::now();
+        obs = env.step(action)?;
+        timing.simulator_ms += t.elapsed().as_secs_f64() * 1e3;
+        steps += 1;
+        on_step(&nav, steps);
+        if action == Action::Stop {
+            called_stop = true;
+            break;
+        }
+    }
+    timing.total_ms = start.elapsed().as_secs_f64() * 1e3;
+    let p = obs.agent.position;
+    let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
+    let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
+    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms })
+}
+
+/// Event counts of a finished episode.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct EventCounts {
+    pub planning_steps: usize,
+    pub active_perception: usize,
+    pub detections: usize,
+    pub verifications: usize,
+    pub verifications_confirmed: usize,
+    pub planner_failures: usize,
+}
+
+pub fn count_events(nav: &Navigator) -> EventCounts {
+    let mut c = EventCounts::default();
+    for e in &nav.events {
+        match e {
+            NavEvent::Planned { .. } => c.planning_steps += 1,
+            NavEvent::ActivePerception { .. } => c.active_perception += 1,
+            NavEvent::Detected { .. } => c.detections += 1,
+            NavEvent::Verified { verification, .. } => {
+                c.verifications += 1;
+                c.verifications_confirmed += usize::from(verification.confirmed);
+            }
+            NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
+            _ => {}
+        }
+    }
+    c
+}

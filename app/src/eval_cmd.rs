@@ -1,0 +1,262 @@
+//! `gsnav eval`: many ObjectNav episodes from a dataset, with a progress bar, one JSON line per
+//! episode and a markdown table of SR, SPL, SoftSPL and DTG per category and overall.
+//! `gsnav eval-merge` joins the JSON lines of shards and prints the same table.
+
+use crate::episode::{NavArgs, count_events, run_episode};
+use anyhow::{Context, Result};
+use gsnav_sim::dataset::read_dataset;
+use gsnav_sim::episodes::{Episode, SceneGoals};
+use gsnav_sim::house::house_seed_from_scene_id;
+use gsnav_sim::{AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+#[derive(Debug, clap::Args)]
+pub struct EvalArgs {
+    /// ObjectNav dataset (.json or .json.gz) of gsnav houses (`gsnav sim episodes`).
+    #[arg(long)]
+    pub episodes: PathBuf,
+    #[command(flatten)]
+    pub nav: NavArgs,
+    /// Run shard i of n (0-based): episodes whose index modulo n is i.
+    #[arg(long, default_value = "0/1")]
+    pub shard: String,
+    /// At most this many episodes (after sharding).
+    #[arg(long)]
+    pub limit: Option<usize>,
+    /// Episode step limit (Habitat: 500).
+    #[arg(long, default_value_t = 500)]
+    pub max_steps: u32,
+    /// Sensor size WxH.
+    #[arg(long, default_value = "320x240")]
+    pub size: String,
+    /// Agent preset: habitat (forward 0.25 m, turn 30, look 30) or paper (0.2 m, 30, 40).
+    #[arg(long, default_value = "habitat")]
+    pub agent: String,
+    /// Episodes run at once (each also uses the thread pool for rendering).
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+    /// Per-episode JSON lines (appended as episodes finish).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// One line of `results.jsonl`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct EvalRow {
+    pub episode_id: String,
+    pub scene_id: String,
+    pub category: String,
+    pub success: bool,
+    pub spl: f32,
+    pub soft_spl: f32,
+    /// Geodesic distance to the nearest view point at the end (metres).
+    pub distance_to_goal: f32,
+    pub steps: u32,
+    pub planner: String,
+    pub ablation: String,
+    pub called_stop: bool,
+    pub start_distance_m: f32,
+    pub path_length_m: f32,
+    pub planning_steps: usize,
+    pub verifications: usize,
+    pub verifications_confirmed: usize,
+    pub planner_failures: usize,
+    pub wall_ms: f64,
+    /// Set when the episode could not be run to the end (it counts as a failure).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+pub fn parse_size(s: &str) -> Result<(u32, u32)> {
+    s.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).filter(|(w, h)| *w >= 16 && *h >= 16).with_context(|| format!("--size must look like 320x240 (at least 16x16), got '{s}'"))
+}
+
+fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (i, n) = s.split_once('/').and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?))).with_context(|| format!("--shard must look like 0/4, got '{s}'"))?;
+    anyhow::ensure!(n > 0 && i < n, "--shard {s}: need 0 <= i < n");
+    Ok((i, n))
+}
+
+/// The markdown table of a set of rows: SR, SPL, SoftSPL and DTG per category and overall.
+pub fn table(rows: &[EvalRow]) -> String {
+    let mut groups: BTreeMap<String, Vec<&EvalRow>> = BTreeMap::new();
+    for r in rows {
+        groups.entry(r.category.clone()).or_default().push(r);
+    }
+    let mut out = String::from("| category | episodes | SR (%) | SPL (%) | SoftSPL (%) | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
+    let line = |name: &str, rs: &[&EvalRow]| {
+        let n = rs.len().max(1) as f64;
+        let mean = |f: &dyn Fn(&EvalRow) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
+        let finite_dtg: Vec<f64> = rs.iter().map(|r| f64::from(r.distance_to_goal)).filter(|d| d.is_finite()).collect();
+        let dtg = finite_dtg.iter().sum::<f64>() / finite_dtg.len().max(1) as f64;
+        format!("| {name} | {} | {:.1} | {:.1} | {:.1} | {:.2} |\n", rs.len(), 100.0 * mean(&|r| f64::from(u8::from(r.success))), 100.0 * mean(&|r| f64::from(r.spl)), 100.0 * mean(&|r| f64::from(r.soft_spl)), dtg)
+    };
+    for (c, rs) in &groups {
+        out.push_str(&line(c, rs));
+    }
+    let all: Vec<&EvalRow> = rows.iter().collect();
+    out.push_str(&line("**all**", &all));
+    out
+}
+
+pub fn run(args: &EvalArgs) -> Result<()> {
+    let (w, h) = parse_size(&args.size)?;
+    let (shard, shards) = parse_shard(&args.shard)?;
+    let agent = AgentConfig::preset(&args.agent).with_context(|| format!("unknown --agent '{}' (habitat or paper)", args.agent))?;
+    let config = args.nav.navigator_config()?;
+    let dataset = read_dataset(&args.episodes).with_context(|| format!("cannot read {}", args.episodes.display()))?;
+    let mut records: Vec<_> = dataset.episodes.iter().enumerate().filter(|(i, _)| i % shards == shard).map(|(_, e)| e).collect();
+    if let Some(n) = args.limit {
+        records.truncate(n);
+    }
+    anyhow::ensure!(!records.is_empty(), "no episodes in {} for shard {}", args.episodes.display(), args.shard);
+    // Scenes: houses rebuilt from their scene ids, with their goals.
+    let mut scenes: HashMap<String, (Arc<gsnav_sim::Scene>, SceneGoals)> = HashMap::new();
+    for r in &records {
+        if scenes.contains_key(&r.scene_id) {
+            continue;
+        }
+        let seed = house_seed_from_scene_id(&r.scene_id).with_context(|| format!("scene '{}' is not a gsnav house (gsnav eval runs procedural houses)", r.scene_id))?;
+        let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+        let env = Env::new(scene.clone(), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
+        let goals = SceneGoals::from_dataset(&env, &dataset, &r.scene_id);
+        scenes.insert(r.scene_id.clone(), (scene, goals));
+    }
+    let planner_label = match args.nav.planner {
+        crate::episode::PlannerKind::Vlm => format!("vlm:{}", args.nav.vlm_preset),
+        p => format!("{p:?}").to_lowercase(),
+    };
+    let ablation = args.nav.ablation_label();
+    eprintln!("{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, {w}x{h}, {} at once -> {}", records.len(), args.shard, args.nav.detector_errors, args.jobs, args.out.display());
+    let out = std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let out = Mutex::new(std::io::BufWriter::new(out));
+    let rows = Mutex::new(Vec::new());
+    let bar = ProgressBar::new(records.len() as u64);
+    bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} episodes, {elapsed} (eta {eta}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.max(1)).build()?;
+    pool.install(|| {
+        records.par_iter().for_each(|rec| {
+            let t = std::time::Instant::now();
+            let ep = Episode::from_record(rec);
+            let run = || -> Result<EvalRow> {
+                let (scene, goals) = &scenes[&rec.scene_id];
+                let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+                let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
+                let seed = rec.episode_id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+                let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories)?;
+                let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
+                let c = count_events(&r.navigator);
+                Ok(EvalRow {
+                    episode_id: rec.episode_id.clone(),
+                    scene_id: rec.scene_id.clone(),
+                    category: rec.object_category.clone(),
+                    success: r.result.success,
+                    spl: r.result.spl,
+                    soft_spl: r.result.soft_spl,
+                    distance_to_goal: r.result.distance_to_goal_m,
+                    steps: r.result.steps,
+                    planner: planner_label.clone(),
+                    ablation: ablation.clone(),
+                    called_stop: r.result.called_stop,
+                    start_distance_m: r.result.start_distance_m,
+                    path_length_m: r.result.path_length_m,
+                    planning_steps: c.planning_steps,
+                    verifications: c.verifications,
+                    verifications_confirmed: c.verifications_confirmed,
+                    planner_failures: c.planner_failures,
+                    wall_ms: t.elapsed().as_secs_f64() * 1e3,
+                    error: None,
+                })
+            };
+            let row = run().unwrap_or_else(|e| EvalRow {
+                episode_id: rec.episode_id.clone(),
+                scene_id: rec.scene_id.clone(),
+                category: rec.object_category.clone(),
+                success: false,
+                spl: 0.0,
+                soft_spl: 0.0,
+                distance_to_goal: f32::INFINITY,
+                steps: 0,
+                planner: planner_label.clone(),
+                ablation: ablation.clone(),
+                called_stop: false,
+                start_distance_m: rec.info.geodesic_distance,
+                path_length_m: 0.0,
+                planning_steps: 0,
+                verifications: 0,
+                verifications_confirmed: 0,
+                planner_failures: 0,
+                wall_ms: t.elapsed().as_secs_f64() * 1e3,
+                error: Some(format!("{e:#}")),
+            });
+            if let Ok(mut f) = out.lock() {
+                // A line per finished episode, flushed at once: nothing is lost if the run stops.
+                if let Ok(line) = serde_json::to_string(&row) {
+                    let _ = writeln!(f, "{line}").and_then(|()| f.flush());
+                }
+            }
+            if let Ok(mut rows) = rows.lock() {
+                rows.push(row);
+                let ok = rows.iter().filter(|r| r.success).count();
+                bar.set_message(format!("SR {:.1} %", 100.0 * ok as f64 / rows.len() as f64));
+            }
+            bar.inc(1);
+        });
+    });
+    bar.finish_and_clear();
+    let mut rows = rows.into_inner().map_err(|_| anyhow::anyhow!("a worker panicked"))?;
+    rows.sort_by(|a, b| a.episode_id.cmp(&b.episode_id));
+    let errors = rows.iter().filter(|r| r.error.is_some()).count();
+    if errors > 0 {
+        eprintln!("{errors} episode(s) ended in an error (counted as failures; see the \"error\" field in {})", args.out.display());
+    }
+    println!("planner {planner_label}, ablation {ablation}\n");
+    print!("{}", table(&rows));
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+pub struct MergeArgs {
+    /// Shard results (JSON lines from `gsnav eval --out`).
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// Merged JSON lines (sorted by episode id; duplicates are an error).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn merge(args: &MergeArgs) -> Result<()> {
+    let mut rows: Vec<EvalRow> = Vec::new();
+    for p in &args.inputs {
+        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
+        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+            rows.push(serde_json::from_str(line).with_context(|| format!("{}:{}: not an eval result line", p.display(), i + 1))?);
+        }
+    }
+    rows.sort_by(|a, b| (&a.planner, &a.ablation, &a.episode_id).cmp(&(&b.planner, &b.ablation, &b.episode_id)));
+    for pair in rows.windows(2) {
+        anyhow::ensure!(!(pair[0].episode_id == pair[1].episode_id && pair[0].planner == pair[1].planner && pair[0].ablation == pair[1].ablation), "episode {} ({}, {}) appears twice", pair[0].episode_id, pair[0].planner, pair[0].ablation);
+    }
+    if let Some(p) = &args.out {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?);
+        for r in &rows {
+            writeln!(f, "{}", serde_json::to_string(r)?)?;
+        }
+        f.flush()?;
+    }
+    let mut by_setup: BTreeMap<(String, String), Vec<EvalRow>> = BTreeMap::new();
+    for r in rows {
+        by_setup.entry((r.planner.clone(), r.ablation.clone())).or_default().push(r);
+    }
+    for ((planner, ablation), rs) in &by_setup {
+        println!("planner {planner}, ablation {ablation}\n");
+        println!("{}", table(rs));
+    }
+    Ok(())
+}
