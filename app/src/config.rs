@@ -1,9 +1,179 @@
-//! Navigator configuration files (TOML).
+//! Navigator configuration files (TOML) and the named presets.
+//!
+//! A file names a preset and overrides any navigator value, e.g.
+//!
+//! ```toml
+//! preset = "paper"            # agent actions: "paper" (forward 0.2 m, look 40 deg) or "habitat"
+//! [navigator.viewpoint]
+//! iterations = 20
+//! [navigator.annotation]
+//! unobserved_colour = [0, 0, 0]
+//! ```
+//!
+//! Every value not given keeps its default (the paper's values, sec. 4.1); unknown keys and bad
+//! values are errors that name the key. `gsnav config --preset paper` prints every value.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use gsnav_core::navigator::NavigatorConfig;
+use gsnav_sim::AgentConfig;
+use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub fn load(path: &Path) -> Result<NavigatorConfig> {
-    anyhow::bail!("config files are not read yet ({})", path.display())
+/// The named presets: they differ in the agent's actions (REFERENCE sec. 1).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Preset {
+    /// The paper's actions: forward 0.2 m, turn 30 deg, look 40 deg.
+    Paper,
+    /// Habitat's ObjectNav task: forward 0.25 m, turn 30 deg, look 30 deg.
+    #[default]
+    Habitat,
+}
+
+impl Preset {
+    pub fn agent(self) -> AgentConfig {
+        match self {
+            Self::Paper => AgentConfig::paper(),
+            Self::Habitat => AgentConfig::habitat(),
+        }
+    }
+}
+
+/// A configuration file.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ConfigFile {
+    pub preset: Preset,
+    pub navigator: NavigatorConfig,
+}
+
+impl ConfigFile {
+    /// A preset with every navigator value at its default.
+    pub fn preset(preset: Preset) -> Self {
+        let mut c = Self { preset, navigator: NavigatorConfig::default() };
+        c.navigator.local.turn_angle_deg = f64::from(preset.agent().turn_deg);
+        c
+    }
+
+    /// Reads a file, or a preset given by name (`paper`, `habitat`).
+    pub fn load(path_or_preset: &Path) -> Result<Self> {
+        match path_or_preset.to_str() {
+            Some("paper") => return Ok(Self::preset(Preset::Paper)),
+            Some("habitat") => return Ok(Self::preset(Preset::Habitat)),
+            _ => {}
+        }
+        let text = std::fs::read_to_string(path_or_preset).with_context(|| format!("cannot read config {} (a TOML file, or the preset name paper or habitat)", path_or_preset.display()))?;
+        Self::parse(&text).with_context(|| format!("config {}", path_or_preset.display()))
+    }
+
+    /// Parses TOML and checks the values.
+    pub fn parse(text: &str) -> Result<Self> {
+        let c: Self = toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+        c.validate()?;
+        Ok(c)
+    }
+
+    /// Every section's own checks, naming the bad value.
+    pub fn validate(&self) -> Result<()> {
+        let n = &self.navigator;
+        n.mapping.validate().context("[navigator.mapping]")?;
+        n.local.validate().context("[navigator.local]")?;
+        n.viewpoint.validate().context("[navigator.viewpoint]")?;
+        n.verify.validate().context("[navigator.verify]")?;
+        n.exploration.validate().context("[navigator.exploration]")?;
+        n.frontiers.validate().context("[navigator.frontiers]")?;
+        n.clusters.validate().context("[navigator.clusters]")?;
+        n.trajectory.validate().context("[navigator.trajectory]")?;
+        n.active.validate().context("[navigator.active]")?;
+        let agent = self.preset.agent();
+        anyhow::ensure!(
+            (n.local.turn_angle_deg - f64::from(agent.turn_deg)).abs() < 1e-6,
+            "[navigator.local] turn_angle_deg = {} differs from the {:?} agent's turn of {} deg",
+            n.local.turn_angle_deg,
+            self.preset,
+            agent.turn_deg
+        );
+        for (name, v) in [("map_size_m", n.map_size_m), ("blind_radius_m", n.blind_radius_m)] {
+            anyhow::ensure!(v.is_finite() && v > 0.0, "[navigator] {name} = {v} must be finite and > 0");
+        }
+        for (name, v) in [("camera_height_m", n.camera_height_m), ("stop_distance_m", n.stop_distance_m), ("stall_stop_distance_m", n.stall_stop_distance_m), ("gaze_sigma_share", n.gaze_sigma_share)] {
+            anyhow::ensure!(v.is_finite() && v > 0.0, "[navigator] {name} = {v} must be finite and > 0");
+        }
+        anyhow::ensure!(n.fpv_width >= 8 && n.fpv_height >= 8, "[navigator] fpv_width x fpv_height = {}x{} is smaller than 8x8", n.fpv_width, n.fpv_height);
+        anyhow::ensure!(n.fpv_hfov_deg.is_finite() && n.fpv_hfov_deg > 1.0 && n.fpv_hfov_deg < 179.0, "[navigator] fpv_hfov_deg = {} must be in (1, 179)", n.fpv_hfov_deg);
+        anyhow::ensure!(n.max_frontiers >= 1, "[navigator] max_frontiers must be at least 1");
+        Ok(())
+    }
+
+    pub fn to_toml(&self) -> Result<String> {
+        Ok(toml::to_string(self)?)
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ConfigArgs {
+    /// The preset to print.
+    #[arg(long, value_enum, default_value_t = Preset::Habitat)]
+    pub preset: Preset,
+    /// Print this file's resolved values instead (checks it).
+    #[arg(long)]
+    pub file: Option<std::path::PathBuf>,
+}
+
+/// `gsnav config`: prints a complete configuration as TOML.
+pub fn print(args: &ConfigArgs) -> Result<()> {
+    let c = match &args.file {
+        Some(p) => ConfigFile::load(p)?,
+        None => ConfigFile::preset(args.preset),
+    };
+    print!("# gsnav navigator configuration ({:?} preset); every value is optional in a file.\n{}", c.preset, c.to_toml()?);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_round_trip_through_toml() {
+        for p in [Preset::Paper, Preset::Habitat] {
+            let c = ConfigFile::preset(p);
+            let text = c.to_toml().unwrap();
+            let back = ConfigFile::parse(&text).unwrap();
+            assert_eq!(back.preset, p);
+            assert_eq!(format!("{:?}", back.navigator), format!("{:?}", c.navigator));
+        }
+    }
+
+    #[test]
+    fn paper_values_are_the_defaults() {
+        let c = ConfigFile::parse("preset = \"paper\"").unwrap();
+        let v = c.navigator.viewpoint;
+        assert_eq!((v.alpha, v.r_min_m, v.r_max_m), (0.7, 1.0, 4.0));
+        assert_eq!((v.lambda_opa, v.lambda_vis, v.lambda_cos, v.lambda_traj, v.beta_per_m, v.iterations), (0.01, 1.0, 0.01, 0.1, 5.0, 40));
+        let t = c.navigator.trajectory;
+        assert_eq!((t.step_cost, t.safety_distance_cells, t.penalty_weight), (4.0, 10.0, 5.0));
+        assert_eq!(c.navigator.active.tau, 0.3);
+        let l = c.navigator.mapping.loss;
+        assert_eq!((l.colour_mse_share, l.photometric, l.depth_per_m2), (0.2, 1.0, 0.7));
+        assert_eq!((c.navigator.verify.max_actions, c.navigator.verify.step_m, c.navigator.verify.turn_deg), (5, 0.25, 10.0));
+        assert_eq!(c.preset.agent().forward_step_m, 0.2);
+        assert_eq!(ConfigFile::parse("preset = \"habitat\"").unwrap().preset.agent().forward_step_m, 0.25);
+    }
+
+    #[test]
+    fn overrides_apply_and_bad_values_name_the_key() {
+        let c = ConfigFile::parse("[navigator.viewpoint]\niterations = 7\nmode = \"initial_only\"\n[navigator.annotation]\nunobserved_colour = [0, 0, 0]\n").unwrap();
+        assert_eq!(c.navigator.viewpoint.iterations, 7);
+        assert_eq!(c.navigator.viewpoint.mode, gsnav_core::viewpoint::ViewpointMode::InitialOnly);
+        assert_eq!(c.navigator.annotation.unobserved_colour, Some([0, 0, 0]));
+        let err = |text: &str| format!("{:#}", ConfigFile::parse(text).unwrap_err());
+        assert!(err("[navigator.viewpoint]\niterationz = 7").contains("iterationz"), "{}", err("[navigator.viewpoint]\niterationz = 7"));
+        assert!(err("preset = \"gibson\"").contains("gibson"));
+        assert!(err("[navigator.viewpoint]\nr_min_m = -1.0").contains("r_min"), "{}", err("[navigator.viewpoint]\nr_min_m = -1.0"));
+        assert!(err("[navigator.verify]\nmax_actions = 0").contains("max_actions"));
+        assert!(err("[navigator]\nmap_size_m = nan").contains("map_size_m"));
+        assert!(err("[navigator.local]\nturn_angle_deg = 15.0").contains("turn_angle_deg"));
+        assert!(err("[navigator.viewpoint]\niterations = \"many\"").contains("iterations"));
+    }
 }

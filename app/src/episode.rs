@@ -120,9 +120,14 @@ pub struct NavArgs {
     /// The semantic detector's error model.
     #[arg(long, value_enum, default_value_t = DetectorErrors::Perfect)]
     pub detector_errors: DetectorErrors,
-    /// Navigator configuration (TOML; `preset = "paper"` or `"habitat"` plus overrides).
+    /// Navigator configuration: a TOML file (`preset = "paper"` or `"habitat"` plus overrides;
+    /// see `gsnav config`) or a preset name.
     #[arg(long)]
     pub config: Option<std::path::PathBuf>,
+    /// Agent preset (overrides the config's): habitat (forward 0.25 m, look 30 deg) or paper
+    /// (forward 0.2 m, look 40 deg).
+    #[arg(long, value_enum)]
+    pub agent: Option<crate::config::Preset>,
 }
 
 impl NavArgs {
@@ -144,16 +149,20 @@ impl NavArgs {
         Ok(c)
     }
 
-    /// The navigator configuration: file (if any), then the ablations.
-    pub fn navigator_config(&self) -> Result<NavigatorConfig> {
-        let mut config = match &self.config {
-            Some(path) => crate::config::load(path)?,
-            None => NavigatorConfig::default(),
+    /// The navigator configuration (file or preset, then the ablations) and the agent.
+    pub fn navigator_config(&self) -> Result<(NavigatorConfig, gsnav_sim::AgentConfig)> {
+        let file = match &self.config {
+            Some(path) => crate::config::ConfigFile::load(path)?,
+            None => crate::config::ConfigFile::preset(self.agent.unwrap_or_default()),
         };
+        let mut config = file.navigator;
         for a in &self.ablation {
             a.apply(&mut config);
         }
-        Ok(config)
+        let agent = self.agent.unwrap_or(file.preset).agent();
+        config.local.turn_angle_deg = f64::from(agent.turn_deg);
+        config.camera_height_m = agent.camera_height_m;
+        Ok((config, agent))
     }
 
     /// A navigator for one episode.

@@ -7,7 +7,7 @@ use anyhow::{Context, Result};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, SceneGoals};
 use gsnav_sim::house::house_seed_from_scene_id;
-use gsnav_sim::{AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -35,9 +35,6 @@ pub struct EvalArgs {
     /// Sensor size WxH.
     #[arg(long, default_value = "320x240")]
     pub size: String,
-    /// Agent preset: habitat (forward 0.25 m, turn 30, look 30) or paper (0.2 m, 30, 40).
-    #[arg(long, default_value = "habitat")]
-    pub agent: String,
     /// Episodes run at once (each also uses the thread pool for rendering).
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
@@ -108,8 +105,9 @@ pub fn table(rows: &[EvalRow]) -> String {
 pub fn run(args: &EvalArgs) -> Result<()> {
     let (w, h) = parse_size(&args.size)?;
     let (shard, shards) = parse_shard(&args.shard)?;
-    let agent = AgentConfig::preset(&args.agent).with_context(|| format!("unknown --agent '{}' (habitat or paper)", args.agent))?;
-    let config = args.nav.navigator_config()?;
+    let (mut config, agent) = args.nav.navigator_config()?;
+    // Nothing here looks at the images: keep only what the planner needs.
+    config.keep_images = false;
     let dataset = read_dataset(&args.episodes).with_context(|| format!("cannot read {}", args.episodes.display()))?;
     let mut records: Vec<_> = dataset.episodes.iter().enumerate().filter(|(i, _)| i % shards == shard).map(|(_, e)| e).collect();
     if let Some(n) = args.limit {

@@ -35,6 +35,8 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
     Map(map_cmd::MapArgs),
+    /// Print a complete navigator configuration (a preset, or a file's resolved values) as TOML.
+    Config(config::ConfigArgs),
     /// Benchmarks: each prints a markdown table, or JSON with --json.
     #[command(subcommand)]
     Bench(BenchCommand),
@@ -65,6 +67,7 @@ fn main() {
         Command::Render(args) => render_cmd::run(args),
         Command::Run(args) => run_cmd::run(args),
         Command::Eval(args) => eval_cmd::run(args),
+        Command::Config(args) => config::print(args),
         Command::EvalMerge(args) => eval_cmd::merge(args),
         Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),

@@ -9,7 +9,7 @@ use anyhow::{Context, Result};
 use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
 use gsnav_core::navigator::NavEvent;
 use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
-use gsnav_sim::{AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -34,9 +34,6 @@ pub struct RunArgs {
     /// Sensor size WxH given to the navigator.
     #[arg(long, default_value = "320x240")]
     pub size: String,
-    /// Agent preset: habitat or paper.
-    #[arg(long, default_value = "habitat")]
-    pub agent: String,
     /// Episode picture (BEV with the trajectory and chosen frontiers).
     #[arg(long, default_value = "episode.png")]
     pub out: PathBuf,
@@ -48,7 +45,7 @@ pub struct RunArgs {
 
 pub fn run(args: &RunArgs) -> Result<()> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
-    let agent = AgentConfig::preset(&args.agent).with_context(|| format!("unknown --agent '{}' (habitat or paper)", args.agent))?;
+    let (mut config, agent) = args.nav.navigator_config()?;
     let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
     let mut env = Env::new(scene.clone(), agent, sensor)?;
@@ -56,7 +53,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let goals = SceneGoals::compute(&env, &ecfg);
     let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-    let mut config = args.nav.navigator_config()?;
     if args.frames.is_some() {
         // Keep every optimiser iteration's FPV, to write the views before and after.
         config.viewpoint.keep_fpvs = true;

@@ -30,7 +30,8 @@ pub enum ActiveError {
 }
 
 /// Parameters (paper values where the paper gives them).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ActiveConfig {
     /// Pixels with rendered opacity below tau count as unobserved (paper: 0.3).
     pub tau: f32,

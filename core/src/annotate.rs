@@ -25,7 +25,8 @@ pub const BLACK: Rgb8 = [0, 0, 0];
 
 /// Which annotations are drawn, and how.
 #[allow(clippy::struct_excessive_bools)] // one switch per annotation, as the paper's ablations
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct AnnotationConfig {
     /// Paint unobserved FPV pixels; `None` leaves them as rendered.
     pub unobserved_colour: Option<Rgb8>,

@@ -31,7 +31,8 @@ use thiserror::Error;
 use crate::grid::{Grid, GridError};
 
 /// How the obstacle-band opacity becomes obstacles (see the module docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ObstacleRule {
     /// gsnav's reading: obstacle where the obstacle-band opacity is >= tau.
     #[default]
@@ -41,7 +42,8 @@ pub enum ObstacleRule {
 }
 
 /// Parameters of the exploration map. Heights are metres relative to the agent's feet.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ExplorationConfig {
     /// Map cell size (paper / L3MVN: 5 cm).
     pub cell_size_m: f64,

@@ -42,7 +42,8 @@ use crate::watershed::{Connectivity, WatershedError, watershed};
 pub type Cell = (usize, usize);
 
 /// Parameters of frontier extraction and refinement (L3MVN / paper defaults).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FrontierConfig {
     /// Half-size of the square that dilates obstacles (L3MVN: 1, a 3 x 3 square).
     pub obstacle_dilation_half_cells: usize,
@@ -65,7 +66,8 @@ impl Default for FrontierConfig {
 }
 
 /// Parameters of frontier clustering.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ClusterConfig {
     /// Seeds are maxima of the EDT over a window of `2 k + 1` cells (k = this; 10 = 0.5 m).
     pub seed_window_cells: usize,

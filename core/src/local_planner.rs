@@ -46,7 +46,8 @@ pub enum Action {
 }
 
 /// Local planner parameters (L3MVN / SemExp defaults at 5 cm cells).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct LocalPlannerConfig {
     /// Obstacles grow by a disk of this radius (L3MVN: 3 cells).
     pub obstacle_dilation_cells: usize,

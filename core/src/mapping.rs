@@ -41,7 +41,8 @@ pub enum MappingError {
 }
 
 /// Mapping parameters; the defaults are SplaTAM's and the paper's.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct MappingConfig {
     /// One candidate Gaussian per `stride` x `stride` pixels.
     pub stride: u32,

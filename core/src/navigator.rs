@@ -72,7 +72,8 @@ pub struct NavObservation {
 }
 
 /// Navigator parameters.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct NavigatorConfig {
     pub mapping: MappingConfig,
     pub exploration: ExplorationConfig,

@@ -18,7 +18,8 @@ use crate::frontiers::Cell;
 use crate::grid::{Grid, GridError};
 
 /// The paper's guidance trajectory parameters, in map cells.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrajectoryConfig {
     /// dL: cost per cell of step length (paper: 4).
     pub step_cost: f64,

@@ -24,7 +24,8 @@ use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 
 /// Re-verification parameters (the paper's values as defaults).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct VerifyConfig {
     /// Decisions per cycle (paper: 5).
     pub max_actions: usize,
@@ -266,6 +267,14 @@ impl Verifier for MapVerifier {
         let is_target = |id: &u32| self.categories.get(id).is_some_and(|c| c == q.target);
         let target_here = counts.iter().filter(|(id, n)| is_target(id) && **n >= min_pixels).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
         let dominant = counts.iter().filter(|(id, _)| **id != 0).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
+        // A target present but small in the window: move closer before judging.
+        let target_small = counts.iter().filter(|(id, n)| is_target(id) && **n >= 4).map(|(_, n)| *n).max();
+        if target_here.is_none()
+            && let Some(n) = target_small
+            && !last
+        {
+            return Ok(answer(VerifierAction::Forward, format!("a {} covers only {n} of {window} window pixels; moving closer", q.target)));
+        }
         let Some((id, n)) = target_here.or(dominant).filter(|(_, n)| *n >= min_pixels) else {
             let seen = counts.values().sum::<u32>();
             let why = format!("the map shows no object at the candidate ({seen} of {window} window pixels observed)");

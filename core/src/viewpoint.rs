@@ -47,7 +47,8 @@ pub enum ViewpointError {
 }
 
 /// How the FPV's camera is chosen (the paper's ablations).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ViewpointMode {
     /// Initialise on the trajectory, then optimise (the paper's method).
     #[default]
@@ -59,7 +60,8 @@ pub enum ViewpointMode {
 }
 
 /// Parameters, with the paper's values (sec. 4.1) as defaults.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ViewpointConfig {
     pub mode: ViewpointMode,
     /// alpha, r_min, r_max.

@@ -527,7 +527,8 @@ pub fn psnr_rgb_db(rendered: &[[f32; 3]], target: &[[f32; 3]]) -> Result<f64, Lo
 
 /// Weights of the backend loss `L_g = l1 (l ||I~ - I||^2 + (1 - l)(1 - SSIM(I~, I))) + l2 ||D~ - D||^2`
 /// (paper eq. for L_g; defaults `{l, l1, l2} = {0.2, 1.0, 0.7}`, paper sec. 4.1).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct BackendLossWeights {
     /// `l`: share of the colour MSE against `1 - SSIM` inside the photometric term.
     pub colour_mse_share: f64,

@@ -209,7 +209,8 @@ impl PoseAdam {
 // Gaussian parameters.
 
 /// Learning rates per Gaussian parameter class.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct GaussianLearningRates {
     /// Means, m per step (3DGS scales its 1.6e-4 by the scene extent; do that here too).
     pub means_m: f64,
