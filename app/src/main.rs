@@ -1,6 +1,7 @@
 //! The `gsnav` command line.
 
 mod bench;
+mod bench_episode;
 mod bench_grad;
 mod bench_perception;
 mod config;
@@ -54,6 +55,8 @@ enum BenchCommand {
     /// Perception stage timings (mapping, panorama + DBSCAN, exploration map, frontiers,
     /// clustering, trajectories, FMM), with scikit-fmm / scikit-learn when python3 has them.
     Perception(bench_perception::BenchPerceptionArgs),
+    /// Wall time per episode and planning step, and each stage's share.
+    Episode(bench_episode::BenchEpisodeArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -74,6 +77,7 @@ fn main() {
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
+        Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
     };
     if let Err(e) = result {

@@ -31,6 +31,58 @@ use std::path::PathBuf;
 use nalgebra::{Isometry3, Point3, Vector3};
 use std::collections::{HashMap, VecDeque};
 
+/// Adds the wall time of an expression to a timing slot (milliseconds).
+macro_rules! timed {
+    ($slot:expr, $e:expr) => {{
+        let t0 = std::time::Instant::now();
+        let r = $e;
+        $slot += t0.elapsed().as_secs_f64() * 1e3;
+        r
+    }};
+}
+
+/// Wall time spent per stage of the loop, summed over the episode (milliseconds).
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StageTimings {
+    pub mapping_ms: f64,
+    pub detection_ms: f64,
+    pub reverification_ms: f64,
+    pub active_perception_ms: f64,
+    pub exploration_map_ms: f64,
+    pub frontiers_ms: f64,
+    pub clustering_ms: f64,
+    pub trajectories_ms: f64,
+    pub viewpoints_ms: f64,
+    pub fpv_ms: f64,
+    pub visual_prompt_ms: f64,
+    pub planner_ms: f64,
+    pub local_planner_ms: f64,
+    /// Planning steps and the wall time of each (frontiers to the planner's answer).
+    pub planning_step_ms: Vec<f64>,
+}
+
+impl StageTimings {
+    /// (stage, milliseconds) in loop order.
+    #[must_use]
+    pub fn stages(&self) -> [(&'static str, f64); 13] {
+        [
+            ("mapping", self.mapping_ms),
+            ("detection", self.detection_ms),
+            ("re-verification", self.reverification_ms),
+            ("active perception", self.active_perception_ms),
+            ("exploration map", self.exploration_map_ms),
+            ("frontiers", self.frontiers_ms),
+            ("clustering", self.clustering_ms),
+            ("guidance trajectories", self.trajectories_ms),
+            ("viewpoint optimisation", self.viewpoints_ms),
+            ("FPV render + facts", self.fpv_ms),
+            ("visual prompt (BEV, composite)", self.visual_prompt_ms),
+            ("planner", self.planner_ms),
+            ("local planner (FMM)", self.local_planner_ms),
+        ]
+    }
+}
+
 /// Errors of the episode loop.
 #[derive(Debug, thiserror::Error)]
 pub enum NavError {
@@ -218,6 +270,8 @@ pub struct Navigator {
     /// Floor positions (x, z) of the agent, one per step.
     pub history_xz_m: Vec<[f64; 2]>,
     pub goal: Option<Goal>,
+    /// Where the time went.
+    pub timings: StageTimings,
     planner: Box<dyn Planner>,
     detector: Box<dyn Detector>,
     verifier: Box<dyn Verifier>,
@@ -271,6 +325,7 @@ impl Navigator {
             events: Vec::new(),
             history_xz_m: Vec::new(),
             goal: None,
+            timings: StageTimings::default(),
             planner,
             detector,
             verifier,
@@ -338,6 +393,7 @@ impl Navigator {
             self.extent = Some(MapExtent::centred(agent, self.config.map_size_m, self.config.exploration.cell_size_m));
         }
         self.history_xz_m.push(agent);
+        let t_map = std::time::Instant::now();
         self.map.insert(RgbdFrame {
             rgb: obs.rgb.iter().map(|p| p.map(|c| f32::from(c) / 255.0)).collect(),
             depth_m: obs.depth_m.clone(),
@@ -345,7 +401,8 @@ impl Navigator {
             intrinsics: obs.intrinsics,
             world_from_camera: obs.world_from_camera,
         })?;
-        self.detect_target(obs)?;
+        self.timings.mapping_ms += t_map.elapsed().as_secs_f64() * 1e3;
+        timed!(self.timings.detection_ms, self.detect_target(obs))?;
         if let Some(a) = self.pending.pop_front() {
             return Ok(a);
         }
@@ -353,13 +410,16 @@ impl Navigator {
             if self.goal.is_none() {
                 if self.need_look_around {
                     self.need_look_around = false;
-                    if self.look_around(obs)?
+                    if timed!(self.timings.active_perception_ms, self.look_around(obs))?
                         && let Some(a) = self.pending.pop_front()
                     {
                         return Ok(a);
                     }
                 }
-                if !self.plan(obs)? {
+                let t_plan = std::time::Instant::now();
+                let planned = self.plan(obs)?;
+                self.timings.planning_step_ms.push(t_plan.elapsed().as_secs_f64() * 1e3);
+                if !planned {
                     // Nothing to explore: forget given-up frontiers and look around once
                     // more (a full turn); with still nothing to explore, give up (STOP).
                     if !self.failed_frontiers.is_empty() {
@@ -407,14 +467,14 @@ impl Navigator {
                 continue;
             }
             let feet = self.feet_y(obs);
-            let Some(emap) = self.exploration_map(feet)? else { continue };
+            let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { continue };
             let mut goal_grid = emap.obstacles.filled_like(false);
             let Some(cell) = emap.obstacles.cell_at_m(xz) else {
                 self.set_goal(None);
                 continue;
             };
             goal_grid[cell] = true;
-            match self.local.plan(&emap.obstacles, &goal_grid, agent, Self::heading(obs)) {
+            match timed!(self.timings.local_planner_ms, self.local.plan(&emap.obstacles, &goal_grid, agent, Self::heading(obs))) {
                 Ok(step) if step.action == Action::Stop => {
                     if matches!(goal, Goal::Target { .. }) {
                         return Ok(Action::Stop);
@@ -529,7 +589,10 @@ impl Navigator {
                     continue;
                 }
                 let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
+                let t_verify = std::time::Instant::now();
                 let verification = verify_candidate(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), self.verifier.as_mut(), &self.config.verify)?;
+                self.timings.reverification_ms += t_verify.elapsed().as_secs_f64() * 1e3;
+                self.timings.detection_ms -= t_verify.elapsed().as_secs_f64() * 1e3;
                 let confirmed = verification.confirmed;
                 let verification = if self.config.keep_images {
                     verification
@@ -560,11 +623,12 @@ impl Navigator {
     /// planner. False when there is nothing to explore.
     fn plan(&mut self, obs: &NavObservation) -> Result<bool, NavError> {
         let feet = self.feet_y(obs);
-        let Some(emap) = self.exploration_map(feet)? else { return Ok(false) };
+        let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(false) };
         let agent = Self::agent_xz(obs);
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(false) };
         let explored = emap.explored();
-        let frontiers = extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers)?;
+        let frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
+        let t_cluster = std::time::Instant::now();
         let representatives: Vec<(usize, usize)> = if self.config.clustering {
             cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.iter().map(|c| c.representative).collect()
         } else {
@@ -583,7 +647,9 @@ impl Navigator {
                 })
                 .collect()
         };
+        self.timings.clustering_ms += t_cluster.elapsed().as_secs_f64() * 1e3;
         let cell_m = emap.obstacles.cell_size_m();
+        let t_traj = std::time::Instant::now();
         let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
         for rep in representatives {
             let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
@@ -630,6 +696,7 @@ impl Navigator {
             let open = emap.obstacles.map(|&o| !o);
             trajectories = guidance_trajectories(&open, &clearance, agent_cell, &goals, &self.config.trajectory)?;
         }
+        self.timings.trajectories_ms += t_traj.elapsed().as_secs_f64() * 1e3;
         // The reachable frontiers, shortest trajectories first, at most `max_frontiers`.
         let mut reachable: Vec<(usize, (usize, usize), crate::trajectory::Trajectory)> = reps.iter().zip(trajectories).filter_map(|((id, rep), t)| t.map(|t| (*id, *rep, t))).collect();
         if reachable.is_empty() {
@@ -661,6 +728,7 @@ impl Navigator {
                     Point3::new(xz[0] as f32, cam_y, xz[1] as f32)
                 })
                 .collect();
+            let t_view = std::time::Instant::now();
             let viewpoint = match select_viewpoint(&self.map.gaussians, &fpv_k, &agent_eye, &points, &frontier, &Vector3::y(), &self.config.viewpoint) {
                 Ok(v) => v,
                 // No trajectory point in (r_min, r_max] (the frontier is close): view from the agent.
@@ -673,6 +741,8 @@ impl Navigator {
                 }
                 Err(_) => continue,
             };
+            self.timings.viewpoints_ms += t_view.elapsed().as_secs_f64() * 1e3;
+            let t_fpv = std::time::Instant::now();
             let pose = viewpoint.world_from_camera;
             let fpv = render(&self.map.gaussians, &Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: fpv_k }), &RenderOptions { semantic: self.map.gaussians.labels.is_some(), ..RenderOptions::default() })?;
             let gaze_px = fpv_k.project(&(pose.inverse() * frontier).coords);
@@ -704,6 +774,7 @@ impl Navigator {
             let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
+            self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;
         }
         if views.is_empty() {
             self.events.push(NavEvent::Unreachable { step: self.steps, frontiers: reps.len() });
@@ -712,6 +783,7 @@ impl Navigator {
         let offered: Vec<(usize, [f64; 2])> = views.iter().map(|v| (v.frontier_id, v.xz_m)).collect();
         let ids: Vec<usize> = offered.iter().map(|(id, _)| *id).collect();
         // The visual prompt: annotated FPVs beside the annotated BEV, one composite image X.
+        let t_prompt = std::time::Instant::now();
         let (mut images, mut prompt) = (Vec::new(), String::new());
         if self.config.keep_images || wants_images {
             let history: Vec<(usize, usize)> = self.history_xz_m.iter().filter_map(|&xz| emap.obstacles.cell_at_m(xz)).collect();
@@ -726,10 +798,11 @@ impl Navigator {
             }
             self.events.push(NavEvent::Composite { step: self.steps, image: x, prompt: prompt.clone() });
         }
+        self.timings.visual_prompt_ms += t_prompt.elapsed().as_secs_f64() * 1e3;
         let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
         self.events.push(NavEvent::FrontierViews { step: self.steps, views });
         let query = PlanningQuery { target_category: self.target.clone(), frontier_ids: ids, images, prompt, frontiers: facts };
-        let answer = match self.planner.choose(&query) {
+        let answer = match timed!(self.timings.planner_ms, self.planner.choose(&query)) {
             Ok(a) => a,
             Err(e) => {
                 // A planner that fails (timeout, HTTP error, unusable answer) does not end the

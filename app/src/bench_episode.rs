@@ -1,0 +1,140 @@
+//! `gsnav bench episode`: wall time per episode, per step and per planning step, and the share
+//! of each stage of the loop, for the full method and (as the baseline measured in the same
+//! run) the same episodes without free-viewpoint optimisation.
+
+use crate::episode::{Ablation, NavArgs, run_episode};
+use anyhow::{Context, Result};
+use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
+use std::collections::HashMap;
+use std::sync::Arc;
+
+#[derive(Debug, clap::Args)]
+pub struct BenchEpisodeArgs {
+    /// Houses (seeds first..first+houses-1), one episode each.
+    #[arg(long, default_value_t = 4)]
+    pub houses: u64,
+    #[arg(long, default_value_t = 1)]
+    pub first_house: u64,
+    /// Step limit per episode.
+    #[arg(long, default_value_t = 300)]
+    pub max_steps: u32,
+    #[arg(long, default_value = "320x240")]
+    pub size: String,
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+struct Setup {
+    config: String,
+    episodes: usize,
+    steps: usize,
+    planning_steps: usize,
+    ms_per_episode: f64,
+    ms_per_step: f64,
+    ms_per_planning_step_mean: f64,
+    ms_per_planning_step_median: f64,
+    simulator_ms: f64,
+    navigator_ms: f64,
+    /// (stage, ms summed over the episodes, share of the navigator's time in %).
+    stages: Vec<(String, f64, f64)>,
+    successes: usize,
+}
+
+fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<Setup> {
+    let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
+    let nav_args = NavArgs {
+        planner: crate::episode::PlannerKind::Prior,
+        verifier: crate::episode::VerifierKind::Map,
+        vlm_preset: "vllm".into(),
+        vlm_model: None,
+        vlm_url: None,
+        ablation: vec![ablation],
+        detector_errors: crate::episode::DetectorErrors::Perfect,
+        config: None,
+        agent: None,
+    };
+    let (mut config, agent) = nav_args.navigator_config()?;
+    config.keep_images = false;
+    let mut s = Setup { config: label.into(), ..Setup::default() };
+    let mut stage_ms: Vec<(String, f64)> = Vec::new();
+    let mut planning: Vec<f64> = Vec::new();
+    let mut total_ms = 0.0;
+    for seed in args.first_house..args.first_house + args.houses {
+        let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+        let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
+        let ecfg = EpisodeConfig::default();
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {seed} has no episode"))?;
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let nav = nav_args.navigator(config.clone(), &episode.object_category, seed, &categories)?;
+        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |_, _| {})?;
+        s.episodes += 1;
+        s.steps += run.step_ms.len();
+        s.successes += usize::from(run.result.success);
+        s.simulator_ms += run.timing.simulator_ms;
+        s.navigator_ms += run.timing.navigator_ms;
+        total_ms += run.timing.total_ms;
+        let t = &run.navigator.timings;
+        planning.extend(&t.planning_step_ms);
+        for (k, (name, ms)) in t.stages().into_iter().enumerate() {
+            if stage_ms.len() <= k {
+                stage_ms.push((name.to_string(), 0.0));
+            }
+            stage_ms[k].1 += ms;
+        }
+    }
+    s.planning_steps = planning.len();
+    s.ms_per_episode = total_ms / s.episodes.max(1) as f64;
+    s.ms_per_step = total_ms / s.steps.max(1) as f64;
+    s.ms_per_planning_step_mean = planning.iter().sum::<f64>() / planning.len().max(1) as f64;
+    planning.sort_by(f64::total_cmp);
+    s.ms_per_planning_step_median = planning.get(planning.len() / 2).copied().unwrap_or(0.0);
+    let accounted: f64 = stage_ms.iter().map(|(_, m)| m).sum();
+    stage_ms.push(("other (bookkeeping, conversions)".into(), (s.navigator_ms - accounted).max(0.0)));
+    s.stages = stage_ms.into_iter().map(|(n, m)| (n, m, 100.0 * m / s.navigator_ms.max(1e-9))).collect();
+    Ok(s)
+}
+
+pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
+    let full = measure("full method (prior planner, paper defaults)", Ablation::None, args)?;
+    let base = measure("baseline: no free-viewpoint optimisation", Ablation::NoViewpointOpt, args)?;
+    let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
+    if args.json {
+        let v = serde_json::json!({
+            "bench": "episode",
+            "input": input,
+            "threads": rayon::current_num_threads(),
+            "setups": [full, base],
+            "ratio_ms_per_planning_step_full_vs_baseline": full.ms_per_planning_step_mean / base.ms_per_planning_step_mean.max(1e-9),
+        });
+        println!("{}", serde_json::to_string_pretty(&v)?);
+        return Ok(());
+    }
+    println!("episodes: {input}, {} threads\n", rayon::current_num_threads());
+    println!("| config | episodes | successes | steps | planning steps | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for s in [&full, &base] {
+        println!(
+            "| {} | {} | {} | {} | {} | {:.0} | {:.1} | {:.0} | {:.0} | {:.1} % |",
+            s.config,
+            s.episodes,
+            s.successes,
+            s.steps,
+            s.planning_steps,
+            s.ms_per_episode,
+            s.ms_per_step,
+            s.ms_per_planning_step_mean,
+            s.ms_per_planning_step_median,
+            100.0 * s.simulator_ms / (s.simulator_ms + s.navigator_ms).max(1e-9)
+        );
+    }
+    println!("\nplanning step, full method vs baseline: {:.2}x\n", full.ms_per_planning_step_mean / base.ms_per_planning_step_mean.max(1e-9));
+    println!("| stage | full: ms (sum) | full: share of navigator time | baseline: ms (sum) | baseline: share |");
+    println!("|---|---:|---:|---:|---:|");
+    for ((name, ms, share), (_, bms, bshare)) in full.stages.iter().zip(&base.stages) {
+        println!("| {name} | {ms:.0} | {share:.1} % | {bms:.0} | {bshare:.1} % |");
+    }
+    Ok(())
+}
