@@ -23,13 +23,17 @@ if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
   echo "note: ../shared/data not found; tests that need real data will say SKIPPED (CI fails them)" >&2
 fi
 
-cargo clippy --release --workspace --all-targets --locked -- -D warnings
+# One feature set for clippy, the tests and the app, so nothing is built twice: the `onnx`
+# feature (YOLOX through tract, the slowest dependency to build) is always on here.
+features=(--features gsnav/onnx)
+
+cargo clippy --release --workspace --all-targets --locked "${features[@]}" -- -D warnings
 
 # Run every test binary (no fail-fast, so one failure does not hide the others), then print one
 # closing line with the totals: cargo's own last line is the doc-tests', which have none.
 log=$(mktemp)
 set +e
-cargo test --release --workspace --locked --no-fail-fast 2>&1 | tee "$log"
+cargo test --release --workspace --locked --no-fail-fast "${features[@]}" 2>&1 | tee "$log"
 status=${PIPESTATUS[0]}
 set -e
 passed=$(grep -E '^test result:' "$log" | awk '{s += $4} END {print s + 0}')

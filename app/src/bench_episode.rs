@@ -52,6 +52,10 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         vlm_url: None,
         ablation: vec![ablation],
         detector_errors: crate::episode::DetectorErrors::Perfect,
+        detector: crate::episode::DetectorKind::Semantic,
+        yolox_dir: None,
+        detector_url: None,
+        replay: None,
         config: None,
         agent: None,
     };

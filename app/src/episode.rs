@@ -28,6 +28,18 @@ pub enum PlannerKind {
     Random,
     /// A VLM behind an OpenAI-compatible endpoint (see --vlm-preset).
     Vlm,
+    /// Answers recorded by an earlier `gsnav run --record-answers` (see --replay).
+    Replay,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DetectorKind {
+    /// The simulator's instance ids with an error model (--detector-errors).
+    Semantic,
+    /// YOLOX-nano through tract (needs the `onnx` feature and --yolox-dir).
+    Yolox,
+    /// An external detector behind a JSON endpoint (--detector-url).
+    Http,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -117,6 +129,18 @@ pub struct NavArgs {
     /// Ablations (repeatable, e.g. --ablation no-clustering --ablation no-gaze-point).
     #[arg(long, value_enum)]
     pub ablation: Vec<Ablation>,
+    #[arg(long, value_enum, default_value_t = DetectorKind::Semantic)]
+    pub detector: DetectorKind,
+    /// The folder with yolox_nano.onnx and coco_classes.txt (default: the shared data's
+    /// models/yolox_nano).
+    #[arg(long)]
+    pub yolox_dir: Option<std::path::PathBuf>,
+    /// The HTTP detector's endpoint.
+    #[arg(long)]
+    pub detector_url: Option<String>,
+    /// The answer recording for --planner replay.
+    #[arg(long)]
+    pub replay: Option<std::path::PathBuf>,
     /// The semantic detector's error model.
     #[arg(long, value_enum, default_value_t = DetectorErrors::Perfect)]
     pub detector_errors: DetectorErrors,
@@ -172,12 +196,23 @@ impl NavArgs {
             PlannerKind::Nearest => Box::new(NearestPlanner),
             PlannerKind::Random => Box::new(RandomPlanner::new(seed)),
             PlannerKind::Vlm => Box::new(VlmPlanner::from_env(self.vlm_config()?)?),
+            PlannerKind::Replay => {
+                let path = self.replay.as_ref().context("--planner replay needs --replay answers.jsonl")?;
+                Box::new(gsnav_core::policy::replay::ReplayPlanner::load(path)?)
+            }
         };
         let errors = match self.detector_errors {
             DetectorErrors::Perfect => ErrorModel::default(),
             DetectorErrors::Noisy => ErrorModel { miss_rate: 0.1, false_positive_rate: 0.03, confusion_rate: 0.05, seed: seed ^ 0x5eed },
         };
-        let detector = Box::new(SemanticDetector::new(categories.clone(), errors));
+        let detector: Box<dyn gsnav_core::detect::Detector> = match self.detector {
+            DetectorKind::Semantic => Box::new(SemanticDetector::new(categories.clone(), errors)),
+            DetectorKind::Http => {
+                let url = self.detector_url.as_deref().context("--detector http needs --detector-url")?;
+                Box::new(gsnav_core::detect::HttpDetector::new(url, std::time::Duration::from_secs(30))?)
+            }
+            DetectorKind::Yolox => self.yolox()?,
+        };
         let prompt_dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
         let annotation = config.annotation;
         let mut nav = Navigator::new(config, target, planner, detector, categories.clone())?;
@@ -186,6 +221,22 @@ impl NavArgs {
             nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.vlm_config()?)?, template, annotation }));
         }
         Ok(nav)
+    }
+}
+
+impl NavArgs {
+    #[cfg(feature = "onnx")]
+    fn yolox(&self) -> Result<Box<dyn gsnav_core::detect::Detector>> {
+        let dir = match &self.yolox_dir {
+            Some(d) => d.clone(),
+            None => gsnav_renderer::data::shared_data_dir().context("--detector yolox: no --yolox-dir and no ../shared/data")?.join("models/yolox_nano"),
+        };
+        Ok(Box::new(gsnav_core::yolox::YoloxDetector::load(&dir, gsnav_core::yolox::YoloxConfig::default())?))
+    }
+
+    #[cfg(not(feature = "onnx"))]
+    fn yolox(&self) -> Result<Box<dyn gsnav_core::detect::Detector>> {
+        anyhow::bail!("--detector yolox: this gsnav was built without the `onnx` feature (cargo build --release -p gsnav --features onnx)")
     }
 }
 

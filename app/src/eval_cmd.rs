@@ -128,6 +128,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     let planner_label = match args.nav.planner {
         crate::episode::PlannerKind::Vlm => format!("vlm:{}", args.nav.vlm_preset),
+        crate::episode::PlannerKind::Replay => anyhow::bail!("gsnav eval replays no recordings (one recording is one episode: use gsnav run --planner replay)"),
         p => format!("{p:?}").to_lowercase(),
     };
     let ablation = args.nav.ablation_label();

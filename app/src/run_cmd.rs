@@ -41,6 +41,9 @@ pub struct RunArgs {
     /// and after viewpoint optimisation) into this folder.
     #[arg(long)]
     pub frames: Option<PathBuf>,
+    /// Write every planner answer as JSON lines (replay them with --planner replay --replay).
+    #[arg(long)]
+    pub record_answers: Option<PathBuf>,
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
@@ -103,6 +106,18 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let c = count_events(nav);
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
     println!("{}", serde_json::to_string(result)?);
+    if let Some(path) = &args.record_answers {
+        let lines: Vec<String> = nav
+            .events
+            .iter()
+            .filter_map(|e| match e {
+                NavEvent::Planned { step, frontiers, answer } => serde_json::to_string(&gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() }).ok(),
+                _ => None,
+            })
+            .collect();
+        std::fs::write(path, lines.join("\n") + "\n").with_context(|| format!("cannot write {}", path.display()))?;
+        println!("{} planner answers -> {}", lines.len(), path.display());
+    }
     if let Some(dir) = &args.frames {
         write_frames(nav, dir, fpv_size)?;
     }

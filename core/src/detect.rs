@@ -133,3 +133,123 @@ impl Detector for SemanticDetector {
         out
     }
 }
+
+/// Why the HTTP detector returned nothing.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectError {
+    #[error("{url} needs HTTPS, but gsnav-core was built without the `tls` feature")]
+    TlsUnavailable { url: String },
+    #[error("detector request to {url} failed: {message}")]
+    Transport { url: String, message: String },
+    #[error("detector at {url} answered HTTP {status}: {excerpt}")]
+    HttpStatus { url: String, status: u16, excerpt: String },
+    #[error("detector at {url} answered something that is not a detection list ({why}): {excerpt}")]
+    Malformed { url: String, why: String, excerpt: String },
+}
+
+#[derive(serde::Deserialize)]
+struct HttpReply {
+    detections: Vec<HttpDetection>,
+}
+
+#[derive(serde::Deserialize)]
+struct HttpDetection {
+    #[serde(alias = "label", alias = "class")]
+    category: String,
+    score: f32,
+    bbox: [f32; 4],
+}
+
+/// An external detector behind a JSON endpoint (for example an open-vocabulary model such as
+/// YOLOE or Grounding DINO served from Python). Request:
+/// `POST {url}` with `{"width", "height", "targets": [...], "image": "data:image/png;base64,..."}`;
+/// answer: `{"detections": [{"category" (or "label"), "score", "bbox": [x0, y0, x1, y1]}]}` in
+/// pixels. Boxes are clamped to the image; a score outside [0, 1] or a bad box is an error.
+#[derive(Debug)]
+pub struct HttpDetector {
+    pub url: String,
+    agent: ureq::Agent,
+    /// The last failure (a frame with a failed request reports no detections).
+    pub last_error: Option<String>,
+}
+
+impl HttpDetector {
+    pub fn new(url: &str, timeout: std::time::Duration) -> Result<Self, DetectError> {
+        if url.trim().to_ascii_lowercase().starts_with("https://") && !cfg!(feature = "tls") {
+            return Err(DetectError::TlsUnavailable { url: url.into() });
+        }
+        let agent: ureq::Agent = ureq::Agent::config_builder().timeout_global(Some(timeout)).http_status_as_error(false).user_agent("gsnav-detector/0.1").build().into();
+        Ok(Self { url: url.into(), agent, last_error: None })
+    }
+
+    /// One request.
+    pub fn request(&self, input: &DetectorInput<'_>, targets: &[String]) -> Result<Vec<Detection>, DetectError> {
+        let img = gsnav_renderer::image::Image::from_vec(input.width, input.height, input.rgb.to_vec()).ok_or_else(|| DetectError::Malformed { url: self.url.clone(), why: "the input image has the wrong pixel count".into(), excerpt: String::new() })?;
+        let png = crate::annotate::encode_png(&img);
+        let body = serde_json::json!({
+            "width": input.width,
+            "height": input.height,
+            "targets": targets,
+            "image": crate::policy::QueryImage::png("observation", png).data_url(),
+        });
+        let transport = |e: ureq::Error| DetectError::Transport { url: self.url.clone(), message: e.to_string() };
+        let mut response = self.agent.post(&self.url).header("Content-Type", "application/json").send(body.to_string().as_bytes()).map_err(transport)?;
+        let status = response.status().as_u16();
+        let text = response.body_mut().with_config().limit(16 << 20).read_to_string().map_err(transport)?;
+        let excerpt = crate::policy::excerpt(&text, 200);
+        if status != 200 {
+            return Err(DetectError::HttpStatus { url: self.url.clone(), status, excerpt });
+        }
+        let reply: HttpReply = serde_json::from_str(&text).map_err(|e| DetectError::Malformed { url: self.url.clone(), why: e.to_string(), excerpt: excerpt.clone() })?;
+        let (w, h) = (input.width as f32, input.height as f32);
+        reply
+            .detections
+            .into_iter()
+            .map(|d| {
+                let bad = |why: String| DetectError::Malformed { url: self.url.clone(), why, excerpt: excerpt.clone() };
+                if !(d.score.is_finite() && (0.0..=1.0).contains(&d.score)) {
+                    return Err(bad(format!("score {} is not in [0, 1]", d.score)));
+                }
+                if !d.bbox.iter().all(|v| v.is_finite()) || d.bbox[2] <= d.bbox[0] || d.bbox[3] <= d.bbox[1] {
+                    return Err(bad(format!("box {:?} is not [x0, y0, x1, y1] with x1 > x0, y1 > y0", d.bbox)));
+                }
+                let c = |v: f32, hi: f32| v.round().clamp(0.0, hi) as u32;
+                let bbox = [c(d.bbox[0], w), c(d.bbox[1], h), c(d.bbox[2], w), c(d.bbox[3], h)];
+                let category = objectnav_category(&d.category);
+                Ok(Detection { category, score: d.score, bbox, pixels: (bbox[2] - bbox[0]) * (bbox[3] - bbox[1]), instance_id: None })
+            })
+            .filter(|d| d.as_ref().map_or(true, |d| d.pixels > 0 && (targets.is_empty() || targets.contains(&d.category))))
+            .collect()
+    }
+}
+
+impl Detector for HttpDetector {
+    fn name(&self) -> String {
+        format!("http:{}", self.url)
+    }
+
+    fn detect(&mut self, input: &DetectorInput<'_>, targets: &[String]) -> Vec<Detection> {
+        match self.request(input, targets) {
+            Ok(d) => {
+                self.last_error = None;
+                d
+            }
+            Err(e) => {
+                self.last_error = Some(e.to_string());
+                Vec::new()
+            }
+        }
+    }
+}
+
+/// The ObjectNav name of a detector class (COCO and common synonyms): couch -> sofa,
+/// tv / television / monitor -> tv_monitor, potted plant -> plant; others lower-case with `_`.
+#[must_use]
+pub fn objectnav_category(name: &str) -> String {
+    match name.trim().to_ascii_lowercase().as_str() {
+        "couch" | "sofa" => "sofa".into(),
+        "tv" | "tvmonitor" | "tv_monitor" | "television" | "monitor" => "tv_monitor".into(),
+        "potted plant" | "pottedplant" | "potted_plant" | "plant" => "plant".into(),
+        other => other.replace(' ', "_"),
+    }
+}

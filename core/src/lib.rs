@@ -45,6 +45,8 @@ pub mod npy;
 pub mod policy;
 pub mod trajectory;
 pub mod watershed;
+#[cfg(feature = "onnx")]
+pub mod yolox;
 pub mod verify;
 pub mod viewpoint;
 

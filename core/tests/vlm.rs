@@ -858,3 +858,81 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
         );
     }
 }
+
+// ---------------------------------------------------------------- the HTTP detector
+
+mod http_detector {
+    use super::{Mock, Reply};
+    use base64::Engine;
+    use gsnav_core::detect::{DetectError, Detector, DetectorInput, HttpDetector};
+    use serde_json::json;
+    use std::time::Duration;
+
+    fn image() -> Vec<[u8; 3]> {
+        (0..40 * 30).map(|i| [(i % 251) as u8, 7, 200]).collect()
+    }
+
+    #[test]
+    fn request_carries_the_image_and_targets_and_answers_are_mapped_and_clamped() {
+        let answer = json!({"detections": [
+            {"label": "couch", "score": 0.9, "bbox": [5.0, 4.0, 60.0, 20.0]},
+            {"category": "chair", "score": 0.4, "bbox": [1.0, 1.0, 3.0, 3.0]},
+            {"category": "dog", "score": 0.8, "bbox": [1.0, 1.0, 9.0, 9.0]}
+        ]});
+        let mock = Mock::serve(vec![Reply::status(200, &answer.to_string())]);
+        let det = HttpDetector::new(&format!("{}/detect", mock.base), Duration::from_secs(5)).unwrap();
+        let rgb = image();
+        let input = DetectorInput { width: 40, height: 30, rgb: &rgb, semantic: None };
+        let dets = det.request(&input, &["sofa".to_string(), "chair".to_string()]).unwrap();
+        let rec = mock.finish();
+        assert_eq!(rec.len(), 1);
+        assert!(rec[0].request_line.starts_with("POST /detect "));
+        let body = rec[0].json();
+        assert_eq!((body["width"].as_u64(), body["height"].as_u64()), (Some(40), Some(30)));
+        assert_eq!(body["targets"], json!(["sofa", "chair"]));
+        // The image is a PNG data URL of the observation, pixel for pixel.
+        let url = body["image"].as_str().unwrap();
+        let b64 = url.strip_prefix("data:image/png;base64,").expect("a PNG data URL");
+        let png = base64::engine::general_purpose::STANDARD.decode(b64).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(png)).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (40, 30));
+        assert_eq!(&buf[..3], &rgb[0]);
+        assert_eq!(&buf[3 * 41..3 * 42], &rgb[41]);
+        // couch -> sofa, box clamped to the image; the dog is not a target.
+        assert_eq!(dets.len(), 2);
+        assert_eq!(dets[0].category, "sofa");
+        assert_eq!(dets[0].bbox, [5, 4, 40, 20]);
+        assert_eq!(dets[0].pixels, 35 * 16);
+        assert_eq!(dets[1].category, "chair");
+    }
+
+    #[test]
+    fn failures_are_typed_errors_and_the_detector_reports_nothing() {
+        let rgb = image();
+        let input = DetectorInput { width: 40, height: 30, rgb: &rgb, semantic: None };
+        let t = vec!["chair".to_string()];
+        let mock = Mock::serve(vec![
+            Reply::status(500, "boom"),
+            Reply::status(200, "not json"),
+            Reply::status(200, &json!({"detections": [{"category": "chair", "score": 1.5, "bbox": [0, 0, 5, 5]}]}).to_string()),
+            Reply::status(200, &json!({"detections": [{"category": "chair", "score": 0.5, "bbox": [9, 0, 5, 5]}]}).to_string()),
+            Reply::status(200, "{}").delayed(Duration::from_millis(1500)),
+        ]);
+        let mut det = HttpDetector::new(&format!("{}/d", mock.base), Duration::from_millis(300)).unwrap();
+        assert!(matches!(det.request(&input, &t), Err(DetectError::HttpStatus { status: 500, .. })));
+        assert!(matches!(det.request(&input, &t), Err(DetectError::Malformed { .. })));
+        let e = det.request(&input, &t).unwrap_err();
+        assert!(e.to_string().contains("1.5"), "{e}");
+        let e = det.request(&input, &t).unwrap_err();
+        assert!(e.to_string().contains("box"), "{e}");
+        // Through the trait: a timeout gives no detections and keeps the error.
+        assert!(det.detect(&input, &t).is_empty());
+        assert!(det.last_error.as_deref().is_some_and(|e| e.contains("failed")), "{:?}", det.last_error);
+        mock.finish();
+        if !cfg!(feature = "tls") {
+            assert!(matches!(HttpDetector::new("https://example.com/d", Duration::from_secs(1)), Err(DetectError::TlsUnavailable { .. })));
+        }
+    }
+}

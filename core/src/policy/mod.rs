@@ -9,6 +9,7 @@
 //! - [`prompts`]: the versioned prompt templates in `core/prompts/`, loaded at run time.
 
 pub mod baselines;
+pub mod replay;
 pub mod parse;
 pub mod prompts;
 pub mod vlm;
