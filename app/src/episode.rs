@@ -263,6 +263,7 @@ fn to_sim(a: CoreAction) -> Action {
 }
 
 /// Wall time of an episode by stage.
+#[allow(clippy::struct_field_names)] // the unit is in every name, as everywhere in gsnav
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct EpisodeTiming {
     pub total_ms: f64,

@@ -124,6 +124,7 @@ pub struct NavObservation {
 }
 
 /// Navigator parameters.
+#[allow(clippy::struct_excessive_bools)] // one switch per paper ablation
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct NavigatorConfig {
@@ -356,11 +357,13 @@ impl Navigator {
     }
 
     /// The planner's name, as its answers carry it.
+    #[must_use]
     pub fn planner_name(&self) -> String {
         self.planner.name()
     }
 
     /// Steps taken so far.
+    #[must_use]
     pub fn steps(&self) -> u32 {
         self.steps
     }
@@ -528,7 +531,7 @@ impl Navigator {
         let dets = self.detector.detect(&input, std::slice::from_ref(&self.target));
         let approaching = matches!(self.goal, Some(Goal::Target { .. }));
         let mut candidates: Vec<&Detection> = dets.iter().filter(|d| d.pixels >= self.config.min_target_pixels).collect();
-        candidates.sort_by(|a, b| b.pixels.cmp(&a.pixels));
+        candidates.sort_by_key(|d| std::cmp::Reverse(d.pixels));
         for best in candidates {
             // The target's position: the median of its back-projected pixels (of its instance
             // mask when the detector knows it, else of its box) and its nearest visible point.

@@ -237,7 +237,7 @@ impl Verifier for MapVerifier {
         let Some(labels) = &v.semantic else {
             return Ok(answer(VerifierAction::Leave, "the map has no semantic channel to check the candidate against".into()));
         };
-        let (w, h) = (v.width as i64, v.height as i64);
+        let (w, h) = (i64::from(v.width), i64::from(v.height));
         let Some((u, vv)) = v.candidate_px else {
             return Ok(answer(VerifierAction::Leave, "the candidate is behind the view".into()));
         };

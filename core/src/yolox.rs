@@ -113,7 +113,7 @@ impl YoloxDetector {
                 }
             }
         }
-        let tensor = tract_ndarray::Array4::from_shape_vec((1, 3, INPUT_SIZE, INPUT_SIZE), data).map(Tensor::from).unwrap_or_else(|_| Tensor::from(tract_ndarray::Array4::<f32>::zeros((1, 3, INPUT_SIZE, INPUT_SIZE))));
+        let tensor = tract_ndarray::Array4::from_shape_vec((1, 3, INPUT_SIZE, INPUT_SIZE), data).map_or_else(|_| Tensor::from(tract_ndarray::Array4::<f32>::zeros((1, 3, INPUT_SIZE, INPUT_SIZE))), Tensor::from);
         (tensor, r)
     }
 
