@@ -53,3 +53,69 @@ fn navigator_finds_the_chair_in_house_1() {
     assert!(result.success, "{result:?}");
     assert!(result.spl > 0.1, "{result:?}");
 }
+
+/// A detector that sees a "chair" on the floor in front of the agent in every frame.
+struct FloorChair;
+
+impl gsnav_core::detect::Detector for FloorChair {
+    fn name(&self) -> String {
+        "floor-chair".into()
+    }
+    fn detect(&mut self, input: &gsnav_core::detect::DetectorInput<'_>, _targets: &[String]) -> Vec<gsnav_core::detect::Detection> {
+        let (w, h) = (input.width, input.height);
+        vec![gsnav_core::detect::Detection { category: "chair".into(), score: 0.9, bbox: [w * 3 / 8, h * 5 / 6, w * 5 / 8, h], pixels: w * h / 24, instance_id: None }]
+    }
+}
+
+/// Re-verification in the loop: a false detection on the floor is rendered, judged and left
+/// (no target goal), while without re-verification the same detection becomes the goal; the
+/// planning step keeps the optimised viewpoints (41 iterations each: start + 40 Adam steps).
+#[test]
+fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
+    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
+    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
+    let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+    let goals = SceneGoals::compute(&env, &ecfg);
+    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let obs = env.reset_to(episode.start_state()).unwrap();
+    let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+    for reverification in [true, false] {
+        let config = NavigatorConfig { reverification, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(FloorChair), categories.clone()).unwrap();
+        nav.step(&nav_obs).unwrap();
+        let verified: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Verified { verification, .. } = e { Some(verification) } else { None }).collect();
+        if reverification {
+            assert_eq!(verified.len(), 1);
+            assert!(!verified[0].confirmed, "{:?}", verified[0].steps.iter().map(|s| &s.answer.reasoning).collect::<Vec<_>>());
+            assert!(!matches!(nav.goal, Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal);
+            // The same false detection is not re-verified on the next frame.
+            nav.step(&nav_obs).unwrap();
+            assert_eq!(nav.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count(), 1);
+        } else {
+            assert!(verified.is_empty());
+            assert!(matches!(nav.goal, Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal);
+        }
+    }
+    // A planning step with the paper's viewpoint optimisation keeps every iteration.
+    let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
+    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
+    let mut obs = obs;
+    for _ in 0..14 {
+        let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+        let a = nav.step(&nav_obs).unwrap();
+        obs = env.step(if a == CoreAction::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
+        if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })) {
+            break;
+        }
+    }
+    let views = nav.events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views) } else { None }).expect("a planning step");
+    assert!(!views.is_empty());
+    for v in views {
+        let vp = v.viewpoint.as_ref().expect("the prior planner reads views");
+        assert!(vp.iterations.len() == 41 || vp.initial.is_none(), "{} iterations", vp.iterations.len());
+        assert!(v.fpv.is_some(), "keep_images is on by default");
+    }
+    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Composite { .. })));
+    assert!(nav.timings.viewpoints_ms > 0.0 && !nav.timings.planning_step_ms.is_empty());
+}
