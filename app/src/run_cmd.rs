@@ -137,6 +137,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let f = obs.agent.forward_xz();
         let heading = gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]);
         let bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
+        let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).collect();
+        extra.push(agent);
+        let (bev, _) = gsnav_core::annotate::crop_bev(&bev, &emap, &extra, 20, &AnnotationConfig::default());
         let rgb: Vec<u8> = bev.data.iter().flatten().copied().collect();
         write_rgb_png(&args.out, bev.width, bev.height, &rgb)?;
         println!("episode picture -> {}", args.out.display());

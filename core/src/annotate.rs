@@ -234,7 +234,7 @@ pub fn draw_number(img: &mut Image<Rgb8>, n: usize, u: f32, v: f32, scale: usize
 }
 
 /// The composite image X: FPVs (all the same size) in a grid of `columns`, each labelled with
-/// its frontier id, and the BEV to their right (scaled to the grid's height if taller).
+/// its frontier id, and the BEV to their right.
 #[must_use]
 pub fn composite(fpvs: &[(usize, Image<Rgb8>)], bev: &Image<Rgb8>, columns: usize) -> Image<Rgb8> {
     let columns = columns.max(1);
@@ -276,4 +276,42 @@ pub fn encode_png(img: &Image<Rgb8>) -> Vec<u8> {
         encoder.write_header().is_ok_and(|mut w| w.write_image_data(&bytes).is_ok() && w.finish().is_ok())
     };
     if ok { out } else { Vec::new() }
+}
+
+/// Crops an annotated BEV (drawn at `config.bev_scale`) to the explored cells, the agent and the
+/// given extra cells (frontiers, trajectories), grown by `margin_cells`; returns the crop and its
+/// top-left cell (row, col). Planners see the house, not a mostly unknown 30 m square.
+#[must_use]
+pub fn crop_bev(bev: &Image<Rgb8>, map: &ExplorationMap, extra: &[(usize, usize)], margin_cells: usize, config: &AnnotationConfig) -> (Image<Rgb8>, (usize, usize)) {
+    let s = config.bev_scale.max(1);
+    let explored = map.explored();
+    let (w, h) = (explored.width(), explored.height());
+    let (mut r0, mut r1, mut c0, mut c1) = (usize::MAX, 0, usize::MAX, 0);
+    let mut grow = |r: usize, c: usize| {
+        r0 = r0.min(r);
+        r1 = r1.max(r);
+        c0 = c0.min(c);
+        c1 = c1.max(c);
+    };
+    for (i, &e) in explored.as_slice().iter().enumerate() {
+        if e {
+            grow(i / w, i % w);
+        }
+    }
+    for &(r, c) in extra {
+        grow(r.min(h - 1), c.min(w - 1));
+    }
+    if r0 == usize::MAX {
+        return (bev.clone(), (0, 0));
+    }
+    let (r0, c0) = (r0.saturating_sub(margin_cells), c0.saturating_sub(margin_cells));
+    let (r1, c1) = ((r1 + margin_cells + 1).min(h), (c1 + margin_cells + 1).min(w));
+    let (cw, ch) = ((c1 - c0) * s, (r1 - r0) * s);
+    let bw = bev.width as usize;
+    let mut out = Image::new(cw as u32, ch as u32, [128, 128, 128]);
+    for y in 0..ch {
+        let src = (r0 * s + y) * bw + c0 * s;
+        out.data[y * cw..(y + 1) * cw].copy_from_slice(&bev.data[src..src + cw]);
+    }
+    (out, (r0, c0))
 }

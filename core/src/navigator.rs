@@ -12,7 +12,7 @@
 //! events are in memory only (no recording yet).
 
 use crate::active::{ActiveConfig, plan_view};
-use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, encode_png};
+use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
@@ -792,6 +792,9 @@ impl Navigator {
             let history: Vec<(usize, usize)> = self.history_xz_m.iter().filter_map(|&xz| emap.obstacles.cell_at_m(xz)).collect();
             let bev_frontiers: Vec<BevFrontier> = views.iter().filter_map(|v| emap.obstacles.cell_at_m(v.xz_m).map(|cell| BevFrontier { id: v.frontier_id, cell, trajectory: v.trajectory_cells.clone() })).collect();
             let bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
+            let mut extra: Vec<(usize, usize)> = bev_frontiers.iter().map(|f| f.cell).collect();
+            extra.push(agent_cell);
+            let (bev, _) = crop_bev(&bev, &emap, &extra, 20, &self.config.annotation);
             let fpvs: Vec<(usize, Image<Rgb8>)> = views.iter().filter_map(|v| v.fpv.clone().map(|f| (v.frontier_id, f))).collect();
             let x = composite(&fpvs, &bev, 3);
             if let Some(template) = &self.planner_prompt {

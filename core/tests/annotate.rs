@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_core::Grid;
-use gsnav_core::annotate::{AnnotationConfig, BLUE, BevFrontier, PURPLE, RED, annotate_bev, annotate_fpv, composite};
+use gsnav_core::annotate::{AnnotationConfig, BLUE, BevFrontier, PURPLE, RED, annotate_bev, annotate_fpv, composite, crop_bev};
 use gsnav_core::exploration::ExplorationMap;
 
 #[test]
@@ -68,4 +68,28 @@ fn composite_places_fpvs_in_a_grid_beside_the_bev() {
     assert_eq!(*x.get(36 + 20, 20).unwrap(), [100; 3]);
     assert_eq!(*x.get(20, 28 + 20).unwrap(), [50; 3]);
     assert_eq!(*x.get(72 + 10, 10).unwrap(), [9; 3]);
+}
+
+/// The BEV crop keeps the explored cells (plus the margin and the extra cells) pixel for pixel
+/// and drops the unknown rest.
+#[test]
+fn bev_crop_keeps_the_explored_part() {
+    let (w, h) = (100, 80);
+    // Explored: rows 30..40, cols 50..70 (traversable), one obstacle column at 70.
+    let traversable = Grid::from_vec(w, h, 0.05, (0..w * h).map(|i| (30..40).contains(&(i / w)) && (50..70).contains(&(i % w))).collect()).unwrap();
+    let obstacles = Grid::from_vec(w, h, 0.05, (0..w * h).map(|i| (30..40).contains(&(i / w)) && i % w == 70).collect()).unwrap();
+    let zeros = Grid::new(w, h, 0.05, 0.0f32).unwrap();
+    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable };
+    let cfg = AnnotationConfig::default();
+    let bev = annotate_bev(&map, &[], (35, 55), 0.0, &[], &cfg);
+    let s = cfg.bev_scale;
+    let (crop, (r0, c0)) = crop_bev(&bev, &map, &[(45, 60)], 2, &cfg);
+    // Rows 30..=45 (the extra cell) and cols 50..=70, grown by 2.
+    assert_eq!((r0, c0), (28, 48));
+    assert_eq!((crop.width as usize, crop.height as usize), ((71 + 2 - 48) * s, (46 + 2 - 28) * s));
+    for y in 0..crop.height as usize {
+        for x in 0..crop.width as usize {
+            assert_eq!(crop.data[y * crop.width as usize + x], bev.data[(r0 * s + y) * bev.width as usize + c0 * s + x]);
+        }
+    }
 }
