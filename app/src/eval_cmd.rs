@@ -26,6 +26,9 @@ pub struct EvalArgs {
     /// Run shard i of n (0-based): episodes whose index modulo n is i.
     #[arg(long, default_value = "0/1")]
     pub shard: String,
+    /// Only these episode ids (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub only: Vec<String>,
     /// At most this many episodes (after sharding).
     #[arg(long)]
     pub limit: Option<usize>,
@@ -110,6 +113,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     config.keep_images = false;
     let dataset = read_dataset(&args.episodes).with_context(|| format!("cannot read {}", args.episodes.display()))?;
     let mut records: Vec<_> = dataset.episodes.iter().enumerate().filter(|(i, _)| i % shards == shard).map(|(_, e)| e).collect();
+    if !args.only.is_empty() {
+        records.retain(|r| args.only.contains(&r.episode_id));
+    }
     if let Some(n) = args.limit {
         records.truncate(n);
     }

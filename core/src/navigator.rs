@@ -630,7 +630,13 @@ impl Navigator {
         let agent = Self::agent_xz(obs);
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(false) };
         let explored = emap.explored();
-        let frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
+        let mut frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
+        if frontiers.pieces.is_empty() {
+            // Nothing within L3MVN's distance range: look for frontiers at any distance before
+            // concluding that nothing is left to explore.
+            let far = FrontierConfig { distance_range_m: (self.config.frontiers.distance_range_m.0, 2.0 * self.config.map_size_m), ..self.config.frontiers };
+            frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &far))?;
+        }
         let t_cluster = std::time::Instant::now();
         let representatives: Vec<(usize, usize)> = if self.config.clustering {
             cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.iter().map(|c| c.representative).collect()

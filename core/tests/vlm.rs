@@ -936,3 +936,64 @@ mod http_detector {
         }
     }
 }
+
+// ---------------------------------------------------------------- the VLM inside the episode loop
+
+/// The navigator with a VLM planner in a simulated house: the first planning step sends the
+/// filled planner prompt (target, offered ids) and the composite image X as a PNG data URL; the
+/// answer's choice becomes the frontier goal; the key appears in no event.
+#[test]
+fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() {
+    use gsnav_core::detect::{ErrorModel, SemanticDetector};
+    use gsnav_core::navigator::{Goal, NavEvent, NavObservation, Navigator, NavigatorConfig};
+    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+    use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+    use std::collections::HashMap;
+
+    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
+    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
+    let ecfg = EpisodeConfig { categories: vec!["bed".into()], ..EpisodeConfig::default() };
+    let goals = SceneGoals::compute(&env, &ecfg);
+    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    // Answers choosing frontier 1 (ids start at 1, so it is offered whenever any frontier is).
+    let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(1))).collect());
+    let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
+    let mut nav = Navigator::new(config, "bed", Box::new(planner(config_for_loop(&mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
+    let mut obs = env.reset_to(episode.start_state()).unwrap();
+    for _ in 0..14 {
+        let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+        let a = nav.step(&nav_obs).unwrap();
+        if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
+            break;
+        }
+        obs = env.step(if a == gsnav_core::local_planner::Action::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
+    }
+    let rec = mock.finish();
+    assert!(!rec.is_empty(), "the VLM was asked");
+    let body = rec[0].json();
+    let content = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).collect::<Vec<_>>();
+    let text: String = content.iter().filter_map(|c| c["text"].as_str()).collect();
+    let images: Vec<&str> = content.iter().filter_map(|c| c["image_url"]["url"].as_str()).collect();
+    assert!(text.contains("bed"), "the prompt names the target");
+    let (ids, answer) = nav.events.iter().find_map(|e| if let NavEvent::Planned { frontiers, answer, .. } = e { Some((frontiers.iter().map(|f| f.0).collect::<Vec<_>>(), answer.clone())) } else { None }).expect("a planning decision");
+    let id_list = ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
+    assert!(text.contains(&id_list), "the prompt lists the offered ids {id_list}");
+    assert_eq!(images.len(), 1, "one composite image X");
+    let png = base64::engine::general_purpose::STANDARD.decode(images[0].strip_prefix("data:image/png;base64,").expect("a PNG data URL")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    // The composite in the events is the image that was sent.
+    let composite = nav.events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
+    assert_eq!(png, gsnav_core::annotate::encode_png(&composite.0));
+    assert!(text.contains(composite.1.trim()));
+    assert_eq!(answer.chosen_frontier, Some(1));
+    assert!(answer.planner.starts_with("vlm:"));
+    assert!(matches!(nav.goal, Some(Goal::Frontier { id: 1, .. })), "{:?}", nav.goal);
+    assert!(!format!("{:?}", nav.events).contains(KEY), "the key never reaches an event");
+}
+
+fn config_for_loop(mock: &Mock) -> VlmConfig {
+    let mut c = config(mock);
+    c.on_invalid_choice = InvalidChoicePolicy::Error;
+    c
+}
