@@ -956,19 +956,28 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let goals = SceneGoals::compute(&env, &ecfg);
     let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-    // Answers choosing frontier 1 (ids start at 1, so it is offered whenever any frontier is).
-    let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(1))).collect());
-    let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
-    let mut nav = Navigator::new(config, "bed", Box::new(planner(config_for_loop(&mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
-    let mut obs = env.reset_to(episode.start_state()).unwrap();
-    for _ in 0..14 {
-        let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
-        let a = nav.step(&nav_obs).unwrap();
-        if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
-            break;
+    // The loop is deterministic: a first run with the nearest planner shows which frontiers
+    // the first planning step offers; the VLM's scripted answer picks the last of them.
+    let start = episode.start_state();
+    let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env| -> Navigator {
+        let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
+        let mut obs = env.reset_to(start).unwrap();
+        for _ in 0..14 {
+            let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+            let a = nav.step(&nav_obs).unwrap();
+            if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
+                break;
+            }
+            obs = env.step(if a == gsnav_core::local_planner::Action::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
         }
-        obs = env.step(if a == gsnav_core::local_planner::Action::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
-    }
+        nav
+    };
+    let probe = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env);
+    let offered: Vec<usize> = probe.events.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None }).expect("a planning step within 14 steps");
+    let pick = *offered.last().unwrap();
+    let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
+    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env);
     let rec = mock.finish();
     assert!(!rec.is_empty(), "the VLM was asked");
     let body = rec[0].json();
@@ -986,9 +995,10 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let composite = nav.events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
     assert_eq!(png, gsnav_core::annotate::encode_png(&composite.0));
     assert!(text.contains(composite.1.trim()));
-    assert_eq!(answer.chosen_frontier, Some(1));
-    assert!(answer.planner.starts_with("vlm:"));
-    assert!(matches!(nav.goal, Some(Goal::Frontier { id: 1, .. })), "{:?}", nav.goal);
+    assert_eq!(ids, offered, "the same frontiers as the probe run");
+    assert_eq!(answer.chosen_frontier, Some(pick));
+    assert!(answer.planner.starts_with("vlm:"), "{}", answer.planner);
+    assert!(matches!(nav.goal, Some(Goal::Frontier { id, .. }) if id == pick), "{:?}", nav.goal);
     assert!(!format!("{:?}", nav.events).contains(KEY), "the key never reaches an event");
 }
 
