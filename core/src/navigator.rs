@@ -284,6 +284,7 @@ pub struct Navigator {
     extent: Option<MapExtent>,
     steps: u32,
     need_look_around: bool,
+    /// Frontiers given up on or reached; not offered again until none is left.
     failed_frontiers: Vec<[f64; 2]>,
     /// Targets given up on (unreachable or no progress); detections near them are ignored.
     failed_targets: Vec<[f64; 2]>,
@@ -482,7 +483,11 @@ impl Navigator {
                     if matches!(goal, Goal::Target { .. }) {
                         return Ok(Action::Stop);
                     }
-                    // Frontier reached: look around and plan again.
+                    // Frontier reached: remember it (a frontier the agent stands on is not
+                    // offered again, or the planner can pick it forever), look around, plan.
+                    if let Goal::Frontier { xz_m, .. } = goal {
+                        self.failed_frontiers.push(xz_m);
+                    }
                     self.set_goal(None);
                     self.need_look_around = true;
                 }
