@@ -73,18 +73,10 @@ impl ConfigFile {
         Ok(c)
     }
 
-    /// Every section's own checks, naming the bad value.
+    /// The navigator's checks (every section, naming the bad value) and the preset's.
     pub fn validate(&self) -> Result<()> {
         let n = &self.navigator;
-        n.mapping.validate().context("[navigator.mapping]")?;
-        n.local.validate().context("[navigator.local]")?;
-        n.viewpoint.validate().context("[navigator.viewpoint]")?;
-        n.verify.validate().context("[navigator.verify]")?;
-        n.exploration.validate().context("[navigator.exploration]")?;
-        n.frontiers.validate().context("[navigator.frontiers]")?;
-        n.clusters.validate().context("[navigator.clusters]")?;
-        n.trajectory.validate().context("[navigator.trajectory]")?;
-        n.active.validate().context("[navigator.active]")?;
+        n.validate()?;
         let agent = self.preset.agent();
         anyhow::ensure!(
             (n.local.turn_angle_deg - f64::from(agent.turn_deg)).abs() < 1e-6,
@@ -93,15 +85,6 @@ impl ConfigFile {
             self.preset,
             agent.turn_deg
         );
-        for (name, v) in [("map_size_m", n.map_size_m), ("blind_radius_m", n.blind_radius_m)] {
-            anyhow::ensure!(v.is_finite() && v > 0.0, "[navigator] {name} = {v} must be finite and > 0");
-        }
-        for (name, v) in [("camera_height_m", n.camera_height_m), ("stop_distance_m", n.stop_distance_m), ("stall_stop_distance_m", n.stall_stop_distance_m), ("gaze_sigma_share", n.gaze_sigma_share)] {
-            anyhow::ensure!(v.is_finite() && v > 0.0, "[navigator] {name} = {v} must be finite and > 0");
-        }
-        anyhow::ensure!(n.fpv_width >= 8 && n.fpv_height >= 8, "[navigator] fpv_width x fpv_height = {}x{} is smaller than 8x8", n.fpv_width, n.fpv_height);
-        anyhow::ensure!(n.fpv_hfov_deg.is_finite() && n.fpv_hfov_deg > 1.0 && n.fpv_hfov_deg < 179.0, "[navigator] fpv_hfov_deg = {} must be in (1, 179)", n.fpv_hfov_deg);
-        anyhow::ensure!(n.max_frontiers >= 1, "[navigator] max_frontiers must be at least 1");
         Ok(())
     }
 

@@ -327,6 +327,8 @@ pub struct EventCounts {
     pub verifications: usize,
     pub verifications_confirmed: usize,
     pub planner_failures: usize,
+    pub no_frontiers: usize,
+    pub unreachable: usize,
 }
 
 pub fn count_events(nav: &Navigator) -> EventCounts {
@@ -341,6 +343,8 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
                 c.verifications_confirmed += usize::from(verification.confirmed);
             }
             NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
+            NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
+            NavEvent::Unreachable { .. } => c.unreachable += 1,
             _ => {}
         }
     }

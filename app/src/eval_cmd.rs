@@ -2,11 +2,12 @@
 //! episode and a markdown table of SR, SPL, SoftSPL and DTG per category and overall.
 //! `gsnav eval-merge` joins the JSON lines of shards and prints the same table.
 
-use crate::episode::{NavArgs, count_events, run_episode};
+use crate::episode::{EventCounts, NavArgs, count_events, run_episode};
 use anyhow::{Context, Result};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, SceneGoals};
 use gsnav_sim::house::house_seed_from_scene_id;
+use gsnav_sim::metrics::{EpisodeResult, summarize};
 use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -83,26 +84,29 @@ fn parse_shard(s: &str) -> Result<(usize, usize)> {
     Ok((i, n))
 }
 
-/// The markdown table of a set of rows: SR, SPL, SoftSPL and DTG per category and overall.
+/// The markdown table of a set of rows (`gsnav_sim::metrics`' summary).
 pub fn table(rows: &[EvalRow]) -> String {
-    let mut groups: BTreeMap<String, Vec<&EvalRow>> = BTreeMap::new();
-    for r in rows {
-        groups.entry(r.category.clone()).or_default().push(r);
+    let results: Vec<EpisodeResult> = rows.iter().map(EvalRow::to_result).collect();
+    summarize(&results).markdown_table()
+}
+
+impl EvalRow {
+    /// The row as the simulator's episode result (for its summaries).
+    pub fn to_result(&self) -> EpisodeResult {
+        EpisodeResult {
+            episode_id: self.episode_id.clone(),
+            scene_id: self.scene_id.clone(),
+            object_category: self.category.clone(),
+            called_stop: self.called_stop,
+            steps: self.steps,
+            start_distance_m: self.start_distance_m,
+            path_length_m: self.path_length_m,
+            distance_to_goal_m: self.distance_to_goal,
+            success: self.success,
+            spl: self.spl,
+            soft_spl: self.soft_spl,
+        }
     }
-    let mut out = String::from("| category | episodes | SR (%) | SPL (%) | SoftSPL (%) | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
-    let line = |name: &str, rs: &[&EvalRow]| {
-        let n = rs.len().max(1) as f64;
-        let mean = |f: &dyn Fn(&EvalRow) -> f64| rs.iter().map(|r| f(r)).sum::<f64>() / n;
-        let finite_dtg: Vec<f64> = rs.iter().map(|r| f64::from(r.distance_to_goal)).filter(|d| d.is_finite()).collect();
-        let dtg = finite_dtg.iter().sum::<f64>() / finite_dtg.len().max(1) as f64;
-        format!("| {name} | {} | {:.1} | {:.1} | {:.1} | {:.2} |\n", rs.len(), 100.0 * mean(&|r| f64::from(u8::from(r.success))), 100.0 * mean(&|r| f64::from(r.spl)), 100.0 * mean(&|r| f64::from(r.soft_spl)), dtg)
-    };
-    for (c, rs) in &groups {
-        out.push_str(&line(c, rs));
-    }
-    let all: Vec<&EvalRow> = rows.iter().collect();
-    out.push_str(&line("**all**", &all));
-    out
 }
 
 pub fn run(args: &EvalArgs) -> Result<()> {
@@ -149,57 +153,46 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         records.par_iter().for_each(|rec| {
             let t = std::time::Instant::now();
             let ep = Episode::from_record(rec);
-            let run = || -> Result<EvalRow> {
+            let run = || -> Result<(EpisodeResult, EventCounts)> {
                 let (scene, goals) = &scenes[&rec.scene_id];
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
                 let seed = rec.episode_id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories)?;
                 let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
-                let c = count_events(&r.navigator);
-                Ok(EvalRow {
-                    episode_id: rec.episode_id.clone(),
-                    scene_id: rec.scene_id.clone(),
-                    category: rec.object_category.clone(),
-                    success: r.result.success,
-                    spl: r.result.spl,
-                    soft_spl: r.result.soft_spl,
-                    distance_to_goal: r.result.distance_to_goal_m,
-                    steps: r.result.steps,
-                    planner: planner_label.clone(),
-                    ablation: ablation.clone(),
-                    called_stop: r.result.called_stop,
-                    start_distance_m: r.result.start_distance_m,
-                    path_length_m: r.result.path_length_m,
-                    planning_steps: c.planning_steps,
-                    verifications: c.verifications,
-                    verifications_confirmed: c.verifications_confirmed,
-                    planner_failures: c.planner_failures,
-                    wall_ms: t.elapsed().as_secs_f64() * 1e3,
-                    error: None,
-                })
+                let counts = count_events(&r.navigator);
+                Ok((r.result, counts))
             };
-            let row = run().unwrap_or_else(|e| EvalRow {
-                episode_id: rec.episode_id.clone(),
-                scene_id: rec.scene_id.clone(),
-                category: rec.object_category.clone(),
-                success: false,
-                spl: 0.0,
-                soft_spl: 0.0,
-                distance_to_goal: f32::INFINITY,
-                steps: 0,
+            let (result, counts, error) = match run() {
+                Ok((r, c)) => (r, c, None),
+                // An episode that could not run to the end is a failure that never left the
+                // start (DTG = its start distance).
+                Err(e) => {
+                    let d = rec.info.geodesic_distance;
+                    (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), Some(format!("{e:#}")))
+                }
+            };
+            let row = EvalRow {
+                episode_id: result.episode_id,
+                scene_id: result.scene_id,
+                category: result.object_category,
+                success: result.success,
+                spl: result.spl,
+                soft_spl: result.soft_spl,
+                distance_to_goal: result.distance_to_goal_m,
+                steps: result.steps,
                 planner: planner_label.clone(),
                 ablation: ablation.clone(),
-                called_stop: false,
-                start_distance_m: rec.info.geodesic_distance,
-                path_length_m: 0.0,
-                planning_steps: 0,
-                verifications: 0,
-                verifications_confirmed: 0,
-                planner_failures: 0,
+                called_stop: result.called_stop,
+                start_distance_m: result.start_distance_m,
+                path_length_m: result.path_length_m,
+                planning_steps: counts.planning_steps,
+                verifications: counts.verifications,
+                verifications_confirmed: counts.verifications_confirmed,
+                planner_failures: counts.planner_failures,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
-                error: Some(format!("{e:#}")),
-            });
+                error,
+            };
             if let Ok(mut f) = out.lock() {
                 // A line per finished episode, flushed at once: nothing is lost if the run stops.
                 if let Ok(line) = serde_json::to_string(&row) {

@@ -75,6 +75,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     bar.finish_and_clear();
     let (nav, obs, result) = (&run.navigator, &run.final_observation, &run.result);
     let p = obs.agent.position;
+    let c = count_events(nav);
     println!(
         "{}: success {}, SPL {:.3}, SoftSPL {:.3}, distance to goal {:.2} m, {} steps, path {:.1} m, {} planning decisions, {} Gaussians, {:.1} s",
         if result.success { "SUCCESS" } else { "FAILURE" },
@@ -84,18 +85,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         result.distance_to_goal_m,
         result.steps,
         result.path_length_m,
-        count_events(nav).planning_steps,
+        c.planning_steps,
         nav.map.gaussians.len(),
         run.timing.total_ms / 1e3
     );
-    let count = |f: fn(&NavEvent) -> bool| nav.events.iter().filter(|e| f(e)).count();
     println!(
         "events: {} active-perception turns, {} planning decisions, {} times no frontier, {} times none reachable, {} detections",
-        count(|e| matches!(e, NavEvent::ActivePerception { .. })),
-        count(|e| matches!(e, NavEvent::Planned { .. })),
-        count(|e| matches!(e, NavEvent::NoFrontiers { .. })),
-        count(|e| matches!(e, NavEvent::Unreachable { .. })),
-        count(|e| matches!(e, NavEvent::Detected { .. }))
+        c.active_perception, c.planning_steps, c.no_frontiers, c.unreachable, c.detections
     );
     for e in &nav.events {
         if let NavEvent::Verified { step, detection, verification, .. } = e {
@@ -103,7 +99,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
             println!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" });
         }
     }
-    let c = count_events(nav);
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
     println!("{}", serde_json::to_string(result)?);
     if let Some(path) = &args.record_answers {

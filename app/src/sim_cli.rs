@@ -407,12 +407,7 @@ fn oracle(a: &OracleArgs) -> Result<()> {
         let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
         write_jsonl(std::io::BufWriter::new(f), &results)?;
     }
-    let s = summarize(&results);
-    let mut out = String::from("| category | episodes | success | SPL | SoftSPL | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
-    for (c, m) in s.per_category.iter().chain(std::iter::once((&"all".to_owned(), &s.overall))) {
-        out.push_str(&format!("| {c} | {} | {:.3} | {:.3} | {:.3} | {:.3} |\n", m.episodes, m.success, m.spl, m.soft_spl, m.distance_to_goal_m));
-    }
-    print!("{out}");
+    print!("{}", summarize(&results).markdown_table());
     Ok(())
 }
 

@@ -242,14 +242,15 @@ impl Detector for HttpDetector {
     }
 }
 
-/// The ObjectNav name of a detector class (COCO and common synonyms): couch -> sofa,
-/// tv / television / monitor -> tv_monitor, potted plant -> plant; others lower-case with `_`.
+/// The ObjectNav name of a category or detector class (COCO names and common synonyms):
+/// couch -> sofa, tv / television / monitor -> tv_monitor, potted plant -> plant; others
+/// lower-case with `_` for spaces and dashes. Planners and detectors compare names through it.
 #[must_use]
 pub fn objectnav_category(name: &str) -> String {
-    match name.trim().to_ascii_lowercase().as_str() {
-        "couch" | "sofa" => "sofa".into(),
-        "tv" | "tvmonitor" | "tv_monitor" | "television" | "monitor" => "tv_monitor".into(),
-        "potted plant" | "pottedplant" | "potted_plant" | "plant" => "plant".into(),
-        other => other.replace(' ', "_"),
+    match name.trim().to_ascii_lowercase().replace([' ', '-'], "_").as_str() {
+        "couch" => "sofa".into(),
+        "tv" | "tvmonitor" | "television" | "monitor" => "tv_monitor".into(),
+        "potted_plant" | "pottedplant" => "plant".into(),
+        other => other.to_string(),
     }
 }

@@ -108,6 +108,8 @@ pub enum NavError {
     Verify(#[from] crate::verify::VerifyError),
     #[error(transparent)]
     Prompt(#[from] crate::policy::prompts::PromptError),
+    #[error("navigator config field {field} is invalid: {why}")]
+    Config { field: &'static str, why: String },
     #[error("planner failed: {0}")]
     Planner(String),
 }
@@ -213,6 +215,42 @@ impl Default for NavigatorConfig {
     }
 }
 
+impl NavigatorConfig {
+    /// Checks every section and the navigator's own values, naming the bad one.
+    pub fn validate(&self) -> Result<(), NavError> {
+        self.mapping.validate()?;
+        self.exploration.validate()?;
+        self.frontiers.validate()?;
+        self.clusters.validate()?;
+        self.trajectory.validate()?;
+        self.local.validate()?;
+        self.active.validate()?;
+        self.viewpoint.validate()?;
+        self.verify.validate()?;
+        let bad = |field: &'static str, why: String| Err(NavError::Config { field, why });
+        for (field, v) in [("map_size_m", self.map_size_m), ("blind_radius_m", self.blind_radius_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, format!("{v} must be finite and > 0"));
+            }
+        }
+        for (field, v) in [("camera_height_m", self.camera_height_m), ("stop_distance_m", self.stop_distance_m), ("stall_stop_distance_m", self.stall_stop_distance_m), ("gaze_sigma_share", self.gaze_sigma_share)] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, format!("{v} must be finite and > 0"));
+            }
+        }
+        if self.fpv_width < 8 || self.fpv_height < 8 {
+            return bad("fpv_width", format!("{}x{} is smaller than 8x8", self.fpv_width, self.fpv_height));
+        }
+        if !(self.fpv_hfov_deg.is_finite() && self.fpv_hfov_deg > 1.0 && self.fpv_hfov_deg < 179.0) {
+            return bad("fpv_hfov_deg", format!("{} must be in (1, 179)", self.fpv_hfov_deg));
+        }
+        if self.max_frontiers == 0 {
+            return bad("max_frontiers", "must be at least 1".into());
+        }
+        Ok(())
+    }
+}
+
 /// What the navigator is heading for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Goal {
@@ -311,8 +349,7 @@ impl Navigator {
     pub fn new(config: NavigatorConfig, target: &str, planner: Box<dyn Planner>, detector: Box<dyn Detector>, instance_categories: HashMap<u32, String>) -> Result<Self, NavError> {
         let map = GaussianMap::new(config.mapping)?;
         let local = LocalPlanner::new(config.local)?;
-        config.viewpoint.validate()?;
-        config.verify.validate()?;
+        config.validate()?;
         let planner_prompt = if planner.wants_images() {
             let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
             Some(PromptTemplate::load_named(&dir, PLANNER_V1, PromptKind::Planner)?)
@@ -406,7 +443,7 @@ impl Navigator {
             world_from_camera: obs.world_from_camera,
         })?;
         self.timings.mapping_ms += t_map.elapsed().as_secs_f64() * 1e3;
-        timed!(self.timings.detection_ms, self.detect_target(obs))?;
+        self.detect_target(obs)?;
         if let Some(a) = self.pending.pop_front() {
             return Ok(a);
         }
@@ -533,7 +570,7 @@ impl Navigator {
     fn detect_target(&mut self, obs: &NavObservation) -> Result<(), NavError> {
         let k = obs.intrinsics;
         let input = DetectorInput { width: k.width, height: k.height, rgb: &obs.rgb, semantic: obs.semantic.as_deref() };
-        let dets = self.detector.detect(&input, std::slice::from_ref(&self.target));
+        let dets = timed!(self.timings.detection_ms, self.detector.detect(&input, std::slice::from_ref(&self.target)));
         let approaching = matches!(self.goal, Some(Goal::Target { .. }));
         let mut candidates: Vec<&Detection> = dets.iter().filter(|d| d.pixels >= self.config.min_target_pixels).collect();
         candidates.sort_by_key(|d| std::cmp::Reverse(d.pixels));
@@ -597,10 +634,7 @@ impl Navigator {
                     continue;
                 }
                 let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
-                let t_verify = std::time::Instant::now();
-                let verification = verify_candidate(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), self.verifier.as_mut(), &self.config.verify)?;
-                self.timings.reverification_ms += t_verify.elapsed().as_secs_f64() * 1e3;
-                self.timings.detection_ms -= t_verify.elapsed().as_secs_f64() * 1e3;
+                let verification = timed!(self.timings.reverification_ms, verify_candidate(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), self.verifier.as_mut(), &self.config.verify))?;
                 let confirmed = verification.confirmed;
                 let verification = if self.config.keep_images {
                     verification

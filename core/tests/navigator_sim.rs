@@ -3,10 +3,12 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::mapping::MappingConfig;
-use gsnav_core::navigator::{NavEvent, NavObservation, Navigator, NavigatorConfig};
+use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig};
 use gsnav_core::policy::baselines::PriorPlanner;
 use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::metrics::EpisodeResult;
@@ -27,15 +29,8 @@ fn navigator_finds_the_chair_in_house_1() {
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let (mut steps, mut stopped) = (0u32, false);
     while steps < 500 {
-        let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
-        let a = match nav.step(&nav_obs).unwrap() {
-            CoreAction::Stop => Action::Stop,
-            CoreAction::Forward => Action::MoveForward,
-            CoreAction::TurnLeft => Action::TurnLeft,
-            CoreAction::TurnRight => Action::TurnRight,
-            CoreAction::LookUp => Action::LookUp,
-            CoreAction::LookDown => Action::LookDown,
-        };
+        let nav_obs = common::nav_observation(&obs);
+        let a = common::sim_action(nav.step(&nav_obs).unwrap());
         obs = env.step(a).unwrap();
         steps += 1;
         if a == Action::Stop {
@@ -79,7 +74,7 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
     let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     let obs = env.reset_to(episode.start_state()).unwrap();
-    let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+    let nav_obs = common::nav_observation(&obs);
     for reverification in [true, false] {
         let config = NavigatorConfig { reverification, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(FloorChair), categories.clone()).unwrap();
@@ -102,7 +97,7 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
     let mut obs = obs;
     for _ in 0..14 {
-        let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+        let nav_obs = common::nav_observation(&obs);
         let a = nav.step(&nav_obs).unwrap();
         obs = env.step(if a == CoreAction::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
         if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })) {

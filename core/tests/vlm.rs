@@ -3,6 +3,8 @@
 //! protocol over real HTTP/1.1 (std::net on 127.0.0.1, one thread per connection, a scripted list
 //! of replies, stops by itself after the script or a deadline), plus the shipped prompt templates.
 
+mod common;
+
 use base64::Engine as _;
 use gsnav_core::policy::parse::parse_verifier_answer;
 use gsnav_core::policy::prompts::{PLANNER_V1, VERIFIER_V1, default_prompt_dir};
@@ -945,7 +947,7 @@ mod http_detector {
 #[test]
 fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() {
     use gsnav_core::detect::{ErrorModel, SemanticDetector};
-    use gsnav_core::navigator::{Goal, NavEvent, NavObservation, Navigator, NavigatorConfig};
+    use gsnav_core::navigator::{Goal, NavEvent, Navigator, NavigatorConfig};
     use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
     use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
     use std::collections::HashMap;
@@ -964,7 +966,7 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
         let mut nav = Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
         let mut obs = env.reset_to(start).unwrap();
         for _ in 0..14 {
-            let nav_obs = NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera };
+            let nav_obs = common::nav_observation(&obs);
             let a = nav.step(&nav_obs).unwrap();
             if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
                 break;

@@ -91,6 +91,19 @@ pub struct Summary {
     pub per_category: BTreeMap<String, Means>,
 }
 
+impl Summary {
+    /// A markdown table: per category and overall, episodes, SR, SPL and SoftSPL in percent,
+    /// DTG in metres.
+    #[must_use]
+    pub fn markdown_table(&self) -> String {
+        let mut out = String::from("| category | episodes | SR (%) | SPL (%) | SoftSPL (%) | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
+        for (c, m) in self.per_category.iter().chain(std::iter::once((&"**all**".to_owned(), &self.overall))) {
+            out.push_str(&format!("| {c} | {} | {:.1} | {:.1} | {:.1} | {:.2} |\n", m.episodes, 100.0 * m.success, 100.0 * m.spl, 100.0 * m.soft_spl, m.distance_to_goal_m));
+        }
+        out
+    }
+}
+
 #[must_use]
 pub fn summarize(results: &[EpisodeResult]) -> Summary {
     let mut cats: Vec<&str> = results.iter().map(|r| r.object_category.as_str()).collect();

@@ -7,6 +7,7 @@
 //! - `random`: a uniformly random frontier (the paper's "Random" row), seeded.
 
 use super::{FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQuery};
+use crate::detect::objectnav_category;
 
 /// How strongly seeing `context` suggests `target` is near (0 none .. 1 strong), for the HM3D
 /// categories. A hand-made table of common-sense co-occurrences in homes (beds in bedrooms with
@@ -14,8 +15,8 @@ use super::{FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQ
 /// together in living rooms; chairs with tables); it is a heuristic, not learnt.
 #[must_use]
 pub fn co_occurrence(target: &str, context: &str) -> f32 {
-    let t = normalise(target);
-    let c = normalise(context);
+    let t = objectnav_category(target);
+    let c = objectnav_category(context);
     if t == c {
         return 1.0;
     }
@@ -32,15 +33,6 @@ pub fn co_occurrence(target: &str, context: &str) -> f32 {
         .find(|(k, _)| *k == t)
         .and_then(|(_, row)| row.iter().find(|(k, _)| *k == c).map(|(_, v)| *v))
         .unwrap_or(0.0)
-}
-
-fn normalise(name: &str) -> String {
-    match name.trim().to_ascii_lowercase().replace([' ', '-'], "_").as_str() {
-        "tv" | "television" | "monitor" | "tvmonitor" => "tv_monitor".into(),
-        "couch" => "sofa".into(),
-        "potted_plant" | "pottedplant" => "plant".into(),
-        other => other.to_string(),
-    }
 }
 
 /// Weights of the prior planner's score.

@@ -83,3 +83,21 @@ pub fn resample_nearest(grid: &Grid<bool>, width: usize, height: usize) -> Grid<
         .collect();
     Grid::from_vec(width, height, grid.cell_size_m(), cells).unwrap()
 }
+
+/// The navigator's view of a simulator observation (what `gsnav run` passes too).
+pub fn nav_observation(obs: &gsnav_sim::Observation) -> gsnav_core::navigator::NavObservation {
+    gsnav_core::navigator::NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
+}
+
+/// The simulator's action for a navigator action.
+pub fn sim_action(a: gsnav_core::local_planner::Action) -> gsnav_sim::Action {
+    use gsnav_core::local_planner::Action as A;
+    match a {
+        A::Stop => gsnav_sim::Action::Stop,
+        A::Forward => gsnav_sim::Action::MoveForward,
+        A::TurnLeft => gsnav_sim::Action::TurnLeft,
+        A::TurnRight => gsnav_sim::Action::TurnRight,
+        A::LookUp => gsnav_sim::Action::LookUp,
+        A::LookDown => gsnav_sim::Action::LookDown,
+    }
+}
