@@ -66,9 +66,22 @@ impl ConfigFile {
         Self::parse(&text).with_context(|| format!("config {}", path_or_preset.display()))
     }
 
-    /// Parses TOML and checks the values.
+    /// Parses TOML and checks the values. The file's values are laid over the preset's
+    /// complete configuration, so a partial section (`[navigator.mapping]` with one key) keeps
+    /// the navigator's defaults for the rest of that section, not the section type's own
+    /// defaults (the navigator runs mapping with 0 backend iterations, `MappingConfig` alone
+    /// with 20).
     pub fn parse(text: &str) -> Result<Self> {
-        let c: Self = toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+        // Unknown keys and wrong types first, from the text (the errors point at the line).
+        let _: Self = toml::from_str(text).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
+        let user: toml::Table = toml::from_str(text)?;
+        let preset = match user.get("preset") {
+            None => Preset::default(),
+            Some(v) => Preset::deserialize(v.clone()).map_err(|e| anyhow::anyhow!("preset: {}", e.to_string().trim_end()))?,
+        };
+        let mut merged: toml::Table = toml::from_str(&Self::preset(preset).to_toml()?)?;
+        merge_tables(&mut merged, user);
+        let c: Self = Self::deserialize(toml::Value::Table(merged)).map_err(|e| anyhow::anyhow!("{}", e.to_string().trim_end()))?;
         c.validate()?;
         Ok(c)
     }
@@ -90,6 +103,18 @@ impl ConfigFile {
 
     pub fn to_toml(&self) -> Result<String> {
         Ok(toml::to_string(self)?)
+    }
+}
+
+/// Lays `over` onto `base`: tables merge key by key, anything else replaces.
+fn merge_tables(base: &mut toml::Table, over: toml::Table) {
+    for (key, value) in over {
+        match (base.get_mut(&key), value) {
+            (Some(toml::Value::Table(b)), toml::Value::Table(o)) => merge_tables(b, o),
+            (_, v) => {
+                base.insert(key, v);
+            }
+        }
     }
 }
 
@@ -142,6 +167,22 @@ mod tests {
         assert_eq!((c.navigator.verify.max_actions, c.navigator.verify.step_m, c.navigator.verify.turn_deg), (5, 0.25, 10.0));
         assert_eq!(c.preset.agent().forward_step_m, 0.2);
         assert_eq!(ConfigFile::parse("preset = \"habitat\"").unwrap().preset.agent().forward_step_m, 0.25);
+    }
+
+    #[test]
+    fn a_partial_section_keeps_the_navigator_defaults() {
+        // The navigator maps with 0 backend iterations; `MappingConfig::default()` has 20. A
+        // file that sets one mapping key must not switch the backend on.
+        let c = ConfigFile::parse("[navigator.mapping]\ndepth_error_factor = 5.0\n").unwrap();
+        let defaults = NavigatorConfig::default();
+        assert_eq!(c.navigator.mapping.depth_error_factor, 5.0);
+        assert_eq!(c.navigator.mapping.iterations, defaults.mapping.iterations);
+        assert_eq!(c.navigator.mapping.stride, defaults.mapping.stride);
+        assert_ne!(defaults.mapping.iterations, gsnav_core::mapping::MappingConfig::default().iterations, "the test needs the two defaults to differ");
+        // Nested tables merge too, and the paper preset's turn angle is kept.
+        let c = ConfigFile::parse("preset = \"paper\"\n[navigator.mapping.loss]\nphotometric = 0.5\n").unwrap();
+        assert_eq!((c.navigator.mapping.loss.photometric, c.navigator.mapping.loss.depth_per_m2), (0.5, defaults.mapping.loss.depth_per_m2));
+        assert_eq!(c.navigator.mapping.iterations, defaults.mapping.iterations);
     }
 
     #[test]

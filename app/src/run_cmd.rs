@@ -143,7 +143,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
 }
 
 /// Per planning step: the composite image X and, per frontier, its FPV before and after the
-/// viewpoint optimisation side by side (`step_NNN_X.png`, `step_NNN_frontier_K.png`).
+/// viewpoint optimisation side by side (`step_NNN_X.png`, `step_NNN_frontier_K.png`); per
+/// re-verification cycle, each rendered view (colour beside the map's instance labels, the
+/// candidate's projection marked: `step_NNN_verify_CATEGORY_{confirmed,left}_K.png`).
 fn write_frames(nav: &gsnav_core::navigator::Navigator, dir: &std::path::Path, (fw, fh): (u32, u32)) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
     let mut written = 0;
@@ -175,9 +177,74 @@ fn write_frames(nav: &gsnav_core::navigator::Navigator, dir: &std::path::Path, (
                     written += 1;
                 }
             }
+            NavEvent::Verified { step, detection, verification, .. } => {
+                for (k, vs) in verification.steps.iter().enumerate() {
+                    let name = format!("step_{step:03}_verify_{}_{}_{k}.png", detection.category, verification_tag(verification.confirmed));
+                    if write_verify_view(&dir.join(name), &vs.view)? {
+                        written += 1;
+                    }
+                }
+            }
             _ => {}
         }
     }
-    println!("{written} planning images -> {}", dir.display());
+    println!("{written} planning and re-verification images -> {}", dir.display());
     Ok(())
+}
+
+fn verification_tag(confirmed: bool) -> &'static str {
+    if confirmed { "confirmed" } else { "left" }
+}
+
+/// One re-verification view: the rendered colour and, beside it, the map's instance labels
+/// (one hashed colour per instance, unobserved pixels black), the candidate marked with a red
+/// cross on both. False when the view kept no image (`keep_images` off).
+fn write_verify_view(path: &std::path::Path, view: &gsnav_core::verify::VerifyView) -> Result<bool> {
+    let (w, h) = (view.width as usize, view.height as usize);
+    if view.colour.len() != w * h || view.opacity.len() != w * h {
+        return Ok(false);
+    }
+    let gap = 4usize;
+    let out_w = 2 * w + gap;
+    let mut rgb = vec![255u8; out_w * h * 3];
+    for y in 0..h {
+        for x in 0..w {
+            let p = y * w + x;
+            let c = gsnav_renderer::image::colour_to_rgb8(view.colour[p]);
+            let o = (y * out_w + x) * 3;
+            rgb[o..o + 3].copy_from_slice(&c);
+            let l = view.semantic.as_ref().map_or(0, |s| s[p]);
+            let lc = if view.opacity[p] < 0.5 { [0, 0, 0] } else { label_colour(l) };
+            let o = (y * out_w + w + gap + x) * 3;
+            rgb[o..o + 3].copy_from_slice(&lc);
+        }
+    }
+    if let Some((u, v)) = view.candidate_px {
+        for d in -4i64..=4 {
+            for (dx, dy) in [(d, 0), (0, d)] {
+                let (x, y) = (u as i64 + dx, v as i64 + dy);
+                if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
+                    for off in [0, w + gap] {
+                        let o = (y as usize * out_w + off + x as usize) * 3;
+                        rgb[o..o + 3].copy_from_slice(&[255, 0, 0]);
+                    }
+                }
+            }
+        }
+    }
+    write_rgb_png(path, out_w as u32, h as u32, &rgb)?;
+    Ok(true)
+}
+
+/// A stable, well-spread colour per instance id (0, no label: gray).
+fn label_colour(id: u32) -> [u8; 3] {
+    if id == 0 {
+        return [128, 128, 128];
+    }
+    let mut x = id.wrapping_mul(0x9E37_79B9);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x85EB_CA6B);
+    x ^= x >> 13;
+    let [a, b, c, _] = x.to_le_bytes();
+    [64 + a / 2, 64 + b / 2, 64 + c / 2]
 }
