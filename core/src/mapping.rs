@@ -8,6 +8,12 @@
 //!   `depth_error_factor` (50) times the median depth error, gets a new isotropic Gaussian:
 //!   centre = the back-projected pixel, scale = depth / focal length * stride (the footprint of
 //!   the sampled pixel), opacity 0.5, colour from the image, label from the semantic image.
+//! - Relabelling (gsnav, frames with semantic labels): a sampled pixel whose label differs from
+//!   the map's dominant label there, measured more than `relabel_depth_margin_m` in front of
+//!   the rendered depth, also gets a Gaussian. Without the backend (the navigator's default)
+//!   the map's median depth error is 0.1-0.4 m, so 50 times it never fires, and an object seen
+//!   after the wall behind it (a TV 0.2 m in front of a wall, already covered by the wall's
+//!   large far-range splats) would never enter the map.
 //! - Backend: `iterations` Adam steps on L_g = l1 (l ||I~ - I||^2 + (1 - l)(1 - SSIM)) +
 //!   l2 ||D~ - D||^2 ({l, l1, l2} = {0.2, 1.0, 0.7}), cycling over the last `window` keyframes,
 //!   with an optional wall-time budget; 0 iterations is allowed.
@@ -51,6 +57,9 @@ pub struct MappingConfig {
     /// ... or where the rendered depth is behind the measurement by more than this times the
     /// median depth error.
     pub depth_error_factor: f32,
+    /// Frames with labels: also add where the label disagrees with the map's and the measured
+    /// depth is this much in front of the rendered one (metres; `inf` switches it off).
+    pub relabel_depth_margin_m: f32,
     /// Opacity of new Gaussians.
     pub new_opacity: f32,
     /// Prune Gaussians whose opacity falls below this.
@@ -71,6 +80,7 @@ impl Default for MappingConfig {
             stride: 4,
             silhouette_threshold: 0.5,
             depth_error_factor: 50.0,
+            relabel_depth_margin_m: 0.05,
             new_opacity: 0.5,
             prune_opacity: 0.005,
             iterations: 20,
@@ -95,6 +105,9 @@ impl MappingConfig {
         }
         if !(self.depth_error_factor > 0.0) {
             return bad("depth_error_factor", format!("must be positive, got {}", self.depth_error_factor));
+        }
+        if !(self.relabel_depth_margin_m >= 0.0) {
+            return bad("relabel_depth_margin_m", format!("must be >= 0 (inf: off), got {}", self.relabel_depth_margin_m));
         }
         if !(self.new_opacity > 0.0 && self.new_opacity < 1.0) {
             return bad("new_opacity", format!("must be in (0, 1), got {}", self.new_opacity));
@@ -204,7 +217,8 @@ impl GaussianMap {
     pub fn insert(&mut self, frame: RgbdFrame) -> Result<InsertReport, MappingError> {
         frame.check()?;
         let start = Instant::now();
-        let before = self.render_at(&frame)?;
+        let relabel = frame.semantic.is_some() && self.gaussians.labels.is_some() && self.config.relabel_depth_margin_m.is_finite();
+        let before = render(&self.gaussians, &Camera::Pinhole(frame.camera()), &RenderOptions { semantic: relabel, ..RenderOptions::default() })?;
         let added = self.densify(&frame, &before);
         self.keyframes.push_back(frame);
         while self.keyframes.len() > self.config.window {
@@ -251,7 +265,11 @@ impl GaussianMap {
                 }
                 let empty = rendered.opacity[p] < self.config.silhouette_threshold;
                 let behind = rendered.depth_expected[p] - d > self.config.depth_error_factor * median_error;
-                if !(empty || behind) {
+                let relabel = match (&rendered.semantic, &frame.semantic) {
+                    (Some(map_label), Some(seen)) => map_label[p] != u32::MAX && map_label[p] != seen[p] && rendered.depth_expected[p] - d > self.config.relabel_depth_margin_m,
+                    _ => false,
+                };
+                if !(empty || behind || relabel) {
                     continue;
                 }
                 let ray = k.unproject(x as f32 + 0.5, y as f32 + 0.5);

@@ -170,6 +170,11 @@ pub struct NavigatorConfig {
     /// `min_target_pixels` is trusted; the paper's ablation).
     pub reverification: bool,
     pub verify: VerifyConfig,
+    /// A candidate the verifier left is verified again only when it is seen with at least this
+    /// many times the pixels it had then (closer, or less occluded), so a target first seen
+    /// through a doorway or before the map held it is not lost for the episode, while a
+    /// detector false positive is not re-checked on every frame.
+    pub reverify_pixel_growth: f32,
     /// The offline planners weigh what an FPV shows by closeness to the gaze point (a Gaussian
     /// of this many FPV widths); with the gaze point switched off, all pixels weigh the same.
     pub gaze_sigma_share: f32,
@@ -208,6 +213,7 @@ impl Default for NavigatorConfig {
             max_frontiers: 12,
             reverification: true,
             verify: VerifyConfig::default(),
+            reverify_pixel_growth: 2.0,
             gaze_sigma_share: 0.25,
             keep_images: true,
             prompt_dir: None,
@@ -247,6 +253,9 @@ impl NavigatorConfig {
         if self.max_frontiers == 0 {
             return bad("max_frontiers", "must be at least 1".into());
         }
+        if !(self.reverify_pixel_growth.is_finite() && self.reverify_pixel_growth >= 1.0) {
+            return bad("reverify_pixel_growth", format!("{} must be finite and >= 1", self.reverify_pixel_growth));
+        }
         Ok(())
     }
 }
@@ -258,6 +267,15 @@ pub enum Goal {
     Frontier { id: usize, xz_m: [f64; 2] },
     /// A detected target (floor point x, z).
     Target { xz_m: [f64; 2] },
+}
+
+/// A candidate the verifier left: its instance (when the detector knows it) or its centre, and
+/// the detection's pixels at the time.
+#[derive(Clone, Copy, Debug)]
+struct Rejection {
+    instance: Option<u32>,
+    centre_xz_m: [f64; 2],
+    pixels: u32,
 }
 
 /// One offered frontier as the planner saw it.
@@ -329,9 +347,8 @@ pub struct Navigator {
     /// Centre of the target object being approached, and its instance when known.
     target_centre_xz_m: Option<[f64; 2]>,
     target_instance: Option<u32>,
-    /// Candidates the verifier left: instances, and centres of detections without one.
-    rejected_instances: Vec<u32>,
-    rejected_centres: Vec<[f64; 2]>,
+    /// Candidates the verifier left, with the pixels they had then.
+    rejected: Vec<Rejection>,
     /// Steps since the distance to the current goal last improved, and the best distance.
     stalled_steps: u32,
     best_goal_distance_m: f64,
@@ -379,8 +396,7 @@ impl Navigator {
             failed_targets: Vec::new(),
             target_centre_xz_m: None,
             target_instance: None,
-            rejected_instances: Vec::new(),
-            rejected_centres: Vec::new(),
+            rejected: Vec::new(),
             stalled_steps: 0,
             best_goal_distance_m: f64::INFINITY,
             idle_turns: 0,
@@ -626,11 +642,14 @@ impl Navigator {
                 continue;
             }
             if self.config.reverification {
-                let rejected = match best.instance_id {
-                    Some(id) => self.rejected_instances.contains(&id),
-                    None => near(&self.rejected_centres, 0.5),
+                let same_candidate = |r: &Rejection| match (best.instance_id, r.instance) {
+                    (Some(a), Some(b)) => a == b,
+                    _ => (r.centre_xz_m[0] - centre[0]).hypot(r.centre_xz_m[1] - centre[1]) < 0.5,
                 };
-                if rejected {
+                let earlier = self.rejected.iter().position(same_candidate);
+                if let Some(i) = earlier
+                    && (best.pixels as f32) < self.config.reverify_pixel_growth * self.rejected[i].pixels as f32
+                {
                     continue;
                 }
                 let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
@@ -643,9 +662,10 @@ impl Navigator {
                 };
                 self.events.push(NavEvent::Verified { step: self.steps, detection: best.clone(), centre_m, verification });
                 if !confirmed {
-                    match best.instance_id {
-                        Some(id) => self.rejected_instances.push(id),
-                        None => self.rejected_centres.push(centre),
+                    let rejection = Rejection { instance: best.instance_id, centre_xz_m: centre, pixels: best.pixels };
+                    match earlier {
+                        Some(i) => self.rejected[i] = rejection,
+                        None => self.rejected.push(rejection),
                     }
                     continue;
                 }

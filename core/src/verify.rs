@@ -213,12 +213,15 @@ pub struct MapVerifier {
     pub max_view_share: f32,
     /// Pixels with rendered opacity below this are holes.
     pub opacity_threshold: f32,
+    /// A candidate further than this share of the view's width from its centre is turned
+    /// toward before moving closer.
+    pub centre_share: f32,
 }
 
 impl MapVerifier {
     #[must_use]
     pub fn new(categories: HashMap<u32, String>) -> Self {
-        Self { categories, window_share: 0.08, min_window_share: 0.1, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: 0.5 }
+        Self { categories, window_share: 0.08, min_window_share: 0.1, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: 0.5, centre_share: 0.25 }
     }
 }
 
@@ -248,6 +251,13 @@ impl Verifier for MapVerifier {
             }
             return Ok(answer(turn, format!("the candidate projects outside the view at ({u:.0}, {vv:.0}); turning toward it")));
         }
+        // Moving forward goes along the view, not toward the candidate: one far off-centre
+        // would leave the view (or slip behind a door frame), so it is turned toward first.
+        let undo = |a: VerifierAction, b: VerifierAction| q.history.last() == Some(&b) && a != b;
+        let off_centre = (u - 0.5 * w as f32) / w as f32;
+        let toward = if off_centre < 0.0 { VerifierAction::TurnLeft } else { VerifierAction::TurnRight };
+        let opposite = if toward == VerifierAction::TurnLeft { VerifierAction::TurnRight } else { VerifierAction::TurnLeft };
+        let centre_first = off_centre.abs() > self.centre_share && !undo(toward, opposite);
         // The dominant label in a window around the candidate's projection.
         let r = (self.window_share * w.max(h) as f32).max(2.0) as i64;
         let mut counts: HashMap<u32, u32> = HashMap::new();
@@ -273,12 +283,22 @@ impl Verifier for MapVerifier {
             && let Some(n) = target_small
             && !last
         {
+            if centre_first {
+                return Ok(answer(toward, format!("a {} covers only {n} of {window} window pixels, off-centre at x = {u:.0}; turning toward it before moving closer", q.target)));
+            }
             return Ok(answer(VerifierAction::Forward, format!("a {} covers only {n} of {window} window pixels; moving closer", q.target)));
         }
         let Some((id, n)) = target_here.or(dominant).filter(|(_, n)| *n >= min_pixels) else {
             let seen = counts.values().sum::<u32>();
             let why = format!("the map shows no object at the candidate ({seen} of {window} window pixels observed)");
-            return Ok(answer(if last || q.history.contains(&VerifierAction::Forward) { VerifierAction::Leave } else { VerifierAction::Forward }, why));
+            let action = if last || q.history.contains(&VerifierAction::Forward) {
+                VerifierAction::Leave
+            } else if centre_first {
+                toward
+            } else {
+                VerifierAction::Forward
+            };
+            return Ok(answer(action, why));
         };
         let category = self.categories.get(&id).map_or("unknown", String::as_str);
         if category != q.target {
@@ -295,8 +315,10 @@ impl Verifier for MapVerifier {
             }
         }
         let share = pixels as f32 / (w * h) as f32;
-        let undo = |a: VerifierAction, b: VerifierAction| q.history.last() == Some(&b) && a != b;
         if !last {
+            if share < self.min_view_share && centre_first {
+                return Ok(answer(toward, format!("a {category} ({:.1} % of the view) is off-centre at x = {u:.0}; turning toward it before moving closer", share * 100.0)));
+            }
             if share < self.min_view_share && !undo(VerifierAction::Forward, VerifierAction::Backward) {
                 return Ok(answer(VerifierAction::Forward, format!("a {category} ({:.1} % of the view) is too small to judge; moving closer", share * 100.0)));
             }

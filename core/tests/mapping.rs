@@ -78,3 +78,43 @@ fn bad_config_and_frames_are_errors() {
     assert!(map.insert(nan).is_err());
     assert_eq!(map.stats().gaussians, 0, "nothing added by rejected frames");
 }
+
+/// Relabelling: a wall mapped first, then a "TV" 0.2 m in front of it. With the depth rule unable
+/// to fire (factor 1e6, as with the navigator's unoptimised map whose median depth error is
+/// 0.1-0.4 m), the TV enters the map only through the label rule; a label change measured
+/// behind the map's surface adds nothing, and so does the rule switched off (`inf`).
+#[test]
+fn label_disagreement_in_front_of_the_map_adds_gaussians() {
+    const WALL: u32 = 2;
+    const TV: u32 = 5;
+    let k = Intrinsics::from_hfov(64, 48, 79f32.to_radians());
+    let n = 64 * 48;
+    let centre = |p: usize| {
+        let (x, y) = (p % 64, p / 64);
+        (24..40).contains(&x) && (16..32).contains(&y)
+    };
+    let frame = |depth_centre: f32, label_centre: u32| RgbdFrame {
+        rgb: (0..n).map(|p| if centre(p) { [0.1, 0.1, 0.1] } else { [0.8, 0.8, 0.8] }).collect(),
+        depth_m: (0..n).map(|p| if centre(p) { depth_centre } else { 3.0 }).collect(),
+        semantic: Some((0..n).map(|p| if centre(p) { label_centre } else { WALL }).collect()),
+        intrinsics: k,
+        world_from_camera: nalgebra::Isometry3::identity(),
+    };
+    let tv_gaussians = |margin: f32, depth_centre: f32| {
+        let config = MappingConfig { iterations: 0, depth_error_factor: 1e6, relabel_depth_margin_m: margin, ..MappingConfig::default() };
+        let mut map = GaussianMap::new(config).unwrap();
+        map.insert(frame(3.0, WALL)).unwrap();
+        let walls = map.gaussians.len();
+        assert!(walls > 0);
+        let report = map.insert(frame(depth_centre, TV)).unwrap();
+        let labels = map.gaussians.labels.as_ref().unwrap();
+        let tv = labels.iter().filter(|l| **l == TV).count();
+        assert_eq!(report.added, tv, "only the TV's pixels are new");
+        tv
+    };
+    // 16 x 16 pixels at stride 4: 16 samples.
+    assert_eq!(tv_gaussians(0.05, 2.8), 16);
+    assert_eq!(tv_gaussians(f32::INFINITY, 2.8), 0, "off: the wall's splats hide the TV");
+    assert_eq!(tv_gaussians(0.05, 3.02), 0, "a label change within the margin is the same surface");
+    assert_eq!(tv_gaussians(0.3, 2.8), 0, "0.2 m in front is inside a 0.3 m margin");
+}

@@ -62,6 +62,53 @@ impl gsnav_core::detect::Detector for FloorChair {
     }
 }
 
+/// FloorChair with a pixel count that grows on each call by the factors given (the object
+/// seen closer, or less occluded).
+struct GrowingFloorChair {
+    factors: Vec<f32>,
+    calls: usize,
+}
+
+impl gsnav_core::detect::Detector for GrowingFloorChair {
+    fn name(&self) -> String {
+        "growing-floor-chair".into()
+    }
+    fn detect(&mut self, input: &gsnav_core::detect::DetectorInput<'_>, targets: &[String]) -> Vec<gsnav_core::detect::Detection> {
+        let f = self.factors.get(self.calls).copied().unwrap_or(1.0);
+        self.calls += 1;
+        let mut d = FloorChair.detect(input, targets);
+        for det in &mut d {
+            det.pixels = (det.pixels as f32 * f) as u32;
+        }
+        d
+    }
+}
+
+/// A left candidate is verified again only once it is seen with `reverify_pixel_growth` (2) times
+/// the pixels it had when it was left: 1.5x is not enough, 2.5x is, and the new rejection
+/// raises the bar to 2 x 2.5x.
+#[test]
+fn a_left_candidate_is_reverified_when_seen_much_larger() {
+    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
+    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
+    let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+    let goals = SceneGoals::compute(&env, &ecfg);
+    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let nav_obs = common::nav_observation(&env.reset_to(episode.start_state()).unwrap());
+    let detector = GrowingFloorChair { factors: vec![1.0, 1.5, 2.5, 3.0, 4.9, 5.1], calls: 0 };
+    let config = NavigatorConfig { keep_images: false, ..NavigatorConfig::default() };
+    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(detector), categories).unwrap();
+    let mut verified_per_step = Vec::new();
+    for _ in 0..6 {
+        nav.step(&nav_obs).unwrap();
+        verified_per_step.push(nav.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count());
+    }
+    // Verified at 1x (left), skipped at 1.5x, verified at 2.5x (left), skipped at 3x and 4.9x
+    // (< 2 x 2.5x), verified at 5.1x.
+    assert_eq!(verified_per_step, vec![1, 1, 2, 2, 2, 3]);
+}
+
 /// Re-verification in the loop: a false detection on the floor is rendered, judged and left
 /// (no target goal), while without re-verification the same detection becomes the goal; the
 /// planning step keeps the optimised viewpoints (41 iterations each: start + 40 Adam steps).

@@ -131,6 +131,34 @@ fn map_verifier_turns_toward_a_cut_off_target_and_approaches_a_tiny_one() {
     }
 }
 
+#[test]
+fn map_verifier_turns_toward_a_far_off_centre_target_before_moving_closer() {
+    // The chair 12 m away and 30 deg left of the view: moving forward along the view would
+    // carry it out of the image, so the verifier turns left first, and the candidate stays in
+    // view through the cycle.
+    let mut map = room();
+    let mut labels = map.labels.take().unwrap();
+    add_box(&mut map, &mut labels, [0.0, 0.0, 4.0], [6.0, 0.0, 6.0], FLOOR);
+    map.labels = Some(labels);
+    let eye = [0.0, 0.88, 10.0];
+    let chair = [0.0, 0.45, -2.0];
+    let yaw = 30f32.to_radians();
+    let look = [eye[0] + 12.0 * yaw.sin(), 0.45, eye[2] - 12.0 * yaw.cos()];
+    let start = camera_at(eye, look);
+    let cfg = VerifyConfig::default();
+    let mut v = MapVerifier::new(categories());
+    let r = verify_candidate(&map, &start, &Point3::from(chair), &detection(), "chair", &Vector3::y(), &mut v, &cfg).unwrap();
+    let trace: Vec<_> = r.steps.iter().map(|s| (s.answer.action, s.view.candidate_px, s.answer.reasoning.clone())).collect();
+    assert_eq!(r.steps[0].answer.action, VerifierAction::TurnLeft, "{trace:?}");
+    for s in &r.steps {
+        let (u, _) = s.view.candidate_px.expect("in front of the camera");
+        assert!(u >= 0.0 && u < cfg.width as f32, "the candidate left the view: {trace:?}");
+    }
+    // Turning brought it toward the centre.
+    let off = |s: &gsnav_core::verify::VerifyStep| (s.view.candidate_px.unwrap().0 - 0.5 * cfg.width as f32).abs();
+    assert!(off(r.steps.last().unwrap()) < off(&r.steps[0]), "{trace:?}");
+}
+
 /// A verifier that never decides.
 struct AlwaysForward(usize);
 
