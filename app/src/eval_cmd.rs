@@ -74,6 +74,12 @@ pub struct EvalRow {
     pub error: Option<String>,
 }
 
+/// The random planner's seed for an episode (FNV-1a of its id), shared with `gsnav run
+/// --episodes` so a rerun makes the same choices.
+pub fn episode_seed(episode_id: &str) -> u64 {
+    episode_id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
+}
+
 pub fn parse_size(s: &str) -> Result<(u32, u32)> {
     s.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).filter(|(w, h)| *w >= 16 && *h >= 16).with_context(|| format!("--size must look like 320x240 (at least 16x16), got '{s}'"))
 }
@@ -157,7 +163,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let (scene, goals) = &scenes[&rec.scene_id];
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
-                let seed = rec.episode_id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(b)).wrapping_mul(0x100_0000_01b3));
+                let seed = episode_seed(&rec.episode_id);
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories)?;
                 let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
                 let counts = count_events(&r.navigator);

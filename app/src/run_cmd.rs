@@ -8,7 +8,9 @@ use crate::io::write_rgb_png;
 use anyhow::{Context, Result};
 use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
 use gsnav_core::navigator::NavEvent;
-use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+use gsnav_sim::dataset::read_dataset;
+use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
+use gsnav_sim::house::house_seed_from_scene_id;
 use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::HashMap;
@@ -44,27 +46,48 @@ pub struct RunArgs {
     /// Write every planner answer as JSON lines (replay them with --planner replay --replay).
     #[arg(long)]
     pub record_answers: Option<PathBuf>,
+    /// Rerun one episode of a `gsnav eval` dataset (with --episode-id): its house, target and
+    /// start replace --house, --target and --seed, and the random planner gets eval's seed, so
+    /// a failure in an evaluation can be looked at with pictures and --frames.
+    #[arg(long, requires = "episode_id")]
+    pub episodes: Option<PathBuf>,
+    #[arg(long, requires = "episodes")]
+    pub episode_id: Option<String>,
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (mut config, agent) = args.nav.navigator_config()?;
-    let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
-    let mut env = Env::new(scene.clone(), agent, sensor)?;
-    let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
+    let (house, target, planner_seed, scene, mut env, goals, episode) = match (&args.episodes, &args.episode_id) {
+        (Some(path), Some(id)) => {
+            let dataset = read_dataset(path).with_context(|| format!("cannot read {}", path.display()))?;
+            let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
+            let house = house_seed_from_scene_id(&rec.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", rec.scene_id))?;
+            let scene = Arc::new(generate_house(house, &HouseConfig::default())?);
+            let env = Env::new(scene.clone(), agent, sensor)?;
+            let goals = SceneGoals::from_dataset(&env, &dataset, &rec.scene_id);
+            (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
+        }
+        _ => {
+            let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
+            let env = Env::new(scene.clone(), agent, sensor)?;
+            let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
+            let goals = SceneGoals::compute(&env, &ecfg);
+            let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
+            (args.house, args.target.clone(), args.seed, scene, env, goals, episode)
+        }
+    };
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     if args.frames.is_some() {
         // Keep every optimiser iteration's FPV, to write the views before and after.
         config.viewpoint.keep_fpvs = true;
     }
     let fpv_size = (config.fpv_width, config.fpv_height);
-    let nav = args.nav.navigator(config, &args.target, args.seed, &categories)?;
+    let nav = args.nav.navigator(config, &target, planner_seed, &categories)?;
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
-        args.house, args.target, episode.geodesic_distance, args.nav.planner, args.nav.verifier, args.nav.ablation_label(), args.nav.detector_errors, w, h
+        house, target, episode.geodesic_distance, args.nav.planner, args.nav.verifier, args.nav.ablation_label(), args.nav.detector_errors, w, h
     );
     let bar = ProgressBar::new(u64::from(args.max_steps));
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));

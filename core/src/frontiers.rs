@@ -57,11 +57,16 @@ pub struct FrontierConfig {
     pub distance_range_m: (f64, f64),
     /// Chebyshev search radius of the refinement into observed free space (cells).
     pub refine_radius_cells: usize,
+    /// The distance march treats cells within this Chebyshev radius of the agent as free: the
+    /// agent stands there, even when the map's splats around a door frame, dilated, cover its
+    /// cell (L3MVN opens the 3 x 3 square around the agent; 3 cells = 0.15 m, inside the
+    /// agent's 0.18 m radius). Without it a blocked agent cell reaches no frontier at all.
+    pub agent_clear_radius_cells: usize,
 }
 
 impl Default for FrontierConfig {
     fn default() -> Self {
-        Self { obstacle_dilation_half_cells: 1, closing_half_cells: 2, border_cells: 2, min_piece_cells: 4, distance_range_m: (0.5, 5.0), refine_radius_cells: 5 }
+        Self { obstacle_dilation_half_cells: 1, closing_half_cells: 2, border_cells: 2, min_piece_cells: 4, distance_range_m: (0.5, 5.0), refine_radius_cells: 5, agent_clear_radius_cells: 3 }
     }
 }
 
@@ -314,7 +319,14 @@ pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversa
     }
     let mut sources = obstacles.filled_like(false);
     sources[agent] = true;
-    let agent_distance_m = distance_from_sources(&dilated.map(|&o| !o), &sources)?;
+    let mut passable = dilated.map(|&o| !o);
+    let r = config.agent_clear_radius_cells;
+    for row in agent.0.saturating_sub(r)..(agent.0 + r + 1).min(h) {
+        for col in agent.1.saturating_sub(r)..(agent.1 + r + 1).min(w) {
+            passable[(row, col)] = true;
+        }
+    }
+    let agent_distance_m = distance_from_sources(&passable, &sources)?;
     let (_, comps) = components8(&candidates);
     let mut taken = obstacles.filled_like(false);
     let mut pieces = Vec::new();

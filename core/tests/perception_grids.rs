@@ -157,6 +157,24 @@ fn two_rooms() -> (Grid<bool>, Grid<bool>, Grid<bool>) {
     (obstacles, explored, free)
 }
 
+/// An agent whose cell the map's splats cover (four obstacle cells around it, dilated over it)
+/// still reaches the frontiers: its footprint is free for the distance march. With the
+/// clearing off, the march starts in an obstacle and no frontier is in range.
+#[test]
+fn an_agent_on_a_mapped_obstacle_still_reaches_the_frontiers() {
+    let (mut obstacles, explored, free) = two_rooms();
+    let agent = (25, 25);
+    for c in [(24, 25), (26, 25), (25, 24), (25, 26)] {
+        obstacles[c] = true;
+    }
+    let f = extract_frontiers(&obstacles, &explored, &free, agent, &FrontierConfig::default()).unwrap();
+    assert_eq!(f.pieces.len(), 2, "both openings in range");
+    assert!((f.pieces[0].distance_m - 0.75).abs() < 0.02, "{}", f.pieces[0].distance_m);
+    let off = FrontierConfig { agent_clear_radius_cells: 0, ..FrontierConfig::default() };
+    let f_off = extract_frontiers(&obstacles, &explored, &free, agent, &off).unwrap();
+    assert!(f_off.pieces.is_empty(), "{:?}", f_off.pieces.iter().map(|p| p.distance_m).collect::<Vec<_>>());
+}
+
 #[test]
 fn frontiers_lie_at_the_openings_and_are_refined_into_free_space() {
     let (obstacles, explored, free) = two_rooms();
