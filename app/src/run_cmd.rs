@@ -59,24 +59,21 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (mut config, agent) = args.nav.navigator_config()?;
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
-    let (house, target, planner_seed, scene, mut env, goals, episode) = match (&args.episodes, &args.episode_id) {
-        (Some(path), Some(id)) => {
-            let dataset = read_dataset(path).with_context(|| format!("cannot read {}", path.display()))?;
-            let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
-            let house = house_seed_from_scene_id(&rec.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", rec.scene_id))?;
-            let scene = Arc::new(generate_house(house, &HouseConfig::default())?);
-            let env = Env::new(scene.clone(), agent, sensor)?;
-            let goals = SceneGoals::from_dataset(&env, &dataset, &rec.scene_id);
-            (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
-        }
-        _ => {
-            let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
-            let env = Env::new(scene.clone(), agent, sensor)?;
-            let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
-            let goals = SceneGoals::compute(&env, &ecfg);
-            let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
-            (args.house, args.target.clone(), args.seed, scene, env, goals, episode)
-        }
+    let (house, target, planner_seed, scene, mut env, goals, episode) = if let (Some(path), Some(id)) = (&args.episodes, &args.episode_id) {
+        let dataset = read_dataset(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
+        let house = house_seed_from_scene_id(&rec.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", rec.scene_id))?;
+        let scene = Arc::new(generate_house(house, &HouseConfig::default())?);
+        let env = Env::new(scene.clone(), agent, sensor)?;
+        let goals = SceneGoals::from_dataset(&env, &dataset, &rec.scene_id);
+        (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
+    } else {
+        let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
+        let env = Env::new(scene.clone(), agent, sensor)?;
+        let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
+        (args.house, args.target.clone(), args.seed, scene, env, goals, episode)
     };
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     if args.frames.is_some() {
