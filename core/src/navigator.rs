@@ -8,8 +8,9 @@
 //! FPV of each frontier rendered from its virtual viewpoint, and the planner's choice. Every
 //! decision is kept as a [`NavEvent`] for the viewer.
 //!
-//! This first version re-verifies nothing (a detection with enough pixels is trusted), and the
-//! events are in memory only (no recording yet).
+//! A new candidate is re-verified by render-only view changes ([`crate::verify`]); one the
+//! verifier left is verified again only once seen with `reverify_pixel_growth` times its pixels
+//! (closer or less occluded). The events are in memory only (no recording yet).
 
 use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
