@@ -199,7 +199,7 @@ pub struct ViewLosses {
     pub alignment: f32,
     pub trajectory: f32,
     pub total: f32,
-    /// E[Pr_v]: the share of the frontier's samples that are visible.
+    /// `E[Pr_v]`: the share of the frontier's samples that are visible.
     pub visible_share: f32,
 }
 
