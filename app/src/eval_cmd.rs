@@ -74,6 +74,17 @@ pub struct EvalRow {
     pub error: Option<String>,
 }
 
+/// A dataset scene: the procedural house its id names (seed and scene) and its goals as the
+/// dataset gives them (shared by `gsnav eval` and `gsnav run --episodes`).
+pub fn dataset_house(dataset: &gsnav_sim::dataset::ObjectNavDataset, scene_id: &str, agent: gsnav_sim::AgentConfig) -> Result<(u64, Arc<gsnav_sim::Scene>, SceneGoals)> {
+    let seed = house_seed_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house (gsnav eval runs procedural houses)"))?;
+    let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+    // The goals need the navigable grid only: a tiny sensor is enough.
+    let env = Env::new(scene.clone(), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
+    let goals = SceneGoals::from_dataset(&env, dataset, scene_id);
+    Ok((seed, scene, goals))
+}
+
 /// The random planner's seed for an episode (FNV-1a of its id), shared with `gsnav run
 /// --episodes` so a rerun makes the same choices.
 pub fn episode_seed(episode_id: &str) -> u64 {
@@ -136,10 +147,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         if scenes.contains_key(&r.scene_id) {
             continue;
         }
-        let seed = house_seed_from_scene_id(&r.scene_id).with_context(|| format!("scene '{}' is not a gsnav house (gsnav eval runs procedural houses)", r.scene_id))?;
-        let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
-        let env = Env::new(scene.clone(), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
-        let goals = SceneGoals::from_dataset(&env, &dataset, &r.scene_id);
+        let (_, scene, goals) = dataset_house(&dataset, &r.scene_id, agent)?;
         scenes.insert(r.scene_id.clone(), (scene, goals));
     }
     let planner_label = match args.nav.planner {

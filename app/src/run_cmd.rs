@@ -10,7 +10,6 @@ use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
 use gsnav_core::navigator::NavEvent;
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
-use gsnav_sim::house::house_seed_from_scene_id;
 use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::HashMap;
@@ -62,10 +61,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let (house, target, planner_seed, scene, mut env, goals, episode) = if let (Some(path), Some(id)) = (&args.episodes, &args.episode_id) {
         let dataset = read_dataset(path).with_context(|| format!("cannot read {}", path.display()))?;
         let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
-        let house = house_seed_from_scene_id(&rec.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", rec.scene_id))?;
-        let scene = Arc::new(generate_house(house, &HouseConfig::default())?);
+        let (house, scene, goals) = crate::eval_cmd::dataset_house(&dataset, &rec.scene_id, agent)?;
         let env = Env::new(scene.clone(), agent, sensor)?;
-        let goals = SceneGoals::from_dataset(&env, &dataset, &rec.scene_id);
         (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
     } else {
         let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
@@ -180,20 +177,9 @@ fn write_frames(nav: &gsnav_core::navigator::Navigator, dir: &std::path::Path, (
                 for v in views {
                     let Some(vp) = &v.viewpoint else { continue };
                     let (Some(first), Some(last)) = (vp.iterations.first().and_then(|i| i.fpv.as_ref()), vp.iterations.last().and_then(|i| i.fpv.as_ref())) else { continue };
-                    let gap = 4usize;
                     let (w, h) = (fw as usize, fh as usize);
-                    let out_w = 2 * w + gap;
-                    let mut rgb = vec![255u8; out_w * h * 3];
-                    for (k, img) in [first, last].into_iter().enumerate() {
-                        for y in 0..h {
-                            for x in 0..w {
-                                let c = gsnav_renderer::image::colour_to_rgb8(img[y * w + x]);
-                                let o = (y * out_w + k * (w + gap) + x) * 3;
-                                rgb[o..o + 3].copy_from_slice(&c);
-                            }
-                        }
-                    }
-                    write_rgb_png(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), out_w as u32, h as u32, &rgb)?;
+                    let panels = [first, last];
+                    write_two_panels(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), w, h, |k, x, y| gsnav_renderer::image::colour_to_rgb8(panels[k][y * w + x]))?;
                     written += 1;
                 }
             }
@@ -224,36 +210,42 @@ fn write_verify_view(path: &std::path::Path, view: &gsnav_core::verify::VerifyVi
     if view.colour.len() != w * h || view.opacity.len() != w * h {
         return Ok(false);
     }
+    // A red cross of 9 pixels at the candidate's projection, on both panels.
+    let on_cross = |x: usize, y: usize| {
+        view.candidate_px.is_some_and(|(u, v)| {
+            let (dx, dy) = (x as i64 - u as i64, y as i64 - v as i64);
+            (dx == 0 && dy.abs() <= 4) || (dy == 0 && dx.abs() <= 4)
+        })
+    };
+    write_two_panels(path, w, h, |panel, x, y| {
+        let p = y * w + x;
+        if on_cross(x, y) {
+            [255, 0, 0]
+        } else if panel == 0 {
+            gsnav_renderer::image::colour_to_rgb8(view.colour[p])
+        } else if view.opacity[p] < 0.5 {
+            [0, 0, 0]
+        } else {
+            label_colour(view.semantic.as_ref().map_or(0, |s| s[p]))
+        }
+    })?;
+    Ok(true)
+}
+
+/// Two `w` x `h` panels side by side with a 4-pixel white gap; `pixel(panel, x, y)`.
+fn write_two_panels(path: &std::path::Path, w: usize, h: usize, pixel: impl Fn(usize, usize, usize) -> [u8; 3]) -> Result<()> {
     let gap = 4usize;
     let out_w = 2 * w + gap;
     let mut rgb = vec![255u8; out_w * h * 3];
-    for y in 0..h {
-        for x in 0..w {
-            let p = y * w + x;
-            let c = gsnav_renderer::image::colour_to_rgb8(view.colour[p]);
-            let o = (y * out_w + x) * 3;
-            rgb[o..o + 3].copy_from_slice(&c);
-            let l = view.semantic.as_ref().map_or(0, |s| s[p]);
-            let lc = if view.opacity[p] < 0.5 { [0, 0, 0] } else { label_colour(l) };
-            let o = (y * out_w + w + gap + x) * 3;
-            rgb[o..o + 3].copy_from_slice(&lc);
-        }
-    }
-    if let Some((u, v)) = view.candidate_px {
-        for d in -4i64..=4 {
-            for (dx, dy) in [(d, 0), (0, d)] {
-                let (x, y) = (u as i64 + dx, v as i64 + dy);
-                if x >= 0 && y >= 0 && (x as usize) < w && (y as usize) < h {
-                    for off in [0, w + gap] {
-                        let o = (y as usize * out_w + off + x as usize) * 3;
-                        rgb[o..o + 3].copy_from_slice(&[255, 0, 0]);
-                    }
-                }
+    for panel in 0..2 {
+        for y in 0..h {
+            for x in 0..w {
+                let o = (y * out_w + panel * (w + gap) + x) * 3;
+                rgb[o..o + 3].copy_from_slice(&pixel(panel, x, y));
             }
         }
     }
-    write_rgb_png(path, out_w as u32, h as u32, &rgb)?;
-    Ok(true)
+    write_rgb_png(path, out_w as u32, h as u32, &rgb)
 }
 
 /// A stable, well-spread colour per instance id (0, no label: gray).

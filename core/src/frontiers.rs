@@ -320,12 +320,7 @@ pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversa
     let mut sources = obstacles.filled_like(false);
     sources[agent] = true;
     let mut passable = dilated.map(|&o| !o);
-    let r = config.agent_clear_radius_cells;
-    for row in agent.0.saturating_sub(r)..(agent.0 + r + 1).min(h) {
-        for col in agent.1.saturating_sub(r)..(agent.1 + r + 1).min(w) {
-            passable[(row, col)] = true;
-        }
-    }
+    passable.fill_square(agent, config.agent_clear_radius_cells, true);
     let agent_distance_m = distance_from_sources(&passable, &sources)?;
     let (_, comps) = components8(&candidates);
     let mut taken = obstacles.filled_like(false);

@@ -152,6 +152,18 @@ impl<T> Grid<T> {
         self.index_of(row, col).map(|i| &mut self.cells[i])
     }
 
+    /// Sets every cell within Chebyshev distance `half` of `centre` (clipped to the grid).
+    pub fn fill_square(&mut self, centre: (usize, usize), half: usize, value: T)
+    where
+        T: Clone,
+    {
+        for row in centre.0.saturating_sub(half)..(centre.0.saturating_add(half + 1)).min(self.height) {
+            for col in centre.1.saturating_sub(half)..(centre.1.saturating_add(half + 1)).min(self.width) {
+                self.cells[row * self.width + col] = value.clone();
+            }
+        }
+    }
+
     /// The same geometry with every cell mapped through `f`.
     #[must_use]
     pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> Grid<U> {

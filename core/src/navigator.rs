@@ -19,7 +19,6 @@ use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exp
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
-use crate::grid::Grid;
 use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
@@ -759,17 +758,8 @@ impl Navigator {
         }
         // The agent's own footprint is free whatever the map says (see
         // `FrontierConfig::agent_clear_radius_cells`), or no trajectory could start.
-        let r = self.config.frontiers.agent_clear_radius_cells;
-        let clear_footprint = |grid: &mut Grid<bool>| {
-            for row in agent_cell.0.saturating_sub(r)..=agent_cell.0 + r {
-                for col in agent_cell.1.saturating_sub(r)..=agent_cell.1 + r {
-                    if let Some(v) = grid.get_mut(row, col) {
-                        *v = true;
-                    }
-                }
-            }
-        };
-        clear_footprint(&mut passable);
+        let footprint = self.config.frontiers.agent_clear_radius_cells;
+        passable.fill_square(agent_cell, footprint, true);
         let clearance = clearance_cells(&emap.obstacles);
         let goals: Vec<_> = reps.iter().map(|(_, c)| *c).collect();
         let mut trajectories = guidance_trajectories(&passable, &clearance, agent_cell, &goals, &self.config.trajectory)?;
@@ -777,7 +767,7 @@ impl Navigator {
             // Nothing reachable over observed floor: allow unobserved cells that are not
             // obstacles (the local planner treats them as passable too).
             let mut open = emap.obstacles.map(|&o| !o);
-            clear_footprint(&mut open);
+            open.fill_square(agent_cell, footprint, true);
             trajectories = guidance_trajectories(&open, &clearance, agent_cell, &goals, &self.config.trajectory)?;
         }
         self.timings.trajectories_ms += t_traj.elapsed().as_secs_f64() * 1e3;

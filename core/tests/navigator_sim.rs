@@ -10,20 +10,13 @@ use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::mapping::MappingConfig;
 use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig};
 use gsnav_core::policy::baselines::PriorPlanner;
-use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::metrics::EpisodeResult;
-use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::Action;
 use std::collections::HashMap;
-use std::sync::Arc;
 
 #[test]
 fn navigator_finds_the_chair_in_house_1() {
-    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
-    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 320, height: 240, ..SensorConfig::default() }).unwrap();
-    let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
     let mut obs = env.reset_to(episode.start_state()).unwrap();
@@ -89,12 +82,7 @@ impl gsnav_core::detect::Detector for GrowingFloorChair {
 /// raises the bar to 2 x 2.5x.
 #[test]
 fn a_left_candidate_is_reverified_when_seen_much_larger() {
-    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
-    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
-    let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
     let nav_obs = common::nav_observation(&env.reset_to(episode.start_state()).unwrap());
     let detector = GrowingFloorChair { factors: vec![1.0, 1.5, 2.5, 3.0, 4.9, 5.1], calls: 0 };
     let config = NavigatorConfig { keep_images: false, ..NavigatorConfig::default() };
@@ -114,12 +102,7 @@ fn a_left_candidate_is_reverified_when_seen_much_larger() {
 /// planning step keeps the optimised viewpoints (41 iterations each: start + 40 Adam steps).
 #[test]
 fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
-    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
-    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
-    let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
     let obs = env.reset_to(episode.start_state()).unwrap();
     let nav_obs = common::nav_observation(&obs);
     for reverification in [true, false] {

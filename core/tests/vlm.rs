@@ -948,16 +948,10 @@ mod http_detector {
 fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() {
     use gsnav_core::detect::{ErrorModel, SemanticDetector};
     use gsnav_core::navigator::{Goal, NavEvent, Navigator, NavigatorConfig};
-    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
-    use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
+    use gsnav_sim::{Action, Env};
     use std::collections::HashMap;
 
-    let scene = Arc::new(generate_house(1, &HouseConfig::default()).unwrap());
-    let mut env = Env::new(scene.clone(), AgentConfig::habitat(), SensorConfig { width: 160, height: 120, ..SensorConfig::default() }).unwrap();
-    let ecfg = EpisodeConfig { categories: vec!["bed".into()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-    let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "bed", 160, 120);
     // The loop is deterministic: a first run with the nearest planner shows which frontiers
     // the first planning step offers; the VLM's scripted answer picks the last of them.
     let start = episode.start_state();

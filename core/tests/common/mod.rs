@@ -101,3 +101,25 @@ pub fn sim_action(a: gsnav_core::local_planner::Action) -> gsnav_sim::Action {
         A::LookDown => gsnav_sim::Action::LookDown,
     }
 }
+
+/// One sampled ObjectNav episode in a procedural house (Habitat agent), with what the navigator
+/// needs beside it.
+pub struct HouseEpisode {
+    pub env: gsnav_sim::Env,
+    pub goals: gsnav_sim::episodes::SceneGoals,
+    pub episode: gsnav_sim::episodes::Episode,
+    /// Instance id -> category, for the semantic detector and the navigator.
+    pub categories: std::collections::HashMap<u32, String>,
+}
+
+/// The first episode (sampler seed 0) toward `category` in house `house`, sensor `width` x `height`.
+pub fn house_episode(house: u64, category: &str, width: u32, height: u32) -> HouseEpisode {
+    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+    let scene = std::sync::Arc::new(gsnav_sim::generate_house(house, &gsnav_sim::HouseConfig::default()).unwrap());
+    let env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width, height, ..gsnav_sim::SensorConfig::default() }).unwrap();
+    let ecfg = EpisodeConfig { categories: vec![category.into()], ..EpisodeConfig::default() };
+    let goals = SceneGoals::compute(&env, &ecfg);
+    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+    let categories = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    HouseEpisode { env, goals, episode, categories }
+}
