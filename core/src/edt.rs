@@ -28,19 +28,23 @@ pub fn squared_distance_transform_cells(foreground: &Grid<bool>) -> Grid<Option<
     let fg = foreground.as_slice();
     // Larger than any real distance along a column or row, small enough that inf^2 sums fit.
     let inf = (w + h) as i64;
-    // Phase 1: per column, distance to the nearest background cell in that column.
+    // Phase 1: per column, distance to the nearest background cell in that column; swept a row
+    // at a time (every column at once) so the loops run along memory and vectorise.
     let mut g = vec![0_i64; w * h];
-    for col in 0..w {
-        g[col] = if fg[col] { inf } else { 0 };
-        for row in 1..h {
-            let i = row * w + col;
-            g[i] = if fg[i] { (1 + g[i - w]).min(inf) } else { 0 };
+    for (o, &f) in g[..w].iter_mut().zip(&fg[..w]) {
+        *o = if f { inf } else { 0 };
+    }
+    for row in 1..h {
+        let (above, rest) = g.split_at_mut(row * w);
+        let above = &above[(row - 1) * w..];
+        for ((o, &f), &a) in rest[..w].iter_mut().zip(&fg[row * w..(row + 1) * w]).zip(above) {
+            *o = if f { (1 + a).min(inf) } else { 0 };
         }
-        for row in (0..h.saturating_sub(1)).rev() {
-            let i = row * w + col;
-            if g[i + w] < g[i] {
-                g[i] = 1 + g[i + w];
-            }
+    }
+    for row in (0..h.saturating_sub(1)).rev() {
+        let (upto, below) = g.split_at_mut((row + 1) * w);
+        for (o, &b) in upto[row * w..].iter_mut().zip(&below[..w]) {
+            *o = (*o).min(1 + b);
         }
     }
     // Phase 2: per row, lower envelope of the parabolas (x - i)^2 + g(i)^2.

@@ -376,44 +376,103 @@ pub struct FrontierClustering {
     pub clusters: Vec<FrontierCluster>,
 }
 
+/// Buffers of [`WindowMaxScratch::window_max`], kept between calls.
+#[derive(Default)]
+struct WindowMaxScratch {
+    prefix: Vec<f64>,
+    suffix: Vec<f64>,
+}
+
+impl WindowMaxScratch {
+    /// `out[i]` = the maximum of `src[i - k ..= i + k]` (clipped to the slice), by van Herk and
+    /// Gil-Werman's block prefix/suffix maxima: three comparisons a value whatever `k` is. The
+    /// slice is padded with `k` cells of -inf on each side, cut into blocks of `2 k + 1`; a
+    /// window then spans the tail of one block and the head of the next.
+    fn window_max(&mut self, src: &[f64], k: usize, out: &mut [f64]) {
+        let (n, m) = (src.len(), 2 * k + 1);
+        let len = n + 2 * k;
+        let at = |p: usize| if p >= k && p - k < n { src[p - k] } else { f64::NEG_INFINITY };
+        self.prefix.clear();
+        self.prefix.resize(len, f64::NEG_INFINITY);
+        self.suffix.clear();
+        self.suffix.resize(len, f64::NEG_INFINITY);
+        // Block by block (no division per cell): prefix maxima forward, suffix maxima backward.
+        for start in (0..len).step_by(m) {
+            let end = (start + m).min(len);
+            let mut run = f64::NEG_INFINITY;
+            for p in start..end {
+                run = run.max(at(p));
+                self.prefix[p] = run;
+            }
+            run = f64::NEG_INFINITY;
+            for p in (start..end).rev() {
+                run = run.max(at(p));
+                self.suffix[p] = run;
+            }
+        }
+        for (i, o) in out.iter_mut().enumerate().take(n) {
+            *o = self.suffix[i].max(self.prefix[i + 2 * k]);
+        }
+    }
+}
+
 /// Local maxima of the EDT as seed markers (see the module docs).
 fn seed_markers(distance: &Grid<f64>, free: &Grid<bool>, config: &ClusterConfig) -> Grid<i32> {
     let (w, h) = (distance.width(), distance.height());
     let d = distance.as_slice();
     let k = config.seed_window_cells;
-    // Separable window maximum.
-    let mut row_max = vec![f64::NEG_INFINITY; w * h];
-    for row in 0..h {
-        for col in 0..w {
-            let (lo, hi) = (col.saturating_sub(k), (col + k).min(w - 1));
-            row_max[row * w + col] = d[row * w + lo..=row * w + hi].iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    // Separable window maximum: along each row, then along each column of the row maxima.
+    let mut window_max = vec![0.0; w * h];
+    let mut scratch = WindowMaxScratch::default();
+    for (src, dst) in d.chunks_exact(w).zip(window_max.chunks_exact_mut(w)) {
+        scratch.window_max(src, k, dst);
+    }
+    let (mut column, mut column_max) = (vec![0.0; h], vec![0.0; h]);
+    for col in 0..w {
+        for (row, v) in column.iter_mut().enumerate() {
+            *v = window_max[row * w + col];
+        }
+        scratch.window_max(&column, k, &mut column_max);
+        for (row, &v) in column_max.iter().enumerate() {
+            window_max[row * w + col] = v;
         }
     }
-    let mut is_seed = free.filled_like(false);
-    for row in 0..h {
-        let (lo, hi) = (row.saturating_sub(k), (row + k).min(h - 1));
-        for col in 0..w {
-            let i = row * w + col;
-            if !free.as_slice()[i] || !(d[i] >= config.seed_min_clearance_cells) {
-                continue;
-            }
-            let m = (lo..=hi).map(|rr| row_max[rr * w + col]).fold(f64::NEG_INFINITY, f64::max);
-            is_seed.as_mut_slice()[i] = d[i] >= m;
-        }
-    }
+    let is_seed = free.with_cells(
+        (0..w * h).map(|i| free.as_slice()[i] && d[i] >= config.seed_min_clearance_cells && d[i] >= window_max[i]).collect(),
+    );
     let (label, _) = components8(&is_seed);
     free.with_cells(label.into_iter().map(|l| l as i32).collect())
 }
 
-/// Clusters frontier `pieces` (from [`extract_frontiers`]) over the `traversable` map.
-pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], config: &ClusterConfig) -> Result<FrontierClustering, FrontierError> {
-    config.validate()?;
+/// EDT, seed markers and watershed regions of `traversable` (the whole grid).
+fn distance_seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig) -> Result<(Grid<f64>, Grid<i32>, Grid<i32>), FrontierError> {
     let distance_cells = distance_transform_cells(traversable);
     // A map without any non-traversable cell has infinite EDT; clamp for the watershed.
     let finite_max = (traversable.width() + traversable.height()) as f64;
     let image = distance_cells.map(|&d| -d.min(finite_max));
     let seeds = seed_markers(&distance_cells, traversable, config);
     let regions = watershed(&image, &seeds, Some(traversable), Connectivity::Four)?;
+    Ok((distance_cells, seeds, regions))
+}
+
+/// Clusters frontier `pieces` (from [`extract_frontiers`]) over the `traversable` map.
+///
+/// The work runs on the window around the traversable cells grown by one cell, which gives
+/// the same grids as the whole map (a test checks it): outside the window every cell is
+/// non-traversable, so its EDT is 0, it holds no seed and the watershed's mask excludes it; a
+/// traversable cell's nearest non-traversable cell outside the window is never nearer than the
+/// window's border ring (clamping a point toward a box that holds the cell shortens both
+/// coordinate differences); and the watershed pushes markers and neighbours in the same
+/// row-major order, so ties break alike.
+pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], config: &ClusterConfig) -> Result<FrontierClustering, FrontierError> {
+    config.validate()?;
+    let (distance_cells, seeds, regions) = match traversable.window_where(|&t| t, 1) {
+        Some(window) => {
+            let (distance, seeds, regions) = distance_seeds_regions(&traversable.crop(&window), config)?;
+            (distance.uncrop(traversable, &window, 0.0), seeds.uncrop(traversable, &window, 0), regions.uncrop(traversable, &window, 0))
+        }
+        None => (traversable.filled_like(0.0), traversable.filled_like(0), traversable.filled_like(0)),
+    };
     let mut groups: std::collections::BTreeMap<i32, Vec<Cell>> = std::collections::BTreeMap::new();
     for (index, piece) in pieces.iter().enumerate() {
         for &p in &piece.points {
@@ -436,4 +495,80 @@ pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], con
         .collect();
     clusters.sort_by_key(|c| (c.label < 0, c.label.abs()));
     Ok(FrontierClustering { distance_cells, seeds, regions, clusters })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Free rectangles (rooms) on a `w` x `h` grid, from a seeded LCG; some touch the grid's
+    /// edge; seed 0's grid is free everywhere.
+    fn rooms(seed: u64, w: usize, h: usize) -> Grid<bool> {
+        let mut state = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        let mut next = |n: usize| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 33) as usize) % n
+        };
+        let mut grid = Grid::new(w, h, 0.05, seed == 0).unwrap();
+        for _ in 0..1 + next(6) {
+            let (rw, rh) = (3 + next(w / 2), 3 + next(h / 2));
+            let (r0, c0) = (next(h - rh.min(h - 1)), next(w - rw.min(w - 1)));
+            for row in r0..(r0 + rh).min(h) {
+                for col in c0..(c0 + rw).min(w) {
+                    grid[(row, col)] = true;
+                }
+            }
+        }
+        grid
+    }
+
+    #[test]
+    fn the_cropped_clustering_equals_the_whole_map_clustering() {
+        let (mut cropped_somewhere, mut with_regions) = (false, 0);
+        for seed in 0..40 {
+            let (w, h) = (37 + (seed as usize * 7) % 50, 29 + (seed as usize * 11) % 60);
+            let traversable = rooms(seed, w, h);
+            let config = ClusterConfig { seed_window_cells: 1 + seed as usize % 6, seed_min_clearance_cells: 1.0 + (seed % 3) as f64 };
+            let (distance, seeds, regions) = distance_seeds_regions(&traversable, &config).unwrap();
+            let clustering = cluster_frontiers(&traversable, &[], &config).unwrap();
+            assert_eq!(clustering.seeds, seeds, "seed {seed}");
+            assert_eq!(clustering.regions, regions, "seed {seed}");
+            let finite = |g: &Grid<f64>| g.map(|d| if d.is_finite() { *d } else { -1.0 });
+            assert_eq!(finite(&clustering.distance_cells), finite(&distance), "seed {seed}");
+            let window = traversable.window_where(|&t| t, 1).unwrap();
+            cropped_somewhere |= window.width < w && window.height < h;
+            with_regions += usize::from(regions.as_slice().iter().any(|&l| l > 0));
+        }
+        assert!(cropped_somewhere);
+        assert!(with_regions >= 30, "only {with_regions} of 40 maps have watershed regions: the cases test little");
+    }
+
+    #[test]
+    fn the_block_window_maximum_equals_the_direct_one() {
+        let mut scratch = WindowMaxScratch::default();
+        let mut state = 7_u64;
+        for n in [1, 2, 5, 13, 40] {
+            let src: Vec<f64> = (0..n)
+                .map(|_| {
+                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                    ((state >> 40) % 17) as f64 - 3.0
+                })
+                .collect();
+            for k in [0, 1, 2, 6, 50] {
+                let mut out = vec![0.0; n];
+                scratch.window_max(&src, k, &mut out);
+                let direct: Vec<f64> = (0..n).map(|i| src[i.saturating_sub(k)..=(i + k).min(n - 1)].iter().copied().fold(f64::NEG_INFINITY, f64::max)).collect();
+                assert_eq!(out, direct, "n {n} k {k}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_map_without_traversable_cells_clusters_every_piece_alone() {
+        let traversable = Grid::new(20, 10, 0.05, false).unwrap();
+        let pieces = [FrontierPiece { cells: vec![(2, 2)], points: vec![(2, 2), (2, 3)], distance_m: 1.0 }, FrontierPiece { cells: vec![(5, 5)], points: vec![(5, 5)], distance_m: 2.0 }];
+        let clustering = cluster_frontiers(&traversable, &pieces, &ClusterConfig::default()).unwrap();
+        assert_eq!(clustering.clusters.iter().map(|c| c.label).collect::<Vec<_>>(), vec![-1, -2]);
+        assert!(clustering.regions.as_slice().iter().all(|&l| l == 0));
+    }
 }

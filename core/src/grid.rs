@@ -25,6 +25,15 @@ pub enum GridError {
     ShapeMismatch { what: &'static str, expected_width: usize, expected_height: usize, width: usize, height: usize },
 }
 
+/// A rectangle of cells: rows `row0 .. row0 + height`, columns `col0 .. col0 + width`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CellWindow {
+    pub row0: usize,
+    pub col0: usize,
+    pub width: usize,
+    pub height: usize,
+}
+
 /// A `width` x `height` grid of `T`, row-major, with a cell size in metres and a world origin.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grid<T> {
@@ -164,6 +173,67 @@ impl<T> Grid<T> {
         }
     }
 
+    /// The smallest window holding every cell for which `keep` is true, grown by `margin` cells
+    /// on each side (clipped to the grid); `None` when no cell is kept.
+    #[must_use]
+    pub fn window_where(&self, mut keep: impl FnMut(&T) -> bool, margin: usize) -> Option<CellWindow> {
+        let (mut row_lo, mut row_hi, mut col_lo, mut col_hi) = (usize::MAX, 0, usize::MAX, 0);
+        for (row, cells) in self.cells.chunks_exact(self.width).enumerate() {
+            let mut kept = cells.iter().enumerate().filter(|(_, c)| keep(c)).map(|(col, _)| col);
+            if let Some(first) = kept.next() {
+                let last = kept.last().unwrap_or(first);
+                row_lo = row_lo.min(row);
+                row_hi = row;
+                col_lo = col_lo.min(first);
+                col_hi = col_hi.max(last);
+            }
+        }
+        (row_lo != usize::MAX).then(|| {
+            let (row0, col0) = (row_lo.saturating_sub(margin), col_lo.saturating_sub(margin));
+            let (row1, col1) = (row_hi.saturating_add(margin).min(self.height - 1), col_hi.saturating_add(margin).min(self.width - 1));
+            CellWindow { row0, col0, width: col1 - col0 + 1, height: row1 - row0 + 1 }
+        })
+    }
+
+    /// The cells inside `window` as a grid of their own, placed where they lie in the world
+    /// (cell `(r, c)` of the result is cell `(window.row0 + r, window.col0 + c)` of `self`).
+    /// Panics when the window does not lie inside the grid (a programming error).
+    #[must_use]
+    pub fn crop(&self, window: &CellWindow) -> Grid<T>
+    where
+        T: Clone,
+    {
+        assert!(window.width > 0 && window.height > 0 && window.col0 + window.width <= self.width && window.row0 + window.height <= self.height, "crop: window {window:?} outside the {} x {} grid", self.width, self.height);
+        let mut cells = Vec::with_capacity(window.width * window.height);
+        for row in window.row0..window.row0 + window.height {
+            cells.extend_from_slice(&self.cells[row * self.width + window.col0..row * self.width + window.col0 + window.width]);
+        }
+        Grid {
+            width: window.width,
+            height: window.height,
+            cell_size_m: self.cell_size_m,
+            origin_m: [self.origin_m[0] + window.col0 as f64 * self.cell_size_m, self.origin_m[1] + window.row0 as f64 * self.cell_size_m],
+            cells,
+        }
+    }
+
+    /// The inverse of [`Grid::crop`]: a grid shaped like `full` holding `self` at `window` and
+    /// `fill` everywhere else. Panics when `self` is not `window`-sized or the window does not lie
+    /// inside `full` (programming errors).
+    #[must_use]
+    pub fn uncrop<U>(&self, full: &Grid<U>, window: &CellWindow, fill: T) -> Grid<T>
+    where
+        T: Clone,
+    {
+        assert!(self.width == window.width && self.height == window.height && window.col0 + window.width <= full.width && window.row0 + window.height <= full.height, "uncrop: {} x {} grid into window {window:?} of a {} x {} grid", self.width, self.height, full.width, full.height);
+        let mut out = Grid { width: full.width, height: full.height, cell_size_m: full.cell_size_m, origin_m: full.origin_m, cells: vec![fill; full.cells.len()] };
+        for (r, cells) in self.cells.chunks_exact(self.width).enumerate() {
+            let start = (window.row0 + r) * full.width + window.col0;
+            out.cells[start..start + window.width].clone_from_slice(cells);
+        }
+        out
+    }
+
     /// The same geometry with every cell mapped through `f`.
     #[must_use]
     pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> Grid<U> {
@@ -268,5 +338,30 @@ mod tests {
         assert_eq!(g.cell_at_m([1.0 + 1.25, -2.0 + 0.75]), Some((1, 2)));
         assert_eq!(g.cell_at_m([0.99, -2.0]), None);
         assert_eq!(g.cell_at_m([2.5, -2.0]), None);
+    }
+
+    #[test]
+    fn a_window_crops_and_uncrops_in_place() {
+        // 6 x 4, kept cells at (1, 2) and (2, 4).
+        let mut g = Grid::new(6, 4, 0.5, 0u8).unwrap().with_origin_m([1.0, -2.0]).unwrap();
+        g[(1, 2)] = 7;
+        g[(2, 4)] = 9;
+        assert_eq!(g.window_where(|&v| v > 0, 0), Some(CellWindow { row0: 1, col0: 2, width: 3, height: 2 }));
+        let window = g.window_where(|&v| v > 0, 1).unwrap();
+        assert_eq!(window, CellWindow { row0: 0, col0: 1, width: 5, height: 4 });
+        assert_eq!(g.window_where(|&v| v > 0, 100), Some(CellWindow { row0: 0, col0: 0, width: 6, height: 4 }));
+        assert_eq!(g.window_where(|&v| v > 100, 1), None);
+        let crop = g.crop(&window);
+        assert_eq!((crop.width(), crop.height()), (5, 4));
+        assert_eq!(crop[(1, 1)], 7);
+        assert_eq!(crop[(2, 3)], 9);
+        // The cropped grid lies where its cells lie in the world.
+        assert_eq!(crop.cell_centre_m(1, 1), g.cell_centre_m(1, 2));
+        let back = crop.map(|&v| v + 1).uncrop(&g, &window, 0);
+        assert_eq!(back[(1, 2)], 8);
+        assert_eq!(back[(2, 4)], 10);
+        assert_eq!(back[(0, 0)], 0);
+        assert_eq!(back[(0, 1)], 1);
+        assert_eq!(back.origin_m(), g.origin_m());
     }
 }

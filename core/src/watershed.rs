@@ -31,24 +31,44 @@ pub enum WatershedError {
     Grid(#[from] GridError),
     #[error("image is not finite at cell ({row}, {col})")]
     NonFiniteImage { row: usize, col: usize },
+    #[error("a {width} x {height} image has more cells than the watershed's 32-bit queue indices hold")]
+    TooLarge { width: usize, height: usize },
 }
 
+/// A queue entry: `(value, age)` order-preserving in the high 96 bits (the value's bits mapped
+/// so unsigned order is float order, then a 32-bit age), the padded cell index in the low 32.
+/// Two entries compare by `key >> 32` only: the index never breaks a tie, as in skimage.
 #[derive(Debug, Clone, Copy)]
 struct Item {
-    value: f64,
-    age: u64,
-    index: usize,
+    key: u128,
+}
+
+impl Item {
+    fn new(value: f64, age: u32, index: u32) -> Self {
+        // +0.0 turns -0.0 into 0.0, which `<` treats as equal; then flip so that unsigned order
+        // of the bits is the float order (finite values only: the caller rejects the rest).
+        let bits = (value + 0.0).to_bits();
+        let ordered = if bits >> 63 == 1 { !bits } else { bits | 1 << 63 };
+        Self { key: u128::from(ordered) << 64 | u128::from(age) << 32 | u128::from(index) }
+    }
+
+    fn value(self) -> f64 {
+        let ordered = (self.key >> 64) as u64;
+        f64::from_bits(if ordered >> 63 == 1 { ordered & !(1 << 63) } else { !ordered })
+    }
+
+    fn index(self) -> usize {
+        (self.key & 0xffff_ffff) as usize
+    }
 }
 
 #[inline]
-fn smaller(a: &Item, b: &Item) -> bool {
-    if a.value != b.value {
-        return a.value < b.value;
-    }
-    a.age < b.age
+fn smaller(a: Item, b: Item) -> bool {
+    a.key >> 32 < b.key >> 32
 }
 
-/// skimage's `heap_general.pxi` heap (same sift order, so equal keys pop identically).
+/// skimage's `heap_general.pxi` heap (same sift order, so equal keys pop identically); sifts
+/// move a hole instead of swapping, which places every item where the swaps would.
 struct Heap {
     items: Vec<Item>,
 }
@@ -59,45 +79,42 @@ impl Heap {
         self.items.push(item);
         while child > 0 {
             let parent = (child - 1) / 2;
-            if smaller(&self.items[child], &self.items[parent]) {
-                self.items.swap(parent, child);
-                child = parent;
-            } else {
+            if !smaller(item, self.items[parent]) {
                 break;
             }
+            self.items[child] = self.items[parent];
+            child = parent;
         }
+        self.items[child] = item;
     }
 
     fn pop(&mut self) -> Option<Item> {
-        let n = self.items.len();
-        if n == 0 {
-            return None;
-        }
-        let top = self.items[0];
-        let last = n - 1;
-        self.items.swap(0, last);
-        self.items.pop();
+        let top = *self.items.first()?;
+        let Some(last) = self.items.pop() else { return Some(top) };
         let len = self.items.len();
-        let mut i = 0;
-        let mut smallest = 0;
-        loop {
-            let (l, r) = (2 * i + 1, 2 * i + 2);
-            if l < len {
-                if smaller(&self.items[l], &self.items[i]) {
-                    smallest = l;
-                }
-                if r < len && smaller(&self.items[r], &self.items[smallest]) {
-                    smallest = r;
-                }
-            } else {
-                break;
-            }
-            if smallest == i {
-                break;
-            }
-            self.items.swap(i, smallest);
-            i = smallest;
+        if len == 0 {
+            return Some(top);
         }
+        // skimage swaps the last item to the root and sifts it down: at each level the smaller
+        // child moves up while it is smaller than the sifted item. skimage takes the right child
+        // only when it is smaller than the left one and than the sifted item, which is the same
+        // as: the child = right if right < left else left (chosen without a branch), moved up
+        // if child < sifted.
+        let mut i = 0;
+        loop {
+            let l = 2 * i + 1;
+            if l >= len {
+                break;
+            }
+            let r = l + 1;
+            let child = l + usize::from(r < len && smaller(self.items[r.min(len - 1)], self.items[l]));
+            if !smaller(self.items[child], last) {
+                break;
+            }
+            self.items[i] = self.items[child];
+            i = child;
+        }
+        self.items[i] = last;
         Some(top)
     }
 }
@@ -117,6 +134,10 @@ pub fn watershed(image: &Grid<f64>, markers: &Grid<i32>, mask: Option<&Grid<bool
     let (w, h) = (image.width(), image.height());
     // Padded by one cell of mask = false, as skimage pads, so neighbours never leave the grid.
     let (pw, ph) = (w + 2, h + 2);
+    // Ages count pushes (at most one per cell), indices address the padded grid: both u32.
+    if u32::try_from(pw.saturating_mul(ph)).is_err() {
+        return Err(WatershedError::TooLarge { width: w, height: h });
+    }
     let mut in_mask = vec![false; pw * ph];
     let mut value = vec![0.0; pw * ph];
     let mut output = vec![0_i32; pw * ph];
@@ -138,20 +159,21 @@ pub fn watershed(image: &Grid<f64>, markers: &Grid<i32>, mask: Option<&Grid<bool
     let mut heap = Heap { items: Vec::with_capacity(w * h) };
     for (p, &label) in output.iter().enumerate() {
         if label != 0 {
-            heap.push(Item { value: value[p], age: 0, index: p });
+            heap.push(Item::new(value[p], 0, p as u32));
         }
     }
-    let mut age = 1_u64;
+    let mut age = 1_u32;
     while let Some(elem) = heap.pop() {
+        let (index, elem_value) = (elem.index(), elem.value());
         for &off in offsets {
             // In bounds: popped cells are inside the padding, whose cells are never in the mask.
-            let n = (elem.index as isize + off) as usize;
+            let n = (index as isize + off) as usize;
             if !in_mask[n] || output[n] != 0 {
                 continue;
             }
             age += 1;
-            output[n] = output[elem.index];
-            heap.push(Item { value: value[n].max(elem.value), age, index: n });
+            output[n] = output[index];
+            heap.push(Item::new(value[n].max(elem_value), age, n as u32));
         }
     }
     let mut labels = Vec::with_capacity(w * h);
@@ -175,6 +197,21 @@ mod tests {
         let Ok(markers) = Grid::from_vec(9, 1, 1.0, m) else { panic!("grid") };
         let Ok(l) = watershed(&image, &markers, None, Connectivity::Four) else { panic!("watershed") };
         assert_eq!(l.as_slice(), &[1, 1, 1, 1, 1, 2, 2, 2, 2]);
+    }
+
+    #[test]
+    fn queue_keys_order_as_value_then_age() {
+        let values = [-1e300, -3.5, -1.0, -f64::MIN_POSITIVE, -0.0, 0.0, 1e-310, 2.0, 7.25, 1e300];
+        for &a in &values {
+            for &b in &values {
+                for (age_a, age_b) in [(0, 0), (1, 2), (5, 3)] {
+                    let (x, y) = (Item::new(a, age_a, 9), Item::new(b, age_b, 4));
+                    assert_eq!(smaller(x, y), a < b || (a == b && age_a < age_b), "{a} age {age_a} vs {b} age {age_b}");
+                }
+            }
+            assert_eq!(Item::new(a, 3, 77).value(), a + 0.0);
+            assert_eq!(Item::new(a, 3, 77).index(), 77);
+        }
     }
 
     #[test]
