@@ -1,7 +1,8 @@
 //! `gsnav bench perception`: the perception stage's timings on a simulated house (mapping per
 //! frame, panorama + DBSCAN, exploration map, frontiers, clustering, guidance trajectories on a
 //! 20 m x 20 m map at 5 cm), FMM on a 480x480 real navigability grid, DBSCAN of a panorama's
-//! low-opacity pixels; scikit-fmm and scikit-learn on the same inputs in the same run when
+//! low-opacity pixels; scipy + scikit-image (clustering), scikit-fmm and scikit-learn on the same
+//! inputs in the same run when
 //! python3 has them.
 
 use crate::bench::median_ms;
@@ -65,7 +66,7 @@ fn python_ms(script: &str) -> Option<f64> {
     String::from_utf8_lossy(&out.stdout).trim().parse().ok()
 }
 
-fn write_npy_bool_as_f64(path: &std::path::Path, g: &Grid<bool>) -> Result<()> {
+fn write_npy_bool_as_f32(path: &std::path::Path, g: &Grid<bool>) -> Result<()> {
     let values: Vec<f32> = g.as_slice().iter().map(|&b| f32::from(u8::from(b))).collect();
     crate::io::write_npy_f32(path, &[g.height(), g.width()], &values)
 }
@@ -142,7 +143,27 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
     let ccfg = ClusterConfig::default();
     let cluster_ms = median_ms(args.repeats, || cluster_frontiers(&emap.traversable, &frontiers.pieces, &ccfg).map(|_| ()).map_err(Into::into))?;
     let clustering = cluster_frontiers(&emap.traversable, &frontiers.pieces, &ccfg)?;
-    rows.push(Row { what: "frontier clustering (EDT + seeds + watershed)".into(), input: format!("400x400, {} clusters", clustering.clusters.len()), ms: cluster_ms, reference: None, reference_ms: None, paper_ms: Some(6.3) });
+    // The same three steps in scipy + scikit-image on the same map (the way a Python
+    // implementation computes them: EDT, window-maximum seeds labelled 8-connected, watershed;
+    // on this map its labels equal gsnav's cell for cell, checked when this row was added).
+    let tmp = std::env::temp_dir().join(format!("gsnav-bench-perception-{}", std::process::id()));
+    std::fs::create_dir_all(&tmp)?;
+    write_npy_bool_as_f32(&tmp.join("traversable.npy"), &emap.traversable)?;
+    let sk_cluster_ms = python_ms(&format!(
+        "import numpy as np, time\nfrom scipy import ndimage as ndi\nfrom skimage.segmentation import watershed\nfree = np.load('{}') > 0.5\ndef run():\n    d = ndi.distance_transform_edt(free)\n    m = ndi.maximum_filter(d, size={}, mode='constant', cval=-np.inf)\n    seeds, _ = ndi.label(free & (d >= {}) & (d >= m), structure=np.ones((3, 3)))\n    return watershed(-d, seeds, mask=free)\nrun()\nt = []\nfor _ in range({}):\n    s = time.perf_counter(); run(); t.append(time.perf_counter() - s)\nprint(sorted(t)[len(t)//2] * 1e3)",
+        tmp.join("traversable.npy").display(),
+        2 * ccfg.seed_window_cells + 1,
+        ccfg.seed_min_clearance_cells,
+        args.repeats.max(3)
+    ));
+    rows.push(Row {
+        what: "frontier clustering (EDT + seeds + watershed)".into(),
+        input: format!("400x400, {} clusters", clustering.clusters.len()),
+        ms: cluster_ms,
+        reference: Some("scipy + scikit-image".into()),
+        reference_ms: sk_cluster_ms,
+        paper_ms: Some(6.3),
+    });
     let clearance = clearance_cells(&emap.obstacles);
     let mut passable = emap.traversable.clone();
     passable[agent_cell] = true;
@@ -176,9 +197,7 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
     let mut sources = nav.map(|_| false);
     sources[src] = true;
     let fmm_ms = median_ms(args.repeats, || distance_from_sources(&nav, &sources).map(|_| ()).map_err(Into::into))?;
-    let tmp = std::env::temp_dir().join(format!("gsnav-bench-perception-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp)?;
-    write_npy_bool_as_f64(&tmp.join("nav.npy"), &nav)?;
+    write_npy_bool_as_f32(&tmp.join("nav.npy"), &nav)?;
     let skfmm_ms = python_ms(&format!(
         "import numpy as np, skfmm, time\nnav = np.load('{}') > 0.5\nphi = np.ones(nav.shape); phi[{}, {}] = -1\nm = np.ma.MaskedArray(phi, ~nav)\nt = []\nfor _ in range({}):\n    s = time.perf_counter(); skfmm.distance(m, dx=0.05); t.append(time.perf_counter() - s)\nprint(sorted(t)[len(t)//2] * 1e3)",
         tmp.join("nav.npy").display(),
