@@ -2,8 +2,7 @@
 //! frame, panorama + DBSCAN, exploration map, frontiers, clustering, guidance trajectories on a
 //! 20 m x 20 m map at 5 cm), FMM on a 480x480 real navigability grid, DBSCAN of a panorama's
 //! low-opacity pixels; scipy + scikit-image (clustering), scikit-fmm and scikit-learn on the same
-//! inputs in the same run when
-//! python3 has them.
+//! inputs in the same run when python3 has them.
 
 use crate::bench::median_ms;
 use anyhow::{Context, Result};
