@@ -37,6 +37,8 @@ pub enum FmmError {
     NonFinitePhi { row: usize, col: usize },
     #[error("phi has no zero level set outside the mask (no source cell)")]
     NoZeroContour,
+    #[error("the march's distance limit must be >= 0 m, got {0}")]
+    BadLimit(f64),
 }
 
 const FAR: u8 = 0;
@@ -50,6 +52,18 @@ const MASK: u8 = 3;
 ///
 /// Equivalent to `skfmm.distance(np.ma.MaskedArray(phi, mask), dx=cell_size_m, order=order)`.
 pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder) -> Result<Grid<f64>, FmmError> {
+    signed_distance_within(phi, mask, order, f64::INFINITY)
+}
+
+/// [`signed_distance`] with the march stopped once it would freeze a cell farther than
+/// `limit_m` from the zero level set (scikit-fmm's `narrow` band): every cell within `limit_m`
+/// holds exactly the value the full march gives it (a frozen value never changes later, and
+/// the march freezes cells in order of distance), every cell beyond holds [`UNREACHED`].
+/// `f64::INFINITY` marches everywhere.
+pub fn signed_distance_within(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder, limit_m: f64) -> Result<Grid<f64>, FmmError> {
+    if limit_m.is_nan() || limit_m < 0.0 {
+        return Err(FmmError::BadLimit(limit_m));
+    }
     if let Some(mask) = mask {
         phi.check_same_shape(mask, "mask")?;
     }
@@ -58,7 +72,7 @@ pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrd
         return Err(FmmError::NonFinitePhi { row, col });
     }
     let mut marcher = Marcher::new(phi, mask, order);
-    marcher.march()?;
+    marcher.march(limit_m)?;
     let (w, pw) = (phi.width(), marcher.stride[0] as usize);
     let mut distance = Vec::with_capacity(phi.len());
     for row in 0..phi.height() {
@@ -77,6 +91,12 @@ pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrd
 /// Equivalent to L3MVN's `set_multi_goal`: `phi = ma.masked_values(traversable * 1, 0);
 /// phi[sources] = 0; skfmm.distance(phi, dx=cell_size_m)`.
 pub fn distance_from_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> Result<Grid<f64>, FmmError> {
+    distance_from_sources_within(traversable, sources, f64::INFINITY)
+}
+
+/// [`distance_from_sources`] up to `limit_m` (see [`signed_distance_within`]): exact within
+/// the limit, [`UNREACHED`] beyond it.
+pub fn distance_from_sources_within(traversable: &Grid<bool>, sources: &Grid<bool>, limit_m: f64) -> Result<Grid<f64>, FmmError> {
     traversable.check_same_shape(sources, "sources")?;
     let phi = sources.map(|&s| if s { 0.0 } else { 1.0 });
     let mask = traversable.map(|&t| !t);
@@ -86,7 +106,7 @@ pub fn distance_from_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> 
             *m = false;
         }
     }
-    signed_distance(&phi, Some(&mask), FmmOrder::Second)
+    signed_distance_within(&phi, Some(&mask), FmmOrder::Second, limit_m)
 }
 
 /// Dilation radii of the L3MVN local planner (REFERENCE section 3), in cells.
@@ -272,11 +292,11 @@ impl Marcher {
         (self.flag[n] != excluded).then_some(n)
     }
 
-    fn march(&mut self) -> Result<(), FmmError> {
+    fn march(&mut self, limit_m: f64) -> Result<(), FmmError> {
         self.initialize_frozen();
         self.heap = Heap::new(self.flag.len());
         self.initialize_narrow();
-        self.solve()
+        self.solve(limit_m)
     }
 
     #[inline(always)]
@@ -350,13 +370,16 @@ impl Marcher {
         }
     }
 
-    fn solve(&mut self) -> Result<(), FmmError> {
+    fn solve(&mut self, limit_m: f64) -> Result<(), FmmError> {
         if !self.flag.contains(&FROZEN) {
             return Err(FmmError::NoZeroContour);
         }
         let mut to_freeze = Vec::new();
         while !self.heap.is_empty() {
             to_freeze.clear();
+            if self.heap.peek() > limit_m {
+                break;
+            }
             let (addr, value) = self.heap.pop();
             self.flag[addr] = FROZEN;
             to_freeze.push(addr);

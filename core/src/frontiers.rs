@@ -15,7 +15,9 @@
 //! 5. remove the dilated obstacle cells; 6. clear a 2-cell border;
 //! 7. group the rest into 8-connected pieces and keep pieces of more than 4 cells whose FMM
 //!    distance from the agent (the smallest over the piece's cells, marched through cells that
-//!    are not dilated obstacles) lies in 0.5 .. 5 m.
+//!    are not dilated obstacles) lies in 0.5 .. 5 m. The march stops at 5 m (scikit-fmm's
+//!    narrow band): it freezes cells in order of distance, so every distance up to 5 m is the
+//!    full march's and the kept pieces are the same.
 //!
 //! Refinement: every kept frontier cell that is not observed free (traversable) moves to the
 //! nearest traversable cell by Chebyshev distance (ties: smallest Euclidean distance, then
@@ -34,7 +36,7 @@
 use thiserror::Error;
 
 use crate::edt::distance_transform_cells;
-use crate::fmm::{FmmError, distance_from_sources};
+use crate::fmm::{FmmError, distance_from_sources_within};
 use crate::grid::{Grid, GridError};
 use crate::watershed::{Connectivity, WatershedError, watershed};
 
@@ -152,7 +154,9 @@ pub struct FrontierPiece {
 pub struct Frontiers {
     /// The outline of the largest closed explored region, obstacles and border removed (step 6).
     pub candidates: Grid<bool>,
-    /// FMM distance from the agent in metres (`f64::INFINITY` where not reached).
+    /// FMM distance from the agent in metres, marched up to the far end of
+    /// `distance_range_m` (no piece farther is kept): `f64::INFINITY` where not reached or
+    /// beyond that distance.
     pub agent_distance_m: Grid<f64>,
     pub pieces: Vec<FrontierPiece>,
     /// Every piece's refined points, row-major order, without repeats.
@@ -321,7 +325,7 @@ pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversa
     sources[agent] = true;
     let mut passable = dilated.map(|&o| !o);
     passable.fill_square(agent, config.agent_clear_radius_cells, true);
-    let agent_distance_m = distance_from_sources(&passable, &sources)?;
+    let agent_distance_m = distance_from_sources_within(&passable, &sources, config.distance_range_m.1)?;
     let (_, comps) = components8(&candidates);
     let mut taken = obstacles.filled_like(false);
     let mut pieces = Vec::new();

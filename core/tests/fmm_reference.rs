@@ -15,7 +15,7 @@
 mod common;
 
 use gsnav_core::Grid;
-use gsnav_core::fmm::{FmmOrder, PlannerFieldConfig, distance_from_sources, planner_distance_cells, signed_distance};
+use gsnav_core::fmm::{FmmOrder, PlannerFieldConfig, UNREACHED, distance_from_sources, distance_from_sources_within, planner_distance_cells, signed_distance};
 
 /// Value the script writes for masked / unreached cells.
 const UNREACHED_IN_FILE: f64 = -1.0;
@@ -96,6 +96,23 @@ fn habitat_grids_match_scikit_fmm_from_a_source_cell() {
         assert!(reached.iter().filter(|&&r| r).count() > 100, "{name}: too few reached cells to be a test");
         let (_, max_rel) = compare(&format!("FMM {name}"), &got, want.as_slice(), &reached, 1e-9);
         assert!(max_rel < 0.01);
+        // The march stopped at a limit (a third and two thirds of the farthest reached
+        // distance) is the full march up to the limit and unreached beyond it.
+        let farthest = got.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
+        for limit_m in [farthest / 3.0, farthest * 2.0 / 3.0] {
+            let near = distance_from_sources_within(&nav, &sources, limit_m).unwrap();
+            let (mut inside, mut beyond) = (0, 0);
+            for (i, (&full, &cut)) in got.as_slice().iter().zip(near.as_slice()).enumerate() {
+                if full <= limit_m {
+                    assert_eq!(cut, full, "{name}, limit {limit_m} m: cell {:?}", nav.row_col(i));
+                    inside += 1;
+                } else {
+                    assert_eq!(cut, UNREACHED, "{name}, limit {limit_m} m: cell {:?} at {full} m", nav.row_col(i));
+                    beyond += usize::from(full.is_finite());
+                }
+            }
+            assert!(inside > 100 && beyond > 100, "{name}, limit {limit_m} m: {inside} cells inside, {beyond} beyond: not a test");
+        }
     }
 }
 
