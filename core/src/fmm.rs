@@ -39,6 +39,8 @@ pub enum FmmError {
     NoZeroContour,
     #[error("the march's distance limit must be >= 0 m, got {0}")]
     BadLimit(f64),
+    #[error("the march's stop cell ({row}, {col}) lies outside the {width} x {height} grid")]
+    StopCellOutside { row: usize, col: usize, width: usize, height: usize },
 }
 
 const FAR: u8 = 0;
@@ -61,8 +63,19 @@ pub fn signed_distance(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrd
 /// the march freezes cells in order of distance), every cell beyond holds [`UNREACHED`].
 /// `f64::INFINITY` marches everywhere.
 pub fn signed_distance_within(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder, limit_m: f64) -> Result<Grid<f64>, FmmError> {
+    march_until(phi, mask, order, limit_m, None)
+}
+
+/// The march shared by the public entry points: stopped at `limit_m`, or right after the batch
+/// of equal values that freezes `stop_cell` (`(row, col)`).
+fn march_until(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder, limit_m: f64, stop_cell: Option<(usize, usize)>) -> Result<Grid<f64>, FmmError> {
     if limit_m.is_nan() || limit_m < 0.0 {
         return Err(FmmError::BadLimit(limit_m));
+    }
+    if let Some((row, col)) = stop_cell
+        && (row >= phi.height() || col >= phi.width())
+    {
+        return Err(FmmError::StopCellOutside { row, col, width: phi.width(), height: phi.height() });
     }
     if let Some(mask) = mask {
         phi.check_same_shape(mask, "mask")?;
@@ -72,8 +85,9 @@ pub fn signed_distance_within(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order:
         return Err(FmmError::NonFinitePhi { row, col });
     }
     let mut marcher = Marcher::new(phi, mask, order);
-    marcher.march(limit_m)?;
-    let (w, pw) = (phi.width(), marcher.stride[0] as usize);
+    let pw = marcher.stride[0] as usize;
+    marcher.march(limit_m, stop_cell.map(|(row, col)| (row + PAD) * pw + col + PAD))?;
+    let w = phi.width();
     let mut distance = Vec::with_capacity(phi.len());
     for row in 0..phi.height() {
         let start = (row + PAD) * pw + PAD;
@@ -97,6 +111,20 @@ pub fn distance_from_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> 
 /// [`distance_from_sources`] up to `limit_m` (see [`signed_distance_within`]): exact within
 /// the limit, [`UNREACHED`] beyond it.
 pub fn distance_from_sources_within(traversable: &Grid<bool>, sources: &Grid<bool>, limit_m: f64) -> Result<Grid<f64>, FmmError> {
+    sources_march(traversable, sources, limit_m, None)
+}
+
+/// [`distance_from_sources`] stopped right after the march freezes `cell` (with every cell of
+/// the same distance): every cell at most as far from the sources as `cell` holds exactly the
+/// full march's value (the march freezes cells in order of distance and never changes a frozen
+/// value), every farther cell [`UNREACHED`]. When `cell` cannot be reached the march runs to
+/// the end. The local planner needs no more: only cells nearer the goal than the agent can be
+/// its short-term goal.
+pub fn distance_from_sources_until(traversable: &Grid<bool>, sources: &Grid<bool>, cell: (usize, usize)) -> Result<Grid<f64>, FmmError> {
+    sources_march(traversable, sources, f64::INFINITY, Some(cell))
+}
+
+fn sources_march(traversable: &Grid<bool>, sources: &Grid<bool>, limit_m: f64, stop_cell: Option<(usize, usize)>) -> Result<Grid<f64>, FmmError> {
     traversable.check_same_shape(sources, "sources")?;
     let phi = sources.map(|&s| if s { 0.0 } else { 1.0 });
     let mask = traversable.map(|&t| !t);
@@ -106,7 +134,7 @@ pub fn distance_from_sources_within(traversable: &Grid<bool>, sources: &Grid<boo
             *m = false;
         }
     }
-    signed_distance_within(&phi, Some(&mask), FmmOrder::Second, limit_m)
+    march_until(&phi, Some(&mask), FmmOrder::Second, limit_m, stop_cell)
 }
 
 /// Dilation radii of the L3MVN local planner (REFERENCE section 3), in cells.
@@ -292,11 +320,11 @@ impl Marcher {
         (self.flag[n] != excluded).then_some(n)
     }
 
-    fn march(&mut self, limit_m: f64) -> Result<(), FmmError> {
+    fn march(&mut self, limit_m: f64, stop_cell: Option<usize>) -> Result<(), FmmError> {
         self.initialize_frozen();
         self.heap = Heap::new(self.flag.len());
         self.initialize_narrow();
-        self.solve(limit_m)
+        self.solve(limit_m, stop_cell)
     }
 
     #[inline(always)]
@@ -370,14 +398,14 @@ impl Marcher {
         }
     }
 
-    fn solve(&mut self, limit_m: f64) -> Result<(), FmmError> {
+    fn solve(&mut self, limit_m: f64, stop_cell: Option<usize>) -> Result<(), FmmError> {
         if !self.flag.contains(&FROZEN) {
             return Err(FmmError::NoZeroContour);
         }
         let mut to_freeze = Vec::new();
         while !self.heap.is_empty() {
             to_freeze.clear();
-            if self.heap.peek() > limit_m {
+            if self.heap.peek() > limit_m || stop_cell.is_some_and(|c| self.flag[c] == FROZEN) {
                 break;
             }
             let (addr, value) = self.heap.pop();

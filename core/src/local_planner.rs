@@ -11,7 +11,8 @@
 //!    `obstacle_dilation_cells`), with the agent's 3 x 3 cells forced traversable (SemExp);
 //!    goal = goal dilated by a disk of `goal_dilation_cells`; distance = second-order FMM in
 //!    cells from the goal through traversable cells, unreached cells = max + 1 (as
-//!    [`crate::fmm::planner_distance_cells`]);
+//!    [`crate::fmm::planner_distance_cells`]); by default the march stops once it reaches the
+//!    agent's cell (`march_until_agent`), which changes no action;
 //! 3. stop when the distance at the agent's cell is below `stop_distance_cells` (SemExp:
 //!    25 cm = 5 cells);
 //! 4. short-term goal = the cell of smallest distance among the agent's cell and the ring of
@@ -29,7 +30,7 @@
 
 use thiserror::Error;
 
-use crate::fmm::{FmmError, distance_from_sources};
+use crate::fmm::{FmmError, distance_from_sources, distance_from_sources_until};
 use crate::frontiers::{Cell, MAX_RADIUS_CELLS};
 use crate::grid::{Grid, GridError};
 use crate::morphology::dilate_disk;
@@ -72,6 +73,13 @@ pub struct LocalPlannerConfig {
     /// are not considered; the field outside the box reads as unreachable. gsnav's choice: on a
     /// 30 m map the whole-map march is most of a step's time while the observed house is small.
     pub fmm_margin_cells: Option<usize>,
+    /// Stop the march once it reaches the agent's cell (`false`: march the whole box). The
+    /// action is the same either way: only cells nearer the goal than the agent can be the
+    /// short-term goal, and the march reaches all of them first (a test checks the actions on
+    /// random maps). The field beyond the agent's distance then reads as unreachable, so a
+    /// viewer that wants the whole field sets this to `false`. gsnav's choice: the agent is
+    /// usually far nearer the goal than the box's far side, and the march is most of the step.
+    pub march_until_agent: bool,
 }
 
 impl Default for LocalPlannerConfig {
@@ -87,6 +95,7 @@ impl Default for LocalPlannerConfig {
             collision_max_width_cells: 5,
             stop_distance_cells: 5.0,
             fmm_margin_cells: Some(40),
+            march_until_agent: true,
         }
     }
 }
@@ -284,7 +293,8 @@ impl LocalPlanner {
             }
             Grid::from_vec(c1 - c0, r1 - r0, 1.0, cells)
         };
-        let boxed = distance_from_sources(&crop(&traversable)?, &crop(&goal_cells)?)?;
+        let (box_traversable, box_goal) = (crop(&traversable)?, crop(&goal_cells)?);
+        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, (agent.0 - r0, agent.1 - c0))? } else { distance_from_sources(&box_traversable, &box_goal)? };
         let mut field = obstacles.filled_like(f64::INFINITY);
         for r in r0..r1 {
             field.as_mut_slice()[r * w + c0..r * w + c1].copy_from_slice(&boxed.as_slice()[(r - r0) * (c1 - c0)..(r - r0 + 1) * (c1 - c0)]);

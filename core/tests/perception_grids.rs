@@ -423,7 +423,7 @@ fn planner_field_matches_the_fmm_module() {
     let mut obstacles = grid(60, 60, false);
     set_rect(&mut obstacles, 10..50, 40..42, true);
     let goal = goal_at(30, 55);
-    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let mut p = LocalPlanner::new(LocalPlannerConfig { march_until_agent: false, ..LocalPlannerConfig::default() }).unwrap();
     let step = p.plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap();
     let reference = planner_distance_cells(&obstacles, &goal, PlannerFieldConfig::default()).unwrap();
     assert_eq!(step.distance_cells, reference);
@@ -446,8 +446,8 @@ fn planner_box_march_equals_the_whole_map_inside_a_closed_room() {
     let mut goal = grid(300, 300, false);
     goal[(120, 150)] = true;
     let agent = centre(120, 110);
-    let whole = LocalPlannerConfig { fmm_margin_cells: None, ..LocalPlannerConfig::default() };
-    let boxed = LocalPlannerConfig { fmm_margin_cells: Some(10), ..LocalPlannerConfig::default() };
+    let whole = LocalPlannerConfig { fmm_margin_cells: None, march_until_agent: false, ..LocalPlannerConfig::default() };
+    let boxed = LocalPlannerConfig { fmm_margin_cells: Some(10), march_until_agent: false, ..LocalPlannerConfig::default() };
     let a = LocalPlanner::new(whole).unwrap().plan(&obstacles, &goal, agent, 0.3).unwrap();
     let b = LocalPlanner::new(boxed).unwrap().plan(&obstacles, &goal, agent, 0.3).unwrap();
     assert_eq!(a.action, b.action);
@@ -463,6 +463,56 @@ fn planner_box_march_equals_the_whole_map_inside_a_closed_room() {
     assert_eq!(b.distance_cells[(10, 10)], unreachable(&b.distance_cells), "outside the box reads as unreachable");
     assert_eq!(a.distance_cells[(10, 10)], unreachable(&a.distance_cells));
     assert_eq!(unreachable(&a.distance_cells), unreachable(&b.distance_cells));
+}
+
+/// Stopping the march at the agent's cell changes no decision: on random maps (walls with
+/// gaps, blocks, random goals, agent cells and headings) the action, the short-term goal and the
+/// heading error equal the whole-box march's, and so does the field wherever the whole march
+/// is no farther from the goal than the agent.
+#[test]
+fn planner_march_stopped_at_the_agent_gives_the_same_actions() {
+    let mut state = 2024_u64;
+    let mut next = |n: usize| {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 33) as usize) % n
+    };
+    let (mut moves, mut cut_short) = (0, 0);
+    for case in 0..80 {
+        let n = 90;
+        let mut obstacles = grid(n, n, false);
+        for _ in 0..next(4) {
+            let (row, gap) = (10 + next(n - 20), 5 + next(n - 20));
+            set_rect(&mut obstacles, row..row + 2, 0..gap, true);
+            set_rect(&mut obstacles, row..row + 2, (gap + 12).min(n)..n, true);
+        }
+        for _ in 0..next(6) {
+            let (r, c, hr, wc) = (next(n - 10), next(n - 10), 2 + next(8), 2 + next(8));
+            set_rect(&mut obstacles, r..r + hr, c..c + wc, true);
+        }
+        let mut goal = grid(n, n, false);
+        goal[(next(n), next(n))] = true;
+        let agent = loop {
+            let cell = (next(n), next(n));
+            if !obstacles[cell] {
+                break cell;
+            }
+        };
+        let heading = next(360) as f64 * std::f64::consts::PI / 180.0;
+        let plan = |until: bool| LocalPlanner::new(LocalPlannerConfig { march_until_agent: until, ..LocalPlannerConfig::default() }).unwrap().plan(&obstacles, &goal, centre(agent.0, agent.1), heading).unwrap();
+        let (full, until) = (plan(false), plan(true));
+        assert_eq!(full.action, until.action, "case {case}");
+        assert_eq!(full.short_term_goal, until.short_term_goal, "case {case}");
+        assert_eq!(full.heading_error_rad, until.heading_error_rad, "case {case}");
+        let at_agent = full.distance_cells[agent];
+        for (i, (&f, &u)) in full.distance_cells.as_slice().iter().zip(until.distance_cells.as_slice()).enumerate() {
+            if f <= at_agent {
+                assert_eq!(f, u, "case {case}, cell {:?}", full.distance_cells.row_col(i));
+            }
+        }
+        moves += usize::from(full.action != Action::Stop);
+        cut_short += usize::from(full.distance_cells.as_slice().iter().zip(until.distance_cells.as_slice()).any(|(f, u)| f != u));
+    }
+    assert!(moves >= 60 && cut_short >= 40, "{moves} of 80 cases move, {cut_short} stop the march early: too few to be a test");
 }
 
 #[test]
