@@ -5,8 +5,9 @@
 //! level set (linear interpolation of `phi` along each axis), the same first- and second-order
 //! upwind updates (including scikit-fmm's fallback from second to first order when the
 //! quadratic has no root, and its "jump over a frozen neighbour" refresh of second-order
-//! stencils), the same binary heap with the same tie behaviour, and equal values frozen together.
-//! The result therefore matches scikit-fmm to rounding, not only to discretisation error.
+//! stencils), and equal values frozen together (which makes the heap's order among ties
+//! irrelevant, see `Heap`). The result therefore matches scikit-fmm to rounding, not only to
+//! discretisation error.
 //!
 //! [`distance_from_sources`] is the navigation use (distance from source cells through
 //! traversable cells) and [`planner_distance_cells`] is the L3MVN local planner's field
@@ -69,14 +70,7 @@ pub fn signed_distance_within(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order:
 /// The march shared by the public entry points: stopped at `limit_m`, or right after the batch
 /// of equal values that freezes `stop_cell` (`(row, col)`).
 fn march_until(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder, limit_m: f64, stop_cell: Option<(usize, usize)>) -> Result<Grid<f64>, FmmError> {
-    if limit_m.is_nan() || limit_m < 0.0 {
-        return Err(FmmError::BadLimit(limit_m));
-    }
-    if let Some((row, col)) = stop_cell
-        && (row >= phi.height() || col >= phi.width())
-    {
-        return Err(FmmError::StopCellOutside { row, col, width: phi.width(), height: phi.height() });
-    }
+    check_stop(limit_m, stop_cell, phi.width(), phi.height())?;
     if let Some(mask) = mask {
         phi.check_same_shape(mask, "mask")?;
     }
@@ -87,14 +81,7 @@ fn march_until(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder, limi
     let mut marcher = Marcher::new(phi, mask, order);
     let pw = marcher.stride[0] as usize;
     marcher.march(limit_m, stop_cell.map(|(row, col)| (row + PAD) * pw + col + PAD))?;
-    let w = phi.width();
-    let mut distance = Vec::with_capacity(phi.len());
-    for row in 0..phi.height() {
-        let start = (row + PAD) * pw + PAD;
-        let cells = marcher.flag[start..start + w].iter().zip(&marcher.distance[start..start + w]);
-        distance.extend(cells.map(|(&f, &d)| if f == FROZEN { d } else { UNREACHED }));
-    }
-    Ok(phi.with_cells(distance))
+    Ok(marcher.distances(phi))
 }
 
 /// Distance in metres from the `sources` cells through `traversable` cells (second order).
@@ -126,15 +113,27 @@ pub fn distance_from_sources_until(traversable: &Grid<bool>, sources: &Grid<bool
 
 fn sources_march(traversable: &Grid<bool>, sources: &Grid<bool>, limit_m: f64, stop_cell: Option<(usize, usize)>) -> Result<Grid<f64>, FmmError> {
     traversable.check_same_shape(sources, "sources")?;
-    let phi = sources.map(|&s| if s { 0.0 } else { 1.0 });
-    let mask = traversable.map(|&t| !t);
-    let mut mask = mask;
-    for (m, &s) in mask.as_mut_slice().iter_mut().zip(sources.as_slice()) {
-        if s {
-            *m = false;
-        }
+    check_stop(limit_m, stop_cell, traversable.width(), traversable.height())?;
+    // phi = 0 at the sources, 1 elsewhere, mask = not traversable and not a source: the general
+    // initialisation then freezes exactly the sources (phi >= 0 has no sign change to
+    // interpolate) and queues their unmasked neighbours, which `Marcher::for_sources` does
+    // directly instead of scanning every cell three times.
+    let mut marcher = Marcher::for_sources(traversable, sources);
+    let pw = marcher.stride[0] as usize;
+    marcher.march_from_sources(limit_m, stop_cell.map(|(row, col)| (row + PAD) * pw + col + PAD))?;
+    Ok(marcher.distances(sources))
+}
+
+fn check_stop(limit_m: f64, stop_cell: Option<(usize, usize)>, width: usize, height: usize) -> Result<(), FmmError> {
+    if limit_m.is_nan() || limit_m < 0.0 {
+        return Err(FmmError::BadLimit(limit_m));
     }
-    march_until(&phi, Some(&mask), FmmOrder::Second, limit_m, stop_cell)
+    if let Some((row, col)) = stop_cell
+        && (row >= height || col >= width)
+    {
+        return Err(FmmError::StopCellOutside { row, col, width, height });
+    }
+    Ok(())
 }
 
 /// Dilation radii of the L3MVN local planner (REFERENCE section 3), in cells.
@@ -171,16 +170,22 @@ pub fn planner_distance_cells(obstacles: &Grid<bool>, goal: &Grid<bool>, config:
     Ok(obstacles.with_cells(field.into_vec()))
 }
 
-/// scikit-fmm's binary min-heap (`heap.cpp`), ported so that ties pop in the same order: the
-/// same sift steps and comparisons. Values sit beside their cell in the heap array (heap.cpp
-/// keeps them in a side array reached through handles), which changes no comparison. Each
-/// cell enters at most once, so the cell index doubles as heap.cpp's handle.
+/// The narrow band's min-heap: a 4-ary heap (half the levels of scikit-fmm's binary heap)
+/// with a back pointer per cell so that a queued cell's value can change. The heap's order
+/// among equal values does not reach the result: the march pops every value equal to the
+/// smallest as one batch and freezes them all before any update, and an update reads frozen
+/// cells only, so each batch's frozen set and every value computed from it are the same
+/// whatever order a heap gives ties (the tests compare with scikit-fmm to rounding; when this
+/// heap replaced a port of scikit-fmm's binary heap, 21 marches on the habitat grids, with
+/// integer-valued phi full of ties, gave bit-identical fields). Each cell enters at most once.
 struct Heap {
     /// Heap order: (value, cell).
     slots: Vec<(f64, u32)>,
     /// Per cell: its position in `slots` while queued.
     back_pointer: Vec<u32>,
 }
+
+const ARITY: usize = 4;
 
 impl Heap {
     fn new(cells: usize) -> Self {
@@ -194,8 +199,7 @@ impl Heap {
     fn push(&mut self, cell: usize, value: f64) {
         let pos = self.slots.len();
         self.slots.push((value, cell as u32));
-        self.back_pointer[cell] = pos as u32;
-        self.sift_toward_root(0, pos);
+        self.sift_toward_root(pos);
     }
 
     fn peek(&self) -> f64 {
@@ -205,65 +209,70 @@ impl Heap {
     fn pop(&mut self) -> (usize, f64) {
         let (value, cell) = self.slots.swap_remove(0);
         if !self.slots.is_empty() {
-            self.back_pointer[self.slots[0].1 as usize] = 0;
             self.sift_toward_leaf(0);
         }
         (cell as usize, value)
     }
 
-    /// heap.cpp's `set`: change a queued cell's value and restore the heap.
+    /// Changes a queued cell's value and restores the heap.
     fn set(&mut self, cell: usize, new_value: f64) {
         let pos = self.back_pointer[cell] as usize;
         let old = self.slots[pos].0;
         self.slots[pos].0 = new_value;
         if new_value > old {
             self.sift_toward_leaf(pos);
+        } else {
+            self.sift_toward_root(pos);
         }
-        if self.slots[pos].0 != new_value {
-            return;
-        }
-        self.sift_toward_root(0, pos);
     }
 
-    /// heap.cpp's `_siftDown`: move the item at `pos` up while it is smaller than its parent.
+    /// Moves the item at `pos` toward the root while it is smaller than its parent.
     #[inline]
-    fn sift_toward_root(&mut self, start: usize, mut pos: usize) {
+    fn sift_toward_root(&mut self, mut pos: usize) {
         let item = self.slots[pos];
-        while pos > start {
-            let parent_pos = (pos - 1) >> 1;
+        while pos > 0 {
+            let parent_pos = (pos - 1) / ARITY;
             let parent = self.slots[parent_pos];
-            if item.0 < parent.0 {
-                self.slots[pos] = parent;
-                self.back_pointer[parent.1 as usize] = pos as u32;
-                pos = parent_pos;
-                continue;
+            if !(item.0 < parent.0) {
+                break;
             }
-            break;
+            self.slots[pos] = parent;
+            self.back_pointer[parent.1 as usize] = pos as u32;
+            pos = parent_pos;
         }
         self.slots[pos] = item;
         self.back_pointer[item.1 as usize] = pos as u32;
     }
 
-    /// heap.cpp's `_siftUp`: move the smaller child up to the leaves, then sift back.
+    /// Moves the item at `pos` toward the leaves while a child is smaller.
     #[inline]
     fn sift_toward_leaf(&mut self, mut pos: usize) {
         let end = self.slots.len();
-        let start = pos;
         let item = self.slots[pos];
-        let mut child = 2 * pos + 1;
-        while child < end {
-            let right = child + 1;
-            if right < end && !(self.slots[child].0 < self.slots[right].0) {
-                child = right;
+        loop {
+            let first = ARITY * pos + 1;
+            if first >= end {
+                break;
+            }
+            let mut child = first;
+            let mut child_value = self.slots[first].0;
+            for c in first + 1..(first + ARITY).min(end) {
+                let v = self.slots[c].0;
+                if v < child_value {
+                    child = c;
+                    child_value = v;
+                }
+            }
+            if !(child_value < item.0) {
+                break;
             }
             let moved = self.slots[child];
             self.slots[pos] = moved;
             self.back_pointer[moved.1 as usize] = pos as u32;
             pos = child;
-            child = 2 * pos + 1;
         }
         self.slots[pos] = item;
-        self.sift_toward_root(start, pos);
+        self.back_pointer[item.1 as usize] = pos as u32;
     }
 }
 
@@ -292,23 +301,74 @@ impl Marcher {
         let mut padded_phi = vec![0.0; pw * ph];
         let mut flag = vec![MASK; pw * ph];
         for row in 0..h {
-            for col in 0..w {
-                let (i, p) = (row * w + col, (row + PAD) * pw + col + PAD);
-                padded_phi[p] = phi.as_slice()[i];
-                flag[p] = if mask.is_some_and(|m| m.as_slice()[i]) { MASK } else { FAR };
+            let (src, dst) = (row * w, (row + PAD) * pw + PAD);
+            padded_phi[dst..dst + w].copy_from_slice(&phi.as_slice()[src..src + w]);
+            match mask {
+                Some(m) => {
+                    for (f, &masked) in flag[dst..dst + w].iter_mut().zip(&m.as_slice()[src..src + w]) {
+                        *f = if masked { MASK } else { FAR };
+                    }
+                }
+                None => flag[dst..dst + w].fill(FAR),
             }
         }
-        let dx = phi.cell_size_m();
-        Self {
-            phi: padded_phi,
-            distance: vec![0.0; flag.len()],
-            flag,
-            stride: [pw as isize, 1],
-            dx,
-            idx2: 1.0 / dx / dx,
-            order,
-            heap: Heap::new(0),
+        Self::with_cells(padded_phi, flag, pw, phi.cell_size_m(), order)
+    }
+
+    /// The march from `sources` through `traversable` (second order), with the sources frozen
+    /// at 0 (see `sources_march`); the narrow band is queued by [`Marcher::march_from_sources`].
+    fn for_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> Self {
+        let (w, h) = (traversable.width(), traversable.height());
+        let (pw, ph) = (w + 2 * PAD, h + 2 * PAD);
+        let mut padded_phi = vec![0.0; pw * ph];
+        let mut flag = vec![MASK; pw * ph];
+        for row in 0..h {
+            let (src, dst) = (row * w, (row + PAD) * pw + PAD);
+            let cells = flag[dst..dst + w].iter_mut().zip(&mut padded_phi[dst..dst + w]);
+            for ((f, p), (&t, &s)) in cells.zip(traversable.as_slice()[src..src + w].iter().zip(&sources.as_slice()[src..src + w])) {
+                *p = if s { 0.0 } else { 1.0 };
+                *f = if s { FROZEN } else if t { FAR } else { MASK };
+            }
         }
+        Self::with_cells(padded_phi, flag, pw, traversable.cell_size_m(), FmmOrder::Second)
+    }
+
+    fn with_cells(phi: Vec<f64>, flag: Vec<u8>, pw: usize, dx: f64, order: FmmOrder) -> Self {
+        Self { distance: vec![0.0; flag.len()], phi, flag, stride: [pw as isize, 1], dx, idx2: 1.0 / dx / dx, order, heap: Heap::new(0) }
+    }
+
+    /// The frozen distances of the unpadded grid (`UNREACHED` elsewhere), shaped like `like`.
+    fn distances<T>(&self, like: &Grid<T>) -> Grid<f64> {
+        let (w, pw) = (like.width(), self.stride[0] as usize);
+        let mut distance = Vec::with_capacity(like.len());
+        for row in 0..like.height() {
+            let start = (row + PAD) * pw + PAD;
+            let cells = self.flag[start..start + w].iter().zip(&self.distance[start..start + w]);
+            distance.extend(cells.map(|(&f, &d)| if f == FROZEN { d } else { UNREACHED }));
+        }
+        like.with_cells(distance)
+    }
+
+    /// [`Marcher::march`] for a marcher from [`Marcher::for_sources`]: the sources are frozen
+    /// already; queue their unmasked far neighbours as `initialize_narrow` would (each gets the
+    /// same update, which reads frozen cells only, whatever the order), then solve.
+    fn march_from_sources(&mut self, limit_m: f64, stop_cell: Option<usize>) -> Result<(), FmmError> {
+        self.heap = Heap::new(self.flag.len());
+        let frozen: Vec<usize> = (0..self.flag.len()).filter(|&i| self.flag[i] == FROZEN).collect();
+        for &s in &frozen {
+            for dim in 0..2 {
+                for dir in [-1, 1] {
+                    let n = (s as isize + dir * self.stride[dim]) as usize;
+                    if self.flag[n] == FAR {
+                        self.flag[n] = NARROW;
+                        let d = self.update(n);
+                        self.distance[n] = d;
+                        self.heap.push(n, d.abs());
+                    }
+                }
+            }
+        }
+        self.solve(limit_m, stop_cell)
     }
 
     /// scikit-fmm's `_getN`: the neighbour `dir` steps along `dim` (0: rows, 1: columns), or
@@ -551,6 +611,45 @@ mod tests {
         for (got, want) in d.as_slice().iter().zip(want) {
             assert!((got - want).abs() < 1e-4, "{got} vs {want}");
         }
+    }
+
+    #[test]
+    fn the_heap_pops_in_value_order_through_pushes_and_changes() {
+        let cells = 300;
+        let mut heap = Heap::new(cells);
+        let mut queued: std::collections::BTreeMap<usize, f64> = std::collections::BTreeMap::new();
+        let mut state = 99_u64;
+        let mut next = |n: u64| {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            (state >> 33) % n
+        };
+        let (mut last_popped, mut pops, mut largest) = (f64::NEG_INFINITY, 0, 0);
+        for _ in 0..5000 {
+            let cell = next(cells as u64) as usize;
+            let value = (next(50) as f64) * 0.5 + last_popped.max(0.0);
+            match next(4) {
+                0 | 1 if !queued.contains_key(&cell) => {
+                    heap.push(cell, value);
+                    queued.insert(cell, value);
+                }
+                2 if queued.contains_key(&cell) => {
+                    heap.set(cell, value);
+                    queued.insert(cell, value);
+                }
+                _ if !heap.is_empty() => {
+                    let smallest = queued.values().copied().fold(f64::INFINITY, f64::min);
+                    assert_eq!(heap.peek(), smallest);
+                    let (c, v) = heap.pop();
+                    assert_eq!(v, smallest);
+                    assert_eq!(queued.remove(&c), Some(v));
+                    last_popped = v;
+                    pops += 1;
+                }
+                _ => {}
+            }
+            largest = largest.max(queued.len());
+        }
+        assert!(pops > 1000 && largest > 25, "{pops} pops, at most {largest} queued: too little to be a test");
     }
 
     #[test]
