@@ -6,9 +6,9 @@ use crate::episode::{EventCounts, NavArgs, count_events, run_episode};
 use anyhow::{Context, Result};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, SceneGoals};
-use gsnav_sim::house::house_seed_from_scene_id;
+use gsnav_sim::house::{generate_sized_house, house_from_scene_id};
 use gsnav_sim::metrics::{EpisodeResult, summarize};
-use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::{Env, SensorConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -77,8 +77,8 @@ pub struct EvalRow {
 /// A dataset scene: the procedural house its id names (seed and scene) and its goals as the
 /// dataset gives them (shared by `gsnav eval` and `gsnav run --episodes`).
 pub fn dataset_house(dataset: &gsnav_sim::dataset::ObjectNavDataset, scene_id: &str, agent: gsnav_sim::AgentConfig) -> Result<(u64, Arc<gsnav_sim::Scene>, SceneGoals)> {
-    let seed = house_seed_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house (gsnav eval runs procedural houses)"))?;
-    let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+    let (size, seed) = house_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house (gsnav eval runs procedural houses)"))?;
+    let scene = Arc::new(generate_sized_house(seed, size)?);
     // The goals need the navigable grid only: a tiny sensor is enough.
     let env = Env::new(scene.clone(), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
     let goals = SceneGoals::from_dataset(&env, dataset, scene_id);

@@ -10,7 +10,7 @@ use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
 use gsnav_core::navigator::NavEvent;
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
-use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::{Env, SensorConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::collections::HashMap;
 use std::path::PathBuf;
@@ -21,6 +21,9 @@ pub struct RunArgs {
     /// Procedural house seed.
     #[arg(long, default_value_t = 1)]
     pub house: u64,
+    /// Procedural house size: standard (4-6 rooms) or large (8-10 rooms).
+    #[arg(long, default_value = "standard", value_parser = crate::sim_cli::parse_house_size)]
+    pub house_size: gsnav_sim::house::HouseSize,
     /// Target category (HM3D: chair, bed, plant, toilet, tv_monitor, sofa).
     #[arg(long, default_value = "chair")]
     pub target: String,
@@ -65,7 +68,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let env = Env::new(scene.clone(), agent, sensor)?;
         (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
     } else {
-        let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
+        let scene = Arc::new(gsnav_sim::house::generate_sized_house(args.house, args.house_size)?);
         let env = Env::new(scene.clone(), agent, sensor)?;
         let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
         let goals = SceneGoals::compute(&env, &ecfg);

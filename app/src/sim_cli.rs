@@ -8,7 +8,7 @@ use gsnav_renderer::camera::PinholeCamera;
 use gsnav_sim::dataset::{ObjectNavDataset, read_dataset, write_dataset};
 use gsnav_sim::env::{AgentState, Env, world_from_camera, yaw_towards};
 use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, oracle_action, run_episode, sample_episodes};
-use gsnav_sim::house::house_seed_from_scene_id;
+use gsnav_sim::house::{HouseSize, generate_sized_house, house_of_scene_id};
 use gsnav_sim::metrics::{summarize, write_jsonl};
 use gsnav_sim::scene::{RoomKind, Scene};
 use gsnav_sim::{AgentConfig, HouseConfig, SensorConfig, generate_house};
@@ -48,6 +48,9 @@ pub struct SceneArgs {
     /// Procedural house seed.
     #[arg(long, default_value_t = 0)]
     pub house: u64,
+    /// Procedural house size: standard (4-6 rooms) or large (8-10 rooms).
+    #[arg(long, default_value = "standard", value_parser = parse_house_size)]
+    pub house_size: HouseSize,
     /// A mesh scene (PLY, OBJ or GLB) instead of a house.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
@@ -128,6 +131,10 @@ pub struct EpisodesArgs {
     pub per_house: usize,
     #[arg(long)]
     pub out: PathBuf,
+    /// Procedural house size: standard (4-6 rooms, `gsnav/house_<seed>.house`) or large
+    /// (8-10 rooms, `gsnav/house_large_<seed>.house`).
+    #[arg(long, default_value = "standard", value_parser = parse_house_size)]
+    pub house_size: HouseSize,
     /// Seed of the episode sampler (per house it is combined with the house seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -145,9 +152,14 @@ pub struct EpisodesArgs {
     pub categories: Option<String>,
 }
 
+/// `--house-size` values.
+pub fn parse_house_size(s: &str) -> Result<HouseSize, String> {
+    s.parse().map_err(|e: gsnav_sim::house::HouseError| e.0)
+}
+
 fn load_scene(a: &SceneArgs) -> Result<Scene> {
     match &a.mesh {
-        None => Ok(generate_house(a.house, &HouseConfig::default())?),
+        None => Ok(generate_sized_house(a.house, a.house_size)?),
         Some(path) => {
             let up = match a.up.as_str() {
                 "y" => gsnav_sim::meshio::UpAxis::Y,
@@ -207,9 +219,9 @@ fn view(a: &ViewArgs) -> Result<()> {
     };
     let scene = match &episode {
         Some(ep) => {
-            let seed = house_seed_from_scene_id(&ep.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", ep.scene_id))?;
+            let scene = house_of_scene_id(&ep.scene_id).with_context(|| format!("scene '{}' is not a gsnav house", ep.scene_id))??;
             eprintln!("episode {}: find a {} ({:.2} m away)", ep.episode_id, ep.object_category, ep.geodesic_distance);
-            Arc::new(generate_house(seed, &HouseConfig::default())?)
+            Arc::new(scene)
         }
         None => Arc::new(load_scene(&a.scene)?),
     };
@@ -342,8 +354,8 @@ fn map(a: &MapArgs) -> Result<()> {
 }
 
 /// Episodes of one house: (episodes, goals).
-fn house_episodes(seed: u64, per_house: usize, sampler_seed: u64) -> Result<(Vec<Episode>, SceneGoals)> {
-    let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+fn house_episodes(seed: u64, size: HouseSize, per_house: usize, sampler_seed: u64) -> Result<(Vec<Episode>, SceneGoals)> {
+    let scene = Arc::new(generate_sized_house(seed, size)?);
     let env = Env::new(scene, AgentConfig::default(), SensorConfig::default())?;
     let cfg = EpisodeConfig::default();
     let goals = SceneGoals::compute(&env, &cfg);
@@ -356,7 +368,7 @@ fn episodes(a: &EpisodesArgs) -> Result<()> {
     let mut d = ObjectNavDataset::new_hm3d();
     if let Some(mesh) = &a.mesh {
         anyhow::ensure!(a.objects.is_some(), "--mesh needs --objects (the goal objects' boxes and categories)");
-        let scene = load_scene(&SceneArgs { house: 0, mesh: Some(mesh.clone()), objects: a.objects.clone(), up: a.up.clone() })?;
+        let scene = load_scene(&SceneArgs { house: 0, house_size: HouseSize::Standard, mesh: Some(mesh.clone()), objects: a.objects.clone(), up: a.up.clone() })?;
         let env = Env::new(Arc::new(scene), AgentConfig::default(), SensorConfig::default())?;
         let mut cfg = EpisodeConfig::default();
         if let Some(c) = &a.categories {
@@ -371,7 +383,7 @@ fn episodes(a: &EpisodesArgs) -> Result<()> {
         return Ok(());
     }
     for seed in a.first_house..a.first_house + a.houses {
-        let (eps, goals) = house_episodes(seed, a.per_house, a.seed)?;
+        let (eps, goals) = house_episodes(seed, a.house_size, a.per_house, a.seed)?;
         if eps.len() < a.per_house {
             eprintln!("house {seed}: only {} of {} episodes could be sampled", eps.len(), a.per_house);
         }
@@ -394,8 +406,8 @@ fn oracle(a: &OracleArgs) -> Result<()> {
     scenes.dedup();
     let mut results = Vec::new();
     for scene_id in scenes {
-        let seed = house_seed_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house"))?;
-        let mut env = Env::new(Arc::new(generate_house(seed, &HouseConfig::default())?), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
+        let scene = house_of_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house"))??;
+        let mut env = Env::new(Arc::new(scene), agent, SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
         let goals = SceneGoals::from_dataset(&env, &d, scene_id);
         for rec in d.episodes.iter().filter(|e| e.scene_id == scene_id) {
             let ep = Episode::from_record(rec);
@@ -466,7 +478,7 @@ pub fn bench(json: bool) -> Result<()> {
     let mut goal_time = 0.0;
     for seed in 0..houses {
         let t0 = Instant::now();
-        let (eps, _) = house_episodes(seed, per_house, 0)?;
+        let (eps, _) = house_episodes(seed, HouseSize::Standard, per_house, 0)?;
         goal_time += t0.elapsed().as_secs_f64();
         n_eps += eps.len();
     }

@@ -448,8 +448,11 @@ fn seed_markers(distance: &Grid<f64>, free: &Grid<bool>, config: &ClusterConfig)
     free.with_cells(label.into_iter().map(|l| l as i32).collect())
 }
 
+/// EDT (cells), seed markers and watershed regions.
+type ClusterGrids = (Grid<f64>, Grid<i32>, Grid<i32>);
+
 /// EDT, seed markers and watershed regions of `traversable` (the whole grid).
-fn distance_seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig) -> Result<(Grid<f64>, Grid<i32>, Grid<i32>), FrontierError> {
+fn distance_seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig) -> Result<ClusterGrids, FrontierError> {
     let distance_cells = distance_transform_cells(traversable);
     // A map without any non-traversable cell has infinite EDT; clamp for the watershed.
     let finite_max = (traversable.width() + traversable.height()) as f64;
@@ -514,7 +517,7 @@ mod tests {
             ((state >> 33) as usize) % n
         };
         let mut grid = Grid::new(w, h, 0.05, seed == 0).unwrap();
-        for _ in 0..1 + next(6) {
+        for _ in 0..=next(6) {
             let (rw, rh) = (3 + next(w / 2), 3 + next(h / 2));
             let (r0, c0) = (next(h - rh.min(h - 1)), next(w - rw.min(w - 1)));
             for row in r0..(r0 + rh).min(h) {

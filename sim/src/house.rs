@@ -600,11 +600,82 @@ fn is_goal_item(i: Item) -> bool {
     matches!(i, Item::Bed | Item::Toilet | Item::Sofa | Item::TvOnStand | Item::Plant | Item::Armchair)
 }
 
-/// The seed of a gsnav house from its scene id (`gsnav/house_00000042.house` -> 42).
+/// The house sizes a scene id can name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum HouseSize {
+    /// [`HouseConfig::default`]: 2-3 rooms on each side of the hallway (4-6 rooms, about
+    /// 8-15 m x 8-12 m); `gsnav/house_<seed>.house`.
+    #[default]
+    Standard,
+    /// 4-5 rooms on each side (8-10 rooms, a 13-25 m hallway), closer to the multi-room homes
+    /// of HM3D, where a single floor takes a navigator's whole step budget to explore;
+    /// `gsnav/house_large_<seed>.house`.
+    Large,
+}
+
+impl std::str::FromStr for HouseSize {
+    type Err = HouseError;
+
+    fn from_str(s: &str) -> Result<Self, HouseError> {
+        match s {
+            "standard" => Ok(Self::Standard),
+            "large" => Ok(Self::Large),
+            other => Err(HouseError(format!("house size '{other}' is not one of: standard, large"))),
+        }
+    }
+}
+
+impl HouseSize {
+    /// The generator settings of this size.
+    #[must_use]
+    pub fn config(self) -> HouseConfig {
+        match self {
+            Self::Standard => HouseConfig::default(),
+            Self::Large => HouseConfig { rooms_per_side: (4, 5), ..HouseConfig::default() },
+        }
+    }
+
+    /// The scene id of house `seed` of this size.
+    #[must_use]
+    pub fn scene_id(self, seed: u64) -> String {
+        match self {
+            Self::Standard => format!("gsnav/house_{seed:08}.house"),
+            Self::Large => format!("gsnav/house_large_{seed:08}.house"),
+        }
+    }
+}
+
+/// The size and seed of a gsnav house from its scene id (`gsnav/house_00000042.house` ->
+/// (standard, 42), `gsnav/house_large_00000042.house` -> (large, 42)).
+#[must_use]
+pub fn house_from_scene_id(scene_id: &str) -> Option<(HouseSize, u64)> {
+    let base = scene_id.rsplit('/').next()?.strip_suffix(".house")?;
+    if let Some(seed) = base.strip_prefix("house_large_") {
+        return Some((HouseSize::Large, seed.parse().ok()?));
+    }
+    Some((HouseSize::Standard, base.strip_prefix("house_")?.parse().ok()?))
+}
+
+/// The seed of a standard-size gsnav house from its scene id (`gsnav/house_00000042.house` ->
+/// 42); `None` for other scenes, large houses included (see [`house_from_scene_id`]).
 #[must_use]
 pub fn house_seed_from_scene_id(scene_id: &str) -> Option<u64> {
-    let base = scene_id.rsplit('/').next()?;
-    base.strip_prefix("house_")?.strip_suffix(".house")?.parse().ok()
+    house_from_scene_id(scene_id).and_then(|(size, seed)| (size == HouseSize::Standard).then_some(seed))
+}
+
+/// The house a scene id names ([`house_from_scene_id`]), generated; `None` when the id names
+/// no gsnav house.
+#[must_use]
+pub fn house_of_scene_id(scene_id: &str) -> Option<Result<Scene, HouseError>> {
+    house_from_scene_id(scene_id).map(|(size, seed)| generate_sized_house(seed, size))
+}
+
+/// House `seed` of `size`, named with [`HouseSize::scene_id`].
+pub fn generate_sized_house(seed: u64, size: HouseSize) -> Result<Scene, HouseError> {
+    let mut scene = generate_house(seed, &size.config())?;
+    scene.name = size.scene_id(seed);
+    Ok(scene)
 }
 
 /// Generates the house for `seed` (an error only for an invalid config).

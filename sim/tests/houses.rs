@@ -96,6 +96,37 @@ fn every_room_stays_reachable() {
     }
 }
 
+/// Large houses: 8-10 rooms, every one reachable, a longer hallway than any standard house, a
+/// scene id that names the size and round-trips; standard ids are unchanged.
+#[test]
+fn large_houses_have_more_rooms_and_name_their_size() {
+    use gsnav_sim::house::{HouseSize, generate_sized_house, house_from_scene_id, house_of_scene_id, house_seed_from_scene_id};
+    let extent_x = |s: &Scene| s.rooms.iter().map(|r| r.rect.max[0]).fold(0.0_f32, f32::max) - s.rooms.iter().map(|r| r.rect.min[0]).fold(f32::MAX, f32::min);
+    let longest_standard = (0..10).map(|seed| extent_x(&generate_house(seed, &HouseConfig::default()).unwrap())).fold(0.0_f32, f32::max);
+    for seed in [3, 41, 900] {
+        let s = generate_sized_house(seed, HouseSize::Large).unwrap();
+        let rooms = s.rooms.iter().filter(|r| r.kind != RoomKind::Hallway).count();
+        assert!((8..=10).contains(&rooms), "seed {seed}: {rooms} rooms");
+        assert_eq!(s.name, format!("gsnav/house_large_{seed:08}.house"));
+        assert_eq!(house_from_scene_id(&s.name), Some((HouseSize::Large, seed)));
+        assert_eq!(house_seed_from_scene_id(&s.name), None, "a large id is not a standard house");
+        assert_eq!(house_of_scene_id(&s.name).unwrap().unwrap().mesh.triangles.len(), s.mesh.triangles.len());
+        assert!(extent_x(&s) > longest_standard * 1.2, "seed {seed}: {} m long, standard houses up to {longest_standard} m", extent_x(&s));
+        let c = Collider::from_scene(&s);
+        let g = NavGrid::build(&c, 0.18, 0.05);
+        let island = g.largest_island().unwrap();
+        for (ri, room) in s.rooms.iter().enumerate() {
+            assert!((0..g.navigable.len()).any(|k| g.island[k] == island && s.room_at(g.centre(k)) == Some(ri)), "seed {seed}: {} unreachable", room.kind.name());
+        }
+    }
+    let standard = generate_sized_house(7, HouseSize::Standard).unwrap();
+    assert_eq!(standard.name, generate_house(7, &HouseConfig::default()).unwrap().name);
+    assert_eq!(house_from_scene_id("gsnav/house_00000007.house"), Some((HouseSize::Standard, 7)));
+    assert_eq!(house_from_scene_id("gsnav/house_big_7.house"), None);
+    assert_eq!("large".parse::<HouseSize>(), Ok(HouseSize::Large));
+    assert!("huge".parse::<HouseSize>().unwrap_err().0.contains("standard, large"));
+}
+
 #[test]
 fn invalid_house_configs_are_rejected_with_the_field_named() {
     let cases = [
