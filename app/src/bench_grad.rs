@@ -1,14 +1,15 @@
 //! `gsnav bench grad`: forward vs pose-backward vs parameter-backward times on real splat files,
-//! and one free-viewpoint iteration (render + pose backward + Adam update).
+//! and one free-viewpoint iteration as the optimiser runs it (`evaluate_view` + Adam update).
 
 use crate::bench::median_ms;
 use anyhow::{Context, Result};
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
 use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
-use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, render, render_into, render_prepared_into};
+use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, render, render_into};
 use gsnav_renderer::{Camera, data, ply};
-use nalgebra::Vector3;
+use gsnav_core::viewpoint::{ViewpointConfig, evaluate_view};
+use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
 #[derive(Debug, clap::Args)]
@@ -36,7 +37,8 @@ struct Row {
     pose_backward_ms: f64,
     param_backward_ms: f64,
     pose_backward_over_forward: f64,
-    /// Render + pose backward + Adam step, the free-viewpoint optimiser's inner loop.
+    /// One free-viewpoint iteration as the optimiser runs it (`evaluate_view`: render, L, the
+    /// pose backward of its opacity and depth terms; then the Adam step).
     viewpoint_iteration_ms: f64,
 }
 
@@ -67,17 +69,23 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
             let pg = PixelGradients { colour: Some(&v_c), opacity: Some(&v_a), depth_expected: Some(&v_d), ..PixelGradients::default() };
             let pose_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: true, gaussians: false }).map(|_| ()).map_err(Into::into))?;
             let param_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true }).map(|_| ()).map_err(Into::into))?;
+            // One free-viewpoint iteration exactly as the optimiser runs it
+            // (`gsnav_core::viewpoint::evaluate_view`: render, the paper's L with its weights,
+            // the pose backward of the opacity and depth terms; then the Adam step), with the
+            // frontier at the scene's centre and a guidance trajectory running toward it.
+            let vcfg = ViewpointConfig::default();
+            let eye = Point3::from(cam.world_from_camera.translation.vector);
+            let (lo, hi) = g.robust_bounds(0.98).context("empty splat set")?;
+            let frontier = Point3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
+            let trajectory: Vec<Point3<f32>> = (0..=10).map(|k| eye + (frontier - eye) * (k as f32 / 10.0)).collect();
             let mut pose = PoseParams::from_isometry(&cam.world_from_camera);
-            let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: 1e-4, quaternion: 1e-4 });
+            let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: vcfg.lr_position_m, quaternion: vcfg.lr_quaternion });
             let mut frame = render(&g, &Camera::Pinhole(cam), &opts)?;
-            // The map is fixed during viewpoint optimisation: prepare it once.
+            // The map is fixed during viewpoint optimisation: prepare it once, as the optimiser does.
             let prepared = PreparedGaussians::new(&g, &opts);
             let viewpoint_iteration_ms = median_ms(args.repeats, || {
-                let c = gsnav_renderer::PinholeCamera { world_from_camera: pose.to_isometry(), intrinsics: cam.intrinsics };
-                render_prepared_into(&prepared, &Camera::Pinhole(c), &opts, &mut frame)?;
-                let grads = backward(&g, &c, &opts, &frame, &pg, Wants { pose: true, gaussians: false })?;
-                let gp = grads.pose.context("no pose gradient")?;
-                adam.step(&mut pose, gp.position, gp.rotation)?;
+                let (_, gp, gq) = evaluate_view(&prepared, &cam.intrinsics, &pose.to_isometry(), &trajectory, &frontier, &vcfg, &mut frame)?;
+                adam.step(&mut pose, gp, gq)?;
                 Ok(())
             })?;
             rows.push(Row {
@@ -103,7 +111,7 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
                 r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = render + pose backward + Adam step.", rayon::current_num_threads(), args.repeats);
+        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step.", rayon::current_num_threads(), args.repeats);
     }
     Ok(())
 }
