@@ -14,7 +14,9 @@
 //!    [`crate::fmm::planner_distance_cells`]); by default the march stops once it reaches the
 //!    agent's cell (`march_until_agent`), which changes no action;
 //! 3. stop when the distance at the agent's cell is below `stop_distance_cells` (SemExp:
-//!    25 cm = 5 cells);
+//!    25 cm = 5 cells); an agent cell the march did not reach is [`PlannerError::Unreachable`]
+//!    (SemExp's max + 1 rule would read 1 there when nothing but the goal was reached, a stop
+//!    metres from the goal), and [`LocalPlanner::plan_toward`] can widen the goal first;
 //! 4. short-term goal = the cell of smallest distance among the agent's cell and the ring of
 //!    cells whose centres lie at `(ring - 1, ring]` cells from the agent (SemExp's `get_mask`;
 //!    cells off the map count as the maximum; ties keep the agent's cell, then the first ring
@@ -34,6 +36,9 @@ use crate::fmm::{FmmError, distance_from_sources, distance_from_sources_until};
 use crate::frontiers::{Cell, MAX_RADIUS_CELLS};
 use crate::grid::{Grid, GridError};
 use crate::morphology::dilate_disk;
+
+/// Growth step of the goal disk in [`LocalPlanner::plan_toward`] (cells).
+pub const WIDEN_STEP_CELLS: usize = 2;
 
 /// The agent's discrete actions (core's own; environments map them to theirs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -80,6 +85,10 @@ pub struct LocalPlannerConfig {
     /// viewer that wants the whole field sets this to `false`. gsnav's choice: the agent is
     /// usually far nearer the goal than the box's far side, and the march is most of the step.
     pub march_until_agent: bool,
+    /// How far the navigator lets [`LocalPlanner::plan_toward`] grow an object target's goal
+    /// disk when the agent cannot reach the configured one (cells; 18 = 0.9 m: the stop point
+    /// stays inside the 1 m around the object where Habitat's view points lie). gsnav's value.
+    pub target_widen_cells: usize,
 }
 
 impl Default for LocalPlannerConfig {
@@ -96,6 +105,7 @@ impl Default for LocalPlannerConfig {
             stop_distance_cells: 5.0,
             fmm_margin_cells: Some(40),
             march_until_agent: true,
+            target_widen_cells: 18,
         }
     }
 }
@@ -112,6 +122,11 @@ pub enum PlannerError {
     NoGoal,
     #[error("map geometry changed between calls (call reset() for a new map)")]
     MapChanged,
+    /// The agent's cell is not connected to the goal grown by this many cells (before, every
+    /// cell read the largest distance reached + 1, which is 1 when nothing but the goal was
+    /// reached, and the planner stopped as if at the goal).
+    #[error("the goal (grown by {goal_dilation_cells} cells) cannot be reached from the agent's cell")]
+    Unreachable { goal_dilation_cells: usize },
     #[error(transparent)]
     Grid(#[from] GridError),
     #[error(transparent)]
@@ -132,6 +147,7 @@ impl LocalPlannerConfig {
             ("collision_buffer_cells", self.collision_buffer_cells),
             ("collision_length_cells", self.collision_length_cells),
             ("collision_max_width_cells", self.collision_max_width_cells),
+            ("target_widen_cells", self.target_widen_cells),
         ] {
             if v > MAX_RADIUS_CELLS {
                 return bad(field, format!("{v} exceeds {MAX_RADIUS_CELLS}"));
@@ -205,6 +221,46 @@ impl LocalPlanner {
         self.collision_width_cells = 1;
     }
 
+    /// The FMM field (cells) from `goal_cells` through `traversable` inside the marching box,
+    /// `f64::INFINITY` where not reached, and the largest distance reached.
+    fn field_from(&self, all_obstacles: &Grid<bool>, traversable: &Grid<bool>, goal_cells: &Grid<bool>, agent: Cell) -> Result<(Grid<f64>, f64), PlannerError> {
+        let cfg = self.config;
+        let (w, h) = (all_obstacles.width(), all_obstacles.height());
+        // The marching box: everything seen (obstacles, blocked cells), the goal and the agent,
+        // grown by the margin.
+        let (r0, r1, c0, c1) = match cfg.fmm_margin_cells {
+            None => (0, h, 0, w),
+            Some(margin) => {
+                let (mut r0, mut r1, mut c0, mut c1) = (agent.0, agent.0, agent.1, agent.1);
+                for (i, (&o, &g)) in all_obstacles.as_slice().iter().zip(goal_cells.as_slice()).enumerate() {
+                    if o || g {
+                        let (r, c) = (i / w, i % w);
+                        r0 = r0.min(r);
+                        r1 = r1.max(r);
+                        c0 = c0.min(c);
+                        c1 = c1.max(c);
+                    }
+                }
+                (r0.saturating_sub(margin), (r1 + margin + 1).min(h), c0.saturating_sub(margin), (c1 + margin + 1).min(w))
+            }
+        };
+        let crop = |g: &Grid<bool>| -> Result<Grid<bool>, GridError> {
+            let mut cells = Vec::with_capacity((r1 - r0) * (c1 - c0));
+            for r in r0..r1 {
+                cells.extend_from_slice(&g.as_slice()[r * w + c0..r * w + c1]);
+            }
+            Grid::from_vec(c1 - c0, r1 - r0, 1.0, cells)
+        };
+        let (box_traversable, box_goal) = (crop(traversable)?, crop(goal_cells)?);
+        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, (agent.0 - r0, agent.1 - c0))? } else { distance_from_sources(&box_traversable, &box_goal)? };
+        let mut field = all_obstacles.filled_like(f64::INFINITY);
+        for r in r0..r1 {
+            field.as_mut_slice()[r * w + c0..r * w + c1].copy_from_slice(&boxed.as_slice()[(r - r0) * (c1 - c0)..(r - r0 + 1) * (c1 - c0)]);
+        }
+        let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
+        Ok((field, max_reached))
+    }
+
     fn mark_collision(&mut self, blocked: &mut Grid<bool>, from_m: [f64; 2], heading_rad: f64, moved_m: f64) {
         let cell = blocked.cell_size_m();
         if moved_m < 0.05 {
@@ -230,6 +286,16 @@ impl LocalPlanner {
     /// One step toward `goal` (set cells) on `obstacles`, the agent at grid-world `agent_m`
     /// heading `heading_rad` (grid angle). See the module docs.
     pub fn plan(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64) -> Result<PlanStep, PlannerError> {
+        self.plan_toward(obstacles, goal, agent_m, heading_rad, 0)
+    }
+
+    /// [`LocalPlanner::plan`], and when the agent cannot reach the goal disk, the goal grown
+    /// further in steps of [`WIDEN_STEP_CELLS`] up to `widen_to_cells` (the first disk the agent
+    /// can reach wins, and is approached to its edge: stop within one cell of it). For an object
+    /// target whose surroundings the map holds as obstacles (a screen behind its stand, a plant
+    /// in a corner): the approach ends at the nearest reachable ring around it. `0` never
+    /// widens. [`PlannerError::Unreachable`] when no disk up to that size can be reached.
+    pub fn plan_toward(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize) -> Result<PlanStep, PlannerError> {
         obstacles.check_same_shape(goal, "goal")?;
         if !heading_rad.is_finite() {
             return Err(PlannerError::BadHeading(heading_rad));
@@ -267,39 +333,24 @@ impl LocalPlanner {
                 }
             }
         }
-        let goal_cells = dilate_disk(goal, cfg.goal_dilation_cells);
-        // The marching box: everything seen (obstacles, blocked cells), the goal and the agent,
-        // grown by the margin.
-        let (r0, r1, c0, c1) = match cfg.fmm_margin_cells {
-            None => (0, h, 0, w),
-            Some(margin) => {
-                let (mut r0, mut r1, mut c0, mut c1) = (agent.0, agent.0, agent.1, agent.1);
-                for (i, (&o, &g)) in all_obstacles.as_slice().iter().zip(goal_cells.as_slice()).enumerate() {
-                    if o || g {
-                        let (r, c) = (i / w, i % w);
-                        r0 = r0.min(r);
-                        r1 = r1.max(r);
-                        c0 = c0.min(c);
-                        c1 = c1.max(c);
-                    }
-                }
-                (r0.saturating_sub(margin), (r1 + margin + 1).min(h), c0.saturating_sub(margin), (c1 + margin + 1).min(w))
+        // The field from the goal grown by the configured disk; when the agent cannot reach it
+        // (a goal whose surroundings are all obstacles, e.g. a TV screen behind its stand) and
+        // `widen_to_cells` allows, from ever wider disks, each approached to its edge.
+        let (mut dilation, mut stop_cells) = (cfg.goal_dilation_cells, cfg.stop_distance_cells);
+        let (field, max_reached) = loop {
+            let goal_cells = dilate_disk(goal, dilation);
+            let (field, max_reached) = self.field_from(&all_obstacles, &traversable, &goal_cells, agent)?;
+            if field[agent].is_finite() {
+                break (field, max_reached);
             }
-        };
-        let crop = |g: &Grid<bool>| -> Result<Grid<bool>, GridError> {
-            let mut cells = Vec::with_capacity((r1 - r0) * (c1 - c0));
-            for r in r0..r1 {
-                cells.extend_from_slice(&g.as_slice()[r * w + c0..r * w + c1]);
+            if dilation >= widen_to_cells {
+                self.blocked = Some(blocked);
+                return Err(PlannerError::Unreachable { goal_dilation_cells: dilation });
             }
-            Grid::from_vec(c1 - c0, r1 - r0, 1.0, cells)
+            dilation = (dilation + WIDEN_STEP_CELLS).min(widen_to_cells);
+            stop_cells = 1.0;
         };
-        let (box_traversable, box_goal) = (crop(&traversable)?, crop(&goal_cells)?);
-        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, (agent.0 - r0, agent.1 - c0))? } else { distance_from_sources(&box_traversable, &box_goal)? };
-        let mut field = obstacles.filled_like(f64::INFINITY);
-        for r in r0..r1 {
-            field.as_mut_slice()[r * w + c0..r * w + c1].copy_from_slice(&boxed.as_slice()[(r - r0) * (c1 - c0)..(r - r0 + 1) * (c1 - c0)]);
-        }
-        let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
+        let mut field = field;
         for d in field.as_mut_slice() {
             if !d.is_finite() {
                 *d = max_reached + 1.0;
@@ -312,7 +363,7 @@ impl LocalPlanner {
             this.last = Some((agent_m, heading_rad, action));
             Ok(PlanStep { action, short_term_goal, heading_error_rad, distance_cells, collision_marked })
         };
-        if distance_cells[agent] < cfg.stop_distance_cells {
+        if distance_cells[agent] < stop_cells {
             return finish(self, Action::Stop, agent, 0.0, distance_cells);
         }
         // Agent position in continuous cell coordinates (row, col).

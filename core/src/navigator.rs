@@ -532,7 +532,10 @@ impl Navigator {
                 continue;
             };
             goal_grid[cell] = true;
-            match timed!(self.timings.local_planner_ms, self.local.plan(&emap.obstacles, &goal_grid, agent, Self::heading(obs))) {
+            // An object target may stand where the map holds all its surroundings as obstacles:
+            // approach the nearest reachable ring around it instead (frontiers are not widened).
+            let widen = if matches!(goal, Goal::Target { .. }) { self.config.local.target_widen_cells } else { 0 };
+            match timed!(self.timings.local_planner_ms, self.local.plan_toward(&emap.obstacles, &goal_grid, agent, Self::heading(obs), widen)) {
                 Ok(step) if step.action == Action::Stop => {
                     if matches!(goal, Goal::Target { .. }) {
                         return Ok(Action::Stop);
