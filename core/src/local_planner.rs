@@ -14,9 +14,10 @@
 //!    [`crate::fmm::planner_distance_cells`]); by default the march stops once it reaches the
 //!    agent's cell (`march_until_agent`), which changes no action;
 //! 3. stop when the distance at the agent's cell is below `stop_distance_cells` (SemExp:
-//!    25 cm = 5 cells); an agent cell the march did not reach is [`PlannerError::Unreachable`]
-//!    (SemExp's max + 1 rule would read 1 there when nothing but the goal was reached, a stop
-//!    metres from the goal), and [`LocalPlanner::plan_toward`] can widen the goal first;
+//!    25 cm = 5 cells); SemExp's max + 1 rule reads 1 at an unreached agent when nothing but
+//!    the goal was reached, a stop metres from the goal, so for object targets
+//!    [`LocalPlanner::plan_toward`] widens the goal until the agent reaches it (or reports
+//!    [`PlannerError::Unreachable`]);
 //! 4. short-term goal = the cell of smallest distance among the agent's cell and the ring of
 //!    cells whose centres lie at `(ring - 1, ring]` cells from the agent (SemExp's `get_mask`;
 //!    cells off the map count as the maximum; ties keep the agent's cell, then the first ring
@@ -122,9 +123,9 @@ pub enum PlannerError {
     NoGoal,
     #[error("map geometry changed between calls (call reset() for a new map)")]
     MapChanged,
-    /// The agent's cell is not connected to the goal grown by this many cells (before, every
-    /// cell read the largest distance reached + 1, which is 1 when nothing but the goal was
-    /// reached, and the planner stopped as if at the goal).
+    /// [`LocalPlanner::plan_toward`] with widening: the agent's cell is not connected to the
+    /// goal grown by this many cells (SemExp's rule would read 1 there when nothing but the goal
+    /// was reached, a stop as if at the goal).
     #[error("the goal (grown by {goal_dilation_cells} cells) cannot be reached from the agent's cell")]
     Unreachable { goal_dilation_cells: usize },
     #[error(transparent)]
@@ -293,8 +294,13 @@ impl LocalPlanner {
     /// further in steps of [`WIDEN_STEP_CELLS`] up to `widen_to_cells` (the first disk the agent
     /// can reach wins, and is approached to its edge: stop within one cell of it). For an object
     /// target whose surroundings the map holds as obstacles (a screen behind its stand, a plant
-    /// in a corner): the approach ends at the nearest reachable ring around it. `0` never
-    /// widens. [`PlannerError::Unreachable`] when no disk up to that size can be reached.
+    /// in a corner): the approach ends at the nearest reachable ring around it;
+    /// [`PlannerError::Unreachable`] when no disk up to that size can be reached. `0` (what
+    /// [`LocalPlanner::plan`] passes) never widens and keeps SemExp's rule: an unreached agent
+    /// reads as the largest distance reached + 1, so a goal enclosed by obstacles reads as
+    /// reached (the navigator then drops such a frontier and looks around; an error there made
+    /// it re-plan at once, every step, while the chosen frontiers stayed unreachable, up to 10x
+    /// slower episodes).
     pub fn plan_toward(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize) -> Result<PlanStep, PlannerError> {
         obstacles.check_same_shape(goal, "goal")?;
         if !heading_rad.is_finite() {
@@ -340,7 +346,9 @@ impl LocalPlanner {
         let (field, max_reached) = loop {
             let goal_cells = dilate_disk(goal, dilation);
             let (field, max_reached) = self.field_from(&all_obstacles, &traversable, &goal_cells, agent)?;
-            if field[agent].is_finite() {
+            // Without widening (frontier goals), SemExp's rule as it is: the agent cell reads as
+            // unreached (largest distance + 1), which is a stop when nothing else was reached.
+            if field[agent].is_finite() || widen_to_cells == 0 {
                 break (field, max_reached);
             }
             if dilation >= widen_to_cells {

@@ -476,7 +476,7 @@ fn planner_march_stopped_at_the_agent_gives_the_same_actions() {
         state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
         ((state >> 33) as usize) % n
     };
-    let (mut moves, mut cut_short, mut unreachable_cases) = (0, 0, 0);
+    let (mut moves, mut cut_short) = (0, 0);
     for case in 0..80 {
         let n = 90;
         let mut obstacles = grid(n, n, false);
@@ -498,16 +498,8 @@ fn planner_march_stopped_at_the_agent_gives_the_same_actions() {
             }
         };
         let heading = next(360) as f64 * std::f64::consts::PI / 180.0;
-        let plan = |until: bool| LocalPlanner::new(LocalPlannerConfig { march_until_agent: until, ..LocalPlannerConfig::default() }).unwrap().plan(&obstacles, &goal, centre(agent.0, agent.1), heading);
-        let (full, until) = match (plan(false), plan(true)) {
-            (Ok(full), Ok(until)) => (full, until),
-            (Err(a), Err(b)) => {
-                assert!(matches!((&a, &b), (PlannerError::Unreachable { .. }, PlannerError::Unreachable { .. })), "case {case}: {a} / {b}");
-                unreachable_cases += 1;
-                continue;
-            }
-            (a, b) => panic!("case {case}: whole march {:?}, stopped march {:?}", a.map(|s| s.action), b.map(|s| s.action)),
-        };
+        let plan = |until: bool| LocalPlanner::new(LocalPlannerConfig { march_until_agent: until, ..LocalPlannerConfig::default() }).unwrap().plan(&obstacles, &goal, centre(agent.0, agent.1), heading).unwrap();
+        let (full, until) = (plan(false), plan(true));
         assert_eq!(full.action, until.action, "case {case}");
         assert_eq!(full.short_term_goal, until.short_term_goal, "case {case}");
         assert_eq!(full.heading_error_rad, until.heading_error_rad, "case {case}");
@@ -520,13 +512,13 @@ fn planner_march_stopped_at_the_agent_gives_the_same_actions() {
         moves += usize::from(full.action != Action::Stop);
         cut_short += usize::from(full.distance_cells.as_slice().iter().zip(until.distance_cells.as_slice()).any(|(f, u)| f != u));
     }
-    assert!(moves >= 55 && cut_short >= 40 && unreachable_cases <= 10, "{moves} of 80 cases move, {cut_short} stop the march early, {unreachable_cases} unreachable: not a test");
+    assert!(moves >= 60 && cut_short >= 40, "{moves} of 80 cases move, {cut_short} stop the march early: too few to be a test");
 }
 
 /// A goal whose surroundings are all obstacles (a screen behind its stand): the agent cannot
-/// reach the goal disk. The planner says so (it used to read every cell as "largest distance
-/// reached + 1" = 1 and stop metres away), and `plan_toward` widens the disk to the first ring
-/// the agent can reach, approaching it to its edge.
+/// reach the goal disk. Plain `plan` stops metres away (SemExp's rule, kept for frontiers);
+/// `plan_toward` widens the disk to the first ring the agent can reach and approaches it to its
+/// edge, or says the goal is unreachable.
 #[test]
 fn an_enclosed_goal_is_unreachable_and_plan_toward_approaches_the_nearest_ring() {
     let mut obstacles = grid(60, 60, false);
@@ -534,9 +526,11 @@ fn an_enclosed_goal_is_unreachable_and_plan_toward_approaches_the_nearest_ring()
     // at its centre: the 10-cell goal disk lies inside the dilated block.
     set_rect(&mut obstacles, 20..41, 36..57, true);
     let goal = goal_at(30, 46);
+    // Without widening (what frontier goals get), SemExp's rule: everything unreached reads as
+    // the largest distance reached + 1 = 1, below the 5-cell stop distance: a stop 1.5 m away.
     let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
-    let err = p.plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap_err();
-    assert!(matches!(err, PlannerError::Unreachable { goal_dilation_cells: 10 }), "{err}");
+    let step = p.plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap();
+    assert_eq!((step.action, step.distance_cells[(30, 10)]), (Action::Stop, 1.0));
     // Not enough widening: still unreachable, naming the largest disk tried.
     let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
     assert!(matches!(p.plan_toward(&obstacles, &goal, centre(30, 10), 0.0, 12).unwrap_err(), PlannerError::Unreachable { goal_dilation_cells: 12 }));
