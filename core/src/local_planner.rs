@@ -35,7 +35,7 @@ use thiserror::Error;
 
 use crate::fmm::{FmmError, distance_from_sources, distance_from_sources_until};
 use crate::frontiers::{Cell, MAX_RADIUS_CELLS};
-use crate::grid::{Grid, GridError};
+use crate::grid::{CellWindow, Grid, GridError};
 use crate::morphology::dilate_disk;
 
 /// Growth step of the goal disk in [`LocalPlanner::plan_toward`] (cells).
@@ -229,8 +229,8 @@ impl LocalPlanner {
         let (w, h) = (all_obstacles.width(), all_obstacles.height());
         // The marching box: everything seen (obstacles, blocked cells), the goal and the agent,
         // grown by the margin.
-        let (r0, r1, c0, c1) = match cfg.fmm_margin_cells {
-            None => (0, h, 0, w),
+        let window = match cfg.fmm_margin_cells {
+            None => CellWindow { row0: 0, col0: 0, width: w, height: h },
             Some(margin) => {
                 let (mut r0, mut r1, mut c0, mut c1) = (agent.0, agent.0, agent.1, agent.1);
                 for (i, (&o, &g)) in all_obstacles.as_slice().iter().zip(goal_cells.as_slice()).enumerate() {
@@ -242,22 +242,16 @@ impl LocalPlanner {
                         c1 = c1.max(c);
                     }
                 }
-                (r0.saturating_sub(margin), (r1 + margin + 1).min(h), c0.saturating_sub(margin), (c1 + margin + 1).min(w))
+                let (r0, c0) = (r0.saturating_sub(margin), c0.saturating_sub(margin));
+                CellWindow { row0: r0, col0: c0, width: (c1 + margin + 1).min(w) - c0, height: (r1 + margin + 1).min(h) - r0 }
             }
         };
-        let crop = |g: &Grid<bool>| -> Result<Grid<bool>, GridError> {
-            let mut cells = Vec::with_capacity((r1 - r0) * (c1 - c0));
-            for r in r0..r1 {
-                cells.extend_from_slice(&g.as_slice()[r * w + c0..r * w + c1]);
-            }
-            Grid::from_vec(c1 - c0, r1 - r0, 1.0, cells)
-        };
-        let (box_traversable, box_goal) = (crop(traversable)?, crop(goal_cells)?);
-        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, (agent.0 - r0, agent.1 - c0))? } else { distance_from_sources(&box_traversable, &box_goal)? };
-        let mut field = all_obstacles.filled_like(f64::INFINITY);
-        for r in r0..r1 {
-            field.as_mut_slice()[r * w + c0..r * w + c1].copy_from_slice(&boxed.as_slice()[(r - r0) * (c1 - c0)..(r - r0 + 1) * (c1 - c0)]);
-        }
+        // The march counts in cells (L3MVN marches with dx = 1).
+        let in_cells = |g: &Grid<bool>| Grid::from_vec(window.width, window.height, 1.0, g.crop(&window).into_vec());
+        let (box_traversable, box_goal) = (in_cells(traversable)?, in_cells(goal_cells)?);
+        let box_agent = (agent.0 - window.row0, agent.1 - window.col0);
+        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, box_agent)? } else { distance_from_sources(&box_traversable, &box_goal)? };
+        let field = boxed.uncrop(all_obstacles, &window, f64::INFINITY);
         let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
         Ok((field, max_reached))
     }
@@ -343,7 +337,7 @@ impl LocalPlanner {
         // (a goal whose surroundings are all obstacles, e.g. a TV screen behind its stand) and
         // `widen_to_cells` allows, from ever wider disks, each approached to its edge.
         let (mut dilation, mut stop_cells) = (cfg.goal_dilation_cells, cfg.stop_distance_cells);
-        let (field, max_reached) = loop {
+        let (mut field, max_reached) = loop {
             let goal_cells = dilate_disk(goal, dilation);
             let (field, max_reached) = self.field_from(&all_obstacles, &traversable, &goal_cells, agent)?;
             // Without widening (frontier goals), SemExp's rule as it is: the agent cell reads as
@@ -358,7 +352,6 @@ impl LocalPlanner {
             dilation = (dilation + WIDEN_STEP_CELLS).min(widen_to_cells);
             stop_cells = 1.0;
         };
-        let mut field = field;
         for d in field.as_mut_slice() {
             if !d.is_finite() {
                 *d = max_reached + 1.0;

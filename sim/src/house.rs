@@ -844,7 +844,7 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
 
     let light_dir = Vector3::new(0.35, 0.85, 0.4).normalize();
     Ok(Scene {
-        name: format!("gsnav/house_{seed:08}.house"),
+        name: HouseSize::Standard.scene_id(seed),
         mesh: b.mesh,
         instances: b.instances,
         floor: Floor::Rects(rooms.iter().map(|r| r.rect).collect()),
