@@ -10,8 +10,10 @@ use crate::grid::Grid;
 /// is not meaningful there).
 #[must_use]
 pub fn distance_transform_cells(foreground: &Grid<bool>) -> Grid<f64> {
-    let squared = squared_distance_transform_cells(foreground);
-    foreground.with_cells(squared.as_slice().iter().map(|&d| d.map_or(f64::INFINITY, |d| (d as f64).sqrt())).collect())
+    match squared_distances_cells(foreground) {
+        Some(squared) => squared.map(|&d| f64::from(d).sqrt()),
+        None => foreground.filled_like(f64::INFINITY),
+    }
 }
 
 /// [`distance_transform_cells`] times the grid's cell size: metres.
@@ -24,44 +26,115 @@ pub fn distance_transform_m(foreground: &Grid<bool>) -> Grid<f64> {
 /// Squared distance in cells to the nearest background cell (`None` when the grid has none).
 #[must_use]
 pub fn squared_distance_transform_cells(foreground: &Grid<bool>) -> Grid<Option<u64>> {
+    match squared_distances_cells(foreground) {
+        Some(squared) => squared.map(|&d| Some(u64::from(d))),
+        None => foreground.filled_like(None),
+    }
+}
+
+/// Squared distance in cells from each cell to the nearest background cell, or `None` when
+/// the grid has no background cell at all (then no distance is finite). Exact on grids up to
+/// 46340 cells a side, whose squared distances fit a `u32` (farther ones would saturate at
+/// `u32::MAX`); one `u32` buffer holds the column pass and then the result.
+#[must_use]
+pub fn squared_distances_cells(foreground: &Grid<bool>) -> Option<Grid<u32>> {
+    if foreground.as_slice().iter().all(|&f| f) {
+        return None;
+    }
     let (w, h) = (foreground.width(), foreground.height());
     let fg = foreground.as_slice();
     // Larger than any real distance along a column or row, small enough that inf^2 sums fit.
-    let inf = (w + h) as i64;
+    let inf = u32::try_from(w + h).unwrap_or(u32::MAX);
     // Phase 1: per column, distance to the nearest background cell in that column; swept a row
     // at a time (every column at once) so the loops run along memory and vectorise.
-    let mut g = vec![0_i64; w * h];
-    for (o, &f) in g[..w].iter_mut().zip(&fg[..w]) {
+    let mut out = vec![0_u32; w * h];
+    for (o, &f) in out[..w].iter_mut().zip(&fg[..w]) {
         *o = if f { inf } else { 0 };
     }
     for row in 1..h {
-        let (above, rest) = g.split_at_mut(row * w);
+        let (above, rest) = out.split_at_mut(row * w);
         let above = &above[(row - 1) * w..];
         for ((o, &f), &a) in rest[..w].iter_mut().zip(&fg[row * w..(row + 1) * w]).zip(above) {
-            *o = if f { (1 + a).min(inf) } else { 0 };
+            *o = if f { a.saturating_add(1).min(inf) } else { 0 };
         }
     }
     for row in (0..h.saturating_sub(1)).rev() {
-        let (upto, below) = g.split_at_mut((row + 1) * w);
+        let (upto, below) = out.split_at_mut((row + 1) * w);
         for (o, &b) in upto[row * w..].iter_mut().zip(&below[..w]) {
-            *o = (*o).min(1 + b);
+            *o = (*o).min(b.saturating_add(1));
         }
     }
-    // Phase 2: per row, lower envelope of the parabolas (x - i)^2 + g(i)^2.
-    let mut out = vec![None; w * h];
+    // Phase 2: per row, the lower envelope of the parabolas (x - i)^2 + g(i)^2, from a copy of
+    // the row's column distances g into the row itself; in i32 where every sum fits (sides
+    // summing to at most 30000 cells: (w - 1)^2 + inf^2 < 2^31), which divides faster.
+    if w + h <= 30_000 {
+        envelope_rows::<i32>(&mut out, w);
+    } else {
+        envelope_rows::<i64>(&mut out, w);
+    }
+    Some(foreground.with_cells(out))
+}
+
+/// The integer type of the envelope arithmetic.
+trait EnvelopeInt: Copy + Ord + std::ops::Add<Output = Self> + std::ops::Sub<Output = Self> + std::ops::Mul<Output = Self> {
+    const ONE: Self;
+    fn of(v: usize) -> Self;
+    fn of_u32(v: u32) -> Self;
+    fn div_euclid(self, by: Self) -> Self;
+    fn to_u32(self) -> u32;
+}
+
+impl EnvelopeInt for i32 {
+    const ONE: Self = 1;
+    fn of(v: usize) -> Self {
+        v as i32
+    }
+    fn of_u32(v: u32) -> Self {
+        v as i32
+    }
+    fn div_euclid(self, by: Self) -> Self {
+        i32::div_euclid(self, by)
+    }
+    fn to_u32(self) -> u32 {
+        self as u32
+    }
+}
+
+impl EnvelopeInt for i64 {
+    const ONE: Self = 1;
+    fn of(v: usize) -> Self {
+        v as i64
+    }
+    fn of_u32(v: u32) -> Self {
+        i64::from(v)
+    }
+    fn div_euclid(self, by: Self) -> Self {
+        i64::div_euclid(self, by)
+    }
+    fn to_u32(self) -> u32 {
+        u32::try_from(self).unwrap_or(u32::MAX)
+    }
+}
+
+/// Meijster's second phase over every `w`-cell row of `rows`, in place: column distances in,
+/// squared distances out.
+fn envelope_rows<I: EnvelopeInt>(rows: &mut [u32], w: usize) {
+    let mut g2 = vec![I::of(0); w];
     let mut s = vec![0_usize; w];
-    let mut t = vec![0_i64; w];
-    let w_i = w as i64;
-    for row in 0..h {
-        let gr = &g[row * w..(row + 1) * w];
-        let f = |x: i64, i: usize| (x - i as i64) * (x - i as i64) + gr[i] * gr[i];
+    let mut t = vec![I::of(0); w];
+    let w_i = I::of(w);
+    for row in rows.chunks_exact_mut(w) {
+        for (g2, &g) in g2.iter_mut().zip(row.iter()) {
+            *g2 = I::of_u32(g) * I::of_u32(g);
+        }
+        let f = |x: I, i: usize| (x - I::of(i)) * (x - I::of(i)) + g2[i];
         let sep = |i: usize, u: usize| {
-            let (i_, u_) = (i as i64, u as i64);
-            (u_ * u_ - i_ * i_ + gr[u] * gr[u] - gr[i] * gr[i]).div_euclid(2 * (u_ - i_))
+            let (i_, u_) = (I::of(i), I::of(u));
+            (u_ * u_ - i_ * i_ + g2[u] - g2[i]).div_euclid(I::of(2) * (u_ - i_))
         };
         let mut q: isize = 0;
         s[0] = 0;
-        t[0] = 0;
+        t[0] = I::of(0);
         for u in 1..w {
             while q >= 0 && f(t[q as usize], s[q as usize]) > f(t[q as usize], u) {
                 q -= 1;
@@ -70,7 +143,7 @@ pub fn squared_distance_transform_cells(foreground: &Grid<bool>) -> Grid<Option<
                 q = 0;
                 s[0] = u;
             } else {
-                let wv = 1 + sep(s[q as usize], u);
+                let wv = I::ONE + sep(s[q as usize], u);
                 if wv < w_i {
                     q += 1;
                     s[q as usize] = u;
@@ -79,14 +152,14 @@ pub fn squared_distance_transform_cells(foreground: &Grid<bool>) -> Grid<Option<
             }
         }
         for u in (0..w).rev() {
-            let d = f(u as i64, s[q as usize]);
-            out[row * w + u] = (gr[s[q as usize]] < inf).then_some(d as u64);
-            if u as i64 == t[q as usize] {
+            // Finite: some column holds a background cell, and its parabola, at most
+            // (w - 1)^2 + (h - 1)^2, lies below every column's without one (at least inf^2).
+            row[u] = f(I::of(u), s[q as usize]).to_u32();
+            if I::of(u) == t[q as usize] {
                 q -= 1;
             }
         }
     }
-    foreground.with_cells(out)
 }
 
 #[cfg(test)]
@@ -122,6 +195,25 @@ mod tests {
                 .collect();
             let Ok(g) = Grid::from_vec(w, h, 1.0, cells) else { panic!("grid") };
             assert_eq!(squared_distance_transform_cells(&g).as_slice(), brute(&g).as_slice(), "{w}x{h} p={p}");
+        }
+    }
+
+    #[test]
+    fn the_i64_envelope_equals_the_i32_one() {
+        // Grids with sides summing past 30000 cells take the i64 path; its arithmetic must
+        // agree with the i32 path (itself checked by brute force above) wherever both fit.
+        let mut state = 99_u64;
+        for w in [1, 2, 7, 40, 333] {
+            let rows: Vec<u32> = (0..w * 5)
+                .map(|_| {
+                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                    ((state >> 40) % 60) as u32
+                })
+                .collect();
+            let (mut narrow, mut wide) = (rows.clone(), rows);
+            envelope_rows::<i32>(&mut narrow, w);
+            envelope_rows::<i64>(&mut wide, w);
+            assert_eq!(narrow, wide, "width {w}");
         }
     }
 }

@@ -28,17 +28,18 @@
 //! `seed_min_clearance_cells` and is the maximum of the `(2 k + 1)^2` window around them
 //! (`k = seed_window_cells`, as `skimage.feature.peak_local_max(min_distance=k)` but keeping
 //! plateaus), 8-connected seed cells forming one marker; marker watershed of `-EDT` restricted to
-//! the traversable map; frontier points grouped by the region they lie in; each group's centroid
+//! the traversable map (by [`watershed_ranked`]: skimage's rules, but markers of equal distance
+//! pop in row-major order; on the bench map the regions equal skimage's cell for cell); frontier points grouped by the region they lie in; each group's centroid
 //! is the cluster's position and the group's point nearest to it its representative frontier
 //! (a point that lies in observed free space). Points in no region (a free pocket without a
 //! seed) form one cluster per frontier piece.
 
 use thiserror::Error;
 
-use crate::edt::distance_transform_cells;
+use crate::edt::squared_distances_cells;
 use crate::fmm::{FmmError, distance_from_sources_within};
 use crate::grid::{Grid, GridError};
-use crate::watershed::{Connectivity, WatershedError, watershed};
+use crate::watershed::{Connectivity, WatershedError, watershed_ranked};
 
 /// A cell as `(row, col)`.
 pub type Cell = (usize, usize);
@@ -383,32 +384,32 @@ pub struct FrontierClustering {
 /// Buffers of [`WindowMaxScratch::window_max`], kept between calls.
 #[derive(Default)]
 struct WindowMaxScratch {
-    prefix: Vec<f64>,
-    suffix: Vec<f64>,
+    prefix: Vec<u32>,
+    suffix: Vec<u32>,
 }
 
 impl WindowMaxScratch {
     /// `out[i]` = the maximum of `src[i - k ..= i + k]` (clipped to the slice), by van Herk and
     /// Gil-Werman's block prefix/suffix maxima: three comparisons a value whatever `k` is. The
-    /// slice is padded with `k` cells of -inf on each side, cut into blocks of `2 k + 1`; a
-    /// window then spans the tail of one block and the head of the next.
-    fn window_max(&mut self, src: &[f64], k: usize, out: &mut [f64]) {
+    /// slice is padded with `k` zeros (the smallest value) on each side, cut into blocks of
+    /// `2 k + 1`; a window then spans the tail of one block and the head of the next.
+    fn window_max(&mut self, src: &[u32], k: usize, out: &mut [u32]) {
         let (n, m) = (src.len(), 2 * k + 1);
         let len = n + 2 * k;
-        let at = |p: usize| if p >= k && p - k < n { src[p - k] } else { f64::NEG_INFINITY };
+        let at = |p: usize| if p >= k && p - k < n { src[p - k] } else { 0 };
         self.prefix.clear();
-        self.prefix.resize(len, f64::NEG_INFINITY);
+        self.prefix.resize(len, 0);
         self.suffix.clear();
-        self.suffix.resize(len, f64::NEG_INFINITY);
+        self.suffix.resize(len, 0);
         // Block by block (no division per cell): prefix maxima forward, suffix maxima backward.
         for start in (0..len).step_by(m) {
             let end = (start + m).min(len);
-            let mut run = f64::NEG_INFINITY;
+            let mut run = 0;
             for p in start..end {
                 run = run.max(at(p));
                 self.prefix[p] = run;
             }
-            run = f64::NEG_INFINITY;
+            run = 0;
             for p in (start..end).rev() {
                 run = run.max(at(p));
                 self.suffix[p] = run;
@@ -418,48 +419,85 @@ impl WindowMaxScratch {
             *o = self.suffix[i].max(self.prefix[i + 2 * k]);
         }
     }
+
+    /// [`Self::window_max`] down every column of the row-major `w`-wide `src` at once: the
+    /// same blocks, over whole rows, so the inner loops run along memory.
+    fn window_max_columns(&mut self, src: &[u32], w: usize, k: usize, out: &mut [u32]) {
+        let (h, m) = (src.len() / w.max(1), 2 * k + 1);
+        let len = h + 2 * k;
+        let zeros = vec![0_u32; w];
+        let row = |p: usize| if p >= k && p - k < h { &src[(p - k) * w..(p - k + 1) * w] } else { &zeros[..] };
+        self.prefix.clear();
+        self.prefix.resize(len * w, 0);
+        self.suffix.clear();
+        self.suffix.resize(len * w, 0);
+        for start in (0..len).step_by(m) {
+            let end = (start + m).min(len);
+            self.prefix[start * w..(start + 1) * w].copy_from_slice(row(start));
+            for p in start + 1..end {
+                let (done, next) = self.prefix.split_at_mut(p * w);
+                for ((o, &prev), &v) in next[..w].iter_mut().zip(&done[(p - 1) * w..]).zip(row(p)) {
+                    *o = prev.max(v);
+                }
+            }
+            self.suffix[(end - 1) * w..end * w].copy_from_slice(row(end - 1));
+            for p in (start..end - 1).rev() {
+                let (upto, after) = self.suffix.split_at_mut((p + 1) * w);
+                for ((o, &prev), &v) in upto[p * w..].iter_mut().zip(&after[..w]).zip(row(p)) {
+                    *o = prev.max(v);
+                }
+            }
+        }
+        for (i, dst) in out.chunks_exact_mut(w).enumerate().take(h) {
+            let (suffix, prefix) = (&self.suffix[i * w..(i + 1) * w], &self.prefix[(i + 2 * k) * w..(i + 2 * k + 1) * w]);
+            for ((o, &s), &p) in dst.iter_mut().zip(suffix).zip(prefix) {
+                *o = s.max(p);
+            }
+        }
+    }
 }
 
-/// Local maxima of the EDT as seed markers (see the module docs).
-fn seed_markers(distance: &Grid<f64>, free: &Grid<bool>, config: &ClusterConfig) -> Grid<i32> {
-    let (w, h) = (distance.width(), distance.height());
-    let d = distance.as_slice();
+/// Local maxima of the EDT as seed markers (see the module docs), from the squared EDT
+/// (`sqrt` is increasing, so maxima of squared distances are maxima of distances).
+fn seed_markers(squared: &Grid<u32>, free: &Grid<bool>, config: &ClusterConfig) -> Grid<i32> {
+    let (w, h) = (squared.width(), squared.height());
+    let d2 = squared.as_slice();
     let k = config.seed_window_cells;
-    // Separable window maximum: along each row, then along each column of the row maxima.
-    let mut window_max = vec![0.0; w * h];
+    // Separable window maximum: along each row, then down the columns of the row maxima.
+    let mut row_max = vec![0; w * h];
     let mut scratch = WindowMaxScratch::default();
-    for (src, dst) in d.chunks_exact(w).zip(window_max.chunks_exact_mut(w)) {
+    for (src, dst) in d2.chunks_exact(w).zip(row_max.chunks_exact_mut(w)) {
         scratch.window_max(src, k, dst);
     }
-    let (mut column, mut column_max) = (vec![0.0; h], vec![0.0; h]);
-    for col in 0..w {
-        for (row, v) in column.iter_mut().enumerate() {
-            *v = window_max[row * w + col];
-        }
-        scratch.window_max(&column, k, &mut column_max);
-        for (row, &v) in column_max.iter().enumerate() {
-            window_max[row * w + col] = v;
-        }
-    }
-    let is_seed = free.with_cells(
-        (0..w * h).map(|i| free.as_slice()[i] && d[i] >= config.seed_min_clearance_cells && d[i] >= window_max[i]).collect(),
-    );
+    let mut window_max = vec![0; w * h];
+    scratch.window_max_columns(&row_max, w, k, &mut window_max);
+    let clear = |d2: u32| f64::from(d2).sqrt() >= config.seed_min_clearance_cells;
+    let is_seed = free.with_cells((0..w * h).map(|i| free.as_slice()[i] && d2[i] >= window_max[i] && clear(d2[i])).collect());
     let (label, _) = components8(&is_seed);
     free.with_cells(label.into_iter().map(|l| l as i32).collect())
 }
 
-/// EDT (cells), seed markers and watershed regions.
-type ClusterGrids = (Grid<f64>, Grid<i32>, Grid<i32>);
-
-/// EDT, seed markers and watershed regions of `traversable` (the whole grid).
-fn distance_seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig) -> Result<ClusterGrids, FrontierError> {
-    let distance_cells = distance_transform_cells(traversable);
-    // A map without any non-traversable cell has infinite EDT; clamp for the watershed.
-    let finite_max = (traversable.width() + traversable.height()) as f64;
-    let image = distance_cells.map(|&d| -d.min(finite_max));
-    let seeds = seed_markers(&distance_cells, traversable, config);
-    let regions = watershed(&image, &seeds, Some(traversable), Connectivity::Four)?;
-    Ok((distance_cells, seeds, regions))
+/// Seed markers and watershed regions of `traversable` (the whole grid, here the window), and
+/// `distance(squared)` called once with the squared EDT (`None`: no non-traversable cell, every
+/// distance infinite) before the watershed reuses its buffer. The watershed of `-EDT` runs on
+/// ranks of the squared distances (the largest first), which order the same way.
+fn seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig, distance: impl FnOnce(Option<&Grid<u32>>)) -> Result<(Grid<i32>, Grid<i32>), FrontierError> {
+    let Some(mut squared) = squared_distances_cells(traversable) else {
+        // Every (infinite) distance is at least the clearance and its window's maximum: every
+        // cell is a seed of one marker, and the watershed image is constant.
+        distance(None);
+        let seeds = traversable.with_cells(components8(traversable).0.into_iter().map(|l| l as i32).collect());
+        let regions = watershed_ranked(&traversable.filled_like(0), &seeds, Some(traversable), Connectivity::Four)?;
+        return Ok((seeds, regions));
+    };
+    let seeds = seed_markers(&squared, traversable, config);
+    distance(Some(&squared));
+    let max_d2 = squared.as_slice().iter().copied().max().unwrap_or(0);
+    for d2 in squared.as_mut_slice() {
+        *d2 = max_d2 - *d2;
+    }
+    let regions = watershed_ranked(&squared, &seeds, Some(traversable), Connectivity::Four)?;
+    Ok((seeds, regions))
 }
 
 /// Clusters frontier `pieces` (from [`extract_frontiers`]) over the `traversable` map.
@@ -473,12 +511,28 @@ fn distance_seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig) -> R
 /// row-major order, so ties break alike.
 pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], config: &ClusterConfig) -> Result<FrontierClustering, FrontierError> {
     config.validate()?;
-    let (distance_cells, seeds, regions) = match traversable.window_where(|&t| t, 1) {
+    let mut distance_cells = traversable.filled_like(0.0);
+    let (seeds, regions) = match traversable.window_where(|&t| t, 1) {
         Some(window) => {
-            let (distance, seeds, regions) = distance_seeds_regions(&traversable.crop(&window), config)?;
-            (distance.uncrop(traversable, &window, 0.0), seeds.uncrop(traversable, &window, 0), regions.uncrop(traversable, &window, 0))
+            let (seeds, regions) = seeds_regions(&traversable.crop(&window), config, |squared| {
+                let full_width = distance_cells.width();
+                let out = distance_cells.as_mut_slice();
+                for r in 0..window.height {
+                    let start = (window.row0 + r) * full_width + window.col0;
+                    let row = &mut out[start..start + window.width];
+                    match squared {
+                        Some(squared) => {
+                            for (o, &d2) in row.iter_mut().zip(&squared.as_slice()[r * window.width..(r + 1) * window.width]) {
+                                *o = f64::from(d2).sqrt();
+                            }
+                        }
+                        None => row.fill(f64::INFINITY),
+                    }
+                }
+            })?;
+            (seeds.uncrop(traversable, &window, 0), regions.uncrop(traversable, &window, 0))
         }
-        None => (traversable.filled_like(0.0), traversable.filled_like(0), traversable.filled_like(0)),
+        None => (traversable.filled_like(0), traversable.filled_like(0)),
     };
     let mut groups: std::collections::BTreeMap<i32, Vec<Cell>> = std::collections::BTreeMap::new();
     for (index, piece) in pieces.iter().enumerate() {
@@ -508,6 +562,9 @@ pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], con
 mod tests {
     use super::*;
 
+    /// EDT (cells), seed markers and watershed regions.
+    type ClusterGrids = (Grid<f64>, Grid<i32>, Grid<i32>);
+
     /// Free rectangles (rooms) on a `w` x `h` grid, from a seeded LCG; some touch the grid's
     /// edge; seed 0's grid is free everywhere.
     fn rooms(seed: u64, w: usize, h: usize) -> Grid<bool> {
@@ -529,43 +586,108 @@ mod tests {
         grid
     }
 
+    /// The clustering grids computed the direct way, on the whole map, in floats: the EDT
+    /// (checked against scipy in `edt_reference.rs`), the `(2 k + 1)^2` window maximum by
+    /// brute force, 8-connected seeds; then the watershed of `-EDT`, by skimage's rules
+    /// (`skimage_order`: [`watershed`], checked against scikit-image in
+    /// `watershed_reference.rs`) or by [`watershed_ranked`]'s row-major order for tied markers
+    /// on ranks of the float distances.
+    fn direct_grids(traversable: &Grid<bool>, config: &ClusterConfig, skimage_order: bool) -> ClusterGrids {
+        let (w, h) = (traversable.width(), traversable.height());
+        let d = crate::edt::distance_transform_cells(traversable);
+        let k = config.seed_window_cells as isize;
+        let is_seed = traversable.with_cells(
+            (0..w * h)
+                .map(|i| {
+                    let (row, col) = (i / w, i % w);
+                    let mut max = f64::NEG_INFINITY;
+                    for r in row as isize - k..=row as isize + k {
+                        for c in col as isize - k..=col as isize + k {
+                            if r >= 0 && c >= 0 && (r as usize) < h && (c as usize) < w {
+                                max = max.max(d[(r as usize, c as usize)]);
+                            }
+                        }
+                    }
+                    traversable.as_slice()[i] && d.as_slice()[i] >= config.seed_min_clearance_cells && d.as_slice()[i] >= max
+                })
+                .collect(),
+        );
+        let seeds = traversable.with_cells(components8(&is_seed).0.into_iter().map(|l| l as i32).collect());
+        let finite_max = (w + h) as f64;
+        let image = d.map(|&v| -v.min(finite_max));
+        let regions = if skimage_order {
+            crate::watershed::watershed(&image, &seeds, Some(traversable), Connectivity::Four).unwrap()
+        } else {
+            let mut levels: Vec<f64> = image.as_slice().to_vec();
+            levels.sort_by(f64::total_cmp);
+            levels.dedup();
+            let rank = image.map(|v| levels.partition_point(|l| l < v) as u32);
+            watershed_ranked(&rank, &seeds, Some(traversable), Connectivity::Four).unwrap()
+        };
+        (d, seeds, regions)
+    }
+
     #[test]
-    fn the_cropped_clustering_equals_the_whole_map_clustering() {
-        let (mut cropped_somewhere, mut with_regions) = (false, 0);
+    fn the_clustering_grids_equal_the_direct_float_computation() {
+        // cluster_frontiers crops to the traversable window, finds seeds from squared integer
+        // distances and floods their ranks: none of it may change a cell. Where no markers of
+        // two labels tie, the regions are skimage's too.
+        let (mut cropped_somewhere, mut with_regions, mut tied_markers) = (false, 0, 0);
         for seed in 0..40 {
             let (w, h) = (37 + (seed as usize * 7) % 50, 29 + (seed as usize * 11) % 60);
             let traversable = rooms(seed, w, h);
             let config = ClusterConfig { seed_window_cells: 1 + seed as usize % 6, seed_min_clearance_cells: 1.0 + (seed % 3) as f64 };
-            let (distance, seeds, regions) = distance_seeds_regions(&traversable, &config).unwrap();
+            let (distance, seeds, regions) = direct_grids(&traversable, &config, false);
             let clustering = cluster_frontiers(&traversable, &[], &config).unwrap();
-            assert_eq!(clustering.seeds, seeds, "seed {seed}");
-            assert_eq!(clustering.regions, regions, "seed {seed}");
+            assert!(clustering.seeds == seeds, "seed {seed}: seeds differ");
+            assert!(clustering.regions == regions, "seed {seed}: regions differ");
             let finite = |g: &Grid<f64>| g.map(|d| if d.is_finite() { *d } else { -1.0 });
             assert_eq!(finite(&clustering.distance_cells), finite(&distance), "seed {seed}");
             let window = traversable.window_where(|&t| t, 1).unwrap();
             cropped_somewhere |= window.width < w && window.height < h;
             with_regions += usize::from(regions.as_slice().iter().any(|&l| l > 0));
+            // Markers of different labels at one distance: ties the queue order decides.
+            let mut labels_at: std::collections::BTreeMap<u64, std::collections::BTreeSet<i32>> = std::collections::BTreeMap::new();
+            for (i, &l) in seeds.as_slice().iter().enumerate() {
+                if l > 0 && distance.as_slice()[i].is_finite() {
+                    labels_at.entry(distance.as_slice()[i].to_bits()).or_default().insert(l);
+                }
+            }
+            if labels_at.values().any(|l| l.len() > 1) {
+                tied_markers += 1;
+            } else {
+                assert!(direct_grids(&traversable, &config, true).2 == regions, "seed {seed}: untied markers, yet not skimage's regions");
+            }
         }
         assert!(cropped_somewhere);
         assert!(with_regions >= 30, "only {with_regions} of 40 maps have watershed regions: the cases test little");
+        assert!(tied_markers >= 5, "only {tied_markers} maps with tied markers of different labels");
     }
 
     #[test]
     fn the_block_window_maximum_equals_the_direct_one() {
         let mut scratch = WindowMaxScratch::default();
         let mut state = 7_u64;
+        let mut next = move || {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            ((state >> 40) % 17) as u32
+        };
         for n in [1, 2, 5, 13, 40] {
-            let src: Vec<f64> = (0..n)
-                .map(|_| {
-                    state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-                    ((state >> 40) % 17) as f64 - 3.0
-                })
-                .collect();
+            let src: Vec<u32> = (0..n).map(|_| next()).collect();
             for k in [0, 1, 2, 6, 50] {
-                let mut out = vec![0.0; n];
+                let mut out = vec![0; n];
                 scratch.window_max(&src, k, &mut out);
-                let direct: Vec<f64> = (0..n).map(|i| src[i.saturating_sub(k)..=(i + k).min(n - 1)].iter().copied().fold(f64::NEG_INFINITY, f64::max)).collect();
+                let direct: Vec<u32> = (0..n).map(|i| src[i.saturating_sub(k)..=(i + k).min(n - 1)].iter().copied().max().unwrap()).collect();
                 assert_eq!(out, direct, "n {n} k {k}");
+            }
+        }
+        for (w, h) in [(1, 1), (3, 1), (1, 7), (5, 9), (11, 4)] {
+            let src: Vec<u32> = (0..w * h).map(|_| next()).collect();
+            for k in [0, 1, 3, 20] {
+                let mut out = vec![0; w * h];
+                scratch.window_max_columns(&src, w, k, &mut out);
+                let direct: Vec<u32> = (0..w * h).map(|i| (i / w).saturating_sub(k)..=(i / w + k).min(h - 1)).zip(0..).map(|(rows, i)| rows.map(|r| src[r * w + i % w]).max().unwrap()).collect();
+                assert_eq!(out, direct, "{w}x{h} k {k}");
             }
         }
     }
