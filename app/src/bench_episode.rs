@@ -110,13 +110,14 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             "bench": "episode",
             "input": input,
             "threads": rayon::current_num_threads(),
+            "allocator": crate::malloc::describe(),
             "setups": [full, base],
             "ratio_ms_per_planning_step_full_vs_baseline": full.ms_per_planning_step_mean / base.ms_per_planning_step_mean.max(1e-9),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
-    println!("episodes: {input}, {} threads\n", rayon::current_num_threads());
+    println!("episodes: {input}, {} threads; {}\n", rayon::current_num_threads(), crate::malloc::describe());
     println!("| config | episodes | successes | steps | planning steps | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |");
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for s in [&full, &base] {

@@ -101,7 +101,7 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
         }
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "unit": "ms (median)", "results": rows }))?);
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows }))?);
     } else {
         println!("| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms |");
         println!("|---|---|---:|---:|---:|---:|---:|---:|");
@@ -111,7 +111,7 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
                 r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step.", rayon::current_num_threads(), args.repeats);
+        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
     }
     Ok(())
 }

@@ -220,7 +220,7 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
     std::fs::remove_dir_all(&tmp).ok();
 
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "perception", "threads": rayon::current_num_threads(), "unit": "ms (median)", "results": rows }))?);
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "perception", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows }))?);
     } else {
         println!("| what | input | ms | reference | reference ms | ratio | paper ms (RTX 4060 Ti) |");
         println!("|---|---|---:|---|---:|---:|---:|");
@@ -236,7 +236,7 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
                 r.paper_ms.map_or_else(String::new, |v| format!("{v:.1}")),
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up (mapping: mean per frame). Ratio = gsnav / reference.", rayon::current_num_threads(), args.repeats);
+        println!("\n{} rayon threads; medians of {} runs after one warm-up (mapping: mean per frame). Ratio = gsnav / reference. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
     }
     Ok(())
 }

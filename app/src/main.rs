@@ -8,6 +8,7 @@ mod config;
 mod episode;
 mod eval_cmd;
 mod io;
+mod malloc;
 mod map_cmd;
 mod render_cmd;
 mod run_cmd;
@@ -65,6 +66,7 @@ enum BenchCommand {
 }
 
 fn main() {
+    malloc::keep_freed_memory();
     let cli = Cli::parse();
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),

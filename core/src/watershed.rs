@@ -329,6 +329,10 @@ mod tests {
         }
     }
 
+    fn grid<T>(w: usize, h: usize, v: Vec<T>) -> Grid<T> {
+        Grid::from_vec(w, h, 1.0, v).unwrap_or_else(|_| panic!("grid"))
+    }
+
     /// Random integer images with few levels (many ties), random markers of few labels, random
     /// masks, from a seeded LCG.
     fn random_case(seed: u64) -> (Grid<u32>, Grid<i32>, Grid<bool>) {
@@ -342,9 +346,6 @@ mod tests {
         let rank: Vec<u32> = (0..w * h).map(|_| next(u64::from(levels)) as u32).collect();
         let markers: Vec<i32> = (0..w * h).map(|_| if next(12) == 0 { 1 + next(4) as i32 } else { 0 }).collect();
         let mask: Vec<bool> = (0..w * h).map(|_| next(8) != 0).collect();
-        fn grid<T>(w: usize, h: usize, v: Vec<T>) -> Grid<T> {
-            Grid::from_vec(w, h, 1.0, v).unwrap_or_else(|_| panic!("grid"))
-        }
         (grid(w, h, rank), grid(w, h, markers), grid(w, h, mask))
     }
 
