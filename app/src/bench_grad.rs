@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
 use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
-use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, render, render_into};
+use gsnav_renderer::raster::{PreparedGaussians, Rasteriser, RenderOptions, render, render_into};
 use gsnav_renderer::{Camera, data, ply};
 use gsnav_core::viewpoint::{ViewpointConfig, evaluate_view};
 use nalgebra::{Point3, Vector3};
@@ -40,6 +40,11 @@ struct Row {
     /// One free-viewpoint iteration as the optimiser runs it (`evaluate_view`: render, L, the
     /// pose backward of its opacity and depth terms; then the Adam step).
     viewpoint_iteration_ms: f64,
+    /// The path the default (`Rasteriser::Auto`) took for it: "scatter" or "tiles".
+    viewpoint_rasteriser: &'static str,
+    /// The same iteration forced onto the tile path, in the same run: the baseline.
+    viewpoint_iteration_tiles_ms: f64,
+    viewpoint_iteration_vs_tiles: f64,
 }
 
 
@@ -73,21 +78,27 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
             // (`gsnav_core::viewpoint::evaluate_view`: render, the paper's L with its weights,
             // the pose backward of the opacity and depth terms; then the Adam step), with the
             // frontier at the scene's centre and a guidance trajectory running toward it.
-            let vcfg = ViewpointConfig::default();
+            let auto = ViewpointConfig::default();
             let eye = Point3::from(cam.world_from_camera.translation.vector);
             let (lo, hi) = g.robust_bounds(0.98).context("empty splat set")?;
             let frontier = Point3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
             let trajectory: Vec<Point3<f32>> = (0..=10).map(|k| eye + (frontier - eye) * (k as f32 / 10.0)).collect();
-            let mut pose = PoseParams::from_isometry(&cam.world_from_camera);
-            let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: vcfg.lr_position_m, quaternion: vcfg.lr_quaternion });
-            let mut frame = render(&g, &Camera::Pinhole(cam), &opts)?;
-            // The map is fixed during viewpoint optimisation: prepare it once, as the optimiser does.
+            // The map is fixed during viewpoint optimisation: prepare it once, as the optimiser
+            // does. Each setup starts from the same pose and takes the same Adam steps.
             let prepared = PreparedGaussians::new(&g, &opts);
-            let viewpoint_iteration_ms = median_ms(args.repeats, || {
-                let (_, gp, gq) = evaluate_view(&prepared, &cam.intrinsics, &pose.to_isometry(), &trajectory, &frontier, &vcfg, &mut frame)?;
-                adam.step(&mut pose, gp, gq)?;
-                Ok(())
-            })?;
+            let iteration_ms = |vcfg: &ViewpointConfig| -> Result<(f64, &'static str)> {
+                let mut pose = PoseParams::from_isometry(&cam.world_from_camera);
+                let mut adam = PoseAdam::new(AdamConfig::default(), PoseLearningRates { position_m: vcfg.lr_position_m, quaternion: vcfg.lr_quaternion });
+                let mut frame = render(&g, &Camera::Pinhole(cam), &opts)?;
+                let ms = median_ms(args.repeats, || {
+                    let (_, gp, gq) = evaluate_view(&prepared, &cam.intrinsics, &pose.to_isometry(), &trajectory, &frontier, vcfg, &mut frame)?;
+                    adam.step(&mut pose, gp, gq)?;
+                    Ok(())
+                })?;
+                Ok((ms, if frame.rasteriser == Rasteriser::Scatter { "scatter" } else { "tiles" }))
+            };
+            let (viewpoint_iteration_ms, viewpoint_rasteriser) = iteration_ms(&auto)?;
+            let (viewpoint_iteration_tiles_ms, _) = iteration_ms(&ViewpointConfig { rasteriser: Rasteriser::Tiles, ..auto })?;
             rows.push(Row {
                 scene: scene.to_string(),
                 size: format!("{w}x{h}"),
@@ -97,21 +108,24 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
                 param_backward_ms,
                 pose_backward_over_forward: pose_backward_ms / forward_ms,
                 viewpoint_iteration_ms,
+                viewpoint_rasteriser,
+                viewpoint_iteration_tiles_ms,
+                viewpoint_iteration_vs_tiles: viewpoint_iteration_ms / viewpoint_iteration_tiles_ms,
             });
         }
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows }))?);
     } else {
-        println!("| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms |");
-        println!("|---|---|---:|---:|---:|---:|---:|---:|");
+        println!("| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms | (path) | viewpoint iteration, tiles ms | ratio |");
+        println!("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|");
         for r in &rows {
             println!(
-                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2}x | {:.2} |",
-                r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms
+                "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2}x | {:.2} | {} | {:.2} | {:.2}x |",
+                r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms, r.viewpoint_rasteriser, r.viewpoint_iteration_tiles_ms, r.viewpoint_iteration_vs_tiles
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
+        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step, from the framing pose on (each repetition is the next optimiser step); (path) = the rasteriser the default chose; tiles = the same steps forced onto the tile path in this run. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
     }
     Ok(())
 }

@@ -25,7 +25,7 @@
 use gsnav_renderer::backward::{BackwardError, PixelGradients, Wants, backward};
 use gsnav_renderer::camera::{CameraError, Intrinsics, PinholeCamera, look_at};
 use gsnav_renderer::optim::{AdamConfig, OptimError, PoseAdam, PoseLearningRates, PoseParams};
-use gsnav_renderer::raster::{PreparedGaussians, RenderError, RenderOptions, RenderOutput, render_prepared_into};
+use gsnav_renderer::raster::{PreparedGaussians, Rasteriser, RenderError, RenderOptions, RenderOutput, render_prepared_into};
 use gsnav_renderer::{Camera, GaussianSet};
 use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 
@@ -85,6 +85,10 @@ pub struct ViewpointConfig {
     pub lr_quaternion: f64,
     /// Keep each iteration's rendered FPV (for the viewer's scrubber).
     pub keep_fpvs: bool,
+    /// The renderer's rasterisation path (not a method parameter: both give the same images;
+    /// `gsnav bench grad` times them side by side). Not read from config files.
+    #[serde(skip)]
+    pub rasteriser: Rasteriser,
 }
 
 impl Default for ViewpointConfig {
@@ -106,6 +110,7 @@ impl Default for ViewpointConfig {
             lr_position_m: 0.02,
             lr_quaternion: 0.005,
             keep_fpvs: false,
+            rasteriser: Rasteriser::Auto,
         }
     }
 }
@@ -255,7 +260,8 @@ pub fn evaluate_view(
     frame: &mut RenderOutput,
 ) -> Result<(ViewLosses, [f32; 3], [f32; 4]), ViewpointError> {
     let cam = PinholeCamera { world_from_camera: *world_from_camera, intrinsics: *intrinsics };
-    let opts = RenderOptions { keep_backward_state: true, ..RenderOptions::default() };
+    // L uses opacity and depth only: colour is composited only for FPVs kept for the viewer.
+    let opts = RenderOptions { keep_backward_state: true, colour: config.keep_fpvs, rasteriser: config.rasteriser, ..RenderOptions::default() };
     render_prepared_into(prepared, &Camera::Pinhole(cam), &opts, frame)?;
     let (w, h) = (intrinsics.width as usize, intrinsics.height as usize);
     let n_px = (w * h) as f32;

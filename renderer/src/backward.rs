@@ -116,6 +116,9 @@ pub fn backward(
     check("forward", last.len())?;
     if let Some(v) = grads.colour {
         check("colour", v.len())?;
+        if !opts.colour {
+            return Err(RenderError::Option { name: "colour", why: "a colour gradient needs a render with colour".into() }.into());
+        }
     }
     for (name, v) in [("opacity", grads.opacity), ("depth_acc", grads.depth_acc), ("depth_expected", grads.depth_expected)] {
         if let Some(v) = v {
@@ -157,6 +160,13 @@ pub fn backward(
         recomputed = order.iter().map(|&i| unsorted[i as usize]).collect::<Vec<_>>();
         &recomputed
     };
+    #[cfg(target_arch = "x86_64")]
+    if forward.rasteriser == raster::Rasteriser::Scatter {
+        let px = crate::scatter::BackwardPixels { v_colour: pixel.v_colour, v_a: pixel.v_a, v_d: pixel.v_d, last, transmittance };
+        let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
+        crate::scatter::backward(splats, opts, width, height, &px, &mut per_splat);
+        return Ok(chain(g, camera, opts, &per_splat, wants));
+    }
     let ts = raster::auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;

@@ -65,7 +65,29 @@ pub struct RenderOptions {
     /// Use the AVX2 + FMA code paths when the CPU has them (`false` forces the portable ones,
     /// so tests can check both on one machine). Forward and backward must agree on it.
     pub simd: bool,
+    /// How pinhole and panorama views are rasterised (orthographic views always use tiles).
+    pub rasteriser: Rasteriser,
+    /// Composite colour. `false` skips the SH evaluation and the colour sums (a loss on
+    /// opacity and depth only, as the free-viewpoint optimiser's): colour then holds
+    /// `T * background`, and the backward pass must get no colour gradient.
+    pub colour: bool,
 }
+
+/// The rasterisation strategy. Both give identical images; they differ in speed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Rasteriser {
+    /// Splat order for small images (at most [`SCATTER_MAX_PIXELS`]), tiles otherwise.
+    #[default]
+    Auto,
+    /// Bin splats into tiles, then composite each tile's lane groups over its list.
+    Tiles,
+    /// Walk the depth-sorted splats over their own footprints ([`crate::scatter`]); needs AVX2
+    /// and FMA (elsewhere: tiles).
+    Scatter,
+}
+
+/// [`Rasteriser::Auto`] scatters images of at most this many pixels (320 x 240).
+pub const SCATTER_MAX_PIXELS: u32 = 320 * 240;
 
 impl Default for RenderOptions {
     fn default() -> Self {
@@ -83,6 +105,8 @@ impl Default for RenderOptions {
             smooth_cutoff: false,
             keep_backward_state: false,
             simd: true,
+            rasteriser: Rasteriser::Auto,
+            colour: true,
         }
     }
 }
@@ -138,7 +162,8 @@ pub struct RenderStats {
     pub splats_total: usize,
     /// Splats that survived culling.
     pub splats_visible: usize,
-    /// Entries in all tile lists (splat x tile pairs).
+    /// Entries in all tile lists (splat x tile pairs); with [`Rasteriser::Scatter`], the
+    /// splat x 8-pixel row segment pairs evaluated.
     pub intersections: usize,
     /// Sum over pixels of the splats that contributed (alpha >= 1/255, before termination).
     pub contributions: u64,
@@ -170,8 +195,9 @@ pub struct RenderOutput {
     pub dominant_id: Option<Vec<u32>>,
     /// Semantic label of that splat; `u32::MAX` where none.
     pub semantic: Option<Vec<u32>>,
-    /// With `keep_backward_state`: 1 + the position, in the pixel row's depth-ordered splat
-    /// list, of the last splat that contributed (0: none).
+    /// With `keep_backward_state`: 1 + the position of the last splat that contributed (0:
+    /// none), in the pixel's tile list ([`Rasteriser::Tiles`]) or in the global compositing
+    /// order ([`Rasteriser::Scatter`]).
     pub last_contributor: Option<Vec<u32>>,
     /// With `keep_backward_state`: the final transmittance T (stored, since 1 - opacity loses
     /// precision where T is small).
@@ -180,6 +206,9 @@ pub struct RenderOutput {
     /// pass need not project and sort again.
     pub projected: Option<Vec<Splat2d>>,
     pub stats: RenderStats,
+    /// The path that made this render ([`Rasteriser::Tiles`] or [`Rasteriser::Scatter`]); the
+    /// backward pass must take the same one.
+    pub rasteriser: Rasteriser,
 }
 
 impl RenderOutput {
@@ -198,6 +227,7 @@ impl RenderOutput {
             transmittance: opts.keep_backward_state.then(|| vec![1.0; n]),
             projected: None,
             stats: RenderStats::default(),
+            rasteriser: Rasteriser::Tiles,
         }
     }
 
@@ -254,6 +284,7 @@ impl RenderOutput {
             transmittance: None,
             projected: None,
             stats: RenderStats::default(),
+            rasteriser: Rasteriser::Tiles,
         };
         for y in 0..height as usize {
             for p in parts {
@@ -377,6 +408,24 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
     let (width, height) = view.size();
     let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
     let k = g.coeffs_per_splat();
+    // Per-view constants of the pinhole frustum tests (the same expressions as per splat,
+    // computed once).
+    let frustum = match view {
+        View::Pinhole(cam) => {
+            let k_ = &cam.intrinsics;
+            let margin_px = 2.0;
+            let (lxp, lxn) = ((width as f32 - k_.cx + margin_px) / k_.fx, (k_.cx + margin_px) / k_.fx);
+            let (lyp, lyn) = ((height as f32 - k_.cy + margin_px) / k_.fy, (k_.cy + margin_px) / k_.fy);
+            let tan_x = 0.5 * width as f32 / k_.fx;
+            let tan_y = 0.5 * height as f32 / k_.fy;
+            let lim_xp = (width as f32 - k_.cx) / k_.fx + 0.3 * tan_x;
+            let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
+            let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
+            let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
+            [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn]
+        }
+        View::Orthographic(_) => [0.0; 8],
+    };
     let one = |i: usize| -> Option<Splat2d> {
         let ps = &prep[i];
         let radius = ps.radius_m;
@@ -392,19 +441,11 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
                     return None;
                 }
                 // Conservative bounding-sphere frustum test before the 2D covariance.
-                let margin_px = 2.0;
-                let (lxp, lxn) = ((width as f32 - k_.cx + margin_px) / k_.fx, (k_.cx + margin_px) / k_.fx);
-                let (lyp, lyn) = ((height as f32 - k_.cy + margin_px) / k_.fy, (k_.cy + margin_px) / k_.fy);
+                let [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn] = frustum;
                 let zr = p.z + radius;
                 if p.x - radius > lxp * zr || p.x + radius < -lxn * zr || p.y - radius > lyp * zr || p.y + radius < -lyn * zr {
                     return None;
                 }
-                let tan_x = 0.5 * width as f32 / k_.fx;
-                let tan_y = 0.5 * height as f32 / k_.fy;
-                let lim_xp = (width as f32 - k_.cx) / k_.fx + 0.3 * tan_x;
-                let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
-                let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
-                let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
                 let rz = 1.0 / p.z;
                 let tx = p.z * (p.x * rz).clamp(-lim_xn, lim_xp);
                 let ty = p.z * (p.y * rz).clamp(-lim_yn, lim_yp);
@@ -467,7 +508,9 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
         if !(x0 < x1 && y0 < y1) {
             return None;
         }
-        let raw = if degree == 0 {
+        let raw = if !opts.colour {
+            [-0.5; 3]
+        } else if degree == 0 {
             // Degree 0 does not depend on the view direction.
             g.sh[i * k].map(|c| sh::C0 * c)
         } else {
@@ -662,13 +705,23 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     let mut splats: Vec<Splat2d> = Vec::with_capacity(order.len());
     order.par_iter().with_min_len(4096).map(|&i| unsorted[i as usize]).collect_into_vec(&mut splats);
     drop(unsorted);
+    out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
+    out.rasteriser = Rasteriser::Tiles;
+    #[cfg(target_arch = "x86_64")]
+    if scatters(opts, view, width, height) {
+        let (intersections, contributions) = crate::scatter::forward(&splats, g.labels.as_deref(), opts, out);
+        out.stats.intersections = intersections;
+        out.stats.contributions = contributions;
+        out.rasteriser = Rasteriser::Scatter;
+        out.projected = opts.keep_backward_state.then_some(splats);
+        return;
+    }
     let ts = auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;
     // Binning happens per tile row, inside the parallel row tasks: each scans these compact
     // row ranges (in depth order) and builds its own tile lists, already sorted.
     let buckets = row_buckets(&splats, ts, tiles_y);
-    out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
 
     let row_px = ts as usize * width as usize;
     let mut rows: Vec<RowOut<'_>> = Vec::with_capacity(tiles_y);
@@ -913,6 +966,17 @@ impl TileContext<'_> {
         }
         (intersections, contributions)
     }
+}
+
+/// Whether `view` is rasterised in splat order ([`crate::scatter`]).
+#[cfg(target_arch = "x86_64")]
+fn scatters(opts: &RenderOptions, view: &View, width: u32, height: u32) -> bool {
+    let wanted = match opts.rasteriser {
+        Rasteriser::Tiles => false,
+        Rasteriser::Scatter => true,
+        Rasteriser::Auto => width.saturating_mul(height) <= SCATTER_MAX_PIXELS,
+    };
+    wanted && matches!(view, View::Pinhole(_)) && simd_available(opts)
 }
 
 /// Whether the AVX2 + FMA paths run: the CPU has both and `opts.simd` allows them.

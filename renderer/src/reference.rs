@@ -168,5 +168,6 @@ fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> Render
         transmittance: None,
         projected: None,
         stats: RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions },
+        rasteriser: crate::raster::Rasteriser::Tiles,
     }
 }

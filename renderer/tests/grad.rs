@@ -12,7 +12,7 @@
 
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera, look_at};
-use gsnav_renderer::raster::{RenderOptions, RenderOutput, depth_ranks, render};
+use gsnav_renderer::raster::{Rasteriser, RenderOptions, RenderOutput, depth_ranks, render};
 use gsnav_renderer::{Camera, GaussianSet, data, ply};
 use nalgebra::{Isometry3, Point3, Vector3};
 
@@ -101,6 +101,10 @@ fn opts() -> RenderOptions {
     RenderOptions { smooth_cutoff: true, keep_backward_state: true, background: [0.2, 0.3, 0.4], ..RenderOptions::default() }
 }
 
+/// Both rasterisers: every analytic gradient is checked through each (on CPUs without AVX2
+/// `Scatter` takes the tile path, and the check repeats it).
+const RASTERISERS: [Rasteriser; 2] = [Rasteriser::Tiles, Rasteriser::Scatter];
+
 fn constructed_scene() -> GaussianSet {
     let mut g = GaussianSet::with_sh_degree(0);
     let mut r = Lcg(7);
@@ -139,12 +143,15 @@ fn fd_rules() -> Rules {
 }
 
 fn pose_check(g: &GaussianSet, base: &PinholeCamera, output: Output, seed: u64) -> (f64, f64) {
-    let o = opts();
     let n = (base.intrinsics.width * base.intrinsics.height) as usize;
-    let fwd = render(g, &Camera::Pinhole(*base), &o).unwrap();
+    let fwd = render(g, &Camera::Pinhole(*base), &RenderOptions { rasteriser: Rasteriser::Tiles, ..opts() }).unwrap();
     let loss = Loss::new(output, n, seed).masked_for(&fwd);
-    let grads = backward(g, base, &o, &fwd, &loss.pixel_gradients(), Wants { pose: true, gaussians: false }).unwrap();
-    let analytic: Vec<f64> = grads.pose.unwrap().as_array().iter().map(|v| f64::from(*v)).collect();
+    let analytic_by = |rasteriser: Rasteriser| -> Vec<f64> {
+        let o = RenderOptions { rasteriser, ..opts() };
+        let fwd = render(g, &Camera::Pinhole(*base), &o).unwrap();
+        let grads = backward(g, base, &o, &fwd, &loss.pixel_gradients(), Wants { pose: true, gaussians: false }).unwrap();
+        grads.pose.unwrap().as_array().iter().map(|v| f64::from(*v)).collect()
+    };
     let ranks = depth_ranks(g, base);
     let base64 = Pose64::from_isometry(&base.world_from_camera);
     let x0 = [base64.position[0], base64.position[1], base64.position[2], base64.rotation[0], base64.rotation[1], base64.rotation[2], base64.rotation[3]];
@@ -161,9 +168,14 @@ fn pose_check(g: &GaussianSet, base: &PinholeCamera, output: Output, seed: u64) 
             (f(&a) - f(&b)) / (2.0 * h)
         })
         .collect();
-    let r = compare(&format!("pose {output:?}"), &analytic, &fd);
-    eprintln!("pose {output:?}: worst component {:.2e}, vector {:.2e}\n  analytic {analytic:.5?}\n  fd       {fd:.5?}", r.0, r.1);
-    r
+    let mut worst = (0.0f64, 0.0f64);
+    for rasteriser in RASTERISERS {
+        let analytic = analytic_by(rasteriser);
+        let r = compare(&format!("pose {output:?} {rasteriser:?}"), &analytic, &fd);
+        eprintln!("pose {output:?} {rasteriser:?}: worst component {:.2e}, vector {:.2e}\n  analytic {analytic:.5?}\n  fd       {fd:.5?}", r.0, r.1);
+        worst = (worst.0.max(r.0), worst.1.max(r.1));
+    }
+    worst
 }
 
 fn test_intrinsics() -> Intrinsics {
@@ -185,11 +197,17 @@ fn pose_gradients_match_finite_differences_on_a_constructed_scene() {
 type Getter = fn(&mut GaussianSet, usize, usize) -> &mut f32;
 
 fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, splats: &[usize]) -> Vec<(&'static str, f64, f64)> {
-    let o = opts();
     let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
-    let fwd = render(g, &Camera::Pinhole(*cam), &o).unwrap();
+    let fwd = render(g, &Camera::Pinhole(*cam), &RenderOptions { rasteriser: Rasteriser::Tiles, ..opts() }).unwrap();
     let loss = Loss::new(output, n, seed).masked_for(&fwd);
-    let grads = backward(g, cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap();
+    let grads_by: Vec<_> = RASTERISERS
+        .iter()
+        .map(|&rasteriser| {
+            let o = RenderOptions { rasteriser, ..opts() };
+            let fwd = render(g, &Camera::Pinhole(*cam), &o).unwrap();
+            backward(g, cam, &o, &fwd, &loss.pixel_gradients(), Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap()
+        })
+        .collect();
     let ranks = depth_ranks(g, cam);
     let pose = Pose64::from_isometry(&cam.world_from_camera);
     let f = |gg: &GaussianSet| loss.value(&render64(gg, &pose, &cam.intrinsics, &fd_rules(), Some(&ranks)));
@@ -209,17 +227,20 @@ fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, 
         if output != Output::Colour && name == "sh_dc" {
             continue; // colour coefficients do not affect opacity or depth
         }
-        let mut analytic = Vec::new();
+        let mut analytic: Vec<Vec<f64>> = vec![Vec::new(); grads_by.len()];
         let mut fd = Vec::new();
         for &i in splats {
             for c in 0..dims {
-                let a = match name {
-                    "means" => grads.means[i][c],
-                    "log_scales" => grads.log_scales[i][c],
-                    "rotations" => grads.rotations[i][c],
-                    "opacity_logits" => grads.opacity_logits[i],
-                    _ => grads.sh[i * k][c],
-                };
+                for (grads, analytic) in grads_by.iter().zip(&mut analytic) {
+                    let a = match name {
+                        "means" => grads.means[i][c],
+                        "log_scales" => grads.log_scales[i][c],
+                        "rotations" => grads.rotations[i][c],
+                        "opacity_logits" => grads.opacity_logits[i],
+                        _ => grads.sh[i * k][c],
+                    };
+                    analytic.push(f64::from(a));
+                }
                 // Central difference over the representable f32 step.
                 let h = 1e-4f32;
                 let mut plus = g.clone();
@@ -228,16 +249,19 @@ fn param_check(g: &GaussianSet, cam: &PinholeCamera, output: Output, seed: u64, 
                 *get(&mut minus, i, c) -= h;
                 let step = f64::from(*get(&mut plus, i, c)) - f64::from(*get(&mut minus, i, c));
                 let d = (f(&plus) - f(&minus)) / step;
-                analytic.push(f64::from(a));
                 fd.push(d);
             }
         }
-        let (worst, vector) = compare(name, &analytic, &fd);
-        eprintln!("{output:?} {name}: worst {worst:.2e} vector {vector:.2e}");
-        if std::env::var_os("GRAD_DEBUG").is_some() {
-            for (a, f) in analytic.iter().zip(&fd) {
-                eprintln!("    {a:12.6} {f:12.6} {:.2e}", (a - f).abs() / f.abs().max(1e-12));
+        let (mut worst, mut vector) = (0.0f64, 0.0f64);
+        for (rasteriser, analytic) in RASTERISERS.iter().zip(&analytic) {
+            let r = compare(name, analytic, &fd);
+            eprintln!("{output:?} {name} {rasteriser:?}: worst {:.2e} vector {:.2e}", r.0, r.1);
+            if std::env::var_os("GRAD_DEBUG").is_some() {
+                for (a, f) in analytic.iter().zip(&fd) {
+                    eprintln!("    {a:12.6} {f:12.6} {:.2e}", (a - f).abs() / f.abs().max(1e-12));
+                }
             }
+            (worst, vector) = (worst.max(r.0), vector.max(r.1));
         }
         results.push((name, worst, vector));
     }
@@ -360,4 +384,72 @@ fn backward_needs_the_forward_state() {
     let fwd2 = render(&g, &Camera::Pinhole(cam), &opts()).unwrap();
     let bad = PixelGradients { opacity: Some(&short), ..PixelGradients::default() };
     assert!(backward(&g, &cam, &opts(), &fwd2, &bad, Wants { pose: true, gaussians: false }).is_err());
+}
+
+
+#[test]
+fn scatter_and_tile_gradients_agree_on_a_real_scene() {
+    // The free-viewpoint optimiser's case: 160 x 120 of a real splat file (Auto scatters it),
+    // losses on opacity, expected depth and colour. The per-(splat, pixel) terms are the same
+    // in both paths; only the summation order differs.
+    let Some(dir) = data::data_dir_or_skip("scatter vs tile gradients on a real splat file") else { return };
+    let g = ply::read_ply(dir.join("splats/playbot_lod4.ply")).unwrap();
+    let cam = gsnav_renderer::camera::frame_all(&g, &-Vector3::y(), 60f32.to_radians(), 160, 120).unwrap();
+    let n = 160 * 120;
+    let loss = Loss::new(Output::Colour, n, 11);
+    let v_a = vec![-0.5f32; n];
+    let v_d: Vec<f32> = (0..n).map(|p| ((p * 7919) % 13) as f32 * 0.01 - 0.06).collect();
+    let pg = PixelGradients { opacity: Some(&v_a), depth_expected: Some(&v_d), ..loss.pixel_gradients() };
+    let run = |rasteriser| {
+        let o = RenderOptions { keep_backward_state: true, rasteriser, ..RenderOptions::default() };
+        let fwd = render(&g, &Camera::Pinhole(cam), &o).unwrap();
+        let grads = backward(&g, &cam, &o, &fwd, &pg, Wants { pose: true, gaussians: true }).unwrap();
+        (fwd.rasteriser, grads)
+    };
+    let (used_t, gt) = run(Rasteriser::Tiles);
+    let (used_s, gs) = run(Rasteriser::Auto);
+    assert_eq!(used_t, Rasteriser::Tiles);
+    assert_eq!(used_s, if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles });
+    let (pt, ps) = (gt.pose.unwrap().as_array(), gs.pose.unwrap().as_array());
+    let scale = pt.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+    assert!(scale > 0.0);
+    for k in 0..7 {
+        assert!((pt[k] - ps[k]).abs() <= 1e-4 * scale, "pose component {k}: {} vs {}", pt[k], ps[k]);
+    }
+    let (a, b) = (gt.gaussians.unwrap(), gs.gaussians.unwrap());
+    let rel = |x: &[[f32; 3]], y: &[[f32; 3]]| {
+        let diff: f64 = x.iter().flatten().zip(y.iter().flatten()).map(|(a, b)| f64::from((a - b).abs())).sum();
+        let norm: f64 = x.iter().flatten().map(|a| f64::from(a.abs())).sum();
+        diff / norm
+    };
+    assert!(rel(&a.means, &b.means) < 1e-5, "means differ by {:.2e}", rel(&a.means, &b.means));
+    assert!(rel(&a.sh, &b.sh) < 1e-5, "sh differ by {:.2e}", rel(&a.sh, &b.sh));
+    assert!(rel(&a.log_scales, &b.log_scales) < 1e-5, "log-scales differ by {:.2e}", rel(&a.log_scales, &b.log_scales));
+}
+
+#[test]
+fn a_render_without_colour_differentiates_opacity_and_depth_alike() {
+    // colour = false skips SH and the colour sums; opacity and depth, and their gradients,
+    // stay exactly what the full render gives, and a colour gradient is refused.
+    let g = constructed_scene();
+    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
+    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    for rasteriser in RASTERISERS {
+        let full = RenderOptions { rasteriser, ..opts() };
+        let lean = RenderOptions { colour: false, ..full };
+        let (a, b) = (render(&g, &Camera::Pinhole(cam), &full).unwrap(), render(&g, &Camera::Pinhole(cam), &lean).unwrap());
+        assert_eq!(a.opacity, b.opacity);
+        assert_eq!(a.depth_expected, b.depth_expected);
+        let bg = lean.background;
+        assert!(b.colour.iter().zip(b.transmittance.as_ref().unwrap()).all(|(c, t)| *c == [t * bg[0], t * bg[1], t * bg[2]]));
+        let loss = Loss::new(Output::DepthExpected, n, 5);
+        let v_a = vec![0.3f32; n];
+        let pg = PixelGradients { opacity: Some(&v_a), ..loss.pixel_gradients() };
+        let ga = backward(&g, &cam, &full, &a, &pg, Wants { pose: true, gaussians: false }).unwrap().pose.unwrap().as_array();
+        let gb = backward(&g, &cam, &lean, &b, &pg, Wants { pose: true, gaussians: false }).unwrap().pose.unwrap().as_array();
+        assert_eq!(ga, gb, "{rasteriser:?}");
+        let colour_loss = Loss::new(Output::Colour, n, 6);
+        assert!(backward(&g, &cam, &lean, &b, &colour_loss.pixel_gradients(), Wants { pose: true, gaussians: false }).is_err());
+    }
 }

@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::camera::{Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera, frame_all, look_at};
-use gsnav_renderer::raster::{RenderOptions, render};
+use gsnav_renderer::raster::{Rasteriser, RenderOptions, RenderOutput, render};
 use gsnav_renderer::reference::render_reference;
 use gsnav_renderer::{Camera, GaussianSet, data, ply};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
@@ -70,13 +70,57 @@ fn tiled_and_plain_renderers_agree_on_real_splats() {
     let Some(dir) = data::data_dir_or_skip("renderer cross-check on playbot") else { return };
     let g = ply::read_ply(dir.join("splats/playbot_lod5.ply")).unwrap();
     let cam = frame_all(&g, &-Vector3::y(), 60f32.to_radians(), 160, 120).unwrap();
-    for tile_size in [Some(8), Some(16)] {
-        let opts = RenderOptions { tile_size, ..RenderOptions::default() };
+    for (rasteriser, tile_size) in [(Rasteriser::Tiles, Some(8)), (Rasteriser::Tiles, Some(16)), (Rasteriser::Scatter, None)] {
+        let opts = RenderOptions { tile_size, rasteriser, ..RenderOptions::default() };
         let a = render(&g, &Camera::Pinhole(cam), &opts).unwrap();
         let b = render_reference(&g, &Camera::Pinhole(cam), &opts).unwrap();
         let worst = a.colour.iter().zip(&b.colour).flat_map(|(x, y)| (0..3).map(move |c| (x[c] - y[c]).abs())).fold(0.0f32, f32::max);
-        assert!(worst < 2e-5, "tile {tile_size:?}: {worst}");
+        assert!(worst < 2e-5, "{rasteriser:?} tile {tile_size:?}: {worst}");
         assert_eq!(a.stats.contributions, b.stats.contributions);
+    }
+}
+
+
+/// Every output but `last_contributor` (whose indexing differs by design) must be identical.
+fn assert_same_render(what: &str, a: &RenderOutput, b: &RenderOutput) {
+    assert!(a.colour == b.colour, "{what}: colour");
+    assert!(a.opacity == b.opacity, "{what}: opacity");
+    assert!(a.depth_acc == b.depth_acc, "{what}: accumulated depth");
+    assert!(a.depth_expected == b.depth_expected, "{what}: expected depth");
+    assert!(a.dominant_id == b.dominant_id, "{what}: dominant id");
+    assert!(a.semantic == b.semantic, "{what}: semantic");
+    assert!(a.transmittance == b.transmittance, "{what}: transmittance");
+    assert_eq!(a.stats.contributions, b.stats.contributions, "{what}: contributions");
+}
+
+#[test]
+fn scatter_renders_equal_tile_renders_bit_for_bit() {
+    // The splat-order path evaluates the tile path's lane groups with its arithmetic, in the
+    // same per-pixel order: the images must be identical, not merely close.
+    let scatters = common::cpu_scatters();
+    let mut cases: Vec<(String, GaussianSet, PinholeCamera)> = vec![("saturating".into(), saturating_scene(), test_camera(96, 72))];
+    if let Some(dir) = data::data_dir_or_skip("scatter vs tile renders of real splat files") {
+        for (name, up) in [("playbot_lod5", -Vector3::y()), ("donut", Vector3::z()), ("guitar_opacity_gt0.5", -Vector3::y())] {
+            let g = ply::read_ply(dir.join(format!("splats/{name}.ply"))).unwrap();
+            let cam = frame_all(&g, &up, 60f32.to_radians(), 160, 120).unwrap();
+            // Also from closer in (larger splats, many terminated pixels) and at an odd width.
+            let near = PinholeCamera { world_from_camera: cam.world_from_camera * Translation3::new(0.0, 0.0, 0.5 * cam.world_from_camera.translation.vector.norm()), intrinsics: Intrinsics::from_hfov(157, 101, 70f32.to_radians()) };
+            cases.push((name.into(), g.clone(), cam));
+            cases.push((format!("{name} near, 157x101"), g, near));
+        }
+    }
+    for (name, g, cam) in &cases {
+        for (max_alpha, background, smooth_cutoff) in [(0.99, [0.0; 3], false), (0.999, [0.25, 0.5, 0.75], false), (0.99, [0.1, 0.2, 0.3], true)] {
+            let opts = RenderOptions { max_alpha, background, smooth_cutoff, dominant_id: true, keep_backward_state: true, ..RenderOptions::default() };
+            let scatter = render(g, &Camera::Pinhole(*cam), &RenderOptions { rasteriser: Rasteriser::Scatter, ..opts }).unwrap();
+            assert_eq!(scatter.rasteriser, if scatters { Rasteriser::Scatter } else { Rasteriser::Tiles });
+            for tile_size in [Some(8), Some(16)] {
+                let tiles = render(g, &Camera::Pinhole(*cam), &RenderOptions { rasteriser: Rasteriser::Tiles, tile_size, ..opts }).unwrap();
+                assert_eq!(tiles.rasteriser, Rasteriser::Tiles);
+                assert_same_render(&format!("{name}, max_alpha {max_alpha}, smooth {smooth_cutoff}, tile {tile_size:?}"), &scatter, &tiles);
+            }
+            assert!(scatter.stats.contributions > 1000 || name == "saturating", "{name}: only {} contributions", scatter.stats.contributions);
+        }
     }
 }
 

@@ -131,3 +131,16 @@ pub fn render64(g: &GaussianSet, pose: &Pose64, k: &Intrinsics, rules: &Rules, r
     }
     out
 }
+
+/// Whether this CPU takes the splat-order path (AVX2 + FMA).
+#[allow(dead_code)] // not every test file uses it
+pub fn cpu_scatters() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::is_x86_feature_detected!("avx2") && std::is_x86_feature_detected!("fma")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}

@@ -1,0 +1,458 @@
+//! Splat-order ("scatter") rasterisation: the forward and backward passes walk the depth-sorted
+//! splats once, each over its own footprint, instead of binning them into tiles first.
+//!
+//! Low-resolution views of large maps (the free-viewpoint optimiser's 160 x 120 FPVs of 50k
+//! splats) have a few contributing pixels per splat: there the tile path spends most of its
+//! time building and gathering tile lists. Here every band of image rows keeps per-pixel
+//! compositing state (transmittance, accumulators, liveness) and each splat updates the
+//! 8-pixel lane groups its footprint covers, in global depth order (back to front for the
+//! backward pass), so no list is built at all.
+//!
+//! The lane groups are the tile path's (8 pixels of one row, starting at a multiple of 8), and
+//! the lane arithmetic is the tile path's instruction for instruction, so each pixel sees the
+//! same splats in the same order with the same skip decisions: the forward images are
+//! identical bit for bit (a test checks it), and the backward pass's per-(splat, pixel) terms
+//! are too; only the order in which a splat's terms are summed differs. `last_contributor`
+//! holds 1 + the global compositing index of the last contributing splat (the tile path: its
+//! position in the pixel's tile list), so a render must be differentiated by the path that made
+//! it ([`crate::raster::RenderOutput::rasteriser`] records which).
+//!
+//! Rows are split into one band per rayon thread; a splat crossing bands is walked in each.
+//! The backward pass sums each splat's terms per band and the bands in order, so results are
+//! deterministic. AVX2 + FMA only: elsewhere [`crate::raster::Rasteriser::Auto`] and
+//! `Scatter` take the tile path.
+
+#![cfg(target_arch = "x86_64")]
+
+use std::arch::x86_64::{
+    _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps,
+    _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_epi32, _mm256_sub_ps,
+};
+
+use rayon::prelude::*;
+
+use crate::raster::{LANES, RenderOptions, RenderOutput, Splat2d, exp_neg_avx2};
+
+/// Row bands, one per rayon thread (at least one row each).
+fn bands(height: u32) -> Vec<(u32, u32)> {
+    let n = (rayon::current_num_threads() as u32).clamp(1, height.max(1));
+    (0..n).map(|b| (b * height / n, (b + 1) * height / n)).filter(|(a, b)| a < b).collect()
+}
+
+/// Padded row length: whole lane groups, so a group never crosses a row.
+fn stride(width: u32) -> usize {
+    (width as usize).div_ceil(LANES) * LANES
+}
+
+/// Loads 8 floats at `p` (the caller keeps `p + 8 <= v.len()`).
+#[inline(always)]
+unsafe fn load(v: &[f32], p: usize) -> __m256 {
+    debug_assert!(p + LANES <= v.len());
+    // SAFETY: the caller keeps the 8 floats inside `v`.
+    unsafe { _mm256_loadu_ps(v.as_ptr().add(p)) }
+}
+
+/// Stores 8 floats at `p` (the caller keeps `p + 8 <= v.len()`).
+#[inline(always)]
+unsafe fn store(v: &mut [f32], p: usize, x: __m256) {
+    debug_assert!(p + LANES <= v.len());
+    // SAFETY: the caller keeps the 8 floats inside `v`.
+    unsafe { _mm256_storeu_ps(v.as_mut_ptr().add(p), x) }
+}
+
+/// Per-pixel forward state of one band (rows `y0..y1`, `stride` floats a row; masks and
+/// integers are stored as the bits of f32 lanes).
+struct ForwardBand {
+    y0: u32,
+    y1: u32,
+    t: Vec<f32>,
+    live: Vec<f32>,
+    r: Vec<f32>,
+    g: Vec<f32>,
+    b: Vec<f32>,
+    d: Vec<f32>,
+    best_w: Vec<f32>,
+    best_id: Vec<f32>,
+    n: Vec<f32>,
+    last: Vec<f32>,
+    /// Per lane group: whether any of its pixels still composites (a splat skips dead groups,
+    /// whose state it could not change).
+    group_live: Vec<bool>,
+    /// Lane groups evaluated (splat x 8-pixel row segment pairs).
+    groups: usize,
+}
+
+impl ForwardBand {
+    fn new((y0, y1): (u32, u32), width: u32) -> Self {
+        let stride = stride(width);
+        let len = (y1 - y0) as usize * stride;
+        let on = f32::from_bits(u32::MAX);
+        let live_row: Vec<f32> = (0..stride).map(|x| if x < width as usize { on } else { 0.0 }).collect();
+        let live = live_row.iter().copied().cycle().take(len).collect();
+        Self {
+            y0,
+            y1,
+            t: vec![1.0; len],
+            live,
+            r: vec![0.0; len],
+            g: vec![0.0; len],
+            b: vec![0.0; len],
+            d: vec![0.0; len],
+            best_w: vec![0.0; len],
+            best_id: vec![f32::from_bits(u32::MAX); len],
+            n: vec![0.0; len],
+            last: vec![0.0; len],
+            group_live: vec![true; len / LANES],
+            groups: 0,
+        }
+    }
+}
+
+/// Forward compositing of every splat (in depth order) into one band: the tile path's
+/// `composite_group_avx2` per lane group, with the group's state in memory between splats.
+#[target_feature(enable = "avx2,fma")]
+fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], opts: &RenderOptions, width: u32, band: &mut ForwardBand) {
+    let splat = _mm256_set1_ps;
+    let stride = stride(width);
+    let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let (one, zero) = (splat(1.0), _mm256_setzero_ps());
+    let (max_alpha, threshold, stop) = (splat(opts.max_alpha), splat(opts.alpha_threshold()), splat(opts.transmittance_stop()));
+    let mut groups = 0;
+    for (gi, s) in splats.iter().enumerate() {
+        let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
+        if ya >= yb {
+            continue;
+        }
+        let [ca, cb, cc] = s.conic;
+        let (c0, c1, c2, z) = (splat(s.colour[0]), splat(s.colour[1]), splat(s.colour[2]), splat(s.depth));
+        let index_plus_one = _mm256_castsi256_ps(_mm256_set1_epi32(gi as i32 + 1));
+        let index = _mm256_castsi256_ps(_mm256_set1_epi32(gi as i32));
+        let gx0 = s.x0 / LANES as u32 * LANES as u32;
+        for y in ya..yb {
+            let py = y as f32 + 0.5;
+            let dy = py - s.v;
+            let row = (y - band.y0) as usize * stride;
+            let mut gx = gx0;
+            while gx < s.x1 {
+                let p = row + gx as usize;
+                gx += LANES as u32;
+                if !band.group_live[p / LANES] {
+                    continue;
+                }
+                groups += 1;
+                let px = _mm256_add_ps(splat((gx - LANES as u32) as f32 + 0.5), lane_index);
+                let dx = _mm256_sub_ps(px, splat(s.u));
+                let sigma = _mm256_fmadd_ps(_mm256_fmadd_ps(splat(0.5 * ca), dx, splat(cb * dy)), dx, splat(0.5 * cc * dy * dy));
+                if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.max_sigma))) == 0 {
+                    continue;
+                }
+                // SAFETY (loads and stores): `p` starts a lane group inside the band's rows.
+                unsafe {
+                    let live = load(&band.live, p);
+                    if _mm256_movemask_ps(live) == 0 {
+                        continue;
+                    }
+                    let t = load(&band.t, p);
+                    let alpha = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), exp_neg_avx2(_mm256_sub_ps(zero, sigma))), max_alpha);
+                    let ok = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold)), live);
+                    let next_t = _mm256_mul_ps(t, _mm256_sub_ps(one, alpha));
+                    let term = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, stop));
+                    let contrib = _mm256_andnot_ps(term, ok);
+                    if _mm256_movemask_ps(ok) == 0 {
+                        continue;
+                    }
+                    let w = _mm256_and_ps(contrib, _mm256_mul_ps(alpha, t));
+                    if COLOUR {
+                        let cur_r = load(&band.r, p);
+                        store(&mut band.r, p, _mm256_fmadd_ps(w, c0, cur_r));
+                        let cur_g = load(&band.g, p);
+                        store(&mut band.g, p, _mm256_fmadd_ps(w, c1, cur_g));
+                        let cur_b = load(&band.b, p);
+                        store(&mut band.b, p, _mm256_fmadd_ps(w, c2, cur_b));
+                    }
+                    let cur_d = load(&band.d, p);
+                    store(&mut band.d, p, _mm256_fmadd_ps(w, z, cur_d));
+                    store(&mut band.t, p, _mm256_blendv_ps(t, next_t, contrib));
+                    let still_live = _mm256_andnot_ps(term, live);
+                    store(&mut band.live, p, still_live);
+                    if _mm256_movemask_ps(still_live) == 0 {
+                        band.group_live[p / LANES] = false;
+                    }
+                    // A true mask lane is -1 as an integer.
+                    let n = _mm256_castps_si256(load(&band.n, p));
+                    store(&mut band.n, p, _mm256_castsi256_ps(_mm256_sub_epi32(n, _mm256_castps_si256(contrib))));
+                    let cur_last = load(&band.last, p);
+                    store(&mut band.last, p, _mm256_blendv_ps(cur_last, index_plus_one, contrib));
+                    if TRACK {
+                        let best_w = load(&band.best_w, p);
+                        let better = _mm256_cmp_ps::<_CMP_GT_OQ>(w, best_w);
+                        store(&mut band.best_w, p, _mm256_blendv_ps(best_w, w, better));
+                        let cur_best_id = load(&band.best_id, p);
+                        store(&mut band.best_id, p, _mm256_blendv_ps(cur_best_id, index, better));
+                    }
+                }
+            }
+        }
+    }
+    band.groups = groups;
+}
+
+/// Renders the depth-ordered `splats` into `out` (already sized by the caller), with the same
+/// outputs and the same values as the tile path. Returns (lane groups evaluated, contributions).
+pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderOptions, out: &mut RenderOutput) -> (usize, u64) {
+    let (width, height) = (out.width, out.height);
+    let track = opts.dominant_id || opts.semantic;
+    let mut bands: Vec<ForwardBand> = bands(height).into_iter().map(|b| ForwardBand::new(b, width)).collect();
+    bands.par_iter_mut().for_each(|band| {
+        // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
+        unsafe {
+            match (track, opts.colour) {
+                (true, true) => forward_band::<true, true>(splats, opts, width, band),
+                (true, false) => forward_band::<true, false>(splats, opts, width, band),
+                (false, true) => forward_band::<false, true>(splats, opts, width, band),
+                (false, false) => forward_band::<false, false>(splats, opts, width, band),
+            }
+        }
+    });
+    let bg = opts.background;
+    let stride = stride(width);
+    let mut contributions = 0u64;
+    let mut groups = 0;
+    for band in &bands {
+        groups += band.groups;
+        for y in band.y0..band.y1 {
+            for x in 0..width as usize {
+                let (q, o) = ((y - band.y0) as usize * stride + x, y as usize * width as usize + x);
+                let t = band.t[q];
+                out.colour[o] = [band.r[q] + t * bg[0], band.g[q] + t * bg[1], band.b[q] + t * bg[2]];
+                let alpha = 1.0 - t;
+                out.opacity[o] = alpha;
+                out.depth_acc[o] = band.d[q];
+                out.depth_expected[o] = if alpha > 0.0 { band.d[q] / alpha } else { 0.0 };
+                let best = band.best_id[q].to_bits();
+                if let Some(ids) = out.dominant_id.as_mut() {
+                    ids[o] = if best == u32::MAX { u32::MAX } else { splats[best as usize].id };
+                }
+                if let (Some(out_labels), Some(labels)) = (out.semantic.as_mut(), labels) {
+                    out_labels[o] = if best == u32::MAX { u32::MAX } else { labels[splats[best as usize].id as usize] };
+                }
+                if let Some(last) = out.last_contributor.as_mut() {
+                    last[o] = band.last[q].to_bits();
+                }
+                if let Some(tr) = out.transmittance.as_mut() {
+                    tr[o] = t;
+                }
+                contributions += u64::from(band.n[q].to_bits());
+            }
+        }
+    }
+    (groups, contributions)
+}
+
+/// What the backward pass reads per pixel (the loss's folded gradients and the forward state).
+pub(crate) struct BackwardPixels<'a> {
+    pub v_colour: &'a [[f32; 3]],
+    pub v_a: &'a [f32],
+    pub v_d: &'a [f32],
+    pub last: &'a [u32],
+    pub transmittance: &'a [f32],
+}
+
+/// Per-splat image-space gradient, as in [`crate::backward`].
+pub(crate) type Record = [f32; 10];
+
+/// Per-pixel backward state of one band.
+struct BackwardBand {
+    y0: u32,
+    y1: u32,
+    t: Vec<f32>,
+    t_final: Vec<f32>,
+    last: Vec<f32>,
+    v_c: [Vec<f32>; 3],
+    v_d: Vec<f32>,
+    v_tail: Vec<f32>,
+    buf: [Vec<f32>; 4],
+    /// The largest `last` in the band: splats at or after it touch none of its pixels.
+    max_last: u32,
+    /// The same per lane group: a splat at or after it changes nothing there.
+    group_last: Vec<u32>,
+}
+
+impl BackwardBand {
+    fn new((y0, y1): (u32, u32), width: u32, px: &BackwardPixels<'_>, bg: [f32; 3]) -> Self {
+        let stride = stride(width);
+        let len = (y1 - y0) as usize * stride;
+        let mut band = Self {
+            y0,
+            y1,
+            t: vec![0.0; len],
+            t_final: vec![0.0; len],
+            last: vec![0.0; len],
+            v_c: [vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+            v_d: vec![0.0; len],
+            v_tail: vec![0.0; len],
+            buf: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
+            max_last: 0,
+            group_last: vec![0; len / LANES],
+        };
+        for y in y0..y1 {
+            for x in 0..width as usize {
+                let (q, p) = ((y - y0) as usize * stride + x, y as usize * width as usize + x);
+                let vc = px.v_colour.get(p).copied().unwrap_or([0.0; 3]);
+                // Pixels the loss does not see keep last = 0, so no splat reaches them.
+                if !(vc.iter().any(|v| *v != 0.0) || px.v_a[p] != 0.0 || px.v_d[p] != 0.0) {
+                    continue;
+                }
+                band.last[q] = f32::from_bits(px.last[p]);
+                band.max_last = band.max_last.max(px.last[p]);
+                band.group_last[q / LANES] = band.group_last[q / LANES].max(px.last[p]);
+                band.t_final[q] = px.transmittance[p];
+                band.t[q] = px.transmittance[p];
+                for ch in 0..3 {
+                    band.v_c[ch][q] = vc[ch];
+                }
+                band.v_d[q] = px.v_d[p];
+                band.v_tail[q] = px.v_a[p] - (bg[0] * vc[0] + bg[1] * vc[1] + bg[2] * vc[2]);
+            }
+        }
+        band
+    }
+}
+
+/// Back to front over every splat before the band's last contributor: the tile path's
+/// `group_avx2` per lane group, with each splat's gradient accumulated in registers across
+/// its groups. Returns (Gaussian id, record) for every splat with a non-zero record.
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_lines)]
+fn backward_band<const COLOUR: bool>(splats: &[Splat2d], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
+    let splat = _mm256_set1_ps;
+    let stride = stride(width);
+    let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
+    let (one, zero) = (splat(1.0), _mm256_setzero_ps());
+    let (max_alpha, threshold) = (splat(opts.max_alpha), splat(opts.alpha_threshold()));
+    let mut records = Vec::new();
+    let end = (band.max_last as usize).min(splats.len());
+    for gi in (0..end).rev() {
+        let s = &splats[gi];
+        let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
+        if ya >= yb {
+            continue;
+        }
+        let [ca, cb, cc] = s.conic;
+        let (c0, c1, c2, z) = (splat(s.colour[0]), splat(s.colour[1]), splat(s.colour[2]), splat(s.depth));
+        let index = _mm256_set1_epi32(gi as i32);
+        let gx0 = s.x0 / LANES as u32 * LANES as u32;
+        let mut acc = [zero; 10];
+        let mut touched = false;
+        for y in ya..yb {
+            let py = y as f32 + 0.5;
+            let dy = py - s.v;
+            let dyv = splat(dy);
+            let row = (y - band.y0) as usize * stride;
+            let mut gx = gx0;
+            while gx < s.x1 {
+                let p = row + gx as usize;
+                let pxv = _mm256_add_ps(splat(gx as f32 + 0.5), lane_index);
+                gx += LANES as u32;
+                if gi as u32 >= band.group_last[p / LANES] {
+                    continue;
+                }
+                let dx = _mm256_sub_ps(pxv, splat(s.u));
+                let sigma = _mm256_fmadd_ps(_mm256_fmadd_ps(splat(0.5 * ca), dx, splat(cb * dy)), dx, splat(0.5 * cc * dy * dy));
+                if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.max_sigma))) == 0 {
+                    continue;
+                }
+                // SAFETY (loads and stores): `p` starts a lane group inside the band's rows.
+                unsafe {
+                    let last_v = _mm256_castps_si256(load(&band.last, p));
+                    let before_last = _mm256_castsi256_ps(_mm256_cmpgt_epi32(last_v, index));
+                    if _mm256_movemask_ps(before_last) == 0 {
+                        continue;
+                    }
+                    let vis = exp_neg_avx2(_mm256_sub_ps(zero, sigma));
+                    let raw = _mm256_mul_ps(splat(s.opacity), vis);
+                    let alpha = _mm256_min_ps(raw, max_alpha);
+                    let mask = _mm256_and_ps(_mm256_and_ps(before_last, _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero)), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold));
+                    if _mm256_movemask_ps(mask) == 0 {
+                        continue;
+                    }
+                    touched = true;
+                    let ra = _mm256_div_ps(one, _mm256_sub_ps(one, alpha));
+                    let t = _mm256_blendv_ps(load(&band.t, p), _mm256_mul_ps(load(&band.t, p), ra), mask);
+                    store(&mut band.t, p, t);
+                    let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
+                    let vd = load(&band.v_d, p);
+                    let bufd = load(&band.buf[3], p);
+                    // v_alpha = ra T_final v_tail + sum_ch (c T - buf ra) v_c + (z T - buf_d ra) v_d
+                    let mut v_alpha = _mm256_mul_ps(_mm256_mul_ps(ra, load(&band.t_final, p)), load(&band.v_tail, p));
+                    let (mut vc0, mut vc1, mut vc2) = (zero, zero, zero);
+                    if COLOUR {
+                        (vc0, vc1, vc2) = (load(&band.v_c[0], p), load(&band.v_c[1], p), load(&band.v_c[2], p));
+                        let (buf0, buf1, buf2) = (load(&band.buf[0], p), load(&band.buf[1], p), load(&band.buf[2], p));
+                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
+                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
+                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
+                        store(&mut band.buf[0], p, _mm256_fmadd_ps(c0, fac, buf0));
+                        store(&mut band.buf[1], p, _mm256_fmadd_ps(c1, fac, buf1));
+                        store(&mut band.buf[2], p, _mm256_fmadd_ps(c2, fac, buf2));
+                    }
+                    v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
+                    v_alpha = _mm256_and_ps(mask, v_alpha);
+                    store(&mut band.buf[3], p, _mm256_fmadd_ps(z, fac, bufd));
+                    let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
+                    let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
+                    acc[0] = _mm256_add_ps(acc[0], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(ca), dx, splat(cb * dy)))));
+                    acc[1] = _mm256_add_ps(acc[1], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(cb), dx, splat(cc * dy)))));
+                    acc[2] = _mm256_add_ps(acc[2], _mm256_mul_ps(_mm256_mul_ps(splat(0.5), _mm256_mul_ps(dx, dx)), v_sigma));
+                    acc[3] = _mm256_add_ps(acc[3], _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma));
+                    acc[4] = _mm256_add_ps(acc[4], _mm256_mul_ps(splat(0.5 * dy * dy), v_sigma));
+                    acc[5] = _mm256_add_ps(acc[5], _mm256_mul_ps(fac, vd));
+                    if COLOUR {
+                        acc[6] = _mm256_add_ps(acc[6], _mm256_mul_ps(fac, vc0));
+                        acc[7] = _mm256_add_ps(acc[7], _mm256_mul_ps(fac, vc1));
+                        acc[8] = _mm256_add_ps(acc[8], _mm256_mul_ps(fac, vc2));
+                    }
+                    acc[9] = _mm256_add_ps(acc[9], _mm256_and_ps(unclamped, _mm256_mul_ps(vis, v_alpha)));
+                }
+            }
+        }
+        if touched {
+            let rec: Record = std::array::from_fn(|r| {
+                // SAFETY: __m256 and [f32; 8] have the same size, and every bit pattern is a valid f32.
+                let lanes = unsafe { std::mem::transmute::<__m256, [f32; LANES]>(acc[r]) };
+                lanes.iter().sum()
+            });
+            if rec.iter().any(|v| *v != 0.0) {
+                records.push((s.id, rec));
+            }
+        }
+    }
+    records
+}
+
+/// The backward pass of a scatter render: per-splat image-space gradients indexed by Gaussian
+/// id, summed band by band in order.
+pub(crate) fn backward(splats: &[Splat2d], opts: &RenderOptions, width: u32, height: u32, px: &BackwardPixels<'_>, per_splat: &mut [Record]) {
+    let mut bands: Vec<BackwardBand> = bands(height).into_iter().map(|b| BackwardBand::new(b, width, px, opts.background)).collect();
+    let records: Vec<Vec<(u32, Record)>> = bands
+        .par_iter_mut()
+        .map(|band| {
+            // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
+            unsafe {
+                if px.v_colour.is_empty() {
+                    backward_band::<false>(splats, opts, width, band)
+                } else {
+                    backward_band::<true>(splats, opts, width, band)
+                }
+            }
+        })
+        .collect();
+    for band in &records {
+        for (id, rec) in band {
+            let acc = &mut per_splat[*id as usize];
+            for k in 0..rec.len() {
+                acc[k] += rec[k];
+            }
+        }
+    }
+}
