@@ -76,7 +76,11 @@ pub struct RenderOptions {
 /// The rasterisation strategy. Both give identical images; they differ in speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Rasteriser {
-    /// Splat order for small images (at most [`SCATTER_MAX_PIXELS`]), tiles otherwise.
+    /// Splat order for small images (at most [`SCATTER_MAX_PIXELS`]) whose splats overlap
+    /// deeply (their footprints' 8-pixel row segments number at least
+    /// [`SCATTER_MIN_SEGMENTS_PER_PIXEL`] per pixel), tiles otherwise. Measured on this
+    /// project's 2-core machine: the splat order is 1.2-1.5x faster on donut and guitar at
+    /// 160 x 120 (27 and 12 segments a pixel), 1.2-1.4x slower on playbot (4).
     #[default]
     Auto,
     /// Bin splats into tiles, then composite each tile's lane groups over its list.
@@ -88,6 +92,10 @@ pub enum Rasteriser {
 
 /// [`Rasteriser::Auto`] scatters images of at most this many pixels (320 x 240).
 pub const SCATTER_MAX_PIXELS: u32 = 320 * 240;
+
+/// [`Rasteriser::Auto`] scatters when the splats' footprints hold at least this many 8-pixel
+/// row segments per pixel.
+pub const SCATTER_MIN_SEGMENTS_PER_PIXEL: u64 = 5;
 
 impl Default for RenderOptions {
     fn default() -> Self {
@@ -708,7 +716,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
     out.rasteriser = Rasteriser::Tiles;
     #[cfg(target_arch = "x86_64")]
-    if scatters(opts, view, width, height) {
+    if scatters(opts, view, width, height, &splats) {
         let (intersections, contributions) = crate::scatter::forward(&splats, g.labels.as_deref(), opts, out);
         out.stats.intersections = intersections;
         out.stats.contributions = contributions;
@@ -970,13 +978,19 @@ impl TileContext<'_> {
 
 /// Whether `view` is rasterised in splat order ([`crate::scatter`]).
 #[cfg(target_arch = "x86_64")]
-fn scatters(opts: &RenderOptions, view: &View, width: u32, height: u32) -> bool {
-    let wanted = match opts.rasteriser {
+fn scatters(opts: &RenderOptions, view: &View, width: u32, height: u32, splats: &[Splat2d]) -> bool {
+    if !(matches!(view, View::Pinhole(_)) && simd_available(opts)) {
+        return false;
+    }
+    match opts.rasteriser {
         Rasteriser::Tiles => false,
         Rasteriser::Scatter => true,
-        Rasteriser::Auto => width.saturating_mul(height) <= SCATTER_MAX_PIXELS,
-    };
-    wanted && matches!(view, View::Pinhole(_)) && simd_available(opts)
+        Rasteriser::Auto => {
+            let pixels = width.saturating_mul(height);
+            let segments: u64 = splats.iter().map(|s| u64::from(s.y1 - s.y0) * u64::from((s.x1 - 1) / LANES as u32 - s.x0 / LANES as u32 + 1)).sum();
+            pixels <= SCATTER_MAX_PIXELS && segments >= SCATTER_MIN_SEGMENTS_PER_PIXEL * u64::from(pixels)
+        }
+    }
 }
 
 /// Whether the AVX2 + FMA paths run: the CPU has both and `opts.simd` allows them.

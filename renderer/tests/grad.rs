@@ -389,8 +389,8 @@ fn backward_needs_the_forward_state() {
 
 #[test]
 fn scatter_and_tile_gradients_agree_on_a_real_scene() {
-    // The free-viewpoint optimiser's case: 160 x 120 of a real splat file (Auto scatters it),
-    // losses on opacity, expected depth and colour. The per-(splat, pixel) terms are the same
+    // The free-viewpoint optimiser's case: 160 x 120 of a real splat file, losses on opacity,
+    // expected depth and colour. The per-(splat, pixel) terms are the same
     // in both paths; only the summation order differs.
     let Some(dir) = data::data_dir_or_skip("scatter vs tile gradients on a real splat file") else { return };
     let g = ply::read_ply(dir.join("splats/playbot_lod4.ply")).unwrap();
@@ -407,7 +407,7 @@ fn scatter_and_tile_gradients_agree_on_a_real_scene() {
         (fwd.rasteriser, grads)
     };
     let (used_t, gt) = run(Rasteriser::Tiles);
-    let (used_s, gs) = run(Rasteriser::Auto);
+    let (used_s, gs) = run(Rasteriser::Scatter);
     assert_eq!(used_t, Rasteriser::Tiles);
     assert_eq!(used_s, if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles });
     let (pt, ps) = (gt.pose.unwrap().as_array(), gs.pose.unwrap().as_array());

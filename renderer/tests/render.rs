@@ -258,3 +258,19 @@ fn invalid_options_and_cameras_are_errors() {
     assert!(out.colour.iter().all(|c| c.iter().all(|v| v.is_finite())));
     let _ = Translation3::new(0.0f32, 0.0, 0.0);
 }
+
+#[test]
+fn auto_scatters_small_deeply_overlapping_views_only() {
+    let Some(dir) = data::data_dir_or_skip("the rasteriser choice on real splat files") else { return };
+    let scatter = if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles };
+    for (name, up, size, want) in [
+        ("donut", Vector3::z(), (160, 120), scatter),
+        ("donut", Vector3::z(), (640, 480), Rasteriser::Tiles),
+        ("playbot_lod4", -Vector3::y(), (160, 120), Rasteriser::Tiles),
+    ] {
+        let g = ply::read_ply(dir.join(format!("splats/{name}.ply"))).unwrap();
+        let cam = frame_all(&g, &up, 60f32.to_radians(), size.0, size.1).unwrap();
+        let out = render(&g, &Camera::Pinhole(cam), &RenderOptions::default()).unwrap();
+        assert_eq!(out.rasteriser, want, "{name} {size:?}");
+    }
+}
