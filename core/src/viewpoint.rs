@@ -22,7 +22,7 @@
 //!
 //! Every iteration's pose and losses (and, on request, its FPV) are kept for the viewer.
 
-use gsnav_renderer::backward::{BackwardError, PixelGradients, Wants, backward};
+use gsnav_renderer::backward::{BackwardError, PixelGradients, Wants, backward_prepared};
 use gsnav_renderer::camera::{CameraError, Intrinsics, PinholeCamera, look_at};
 use gsnav_renderer::optim::{AdamConfig, OptimError, PoseAdam, PoseLearningRates, PoseParams};
 use gsnav_renderer::raster::{PreparedGaussians, Rasteriser, RenderError, RenderOptions, RenderOutput, render_prepared_into};
@@ -344,7 +344,7 @@ pub fn evaluate_view(
     let total = config.lambda_opa * l_opa + config.lambda_vis * l_vis + config.lambda_cos * l_cos + config.lambda_traj * l_traj;
     // Rendered-image terms through the backward pass.
     let pg = PixelGradients { opacity: Some(&v_opacity), depth_expected: Some(&v_depth), ..PixelGradients::default() };
-    let grads = backward(prepared.gaussians(), &cam, &opts, frame, &pg, Wants { pose: true, gaussians: false })?;
+    let grads = backward_prepared(prepared, &cam, &opts, frame, &pg, Wants { pose: true, gaussians: false })?;
     let gp = grads.pose.unwrap_or_default();
     // Direct terms: position, and rotation via R_cw (= R_wc^T) and the forward axis f = R_wc e_z.
     let mut v_rwc = v_rcw.transpose();

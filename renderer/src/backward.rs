@@ -105,6 +105,35 @@ pub fn backward(
     grads: &PixelGradients<'_>,
     wants: Wants,
 ) -> Result<Gradients, BackwardError> {
+    backward_with(g, None, camera, opts, forward, grads, wants)
+}
+
+/// [`backward`] of a render of `prepared` ([`crate::raster::render_prepared_into`]): reuses
+/// its per-splat 3D covariances instead of recomputing them (the free-viewpoint optimiser's
+/// map stays fixed over its iterations). The gradients are identical.
+pub fn backward_prepared(
+    prepared: &crate::raster::PreparedGaussians<'_>,
+    camera: &PinholeCamera,
+    opts: &RenderOptions,
+    forward: &RenderOutput,
+    grads: &PixelGradients<'_>,
+    wants: Wants,
+) -> Result<Gradients, BackwardError> {
+    if prepared.smooth_cutoff != opts.smooth_cutoff {
+        return Err(RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were prepared with".into() }.into());
+    }
+    backward_with(prepared.gaussians(), Some(&prepared.splats), camera, opts, forward, grads, wants)
+}
+
+fn backward_with(
+    g: &GaussianSet,
+    prepared: Option<&[raster::PreparedSplat]>,
+    camera: &PinholeCamera,
+    opts: &RenderOptions,
+    forward: &RenderOutput,
+    grads: &PixelGradients<'_>,
+    wants: Wants,
+) -> Result<Gradients, BackwardError> {
     opts.validate()?;
     camera.intrinsics.validate().map_err(RenderError::from)?;
     let (Some(last), Some(transmittance)) = (&forward.last_contributor, &forward.transmittance) else {
@@ -154,8 +183,15 @@ pub fn backward(
     let splats: &[Splat2d] = if let Some(p) = &forward.projected {
         p
     } else {
-        let prep = raster::prepare(g, opts);
-        let unsorted = raster::project_all(g, &prep, &View::Pinhole(*camera), opts);
+        let owned;
+        let prep = match prepared {
+            Some(p) => p,
+            None => {
+                owned = raster::prepare(g, opts);
+                &owned
+            }
+        };
+        let unsorted = raster::project_all(g, prep, &View::Pinhole(*camera), opts);
         let order = raster::depth_order(&unsorted, None);
         recomputed = order.iter().map(|&i| unsorted[i as usize]).collect::<Vec<_>>();
         &recomputed
@@ -165,7 +201,7 @@ pub fn backward(
         let px = crate::scatter::BackwardPixels { v_colour: pixel.v_colour, v_a: pixel.v_a, v_d: pixel.v_d, last, transmittance };
         let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
         crate::scatter::backward(splats, opts, width, height, &px, &mut per_splat);
-        return Ok(chain(g, camera, opts, &per_splat, wants));
+        return Ok(chain(g, prepared, camera, opts, &per_splat, wants));
     }
     let ts = raster::auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
@@ -184,7 +220,7 @@ pub fn backward(
         }
     }
     drop(rows);
-    Ok(chain(g, camera, opts, &per_splat, wants))
+    Ok(chain(g, prepared, camera, opts, &per_splat, wants))
 }
 
 struct PixelInputs<'a> {
@@ -518,7 +554,7 @@ struct One {
 }
 
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
-fn chain(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
+fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
     let k_ = camera.intrinsics;
     let (width, height) = (k_.width as f32, k_.height as f32);
     let camera_from_world = camera.world_from_camera.inverse();
@@ -539,7 +575,7 @@ fn chain(g: &GaussianSet, camera: &PinholeCamera, opts: &RenderOptions, per_spla
         if rec.iter().all(|v| *v == 0.0) {
             return None;
         }
-        let prep = raster::prepare_one(g, i, opts);
+        let prep = prepared.map_or_else(|| raster::prepare_one(g, i, opts), |p| p[i]);
         if !(prep.radius_m >= 0.0) {
             return None;
         }

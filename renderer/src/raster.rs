@@ -616,8 +616,8 @@ pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: 
 #[derive(Debug)]
 pub struct PreparedGaussians<'a> {
     gaussians: &'a GaussianSet,
-    splats: Vec<PreparedSplat>,
-    smooth_cutoff: bool,
+    pub(crate) splats: Vec<PreparedSplat>,
+    pub(crate) smooth_cutoff: bool,
 }
 
 impl<'a> PreparedGaussians<'a> {

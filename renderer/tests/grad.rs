@@ -453,3 +453,28 @@ fn a_render_without_colour_differentiates_opacity_and_depth_alike() {
         assert!(backward(&g, &cam, &lean, &b, &colour_loss.pixel_gradients(), Wants { pose: true, gaussians: false }).is_err());
     }
 }
+
+#[test]
+fn backward_of_a_prepared_set_equals_backward() {
+    let g = constructed_scene();
+    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
+    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    let loss = Loss::new(Output::Colour, n, 21);
+    for rasteriser in RASTERISERS {
+        let o = RenderOptions { rasteriser, ..opts() };
+        let prepared = gsnav_renderer::PreparedGaussians::new(&g, &o);
+        let mut fwd = RenderOutput::default();
+        gsnav_renderer::render_prepared_into(&prepared, &Camera::Pinhole(cam), &o, &mut fwd).unwrap();
+        let wants = Wants { pose: true, gaussians: true };
+        let a = backward(&g, &cam, &o, &fwd, &loss.pixel_gradients(), wants).unwrap();
+        let b = gsnav_renderer::backward::backward_prepared(&prepared, &cam, &o, &fwd, &loss.pixel_gradients(), wants).unwrap();
+        assert_eq!(a, b, "{rasteriser:?}");
+        // Without the kept projection both recompute it, and agree again.
+        fwd.projected = None;
+        let c = gsnav_renderer::backward::backward_prepared(&prepared, &cam, &o, &fwd, &loss.pixel_gradients(), wants).unwrap();
+        assert_eq!(a, c, "{rasteriser:?} recomputed");
+        let other = RenderOptions { smooth_cutoff: !o.smooth_cutoff, ..o };
+        assert!(gsnav_renderer::backward::backward_prepared(&prepared, &cam, &other, &fwd, &loss.pixel_gradients(), wants).is_err());
+    }
+}
