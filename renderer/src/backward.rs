@@ -184,12 +184,11 @@ fn backward_with(
         p
     } else {
         let owned;
-        let prep = match prepared {
-            Some(p) => p,
-            None => {
-                owned = raster::prepare(g, opts);
-                &owned
-            }
+        let prep = if let Some(p) = prepared {
+            p
+        } else {
+            owned = raster::prepare(g, opts);
+            &owned
         };
         let unsorted = raster::project_all(g, prep, &View::Pinhole(*camera), opts);
         let order = raster::depth_order(&unsorted, None);
