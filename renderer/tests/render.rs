@@ -109,9 +109,13 @@ fn scatter_renders_equal_tile_renders_bit_for_bit() {
             cases.push((format!("{name} near, 157x101"), g, near));
         }
     }
+    for (_, g, _) in &mut cases {
+        // Labels, so the semantic output (the largest-weight splat's label) is compared too.
+        g.labels = Some((0..g.len() as u32).map(|i| i % 7).collect());
+    }
     for (name, g, cam) in &cases {
         for (max_alpha, background, smooth_cutoff) in [(0.99, [0.0; 3], false), (0.999, [0.25, 0.5, 0.75], false), (0.99, [0.1, 0.2, 0.3], true)] {
-            let opts = RenderOptions { max_alpha, background, smooth_cutoff, dominant_id: true, keep_backward_state: true, ..RenderOptions::default() };
+            let opts = RenderOptions { max_alpha, background, smooth_cutoff, dominant_id: true, semantic: true, keep_backward_state: true, ..RenderOptions::default() };
             let scatter = render(g, &Camera::Pinhole(*cam), &RenderOptions { rasteriser: Rasteriser::Scatter, ..opts }).unwrap();
             assert_eq!(scatter.rasteriser, if scatters { Rasteriser::Scatter } else { Rasteriser::Tiles });
             for tile_size in [Some(8), Some(16)] {
