@@ -33,10 +33,30 @@ use rayon::prelude::*;
 
 use crate::raster::{LANES, RenderOptions, RenderOutput, Splat2d, exp_neg_avx2};
 
-/// Row bands, one per rayon thread (at least one row each).
+/// Row bands: four per rayon thread (at least one row each), so that work stealing evens out
+/// views whose splats crowd into some rows.
 fn bands(height: u32) -> Vec<(u32, u32)> {
-    let n = (rayon::current_num_threads() as u32).clamp(1, height.max(1));
+    let n = (4 * rayon::current_num_threads() as u32).clamp(1, height.max(1));
     (0..n).map(|b| (b * height / n, (b + 1) * height / n)).filter(|(a, b)| a < b).collect()
+}
+
+/// For each band, the (depth-ordered) indices of the splats whose footprint reaches its rows:
+/// one pass, so that a band visits only its own splats.
+fn band_lists(splats: &[Splat2d], bands: &[(u32, u32)], height: u32) -> Vec<Vec<u32>> {
+    let mut band_of_row = vec![0usize; height as usize];
+    for (b, &(y0, y1)) in bands.iter().enumerate() {
+        band_of_row[y0 as usize..y1 as usize].fill(b);
+    }
+    let mut lists = vec![Vec::new(); bands.len()];
+    for (gi, s) in splats.iter().enumerate() {
+        if s.y0 >= s.y1 || s.y1 > height {
+            continue;
+        }
+        for list in &mut lists[band_of_row[s.y0 as usize]..=band_of_row[s.y1 as usize - 1]] {
+            list.push(gi as u32);
+        }
+    }
+    lists
 }
 
 /// Padded row length: whole lane groups, so a group never crosses a row.
@@ -111,14 +131,15 @@ impl ForwardBand {
 /// Forward compositing of every splat (in depth order) into one band: the tile path's
 /// `composite_group_avx2` per lane group, with the group's state in memory between splats.
 #[target_feature(enable = "avx2,fma")]
-fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], opts: &RenderOptions, width: u32, band: &mut ForwardBand) {
+fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut ForwardBand) {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
     let (max_alpha, threshold, stop) = (splat(opts.max_alpha), splat(opts.alpha_threshold()), splat(opts.transmittance_stop()));
     let mut groups = 0;
-    for (gi, s) in splats.iter().enumerate() {
+    for &gi in list {
+        let (gi, s) = (gi as usize, &splats[gi as usize]);
         let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
         if ya >= yb {
             continue;
@@ -202,15 +223,17 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], opts:
 pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderOptions, out: &mut RenderOutput) -> (usize, u64) {
     let (width, height) = (out.width, out.height);
     let track = opts.dominant_id || opts.semantic;
-    let mut bands: Vec<ForwardBand> = bands(height).into_iter().map(|b| ForwardBand::new(b, width)).collect();
-    bands.par_iter_mut().for_each(|band| {
+    let rows = bands(height);
+    let lists = band_lists(splats, &rows, height);
+    let mut bands: Vec<ForwardBand> = rows.into_iter().map(|b| ForwardBand::new(b, width)).collect();
+    bands.par_iter_mut().zip(&lists).for_each(|(band, list)| {
         // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
         unsafe {
             match (track, opts.colour) {
-                (true, true) => forward_band::<true, true>(splats, opts, width, band),
-                (true, false) => forward_band::<true, false>(splats, opts, width, band),
-                (false, true) => forward_band::<false, true>(splats, opts, width, band),
-                (false, false) => forward_band::<false, false>(splats, opts, width, band),
+                (true, true) => forward_band::<true, true>(splats, list, opts, width, band),
+                (true, false) => forward_band::<true, false>(splats, list, opts, width, band),
+                (false, true) => forward_band::<false, true>(splats, list, opts, width, band),
+                (false, false) => forward_band::<false, false>(splats, list, opts, width, band),
             }
         }
     });
@@ -324,16 +347,17 @@ impl BackwardBand {
 /// its groups. Returns (Gaussian id, record) for every splat with a non-zero record.
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_lines)]
-fn backward_band<const COLOUR: bool>(splats: &[Splat2d], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
+fn backward_band<const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
     let (max_alpha, threshold) = (splat(opts.max_alpha), splat(opts.alpha_threshold()));
     let mut records = Vec::new();
-    let end = (band.max_last as usize).min(splats.len());
-    for gi in (0..end).rev() {
-        let s = &splats[gi];
+    // Splats at or after the band's last contributor touch none of its pixels.
+    let end = list.partition_point(|&gi| gi < band.max_last);
+    for &gi in list[..end].iter().rev() {
+        let (gi, s) = (gi as usize, &splats[gi as usize]);
         let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
         if ya >= yb {
             continue;
@@ -433,16 +457,19 @@ fn backward_band<const COLOUR: bool>(splats: &[Splat2d], opts: &RenderOptions, w
 /// The backward pass of a scatter render: per-splat image-space gradients indexed by Gaussian
 /// id, summed band by band in order.
 pub(crate) fn backward(splats: &[Splat2d], opts: &RenderOptions, width: u32, height: u32, px: &BackwardPixels<'_>, per_splat: &mut [Record]) {
-    let mut bands: Vec<BackwardBand> = bands(height).into_iter().map(|b| BackwardBand::new(b, width, px, opts.background)).collect();
+    let rows = bands(height);
+    let lists = band_lists(splats, &rows, height);
+    let mut bands: Vec<BackwardBand> = rows.into_iter().map(|b| BackwardBand::new(b, width, px, opts.background)).collect();
     let records: Vec<Vec<(u32, Record)>> = bands
         .par_iter_mut()
-        .map(|band| {
+        .zip(&lists)
+        .map(|(band, list)| {
             // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
             unsafe {
                 if px.v_colour.is_empty() {
-                    backward_band::<false>(splats, opts, width, band)
+                    backward_band::<false>(splats, list, opts, width, band)
                 } else {
-                    backward_band::<true>(splats, opts, width, band)
+                    backward_band::<true>(splats, list, opts, width, band)
                 }
             }
         })
