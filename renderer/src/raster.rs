@@ -548,7 +548,174 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
             y1: y1 as u32,
         })
     };
-    (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect()
+    let View::Pinhole(cam) = view else {
+        return (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect();
+    };
+    // Pinhole views: the geometry of 8 splats at a time in lane arrays (vectorised with AVX2
+    // where the CPU has it), then colour and assembly per surviving splat.
+    let lanes = PinholeLanes { rot, trans, frustum, intrinsics: cam.intrinsics, width, height, near_m: opts.near_m, far_m: opts.far_m, eps2d_px2: opts.eps2d_px2 };
+    let simd = simd_available(opts);
+    (0..g.len().div_ceil(LANES))
+        .into_par_iter()
+        .with_min_len(256)
+        .flat_map_iter(|chunk| {
+            let base = chunk * LANES;
+            let count = (g.len() - base).min(LANES);
+            let geometry = lanes.project(g, prep, base, count, simd);
+            (0..count).filter(move |&l| geometry.valid[l]).map(move |l| {
+                let i = base + l;
+                let m = Vector3::from(g.means[i]);
+                let raw = if !opts.colour {
+                    [-0.5; 3]
+                } else if degree == 0 {
+                    g.sh[i * k].map(|c| sh::C0 * c)
+                } else {
+                    let d = m - cam_pos.coords;
+                    let n = d.norm();
+                    let dir = if n > 0.0 { d / n } else { cam_forward };
+                    sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z])
+                };
+                let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
+                Splat2d {
+                    u: geometry.u[l],
+                    v: geometry.v[l],
+                    conic: [geometry.conic[0][l], geometry.conic[1][l], geometry.conic[2][l]],
+                    opacity: prep[i].opacity,
+                    colour,
+                    depth: geometry.depth[l],
+                    max_sigma: prep[i].max_sigma,
+                    id: i as u32,
+                    x0: geometry.x0[l] as u32,
+                    y0: geometry.y0[l] as u32,
+                    x1: geometry.x1[l] as u32,
+                    y1: geometry.y1[l] as u32,
+                }
+            })
+        })
+        .collect()
+}
+
+/// The per-view constants of the pinhole projection.
+struct PinholeLanes {
+    rot: Matrix3<f32>,
+    trans: Vector3<f32>,
+    frustum: [f32; 8],
+    intrinsics: crate::camera::Intrinsics,
+    width: u32,
+    height: u32,
+    near_m: f32,
+    far_m: f32,
+    eps2d_px2: f32,
+}
+
+/// Projected geometry of up to 8 splats.
+#[derive(Default)]
+struct LaneGeometry {
+    valid: [bool; LANES],
+    u: [f32; LANES],
+    v: [f32; LANES],
+    depth: [f32; LANES],
+    conic: [[f32; LANES]; 3],
+    x0: [i32; LANES],
+    y0: [i32; LANES],
+    x1: [i32; LANES],
+    y1: [i32; LANES],
+}
+
+impl PinholeLanes {
+    fn project(&self, g: &GaussianSet, prep: &[PreparedSplat], base: usize, count: usize, simd: bool) -> LaneGeometry {
+        #[cfg(target_arch = "x86_64")]
+        if simd {
+            // SAFETY: `simd` is true only when the CPU has AVX2 and FMA.
+            return unsafe { self.project_avx2(g, prep, base, count) };
+        }
+        let _ = simd;
+        self.project_lanes(g, prep, base, count)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    fn project_avx2(&self, g: &GaussianSet, prep: &[PreparedSplat], base: usize, count: usize) -> LaneGeometry {
+        self.project_lanes(g, prep, base, count)
+    }
+
+    /// The pinhole branch of `project_all`'s per-splat projection, lane by lane over arrays so
+    /// that it vectorises: the same operations in the same order, so the results are the same
+    /// bits (Rust never fuses a multiply and an add on its own).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop, clippy::needless_bitwise_bool)] // lane loops; `&` keeps them branch-free
+    fn project_lanes(&self, g: &GaussianSet, prep: &[PreparedSplat], base: usize, count: usize) -> LaneGeometry {
+        let mut out = LaneGeometry::default();
+        let k_ = &self.intrinsics;
+        let [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn] = self.frustum;
+        let (mut px, mut py, mut pz, mut radius, mut extent) = ([0.0f32; LANES], [0.0f32; LANES], [1.0f32; LANES], [-1.0f32; LANES], [0.0f32; LANES]);
+        let mut cov = [[0.0f32; LANES]; 6];
+        for l in 0..count {
+            let i = base + l;
+            let p = self.rot * Vector3::from(g.means[i]) + self.trans;
+            (px[l], py[l], pz[l]) = (p.x, p.y, p.z);
+            radius[l] = prep[i].radius_m;
+            extent[l] = prep[i].extent_sigma;
+            for c in 0..6 {
+                cov[c][l] = prep[i].cov3d[c];
+            }
+        }
+        let rot_rows: [[f32; 3]; 3] = std::array::from_fn(|a| [self.rot[(a, 0)], self.rot[(a, 1)], self.rot[(a, 2)]]);
+        let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
+        let (w, h) = (self.width, self.height);
+        // Branch-free forms of the scalar path's clamps and roundings (min/max equal clamp on
+        // the finite values of valid lanes; invalid lanes are dropped).
+        let lo = |a: f32, size: u32| {
+            let a = a.max(-1.0).min(size as f32 + 1.0);
+            let i = a as i32; // truncates toward zero
+            let c = i + i32::from((i as f32) < a);
+            c.max(0).min(size as i32)
+        };
+        let hi = |b: f32, size: u32| {
+            let b = b.max(-2.0).min(size as f32 + 1.0);
+            let i = b as i32;
+            let f = i - i32::from((i as f32) > b);
+            (f + 1).max(0).min(size as i32)
+        };
+        for l in 0..LANES {
+            let (x, y, z, rad) = (px[l], py[l], pz[l], radius[l]);
+            let mut valid = (l < count) & (rad >= 0.0) & (z >= self.near_m) & (z <= self.far_m);
+            let zr = z + rad;
+            valid &= !((x - rad > lxp * zr) | (x + rad < -lxn * zr) | (y - rad > lyp * zr) | (y + rad < -lyn * zr));
+            let rz = 1.0 / z;
+            let tx = z * (x * rz).max(-lim_xn).min(lim_xp);
+            let ty = z * (y * rz).max(-lim_yn).min(lim_yp);
+            let j = [[k_.fx * rz, 0.0, -k_.fx * tx * rz * rz], [0.0, k_.fy * rz, -k_.fy * ty * rz * rz]];
+            let u = k_.fx * x * rz + k_.cx;
+            let v = k_.fy * y * rz + k_.cy;
+            let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
+            let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
+            let c = [cov[0][l], cov[1][l], cov[2][l], cov[3][l], cov[4][l], cov[5][l]];
+            let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
+            let st0 = sig(&t0);
+            let st1 = sig(&t1);
+            let s00 = t0[0] * st0[0] + t0[1] * st0[1] + t0[2] * st0[2] + self.eps2d_px2;
+            let s01 = t1[0] * st0[0] + t1[1] * st0[1] + t1[2] * st0[2];
+            let s11 = t1[0] * st1[0] + t1[1] * st1[1] + t1[2] * st1[2] + self.eps2d_px2;
+            let det = s00 * s11 - s01 * s01;
+            valid &= det > 0.0;
+            let inv = 1.0 / det;
+            let rx = extent[l] * s00.sqrt();
+            let ry = extent[l] * s11.sqrt();
+            valid &= u.is_finite() & v.is_finite() & rx.is_finite() & ry.is_finite();
+            let (x0, x1, y0, y1) = (lo(u - rx - 0.5, w), hi(u + rx - 0.5, w), lo(v - ry - 0.5, h), hi(v + ry - 0.5, h));
+            valid &= (x0 < x1) & (y0 < y1);
+            out.valid[l] = valid;
+            out.u[l] = u;
+            out.v[l] = v;
+            out.depth[l] = z;
+            out.conic[0][l] = s11 * inv;
+            out.conic[1][l] = -s01 * inv;
+            out.conic[2][l] = s00 * inv;
+            (out.x0[l], out.x1[l], out.y0[l], out.y1[l]) = (x0, x1, y0, y1);
+        }
+        out
+    }
 }
 
 /// Front-to-back order of projected splats: a stable LSD radix sort on the depth's bit pattern
