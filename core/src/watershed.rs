@@ -140,8 +140,16 @@ pub fn watershed(image: &Grid<f64>, markers: &Grid<i32>, mask: Option<&Grid<bool
 /// everywhere else, and that the bucket queue equals the heap with those marker ages.
 pub fn watershed_ranked(rank: &Grid<u32>, markers: &Grid<i32>, mask: Option<&Grid<bool>>, connectivity: Connectivity) -> Result<Grid<i32>, WatershedError> {
     rank.check_same_shape(markers, "markers")?;
+    let max_rank = rank.as_slice().iter().copied().max().unwrap_or(0);
+    // One bucket per rank: sparse ranks far above the cell count would cost more buckets than
+    // cells; the heap with the same marker ages gives the same labels (a test checks it).
+    if max_rank as usize > 4 * rank.len() + 1024 {
+        let mut padded = Padded::new(markers, mask, connectivity, |i| u64::from(rank.as_slice()[i]))?;
+        padded.heap_flood(MarkerAges::RowMajor);
+        return Ok(padded.labels(markers));
+    }
     let mut padded = Padded::new(markers, mask, connectivity, |i| rank.as_slice()[i])?;
-    padded.bucket_flood(rank.as_slice().iter().copied().max().unwrap_or(0));
+    padded.bucket_flood(max_rank);
     Ok(padded.labels(markers))
 }
 
@@ -151,7 +159,6 @@ enum MarkerAges {
     /// All at age 0 (skimage).
     Zero,
     /// Ages 0, 1, 2, ... in row-major order ([`watershed_ranked`]'s rule).
-    #[cfg(test)]
     RowMajor,
 }
 
@@ -235,13 +242,11 @@ impl Padded<u64> {
         for (p, &label) in self.output.iter().enumerate() {
             if label != 0 {
                 heap.push(pack(self.values[p], age, p as u32, bits));
-                #[cfg(test)]
                 if marker_ages == MarkerAges::RowMajor {
                     age += 1;
                 }
             }
         }
-        let _ = marker_ages;
         age += 1;
         while let Some(elem) = heap.pop() {
             let index = (elem & ((1 << bits) - 1)) as usize;
@@ -360,6 +365,22 @@ mod tests {
                     reference.heap_flood(MarkerAges::RowMajor);
                     assert_eq!(got, reference.labels(&markers), "seed {seed} {connectivity:?} mask {}", mask.is_some());
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn sparse_ranks_take_the_heap_and_label_alike() {
+        // Ranks spread far beyond the cell count (the same order, scaled) take the heap; the
+        // labels must not change.
+        for seed in 0..60 {
+            let (rank, markers, mask) = random_case(seed);
+            let spread = rank.map(|&r| r * 1_000_003);
+            assert!(spread.as_slice().iter().copied().max().unwrap_or(0) as usize > 4 * rank.len() + 1024 || rank.as_slice().iter().all(|&r| r == 0));
+            for connectivity in [Connectivity::Four, Connectivity::Eight] {
+                let Ok(a) = watershed_ranked(&rank, &markers, Some(&mask), connectivity) else { panic!("dense") };
+                let Ok(b) = watershed_ranked(&spread, &markers, Some(&mask), connectivity) else { panic!("sparse") };
+                assert_eq!(a, b, "seed {seed} {connectivity:?}");
             }
         }
     }
