@@ -17,7 +17,8 @@
 //! position in the pixel's tile list), so a render must be differentiated by the path that made
 //! it ([`crate::raster::RenderOutput::rasteriser`] records which).
 //!
-//! Rows are split into one band per rayon thread; a splat crossing bands is walked in each.
+//! Rows are split into four bands per rayon thread (work stealing evens out crowded rows), each
+//! with the list of splats reaching it; a splat crossing bands is walked in each.
 //! The backward pass sums each splat's terms per band and the bands in order, so results are
 //! deterministic. AVX2 + FMA only: elsewhere [`crate::raster::Rasteriser::Auto`] and
 //! `Scatter` take the tile path.
