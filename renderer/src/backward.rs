@@ -119,9 +119,7 @@ pub fn backward_prepared(
     grads: &PixelGradients<'_>,
     wants: Wants,
 ) -> Result<Gradients, BackwardError> {
-    if prepared.smooth_cutoff != opts.smooth_cutoff {
-        return Err(RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were prepared with".into() }.into());
-    }
+    prepared.check_options(opts)?;
     backward_with(prepared.gaussians(), Some(&prepared.splats), camera, opts, forward, grads, wants)
 }
 

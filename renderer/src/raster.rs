@@ -416,106 +416,9 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
     let (width, height) = view.size();
     let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
     let k = g.coeffs_per_splat();
-    // Per-view constants of the pinhole frustum tests (the same expressions as per splat,
-    // computed once).
-    let frustum = match view {
-        View::Pinhole(cam) => {
-            let k_ = &cam.intrinsics;
-            let margin_px = 2.0;
-            let (lxp, lxn) = ((width as f32 - k_.cx + margin_px) / k_.fx, (k_.cx + margin_px) / k_.fx);
-            let (lyp, lyn) = ((height as f32 - k_.cy + margin_px) / k_.fy, (k_.cy + margin_px) / k_.fy);
-            let tan_x = 0.5 * width as f32 / k_.fx;
-            let tan_y = 0.5 * height as f32 / k_.fy;
-            let lim_xp = (width as f32 - k_.cx) / k_.fx + 0.3 * tan_x;
-            let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
-            let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
-            let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
-            [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn]
-        }
-        View::Orthographic(_) => [0.0; 8],
-    };
-    let one = |i: usize| -> Option<Splat2d> {
-        let ps = &prep[i];
-        let radius = ps.radius_m;
-        if !(radius >= 0.0) {
-            return None;
-        }
-        let m = Vector3::from(g.means[i]);
-        let p = rot * m + trans;
-        let (u, v, j) = match view {
-            View::Pinhole(cam) => {
-                let k_ = &cam.intrinsics;
-                if !(p.z >= opts.near_m && p.z <= opts.far_m) {
-                    return None;
-                }
-                // Conservative bounding-sphere frustum test before the 2D covariance.
-                let [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn] = frustum;
-                let zr = p.z + radius;
-                if p.x - radius > lxp * zr || p.x + radius < -lxn * zr || p.y - radius > lyp * zr || p.y + radius < -lyn * zr {
-                    return None;
-                }
-                let rz = 1.0 / p.z;
-                let tx = p.z * (p.x * rz).clamp(-lim_xn, lim_xp);
-                let ty = p.z * (p.y * rz).clamp(-lim_yn, lim_yp);
-                let j = [[k_.fx * rz, 0.0, -k_.fx * tx * rz * rz], [0.0, k_.fy * rz, -k_.fy * ty * rz * rz]];
-                (k_.fx * p.x * rz + k_.cx, k_.fy * p.y * rz + k_.cy, j)
-            }
-            View::Orthographic(cam) => {
-                if !(p.z >= cam.depth_band_m.0 && p.z <= cam.depth_band_m.1) {
-                    return None;
-                }
-                let s = 1.0 / cam.metres_per_pixel;
-                let (u, v) = cam.project(&p);
-                (u, v, [[s, 0.0, 0.0], [0.0, s, 0.0]])
-            }
-        };
-        // Sigma_2d = J R Sigma_w R^T J^T (+ dilation), computed as T Sigma_w T^T with the 2x3
-        // T = J R, which costs a third of forming the camera-frame covariance first.
-        let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
-        let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
-        let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
-        let c = &ps.cov3d;
-        let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
-        let st0 = sig(&t0);
-        let st1 = sig(&t1);
-        let s00 = t0[0] * st0[0] + t0[1] * st0[1] + t0[2] * st0[2] + opts.eps2d_px2;
-        let s01 = t1[0] * st0[0] + t1[1] * st0[1] + t1[2] * st0[2];
-        let s11 = t1[0] * st1[0] + t1[1] * st1[1] + t1[2] * st1[2] + opts.eps2d_px2;
-        let det = s00 * s11 - s01 * s01;
-        if !(det > 0.0) {
-            return None;
-        }
-        let inv = 1.0 / det;
-        let conic = [s11 * inv, -s01 * inv, s00 * inv];
-        let opacity = ps.opacity;
-        let extent = ps.extent_sigma;
-        let rx = extent * s00.sqrt();
-        let ry = extent * s11.sqrt();
-        // Pixels whose centres (x + 0.5) lie within [u - rx, u + rx].
-        // Pixel ranges: ceil(a) and floor(b) + 1 via integer conversion of clamped values
-        // (libm's ceil/floor are calls here).
-        let lo = |a: f32, size: u32| {
-            let a = a.clamp(-1.0, size as f32 + 1.0);
-            let i = a as i64; // truncates toward zero
-            let c = if (i as f32) < a { i + 1 } else { i };
-            c.clamp(0, i64::from(size))
-        };
-        let hi = |b: f32, size: u32| {
-            let b = b.clamp(-2.0, size as f32 + 1.0);
-            let i = b as i64;
-            let f = if (i as f32) > b { i - 1 } else { i };
-            (f + 1).clamp(0, i64::from(size))
-        };
-        if !(u.is_finite() && v.is_finite() && rx.is_finite() && ry.is_finite()) {
-            return None;
-        }
-        let x0 = lo(u - rx - 0.5, width);
-        let x1 = hi(u + rx - 0.5, width);
-        let y0 = lo(v - ry - 0.5, height);
-        let y1 = hi(v + ry - 0.5, height);
-        if !(x0 < x1 && y0 < y1) {
-            return None;
-        }
+    // The splat's colour: its SH seen along the view direction (pinhole: from the camera to the
+    // mean; orthographic: the viewing axis), or nothing without `opts.colour`.
+    let colour_of = |i: usize| -> [f32; 3] {
         let raw = if !opts.colour {
             [-0.5; 3]
         } else if degree == 0 {
@@ -524,7 +427,7 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
         } else {
             let dir = match view {
                 View::Pinhole(_) => {
-                    let d = m - cam_pos.coords;
+                    let d = Vector3::from(g.means[i]) - cam_pos.coords;
                     let n = d.norm();
                     if n > 0.0 { d / n } else { cam_forward }
                 }
@@ -532,28 +435,71 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
             };
             sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z])
         };
-        let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
-        Some(Splat2d {
-            u,
-            v,
-            conic,
-            opacity,
-            colour,
-            depth: p.z,
-            max_sigma: ps.max_sigma,
-            id: i as u32,
-            x0: x0 as u32,
-            y0: y0 as u32,
-            x1: x1 as u32,
-            y1: y1 as u32,
-        })
+        raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 })
     };
-    let View::Pinhole(cam) = view else {
-        return (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect();
+    let cam = match view {
+        View::Pinhole(cam) => cam,
+        View::Orthographic(ortho) => {
+            let one = |i: usize| -> Option<Splat2d> {
+                let ps = &prep[i];
+                if !(ps.radius_m >= 0.0) {
+                    return None;
+                }
+                let p = rot * Vector3::from(g.means[i]) + trans;
+                if !(p.z >= ortho.depth_band_m.0 && p.z <= ortho.depth_band_m.1) {
+                    return None;
+                }
+                let s = 1.0 / ortho.metres_per_pixel;
+                let (u, v) = ortho.project(&p);
+                let (s00, s01, s11) = covariance_2d(&[[s, 0.0, 0.0], [0.0, s, 0.0]], &rot_rows, &ps.cov3d, opts.eps2d_px2);
+                let det = s00 * s11 - s01 * s01;
+                if !(det > 0.0) {
+                    return None;
+                }
+                let inv = 1.0 / det;
+                let rx = ps.extent_sigma * s00.sqrt();
+                let ry = ps.extent_sigma * s11.sqrt();
+                if !(u.is_finite() && v.is_finite() && rx.is_finite() && ry.is_finite()) {
+                    return None;
+                }
+                let (x0, x1, y0, y1) = footprint(u, v, rx, ry, width, height);
+                if !(x0 < x1 && y0 < y1) {
+                    return None;
+                }
+                Some(Splat2d {
+                    u,
+                    v,
+                    conic: [s11 * inv, -s01 * inv, s00 * inv],
+                    opacity: ps.opacity,
+                    colour: colour_of(i),
+                    depth: p.z,
+                    max_sigma: ps.max_sigma,
+                    id: i as u32,
+                    x0: x0 as u32,
+                    y0: y0 as u32,
+                    x1: x1 as u32,
+                    y1: y1 as u32,
+                })
+            };
+            return (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect();
+        }
     };
     // Pinhole views: the geometry of 8 splats at a time in lane arrays (vectorised with AVX2
     // where the CPU has it), then colour and assembly per surviving splat.
-    let lanes = PinholeLanes { rot, trans, frustum, intrinsics: cam.intrinsics, width, height, near_m: opts.near_m, far_m: opts.far_m, eps2d_px2: opts.eps2d_px2 };
+    let k_ = &cam.intrinsics;
+    // Per-view constants of the frustum tests: the bounding-sphere cull (2 px margin) and the
+    // Jacobian's clamp at 1.3 x the half field of view, as gsplat does.
+    let margin_px = 2.0;
+    let (lxp, lxn) = ((width as f32 - k_.cx + margin_px) / k_.fx, (k_.cx + margin_px) / k_.fx);
+    let (lyp, lyn) = ((height as f32 - k_.cy + margin_px) / k_.fy, (k_.cy + margin_px) / k_.fy);
+    let tan_x = 0.5 * width as f32 / k_.fx;
+    let tan_y = 0.5 * height as f32 / k_.fy;
+    let lim_xp = (width as f32 - k_.cx) / k_.fx + 0.3 * tan_x;
+    let lim_xn = k_.cx / k_.fx + 0.3 * tan_x;
+    let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
+    let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
+    let frustum = [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn];
+    let lanes = PinholeLanes { rot, rot_rows, trans, frustum, intrinsics: cam.intrinsics, width, height, near_m: opts.near_m, far_m: opts.far_m, eps2d_px2: opts.eps2d_px2 };
     let simd = simd_available(opts);
     (0..g.len().div_ceil(LANES))
         .into_par_iter()
@@ -564,24 +510,12 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
             let geometry = lanes.project(g, prep, base, count, simd);
             (0..count).filter(move |&l| geometry.valid[l]).map(move |l| {
                 let i = base + l;
-                let m = Vector3::from(g.means[i]);
-                let raw = if !opts.colour {
-                    [-0.5; 3]
-                } else if degree == 0 {
-                    g.sh[i * k].map(|c| sh::C0 * c)
-                } else {
-                    let d = m - cam_pos.coords;
-                    let n = d.norm();
-                    let dir = if n > 0.0 { d / n } else { cam_forward };
-                    sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z])
-                };
-                let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
                 Splat2d {
                     u: geometry.u[l],
                     v: geometry.v[l],
                     conic: [geometry.conic[0][l], geometry.conic[1][l], geometry.conic[2][l]],
                     opacity: prep[i].opacity,
-                    colour,
+                    colour: colour_of(i),
                     depth: geometry.depth[l],
                     max_sigma: prep[i].max_sigma,
                     id: i as u32,
@@ -595,9 +529,49 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
         .collect()
 }
 
+/// `Sigma_2d = J R Sigma_w R^T J^T` (+ dilation on the diagonal) as `(s00, s01, s11)`, computed
+/// as `T Sigma_w T^T` with the 2x3 `T = J R`, which costs a third of forming the camera-frame
+/// covariance first. `j` is the projection's 2x3 Jacobian, `rot_rows` the camera_from_world
+/// rotation by rows, `c` the world covariance's upper triangle.
+#[inline(always)]
+fn covariance_2d(j: &[[f32; 3]; 2], rot_rows: &[[f32; 3]; 3], c: &[f32; 6], eps2d_px2: f32) -> (f32, f32, f32) {
+    let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
+    let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
+    let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
+    let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
+    let st0 = sig(&t0);
+    let st1 = sig(&t1);
+    let s00 = t0[0] * st0[0] + t0[1] * st0[1] + t0[2] * st0[2] + eps2d_px2;
+    let s01 = t1[0] * st0[0] + t1[1] * st0[1] + t1[2] * st0[2];
+    let s11 = t1[0] * st1[0] + t1[1] * st1[1] + t1[2] * st1[2] + eps2d_px2;
+    (s00, s01, s11)
+}
+
+/// The pixels whose centres (x + 0.5) lie within `[u - rx, u + rx]` x `[v - ry, v + ry]`, as
+/// half-open `(x0, x1, y0, y1)` clipped to the image: ceil and floor + 1 by integer conversion of
+/// clamped values, branch-free so that the lane loop vectorises (for finite inputs; callers
+/// reject the others).
+#[inline(always)]
+fn footprint(u: f32, v: f32, rx: f32, ry: f32, width: u32, height: u32) -> (i32, i32, i32, i32) {
+    let lo = |a: f32, size: u32| {
+        let a = a.max(-1.0).min(size as f32 + 1.0);
+        let i = a as i32; // truncates toward zero
+        let c = i + i32::from((i as f32) < a);
+        c.max(0).min(size as i32)
+    };
+    let hi = |b: f32, size: u32| {
+        let b = b.max(-2.0).min(size as f32 + 1.0);
+        let i = b as i32;
+        let f = i - i32::from((i as f32) > b);
+        (f + 1).max(0).min(size as i32)
+    };
+    (lo(u - rx - 0.5, width), hi(u + rx - 0.5, width), lo(v - ry - 0.5, height), hi(v + ry - 0.5, height))
+}
+
 /// The per-view constants of the pinhole projection.
 struct PinholeLanes {
     rot: Matrix3<f32>,
+    rot_rows: [[f32; 3]; 3],
     trans: Vector3<f32>,
     frustum: [f32; 8],
     intrinsics: crate::camera::Intrinsics,
@@ -660,23 +634,7 @@ impl PinholeLanes {
                 cov[c][l] = prep[i].cov3d[c];
             }
         }
-        let rot_rows: [[f32; 3]; 3] = std::array::from_fn(|a| [self.rot[(a, 0)], self.rot[(a, 1)], self.rot[(a, 2)]]);
-        let (r0, r1, r2) = (rot_rows[0], rot_rows[1], rot_rows[2]);
         let (w, h) = (self.width, self.height);
-        // Branch-free forms of the scalar path's clamps and roundings (min/max equal clamp on
-        // the finite values of valid lanes; invalid lanes are dropped).
-        let lo = |a: f32, size: u32| {
-            let a = a.max(-1.0).min(size as f32 + 1.0);
-            let i = a as i32; // truncates toward zero
-            let c = i + i32::from((i as f32) < a);
-            c.max(0).min(size as i32)
-        };
-        let hi = |b: f32, size: u32| {
-            let b = b.max(-2.0).min(size as f32 + 1.0);
-            let i = b as i32;
-            let f = i - i32::from((i as f32) > b);
-            (f + 1).max(0).min(size as i32)
-        };
         for l in 0..LANES {
             let (x, y, z, rad) = (px[l], py[l], pz[l], radius[l]);
             let mut valid = (l < count) & (rad >= 0.0) & (z >= self.near_m) & (z <= self.far_m);
@@ -688,22 +646,15 @@ impl PinholeLanes {
             let j = [[k_.fx * rz, 0.0, -k_.fx * tx * rz * rz], [0.0, k_.fy * rz, -k_.fy * ty * rz * rz]];
             let u = k_.fx * x * rz + k_.cx;
             let v = k_.fy * y * rz + k_.cy;
-            let t0 = [j[0][0] * r0[0] + j[0][2] * r2[0], j[0][0] * r0[1] + j[0][2] * r2[1], j[0][0] * r0[2] + j[0][2] * r2[2]];
-            let t1 = [j[1][1] * r1[0] + j[1][2] * r2[0], j[1][1] * r1[1] + j[1][2] * r2[1], j[1][1] * r1[2] + j[1][2] * r2[2]];
             let c = [cov[0][l], cov[1][l], cov[2][l], cov[3][l], cov[4][l], cov[5][l]];
-            let sig = |t: &[f32; 3]| [c[0] * t[0] + c[1] * t[1] + c[2] * t[2], c[1] * t[0] + c[3] * t[1] + c[4] * t[2], c[2] * t[0] + c[4] * t[1] + c[5] * t[2]];
-            let st0 = sig(&t0);
-            let st1 = sig(&t1);
-            let s00 = t0[0] * st0[0] + t0[1] * st0[1] + t0[2] * st0[2] + self.eps2d_px2;
-            let s01 = t1[0] * st0[0] + t1[1] * st0[1] + t1[2] * st0[2];
-            let s11 = t1[0] * st1[0] + t1[1] * st1[1] + t1[2] * st1[2] + self.eps2d_px2;
+            let (s00, s01, s11) = covariance_2d(&j, &self.rot_rows, &c, self.eps2d_px2);
             let det = s00 * s11 - s01 * s01;
             valid &= det > 0.0;
             let inv = 1.0 / det;
             let rx = extent[l] * s00.sqrt();
             let ry = extent[l] * s11.sqrt();
             valid &= u.is_finite() & v.is_finite() & rx.is_finite() & ry.is_finite();
-            let (x0, x1, y0, y1) = (lo(u - rx - 0.5, w), hi(u + rx - 0.5, w), lo(v - ry - 0.5, h), hi(v + ry - 0.5, h));
+            let (x0, x1, y0, y1) = footprint(u, v, rx, ry, w, h);
             valid &= (x0 < x1) & (y0 < y1);
             out.valid[l] = valid;
             out.u[l] = u;
@@ -784,7 +735,7 @@ pub fn render_into(g: &GaussianSet, camera: &Camera, opts: &RenderOptions, out: 
 pub struct PreparedGaussians<'a> {
     gaussians: &'a GaussianSet,
     pub(crate) splats: Vec<PreparedSplat>,
-    pub(crate) smooth_cutoff: bool,
+    smooth_cutoff: bool,
 }
 
 impl<'a> PreparedGaussians<'a> {
@@ -792,6 +743,16 @@ impl<'a> PreparedGaussians<'a> {
     #[must_use]
     pub fn new(g: &'a GaussianSet, opts: &RenderOptions) -> Self {
         Self { gaussians: g, splats: prepare(g, opts), smooth_cutoff: opts.smooth_cutoff }
+    }
+
+    /// Whether `opts` may render (or differentiate) this preparation: the cutoff mode it was
+    /// prepared with must match.
+    pub(crate) fn check_options(&self, opts: &RenderOptions) -> Result<(), RenderError> {
+        if self.smooth_cutoff == opts.smooth_cutoff {
+            Ok(())
+        } else {
+            Err(RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were prepared with".into() })
+        }
     }
 
     #[must_use]
@@ -804,9 +765,7 @@ impl<'a> PreparedGaussians<'a> {
 pub fn render_prepared_into(prepared: &PreparedGaussians<'_>, camera: &Camera, opts: &RenderOptions, out: &mut RenderOutput) -> Result<(), RenderError> {
     opts.validate()?;
     let g = prepared.gaussians;
-    if prepared.smooth_cutoff != opts.smooth_cutoff {
-        return Err(RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were prepared with".into() });
-    }
+    prepared.check_options(opts)?;
     if opts.semantic && g.labels.is_none() {
         return Err(RenderError::Option { name: "semantic", why: "the Gaussian set has no labels".into() });
     }
@@ -945,16 +904,53 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     out.projected = opts.keep_backward_state.then_some(splats);
 }
 
-struct RowOut<'a> {
-    tile_y: usize,
-    colour: &'a mut [[f32; 3]],
-    opacity: &'a mut [f32],
-    depth: &'a mut [f32],
-    expected: &'a mut [f32],
-    ids: Option<&'a mut [u32]>,
-    labels: Option<&'a mut [u32]>,
-    last: Option<&'a mut [u32]>,
-    transmittance: Option<&'a mut [f32]>,
+/// Output buffers of a run of pixels (a row of tiles, or a whole image).
+pub(crate) struct RowOut<'a> {
+    pub(crate) tile_y: usize,
+    pub(crate) colour: &'a mut [[f32; 3]],
+    pub(crate) opacity: &'a mut [f32],
+    pub(crate) depth: &'a mut [f32],
+    pub(crate) expected: &'a mut [f32],
+    pub(crate) ids: Option<&'a mut [u32]>,
+    pub(crate) labels: Option<&'a mut [u32]>,
+    pub(crate) last: Option<&'a mut [u32]>,
+    pub(crate) transmittance: Option<&'a mut [f32]>,
+}
+
+/// One composited pixel: final transmittance, colour and depth sums, the largest-weight splat
+/// (its Gaussian index; `u32::MAX`: none) and the last contributor as the path counts it.
+pub(crate) struct Pixel {
+    pub(crate) t: f32,
+    pub(crate) rgb: [f32; 3],
+    pub(crate) depth: f32,
+    pub(crate) dominant: u32,
+    pub(crate) last: u32,
+}
+
+impl RowOut<'_> {
+    /// Writes every output of pixel `o` (index into these buffers) from `px`, `T * background`
+    /// composited behind.
+    #[inline(always)]
+    pub(crate) fn write(&mut self, o: usize, px: &Pixel, labels: Option<&[u32]>, bg: [f32; 3]) {
+        let t = px.t;
+        self.colour[o] = [px.rgb[0] + t * bg[0], px.rgb[1] + t * bg[1], px.rgb[2] + t * bg[2]];
+        let alpha = 1.0 - t;
+        self.opacity[o] = alpha;
+        self.depth[o] = px.depth;
+        self.expected[o] = if alpha > 0.0 { px.depth / alpha } else { 0.0 };
+        if let Some(ids) = self.ids.as_deref_mut() {
+            ids[o] = px.dominant;
+        }
+        if let (Some(out), Some(labels)) = (self.labels.as_deref_mut(), labels) {
+            out[o] = if px.dominant == u32::MAX { u32::MAX } else { labels[px.dominant as usize] };
+        }
+        if let Some(last) = self.last.as_deref_mut() {
+            last[o] = px.last;
+        }
+        if let Some(tr) = self.transmittance.as_deref_mut() {
+            tr[o] = t;
+        }
+    }
 }
 
 struct TileContext<'a> {
@@ -1114,25 +1110,9 @@ impl TileContext<'_> {
                     let grp = if track { composite_group_dispatch::<true>(self, &local, group_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, &local, group_list, gx, y, lanes) };
                     for l in 0..lanes {
                         let o = ((y - y0) * self.width + gx) as usize + l;
-                        let t = grp.t[l];
-                        row.colour[o] = [grp.r[l] + t * bg[0], grp.g[l] + t * bg[1], grp.b[l] + t * bg[2]];
-                        let alpha = 1.0 - t;
-                        row.opacity[o] = alpha;
-                        row.depth[o] = grp.d[l];
-                        row.expected[o] = if alpha > 0.0 { grp.d[l] / alpha } else { 0.0 };
                         let id = grp.best_id[l];
-                        if let Some(ids) = row.ids.as_deref_mut() {
-                            ids[o] = if id == u32::MAX { u32::MAX } else { local[id as usize].id };
-                        }
-                        if let (Some(out), Some(labels)) = (row.labels.as_deref_mut(), self.labels) {
-                            out[o] = if id == u32::MAX { u32::MAX } else { labels[local[id as usize].id as usize] };
-                        }
-                        if let Some(last) = row.last.as_deref_mut() {
-                            last[o] = grp.last[l];
-                        }
-                        if let Some(tr) = row.transmittance.as_deref_mut() {
-                            tr[o] = t;
-                        }
+                        let dominant = if id == u32::MAX { u32::MAX } else { local[id as usize].id };
+                        row.write(o, &Pixel { t: grp.t[l], rgb: [grp.r[l], grp.g[l], grp.b[l]], depth: grp.d[l], dominant, last: grp.last[l] }, self.labels, bg);
                         contributions += u64::from(grp.n[l]);
                     }
                     gx += LANES as u32;

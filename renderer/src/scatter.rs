@@ -32,7 +32,7 @@ use std::arch::x86_64::{
 
 use rayon::prelude::*;
 
-use crate::raster::{LANES, RenderOptions, RenderOutput, Splat2d, exp_neg_avx2};
+use crate::raster::{LANES, Pixel, RenderOptions, RenderOutput, RowOut, Splat2d, exp_neg_avx2};
 
 /// Row bands: four per rayon thread (at least one row each), so that work stealing evens out
 /// views whose splats crowd into some rows.
@@ -242,30 +242,25 @@ pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderO
     let stride = stride(width);
     let mut contributions = 0u64;
     let mut groups = 0;
+    let mut image = RowOut {
+        tile_y: 0,
+        colour: &mut out.colour,
+        opacity: &mut out.opacity,
+        depth: &mut out.depth_acc,
+        expected: &mut out.depth_expected,
+        ids: out.dominant_id.as_deref_mut(),
+        labels: out.semantic.as_deref_mut(),
+        last: out.last_contributor.as_deref_mut(),
+        transmittance: out.transmittance.as_deref_mut(),
+    };
     for band in &bands {
         groups += band.groups;
         for y in band.y0..band.y1 {
             for x in 0..width as usize {
                 let (q, o) = ((y - band.y0) as usize * stride + x, y as usize * width as usize + x);
-                let t = band.t[q];
-                out.colour[o] = [band.r[q] + t * bg[0], band.g[q] + t * bg[1], band.b[q] + t * bg[2]];
-                let alpha = 1.0 - t;
-                out.opacity[o] = alpha;
-                out.depth_acc[o] = band.d[q];
-                out.depth_expected[o] = if alpha > 0.0 { band.d[q] / alpha } else { 0.0 };
                 let best = band.best_id[q].to_bits();
-                if let Some(ids) = out.dominant_id.as_mut() {
-                    ids[o] = if best == u32::MAX { u32::MAX } else { splats[best as usize].id };
-                }
-                if let (Some(out_labels), Some(labels)) = (out.semantic.as_mut(), labels) {
-                    out_labels[o] = if best == u32::MAX { u32::MAX } else { labels[splats[best as usize].id as usize] };
-                }
-                if let Some(last) = out.last_contributor.as_mut() {
-                    last[o] = band.last[q].to_bits();
-                }
-                if let Some(tr) = out.transmittance.as_mut() {
-                    tr[o] = t;
-                }
+                let dominant = if best == u32::MAX { u32::MAX } else { splats[best as usize].id };
+                image.write(o, &Pixel { t: band.t[q], rgb: [band.r[q], band.g[q], band.b[q]], depth: band.d[q], dominant, last: band.last[q].to_bits() }, labels, bg);
                 contributions += u64::from(band.n[q].to_bits());
             }
         }

@@ -182,12 +182,16 @@ fn test_intrinsics() -> Intrinsics {
     Intrinsics::from_hfov(64, 48, 70f32.to_radians())
 }
 
+/// The camera most checks view the constructed scene from.
+fn scene_camera() -> PinholeCamera {
+    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
+    PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() }
+}
+
 #[test]
 fn pose_gradients_match_finite_differences_on_a_constructed_scene() {
     let g = constructed_scene();
-    let eye = Point3::new(0.3, -0.2, -0.4);
-    let pose = look_at(&eye, &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
-    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let cam = scene_camera();
     for (i, output) in [Output::Opacity, Output::DepthAcc, Output::DepthExpected, Output::DepthAtPixels, Output::Colour].into_iter().enumerate() {
         let (worst, vector) = pose_check(&g, &cam, output, 100 + i as u64);
         assert!(worst <= 1e-3 && vector <= 1e-3, "{output:?}: worst {worst:.2e}, vector {vector:.2e}");
@@ -344,8 +348,7 @@ fn gaussian_gradients_match_finite_differences_on_a_real_crop() {
 fn portable_paths_give_the_same_gradients() {
     // Forward and backward without AVX2: the same gradients as the SIMD paths (to f32 rounding).
     let g = constructed_scene();
-    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
-    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let cam = scene_camera();
     let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
     let run = |simd: bool| {
         let o = RenderOptions { simd, ..opts() };
@@ -432,8 +435,7 @@ fn a_render_without_colour_differentiates_opacity_and_depth_alike() {
     // colour = false skips SH and the colour sums; opacity and depth, and their gradients,
     // stay exactly what the full render gives, and a colour gradient is refused.
     let g = constructed_scene();
-    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
-    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let cam = scene_camera();
     let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
     for rasteriser in RASTERISERS {
         let full = RenderOptions { rasteriser, ..opts() };
@@ -457,8 +459,7 @@ fn a_render_without_colour_differentiates_opacity_and_depth_alike() {
 #[test]
 fn backward_of_a_prepared_set_equals_backward() {
     let g = constructed_scene();
-    let pose = look_at(&Point3::new(0.3, -0.2, -0.4), &Point3::new(0.0, 0.0, 3.5), &-Vector3::y()).unwrap();
-    let cam = PinholeCamera { world_from_camera: pose, intrinsics: test_intrinsics() };
+    let cam = scene_camera();
     let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
     let loss = Loss::new(Output::Colour, n, 21);
     for rasteriser in RASTERISERS {
