@@ -550,6 +550,12 @@ struct One {
     sh: Vec<[f32; 3]>,
 }
 
+/// Splats per chunk of the pose gradient's fixed-order sum.
+const POSE_CHUNK: usize = 1024;
+
+/// A pose gradient's rotation and translation parts (w.r.t. camera_from_world).
+type PoseShare = (Matrix3<f32>, Vector3<f32>);
+
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
 fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
     let k_ = camera.intrinsics;
@@ -652,15 +658,24 @@ fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &P
         }
         Some(out)
     };
-    let parts: Vec<Option<One>> = (0..g.len()).into_par_iter().with_min_len(1024).map(one).collect();
+    // The pose gradient sums the splats' shares in chunks of POSE_CHUNK, then the chunks in
+    // order: deterministic, and without keeping every share when only the pose is wanted.
+    let add = |(r, t): PoseShare, o: &One| (r + o.v_r_cw, t + o.v_t_cw);
+    let zero = || (Matrix3::zeros(), Vector3::zeros());
+    let (parts, chunk_sums): (Vec<Option<One>>, Vec<PoseShare>) = if wants.gaussians {
+        let parts: Vec<Option<One>> = (0..g.len()).into_par_iter().with_min_len(POSE_CHUNK).map(one).collect();
+        let sums = parts.chunks(POSE_CHUNK).map(|c| c.iter().flatten().fold(zero(), add)).collect();
+        (parts, sums)
+    } else {
+        let sums = (0..g.len().div_ceil(POSE_CHUNK))
+            .into_par_iter()
+            .map(|c| (c * POSE_CHUNK..g.len().min((c + 1) * POSE_CHUNK)).filter_map(one).fold(zero(), |acc, o| add(acc, &o)))
+            .collect();
+        (Vec::new(), sums)
+    };
     let mut result = Gradients::default();
     if wants.pose {
-        let mut v_r_cw = Matrix3::zeros();
-        let mut v_t_cw = Vector3::zeros();
-        for o in parts.iter().flatten() {
-            v_r_cw += o.v_r_cw;
-            v_t_cw += o.v_t_cw;
-        }
+        let (v_r_cw, v_t_cw) = chunk_sums.iter().fold(zero(), |(r, t), (cr, ct)| (r + cr, t + ct));
         // R_cw = R(q)^T, t_cw = -R(q)^T p.
         let r_q: Matrix3<f32> = camera.world_from_camera.rotation.to_rotation_matrix().into_inner();
         let pos = camera.world_from_camera.translation.vector;

@@ -295,6 +295,11 @@ struct BackwardBand {
     max_last: u32,
     /// The same per lane group: a splat at or after it changes nothing there.
     group_last: Vec<u32>,
+    /// Per lane group: whether any pixel has a depth or colour gradient. Groups without one
+    /// (the optimiser's opacity term covers every pixel, its depth term a few) need neither the
+    /// back-to-front transmittance nor the partial sums: a splat's alpha gradient there is
+    /// `T_final / (1 - alpha) v_tail`, whatever the order.
+    group_full: Vec<bool>,
 }
 
 impl BackwardBand {
@@ -313,6 +318,7 @@ impl BackwardBand {
             buf: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
             max_last: 0,
             group_last: vec![0; len / LANES],
+            group_full: vec![false; len / LANES],
         };
         for y in y0..y1 {
             for x in 0..width as usize {
@@ -331,6 +337,7 @@ impl BackwardBand {
                     band.v_c[ch][q] = vc[ch];
                 }
                 band.v_d[q] = px.v_d[p];
+                band.group_full[q / LANES] |= vc.iter().any(|v| *v != 0.0) || px.v_d[p] != 0.0;
                 band.v_tail[q] = px.v_a[p] - (bg[0] * vc[0] + bg[1] * vc[1] + bg[2] * vc[2]);
             }
         }
@@ -398,27 +405,32 @@ fn backward_band<const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &Re
                     }
                     touched = true;
                     let ra = _mm256_div_ps(one, _mm256_sub_ps(one, alpha));
-                    let t = _mm256_blendv_ps(load(&band.t, p), _mm256_mul_ps(load(&band.t, p), ra), mask);
-                    store(&mut band.t, p, t);
-                    let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
-                    let vd = load(&band.v_d, p);
-                    let bufd = load(&band.buf[3], p);
                     // v_alpha = ra T_final v_tail + sum_ch (c T - buf ra) v_c + (z T - buf_d ra) v_d
                     let mut v_alpha = _mm256_mul_ps(_mm256_mul_ps(ra, load(&band.t_final, p)), load(&band.v_tail, p));
-                    let (mut vc0, mut vc1, mut vc2) = (zero, zero, zero);
-                    if COLOUR {
-                        (vc0, vc1, vc2) = (load(&band.v_c[0], p), load(&band.v_c[1], p), load(&band.v_c[2], p));
-                        let (buf0, buf1, buf2) = (load(&band.buf[0], p), load(&band.buf[1], p), load(&band.buf[2], p));
-                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
-                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
-                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
-                        store(&mut band.buf[0], p, _mm256_fmadd_ps(c0, fac, buf0));
-                        store(&mut band.buf[1], p, _mm256_fmadd_ps(c1, fac, buf1));
-                        store(&mut band.buf[2], p, _mm256_fmadd_ps(c2, fac, buf2));
+                    if band.group_full[p / LANES] {
+                        let t = _mm256_blendv_ps(load(&band.t, p), _mm256_mul_ps(load(&band.t, p), ra), mask);
+                        store(&mut band.t, p, t);
+                        let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
+                        let vd = load(&band.v_d, p);
+                        let bufd = load(&band.buf[3], p);
+                        if COLOUR {
+                            let (vc0, vc1, vc2) = (load(&band.v_c[0], p), load(&band.v_c[1], p), load(&band.v_c[2], p));
+                            let (buf0, buf1, buf2) = (load(&band.buf[0], p), load(&band.buf[1], p), load(&band.buf[2], p));
+                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
+                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
+                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
+                            store(&mut band.buf[0], p, _mm256_fmadd_ps(c0, fac, buf0));
+                            store(&mut band.buf[1], p, _mm256_fmadd_ps(c1, fac, buf1));
+                            store(&mut band.buf[2], p, _mm256_fmadd_ps(c2, fac, buf2));
+                            acc[6] = _mm256_add_ps(acc[6], _mm256_mul_ps(fac, vc0));
+                            acc[7] = _mm256_add_ps(acc[7], _mm256_mul_ps(fac, vc1));
+                            acc[8] = _mm256_add_ps(acc[8], _mm256_mul_ps(fac, vc2));
+                        }
+                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
+                        store(&mut band.buf[3], p, _mm256_fmadd_ps(z, fac, bufd));
+                        acc[5] = _mm256_add_ps(acc[5], _mm256_mul_ps(fac, vd));
                     }
-                    v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
                     v_alpha = _mm256_and_ps(mask, v_alpha);
-                    store(&mut band.buf[3], p, _mm256_fmadd_ps(z, fac, bufd));
                     let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
                     let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
                     acc[0] = _mm256_add_ps(acc[0], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(ca), dx, splat(cb * dy)))));
@@ -426,12 +438,6 @@ fn backward_band<const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &Re
                     acc[2] = _mm256_add_ps(acc[2], _mm256_mul_ps(_mm256_mul_ps(splat(0.5), _mm256_mul_ps(dx, dx)), v_sigma));
                     acc[3] = _mm256_add_ps(acc[3], _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma));
                     acc[4] = _mm256_add_ps(acc[4], _mm256_mul_ps(splat(0.5 * dy * dy), v_sigma));
-                    acc[5] = _mm256_add_ps(acc[5], _mm256_mul_ps(fac, vd));
-                    if COLOUR {
-                        acc[6] = _mm256_add_ps(acc[6], _mm256_mul_ps(fac, vc0));
-                        acc[7] = _mm256_add_ps(acc[7], _mm256_mul_ps(fac, vc1));
-                        acc[8] = _mm256_add_ps(acc[8], _mm256_mul_ps(fac, vc2));
-                    }
                     acc[9] = _mm256_add_ps(acc[9], _mm256_and_ps(unclamped, _mm256_mul_ps(vis, v_alpha)));
                 }
             }

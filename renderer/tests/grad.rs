@@ -392,9 +392,12 @@ fn backward_needs_the_forward_state() {
 
 #[test]
 fn scatter_and_tile_gradients_agree_on_a_real_scene() {
-    // The free-viewpoint optimiser's case: 160 x 120 of a real splat file, losses on opacity,
-    // expected depth and colour. The per-(splat, pixel) terms are the same
-    // in both paths; only the summation order differs.
+    // The free-viewpoint optimiser's case: 160 x 120 of a real splat file. Two sets of losses:
+    // opacity, expected depth and colour on every pixel; and the optimiser's own shape, opacity
+    // on every pixel with expected depth on a sparse set of pixels and no colour, where the
+    // splat-order backward takes its order-free path in the lane groups without a depth
+    // gradient and the full one in the others. The per-(splat, pixel) terms are the same in
+    // both paths; only the summation order differs.
     let Some(dir) = data::data_dir_or_skip("scatter vs tile gradients on a real splat file") else { return };
     let g = ply::read_ply(dir.join("splats/playbot_lod4.ply")).unwrap();
     let cam = gsnav_renderer::camera::frame_all(&g, &-Vector3::y(), 60f32.to_radians(), 160, 120).unwrap();
@@ -402,32 +405,46 @@ fn scatter_and_tile_gradients_agree_on_a_real_scene() {
     let loss = Loss::new(Output::Colour, n, 11);
     let v_a = vec![-0.5f32; n];
     let v_d: Vec<f32> = (0..n).map(|p| ((p * 7919) % 13) as f32 * 0.01 - 0.06).collect();
-    let pg = PixelGradients { opacity: Some(&v_a), depth_expected: Some(&v_d), ..loss.pixel_gradients() };
-    let run = |rasteriser| {
-        let o = RenderOptions { keep_backward_state: true, rasteriser, ..RenderOptions::default() };
-        let fwd = render(&g, &Camera::Pinhole(cam), &o).unwrap();
-        let grads = backward(&g, &cam, &o, &fwd, &pg, Wants { pose: true, gaussians: true }).unwrap();
-        (fwd.rasteriser, grads)
-    };
-    let (used_t, gt) = run(Rasteriser::Tiles);
-    let (used_s, gs) = run(Rasteriser::Scatter);
-    assert_eq!(used_t, Rasteriser::Tiles);
-    assert_eq!(used_s, if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles });
-    let (pt, ps) = (gt.pose.unwrap().as_array(), gs.pose.unwrap().as_array());
-    let scale = pt.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    assert!(scale > 0.0);
-    for k in 0..7 {
-        assert!((pt[k] - ps[k]).abs() <= 1e-4 * scale, "pose component {k}: {} vs {}", pt[k], ps[k]);
+    let v_d_sparse: Vec<f32> = (0..n).map(|p| if p % 389 == 0 { 0.05 } else { 0.0 }).collect();
+    let every_pixel = PixelGradients { opacity: Some(&v_a), depth_expected: Some(&v_d), ..loss.pixel_gradients() };
+    let optimiser_like = PixelGradients { opacity: Some(&v_a), depth_expected: Some(&v_d_sparse), ..PixelGradients::default() };
+    for (case, pg) in [("every pixel", &every_pixel), ("optimiser-like", &optimiser_like)] {
+        let run = |rasteriser| {
+            let o = RenderOptions { keep_backward_state: true, rasteriser, ..RenderOptions::default() };
+            let fwd = render(&g, &Camera::Pinhole(cam), &o).unwrap();
+            let grads = backward(&g, &cam, &o, &fwd, pg, Wants { pose: true, gaussians: true }).unwrap();
+            (fwd.rasteriser, grads)
+        };
+        let (used_t, gt) = run(Rasteriser::Tiles);
+        let (used_s, gs) = run(Rasteriser::Scatter);
+        assert_eq!(used_t, Rasteriser::Tiles);
+        assert_eq!(used_s, if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles });
+        let (pt, ps) = (gt.pose.unwrap().as_array(), gs.pose.unwrap().as_array());
+        let scale = pt.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+        assert!(scale > 0.0);
+        for k in 0..7 {
+            assert!((pt[k] - ps[k]).abs() <= 1e-4 * scale, "{case}: pose component {k}: {} vs {}", pt[k], ps[k]);
+        }
+        let (a, b) = (gt.gaussians.unwrap(), gs.gaussians.unwrap());
+        let rel = |x: &[f32], y: &[f32]| {
+            let diff: f64 = x.iter().zip(y).map(|(a, b)| f64::from((a - b).abs())).sum();
+            let norm: f64 = x.iter().map(|a| f64::from(a.abs())).sum();
+            assert!(norm > 0.0, "{case}: a gradient class is all zero");
+            diff / norm
+        };
+        for (name, x, y) in [
+            ("means", a.means.as_flattened(), b.means.as_flattened()),
+            ("log-scales", a.log_scales.as_flattened(), b.log_scales.as_flattened()),
+            ("opacity logits", &a.opacity_logits[..], &b.opacity_logits[..]),
+        ] {
+            let r = rel(x, y);
+            assert!(r < 1e-5, "{case}: {name} differ by {r:.2e}");
+        }
+        if case == "every pixel" {
+            let r = rel(a.sh.as_flattened(), b.sh.as_flattened());
+            assert!(r < 1e-5, "{case}: sh differ by {r:.2e}");
+        }
     }
-    let (a, b) = (gt.gaussians.unwrap(), gs.gaussians.unwrap());
-    let rel = |x: &[[f32; 3]], y: &[[f32; 3]]| {
-        let diff: f64 = x.iter().flatten().zip(y.iter().flatten()).map(|(a, b)| f64::from((a - b).abs())).sum();
-        let norm: f64 = x.iter().flatten().map(|a| f64::from(a.abs())).sum();
-        diff / norm
-    };
-    assert!(rel(&a.means, &b.means) < 1e-5, "means differ by {:.2e}", rel(&a.means, &b.means));
-    assert!(rel(&a.sh, &b.sh) < 1e-5, "sh differ by {:.2e}", rel(&a.sh, &b.sh));
-    assert!(rel(&a.log_scales, &b.log_scales) < 1e-5, "log-scales differ by {:.2e}", rel(&a.log_scales, &b.log_scales));
 }
 
 #[test]
