@@ -927,7 +927,23 @@ pub(crate) struct Pixel {
     pub(crate) last: u32,
 }
 
-impl RowOut<'_> {
+impl<'a> RowOut<'a> {
+    /// Splits off the first `n` pixels: (those, the rest). `tile_y` stays with both.
+    pub(crate) fn split_at(self, n: usize) -> (Self, Self) {
+        let (colour, colour_rest) = self.colour.split_at_mut(n);
+        let (opacity, opacity_rest) = self.opacity.split_at_mut(n);
+        let (depth, depth_rest) = self.depth.split_at_mut(n);
+        let (expected, expected_rest) = self.expected.split_at_mut(n);
+        let split = |v: Option<&'a mut [u32]>| v.map(|v| v.split_at_mut(n)).map_or((None, None), |(a, b)| (Some(a), Some(b)));
+        let ((ids, ids_rest), (labels, labels_rest), (last, last_rest)) = (split(self.ids), split(self.labels), split(self.last));
+        let (transmittance, transmittance_rest) = self.transmittance.map(|v| v.split_at_mut(n)).map_or((None, None), |(a, b)| (Some(a), Some(b)));
+        let tile_y = self.tile_y;
+        (
+            Self { tile_y, colour, opacity, depth, expected, ids, labels, last, transmittance },
+            Self { tile_y, colour: colour_rest, opacity: opacity_rest, depth: depth_rest, expected: expected_rest, ids: ids_rest, labels: labels_rest, last: last_rest, transmittance: transmittance_rest },
+        )
+    }
+
     /// Writes every output of pixel `o` (index into these buffers) from `px`, `T * background`
     /// composited behind.
     #[inline(always)]

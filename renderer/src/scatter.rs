@@ -27,7 +27,7 @@
 
 use std::arch::x86_64::{
     _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps,
-    _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_epi32, _mm256_sub_ps,
+    _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps, _mm256_xor_ps,
 };
 
 use rayon::prelude::*;
@@ -81,50 +81,49 @@ unsafe fn store(v: &mut [f32], p: usize, x: __m256) {
     unsafe { _mm256_storeu_ps(v.as_mut_ptr().add(p), x) }
 }
 
-/// Per-pixel forward state of one band (rows `y0..y1`, `stride` floats a row; masks and
-/// integers are stored as the bits of f32 lanes).
+/// Per-pixel forward state of one band (rows `y0..y1`, `stride` floats a row; integers are
+/// stored as the bits of f32 lanes).
 struct ForwardBand {
     y0: u32,
     y1: u32,
+    /// Transmittance; negated once the pixel has terminated (and -1 in the padding lanes past
+    /// the image's width), so its sign is the pixel's liveness.
     t: Vec<f32>,
-    live: Vec<f32>,
     r: Vec<f32>,
     g: Vec<f32>,
     b: Vec<f32>,
     d: Vec<f32>,
     best_w: Vec<f32>,
     best_id: Vec<f32>,
-    n: Vec<f32>,
     last: Vec<f32>,
     /// Per lane group: whether any of its pixels still composites (a splat skips dead groups,
     /// whose state it could not change).
     group_live: Vec<bool>,
     /// Lane groups evaluated (splat x 8-pixel row segment pairs).
     groups: usize,
+    /// Contributing (splat, pixel) pairs.
+    contributions: u64,
 }
 
 impl ForwardBand {
     fn new((y0, y1): (u32, u32), width: u32) -> Self {
         let stride = stride(width);
         let len = (y1 - y0) as usize * stride;
-        let on = f32::from_bits(u32::MAX);
-        let live_row: Vec<f32> = (0..stride).map(|x| if x < width as usize { on } else { 0.0 }).collect();
-        let live = live_row.iter().copied().cycle().take(len).collect();
+        let t_row: Vec<f32> = (0..stride).map(|x| if x < width as usize { 1.0 } else { -1.0 }).collect();
         Self {
             y0,
             y1,
-            t: vec![1.0; len],
-            live,
+            t: t_row.iter().copied().cycle().take(len).collect(),
             r: vec![0.0; len],
             g: vec![0.0; len],
             b: vec![0.0; len],
             d: vec![0.0; len],
             best_w: vec![0.0; len],
             best_id: vec![f32::from_bits(u32::MAX); len],
-            n: vec![0.0; len],
             last: vec![0.0; len],
             group_live: vec![true; len / LANES],
             groups: 0,
+            contributions: 0,
         }
     }
 }
@@ -138,7 +137,8 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
     let (max_alpha, threshold, stop) = (splat(opts.max_alpha), splat(opts.alpha_threshold()), splat(opts.transmittance_stop()));
-    let mut groups = 0;
+    let sign = splat(-0.0);
+    let (mut groups, mut contributions) = (0, 0u64);
     for &gi in list {
         let (gi, s) = (gi as usize, &splats[gi as usize]);
         let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
@@ -170,11 +170,9 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
                 }
                 // SAFETY (loads and stores): `p` starts a lane group inside the band's rows.
                 unsafe {
-                    let live = load(&band.live, p);
-                    if _mm256_movemask_ps(live) == 0 {
-                        continue;
-                    }
+                    // A visited group has a live pixel (group_live).
                     let t = load(&band.t, p);
+                    let live = _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero);
                     let alpha = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), exp_neg_avx2(_mm256_sub_ps(zero, sigma))), max_alpha);
                     let ok = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold)), live);
                     let next_t = _mm256_mul_ps(t, _mm256_sub_ps(one, alpha));
@@ -194,15 +192,12 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
                     }
                     let cur_d = load(&band.d, p);
                     store(&mut band.d, p, _mm256_fmadd_ps(w, z, cur_d));
-                    store(&mut band.t, p, _mm256_blendv_ps(t, next_t, contrib));
-                    let still_live = _mm256_andnot_ps(term, live);
-                    store(&mut band.live, p, still_live);
-                    if _mm256_movemask_ps(still_live) == 0 {
+                    // Terminating pixels keep T, negated.
+                    store(&mut band.t, p, _mm256_xor_ps(_mm256_blendv_ps(t, next_t, contrib), _mm256_and_ps(term, sign)));
+                    if _mm256_movemask_ps(_mm256_andnot_ps(term, live)) == 0 {
                         band.group_live[p / LANES] = false;
                     }
-                    // A true mask lane is -1 as an integer.
-                    let n = _mm256_castps_si256(load(&band.n, p));
-                    store(&mut band.n, p, _mm256_castsi256_ps(_mm256_sub_epi32(n, _mm256_castps_si256(contrib))));
+                    contributions += u64::from(_mm256_movemask_ps(contrib).count_ones());
                     let cur_last = load(&band.last, p);
                     store(&mut band.last, p, _mm256_blendv_ps(cur_last, index_plus_one, contrib));
                     if TRACK {
@@ -217,6 +212,7 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
         }
     }
     band.groups = groups;
+    band.contributions = contributions;
 }
 
 /// Renders the depth-ordered `splats` into `out` (already sized by the caller), with the same
@@ -226,23 +222,8 @@ pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderO
     let track = opts.dominant_id || opts.semantic;
     let rows = bands(height);
     let lists = band_lists(splats, &rows, height);
-    let mut bands: Vec<ForwardBand> = rows.into_iter().map(|b| ForwardBand::new(b, width)).collect();
-    bands.par_iter_mut().zip(&lists).for_each(|(band, list)| {
-        // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
-        unsafe {
-            match (track, opts.colour) {
-                (true, true) => forward_band::<true, true>(splats, list, opts, width, band),
-                (true, false) => forward_band::<true, false>(splats, list, opts, width, band),
-                (false, true) => forward_band::<false, true>(splats, list, opts, width, band),
-                (false, false) => forward_band::<false, false>(splats, list, opts, width, band),
-            }
-        }
-    });
-    let bg = opts.background;
-    let stride = stride(width);
-    let mut contributions = 0u64;
-    let mut groups = 0;
-    let mut image = RowOut {
+    // Each band writes its own rows of the image.
+    let mut rest = RowOut {
         tile_y: 0,
         colour: &mut out.colour,
         opacity: &mut out.opacity,
@@ -253,19 +234,47 @@ pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderO
         last: out.last_contributor.as_deref_mut(),
         transmittance: out.transmittance.as_deref_mut(),
     };
-    for band in &bands {
-        groups += band.groups;
-        for y in band.y0..band.y1 {
+    let mut images = Vec::with_capacity(rows.len());
+    for &(y0, y1) in &rows {
+        let (image, tail) = rest.split_at((y1 - y0) as usize * width as usize);
+        images.push(image);
+        rest = tail;
+    }
+    let counts: Vec<(usize, u64)> = rows
+        .into_par_iter()
+        .zip(&lists)
+        .zip(images)
+        .map(|((rows, list), mut image)| {
+            let mut band = ForwardBand::new(rows, width);
+            // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
+            unsafe {
+                match (track, opts.colour) {
+                    (true, true) => forward_band::<true, true>(splats, list, opts, width, &mut band),
+                    (true, false) => forward_band::<true, false>(splats, list, opts, width, &mut band),
+                    (false, true) => forward_band::<false, true>(splats, list, opts, width, &mut band),
+                    (false, false) => forward_band::<false, false>(splats, list, opts, width, &mut band),
+                }
+            }
+            band.write(splats, labels, opts.background, width, &mut image);
+            (band.groups, band.contributions)
+        })
+        .collect();
+    counts.iter().fold((0, 0), |(g, c), (bg, bc)| (g + bg, c + bc))
+}
+
+impl ForwardBand {
+    /// Writes the band's pixels into `image` (its rows of the output).
+    fn write(&self, splats: &[Splat2d], labels: Option<&[u32]>, bg: [f32; 3], width: u32, image: &mut RowOut<'_>) {
+        let stride = stride(width);
+        for y in 0..(self.y1 - self.y0) as usize {
             for x in 0..width as usize {
-                let (q, o) = ((y - band.y0) as usize * stride + x, y as usize * width as usize + x);
-                let best = band.best_id[q].to_bits();
+                let (q, o) = (y * stride + x, y * width as usize + x);
+                let best = self.best_id[q].to_bits();
                 let dominant = if best == u32::MAX { u32::MAX } else { splats[best as usize].id };
-                image.write(o, &Pixel { t: band.t[q], rgb: [band.r[q], band.g[q], band.b[q]], depth: band.d[q], dominant, last: band.last[q].to_bits() }, labels, bg);
-                contributions += u64::from(band.n[q].to_bits());
+                image.write(o, &Pixel { t: self.t[q].abs(), rgb: [self.r[q], self.g[q], self.b[q]], depth: self.d[q], dominant, last: self.last[q].to_bits() }, labels, bg);
             }
         }
     }
-    (groups, contributions)
 }
 
 /// What the backward pass reads per pixel (the loss's folded gradients and the forward state).
@@ -461,17 +470,17 @@ fn backward_band<const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &Re
 pub(crate) fn backward(splats: &[Splat2d], opts: &RenderOptions, width: u32, height: u32, px: &BackwardPixels<'_>, per_splat: &mut [Record]) {
     let rows = bands(height);
     let lists = band_lists(splats, &rows, height);
-    let mut bands: Vec<BackwardBand> = rows.into_iter().map(|b| BackwardBand::new(b, width, px, opts.background)).collect();
-    let records: Vec<Vec<(u32, Record)>> = bands
-        .par_iter_mut()
+    let records: Vec<Vec<(u32, Record)>> = rows
+        .into_par_iter()
         .zip(&lists)
-        .map(|(band, list)| {
+        .map(|(rows, list)| {
+            let mut band = BackwardBand::new(rows, width, px, opts.background);
             // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
             unsafe {
                 if px.v_colour.is_empty() {
-                    backward_band::<false>(splats, list, opts, width, band)
+                    backward_band::<false>(splats, list, opts, width, &mut band)
                 } else {
-                    backward_band::<true>(splats, list, opts, width, band)
+                    backward_band::<true>(splats, list, opts, width, &mut band)
                 }
             }
         })
