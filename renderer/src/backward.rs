@@ -195,9 +195,21 @@ fn backward_with(
     };
     #[cfg(target_arch = "x86_64")]
     if forward.rasteriser == raster::Rasteriser::Scatter {
-        let px = crate::scatter::BackwardPixels { v_colour: pixel.v_colour, v_a: pixel.v_a, v_d: pixel.v_d, last, transmittance };
+        // The forward's tape (recorded again if the render lost it; the forward is
+        // deterministic, so the tape is identical).
+        let recorded;
+        let tape = if let Some(t) = &forward.tape {
+            t
+        } else {
+            let mut scratch = RenderOutput::empty(width, height, opts);
+            let mut t = raster::ScatterTape::default();
+            crate::scatter::forward(splats, None, opts, &mut scratch, Some(&mut t));
+            recorded = t;
+            &recorded
+        };
+        let px = crate::scatter::BackwardPixels { v_colour: pixel.v_colour, v_a: pixel.v_a, v_d: pixel.v_d, transmittance };
         let mut per_splat = vec![[0.0f32; RECORD]; g.len()];
-        crate::scatter::backward(splats, opts, width, height, &px, &mut per_splat);
+        crate::scatter::backward(splats, opts, width, &px, tape, &mut per_splat);
         return Ok(chain(g, prepared, camera, opts, &per_splat, wants));
     }
     let ts = raster::auto_tile_size(width, height, opts);

@@ -217,10 +217,47 @@ pub struct RenderOutput {
     /// The path that made this render ([`Rasteriser::Tiles`] or [`Rasteriser::Scatter`]); the
     /// backward pass must take the same one.
     pub rasteriser: Rasteriser,
+    /// With `keep_backward_state`, on the splat-order path: what its backward pass replays.
+    pub(crate) tape: Option<ScatterTape>,
+}
+
+/// The splat-order forward pass's record for its backward pass: per row band, every lane group
+/// a splat contributed to, in compositing order, with the lanes' `exp(-sigma)` (0 where the
+/// splat did not contribute). The backward pass replays it back to front instead of walking
+/// the splats' footprints and re-evaluating every Gaussian.
+#[derive(Clone, Default, PartialEq)]
+pub(crate) struct ScatterTape {
+    pub(crate) bands: Vec<BandTape>,
+}
+
+impl std::fmt::Debug for ScatterTape {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ScatterTape").field("bands", &self.bands.len()).field("entries", &self.bands.iter().map(|b| b.entries.len()).sum::<usize>()).finish()
+    }
+}
+
+/// One row band's share of a [`ScatterTape`].
+#[derive(Clone, Debug, Default, PartialEq)]
+pub(crate) struct BandTape {
+    /// Rows `y0..y1`.
+    pub(crate) rows: (u32, u32),
+    pub(crate) entries: Vec<TapeEntry>,
+}
+
+/// One (splat, lane group) pair with a contribution.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) struct TapeEntry {
+    /// The splat's index in compositing order.
+    pub(crate) splat: u32,
+    /// The group's row and first column.
+    pub(crate) y: u32,
+    pub(crate) gx: u32,
+    /// `exp(-sigma)` per lane, 0 in lanes the splat did not contribute to.
+    pub(crate) vis: [f32; LANES],
 }
 
 impl RenderOutput {
-    fn empty(width: u32, height: u32, opts: &RenderOptions) -> Self {
+    pub(crate) fn empty(width: u32, height: u32, opts: &RenderOptions) -> Self {
         let n = width as usize * height as usize;
         Self {
             width,
@@ -236,6 +273,7 @@ impl RenderOutput {
             projected: None,
             stats: RenderStats::default(),
             rasteriser: Rasteriser::Tiles,
+            tape: None,
         }
     }
 
@@ -293,6 +331,7 @@ impl RenderOutput {
             projected: None,
             stats: RenderStats::default(),
             rasteriser: Rasteriser::Tiles,
+            tape: None,
         };
         for y in 0..height as usize {
             for p in parts {
@@ -843,13 +882,17 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     out.rasteriser = Rasteriser::Tiles;
     #[cfg(target_arch = "x86_64")]
     if scatters(opts, view, width, height, &splats) {
-        let (intersections, contributions) = crate::scatter::forward(&splats, g.labels.as_deref(), opts, out);
+        // The previous tape's allocation serves this one.
+        let mut tape = out.tape.take().unwrap_or_default();
+        let (intersections, contributions) = crate::scatter::forward(&splats, g.labels.as_deref(), opts, out, opts.keep_backward_state.then_some(&mut tape));
+        out.tape = opts.keep_backward_state.then_some(tape);
         out.stats.intersections = intersections;
         out.stats.contributions = contributions;
         out.rasteriser = Rasteriser::Scatter;
         out.projected = opts.keep_backward_state.then_some(splats);
         return;
     }
+    out.tape = None;
     let ts = auto_tile_size(width, height, opts);
     let tiles_x = width.div_ceil(ts) as usize;
     let tiles_y = height.div_ceil(ts) as usize;

@@ -167,6 +167,7 @@ fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> Render
         last_contributor: None,
         transmittance: None,
         projected: None,
+        tape: None,
         stats: RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions },
         rasteriser: crate::raster::Rasteriser::Tiles,
     }

@@ -1,38 +1,42 @@
-//! Splat-order ("scatter") rasterisation: the forward and backward passes walk the depth-sorted
-//! splats once, each over its own footprint, instead of binning them into tiles first.
+//! Splat-order ("scatter") rasterisation: the forward pass walks the depth-sorted splats once,
+//! each over its own footprint, instead of binning them into tiles first; the backward pass
+//! replays what the forward recorded.
 //!
 //! Low-resolution views of large maps (the free-viewpoint optimiser's 160 x 120 FPVs of 50k
 //! splats) have a few contributing pixels per splat: there the tile path spends most of its
 //! time building and gathering tile lists. Here every band of image rows keeps per-pixel
-//! compositing state (transmittance, accumulators, liveness) and each splat updates the
-//! 8-pixel lane groups its footprint covers, in global depth order (back to front for the
-//! backward pass), so no list is built at all.
+//! compositing state (transmittance, accumulators) and each splat updates the 8-pixel lane
+//! groups its footprint covers, in global depth order, so no list is built at all.
 //!
 //! The lane groups are the tile path's (8 pixels of one row, starting at a multiple of 8), and
 //! the lane arithmetic is the tile path's instruction for instruction, so each pixel sees the
 //! same splats in the same order with the same skip decisions: the forward images are
-//! identical bit for bit (a test checks it), and the backward pass's per-(splat, pixel) terms
-//! are too; only the order in which a splat's terms are summed differs. `last_contributor`
-//! holds 1 + the global compositing index of the last contributing splat (the tile path: its
-//! position in the pixel's tile list), so a render must be differentiated by the path that made
-//! it ([`crate::raster::RenderOutput::rasteriser`] records which).
+//! identical bit for bit (a test checks it). With `keep_backward_state` the forward also keeps
+//! a tape ([`crate::raster::ScatterTape`]): every (splat, lane group) pair that contributed,
+//! with the lanes' `exp(-sigma)`. The backward pass runs it back to front, with the tile path's
+//! backward arithmetic on the recorded values, so it neither walks footprints nor re-evaluates
+//! a Gaussian; its per-(splat, pixel) terms equal the tile path's, and only the order in which
+//! a splat's terms are summed differs. `last_contributor` holds 1 + the global compositing
+//! index of the last contributing splat (the tile path: its position in the pixel's tile list);
+//! a render is differentiated by the path that made it
+//! ([`crate::raster::RenderOutput::rasteriser`] records which).
 //!
 //! Rows are split into four bands per rayon thread (work stealing evens out crowded rows), each
-//! with the list of splats reaching it; a splat crossing bands is walked in each.
-//! The backward pass sums each splat's terms per band and the bands in order, so results are
-//! deterministic. AVX2 + FMA only: elsewhere [`crate::raster::Rasteriser::Auto`] and
-//! `Scatter` take the tile path.
+//! with the list of splats reaching it; a splat crossing bands is walked in each. The backward
+//! pass sums each splat's terms per band and the bands in order, so results are deterministic.
+//! AVX2 + FMA only: elsewhere [`crate::raster::Rasteriser::Auto`] and `Scatter` take the tile
+//! path.
 
 #![cfg(target_arch = "x86_64")]
 
 use std::arch::x86_64::{
-    _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps,
+    _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NEQ_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps,
     _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps, _mm256_xor_ps,
 };
 
 use rayon::prelude::*;
 
-use crate::raster::{LANES, Pixel, RenderOptions, RenderOutput, RowOut, Splat2d, exp_neg_avx2};
+use crate::raster::{BandTape, LANES, Pixel, RenderOptions, RenderOutput, RowOut, ScatterTape, Splat2d, TapeEntry, exp_neg_avx2};
 
 /// Row bands: four per rayon thread (at least one row each), so that work stealing evens out
 /// views whose splats crowd into some rows.
@@ -131,7 +135,7 @@ impl ForwardBand {
 /// Forward compositing of every splat (in depth order) into one band: the tile path's
 /// `composite_group_avx2` per lane group, with the group's state in memory between splats.
 #[target_feature(enable = "avx2,fma")]
-fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut ForwardBand) {
+fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut ForwardBand, mut tape: Option<&mut Vec<TapeEntry>>) {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
@@ -173,7 +177,8 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
                     // A visited group has a live pixel (group_live).
                     let t = load(&band.t, p);
                     let live = _mm256_cmp_ps::<_CMP_GT_OQ>(t, zero);
-                    let alpha = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), exp_neg_avx2(_mm256_sub_ps(zero, sigma))), max_alpha);
+                    let vis = exp_neg_avx2(_mm256_sub_ps(zero, sigma));
+                    let alpha = _mm256_min_ps(_mm256_mul_ps(splat(s.opacity), vis), max_alpha);
                     let ok = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold)), live);
                     let next_t = _mm256_mul_ps(t, _mm256_sub_ps(one, alpha));
                     let term = _mm256_and_ps(ok, _mm256_cmp_ps::<_CMP_LE_OQ>(next_t, stop));
@@ -197,7 +202,15 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
                     if _mm256_movemask_ps(_mm256_andnot_ps(term, live)) == 0 {
                         band.group_live[p / LANES] = false;
                     }
-                    contributions += u64::from(_mm256_movemask_ps(contrib).count_ones());
+                    let contributing = _mm256_movemask_ps(contrib);
+                    contributions += u64::from(contributing.count_ones());
+                    if let Some(tape) = tape.as_deref_mut()
+                        && contributing != 0
+                    {
+                        let mut entry = TapeEntry { splat: gi as u32, y, gx: gx - LANES as u32, vis: [0.0; LANES] };
+                        _mm256_storeu_ps(entry.vis.as_mut_ptr(), _mm256_and_ps(contrib, vis));
+                        tape.push(entry);
+                    }
                     let cur_last = load(&band.last, p);
                     store(&mut band.last, p, _mm256_blendv_ps(cur_last, index_plus_one, contrib));
                     if TRACK {
@@ -216,12 +229,26 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
 }
 
 /// Renders the depth-ordered `splats` into `out` (already sized by the caller), with the same
-/// outputs and the same values as the tile path. Returns (lane groups evaluated, contributions).
-pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderOptions, out: &mut RenderOutput) -> (usize, u64) {
+/// outputs and the same values as the tile path, recording `tape` for the backward pass when
+/// given (its allocations are reused). Returns (lane groups evaluated, contributions).
+pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderOptions, out: &mut RenderOutput, mut tape: Option<&mut ScatterTape>) -> (usize, u64) {
     let (width, height) = (out.width, out.height);
     let track = opts.dominant_id || opts.semantic;
     let rows = bands(height);
     let lists = band_lists(splats, &rows, height);
+    let tapes: Vec<Option<Vec<TapeEntry>>> = match tape.as_deref_mut() {
+        Some(t) => {
+            let mut old = std::mem::take(&mut t.bands);
+            old.resize_with(rows.len(), BandTape::default);
+            old.into_iter()
+                .map(|mut b| {
+                    b.entries.clear();
+                    Some(b.entries)
+                })
+                .collect()
+        }
+        None => vec![None; rows.len()],
+    };
     // Each band writes its own rows of the image.
     let mut rest = RowOut {
         tile_y: 0,
@@ -240,26 +267,33 @@ pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderO
         images.push(image);
         rest = tail;
     }
-    let counts: Vec<(usize, u64)> = rows
+    let done: Vec<(usize, u64, Option<Vec<TapeEntry>>)> = rows
+        .clone()
         .into_par_iter()
         .zip(&lists)
         .zip(images)
-        .map(|((rows, list), mut image)| {
+        .zip(tapes)
+        .map(|(((rows, list), mut image), mut entries)| {
             let mut band = ForwardBand::new(rows, width);
+            let record = entries.as_mut();
             // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
             unsafe {
                 match (track, opts.colour) {
-                    (true, true) => forward_band::<true, true>(splats, list, opts, width, &mut band),
-                    (true, false) => forward_band::<true, false>(splats, list, opts, width, &mut band),
-                    (false, true) => forward_band::<false, true>(splats, list, opts, width, &mut band),
-                    (false, false) => forward_band::<false, false>(splats, list, opts, width, &mut band),
+                    (true, true) => forward_band::<true, true>(splats, list, opts, width, &mut band, record),
+                    (true, false) => forward_band::<true, false>(splats, list, opts, width, &mut band, record),
+                    (false, true) => forward_band::<false, true>(splats, list, opts, width, &mut band, record),
+                    (false, false) => forward_band::<false, false>(splats, list, opts, width, &mut band, record),
                 }
             }
             band.write(splats, labels, opts.background, width, &mut image);
-            (band.groups, band.contributions)
+            (band.groups, band.contributions, entries)
         })
         .collect();
-    counts.iter().fold((0, 0), |(g, c), (bg, bc)| (g + bg, c + bc))
+    let counts = done.iter().fold((0, 0), |(g, c), (bg, bc, _)| (g + bg, c + bc));
+    if let Some(t) = tape {
+        t.bands = rows.into_iter().zip(done).map(|(rows, (_, _, entries))| BandTape { rows, entries: entries.unwrap_or_default() }).collect();
+    }
+    counts
 }
 
 impl ForwardBand {
@@ -282,7 +316,6 @@ pub(crate) struct BackwardPixels<'a> {
     pub v_colour: &'a [[f32; 3]],
     pub v_a: &'a [f32],
     pub v_d: &'a [f32],
-    pub last: &'a [u32],
     pub transmittance: &'a [f32],
 }
 
@@ -292,18 +325,12 @@ pub(crate) type Record = [f32; 10];
 /// Per-pixel backward state of one band.
 struct BackwardBand {
     y0: u32,
-    y1: u32,
     t: Vec<f32>,
     t_final: Vec<f32>,
-    last: Vec<f32>,
     v_c: [Vec<f32>; 3],
     v_d: Vec<f32>,
     v_tail: Vec<f32>,
     buf: [Vec<f32>; 4],
-    /// The largest `last` in the band: splats at or after it touch none of its pixels.
-    max_last: u32,
-    /// The same per lane group: a splat at or after it changes nothing there.
-    group_last: Vec<u32>,
     /// Per lane group: whether any pixel has a depth or colour gradient. Groups without one
     /// (the optimiser's opacity term covers every pixel, its depth term a few) need neither the
     /// back-to-front transmittance nor the partial sums: a splat's alpha gradient there is
@@ -317,29 +344,18 @@ impl BackwardBand {
         let len = (y1 - y0) as usize * stride;
         let mut band = Self {
             y0,
-            y1,
             t: vec![0.0; len],
             t_final: vec![0.0; len],
-            last: vec![0.0; len],
             v_c: [vec![0.0; len], vec![0.0; len], vec![0.0; len]],
             v_d: vec![0.0; len],
             v_tail: vec![0.0; len],
             buf: [vec![0.0; len], vec![0.0; len], vec![0.0; len], vec![0.0; len]],
-            max_last: 0,
-            group_last: vec![0; len / LANES],
             group_full: vec![false; len / LANES],
         };
         for y in y0..y1 {
             for x in 0..width as usize {
                 let (q, p) = ((y - y0) as usize * stride + x, y as usize * width as usize + x);
                 let vc = px.v_colour.get(p).copied().unwrap_or([0.0; 3]);
-                // Pixels the loss does not see keep last = 0, so no splat reaches them.
-                if !(vc.iter().any(|v| *v != 0.0) || px.v_a[p] != 0.0 || px.v_d[p] != 0.0) {
-                    continue;
-                }
-                band.last[q] = f32::from_bits(px.last[p]);
-                band.max_last = band.max_last.max(px.last[p]);
-                band.group_last[q / LANES] = band.group_last[q / LANES].max(px.last[p]);
                 band.t_final[q] = px.transmittance[p];
                 band.t[q] = px.transmittance[p];
                 for ch in 0..3 {
@@ -354,133 +370,111 @@ impl BackwardBand {
     }
 }
 
-/// Back to front over every splat before the band's last contributor: the tile path's
-/// `group_avx2` per lane group, with each splat's gradient accumulated in registers across
-/// its groups. Returns (Gaussian id, record) for every splat with a non-zero record.
+/// Replays one band's tape back to front: for each (splat, lane group) the forward recorded,
+/// the tile path's `group_avx2` arithmetic on the recorded `exp(-sigma)`, each splat's
+/// gradient accumulated in registers across its (consecutive) entries. Returns (Gaussian id,
+/// record) for every splat with a non-zero record.
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_lines)]
-fn backward_band<const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
+fn backward_band<const COLOUR: bool>(splats: &[Splat2d], entries: &[TapeEntry], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
     let (one, zero) = (splat(1.0), _mm256_setzero_ps());
-    let (max_alpha, threshold) = (splat(opts.max_alpha), splat(opts.alpha_threshold()));
+    let max_alpha = splat(opts.max_alpha);
     let mut records = Vec::new();
-    // Splats at or after the band's last contributor touch none of its pixels.
-    let end = list.partition_point(|&gi| gi < band.max_last);
-    for &gi in list[..end].iter().rev() {
-        let (gi, s) = (gi as usize, &splats[gi as usize]);
-        let (ya, yb) = (s.y0.max(band.y0), s.y1.min(band.y1));
-        if ya >= yb {
-            continue;
+    let flush = |gi: usize, acc: &[__m256; 10], records: &mut Vec<(u32, Record)>| {
+        let rec: Record = std::array::from_fn(|r| {
+            // SAFETY: __m256 and [f32; 8] have the same size, and every bit pattern is a valid f32.
+            let lanes = unsafe { std::mem::transmute::<__m256, [f32; LANES]>(acc[r]) };
+            lanes.iter().sum()
+        });
+        if rec.iter().any(|v| *v != 0.0) {
+            records.push((splats[gi].id, rec));
         }
+    };
+    let mut acc = [zero; 10];
+    let mut current: Option<usize> = None;
+    for e in entries.iter().rev() {
+        let gi = e.splat as usize;
+        if current != Some(gi) {
+            if let Some(prev) = current {
+                flush(prev, &acc, &mut records);
+            }
+            current = Some(gi);
+            acc = [zero; 10];
+        }
+        let s = &splats[gi];
         let [ca, cb, cc] = s.conic;
         let (c0, c1, c2, z) = (splat(s.colour[0]), splat(s.colour[1]), splat(s.colour[2]), splat(s.depth));
-        let index = _mm256_set1_epi32(gi as i32);
-        let gx0 = s.x0 / LANES as u32 * LANES as u32;
-        let mut acc = [zero; 10];
-        let mut touched = false;
-        for y in ya..yb {
-            let py = y as f32 + 0.5;
-            let dy = py - s.v;
-            let dyv = splat(dy);
-            let row = (y - band.y0) as usize * stride;
-            let mut gx = gx0;
-            while gx < s.x1 {
-                let p = row + gx as usize;
-                let pxv = _mm256_add_ps(splat(gx as f32 + 0.5), lane_index);
-                gx += LANES as u32;
-                if gi as u32 >= band.group_last[p / LANES] {
-                    continue;
+        // The forward's pixel offsets, to the bit.
+        let dy = (e.y as f32 + 0.5) - s.v;
+        let dyv = splat(dy);
+        let dx = _mm256_sub_ps(_mm256_add_ps(splat(e.gx as f32 + 0.5), lane_index), splat(s.u));
+        let p = (e.y - band.y0) as usize * stride + e.gx as usize;
+        // SAFETY (loads and stores): `p` starts a lane group inside the band's rows.
+        unsafe {
+            let vis = _mm256_loadu_ps(e.vis.as_ptr());
+            let mask = _mm256_cmp_ps::<_CMP_NEQ_OQ>(vis, zero);
+            let raw = _mm256_mul_ps(splat(s.opacity), vis);
+            let alpha = _mm256_min_ps(raw, max_alpha);
+            let ra = _mm256_div_ps(one, _mm256_sub_ps(one, alpha));
+            // v_alpha = ra T_final v_tail + sum_ch (c T - buf ra) v_c + (z T - buf_d ra) v_d
+            let mut v_alpha = _mm256_mul_ps(_mm256_mul_ps(ra, load(&band.t_final, p)), load(&band.v_tail, p));
+            if band.group_full[p / LANES] {
+                let t = _mm256_blendv_ps(load(&band.t, p), _mm256_mul_ps(load(&band.t, p), ra), mask);
+                store(&mut band.t, p, t);
+                let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
+                let vd = load(&band.v_d, p);
+                let bufd = load(&band.buf[3], p);
+                if COLOUR {
+                    let (vc0, vc1, vc2) = (load(&band.v_c[0], p), load(&band.v_c[1], p), load(&band.v_c[2], p));
+                    let (buf0, buf1, buf2) = (load(&band.buf[0], p), load(&band.buf[1], p), load(&band.buf[2], p));
+                    v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
+                    v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
+                    v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
+                    store(&mut band.buf[0], p, _mm256_fmadd_ps(c0, fac, buf0));
+                    store(&mut band.buf[1], p, _mm256_fmadd_ps(c1, fac, buf1));
+                    store(&mut band.buf[2], p, _mm256_fmadd_ps(c2, fac, buf2));
+                    acc[6] = _mm256_add_ps(acc[6], _mm256_mul_ps(fac, vc0));
+                    acc[7] = _mm256_add_ps(acc[7], _mm256_mul_ps(fac, vc1));
+                    acc[8] = _mm256_add_ps(acc[8], _mm256_mul_ps(fac, vc2));
                 }
-                let dx = _mm256_sub_ps(pxv, splat(s.u));
-                let sigma = _mm256_fmadd_ps(_mm256_fmadd_ps(splat(0.5 * ca), dx, splat(cb * dy)), dx, splat(0.5 * cc * dy * dy));
-                if _mm256_movemask_ps(_mm256_cmp_ps::<_CMP_LE_OQ>(sigma, splat(s.max_sigma))) == 0 {
-                    continue;
-                }
-                // SAFETY (loads and stores): `p` starts a lane group inside the band's rows.
-                unsafe {
-                    let last_v = _mm256_castps_si256(load(&band.last, p));
-                    let before_last = _mm256_castsi256_ps(_mm256_cmpgt_epi32(last_v, index));
-                    if _mm256_movemask_ps(before_last) == 0 {
-                        continue;
-                    }
-                    let vis = exp_neg_avx2(_mm256_sub_ps(zero, sigma));
-                    let raw = _mm256_mul_ps(splat(s.opacity), vis);
-                    let alpha = _mm256_min_ps(raw, max_alpha);
-                    let mask = _mm256_and_ps(_mm256_and_ps(before_last, _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero)), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold));
-                    if _mm256_movemask_ps(mask) == 0 {
-                        continue;
-                    }
-                    touched = true;
-                    let ra = _mm256_div_ps(one, _mm256_sub_ps(one, alpha));
-                    // v_alpha = ra T_final v_tail + sum_ch (c T - buf ra) v_c + (z T - buf_d ra) v_d
-                    let mut v_alpha = _mm256_mul_ps(_mm256_mul_ps(ra, load(&band.t_final, p)), load(&band.v_tail, p));
-                    if band.group_full[p / LANES] {
-                        let t = _mm256_blendv_ps(load(&band.t, p), _mm256_mul_ps(load(&band.t, p), ra), mask);
-                        store(&mut band.t, p, t);
-                        let fac = _mm256_and_ps(mask, _mm256_mul_ps(alpha, t));
-                        let vd = load(&band.v_d, p);
-                        let bufd = load(&band.buf[3], p);
-                        if COLOUR {
-                            let (vc0, vc1, vc2) = (load(&band.v_c[0], p), load(&band.v_c[1], p), load(&band.v_c[2], p));
-                            let (buf0, buf1, buf2) = (load(&band.buf[0], p), load(&band.buf[1], p), load(&band.buf[2], p));
-                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf0, ra, _mm256_mul_ps(c0, t)), vc0, v_alpha);
-                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf1, ra, _mm256_mul_ps(c1, t)), vc1, v_alpha);
-                            v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(buf2, ra, _mm256_mul_ps(c2, t)), vc2, v_alpha);
-                            store(&mut band.buf[0], p, _mm256_fmadd_ps(c0, fac, buf0));
-                            store(&mut band.buf[1], p, _mm256_fmadd_ps(c1, fac, buf1));
-                            store(&mut band.buf[2], p, _mm256_fmadd_ps(c2, fac, buf2));
-                            acc[6] = _mm256_add_ps(acc[6], _mm256_mul_ps(fac, vc0));
-                            acc[7] = _mm256_add_ps(acc[7], _mm256_mul_ps(fac, vc1));
-                            acc[8] = _mm256_add_ps(acc[8], _mm256_mul_ps(fac, vc2));
-                        }
-                        v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
-                        store(&mut band.buf[3], p, _mm256_fmadd_ps(z, fac, bufd));
-                        acc[5] = _mm256_add_ps(acc[5], _mm256_mul_ps(fac, vd));
-                    }
-                    v_alpha = _mm256_and_ps(mask, v_alpha);
-                    let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
-                    let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
-                    acc[0] = _mm256_add_ps(acc[0], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(ca), dx, splat(cb * dy)))));
-                    acc[1] = _mm256_add_ps(acc[1], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(cb), dx, splat(cc * dy)))));
-                    acc[2] = _mm256_add_ps(acc[2], _mm256_mul_ps(_mm256_mul_ps(splat(0.5), _mm256_mul_ps(dx, dx)), v_sigma));
-                    acc[3] = _mm256_add_ps(acc[3], _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma));
-                    acc[4] = _mm256_add_ps(acc[4], _mm256_mul_ps(splat(0.5 * dy * dy), v_sigma));
-                    acc[9] = _mm256_add_ps(acc[9], _mm256_and_ps(unclamped, _mm256_mul_ps(vis, v_alpha)));
-                }
+                v_alpha = _mm256_fmadd_ps(_mm256_fnmadd_ps(bufd, ra, _mm256_mul_ps(z, t)), vd, v_alpha);
+                store(&mut band.buf[3], p, _mm256_fmadd_ps(z, fac, bufd));
+                acc[5] = _mm256_add_ps(acc[5], _mm256_mul_ps(fac, vd));
             }
+            v_alpha = _mm256_and_ps(mask, v_alpha);
+            let unclamped = _mm256_and_ps(mask, _mm256_cmp_ps::<_CMP_LT_OQ>(raw, max_alpha));
+            let v_sigma = _mm256_and_ps(unclamped, _mm256_mul_ps(_mm256_sub_ps(zero, raw), v_alpha));
+            acc[0] = _mm256_add_ps(acc[0], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(ca), dx, splat(cb * dy)))));
+            acc[1] = _mm256_add_ps(acc[1], _mm256_sub_ps(zero, _mm256_mul_ps(v_sigma, _mm256_fmadd_ps(splat(cb), dx, splat(cc * dy)))));
+            acc[2] = _mm256_add_ps(acc[2], _mm256_mul_ps(_mm256_mul_ps(splat(0.5), _mm256_mul_ps(dx, dx)), v_sigma));
+            acc[3] = _mm256_add_ps(acc[3], _mm256_mul_ps(_mm256_mul_ps(dx, dyv), v_sigma));
+            acc[4] = _mm256_add_ps(acc[4], _mm256_mul_ps(splat(0.5 * dy * dy), v_sigma));
+            acc[9] = _mm256_add_ps(acc[9], _mm256_and_ps(unclamped, _mm256_mul_ps(vis, v_alpha)));
         }
-        if touched {
-            let rec: Record = std::array::from_fn(|r| {
-                // SAFETY: __m256 and [f32; 8] have the same size, and every bit pattern is a valid f32.
-                let lanes = unsafe { std::mem::transmute::<__m256, [f32; LANES]>(acc[r]) };
-                lanes.iter().sum()
-            });
-            if rec.iter().any(|v| *v != 0.0) {
-                records.push((s.id, rec));
-            }
-        }
+    }
+    if let Some(prev) = current {
+        flush(prev, &acc, &mut records);
     }
     records
 }
 
-/// The backward pass of a scatter render: per-splat image-space gradients indexed by Gaussian
-/// id, summed band by band in order.
-pub(crate) fn backward(splats: &[Splat2d], opts: &RenderOptions, width: u32, height: u32, px: &BackwardPixels<'_>, per_splat: &mut [Record]) {
-    let rows = bands(height);
-    let lists = band_lists(splats, &rows, height);
-    let records: Vec<Vec<(u32, Record)>> = rows
-        .into_par_iter()
-        .zip(&lists)
-        .map(|(rows, list)| {
-            let mut band = BackwardBand::new(rows, width, px, opts.background);
+/// The backward pass of a scatter render from its tape: per-splat image-space gradients
+/// indexed by Gaussian id, summed band by band in order.
+pub(crate) fn backward(splats: &[Splat2d], opts: &RenderOptions, width: u32, px: &BackwardPixels<'_>, tape: &ScatterTape, per_splat: &mut [Record]) {
+    let records: Vec<Vec<(u32, Record)>> = tape
+        .bands
+        .par_iter()
+        .map(|bt| {
+            let mut band = BackwardBand::new(bt.rows, width, px, opts.background);
             // SAFETY: this path is chosen only when the CPU has AVX2 and FMA.
             unsafe {
                 if px.v_colour.is_empty() {
-                    backward_band::<false>(splats, list, opts, width, &mut band)
+                    backward_band::<false>(splats, &bt.entries, opts, width, &mut band)
                 } else {
-                    backward_band::<true>(splats, list, opts, width, &mut band)
+                    backward_band::<true>(splats, &bt.entries, opts, width, &mut band)
                 }
             }
         })

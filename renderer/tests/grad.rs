@@ -496,3 +496,29 @@ fn backward_of_a_prepared_set_equals_backward() {
         assert!(gsnav_renderer::backward::backward_prepared(&prepared, &cam, &other, &fwd, &loss.pixel_gradients(), wants).is_err());
     }
 }
+
+#[test]
+fn a_splat_order_render_without_its_tape_differentiates_alike() {
+    // The splat-order backward replays the tape its forward recorded; a render that lacks one
+    // (here a tile render, whose images are the same bit for bit, relabelled) gets it recorded
+    // again, and the gradients are the same.
+    if !common::cpu_scatters() {
+        return;
+    }
+    let g = constructed_scene();
+    let cam = scene_camera();
+    let n = (cam.intrinsics.width * cam.intrinsics.height) as usize;
+    let loss = Loss::new(Output::Colour, n, 31);
+    let v_a = vec![0.2f32; n];
+    let pg = PixelGradients { opacity: Some(&v_a), ..loss.pixel_gradients() };
+    let scatter = RenderOptions { rasteriser: Rasteriser::Scatter, ..opts() };
+    let fwd = render(&g, &Camera::Pinhole(cam), &scatter).unwrap();
+    assert_eq!(fwd.rasteriser, Rasteriser::Scatter);
+    let mut relabelled = render(&g, &Camera::Pinhole(cam), &RenderOptions { rasteriser: Rasteriser::Tiles, ..opts() }).unwrap();
+    assert_eq!(relabelled.transmittance, fwd.transmittance);
+    relabelled.rasteriser = Rasteriser::Scatter;
+    let wants = Wants { pose: true, gaussians: true };
+    let (a, b) = (backward(&g, &cam, &scatter, &fwd, &pg, wants).unwrap(), backward(&g, &cam, &scatter, &relabelled, &pg, wants).unwrap());
+    assert_eq!(a.pose, b.pose);
+    assert_eq!(a.gaussians, b.gaussians);
+}
