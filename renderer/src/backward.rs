@@ -188,9 +188,7 @@ fn backward_with(
             owned = raster::prepare(g, opts);
             &owned
         };
-        let unsorted = raster::project_all(g, prep, &View::Pinhole(*camera), opts);
-        let order = raster::depth_order(&unsorted, None);
-        recomputed = order.iter().map(|&i| unsorted[i as usize]).collect::<Vec<_>>();
+        recomputed = raster::project_all(g, prep, &View::Pinhole(*camera), opts).sorted(None);
         &recomputed
     };
     #[cfg(target_arch = "x86_64")]

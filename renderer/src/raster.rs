@@ -444,7 +444,7 @@ impl View {
 }
 
 /// Projects every splat into `view`, culling what cannot touch the image.
-pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions) -> Vec<Splat2d> {
+pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions) -> Projected {
     let world_from_camera = view.world_from_camera();
     let camera_from_world = world_from_camera.inverse();
     let rot: Matrix3<f32> = *camera_from_world.rotation.to_rotation_matrix().matrix();
@@ -520,7 +520,8 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
                     y1: y1 as u32,
                 })
             };
-            return (0..g.len()).into_par_iter().with_min_len(2048).filter_map(one).collect();
+            let blocks = (0..g.len().div_ceil(PROJECTION_BLOCK)).into_par_iter().map(|b| (b * PROJECTION_BLOCK..g.len().min((b + 1) * PROJECTION_BLOCK)).filter_map(one).collect()).collect();
+            return Projected { blocks };
         }
     };
     // Pinhole views: the geometry of 8 splats at a time in lane arrays (vectorised with AVX2
@@ -540,32 +541,66 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
     let frustum = [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn];
     let lanes = PinholeLanes { rot, rot_rows, trans, frustum, intrinsics: cam.intrinsics, width, height, near_m: opts.near_m, far_m: opts.far_m, eps2d_px2: opts.eps2d_px2 };
     let simd = simd_available(opts);
-    (0..g.len().div_ceil(LANES))
+    let blocks = (0..g.len().div_ceil(PROJECTION_BLOCK))
         .into_par_iter()
-        .with_min_len(256)
-        .flat_map_iter(|chunk| {
-            let base = chunk * LANES;
-            let count = (g.len() - base).min(LANES);
-            let geometry = lanes.project(g, prep, base, count, simd);
-            (0..count).filter(move |&l| geometry.valid[l]).map(move |l| {
-                let i = base + l;
-                Splat2d {
-                    u: geometry.u[l],
-                    v: geometry.v[l],
-                    conic: [geometry.conic[0][l], geometry.conic[1][l], geometry.conic[2][l]],
-                    opacity: prep[i].opacity,
-                    colour: colour_of(i),
-                    depth: geometry.depth[l],
-                    max_sigma: prep[i].max_sigma,
-                    id: i as u32,
-                    x0: geometry.x0[l] as u32,
-                    y0: geometry.y0[l] as u32,
-                    x1: geometry.x1[l] as u32,
-                    y1: geometry.y1[l] as u32,
+        .map(|b| {
+            let (start, end) = (b * PROJECTION_BLOCK, g.len().min((b + 1) * PROJECTION_BLOCK));
+            let mut block = Vec::with_capacity(end - start);
+            for base in (start..end).step_by(LANES) {
+                let count = (end - base).min(LANES);
+                let geometry = lanes.project(g, prep, base, count, simd);
+                for l in (0..count).filter(|&l| geometry.valid[l]) {
+                    let i = base + l;
+                    block.push(Splat2d {
+                        u: geometry.u[l],
+                        v: geometry.v[l],
+                        conic: [geometry.conic[0][l], geometry.conic[1][l], geometry.conic[2][l]],
+                        opacity: prep[i].opacity,
+                        colour: colour_of(i),
+                        depth: geometry.depth[l],
+                        max_sigma: prep[i].max_sigma,
+                        id: i as u32,
+                        x0: geometry.x0[l] as u32,
+                        y0: geometry.y0[l] as u32,
+                        x1: geometry.x1[l] as u32,
+                        y1: geometry.y1[l] as u32,
+                    });
                 }
-            })
+            }
+            block
         })
-        .collect()
+        .collect();
+    Projected { blocks }
+}
+
+/// Gaussians per block of the parallel projection. Its output stays in blocks (concatenating
+/// them would copy every splat once more before the depth-ordered gather does): a splat is
+/// named by the code `block * PROJECTION_BLOCK + position in the block`.
+pub(crate) const PROJECTION_BLOCK: usize = 1024;
+
+/// The projection's output: per block of [`PROJECTION_BLOCK`] Gaussians, its visible splats in
+/// index order.
+pub(crate) struct Projected {
+    pub(crate) blocks: Vec<Vec<Splat2d>>,
+}
+
+impl Projected {
+    /// Every splat with its code, in index order.
+    fn coded(&self) -> impl Iterator<Item = (u32, &Splat2d)> {
+        self.blocks.iter().enumerate().flat_map(|(b, block)| block.iter().enumerate().map(move |(j, s)| ((b * PROJECTION_BLOCK + j) as u32, s)))
+    }
+
+    fn len(&self) -> usize {
+        self.blocks.iter().map(Vec::len).sum()
+    }
+
+    /// The splats in compositing order ([`depth_order`]), gathered in parallel.
+    pub(crate) fn sorted(&self, ranks: Option<&[u32]>) -> Vec<Splat2d> {
+        let order = depth_order(self, ranks);
+        let mut splats = Vec::with_capacity(order.len());
+        order.par_iter().with_min_len(4096).map(|&c| self.blocks[c as usize / PROJECTION_BLOCK][c as usize % PROJECTION_BLOCK]).collect_into_vec(&mut splats);
+        splats
+    }
 }
 
 /// `Sigma_2d = J R Sigma_w R^T J^T` (+ dilation on the diagonal) as `(s00, s01, s11)`, computed
@@ -708,16 +743,20 @@ impl PinholeLanes {
     }
 }
 
-/// Front-to-back order of projected splats: a stable LSD radix sort on the depth's bit pattern
+/// Front-to-back order of projected splats (their codes): a stable LSD radix sort on the depth's bit pattern
 /// (positive floats order like their bits). Ties keep projection order, i.e. splat index
 /// order, so the result is deterministic.
-pub(crate) fn depth_order(splats: &[Splat2d], ranks: Option<&[u32]>) -> Vec<u32> {
-    let n = splats.len();
-    let mut keys: Vec<u32> = match ranks {
-        Some(r) => splats.iter().map(|s| r.get(s.id as usize).copied().unwrap_or(u32::MAX)).collect(),
-        None => splats.iter().map(|s| s.depth.to_bits()).collect(),
-    };
-    let mut order: Vec<u32> = (0..n as u32).collect();
+fn depth_order(projected: &Projected, ranks: Option<&[u32]>) -> Vec<u32> {
+    let n = projected.len();
+    let mut keys: Vec<u32> = Vec::with_capacity(n);
+    let mut order: Vec<u32> = Vec::with_capacity(n);
+    for (code, s) in projected.coded() {
+        keys.push(match ranks {
+            Some(r) => r.get(s.id as usize).copied().unwrap_or(u32::MAX),
+            None => s.depth.to_bits(),
+        });
+        order.push(code);
+    }
     let mut keys_tmp = vec![0u32; n];
     let mut order_tmp = vec![0u32; n];
     // Three passes of 11 bits cover the 32-bit keys.
@@ -872,12 +911,8 @@ fn render_view(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &Rend
 fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts: &RenderOptions, out: &mut RenderOutput, ranks: Option<&[u32]>) {
     let (width, height) = view.size();
     out.reset(width, height, opts);
-    let unsorted = project_all(g, prep, view, opts);
     // Store splats in depth order so the compositing loop walks memory forwards.
-    let order = depth_order(&unsorted, ranks);
-    let mut splats: Vec<Splat2d> = Vec::with_capacity(order.len());
-    order.par_iter().with_min_len(4096).map(|&i| unsorted[i as usize]).collect_into_vec(&mut splats);
-    drop(unsorted);
+    let splats = project_all(g, prep, view, opts).sorted(ranks);
     out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
     out.rasteriser = Rasteriser::Tiles;
     #[cfg(target_arch = "x86_64")]
