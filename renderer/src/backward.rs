@@ -566,6 +566,145 @@ const POSE_CHUNK: usize = 1024;
 /// A pose gradient's rotation and translation parts (w.r.t. camera_from_world).
 type PoseShare = (Matrix3<f32>, Vector3<f32>);
 
+/// The per-view constants of the pose-only chain.
+struct PoseLanes {
+    r: [[f32; 3]; 3],
+    t: [f32; 3],
+    fx: f32,
+    fy: f32,
+    /// The Jacobian's clamp (as in [`chain`]).
+    lim: [f32; 4],
+    eps2d_px2: f32,
+}
+
+/// Pose shares of a run of Gaussians, per lane: dL/dR_cw (row-major) and dL/dt_cw.
+struct PoseAcc {
+    r: [[f32; LANES]; 9],
+    t: [[f32; LANES]; 3],
+}
+
+impl PoseLanes {
+    /// Adds the pose shares of Gaussians `base..base + count` (count <= 8) to `acc`, lane `l`
+    /// holding Gaussian `base + l`: [`chain`]'s pose arithmetic for eight splats at a time in
+    /// lane arrays (the loop over lanes vectorises), without the parameter gradients.
+    #[inline(always)]
+    #[allow(clippy::too_many_lines, clippy::similar_names)]
+    fn add(&self, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], base: usize, count: usize, acc: &mut PoseAcc) {
+        let mut mu = [[0.0f32; LANES]; 3];
+        let mut cw = [[0.0f32; LANES]; 6];
+        let mut rec = [[0.0f32; LANES]; 6];
+        let mut valid = [0.0f32; LANES];
+        // Lanes without a share keep a harmless splat in front of the camera.
+        mu[2] = [1.0; LANES];
+        cw[0] = [1.0; LANES];
+        cw[3] = [1.0; LANES];
+        cw[5] = [1.0; LANES];
+        let mut any = false;
+        for l in 0..count {
+            let i = base + l;
+            let r = &per_splat[i];
+            if r.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let prep = prepared.map_or_else(|| raster::prepare_one(g, i, opts), |p| p[i]);
+            if !(prep.radius_m >= 0.0) {
+                continue;
+            }
+            any = true;
+            valid[l] = 1.0;
+            for a in 0..3 {
+                mu[a][l] = g.means[i][a];
+            }
+            for a in 0..6 {
+                cw[a][l] = prep.cov3d[a];
+                rec[a][l] = r[a];
+            }
+        }
+        if !any {
+            return;
+        }
+        let r = &self.r;
+        let (fx, fy) = (self.fx, self.fy);
+        let [lim_xp, lim_xn, lim_yp, lim_yn] = self.lim;
+        for l in 0..LANES {
+            let m = [mu[0][l], mu[1][l], mu[2][l]];
+            let p = [0, 1, 2].map(|a| r[a][0] * m[0] + r[a][1] * m[1] + r[a][2] * m[2] + self.t[a]);
+            // cov_w (symmetric) and T = R cov_w, cov_c = T R^T.
+            let c = [[cw[0][l], cw[1][l], cw[2][l]], [cw[1][l], cw[3][l], cw[4][l]], [cw[2][l], cw[4][l], cw[5][l]]];
+            let tm: [[f32; 3]; 3] = std::array::from_fn(|a| std::array::from_fn(|b| r[a][0] * c[0][b] + r[a][1] * c[1][b] + r[a][2] * c[2][b]));
+            let cc: [[f32; 3]; 3] = std::array::from_fn(|a| std::array::from_fn(|b| tm[a][0] * r[b][0] + tm[a][1] * r[b][1] + tm[a][2] * r[b][2]));
+            let rz = 1.0 / p[2];
+            let (ux, uy) = (p[0] * rz, p[1] * rz);
+            let x_clamped = ux < -lim_xn || ux > lim_xp;
+            let y_clamped = uy < -lim_yn || uy > lim_yp;
+            let tx = p[2] * ux.clamp(-lim_xn, lim_xp);
+            let ty = p[2] * uy.clamp(-lim_yn, lim_yp);
+            let (j00, j02, j11, j12) = (fx * rz, -fx * tx * rz * rz, fy * rz, -fy * ty * rz * rz);
+            // cov2 = J cov_c J^T + eps I, J = [[j00, 0, j02], [0, j11, j12]].
+            let a2 = j00 * j00 * cc[0][0] + 2.0 * j00 * j02 * cc[0][2] + j02 * j02 * cc[2][2] + self.eps2d_px2;
+            let b2 = j00 * j11 * cc[0][1] + j00 * j12 * cc[0][2] + j02 * j11 * cc[1][2] + j02 * j12 * cc[2][2];
+            let d2 = j11 * j11 * cc[1][1] + 2.0 * j11 * j12 * cc[1][2] + j12 * j12 * cc[2][2] + self.eps2d_px2;
+            let det = a2 * d2 - b2 * b2;
+            let ok = valid[l] > 0.0 && det != 0.0;
+            let inv = 1.0 / if ok { det } else { 1.0 };
+            let (k00, k01, k11) = (d2 * inv, -b2 * inv, a2 * inv);
+            // v_cov2 = -(K v_q K), v_q = [[r2, r3 / 2], [r3 / 2, r4]].
+            let (q00, q01, q11) = (rec[2][l], 0.5 * rec[3][l], rec[4][l]);
+            let (m00, m01, m10, m11) = (k00 * q00 + k01 * q01, k00 * q01 + k01 * q11, k01 * q00 + k11 * q01, k01 * q01 + k11 * q11);
+            let (v00, v01, v10, v11) = (-(m00 * k00 + m01 * k01), -(m00 * k01 + m01 * k11), -(m10 * k00 + m11 * k01), -(m10 * k01 + m11 * k11));
+            // v_cov_c = J^T V J.
+            let w0 = [v00 * j00, v01 * j11, v00 * j02 + v01 * j12];
+            let w1 = [v10 * j00, v11 * j11, v10 * j02 + v11 * j12];
+            let vc: [[f32; 3]; 3] = [w0.map(|w| j00 * w), w1.map(|w| j11 * w), std::array::from_fn(|b| j02 * w0[b] + j12 * w1[b])];
+            // v_J = 2 V J cov_c: the entries the mean's gradient reads.
+            let u0: [f32; 3] = std::array::from_fn(|b| j00 * cc[0][b] + j02 * cc[2][b]);
+            let u1: [f32; 3] = std::array::from_fn(|b| j11 * cc[1][b] + j12 * cc[2][b]);
+            let vj00 = 2.0 * (v00 * u0[0] + v01 * u1[0]);
+            let vj02 = 2.0 * (v00 * u0[2] + v01 * u1[2]);
+            let vj11 = 2.0 * (v10 * u0[1] + v11 * u1[1]);
+            let vj12 = 2.0 * (v10 * u0[2] + v11 * u1[2]);
+            let (v_u, v_v) = (rec[0][l], rec[1][l]);
+            let mut vp = [v_u * fx * rz, v_v * fy * rz, -(v_u * fx * p[0] + v_v * fy * p[1]) * rz * rz + rec[5][l]];
+            vp[2] += -(vj00 * fx + vj11 * fy) * rz * rz;
+            if x_clamped {
+                vp[2] += vj02 * fx * (tx * rz) * rz * rz;
+            } else {
+                vp[0] += vj02 * -fx * rz * rz;
+                vp[2] += vj02 * 2.0 * fx * p[0] * rz * rz * rz;
+            }
+            if y_clamped {
+                vp[2] += vj12 * fy * (ty * rz) * rz * rz;
+            } else {
+                vp[1] += vj12 * -fy * rz * rz;
+                vp[2] += vj12 * 2.0 * fy * p[1] * rz * rz * rz;
+            }
+            let keep = if ok { 1.0 } else { 0.0 };
+            for a in 0..3 {
+                acc.t[a][l] += keep * vp[a];
+                for b in 0..3 {
+                    let share = vp[a] * m[b] + 2.0 * (vc[a][0] * tm[0][b] + vc[a][1] * tm[1][b] + vc[a][2] * tm[2][b]);
+                    acc.r[a * 3 + b][l] += keep * share;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn pose_chunk_avx2(lanes: &PoseLanes, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], range: std::ops::Range<usize>) -> PoseAcc {
+    pose_chunk_portable(lanes, g, prepared, opts, per_splat, range)
+}
+
+#[inline(always)]
+fn pose_chunk_portable(lanes: &PoseLanes, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], range: std::ops::Range<usize>) -> PoseAcc {
+    let mut acc = PoseAcc { r: [[0.0; LANES]; 9], t: [[0.0; LANES]; 3] };
+    for base in range.clone().step_by(LANES) {
+        lanes.add(g, prepared, opts, per_splat, base, (range.end - base).min(LANES), &mut acc);
+    }
+    acc
+}
+
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
 fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
     let k_ = camera.intrinsics;
@@ -677,9 +816,25 @@ fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &P
         let sums = parts.chunks(POSE_CHUNK).map(|c| c.iter().flatten().fold(zero(), add)).collect();
         (parts, sums)
     } else {
+        // Pose only: eight splats at a time in lanes.
+        let r: [[f32; 3]; 3] = std::array::from_fn(|a| std::array::from_fn(|b| r_cw[(a, b)]));
+        let lanes = PoseLanes { r, t: [t_cw.x, t_cw.y, t_cw.z], fx: k_.fx, fy: k_.fy, lim: [lim_xp, lim_xn, lim_yp, lim_yn], eps2d_px2: opts.eps2d_px2 };
+        let simd = raster::simd_available(opts);
         let sums = (0..g.len().div_ceil(POSE_CHUNK))
             .into_par_iter()
-            .map(|c| (c * POSE_CHUNK..g.len().min((c + 1) * POSE_CHUNK)).filter_map(one).fold(zero(), |acc, o| add(acc, &o)))
+            .map(|c| {
+                let range = c * POSE_CHUNK..g.len().min((c + 1) * POSE_CHUNK);
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: taken only when the CPU has AVX2 and FMA.
+                let acc = if simd { unsafe { pose_chunk_avx2(&lanes, g, prepared, opts, per_splat, range) } } else { pose_chunk_portable(&lanes, g, prepared, opts, per_splat, range) };
+                #[cfg(not(target_arch = "x86_64"))]
+                let acc = {
+                    let _ = simd;
+                    pose_chunk_portable(&lanes, g, prepared, opts, per_splat, range)
+                };
+                let sum = |lanes: &[f32; LANES]| lanes.iter().sum::<f32>();
+                (Matrix3::from_fn(|a, b| sum(&acc.r[a * 3 + b])), Vector3::new(sum(&acc.t[0]), sum(&acc.t[1]), sum(&acc.t[2])))
+            })
             .collect();
         (Vec::new(), sums)
     };

@@ -522,3 +522,37 @@ fn a_splat_order_render_without_its_tape_differentiates_alike() {
     assert_eq!(a.pose, b.pose);
     assert_eq!(a.gaussians, b.gaussians);
 }
+
+#[test]
+fn the_pose_only_chain_equals_the_full_chain() {
+    // Pose-only backward passes chain eight splats at a time in lane arrays (vectorised where
+    // the CPU has AVX2, portable otherwise); with the parameter gradients wanted too, the pose
+    // comes from the per-splat chain. Both, on every rasteriser and with splats beyond the
+    // Jacobian's frustum clamp on both axes, agree to f32 rounding.
+    let mut g = constructed_scene();
+    // Large splats centred beyond the clamp (1.3 x the half field of view: 0.91 across, 0.68 up
+    // at z = 1 for the test camera looking down +z) whose footprints still reach the image.
+    for (x, y) in [(3.3, 0.2), (-3.4, -0.3), (0.3, 2.6), (-0.2, -2.7)] {
+        g.push_rgb([x, y, 3.0], [1.0, 0.1, 0.2, 0.0], [0.9f32, 0.7, 0.5].map(f32::ln), 0.0, [0.6, 0.4, 0.2]);
+    }
+    let n = (test_intrinsics().width * test_intrinsics().height) as usize;
+    let axis = PinholeCamera { world_from_camera: look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0), &-Vector3::y()).unwrap(), intrinsics: test_intrinsics() };
+    for cam in [scene_camera(), axis] {
+        for rasteriser in RASTERISERS {
+            for simd in [true, false] {
+                let o = RenderOptions { rasteriser, simd, ..opts() };
+                let fwd = render(&g, &Camera::Pinhole(cam), &o).unwrap();
+                let loss = Loss::new(Output::Colour, n, 41);
+                let v_d = vec![0.05f32; n];
+                let pg = PixelGradients { depth_acc: Some(&v_d), ..loss.pixel_gradients() };
+                let lanes = backward(&g, &cam, &o, &fwd, &pg, Wants { pose: true, gaussians: false }).unwrap().pose.unwrap().as_array();
+                let full = backward(&g, &cam, &o, &fwd, &pg, Wants { pose: true, gaussians: true }).unwrap().pose.unwrap().as_array();
+                let scale = full.iter().fold(0.0f32, |m, v| m.max(v.abs()));
+                assert!(scale > 0.0);
+                for k in 0..7 {
+                    assert!((lanes[k] - full[k]).abs() <= 1e-5 * scale, "{rasteriser:?} simd {simd}: component {k}: {} vs {}", lanes[k], full[k]);
+                }
+            }
+        }
+    }
+}
