@@ -76,11 +76,12 @@ pub struct RenderOptions {
 /// The rasterisation strategy. Both give identical images; they differ in speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Rasteriser {
-    /// Splat order for small images (at most [`SCATTER_MAX_PIXELS`]) whose splats overlap
-    /// deeply (their footprints' 8-pixel row segments number at least
-    /// [`SCATTER_MIN_SEGMENTS_PER_PIXEL`] per pixel), tiles otherwise. Measured on this
-    /// project's 2-core machine: the splat order is 1.2-1.5x faster on donut and guitar at
-    /// 160 x 120 (27 and 12 segments a pixel), 1.2-1.4x slower on playbot (4).
+    /// Splat order for pinhole images of at most [`SCATTER_MAX_PIXELS`], tiles otherwise.
+    /// Measured on this project's 2-core machine (`gsnav bench grad`, playbot, guitar and donut,
+    /// same runs): at 160 x 120 and 640 x 480 the splat order's forward is as fast or faster
+    /// (donut 640 x 480: 17-21 ms against 27-39), its backward 1.5-4x faster (it replays its
+    /// tape) and the free-viewpoint iteration 0.45-0.8x the tile path's; at 1280 x 960 its
+    /// forward is mixed (playbot 18-32 ms against 22) and its tape grows with the contributions.
     #[default]
     Auto,
     /// Bin splats into tiles, then composite each tile's lane groups over its list.
@@ -90,12 +91,8 @@ pub enum Rasteriser {
     Scatter,
 }
 
-/// [`Rasteriser::Auto`] scatters images of at most this many pixels (320 x 240).
-pub const SCATTER_MAX_PIXELS: u32 = 320 * 240;
-
-/// [`Rasteriser::Auto`] scatters when the splats' footprints hold at least this many 8-pixel
-/// row segments per pixel.
-pub const SCATTER_MIN_SEGMENTS_PER_PIXEL: u64 = 5;
+/// [`Rasteriser::Auto`] scatters pinhole images of at most this many pixels (640 x 480).
+pub const SCATTER_MAX_PIXELS: u32 = 640 * 480;
 
 impl Default for RenderOptions {
     fn default() -> Self {
@@ -916,7 +913,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
     out.stats = RenderStats { splats_total: g.len(), splats_visible: splats.len(), intersections: 0, contributions: 0 };
     out.rasteriser = Rasteriser::Tiles;
     #[cfg(target_arch = "x86_64")]
-    if scatters(opts, view, width, height, &splats) {
+    if scatters(opts, view, width, height) {
         // The previous tape's allocation serves this one.
         let mut tape = out.tape.take().unwrap_or_default();
         let (intersections, contributions) = crate::scatter::forward(&splats, g.labels.as_deref(), opts, out, opts.keep_backward_state.then_some(&mut tape));
@@ -1219,18 +1216,14 @@ impl TileContext<'_> {
 
 /// Whether `view` is rasterised in splat order ([`crate::scatter`]).
 #[cfg(target_arch = "x86_64")]
-fn scatters(opts: &RenderOptions, view: &View, width: u32, height: u32, splats: &[Splat2d]) -> bool {
+fn scatters(opts: &RenderOptions, view: &View, width: u32, height: u32) -> bool {
     if !(matches!(view, View::Pinhole(_)) && simd_available(opts)) {
         return false;
     }
     match opts.rasteriser {
         Rasteriser::Tiles => false,
         Rasteriser::Scatter => true,
-        Rasteriser::Auto => {
-            let pixels = width.saturating_mul(height);
-            let segments: u64 = splats.iter().map(|s| u64::from(s.y1 - s.y0) * u64::from((s.x1 - 1) / LANES as u32 - s.x0 / LANES as u32 + 1)).sum();
-            pixels <= SCATTER_MAX_PIXELS && segments >= SCATTER_MIN_SEGMENTS_PER_PIXEL * u64::from(pixels)
-        }
+        Rasteriser::Auto => width.saturating_mul(height) <= SCATTER_MAX_PIXELS,
     }
 }
 

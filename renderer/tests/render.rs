@@ -264,13 +264,14 @@ fn invalid_options_and_cameras_are_errors() {
 }
 
 #[test]
-fn auto_scatters_small_deeply_overlapping_views_only() {
+fn auto_scatters_pinhole_views_up_to_640x480() {
     let Some(dir) = data::data_dir_or_skip("the rasteriser choice on real splat files") else { return };
     let scatter = if common::cpu_scatters() { Rasteriser::Scatter } else { Rasteriser::Tiles };
     for (name, up, size, want) in [
         ("donut", Vector3::z(), (160, 120), scatter),
-        ("donut", Vector3::z(), (640, 480), Rasteriser::Tiles),
-        ("playbot_lod4", -Vector3::y(), (160, 120), Rasteriser::Tiles),
+        ("donut", Vector3::z(), (640, 480), scatter),
+        ("playbot_lod4", -Vector3::y(), (160, 120), scatter),
+        ("playbot_lod4", -Vector3::y(), (641, 480), Rasteriser::Tiles),
     ] {
         let g = ply::read_ply(dir.join(format!("splats/{name}.ply"))).unwrap();
         let cam = frame_all(&g, &up, 60f32.to_radians(), size.0, size.1).unwrap();
