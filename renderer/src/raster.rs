@@ -1002,16 +1002,20 @@ pub(crate) struct Pixel {
     pub(crate) last: u32,
 }
 
-impl<'a> RowOut<'a> {
+/// An optional output split at `n`.
+fn split_optional<T>(v: Option<&mut [T]>, n: usize) -> (Option<&mut [T]>, Option<&mut [T]>) {
+    v.map(|v| v.split_at_mut(n)).map_or((None, None), |(a, b)| (Some(a), Some(b)))
+}
+
+impl RowOut<'_> {
     /// Splits off the first `n` pixels: (those, the rest). `tile_y` stays with both.
     pub(crate) fn split_at(self, n: usize) -> (Self, Self) {
         let (colour, colour_rest) = self.colour.split_at_mut(n);
         let (opacity, opacity_rest) = self.opacity.split_at_mut(n);
         let (depth, depth_rest) = self.depth.split_at_mut(n);
         let (expected, expected_rest) = self.expected.split_at_mut(n);
-        let split = |v: Option<&'a mut [u32]>| v.map(|v| v.split_at_mut(n)).map_or((None, None), |(a, b)| (Some(a), Some(b)));
-        let ((ids, ids_rest), (labels, labels_rest), (last, last_rest)) = (split(self.ids), split(self.labels), split(self.last));
-        let (transmittance, transmittance_rest) = self.transmittance.map(|v| v.split_at_mut(n)).map_or((None, None), |(a, b)| (Some(a), Some(b)));
+        let ((ids, ids_rest), (labels, labels_rest), (last, last_rest)) = (split_optional(self.ids, n), split_optional(self.labels, n), split_optional(self.last, n));
+        let (transmittance, transmittance_rest) = split_optional(self.transmittance, n);
         let tile_y = self.tile_y;
         (
             Self { tile_y, colour, opacity, depth, expected, ids, labels, last, transmittance },
