@@ -9,7 +9,8 @@
 //!    dilation and as set for the erosion, so closing never eats in from the map edge);
 //! 4. take the outline of its largest 8-connected region (`cv2.findContours(RETR_EXTERNAL)` +
 //!    `drawContours(thickness=1)`): cells of the region with a 4-neighbour outside the grid or
-//!    in the background that is 4-connected to the outside (holes do not count). The largest
+//!    in the background that is 4-connected to the outside (L3MVN: holes do not count; gsnav by
+//!    default also counts holes of at least `min_hole_area_m2`, as VLFM does). The largest
 //!    region is the one with most cells (OpenCV ranks by contour polygon area; the two agree
 //!    except for regions of nearly equal size);
 //! 5. remove the dilated obstacle cells; 6. clear a 2-cell border;
@@ -65,11 +66,29 @@ pub struct FrontierConfig {
     /// cell (L3MVN opens the 3 x 3 square around the agent; 3 cells = 0.15 m, inside the
     /// agent's 0.18 m radius). Without it a blocked agent cell reaches no frontier at all.
     pub agent_clear_radius_cells: usize,
+    /// Unexplored pockets enclosed by the explored region (holes of step 4) count as frontiers
+    /// when they cover at least `min_hole_area_m2`. L3MVN's external contour ignores them
+    /// (`false`), so a room seen only through its door, whose unseen corner is walled in by
+    /// mapped floor and walls, keeps no frontier and its objects are never looked for; VLFM
+    /// keeps such pockets (REFERENCE section 3).
+    pub hole_frontiers: bool,
+    /// Smallest pocket that counts with `hole_frontiers` (VLFM: 1.5 m^2).
+    pub min_hole_area_m2: f64,
 }
 
 impl Default for FrontierConfig {
     fn default() -> Self {
-        Self { obstacle_dilation_half_cells: 1, closing_half_cells: 2, border_cells: 2, min_piece_cells: 4, distance_range_m: (0.5, 5.0), refine_radius_cells: 5, agent_clear_radius_cells: 3 }
+        Self {
+            obstacle_dilation_half_cells: 1,
+            closing_half_cells: 2,
+            border_cells: 2,
+            min_piece_cells: 4,
+            distance_range_m: (0.5, 5.0),
+            refine_radius_cells: 5,
+            agent_clear_radius_cells: 3,
+            hole_frontiers: true,
+            min_hole_area_m2: 1.5,
+        }
     }
 }
 
@@ -122,6 +141,9 @@ impl FrontierConfig {
         let (lo, hi) = self.distance_range_m;
         if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
             return Err(FrontierError::Config { field: "distance_range_m", why: format!("({lo}, {hi}) must be finite with 0 <= min <= max") });
+        }
+        if !(self.min_hole_area_m2.is_finite() && self.min_hole_area_m2 >= 0.0) {
+            return Err(FrontierError::Config { field: "min_hole_area_m2", why: format!("{} must be finite and >= 0", self.min_hole_area_m2) });
         }
         Ok(())
     }
@@ -234,7 +256,7 @@ fn components8(grid: &Grid<bool>) -> (Vec<u32>, Vec<Vec<usize>>) {
 }
 
 /// Step 4: the outer outline of the largest 8-connected region of `closed`.
-fn outline_of_largest(closed: &Grid<bool>) -> Grid<bool> {
+fn outline_of_largest(closed: &Grid<bool>, min_hole_cells: Option<usize>) -> Grid<bool> {
     let (w, h) = (closed.width(), closed.height());
     let (_, comps) = components8(closed);
     let mut out = closed.filled_like(false);
@@ -245,27 +267,44 @@ fn outline_of_largest(closed: &Grid<bool>) -> Grid<bool> {
     for &k in largest {
         region[k] = true;
     }
-    // Background 4-connected to the outside of the grid.
-    let mut outside = vec![false; w * h];
-    let mut stack: Vec<usize> = (0..w * h).filter(|&k| !region[k] && (k / w == 0 || k / w == h - 1 || k % w == 0 || k % w == w - 1)).collect();
-    for &k in &stack {
-        outside[k] = true;
-    }
-    while let Some(k) = stack.pop() {
-        for d in N4 {
-            if let Some(n) = neighbour(w, h, k / w, k % w, d)
-                && !region[n]
-                && !outside[n]
-            {
-                outside[n] = true;
-                stack.push(n);
+    // The background in 4-connected components: the ones touching the grid's edge are the
+    // outside; the others are holes, which count as outside when large enough.
+    let mut open = vec![false; w * h];
+    let mut seen = vec![false; w * h];
+    let mut stack: Vec<usize> = Vec::new();
+    let mut members: Vec<usize> = Vec::new();
+    for start in 0..w * h {
+        if region[start] || seen[start] {
+            continue;
+        }
+        seen[start] = true;
+        stack.push(start);
+        members.clear();
+        let mut touches_edge = false;
+        while let Some(k) = stack.pop() {
+            members.push(k);
+            let (row, col) = (k / w, k % w);
+            touches_edge |= row == 0 || row == h - 1 || col == 0 || col == w - 1;
+            for d in N4 {
+                if let Some(n) = neighbour(w, h, row, col, d)
+                    && !region[n]
+                    && !seen[n]
+                {
+                    seen[n] = true;
+                    stack.push(n);
+                }
+            }
+        }
+        if touches_edge || min_hole_cells.is_some_and(|m| members.len() >= m) {
+            for &k in &members {
+                open[k] = true;
             }
         }
     }
     let cells = out.as_mut_slice();
     for &k in largest {
         let (row, col) = (k / w, k % w);
-        cells[k] = N4.iter().any(|&d| neighbour(w, h, row, col, d).is_none_or(|n| outside[n]));
+        cells[k] = N4.iter().any(|&d| neighbour(w, h, row, col, d).is_none_or(|n| open[n]));
     }
     out
 }
@@ -314,7 +353,9 @@ pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversa
     }
     let dilated = square_filter(obstacles, config.obstacle_dilation_half_cells, false);
     let closed = square_filter(&square_filter(explored, config.closing_half_cells, false), config.closing_half_cells, true);
-    let mut candidates = outline_of_largest(&closed);
+    let cell_m = obstacles.cell_size_m();
+    let min_hole_cells = config.hole_frontiers.then(|| ((config.min_hole_area_m2 / (cell_m * cell_m)).ceil() as usize).max(1));
+    let mut candidates = outline_of_largest(&closed, min_hole_cells);
     let b = config.border_cells;
     for (k, c) in candidates.as_mut_slice().iter_mut().enumerate() {
         let (row, col) = (k / w, k % w);

@@ -268,6 +268,39 @@ fn a_post_in_the_opening_splits_the_frontier_but_not_the_cluster() {
     assert_eq!(c.clusters[0].representative, (10, 23));
 }
 
+/// A closed room whose far corner was never seen (a room looked into from its door): the
+/// unexplored pocket is a hole in the explored region. L3MVN's external outline gives no
+/// frontier at all; counting holes of at least `min_hole_area_m2` gives one piece along the
+/// pocket's two open sides, and a pocket smaller than that area still gives none.
+#[test]
+fn an_unseen_corner_of_a_closed_room_is_a_frontier_when_holes_count() {
+    let (w, h) = (60, 60);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 5..55, 5..55, true);
+    for (rows, cols) in [(4..5, 4..56), (55..56, 4..56), (4..56, 4..5), (4..56, 55..56)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    // The pocket: rows 30..55, columns 25..55, 25 x 30 = 750 cells = 1.875 m^2 at 5 cm.
+    set_rect(&mut free, 30..55, 25..55, false);
+    let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
+    let agent = (15, 15);
+    let l3mvn = FrontierConfig { hole_frontiers: false, ..FrontierConfig::default() };
+    assert!(extract_frontiers(&obstacles, &explored, &free, agent, &l3mvn).unwrap().pieces.is_empty());
+    let f = extract_frontiers(&obstacles, &explored, &free, agent, &FrontierConfig::default()).unwrap();
+    // The outline: row 29 above the pocket and column 24 left of it; the dilated walls remove
+    // row 54 and column 54. The two sides touch diagonally at (29, 25) / (30, 24): one piece.
+    let mut expected: Vec<_> = (25..=53).map(|c| (29, c)).chain((30..=53).map(|r| (r, 24))).collect();
+    expected.sort_unstable();
+    assert_eq!(f.pieces.len(), 1);
+    assert_eq!(f.pieces[0].cells, expected);
+    assert!(f.pieces[0].points.iter().all(|&p| free[p]));
+    let big = FrontierConfig { min_hole_area_m2: 2.0, ..FrontierConfig::default() };
+    assert!(extract_frontiers(&obstacles, &explored, &free, agent, &big).unwrap().pieces.is_empty());
+    let bad = FrontierConfig { min_hole_area_m2: f64::NAN, ..FrontierConfig::default() };
+    assert!(matches!(extract_frontiers(&obstacles, &explored, &free, agent, &bad), Err(FrontierError::Config { field: "min_hole_area_m2", .. })));
+}
+
 #[test]
 fn refinement_moves_closed_in_cells_into_observed_free_space() {
     // Free rows 5..35, columns 5..=30, and column 31 in odd rows only: a one-cell sawtooth edge
