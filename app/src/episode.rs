@@ -192,7 +192,7 @@ impl NavArgs {
     /// A navigator for one episode.
     pub fn navigator(&self, config: NavigatorConfig, target: &str, seed: u64, categories: &HashMap<u32, String>) -> Result<Navigator> {
         let planner: Box<dyn Planner> = match self.planner {
-            PlannerKind::Prior => Box::new(PriorPlanner::default()),
+            PlannerKind::Prior => Box::new(PriorPlanner { weights: config.prior }),
             PlannerKind::Nearest => Box::new(NearestPlanner),
             PlannerKind::Random => Box::new(RandomPlanner::new(seed)),
             PlannerKind::Vlm => Box::new(VlmPlanner::from_env(self.vlm_config()?)?),

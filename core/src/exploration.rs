@@ -177,6 +177,58 @@ impl ExplorationMap {
     }
 }
 
+/// Unexplored area next to `cell`, in m^2: the unknown cells (neither obstacle nor traversable)
+/// within Chebyshev distance `seed_radius_cells` of `cell`, and every unknown cell 4-connected to
+/// them through unknown cells, counted within `radius_m` (Euclidean) of `cell`. A frontier cell
+/// refined into free space lies within the refinement radius of the unknown it borders, so
+/// this is how much a visit to the frontier can reveal nearby; 0 for a radius under one cell.
+#[must_use]
+pub fn unexplored_area_m2(map: &ExplorationMap, cell: (usize, usize), seed_radius_cells: usize, radius_m: f64) -> f64 {
+    let cell_m = map.obstacles.cell_size_m();
+    let r = if radius_m.is_finite() && radius_m > 0.0 { (radius_m / cell_m).floor().min(MAX_AREA_RADIUS_CELLS) as isize } else { 0 };
+    if r <= 0 {
+        return 0.0;
+    }
+    let (h, w) = (map.obstacles.height() as isize, map.obstacles.width() as isize);
+    let (row0, col0) = (cell.0 as isize, cell.1 as isize);
+    let unknown = |dr: isize, dc: isize| -> bool {
+        let (row, col) = (row0 + dr, col0 + dc);
+        row >= 0 && col >= 0 && row < h && col < w && {
+            let c = (row as usize, col as usize);
+            !map.obstacles[c] && !map.traversable[c]
+        }
+    };
+    let side = (2 * r + 1) as usize;
+    let index = |dr: isize, dc: isize| ((dr + r) as usize) * side + (dc + r) as usize;
+    let inside = |dr: isize, dc: isize| dr * dr + dc * dc <= r * r;
+    let mut seen = vec![false; side * side];
+    let mut stack = Vec::new();
+    let seed = (seed_radius_cells.min(MAX_AREA_RADIUS_CELLS as usize) as isize).min(r);
+    for dr in -seed..=seed {
+        for dc in -seed..=seed {
+            if inside(dr, dc) && unknown(dr, dc) {
+                seen[index(dr, dc)] = true;
+                stack.push((dr, dc));
+            }
+        }
+    }
+    let mut count = 0usize;
+    while let Some((dr, dc)) = stack.pop() {
+        count += 1;
+        for (er, ec) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
+            let (nr, nc) = (dr + er, dc + ec);
+            if inside(nr, nc) && !seen[index(nr, nc)] && unknown(nr, nc) {
+                seen[index(nr, nc)] = true;
+                stack.push((nr, nc));
+            }
+        }
+    }
+    count as f64 * cell_m * cell_m
+}
+
+/// Largest radius [`unexplored_area_m2`] searches, in cells (1024 = 51 m at 5 cm).
+const MAX_AREA_RADIUS_CELLS: f64 = 1024.0;
+
 /// The grid angle `atan2(d_row, d_col)` of a world floor direction `(x, z)`.
 #[must_use]
 pub fn heading_in_map_rad(forward_xz: [f64; 2]) -> f64 {

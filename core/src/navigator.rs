@@ -15,7 +15,7 @@
 use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
-use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
+use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, unexplored_area_m2};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
@@ -179,6 +179,12 @@ pub struct NavigatorConfig {
     /// The offline planners weigh what an FPV shows by closeness to the gaze point (a Gaussian
     /// of this many FPV widths); with the gaze point switched off, all pixels weigh the same.
     pub gaze_sigma_share: f32,
+    /// The offline planners also read the object categories the map holds within this
+    /// horizontal distance of each frontier, and the unexplored area next to it within this
+    /// distance (metres; 0 switches both off).
+    pub context_radius_m: f32,
+    /// The `prior` planner's score weights.
+    pub prior: crate::policy::baselines::PriorWeights,
     /// Keep the annotated FPVs and the composite image in the events (for the viewer).
     pub keep_images: bool,
     /// Folder with the prompt templates (`None`: the shipped `core/prompts`).
@@ -216,6 +222,8 @@ impl Default for NavigatorConfig {
             verify: VerifyConfig::default(),
             reverify_pixel_growth: 2.0,
             gaze_sigma_share: 0.25,
+            context_radius_m: 3.0,
+            prior: crate::policy::baselines::PriorWeights::default(),
             keep_images: true,
             prompt_dir: None,
         }
@@ -250,6 +258,12 @@ impl NavigatorConfig {
         }
         if !(self.fpv_hfov_deg.is_finite() && self.fpv_hfov_deg > 1.0 && self.fpv_hfov_deg < 179.0) {
             return bad("fpv_hfov_deg", format!("{} must be in (1, 179)", self.fpv_hfov_deg));
+        }
+        if !(self.context_radius_m.is_finite() && self.context_radius_m >= 0.0) {
+            return bad("context_radius_m", format!("{} must be finite and >= 0", self.context_radius_m));
+        }
+        if let Some((field, why)) = self.prior.first_invalid() {
+            return bad(field, why);
         }
         if self.max_frontiers == 0 {
             return bad("max_frontiers", "must be at least 1".into());
@@ -685,6 +699,51 @@ impl Navigator {
         Ok(())
     }
 
+    /// The map's object splats (labelled with a known category, opacity at least the active
+    /// perception's tau): their floor positions (x, z) and category indices into the returned
+    /// names (sorted).
+    fn object_splats_xz(&self) -> (Vec<([f32; 2], usize)>, Vec<String>) {
+        let g = &self.map.gaussians;
+        let Some(labels) = &g.labels else { return (Vec::new(), Vec::new()) };
+        if !(self.config.context_radius_m > 0.0) {
+            return (Vec::new(), Vec::new());
+        }
+        let mut names: Vec<String> = self.instance_categories.values().cloned().collect();
+        names.sort();
+        names.dedup();
+        let logit_tau = (self.config.active.tau / (1.0 - self.config.active.tau)).ln();
+        let splats = labels
+            .iter()
+            .zip(&g.means)
+            .zip(&g.opacity_logits)
+            .filter(|(_, logit)| **logit >= logit_tau)
+            .filter_map(|((l, m), _)| {
+                let cat = self.instance_categories.get(l)?;
+                if crate::policy::baselines::is_structure(cat) {
+                    return None;
+                }
+                let k = names.binary_search(cat).ok()?;
+                Some(([m[0], m[2]], k))
+            })
+            .collect();
+        (splats, names)
+    }
+
+    /// Categories mapped within `context_radius_m` of `xz_m`, each with the distance (m) to its
+    /// nearest splat, sorted by name.
+    fn categories_near(&self, (splats, names): &(Vec<([f32; 2], usize)>, Vec<String>), xz_m: [f64; 2]) -> Vec<(String, f32)> {
+        let r = self.config.context_radius_m;
+        let mut nearest = vec![f32::INFINITY; names.len()];
+        let (x, z) = (xz_m[0] as f32, xz_m[1] as f32);
+        for (p, k) in splats {
+            let d2 = (p[0] - x).powi(2) + (p[1] - z).powi(2);
+            if d2 < nearest[*k] * nearest[*k] {
+                nearest[*k] = d2.sqrt();
+            }
+        }
+        names.iter().zip(nearest).filter(|(_, d)| *d <= r).map(|(n, d)| (n.clone(), d)).collect()
+    }
+
     /// Frontiers -> clusters -> trajectories -> virtual viewpoints and FPVs -> visual prompt ->
     /// planner. False when there is nothing to explore.
     fn plan(&mut self, obs: &NavObservation) -> Result<bool, NavError> {
@@ -789,10 +848,12 @@ impl Navigator {
         let wants_images = self.planner.wants_images();
         let needs_views = wants_images || self.config.keep_images || self.planner.reads_views();
         let mut views = Vec::new();
+        let context = if needs_views { self.object_splats_xz() } else { (Vec::new(), Vec::new()) };
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
-                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new() };
+                let unknown_area_m2 = unexplored_area_m2(&emap, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2 };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -848,7 +909,9 @@ impl Navigator {
             }
             let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
             seen.sort_by(|a, b| a.0.cmp(&b.0));
-            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen };
+            let categories_near = self.categories_near(&context, rep_xz);
+            let unknown_area_m2 = unexplored_area_m2(&emap, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2 };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner, co_occurrence};
+use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, ROOM_KINDS, RandomPlanner, room_posterior, target_probability};
 use gsnav_core::policy::{FrontierFacts, Planner, PlanningQuery};
 
 fn query(target: &str, frontiers: Vec<FrontierFacts>) -> PlanningQuery {
@@ -11,7 +11,7 @@ fn query(target: &str, frontiers: Vec<FrontierFacts>) -> PlanningQuery {
 }
 
 fn facts(id: usize, dist: f32, unobserved: f32, seen: &[(&str, f32)]) -> FrontierFacts {
-    FrontierFacts { frontier_id: id, path_length_m: dist, unobserved_share: unobserved, categories_seen: seen.iter().map(|(c, s)| ((*c).to_string(), *s)).collect() }
+    FrontierFacts { frontier_id: id, path_length_m: dist, unobserved_share: unobserved, categories_seen: seen.iter().map(|(c, s)| ((*c).to_string(), *s)).collect(), ..FrontierFacts::default() }
 }
 
 #[test]
@@ -29,7 +29,51 @@ fn prior_goes_where_the_target_or_its_context_is_seen() {
     // Nothing seen anywhere: unexplored space and distance decide.
     let q = query("bed", vec![facts(0, 2.0, 0.1, &[]), facts(1, 2.0, 0.8, &[])]);
     assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
-    assert!(co_occurrence("sofa", "couch") == 1.0 && co_occurrence("bed", "pillow") > 0.5 && co_occurrence("bed", "toilet") == 0.0);
+}
+
+fn ev(items: &[(&str, f32)]) -> Vec<(String, f32)> {
+    items.iter().map(|(c, w)| ((*c).to_string(), *w)).collect()
+}
+
+/// The room model: a sink makes a bathroom (or kitchen) the likely room and a toilet likely; a
+/// bed makes a bedroom likely and a toilet unlikely; structure says nothing; a weak sighting
+/// moves the posterior less than a sure one; names are normalised ("couch" is a sofa).
+#[test]
+fn room_posterior_follows_the_objects_seen() {
+    let argmax = |p: [f32; 7]| ROOM_KINDS[p.iter().enumerate().fold(0, |b, (i, v)| if *v > p[b] { i } else { b })];
+    let prior = room_posterior(&[]);
+    assert!((prior.iter().sum::<f32>() - 1.0).abs() < 1e-5);
+    assert_eq!(room_posterior(&ev(&[("wall", 1.0), ("floor", 1.0)])), prior);
+    assert_eq!(argmax(room_posterior(&ev(&[("sink", 1.0)]))), "bathroom");
+    assert_eq!(argmax(room_posterior(&ev(&[("sink", 1.0), ("counter", 1.0)]))), "kitchen");
+    assert_eq!(argmax(room_posterior(&ev(&[("couch", 1.0)]))), "living_room");
+    let base = target_probability("toilet", &[]);
+    let sink = target_probability("toilet", &ev(&[("sink", 1.0)]));
+    let weak_sink = target_probability("toilet", &ev(&[("sink", 0.3)]));
+    let bed = target_probability("toilet", &ev(&[("bed", 1.0)]));
+    assert!(sink > 0.4 && sink > weak_sink && weak_sink > base && bed < 0.3 * base, "{base} {weak_sink} {sink} {bed}");
+    assert!(target_probability("bed", &ev(&[("nightstand", 1.0)])) > 2.0 * target_probability("bed", &ev(&[("counter", 1.0)])));
+}
+
+/// The prior planner reads the room model: for a toilet, a frontier beside a mapped sink beats
+/// a nearer empty one, and one beside a bed loses to an equal empty one; the description says
+/// what it used.
+#[test]
+fn prior_reads_room_evidence_from_the_fpv_and_the_map_near_the_frontier() {
+    let mut p = PriorPlanner::default();
+    let near = |mut f: FrontierFacts, items: &[(&str, f32)]| {
+        f.categories_near = items.iter().map(|(c, d)| ((*c).to_string(), *d)).collect();
+        f
+    };
+    let q = query("toilet", vec![facts(1, 2.0, 0.5, &[]), near(facts(2, 4.0, 0.5, &[]), &[("sink", 0.5)])]);
+    let a = p.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2), "{a:?}");
+    assert!(a.per_frontier[1].description.contains("sink 0.5 m") && a.per_frontier[1].description.contains("bathroom"), "{}", a.per_frontier[1].description);
+    let q = query("toilet", vec![facts(1, 3.0, 0.5, &[("bed", 0.05)]), facts(2, 3.0, 0.5, &[])]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(2));
+    // Far mapped objects weigh little: a sink 6 m away does not outweigh 2 m of path.
+    let q = query("toilet", vec![facts(1, 2.0, 0.5, &[]), near(facts(2, 4.0, 0.5, &[]), &[("sink", 6.0)])]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
 }
 
 #[test]

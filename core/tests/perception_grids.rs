@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::exploration::{ExplorationConfig, ExplorationError, MapExtent, ObstacleRule, build_exploration_map};
+use gsnav_core::exploration::{ExplorationConfig, ExplorationError, ExplorationMap, MapExtent, ObstacleRule, build_exploration_map, unexplored_area_m2};
 use gsnav_core::fmm::{PlannerFieldConfig, planner_distance_cells};
 use gsnav_core::frontiers::{ClusterConfig, FrontierConfig, FrontierError, cluster_frontiers, extract_frontiers};
 use gsnav_core::local_planner::{Action, LocalPlanner, LocalPlannerConfig, PlannerError};
@@ -299,6 +299,29 @@ fn an_unseen_corner_of_a_closed_room_is_a_frontier_when_holes_count() {
     assert!(extract_frontiers(&obstacles, &explored, &free, agent, &big).unwrap().pieces.is_empty());
     let bad = FrontierConfig { min_hole_area_m2: f64::NAN, ..FrontierConfig::default() };
     assert!(matches!(extract_frontiers(&obstacles, &explored, &free, agent, &bad), Err(FrontierError::Config { field: "min_hole_area_m2", .. })));
+}
+
+/// The unexplored area beside a frontier, on the closed room with the unseen corner: from the
+/// frontier cell above the pocket, the whole pocket (750 cells = 1.875 m^2) within 3 m; within
+/// 0.5 m the pocket cells of the half disc, sum over rows 1..=10 below of 2 floor(sqrt(100 -
+/// dr^2)) + 1 = 148 cells; nothing from a cell far from any unknown.
+#[test]
+fn unexplored_area_beside_a_frontier_counts_the_pocket() {
+    let (w, h) = (60, 60);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 5..55, 5..55, true);
+    for (rows, cols) in [(4..5, 4..56), (55..56, 4..56), (4..56, 4..5), (4..56, 55..56)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    set_rect(&mut free, 30..55, 25..55, false);
+    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
+    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+    assert!((unexplored_area_m2(&map, (29, 40), 6, 3.0) - 750.0 * CELL * CELL).abs() < 1e-9);
+    assert!((unexplored_area_m2(&map, (29, 40), 6, 0.5) - 148.0 * CELL * CELL).abs() < 1e-9);
+    assert_eq!(unexplored_area_m2(&map, (15, 15), 6, 3.0), 0.0);
+    assert_eq!(unexplored_area_m2(&map, (29, 40), 6, 0.0), 0.0);
+    assert_eq!(unexplored_area_m2(&map, (29, 40), 6, f64::NAN), 0.0);
 }
 
 #[test]

@@ -1,54 +1,155 @@
 //! Offline planners behind the same [`Planner`] trait and [`PlannerAnswer`] as the VLM:
 //! - `prior`: the offline default. It reads what each frontier's FPV shows (categories from the
-//!   detector or the map's semantic channel, with their pixel shares), the unobserved share and
-//!   the path length, and scores frontiers with a room/object co-occurrence prior. It is a
-//!   heuristic, and its answer says so and says what it used.
+//!   detector or the map's semantic channel, with their pixel shares), the objects the map holds
+//!   near the frontier, the unobserved share and the path length. The objects give a posterior
+//!   over room kinds (a room/object co-occurrence table, tempered naive Bayes), and with it the
+//!   chance that the region beyond holds the target: a sink makes a toilet likely, a bed makes it
+//!   unlikely. It is a heuristic, and its answer says so and says what it used.
 //! - `nearest`: the frontier with the shortest guidance trajectory.
 //! - `random`: a uniformly random frontier (the paper's "Random" row), seeded.
 
 use super::{FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQuery};
 use crate::detect::objectnav_category;
 
-/// How strongly seeing `context` suggests `target` is near (0 none .. 1 strong), for the HM3D
-/// categories. A hand-made table of common-sense co-occurrences in homes (beds in bedrooms with
-/// nightstands and wardrobes; toilets in bathrooms with sinks and bathtubs; TVs and sofas
-/// together in living rooms; chairs with tables); it is a heuristic, not learnt.
+/// Room kinds of the prior's room model.
+pub const ROOM_KINDS: [&str; 7] = ["bedroom", "bathroom", "kitchen", "living_room", "dining_room", "office", "hallway"];
+
+/// How common each room kind is among the rooms a frontier leads into (a prior, sums to 1).
+const ROOM_PRIOR: [f32; 7] = [0.25, 0.15, 0.12, 0.15, 0.10, 0.10, 0.13];
+
+/// Likelihood of a category the table does not list, in every room (uninformative: it cancels).
+const UNLISTED: f32 = 0.1;
+
+/// Categories that say nothing about the room (structure, not furniture).
 #[must_use]
-pub fn co_occurrence(target: &str, context: &str) -> f32 {
-    let t = objectnav_category(target);
-    let c = objectnav_category(context);
-    if t == c {
-        return 1.0;
-    }
-    let table: &[(&str, &[(&str, f32)])] = &[
-        ("bed", &[("pillow", 0.8), ("nightstand", 0.8), ("wardrobe", 0.6), ("cabinet", 0.3), ("lamp", 0.3), ("chest_of_drawers", 0.6)]),
-        ("toilet", &[("sink", 0.8), ("bathtub", 0.8), ("shower", 0.8), ("towel", 0.7), ("mirror", 0.4)]),
-        ("tv_monitor", &[("sofa", 0.8), ("tv_stand", 0.9), ("cabinet", 0.3), ("table", 0.3), ("shelf", 0.3), ("chair", 0.2)]),
-        ("sofa", &[("tv_monitor", 0.8), ("tv_stand", 0.6), ("table", 0.4), ("plant", 0.3), ("shelf", 0.3), ("cushion", 0.7)]),
-        ("chair", &[("table", 0.8), ("desk", 0.7), ("counter", 0.4), ("sofa", 0.3), ("tv_monitor", 0.2), ("shelf", 0.2)]),
-        ("plant", &[("sofa", 0.3), ("table", 0.3), ("window", 0.3), ("shelf", 0.3), ("chair", 0.2), ("bed", 0.2)]),
-    ];
-    table
-        .iter()
-        .find(|(k, _)| *k == t)
-        .and_then(|(_, row)| row.iter().find(|(k, _)| *k == c).map(|(_, v)| *v))
-        .unwrap_or(0.0)
+pub fn is_structure(category: &str) -> bool {
+    matches!(category, "wall" | "floor" | "ceiling" | "door" | "window" | "stairs" | "column" | "beam" | "unknown" | "void" | "")
 }
 
-/// Weights of the prior planner's score.
-#[derive(Clone, Copy, Debug, PartialEq)]
+/// P(a room of kind `room` (index into [`ROOM_KINDS`]) holds something of `category`): a
+/// hand-made table of common sense about homes (beds in bedrooms with nightstands and
+/// wardrobes; toilets in bathrooms with sinks and bathtubs; TVs and sofas in living rooms;
+/// tables and chairs in dining rooms, kitchens and offices). A heuristic, not learnt;
+/// categories it does not list get [`UNLISTED`] everywhere.
+#[must_use]
+pub fn room_likelihood(room: usize, category: &str) -> f32 {
+    let c = objectnav_category(category);
+    let row: &[(&str, f32)] = match ROOM_KINDS.get(room) {
+        Some(&"bedroom") => &[
+            ("bed", 0.95), ("pillow", 0.9), ("nightstand", 0.8), ("cabinet", 0.7), ("wardrobe", 0.6), ("chest_of_drawers", 0.5), ("lamp", 0.5),
+            ("table", 0.3), ("chair", 0.3), ("shelf", 0.3), ("plant", 0.3), ("tv_monitor", 0.25), ("sofa", 0.1), ("counter", 0.02), ("sink", 0.02), ("toilet", 0.01), ("bathtub", 0.01),
+        ],
+        Some(&"bathroom") => &[
+            ("toilet", 0.95), ("sink", 0.9), ("towel", 0.7), ("mirror", 0.6), ("bathtub", 0.5), ("shower", 0.5), ("cabinet", 0.4), ("counter", 0.2),
+            ("shelf", 0.2), ("plant", 0.15), ("chair", 0.03), ("table", 0.03), ("tv_monitor", 0.02), ("sofa", 0.01), ("bed", 0.01),
+        ],
+        Some(&"kitchen") => &[
+            ("counter", 0.95), ("refrigerator", 0.9), ("oven", 0.8), ("sink", 0.8), ("cabinet", 0.7), ("table", 0.6), ("chair", 0.6), ("plant", 0.3),
+            ("shelf", 0.3), ("tv_monitor", 0.1), ("sofa", 0.03), ("bed", 0.01), ("toilet", 0.01),
+        ],
+        Some(&"living_room") => &[
+            ("sofa", 0.95), ("tv_monitor", 0.8), ("table", 0.8), ("cushion", 0.7), ("plant", 0.6), ("chair", 0.5), ("shelf", 0.5), ("lamp", 0.5),
+            ("cabinet", 0.4), ("counter", 0.05), ("bed", 0.03), ("sink", 0.02), ("toilet", 0.01),
+        ],
+        Some(&"dining_room") => &[
+            ("table", 0.95), ("chair", 0.95), ("cabinet", 0.5), ("plant", 0.5), ("shelf", 0.3), ("counter", 0.1), ("tv_monitor", 0.1), ("sofa", 0.1),
+            ("sink", 0.05), ("bed", 0.01), ("toilet", 0.01),
+        ],
+        Some(&"office") => &[
+            ("desk", 0.9), ("table", 0.9), ("chair", 0.9), ("shelf", 0.7), ("tv_monitor", 0.6), ("cabinet", 0.5), ("plant", 0.4), ("sofa", 0.2),
+            ("bed", 0.05), ("sink", 0.02), ("toilet", 0.01),
+        ],
+        Some(&"hallway") => &[
+            ("plant", 0.3), ("cabinet", 0.2), ("shelf", 0.2), ("table", 0.1), ("chair", 0.1), ("sofa", 0.05), ("counter", 0.02), ("sink", 0.02),
+            ("tv_monitor", 0.02), ("bed", 0.01), ("toilet", 0.01),
+        ],
+        _ => &[],
+    };
+    row.iter().find(|(k, _)| *k == c).map_or(UNLISTED, |(_, v)| *v)
+}
+
+/// The room posterior given soft evidence: `evidence` holds (category, weight in [0, 1]) pairs,
+/// a weight of 1 meaning "certainly present", 0 "not seen". Each category multiplies the prior
+/// by `likelihood^weight` (a tempered naive Bayes); structure categories are ignored.
+#[must_use]
+pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
+    let mut log_p: [f32; 7] = std::array::from_fn(|r| ROOM_PRIOR[r].ln());
+    for (category, weight) in evidence {
+        let c = objectnav_category(category);
+        if is_structure(&c) {
+            continue;
+        }
+        let w = weight.clamp(0.0, 1.0);
+        for (r, lp) in log_p.iter_mut().enumerate() {
+            *lp += w * room_likelihood(r, &c).ln();
+        }
+    }
+    let max = log_p.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let mut p = log_p.map(|l| (l - max).exp());
+    let sum: f32 = p.iter().sum();
+    for v in &mut p {
+        *v /= sum;
+    }
+    p
+}
+
+/// P(the region beyond a frontier holds `target`) under the room posterior of `evidence`.
+#[must_use]
+pub fn target_probability(target: &str, evidence: &[(String, f32)]) -> f32 {
+    let posterior = room_posterior(evidence);
+    posterior.iter().enumerate().map(|(r, p)| p * room_likelihood(r, target)).sum()
+}
+
+/// Weights of the prior planner's score (`[navigator.prior]` in a config file).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PriorWeights {
-    /// Per unit of co-occurrence x sqrt(pixel share) of what the FPV shows.
-    pub evidence: f32,
-    /// Per unit of unobserved share (new space to explore).
+    /// Per unit of the target's own presence (the target seen in the FPV or the map nearby).
+    pub target_seen: f32,
+    /// Per unit of P(target | room posterior) above the prior's value (room/object evidence).
+    pub room: f32,
+    /// Per unit of the FPV's unobserved share.
     pub unobserved: f32,
+    /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
+    pub unknown_area_per_m2: f32,
+    pub unknown_area_cap_m2: f32,
     /// Per metre of path.
     pub distance_per_m: f32,
+    /// FPV pixel share at which a category counts as 63 % present (weight 1 - exp(-share / s)).
+    pub share_scale: f32,
+    /// Distance at which an object mapped near the frontier counts as 37 % present
+    /// (weight exp(-d / s)).
+    pub near_scale_m: f32,
 }
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { evidence: 4.0, unobserved: 1.0, distance_per_m: 0.15 }
+        Self { target_seen: 4.0, room: 1.5, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5 }
+    }
+}
+
+impl PriorWeights {
+    /// The first bad value, as (`prior.<field>`, why): weights finite and >= 0, scales > 0.
+    #[must_use]
+    pub fn first_invalid(&self) -> Option<(&'static str, String)> {
+        for (field, v) in [
+            ("prior.target_seen", self.target_seen),
+            ("prior.room", self.room),
+            ("prior.unobserved", self.unobserved),
+            ("prior.unknown_area_per_m2", self.unknown_area_per_m2),
+            ("prior.unknown_area_cap_m2", self.unknown_area_cap_m2),
+            ("prior.distance_per_m", self.distance_per_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Some((field, format!("{v} must be finite and >= 0")));
+            }
+        }
+        for (field, v) in [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Some((field, format!("{v} must be finite and > 0")));
+            }
+        }
+        None
     }
 }
 
@@ -59,40 +160,71 @@ fn facts_for(q: &PlanningQuery) -> Result<Vec<&super::FrontierFacts>, PlannerErr
     Ok(q.frontier_ids.iter().filter_map(|id| q.frontiers.iter().find(|f| f.frontier_id == *id)).collect())
 }
 
-/// The co-occurrence prior planner (see the module doc).
+/// The room/object co-occurrence prior planner (see the module doc).
 #[derive(Clone, Debug, Default)]
 pub struct PriorPlanner {
     pub weights: PriorWeights,
 }
 
+impl PriorPlanner {
+    /// The frontier's evidence: every object category in its FPV (weighted by pixel share) or
+    /// mapped near it (weighted by distance), the larger weight where both.
+    fn evidence(&self, f: &super::FrontierFacts) -> Vec<(String, f32)> {
+        let w = self.weights;
+        let mut out: Vec<(String, f32)> = Vec::new();
+        let mut add = |category: &str, weight: f32| {
+            let c = objectnav_category(category);
+            if is_structure(&c) || !(weight > 0.0) {
+                return;
+            }
+            match out.iter_mut().find(|(k, _)| *k == c) {
+                Some((_, v)) => *v = v.max(weight),
+                None => out.push((c, weight)),
+            }
+        };
+        for (c, share) in &f.categories_seen {
+            add(c, 1.0 - (-share.max(0.0) / w.share_scale.max(1e-6)).exp());
+        }
+        for (c, d) in &f.categories_near {
+            add(c, (-d.max(0.0) / w.near_scale_m.max(1e-6)).exp());
+        }
+        out.sort_by(|a, b| a.0.cmp(&b.0));
+        out
+    }
+}
+
 impl Planner for PriorPlanner {
     fn name(&self) -> String {
-        "prior (co-occurrence heuristic, not a VLM)".into()
+        "prior (room/object co-occurrence heuristic, not a VLM)".into()
     }
 
     fn choose(&mut self, q: &PlanningQuery) -> Result<PlannerAnswer, PlannerError> {
         let facts = facts_for(q)?;
         let w = self.weights;
+        let target = objectnav_category(&q.target_category);
+        let baseline = target_probability(&target, &[]);
         let mut per_frontier = Vec::new();
         let mut best: Option<(usize, f32)> = None;
         for f in &facts {
-            let mut evidence = 0.0f32;
-            let mut seen = Vec::new();
-            for (cat, share) in &f.categories_seen {
-                let c = co_occurrence(&q.target_category, cat);
-                if c > 0.0 {
-                    evidence += c * share.max(0.0).sqrt();
-                }
-                seen.push(format!("{cat} {:.0}%", share * 100.0));
-            }
-            let score = w.evidence * evidence + w.unobserved * f.unobserved_share - w.distance_per_m * f.path_length_m;
+            let evidence = self.evidence(f);
+            let target_seen = evidence.iter().find(|(c, _)| *c == target).map_or(0.0, |(_, v)| *v);
+            let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
+            let posterior = room_posterior(&context);
+            let p_target = target_probability(&target, &context);
+            let area = f.unknown_area_m2.clamp(0.0, w.unknown_area_cap_m2);
+            let score = w.target_seen * target_seen + w.room * (p_target - baseline) + w.unobserved * f.unobserved_share + w.unknown_area_per_m2 * area - w.distance_per_m * f.path_length_m;
+            let (room, room_p) = posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
-                "sees [{}]; {:.0}% unobserved; {:.1} m away; evidence for {} {:.2}",
-                seen.join(", "),
+                "sees [{}]; near [{}]; likely {} ({:.0}%); P({target}) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
+                f.categories_seen.iter().map(|(c, s)| format!("{c} {:.0}%", s * 100.0)).collect::<Vec<_>>().join(", "),
+                f.categories_near.iter().map(|(c, d)| format!("{c} {d:.1} m")).collect::<Vec<_>>().join(", "),
+                ROOM_KINDS[room],
+                room_p * 100.0,
+                p_target.max(target_seen),
+                baseline,
                 f.unobserved_share * 100.0,
+                f.unknown_area_m2,
                 f.path_length_m,
-                q.target_category,
-                evidence
             );
             per_frontier.push(FrontierObservation { frontier_id: f.frontier_id, description, score: Some(score) });
             if best.is_none_or(|(_, s)| score > s) {
@@ -102,8 +234,8 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x co-occurrence evidence of what each FPV shows + {} x unobserved share - {} x path metres, using the detector's categories per frontier; frontier {id} scores highest ({s:.2}).",
-                w.evidence, w.unobserved, w.distance_per_m
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows and the map holds near the frontier) - prior) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
+                w.target_seen, w.room, w.unobserved, w.unknown_area_per_m2, w.unknown_area_cap_m2, w.distance_per_m
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };

@@ -105,6 +105,15 @@ pub struct FrontierFacts {
     /// Categories visible in the frontier's FPV (from the detector or the map's semantic
     /// channel) with the share of the FPV's pixels they cover.
     pub categories_seen: Vec<(String, f32)>,
+    /// Object categories the map holds near the frontier (from the map's semantic channel),
+    /// each with the horizontal distance in metres from the frontier to its nearest splat.
+    #[serde(default)]
+    pub categories_near: Vec<(String, f32)>,
+    /// Unexplored floor area (m^2) next to the frontier on the exploration map: unknown cells
+    /// 4-connected to the frontier through unknown cells, within the navigator's
+    /// `context_radius_m` of it (how much a visit can reveal).
+    #[serde(default)]
+    pub unknown_area_m2: f32,
 }
 
 /// What a planner is asked: which frontier to explore next in search of `target_category`.
