@@ -275,6 +275,27 @@ impl NavigatorConfig {
     }
 }
 
+/// Object splats of the map on the floor plane: (x, z) and an index into `names`.
+#[derive(Debug, Default)]
+struct ObjectSplats {
+    splats: Vec<([f32; 2], usize)>,
+    names: Vec<String>,
+}
+
+impl ObjectSplats {
+    /// Categories with a splat within `radius_m` of `xz_m`, each with the distance (m) to its
+    /// nearest splat, sorted by name.
+    fn near(&self, xz_m: [f64; 2], radius_m: f32) -> Vec<(String, f32)> {
+        let mut nearest_sq = vec![f32::INFINITY; self.names.len()];
+        let (x, z) = (xz_m[0] as f32, xz_m[1] as f32);
+        for (p, k) in &self.splats {
+            let d2 = (p[0] - x).powi(2) + (p[1] - z).powi(2);
+            nearest_sq[*k] = nearest_sq[*k].min(d2);
+        }
+        self.names.iter().zip(nearest_sq).filter(|(_, d2)| *d2 <= radius_m * radius_m).map(|(n, d2)| (n.clone(), d2.sqrt())).collect()
+    }
+}
+
 /// What the navigator is heading for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Goal {
@@ -699,16 +720,12 @@ impl Navigator {
         Ok(())
     }
 
-    /// The map's object splats (labelled with a known category, opacity at least the active
-    /// perception's tau): their floor positions (x, z) and category indices into the returned
-    /// names (sorted).
-    fn object_splats_xz(&self) -> (Vec<([f32; 2], usize)>, Vec<String>) {
+    /// The map's object splats (labelled with a known object category, opacity at least the
+    /// active perception's tau), for [`ObjectSplats::near`].
+    fn object_splats(&self) -> ObjectSplats {
         let g = &self.map.gaussians;
-        let Some(labels) = &g.labels else { return (Vec::new(), Vec::new()) };
-        if !(self.config.context_radius_m > 0.0) {
-            return (Vec::new(), Vec::new());
-        }
-        let mut names: Vec<String> = self.instance_categories.values().cloned().collect();
+        let Some(labels) = g.labels.as_ref().filter(|_| self.config.context_radius_m > 0.0) else { return ObjectSplats::default() };
+        let mut names: Vec<String> = self.instance_categories.values().filter(|c| !crate::policy::baselines::is_structure(c)).cloned().collect();
         names.sort();
         names.dedup();
         let logit_tau = (self.config.active.tau / (1.0 - self.config.active.tau)).ln();
@@ -718,30 +735,11 @@ impl Navigator {
             .zip(&g.opacity_logits)
             .filter(|(_, logit)| **logit >= logit_tau)
             .filter_map(|((l, m), _)| {
-                let cat = self.instance_categories.get(l)?;
-                if crate::policy::baselines::is_structure(cat) {
-                    return None;
-                }
-                let k = names.binary_search(cat).ok()?;
+                let k = names.binary_search(self.instance_categories.get(l)?).ok()?;
                 Some(([m[0], m[2]], k))
             })
             .collect();
-        (splats, names)
-    }
-
-    /// Categories mapped within `context_radius_m` of `xz_m`, each with the distance (m) to its
-    /// nearest splat, sorted by name.
-    fn categories_near(&self, (splats, names): &(Vec<([f32; 2], usize)>, Vec<String>), xz_m: [f64; 2]) -> Vec<(String, f32)> {
-        let r = self.config.context_radius_m;
-        let mut nearest = vec![f32::INFINITY; names.len()];
-        let (x, z) = (xz_m[0] as f32, xz_m[1] as f32);
-        for (p, k) in splats {
-            let d2 = (p[0] - x).powi(2) + (p[1] - z).powi(2);
-            if d2 < nearest[*k] * nearest[*k] {
-                nearest[*k] = d2.sqrt();
-            }
-        }
-        names.iter().zip(nearest).filter(|(_, d)| *d <= r).map(|(n, d)| (n.clone(), d)).collect()
+        ObjectSplats { splats, names }
     }
 
     /// Frontiers -> clusters -> trajectories -> virtual viewpoints and FPVs -> visual prompt ->
@@ -848,7 +846,9 @@ impl Navigator {
         let wants_images = self.planner.wants_images();
         let needs_views = wants_images || self.config.keep_images || self.planner.reads_views();
         let mut views = Vec::new();
-        let context = if needs_views { self.object_splats_xz() } else { (Vec::new(), Vec::new()) };
+        let t_objects = std::time::Instant::now();
+        let objects = if needs_views { self.object_splats() } else { ObjectSplats::default() };
+        self.timings.fpv_ms += t_objects.elapsed().as_secs_f64() * 1e3;
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
@@ -909,7 +909,7 @@ impl Navigator {
             }
             let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
             seen.sort_by(|a, b| a.0.cmp(&b.0));
-            let categories_near = self.categories_near(&context, rep_xz);
+            let categories_near = objects.near(rep_xz, self.config.context_radius_m);
             let unknown_area_m2 = unexplored_area_m2(&emap, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
             let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2 };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
