@@ -20,7 +20,7 @@ use std::time::Instant;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum PlannerKind {
-    /// Offline co-occurrence heuristic over what each frontier's FPV shows (the default).
+    /// Offline room/object heuristic over what each frontier's FPV shows, the objects mapped near it and the unexplored area beside it (the default).
     Prior,
     /// The frontier with the shortest guidance trajectory.
     Nearest,

@@ -4,7 +4,8 @@
 //!   near the frontier, the unobserved share and the path length. The objects give a posterior
 //!   over room kinds (a room/object co-occurrence table, tempered naive Bayes), and with it the
 //!   chance that the region beyond holds the target: a sink makes a toilet likely, a bed makes it
-//!   unlikely. It is a heuristic, and its answer says so and says what it used.
+//!   unlikely; the unexplored area beside the frontier says how much a visit can reveal. It is a
+//!   heuristic, and its answer says so and says what it used.
 //! - `nearest`: the frontier with the shortest guidance trajectory.
 //! - `random`: a uniformly random frontier (the paper's "Random" row), seeded.
 
