@@ -281,6 +281,23 @@ impl Heap {
 /// the border replaces all bounds checks without changing any result.
 const PAD: usize = 2;
 
+/// A `width` x `height` grid padded by [`PAD`] masked cells (phi 0) on every side: `cell(i)` gives
+/// the phi and flag of the unpadded grid's cell `i` (row-major). Returns phi, flags and the padded
+/// width.
+fn padded(width: usize, height: usize, cell: impl Fn(usize) -> (f64, u8)) -> (Vec<f64>, Vec<u8>, usize) {
+    let pw = width + 2 * PAD;
+    let len = pw * (height + 2 * PAD);
+    let (mut phi, mut flag) = (vec![0.0; len], vec![MASK; len]);
+    for row in 0..height {
+        let dst = (row + PAD) * pw + PAD;
+        let cells = phi[dst..dst + width].iter_mut().zip(&mut flag[dst..dst + width]);
+        for (col, (p, f)) in cells.enumerate() {
+            (*p, *f) = cell(row * width + col);
+        }
+    }
+    (phi, flag, pw)
+}
+
 /// The marcher works on the grid padded by [`PAD`] masked cells on every side.
 struct Marcher {
     phi: Vec<f64>,
@@ -296,40 +313,23 @@ struct Marcher {
 
 impl Marcher {
     fn new(phi: &Grid<f64>, mask: Option<&Grid<bool>>, order: FmmOrder) -> Self {
-        let (w, h) = (phi.width(), phi.height());
-        let (pw, ph) = (w + 2 * PAD, h + 2 * PAD);
-        let mut padded_phi = vec![0.0; pw * ph];
-        let mut flag = vec![MASK; pw * ph];
-        for row in 0..h {
-            let (src, dst) = (row * w, (row + PAD) * pw + PAD);
-            padded_phi[dst..dst + w].copy_from_slice(&phi.as_slice()[src..src + w]);
-            match mask {
-                Some(m) => {
-                    for (f, &masked) in flag[dst..dst + w].iter_mut().zip(&m.as_slice()[src..src + w]) {
-                        *f = if masked { MASK } else { FAR };
-                    }
-                }
-                None => flag[dst..dst + w].fill(FAR),
-            }
-        }
+        let (phi_cells, mask_cells) = (phi.as_slice(), mask.map(Grid::as_slice));
+        let (padded_phi, flag, pw) = padded(phi.width(), phi.height(), |i| {
+            let masked = mask_cells.is_some_and(|m| m[i]);
+            (phi_cells[i], if masked { MASK } else { FAR })
+        });
         Self::with_cells(padded_phi, flag, pw, phi.cell_size_m(), order)
     }
 
     /// The march from `sources` through `traversable` (second order), with the sources frozen
     /// at 0 (see `sources_march`); the narrow band is queued by [`Marcher::march_from_sources`].
     fn for_sources(traversable: &Grid<bool>, sources: &Grid<bool>) -> Self {
-        let (w, h) = (traversable.width(), traversable.height());
-        let (pw, ph) = (w + 2 * PAD, h + 2 * PAD);
-        let mut padded_phi = vec![0.0; pw * ph];
-        let mut flag = vec![MASK; pw * ph];
-        for row in 0..h {
-            let (src, dst) = (row * w, (row + PAD) * pw + PAD);
-            let cells = flag[dst..dst + w].iter_mut().zip(&mut padded_phi[dst..dst + w]);
-            for ((f, p), (&t, &s)) in cells.zip(traversable.as_slice()[src..src + w].iter().zip(&sources.as_slice()[src..src + w])) {
-                *p = if s { 0.0 } else { 1.0 };
-                *f = if s { FROZEN } else if t { FAR } else { MASK };
-            }
-        }
+        let (t, s) = (traversable.as_slice(), sources.as_slice());
+        let (padded_phi, flag, pw) = padded(traversable.width(), traversable.height(), |i| match (s[i], t[i]) {
+            (true, _) => (0.0, FROZEN),
+            (false, true) => (1.0, FAR),
+            (false, false) => (1.0, MASK),
+        });
         Self::with_cells(padded_phi, flag, pw, traversable.cell_size_m(), FmmOrder::Second)
     }
 
