@@ -100,3 +100,41 @@ fn no_frontiers_is_an_error_for_every_planner() {
     assert!(NearestPlanner.choose(&q).is_err());
     assert!(RandomPlanner::new(0).choose(&q).is_err());
 }
+
+/// Bad weights are a typed error naming the field, never a panic (the cap once went into
+/// `f32::clamp`, which panics on a negative or NaN bound); NaN facts are no evidence and do not
+/// take the choice.
+#[test]
+fn prior_rejects_bad_weights_and_survives_nan_facts() {
+    use gsnav_core::policy::PlannerError;
+    use gsnav_core::policy::baselines::PriorWeights;
+    let q = query("toilet", vec![facts(0, 2.0, 0.3, &[]), facts(1, 2.5, 0.3, &[])]);
+    for (weights, field) in [
+        (PriorWeights { unknown_area_cap_m2: -1.0, ..PriorWeights::default() }, "prior.unknown_area_cap_m2"),
+        (PriorWeights { room: f32::NAN, ..PriorWeights::default() }, "prior.room"),
+        (PriorWeights { near_scale_m: 0.0, ..PriorWeights::default() }, "prior.near_scale_m"),
+    ] {
+        assert_eq!(weights.first_invalid().map(|(f, _)| f), Some(field));
+        let err = PriorPlanner { weights }.choose(&q).unwrap_err();
+        assert!(matches!(&err, PlannerError::Config { field: f, .. } if *f == field), "{err}");
+        assert!(err.to_string().contains(field), "{err}");
+    }
+    assert_eq!(PriorWeights::default().first_invalid(), None);
+    // A NaN distance to a mapped sink must not count as a sink right at the frontier, a NaN
+    // area or path length must not win, and a NaN weight leaves the room posterior a
+    // distribution.
+    let mut nan_sink = facts(0, 2.0, 0.3, &[]);
+    nan_sink.categories_near = vec![("sink".into(), f32::NAN)];
+    let mut nan_path = facts(1, f32::NAN, 0.3, &[]);
+    nan_path.unknown_area_m2 = f32::NAN;
+    let plain = facts(2, 2.0, 0.3, &[]);
+    let mut p = PriorPlanner::default();
+    let a = p.choose(&query("toilet", vec![nan_sink, nan_path, plain])).unwrap();
+    assert_eq!(a.chosen_frontier, Some(0), "{a:?}");
+    let scores: Vec<f32> = a.per_frontier.iter().map(|o| o.score.unwrap()).collect();
+    assert_eq!(scores[0], scores[2], "the NaN-distance sink must count as nothing: {scores:?}");
+    assert!(scores[1].is_nan());
+    let posterior = room_posterior(&ev(&[("sink", f32::NAN), ("bed", 1.0)]));
+    assert!(posterior.iter().all(|p| p.is_finite()) && (posterior.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{posterior:?}");
+    assert_eq!(posterior, room_posterior(&ev(&[("bed", 1.0)])));
+}

@@ -80,7 +80,10 @@ pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
         if is_structure(&c) {
             continue;
         }
-        let w = weight.clamp(0.0, 1.0);
+        if !(*weight > 0.0) {
+            continue;
+        }
+        let w = weight.min(1.0);
         for (r, lp) in log_p.iter_mut().enumerate() {
             *lp += w * room_likelihood(r, &c).ln();
         }
@@ -113,6 +116,7 @@ pub struct PriorWeights {
     pub unobserved: f32,
     /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
     pub unknown_area_per_m2: f32,
+    /// The most unexplored area a frontier is credited with (m^2).
     pub unknown_area_cap_m2: f32,
     /// Per metre of path.
     pub distance_per_m: f32,
@@ -183,10 +187,11 @@ impl PriorPlanner {
                 None => out.push((c, weight)),
             }
         };
-        for (c, share) in &f.categories_seen {
+        // A NaN share or distance is no evidence (not "certainly present").
+        for (c, share) in f.categories_seen.iter().filter(|(_, s)| s.is_finite()) {
             add(c, 1.0 - (-share.max(0.0) / w.share_scale.max(1e-6)).exp());
         }
-        for (c, d) in &f.categories_near {
+        for (c, d) in f.categories_near.iter().filter(|(_, d)| d.is_finite()) {
             add(c, (-d.max(0.0) / w.near_scale_m.max(1e-6)).exp());
         }
         out.sort_by(|a, b| a.0.cmp(&b.0));
@@ -202,6 +207,9 @@ impl Planner for PriorPlanner {
     fn choose(&mut self, q: &PlanningQuery) -> Result<PlannerAnswer, PlannerError> {
         let facts = facts_for(q)?;
         let w = self.weights;
+        if let Some((field, why)) = w.first_invalid() {
+            return Err(PlannerError::Config { field, why });
+        }
         let target = objectnav_category(&q.target_category);
         let baseline = target_probability(&target, &[]);
         let mut per_frontier = Vec::new();
@@ -212,7 +220,8 @@ impl Planner for PriorPlanner {
             let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
             let posterior = room_posterior(&context);
             let p_target = target_probability(&target, &context);
-            let area = f.unknown_area_m2.clamp(0.0, w.unknown_area_cap_m2);
+            // NaN facts count as 0 (`max` / `min` return the number where one side is NaN).
+            let area = f.unknown_area_m2.max(0.0).min(w.unknown_area_cap_m2);
             let score = w.target_seen * target_seen + w.room * (p_target - baseline) + w.unobserved * f.unobserved_share + w.unknown_area_per_m2 * area - w.distance_per_m * f.path_length_m;
             let (room, room_p) = posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
@@ -228,7 +237,7 @@ impl Planner for PriorPlanner {
                 f.path_length_m,
             );
             per_frontier.push(FrontierObservation { frontier_id: f.frontier_id, description, score: Some(score) });
-            if best.is_none_or(|(_, s)| score > s) {
+            if score.is_finite() && best.is_none_or(|(_, s)| score > s) {
                 best = Some((f.frontier_id, score));
             }
         }

@@ -222,6 +222,8 @@ pub enum PlannerError {
     Unparseable { excerpt: String, attempts: u32 },
     #[error("the answer chose frontier {chosen}, which was not offered (offered: {offered:?})")]
     FrontierOutOfRange { chosen: i64, offered: Vec<usize> },
+    #[error("planner setting {field}: {why}")]
+    Config { field: &'static str, why: String },
     #[error(transparent)]
     Prompt(#[from] PromptError),
 }
