@@ -15,10 +15,11 @@
 use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
-use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, unexplored_area_m2};
+use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
+use std::borrow::Cow;
 use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
@@ -152,6 +153,12 @@ pub struct NavigatorConfig {
     /// Radius around the agent treated as passable when not an obstacle (the floor the camera
     /// cannot see: 0.88 m / tan(31.5 deg) ~ 1.4 m for Habitat's camera).
     pub blind_radius_m: f64,
+    /// Count the floor within `blind_radius_m` of every position the agent has stood on as
+    /// explored when extracting frontiers and measuring the unexplored area beside them
+    /// (non-obstacle cells only). The camera never sees that disc from where it stands; seen
+    /// all round from farther away it would otherwise be an enclosed pocket, i.e. a hole
+    /// frontier, around the agent. VLFM likewise marks its field of view as explored.
+    pub blind_floor_explored: bool,
     /// Steps without getting 5 cm closer to the goal before giving it up.
     pub stall_steps: u32,
     /// A stalled target goal ends the episode with STOP when this close (metres).
@@ -210,6 +217,7 @@ impl Default for NavigatorConfig {
             min_target_pixels: 150,
             stop_distance_m: 0.8,
             blind_radius_m: 1.6,
+            blind_floor_explored: true,
             stall_steps: 25,
             stall_stop_distance_m: 1.5,
             fpv_width: 96,
@@ -749,7 +757,8 @@ impl Navigator {
         let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(false) };
         let agent = Self::agent_xz(obs);
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(false) };
-        let explored = emap.explored();
+        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &self.history_xz_m, self.config.blind_radius_m)) } else { Cow::Borrowed(&emap) };
+        let explored = seen_map.explored();
         let mut frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
         if frontiers.pieces.is_empty() {
             // Nothing within L3MVN's distance range: look for frontiers at any distance before
@@ -852,7 +861,7 @@ impl Navigator {
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
-                let unknown_area_m2 = unexplored_area_m2(&emap, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+                let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
                 let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2 };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
@@ -910,7 +919,7 @@ impl Navigator {
             let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
             seen.sort_by(|a, b| a.0.cmp(&b.0));
             let categories_near = objects.near(rep_xz, self.config.context_radius_m);
-            let unknown_area_m2 = unexplored_area_m2(&emap, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+            let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
             let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2 };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::exploration::{ExplorationConfig, ExplorationError, ExplorationMap, MapExtent, ObstacleRule, build_exploration_map, unexplored_area_m2};
+use gsnav_core::exploration::{ExplorationConfig, ExplorationError, ExplorationMap, MapExtent, ObstacleRule, build_exploration_map, unexplored_area_m2, with_floor_seen_around};
 use gsnav_core::fmm::{PlannerFieldConfig, planner_distance_cells};
 use gsnav_core::frontiers::{ClusterConfig, FrontierConfig, FrontierError, cluster_frontiers, extract_frontiers};
 use gsnav_core::local_planner::{Action, LocalPlanner, LocalPlannerConfig, PlannerError};
@@ -322,6 +322,47 @@ fn unexplored_area_beside_a_frontier_counts_the_pocket() {
     assert_eq!(unexplored_area_m2(&map, (15, 15), 6, 3.0), 0.0);
     assert_eq!(unexplored_area_m2(&map, (29, 40), 6, 0.0), 0.0);
     assert_eq!(unexplored_area_m2(&map, (29, 40), 6, f64::NAN), 0.0);
+}
+
+/// The floor the camera cannot see where the agent stands: in a closed 5.5 m room whose floor
+/// was seen all round except a 1.4 m disc around the agent (a camera 0.88 m up sees the floor
+/// from ~1.4 m on), the disc is an enclosed pocket of ~6 m^2, so hole frontiers put a frontier
+/// around the agent. Counting the floor within 1.6 m of the agent's positions as seen removes
+/// it, keeps obstacles inside the disc obstacles, and leaves pockets away from every position.
+#[test]
+fn the_blind_disc_around_the_agent_is_no_frontier_once_counted_as_seen() {
+    let (w, h) = (120, 120);
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, 5..115, 5..115, true);
+    for (rows, cols) in [(4..5, 4..116), (115..116, 4..116), (4..116, 4..5), (4..116, 115..116)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    let agent = (60, 60);
+    for r in 0..h {
+        for c in 0..w {
+            if (r as f64 - 60.0).hypot(c as f64 - 60.0) <= 28.0 {
+                free[(r, c)] = false;
+            }
+        }
+    }
+    set_rect(&mut obstacles, 50..52, 70..72, true); // a box leg inside the disc
+    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
+    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles: obstacles.clone(), traversable: free };
+    let config = FrontierConfig::default();
+    let before = extract_frontiers(&map.obstacles, &map.explored(), &map.traversable, agent, &config).unwrap();
+    assert_eq!(before.pieces.len(), 1, "{:?}", before.pieces.iter().map(|p| p.cells.len()).collect::<Vec<_>>());
+    assert!(before.pieces[0].distance_m > 1.0 && before.pieces[0].distance_m < 1.6, "{}", before.pieces[0].distance_m);
+    let agent_xz = map.obstacles.cell_centre_m(agent.0, agent.1);
+    let seen = with_floor_seen_around(&map, &[agent_xz, agent_xz], 1.6);
+    let after = extract_frontiers(&seen.obstacles, &seen.explored(), &seen.traversable, agent, &config).unwrap();
+    assert!(after.pieces.is_empty(), "{:?}", after.pieces);
+    assert!(!seen.traversable[(50, 70)] && seen.obstacles[(50, 70)]);
+    assert!(seen.traversable[agent] && !map.traversable[agent]);
+    // A position 3.4 m away (68 cells > 32 + 28) does not reach the pocket: it and its frontier stay.
+    let far = with_floor_seen_around(&map, &[map.obstacles.cell_centre_m(12, 108)], 1.6);
+    assert_eq!(extract_frontiers(&far.obstacles, &far.explored(), &far.traversable, agent, &config).unwrap().pieces.len(), 1);
+    assert_eq!(with_floor_seen_around(&map, &[agent_xz], f64::NAN), map);
 }
 
 #[test]
