@@ -153,11 +153,13 @@ pub struct NavigatorConfig {
     /// Radius around the agent treated as passable when not an obstacle (the floor the camera
     /// cannot see: 0.88 m / tan(31.5 deg) ~ 1.4 m for Habitat's camera).
     pub blind_radius_m: f64,
-    /// Count the floor within `blind_radius_m` of every position the agent has stood on as
+    /// Count the floor within `blind_radius_m` of the agent's start and current positions as
     /// explored when extracting frontiers and measuring the unexplored area beside them
     /// (non-obstacle cells only). The camera never sees that disc from where it stands; seen
     /// all round from farther away it would otherwise be an enclosed pocket, i.e. a hole
-    /// frontier, around the agent. VLFM likewise marks its field of view as explored.
+    /// frontier, around the agent (or behind it, at the start). Along the path the camera saw
+    /// the floor ahead before the agent stood on it, so other positions are left alone: their
+    /// discs may hold corners never seen (e.g. a bathroom corner beside its door).
     pub blind_floor_explored: bool,
     /// Steps without getting 5 cm closer to the goal before giving it up.
     pub stall_steps: u32,
@@ -757,7 +759,10 @@ impl Navigator {
         let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(false) };
         let agent = Self::agent_xz(obs);
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(false) };
-        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &self.history_xz_m, self.config.blind_radius_m)) } else { Cow::Borrowed(&emap) };
+        // The agent's start and current positions: there the disc was never seen from outside it (on
+        // the way along the path, the camera saw the floor ahead before the agent stood on it).
+        let stood: Vec<[f64; 2]> = self.history_xz_m.first().into_iter().chain(self.history_xz_m.last()).copied().collect();
+        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &stood, self.config.blind_radius_m)) } else { Cow::Borrowed(&emap) };
         let explored = seen_map.explored();
         let mut frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
         if frontiers.pieces.is_empty() {
