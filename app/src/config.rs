@@ -199,5 +199,9 @@ mod tests {
         assert!(err("[navigator]\nmap_size_m = nan").contains("map_size_m"));
         assert!(err("[navigator.local]\nturn_angle_deg = 15.0").contains("turn_angle_deg"));
         assert!(err("[navigator.viewpoint]\niterations = \"many\"").contains("iterations"));
+        // The prior's section and the context radius (at most the map's side).
+        assert!(err("[navigator.prior]\nunknown_area_cap_m2 = -1.0").contains("prior.unknown_area_cap_m2"), "{}", err("[navigator.prior]\nunknown_area_cap_m2 = -1.0"));
+        assert!(err("[navigator]\ncontext_radius_m = 100.0").contains("context_radius_m"), "{}", err("[navigator]\ncontext_radius_m = 100.0"));
+        assert!(ConfigFile::parse("[navigator]\ncontext_radius_m = 5.0\nblind_floor_explored = false\n").is_ok());
     }
 }

@@ -269,8 +269,8 @@ impl NavigatorConfig {
         if !(self.fpv_hfov_deg.is_finite() && self.fpv_hfov_deg > 1.0 && self.fpv_hfov_deg < 179.0) {
             return bad("fpv_hfov_deg", format!("{} must be in (1, 179)", self.fpv_hfov_deg));
         }
-        if !(self.context_radius_m.is_finite() && self.context_radius_m >= 0.0) {
-            return bad("context_radius_m", format!("{} must be finite and >= 0", self.context_radius_m));
+        if !(self.context_radius_m.is_finite() && self.context_radius_m >= 0.0 && f64::from(self.context_radius_m) <= self.map_size_m) {
+            return bad("context_radius_m", format!("{} must be finite, >= 0 and at most map_size_m ({})", self.context_radius_m, self.map_size_m));
         }
         if let Some((field, why)) = self.prior.first_invalid() {
             return bad(field, why);

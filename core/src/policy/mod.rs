@@ -109,9 +109,11 @@ pub struct FrontierFacts {
     /// each with the horizontal distance in metres from the frontier to its nearest splat.
     #[serde(default)]
     pub categories_near: Vec<(String, f32)>,
-    /// Unexplored floor area (m^2) next to the frontier on the exploration map: unknown cells
-    /// 4-connected to the frontier through unknown cells, within the navigator's
-    /// `context_radius_m` of it (how much a visit can reveal).
+    /// Unexplored floor area (m^2) next to the frontier on the exploration map: the unknown
+    /// cells within the frontier refinement radius (+1 cell) of its representative point and
+    /// every unknown cell 4-connected to them through unknown cells inside the disc of the
+    /// navigator's `context_radius_m` around it (how much a visit can reveal; see
+    /// `exploration::unexplored_area_m2`).
     #[serde(default)]
     pub unknown_area_m2: f32,
 }
