@@ -226,29 +226,43 @@ pub fn unexplored_area_m2(map: &ExplorationMap, cell: (usize, usize), seed_radiu
     count as f64 * cell_m * cell_m
 }
 
+/// Sets every cell of `grid` within `radius_m` (Euclidean, on the cell lattice) of `centre` that
+/// is not an obstacle in `obstacles` (same shape) to true; cells off the grid are skipped. A
+/// radius under one cell opens the centre alone; a negative or NaN one opens nothing.
+pub fn open_disc(grid: &mut Grid<bool>, obstacles: &Grid<bool>, centre: (usize, usize), radius_m: f64) {
+    if !(radius_m >= 0.0) {
+        return;
+    }
+    let r = (radius_m / obstacles.cell_size_m()).floor().min(MAX_AREA_RADIUS_CELLS) as isize;
+    for dr in -r..=r {
+        for dc in -r..=r {
+            let (row, col) = (centre.0 as isize + dr, centre.1 as isize + dc);
+            if dr * dr + dc * dc <= r * r
+                && row >= 0
+                && col >= 0
+                && let Some(free) = obstacles.get(row as usize, col as usize).map(|&o| !o)
+                && let Some(v) = grid.get_mut(row as usize, col as usize)
+            {
+                *v |= free;
+            }
+        }
+    }
+}
+
 /// `map` with every non-obstacle cell within `radius_m` of one of `centres_xz_m` (world x, z)
 /// counted as traversable: the floor the agent stood on or beside, which its camera cannot see
 /// from there (see `NavigatorConfig::blind_floor_explored`). Centres outside the grid are skipped.
 #[must_use]
 pub fn with_floor_seen_around(map: &ExplorationMap, centres_xz_m: &[[f64; 2]], radius_m: f64) -> ExplorationMap {
     let mut out = map.clone();
-    let r = if radius_m.is_finite() && radius_m > 0.0 { (radius_m / map.obstacles.cell_size_m()).floor().min(MAX_AREA_RADIUS_CELLS) as isize } else { return out };
+    if !(radius_m.is_finite() && radius_m > 0.0) {
+        return out;
+    }
     let mut centres: Vec<(usize, usize)> = centres_xz_m.iter().filter_map(|xz| map.obstacles.cell_at_m(*xz)).collect();
     centres.sort_unstable();
     centres.dedup();
-    for (row, col) in centres {
-        for dr in -r..=r {
-            for dc in -r..=r {
-                let (rr, cc) = (row as isize + dr, col as isize + dc);
-                if dr * dr + dc * dc <= r * r
-                    && rr >= 0
-                    && cc >= 0
-                    && let Some(t) = out.traversable.get_mut(rr as usize, cc as usize)
-                {
-                    *t |= !map.obstacles[(rr as usize, cc as usize)];
-                }
-            }
-        }
+    for centre in centres {
+        open_disc(&mut out.traversable, &map.obstacles, centre, radius_m);
     }
     out
 }

@@ -15,7 +15,7 @@
 use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
-use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, unexplored_area_m2, with_floor_seen_around};
+use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
@@ -809,25 +809,10 @@ impl Navigator {
         // or stands beside: non-obstacle cells within `blind_radius_m` of the agent (the floor
         // closer than camera_height / tan(vFoV / 2) is out of view) and along its history.
         let mut passable = emap.traversable.clone();
-        let mut open_disc = |centre: (usize, usize), radius_m: f64| {
-            let r = (radius_m / cell_m) as isize;
-            for dr in -r..=r {
-                for dc in -r..=r {
-                    let (rr, cc) = (centre.0 as isize + dr, centre.1 as isize + dc);
-                    if dr * dr + dc * dc <= r * r
-                        && rr >= 0
-                        && cc >= 0
-                        && let Some(v) = passable.get_mut(rr as usize, cc as usize)
-                    {
-                        *v |= !emap.obstacles[(rr as usize, cc as usize)];
-                    }
-                }
-            }
-        };
-        open_disc(agent_cell, self.config.blind_radius_m);
+        open_disc(&mut passable, &emap.obstacles, agent_cell, self.config.blind_radius_m);
         for xz in &self.history_xz_m {
             if let Some(c) = emap.obstacles.cell_at_m(*xz) {
-                open_disc(c, 0.3);
+                open_disc(&mut passable, &emap.obstacles, c, 0.3);
             }
         }
         // The agent's own footprint is free whatever the map says (see

@@ -25,6 +25,19 @@ fn set_rect(g: &mut Grid<bool>, rows: std::ops::Range<usize>, cols: std::ops::Ra
     }
 }
 
+/// A `w` x `h` grid with a square room: free floor rows and columns `lo..hi`, one-cell walls
+/// around it (rows / columns `lo - 1` and `hi`). Returns (obstacles, free).
+fn walled_room(w: usize, h: usize, lo: usize, hi: usize) -> (Grid<bool>, Grid<bool>) {
+    let mut obstacles = grid(w, h, false);
+    let mut free = grid(w, h, false);
+    set_rect(&mut free, lo..hi, lo..hi, true);
+    let (a, b) = (lo - 1, hi + 1);
+    for (rows, cols) in [(a..lo, a..b), (hi..b, a..b), (a..b, a..lo), (a..b, hi..b)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    (obstacles, free)
+}
+
 // ---------------------------------------------------------------- exploration map
 
 /// An isotropic Gaussian of radius `s_m` and opacity `o` at world `p`.
@@ -223,12 +236,7 @@ fn frontiers_lie_at_the_openings_and_are_refined_into_free_space() {
 fn a_room_with_one_opening_gives_one_cluster() {
     // Room A alone, with its top opening: every frontier point in one cluster at the opening.
     let (w, h) = (50, 50);
-    let mut obstacles = grid(w, h, false);
-    let mut free = grid(w, h, false);
-    set_rect(&mut free, 10..40, 10..40, true);
-    for (rows, cols) in [(9..10, 9..41), (40..41, 9..41), (9..41, 9..10), (9..41, 40..41)] {
-        set_rect(&mut obstacles, rows, cols, true);
-    }
+    let (mut obstacles, free) = walled_room(w, h, 10, 40);
     set_rect(&mut obstacles, 9..10, 15..35, false);
     let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
     let f = extract_frontiers(&obstacles, &explored, &free, (30, 25), &FrontierConfig::default()).unwrap();
@@ -248,12 +256,7 @@ fn a_post_in_the_opening_splits_the_frontier_but_not_the_cluster() {
     // 27..=33 (7 cells). Both lie in the room's one watershed region: one cluster of 15 points,
     // centroid column (156 + 210) / 15 = 24.4, representative (10, 23) (1.4 cells away).
     let (w, h) = (50, 50);
-    let mut obstacles = grid(w, h, false);
-    let mut free = grid(w, h, false);
-    set_rect(&mut free, 10..40, 10..40, true);
-    for (rows, cols) in [(9..10, 9..41), (40..41, 9..41), (9..41, 9..10), (9..41, 40..41)] {
-        set_rect(&mut obstacles, rows, cols, true);
-    }
+    let (mut obstacles, free) = walled_room(w, h, 10, 40);
     set_rect(&mut obstacles, 9..10, 15..35, false);
     obstacles[(9, 25)] = true;
     let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
@@ -275,12 +278,7 @@ fn a_post_in_the_opening_splits_the_frontier_but_not_the_cluster() {
 #[test]
 fn an_unseen_corner_of_a_closed_room_is_a_frontier_when_holes_count() {
     let (w, h) = (60, 60);
-    let mut obstacles = grid(w, h, false);
-    let mut free = grid(w, h, false);
-    set_rect(&mut free, 5..55, 5..55, true);
-    for (rows, cols) in [(4..5, 4..56), (55..56, 4..56), (4..56, 4..5), (4..56, 55..56)] {
-        set_rect(&mut obstacles, rows, cols, true);
-    }
+    let (obstacles, mut free) = walled_room(w, h, 5, 55);
     // The pocket: rows 30..55, columns 25..55, 25 x 30 = 750 cells = 1.875 m^2 at 5 cm.
     set_rect(&mut free, 30..55, 25..55, false);
     let explored = Grid::from_vec(w, h, CELL, obstacles.as_slice().iter().zip(free.as_slice()).map(|(&o, &f)| o || f).collect()).unwrap();
@@ -308,12 +306,7 @@ fn an_unseen_corner_of_a_closed_room_is_a_frontier_when_holes_count() {
 #[test]
 fn unexplored_area_beside_a_frontier_counts_the_pocket() {
     let (w, h) = (60, 60);
-    let mut obstacles = grid(w, h, false);
-    let mut free = grid(w, h, false);
-    set_rect(&mut free, 5..55, 5..55, true);
-    for (rows, cols) in [(4..5, 4..56), (55..56, 4..56), (4..56, 4..5), (4..56, 55..56)] {
-        set_rect(&mut obstacles, rows, cols, true);
-    }
+    let (obstacles, mut free) = walled_room(w, h, 5, 55);
     set_rect(&mut free, 30..55, 25..55, false);
     let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
     let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
@@ -332,12 +325,7 @@ fn unexplored_area_beside_a_frontier_counts_the_pocket() {
 #[test]
 fn the_blind_disc_around_the_agent_is_no_frontier_once_counted_as_seen() {
     let (w, h) = (120, 120);
-    let mut obstacles = grid(w, h, false);
-    let mut free = grid(w, h, false);
-    set_rect(&mut free, 5..115, 5..115, true);
-    for (rows, cols) in [(4..5, 4..116), (115..116, 4..116), (4..116, 4..5), (4..116, 115..116)] {
-        set_rect(&mut obstacles, rows, cols, true);
-    }
+    let (mut obstacles, mut free) = walled_room(w, h, 5, 115);
     let agent = (60, 60);
     for r in 0..h {
         for c in 0..w {
