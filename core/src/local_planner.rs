@@ -9,6 +9,8 @@
 //!    consecutive collision without any motion, up to `collision_max_width_cells`);
 //! 2. traversable = not (obstacles or blocked cells dilated by a disk of
 //!    `obstacle_dilation_cells`), with the agent's 3 x 3 cells forced traversable (SemExp);
+//!    when that cuts the agent off from a goal in open space, thinner dilations down to none
+//!    (`relax_dilation_when_enclosed`, gsnav's);
 //!    goal = goal dilated by a disk of `goal_dilation_cells`; distance = second-order FMM in
 //!    cells from the goal through traversable cells, unreached cells = max + 1 (as
 //!    [`crate::fmm::planner_distance_cells`]); by default the march stops once it reaches the
@@ -90,6 +92,14 @@ pub struct LocalPlannerConfig {
     /// disk when the agent cannot reach the configured one (cells; 18 = 0.9 m: the stop point
     /// stays inside the 1 m around the object where Habitat's view points lie). gsnav's value.
     pub target_widen_cells: usize,
+    /// When the dilated obstacles cut the agent off from a goal in open space (the march from
+    /// the goal gets at least `step_ring_cells` beyond its disk; an enclosed goal keeps SemExp's
+    /// rule), plan with thinner dilations, down to none, the first that connects them winning
+    /// (gsnav's choice). SemExp forces only
+    /// the agent's 3 x 3 cells open: an agent behind a gap the splat blur and the dilation close
+    /// (about 40 cm on the map, which the undilated guidance trajectory passes) turned in place
+    /// for the rest of the episode.
+    pub relax_dilation_when_enclosed: bool,
 }
 
 impl Default for LocalPlannerConfig {
@@ -107,6 +117,7 @@ impl Default for LocalPlannerConfig {
             fmm_margin_cells: Some(40),
             march_until_agent: true,
             target_widen_cells: 18,
+            relax_dilation_when_enclosed: true,
         }
     }
 }
@@ -325,33 +336,61 @@ impl LocalPlanner {
         let cfg = self.config;
         let all_obstacles = obstacles.with_cells(obstacles.as_slice().iter().zip(blocked.as_slice()).map(|(&o, &b)| o || b).collect());
         let (w, h) = (obstacles.width(), obstacles.height());
-        let mut traversable = dilate_disk(&all_obstacles, cfg.obstacle_dilation_cells).map(|&o| !o);
-        for r in agent.0.saturating_sub(1)..=(agent.0 + 1).min(h - 1) {
-            for c in agent.1.saturating_sub(1)..=(agent.1 + 1).min(w - 1) {
-                if !blocked[(r, c)] {
-                    traversable[(r, c)] = true;
+        let traversable_with = |dilation: usize| {
+            let mut t = dilate_disk(&all_obstacles, dilation).map(|&o| !o);
+            for r in agent.0.saturating_sub(1)..=(agent.0 + 1).min(h - 1) {
+                for c in agent.1.saturating_sub(1)..=(agent.1 + 1).min(w - 1) {
+                    if !blocked[(r, c)] {
+                        t[(r, c)] = true;
+                    }
+                }
+            }
+            t
+        };
+        // The field from the goal grown by the configured disk; when the agent cannot reach it
+        // (a goal whose surroundings are all obstacles, e.g. a TV screen behind its stand) and
+        // `widen_to_cells` allows, from ever wider disks, each approached to its edge. Without
+        // widening (frontier goals), SemExp's rule as it is: the agent cell reads as unreached
+        // (largest distance + 1), which is a stop when nothing else was reached.
+        let widened_field = |this: &Self, traversable: &Grid<bool>| -> Result<(Grid<f64>, f64, f64, usize), PlannerError> {
+            let (mut dilation, mut stop_cells) = (cfg.goal_dilation_cells, cfg.stop_distance_cells);
+            loop {
+                let goal_cells = dilate_disk(goal, dilation);
+                let (field, max_reached) = this.field_from(&all_obstacles, traversable, &goal_cells, agent)?;
+                if field[agent].is_finite() || widen_to_cells == 0 || dilation >= widen_to_cells {
+                    return Ok((field, max_reached, stop_cells, dilation));
+                }
+                dilation = (dilation + WIDEN_STEP_CELLS).min(widen_to_cells);
+                stop_cells = 1.0;
+            }
+        };
+        let mut planned = widened_field(self, &traversable_with(cfg.obstacle_dilation_cells));
+        // A gap the agent can pass but the dilated map closes (splat blur plus the dilation,
+        // e.g. a door half blocked by a plant) cuts the agent off from a goal the undilated
+        // guidance trajectory reaches: with `relax_dilation_when_enclosed`, thinner dilations
+        // down to none, the first that connects the agent to the goal winning.
+        // Only where the goal lies in open space (the march got at least a step ring beyond the
+        // goal disk): a goal enclosed by obstacles keeps SemExp's rule above.
+        if cfg.relax_dilation_when_enclosed && planned.as_ref().is_ok_and(|p| !p.0[agent].is_finite() && p.1 >= cfg.step_ring_cells) {
+            for thinner in (0..cfg.obstacle_dilation_cells).rev() {
+                let relaxed = widened_field(self, &traversable_with(thinner));
+                if relaxed.as_ref().is_ok_and(|p| p.0[agent].is_finite()) {
+                    planned = relaxed;
+                    break;
                 }
             }
         }
-        // The field from the goal grown by the configured disk; when the agent cannot reach it
-        // (a goal whose surroundings are all obstacles, e.g. a TV screen behind its stand) and
-        // `widen_to_cells` allows, from ever wider disks, each approached to its edge.
-        let (mut dilation, mut stop_cells) = (cfg.goal_dilation_cells, cfg.stop_distance_cells);
-        let (mut field, max_reached) = loop {
-            let goal_cells = dilate_disk(goal, dilation);
-            let (field, max_reached) = self.field_from(&all_obstacles, &traversable, &goal_cells, agent)?;
-            // Without widening (frontier goals), SemExp's rule as it is: the agent cell reads as
-            // unreached (largest distance + 1), which is a stop when nothing else was reached.
-            if field[agent].is_finite() || widen_to_cells == 0 {
-                break (field, max_reached);
-            }
-            if dilation >= widen_to_cells {
+        let (mut field, max_reached, stop_cells, goal_dilation_cells) = match planned {
+            Ok(p) => p,
+            Err(e) => {
                 self.blocked = Some(blocked);
-                return Err(PlannerError::Unreachable { goal_dilation_cells: dilation });
+                return Err(e);
             }
-            dilation = (dilation + WIDEN_STEP_CELLS).min(widen_to_cells);
-            stop_cells = 1.0;
         };
+        if !field[agent].is_finite() && widen_to_cells > 0 {
+            self.blocked = Some(blocked);
+            return Err(PlannerError::Unreachable { goal_dilation_cells });
+        }
         for d in field.as_mut_slice() {
             if !d.is_finite() {
                 *d = max_reached + 1.0;

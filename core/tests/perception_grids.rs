@@ -516,6 +516,72 @@ fn planner_field_matches_the_fmm_module() {
     assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
 }
 
+/// A gap the dilated map closes (5 cells, 25 cm, where a 3-cell dilation leaves none) cuts the
+/// agent off from the goal. SemExp's planner then reads the agent as unreached and turns in
+/// place for ever; with `relax_dilation_when_enclosed` the field comes from the thinnest
+/// dilation that opens the gap (2 cells here: equal to the FMM module's field with that
+/// dilation), and a point agent driven by the planner's actions walks through and stops at the
+/// goal.
+#[test]
+fn planner_relaxes_the_dilation_when_a_gap_cuts_the_agent_off() {
+    let mut obstacles = grid(60, 60, false);
+    set_rect(&mut obstacles, 0..28, 30..32, true);
+    set_rect(&mut obstacles, 33..60, 30..32, true);
+    let goal = goal_at(30, 55);
+    let whole = LocalPlannerConfig { march_until_agent: false, ..LocalPlannerConfig::default() };
+    let relaxed = LocalPlanner::new(whole).unwrap().plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap();
+    let mut thinner = PlannerFieldConfig::default();
+    for (dilation, connects) in [(3, false), (2, true)] {
+        thinner.obstacle_dilation_cells = dilation;
+        let field = planner_distance_cells(&obstacles, &goal, thinner).unwrap();
+        let max = field.as_slice().iter().copied().fold(0.0, f64::max);
+        assert_eq!(field[(30, 10)] < max, connects, "dilation {dilation}");
+    }
+    assert_eq!(relaxed.distance_cells, planner_distance_cells(&obstacles, &goal, thinner).unwrap());
+    assert_eq!(relaxed.action, Action::Forward);
+    let strict = LocalPlannerConfig { relax_dilation_when_enclosed: false, ..whole };
+    let stuck = LocalPlanner::new(strict).unwrap().plan(&obstacles, &goal, centre(30, 10), 0.0).unwrap();
+    assert_eq!(stuck.action, Action::TurnLeft, "the unrelaxed planner sees no way");
+    assert_eq!(stuck.short_term_goal, (30, 10));
+
+    // Closed loop: forward moves 0.25 m unless the segment crosses an obstacle (a collision),
+    // turns are 30 deg. The relaxed planner reaches the goal; the strict one never leaves.
+    let walk = |config: LocalPlannerConfig| {
+        let mut planner = LocalPlanner::new(config).unwrap();
+        let (mut at, mut heading) = (centre(30, 10), 0.0f64);
+        for _ in 0..80 {
+            match planner.plan(&obstacles, &goal, at, heading).unwrap().action {
+                Action::Stop => return Some(at),
+                Action::TurnLeft => heading -= 30f64.to_radians(),
+                Action::TurnRight => heading += 30f64.to_radians(),
+                Action::Forward => {
+                    let to = [at[0] + 0.25 * heading.cos(), at[1] + 0.25 * heading.sin()];
+                    let free = (0..=25).all(|i| {
+                        let t = f64::from(i) / 25.0;
+                        obstacles.cell_at_m([at[0] + t * (to[0] - at[0]), at[1] + t * (to[1] - at[1])]).is_some_and(|c| !obstacles[c])
+                    });
+                    if free {
+                        at = to;
+                    }
+                }
+                a => panic!("unexpected {a:?}"),
+            }
+        }
+        None
+    };
+    let stopped = walk(LocalPlannerConfig::default()).expect("the relaxed planner reaches the goal");
+    let goal_m = centre(30, 55);
+    assert!((stopped[0] - goal_m[0]).hypot(stopped[1] - goal_m[1]) < 0.8, "{stopped:?}");
+    assert!(walk(LocalPlannerConfig { relax_dilation_when_enclosed: false, ..LocalPlannerConfig::default() }).is_none());
+
+    // A wall with no gap: nothing to relax; an object target (widening) is unreachable.
+    let mut closed = obstacles.clone();
+    set_rect(&mut closed, 28..33, 30..32, true);
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    assert_eq!(p.plan(&closed, &goal, centre(30, 10), 0.0).unwrap().action, Action::TurnLeft);
+    assert!(matches!(p.plan_toward(&closed, &goal, centre(30, 10), 0.0, 18), Err(PlannerError::Unreachable { goal_dilation_cells: 18 })));
+}
+
 /// The marching box (obstacles, goal and agent grown by `fmm_margin_cells`) changes nothing
 /// inside a closed room: the field there and the action equal the whole-map march, and outside
 /// the box the field reads as unreachable (larger than anything reached).
