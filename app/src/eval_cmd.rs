@@ -17,6 +17,10 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
+use gsnav_core::navigator::{NavEvent, Navigator};
+use gsnav_core::policy::FrontierFacts;
+use gsnav_core::policy::baselines::{PriorPlanner, PriorTerms, PriorWeights};
+
 #[derive(Debug, clap::Args)]
 pub struct EvalArgs {
     /// ObjectNav dataset (.json or .json.gz) of gsnav houses (`gsnav sim episodes`).
@@ -45,6 +49,96 @@ pub struct EvalArgs {
     /// Per-episode JSON lines (appended as episodes finish).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also write every planning decision as a JSON line: the frontiers offered with their facts
+    /// and the prior planner's terms, the choice, and the simulator's ground truth (each
+    /// frontier's geodesic distance to the nearest goal view point, and the oracle frontier
+    /// whose path plus that distance is shortest). For studying and fitting planners
+    /// (`scripts/fit_prior.py`).
+    #[arg(long)]
+    pub decisions: Option<PathBuf>,
+}
+
+/// One frontier of a [`DecisionRow`].
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DecisionFrontier {
+    pub frontier_id: usize,
+    /// The representative frontier point on the floor (world x, z).
+    pub xz_m: [f64; 2],
+    pub facts: FrontierFacts,
+    /// The prior planner's score terms under the run's `[navigator.prior]` weights.
+    pub prior_terms: PriorTerms,
+    pub prior_score: f32,
+    /// Geodesic distance from the frontier point to the nearest goal view point (simulator
+    /// ground truth; `None` where the point is off the navigable floor).
+    pub frontier_to_goal_m: Option<f32>,
+    /// `path_length_m + frontier_to_goal_m`.
+    pub oracle_cost_m: Option<f32>,
+}
+
+/// One line of `gsnav eval --decisions`: a planning decision.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct DecisionRow {
+    pub episode_id: String,
+    pub scene_id: String,
+    pub category: String,
+    pub planner: String,
+    pub step: u32,
+    /// The agent's floor position (world x, z) and its geodesic distance to the nearest goal
+    /// view point.
+    pub agent_xz_m: [f64; 2],
+    pub agent_to_goal_m: Option<f32>,
+    pub chosen_frontier: Option<usize>,
+    /// The frontier of smallest `oracle_cost_m`.
+    pub oracle_frontier: Option<usize>,
+    pub frontiers: Vec<DecisionFrontier>,
+}
+
+/// The planning decisions of a finished episode with the simulator's ground truth.
+fn decision_rows(rec: &Episode, planner: &str, nav: &Navigator, weights: PriorWeights, env: &Env, goals: &SceneGoals) -> Vec<DecisionRow> {
+    let prior = PriorPlanner { weights };
+    let to_goal = |xz: [f64; 2]| goals.distance_to_goal(&env.grid, &rec.object_category, [xz[0] as f32, xz[1] as f32]);
+    let mut rows = Vec::new();
+    for e in &nav.events {
+        let NavEvent::Planned { step, frontiers: offered, answer } = e else { continue };
+        let Some(views) = nav.events.iter().find_map(|v| match v {
+            NavEvent::FrontierViews { step: s, views } if s == step => Some(views),
+            _ => None,
+        }) else {
+            continue;
+        };
+        let frontiers: Vec<DecisionFrontier> = views
+            .iter()
+            .filter(|v| offered.iter().any(|(id, _)| *id == v.frontier_id))
+            .map(|v| {
+                let prior_terms = prior.terms(&rec.object_category, &v.facts);
+                let frontier_to_goal_m = to_goal(v.xz_m);
+                DecisionFrontier {
+                    frontier_id: v.frontier_id,
+                    xz_m: v.xz_m,
+                    prior_score: prior_terms.score(&weights),
+                    prior_terms,
+                    frontier_to_goal_m,
+                    oracle_cost_m: frontier_to_goal_m.map(|d| d + v.facts.path_length_m),
+                    facts: v.facts.clone(),
+                }
+            })
+            .collect();
+        let oracle_frontier = frontiers.iter().filter_map(|f| f.oracle_cost_m.map(|c| (f.frontier_id, c))).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(id, _)| id);
+        let agent_xz_m = nav.history_xz_m.get((*step as usize).saturating_sub(1)).copied().unwrap_or([f64::NAN; 2]);
+        rows.push(DecisionRow {
+            episode_id: rec.episode_id.clone(),
+            scene_id: rec.scene_id.clone(),
+            category: rec.object_category.clone(),
+            planner: planner.to_owned(),
+            step: *step,
+            agent_xz_m,
+            agent_to_goal_m: to_goal(agent_xz_m),
+            chosen_frontier: answer.chosen_frontier,
+            oracle_frontier,
+            frontiers,
+        });
+    }
+    rows
 }
 
 /// One line of `results.jsonl`.
@@ -159,6 +253,10 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     eprintln!("{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, {w}x{h}, {} at once -> {}", records.len(), args.shard, args.nav.detector_errors, args.jobs, args.out.display());
     let out = std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let out = Mutex::new(std::io::BufWriter::new(out));
+    let decisions = match &args.decisions {
+        Some(p) => Some(Mutex::new(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?))),
+        None => None,
+    };
     let rows = Mutex::new(Vec::new());
     let bar = ProgressBar::new(records.len() as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} episodes, {elapsed} (eta {eta}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
@@ -175,6 +273,15 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories)?;
                 let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
                 let counts = count_events(&r.navigator);
+                if let Some(file) = &decisions {
+                    let lines: Vec<String> = decision_rows(&ep, &planner_label, &r.navigator, config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect();
+                    if let Ok(mut f) = file.lock() {
+                        for line in lines {
+                            writeln!(f, "{line}").with_context(|| "cannot write a decision line")?;
+                        }
+                        f.flush()?;
+                    }
+                }
                 Ok((r.result, counts))
             };
             let (result, counts, error) = match run() {
@@ -271,4 +378,60 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
         println!("{}", table(rs));
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use clap::Parser;
+    use gsnav_sim::episodes::{EpisodeConfig, sample_episodes};
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        nav: NavArgs,
+    }
+
+    /// `--decisions` on a real episode (house 1, chair, the prior planner): the oracle is the
+    /// frontier of least path + geodesic, the logged prior scores are the planner's own, and
+    /// the ground truth is in the simulator's frame: at the first decision (the agent has only
+    /// turned) the agent's geodesic distance is the episode's, and no frontier's path plus
+    /// geodesic undercuts the agent's own geodesic (the triangle inequality) by more than the
+    /// map's slack. A frame or axis mix-up between navigator and simulator breaks both.
+    #[test]
+    fn decisions_carry_the_simulators_ground_truth() {
+        let cli = Cli::parse_from(["test"]);
+        let (config, agent) = cli.nav.navigator_config().unwrap();
+        let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
+        let mut env = Env::new(scene.clone(), agent, SensorConfig::default()).unwrap();
+        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories).unwrap();
+        let run = run_episode(&mut env, &goals, &episode, nav, 60, |_, _| {}).unwrap();
+        let rows = decision_rows(&episode, "prior", &run.navigator, config.prior, &env, &goals);
+        let planned: Vec<&PlannerAnswerRef> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        assert!(!rows.is_empty() && rows.len() == planned.len(), "{} rows, {} decisions", rows.len(), planned.len());
+        let first = &rows[0];
+        assert!((first.agent_to_goal_m.unwrap() - episode.geodesic_distance).abs() < 0.05, "{:?} vs {}", first.agent_to_goal_m, episode.geodesic_distance);
+        for (row, answer) in rows.iter().zip(&planned) {
+            assert!(!row.frontiers.is_empty());
+            assert_eq!(row.chosen_frontier, answer.chosen_frontier);
+            let costs: Vec<(usize, f32)> = row.frontiers.iter().filter_map(|f| f.oracle_cost_m.map(|c| (f.frontier_id, c))).collect();
+            let best = costs.iter().min_by(|a, b| a.1.total_cmp(&b.1)).map(|c| c.0);
+            assert_eq!(row.oracle_frontier, best);
+            let agent_to_goal = row.agent_to_goal_m.unwrap();
+            for f in &row.frontiers {
+                let logged = answer.per_frontier.iter().find(|o| o.frontier_id == f.frontier_id).and_then(|o| o.score);
+                assert_eq!(logged, Some(f.prior_score), "frontier {}", f.frontier_id);
+                if let Some(c) = f.oracle_cost_m {
+                    assert!(c >= agent_to_goal - 0.5, "frontier {} at {:?}: path + geodesic {c} < the agent's geodesic {agent_to_goal}", f.frontier_id, f.xz_m);
+                }
+            }
+        }
+    }
+
+    type PlannerAnswerRef = gsnav_core::policy::PlannerAnswer;
 }

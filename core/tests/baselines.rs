@@ -138,3 +138,30 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
     assert!(posterior.iter().all(|p| p.is_finite()) && (posterior.iter().sum::<f32>() - 1.0).abs() < 1e-5, "{posterior:?}");
     assert_eq!(posterior, room_posterior(&ev(&[("bed", 1.0)])));
 }
+
+/// The score's terms (what `gsnav eval --decisions` logs and `scripts/fit_prior.py` fits): the
+/// planner's per-frontier score is their dot product with the weights, worked out by hand here
+/// for a frontier with the target in view, a mapped sink 1.5 m away and a capped area.
+#[test]
+fn prior_terms_make_the_planners_score() {
+    use gsnav_core::policy::baselines::PriorWeights;
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5 };
+    let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
+    f.categories_near = vec![("sink".into(), 1.5)];
+    f.unknown_area_m2 = 25.0;
+    let p = PriorPlanner { weights };
+    let t = p.terms("toilet", &f);
+    let presence = 1.0 - (-1.0f32).exp();
+    assert!((t.target_presence - presence).abs() < 1e-6, "{t:?}");
+    let sink = (-1.0f32).exp();
+    let p_context = target_probability("toilet", &ev(&[("sink", sink)]));
+    assert!((t.p_target_from_context - p_context).abs() < 1e-6);
+    assert!((t.room_gain - (p_context - target_probability("toilet", &[]))).abs() < 1e-6);
+    assert_eq!((t.unobserved_share, t.unknown_area_m2, t.path_length_m), (0.6, 10.0, 3.5));
+    let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5;
+    assert!((t.score(&weights) - by_hand).abs() < 1e-5);
+    let mut planner = PriorPlanner { weights };
+    let a = planner.choose(&query("toilet", vec![f.clone(), facts(5, 1.0, 0.1, &[])])).unwrap();
+    assert_eq!(a.per_frontier[0].score, Some(t.score(&weights)));
+    assert!(a.per_frontier[0].description.contains("toilet itself 0.63"), "{}", a.per_frontier[0].description);
+}

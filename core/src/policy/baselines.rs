@@ -171,7 +171,57 @@ pub struct PriorPlanner {
     pub weights: PriorWeights,
 }
 
+/// What the prior planner's score is made of for one frontier: the score is the dot product of
+/// these with [`PriorWeights`] ([`PriorTerms::score`]). Kept apart so the viewer can show the
+/// breakdown and `gsnav eval --decisions` can log it beside the oracle's choice.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PriorTerms {
+    /// Presence of the target itself in the frontier's evidence, in [0, 1].
+    pub target_presence: f32,
+    /// P(target | room posterior from the other objects) minus its prior value.
+    pub room_gain: f32,
+    /// P(target | room posterior from the other objects).
+    pub p_target_from_context: f32,
+    /// The room posterior from the other objects (over [`ROOM_KINDS`]).
+    pub room_posterior: [f32; 7],
+    /// The FPV's unobserved share (as given: a NaN share makes the score NaN, which never wins).
+    pub unobserved_share: f32,
+    /// Unexplored m^2 beside the frontier, capped at `unknown_area_cap_m2` (NaN counts as 0).
+    pub unknown_area_m2: f32,
+    /// Path length (m).
+    pub path_length_m: f32,
+}
+
+impl PriorTerms {
+    /// `target_seen * presence + room * gain + unobserved * share + unknown_area_per_m2 * area -
+    /// distance_per_m * path`.
+    #[must_use]
+    pub fn score(&self, w: &PriorWeights) -> f32 {
+        w.target_seen * self.target_presence + w.room * self.room_gain + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m
+    }
+}
+
 impl PriorPlanner {
+    /// The score's terms for a frontier of a search for `target` (an ObjectNav category).
+    #[must_use]
+    pub fn terms(&self, target: &str, f: &super::FrontierFacts) -> PriorTerms {
+        let target = objectnav_category(target);
+        let evidence = self.evidence(f);
+        let target_presence = evidence.iter().find(|(c, _)| *c == target).map_or(0.0, |(_, v)| *v);
+        let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
+        let p_target_from_context = target_probability(&target, &context);
+        // NaN facts count as 0 (`max` / `min` return the number where one side is NaN).
+        PriorTerms {
+            target_presence,
+            room_gain: p_target_from_context - target_probability(&target, &[]),
+            p_target_from_context,
+            room_posterior: room_posterior(&context),
+            unobserved_share: f.unobserved_share,
+            unknown_area_m2: f.unknown_area_m2.max(0.0).min(self.weights.unknown_area_cap_m2),
+            path_length_m: f.path_length_m,
+        }
+    }
+
     /// The frontier's evidence: every object category in its FPV (weighted by pixel share) or
     /// mapped near it (weighted by distance), the larger weight where both.
     fn evidence(&self, f: &super::FrontierFacts) -> Vec<(String, f32)> {
@@ -211,27 +261,21 @@ impl Planner for PriorPlanner {
             return Err(PlannerError::Config { field, why });
         }
         let target = objectnav_category(&q.target_category);
-        let baseline = target_probability(&target, &[]);
         let mut per_frontier = Vec::new();
         let mut best: Option<(usize, f32)> = None;
         for f in &facts {
-            let evidence = self.evidence(f);
-            let target_seen = evidence.iter().find(|(c, _)| *c == target).map_or(0.0, |(_, v)| *v);
-            let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
-            let posterior = room_posterior(&context);
-            let p_target = target_probability(&target, &context);
-            // NaN facts count as 0 (`max` / `min` return the number where one side is NaN).
-            let area = f.unknown_area_m2.max(0.0).min(w.unknown_area_cap_m2);
-            let score = w.target_seen * target_seen + w.room * (p_target - baseline) + w.unobserved * f.unobserved_share + w.unknown_area_per_m2 * area - w.distance_per_m * f.path_length_m;
-            let (room, room_p) = posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
+            let t = self.terms(&target, f);
+            let score = t.score(&w);
+            let (room, room_p) = t.room_posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
-                "sees [{}]; near [{}]; likely {} ({:.0}%); P({target}) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
+                "sees [{}]; near [{}]; likely {} ({:.0}%); {target} itself {:.2}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
                 f.categories_seen.iter().map(|(c, s)| format!("{c} {:.0}%", s * 100.0)).collect::<Vec<_>>().join(", "),
                 f.categories_near.iter().map(|(c, d)| format!("{c} {d:.1} m")).collect::<Vec<_>>().join(", "),
                 ROOM_KINDS[room],
                 room_p * 100.0,
-                p_target.max(target_seen),
-                baseline,
+                t.target_presence,
+                t.p_target_from_context,
+                t.p_target_from_context - t.room_gain,
                 f.unobserved_share * 100.0,
                 f.unknown_area_m2,
                 f.path_length_m,
