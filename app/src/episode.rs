@@ -329,6 +329,7 @@ pub struct EventCounts {
     pub planner_failures: usize,
     pub no_frontiers: usize,
     pub unreachable: usize,
+    pub frontiers_explored: usize,
 }
 
 pub fn count_events(nav: &Navigator) -> EventCounts {
@@ -344,6 +345,7 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
             }
             NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
             NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
+            NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,
             NavEvent::Unreachable { .. } => c.unreachable += 1,
             _ => {}
         }

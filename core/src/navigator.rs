@@ -161,6 +161,11 @@ pub struct NavigatorConfig {
     /// the floor ahead before the agent stood on it, so other positions are left alone: their
     /// discs may hold corners never seen (e.g. a bathroom corner beside its door).
     pub blind_floor_explored: bool,
+    /// Plan again when the frontier being walked to has been explored on the way: no unknown
+    /// cell is left within the frontier refinement radius (+ 2 cells) of its point, so nothing
+    /// is left to see there (gsnav's choice; the paper plans when there is no goal, and a goal
+    /// whose frontier is gone is none). Off: walk to the point first.
+    pub replan_explored_frontiers: bool,
     /// Steps without getting 5 cm closer to the goal before giving it up.
     pub stall_steps: u32,
     /// A stalled target goal ends the episode with STOP when this close (metres).
@@ -220,6 +225,7 @@ impl Default for NavigatorConfig {
             stop_distance_m: 0.8,
             blind_radius_m: 1.6,
             blind_floor_explored: true,
+            replan_explored_frontiers: true,
             stall_steps: 25,
             stall_stop_distance_m: 1.5,
             fpv_width: 96,
@@ -360,6 +366,8 @@ pub enum NavEvent {
     /// A re-verification cycle on a candidate.
     Verified { step: u32, detection: Detection, centre_m: [f32; 3], verification: Verification },
     NoFrontiers { step: u32 },
+    /// The frontier being walked to was explored on the way (`replan_explored_frontiers`).
+    FrontierExplored { step: u32, xz_m: [f64; 2] },
     /// Frontiers exist but no guidance trajectory reaches any of them.
     Unreachable { step: u32, frontiers: usize },
 }
@@ -576,6 +584,14 @@ impl Navigator {
                 self.set_goal(None);
                 continue;
             };
+            if self.config.replan_explored_frontiers && matches!(goal, Goal::Frontier { .. }) && !unknown_within(&emap, cell, self.config.frontiers.refine_radius_cells + 2) {
+                // Seen on the way: nothing left to explore there; choose again (no look-around:
+                // the agent has not arrived anywhere).
+                self.failed_frontiers.push(xz);
+                self.events.push(NavEvent::FrontierExplored { step: self.steps, xz_m: xz });
+                self.set_goal(None);
+                continue;
+            }
             goal_grid[cell] = true;
             // An object target may stand where the map holds all its surroundings as obstacles:
             // approach the nearest reachable ring around it instead (frontiers are not widened).
@@ -959,4 +975,12 @@ impl Navigator {
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));
         Ok(true)
     }
+}
+
+/// Whether the exploration map has an unknown cell (neither obstacle nor observed floor) within
+/// a Chebyshev radius of `cell`.
+fn unknown_within(emap: &ExplorationMap, cell: (usize, usize), radius: usize) -> bool {
+    let (w, h) = (emap.obstacles.width(), emap.obstacles.height());
+    let rows = cell.0.saturating_sub(radius)..=(cell.0 + radius).min(h - 1);
+    rows.into_iter().any(|r| (cell.1.saturating_sub(radius)..=(cell.1 + radius).min(w - 1)).any(|c| !emap.obstacles[(r, c)] && !emap.traversable[(r, c)]))
 }

@@ -144,3 +144,47 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
     assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Composite { .. })));
     assert!(nav.timings.viewpoints_ms > 0.0 && !nav.timings.planning_step_ms.is_empty());
 }
+
+/// `replan_explored_frontiers`: in house 3 the frontier the agent walks to for the chair is
+/// seen on the way. Then the navigator chooses again at once (a planning decision, or "no
+/// frontier", in the same step; no look-around), and the map at that step has no unknown cell
+/// within the refinement radius + 2 of the frontier's point (checked here on the navigator's
+/// exploration map, cell by cell). Switched off, the same episode never does so.
+#[test]
+fn a_frontier_explored_on_the_way_is_replaced_at_once() {
+    let run = |replan: bool| {
+        let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
+        let config = NavigatorConfig { replan_explored_frontiers: replan, ..NavigatorConfig::default() };
+        let radius = config.frontiers.refine_radius_cells + 2;
+        let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut obs = env.reset_to(episode.start_state()).unwrap();
+        let mut explored_events = 0;
+        for _ in 0..200 {
+            let before = nav.events.len();
+            let nav_obs = common::nav_observation(&obs);
+            let a = common::sim_action(nav.step(&nav_obs).unwrap());
+            let new = &nav.events[before..];
+            if let Some(i) = new.iter().position(|e| matches!(e, NavEvent::FrontierExplored { .. })) {
+                explored_events += 1;
+                let NavEvent::FrontierExplored { step, xz_m } = &new[i] else { unreachable!() };
+                assert!(new[i + 1..].iter().any(|e| matches!(e, NavEvent::Planned { step: s, .. } | NavEvent::NoFrontiers { step: s } if s == step)), "no new decision after the explored frontier at step {step}");
+                assert!(!new.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "no look-around at an explored frontier");
+                let feet = nav_obs.world_from_camera.translation.vector.y - nav.config.camera_height_m;
+                let emap = nav.exploration_map(feet).unwrap().unwrap();
+                let (r0, c0) = emap.obstacles.cell_at_m(*xz_m).unwrap();
+                for r in r0 - radius..=r0 + radius {
+                    for c in c0 - radius..=c0 + radius {
+                        assert!(emap.obstacles[(r, c)] || emap.traversable[(r, c)], "unknown cell ({r}, {c}) near the explored frontier at step {step}");
+                    }
+                }
+            }
+            obs = env.step(a).unwrap();
+            if a == Action::Stop {
+                break;
+            }
+        }
+        explored_events
+    };
+    assert!(run(true) >= 1, "the test needs an episode where a frontier is seen on the way");
+    assert_eq!(run(false), 0);
+}
