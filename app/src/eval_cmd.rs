@@ -412,7 +412,7 @@ mod tests {
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories).unwrap();
         let run = run_episode(&mut env, &goals, &episode, nav, 60, |_, _| {}).unwrap();
         let rows = decision_rows(&episode, "prior", &run.navigator, config.prior, &env, &goals);
-        let planned: Vec<&PlannerAnswerRef> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         assert!(!rows.is_empty() && rows.len() == planned.len(), "{} rows, {} decisions", rows.len(), planned.len());
         let first = &rows[0];
         assert!((first.agent_to_goal_m.unwrap() - episode.geodesic_distance).abs() < 0.05, "{:?} vs {}", first.agent_to_goal_m, episode.geodesic_distance);
@@ -432,6 +432,4 @@ mod tests {
             }
         }
     }
-
-    type PlannerAnswerRef = gsnav_core::policy::PlannerAnswer;
 }

@@ -150,6 +150,20 @@ pub struct ExplorationMap {
 }
 
 impl ExplorationMap {
+    /// Whether `cell` is unknown: neither obstacle nor observed floor.
+    #[must_use]
+    pub fn is_unknown(&self, cell: (usize, usize)) -> bool {
+        !self.obstacles[cell] && !self.traversable[cell]
+    }
+
+    /// Whether an unknown cell lies within Chebyshev distance `radius` of `cell` (clipped to
+    /// the map).
+    #[must_use]
+    pub fn unknown_within(&self, cell: (usize, usize), radius: usize) -> bool {
+        let (w, h) = (self.obstacles.width(), self.obstacles.height());
+        (cell.0.saturating_sub(radius)..=(cell.0 + radius).min(h - 1)).any(|r| (cell.1.saturating_sub(radius)..=(cell.1 + radius).min(w - 1)).any(|c| self.is_unknown((r, c))))
+    }
+
     /// Observed cells: obstacle or traversable.
     #[must_use]
     pub fn explored(&self) -> Grid<bool> {
@@ -193,10 +207,7 @@ pub fn unexplored_area_m2(map: &ExplorationMap, cell: (usize, usize), seed_radiu
     let (row0, col0) = (cell.0 as isize, cell.1 as isize);
     let unknown = |dr: isize, dc: isize| -> bool {
         let (row, col) = (row0 + dr, col0 + dc);
-        row >= 0 && col >= 0 && row < h && col < w && {
-            let c = (row as usize, col as usize);
-            !map.obstacles[c] && !map.traversable[c]
-        }
+        row >= 0 && col >= 0 && row < h && col < w && map.is_unknown((row as usize, col as usize))
     };
     let side = (2 * r + 1) as usize;
     let index = |dr: isize, dc: isize| ((dr + r) as usize) * side + (dc + r) as usize;

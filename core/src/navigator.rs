@@ -584,7 +584,7 @@ impl Navigator {
                 self.set_goal(None);
                 continue;
             };
-            if self.config.replan_explored_frontiers && matches!(goal, Goal::Frontier { .. }) && !unknown_within(&emap, cell, self.config.frontiers.refine_radius_cells + 2) {
+            if self.config.replan_explored_frontiers && matches!(goal, Goal::Frontier { .. }) && !emap.unknown_within(cell, self.config.frontiers.refine_radius_cells + 2) {
                 // Seen on the way: nothing left to explore there; choose again (no look-around:
                 // the agent has not arrived anywhere).
                 self.failed_frontiers.push(xz);
@@ -975,12 +975,4 @@ impl Navigator {
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));
         Ok(true)
     }
-}
-
-/// Whether the exploration map has an unknown cell (neither obstacle nor observed floor) within
-/// a Chebyshev radius of `cell`.
-fn unknown_within(emap: &ExplorationMap, cell: (usize, usize), radius: usize) -> bool {
-    let (w, h) = (emap.obstacles.width(), emap.obstacles.height());
-    let rows = cell.0.saturating_sub(radius)..=(cell.0 + radius).min(h - 1);
-    rows.into_iter().any(|r| (cell.1.saturating_sub(radius)..=(cell.1 + radius).min(w - 1)).any(|c| !emap.obstacles[(r, c)] && !emap.traversable[(r, c)]))
 }
