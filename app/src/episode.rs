@@ -284,6 +284,28 @@ pub struct EpisodeRun {
     pub timing: EpisodeTiming,
     /// Per-step navigator time (ms).
     pub step_ms: Vec<f64>,
+    /// How the steps were spent, and what the simulator's ground truth says of the episode.
+    pub actions: EpisodeDiagnostics,
+}
+
+/// How an episode's steps were spent (the actions taken, by kind) and ground truth about it.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize)]
+pub struct EpisodeDiagnostics {
+    pub forward: u32,
+    /// Turns left or right.
+    pub turn: u32,
+    /// Looks up or down.
+    pub look: u32,
+    /// Ground truth: the first navigator step whose observation showed at least the
+    /// navigator's `min_target_pixels` of an object of the target category (none: never),
+    /// which tells an exploration failure (never seen) from a recognition one (seen, not
+    /// confirmed). Steps count from 1, as the navigator's events do.
+    pub first_visible_step: Option<u32>,
+    /// Ground truth: the steps whose observation showed that much of a target object.
+    pub visible_steps: u32,
+    /// Re-verifications that rejected a true object of the target category (the detection's
+    /// instance is one): the verifier's false negatives.
+    pub rejected_true_targets: u32,
 }
 
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
@@ -294,7 +316,17 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     let mut step_ms = Vec::new();
     let mut called_stop = false;
     let mut steps = 0;
+    let mut actions = EpisodeDiagnostics::default();
+    let min_pixels = nav.config.min_target_pixels;
+    let target_ids: std::collections::HashSet<u32> = env.scene.instances.iter().filter(|i| i.category == episode.object_category).map(|i| i.id).collect();
+    let shows_target = |o: &Observation| o.semantic.as_ref().is_some_and(|s| s.data.iter().filter(|id| target_ids.contains(id)).count() >= min_pixels as usize);
     while steps < max_steps {
+        // Ground truth, counted in the navigator's step numbers (the observation of step k
+        // comes after k - 1 actions).
+        if shows_target(&obs) {
+            actions.first_visible_step.get_or_insert(steps + 1);
+            actions.visible_steps += 1;
+        }
         let t = Instant::now();
         let action = to_sim(nav.step(&to_nav(&obs)).with_context(|| format!("navigator step {}", steps + 1))?);
         let dt = t.elapsed().as_secs_f64() * 1e3;
@@ -302,6 +334,12 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         timing.navigator_ms += dt;
         timing.slowest_step_ms = timing.slowest_step_ms.max(dt);
         let t = Instant::now();
+        match action {
+            Action::MoveForward => actions.forward += 1,
+            Action::TurnLeft | Action::TurnRight => actions.turn += 1,
+            Action::LookUp | Action::LookDown => actions.look += 1,
+            Action::Stop => {}
+        }
         obs = env.step(action)?;
         timing.simulator_ms += t.elapsed().as_secs_f64() * 1e3;
         steps += 1;
@@ -312,10 +350,15 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         }
     }
     timing.total_ms = start.elapsed().as_secs_f64() * 1e3;
+    actions.rejected_true_targets = nav
+        .events
+        .iter()
+        .filter(|e| matches!(e, NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| target_ids.contains(&id))))
+        .count() as u32;
     let p = obs.agent.position;
     let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
     let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
-    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms })
+    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, actions })
 }
 
 /// Event counts of a finished episode.
@@ -330,6 +373,10 @@ pub struct EventCounts {
     pub no_frontiers: usize,
     pub unreachable: usize,
     pub frontiers_explored: usize,
+    /// Turns queued by active perception (the sum of its |yaw steps|).
+    pub active_perception_turns: usize,
+    /// The step at which re-verification first confirmed a target.
+    pub first_confirmed_step: Option<u32>,
 }
 
 pub fn count_events(nav: &Navigator) -> EventCounts {
@@ -337,10 +384,16 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
     for e in &nav.events {
         match e {
             NavEvent::Planned { .. } => c.planning_steps += 1,
-            NavEvent::ActivePerception { .. } => c.active_perception += 1,
+            NavEvent::ActivePerception { yaw_steps, .. } => {
+                c.active_perception += 1;
+                c.active_perception_turns += yaw_steps.unsigned_abs() as usize;
+            }
             NavEvent::Detected { .. } => c.detections += 1,
-            NavEvent::Verified { verification, .. } => {
+            NavEvent::Verified { step, verification, .. } => {
                 c.verifications += 1;
+                if verification.confirmed && c.first_confirmed_step.is_none() {
+                    c.first_confirmed_step = Some(*step);
+                }
                 c.verifications_confirmed += usize::from(verification.confirmed);
             }
             NavEvent::PlannerFailed { .. } => c.planner_failures += 1,

@@ -2,7 +2,7 @@
 //! episode and a markdown table of SR, SPL, SoftSPL and DTG per category and overall.
 //! `gsnav eval-merge` joins the JSON lines of shards and prints the same table.
 
-use crate::episode::{EventCounts, NavArgs, count_events, run_episode};
+use crate::episode::{EpisodeDiagnostics, EventCounts, NavArgs, count_events, run_episode};
 use anyhow::{Context, Result};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, SceneGoals};
@@ -162,6 +162,30 @@ pub struct EvalRow {
     pub verifications: usize,
     pub verifications_confirmed: usize,
     pub planner_failures: usize,
+    /// How the steps were spent: forward moves, turns, looks up or down (absent in rows
+    /// written before these were recorded).
+    #[serde(default)]
+    pub forward_steps: u32,
+    #[serde(default)]
+    pub turn_steps: u32,
+    #[serde(default)]
+    pub look_steps: u32,
+    /// Turns queued by active perception (part of `turn_steps`).
+    #[serde(default)]
+    pub active_perception_turns: usize,
+    /// The step at which re-verification first confirmed a target (none: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_confirmed_step: Option<u32>,
+    /// Ground truth: the first step whose observation showed at least `min_target_pixels` of
+    /// a target object (none: never).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_visible_step: Option<u32>,
+    /// Ground truth: how many observations showed that much of a target object.
+    #[serde(default)]
+    pub visible_steps: u32,
+    /// Ground truth: re-verifications that rejected a true target object.
+    #[serde(default)]
+    pub rejected_true_targets: u32,
     pub wall_ms: f64,
     /// Set when the episode could not be run to the end (it counts as a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -265,7 +289,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         records.par_iter().for_each(|rec| {
             let t = std::time::Instant::now();
             let ep = Episode::from_record(rec);
-            let run = || -> Result<(EpisodeResult, EventCounts)> {
+            let run = || -> Result<(EpisodeResult, EventCounts, EpisodeDiagnostics)> {
                 let (scene, goals) = &scenes[&rec.scene_id];
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
@@ -282,15 +306,15 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                         f.flush()?;
                     }
                 }
-                Ok((r.result, counts))
+                Ok((r.result, counts, r.actions))
             };
-            let (result, counts, error) = match run() {
-                Ok((r, c)) => (r, c, None),
+            let (result, counts, actions, error) = match run() {
+                Ok((r, c, a)) => (r, c, a, None),
                 // An episode that could not run to the end is a failure that never left the
                 // start (DTG = its start distance).
                 Err(e) => {
                     let d = rec.info.geodesic_distance;
-                    (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), Some(format!("{e:#}")))
+                    (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), EpisodeDiagnostics::default(), Some(format!("{e:#}")))
                 }
             };
             let row = EvalRow {
@@ -311,6 +335,14 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 verifications: counts.verifications,
                 verifications_confirmed: counts.verifications_confirmed,
                 planner_failures: counts.planner_failures,
+                forward_steps: actions.forward,
+                turn_steps: actions.turn,
+                look_steps: actions.look,
+                active_perception_turns: counts.active_perception_turns,
+                first_confirmed_step: counts.first_confirmed_step,
+                first_visible_step: actions.first_visible_step,
+                visible_steps: actions.visible_steps,
+                rejected_true_targets: actions.rejected_true_targets,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 error,
             };
@@ -431,5 +463,34 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The per-episode diagnostics agree with the episode and with each other on a real run
+    /// (house 1, chair, perfect detector): the actions add up to the steps, forward steps bound
+    /// the path, and the target is confirmed no earlier than the simulator first showed
+    /// enough of it (both in the navigator's step numbers; with a perfect detector the
+    /// confirmation comes at the first such view or later).
+    #[test]
+    fn episode_diagnostics_agree_with_the_simulator() {
+        let cli = Cli::parse_from(["test"]);
+        let (config, agent) = cli.nav.navigator_config().unwrap();
+        let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
+        let mut env = Env::new(scene.clone(), agent, SensorConfig::default()).unwrap();
+        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let nav = cli.nav.navigator(config, "chair", 0, &categories).unwrap();
+        let run = run_episode(&mut env, &goals, &episode, nav, 150, |_, _| {}).unwrap();
+        assert!(run.result.success, "the default episode succeeds: {:?}", run.result);
+        let d = run.actions;
+        assert_eq!(d.forward + d.turn + d.look + 1, run.result.steps, "{d:?}");
+        assert!(run.result.path_length_m <= 0.25 * d.forward as f32 + 1e-3 && run.result.path_length_m > 0.0);
+        let counts = count_events(&run.navigator);
+        let (visible, confirmed) = (d.first_visible_step.unwrap(), counts.first_confirmed_step.unwrap());
+        assert!(visible <= confirmed && confirmed <= run.result.steps, "visible {visible}, confirmed {confirmed}");
+        assert!(d.visible_steps >= 1 && d.visible_steps <= run.result.steps);
+        assert!(counts.active_perception_turns <= d.turn as usize);
+        assert_eq!(d.rejected_true_targets, 0, "a perfect detector and the map verifier reject no true chair here");
     }
 }

@@ -120,6 +120,19 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
     }
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
+    let d = &run.actions;
+    let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
+    println!(
+        "steps: {} forward, {} turns ({} queued by active perception), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}",
+        d.forward,
+        d.turn,
+        c.active_perception_turns,
+        d.look,
+        step_or_never(d.first_visible_step),
+        d.visible_steps,
+        step_or_never(c.first_confirmed_step),
+        d.rejected_true_targets
+    );
     println!("{}", serde_json::to_string(result)?);
     if let Some(path) = &args.record_answers {
         let lines: Vec<String> = nav

@@ -100,6 +100,15 @@ pub struct LocalPlannerConfig {
     /// (about 40 cm on the map, which the undilated guidance trajectory passes) turned in place
     /// for the rest of the episode.
     pub relax_dilation_when_enclosed: bool,
+    /// Keep going forward while the heading error is at most this (deg) and a step of
+    /// `step_ring_cells` straight ahead lands on a reachable cell at least 0.9 `cos(error)` of
+    /// a step nearer the goal. The default, 0 (anything up to half of `turn_angle_deg`), is
+    /// SemExp's rule: forward only within half a turn. With 30 deg turns the path's direction
+    /// often falls between two headings the agent can take, and SemExp's rule then alternates
+    /// left and right turns; 30 cuts an episode's turns by about an eighth (houses 300-349: 53
+    /// to 47 of about 100 steps). It is an option, not the default: it helped the random
+    /// planner (57 to 65 SR there) and not the prior (75 to 72).
+    pub forward_tolerance_deg: f64,
 }
 
 impl Default for LocalPlannerConfig {
@@ -118,6 +127,7 @@ impl Default for LocalPlannerConfig {
             march_until_agent: true,
             target_widen_cells: 18,
             relax_dilation_when_enclosed: true,
+            forward_tolerance_deg: 0.0,
         }
     }
 }
@@ -148,7 +158,7 @@ pub enum PlannerError {
 impl LocalPlannerConfig {
     pub fn validate(&self) -> Result<(), PlannerError> {
         let bad = |field: &'static str, why: String| Err(PlannerError::Config { field, why });
-        for (field, v) in [("step_ring_cells", self.step_ring_cells), ("turn_angle_deg", self.turn_angle_deg), ("collision_threshold_m", self.collision_threshold_m), ("stop_distance_cells", self.stop_distance_cells)] {
+        for (field, v) in [("step_ring_cells", self.step_ring_cells), ("turn_angle_deg", self.turn_angle_deg), ("collision_threshold_m", self.collision_threshold_m), ("stop_distance_cells", self.stop_distance_cells), ("forward_tolerance_deg", self.forward_tolerance_deg)] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, format!("{v} must be finite and >= 0"));
             }
@@ -438,7 +448,24 @@ impl LocalPlanner {
         let angle = (stg.0 as f64 + 0.5 - pr).atan2(stg.1 as f64 + 0.5 - pc);
         let error = wrap_pi(angle - heading_rad);
         let half = cfg.turn_angle_deg.to_radians() / 2.0;
-        let action = if error > half {
+        let tolerance = cfg.forward_tolerance_deg.to_radians();
+        // The forward step, sampled at half and full length: both points must be nearer the
+        // goal than the agent (so reached, not obstacles; the cells the march stopped at the
+        // agent also holds) and the full step must make the progress a step along the error
+        // would in open space, less 10 %.
+        let lands_nearer = || {
+            let here = distance_cells[agent];
+            let (sr, sc) = (heading_rad.sin(), heading_rad.cos());
+            let at = |t: f64| {
+                let (r, c) = (pr + t * ring * sr, pc + t * ring * sc);
+                if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] }
+            };
+            let (mid, end) = (at(0.5), at(1.0));
+            mid < here && end <= here - 0.9 * error.cos() * ring
+        };
+        let action = if error.abs() > half && error.abs() <= tolerance && lands_nearer() {
+            Action::Forward
+        } else if error > half {
             Action::TurnRight
         } else if error < -half {
             Action::TurnLeft

@@ -544,31 +544,8 @@ fn planner_relaxes_the_dilation_when_a_gap_cuts_the_agent_off() {
     assert_eq!(stuck.action, Action::TurnLeft, "the unrelaxed planner sees no way");
     assert_eq!(stuck.short_term_goal, (30, 10));
 
-    // Closed loop: forward moves 0.25 m unless the segment crosses an obstacle (a collision),
-    // turns are 30 deg. The relaxed planner reaches the goal; the strict one never leaves.
-    let walk = |config: LocalPlannerConfig| {
-        let mut planner = LocalPlanner::new(config).unwrap();
-        let (mut at, mut heading) = (centre(30, 10), 0.0f64);
-        for _ in 0..80 {
-            match planner.plan(&obstacles, &goal, at, heading).unwrap().action {
-                Action::Stop => return Some(at),
-                Action::TurnLeft => heading -= 30f64.to_radians(),
-                Action::TurnRight => heading += 30f64.to_radians(),
-                Action::Forward => {
-                    let to = [at[0] + 0.25 * heading.cos(), at[1] + 0.25 * heading.sin()];
-                    let free = (0..=25).all(|i| {
-                        let t = f64::from(i) / 25.0;
-                        obstacles.cell_at_m([at[0] + t * (to[0] - at[0]), at[1] + t * (to[1] - at[1])]).is_some_and(|c| !obstacles[c])
-                    });
-                    if free {
-                        at = to;
-                    }
-                }
-                a => panic!("unexpected {a:?}"),
-            }
-        }
-        None
-    };
+    // Closed loop (`drive`): the relaxed planner reaches the goal; the strict one never leaves.
+    let walk = |config: LocalPlannerConfig| drive(config, &obstacles, &goal, centre(30, 10), 80).0;
     let stopped = walk(LocalPlannerConfig::default()).expect("the relaxed planner reaches the goal");
     let goal_m = centre(30, 55);
     assert!((stopped[0] - goal_m[0]).hypot(stopped[1] - goal_m[1]) < 0.8, "{stopped:?}");
@@ -580,6 +557,89 @@ fn planner_relaxes_the_dilation_when_a_gap_cuts_the_agent_off() {
     let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
     assert_eq!(p.plan(&closed, &goal, centre(30, 10), 0.0).unwrap().action, Action::TurnLeft);
     assert!(matches!(p.plan_toward(&closed, &goal, centre(30, 10), 0.0, 18), Err(PlannerError::Unreachable { goal_dilation_cells: 18 })));
+}
+
+/// A point agent driven by the planner's actions: forward moves 0.25 m unless the segment
+/// crosses an obstacle (a collision, counted), turns are 30 deg. Returns where it stopped (none:
+/// not within `steps`), its turns and its collisions.
+fn drive(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, start: [f64; 2], steps: usize) -> (Option<[f64; 2]>, usize, usize) {
+    let mut planner = LocalPlanner::new(config).unwrap();
+    let (mut at, mut heading, mut turns, mut collisions) = (start, 0.0f64, 0, 0);
+    for _ in 0..steps {
+        match planner.plan(obstacles, goal, at, heading).unwrap().action {
+            Action::Stop => return (Some(at), turns, collisions),
+            Action::TurnLeft => (heading, turns) = (heading - 30f64.to_radians(), turns + 1),
+            Action::TurnRight => (heading, turns) = (heading + 30f64.to_radians(), turns + 1),
+            Action::Forward => {
+                let to = [at[0] + 0.25 * heading.cos(), at[1] + 0.25 * heading.sin()];
+                let free = (0..=25).all(|i| {
+                    let t = f64::from(i) / 25.0;
+                    obstacles.cell_at_m([at[0] + t * (to[0] - at[0]), at[1] + t * (to[1] - at[1])]).is_some_and(|c| !obstacles[c])
+                });
+                if free {
+                    at = to;
+                } else {
+                    collisions += 1;
+                }
+            }
+            a => panic!("unexpected {a:?}"),
+        }
+    }
+    (None, turns, collisions)
+}
+
+/// A corridor 17 deg off the headings the agent can take (0 and 30 deg): SemExp's rule (forward
+/// only within 15 deg, the default) turns along it; `forward_tolerance_deg = 30` keeps walking
+/// while each step still lands nearer the goal, with at most half the turns, and stops at the
+/// same goal. With an obstacle where the step would land it turns.
+#[test]
+fn planner_keeps_walking_within_the_forward_tolerance() {
+    // A corridor 1 m wide from (20, 5) toward (51, 105), walls elsewhere.
+    let mut obstacles = grid(120, 80, true);
+    let (dr, dc) = (31.0f64, 100.0f64);
+    let len = dr.hypot(dc);
+    for r in 0..80 {
+        for c in 0..120 {
+            let (pr, pc) = (r as f64 - 20.0, c as f64 - 5.0);
+            let along = (pr * dr + pc * dc) / len;
+            let across = (pr * dc - pc * dr) / len;
+            if across.abs() < 10.0 && (-8.0..len + 8.0).contains(&along) {
+                obstacles[(r, c)] = false;
+            }
+        }
+    }
+    let mut goal = grid(120, 80, false);
+    goal[(51, 105)] = true;
+    let goal_m = centre(51, 105);
+    let semexp = LocalPlannerConfig::default();
+    let tolerant = LocalPlannerConfig { forward_tolerance_deg: 30.0, ..semexp };
+    let (strict_stop, strict_turns, _) = drive(semexp, &obstacles, &goal, centre(20, 5), 200);
+    let (tolerant_stop, tolerant_turns, collisions) = drive(tolerant, &obstacles, &goal, centre(20, 5), 200);
+    for stop in [strict_stop, tolerant_stop] {
+        let stop = stop.expect("reaches the goal");
+        assert!((stop[0] - goal_m[0]).hypot(stop[1] - goal_m[1]) < 0.8, "{stop:?}");
+    }
+    assert_eq!(collisions, 0);
+    assert!(strict_turns >= 4 && tolerant_turns <= strict_turns / 2, "turns: SemExp {strict_turns}, tolerant {tolerant_turns}");
+
+    // Heading 20 deg left of a goal straight along the row: forward in the open (SemExp's rule
+    // turns right), a turn with an obstacle where the step would land.
+    let heading = -20f64.to_radians();
+    let plan = |obstacles: &Grid<bool>, config: LocalPlannerConfig| LocalPlanner::new(config).unwrap().plan(obstacles, &goal_at(30, 55), centre(30, 30), heading).unwrap();
+    let open = grid(60, 60, false);
+    let step = plan(&open, tolerant);
+    assert!((step.heading_error_rad.to_degrees() - 20.0).abs() < 1e-9, "{}", step.heading_error_rad.to_degrees());
+    assert_eq!(step.action, Action::Forward);
+    assert_eq!(plan(&open, semexp).action, Action::TurnRight);
+    // Undilated, so that the obstacle moves the landing cell only, not the short-term goal.
+    let thin = LocalPlannerConfig { obstacle_dilation_cells: 0, ..tolerant };
+    assert_eq!(plan(&open, thin).action, Action::Forward);
+    let mut blocked = open.clone();
+    set_rect(&mut blocked, 27..29, 35..36, true);
+    let step = plan(&blocked, thin);
+    // Still within the tolerance: the landing check, not the error, makes it turn.
+    assert!(step.heading_error_rad.abs() > 15f64.to_radians() && step.heading_error_rad.abs() <= 30f64.to_radians(), "{}", step.heading_error_rad.to_degrees());
+    assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
 }
 
 /// The marching box (obstacles, goal and agent grown by `fmm_margin_cells`) changes nothing
