@@ -373,6 +373,10 @@ pub struct EventCounts {
     pub no_frontiers: usize,
     pub unreachable: usize,
     pub frontiers_explored: usize,
+    /// Decisions asked for on the way to a frontier (`replan_interval_steps`).
+    pub replans: usize,
+    /// Given-up targets walked to again (nothing left to explore).
+    pub targets_retried: usize,
     /// Turns queued by active perception (the sum of its |yaw steps|).
     pub active_perception_turns: usize,
     /// The step at which re-verification first confirmed a target.
@@ -399,6 +403,8 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
             NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
             NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
             NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,
+            NavEvent::Replanned { .. } => c.replans += 1,
+            NavEvent::TargetRetried { .. } => c.targets_retried += 1,
             NavEvent::Unreachable { .. } => c.unreachable += 1,
             _ => {}
         }

@@ -110,8 +110,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         run.timing.total_ms / 1e3
     );
     println!(
-        "events: {} active-perception turns, {} planning decisions, {} frontier goals explored on the way, {} times no frontier, {} times none reachable, {} detections",
-        c.active_perception, c.planning_steps, c.frontiers_explored, c.no_frontiers, c.unreachable, c.detections
+        "events: {} active-perception turns, {} planning decisions ({} re-plans on the way), {} frontier goals explored on the way, {} times no frontier, {} times none reachable, {} detections, {} retries of given-up targets",
+        c.active_perception, c.planning_steps, c.replans, c.frontiers_explored, c.no_frontiers, c.unreachable, c.detections, c.targets_retried
     );
     for e in &nav.events {
         if let NavEvent::Verified { step, detection, verification, .. } = e {

@@ -166,10 +166,21 @@ pub struct NavigatorConfig {
     /// is left to see there (gsnav's choice; the paper plans when there is no goal, and a goal
     /// whose frontier is gone is none). Off: walk to the point first.
     pub replan_explored_frontiers: bool,
+    /// While walking to a frontier, ask the planner again every this many steps (no
+    /// look-around; the frontier being walked to stays on offer, so the planner may keep it).
+    /// 0: the paper's rule, plan only when there is no goal. gsnav's option: what the agent sees
+    /// on the way (objects mapped beside other frontiers) then reaches the planner before the
+    /// goal is reached.
+    pub replan_interval_steps: u32,
     /// Steps without getting 5 cm closer to the goal before giving it up.
     pub stall_steps: u32,
     /// A stalled target goal ends the episode with STOP when this close (metres).
     pub stall_stop_distance_m: f32,
+    /// With nothing left to explore, walk again to a target given up on (its approach stalled
+    /// or found no way on the map of then), up to this many times an episode; 0: STOP at once,
+    /// as before. gsnav's choice: a target confirmed early and given up on was otherwise lost
+    /// for the rest of the episode.
+    pub target_retries: u32,
     /// FPV size for the planner's frontier views.
     pub fpv_width: u32,
     pub fpv_height: u32,
@@ -226,8 +237,10 @@ impl Default for NavigatorConfig {
             blind_radius_m: 1.6,
             blind_floor_explored: true,
             replan_explored_frontiers: true,
+            replan_interval_steps: 0,
             stall_steps: 25,
             stall_stop_distance_m: 1.5,
+            target_retries: 2,
             fpv_width: 96,
             fpv_height: 72,
             fpv_hfov_deg: 79.0,
@@ -368,6 +381,10 @@ pub enum NavEvent {
     NoFrontiers { step: u32 },
     /// The frontier being walked to was explored on the way (`replan_explored_frontiers`).
     FrontierExplored { step: u32, xz_m: [f64; 2] },
+    /// Nothing left to explore: the agent walks again to a target it gave up on.
+    TargetRetried { step: u32, xz_m: [f64; 2] },
+    /// The planner is asked again on the way to this frontier (`replan_interval_steps`).
+    Replanned { step: u32, xz_m: [f64; 2] },
     /// Frontiers exist but no guidance trajectory reaches any of them.
     Unreachable { step: u32, frontiers: usize },
 }
@@ -393,6 +410,8 @@ pub struct Navigator {
     pending: VecDeque<Action>,
     extent: Option<MapExtent>,
     steps: u32,
+    /// The step of the last planner decision (for `replan_interval_steps`).
+    planned_at_step: u32,
     need_look_around: bool,
     /// Frontiers given up on or reached; not offered again until none is left.
     failed_frontiers: Vec<[f64; 2]>,
@@ -401,6 +420,8 @@ pub struct Navigator {
     /// Centre of the target object being approached, and its instance when known.
     target_centre_xz_m: Option<[f64; 2]>,
     target_instance: Option<u32>,
+    /// Given-up targets walked to again (`target_retries`).
+    target_retries: u32,
     /// Candidates the verifier left, with the pixels they had then.
     rejected: Vec<Rejection>,
     /// Steps since the distance to the current goal last improved, and the best distance.
@@ -445,11 +466,13 @@ impl Navigator {
             pending: VecDeque::new(),
             extent: None,
             steps: 0,
+            planned_at_step: 0,
             need_look_around: true,
             failed_frontiers: Vec::new(),
             failed_targets: Vec::new(),
             target_centre_xz_m: None,
             target_instance: None,
+            target_retries: 0,
             rejected: Vec::new(),
             stalled_steps: 0,
             best_goal_distance_m: f64::INFINITY,
@@ -537,6 +560,19 @@ impl Navigator {
                         self.failed_frontiers.clear();
                         continue;
                     }
+                    // A target given up on (no progress, or unreachable on the map of then)
+                    // is the last hope: walk to it again, on the map as it is now, the most
+                    // recent first (at most `target_retries` times an episode).
+                    if self.target_retries < self.config.target_retries
+                        && let Some(centre) = self.failed_targets.pop()
+                    {
+                        self.target_retries += 1;
+                        self.events.push(NavEvent::TargetRetried { step: self.steps, xz_m: centre });
+                        self.target_centre_xz_m = Some(centre);
+                        self.target_instance = None;
+                        self.set_goal(Some(Goal::Target { xz_m: centre }));
+                        continue;
+                    }
                     self.idle_turns += 1;
                     let full_turn = (360.0 / self.config.local.turn_angle_deg).round() as u32;
                     if self.idle_turns > full_turn {
@@ -584,6 +620,12 @@ impl Navigator {
                 self.set_goal(None);
                 continue;
             };
+            if self.config.replan_interval_steps > 0 && matches!(goal, Goal::Frontier { .. }) && self.steps >= self.planned_at_step + self.config.replan_interval_steps {
+                // Ask again on the way; the frontier is not given up, so it stays on offer.
+                self.events.push(NavEvent::Replanned { step: self.steps, xz_m: xz });
+                self.set_goal(None);
+                continue;
+            }
             if self.config.replan_explored_frontiers && matches!(goal, Goal::Frontier { .. }) && !emap.unknown_within(cell, self.config.frontiers.refine_radius_cells + 2) {
                 // Seen on the way: nothing left to explore there; choose again (no look-around:
                 // the agent has not arrived anywhere).
@@ -624,6 +666,10 @@ impl Navigator {
     }
 
     fn set_goal(&mut self, goal: Option<Goal>) {
+        if goal.is_some() {
+            // A new goal ends a turn in place for want of one.
+            self.idle_turns = 0;
+        }
         self.goal = goal;
         self.stalled_steps = 0;
         self.best_goal_distance_m = f64::INFINITY;
@@ -972,6 +1018,7 @@ impl Navigator {
         };
         let chosen = answer.chosen_frontier.and_then(|id| offered.iter().find(|(i, _)| *i == id)).copied().unwrap_or(offered[0]);
         self.events.push(NavEvent::Planned { step: self.steps, frontiers: offered, answer });
+        self.planned_at_step = self.steps;
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));
         Ok(true)
     }

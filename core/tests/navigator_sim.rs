@@ -188,3 +188,85 @@ fn a_frontier_explored_on_the_way_is_replaced_at_once() {
     assert!(run(true) >= 1, "the test needs an episode where a frontier is seen on the way");
     assert_eq!(run(false), 0);
 }
+
+/// `replan_interval_steps`: walking to a frontier, the navigator asks the planner again every
+/// N steps. Each such re-plan comes N or more steps after the last decision, is a decision in
+/// the same step with no look-around, and (the frontier is not given up) the frontier being
+/// walked to is mostly still on offer. Off (0, the default), the same episode never re-plans.
+#[test]
+fn the_planner_is_asked_again_on_the_way_every_interval() {
+    let run = |interval: u32| {
+        let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
+        let config = NavigatorConfig { replan_interval_steps: interval, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut obs = env.reset_to(episode.start_state()).unwrap();
+        let (mut replans, mut still_offered, mut last_decision) = (0, 0, 0);
+        for _ in 0..150 {
+            let before = nav.events.len();
+            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+            let new = &nav.events[before..];
+            if let Some(i) = new.iter().position(|e| matches!(e, NavEvent::Replanned { .. })) {
+                replans += 1;
+                let NavEvent::Replanned { step, xz_m } = &new[i] else { unreachable!() };
+                assert!(*step >= last_decision + interval, "re-plan at step {step}, last decision at {last_decision}");
+                assert!(!new.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "no look-around on the way");
+                let offered = new[i + 1..].iter().find_map(|e| if let NavEvent::Planned { step: s, frontiers, .. } = e { (s == step).then_some(frontiers) } else { None });
+                let offered = offered.unwrap_or_else(|| panic!("no decision in the step of the re-plan ({step})"));
+                still_offered += usize::from(offered.iter().any(|(_, f)| (f[0] - xz_m[0]).hypot(f[1] - xz_m[1]) < 1.0));
+            }
+            if let Some(s) = new.iter().rev().find_map(|e| if let NavEvent::Planned { step, .. } = e { Some(*step) } else { None }) {
+                last_decision = s;
+            }
+            obs = env.step(a).unwrap();
+            if a == Action::Stop {
+                break;
+            }
+        }
+        (replans, still_offered)
+    };
+    let (replans, still_offered) = run(8);
+    assert!(replans >= 2, "the test needs an episode with re-plans on the way ({replans})");
+    assert!(2 * still_offered >= replans, "the frontier walked to was on offer again in {still_offered} of {replans} re-plans");
+    assert_eq!(run(0).0, 0);
+}
+
+/// `target_retries`: house 3's timing episode of `gsnav bench episode` (the sofa, sampled as
+/// the bench does). The sofa is confirmed early, its approach is given up, and the agent
+/// explores the rest of the house until no frontier is left. Then it walks to the sofa again
+/// and stops on one of its Habitat view points (the simulator's distance to goal); with
+/// retries off it stops far from it, as before.
+#[test]
+fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
+    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+    let run = |retries: u32| {
+        let scene = std::sync::Arc::new(gsnav_sim::generate_house(3, &gsnav_sim::HouseConfig::default()).unwrap());
+        let mut env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width: 320, height: 240, ..gsnav_sim::SensorConfig::default() }).unwrap();
+        let ecfg = EpisodeConfig::default();
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, 3, &ecfg).into_iter().next().unwrap();
+        assert_eq!(episode.object_category, "sofa");
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let config = NavigatorConfig { target_retries: retries, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut obs = env.reset_to(episode.start_state()).unwrap();
+        let mut stopped = false;
+        for _ in 0..300 {
+            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+            obs = env.step(a).unwrap();
+            if a == Action::Stop {
+                stopped = true;
+                break;
+            }
+        }
+        let p = obs.agent.position;
+        let dtg = goals.distance_to_goal(&env.grid, "sofa", [p.x, p.z]).unwrap();
+        let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
+        let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
+        assert!(retried.iter().all(|s| no_frontier_before(*s)), "a retry only when no frontier is left: {retried:?}");
+        (stopped, dtg, retried.len())
+    };
+    let (stopped, dtg, retries) = run(2);
+    assert!(stopped && dtg < 0.1 && retries == 1, "stopped {stopped}, {dtg} m from the sofa's view points, {retries} retries");
+    let (stopped, dtg, retries) = run(0);
+    assert!(stopped && dtg > 1.0 && retries == 0, "without retries: stopped {stopped} {dtg} m away, {retries} retries");
+}
