@@ -174,6 +174,11 @@ pub struct NavigatorConfig {
     pub replan_interval_steps: u32,
     /// Steps without getting 5 cm closer to the goal before giving it up.
     pub stall_steps: u32,
+    /// Measure that progress along the local planner's path (its FMM field at the agent)
+    /// rather than in a straight line (gsnav's choice). In a straight line, a goal behind a wall
+    /// (a TV seen through a doorway from the start, whose way round leads away from it first)
+    /// was given up after `stall_steps` of walking the right way.
+    pub stall_progress_along_path: bool,
     /// A stalled target goal ends the episode with STOP when this close (metres).
     pub stall_stop_distance_m: f32,
     /// With nothing left to explore, walk again to a target given up on (its approach stalled
@@ -239,6 +244,7 @@ impl Default for NavigatorConfig {
             replan_explored_frontiers: true,
             replan_interval_steps: 0,
             stall_steps: 25,
+            stall_progress_along_path: true,
             stall_stop_distance_m: 1.5,
             target_retries: 2,
             fpv_width: 96,
@@ -587,11 +593,8 @@ impl Navigator {
                 Goal::Frontier { xz_m, .. } | Goal::Target { xz_m } => xz_m,
             };
             let d = (agent[0] - xz[0]).hypot(agent[1] - xz[1]);
-            if d + 0.05 < self.best_goal_distance_m {
-                self.best_goal_distance_m = d;
-                self.stalled_steps = 0;
-            } else {
-                self.stalled_steps += 1;
+            if !self.config.stall_progress_along_path {
+                self.note_progress(d);
             }
             if let Goal::Target { .. } = goal {
                 if d <= f64::from(self.config.stop_distance_m) {
@@ -651,7 +654,21 @@ impl Navigator {
                     self.set_goal(None);
                     self.need_look_around = true;
                 }
-                Ok(step) => return Ok(step.action),
+                Ok(step) => {
+                    if self.config.stall_progress_along_path {
+                        // Progress along the local planner's path (its field at the agent):
+                        // a goal behind a wall is approached by walking away from it first.
+                        let cell_m = emap.obstacles.cell_size_m();
+                        let along = emap.obstacles.cell_at_m(agent).map_or(d, |c| step.distance_cells[c] * cell_m);
+                        // A path the map lengthened (a wall seen where the planner assumed
+                        // free space) is the new baseline: progress counts from there.
+                        if self.best_goal_distance_m.is_finite() && along > self.best_goal_distance_m + 0.25 {
+                            self.best_goal_distance_m = along;
+                        }
+                        self.note_progress(along);
+                    }
+                    return Ok(step.action);
+                }
                 Err(_) => {
                     // Unreachable on the current map: drop it and plan again.
                     match goal {
@@ -663,6 +680,16 @@ impl Navigator {
             }
         }
         Ok(Action::TurnLeft)
+    }
+
+    /// Counts a step toward the goal now `distance_m` away: progress is 5 cm nearer than ever.
+    fn note_progress(&mut self, distance_m: f64) {
+        if distance_m + 0.05 < self.best_goal_distance_m {
+            self.best_goal_distance_m = distance_m;
+            self.stalled_steps = 0;
+        } else {
+            self.stalled_steps += 1;
+        }
     }
 
     fn set_goal(&mut self, goal: Option<Goal>) {

@@ -231,7 +231,8 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
 }
 
 /// `target_retries`: house 3's timing episode of `gsnav bench episode` (the sofa, sampled as
-/// the bench does). The sofa is confirmed early, its approach is given up, and the agent
+/// the bench does), with stall progress in a straight line. The sofa is confirmed early, its
+/// approach is given up, and the agent
 /// explores the rest of the house until no frontier is left. Then it walks to the sofa again
 /// and stops on one of its Habitat view points (the simulator's distance to goal); with
 /// retries off it stops far from it, as before.
@@ -246,7 +247,9 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
         let episode = sample_episodes(&env, &goals, 1, 3, &ecfg).into_iter().next().unwrap();
         assert_eq!(episode.object_category, "sofa");
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-        let config = NavigatorConfig { target_retries: retries, ..NavigatorConfig::default() };
+        // Progress in a straight line (as before `stall_progress_along_path`), where the sofa's
+        // approach is given up; along the path it is not.
+        let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
         let mut stopped = false;
@@ -269,4 +272,44 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
     assert!(stopped && dtg < 0.1 && retries == 1, "stopped {stopped}, {dtg} m from the sofa's view points, {retries} retries");
     let (stopped, dtg, retries) = run(0);
     assert!(stopped && dtg > 1.0 && retries == 0, "without retries: stopped {stopped} {dtg} m away, {retries} retries");
+}
+
+/// `stall_progress_along_path`: house 1019's second episode (as `gsnav sim episodes` samples
+/// it). The TV is confirmed from the start, behind a wall: the way round leads away from it,
+/// and walls seen on the way lengthen the path. Progress measured along the local planner's
+/// path (re-based when the map lengthens it) keeps the target, and the agent stops on one of
+/// its Habitat view points; measured in a straight line the approach is given up as stalled
+/// and the episode ends far from the TV.
+#[test]
+fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
+    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+    let run = |along_path: bool| {
+        let scene = std::sync::Arc::new(gsnav_sim::generate_house(1019, &gsnav_sim::HouseConfig::default()).unwrap());
+        let mut env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width: 320, height: 240, ..gsnav_sim::SensorConfig::default() }).unwrap();
+        let ecfg = EpisodeConfig::default();
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), &ecfg).remove(1);
+        assert_eq!(episode.object_category, "tv_monitor");
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let config = NavigatorConfig { stall_progress_along_path: along_path, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut obs = env.reset_to(episode.start_state()).unwrap();
+        let mut stopped = false;
+        for _ in 0..150 {
+            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+            obs = env.step(a).unwrap();
+            if a == Action::Stop {
+                stopped = true;
+                break;
+            }
+        }
+        let p = obs.agent.position;
+        let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
+        (stopped, goals.distance_to_goal(&env.grid, "tv_monitor", [p.x, p.z]).unwrap(), confirmed_at)
+    };
+    let (stopped, dtg, confirmed_at) = run(true);
+    assert!(confirmed_at.is_some_and(|s| s <= 3), "the TV is confirmed from the start ({confirmed_at:?})");
+    assert!(stopped && dtg < 0.1, "along the path: stopped {stopped}, {dtg} m from the TV's view points");
+    let (stopped, dtg, _) = run(false);
+    assert!(!(stopped && dtg < 0.1) && dtg > 1.0, "in a straight line: stopped {stopped}, {dtg} m from the TV's view points");
 }
