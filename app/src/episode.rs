@@ -285,7 +285,7 @@ pub struct EpisodeRun {
     /// Per-step navigator time (ms).
     pub step_ms: Vec<f64>,
     /// How the steps were spent, and what the simulator's ground truth says of the episode.
-    pub actions: EpisodeDiagnostics,
+    pub diagnostics: EpisodeDiagnostics,
 }
 
 /// How an episode's steps were spent (the actions taken, by kind) and ground truth about it.
@@ -316,7 +316,7 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     let mut step_ms = Vec::new();
     let mut called_stop = false;
     let mut steps = 0;
-    let mut actions = EpisodeDiagnostics::default();
+    let mut diagnostics = EpisodeDiagnostics::default();
     let min_pixels = nav.config.min_target_pixels;
     let target_ids: std::collections::HashSet<u32> = env.scene.instances.iter().filter(|i| i.category == episode.object_category).map(|i| i.id).collect();
     let shows_target = |o: &Observation| o.semantic.as_ref().is_some_and(|s| s.data.iter().filter(|id| target_ids.contains(id)).count() >= min_pixels as usize);
@@ -324,8 +324,8 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         // Ground truth, counted in the navigator's step numbers (the observation of step k
         // comes after k - 1 actions).
         if shows_target(&obs) {
-            actions.first_visible_step.get_or_insert(steps + 1);
-            actions.visible_steps += 1;
+            diagnostics.first_visible_step.get_or_insert(steps + 1);
+            diagnostics.visible_steps += 1;
         }
         let t = Instant::now();
         let action = to_sim(nav.step(&to_nav(&obs)).with_context(|| format!("navigator step {}", steps + 1))?);
@@ -335,9 +335,9 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         timing.slowest_step_ms = timing.slowest_step_ms.max(dt);
         let t = Instant::now();
         match action {
-            Action::MoveForward => actions.forward += 1,
-            Action::TurnLeft | Action::TurnRight => actions.turn += 1,
-            Action::LookUp | Action::LookDown => actions.look += 1,
+            Action::MoveForward => diagnostics.forward += 1,
+            Action::TurnLeft | Action::TurnRight => diagnostics.turn += 1,
+            Action::LookUp | Action::LookDown => diagnostics.look += 1,
             Action::Stop => {}
         }
         obs = env.step(action)?;
@@ -350,7 +350,7 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         }
     }
     timing.total_ms = start.elapsed().as_secs_f64() * 1e3;
-    actions.rejected_true_targets = nav
+    diagnostics.rejected_true_targets = nav
         .events
         .iter()
         .filter(|e| matches!(e, NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| target_ids.contains(&id))))
@@ -358,7 +358,7 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     let p = obs.agent.position;
     let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
     let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
-    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, actions })
+    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, diagnostics })
 }
 
 /// Event counts of a finished episode.

@@ -306,7 +306,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                         f.flush()?;
                     }
                 }
-                Ok((r.result, counts, r.actions))
+                Ok((r.result, counts, r.diagnostics))
             };
             let (result, counts, actions, error) = match run() {
                 Ok((r, c, a)) => (r, c, a, None),
@@ -425,14 +425,9 @@ mod tests {
         nav: NavArgs,
     }
 
-    /// `--decisions` on a real episode (house 1, chair, the prior planner): the oracle is the
-    /// frontier of least path + geodesic, the logged prior scores are the planner's own, and
-    /// the ground truth is in the simulator's frame: at the first decision (the agent has only
-    /// turned) the agent's geodesic distance is the episode's, and no frontier's path plus
-    /// geodesic undercuts the agent's own geodesic (the triangle inequality) by more than the
-    /// map's slack. A frame or axis mix-up between navigator and simulator breaks both.
-    #[test]
-    fn decisions_carry_the_simulators_ground_truth() {
+    /// House 1's chair episode (sampler seed 0) run with the default options for at most
+    /// `max_steps`: the config, simulator, goals, episode and the finished run.
+    fn house_1_chair(max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
         let cli = Cli::parse_from(["test"]);
         let (config, agent) = cli.nav.navigator_config().unwrap();
         let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
@@ -442,7 +437,19 @@ mod tests {
         let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories).unwrap();
-        let run = run_episode(&mut env, &goals, &episode, nav, 60, |_, _| {}).unwrap();
+        let run = run_episode(&mut env, &goals, &episode, nav, max_steps, |_, _| {}).unwrap();
+        (config, env, goals, episode, run)
+    }
+
+    /// `--decisions` on a real episode (house 1, chair, the prior planner): the oracle is the
+    /// frontier of least path + geodesic, the logged prior scores are the planner's own, and
+    /// the ground truth is in the simulator's frame: at the first decision (the agent has only
+    /// turned) the agent's geodesic distance is the episode's, and no frontier's path plus
+    /// geodesic undercuts the agent's own geodesic (the triangle inequality) by more than the
+    /// map's slack. A frame or axis mix-up between navigator and simulator breaks both.
+    #[test]
+    fn decisions_carry_the_simulators_ground_truth() {
+        let (config, env, goals, episode, run) = house_1_chair(60);
         let rows = decision_rows(&episode, "prior", &run.navigator, config.prior, &env, &goals);
         let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         assert!(!rows.is_empty() && rows.len() == planned.len(), "{} rows, {} decisions", rows.len(), planned.len());
@@ -472,18 +479,9 @@ mod tests {
     /// confirmation comes at the first such view or later).
     #[test]
     fn episode_diagnostics_agree_with_the_simulator() {
-        let cli = Cli::parse_from(["test"]);
-        let (config, agent) = cli.nav.navigator_config().unwrap();
-        let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
-        let mut env = Env::new(scene.clone(), agent, SensorConfig::default()).unwrap();
-        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-        let nav = cli.nav.navigator(config, "chair", 0, &categories).unwrap();
-        let run = run_episode(&mut env, &goals, &episode, nav, 150, |_, _| {}).unwrap();
+        let (_, _, _, _, run) = house_1_chair(150);
         assert!(run.result.success, "the default episode succeeds: {:?}", run.result);
-        let d = run.actions;
+        let d = run.diagnostics;
         assert_eq!(d.forward + d.turn + d.look + 1, run.result.steps, "{d:?}");
         assert!(run.result.path_length_m <= 0.25 * d.forward as f32 + 1e-3 && run.result.path_length_m > 0.0);
         let counts = count_events(&run.navigator);

@@ -120,7 +120,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
     }
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
-    let d = &run.actions;
+    let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
     println!(
         "steps: {} forward, {} turns ({} queued by active perception), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}",

@@ -238,31 +238,14 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
 /// retries off it stops far from it, as before.
 #[test]
 fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
-    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
     let run = |retries: u32| {
-        let scene = std::sync::Arc::new(gsnav_sim::generate_house(3, &gsnav_sim::HouseConfig::default()).unwrap());
-        let mut env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width: 320, height: 240, ..gsnav_sim::SensorConfig::default() }).unwrap();
-        let ecfg = EpisodeConfig::default();
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, 3, &ecfg).into_iter().next().unwrap();
-        assert_eq!(episode.object_category, "sofa");
-        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let mut ep = common::sampled_house_episode(3, &gsnav_sim::episodes::EpisodeConfig::default(), 1, 3, 0, 320, 240);
+        assert_eq!(ep.episode.object_category, "sofa");
         // Progress in a straight line (as before `stall_progress_along_path`), where the sofa's
         // approach is given up; along the path it is not.
         let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
-        let mut obs = env.reset_to(episode.start_state()).unwrap();
-        let mut stopped = false;
-        for _ in 0..300 {
-            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
-            obs = env.step(a).unwrap();
-            if a == Action::Stop {
-                stopped = true;
-                break;
-            }
-        }
-        let p = obs.agent.position;
-        let dtg = goals.distance_to_goal(&env.grid, "sofa", [p.x, p.z]).unwrap();
+        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300);
         let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
         let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
         assert!(retried.iter().all(|s| no_frontier_before(*s)), "a retry only when no frontier is left: {retried:?}");
@@ -282,30 +265,15 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
 /// and the episode ends far from the TV.
 #[test]
 fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
-    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
     let run = |along_path: bool| {
-        let scene = std::sync::Arc::new(gsnav_sim::generate_house(1019, &gsnav_sim::HouseConfig::default()).unwrap());
-        let mut env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width: 320, height: 240, ..gsnav_sim::SensorConfig::default() }).unwrap();
-        let ecfg = EpisodeConfig::default();
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), &ecfg).remove(1);
-        assert_eq!(episode.object_category, "tv_monitor");
-        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
+        let mut ep = common::sampled_house_episode(1019, &ecfg, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { stall_progress_along_path: along_path, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
-        let mut obs = env.reset_to(episode.start_state()).unwrap();
-        let mut stopped = false;
-        for _ in 0..150 {
-            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
-            obs = env.step(a).unwrap();
-            if a == Action::Stop {
-                stopped = true;
-                break;
-            }
-        }
-        let p = obs.agent.position;
+        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
         let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
-        (stopped, goals.distance_to_goal(&env.grid, "tv_monitor", [p.x, p.z]).unwrap(), confirmed_at)
+        (stopped, dtg, confirmed_at)
     };
     let (stopped, dtg, confirmed_at) = run(true);
     assert!(confirmed_at.is_some_and(|s| s <= 3), "the TV is confirmed from the start ({confirmed_at:?})");

@@ -114,12 +114,35 @@ pub struct HouseEpisode {
 
 /// The first episode (sampler seed 0) toward `category` in house `house`, sensor `width` x `height`.
 pub fn house_episode(house: u64, category: &str, width: u32, height: u32) -> HouseEpisode {
-    use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
+    let ecfg = gsnav_sim::episodes::EpisodeConfig { categories: vec![category.into()], ..gsnav_sim::episodes::EpisodeConfig::default() };
+    sampled_house_episode(house, &ecfg, 1, 0, 0, width, height)
+}
+
+/// Episode `index` of `count` sampled with `sampler_seed` under `ecfg` in house `house` (e.g.
+/// as `gsnav bench episode` or `gsnav sim episodes` sample them), sensor `width` x `height`.
+pub fn sampled_house_episode(house: u64, ecfg: &gsnav_sim::episodes::EpisodeConfig, count: usize, sampler_seed: u64, index: usize, width: u32, height: u32) -> HouseEpisode {
+    use gsnav_sim::episodes::{SceneGoals, sample_episodes};
     let scene = std::sync::Arc::new(gsnav_sim::generate_house(house, &gsnav_sim::HouseConfig::default()).unwrap());
     let env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width, height, ..gsnav_sim::SensorConfig::default() }).unwrap();
-    let ecfg = EpisodeConfig { categories: vec![category.into()], ..EpisodeConfig::default() };
-    let goals = SceneGoals::compute(&env, &ecfg);
-    let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+    let goals = SceneGoals::compute(&env, ecfg);
+    let episode = sample_episodes(&env, &goals, count, sampler_seed, ecfg).swap_remove(index);
     let categories = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     HouseEpisode { env, goals, episode, categories }
+}
+
+/// Drives `nav` in the episode from its start for at most `max_steps`; returns whether it
+/// called STOP and the simulator's distance to goal where it ended.
+pub fn run_to_stop(nav: &mut gsnav_core::navigator::Navigator, ep: &mut HouseEpisode, max_steps: usize) -> (bool, f32) {
+    let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
+    let mut stopped = false;
+    for _ in 0..max_steps {
+        let a = sim_action(nav.step(&nav_observation(&obs)).unwrap());
+        obs = ep.env.step(a).unwrap();
+        if a == gsnav_sim::Action::Stop {
+            stopped = true;
+            break;
+        }
+    }
+    let p = obs.agent.position;
+    (stopped, ep.goals.distance_to_goal(&ep.env.grid, &ep.episode.object_category, [p.x, p.z]).unwrap())
 }
