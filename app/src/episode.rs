@@ -306,6 +306,10 @@ pub struct EpisodeDiagnostics {
     /// Re-verifications that rejected a true object of the target category (the detection's
     /// instance is one): the verifier's false negatives.
     pub rejected_true_targets: u32,
+    /// Sightings made (the target detected beyond the depth range in consecutive frames), and
+    /// those of a true object of the target category (the sighting's instance is one).
+    pub sightings: u32,
+    pub true_sightings: u32,
 }
 
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
@@ -355,6 +359,12 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         .iter()
         .filter(|e| matches!(e, NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| target_ids.contains(&id))))
         .count() as u32;
+    for e in &nav.events {
+        if let NavEvent::Sighted { sighting, .. } = e {
+            diagnostics.sightings += 1;
+            diagnostics.true_sightings += u32::from(sighting.instance.is_some_and(|id| target_ids.contains(&id)));
+        }
+    }
     let p = obs.agent.position;
     let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
     let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);

@@ -186,6 +186,11 @@ pub struct EvalRow {
     /// Ground truth: re-verifications that rejected a true target object.
     #[serde(default)]
     pub rejected_true_targets: u32,
+    /// Sightings of the target beyond the depth range, and (ground truth) those of a true one.
+    #[serde(default)]
+    pub sightings: u32,
+    #[serde(default)]
+    pub true_sightings: u32,
     pub wall_ms: f64,
     /// Set when the episode could not be run to the end (it counts as a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -343,6 +348,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 first_visible_step: actions.first_visible_step,
                 visible_steps: actions.visible_steps,
                 rejected_true_targets: actions.rejected_true_targets,
+                sightings: actions.sightings,
+                true_sightings: actions.true_sightings,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 error,
             };

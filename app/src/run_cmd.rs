@@ -119,11 +119,29 @@ pub fn run(args: &RunArgs) -> Result<()> {
             println!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" });
         }
     }
+    for e in &nav.events {
+        if let NavEvent::Sighted { step, sighting: s, replanned, approach_xz_m } = e {
+            println!(
+                "step {step}: sighted a {} beyond the depth range ({} px, farther than {:.1} m, bearing {:.0} deg from ({:.1}, {:.1})){}",
+                s.category,
+                s.pixels,
+                s.min_range_m,
+                s.direction_xz[1].atan2(s.direction_xz[0]).to_degrees(),
+                s.origin_xz_m[0],
+                s.origin_xz_m[1],
+                match (approach_xz_m, replanned) {
+                    (Some(p), _) => format!(" -> walking along it to ({:.1}, {:.1})", p[0], p[1]),
+                    (None, true) => " -> re-planned".to_string(),
+                    (None, false) => String::new(),
+                }
+            );
+        }
+    }
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
     let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
     println!(
-        "steps: {} forward, {} turns ({} queued by active perception), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}",
+        "steps: {} forward, {} turns ({} queued by active perception), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}; {} sightings beyond the depth range ({} of a true {target})",
         d.forward,
         d.turn,
         c.active_perception_turns,
@@ -131,7 +149,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         step_or_never(d.first_visible_step),
         d.visible_steps,
         step_or_never(c.first_confirmed_step),
-        d.rejected_true_targets
+        d.rejected_true_targets,
+        d.sightings,
+        d.true_sightings
     );
     println!("{}", serde_json::to_string(result)?);
     if let Some(path) = &args.record_answers {
@@ -164,7 +184,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let agent = cell([f64::from(p.x), f64::from(p.z)]).unwrap_or((0, 0));
         let f = obs.agent.forward_xz();
         let heading = gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]);
-        let bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
+        let mut bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
+        // Every sighting the episode made, as the planner's BEV showed it.
+        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), |xz| cell(xz))) } else { None }).collect();
+        gsnav_core::annotate::draw_sightings_bev(&mut bev, &rays, &AnnotationConfig::default());
         let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).collect();
         extra.push(agent);
         let (bev, _) = gsnav_core::annotate::crop_bev(&bev, &emap, &extra, 20, &AnnotationConfig::default());

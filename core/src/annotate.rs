@@ -6,7 +6,8 @@
 //!   frontier's projection).
 //! - BEV: the exploration map (free, obstacle, unknown), the agent's history trajectory in blue,
 //!   its current position as a purple triangle pointing along its heading, each frontier's label
-//!   and its guidance trajectory.
+//!   and its guidance trajectory; [`draw_sightings_bev`] adds the detector's sightings beyond the
+//!   depth range as dashed orange rays (gsnav's addition).
 //! - Composite X: the FPVs in a grid, each labelled with its frontier id, beside the BEV.
 //!
 //! Every annotation can be switched off (the paper's ablations).
@@ -22,6 +23,7 @@ pub const PURPLE: Rgb8 = [150, 40, 190];
 pub const GREEN: Rgb8 = [40, 170, 70];
 pub const WHITE: Rgb8 = [255, 255, 255];
 pub const BLACK: Rgb8 = [0, 0, 0];
+pub const ORANGE: Rgb8 = [245, 140, 20];
 
 /// Which annotations are drawn, and how.
 #[allow(clippy::struct_excessive_bools)] // one switch per annotation, as the paper's ablations
@@ -38,6 +40,9 @@ pub struct AnnotationConfig {
     pub agent_marker: bool,
     pub frontier_labels: bool,
     pub guidance_trajectories: bool,
+    /// The detector's sightings beyond the depth range on the BEV ([`draw_sightings_bev`];
+    /// gsnav's addition).
+    pub sighting_rays: bool,
     /// BEV pixels per map cell (integer upscaling).
     pub bev_scale: usize,
 }
@@ -53,6 +58,7 @@ impl Default for AnnotationConfig {
             agent_marker: true,
             frontier_labels: true,
             guidance_trajectories: true,
+            sighting_rays: true,
             bev_scale: 2,
         }
     }
@@ -147,6 +153,27 @@ pub fn annotate_bev(map: &ExplorationMap, history: &[(usize, usize)], agent: (us
         draw_triangle(&mut img, u, v, heading_rad as f32, 5.0 * s as f32, PURPLE);
     }
     img
+}
+
+/// Draws sighting rays on a BEV made by [`annotate_bev`] with the same `config`: each ray is its
+/// cells from the camera outward, dashed orange from the camera to the depth range (index
+/// `near_len`), solid beyond it, where the target lies. `sighting_rays` off draws nothing.
+pub fn draw_sightings_bev(img: &mut Image<Rgb8>, rays: &[(Vec<(usize, usize)>, usize)], config: &AnnotationConfig) {
+    if !config.sighting_rays {
+        return;
+    }
+    let s = config.bev_scale.max(1);
+    let centre = |cell: (usize, usize)| ((cell.1 * s) as f32 + s as f32 / 2.0, (cell.0 * s) as f32 + s as f32 / 2.0);
+    for (cells, near_len) in rays {
+        for (k, c) in cells.iter().enumerate() {
+            let (u, v) = centre(*c);
+            if k >= *near_len {
+                fill_disc(img, u, v, s as f32 * 0.9, ORANGE);
+            } else if (k / 3) % 2 == 0 {
+                fill_disc(img, u, v, s as f32 * 0.5, ORANGE);
+            }
+        }
+    }
 }
 
 fn draw_polyline(img: &mut Image<Rgb8>, pts: &[(f32, f32)], c: Rgb8, r: f32) {

@@ -43,6 +43,7 @@ pub mod morphology;
 pub mod navigator;
 pub mod npy;
 pub mod policy;
+pub mod sighting;
 pub mod trajectory;
 pub mod watershed;
 #[cfg(feature = "onnx")]

@@ -10,10 +10,12 @@
 //!
 //! A new candidate is re-verified by render-only view changes ([`crate::verify`]); one the
 //! verifier left is verified again only once seen with `reverify_pixel_growth` times its pixels
-//! (closer or less occluded). The events are in memory only (no recording yet).
+//! (closer or less occluded). A detection of the target with no depth at all (beyond the
+//! sensor's range) is a glimpse; two in a row make a sighting ([`crate::sighting`]), walked to
+//! along its ray and told to the planner. The events are in memory only (no recording yet).
 
 use crate::active::{ActiveConfig, plan_view};
-use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, encode_png};
+use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, draw_sightings_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
@@ -22,6 +24,7 @@ use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
 use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
+use crate::sighting::{Glimpse, Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
 use crate::verify::{MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate};
 use crate::viewpoint::{ViewpointConfig, ViewpointMode, ViewpointResult, select_viewpoint};
@@ -201,6 +204,8 @@ pub struct NavigatorConfig {
     /// `min_target_pixels` is trusted; the paper's ablation).
     pub reverification: bool,
     pub verify: VerifyConfig,
+    /// The target detected beyond the depth range ([`crate::sighting`]).
+    pub sighting: SightingConfig,
     /// A candidate the verifier left is verified again only when it is seen with at least this
     /// many times the pixels it had then (closer, or less occluded), so a target first seen
     /// through a doorway or before the map held it is not lost for the episode, while a
@@ -255,6 +260,7 @@ impl Default for NavigatorConfig {
             max_frontiers: 12,
             reverification: true,
             verify: VerifyConfig::default(),
+            sighting: SightingConfig::default(),
             reverify_pixel_growth: 2.0,
             gaze_sigma_share: 0.25,
             context_radius_m: 3.0,
@@ -297,7 +303,7 @@ impl NavigatorConfig {
         if !(self.context_radius_m.is_finite() && self.context_radius_m >= 0.0 && f64::from(self.context_radius_m) <= self.map_size_m) {
             return bad("context_radius_m", format!("{} must be finite, >= 0 and at most map_size_m ({})", self.context_radius_m, self.map_size_m));
         }
-        if let Some((field, why)) = self.prior.first_invalid() {
+        if let Some((field, why)) = self.prior.first_invalid().or_else(|| self.sighting.first_invalid()) {
             return bad(field, why);
         }
         if self.max_frontiers == 0 {
@@ -338,6 +344,9 @@ pub enum Goal {
     Frontier { id: usize, xz_m: [f64; 2] },
     /// A detected target (floor point x, z).
     Target { xz_m: [f64; 2] },
+    /// A point on a sighting's ray, from where the sighted target should lie in the depth
+    /// range (`sighting.approach`).
+    Sighting { xz_m: [f64; 2] },
 }
 
 /// A candidate the verifier left: its instance (when the detector knows it) or its centre, and
@@ -393,6 +402,10 @@ pub enum NavEvent {
     Replanned { step: u32, xz_m: [f64; 2] },
     /// Frontiers exist but no guidance trajectory reaches any of them.
     Unreachable { step: u32, frontiers: usize },
+    /// The target detected beyond the depth range in consecutive frames ([`crate::sighting`]);
+    /// `replanned`: the planner is asked again at once.
+    /// `approach_xz_m`: the point on its ray walked to (`sighting.approach`).
+    Sighted { step: u32, sighting: Sighting, replanned: bool, approach_xz_m: Option<[f64; 2]> },
 }
 
 /// The navigator.
@@ -435,6 +448,8 @@ pub struct Navigator {
     best_goal_distance_m: f64,
     /// Turns in place in a row with nothing to explore.
     idle_turns: u32,
+    /// Depthless detections of the target and the sightings made of them.
+    sightings: SightingTracker,
 }
 
 impl std::fmt::Debug for Navigator {
@@ -483,6 +498,7 @@ impl Navigator {
             stalled_steps: 0,
             best_goal_distance_m: f64::INFINITY,
             idle_turns: 0,
+            sightings: SightingTracker::default(),
         })
     }
 
@@ -590,7 +606,7 @@ impl Navigator {
             }
             let Some(goal) = self.goal else { continue };
             let xz = match goal {
-                Goal::Frontier { xz_m, .. } | Goal::Target { xz_m } => xz_m,
+                Goal::Frontier { xz_m, .. } | Goal::Target { xz_m } | Goal::Sighting { xz_m } => xz_m,
             };
             let d = (agent[0] - xz[0]).hypot(agent[1] - xz[1]);
             if !self.config.stall_progress_along_path {
@@ -674,6 +690,7 @@ impl Navigator {
                     match goal {
                         Goal::Frontier { xz_m, .. } => self.failed_frontiers.push(xz_m),
                         Goal::Target { xz_m } => self.failed_targets.push(self.target_centre_xz_m.unwrap_or(xz_m)),
+                        Goal::Sighting { .. } => {}
                     }
                     self.set_goal(None);
                 }
@@ -722,6 +739,70 @@ impl Navigator {
     /// A detection of the target with enough pixels becomes a candidate; re-verified (or
     /// trusted, with re-verification off) it becomes the goal.
     fn detect_target(&mut self, obs: &NavObservation) -> Result<(), NavError> {
+        let mut glimpses = Vec::new();
+        let r = self.detect_target_placed(obs, &mut glimpses);
+        r?;
+        let made = self.sightings.observe(self.steps, glimpses, &self.config.sighting);
+        for i in made {
+            let sighting = self.sightings.sightings[i].clone();
+            let mut approach_xz_m = None;
+            let mut replanned = false;
+            if !matches!(self.goal, Some(Goal::Target { .. })) {
+                if self.config.sighting.approach {
+                    // Walk along the ray to the farthest known floor before the depth range.
+                    approach_xz_m = self.sighting_approach_point(obs, &sighting)?;
+                    if let Some(xz_m) = approach_xz_m {
+                        self.sightings.sightings[i].followed = true;
+                        self.pending.clear();
+                        self.set_goal(Some(Goal::Sighting { xz_m }));
+                    }
+                } else if self.config.sighting.replan && self.planner.reads_views() && self.pending.is_empty()
+                    && let Some(Goal::Frontier { xz_m, .. }) = self.goal
+                {
+                    // Only a planner that reads the views can use a sighting: ask it again at
+                    // once on the way to a frontier.
+                    self.events.push(NavEvent::Replanned { step: self.steps, xz_m });
+                    self.set_goal(None);
+                    replanned = true;
+                }
+            }
+            self.events.push(NavEvent::Sighted { step: self.steps, sighting, replanned, approach_xz_m });
+        }
+        Ok(())
+    }
+
+    /// Where to walk to bring a sighting into the depth range: the farthest traversable cell of
+    /// the exploration map on its ray short of `min_range_m - 0.5 m` (the ray is a line of
+    /// sight, over what the map may hold as obstacles on it, low furniture, which the local
+    /// planner walks round); with none, the farthest cell there that is not an obstacle
+    /// (unknown cells are free to the local planner). At least 1 m from the agent (`None`: no
+    /// such cell).
+    fn sighting_approach_point(&mut self, obs: &NavObservation, s: &Sighting) -> Result<Option<[f64; 2]>, NavError> {
+        let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(self.feet_y(obs)))? else { return Ok(None) };
+        let agent = Self::agent_xz(obs);
+        let cell_m = emap.obstacles.cell_size_m();
+        let mut unknown = None;
+        let mut t = s.min_range_m - 0.5;
+        while t > 0.0 {
+            let p = [s.origin_xz_m[0] + t * s.direction_xz[0], s.origin_xz_m[1] + t * s.direction_xz[1]];
+            if (p[0] - agent[0]).hypot(p[1] - agent[1]) < 1.0 {
+                break;
+            }
+            match emap.obstacles.cell_at_m(p) {
+                Some(c) if emap.traversable[c] => return Ok(Some(p)),
+                Some(c) if !emap.obstacles[c] => {
+                    unknown.get_or_insert(p);
+                }
+                _ => {}
+            }
+            t -= cell_m;
+        }
+        Ok(unknown)
+    }
+
+    /// [`Self::detect_target`] for detections with depth; those of the target without any go
+    /// to `glimpses`.
+    fn detect_target_placed(&mut self, obs: &NavObservation, glimpses: &mut Vec<Glimpse>) -> Result<(), NavError> {
         let k = obs.intrinsics;
         let input = DetectorInput { width: k.width, height: k.height, rgb: &obs.rgb, semantic: obs.semantic.as_deref() };
         let dets = timed!(self.timings.detection_ms, self.detector.detect(&input, std::slice::from_ref(&self.target)));
@@ -756,7 +837,14 @@ impl Navigator {
                 }
             }
             if xs.is_empty() {
+                if let Some(g) = self.glimpse(obs, best) {
+                    glimpses.push(g);
+                }
                 continue;
+            }
+            if let Some(id) = best.instance_id {
+                // Placed by depth now: a candidate like any other.
+                self.sightings.forget_instance(id);
             }
             let mid = xs.len() / 2;
             let median = |v: &mut Vec<f32>| *v.select_nth_unstable_by(mid, f32::total_cmp).1;
@@ -817,6 +905,44 @@ impl Navigator {
             return Ok(());
         }
         Ok(())
+    }
+
+    /// A detection of the target with no valid depth on any of its pixels, as a ray on the
+    /// floor through its pixels' median (of its instance mask when known, else of its box);
+    /// `None` when it covers so much of the view that it is nearer than the sensor's range.
+    fn glimpse(&self, obs: &NavObservation, det: &Detection) -> Option<Glimpse> {
+        let k = obs.intrinsics;
+        if self.config.sighting.min_observations == 0 || det.pixels as f32 > self.config.sighting.max_view_share * (k.width * k.height) as f32 {
+            return None;
+        }
+        let [x0, y0, x1, y1] = det.bbox;
+        let (mut us, mut vs) = (Vec::new(), Vec::new());
+        for y in y0..y1.min(k.height) {
+            for x in x0..x1.min(k.width) {
+                let p = (y * k.width + x) as usize;
+                let on_object = match (det.instance_id, obs.semantic.as_deref()) {
+                    (Some(id), Some(sem)) => sem[p] == id,
+                    _ => true,
+                };
+                if on_object {
+                    us.push(x as f32 + 0.5);
+                    vs.push(y as f32 + 0.5);
+                }
+            }
+        }
+        if us.is_empty() {
+            return None;
+        }
+        let mid = us.len() / 2;
+        let u = *us.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let v = *vs.select_nth_unstable_by(mid, f32::total_cmp).1;
+        let ray = obs.world_from_camera.rotation * k.unproject(u, v);
+        let norm = f64::from(ray.x).hypot(f64::from(ray.z));
+        if !(norm > 1e-6) {
+            return None;
+        }
+        let min_range_m = obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max);
+        Some(Glimpse { category: det.category.clone(), instance: det.instance_id, origin_xz_m: Self::agent_xz(obs), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m: f64::from(min_range_m), pixels: det.pixels })
     }
 
     /// The map's object splats (labelled with a known object category, opacity at least the
@@ -941,7 +1067,7 @@ impl Navigator {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
                 let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2 };
+                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -999,7 +1125,7 @@ impl Navigator {
             seen.sort_by(|a, b| a.0.cmp(&b.0));
             let categories_near = objects.near(rep_xz, self.config.context_radius_m);
             let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2 };
+            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;
@@ -1016,7 +1142,9 @@ impl Navigator {
         if self.config.keep_images || wants_images {
             let history: Vec<(usize, usize)> = self.history_xz_m.iter().filter_map(|&xz| emap.obstacles.cell_at_m(xz)).collect();
             let bev_frontiers: Vec<BevFrontier> = views.iter().filter_map(|v| emap.obstacles.cell_at_m(v.xz_m).map(|cell| BevFrontier { id: v.frontier_id, cell, trajectory: v.trajectory_cells.clone() })).collect();
-            let bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
+            let mut bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
+            let rays: Vec<_> = self.sightings.open().map(|s| s.ray_cells(3.0, cell_m, |xz| emap.obstacles.cell_at_m(xz))).collect();
+            draw_sightings_bev(&mut bev, &rays, &self.config.annotation);
             let mut extra: Vec<(usize, usize)> = bev_frontiers.iter().map(|f| f.cell).collect();
             extra.push(agent_cell);
             let (bev, _) = crop_bev(&bev, &emap, &extra, 20, &self.config.annotation);
@@ -1024,7 +1152,17 @@ impl Navigator {
             let x = composite(&fpvs, &bev, 3);
             if let Some(template) = &self.planner_prompt {
                 let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
-                prompt = template.fill_planner(&self.target, &ids, &image_list)?;
+                let sighted: Vec<String> = views.iter().filter(|v| v.facts.target_sightings > 0).map(|v| v.frontier_id.to_string()).collect();
+                let notes = if sighted.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "Detector note: a possible {t} was detected too far away to be placed on the map (beyond the depth sensor's range), in the direction of frontier(s) {}. It is not verified, and the map does not show it; a frontier in its direction may lead to it.\n",
+                        sighted.join(", "),
+                        t = self.target
+                    )
+                };
+                prompt = template.fill_planner(&self.target, &ids, &image_list, &notes)?;
                 images.push(QueryImage::png("composite X", encode_png(&x)));
             }
             self.events.push(NavEvent::Composite { step: self.steps, image: x, prompt: prompt.clone() });
@@ -1046,6 +1184,10 @@ impl Navigator {
         let chosen = answer.chosen_frontier.and_then(|id| offered.iter().find(|(i, _)| *i == id)).copied().unwrap_or(offered[0]);
         self.events.push(NavEvent::Planned { step: self.steps, frontiers: offered, answer });
         self.planned_at_step = self.steps;
+        // A sighting is followed once: the frontier it pointed to was chosen.
+        for i in self.sightings.pointing_at(chosen.1, &self.config.sighting) {
+            self.sightings.sightings[i].followed = true;
+        }
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));
         Ok(true)
     }

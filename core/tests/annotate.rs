@@ -93,3 +93,33 @@ fn bev_crop_keeps_the_explored_part() {
         }
     }
 }
+
+/// Sighting rays: a ray from a map point (world x, z) is rasterised cell by cell along its
+/// bearing (checked against the grid's own metres -> cell conversion), dashed up to the depth
+/// range and solid beyond it, and switched off it draws nothing.
+#[test]
+fn bev_draws_sighting_rays_dashed_then_solid() {
+    use gsnav_core::annotate::{ORANGE, draw_sightings_bev};
+    use gsnav_core::sighting::Sighting;
+    let map = small_map();
+    let cfg = AnnotationConfig::default();
+    let s = cfg.bev_scale;
+    // Along +x (the grid's columns) from the centre of cell (20, 5), depth range 1 m (20 cells).
+    let origin = map.obstacles.cell_centre_m(20, 5);
+    let sighting = Sighting { step: 1, category: "tv_monitor".into(), instance: None, origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false };
+    let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz));
+    assert_eq!(near, 20, "cells before the range: {cells:?}");
+    assert_eq!(cells.len(), 31);
+    assert!(cells.iter().enumerate().all(|(k, c)| *c == (20, 5 + k)), "{cells:?}");
+    let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
+    let before = img.clone();
+    draw_sightings_bev(&mut img, &[(cells.clone(), near)], &cfg);
+    let at = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
+    let near_orange = (5..25).filter(|&c| at(&img, 20, c) == ORANGE).count();
+    assert!(near_orange >= 8 && near_orange <= 12, "dashed: {near_orange} of 20 cells");
+    assert!((25..36).all(|c| at(&img, 20, c) == ORANGE), "solid beyond the range");
+    assert_eq!(at(&img, 10, 30), at(&before, 10, 30), "nothing off the ray");
+    let mut off = before.clone();
+    draw_sightings_bev(&mut off, &[(cells, near)], &AnnotationConfig { sighting_rays: false, ..cfg });
+    assert!(off.data == before.data);
+}

@@ -145,7 +145,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;
@@ -164,4 +164,13 @@ fn prior_terms_make_the_planners_score() {
     let a = planner.choose(&query("toilet", vec![f.clone(), facts(5, 1.0, 0.1, &[])])).unwrap();
     assert_eq!(a.per_frontier[0].score, Some(t.score(&weights)));
     assert!(a.per_frontier[0].description.contains("toilet itself 0.63"), "{}", a.per_frontier[0].description);
+    // A sighting beyond the depth range through the frontier adds its weight once, however
+    // many sightings point there, and the description says so.
+    let mut sighted = f.clone();
+    sighted.target_sightings = 2;
+    let ts = p.terms("toilet", &sighted);
+    assert_eq!(ts.target_sighted, 1.0);
+    assert!((ts.score(&weights) - (by_hand + 1.25)).abs() < 1e-5);
+    let a = planner.choose(&query("toilet", vec![sighted, facts(5, 1.0, 0.1, &[])])).unwrap();
+    assert!(a.per_frontier[0].description.contains("sighted beyond the depth range in its direction 2 time(s)"), "{}", a.per_frontier[0].description);
 }

@@ -281,3 +281,54 @@ fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
     let (stopped, dtg, _) = run(false);
     assert!(!(stopped && dtg < 0.1) && dtg > 1.0, "in a straight line: stopped {stopped}, {dtg} m from the TV's view points");
 }
+
+/// Sightings: house 1110's second episode (as `gsnav sim episodes` samples it), a sofa across a
+/// living room wider than the 5 m depth range. Each sighting's ray is checked against the
+/// simulator's ground truth: its instance is the sofa, its bearing passes through the sofa's box
+/// (within 3 degrees of the bearing to one of its corners' span), and the sofa lies beyond the
+/// sighting's minimum range. With sightings the agent walks along the ray (to a point on it
+/// short of the range) and finds the sofa; with them off the sofa is placed later, if at all.
+#[test]
+fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
+    let run = |min_observations: u32| {
+        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
+        let mut ep = common::sampled_house_episode(1110, &ecfg, 2, 1110u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        assert_eq!(ep.episode.object_category, "sofa");
+        let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, ..NavigatorConfig::default() };
+        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
+        let sightings: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
+        let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
+        (ep, stopped, dtg, sightings, confirmed_at, nav.steps())
+    };
+    let (ep, stopped, dtg, sightings, confirmed_at, steps) = run(2);
+    assert!(!sightings.is_empty(), "the sofa across the room is sighted");
+    for (s, _) in &sightings {
+        let id = s.instance.expect("the semantic detector names instances");
+        let inst = ep.env.scene.instances.iter().find(|i| i.id == id).unwrap();
+        assert_eq!(inst.category, "sofa", "sighting of instance {id}");
+        let bearing = |x: f32, z: f32| (f64::from(z) - s.origin_xz_m[1]).atan2(f64::from(x) - s.origin_xz_m[0]);
+        let ray = s.direction_xz[1].atan2(s.direction_xz[0]);
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        let (b, a) = (inst.aabb.min, inst.aabb.max);
+        let corners = [wrap(bearing(b.x, b.z) - ray), wrap(bearing(a.x, b.z) - ray), wrap(bearing(b.x, a.z) - ray), wrap(bearing(a.x, a.z) - ray)];
+        let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
+        let tol = 3f64.to_radians();
+        assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "step {}: the ray misses the sofa's box by bearing ({:.1}..{:.1} deg off)", s.step, lo.to_degrees(), hi.to_degrees());
+        let nearest_m = f64::from(((b.x + a.x) / 2.0 - s.origin_xz_m[0] as f32).hypot((b.z + a.z) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((a.x - b.x).hypot(a.z - b.z));
+        assert!(nearest_m >= s.min_range_m && s.min_range_m > 4.0, "step {}: the sofa ({nearest_m:.1} m to its far corner) lies beyond the range {:.1} m", s.step, s.min_range_m);
+    }
+    let approaches: Vec<_> = sightings.iter().filter_map(|(s, a)| a.map(|p| (s, p))).collect();
+    assert!(!approaches.is_empty(), "a sighting is walked to");
+    for (s, p) in approaches {
+        let v = [p[0] - s.origin_xz_m[0], p[1] - s.origin_xz_m[1]];
+        let along = v[0] * s.direction_xz[0] + v[1] * s.direction_xz[1];
+        let off = (v[0] * s.direction_xz[1] - v[1] * s.direction_xz[0]).abs();
+        assert!(off < 1e-6 && along >= 1.0 && along <= s.min_range_m - 0.5 + 1e-9, "the approach point {p:?} lies on the ray short of its range ({along:.2} m along, {off:.2} m off)");
+    }
+    assert!(stopped && dtg < 0.1, "with sightings: stopped {stopped}, {dtg} m from the sofa's view points, {steps} steps");
+    let (_, stopped_off, dtg_off, none, confirmed_off, steps_off) = run(0);
+    assert!(none.is_empty());
+    assert!(confirmed_off.is_none_or(|c| confirmed_at.is_some_and(|s| s < c)), "the sofa is placed at step {confirmed_at:?} with sightings, {confirmed_off:?} without");
+    assert!(!(stopped_off && dtg_off < 0.1) || steps_off > steps, "without sightings: stopped {stopped_off} {dtg_off} m away after {steps_off} steps (with: {steps})");
+}

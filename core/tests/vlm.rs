@@ -800,13 +800,14 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
     used.sort_unstable();
     assert_eq!(
         used,
-        vec!["frontier_ids", "image_list", "n_frontiers", "target"]
+        vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"]
     );
     let text = planner_t
         .fill_planner(
             "potted plant",
             &[2, 5, 7],
             "Image 1: the composite image X.",
+            "Detector note: a possible potted plant was detected too far away to place.",
         )
         .unwrap();
     for needle in [
@@ -814,6 +815,7 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
         "2, 5, 7",
         "3 candidate frontiers",
         "Image 1: the composite image X.",
+        "Detector note: a possible potted plant",
         "RED DOT",
         "PURPLE",
         "BLUE",

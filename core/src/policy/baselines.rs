@@ -112,6 +112,9 @@ pub struct PriorWeights {
     pub target_seen: f32,
     /// Per unit of P(target | room posterior) above the prior's value (room/object evidence).
     pub room: f32,
+    /// When a sighting of the target (detected beyond the depth range) points through the
+    /// frontier (gsnav's addition; 0 ignores sightings).
+    pub target_sighted: f32,
     /// Per unit of the FPV's unobserved share.
     pub unobserved: f32,
     /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
@@ -129,7 +132,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5 }
+        Self { target_seen: 4.0, room: 1.5, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5 }
     }
 }
 
@@ -140,6 +143,7 @@ impl PriorWeights {
         for (field, v) in [
             ("prior.target_seen", self.target_seen),
             ("prior.room", self.room),
+            ("prior.target_sighted", self.target_sighted),
             ("prior.unobserved", self.unobserved),
             ("prior.unknown_area_per_m2", self.unknown_area_per_m2),
             ("prior.unknown_area_cap_m2", self.unknown_area_cap_m2),
@@ -180,6 +184,9 @@ pub struct PriorTerms {
     pub target_presence: f32,
     /// P(target | room posterior from the other objects) minus its prior value.
     pub room_gain: f32,
+    /// 1 when a sighting of the target points through the frontier, else 0.
+    #[serde(default)]
+    pub target_sighted: f32,
     /// P(target | room posterior from the other objects).
     pub p_target_from_context: f32,
     /// The room posterior from the other objects (over [`ROOM_KINDS`]).
@@ -193,11 +200,11 @@ pub struct PriorTerms {
 }
 
 impl PriorTerms {
-    /// `target_seen * presence + room * gain + unobserved * share + unknown_area_per_m2 * area -
-    /// distance_per_m * path`.
+    /// `target_seen * presence + room * gain + target_sighted * sighted + unobserved * share +
+    /// unknown_area_per_m2 * area - distance_per_m * path`.
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
-        w.target_seen * self.target_presence + w.room * self.room_gain + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m
+        w.target_seen * self.target_presence + w.room * self.room_gain + w.target_sighted * self.target_sighted + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m
     }
 }
 
@@ -214,6 +221,7 @@ impl PriorPlanner {
         PriorTerms {
             target_presence,
             room_gain: p_target_from_context - target_probability(&target, &[]),
+            target_sighted: if f.target_sightings > 0 { 1.0 } else { 0.0 },
             p_target_from_context,
             room_posterior: room_posterior(&context),
             unobserved_share: f.unobserved_share,
@@ -268,12 +276,13 @@ impl Planner for PriorPlanner {
             let score = t.score(&w);
             let (room, room_p) = t.room_posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
-                "sees [{}]; near [{}]; likely {} ({:.0}%); {target} itself {:.2}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
+                "sees [{}]; near [{}]; likely {} ({:.0}%); {target} itself {:.2}{}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
                 f.categories_seen.iter().map(|(c, s)| format!("{c} {:.0}%", s * 100.0)).collect::<Vec<_>>().join(", "),
                 f.categories_near.iter().map(|(c, d)| format!("{c} {d:.1} m")).collect::<Vec<_>>().join(", "),
                 ROOM_KINDS[room],
                 room_p * 100.0,
                 t.target_presence,
+                if f.target_sightings > 0 { format!(" (and sighted beyond the depth range in its direction {} time(s))", f.target_sightings) } else { String::new() },
                 t.p_target_from_context,
                 t.p_target_from_context - t.room_gain,
                 f.unobserved_share * 100.0,
@@ -288,8 +297,8 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows and the map holds near the frontier) - prior) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
-                w.target_seen, w.room, w.unobserved, w.unknown_area_per_m2, w.unknown_area_cap_m2, w.distance_per_m
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows and the map holds near the frontier) - prior) + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
+                w.target_seen, w.room, w.target_sighted, w.unobserved, w.unknown_area_per_m2, w.unknown_area_cap_m2, w.distance_per_m
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };

@@ -116,6 +116,10 @@ pub struct FrontierFacts {
     /// `exploration::unexplored_area_m2`).
     #[serde(default)]
     pub unknown_area_m2: f32,
+    /// Sightings of the target (detected beyond the depth range, not yet placed or verified;
+    /// see `crate::sighting`) whose ray points through this frontier.
+    #[serde(default)]
+    pub target_sightings: u32,
 }
 
 /// What a planner is asked: which frontier to explore next in search of `target_category`.

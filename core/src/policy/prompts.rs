@@ -37,7 +37,7 @@ impl PromptKind {
     #[must_use]
     pub fn placeholders(self) -> &'static [&'static str] {
         match self {
-            Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list"],
+            Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list", "detector_notes"],
             Self::Verifier => &[
                 "target",
                 "detection",
@@ -178,13 +178,15 @@ impl PromptTemplate {
         Ok(out)
     }
 
-    /// Fills a planner template: `target`, the offered ids ("1, 2, 5"), their count and a
-    /// description of the images in the order they are sent.
+    /// Fills a planner template: `target`, the offered ids ("1, 2, 5"), their count, a
+    /// description of the images in the order they are sent and what the detector adds (its
+    /// sightings beyond the depth range; empty when none).
     pub fn fill_planner(
         &self,
         target: &str,
         frontier_ids: &[usize],
         image_list: &str,
+        detector_notes: &str,
     ) -> Result<String, PromptError> {
         let ids = frontier_ids
             .iter()
@@ -196,6 +198,7 @@ impl PromptTemplate {
             ("frontier_ids", ids),
             ("n_frontiers", frontier_ids.len().to_string()),
             ("image_list", image_list.to_owned()),
+            ("detector_notes", detector_notes.to_owned()),
         ]);
         self.fill(&values)
     }
@@ -273,7 +276,7 @@ mod tests {
             t.used_placeholders(),
             vec!["target", "n_frontiers", "frontier_ids"]
         );
-        let filled = t.fill_planner("bed", &[1, 4], "one composite").unwrap();
+        let filled = t.fill_planner("bed", &[1, 4], "one composite", "").unwrap();
         assert_eq!(
             filled,
             "Find a bed among 2: 1, 4.\n{\"chosen_frontier\": <one of 1, 4>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}"
