@@ -439,6 +439,8 @@ pub struct Navigator {
     /// Centre of the target object being approached, and its instance when known.
     target_centre_xz_m: Option<[f64; 2]>,
     target_instance: Option<u32>,
+    /// Where the agent stood when the target goal last moved.
+    target_refined_at_xz_m: Option<[f64; 2]>,
     /// Given-up targets walked to again (`target_retries`).
     target_retries: u32,
     /// Candidates the verifier left, with the pixels they had then.
@@ -493,6 +495,7 @@ impl Navigator {
             failed_targets: Vec::new(),
             target_centre_xz_m: None,
             target_instance: None,
+            target_refined_at_xz_m: None,
             target_retries: 0,
             rejected: Vec::new(),
             stalled_steps: 0,
@@ -717,6 +720,7 @@ impl Navigator {
         self.goal = goal;
         self.stalled_steps = 0;
         self.best_goal_distance_m = f64::INFINITY;
+        self.target_refined_at_xz_m = None;
     }
 
     /// Turns toward the biggest unobserved region (active perception) or spins once.
@@ -862,7 +866,20 @@ impl Navigator {
                 };
                 if same || !self.config.reverification {
                     self.target_centre_xz_m = Some(centre);
-                    self.goal = Some(Goal::Target { xz_m: nearest.1 });
+                    // The goal follows the object's nearest visible point, but while the agent
+                    // turns in place only to a nearer one: which of its points is in view
+                    // changes with every turn, and following each one made the agent turn left
+                    // and right between two of them, in place, until the target was given up as
+                    // stalled (house 1110, a sofa 5 m away).
+                    let now_m = match self.goal {
+                        Some(Goal::Target { xz_m }) => (xz_m[0] - agent[0]).hypot(xz_m[1] - agent[1]),
+                        _ => f64::INFINITY,
+                    };
+                    let moved = self.target_refined_at_xz_m.is_none_or(|p| (p[0] - agent[0]).hypot(p[1] - agent[1]) > 0.05);
+                    if moved || nearest.0 < now_m {
+                        self.goal = Some(Goal::Target { xz_m: nearest.1 });
+                        self.target_refined_at_xz_m = Some(agent);
+                    }
                     return Ok(());
                 }
                 continue;

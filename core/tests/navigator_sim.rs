@@ -332,3 +332,50 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
     assert!(confirmed_off.is_none_or(|c| confirmed_at.is_some_and(|s| s < c)), "the sofa is placed at step {confirmed_at:?} with sightings, {confirmed_off:?} without");
     assert!(!(stopped_off && dtg_off < 0.1) || steps_off > steps, "without sightings: stopped {stopped_off} {dtg_off} m away after {steps_off} steps (with: {steps})");
 }
+
+/// While the agent turns in place, the goal on a target being approached moves to the object's
+/// nearest visible point only when that is nearer. Following whichever point was in view made
+/// the agent turn left and right in place between two points of the sofa in house 1110 (the
+/// episode above) for 25 steps, until the target was given up as stalled (this test then fails).
+/// Here no more than 3 turns in a row alternate while a target is the goal, and the agent
+/// reaches the sofa.
+#[test]
+fn the_target_goal_does_not_swing_between_the_objects_points() {
+    use gsnav_core::navigator::Goal;
+    let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
+    let mut ep = common::sampled_house_episode(1110, &ecfg, 2, 1110u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+    let mut nav = Navigator::new(NavigatorConfig::default(), "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+    let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
+    let (mut alternating, mut longest, mut last_turn) = (0usize, 0usize, None);
+    let mut target_steps = 0;
+    for _ in 0..150 {
+        let a = nav.step(&common::nav_observation(&obs)).unwrap();
+        if let Some(Goal::Target { .. }) = nav.goal {
+            target_steps += 1;
+            let turn = match a {
+                CoreAction::TurnLeft => Some(true),
+                CoreAction::TurnRight => Some(false),
+                _ => None,
+            };
+            alternating = match (turn, last_turn) {
+                (Some(t), Some(l)) if t != l => alternating + 1,
+                (Some(_), _) => 1,
+                _ => 0,
+            };
+            last_turn = turn;
+            longest = longest.max(alternating);
+        } else {
+            (alternating, last_turn) = (0, None);
+        }
+        let action = common::sim_action(a);
+        obs = ep.env.step(action).unwrap();
+        if action == Action::Stop {
+            break;
+        }
+    }
+    assert!(target_steps > 5, "the sofa is approached ({target_steps} steps with it as the goal)");
+    assert!(longest <= 3, "{longest} turns in a row alternated left and right while approaching the sofa");
+    let p = obs.agent.position;
+    let dtg = ep.goals.distance_to_goal(&ep.env.grid, "sofa", [p.x, p.z]).unwrap();
+    assert!(dtg < 0.1, "the agent ended {dtg} m from the sofa's view points");
+}
