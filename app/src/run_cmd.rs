@@ -186,7 +186,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let heading = gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]);
         let mut bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
         // Every sighting the episode made, as the planner's BEV showed it.
-        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), |xz| cell(xz))) } else { None }).collect();
+        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), cell)) } else { None }).collect();
         gsnav_core::annotate::draw_sightings_bev(&mut bev, &rays, &AnnotationConfig::default());
         let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).collect();
         extra.push(agent);

@@ -114,12 +114,12 @@ impl Sighting {
         for k in 0..=n {
             let t = k as f64 * cell_m;
             let p = [self.origin_xz_m[0] + t * self.direction_xz[0], self.origin_xz_m[1] + t * self.direction_xz[1]];
-            if let Some(c) = cell_at(p) {
-                if cells.last() != Some(&c) {
-                    cells.push(c);
-                    if t < self.min_range_m {
-                        near = cells.len();
-                    }
+            if let Some(c) = cell_at(p)
+                && cells.last() != Some(&c)
+            {
+                cells.push(c);
+                if t < self.min_range_m {
+                    near = cells.len();
                 }
             }
         }
@@ -192,20 +192,17 @@ impl SightingTracker {
                 (None, None) => s.angle_to(g.direction_xz) <= same_bearing && (s.origin_xz_m[0] - g.origin_xz_m[0]).hypot(s.origin_xz_m[1] - g.origin_xz_m[1]) < 1.0,
                 _ => false,
             });
-            match existing {
-                Some(i) => {
-                    // A streak renews its sighting every frame; only a followed one (or the
-                    // first frame that makes it) counts as new.
-                    let renewed = self.sightings[i].followed;
-                    self.sightings[i] = Sighting { followed: false, ..sighting };
-                    if renewed && *run == cfg.min_observations {
-                        made.push(i);
-                    }
+            if let Some(i) = existing {
+                // A streak renews its sighting every frame; a followed one seen in a new streak
+                // counts as new.
+                let renewed = self.sightings[i].followed;
+                self.sightings[i] = Sighting { followed: false, ..sighting };
+                if renewed && *run == cfg.min_observations {
+                    made.push(i);
                 }
-                None => {
-                    self.sightings.push(sighting);
-                    made.push(self.sightings.len() - 1);
-                }
+            } else {
+                self.sightings.push(sighting);
+                made.push(self.sightings.len() - 1);
             }
         }
         made

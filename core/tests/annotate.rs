@@ -116,7 +116,7 @@ fn bev_draws_sighting_rays_dashed_then_solid() {
     draw_sightings_bev(&mut img, &[(cells.clone(), near)], &cfg);
     let at = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
     let near_orange = (5..25).filter(|&c| at(&img, 20, c) == ORANGE).count();
-    assert!(near_orange >= 8 && near_orange <= 12, "dashed: {near_orange} of 20 cells");
+    assert!((8..=12).contains(&near_orange), "dashed: {near_orange} of 20 cells");
     assert!((25..36).all(|c| at(&img, 20, c) == ORANGE), "solid beyond the range");
     assert_eq!(at(&img, 10, 30), at(&before, 10, 30), "nothing off the ray");
     let mut off = before.clone();

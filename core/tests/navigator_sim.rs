@@ -149,12 +149,13 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
 /// seen on the way. Then the navigator chooses again at once (a planning decision, or "no
 /// frontier", in the same step; no look-around), and the map at that step has no unknown cell
 /// within the refinement radius + 2 of the frontier's point (checked here on the navigator's
-/// exploration map, cell by cell). Switched off, the same episode never does so.
+/// exploration map, cell by cell). Switched off, the same episode never does so. Sightings are
+/// off: with them this episode takes another path, on which no frontier is explored on the way.
 #[test]
 fn a_frontier_explored_on_the_way_is_replaced_at_once() {
     let run = |replan: bool| {
         let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
-        let config = NavigatorConfig { replan_explored_frontiers: replan, ..NavigatorConfig::default() };
+        let config = NavigatorConfig { replan_explored_frontiers: replan, sighting: gsnav_core::sighting::SightingConfig { min_observations: 0, ..Default::default() }, ..NavigatorConfig::default() };
         let radius = config.frontiers.refine_radius_cells + 2;
         let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
@@ -230,21 +231,20 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
     assert_eq!(run(0).0, 0);
 }
 
-/// `target_retries`: house 3's timing episode of `gsnav bench episode` (the sofa, sampled as
-/// the bench does), with stall progress in a straight line. The sofa is confirmed early, its
-/// approach is given up, and the agent
-/// explores the rest of the house until no frontier is left. Then it walks to the sofa again
-/// and stops on one of its Habitat view points (the simulator's distance to goal); with
-/// retries off it stops far from it, as before.
+/// `target_retries`: house 1019's TV behind a wall (the episode of the next test), with stall
+/// progress in a straight line. The TV is confirmed from the start, its approach is given up as
+/// stalled, and the agent explores the rest of the house until no frontier is left. Then it
+/// walks to the TV again and stops on one of its Habitat view points (the simulator's distance
+/// to goal); with retries off it stops far from it. (House 3's sofa served here until the
+/// target goal stopped swinging between the sofa's points: its approach no longer stalls.)
 #[test]
 fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
     let run = |retries: u32| {
-        let mut ep = common::sampled_house_episode(3, &gsnav_sim::episodes::EpisodeConfig::default(), 1, 3, 0, 320, 240);
-        assert_eq!(ep.episode.object_category, "sofa");
-        // Progress in a straight line (as before `stall_progress_along_path`), where the sofa's
-        // approach is given up; along the path it is not.
+        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
+        let mut ep = common::sampled_house_episode(1019, &ecfg, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300);
         let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
         let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
