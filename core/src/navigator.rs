@@ -24,7 +24,7 @@ use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
 use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
-use crate::sighting::{Glimpse, Sighting, SightingConfig, SightingTracker};
+use crate::sighting::{Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
 use crate::verify::{MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate};
 use crate::viewpoint::{ViewpointConfig, ViewpointMode, ViewpointResult, select_viewpoint};
@@ -744,8 +744,7 @@ impl Navigator {
     /// trusted, with re-verification off) it becomes the goal.
     fn detect_target(&mut self, obs: &NavObservation) -> Result<(), NavError> {
         let mut glimpses = Vec::new();
-        let r = self.detect_target_placed(obs, &mut glimpses);
-        r?;
+        self.detect_target_placed(obs, &mut glimpses)?;
         let made = self.sightings.observe(self.steps, glimpses, &self.config.sighting);
         for i in made {
             let sighting = self.sightings.sightings[i].clone();
@@ -806,7 +805,7 @@ impl Navigator {
 
     /// [`Self::detect_target`] for detections with depth; those of the target without any go
     /// to `glimpses`.
-    fn detect_target_placed(&mut self, obs: &NavObservation, glimpses: &mut Vec<Glimpse>) -> Result<(), NavError> {
+    fn detect_target_placed(&mut self, obs: &NavObservation, glimpses: &mut Vec<Sighting>) -> Result<(), NavError> {
         let k = obs.intrinsics;
         let input = DetectorInput { width: k.width, height: k.height, rgb: &obs.rgb, semantic: obs.semantic.as_deref() };
         let dets = timed!(self.timings.detection_ms, self.detector.detect(&input, std::slice::from_ref(&self.target)));
@@ -816,27 +815,19 @@ impl Navigator {
         for best in candidates {
             // The target's position: the median of its back-projected pixels (of its instance
             // mask when the detector knows it, else of its box) and its nearest visible point.
-            let [x0, y0, x1, y1] = best.bbox;
             let (mut xs, mut ys, mut zs) = (Vec::new(), Vec::new(), Vec::new());
             let agent = Self::agent_xz(obs);
             let mut nearest = (f64::INFINITY, [0.0f64; 2]);
-            for y in y0..y1.min(k.height) {
-                for x in x0..x1.min(k.width) {
-                    let p = (y * k.width + x) as usize;
-                    let on_object = match (best.instance_id, obs.semantic.as_deref()) {
-                        (Some(id), Some(sem)) => sem[p] == id,
-                        _ => true,
-                    };
-                    let d = obs.depth_m[p];
-                    if on_object && d > 0.0 && d.is_finite() {
-                        let w = obs.world_from_camera * Point3::from(k.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
-                        xs.push(w.x);
-                        ys.push(w.y);
-                        zs.push(w.z);
-                        let dist = (f64::from(w.x) - agent[0]).hypot(f64::from(w.z) - agent[1]);
-                        if dist < nearest.0 {
-                            nearest = (dist, [f64::from(w.x), f64::from(w.z)]);
-                        }
+            for (x, y, p) in Self::object_pixels(obs, best) {
+                let d = obs.depth_m[p];
+                if d > 0.0 && d.is_finite() {
+                    let w = obs.world_from_camera * Point3::from(k.unproject(x as f32 + 0.5, y as f32 + 0.5) * d);
+                    xs.push(w.x);
+                    ys.push(w.y);
+                    zs.push(w.z);
+                    let dist = (f64::from(w.x) - agent[0]).hypot(f64::from(w.z) - agent[1]);
+                    if dist < nearest.0 {
+                        nearest = (dist, [f64::from(w.x), f64::from(w.z)]);
                     }
                 }
             }
@@ -927,26 +918,12 @@ impl Navigator {
     /// A detection of the target with no valid depth on any of its pixels, as a ray on the
     /// floor through its pixels' median (of its instance mask when known, else of its box);
     /// `None` when it covers so much of the view that it is nearer than the sensor's range.
-    fn glimpse(&self, obs: &NavObservation, det: &Detection) -> Option<Glimpse> {
+    fn glimpse(&self, obs: &NavObservation, det: &Detection) -> Option<Sighting> {
         let k = obs.intrinsics;
         if self.config.sighting.min_observations == 0 || det.pixels as f32 > self.config.sighting.max_view_share * (k.width * k.height) as f32 {
             return None;
         }
-        let [x0, y0, x1, y1] = det.bbox;
-        let (mut us, mut vs) = (Vec::new(), Vec::new());
-        for y in y0..y1.min(k.height) {
-            for x in x0..x1.min(k.width) {
-                let p = (y * k.width + x) as usize;
-                let on_object = match (det.instance_id, obs.semantic.as_deref()) {
-                    (Some(id), Some(sem)) => sem[p] == id,
-                    _ => true,
-                };
-                if on_object {
-                    us.push(x as f32 + 0.5);
-                    vs.push(y as f32 + 0.5);
-                }
-            }
-        }
+        let (mut us, mut vs): (Vec<f32>, Vec<f32>) = Self::object_pixels(obs, det).map(|(x, y, _)| (x as f32 + 0.5, y as f32 + 0.5)).unzip();
         if us.is_empty() {
             return None;
         }
@@ -959,7 +936,18 @@ impl Navigator {
             return None;
         }
         let min_range_m = obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max);
-        Some(Glimpse { category: det.category.clone(), instance: det.instance_id, origin_xz_m: Self::agent_xz(obs), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m: f64::from(min_range_m), pixels: det.pixels })
+        Some(Sighting { step: self.steps, category: det.category.clone(), instance: det.instance_id, origin_xz_m: Self::agent_xz(obs), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m: f64::from(min_range_m), pixels: det.pixels, followed: false })
+    }
+
+    /// A detection's pixels (x, y, index): those of its instance mask inside its box when the
+    /// detector names the instance and the observation has labels, else the whole box.
+    fn object_pixels<'a>(obs: &'a NavObservation, det: &'a Detection) -> impl Iterator<Item = (u32, u32, usize)> + 'a {
+        let k = obs.intrinsics;
+        let [x0, y0, x1, y1] = det.bbox;
+        (y0..y1.min(k.height)).flat_map(move |y| (x0..x1.min(k.width)).map(move |x| (x, y, (y * k.width + x) as usize))).filter(move |&(_, _, p)| match (det.instance_id, obs.semantic.as_deref()) {
+            (Some(id), Some(sem)) => sem[p] == id,
+            _ => true,
+        })
     }
 
     /// The map's object splats (labelled with a known object category, opacity at least the

@@ -134,58 +134,45 @@ impl Sighting {
     }
 }
 
-/// One depthless detection in one frame, before it is a sighting.
-#[derive(Clone, Debug)]
-pub struct Glimpse {
-    pub category: String,
-    pub instance: Option<u32>,
-    pub origin_xz_m: [f64; 2],
-    pub direction_xz: [f64; 2],
-    pub min_range_m: f64,
-    pub pixels: u32,
-}
-
-/// Counts consecutive glimpses of each candidate and keeps the sightings made.
+/// Counts consecutive glimpses of each candidate (a depthless detection in one frame, as a
+/// [`Sighting`] of that step) and keeps the sightings made.
 #[derive(Clone, Debug, Default)]
 pub struct SightingTracker {
-    /// (last glimpse, frames in a row, step of the last one).
-    streaks: Vec<(Glimpse, u32, u32)>,
+    /// (last glimpse, frames in a row).
+    streaks: Vec<(Sighting, u32)>,
     pub sightings: Vec<Sighting>,
 }
 
 impl SightingTracker {
-    /// Adds the frame `step`'s glimpses (of the target category). Returns the index in
-    /// `sightings` of each sighting made or renewed by this frame.
-    pub fn observe(&mut self, step: u32, glimpses: Vec<Glimpse>, cfg: &SightingConfig) -> Vec<usize> {
+    /// Adds the frame `step`'s glimpses (of the target category, each with that `step`).
+    /// Returns the index in `sightings` of each sighting made or renewed by this frame.
+    pub fn observe(&mut self, step: u32, glimpses: Vec<Sighting>, cfg: &SightingConfig) -> Vec<usize> {
         let same_bearing = (2.0 * f64::from(cfg.cone_half_angle_deg)).to_radians();
-        let mut next: Vec<(Glimpse, u32, u32)> = Vec::new();
+        let mut next: Vec<(Sighting, u32)> = Vec::new();
         for g in glimpses {
             // The streak this glimpse continues: the same instance, or (no instance) a bearing
             // within twice the cone's half-angle seen the frame before.
-            let prev = self.streaks.iter().find(|(p, _, last)| {
-                *last + 1 == step
+            let prev = self.streaks.iter().find(|(p, _)| {
+                p.step + 1 == step
                     && match (p.instance, g.instance) {
                         (Some(a), Some(b)) => a == b,
-                        (None, None) => {
-                            let d = p.direction_xz;
-                            (d[0] * g.direction_xz[1] - d[1] * g.direction_xz[0]).atan2(d[0] * g.direction_xz[0] + d[1] * g.direction_xz[1]).abs() <= same_bearing
-                        }
+                        (None, None) => p.angle_to(g.direction_xz) <= same_bearing,
                         _ => false,
                     }
             });
-            let run = prev.map_or(1, |(_, n, _)| n + 1);
-            next.push((g, run, step));
+            let run = prev.map_or(1, |(_, n)| n + 1);
+            next.push((Sighting { step, followed: false, ..g }, run));
         }
         self.streaks = next;
         if cfg.min_observations == 0 {
             return Vec::new();
         }
         let mut made = Vec::new();
-        for (g, run, _) in &self.streaks {
+        for (g, run) in &self.streaks {
             if *run < cfg.min_observations {
                 continue;
             }
-            let sighting = Sighting { step, category: g.category.clone(), instance: g.instance, origin_xz_m: g.origin_xz_m, direction_xz: g.direction_xz, min_range_m: g.min_range_m, pixels: g.pixels, followed: false };
+            let sighting = g.clone();
             // The same target seen again replaces its sighting (from where the agent is now).
             let existing = self.sightings.iter().position(|s| match (s.instance, g.instance) {
                 (Some(a), Some(b)) => a == b,
@@ -229,9 +216,9 @@ impl SightingTracker {
 mod tests {
     use super::*;
 
-    fn glimpse(instance: Option<u32>, dir_deg: f64) -> Glimpse {
+    fn glimpse(instance: Option<u32>, dir_deg: f64) -> Sighting {
         let a = dir_deg.to_radians();
-        Glimpse { category: "sofa".into(), instance, origin_xz_m: [0.0, 0.0], direction_xz: [a.cos(), a.sin()], min_range_m: 5.0, pixels: 400 }
+        Sighting { step: 0, category: "sofa".into(), instance, origin_xz_m: [0.0, 0.0], direction_xz: [a.cos(), a.sin()], min_range_m: 5.0, pixels: 400, followed: false }
     }
 
     #[test]

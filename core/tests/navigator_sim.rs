@@ -14,6 +14,17 @@ use gsnav_sim::metrics::EpisodeResult;
 use gsnav_sim::Action;
 use std::collections::HashMap;
 
+/// The second of `house`'s two episodes as `gsnav sim episodes --per-house 2` samples them (the
+/// odd episode ids of an eval dataset), with a 320 x 240 sensor.
+fn second_dataset_episode(house: u64) -> common::HouseEpisode {
+    common::sampled_house_episode(house, &gsnav_sim::episodes::EpisodeConfig::default(), 2, house.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240)
+}
+
+/// A navigator for `ep`'s target with the prior planner and the perfect semantic detector.
+fn prior_navigator(config: NavigatorConfig, ep: &common::HouseEpisode) -> Navigator {
+    Navigator::new(config, &ep.episode.object_category, Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
+}
+
 #[test]
 fn navigator_finds_the_chair_in_house_1() {
     let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
@@ -240,11 +251,10 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
 #[test]
 fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
     let run = |retries: u32| {
-        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
-        let mut ep = common::sampled_house_episode(1019, &ecfg, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        let mut ep = second_dataset_episode(1019);
         assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let mut nav = prior_navigator(config, &ep);
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300);
         let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
         let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
@@ -266,11 +276,10 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
 #[test]
 fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
     let run = |along_path: bool| {
-        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
-        let mut ep = common::sampled_house_episode(1019, &ecfg, 2, 1019u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        let mut ep = second_dataset_episode(1019);
         assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { stall_progress_along_path: along_path, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "tv_monitor", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let mut nav = prior_navigator(config, &ep);
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
         let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
         (stopped, dtg, confirmed_at)
@@ -291,11 +300,10 @@ fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
 #[test]
 fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
     let run = |min_observations: u32| {
-        let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
-        let mut ep = common::sampled_house_episode(1110, &ecfg, 2, 1110u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
+        let mut ep = second_dataset_episode(1110);
         assert_eq!(ep.episode.object_category, "sofa");
         let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+        let mut nav = prior_navigator(config, &ep);
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
         let sightings: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
         let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
@@ -342,9 +350,8 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
 #[test]
 fn the_target_goal_does_not_swing_between_the_objects_points() {
     use gsnav_core::navigator::Goal;
-    let ecfg = gsnav_sim::episodes::EpisodeConfig::default();
-    let mut ep = common::sampled_house_episode(1110, &ecfg, 2, 1110u64.wrapping_mul(0x9E37_79B9_7F4A_7C15), 1, 320, 240);
-    let mut nav = Navigator::new(NavigatorConfig::default(), "sofa", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+    let mut ep = second_dataset_episode(1110);
+    let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     let (mut alternating, mut longest, mut last_turn) = (0usize, 0usize, None);
     let mut target_steps = 0;
