@@ -72,7 +72,7 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         let goals = SceneGoals::compute(&env, &ecfg);
         let episode = sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {seed} has no episode"))?;
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-        let nav = nav_args.navigator(config.clone(), &episode.object_category, seed, &categories)?;
+        let nav = nav_args.navigator(config.clone(), &episode.object_category, seed, &categories, Some((&env.grid, &goals)))?;
         let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |_, _| {})?;
         s.episodes += 1;
         s.steps += run.step_ms.len();

@@ -30,6 +30,70 @@ pub enum PlannerKind {
     Vlm,
     /// Answers recorded by an earlier `gsnav run --record-answers` (see --replay).
     Replay,
+    /// Ground truth, not a method: the frontier of the smallest path plus geodesic distance from it to the nearest goal view point (the simulator's), an upper-bound reference for the planners.
+    Oracle,
+}
+
+/// The `oracle` planner: reads the simulator's ground truth, so it exists only beside a
+/// simulator episode. It picks the frontier minimising path length + the geodesic distance from
+/// the frontier's representative point to the nearest view point of the target; a frontier
+/// off the navigable floor costs infinity, and when every one does it takes the nearest.
+/// A reference for how much a planner's choice can matter, never a result of gsnav's method.
+pub struct OraclePlanner {
+    grid: gsnav_sim::nav::NavGrid,
+    field: Option<gsnav_sim::nav::DistanceField>,
+}
+
+impl OraclePlanner {
+    #[must_use]
+    pub fn new(grid: &gsnav_sim::nav::NavGrid, goals: &SceneGoals, category: &str) -> Self {
+        Self { grid: grid.clone(), field: goals.fields.get(category).cloned() }
+    }
+
+    fn to_goal_m(&self, xz: [f64; 2]) -> Option<f32> {
+        self.grid.lookup(self.field.as_ref()?, [xz[0] as f32, xz[1] as f32])
+    }
+}
+
+impl Planner for OraclePlanner {
+    fn name(&self) -> String {
+        "oracle (simulator ground truth, an upper-bound reference)".into()
+    }
+
+    fn reads_views(&self) -> bool {
+        false
+    }
+
+    fn choose(&mut self, q: &gsnav_core::policy::PlanningQuery) -> Result<gsnav_core::policy::PlannerAnswer, gsnav_core::policy::PlannerError> {
+        use gsnav_core::policy::{FrontierObservation, PlannerAnswer, PlannerError};
+        if q.frontier_ids.is_empty() {
+            return Err(PlannerError::NoFrontiers);
+        }
+        let facts: Vec<_> = q.frontier_ids.iter().filter_map(|id| q.frontiers.iter().find(|f| f.frontier_id == *id)).collect();
+        let cost = |f: &gsnav_core::policy::FrontierFacts| self.to_goal_m(f.xz_m).map(|d| d + f.path_length_m);
+        let per_frontier: Vec<FrontierObservation> = facts
+            .iter()
+            .map(|f| FrontierObservation {
+                frontier_id: f.frontier_id,
+                description: match cost(f) {
+                    Some(c) => format!("{:.1} m path + {:.1} m from the frontier to the nearest goal view point", f.path_length_m, c - f.path_length_m),
+                    None => format!("{:.1} m path; no geodesic distance to a goal from this frontier", f.path_length_m),
+                },
+                score: cost(f).map(|c| -c),
+            })
+            .collect();
+        let best = facts.iter().filter_map(|f| cost(f).map(|c| (f.frontier_id, c))).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(id, _)| id);
+        let nearest = facts.iter().min_by(|a, b| a.path_length_m.total_cmp(&b.path_length_m)).map(|f| f.frontier_id);
+        let chosen = best.or(nearest).or_else(|| q.frontier_ids.first().copied());
+        Ok(PlannerAnswer {
+            per_frontier,
+            reasoning: "Oracle (reads the simulator's ground truth, not a method): the frontier of the smallest path + geodesic distance to the target's nearest view point.".into(),
+            chosen_frontier: chosen,
+            confidence: None,
+            raw_text: String::new(),
+            planner: self.name(),
+        })
+    }
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -189,8 +253,9 @@ impl NavArgs {
         Ok((config, agent))
     }
 
-    /// A navigator for one episode.
-    pub fn navigator(&self, config: NavigatorConfig, target: &str, seed: u64, categories: &HashMap<u32, String>) -> Result<Navigator> {
+    /// A navigator for one episode; `truth` (the simulator's grid and goals) is read only by
+    /// `--planner oracle`.
+    pub fn navigator(&self, config: NavigatorConfig, target: &str, seed: u64, categories: &HashMap<u32, String>, truth: Option<(&gsnav_sim::nav::NavGrid, &SceneGoals)>) -> Result<Navigator> {
         let planner: Box<dyn Planner> = match self.planner {
             PlannerKind::Prior => Box::new(PriorPlanner { weights: config.prior }),
             PlannerKind::Nearest => Box::new(NearestPlanner),
@@ -199,6 +264,10 @@ impl NavArgs {
             PlannerKind::Replay => {
                 let path = self.replay.as_ref().context("--planner replay needs --replay answers.jsonl")?;
                 Box::new(gsnav_core::policy::replay::ReplayPlanner::load(path)?)
+            }
+            PlannerKind::Oracle => {
+                let (grid, goals) = truth.context("--planner oracle reads the simulator's ground truth and runs only on a simulator episode")?;
+                Box::new(OraclePlanner::new(grid, goals, target))
             }
         };
         let errors = match self.detector_errors {

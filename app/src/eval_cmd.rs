@@ -299,7 +299,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
                 let seed = episode_seed(&rec.episode_id);
-                let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories)?;
+                let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories, Some((&env.grid, goals)))?;
                 let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
                 let counts = count_events(&r.navigator);
                 if let Some(file) = &decisions {
@@ -435,7 +435,12 @@ mod tests {
     /// House 1's chair episode (sampler seed 0) run with the default options for at most
     /// `max_steps`: the config, simulator, goals, episode and the finished run.
     fn house_1_chair(max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
-        let cli = Cli::parse_from(["test"]);
+        house_1_chair_with(&[], max_steps)
+    }
+
+    /// [`house_1_chair`] with more command-line options.
+    fn house_1_chair_with(options: &[&str], max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
+        let cli = Cli::parse_from(std::iter::once("test").chain(options.iter().copied()));
         let (config, agent) = cli.nav.navigator_config().unwrap();
         let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
         let mut env = Env::new(scene.clone(), agent, SensorConfig::default()).unwrap();
@@ -443,7 +448,7 @@ mod tests {
         let goals = SceneGoals::compute(&env, &ecfg);
         let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
-        let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories).unwrap();
+        let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, Some((&env.grid, &goals))).unwrap();
         let run = run_episode(&mut env, &goals, &episode, nav, max_steps, |_, _| {}).unwrap();
         (config, env, goals, episode, run)
     }
@@ -477,6 +482,36 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `--planner oracle` on a real episode (house 1, chair): every decision takes the frontier
+    /// that `--decisions` computes as the oracle's from the frontier views (the simulator's
+    /// geodesic from each view's point plus its path), so the facts carry each frontier's own
+    /// position; it finds the chair; and without the simulator's ground truth it is refused
+    /// with a message that says why.
+    #[test]
+    fn the_oracle_planner_takes_the_ground_truth_frontier() {
+        let (config, env, goals, episode, run) = house_1_chair_with(&["--planner", "oracle"], 150);
+        let rows = decision_rows(&episode, "oracle", &run.navigator, config.prior, &env, &goals);
+        assert!(!rows.is_empty(), "the oracle planned at least once");
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let mut compared = 0;
+        for (row, answer) in rows.iter().zip(&planned) {
+            for f in &row.frontiers {
+                let score = answer.per_frontier.iter().find(|o| o.frontier_id == f.frontier_id).and_then(|o| o.score);
+                let expected = f.oracle_cost_m.map(|c| -c);
+                assert!(score.zip(expected).is_some_and(|(a, b)| (a - b).abs() < 1e-3), "step {} frontier {} at {:?}: the oracle scored {score:?}, the ground truth is {expected:?}", row.step, f.frontier_id, f.xz_m);
+            }
+            if row.frontiers.len() > 1 && row.oracle_frontier.is_some() {
+                assert_eq!(row.chosen_frontier, row.oracle_frontier, "step {}: {:?}", row.step, row.frontiers.iter().map(|f| (f.frontier_id, f.oracle_cost_m)).collect::<Vec<_>>());
+                compared += 1;
+            }
+        }
+        assert!(compared >= 1, "a decision between several frontiers: {rows:?}", rows = rows.iter().map(|r| r.frontiers.len()).collect::<Vec<_>>());
+        assert!(run.result.success, "{:?}", run.result);
+        let cli = Cli::parse_from(["test", "--planner", "oracle"]);
+        let err = cli.nav.navigator(config, "chair", 0, &HashMap::new(), None).err().map(|e| format!("{e:#}")).unwrap_or_default();
+        assert!(err.contains("ground truth"), "{err}");
     }
 
     /// The per-episode diagnostics agree with the episode and with each other on a real run

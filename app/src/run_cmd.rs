@@ -81,7 +81,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         config.viewpoint.keep_fpvs = true;
     }
     let fpv_size = (config.fpv_width, config.fpv_height);
-    let nav = args.nav.navigator(config, &target, planner_seed, &categories)?;
+    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?;
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
         house, target, episode.geodesic_distance, args.nav.planner, args.nav.verifier, args.nav.ablation_label(), args.nav.detector_errors, w, h

@@ -1072,7 +1072,7 @@ impl Navigator {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
                 let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
+                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -1130,7 +1130,7 @@ impl Navigator {
             seen.sort_by(|a, b| a.0.cmp(&b.0));
             let categories_near = objects.near(rep_xz, self.config.context_radius_m);
             let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
+            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;

@@ -98,6 +98,9 @@ impl fmt::Debug for QueryImage {
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrontierFacts {
     pub frontier_id: usize,
+    /// The frontier's representative point on the floor (world x, z; metres).
+    #[serde(default)]
+    pub xz_m: [f64; 2],
     /// Length of the guidance trajectory to the frontier, metres.
     pub path_length_m: f32,
     /// Share of the frontier's FPV that is unobserved (rendered opacity below tau).
