@@ -444,6 +444,8 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
 #[derive(Clone, Copy, Debug, Default, serde::Serialize)]
 pub struct EventCounts {
     pub planning_steps: usize,
+    /// Objects other than the target seen beyond the depth range (context sightings).
+    pub context_sightings: usize,
     pub active_perception: usize,
     pub detections: usize,
     pub verifications: usize,
@@ -467,6 +469,7 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
     for e in &nav.events {
         match e {
             NavEvent::Planned { .. } => c.planning_steps += 1,
+            NavEvent::ContextSighted { .. } => c.context_sightings += 1,
             NavEvent::ActivePerception { yaw_steps, .. } => {
                 c.active_perception += 1;
                 c.active_perception_turns += yaw_steps.unsigned_abs() as usize;

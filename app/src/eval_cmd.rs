@@ -191,6 +191,10 @@ pub struct EvalRow {
     pub sightings: u32,
     #[serde(default)]
     pub true_sightings: u32,
+    /// Objects other than the target seen beyond the depth range (context sightings; absent in
+    /// rows written before they were kept).
+    #[serde(default)]
+    pub context_sightings: usize,
     pub wall_ms: f64,
     /// Set when the episode could not be run to the end (it counts as a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -350,6 +354,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 rejected_true_targets: actions.rejected_true_targets,
                 sightings: actions.sightings,
                 true_sightings: actions.true_sightings,
+                context_sightings: counts.context_sightings,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 error,
             };

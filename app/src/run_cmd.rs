@@ -137,6 +137,20 @@ pub fn run(args: &RunArgs) -> Result<()> {
             );
         }
     }
+    let mut beyond: Vec<(String, usize)> = Vec::new();
+    for s in nav.context_sightings() {
+        match beyond.iter_mut().find(|(c, _)| *c == s.category) {
+            Some((_, n)) => *n += 1,
+            None => beyond.push((s.category.clone(), 1)),
+        }
+    }
+    if !beyond.is_empty() {
+        beyond.sort();
+        println!(
+            "seen beyond the depth range (context for the planner): {}",
+            beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", ")
+        );
+    }
     println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
     let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
@@ -186,7 +200,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let heading = gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]);
         let mut bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
         // Every sighting the episode made, as the planner's BEV showed it.
-        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), cell)) } else { None }).collect();
+        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), cell, |c| emap.obstacles[c])) } else { None }).collect();
         gsnav_core::annotate::draw_sightings_bev(&mut bev, &rays, &AnnotationConfig::default());
         let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).collect();
         extra.push(agent);

@@ -24,7 +24,7 @@ use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
 use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
-use crate::sighting::{Sighting, SightingConfig, SightingTracker};
+use crate::sighting::{ContextSightings, Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
 use crate::verify::{MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate};
 use crate::viewpoint::{ViewpointConfig, ViewpointMode, ViewpointResult, select_viewpoint};
@@ -406,6 +406,10 @@ pub enum NavEvent {
     /// `replanned`: the planner is asked again at once.
     /// `approach_xz_m`: the point on its ray walked to (`sighting.approach`).
     Sighted { step: u32, sighting: Sighting, replanned: bool, approach_xz_m: Option<[f64; 2]> },
+    /// An object other than the target first seen beyond the depth range (`sighting.context`;
+    /// later frames renew its ray without an event, [`Navigator::context_sightings`] has the
+    /// latest).
+    ContextSighted { step: u32, sighting: Sighting },
 }
 
 /// The navigator.
@@ -452,6 +456,11 @@ pub struct Navigator {
     idle_turns: u32,
     /// Depthless detections of the target and the sightings made of them.
     sightings: SightingTracker,
+    /// Other objects seen beyond the depth range (`sighting.context`).
+    context_sightings: ContextSightings,
+    /// Instance id -> ObjectNav category of the objects that can be context sightings (not
+    /// structure, not the target).
+    context_categories: HashMap<u32, String>,
 }
 
 impl std::fmt::Debug for Navigator {
@@ -472,6 +481,12 @@ impl Navigator {
             None
         };
         let verifier: Box<dyn Verifier> = Box::new(MapVerifier::new(instance_categories.clone()));
+        let target_category = crate::detect::objectnav_category(target);
+        let context_categories = instance_categories
+            .iter()
+            .map(|(id, c)| (*id, crate::detect::objectnav_category(c)))
+            .filter(|(_, c)| !crate::policy::baselines::is_structure(c) && *c != target_category)
+            .collect();
         Ok(Self {
             config,
             target: target.to_string(),
@@ -502,6 +517,8 @@ impl Navigator {
             best_goal_distance_m: f64::INFINITY,
             idle_turns: 0,
             sightings: SightingTracker::default(),
+            context_sightings: ContextSightings::default(),
+            context_categories,
         })
     }
 
@@ -516,6 +533,13 @@ impl Navigator {
     #[must_use]
     pub fn planner_name(&self) -> String {
         self.planner.name()
+    }
+
+    /// The objects other than the target seen beyond the depth range so far (the latest
+    /// sighting of each instance; `sighting.context`).
+    #[must_use]
+    pub fn context_sightings(&self) -> &[Sighting] {
+        &self.context_sightings.sightings
     }
 
     /// Steps taken so far.
@@ -562,6 +586,7 @@ impl Navigator {
         })?;
         self.timings.mapping_ms += t_map.elapsed().as_secs_f64() * 1e3;
         self.detect_target(obs)?;
+        self.observe_context(obs);
         if let Some(a) = self.pending.pop_front() {
             return Ok(a);
         }
@@ -915,6 +940,66 @@ impl Navigator {
         Ok(())
     }
 
+    /// Objects other than the target with no valid depth on any of their pixels (beyond the
+    /// sensor's range), by the observation's instance labels: kept as context sightings
+    /// (`sighting.context`).
+    fn observe_context(&mut self, obs: &NavObservation) {
+        let cfg = self.config.sighting;
+        let Some(sem) = obs.semantic.as_deref().filter(|_| cfg.context) else { return };
+        let k = obs.intrinsics;
+        let w = k.width as usize;
+        // Per instance: pixels, whether any has valid depth, and the pixel coordinates.
+        let mut per: HashMap<u32, (bool, Vec<(f32, f32)>)> = HashMap::new();
+        for (p, &id) in sem.iter().enumerate() {
+            if id == 0 || !self.context_categories.contains_key(&id) {
+                continue;
+            }
+            let e = per.entry(id).or_default();
+            let d = obs.depth_m.get(p).copied().unwrap_or(0.0);
+            e.0 |= d > 0.0 && d.is_finite();
+            e.1.push(((p % w) as f32 + 0.5, (p / w) as f32 + 0.5));
+        }
+        let max_pixels = cfg.max_view_share * (k.width * k.height) as f32;
+        let min_range_m = f64::from(obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max));
+        let mut ids: Vec<u32> = per.keys().copied().collect();
+        ids.sort_unstable();
+        for id in ids {
+            let (placed, pixels) = &per[&id];
+            let Some(category) = self.context_categories.get(&id) else { continue };
+            if *placed || pixels.len() < cfg.context_min_pixels as usize || pixels.len() as f32 > max_pixels {
+                continue;
+            }
+            let (mut us, mut vs): (Vec<f32>, Vec<f32>) = pixels.iter().copied().unzip();
+            let mid = us.len() / 2;
+            let u = *us.select_nth_unstable_by(mid, f32::total_cmp).1;
+            let v = *vs.select_nth_unstable_by(mid, f32::total_cmp).1;
+            let ray = obs.world_from_camera.rotation * k.unproject(u, v);
+            let norm = f64::from(ray.x).hypot(f64::from(ray.z));
+            if !(norm > 1e-6) {
+                continue;
+            }
+            let sighting = Sighting {
+                step: self.steps,
+                category: category.clone(),
+                instance: Some(id),
+                origin_xz_m: Self::agent_xz(obs),
+                direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm],
+                min_range_m,
+                pixels: pixels.len() as u32,
+                followed: false,
+            };
+            if self.context_sightings.observe(sighting.clone()) {
+                self.events.push(NavEvent::ContextSighted { step: self.steps, sighting });
+            }
+        }
+    }
+
+    /// What the context sightings say lies past the frontier at `xz_m` (nothing with
+    /// `sighting.context` off).
+    fn context_beyond(&self, xz_m: [f64; 2]) -> Vec<(String, u32)> {
+        if self.config.sighting.context { self.context_sightings.beyond(xz_m, &self.config.sighting) } else { Vec::new() }
+    }
+
     /// A detection of the target with no valid depth on any of its pixels, as a ray on the
     /// floor through its pixels' median (of its instance mask when known, else of its box);
     /// `None` when it covers so much of the view that it is nearer than the sensor's range.
@@ -1072,7 +1157,7 @@ impl Navigator {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
                 let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
+                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_beyond(rep_xz) };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -1130,7 +1215,7 @@ impl Navigator {
             seen.sort_by(|a, b| a.0.cmp(&b.0));
             let categories_near = objects.near(rep_xz, self.config.context_radius_m);
             let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32 };
+            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_beyond(rep_xz) };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;
@@ -1148,7 +1233,7 @@ impl Navigator {
             let history: Vec<(usize, usize)> = self.history_xz_m.iter().filter_map(|&xz| emap.obstacles.cell_at_m(xz)).collect();
             let bev_frontiers: Vec<BevFrontier> = views.iter().filter_map(|v| emap.obstacles.cell_at_m(v.xz_m).map(|cell| BevFrontier { id: v.frontier_id, cell, trajectory: v.trajectory_cells.clone() })).collect();
             let mut bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
-            let rays: Vec<_> = self.sightings.open().map(|s| s.ray_cells(3.0, cell_m, |xz| emap.obstacles.cell_at_m(xz))).collect();
+            let rays: Vec<_> = self.sightings.open().map(|s| s.ray_cells(3.0, cell_m, |xz| emap.obstacles.cell_at_m(xz), |c| emap.obstacles[c])).collect();
             draw_sightings_bev(&mut bev, &rays, &self.config.annotation);
             let mut extra: Vec<(usize, usize)> = bev_frontiers.iter().map(|f| f.cell).collect();
             extra.push(agent_cell);
@@ -1157,16 +1242,8 @@ impl Navigator {
             let x = composite(&fpvs, &bev, 3);
             if let Some(template) = &self.planner_prompt {
                 let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
-                let sighted: Vec<String> = views.iter().filter(|v| v.facts.target_sightings > 0).map(|v| v.frontier_id.to_string()).collect();
-                let notes = if sighted.is_empty() {
-                    String::new()
-                } else {
-                    format!(
-                        "Detector note: a possible {t} was detected too far away to be placed on the map (beyond the depth sensor's range), in the direction of frontier(s) {}. It is not verified, and the map does not show it; a frontier in its direction may lead to it.\n",
-                        sighted.join(", "),
-                        t = self.target
-                    )
-                };
+                let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
+                let notes = PromptTemplate::detector_notes(&self.target, &facts);
                 prompt = template.fill_planner(&self.target, &ids, &image_list, &notes)?;
                 images.push(QueryImage::png("composite X", encode_png(&x)));
             }

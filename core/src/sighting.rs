@@ -14,6 +14,14 @@
 //!   the VLM prompt's detector note, orange rays on the BEV). With `approach` off, a planner
 //!   that reads views is asked again at once instead (`replan`); on houses 300-349 that alone
 //!   changed nothing (prior 75 -> 74 SR).
+//!
+//! Other objects seen beyond the depth range say what lies past a frontier (`context`): every
+//! object of a known category other than the target, with no valid depth on any of its pixels,
+//! is kept as a [`Sighting`] (the latest per instance, from one frame: the categories come from
+//! the same labels as the map's semantic channel, not from the noisy detector), and a frontier
+//! inside its cone carries the category ([`crate::policy::FrontierFacts::categories_beyond`]):
+//! the prior reads it as room evidence, the VLM prompt names it. The FPVs cannot show these
+//! objects: they are rendered from the map, which holds only what depth placed.
 
 use serde::{Deserialize, Serialize};
 
@@ -41,11 +49,17 @@ pub struct SightingConfig {
     /// point short of the depth range, where the target should come into range, then look
     /// around as at a reached frontier.
     pub approach: bool,
+    /// Keep other objects seen beyond the depth range as evidence of what lies past the
+    /// frontiers their rays cross (`FrontierFacts::categories_beyond`; see the module doc).
+    pub context: bool,
+    /// Pixels an object needs in a frame to count as seen beyond the depth range (`context`;
+    /// the semantic detector's own minimum).
+    pub context_min_pixels: u32,
 }
 
 impl Default for SightingConfig {
     fn default() -> Self {
-        Self { min_observations: 2, cone_half_angle_deg: 15.0, min_half_width_m: 1.0, max_range_m: 15.0, max_view_share: 0.3, replan: true, approach: true }
+        Self { min_observations: 2, cone_half_angle_deg: 15.0, min_half_width_m: 1.0, max_range_m: 15.0, max_view_share: 0.3, replan: true, approach: true, context: true, context_min_pixels: 50 }
     }
 }
 
@@ -106,9 +120,11 @@ impl Sighting {
     }
 
     /// The map cells along the ray from its origin to `min_range_m + beyond_m` (one per
-    /// `cell_m`, those on the map), and how many of them lie before `min_range_m`.
+    /// `cell_m`, those on the map), up to the first cell past the origin's that is `blocked`
+    /// (a wall the map holds now: the ray is not drawn through it), and how many of them lie
+    /// before `min_range_m`.
     #[must_use]
-    pub fn ray_cells(&self, beyond_m: f64, cell_m: f64, cell_at: impl Fn([f64; 2]) -> Option<(usize, usize)>) -> (Vec<(usize, usize)>, usize) {
+    pub fn ray_cells(&self, beyond_m: f64, cell_m: f64, cell_at: impl Fn([f64; 2]) -> Option<(usize, usize)>, blocked: impl Fn((usize, usize)) -> bool) -> (Vec<(usize, usize)>, usize) {
         let n = ((self.min_range_m + beyond_m) / cell_m).ceil().max(0.0) as usize;
         let (mut cells, mut near) = (Vec::new(), 0);
         for k in 0..=n {
@@ -117,6 +133,9 @@ impl Sighting {
             if let Some(c) = cell_at(p)
                 && cells.last() != Some(&c)
             {
+                if !cells.is_empty() && blocked(c) {
+                    break;
+                }
                 cells.push(c);
                 if t < self.min_range_m {
                     near = cells.len();
@@ -131,6 +150,42 @@ impl Sighting {
     pub fn angle_to(&self, direction_xz: [f64; 2]) -> f64 {
         let d = self.direction_xz;
         (d[0] * direction_xz[1] - d[1] * direction_xz[0]).atan2(d[0] * direction_xz[0] + d[1] * direction_xz[1]).abs()
+    }
+}
+
+/// Objects other than the target seen beyond the depth range (`SightingConfig::context`): the
+/// latest sighting of each instance.
+#[derive(Clone, Debug, Default)]
+pub struct ContextSightings {
+    pub sightings: Vec<Sighting>,
+}
+
+impl ContextSightings {
+    /// Keeps `s`, replacing an earlier sighting of the same instance (one without an instance
+    /// is kept beside the others). True when it is the instance's first.
+    pub fn observe(&mut self, s: Sighting) -> bool {
+        if let Some(i) = s.instance.and_then(|id| self.sightings.iter().position(|k| k.instance == Some(id))) {
+            self.sightings[i] = s;
+            false
+        } else {
+            self.sightings.push(s);
+            true
+        }
+    }
+
+    /// The categories whose sightings' cones cover `xz_m`, each with how many instances of it
+    /// were sighted there, sorted by name.
+    #[must_use]
+    pub fn beyond(&self, xz_m: [f64; 2], cfg: &SightingConfig) -> Vec<(String, u32)> {
+        let mut out: Vec<(String, u32)> = Vec::new();
+        for s in self.sightings.iter().filter(|s| s.covers(xz_m, cfg)) {
+            match out.iter_mut().find(|(c, _)| *c == s.category) {
+                Some((_, n)) => *n += 1,
+                None => out.push((s.category.clone(), 1)),
+            }
+        }
+        out.sort();
+        out
     }
 }
 
@@ -264,6 +319,26 @@ mod tests {
         assert_eq!(t.observe(11, vec![glimpse(Some(7), 0.0)], &cfg), vec![0]);
         t.forget_instance(7);
         assert!(t.sightings.is_empty());
+    }
+
+    #[test]
+    fn context_sightings_keep_the_latest_ray_per_instance_and_count_categories() {
+        let cfg = SightingConfig::default();
+        let mut c = ContextSightings::default();
+        let at = |instance: Option<u32>, category: &str, dir_deg: f64| Sighting { category: category.into(), ..glimpse(instance, dir_deg) };
+        assert!(c.observe(at(Some(1), "sink", 0.0)));
+        assert!(c.observe(at(Some(2), "sink", 5.0)));
+        assert!(c.observe(at(Some(3), "bed", 90.0)));
+        // Instance 1 seen again, now straight along +z: it no longer points along +x.
+        assert!(!c.observe(at(Some(1), "sink", 90.0)));
+        assert_eq!(c.sightings.len(), 3);
+        assert_eq!(c.beyond([6.0, 0.0], &cfg), vec![("sink".to_string(), 1)]);
+        assert_eq!(c.beyond([0.0, 6.0], &cfg), vec![("bed".to_string(), 1), ("sink".to_string(), 1)]);
+        assert!(c.beyond([-6.0, 0.0], &cfg).is_empty());
+        // Without an instance every sighting counts.
+        assert!(c.observe(at(None, "sink", 0.0)));
+        assert!(c.observe(at(None, "sink", 1.0)));
+        assert_eq!(c.beyond([6.0, 0.0], &cfg), vec![("sink".to_string(), 3)]);
     }
 
     #[test]

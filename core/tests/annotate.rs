@@ -107,10 +107,14 @@ fn bev_draws_sighting_rays_dashed_then_solid() {
     // Along +x (the grid's columns) from the centre of cell (20, 5), depth range 1 m (20 cells).
     let origin = map.obstacles.cell_centre_m(20, 5);
     let sighting = Sighting { step: 1, category: "tv_monitor".into(), instance: None, origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false };
-    let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz));
+    let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz), |c| map.obstacles[c]);
     assert_eq!(near, 20, "cells before the range: {cells:?}");
     assert_eq!(cells.len(), 31);
     assert!(cells.iter().enumerate().all(|(k, c)| *c == (20, 5 + k)), "{cells:?}");
+    // A wall the map holds across the ray (column 30) ends it there: not drawn through.
+    let (walled, walled_near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz), |c| c.1 == 30);
+    assert_eq!((walled.len(), walled_near), (25, 20), "{walled:?}");
+    assert_eq!(walled.last(), Some(&(20, 29)));
     let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
     let before = img.clone();
     draw_sightings_bev(&mut img, &[(cells.clone(), near)], &cfg);

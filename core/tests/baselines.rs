@@ -76,6 +76,33 @@ fn prior_reads_room_evidence_from_the_fpv_and_the_map_near_the_frontier() {
     assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
 }
 
+/// Objects seen beyond the depth range in a frontier's direction are room evidence like mapped
+/// ones: a sink past a frontier draws the search for a toilet there, a bed past it draws the
+/// search for a toilet away; `beyond` = 0 ignores them, and a presence above 1 is refused.
+#[test]
+fn prior_reads_what_was_seen_beyond_the_depth_range() {
+    let past = |mut f: FrontierFacts, items: &[(&str, u32)]| {
+        f.categories_beyond = items.iter().map(|(c, n)| ((*c).to_string(), *n)).collect();
+        f
+    };
+    let mut p = PriorPlanner::default();
+    let q = query("toilet", vec![facts(1, 2.0, 0.5, &[]), past(facts(2, 4.0, 0.5, &[]), &[("sink", 1)])]);
+    let a = p.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2), "{a:?}");
+    assert!(a.per_frontier[1].description.contains("beyond [sink]") && a.per_frontier[1].description.contains("bathroom"), "{}", a.per_frontier[1].description);
+    let q = query("toilet", vec![past(facts(1, 3.0, 0.5, &[]), &[("bed", 2)]), facts(2, 3.0, 0.5, &[])]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(2));
+    // A count of 0 is no sighting.
+    let q = query("toilet", vec![facts(1, 2.0, 0.5, &[]), past(facts(2, 4.0, 0.5, &[]), &[("sink", 0)])]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
+    p.weights.beyond = 0.0;
+    let q = query("toilet", vec![facts(1, 2.0, 0.5, &[]), past(facts(2, 4.0, 0.5, &[]), &[("sink", 1)])]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
+    p.weights.beyond = 1.5;
+    let e = p.choose(&q).unwrap_err().to_string();
+    assert!(e.contains("prior.beyond"), "{e}");
+}
+
 #[test]
 fn nearest_and_random_baselines() {
     let q = query("plant", vec![facts(3, 4.0, 0.5, &[]), facts(5, 1.5, 0.1, &[]), facts(8, 2.5, 0.9, &[])]);
@@ -113,6 +140,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
         (PriorWeights { unknown_area_cap_m2: -1.0, ..PriorWeights::default() }, "prior.unknown_area_cap_m2"),
         (PriorWeights { room: f32::NAN, ..PriorWeights::default() }, "prior.room"),
         (PriorWeights { near_scale_m: 0.0, ..PriorWeights::default() }, "prior.near_scale_m"),
+        (PriorWeights { beyond: f32::NAN, ..PriorWeights::default() }, "prior.beyond"),
     ] {
         assert_eq!(weights.first_invalid().map(|(f, _)| f), Some(field));
         let err = PriorPlanner { weights }.choose(&q).unwrap_err();
@@ -145,7 +173,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;

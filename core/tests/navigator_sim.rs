@@ -341,6 +341,70 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
     assert!(!(stopped_off && dtg_off < 0.1) || steps_off > steps, "without sightings: stopped {stopped_off} {dtg_off} m away after {steps_off} steps (with: {steps})");
 }
 
+/// (planning step, frontier id, the categories seen beyond it).
+type Beyond = (u32, usize, Vec<(String, u32)>);
+
+/// Context sightings: in the same episode, the objects other than the sofa seen with no valid
+/// depth are kept as rays. Each is checked against the simulator's ground truth: the instance's
+/// category (its ObjectNav name) is the sighting's, the ray's bearing passes through the
+/// instance's box (within 3 degrees), and the box's far corner lies beyond the sighting's
+/// minimum range. Frontiers in a ray's cone carry its category to the planner, the prior's
+/// description names it, and with `context` off there are none.
+#[test]
+fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
+    use gsnav_core::detect::objectnav_category;
+    let run = |context: bool| {
+        let mut ep = second_dataset_episode(1110);
+        let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { context, ..Default::default() }, ..NavigatorConfig::default() };
+        let mut nav = prior_navigator(config, &ep);
+        common::run_to_stop(&mut nav, &mut ep, 150);
+        (ep, nav)
+    };
+    let (ep, nav) = run(true);
+    let sightings = nav.context_sightings();
+    assert!(sightings.len() >= 2, "objects across the living room are seen beyond the range: {sightings:?}");
+    // One event per instance, when it is first seen.
+    let mut first: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::ContextSighted { sighting, .. } = e { sighting.instance } else { None }).collect();
+    let n_events = first.len();
+    first.sort_unstable();
+    first.dedup();
+    assert_eq!((n_events, first.len()), (sightings.len(), sightings.len()));
+    for s in sightings {
+        let id = s.instance.expect("context sightings come from instance labels");
+        let inst = ep.env.scene.instances.iter().find(|i| i.id == id).unwrap();
+        assert_eq!(objectnav_category(&inst.category), s.category, "sighting of instance {id}");
+        assert_ne!(s.category, "sofa", "the target is sighted by the detector, not as context");
+        let bearing = |x: f32, z: f32| (f64::from(z) - s.origin_xz_m[1]).atan2(f64::from(x) - s.origin_xz_m[0]);
+        let ray = s.direction_xz[1].atan2(s.direction_xz[0]);
+        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+        let (b, a) = (inst.aabb.min, inst.aabb.max);
+        let corners = [wrap(bearing(b.x, b.z) - ray), wrap(bearing(a.x, b.z) - ray), wrap(bearing(b.x, a.z) - ray), wrap(bearing(a.x, a.z) - ray)];
+        let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
+        let tol = 3f64.to_radians();
+        assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "{} at step {}: the ray misses its box by bearing ({:.1}..{:.1} deg off)", s.category, s.step, lo.to_degrees(), hi.to_degrees());
+        let far_m = f64::from(((b.x + a.x) / 2.0 - s.origin_xz_m[0] as f32).hypot((b.z + a.z) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((a.x - b.x).hypot(a.z - b.z));
+        assert!(far_m >= s.min_range_m, "{} at step {}: its far corner ({far_m:.1} m) lies within the range {:.1} m", s.category, s.step, s.min_range_m);
+    }
+    // Some frontier offered to the planner carried a category seen beyond it, and the prior's
+    // description of that frontier names it.
+    let beyond: Vec<Beyond> = nav
+        .events
+        .iter()
+        .filter_map(|e| if let NavEvent::FrontierViews { step, views } = e { Some((*step, views)) } else { None })
+        .flat_map(|(step, views)| views.iter().filter(|v| !v.facts.categories_beyond.is_empty()).map(move |v| (step, v.frontier_id, v.facts.categories_beyond.clone())))
+        .collect();
+    assert!(!beyond.is_empty(), "no frontier carried a context sighting ({} sightings)", sightings.len());
+    let (step, id, cats) = &beyond[0];
+    let described = nav.events.iter().find_map(|e| match e {
+        NavEvent::Planned { step: s, answer, .. } if s == step => answer.per_frontier.iter().find(|o| o.frontier_id == *id).map(|o| o.description.clone()),
+        _ => None,
+    });
+    assert!(described.as_deref().is_some_and(|d| d.contains(&format!("beyond [{}", cats[0].0))), "step {step}, frontier {id} ({cats:?}): {described:?}");
+    let (_, off) = run(false);
+    assert!(off.context_sightings().is_empty());
+    assert!(off.events.iter().all(|e| !matches!(e, NavEvent::FrontierViews { views, .. } if views.iter().any(|v| !v.facts.categories_beyond.is_empty()))));
+}
+
 /// While the agent turns in place, the goal on a target being approached moves to the object's
 /// nearest visible point only when that is nearer. Following whichever point was in view made
 /// the agent turn left and right in place between two points of the sofa in house 1110 (the

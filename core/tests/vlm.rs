@@ -792,6 +792,22 @@ fn verifier_roundtrip_through_ask() {
     );
 }
 
+/// `{detector_notes}`: nothing when the map shows everything; a target sighting names the
+/// frontiers in its direction; objects seen beyond the depth range are listed per frontier, and
+/// the filled prompt carries both.
+#[test]
+fn detector_notes_say_what_the_map_cannot_show() {
+    use gsnav_core::policy::FrontierFacts;
+    let f = |id: usize, sightings: u32, beyond: &[&str]| FrontierFacts { frontier_id: id, target_sightings: sightings, categories_beyond: beyond.iter().map(|c| ((*c).to_string(), 1)).collect(), ..FrontierFacts::default() };
+    assert_eq!(PromptTemplate::detector_notes("toilet", &[f(1, 0, &[]), f(2, 0, &[])]), "");
+    let notes = PromptTemplate::detector_notes("toilet", &[f(1, 0, &["bed"]), f(2, 1, &["sink", "cabinet"]), f(3, 2, &[])]);
+    assert!(notes.contains("a possible toilet") && notes.contains("frontier(s) 2, 3."), "{notes}");
+    assert!(notes.contains("frontier 1: bed; frontier 2: sink, cabinet."), "{notes}");
+    let planner_t = PromptTemplate::load_named(&default_prompt_dir(), PLANNER_V1, PromptKind::Planner).unwrap();
+    let text = planner_t.fill_planner("toilet", &[1, 2, 3], "Image 1: the composite image X.", &notes).unwrap();
+    assert!(text.contains("frontier 2: sink, cabinet") && text.contains("frontier(s) 2, 3"), "{text}");
+}
+
 #[test]
 fn shipped_prompts_load_fill_and_match_the_schemas() {
     let dir = default_prompt_dir();

@@ -128,11 +128,14 @@ pub struct PriorWeights {
     /// Distance at which an object mapped near the frontier counts as 37 % present
     /// (weight exp(-d / s)).
     pub near_scale_m: f32,
+    /// How present a category counts when objects of it were seen beyond the depth range in
+    /// the frontier's direction (`FrontierFacts::categories_beyond`; 0 ignores them).
+    pub beyond: f32,
 }
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5 }
+        Self { target_seen: 4.0, room: 1.5, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -152,6 +155,9 @@ impl PriorWeights {
             if !(v.is_finite() && v >= 0.0) {
                 return Some((field, format!("{v} must be finite and >= 0")));
             }
+        }
+        if !(self.beyond.is_finite() && (0.0..=1.0).contains(&self.beyond)) {
+            return Some(("prior.beyond", format!("{} must be in [0, 1] (a presence)", self.beyond)));
         }
         for (field, v) in [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m)] {
             if !(v.is_finite() && v > 0.0) {
@@ -230,8 +236,9 @@ impl PriorPlanner {
         }
     }
 
-    /// The frontier's evidence: every object category in its FPV (weighted by pixel share) or
-    /// mapped near it (weighted by distance), the larger weight where both.
+    /// The frontier's evidence: every object category in its FPV (weighted by pixel share),
+    /// mapped near it (weighted by distance) or seen beyond the depth range in its direction
+    /// (weight `beyond`), the largest weight where several.
     fn evidence(&self, f: &super::FrontierFacts) -> Vec<(String, f32)> {
         let w = self.weights;
         let mut out: Vec<(String, f32)> = Vec::new();
@@ -251,6 +258,11 @@ impl PriorPlanner {
         }
         for (c, d) in f.categories_near.iter().filter(|(_, d)| d.is_finite()) {
             add(c, (-d.max(0.0) / w.near_scale_m.max(1e-6)).exp());
+        }
+        for (c, n) in &f.categories_beyond {
+            if *n > 0 {
+                add(c, w.beyond);
+            }
         }
         out.sort_by(|a, b| a.0.cmp(&b.0));
         out
@@ -276,9 +288,10 @@ impl Planner for PriorPlanner {
             let score = t.score(&w);
             let (room, room_p) = t.room_posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
-                "sees [{}]; near [{}]; likely {} ({:.0}%); {target} itself {:.2}{}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
+                "sees [{}]; near [{}]; beyond [{}]; likely {} ({:.0}%); {target} itself {:.2}{}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away",
                 f.categories_seen.iter().map(|(c, s)| format!("{c} {:.0}%", s * 100.0)).collect::<Vec<_>>().join(", "),
                 f.categories_near.iter().map(|(c, d)| format!("{c} {d:.1} m")).collect::<Vec<_>>().join(", "),
+                f.categories_beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", "),
                 ROOM_KINDS[room],
                 room_p * 100.0,
                 t.target_presence,
@@ -297,7 +310,7 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows and the map holds near the frontier) - prior) + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior) + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
                 w.target_seen, w.room, w.target_sighted, w.unobserved, w.unknown_area_per_m2, w.unknown_area_cap_m2, w.distance_per_m
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),

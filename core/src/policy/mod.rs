@@ -123,6 +123,11 @@ pub struct FrontierFacts {
     /// see `crate::sighting`) whose ray points through this frontier.
     #[serde(default)]
     pub target_sightings: u32,
+    /// Categories (not the target) of objects seen beyond the depth range whose ray points
+    /// through this frontier, each with how many instances (see `crate::sighting`'s `context`):
+    /// what lies past it, which its FPV (rendered from the map) cannot show.
+    #[serde(default)]
+    pub categories_beyond: Vec<(String, u32)>,
 }
 
 /// What a planner is asked: which frontier to explore next in search of `target_category`.

@@ -178,6 +178,34 @@ impl PromptTemplate {
         Ok(out)
     }
 
+    /// The planner prompt's `{detector_notes}` for a search for `target` over `frontiers`:
+    /// what the map (and so the FPVs) cannot show. A sighting of the target beyond the depth
+    /// range names the frontiers in its direction; other objects seen beyond the range are
+    /// listed per frontier. Empty when there is neither.
+    #[must_use]
+    pub fn detector_notes(target: &str, frontiers: &[super::FrontierFacts]) -> String {
+        let mut notes = String::new();
+        let sighted: Vec<String> = frontiers.iter().filter(|f| f.target_sightings > 0).map(|f| f.frontier_id.to_string()).collect();
+        if !sighted.is_empty() {
+            notes.push_str(&format!(
+                "Detector note: a possible {target} was detected too far away to be placed on the map (beyond the depth sensor's range), in the direction of frontier(s) {}. It is not verified, and the map does not show it; a frontier in its direction may lead to it.\n",
+                sighted.join(", ")
+            ));
+        }
+        let beyond: Vec<String> = frontiers
+            .iter()
+            .filter(|f| !f.categories_beyond.is_empty())
+            .map(|f| format!("frontier {}: {}", f.frontier_id, f.categories_beyond.iter().map(|(c, _)| c.as_str()).collect::<Vec<_>>().join(", ")))
+            .collect();
+        if !beyond.is_empty() {
+            notes.push_str(&format!(
+                "Seen beyond the depth sensor's range (so not on the map and not in the FPVs), in the direction of {}. These objects hint at the rooms past those frontiers.\n",
+                beyond.join("; ")
+            ));
+        }
+        notes
+    }
+
     /// Fills a planner template: `target`, the offered ids ("1, 2, 5"), their count, a
     /// description of the images in the order they are sent and what the detector adds (its
     /// sightings beyond the depth range; empty when none).
