@@ -137,15 +137,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
             );
         }
     }
-    let mut beyond: Vec<(String, usize)> = Vec::new();
-    for s in nav.context_sightings() {
-        match beyond.iter_mut().find(|(c, _)| *c == s.category) {
-            Some((_, n)) => *n += 1,
-            None => beyond.push((s.category.clone(), 1)),
-        }
-    }
+    let beyond = nav.context_sightings().categories();
     if !beyond.is_empty() {
-        beyond.sort();
         println!(
             "seen beyond the depth range (context for the planner): {}",
             beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", ")

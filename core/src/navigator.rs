@@ -538,8 +538,8 @@ impl Navigator {
     /// The objects other than the target seen beyond the depth range so far (the latest
     /// sighting of each instance; `sighting.context`).
     #[must_use]
-    pub fn context_sightings(&self) -> &[Sighting] {
-        &self.context_sightings.sightings
+    pub fn context_sightings(&self) -> &ContextSightings {
+        &self.context_sightings
     }
 
     /// Steps taken so far.
@@ -948,8 +948,8 @@ impl Navigator {
         let Some(sem) = obs.semantic.as_deref().filter(|_| cfg.context) else { return };
         let k = obs.intrinsics;
         let w = k.width as usize;
-        // Per instance: pixels, whether any has valid depth, and the pixel coordinates.
-        let mut per: HashMap<u32, (bool, Vec<(f32, f32)>)> = HashMap::new();
+        // Per instance: whether any pixel has valid depth, and the pixel centres (u, v).
+        let mut per: HashMap<u32, (bool, Vec<f32>, Vec<f32>)> = HashMap::new();
         for (p, &id) in sem.iter().enumerate() {
             if id == 0 || !self.context_categories.contains_key(&id) {
                 continue;
@@ -957,47 +957,25 @@ impl Navigator {
             let e = per.entry(id).or_default();
             let d = obs.depth_m.get(p).copied().unwrap_or(0.0);
             e.0 |= d > 0.0 && d.is_finite();
-            e.1.push(((p % w) as f32 + 0.5, (p / w) as f32 + 0.5));
+            e.1.push((p % w) as f32 + 0.5);
+            e.2.push((p / w) as f32 + 0.5);
         }
         let max_pixels = cfg.max_view_share * (k.width * k.height) as f32;
-        let min_range_m = f64::from(obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max));
+        let min_range_m = Self::farthest_depth_m(obs);
         let mut ids: Vec<u32> = per.keys().copied().collect();
         ids.sort_unstable();
         for id in ids {
-            let (placed, pixels) = &per[&id];
+            let Some((placed, us, vs)) = per.remove(&id) else { continue };
             let Some(category) = self.context_categories.get(&id) else { continue };
-            if *placed || pixels.len() < cfg.context_min_pixels as usize || pixels.len() as f32 > max_pixels {
+            let n = us.len();
+            if placed || n < cfg.context_min_pixels as usize || n as f32 > max_pixels {
                 continue;
             }
-            let (mut us, mut vs): (Vec<f32>, Vec<f32>) = pixels.iter().copied().unzip();
-            let mid = us.len() / 2;
-            let u = *us.select_nth_unstable_by(mid, f32::total_cmp).1;
-            let v = *vs.select_nth_unstable_by(mid, f32::total_cmp).1;
-            let ray = obs.world_from_camera.rotation * k.unproject(u, v);
-            let norm = f64::from(ray.x).hypot(f64::from(ray.z));
-            if !(norm > 1e-6) {
-                continue;
-            }
-            let sighting = Sighting {
-                step: self.steps,
-                category: category.clone(),
-                instance: Some(id),
-                origin_xz_m: Self::agent_xz(obs),
-                direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm],
-                min_range_m,
-                pixels: pixels.len() as u32,
-                followed: false,
-            };
+            let Some(sighting) = self.ray_sighting(obs, us, vs, min_range_m, category.clone(), Some(id), n as u32) else { continue };
             if self.context_sightings.observe(sighting.clone()) {
                 self.events.push(NavEvent::ContextSighted { step: self.steps, sighting });
             }
         }
-    }
-
-    /// What the context sightings say lies past the frontier at `xz_m` (nothing with
-    /// `sighting.context` off).
-    fn context_beyond(&self, xz_m: [f64; 2]) -> Vec<(String, u32)> {
-        if self.config.sighting.context { self.context_sightings.beyond(xz_m, &self.config.sighting) } else { Vec::new() }
     }
 
     /// A detection of the target with no valid depth on any of its pixels, as a ray on the
@@ -1008,20 +986,32 @@ impl Navigator {
         if self.config.sighting.min_observations == 0 || det.pixels as f32 > self.config.sighting.max_view_share * (k.width * k.height) as f32 {
             return None;
         }
-        let (mut us, mut vs): (Vec<f32>, Vec<f32>) = Self::object_pixels(obs, det).map(|(x, y, _)| (x as f32 + 0.5, y as f32 + 0.5)).unzip();
+        let (us, vs): (Vec<f32>, Vec<f32>) = Self::object_pixels(obs, det).map(|(x, y, _)| (x as f32 + 0.5, y as f32 + 0.5)).unzip();
+        self.ray_sighting(obs, us, vs, Self::farthest_depth_m(obs), det.category.clone(), det.instance_id, det.pixels)
+    }
+
+    /// The farthest valid depth in the observation (m): how far the sensor saw (0 when nothing).
+    fn farthest_depth_m(obs: &NavObservation) -> f64 {
+        f64::from(obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max))
+    }
+
+    /// A sighting made now: the floor ray from the camera through the median of the object's
+    /// pixel centres (`us`, `vs`), starting at `min_range_m`; `None` with no pixels or a ray
+    /// straight up or down.
+    #[allow(clippy::too_many_arguments)]
+    fn ray_sighting(&self, obs: &NavObservation, mut us: Vec<f32>, mut vs: Vec<f32>, min_range_m: f64, category: String, instance: Option<u32>, pixels: u32) -> Option<Sighting> {
         if us.is_empty() {
             return None;
         }
         let mid = us.len() / 2;
         let u = *us.select_nth_unstable_by(mid, f32::total_cmp).1;
         let v = *vs.select_nth_unstable_by(mid, f32::total_cmp).1;
-        let ray = obs.world_from_camera.rotation * k.unproject(u, v);
+        let ray = obs.world_from_camera.rotation * obs.intrinsics.unproject(u, v);
         let norm = f64::from(ray.x).hypot(f64::from(ray.z));
         if !(norm > 1e-6) {
             return None;
         }
-        let min_range_m = obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max);
-        Some(Sighting { step: self.steps, category: det.category.clone(), instance: det.instance_id, origin_xz_m: Self::agent_xz(obs), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m: f64::from(min_range_m), pixels: det.pixels, followed: false })
+        Some(Sighting { step: self.steps, category, instance, origin_xz_m: Self::agent_xz(obs), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m, pixels, followed: false })
     }
 
     /// A detection's pixels (x, y, index): those of its instance mask inside its box when the
@@ -1157,7 +1147,7 @@ impl Navigator {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
                 let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_beyond(rep_xz) };
+                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(rep_xz, &self.config.sighting) };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -1215,7 +1205,7 @@ impl Navigator {
             seen.sort_by(|a, b| a.0.cmp(&b.0));
             let categories_near = objects.near(rep_xz, self.config.context_radius_m);
             let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_beyond(rep_xz) };
+            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(rep_xz, &self.config.sighting) };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;
@@ -1226,6 +1216,7 @@ impl Navigator {
         }
         let offered: Vec<(usize, [f64; 2])> = views.iter().map(|v| (v.frontier_id, v.xz_m)).collect();
         let ids: Vec<usize> = offered.iter().map(|(id, _)| *id).collect();
+        let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
         // The visual prompt: annotated FPVs beside the annotated BEV, one composite image X.
         let t_prompt = std::time::Instant::now();
         let (mut images, mut prompt) = (Vec::new(), String::new());
@@ -1242,7 +1233,6 @@ impl Navigator {
             let x = composite(&fpvs, &bev, 3);
             if let Some(template) = &self.planner_prompt {
                 let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
-                let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
                 let notes = PromptTemplate::detector_notes(&self.target, &facts);
                 prompt = template.fill_planner(&self.target, &ids, &image_list, &notes)?;
                 images.push(QueryImage::png("composite X", encode_png(&x)));
@@ -1250,7 +1240,6 @@ impl Navigator {
             self.events.push(NavEvent::Composite { step: self.steps, image: x, prompt: prompt.clone() });
         }
         self.timings.visual_prompt_ms += t_prompt.elapsed().as_secs_f64() * 1e3;
-        let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
         self.events.push(NavEvent::FrontierViews { step: self.steps, views });
         let query = PlanningQuery { target_category: self.target.clone(), frontier_ids: ids, images, prompt, frontiers: facts };
         let answer = match timed!(self.timings.planner_ms, self.planner.choose(&query)) {

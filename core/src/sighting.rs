@@ -177,8 +177,18 @@ impl ContextSightings {
     /// were sighted there, sorted by name.
     #[must_use]
     pub fn beyond(&self, xz_m: [f64; 2], cfg: &SightingConfig) -> Vec<(String, u32)> {
+        Self::count(self.sightings.iter().filter(|s| s.covers(xz_m, cfg)))
+    }
+
+    /// Every category sighted, with how many instances, sorted by name.
+    #[must_use]
+    pub fn categories(&self) -> Vec<(String, u32)> {
+        Self::count(self.sightings.iter())
+    }
+
+    fn count<'a>(sightings: impl Iterator<Item = &'a Sighting>) -> Vec<(String, u32)> {
         let mut out: Vec<(String, u32)> = Vec::new();
-        for s in self.sightings.iter().filter(|s| s.covers(xz_m, cfg)) {
+        for s in sightings {
             match out.iter_mut().find(|(c, _)| *c == s.category) {
                 Some((_, n)) => *n += 1,
                 None => out.push((s.category.clone(), 1)),
@@ -335,6 +345,7 @@ mod tests {
         assert_eq!(c.beyond([6.0, 0.0], &cfg), vec![("sink".to_string(), 1)]);
         assert_eq!(c.beyond([0.0, 6.0], &cfg), vec![("bed".to_string(), 1), ("sink".to_string(), 1)]);
         assert!(c.beyond([-6.0, 0.0], &cfg).is_empty());
+        assert_eq!(c.categories(), vec![("bed".to_string(), 1), ("sink".to_string(), 2)]);
         // Without an instance every sighting counts.
         assert!(c.observe(at(None, "sink", 0.0)));
         assert!(c.observe(at(None, "sink", 1.0)));

@@ -291,6 +291,21 @@ fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
     assert!(!(stopped && dtg < 0.1) && dtg > 1.0, "in a straight line: stopped {stopped}, {dtg} m from the TV's view points");
 }
 
+/// A sighting's ray against an object's box on the floor (x, z of its min and max corners): the
+/// bearings of the box's corners relative to the ray (radians, least and greatest; the ray
+/// passes through the box when they straddle 0) and an upper bound on the distance from the
+/// ray's origin to the box (its centre's distance plus half its diagonal, metres).
+fn ray_against_box(s: &gsnav_core::sighting::Sighting, min_xz: [f32; 2], max_xz: [f32; 2]) -> (f64, f64, f64) {
+    let bearing = |x: f32, z: f32| (f64::from(z) - s.origin_xz_m[1]).atan2(f64::from(x) - s.origin_xz_m[0]);
+    let ray = s.direction_xz[1].atan2(s.direction_xz[0]);
+    let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
+    let ([x0, z0], [x1, z1]) = (min_xz, max_xz);
+    let corners = [wrap(bearing(x0, z0) - ray), wrap(bearing(x1, z0) - ray), wrap(bearing(x0, z1) - ray), wrap(bearing(x1, z1) - ray)];
+    let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
+    let far_m = f64::from(((x0 + x1) / 2.0 - s.origin_xz_m[0] as f32).hypot((z0 + z1) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((x1 - x0).hypot(z1 - z0));
+    (lo, hi, far_m)
+}
+
 /// Sightings: house 1110's second episode (as `gsnav sim episodes` samples it), a sofa across a
 /// living room wider than the 5 m depth range. Each sighting's ray is checked against the
 /// simulator's ground truth: its instance is the sofa, its bearing passes through the sofa's box
@@ -315,16 +330,10 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         let id = s.instance.expect("the semantic detector names instances");
         let inst = ep.env.scene.instances.iter().find(|i| i.id == id).unwrap();
         assert_eq!(inst.category, "sofa", "sighting of instance {id}");
-        let bearing = |x: f32, z: f32| (f64::from(z) - s.origin_xz_m[1]).atan2(f64::from(x) - s.origin_xz_m[0]);
-        let ray = s.direction_xz[1].atan2(s.direction_xz[0]);
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-        let (b, a) = (inst.aabb.min, inst.aabb.max);
-        let corners = [wrap(bearing(b.x, b.z) - ray), wrap(bearing(a.x, b.z) - ray), wrap(bearing(b.x, a.z) - ray), wrap(bearing(a.x, a.z) - ray)];
-        let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
+        let (lo, hi, far_m) = ray_against_box(s, [inst.aabb.min.x, inst.aabb.min.z], [inst.aabb.max.x, inst.aabb.max.z]);
         let tol = 3f64.to_radians();
         assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "step {}: the ray misses the sofa's box by bearing ({:.1}..{:.1} deg off)", s.step, lo.to_degrees(), hi.to_degrees());
-        let nearest_m = f64::from(((b.x + a.x) / 2.0 - s.origin_xz_m[0] as f32).hypot((b.z + a.z) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((a.x - b.x).hypot(a.z - b.z));
-        assert!(nearest_m >= s.min_range_m && s.min_range_m > 4.0, "step {}: the sofa ({nearest_m:.1} m to its far corner) lies beyond the range {:.1} m", s.step, s.min_range_m);
+        assert!(far_m >= s.min_range_m && s.min_range_m > 4.0, "step {}: the sofa ({far_m:.1} m to its far corner) lies beyond the range {:.1} m", s.step, s.min_range_m);
     }
     let approaches: Vec<_> = sightings.iter().filter_map(|(s, a)| a.map(|p| (s, p))).collect();
     assert!(!approaches.is_empty(), "a sighting is walked to");
@@ -361,7 +370,7 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
         (ep, nav)
     };
     let (ep, nav) = run(true);
-    let sightings = nav.context_sightings();
+    let sightings = &nav.context_sightings().sightings;
     assert!(sightings.len() >= 2, "objects across the living room are seen beyond the range: {sightings:?}");
     // One event per instance, when it is first seen.
     let mut first: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::ContextSighted { sighting, .. } = e { sighting.instance } else { None }).collect();
@@ -374,15 +383,9 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
         let inst = ep.env.scene.instances.iter().find(|i| i.id == id).unwrap();
         assert_eq!(objectnav_category(&inst.category), s.category, "sighting of instance {id}");
         assert_ne!(s.category, "sofa", "the target is sighted by the detector, not as context");
-        let bearing = |x: f32, z: f32| (f64::from(z) - s.origin_xz_m[1]).atan2(f64::from(x) - s.origin_xz_m[0]);
-        let ray = s.direction_xz[1].atan2(s.direction_xz[0]);
-        let wrap = |a: f64| (a + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI;
-        let (b, a) = (inst.aabb.min, inst.aabb.max);
-        let corners = [wrap(bearing(b.x, b.z) - ray), wrap(bearing(a.x, b.z) - ray), wrap(bearing(b.x, a.z) - ray), wrap(bearing(a.x, a.z) - ray)];
-        let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
+        let (lo, hi, far_m) = ray_against_box(s, [inst.aabb.min.x, inst.aabb.min.z], [inst.aabb.max.x, inst.aabb.max.z]);
         let tol = 3f64.to_radians();
         assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "{} at step {}: the ray misses its box by bearing ({:.1}..{:.1} deg off)", s.category, s.step, lo.to_degrees(), hi.to_degrees());
-        let far_m = f64::from(((b.x + a.x) / 2.0 - s.origin_xz_m[0] as f32).hypot((b.z + a.z) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((a.x - b.x).hypot(a.z - b.z));
         assert!(far_m >= s.min_range_m, "{} at step {}: its far corner ({far_m:.1} m) lies within the range {:.1} m", s.category, s.step, s.min_range_m);
     }
     // Some frontier offered to the planner carried a category seen beyond it, and the prior's
@@ -401,7 +404,7 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
     });
     assert!(described.as_deref().is_some_and(|d| d.contains(&format!("beyond [{}", cats[0].0))), "step {step}, frontier {id} ({cats:?}): {described:?}");
     let (_, off) = run(false);
-    assert!(off.context_sightings().is_empty());
+    assert!(off.context_sightings().sightings.is_empty());
     assert!(off.events.iter().all(|e| !matches!(e, NavEvent::FrontierViews { views, .. } if views.iter().any(|v| !v.facts.categories_beyond.is_empty()))));
 }
 
