@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
-use gsnav_core::navigator::{NavEvent, NavObservation, Navigator, NavigatorConfig};
+use gsnav_core::navigator::{FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
 use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, VERIFIER_V1, default_prompt_dir};
@@ -119,8 +119,10 @@ pub enum VerifierKind {
 pub enum Ablation {
     /// The full method.
     None,
-    /// Every frontier piece offered, no clustering.
+    /// No clustering: discrete frontier points offered (the paper's ablation).
     NoClustering,
+    /// L3MVN's connected frontier pieces offered in place of the clusters.
+    FrontierPieces,
     /// Virtual viewpoints initialised on the trajectory, not optimised.
     NoViewpointOpt,
     /// FPVs from the agent's own position.
@@ -140,6 +142,7 @@ impl Ablation {
         match self {
             Self::None => "none",
             Self::NoClustering => "no-clustering",
+            Self::FrontierPieces => "frontier-pieces",
             Self::NoViewpointOpt => "no-viewpoint-opt",
             Self::NoVirtualViewpoint => "no-virtual-viewpoint",
             Self::NoReverification => "no-reverification",
@@ -152,7 +155,8 @@ impl Ablation {
     pub fn apply(self, c: &mut NavigatorConfig) {
         match self {
             Self::None => {}
-            Self::NoClustering => c.clustering = false,
+            Self::NoClustering => c.frontier_grouping = FrontierGrouping::Points,
+            Self::FrontierPieces => c.frontier_grouping = FrontierGrouping::Pieces,
             Self::NoViewpointOpt => c.viewpoint.mode = ViewpointMode::InitialOnly,
             Self::NoVirtualViewpoint => c.viewpoint.mode = ViewpointMode::FromAgent,
             Self::NoReverification => c.reverification = false,

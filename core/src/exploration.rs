@@ -191,44 +191,69 @@ impl ExplorationMap {
     }
 }
 
-/// Unexplored area next to `cell`, in m^2: the unknown cells (neither obstacle nor traversable)
-/// within Chebyshev distance `seed_radius_cells` of `cell`, and every unknown cell 4-connected to
-/// them through unknown cells, counted within `radius_m` (Euclidean) of `cell`. A frontier cell
-/// refined into free space lies within the refinement radius of the unknown it borders, so
-/// this is how much a visit to the frontier can reveal nearby; 0 for a radius under one cell.
+/// Unexplored area next to `cells` (a frontier's points), in m^2: the unknown cells (neither
+/// obstacle nor traversable) within Chebyshev distance `seed_radius_cells` of any of `cells`, and
+/// every unknown cell 4-connected to them through unknown cells, counted within `radius_m`
+/// (Euclidean) of any of `cells` (the union of the discs; each cell counted once). A frontier
+/// cell refined into free space lies within the refinement radius of the unknown it borders, so
+/// this is how much a visit to the frontier can reveal nearby; 0 for a radius under one cell or
+/// no cells. With one cell it is the area beside that point; with a cluster's points, the area
+/// the cluster borders as a whole.
 #[must_use]
-pub fn unexplored_area_m2(map: &ExplorationMap, cell: (usize, usize), seed_radius_cells: usize, radius_m: f64) -> f64 {
+pub fn unexplored_area_m2(map: &ExplorationMap, cells: &[(usize, usize)], seed_radius_cells: usize, radius_m: f64) -> f64 {
     let cell_m = map.obstacles.cell_size_m();
     let r = if radius_m.is_finite() && radius_m > 0.0 { (radius_m / cell_m).floor().min(MAX_AREA_RADIUS_CELLS) as isize } else { 0 };
+    let (Some(row_min), Some(row_max), Some(col_min), Some(col_max)) =
+        (cells.iter().map(|c| c.0).min(), cells.iter().map(|c| c.0).max(), cells.iter().map(|c| c.1).min(), cells.iter().map(|c| c.1).max())
+    else {
+        return 0.0;
+    };
     if r <= 0 {
         return 0.0;
     }
     let (h, w) = (map.obstacles.height() as isize, map.obstacles.width() as isize);
-    let (row0, col0) = (cell.0 as isize, cell.1 as isize);
-    let unknown = |dr: isize, dc: isize| -> bool {
-        let (row, col) = (row0 + dr, col0 + dc);
-        row >= 0 && col >= 0 && row < h && col < w && map.is_unknown((row as usize, col as usize))
-    };
-    let side = (2 * r + 1) as usize;
-    let index = |dr: isize, dc: isize| ((dr + r) as usize) * side + (dc + r) as usize;
-    let inside = |dr: isize, dc: isize| dr * dr + dc * dc <= r * r;
-    let mut seen = vec![false; side * side];
+    // The box holding every disc, clipped to the map (cells off the map are never unknown).
+    let (top, left) = ((row_min as isize - r).max(0), (col_min as isize - r).max(0));
+    let (bottom, right) = ((row_max as isize + r).min(h - 1), (col_max as isize + r).min(w - 1));
+    if top > bottom || left > right {
+        return 0.0;
+    }
+    let box_w = (right - left + 1) as usize;
+    let index = |row: isize, col: isize| ((row - top) as usize) * box_w + (col - left) as usize;
+    let in_box = |row: isize, col: isize| row >= top && row <= bottom && col >= left && col <= right;
+    let mut allowed = vec![false; box_w * (bottom - top + 1) as usize];
+    for &(row0, col0) in cells {
+        let (row0, col0) = (row0 as isize, col0 as isize);
+        for dr in -r..=r {
+            for dc in -r..=r {
+                if dr * dr + dc * dc <= r * r && in_box(row0 + dr, col0 + dc) {
+                    allowed[index(row0 + dr, col0 + dc)] = true;
+                }
+            }
+        }
+    }
+    let open = |row: isize, col: isize| in_box(row, col) && allowed[index(row, col)] && map.is_unknown((row as usize, col as usize));
+    let mut seen = vec![false; allowed.len()];
     let mut stack = Vec::new();
     let seed = (seed_radius_cells.min(MAX_AREA_RADIUS_CELLS as usize) as isize).min(r);
-    for dr in -seed..=seed {
-        for dc in -seed..=seed {
-            if inside(dr, dc) && unknown(dr, dc) {
-                seen[index(dr, dc)] = true;
-                stack.push((dr, dc));
+    for &(row0, col0) in cells {
+        let (row0, col0) = (row0 as isize, col0 as isize);
+        for dr in -seed..=seed {
+            for dc in -seed..=seed {
+                let (row, col) = (row0 + dr, col0 + dc);
+                if open(row, col) && !seen[index(row, col)] {
+                    seen[index(row, col)] = true;
+                    stack.push((row, col));
+                }
             }
         }
     }
     let mut count = 0usize;
-    while let Some((dr, dc)) = stack.pop() {
+    while let Some((row, col)) = stack.pop() {
         count += 1;
         for (er, ec) in [(-1, 0), (1, 0), (0, -1), (0, 1)] {
-            let (nr, nc) = (dr + er, dc + ec);
-            if inside(nr, nc) && !seen[index(nr, nc)] && unknown(nr, nc) {
+            let (nr, nc) = (row + er, col + ec);
+            if open(nr, nc) && !seen[index(nr, nc)] {
                 seen[index(nr, nc)] = true;
                 stack.push((nr, nc));
             }

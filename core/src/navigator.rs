@@ -196,8 +196,9 @@ pub struct NavigatorConfig {
     pub fpv_hfov_deg: f32,
     /// Visual prompts: the unobserved colour, the gaze point and the BEV annotations.
     pub annotation: AnnotationConfig,
-    /// Frontier clustering (off: every L3MVN frontier piece is offered; the paper's ablation).
-    pub clustering: bool,
+    /// How frontier points are grouped into the frontiers offered: the paper's clustering, or
+    /// for its "no clustering" ablation discrete frontier points (or L3MVN's connected pieces).
+    pub frontier_grouping: FrontierGrouping,
     /// At most this many frontiers are offered, the shortest guidance trajectories first.
     pub max_frontiers: usize,
     /// Re-verify detections by rendered view changes (off: a detection with
@@ -218,6 +219,12 @@ pub struct NavigatorConfig {
     /// horizontal distance of each frontier, and the unexplored area next to it within this
     /// distance (metres; 0 switches both off).
     pub context_radius_m: f32,
+    /// Pool what the offline planners read about a frontier (the objects mapped near it, the
+    /// unexplored area beside it, the sightings through it) over its frontier points: a
+    /// cluster's (a piece's, a discrete point alone), one every [`POOL_SPACING_M`]. The
+    /// paper's clustering models the frontiers of one region jointly; off, each is read at its
+    /// representative point alone. The FPV is rendered toward the representative either way.
+    pub pooled_facts: bool,
     /// The `prior` planner's score weights.
     pub prior: crate::policy::baselines::PriorWeights,
     /// Keep the annotated FPVs and the composite image in the events (for the viewer).
@@ -256,7 +263,7 @@ impl Default for NavigatorConfig {
             fpv_height: 72,
             fpv_hfov_deg: 79.0,
             annotation: AnnotationConfig::default(),
-            clustering: true,
+            frontier_grouping: FrontierGrouping::Clusters,
             max_frontiers: 12,
             reverification: true,
             verify: VerifyConfig::default(),
@@ -264,6 +271,7 @@ impl Default for NavigatorConfig {
             reverify_pixel_growth: 2.0,
             gaze_sigma_share: 0.25,
             context_radius_m: 3.0,
+            pooled_facts: true,
             prior: crate::policy::baselines::PriorWeights::default(),
             keep_images: true,
             prompt_dir: None,
@@ -316,6 +324,41 @@ impl NavigatorConfig {
     }
 }
 
+/// How the frontier points are grouped into the frontiers a planner is offered.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrontierGrouping {
+    /// The paper's spatial-structure adaptive clustering (EDT skeleton seeds + watershed): one
+    /// frontier per region, at the point nearest the centroid of its points.
+    #[default]
+    Clusters,
+    /// L3MVN's frontier pieces (connected frontier cells), each at its point nearest its
+    /// centroid: connectivity alone, no region model.
+    Pieces,
+    /// Discrete frontier points, no grouping (the paper's "no clustering" ablation): the
+    /// refined frontier points, one every [`POOL_SPACING_M`] so neighbouring cells are not
+    /// offered as separate frontiers.
+    Points,
+}
+
+/// Spacing of the frontier points a frontier's facts are pooled over (`pooled_facts`): about
+/// the size of a doorway, so each opening of a cluster is read, while a long frontier is not
+/// read at every cell.
+pub const POOL_SPACING_M: f64 = 0.5;
+
+/// `rep`, then each of `points` (in order) at least `spacing_cells` from every point kept
+/// before it: every point lies within `spacing_cells` of a kept one.
+fn spread_points(rep: (usize, usize), points: &[(usize, usize)], spacing_cells: f64) -> Vec<(usize, usize)> {
+    let mut kept = vec![rep];
+    let far = |a: (usize, usize), b: (usize, usize)| (a.0.abs_diff(b.0) as f64).hypot(a.1.abs_diff(b.1) as f64) >= spacing_cells;
+    for &p in points {
+        if kept.iter().all(|&k| far(k, p)) {
+            kept.push(p);
+        }
+    }
+    kept
+}
+
 /// Object splats of the map on the floor plane: (x, z) and an index into `names`.
 #[derive(Debug, Default)]
 struct ObjectSplats {
@@ -324,14 +367,16 @@ struct ObjectSplats {
 }
 
 impl ObjectSplats {
-    /// Categories with a splat within `radius_m` of `xz_m`, each with the distance (m) to its
-    /// nearest splat, sorted by name.
-    fn near(&self, xz_m: [f64; 2], radius_m: f32) -> Vec<(String, f32)> {
+    /// Categories with a splat within `radius_m` of any of `points_xz_m`, each with the
+    /// distance (m) from the nearest of them to its nearest splat, sorted by name.
+    fn near(&self, points_xz_m: &[[f64; 2]], radius_m: f32) -> Vec<(String, f32)> {
         let mut nearest_sq = vec![f32::INFINITY; self.names.len()];
-        let (x, z) = (xz_m[0] as f32, xz_m[1] as f32);
-        for (p, k) in &self.splats {
-            let d2 = (p[0] - x).powi(2) + (p[1] - z).powi(2);
-            nearest_sq[*k] = nearest_sq[*k].min(d2);
+        for xz_m in points_xz_m {
+            let (x, z) = (xz_m[0] as f32, xz_m[1] as f32);
+            for (p, k) in &self.splats {
+                let d2 = (p[0] - x).powi(2) + (p[1] - z).powi(2);
+                nearest_sq[*k] = nearest_sq[*k].min(d2);
+            }
         }
         self.names.iter().zip(nearest_sq).filter(|(_, d2)| *d2 <= radius_m * radius_m).map(|(n, d2)| (n.clone(), d2.sqrt())).collect()
     }
@@ -1067,34 +1112,45 @@ impl Navigator {
             frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &far))?;
         }
         let t_cluster = std::time::Instant::now();
-        let representatives: Vec<(usize, usize)> = if self.config.clustering {
-            cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.iter().map(|c| c.representative).collect()
-        } else {
-            // No clustering: each frontier piece, represented by its point nearest its centroid.
-            frontiers
+        // Each frontier offered: its representative point and its frontier points.
+        let spacing_cells = POOL_SPACING_M / emap.obstacles.cell_size_m();
+        let representatives: Vec<((usize, usize), Vec<(usize, usize)>)> = match self.config.frontier_grouping {
+            FrontierGrouping::Clusters => cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.into_iter().map(|c| (c.representative, c.points)).collect(),
+            FrontierGrouping::Points => match frontiers.points.split_first() {
+                Some((&first, rest)) => spread_points(first, rest, spacing_cells).into_iter().map(|p| (p, vec![p])).collect(),
+                None => Vec::new(),
+            },
+            // Each frontier piece, represented by its point nearest its centroid.
+            FrontierGrouping::Pieces => frontiers
                 .pieces
                 .iter()
                 .filter_map(|p| {
                     let n = p.points.len().max(1) as f64;
                     let (mr, mc) = p.points.iter().fold((0.0, 0.0), |(r, c), q| (r + q.0 as f64 / n, c + q.1 as f64 / n));
-                    p.points.iter().copied().min_by(|a, b| {
+                    let rep = p.points.iter().copied().min_by(|a, b| {
                         let da = (a.0 as f64 - mr).powi(2) + (a.1 as f64 - mc).powi(2);
                         let db = (b.0 as f64 - mr).powi(2) + (b.1 as f64 - mc).powi(2);
                         da.total_cmp(&db)
-                    })
+                    })?;
+                    Some((rep, p.points.clone()))
                 })
-                .collect()
+                .collect(),
         };
         self.timings.clustering_ms += t_cluster.elapsed().as_secs_f64() * 1e3;
         let cell_m = emap.obstacles.cell_size_m();
         let t_traj = std::time::Instant::now();
         let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
-        for rep in representatives {
+        // The points each frontier's facts are read at (`pooled_facts`), by id - 1.
+        let mut fact_points: Vec<(Vec<(usize, usize)>, Vec<[f64; 2]>)> = Vec::new();
+        for (rep, points) in representatives {
             let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if self.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5) {
                 continue;
             }
             reps.push((reps.len() + 1, rep));
+            let cells = if self.config.pooled_facts { spread_points(rep, &points, spacing_cells) } else { vec![rep] };
+            let xz: Vec<[f64; 2]> = cells.iter().map(|c| emap.obstacles.cell_centre_m(c.0, c.1)).collect();
+            fact_points.push((cells, xz));
         }
         if reps.is_empty() {
             self.events.push(NavEvent::NoFrontiers { step: self.steps });
@@ -1146,8 +1202,9 @@ impl Navigator {
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
-                let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(rep_xz, &self.config.sighting) };
+                let (cells, points) = &fact_points[*id - 1];
+                let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) };
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -1203,9 +1260,10 @@ impl Navigator {
             }
             let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
             seen.sort_by(|a, b| a.0.cmp(&b.0));
-            let categories_near = objects.near(rep_xz, self.config.context_radius_m);
-            let unknown_area_m2 = unexplored_area_m2(&seen_map, *rep, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(rep_xz, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(rep_xz, &self.config.sighting) };
+            let (cells, points) = &fact_points[*id - 1];
+            let categories_near = objects.near(points, self.config.context_radius_m);
+            let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;
@@ -1256,10 +1314,33 @@ impl Navigator {
         self.events.push(NavEvent::Planned { step: self.steps, frontiers: offered, answer });
         self.planned_at_step = self.steps;
         // A sighting is followed once: the frontier it pointed to was chosen.
-        for i in self.sightings.pointing_at(chosen.1, &self.config.sighting) {
+        for i in self.sightings.pointing_at(&fact_points[chosen.0 - 1].1, &self.config.sighting) {
             self.sightings.sightings[i].followed = true;
         }
         self.set_goal(Some(Goal::Frontier { id: chosen.0, xz_m: chosen.1 }));
         Ok(true)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::spread_points;
+
+    /// The kept points start with the representative, lie `spacing` apart, and every point
+    /// lies within `spacing` of one of them (checked by brute force on a line and a block).
+    #[test]
+    fn spread_points_cover_the_points_at_the_spacing() {
+        let line: Vec<(usize, usize)> = (0..40).map(|c| (5, c)).collect();
+        assert_eq!(spread_points((5, 20), &line, 10.0), vec![(5, 20), (5, 0), (5, 10), (5, 30)]);
+        let block: Vec<(usize, usize)> = (0..12).flat_map(|r| (0..17).map(move |c| (r, c))).collect();
+        for spacing in [1.0, 2.5, 4.0, 7.0] {
+            let kept = spread_points((6, 8), &block, spacing);
+            assert_eq!(kept[0], (6, 8));
+            let d = |a: (usize, usize), b: (usize, usize)| (a.0.abs_diff(b.0) as f64).hypot(a.1.abs_diff(b.1) as f64);
+            for (i, a) in kept.iter().enumerate() {
+                assert!(kept[i + 1..].iter().all(|b| d(*a, *b) >= spacing), "spacing {spacing}: {kept:?}");
+            }
+            assert!(block.iter().all(|p| kept.iter().any(|k| d(*k, *p) < spacing)), "spacing {spacing}: a point is left uncovered");
+        }
     }
 }

@@ -173,11 +173,11 @@ impl ContextSightings {
         }
     }
 
-    /// The categories whose sightings' cones cover `xz_m`, each with how many instances of it
-    /// were sighted there, sorted by name.
+    /// The categories whose sightings' cones cover any of `points_xz_m` (a frontier's points),
+    /// each with how many instances of it were sighted there, sorted by name.
     #[must_use]
-    pub fn beyond(&self, xz_m: [f64; 2], cfg: &SightingConfig) -> Vec<(String, u32)> {
-        Self::count(self.sightings.iter().filter(|s| s.covers(xz_m, cfg)))
+    pub fn beyond(&self, points_xz_m: &[[f64; 2]], cfg: &SightingConfig) -> Vec<(String, u32)> {
+        Self::count(self.sightings.iter().filter(|s| points_xz_m.iter().any(|&p| s.covers(p, cfg))))
     }
 
     /// Every category sighted, with how many instances, sorted by name.
@@ -260,10 +260,10 @@ impl SightingTracker {
         made
     }
 
-    /// Sightings not yet followed whose cone covers `xz_m`.
+    /// Sightings not yet followed whose cone covers any of `points_xz_m` (a frontier's points).
     #[must_use]
-    pub fn pointing_at(&self, xz_m: [f64; 2], cfg: &SightingConfig) -> Vec<usize> {
-        self.sightings.iter().enumerate().filter(|(_, s)| !s.followed && s.covers(xz_m, cfg)).map(|(i, _)| i).collect()
+    pub fn pointing_at(&self, points_xz_m: &[[f64; 2]], cfg: &SightingConfig) -> Vec<usize> {
+        self.sightings.iter().enumerate().filter(|(_, s)| !s.followed && points_xz_m.iter().any(|&p| s.covers(p, cfg))).map(|(i, _)| i).collect()
     }
 
     /// The sightings not yet followed.
@@ -317,9 +317,11 @@ mod tests {
         let mut t = SightingTracker::default();
         t.observe(1, vec![glimpse(Some(7), 0.0)], &cfg);
         assert_eq!(t.observe(2, vec![glimpse(Some(7), 0.0)], &cfg), vec![0]);
-        assert_eq!(t.pointing_at([4.0, 0.0], &cfg), vec![0]);
+        assert_eq!(t.pointing_at(&[[4.0, 0.0]], &cfg), vec![0]);
+        assert_eq!(t.pointing_at(&[[-4.0, 0.0], [4.0, 0.0], [4.5, 0.0]], &cfg), vec![0]);
+        assert!(t.pointing_at(&[[-4.0, 0.0]], &cfg).is_empty());
         t.sightings[0].followed = true;
-        assert!(t.pointing_at([4.0, 0.0], &cfg).is_empty());
+        assert!(t.pointing_at(&[[4.0, 0.0]], &cfg).is_empty());
         // Still in view on the way (the streak goes on): not new.
         assert!(t.observe(3, vec![glimpse(Some(7), 0.0)], &cfg).is_empty());
         assert!(!t.sightings[0].followed);
@@ -342,14 +344,16 @@ mod tests {
         // Instance 1 seen again, now straight along +z: it no longer points along +x.
         assert!(!c.observe(at(Some(1), "sink", 90.0)));
         assert_eq!(c.sightings.len(), 3);
-        assert_eq!(c.beyond([6.0, 0.0], &cfg), vec![("sink".to_string(), 1)]);
-        assert_eq!(c.beyond([0.0, 6.0], &cfg), vec![("bed".to_string(), 1), ("sink".to_string(), 1)]);
-        assert!(c.beyond([-6.0, 0.0], &cfg).is_empty());
+        assert_eq!(c.beyond(&[[6.0, 0.0]], &cfg), vec![("sink".to_string(), 1)]);
+        assert_eq!(c.beyond(&[[0.0, 6.0]], &cfg), vec![("bed".to_string(), 1), ("sink".to_string(), 1)]);
+        assert!(c.beyond(&[[-6.0, 0.0]], &cfg).is_empty());
+        // A frontier of several points: each instance whose cone covers any of them, once.
+        assert_eq!(c.beyond(&[[6.0, 0.0], [0.0, 6.0], [-6.0, 0.0]], &cfg), vec![("bed".to_string(), 1), ("sink".to_string(), 2)]);
         assert_eq!(c.categories(), vec![("bed".to_string(), 1), ("sink".to_string(), 2)]);
         // Without an instance every sighting counts.
         assert!(c.observe(at(None, "sink", 0.0)));
         assert!(c.observe(at(None, "sink", 1.0)));
-        assert_eq!(c.beyond([6.0, 0.0], &cfg), vec![("sink".to_string(), 3)]);
+        assert_eq!(c.beyond(&[[6.0, 0.0]], &cfg), vec![("sink".to_string(), 3)]);
     }
 
     #[test]

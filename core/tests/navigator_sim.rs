@@ -453,3 +453,56 @@ fn the_target_goal_does_not_swing_between_the_objects_points() {
     let dtg = ep.goals.distance_to_goal(&ep.env.grid, "sofa", [p.x, p.z]).unwrap();
     assert!(dtg < 0.1, "the agent ended {dtg} m from the sofa's view points");
 }
+
+/// The frontiers offered at the first planning step of house 1's chair episode under each
+/// grouping (the observations up to then are the same whatever the grouping).
+fn first_offer(config: NavigatorConfig) -> Vec<gsnav_core::navigator::FrontierView> {
+    let mut ep = common::house_episode(1, "chair", 320, 240);
+    let mut nav = prior_navigator(config, &ep);
+    let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
+    for _ in 0..60 {
+        let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+        if let Some(views) = nav.events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }) {
+            return views;
+        }
+        obs = ep.env.step(a).unwrap();
+    }
+    panic!("no planning step in 60 steps");
+}
+
+/// Clusters, L3MVN pieces and discrete points (the paper's "no clustering") offer different
+/// frontiers: discrete points lie at least `POOL_SPACING_M` apart and outnumber the clusters,
+/// which group several of them. With `pooled_facts` a cluster's facts are read over all its
+/// points: the same frontiers, each with at least the unexplored area and the mapped objects
+/// of its representative point alone, and more for some.
+#[test]
+fn clusters_pool_the_facts_of_their_frontier_points() {
+    use gsnav_core::navigator::{FrontierGrouping, POOL_SPACING_M};
+    let with = |frontier_grouping, pooled_facts| first_offer(NavigatorConfig { frontier_grouping, pooled_facts, max_frontiers: 100, ..NavigatorConfig::default() });
+    let clusters = with(FrontierGrouping::Clusters, true);
+    let points = with(FrontierGrouping::Points, true);
+    let pieces = with(FrontierGrouping::Pieces, true);
+    eprintln!("{} clusters, {} pieces, {} points", clusters.len(), pieces.len(), points.len());
+    assert!(points.len() > clusters.len() && points.len() >= pieces.len(), "{} points, {} pieces, {} clusters", points.len(), pieces.len(), clusters.len());
+    for (i, a) in points.iter().enumerate() {
+        for b in &points[i + 1..] {
+            let d = (a.xz_m[0] - b.xz_m[0]).hypot(a.xz_m[1] - b.xz_m[1]);
+            assert!(d >= POOL_SPACING_M - 1e-9, "points {} and {} lie {d:.2} m apart", a.frontier_id, b.frontier_id);
+        }
+    }
+    let alone = with(FrontierGrouping::Clusters, false);
+    assert_eq!(alone.iter().map(|v| (v.frontier_id, v.xz_m)).collect::<Vec<_>>(), clusters.iter().map(|v| (v.frontier_id, v.xz_m)).collect::<Vec<_>>());
+    let mut richer = 0;
+    for (p, a) in clusters.iter().zip(&alone) {
+        let (fp, fa) = (&p.facts, &a.facts);
+        assert_eq!(fp.categories_seen, fa.categories_seen, "frontier {}: the FPV is the same", p.frontier_id);
+        assert!(fp.unknown_area_m2 >= fa.unknown_area_m2 - 1e-6, "frontier {}: {} < {}", p.frontier_id, fp.unknown_area_m2, fa.unknown_area_m2);
+        for (c, d) in &fa.categories_near {
+            assert!(fp.categories_near.iter().any(|(k, e)| k == c && e <= d), "frontier {}: {c} at {d} m lost when pooled: {:?}", p.frontier_id, fp.categories_near);
+        }
+        if fp.unknown_area_m2 > fa.unknown_area_m2 + 1e-6 || fp.categories_near.len() > fa.categories_near.len() {
+            richer += 1;
+        }
+    }
+    assert!(richer > 0, "pooling changed no frontier's facts: {:?}", clusters.iter().map(|v| &v.facts).collect::<Vec<_>>());
+}

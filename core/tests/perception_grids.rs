@@ -310,11 +310,80 @@ fn unexplored_area_beside_a_frontier_counts_the_pocket() {
     set_rect(&mut free, 30..55, 25..55, false);
     let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
     let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
-    assert!((unexplored_area_m2(&map, (29, 40), 6, 3.0) - 750.0 * CELL * CELL).abs() < 1e-9);
-    assert!((unexplored_area_m2(&map, (29, 40), 6, 0.5) - 148.0 * CELL * CELL).abs() < 1e-9);
-    assert_eq!(unexplored_area_m2(&map, (15, 15), 6, 3.0), 0.0);
-    assert_eq!(unexplored_area_m2(&map, (29, 40), 6, 0.0), 0.0);
-    assert_eq!(unexplored_area_m2(&map, (29, 40), 6, f64::NAN), 0.0);
+    assert!((unexplored_area_m2(&map, &[(29, 40)], 6, 3.0) - 750.0 * CELL * CELL).abs() < 1e-9);
+    assert!((unexplored_area_m2(&map, &[(29, 40)], 6, 0.5) - 148.0 * CELL * CELL).abs() < 1e-9);
+    assert_eq!(unexplored_area_m2(&map, &[(15, 15)], 6, 3.0), 0.0);
+    assert_eq!(unexplored_area_m2(&map, &[(29, 40)], 6, 0.0), 0.0);
+    assert_eq!(unexplored_area_m2(&map, &[(29, 40)], 6, f64::NAN), 0.0);
+}
+
+/// The area beside several frontier points (a cluster's) is the area of the union of what each
+/// borders, counted once: a repeated point adds nothing, points whose discs lie apart add up,
+/// and on random maps the pooled count equals a reference that labels the components of
+/// (unknown and inside some disc) with union-find and sums those holding a seed cell.
+#[test]
+fn unexplored_area_beside_several_points_is_the_union() {
+    let (w, h) = (60, 60);
+    let (obstacles, mut free) = walled_room(w, h, 5, 55);
+    set_rect(&mut free, 30..55, 25..55, false);
+    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
+    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+    let one = unexplored_area_m2(&map, &[(29, 40)], 6, 0.5);
+    assert!((unexplored_area_m2(&map, &[(29, 40), (29, 40)], 6, 0.5) - one).abs() < 1e-12);
+    // (29, 28) and (29, 52) are 24 cells apart: 0.5 m discs (10 cells) do not meet.
+    let (a, b) = (unexplored_area_m2(&map, &[(29, 28)], 6, 0.5), unexplored_area_m2(&map, &[(29, 52)], 6, 0.5));
+    assert!(a > 0.0 && b > 0.0);
+    assert!((unexplored_area_m2(&map, &[(29, 28), (29, 52)], 6, 0.5) - (a + b)).abs() < 1e-12);
+    assert_eq!(unexplored_area_m2(&map, &[], 6, 3.0), 0.0);
+
+    fn find(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    let mut state = 0x2545_f491_4f6c_dd1d_u64;
+    let mut next = move |n: u64| {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state % n) as usize
+    };
+    for trial in 0..40 {
+        let (w, h) = (48, 40);
+        let mut obstacles = grid(w, h, false);
+        let mut free = grid(w, h, false);
+        for i in 0..w * h {
+            match next(10) {
+                0..=1 => obstacles[(i / w, i % w)] = true,
+                2..=5 => free[(i / w, i % w)] = true,
+                _ => {}
+            }
+        }
+        let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
+        let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+        let cells: Vec<(usize, usize)> = (0..1 + next(4)).map(|_| (next(h as u64), next(w as u64))).collect();
+        let (seed, r) = (1 + next(3), 2 + next(8) as isize);
+        let in_union = |row: usize, col: usize| cells.iter().any(|&(r0, c0)| (row as isize - r0 as isize).pow(2) + (col as isize - c0 as isize).pow(2) <= r * r);
+        let open = |i: usize| in_union(i / w, i % w) && map.is_unknown((i / w, i % w));
+        let mut parent: Vec<usize> = (0..w * h).collect();
+        for i in (0..w * h).filter(|&i| open(i)) {
+            for j in [i + 1, i + w] {
+                if j < w * h && (j != i + 1 || j % w != 0) && open(j) {
+                    let (a, b) = (find(&mut parent, i), find(&mut parent, j));
+                    parent[a] = b;
+                }
+            }
+        }
+        let seeded: std::collections::HashSet<usize> = (0..w * h)
+            .filter(|&i| open(i) && cells.iter().any(|&(r0, c0)| (i / w).abs_diff(r0) <= seed && (i % w).abs_diff(c0) <= seed))
+            .map(|i| find(&mut parent, i))
+            .collect();
+        let expected = (0..w * h).filter(|&i| open(i) && seeded.contains(&find(&mut parent, i))).count() as f64 * CELL * CELL;
+        let got = unexplored_area_m2(&map, &cells, seed, r as f64 * CELL + 1e-9);
+        assert!((got - expected).abs() < 1e-9, "trial {trial}: {got} vs {expected} (cells {cells:?}, seed {seed}, r {r})");
+    }
 }
 
 /// The floor the camera cannot see where the agent stands: in a closed 5.5 m room whose floor
