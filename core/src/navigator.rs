@@ -18,7 +18,7 @@ use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, draw_sightings_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
-use crate::frontiers::{ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
+use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
@@ -222,8 +222,10 @@ pub struct NavigatorConfig {
     /// Pool what the offline planners read about a frontier (the objects mapped near it, the
     /// unexplored area beside it, the sightings through it) over its frontier points: a
     /// cluster's (a piece's, a discrete point alone), one every [`POOL_SPACING_M`]. The
-    /// paper's clustering models the frontiers of one region jointly; off, each is read at its
-    /// representative point alone. The FPV is rendered toward the representative either way.
+    /// paper's clustering models the frontiers of one region jointly; off (the default: the
+    /// prior measured no gain from it, 78 -> 78 and 70 -> 68 SR on two ranges of 100 episodes),
+    /// each is read at its representative point alone. The FPV is rendered toward the
+    /// representative either way.
     pub pooled_facts: bool,
     /// The `prior` planner's score weights.
     pub prior: crate::policy::baselines::PriorWeights,
@@ -271,7 +273,7 @@ impl Default for NavigatorConfig {
             reverify_pixel_growth: 2.0,
             gaze_sigma_share: 0.25,
             context_radius_m: 3.0,
-            pooled_facts: true,
+            pooled_facts: false,
             prior: crate::policy::baselines::PriorWeights::default(),
             keep_images: true,
             prompt_dir: None,
@@ -1114,7 +1116,7 @@ impl Navigator {
         let t_cluster = std::time::Instant::now();
         // Each frontier offered: its representative point and its frontier points.
         let spacing_cells = POOL_SPACING_M / emap.obstacles.cell_size_m();
-        let representatives: Vec<((usize, usize), Vec<(usize, usize)>)> = match self.config.frontier_grouping {
+        let representatives: Vec<(Cell, Vec<Cell>)> = match self.config.frontier_grouping {
             FrontierGrouping::Clusters => cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.into_iter().map(|c| (c.representative, c.points)).collect(),
             FrontierGrouping::Points => match frontiers.points.split_first() {
                 Some((&first, rest)) => spread_points(first, rest, spacing_cells).into_iter().map(|p| (p, vec![p])).collect(),
@@ -1140,8 +1142,9 @@ impl Navigator {
         let cell_m = emap.obstacles.cell_size_m();
         let t_traj = std::time::Instant::now();
         let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
-        // The points each frontier's facts are read at (`pooled_facts`), by id - 1.
-        let mut fact_points: Vec<(Vec<(usize, usize)>, Vec<[f64; 2]>)> = Vec::new();
+        // The points each frontier's facts are read at (`pooled_facts`): cells and floor
+        // points, by id - 1.
+        let mut fact_points: Vec<(Vec<Cell>, Vec<[f64; 2]>)> = Vec::new();
         for (rep, points) in representatives {
             let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if self.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5) {

@@ -317,6 +317,15 @@ fn unexplored_area_beside_a_frontier_counts_the_pocket() {
     assert_eq!(unexplored_area_m2(&map, &[(29, 40)], 6, f64::NAN), 0.0);
 }
 
+/// The root of `i` in a union-find forest, halving the path on the way.
+fn find(parent: &mut [usize], mut i: usize) -> usize {
+    while parent[i] != i {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    i
+}
+
 /// The area beside several frontier points (a cluster's) is the area of the union of what each
 /// borders, counted once: a repeated point adds nothing, points whose discs lie apart add up,
 /// and on random maps the pooled count equals a reference that labels the components of
@@ -336,13 +345,6 @@ fn unexplored_area_beside_several_points_is_the_union() {
     assert!((unexplored_area_m2(&map, &[(29, 28), (29, 52)], 6, 0.5) - (a + b)).abs() < 1e-12);
     assert_eq!(unexplored_area_m2(&map, &[], 6, 3.0), 0.0);
 
-    fn find(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
     let mut state = 0x2545_f491_4f6c_dd1d_u64;
     let mut next = move |n: u64| {
         state ^= state << 13;
@@ -363,7 +365,7 @@ fn unexplored_area_beside_several_points_is_the_union() {
         }
         let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
         let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
-        let cells: Vec<(usize, usize)> = (0..1 + next(4)).map(|_| (next(h as u64), next(w as u64))).collect();
+        let cells: Vec<(usize, usize)> = (0..=next(4)).map(|_| (next(h as u64), next(w as u64))).collect();
         let (seed, r) = (1 + next(3), 2 + next(8) as isize);
         let in_union = |row: usize, col: usize| cells.iter().any(|&(r0, c0)| (row as isize - r0 as isize).pow(2) + (col as isize - c0 as isize).pow(2) <= r * r);
         let open = |i: usize| in_union(i / w, i % w) && map.is_unknown((i / w, i % w));
