@@ -541,6 +541,17 @@ fn seeds_regions(traversable: &Grid<bool>, config: &ClusterConfig, distance: imp
     Ok((seeds, regions))
 }
 
+/// The mean `(row, col)` of `points` and the point nearest to it (the first of equals): how a
+/// cluster, or a piece offered without clustering, is represented. `None` for no points.
+#[must_use]
+pub fn representative_point(points: &[Cell]) -> Option<([f64; 2], Cell)> {
+    let n = points.len() as f64;
+    let centroid_cell = [points.iter().map(|p| p.0 as f64).sum::<f64>() / n, points.iter().map(|p| p.1 as f64).sum::<f64>() / n];
+    let d2 = |p: &Cell| (p.0 as f64 - centroid_cell[0]).powi(2) + (p.1 as f64 - centroid_cell[1]).powi(2);
+    let representative = *points.iter().min_by(|a, b| d2(a).total_cmp(&d2(b)))?;
+    Some((centroid_cell, representative))
+}
+
 /// Clusters frontier `pieces` (from [`extract_frontiers`]) over the `traversable` map.
 ///
 /// The work runs on the window around the traversable cells grown by one cell, which gives
@@ -588,10 +599,7 @@ pub fn cluster_frontiers(traversable: &Grid<bool>, pieces: &[FrontierPiece], con
         .filter_map(|(label, mut points)| {
             points.sort_unstable();
             points.dedup();
-            let n = points.len() as f64;
-            let centroid_cell = [points.iter().map(|p| p.0 as f64).sum::<f64>() / n, points.iter().map(|p| p.1 as f64).sum::<f64>() / n];
-            let d2 = |p: &Cell| (p.0 as f64 - centroid_cell[0]).powi(2) + (p.1 as f64 - centroid_cell[1]).powi(2);
-            let representative = *points.iter().min_by(|a, b| d2(a).total_cmp(&d2(b)))?;
+            let (centroid_cell, representative) = representative_point(&points)?;
             Some(FrontierCluster { label, points, centroid_cell, representative })
         })
         .collect();

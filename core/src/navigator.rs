@@ -18,7 +18,7 @@ use crate::active::{ActiveConfig, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, crop_bev, draw_sightings_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
-use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers};
+use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers, representative_point};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
@@ -1123,20 +1123,7 @@ impl Navigator {
                 None => Vec::new(),
             },
             // Each frontier piece, represented by its point nearest its centroid.
-            FrontierGrouping::Pieces => frontiers
-                .pieces
-                .iter()
-                .filter_map(|p| {
-                    let n = p.points.len().max(1) as f64;
-                    let (mr, mc) = p.points.iter().fold((0.0, 0.0), |(r, c), q| (r + q.0 as f64 / n, c + q.1 as f64 / n));
-                    let rep = p.points.iter().copied().min_by(|a, b| {
-                        let da = (a.0 as f64 - mr).powi(2) + (a.1 as f64 - mc).powi(2);
-                        let db = (b.0 as f64 - mr).powi(2) + (b.1 as f64 - mc).powi(2);
-                        da.total_cmp(&db)
-                    })?;
-                    Some((rep, p.points.clone()))
-                })
-                .collect(),
+            FrontierGrouping::Pieces => frontiers.pieces.iter().filter_map(|p| Some((representative_point(&p.points)?.1, p.points.clone()))).collect(),
         };
         self.timings.clustering_ms += t_cluster.elapsed().as_secs_f64() * 1e3;
         let cell_m = emap.obstacles.cell_size_m();
@@ -1202,12 +1189,17 @@ impl Navigator {
         let t_objects = std::time::Instant::now();
         let objects = if needs_views { self.object_splats() } else { ObjectSplats::default() };
         self.timings.fpv_ms += t_objects.elapsed().as_secs_f64() * 1e3;
+        // The facts every planner gets, read at the frontier's fact points; those from its FPV
+        // and the mapped objects are added where views are rendered.
+        let map_facts = |id: usize, xz_m: [f64; 2], traj: &crate::trajectory::Trajectory| {
+            let (cells, points) = &fact_points[id - 1];
+            let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+            FrontierFacts { frontier_id: id, xz_m, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) }
+        };
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
             if !needs_views {
-                let (cells, points) = &fact_points[*id - 1];
-                let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-                let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) };
+                let facts = map_facts(*id, rep_xz, traj);
                 views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, facts });
                 continue;
             }
@@ -1263,10 +1255,8 @@ impl Navigator {
             }
             let mut seen: Vec<(String, f32)> = counts.into_iter().map(|(c, k)| (c, k / total_weight)).collect();
             seen.sort_by(|a, b| a.0.cmp(&b.0));
-            let (cells, points) = &fact_points[*id - 1];
-            let categories_near = objects.near(points, self.config.context_radius_m);
-            let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            let facts = FrontierFacts { frontier_id: *id, xz_m: rep_xz, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: unobserved, categories_seen: seen, categories_near, unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) };
+            let categories_near = objects.near(&fact_points[*id - 1].1, self.config.context_radius_m);
+            let facts = FrontierFacts { unobserved_share: unobserved, categories_seen: seen, categories_near, ..map_facts(*id, rep_xz, traj) };
             let image = (self.config.keep_images || wants_images).then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &self.config.annotation));
             views.push(FrontierView { frontier_id: *id, xz_m: rep_xz, trajectory_cells: traj.cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, facts });
             self.timings.fpv_ms += t_fpv.elapsed().as_secs_f64() * 1e3;

@@ -299,17 +299,26 @@ fn an_unseen_corner_of_a_closed_room_is_a_frontier_when_holes_count() {
     assert!(matches!(extract_frontiers(&obstacles, &explored, &free, agent, &bad), Err(FrontierError::Config { field: "min_hole_area_m2", .. })));
 }
 
+/// An exploration map of `obstacles` and `traversable` (opacities unused).
+fn exploration_map(obstacles: Grid<bool>, traversable: Grid<bool>) -> ExplorationMap {
+    let zeros = Grid::from_vec(obstacles.width(), obstacles.height(), CELL, vec![0.0f32; obstacles.width() * obstacles.height()]).unwrap();
+    ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable }
+}
+
+/// The closed 60 x 60 room whose corner rows 30..55, columns 25..55 were never seen.
+fn pocket_room() -> ExplorationMap {
+    let (obstacles, mut free) = walled_room(60, 60, 5, 55);
+    set_rect(&mut free, 30..55, 25..55, false);
+    exploration_map(obstacles, free)
+}
+
 /// The unexplored area beside a frontier, on the closed room with the unseen corner: from the
 /// frontier cell above the pocket, the whole pocket (750 cells = 1.875 m^2) within 3 m; within
 /// 0.5 m the pocket cells of the half disc, sum over rows 1..=10 below of 2 floor(sqrt(100 -
 /// dr^2)) + 1 = 148 cells; nothing from a cell far from any unknown.
 #[test]
 fn unexplored_area_beside_a_frontier_counts_the_pocket() {
-    let (w, h) = (60, 60);
-    let (obstacles, mut free) = walled_room(w, h, 5, 55);
-    set_rect(&mut free, 30..55, 25..55, false);
-    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
-    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+    let map = pocket_room();
     assert!((unexplored_area_m2(&map, &[(29, 40)], 6, 3.0) - 750.0 * CELL * CELL).abs() < 1e-9);
     assert!((unexplored_area_m2(&map, &[(29, 40)], 6, 0.5) - 148.0 * CELL * CELL).abs() < 1e-9);
     assert_eq!(unexplored_area_m2(&map, &[(15, 15)], 6, 3.0), 0.0);
@@ -332,11 +341,7 @@ fn find(parent: &mut [usize], mut i: usize) -> usize {
 /// (unknown and inside some disc) with union-find and sums those holding a seed cell.
 #[test]
 fn unexplored_area_beside_several_points_is_the_union() {
-    let (w, h) = (60, 60);
-    let (obstacles, mut free) = walled_room(w, h, 5, 55);
-    set_rect(&mut free, 30..55, 25..55, false);
-    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
-    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+    let map = pocket_room();
     let one = unexplored_area_m2(&map, &[(29, 40)], 6, 0.5);
     assert!((unexplored_area_m2(&map, &[(29, 40), (29, 40)], 6, 0.5) - one).abs() < 1e-12);
     // (29, 28) and (29, 52) are 24 cells apart: 0.5 m discs (10 cells) do not meet.
@@ -363,8 +368,7 @@ fn unexplored_area_beside_several_points_is_the_union() {
                 _ => {}
             }
         }
-        let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
-        let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles, traversable: free };
+        let map = exploration_map(obstacles, free);
         let cells: Vec<(usize, usize)> = (0..=next(4)).map(|_| (next(h as u64), next(w as u64))).collect();
         let (seed, r) = (1 + next(3), 2 + next(8) as isize);
         let in_union = |row: usize, col: usize| cells.iter().any(|&(r0, c0)| (row as isize - r0 as isize).pow(2) + (col as isize - c0 as isize).pow(2) <= r * r);
@@ -406,8 +410,7 @@ fn the_blind_disc_around_the_agent_is_no_frontier_once_counted_as_seen() {
         }
     }
     set_rect(&mut obstacles, 50..52, 70..72, true); // a box leg inside the disc
-    let zeros = Grid::from_vec(w, h, CELL, vec![0.0f32; w * h]).unwrap();
-    let map = ExplorationMap { floor_opacity: zeros.clone(), obstacle_opacity: zeros, obstacles: obstacles.clone(), traversable: free };
+    let map = exploration_map(obstacles.clone(), free);
     let config = FrontierConfig::default();
     let before = extract_frontiers(&map.obstacles, &map.explored(), &map.traversable, agent, &config).unwrap();
     assert_eq!(before.pieces.len(), 1, "{:?}", before.pieces.iter().map(|p| p.cells.len()).collect::<Vec<_>>());
