@@ -7,7 +7,8 @@
 //! - BEV: the exploration map (free, obstacle, unknown), the agent's history trajectory in blue,
 //!   its current position as a purple triangle pointing along its heading, each frontier's label
 //!   and its guidance trajectory; [`draw_sightings_bev`] adds the detector's sightings beyond the
-//!   depth range as dashed orange rays (gsnav's addition).
+//!   depth range as dashed orange rays and [`draw_context_sightings_bev`] the other objects seen
+//!   beyond it as thin teal rays labelled with their category (gsnav's additions).
 //! - Composite X: the FPVs in a grid, each labelled with its frontier id, beside the BEV.
 //!
 //! Every annotation can be switched off (the paper's ablations).
@@ -24,6 +25,7 @@ pub const GREEN: Rgb8 = [40, 170, 70];
 pub const WHITE: Rgb8 = [255, 255, 255];
 pub const BLACK: Rgb8 = [0, 0, 0];
 pub const ORANGE: Rgb8 = [245, 140, 20];
+pub const TEAL: Rgb8 = [0, 140, 150];
 
 /// Which annotations are drawn, and how.
 #[allow(clippy::struct_excessive_bools)] // one switch per annotation, as the paper's ablations
@@ -43,6 +45,9 @@ pub struct AnnotationConfig {
     /// The detector's sightings beyond the depth range on the BEV ([`draw_sightings_bev`];
     /// gsnav's addition).
     pub sighting_rays: bool,
+    /// Objects other than the target seen beyond the depth range (context sightings), labelled
+    /// with their category ([`draw_context_sightings_bev`]; gsnav's addition).
+    pub context_rays: bool,
     /// BEV pixels per map cell (integer upscaling).
     pub bev_scale: usize,
 }
@@ -59,6 +64,7 @@ impl Default for AnnotationConfig {
             frontier_labels: true,
             guidance_trajectories: true,
             sighting_rays: true,
+            context_rays: true,
             bev_scale: 2,
         }
     }
@@ -176,6 +182,73 @@ pub fn draw_sightings_bev(img: &mut Image<Rgb8>, rays: &[(Vec<(usize, usize)>, u
     }
 }
 
+/// A context sighting as [`draw_context_sightings_bev`] draws it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ContextRay {
+    /// Map cells from the camera outward.
+    pub cells: Vec<(usize, usize)>,
+    /// How many of them lie before the depth range.
+    pub near_len: usize,
+    /// The object's category, written at the far end.
+    pub category: String,
+}
+
+/// Draws context sightings (objects other than the target seen beyond the depth range) on a
+/// BEV made by [`annotate_bev`] with the same `config`: each ray is its cells from the camera
+/// outward (as [`crate::sighting::Sighting::ray_cells`] gives them; the navigator does not stop
+/// them at walls, as a sighting's cone does not), thin and dashed teal up to the depth range
+/// (index `near_len`), solid beyond it, with its category written at its far end, moved down
+/// (then up) past the labels already written so none covers another. `context_rays` off draws
+/// nothing.
+pub fn draw_context_sightings_bev(img: &mut Image<Rgb8>, rays: &[ContextRay], config: &AnnotationConfig) {
+    if !config.context_rays {
+        return;
+    }
+    let s = config.bev_scale.max(1);
+    let centre = |cell: (usize, usize)| ((cell.1 * s) as f32 + s as f32 / 2.0, (cell.0 * s) as f32 + s as f32 / 2.0);
+    for ray in rays {
+        for (k, c) in ray.cells.iter().enumerate() {
+            let (u, v) = centre(*c);
+            if k >= ray.near_len || (k / 4) % 3 == 0 {
+                fill_disc(img, u, v, s as f32 * 0.4, TEAL);
+            }
+        }
+    }
+    // Labels after every ray, so no ray crosses a label.
+    let mut placed: Vec<[f32; 4]> = Vec::new();
+    let height = (7 * s) as f32;
+    for ray in rays {
+        let Some(&end) = ray.cells.last() else { continue };
+        let (u, v) = centre(end);
+        let (w, _) = text_size(&ray.category, s);
+        // Where draw_text puts it: moved left to fit at the right edge.
+        let u = (u + s as f32).min(img.width.saturating_sub(w as u32) as f32).max(0.0);
+        let v0 = v - height / 2.0;
+        let overlaps = |v: f32| placed.iter().any(|r| u < r[2] && r[0] < u + w as f32 && v < r[3] && r[1] < v + height);
+        let v = (0..12).flat_map(|k| [v0 + k as f32 * height, v0 - k as f32 * height]).find(|&v| v >= 0.0 && v + height <= img.height as f32 && !overlaps(v)).unwrap_or(v0);
+        placed.push([u, v, u + w as f32, v + height]);
+        draw_text(img, &ray.category, u, v, s, TEAL);
+    }
+}
+
+/// The map cells a BEV crop ([`crop_bev`]'s `extra`) must keep to show these context rays
+/// whole: each ray's far end and the cell past its label's right edge.
+#[must_use]
+pub fn context_ray_extent(rays: &[ContextRay], config: &AnnotationConfig) -> Vec<(usize, usize)> {
+    let s = config.bev_scale.max(1);
+    rays.iter()
+        .filter_map(|ray| ray.cells.last().map(|&end| (end, &ray.category)))
+        .flat_map(|(end, category)| [end, (end.0 + 4, end.1 + text_size(category, s).0.div_ceil(s) + 2)])
+        .collect()
+}
+
+/// The size in pixels of `text` as [`draw_text`] draws it at `scale` (its white box).
+#[must_use]
+pub fn text_size(text: &str, scale: usize) -> (usize, usize) {
+    let s = scale.max(1);
+    (text.chars().count() * 4 * s + s, 7 * s)
+}
+
 fn draw_polyline(img: &mut Image<Rgb8>, pts: &[(f32, f32)], c: Rgb8, r: f32) {
     for seg in pts.windows(2) {
         let ((x0, y0), (x1, y1)) = (seg[0], seg[1]);
@@ -214,7 +287,7 @@ fn draw_triangle(img: &mut Image<Rgb8>, u: f32, v: f32, heading: f32, size: f32,
     }
 }
 
-/// 3x5 digit glyphs, rows top to bottom, 3 bits each (MSB = left).
+/// 3x5 glyphs, rows top to bottom, 3 bits each (MSB = left): digits 0-9 ...
 const DIGITS: [[u8; 5]; 10] = [
     [0b111, 0b101, 0b101, 0b101, 0b111],
     [0b010, 0b110, 0b010, 0b010, 0b111],
@@ -228,29 +301,77 @@ const DIGITS: [[u8; 5]; 10] = [
     [0b111, 0b101, 0b111, 0b001, 0b111],
 ];
 
+/// ... and the letters A-Z (lower case is drawn as upper case).
+const LETTERS: [[u8; 5]; 26] = [
+    [0b010, 0b101, 0b111, 0b101, 0b101], // A
+    [0b110, 0b101, 0b110, 0b101, 0b110], // B
+    [0b011, 0b100, 0b100, 0b100, 0b011], // C
+    [0b110, 0b101, 0b101, 0b101, 0b110], // D
+    [0b111, 0b100, 0b110, 0b100, 0b111], // E
+    [0b111, 0b100, 0b110, 0b100, 0b100], // F
+    [0b011, 0b100, 0b101, 0b101, 0b011], // G
+    [0b101, 0b101, 0b111, 0b101, 0b101], // H
+    [0b111, 0b010, 0b010, 0b010, 0b111], // I
+    [0b001, 0b001, 0b001, 0b101, 0b010], // J
+    [0b101, 0b101, 0b110, 0b101, 0b101], // K
+    [0b100, 0b100, 0b100, 0b100, 0b111], // L
+    [0b101, 0b111, 0b111, 0b101, 0b101], // M
+    [0b110, 0b101, 0b101, 0b101, 0b101], // N
+    [0b010, 0b101, 0b101, 0b101, 0b010], // O
+    [0b110, 0b101, 0b110, 0b100, 0b100], // P
+    [0b010, 0b101, 0b101, 0b110, 0b011], // Q
+    [0b110, 0b101, 0b110, 0b101, 0b101], // R
+    [0b011, 0b100, 0b010, 0b001, 0b110], // S
+    [0b111, 0b010, 0b010, 0b010, 0b010], // T
+    [0b101, 0b101, 0b101, 0b101, 0b111], // U
+    [0b101, 0b101, 0b101, 0b101, 0b010], // V
+    [0b101, 0b101, 0b111, 0b111, 0b101], // W
+    [0b101, 0b101, 0b010, 0b101, 0b101], // X
+    [0b101, 0b101, 0b010, 0b010, 0b010], // Y
+    [0b111, 0b001, 0b010, 0b100, 0b111], // Z
+];
+
+/// The glyph of `ch`: a digit, a letter (either case), `_` or `-`; anything else is blank.
+fn glyph(ch: char) -> [u8; 5] {
+    match ch {
+        '0'..='9' => DIGITS[(ch as u8 - b'0') as usize],
+        'a'..='z' => LETTERS[(ch as u8 - b'a') as usize],
+        'A'..='Z' => LETTERS[(ch as u8 - b'A') as usize],
+        '_' => [0, 0, 0, 0, 0b111],
+        '-' => [0, 0, 0b111, 0, 0],
+        _ => [0; 5],
+    }
+}
+
 /// Draws a non-negative number with its top-left at (u, v), `scale` pixels per glyph pixel, on a
 /// white box so it reads on any background.
 pub fn draw_number(img: &mut Image<Rgb8>, n: usize, u: f32, v: f32, scale: usize, c: Rgb8) {
-    let text = n.to_string();
+    draw_text(img, &n.to_string(), u, v, scale, c);
+}
+
+/// Draws `text` (digits, letters drawn upper case, `_`, `-`; other characters blank) with its
+/// top-left at (u, v), `scale` pixels per glyph pixel, on a white box; a box that would cross
+/// the right or bottom edge is moved left or up to fit.
+pub fn draw_text(img: &mut Image<Rgb8>, text: &str, u: f32, v: f32, scale: usize, c: Rgb8) {
     let s = scale.max(1);
-    let (x0, y0) = (u.max(0.0) as usize, v.max(0.0) as usize);
-    let w = text.len() * 4 * s + s;
-    let h = 7 * s;
-    for y in y0..(y0 + h).min(img.height as usize) {
-        for x in x0..(x0 + w).min(img.width as usize) {
-            img.data[y * img.width as usize + x] = WHITE;
+    let (w, h) = text_size(text, s);
+    let (iw, ih) = (img.width as usize, img.height as usize);
+    let x0 = (u.max(0.0) as usize).min(iw.saturating_sub(w));
+    let y0 = (v.max(0.0) as usize).min(ih.saturating_sub(h));
+    for y in y0..(y0 + h).min(ih) {
+        for x in x0..(x0 + w).min(iw) {
+            img.data[y * iw + x] = WHITE;
         }
     }
-    for (i, ch) in text.bytes().enumerate() {
-        let glyph = DIGITS[(ch - b'0') as usize];
-        for (gy, bits) in glyph.iter().enumerate() {
+    for (i, ch) in text.chars().enumerate() {
+        for (gy, bits) in glyph(ch).iter().enumerate() {
             for gx in 0..3 {
                 if bits & (0b100 >> gx) != 0 {
                     for dy in 0..s {
                         for dx in 0..s {
                             let (x, y) = (x0 + s + (i * 4 + gx) * s + dx, y0 + s + gy * s + dy);
-                            if x < img.width as usize && y < img.height as usize {
-                                img.data[y * img.width as usize + x] = c;
+                            if x < iw && y < ih {
+                                img.data[y * iw + x] = c;
                             }
                         }
                     }
@@ -341,4 +462,24 @@ pub fn crop_bev(bev: &Image<Rgb8>, map: &ExplorationMap, extra: &[(usize, usize)
         out.data[y * cw..(y + 1) * cw].copy_from_slice(&bev.data[src..src + cw]);
     }
     (out, (r0, c0))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::glyph;
+
+    /// Every character the labels use has its own glyph (a copy-pasted row would make two
+    /// categories' names read alike), none blank; lower case draws as upper case.
+    #[test]
+    fn glyphs_are_distinct_and_case_blind() {
+        let chars: Vec<char> = ('0'..='9').chain('A'..='Z').chain(['_', '-']).collect();
+        for (i, a) in chars.iter().enumerate() {
+            assert!(glyph(*a).iter().any(|&row| row != 0), "{a} is blank");
+            for b in &chars[i + 1..] {
+                assert_ne!(glyph(*a), glyph(*b), "{a} and {b} share a glyph");
+            }
+        }
+        assert!(('a'..='z').all(|c| glyph(c) == glyph(c.to_ascii_uppercase())));
+        assert_eq!(glyph('?'), [0; 5]);
+    }
 }

@@ -127,3 +127,48 @@ fn bev_draws_sighting_rays_dashed_then_solid() {
     draw_sightings_bev(&mut off, &[(cells, near)], &AnnotationConfig { sighting_rays: false, ..cfg });
     assert!(off.data == before.data);
 }
+
+/// Context sightings: a thin teal ray (dashed to the depth range, solid beyond) with the
+/// category written at its far end in teal on white, readable (the label's ink has the glyphs'
+/// pixel count), kept inside the image at the edge, and nothing when switched off.
+#[test]
+fn bev_draws_context_rays_with_their_category() {
+    use gsnav_core::annotate::{ContextRay, TEAL, WHITE, draw_context_sightings_bev, draw_text};
+    use gsnav_core::sighting::Sighting;
+    let map = small_map();
+    let cfg = AnnotationConfig::default();
+    let s = cfg.bev_scale;
+    let origin = map.obstacles.cell_centre_m(20, 5);
+    let sighting = Sighting { step: 1, category: "bed".into(), instance: Some(7), origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false };
+    let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz), |c| map.obstacles[c]);
+    let ray = |category: &str| ContextRay { cells: cells.clone(), near_len: near, category: category.into() };
+    let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
+    let before = img.clone();
+    draw_context_sightings_bev(&mut img, &[ray("bed")], &cfg);
+    let at = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
+    let dashed = (5..25).filter(|&c| at(&img, 20, c) == TEAL).count();
+    assert!((5..=10).contains(&dashed), "dashed: {dashed} of 20 cells");
+    assert!((25..35).all(|c| at(&img, 20, c) == TEAL), "solid beyond the range");
+    // The label: "BED" (10 glyph pixels each), s x s each, right of the ray's end.
+    let end = cells.last().copied().unwrap();
+    let (u0, v0) = ((end.1 * s + s / 2 + s) as u32, ((end.0 * s) as f32 + s as f32 / 2.0 - 3.5 * s as f32) as u32);
+    let label_w = (3 * 4 * s + s) as u32;
+    let ink = (v0..v0 + 7 * s as u32).flat_map(|y| (u0..u0 + label_w).map(move |x| (x, y))).filter(|&(x, y)| *img.get(x, y).unwrap() == TEAL).count();
+    assert_eq!(ink, 30 * s * s, "label ink");
+    assert_eq!(*img.get(u0, v0).unwrap(), WHITE, "label box");
+    assert_eq!(at(&img, 5, 5), at(&before, 5, 5), "nothing off the ray and label");
+    let mut off = before.clone();
+    draw_context_sightings_bev(&mut off, &[ray("bed")], &AnnotationConfig { context_rays: false, ..cfg });
+    assert!(off.data == before.data);
+    // Two objects sighted along the same bearing: the second label goes below the first.
+    let mut two = before.clone();
+    draw_context_sightings_bev(&mut two, &[ray("bed"), ray("sofa")], &cfg);
+    let ink_in = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, v: u32| (v..v + 7 * s as u32).flat_map(|y| (u0..u0 + (4 * 4 * s + s) as u32).map(move |x| (x, y))).filter(|&(x, y)| *img.get(x, y).unwrap() == TEAL).count();
+    assert_eq!(ink_in(&two, v0), 30 * s * s, "the first label as it was");
+    assert_eq!(ink_in(&two, v0 + 7 * s as u32), 33 * s * s, "SOFA one label height below");
+    // A label at the right edge moves left to fit: all of its ink stays in the image.
+    let mut edge = gsnav_renderer::image::Image::new(40, 20, [0, 0, 0]);
+    draw_text(&mut edge, "sofa", 35.0, 5.0, 1, TEAL);
+    let ink = edge.data.iter().filter(|p| **p == TEAL).count();
+    assert_eq!(ink, 7 + 8 + 8 + 10, "S 7, O 8, F 8, A 10 glyph pixels");
+}
