@@ -153,6 +153,25 @@ mod tests {
         }
     }
 
+    /// `configs/paper.toml` and `configs/habitat.toml` list every value of their preset, as
+    /// `gsnav config --preset` prints them: a navigator value added without its line (or left
+    /// after a rename) fails here. `configs/large-houses.toml` parses and sets only what it says.
+    #[test]
+    fn shipped_configs_list_every_preset_value() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        for (file, preset) in [("paper.toml", Preset::Paper), ("habitat.toml", Preset::Habitat)] {
+            let text = std::fs::read_to_string(dir.join(file)).unwrap();
+            let shipped: toml::Table = toml::from_str(&text).unwrap();
+            let expected: toml::Table = toml::from_str(&ConfigFile::preset(preset).to_toml().unwrap()).unwrap();
+            assert_eq!(shipped, expected, "configs/{file} differs from `gsnav config --preset`: regenerate it");
+        }
+        let large = ConfigFile::load(&dir.join("large-houses.toml")).unwrap();
+        let mut paper = ConfigFile::preset(Preset::Paper);
+        paper.navigator.map_size_m = large.navigator.map_size_m;
+        assert!(large.navigator.map_size_m > NavigatorConfig::default().map_size_m);
+        assert_eq!(format!("{:?}", large.navigator), format!("{:?}", paper.navigator));
+    }
+
     #[test]
     fn paper_values_are_the_defaults() {
         let c = ConfigFile::parse("preset = \"paper\"").unwrap();

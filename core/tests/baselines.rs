@@ -173,7 +173,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;
@@ -186,7 +186,9 @@ fn prior_terms_make_the_planners_score() {
     assert!((t.p_target_from_context - p_context).abs() < 1e-6);
     assert!((t.room_gain - (p_context - target_probability("toilet", &[]))).abs() < 1e-6);
     assert_eq!((t.unobserved_share, t.unknown_area_m2, t.path_length_m), (0.6, 10.0, 3.5));
-    let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5;
+    assert!((t.room_log_ratio - (p_context / target_probability("toilet", &[])).ln()).abs() < 1e-5);
+    assert!(t.room_log_ratio > 0.0, "a sink makes a toilet likelier");
+    let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.5 * t.room_log_ratio + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5;
     assert!((t.score(&weights) - by_hand).abs() < 1e-5);
     let mut planner = PriorPlanner { weights };
     let a = planner.choose(&query("toilet", vec![f.clone(), facts(5, 1.0, 0.1, &[])])).unwrap();

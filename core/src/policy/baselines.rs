@@ -112,6 +112,11 @@ pub struct PriorWeights {
     pub target_seen: f32,
     /// Per unit of P(target | room posterior) above the prior's value (room/object evidence).
     pub room: f32,
+    /// Per nat of ln(P(target | room posterior) / P(target | no evidence)): the room evidence
+    /// as a weight of evidence, so that "a bedroom makes a toilet 15 times less likely" counts
+    /// as much as "a sink makes it 6 times more likely" (the linear `room` term gives the first
+    /// -0.14 and the second +0.75). gsnav's option; 0 (the default) leaves it out.
+    pub room_log_odds: f32,
     /// When a sighting of the target (detected beyond the depth range) points through the
     /// frontier (gsnav's addition; 0 ignores sightings).
     pub target_sighted: f32,
@@ -135,7 +140,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -146,6 +151,7 @@ impl PriorWeights {
         for (field, v) in [
             ("prior.target_seen", self.target_seen),
             ("prior.room", self.room),
+            ("prior.room_log_odds", self.room_log_odds),
             ("prior.target_sighted", self.target_sighted),
             ("prior.unobserved", self.unobserved),
             ("prior.unknown_area_per_m2", self.unknown_area_per_m2),
@@ -190,6 +196,9 @@ pub struct PriorTerms {
     pub target_presence: f32,
     /// P(target | room posterior from the other objects) minus its prior value.
     pub room_gain: f32,
+    /// ln(P(target | room posterior from the other objects) / its prior value).
+    #[serde(default)]
+    pub room_log_ratio: f32,
     /// 1 when a sighting of the target points through the frontier, else 0.
     #[serde(default)]
     pub target_sighted: f32,
@@ -206,11 +215,11 @@ pub struct PriorTerms {
 }
 
 impl PriorTerms {
-    /// `target_seen * presence + room * gain + target_sighted * sighted + unobserved * share +
-    /// unknown_area_per_m2 * area - distance_per_m * path`.
+    /// `target_seen * presence + room * gain + room_log_odds * log_ratio + target_sighted *
+    /// sighted + unobserved * share + unknown_area_per_m2 * area - distance_per_m * path`.
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
-        w.target_seen * self.target_presence + w.room * self.room_gain + w.target_sighted * self.target_sighted + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m
+        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m
     }
 }
 
@@ -223,10 +232,13 @@ impl PriorPlanner {
         let target_presence = evidence.iter().find(|(c, _)| *c == target).map_or(0.0, |(_, v)| *v);
         let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
         let p_target_from_context = target_probability(&target, &context);
+        let p_target_prior = target_probability(&target, &[]);
         // NaN facts count as 0 (`max` / `min` return the number where one side is NaN).
         PriorTerms {
             target_presence,
-            room_gain: p_target_from_context - target_probability(&target, &[]),
+            room_gain: p_target_from_context - p_target_prior,
+            // Both are sums of positive table entries (> 0), so the ratio is finite.
+            room_log_ratio: (p_target_from_context / p_target_prior).ln(),
             target_sighted: if f.target_sightings > 0 { 1.0 } else { 0.0 },
             p_target_from_context,
             room_posterior: room_posterior(&context),
@@ -310,8 +322,15 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior) + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
-                w.target_seen, w.room, w.target_sighted, w.unobserved, w.unknown_area_per_m2, w.unknown_area_cap_m2, w.distance_per_m
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres; frontier {id} scores highest ({s:.2}).",
+                w.target_seen,
+                w.room,
+                if w.room_log_odds > 0.0 { format!(" + {} x ln(that P / prior)", w.room_log_odds) } else { String::new() },
+                w.target_sighted,
+                w.unobserved,
+                w.unknown_area_per_m2,
+                w.unknown_area_cap_m2,
+                w.distance_per_m
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };
