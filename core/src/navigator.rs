@@ -22,7 +22,7 @@ use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, e
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
-use crate::policy::prompts::{PLANNER_V1, PromptKind, PromptTemplate, default_prompt_dir};
+use crate::policy::prompts::{PLANNER_V2, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::sighting::{ContextSightings, Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
@@ -527,7 +527,7 @@ impl Navigator {
         config.validate()?;
         let planner_prompt = if planner.wants_images() {
             let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
-            Some(PromptTemplate::load_named(&dir, PLANNER_V1, PromptKind::Planner)?)
+            Some(PromptTemplate::load_named(&dir, PLANNER_V2, PromptKind::Planner)?)
         } else {
             None
         };

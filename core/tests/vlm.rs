@@ -7,7 +7,7 @@ mod common;
 
 use base64::Engine as _;
 use gsnav_core::policy::parse::parse_verifier_answer;
-use gsnav_core::policy::prompts::{PLANNER_V1, VERIFIER_V1, default_prompt_dir};
+use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, VERIFIER_V1, default_prompt_dir};
 use gsnav_core::policy::vlm::{planner_answer_schema, verifier_answer_schema};
 use gsnav_core::policy::{
     ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate,
@@ -811,50 +811,54 @@ fn detector_notes_say_what_the_map_cannot_show() {
 #[test]
 fn shipped_prompts_load_fill_and_match_the_schemas() {
     let dir = default_prompt_dir();
-    let planner_t = PromptTemplate::load_named(&dir, PLANNER_V1, PromptKind::Planner).unwrap();
-    let mut used = planner_t.used_placeholders();
-    used.sort_unstable();
-    assert_eq!(
-        used,
-        vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"]
-    );
-    let text = planner_t
-        .fill_planner(
+    for name in [PLANNER_V1, PLANNER_V2] {
+        let planner_t = PromptTemplate::load_named(&dir, name, PromptKind::Planner).unwrap();
+        let mut used = planner_t.used_placeholders();
+        used.sort_unstable();
+        assert_eq!(
+            used,
+            vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"]
+        );
+        let text = planner_t
+            .fill_planner(
+                "potted plant",
+                &[2, 5, 7],
+                "Image 1: the composite image X.",
+                "Detector note: a possible potted plant was detected too far away to place.",
+            )
+            .unwrap();
+        for needle in [
             "potted plant",
-            &[2, 5, 7],
+            "2, 5, 7",
+            "3 candidate frontiers",
             "Image 1: the composite image X.",
-            "Detector note: a possible potted plant was detected too far away to place.",
-        )
-        .unwrap();
-    for needle in [
-        "potted plant",
-        "2, 5, 7",
-        "3 candidate frontiers",
-        "Image 1: the composite image X.",
-        "Detector note: a possible potted plant",
-        "RED DOT",
-        "PURPLE",
-        "BLUE",
-    ] {
-        assert!(text.contains(needle), "planner prompt lacks {needle:?}");
-    }
-    assert!(!text.contains("{target}") && !text.starts_with('%') && !text.contains("\n%"));
-    let schema = planner_answer_schema();
-    for key in schema["properties"].as_object().unwrap().keys() {
-        assert!(
-            text.contains(&format!("\"{key}\"")),
-            "the planner prompt's JSON spec lacks {key}"
-        );
-    }
-    for key in schema["properties"]["frontiers"]["items"]["properties"]
-        .as_object()
-        .unwrap()
-        .keys()
-    {
-        assert!(
-            text.contains(&format!("\"{key}\"")),
-            "the planner prompt's JSON spec lacks {key}"
-        );
+            "Detector note: a possible potted plant",
+            "RED DOT",
+            "PURPLE",
+            "BLUE",
+        ] {
+            assert!(text.contains(needle), "planner prompt lacks {needle:?}");
+        }
+        assert!(!text.contains("{target}") && !text.starts_with('%') && !text.contains("\n%"));
+        let schema = planner_answer_schema();
+        for key in schema["properties"].as_object().unwrap().keys() {
+            assert!(
+                text.contains(&format!("\"{key}\"")),
+                "the planner prompt's JSON spec lacks {key}"
+            );
+        }
+        for key in schema["properties"]["frontiers"]["items"]["properties"]
+            .as_object()
+            .unwrap()
+            .keys()
+        {
+            assert!(
+                text.contains(&format!("\"{key}\"")),
+                "the planner prompt's JSON spec lacks {key}"
+            );
+        }
+        // Version 2 adds the BEV's legend for the rays gsnav draws.
+        assert_eq!(name == PLANNER_V2, text.contains("ORANGE ray") && text.contains("TEAL ray"), "{name}");
     }
 
     let verifier_t = PromptTemplate::load_named(&dir, VERIFIER_V1, PromptKind::Verifier).unwrap();

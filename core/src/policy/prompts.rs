@@ -11,8 +11,13 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The planner template shipped with gsnav (`core/prompts/planner_v1.txt`).
+/// The first planner template shipped with gsnav (`core/prompts/planner_v1.txt`), kept so
+/// that recorded runs stay comparable.
 pub const PLANNER_V1: &str = "planner_v1.txt";
+/// The planner template the navigator uses (`core/prompts/planner_v2.txt`): version 1 plus the
+/// BEV's legend for the sighting rays (orange: the target beyond the depth range; teal,
+/// labelled: other objects beyond it).
+pub const PLANNER_V2: &str = "planner_v2.txt";
 /// The re-verification (action-decision) template (`core/prompts/verifier_v1.txt`).
 pub const VERIFIER_V1: &str = "verifier_v1.txt";
 
