@@ -120,6 +120,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
     }
     for e in &nav.events {
+        match e {
+            NavEvent::Detected { step, category, pixels, xz_m } => println!("step {step}: {category} ({pixels} px) is the goal, its floor point at ({:.2}, {:.2})", xz_m[0], xz_m[1]),
+            NavEvent::TargetRetried { step, xz_m } => println!("step {step}: nothing left to explore; walking again to the target given up at ({:.2}, {:.2})", xz_m[0], xz_m[1]),
+            _ => {}
+        }
+    }
+    for e in &nav.events {
         if let NavEvent::Sighted { step, sighting: s, replanned, approach_xz_m } = e {
             println!(
                 "step {step}: sighted a {} beyond the depth range ({} px, farther than {:.1} m, bearing {:.0} deg from ({:.1}, {:.1})){}",

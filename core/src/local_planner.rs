@@ -317,7 +317,20 @@ impl LocalPlanner {
     /// it re-plan at once, every step, while the chosen frontiers stayed unreachable, up to 10x
     /// slower episodes).
     pub fn plan_toward(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize) -> Result<PlanStep, PlannerError> {
+        self.plan_toward_on(obstacles, goal, agent_m, heading_rad, widen_to_cells, None)
+    }
+
+    /// [`LocalPlanner::plan_toward`] with the goal disk (each widened one too) kept to the
+    /// cells of `stand_on` (e.g. the floor the map has observed) when it holds any of them: an
+    /// object against an outer wall has half its disk beyond the wall, in space the map has
+    /// never seen and the planner treats as free, and the way there runs round the house
+    /// through the unknown (a TV confirmed 1.9 m away led the agent away for 145 steps, the
+    /// path growing with every wall it found). A disk with no such cell is kept whole.
+    pub fn plan_toward_on(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize, stand_on: Option<&Grid<bool>>) -> Result<PlanStep, PlannerError> {
         obstacles.check_same_shape(goal, "goal")?;
+        if let Some(m) = stand_on {
+            obstacles.check_same_shape(m, "stand_on")?;
+        }
         if !heading_rad.is_finite() {
             return Err(PlannerError::BadHeading(heading_rad));
         }
@@ -365,7 +378,13 @@ impl LocalPlanner {
         let widened_field = |this: &Self, traversable: &Grid<bool>| -> Result<(Grid<f64>, f64, f64, usize), PlannerError> {
             let (mut dilation, mut stop_cells) = (cfg.goal_dilation_cells, cfg.stop_distance_cells);
             loop {
-                let goal_cells = dilate_disk(goal, dilation);
+                let mut goal_cells = dilate_disk(goal, dilation);
+                if let Some(m) = stand_on {
+                    let kept: Vec<bool> = goal_cells.as_slice().iter().zip(m.as_slice()).map(|(&g, &k)| g && k).collect();
+                    if kept.iter().any(|&k| k) {
+                        goal_cells = goal_cells.with_cells(kept);
+                    }
+                }
                 let (field, max_reached) = this.field_from(&all_obstacles, traversable, &goal_cells, agent)?;
                 if field[agent].is_finite() || widen_to_cells == 0 || dilation >= widen_to_cells {
                     return Ok((field, max_reached, stop_cells, dilation));

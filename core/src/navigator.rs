@@ -182,6 +182,12 @@ pub struct NavigatorConfig {
     /// (a TV seen through a doorway from the start, whose way round leads away from it first)
     /// was given up after `stall_steps` of walking the right way.
     pub stall_progress_along_path: bool,
+    /// Approach an object target to floor the map has observed: its goal disk (widened or not)
+    /// is kept to observed floor cells when it holds any (gsnav's choice). The disk of an object
+    /// against an outer wall otherwise reaches past the wall into unseen space, which the
+    /// planner treats as free, and the way there runs round the house (house 1821's TV,
+    /// confirmed 1.9 m away at step 5, was walked away from for the other 145 steps).
+    pub target_goal_on_seen_floor: bool,
     /// A stalled target goal ends the episode with STOP when this close (metres).
     pub stall_stop_distance_m: f32,
     /// With nothing left to explore, walk again to a target given up on (its approach stalled
@@ -259,6 +265,7 @@ impl Default for NavigatorConfig {
             replan_interval_steps: 0,
             stall_steps: 25,
             stall_progress_along_path: true,
+            target_goal_on_seen_floor: true,
             stall_stop_distance_m: 1.5,
             target_retries: 2,
             fpv_width: 96,
@@ -736,7 +743,10 @@ impl Navigator {
             // An object target may stand where the map holds all its surroundings as obstacles:
             // approach the nearest reachable ring around it instead (frontiers are not widened).
             let widen = if matches!(goal, Goal::Target { .. }) { self.config.local.target_widen_cells } else { 0 };
-            match timed!(self.timings.local_planner_ms, self.local.plan_toward(&emap.obstacles, &goal_grid, agent, Self::heading(obs), widen)) {
+            // An object target is approached to floor the map has seen (not to disk cells
+            // beyond the wall it stands against): `target_goal_on_seen_floor`.
+            let stand_on = (matches!(goal, Goal::Target { .. }) && self.config.target_goal_on_seen_floor).then_some(&emap.traversable);
+            match timed!(self.timings.local_planner_ms, self.local.plan_toward_on(&emap.obstacles, &goal_grid, agent, Self::heading(obs), widen, stand_on)) {
                 Ok(step) if step.action == Action::Stop => {
                     if matches!(goal, Goal::Target { .. }) {
                         return Ok(Action::Stop);

@@ -833,6 +833,47 @@ fn an_enclosed_goal_is_unreachable_and_plan_toward_approaches_the_nearest_ring()
     }
 }
 
+/// An object against a room's outer wall behind a long sideboard (the room side of its goal
+/// disk under the dilated obstacles, the far side beyond the wall in space the map never saw,
+/// which the planner treats as free): the disk alone leads out of the room's door and round the
+/// house through the unknown; kept to the observed floor (`plan_toward_on`) it widens to the
+/// nearest reachable ring in the room and the agent walks straight there.
+#[test]
+fn an_object_target_is_approached_on_observed_floor_not_round_the_house() {
+    let mut obstacles = grid(60, 60, false);
+    for (rows, cols) in [(4..5, 4..41), (45..46, 4..41), (4..46, 4..5), (4..46, 40..41)] {
+        set_rect(&mut obstacles, rows, cols, true);
+    }
+    set_rect(&mut obstacles, 4..5, 8..21, false); // the door, in the top wall
+    set_rect(&mut obstacles, 12..39, 28..40, true); // the sideboard, against the right wall
+    let mut floor = grid(60, 60, false);
+    set_rect(&mut floor, 5..45, 5..40, true);
+    set_rect(&mut floor, 12..39, 28..40, false);
+    let goal = goal_at(25, 37);
+    let agent = centre(25, 12);
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let round = p.plan_toward(&obstacles, &goal, agent, 0.0, 18).unwrap();
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let seen = p.plan_toward_on(&obstacles, &goal, agent, 0.0, 18, Some(&floor)).unwrap();
+    // The disk alone: the cells beyond the wall (7 cells from the object) are goal, reached by
+    // the way out of the door (up: the agent turns left, to -row) and round.
+    assert_eq!(round.distance_cells[(25, 45)], 0.0);
+    assert!(round.distance_cells[(25, 12)] > 60.0, "{}", round.distance_cells[(25, 12)]);
+    assert!(round.short_term_goal.0 < 25, "toward the door: {:?}", round.short_term_goal);
+    // On observed floor: the disk widened to 12 cells, whose ring (column 25) borders the
+    // free floor in front of the sideboard's dilation, is goal, the far side is not, and the
+    // agent goes straight ahead, 12.5 cells.
+    assert!(seen.distance_cells[(25, 45)] > 0.0);
+    assert_eq!(seen.distance_cells[(25, 25)], 0.0);
+    assert!(seen.distance_cells[(25, 24)] > 0.0);
+    assert!((seen.distance_cells[(25, 12)] - 12.5).abs() < 1.0, "{}", seen.distance_cells[(25, 12)]);
+    assert_eq!(seen.action, Action::Forward);
+    // No observed floor in the disk at all: the disk is kept whole, as without the mask.
+    let mut p = LocalPlanner::new(LocalPlannerConfig::default()).unwrap();
+    let none = p.plan_toward_on(&obstacles, &goal, agent, 0.0, 18, Some(&grid(60, 60, false))).unwrap();
+    assert_eq!(none.distance_cells.as_slice(), round.distance_cells.as_slice());
+}
+
 #[test]
 fn planner_marks_cells_ahead_after_a_failed_forward_step() {
     let obstacles = grid(60, 60, false);
