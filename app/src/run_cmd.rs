@@ -203,15 +203,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), cell, |c| emap.obstacles[c])) } else { None }).collect();
         gsnav_core::annotate::draw_sightings_bev(&mut bev, &rays, &AnnotationConfig::default());
         // The other objects seen beyond the depth range (the latest ray of each), labelled.
-        let context: Vec<_> = nav
-            .context_sightings()
-            .sightings
-            .iter()
-            .map(|s| {
-                let (cells, near_len) = s.ray_cells(gsnav_core::navigator::CONTEXT_RAY_BEYOND_M, emap.obstacles.cell_size_m(), cell, |_| false);
-                gsnav_core::annotate::ContextRay { cells, near_len, category: s.category.clone() }
-            })
-            .collect();
+        let context = nav.context_sightings().rays(emap.obstacles.cell_size_m(), cell);
         gsnav_core::annotate::draw_context_sightings_bev(&mut bev, &context, &AnnotationConfig::default());
         let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).chain(gsnav_core::annotate::context_ray_extent(&context, &AnnotationConfig::default())).collect();
         extra.push(agent);

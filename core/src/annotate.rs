@@ -232,9 +232,13 @@ pub fn draw_context_sightings_bev(img: &mut Image<Rgb8>, rays: &[ContextRay], co
 }
 
 /// The map cells a BEV crop ([`crop_bev`]'s `extra`) must keep to show these context rays
-/// whole: each ray's far end and the cell past its label's right edge.
+/// whole: each ray's far end and the cell past its label's right edge (none when
+/// `context_rays` is off and nothing is drawn).
 #[must_use]
 pub fn context_ray_extent(rays: &[ContextRay], config: &AnnotationConfig) -> Vec<(usize, usize)> {
+    if !config.context_rays {
+        return Vec::new();
+    }
     let s = config.bev_scale.max(1);
     rays.iter()
         .filter_map(|ray| ray.cells.last().map(|&end| (end, &ray.category)))

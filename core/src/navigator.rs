@@ -15,7 +15,7 @@
 //! along its ray and told to the planner. The events are in memory only (no recording yet).
 
 use crate::active::{ActiveConfig, plan_view};
-use crate::annotate::{AnnotationConfig, BevFrontier, ContextRay, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev, encode_png};
+use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers, representative_point};
@@ -354,10 +354,6 @@ pub enum FrontierGrouping {
 /// the size of a doorway, so each opening of a cluster is read, while a long frontier is not
 /// read at every cell.
 pub const POOL_SPACING_M: f64 = 0.5;
-
-/// How far past the depth range a context sighting's ray is drawn on the BEV (m): the object
-/// lies somewhere beyond the range, so its label sits just past it.
-pub const CONTEXT_RAY_BEYOND_M: f64 = 1.0;
 
 /// `rep`, then each of `points` (in order) at least `spacing_cells` from every point kept
 /// before it: every point lies within `spacing_cells` of a kept one.
@@ -1291,20 +1287,10 @@ impl Navigator {
             let mut bev = annotate_bev(&emap, &history, agent_cell, Self::heading(obs), &bev_frontiers, &self.config.annotation);
             let rays: Vec<_> = self.sightings.open().map(|s| s.ray_cells(3.0, cell_m, |xz| emap.obstacles.cell_at_m(xz), |c| emap.obstacles[c])).collect();
             draw_sightings_bev(&mut bev, &rays, &self.config.annotation);
-            let context: Vec<_> = self
-                .context_sightings
-                .sightings
-                .iter()
-                .map(|s| {
-                    let (cells, near_len) = s.ray_cells(CONTEXT_RAY_BEYOND_M, cell_m, |xz| emap.obstacles.cell_at_m(xz), |_| false);
-                    ContextRay { cells, near_len, category: s.category.clone() }
-                })
-                .collect();
+            let context = self.context_sightings.rays(cell_m, |xz| emap.obstacles.cell_at_m(xz));
             draw_context_sightings_bev(&mut bev, &context, &self.config.annotation);
             let mut extra: Vec<(usize, usize)> = bev_frontiers.iter().map(|f| f.cell).collect();
-            if self.config.annotation.context_rays {
-                extra.extend(context_ray_extent(&context, &self.config.annotation));
-            }
+            extra.extend(context_ray_extent(&context, &self.config.annotation));
             extra.push(agent_cell);
             let (bev, _) = crop_bev(&bev, &emap, &extra, 20, &self.config.annotation);
             let fpvs: Vec<(usize, Image<Rgb8>)> = views.iter().filter_map(|v| v.fpv.clone().map(|f| (v.frontier_id, f))).collect();

@@ -153,6 +153,10 @@ impl Sighting {
     }
 }
 
+/// How far past the depth range a context sighting's ray is drawn on the BEV (m): the object
+/// lies somewhere beyond the range, so its label sits just past it.
+pub const CONTEXT_RAY_BEYOND_M: f64 = 1.0;
+
 /// Objects other than the target seen beyond the depth range (`SightingConfig::context`): the
 /// latest sighting of each instance.
 #[derive(Clone, Debug, Default)]
@@ -178,6 +182,20 @@ impl ContextSightings {
     #[must_use]
     pub fn beyond(&self, points_xz_m: &[[f64; 2]], cfg: &SightingConfig) -> Vec<(String, u32)> {
         Self::count(self.sightings.iter().filter(|s| points_xz_m.iter().any(|&p| s.covers(p, cfg))))
+    }
+
+    /// Each sighting as the BEV draws it ([`crate::annotate::draw_context_sightings_bev`]): its
+    /// ray to [`CONTEXT_RAY_BEYOND_M`] past the depth range on a map of `cell_m` cells, not
+    /// stopped at walls (as a sighting's cone is not), and its category.
+    #[must_use]
+    pub fn rays(&self, cell_m: f64, cell_at: impl Fn([f64; 2]) -> Option<(usize, usize)>) -> Vec<crate::annotate::ContextRay> {
+        self.sightings
+            .iter()
+            .map(|s| {
+                let (cells, near_len) = s.ray_cells(CONTEXT_RAY_BEYOND_M, cell_m, &cell_at, |_| false);
+                crate::annotate::ContextRay { cells, near_len, category: s.category.clone() }
+            })
+            .collect()
     }
 
     /// Every category sighted, with how many instances, sorted by name.

@@ -94,19 +94,23 @@ fn bev_crop_keeps_the_explored_part() {
     }
 }
 
+/// A sighting along +x (the grid's columns) from the centre of cell (20, 5), depth range 1 m
+/// (20 cells).
+fn sighting_along_x(map: &ExplorationMap, category: &str) -> gsnav_core::sighting::Sighting {
+    let origin = map.obstacles.cell_centre_m(20, 5);
+    gsnav_core::sighting::Sighting { step: 1, category: category.into(), instance: Some(7), origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false }
+}
+
 /// Sighting rays: a ray from a map point (world x, z) is rasterised cell by cell along its
 /// bearing (checked against the grid's own metres -> cell conversion), dashed up to the depth
 /// range and solid beyond it, and switched off it draws nothing.
 #[test]
 fn bev_draws_sighting_rays_dashed_then_solid() {
     use gsnav_core::annotate::{ORANGE, draw_sightings_bev};
-    use gsnav_core::sighting::Sighting;
     let map = small_map();
     let cfg = AnnotationConfig::default();
     let s = cfg.bev_scale;
-    // Along +x (the grid's columns) from the centre of cell (20, 5), depth range 1 m (20 cells).
-    let origin = map.obstacles.cell_centre_m(20, 5);
-    let sighting = Sighting { step: 1, category: "tv_monitor".into(), instance: None, origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false };
+    let sighting = sighting_along_x(&map, "tv_monitor");
     let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz), |c| map.obstacles[c]);
     assert_eq!(near, 20, "cells before the range: {cells:?}");
     assert_eq!(cells.len(), 31);
@@ -128,18 +132,24 @@ fn bev_draws_sighting_rays_dashed_then_solid() {
     assert!(off.data == before.data);
 }
 
-/// Context sightings: a thin teal ray (dashed to the depth range, solid beyond) with the
-/// category written at its far end in teal on white, readable (the label's ink has the glyphs'
-/// pixel count), kept inside the image at the edge, and nothing when switched off.
+/// Context sightings: a thin teal ray (dashed to the depth range, solid beyond, not stopped at
+/// the wall the map holds) with the category written at its far end in teal on white, readable
+/// (the label's ink has the glyphs' pixel count), kept inside the image at the edge, and
+/// nothing when switched off.
 #[test]
 fn bev_draws_context_rays_with_their_category() {
     use gsnav_core::annotate::{ContextRay, TEAL, WHITE, draw_context_sightings_bev, draw_text};
-    use gsnav_core::sighting::Sighting;
+    use gsnav_core::sighting::ContextSightings;
     let map = small_map();
     let cfg = AnnotationConfig::default();
     let s = cfg.bev_scale;
-    let origin = map.obstacles.cell_centre_m(20, 5);
-    let sighting = Sighting { step: 1, category: "bed".into(), instance: Some(7), origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false };
+    let sighting = sighting_along_x(&map, "bed");
+    let mut sightings = ContextSightings::default();
+    sightings.observe(sighting.clone());
+    let rays = sightings.rays(0.05, |xz| map.obstacles.cell_at_m(xz));
+    let [ContextRay { cells, near_len, category }] = &rays[..] else { panic!("{rays:?}") };
+    assert_eq!((category.as_str(), *near_len, cells.last()), ("bed", 20, Some(&(20, 45))), "1 m past the range, through the wall at column 40");
+    // Drawn: a ray 0.5 m past the range, which keeps the labels inside this small map.
     let (cells, near) = sighting.ray_cells(0.5, 0.05, |xz| map.obstacles.cell_at_m(xz), |c| map.obstacles[c]);
     let ray = |category: &str| ContextRay { cells: cells.clone(), near_len: near, category: category.into() };
     let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
