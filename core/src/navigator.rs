@@ -355,6 +355,10 @@ pub enum FrontierGrouping {
 /// read at every cell.
 pub const POOL_SPACING_M: f64 = 0.5;
 
+/// A frontier's `FrontierFacts::turn_deg` is the turn onto its guidance trajectory's direction
+/// over this first stretch of it (metres).
+pub const TURN_LEAD_M: f64 = 0.5;
+
 /// `rep`, then each of `points` (in order) at least `spacing_cells` from every point kept
 /// before it: every point lies within `spacing_cells` of a kept one.
 fn spread_points(rep: (usize, usize), points: &[(usize, usize)], spacing_cells: f64) -> Vec<(usize, usize)> {
@@ -1201,10 +1205,11 @@ impl Navigator {
         self.timings.fpv_ms += t_objects.elapsed().as_secs_f64() * 1e3;
         // The facts every planner gets, read at the frontier's fact points; those from its FPV
         // and the mapped objects are added where views are rendered.
+        let heading = Self::heading(obs);
         let map_facts = |id: usize, xz_m: [f64; 2], traj: &crate::trajectory::Trajectory| {
             let (cells, points) = &fact_points[id - 1];
             let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            FrontierFacts { frontier_id: id, xz_m, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting) }
+            FrontierFacts { frontier_id: id, xz_m, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting), turn_deg: traj.initial_turn_rad(heading, TURN_LEAD_M / cell_m).to_degrees() as f32 }
         };
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);

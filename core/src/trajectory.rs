@@ -88,6 +88,25 @@ pub struct Trajectory {
     pub min_clearance_cells: f64,
 }
 
+impl Trajectory {
+    /// How far (radians, 0 to pi) an agent heading `heading_rad` (the grid angle
+    /// `atan2(d_row, d_col)`) must turn to set off along the trajectory: the angle between its
+    /// heading and the direction from the first cell to the first cell at least `lead_cells`
+    /// from it (the last cell on a shorter trajectory). 0 for a trajectory of one cell.
+    #[must_use]
+    pub fn initial_turn_rad(&self, heading_rad: f64, lead_cells: f64) -> f64 {
+        let (Some(&start), Some(&last)) = (self.cells.first(), self.cells.last()) else { return 0.0 };
+        let dist = |c: Cell| (c.0 as f64 - start.0 as f64).hypot(c.1 as f64 - start.1 as f64);
+        let to = self.cells.iter().copied().find(|&c| dist(c) >= lead_cells).unwrap_or(last);
+        if to == start || !heading_rad.is_finite() {
+            return 0.0;
+        }
+        let angle = (to.0 as f64 - start.0 as f64).atan2(to.1 as f64 - start.1 as f64);
+        let r = (angle - heading_rad).rem_euclid(std::f64::consts::TAU);
+        if r > std::f64::consts::PI { std::f64::consts::TAU - r } else { r }
+    }
+}
+
 #[derive(Clone, Copy, PartialEq)]
 struct Node(f64, usize);
 impl Eq for Node {}

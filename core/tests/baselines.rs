@@ -128,6 +128,36 @@ fn no_frontiers_is_an_error_for_every_planner() {
     assert!(RandomPlanner::new(0).choose(&q).is_err());
 }
 
+/// The turn onto a frontier's trajectory costs as path does: with `turn_per_deg` a frontier
+/// behind the agent loses to an equal one ahead, unless it is the better by more than the
+/// turn costs; at 0 the turn is ignored. Its terms and description carry the turn.
+#[test]
+fn prior_counts_the_turn_to_set_off() {
+    use gsnav_core::policy::baselines::PriorWeights;
+    let turned = |id: usize, dist: f32, unobserved: f32, turn_deg: f32| FrontierFacts { turn_deg, ..facts(id, dist, unobserved, &[]) };
+    let q = query("bed", vec![turned(1, 2.0, 0.5, 180.0), turned(2, 2.0, 0.5, 0.0)]);
+    let weights = PriorWeights { turn_per_deg: 0.00125, ..PriorWeights::default() };
+    let mut p = PriorPlanner { weights };
+    let a = p.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2), "{a:?}");
+    let s: Vec<f32> = a.per_frontier.iter().map(|o| o.score.unwrap()).collect();
+    assert!((s[1] - s[0] - 0.225).abs() < 1e-5, "180 deg at 0.00125 / deg is 0.225: {s:?}");
+    assert!(a.per_frontier[0].description.contains("a 180 deg turn first"), "{}", a.per_frontier[0].description);
+    assert!(a.reasoning.contains("degrees turned"), "{}", a.reasoning);
+    assert_eq!(p.terms("bed", &q.frontiers[0]).turn_deg, 180.0);
+    // 0.5 more unobserved share (0.25 of score) outweighs the half turn behind (0.225).
+    let q = query("bed", vec![turned(1, 2.0, 1.0, 180.0), turned(2, 2.0, 0.5, 0.0)]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
+    // Switched off, the turn changes nothing: equal scores, the first of them wins.
+    let q = query("bed", vec![turned(1, 2.0, 0.5, 180.0), turned(2, 2.0, 0.5, 0.0)]);
+    let mut off = PriorPlanner { weights: PriorWeights { turn_per_deg: 0.0, ..weights } };
+    let a = off.choose(&q).unwrap();
+    assert_eq!(a.per_frontier[0].score, a.per_frontier[1].score);
+    assert!(!a.reasoning.contains("degrees turned"));
+    let bad = PriorWeights { turn_per_deg: -1.0, ..weights };
+    assert_eq!(bad.first_invalid().map(|(f, _)| f), Some("prior.turn_per_deg"));
+}
+
 /// Bad weights are a typed error naming the field, never a panic (the cap once went into
 /// `f32::clamp`, which panics on a negative or NaN bound); NaN facts are no evidence and do not
 /// take the choice.
@@ -173,10 +203,11 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;
+    f.turn_deg = 90.0;
     let p = PriorPlanner { weights };
     let t = p.terms("toilet", &f);
     let presence = 1.0 - (-1.0f32).exp();
@@ -188,7 +219,7 @@ fn prior_terms_make_the_planners_score() {
     assert_eq!((t.unobserved_share, t.unknown_area_m2, t.path_length_m), (0.6, 10.0, 3.5));
     assert!((t.room_log_ratio - (p_context / target_probability("toilet", &[])).ln()).abs() < 1e-5);
     assert!(t.room_log_ratio > 0.0, "a sink makes a toilet likelier");
-    let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.5 * t.room_log_ratio + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5;
+    let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.5 * t.room_log_ratio + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5 - 0.002 * 90.0;
     assert!((t.score(&weights) - by_hand).abs() < 1e-5);
     let mut planner = PriorPlanner { weights };
     let a = planner.choose(&query("toilet", vec![f.clone(), facts(5, 1.0, 0.1, &[])])).unwrap();

@@ -487,6 +487,26 @@ fn trajectory_cost_matches_the_formula_in_a_corridor() {
     assert!((t.cost - expected).abs() < 1e-9 * expected, "{} vs {expected}", t.cost);
     assert_eq!(t.length_cells, 7.0);
     assert_eq!(t.min_clearance_cells, 2.0);
+    // The turn onto it: the path runs along +col (grid angle 0).
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let turn = |heading: f64, lead: f64| t.initial_turn_rad(heading, lead);
+    assert!(turn(0.0, 4.0).abs() < 1e-12);
+    assert!((turn(FRAC_PI_2, 4.0) - FRAC_PI_2).abs() < 1e-12);
+    assert!((turn(-FRAC_PI_2, 4.0) - FRAC_PI_2).abs() < 1e-12);
+    assert!((turn(PI, 4.0) - PI).abs() < 1e-12);
+    // Headings wrap: -3 pi / 2 is pi / 2; 30 deg off either way is 30 deg.
+    assert!((turn(-3.0 * FRAC_PI_2, 4.0) - FRAC_PI_2).abs() < 1e-9);
+    assert!((turn(-PI / 6.0, 4.0) - PI / 6.0).abs() < 1e-12 && (turn(PI / 6.0 + 4.0 * PI, 4.0) - PI / 6.0).abs() < 1e-9);
+    // A lead past the end uses the last cell; no heading, or a one-cell path, turns nothing.
+    assert!((turn(FRAC_PI_2, 100.0) - FRAC_PI_2).abs() < 1e-12);
+    assert_eq!(turn(f64::NAN, 4.0), 0.0);
+    let here = gsnav_core::trajectory::Trajectory { cells: vec![(3, 3)], cost: 0.0, length_cells: 0.0, min_clearance_cells: 0.0 };
+    assert_eq!(here.initial_turn_rad(1.0, 4.0), 0.0);
+    // The direction is taken over the lead, not the first cell: a path that steps one cell
+    // diagonally and then runs along +col is nearly straight over 10 cells.
+    let jog = gsnav_core::trajectory::Trajectory { cells: std::iter::once((11, 0)).chain((1..=12).map(|c| (10, c))).collect(), cost: 0.0, length_cells: 12.4, min_clearance_cells: 0.0 };
+    assert!(jog.initial_turn_rad(0.0, 1.0) > 0.7, "{}", jog.initial_turn_rad(0.0, 1.0));
+    assert!(jog.initial_turn_rad(0.0, 10.0) < 0.11, "{}", jog.initial_turn_rad(0.0, 10.0));
 }
 
 #[test]

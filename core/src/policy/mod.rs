@@ -128,6 +128,11 @@ pub struct FrontierFacts {
     /// what lies past it, which its FPV (rendered from the map) cannot show.
     #[serde(default)]
     pub categories_beyond: Vec<(String, u32)>,
+    /// How far the agent turns before it walks the guidance trajectory (degrees, 0 to 180):
+    /// from its heading to the trajectory's direction over its first 0.5 m. Turns are steps as
+    /// forward moves are, so a frontier behind the agent costs more than its path length says.
+    #[serde(default)]
+    pub turn_deg: f32,
 }
 
 /// What a planner is asked: which frontier to explore next in search of `target_category`.
