@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
-use gsnav_core::navigator::{FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig};
+use gsnav_core::navigator::{ActionCause, FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
 use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, VERIFIER_V1, default_prompt_dir};
@@ -464,8 +464,37 @@ pub struct EventCounts {
     pub targets_retried: usize,
     /// Turns queued by active perception (the sum of its |yaw steps|).
     pub active_perception_turns: usize,
+    /// Turns taken, by cause ([`NavEvent::Acted`]): looking around (active perception or the
+    /// full turn), on the way to a goal (the local planner), in place without a goal.
+    pub look_around_turns: usize,
+    pub path_turns: usize,
+    pub idle_turns: usize,
     /// The step at which re-verification first confirmed a target.
     pub first_confirmed_step: Option<u32>,
+}
+
+/// The episode's actions as one letter each: F forward, L / R turns, U / D looks, S stop; a
+/// turn looking around is lower case, one in place without a goal is `<` / `>`.
+#[must_use]
+pub fn action_string(nav: &Navigator) -> String {
+    nav.events
+        .iter()
+        .filter_map(|e| match e {
+            NavEvent::Acted { action, cause, .. } => Some(match (action, cause) {
+                (CoreAction::Stop, _) => 'S',
+                (CoreAction::Forward, _) => 'F',
+                (CoreAction::LookUp, _) => 'U',
+                (CoreAction::LookDown, _) => 'D',
+                (CoreAction::TurnLeft, ActionCause::LookAround) => 'l',
+                (CoreAction::TurnRight, ActionCause::LookAround) => 'r',
+                (CoreAction::TurnLeft, ActionCause::NoGoal | ActionCause::NoWay) => '<',
+                (CoreAction::TurnRight, ActionCause::NoGoal | ActionCause::NoWay) => '>',
+                (CoreAction::TurnLeft, _) => 'L',
+                (CoreAction::TurnRight, _) => 'R',
+            }),
+            _ => None,
+        })
+        .collect()
 }
 
 pub fn count_events(nav: &Navigator) -> EventCounts {
@@ -492,6 +521,11 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
             NavEvent::Replanned { .. } => c.replans += 1,
             NavEvent::TargetRetried { .. } => c.targets_retried += 1,
             NavEvent::Unreachable { .. } => c.unreachable += 1,
+            NavEvent::Acted { action: CoreAction::TurnLeft | CoreAction::TurnRight, cause, .. } => match cause {
+                ActionCause::LookAround => c.look_around_turns += 1,
+                ActionCause::Frontier | ActionCause::Target | ActionCause::Sighting => c.path_turns += 1,
+                ActionCause::NoGoal | ActionCause::NoWay => c.idle_turns += 1,
+            },
             _ => {}
         }
     }

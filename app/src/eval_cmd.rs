@@ -173,6 +173,14 @@ pub struct EvalRow {
     /// Turns queued by active perception (part of `turn_steps`).
     #[serde(default)]
     pub active_perception_turns: usize,
+    /// `turn_steps` by cause: looking around (active perception, as executed), on the way to a
+    /// goal (the local planner), in place without a goal.
+    #[serde(default)]
+    pub look_around_turns: usize,
+    #[serde(default)]
+    pub path_turns: usize,
+    #[serde(default)]
+    pub idle_turns: usize,
     /// The step at which re-verification first confirmed a target (none: never).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub first_confirmed_step: Option<u32>,
@@ -348,6 +356,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 turn_steps: actions.turn,
                 look_steps: actions.look,
                 active_perception_turns: counts.active_perception_turns,
+                look_around_turns: counts.look_around_turns,
+                path_turns: counts.path_turns,
+                idle_turns: counts.idle_turns,
                 first_confirmed_step: counts.first_confirmed_step,
                 first_visible_step: actions.first_visible_step,
                 visible_steps: actions.visible_steps,
@@ -536,6 +547,17 @@ mod tests {
         assert!(visible <= confirmed && confirmed <= run.result.steps, "visible {visible}, confirmed {confirmed}");
         assert!(d.visible_steps >= 1 && d.visible_steps <= run.result.steps);
         assert!(counts.active_perception_turns <= d.turn as usize);
+        // Every step's action is an event with its cause: the turns by cause add up to the
+        // simulator's turns, looking around never turns more than active perception queued,
+        // and the episode starts by looking around and ends with STOP at the chair.
+        assert_eq!(counts.look_around_turns + counts.path_turns + counts.idle_turns, d.turn as usize, "{counts:?}");
+        assert!(counts.look_around_turns >= 1 && counts.look_around_turns <= counts.active_perception_turns, "{counts:?}");
+        assert!(counts.path_turns >= 1, "{counts:?}");
+        let actions = crate::episode::action_string(&run.navigator);
+        assert_eq!(actions.chars().count(), run.result.steps as usize, "{actions}");
+        assert_eq!(actions.matches('F').count(), d.forward as usize, "{actions}");
+        assert_eq!(actions.matches(['l', 'r']).count(), counts.look_around_turns, "{actions}");
+        assert!(actions.ends_with('S') && actions.starts_with(['l', 'r']), "{actions}");
         assert_eq!(d.rejected_true_targets, 0, "a perfect detector and the map verifier reject no true chair here");
     }
 }

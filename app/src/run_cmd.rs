@@ -155,10 +155,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
     println!(
-        "steps: {} forward, {} turns ({} queued by active perception), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}; {} sightings beyond the depth range ({} of a true {target})",
+        "steps: {} forward, {} turns ({} queued by active perception; {} looking around, {} on the way to goals, {} in place without a goal), {} looks; ground truth: a {target} was in view {} ({} steps in all), confirmed {}, {} re-verifications rejected a true {target}; {} sightings beyond the depth range ({} of a true {target})",
         d.forward,
         d.turn,
         c.active_perception_turns,
+        c.look_around_turns,
+        c.path_turns,
+        c.idle_turns,
         d.look,
         step_or_never(d.first_visible_step),
         d.visible_steps,
@@ -167,6 +170,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
         d.sightings,
         d.true_sightings
     );
+    println!("actions (F forward, L / R turns, l / r looking around, < / > in place without a goal, S stop): {}", crate::episode::action_string(&run.navigator));
     println!("{}", serde_json::to_string(result)?);
     if let Some(path) = &args.record_answers {
         let lines: Vec<String> = nav

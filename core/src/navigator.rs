@@ -395,6 +395,48 @@ impl ObjectSplats {
     }
 }
 
+/// Why the navigator took an action ([`NavEvent::Acted`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ActionCause {
+    /// Queued by active perception (the turns toward the largest unobserved region) or by the
+    /// full turn in place that replaces it when it is off.
+    LookAround,
+    /// The local planner (FMM) walking toward a frontier goal.
+    Frontier,
+    /// Toward a confirmed target, or STOP beside it.
+    Target,
+    /// Toward a point on a sighting's ray (`sighting.approach`).
+    Sighting,
+    /// Nothing left to explore: a turn in place, then STOP after a full turn.
+    NoGoal,
+    /// No goal could be kept within a step's tries (each was reached, dropped or unreachable):
+    /// a turn in place.
+    NoWay,
+}
+
+impl ActionCause {
+    fn of(goal: &Goal) -> Self {
+        match goal {
+            Goal::Frontier { .. } => Self::Frontier,
+            Goal::Target { .. } => Self::Target,
+            Goal::Sighting { .. } => Self::Sighting,
+        }
+    }
+
+    /// Its name in eval lines and `gsnav run`'s summary.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::LookAround => "look_around",
+            Self::Frontier => "frontier",
+            Self::Target => "target",
+            Self::Sighting => "sighting",
+            Self::NoGoal => "no_goal",
+            Self::NoWay => "no_way",
+        }
+    }
+}
+
 /// What the navigator is heading for.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Goal {
@@ -464,6 +506,8 @@ pub enum NavEvent {
     /// `replanned`: the planner is asked again at once.
     /// `approach_xz_m`: the point on its ray walked to (`sighting.approach`).
     Sighted { step: u32, sighting: Sighting, replanned: bool, approach_xz_m: Option<[f64; 2]> },
+    /// The action of step `step` and why it was taken (one per step, the last event of it).
+    Acted { step: u32, action: Action, cause: ActionCause },
     /// An object other than the target first seen beyond the depth range (`sighting.context`;
     /// later frames renew its ray without an event, [`Navigator::context_sightings`] has the
     /// latest).
@@ -626,8 +670,16 @@ impl Navigator {
         Ok(Some(build_exploration_map(&self.map.gaussians, feet_y_m, extent, &self.config.exploration)?))
     }
 
-    /// One step: map, detect, decide.
+    /// One step: map, detect, decide. The action and why it was taken are also an
+    /// [`NavEvent::Acted`].
     pub fn step(&mut self, obs: &NavObservation) -> Result<Action, NavError> {
+        let (action, cause) = self.decide(obs)?;
+        self.events.push(NavEvent::Acted { step: self.steps, action, cause });
+        Ok(action)
+    }
+
+    /// Map, detect, decide: the action and its cause.
+    fn decide(&mut self, obs: &NavObservation) -> Result<(Action, ActionCause), NavError> {
         self.steps += 1;
         let agent = Self::agent_xz(obs);
         if self.extent.is_none() {
@@ -646,7 +698,7 @@ impl Navigator {
         self.detect_target(obs)?;
         self.observe_context(obs);
         if let Some(a) = self.pending.pop_front() {
-            return Ok(a);
+            return Ok((a, ActionCause::LookAround));
         }
         for _ in 0..3 {
             if self.goal.is_none() {
@@ -655,7 +707,7 @@ impl Navigator {
                     if timed!(self.timings.active_perception_ms, self.look_around(obs))?
                         && let Some(a) = self.pending.pop_front()
                     {
-                        return Ok(a);
+                        return Ok((a, ActionCause::LookAround));
                     }
                 }
                 let t_plan = std::time::Instant::now();
@@ -684,9 +736,9 @@ impl Navigator {
                     self.idle_turns += 1;
                     let full_turn = (360.0 / self.config.local.turn_angle_deg).round() as u32;
                     if self.idle_turns > full_turn {
-                        return Ok(Action::Stop);
+                        return Ok((Action::Stop, ActionCause::NoGoal));
                     }
-                    return Ok(Action::TurnLeft);
+                    return Ok((Action::TurnLeft, ActionCause::NoGoal));
                 }
                 self.idle_turns = 0;
             }
@@ -700,12 +752,12 @@ impl Navigator {
             }
             if let Goal::Target { .. } = goal {
                 if d <= f64::from(self.config.stop_distance_m) {
-                    return Ok(Action::Stop);
+                    return Ok((Action::Stop, ActionCause::Target));
                 }
                 // No progress toward a target in view: stop if it is close, else drop it.
                 if self.stalled_steps >= self.config.stall_steps {
                     if d <= f64::from(self.config.stall_stop_distance_m) {
-                        return Ok(Action::Stop);
+                        return Ok((Action::Stop, ActionCause::Target));
                     }
                     self.failed_targets.push(self.target_centre_xz_m.unwrap_or(xz));
                     self.set_goal(None);
@@ -749,7 +801,7 @@ impl Navigator {
             match timed!(self.timings.local_planner_ms, self.local.plan_toward_on(&emap.obstacles, &goal_grid, agent, Self::heading(obs), widen, stand_on)) {
                 Ok(step) if step.action == Action::Stop => {
                     if matches!(goal, Goal::Target { .. }) {
-                        return Ok(Action::Stop);
+                        return Ok((Action::Stop, ActionCause::Target));
                     }
                     // Frontier reached: remember it (a frontier the agent stands on is not
                     // offered again, or the planner can pick it forever), look around, plan.
@@ -772,7 +824,7 @@ impl Navigator {
                         }
                         self.note_progress(along);
                     }
-                    return Ok(step.action);
+                    return Ok((step.action, ActionCause::of(&goal)));
                 }
                 Err(_) => {
                     // Unreachable on the current map: drop it and plan again.
@@ -785,7 +837,7 @@ impl Navigator {
                 }
             }
         }
-        Ok(Action::TurnLeft)
+        Ok((Action::TurnLeft, ActionCause::NoWay))
     }
 
     /// Counts a step toward the goal now `distance_m` away: progress is 5 cm nearer than ever.
