@@ -472,6 +472,7 @@ fn frontier_errors_are_typed() {
 
 #[test]
 fn trajectory_cost_matches_the_formula_in_a_corridor() {
+    use std::f64::consts::{FRAC_PI_2, PI};
     // Corridor rows 10..13 between obstacle rows 9 and 13: the middle row 11 has clearance 2.
     let mut obstacles = grid(20, 20, false);
     set_rect(&mut obstacles, 9..10, 0..20, true);
@@ -488,7 +489,6 @@ fn trajectory_cost_matches_the_formula_in_a_corridor() {
     assert_eq!(t.length_cells, 7.0);
     assert_eq!(t.min_clearance_cells, 2.0);
     // The turn onto it: the path runs along +col (grid angle 0).
-    use std::f64::consts::{FRAC_PI_2, PI};
     let turn = |heading: f64, lead: f64| t.initial_turn_rad(heading, lead);
     assert!(turn(0.0, 4.0).abs() < 1e-12);
     assert!((turn(FRAC_PI_2, 4.0) - FRAC_PI_2).abs() < 1e-12);
