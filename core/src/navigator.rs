@@ -422,19 +422,6 @@ impl ActionCause {
             Goal::Sighting { .. } => Self::Sighting,
         }
     }
-
-    /// Its name in eval lines and `gsnav run`'s summary.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::LookAround => "look_around",
-            Self::Frontier => "frontier",
-            Self::Target => "target",
-            Self::Sighting => "sighting",
-            Self::NoGoal => "no_goal",
-            Self::NoWay => "no_way",
-        }
-    }
 }
 
 /// What the navigator is heading for.
