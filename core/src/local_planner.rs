@@ -213,7 +213,8 @@ pub struct LocalPlanner {
     collision_width_cells: usize,
 }
 
-fn wrap_pi(a: f64) -> f64 {
+/// `a` wrapped to (-pi, pi].
+pub(crate) fn wrap_pi(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     let r = a.rem_euclid(t);
     if r > std::f64::consts::PI { r - t } else { r }

@@ -102,8 +102,7 @@ impl Trajectory {
             return 0.0;
         }
         let angle = (to.0 as f64 - start.0 as f64).atan2(to.1 as f64 - start.1 as f64);
-        let r = (angle - heading_rad).rem_euclid(std::f64::consts::TAU);
-        if r > std::f64::consts::PI { std::f64::consts::TAU - r } else { r }
+        crate::local_planner::wrap_pi(angle - heading_rad).abs()
     }
 }
 
