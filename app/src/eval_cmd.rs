@@ -267,7 +267,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let (mut config, agent) = args.nav.navigator_config()?;
     // Nothing here looks at the images: keep only what the planner needs.
     config.keep_images = false;
-    let dataset = read_dataset(&args.episodes).with_context(|| format!("cannot read {}", args.episodes.display()))?;
+    let dataset = read_dataset(&args.episodes)?;
     let mut records: Vec<_> = dataset.episodes.iter().enumerate().filter(|(i, _)| i % shards == shard).map(|(_, e)| e).collect();
     if !args.only.is_empty() {
         records.retain(|r| args.only.contains(&r.episode_id));

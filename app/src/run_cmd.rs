@@ -62,7 +62,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let (mut config, agent) = args.nav.navigator_config()?;
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
     let (house, target, planner_seed, scene, mut env, goals, episode) = if let (Some(path), Some(id)) = (&args.episodes, &args.episode_id) {
-        let dataset = read_dataset(path).with_context(|| format!("cannot read {}", path.display()))?;
+        let dataset = read_dataset(path)?;
         let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
         let (house, scene, goals) = crate::eval_cmd::dataset_house(&dataset, &rec.scene_id, agent)?;
         let env = Env::new(scene.clone(), agent, sensor)?;

@@ -11,8 +11,8 @@ use crate::grid::{Grid, GridError};
 
 #[derive(Debug, Error)]
 pub enum NpyError {
-    #[error("reading {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("not a .npy file: {0}")]
     Format(String),
     #[error("unsupported dtype {0:?} (supported: <f8 <f4 <i4 <i8 |u1 |b1)")]
@@ -58,7 +58,7 @@ pub struct NpyArray {
 
 /// Reads a `.npy` file.
 pub fn load_npy(path: &Path) -> Result<NpyArray, NpyError> {
-    let bytes = std::fs::read(path).map_err(|source| NpyError::Io { path: path.display().to_string(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| NpyError::Io { path: path.display().to_string(), error })?;
     parse_npy(&bytes)
 }
 

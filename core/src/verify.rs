@@ -53,7 +53,8 @@ pub enum VerifyError {
     Config { field: &'static str, why: String },
     #[error(transparent)]
     Render(#[from] gsnav_renderer::raster::RenderError),
-    #[error("verifier failed: {0}")]
+    /// The verifier's own error is the `source()` (reports print the chain).
+    #[error("verifier failed")]
     Verifier(#[from] PlannerError),
 }
 

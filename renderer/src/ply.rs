@@ -12,8 +12,8 @@ use std::path::Path;
 /// Everything that can be wrong with a PLY file, naming where.
 #[derive(Debug, thiserror::Error)]
 pub enum PlyError {
-    #[error("cannot read {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("not a PLY file: {0}")]
     NotPly(String),
     #[error("PLY header line {line}: {why}")]
@@ -257,7 +257,7 @@ pub fn read_ply(path: impl AsRef<Path>) -> Result<GaussianSet, PlyError> {
 /// Reads a Gaussian PLY file with a policy for invalid splats.
 pub fn read_ply_with(path: impl AsRef<Path>, invalid: InvalidSplats) -> Result<PlyRead, PlyError> {
     let path = path.as_ref();
-    let bytes = std::fs::read(path).map_err(|source| PlyError::Io { path: path.display().to_string(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| PlyError::Io { path: path.display().to_string(), error })?;
     parse_ply(&bytes, invalid)
 }
 
@@ -405,7 +405,7 @@ pub fn write_ply(path: impl AsRef<Path>, g: &GaussianSet) -> Result<(), PlyError
     let bytes = ply_bytes(g);
     std::fs::File::create(path)
         .and_then(|mut f| f.write_all(&bytes))
-        .map_err(|source| PlyError::Io { path: path.display().to_string(), source })
+        .map_err(|error| PlyError::Io { path: path.display().to_string(), error })
 }
 
 /// The bytes [`write_ply`] writes.

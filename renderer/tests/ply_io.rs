@@ -200,5 +200,9 @@ fn missing_properties_and_bad_sh_counts_are_errors() {
     t += "end_header\n";
     assert!(matches!(ply::parse_ply(t.as_bytes(), InvalidSplats::Error), Err(PlyError::BadShCount(2))));
     assert!(matches!(ply::parse_ply(b"hello", InvalidSplats::Error), Err(PlyError::NotPly(_))));
-    assert!(matches!(ply::read_ply("/nonexistent/file.ply"), Err(PlyError::Io { .. })));
+    let missing = ply::read_ply("/nonexistent/file.ply").unwrap_err();
+    assert!(matches!(missing, PlyError::Io { .. }));
+    // The message carries the cause; it is not also a source() that a report would print again.
+    assert!(missing.to_string().starts_with("cannot read /nonexistent/file.ply: "), "{missing}");
+    assert!(std::error::Error::source(&missing).is_none());
 }

@@ -14,10 +14,14 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
-    #[error("cannot read {path}: {source}")]
-    Io { path: String, source: std::io::Error },
-    #[error("{path} is not an ObjectNav v1 dataset: {source}")]
-    Json { path: String, source: serde_json::Error },
+    // The messages carry the cause, so the causes are fields, not `source()`s (a report that
+    // walks the chain would print them twice).
+    #[error("cannot read {path}: {error}")]
+    Read { path: String, error: std::io::Error },
+    #[error("cannot write {path}: {error}")]
+    Write { path: String, error: std::io::Error },
+    #[error("{path} is not an ObjectNav v1 dataset: {error}")]
+    Json { path: String, error: serde_json::Error },
     #[error("{path}: {why}")]
     Invalid { path: String, why: String },
 }
@@ -189,33 +193,35 @@ fn goal_record(o: &GoalObject) -> GoalRecord {
 /// Reads a dataset file (gzip detected by its magic bytes).
 pub fn read_dataset(path: &Path) -> Result<ObjectNavDataset, DatasetError> {
     let name = path.display().to_string();
-    let io = |source| DatasetError::Io { path: name.clone(), source };
+    let io = |error| DatasetError::Read { path: name.clone(), error };
     let raw = std::fs::read(path).map_err(io)?;
     let text = if raw.starts_with(&[0x1f, 0x8b]) {
         let mut s = Vec::new();
-        flate2::read::GzDecoder::new(&raw[..]).read_to_end(&mut s).map_err(|source| DatasetError::Io { path: name.clone(), source })?;
+        flate2::read::GzDecoder::new(&raw[..]).read_to_end(&mut s).map_err(io)?;
         s
     } else {
         raw
     };
-    serde_json::from_slice(&text).map_err(|source| DatasetError::Json { path: name, source })
+    serde_json::from_slice(&text).map_err(|error| DatasetError::Json { path: name, error })
 }
 
 /// Writes a dataset (gzip when the file name ends in `.gz`).
 pub fn write_dataset(path: &Path, d: &ObjectNavDataset) -> Result<(), DatasetError> {
     let name = path.display().to_string();
-    let json = serde_json::to_vec(d).map_err(|source| DatasetError::Json { path: name.clone(), source })?;
-    let io = |source| DatasetError::Io { path: name.clone(), source };
+    let json = serde_json::to_vec(d).map_err(|error| DatasetError::Json { path: name.clone(), error })?;
+    let io = |error| DatasetError::Write { path: name.clone(), error };
     let f = std::fs::File::create(path).map_err(io)?;
     let mut w = std::io::BufWriter::new(f);
     if path.extension().is_some_and(|e| e.eq_ignore_ascii_case("gz")) {
         let mut gz = flate2::write::GzEncoder::new(w, flate2::Compression::default());
-        gz.write_all(&json).map_err(|source| DatasetError::Io { path: name.clone(), source })?;
-        gz.finish().map_err(|source| DatasetError::Io { path: name.clone(), source })?;
+        gz.write_all(&json).map_err(io)?;
+        w = gz.finish().map_err(io)?;
     } else {
-        w.write_all(&json).map_err(|source| DatasetError::Io { path: name.clone(), source })?;
+        w.write_all(&json).map_err(io)?;
     }
-    Ok(())
+    // Dropping a BufWriter flushes it but drops the error: a full disk must not pass as written.
+    w.flush().map_err(io)
+
 }
 
 /// Reads a Habitat split: the top-level file plus every `content/*.json.gz` beside it, merged.
@@ -224,7 +230,7 @@ pub fn load_split(top: &Path) -> Result<ObjectNavDataset, DatasetError> {
     let content = top.parent().map_or_else(|| PathBuf::from("content"), |p| p.join("content"));
     if content.is_dir() {
         let mut files: Vec<PathBuf> = std::fs::read_dir(&content)
-            .map_err(|source| DatasetError::Io { path: content.display().to_string(), source })?
+            .map_err(|error| DatasetError::Read { path: content.display().to_string(), error })?
             .filter_map(|e| e.ok().map(|e| e.path()))
             .filter(|p| p.to_string_lossy().ends_with(".json.gz") || p.to_string_lossy().ends_with(".json"))
             .collect();

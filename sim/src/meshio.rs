@@ -20,8 +20,8 @@ use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
 pub enum MeshError {
-    #[error("cannot read {path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("{path} is not a valid {format} file: {why}")]
     Format { path: String, format: &'static str, why: String },
     #[error("{path}: {what} is not supported")]
@@ -88,7 +88,7 @@ fn fmt_err(path: &str, format: &'static str, why: impl Into<String>) -> MeshErro
 /// Loads a mesh by extension.
 pub fn load_mesh(path: &Path) -> Result<TriangleMesh, MeshError> {
     let name = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|source| MeshError::Io { path: name.clone(), source })?;
+    let bytes = std::fs::read(path).map_err(|error| MeshError::Io { path: name.clone(), error })?;
     let ext = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
     let mesh = match ext.as_deref() {
         Some("ply") => read_ply(&bytes, &name)?,
@@ -560,7 +560,7 @@ pub fn load_mesh_scene(path: &Path, objects: Option<&Path>, opts: &MeshSceneOpti
         None => Vec::new(),
         Some(o) => {
             let on = o.display().to_string();
-            let text = std::fs::read_to_string(o).map_err(|source| MeshError::Io { path: on.clone(), source })?;
+            let text = std::fs::read_to_string(o).map_err(|error| MeshError::Io { path: on.clone(), error })?;
             let b: Vec<ObjectBox> = serde_json::from_str(&text).map_err(|x| MeshError::Objects { path: on.clone(), why: x.to_string() })?;
             if let Some(bad) = b.iter().find(|b| (0..3).any(|i| !(b.min[i] <= b.max[i]))) {
                 return Err(MeshError::Objects { path: on, why: format!("box of '{}' has min {:?} > max {:?}", bad.category, bad.min, bad.max) });

@@ -22,8 +22,8 @@ use std::path::{Path, PathBuf};
 /// Problems reading a sequence, naming the file.
 #[derive(Debug, thiserror::Error)]
 pub enum RgbdError {
-    #[error("{path}: {source}")]
-    Io { path: String, source: std::io::Error },
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("{0}: not a known RGB-D sequence layout (Open3D/ICL log, NICE-SLAM traj.txt, 7-Scenes/3DMatch frame-*.pose.txt)")]
     UnknownLayout(String),
     #[error("{path}: {why}")]
@@ -114,7 +114,7 @@ impl RgbdObservation {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> RgbdError + '_ {
-    move |source| RgbdError::Io { path: path.display().to_string(), source }
+    move |error| RgbdError::Io { path: path.display().to_string(), error }
 }
 
 fn parse_err(path: &Path, why: impl Into<String>) -> RgbdError {

@@ -97,6 +97,43 @@ fn gsnav_dataset_reloads_identically() {
     assert!(goals.iter().all(|g| g.object_category == e.object_category && !g.view_points.is_empty()));
 }
 
+/// The whole report a CLI prints for `e` (`{:#}` of anyhow: the message, then every `source()`).
+fn report(e: &dyn std::error::Error) -> String {
+    std::iter::successors(Some(e), |e| e.source()).map(ToString::to_string).collect::<Vec<_>>().join(": ")
+}
+
+#[test]
+fn bad_dataset_files_give_one_clear_error_each() {
+    let mut d = ObjectNavDataset::new_hm3d();
+    let env = common::house_env(10, 64, 48);
+    let cfg = EpisodeConfig::default();
+    let goals = SceneGoals::compute(&env, &cfg);
+    d.add_scene(&sample_episodes(&env, &goals, 4, 10, &cfg), &goals);
+    let good = common::temp_path("bad_files_good.json.gz");
+    write_dataset(&good, &d).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    // A gzip cut in half: the read error names the file and the cause, once.
+    let cut = common::temp_path("bad_files_cut.json.gz");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let r = report(&read_dataset(&cut).unwrap_err());
+    assert!(r.starts_with(&format!("cannot read {}: ", cut.display())), "{r}");
+    assert_eq!(r.matches(&cut.display().to_string()).count(), 1, "{r}");
+    let cause = r.rsplit(": ").next().unwrap().to_string();
+    assert_eq!(r.matches(&cause).count(), 1, "the cause is printed twice: {r}");
+    // Plain text that is not JSON.
+    let text = common::temp_path("bad_files_text.json");
+    std::fs::write(&text, "episodes: none\n").unwrap();
+    let r = report(&read_dataset(&text).unwrap_err());
+    assert!(r.contains("is not an ObjectNav v1 dataset") && r.contains("line 1"), "{r}");
+    assert_eq!(r.matches("line 1").count(), 1, "{r}");
+    // A missing file, and a write into a folder that does not exist: "write", not "read".
+    let r = report(&read_dataset(std::path::Path::new("/nonexistent/episodes.json.gz")).unwrap_err());
+    assert!(r.starts_with("cannot read /nonexistent/episodes.json.gz: "), "{r}");
+    let r = report(&write_dataset(std::path::Path::new("/nonexistent/out.json.gz"), &d).unwrap_err());
+    assert!(r.starts_with("cannot write /nonexistent/out.json.gz: "), "{r}");
+    assert_eq!(r.matches("No such file").count(), 1, "{r}");
+}
+
 struct Expect {
     path: &'static str,
     episodes: usize,

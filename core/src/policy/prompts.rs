@@ -57,10 +57,10 @@ impl PromptKind {
 /// Why a template could not be loaded or filled.
 #[derive(Debug, thiserror::Error)]
 pub enum PromptError {
-    #[error("cannot read prompt template {path}: {source}")]
+    #[error("cannot read prompt template {path}: {error}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        error: std::io::Error,
     },
     #[error(
         "prompt template {template}, line {line}: unknown placeholder {{{name}}} (known: {known})"
@@ -89,9 +89,9 @@ pub struct PromptTemplate {
 impl PromptTemplate {
     /// Loads a template file and checks its placeholders against `kind`.
     pub fn load(path: &Path, kind: PromptKind) -> Result<Self, PromptError> {
-        let text = std::fs::read_to_string(path).map_err(|source| PromptError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| PromptError::Io {
             path: path.to_owned(),
-            source,
+            error,
         })?;
         Self::from_text(path.display().to_string(), &text, kind)
     }
