@@ -388,6 +388,10 @@ pub struct EpisodeDiagnostics {
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
 pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
     let start = Instant::now();
+    // Without goal objects there is nothing to find and no distance to the goal to score.
+    if goals.objects.get(&episode.object_category).is_none_or(Vec::is_empty) || !goals.fields.contains_key(&episode.object_category) {
+        anyhow::bail!("episode {}: scene {} has no goal object of category '{}' (known: {})", episode.episode_id, episode.scene_id, episode.object_category, goals.objects.keys().cloned().collect::<Vec<_>>().join(", "));
+    }
     let mut obs = env.reset_to(episode.start_state())?;
     let mut timing = EpisodeTiming::default();
     let mut step_ms = Vec::new();

@@ -530,6 +530,32 @@ mod tests {
         assert!(err.contains("ground truth"), "{err}");
     }
 
+    /// Episodes a dataset gets wrong end in an error that names the fault before any step:
+    /// a category the scene has no object of (there is nothing to find and no distance to
+    /// score) and a zero start rotation (no heading).
+    #[test]
+    fn bad_episodes_are_refused_with_the_reason() {
+        let cli = Cli::parse_from(["test"]);
+        let (config, agent) = cli.nav.navigator_config().unwrap();
+        let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
+        let mut env = Env::new(scene.clone(), agent, SensorConfig { width: 32, height: 24, ..SensorConfig::default() }).unwrap();
+        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let good = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let mut run = |episode: &Episode| {
+            let nav = cli.nav.navigator(config.clone(), &episode.object_category, 0, &categories, Some((&env.grid, &goals))).unwrap();
+            run_episode(&mut env, &goals, episode, nav, 5, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
+        };
+        assert_eq!(run(&good), Ok(5));
+        let spoon = Episode { object_category: "spoon".into(), ..good.clone() };
+        let err = run(&spoon).unwrap_err();
+        assert!(err.contains("no goal object of category 'spoon'") && err.contains("known: chair"), "{err}");
+        let no_heading = Episode { start_rotation: [0.0; 4], ..good.clone() };
+        let err = run(&no_heading).unwrap_err();
+        assert!(err.contains("start heading") && err.contains("not finite"), "{err}");
+    }
+
     /// The per-episode diagnostics agree with the episode and with each other on a real run
     /// (house 1, chair, perfect detector): the actions add up to the steps, forward steps bound
     /// the path, and the target is confirmed no earlier than the simulator first showed

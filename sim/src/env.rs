@@ -182,6 +182,8 @@ pub enum EnvError {
     Sensor(#[from] SensorError),
     #[error("agent start {0:?} is not navigable (the agent's cylinder would overlap an obstacle or leave the floor)")]
     StartNotNavigable([f32; 3]),
+    #[error("agent start heading {yaw_rad} rad / tilt {tilt_rad} rad is not finite (a zero or NaN start rotation?)")]
+    StartHeadingNotFinite { yaw_rad: f32, tilt_rad: f32 },
     #[error("the scene has no navigable floor")]
     NoFloor,
     #[error("agent config is invalid: {0}")]
@@ -224,6 +226,9 @@ impl Env {
 
     /// Sets the start state used by [`Env::reset`] and resets to it.
     pub fn reset_to(&mut self, start: AgentState) -> Result<Observation, EnvError> {
+        if !(start.yaw_rad.is_finite() && start.tilt_rad.is_finite()) {
+            return Err(EnvError::StartHeadingNotFinite { yaw_rad: start.yaw_rad, tilt_rad: start.tilt_rad });
+        }
         if !self.collider.disc_free([start.position.x, start.position.z], self.agent_cfg.radius_m) {
             return Err(EnvError::StartNotNavigable([start.position.x, start.position.y, start.position.z]));
         }
