@@ -223,4 +223,30 @@ mod tests {
         assert!(err("[navigator]\ncontext_radius_m = 100.0").contains("context_radius_m"), "{}", err("[navigator]\ncontext_radius_m = 100.0"));
         assert!(ConfigFile::parse("[navigator]\ncontext_radius_m = 5.0\nblind_floor_explored = false\n").is_ok());
     }
+
+    /// The unobserved colour by name (the purple / black / gray / any RGB, and none),
+    /// with errors that say what is accepted; "none" survives a write and a read.
+    #[test]
+    fn unobserved_colours_by_name_array_hex_or_none() {
+        let colour = |v: &str| ConfigFile::parse(&format!("[navigator.annotation]\nunobserved_colour = {v}\n")).map(|c| c.navigator.annotation.unobserved_colour).map_err(|e| format!("{e:#}"));
+        assert_eq!(colour("\"black\""), Ok(Some([0, 0, 0])));
+        assert_eq!(colour("\"Grey\""), Ok(Some(gsnav_core::annotate::GRAY)));
+        assert_eq!(colour("\"purple\""), Ok(Some(gsnav_core::annotate::PURPLE)));
+        assert_eq!(colour("\"#ff8000\""), Ok(Some([255, 128, 0])));
+        assert_eq!(colour("\"none\""), Ok(None));
+        assert_eq!(colour("[1, 2, 3]"), Ok(Some([1, 2, 3])));
+        for bad in ["\"pink\"", "\"#ff80\"", "\"#gg0000\"", "[1, 2]", "[1, 2, 3, 4]", "[0, 0, 300]", "7"] {
+            let e = colour(bad).unwrap_err();
+            assert!(e.contains("unobserved_colour") || e.contains("colour") || e.contains("array"), "{bad}: {e}");
+        }
+        assert!(colour("\"pink\"").unwrap_err().contains("purple, black, gray"), "{}", colour("\"pink\"").unwrap_err());
+        // Written and read back: an array, or "none" when the pixels are left as rendered.
+        let mut n = NavigatorConfig::default();
+        n.annotation.unobserved_colour = None;
+        let text = toml::to_string(&n.annotation).unwrap();
+        assert!(text.contains("unobserved_colour = \"none\""), "{text}");
+        let back: gsnav_core::annotate::AnnotationConfig = toml::from_str(&text).unwrap();
+        assert_eq!(back, n.annotation);
+        assert!(toml::to_string(&NavigatorConfig::default().annotation).unwrap().contains("unobserved_colour = [150, 40, 190]"));
+    }
 }

@@ -24,15 +24,97 @@ pub const PURPLE: Rgb8 = [150, 40, 190];
 pub const GREEN: Rgb8 = [40, 170, 70];
 pub const WHITE: Rgb8 = [255, 255, 255];
 pub const BLACK: Rgb8 = [0, 0, 0];
+pub const GRAY: Rgb8 = [128, 128, 128];
 pub const ORANGE: Rgb8 = [245, 140, 20];
 pub const TEAL: Rgb8 = [0, 140, 150];
+
+/// The unobserved colour from its config-file name: `purple` (the paper's), `black`, `gray` /
+/// `grey` (the colours its appendix found VLMs misread), `white`, `#rrggbb`, or `none` (leave
+/// the pixels as rendered). Case does not matter.
+pub fn parse_unobserved_colour(name: &str) -> Result<Option<Rgb8>, String> {
+    let n = name.trim().to_ascii_lowercase();
+    let hex = |s: &str| u8::from_str_radix(s, 16).ok();
+    match n.as_str() {
+        "purple" => Ok(Some(PURPLE)),
+        "black" => Ok(Some(BLACK)),
+        "gray" | "grey" => Ok(Some(GRAY)),
+        "white" => Ok(Some(WHITE)),
+        "none" => Ok(None),
+        _ => match n.strip_prefix('#').filter(|h| h.len() == 6 && h.is_ascii()) {
+            Some(h) => match (hex(&h[0..2]), hex(&h[2..4]), hex(&h[4..6])) {
+                (Some(r), Some(g), Some(b)) => Ok(Some([r, g, b])),
+                _ => Err(format!("'{name}' is not a #rrggbb colour")),
+            },
+            None => Err(format!("'{name}' is not a colour: use [r, g, b], purple, black, gray, white, #rrggbb or none")),
+        },
+    }
+}
+
+/// How the prompts name the unobserved colour to the VLM ("PURPLE pixels are space the robot
+/// has not observed yet"): the name of a named colour in capitals, else its RGB; unpainted
+/// pixels are left as rendered, which fades them toward the render's black background.
+#[must_use]
+pub fn unobserved_colour_name(colour: Option<Rgb8>) -> String {
+    match colour {
+        Some(PURPLE) => "PURPLE".into(),
+        Some(BLACK) => "BLACK".into(),
+        Some(GRAY) => "GRAY".into(),
+        Some(WHITE) => "WHITE".into(),
+        Some([r, g, b]) => format!("RGB({r}, {g}, {b})"),
+        None => "DARK (unpainted, faded toward black)".into(),
+    }
+}
+
+/// Serde for [`AnnotationConfig::unobserved_colour`]: writes an RGB array or `"none"`, reads
+/// those and the names of [`parse_unobserved_colour`].
+mod unobserved_colour_serde {
+    use super::{Rgb8, parse_unobserved_colour};
+    use serde::de::{Error, SeqAccess, Visitor};
+    use serde::{Deserializer, Serialize, Serializer};
+
+    // Serde's `with` hands the field by reference.
+    #[allow(clippy::ref_option, clippy::trivially_copy_pass_by_ref)]
+    pub fn serialize<S: Serializer>(colour: &Option<Rgb8>, s: S) -> Result<S::Ok, S::Error> {
+        match colour {
+            Some(rgb) => rgb.serialize(s),
+            None => s.serialize_str("none"),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Rgb8>, D::Error> {
+        struct Colour;
+        impl<'de> Visitor<'de> for Colour {
+            type Value = Option<Rgb8>;
+            fn expecting(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+                f.write_str("an [r, g, b] array of 0-255 or a colour name (purple, black, gray, white, #rrggbb, none)")
+            }
+            fn visit_str<E: Error>(self, v: &str) -> Result<Self::Value, E> {
+                parse_unobserved_colour(v).map_err(E::custom)
+            }
+            fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+                let mut rgb = [0u8; 3];
+                for (i, c) in rgb.iter_mut().enumerate() {
+                    *c = seq.next_element()?.ok_or_else(|| A::Error::invalid_length(i, &self))?;
+                }
+                if seq.next_element::<u8>()?.is_some() {
+                    return Err(A::Error::invalid_length(4, &self));
+                }
+                Ok(Some(rgb))
+            }
+        }
+        d.deserialize_any(Colour)
+    }
+}
 
 /// Which annotations are drawn, and how.
 #[allow(clippy::struct_excessive_bools)] // one switch per annotation, as the paper's ablations
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AnnotationConfig {
-    /// Paint unobserved FPV pixels; `None` leaves them as rendered.
+    /// Paint unobserved FPV pixels; `None` leaves them as rendered. In a config file an RGB
+    /// array, a name (`"purple"`, `"black"`, `"gray"` / `"grey"`, `"white"`), `"#rrggbb"` or
+    /// `"none"` ([`parse_unobserved_colour`]); the prompts name it ([`unobserved_colour_name`]).
+    #[serde(with = "unobserved_colour_serde")]
     pub unobserved_colour: Option<Rgb8>,
     /// Rendered opacity below this is unobserved (paper: tau = 0.3).
     pub unobserved_below: f32,

@@ -22,7 +22,7 @@ use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, e
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
 use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
-use crate::policy::prompts::{PLANNER_V2, PromptKind, PromptTemplate, default_prompt_dir};
+use crate::policy::prompts::{PLANNER_V3, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::sighting::{ContextSightings, Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
@@ -565,7 +565,7 @@ impl Navigator {
         config.validate()?;
         let planner_prompt = if planner.wants_images() {
             let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
-            Some(PromptTemplate::load_named(&dir, PLANNER_V2, PromptKind::Planner)?)
+            Some(PromptTemplate::load_named(&dir, PLANNER_V3, PromptKind::Planner)?)
         } else {
             None
         };
@@ -1342,7 +1342,7 @@ impl Navigator {
             if let Some(template) = &self.planner_prompt {
                 let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
                 let notes = PromptTemplate::detector_notes(&self.target, &facts);
-                prompt = template.fill_planner(&self.target, &ids, &image_list, &notes)?;
+                prompt = template.fill_planner(&self.target, &ids, &image_list, &notes, &crate::annotate::unobserved_colour_name(self.config.annotation.unobserved_colour))?;
                 images.push(QueryImage::png("composite X", encode_png(&x)));
             }
             self.events.push(NavEvent::Composite { step: self.steps, image: x, prompt: prompt.clone() });

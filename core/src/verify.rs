@@ -366,7 +366,7 @@ impl Verifier for VlmVerifier {
         let d = q.detection;
         let detection = format!("{} (confidence {:.2}, box x {}-{}, y {}-{} in the original camera image)", d.category, d.score, d.bbox[0], d.bbox[2], d.bbox[1], d.bbox[3]);
         let history: Vec<&str> = q.history.iter().map(|a| a.token()).collect();
-        let prompt = self.template.fill_verifier(q.target, &detection, q.action_index, q.max_actions, &history)?;
+        let prompt = self.template.fill_verifier(q.target, &detection, q.action_index, q.max_actions, &history, &crate::annotate::unobserved_colour_name(self.annotation.unobserved_colour))?;
         let v = q.view;
         let gaze = v.candidate_px.filter(|(u, y)| *u >= 0.0 && *y >= 0.0 && *u < v.width as f32 && *y < v.height as f32);
         let img = annotate_fpv(v.width, v.height, &v.colour, &v.opacity, gaze, &self.annotation);

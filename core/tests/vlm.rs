@@ -7,7 +7,7 @@ mod common;
 
 use base64::Engine as _;
 use gsnav_core::policy::parse::parse_verifier_answer;
-use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, VERIFIER_V1, default_prompt_dir};
+use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, PLANNER_V3, VERIFIER_V1, VERIFIER_V2, default_prompt_dir};
 use gsnav_core::policy::vlm::{planner_answer_schema, verifier_answer_schema};
 use gsnav_core::policy::{
     ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate,
@@ -762,11 +762,12 @@ fn verifier_roundtrip_through_ask() {
         r#"<think>the chair is cut off on the left</think>{"observation": "a chair back at the left edge", "reasoning": "need to see more", "action": "turn_left", "confidence": 0.4}"#,
     )]);
     let template =
-        PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V1, PromptKind::Verifier)
+        PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V2, PromptKind::Verifier)
             .unwrap();
     let prompt = template
-        .fill_verifier("chair", "chair 0.62 at (40, 80)-(120, 200)", 1, 5, &[])
+        .fill_verifier("chair", "chair 0.62 at (40, 80)-(120, 200)", 1, 5, &[], "GRAY")
         .unwrap();
+    assert!(prompt.contains("GRAY pixels are space that has not been observed yet") && !prompt.contains("PURPLE"), "{prompt}");
     let p = planner(config(&mock));
     let view = QueryImage::png("candidate view", PNG_BYTES.to_vec());
     let reply = p
@@ -804,27 +805,29 @@ fn detector_notes_say_what_the_map_cannot_show() {
     assert!(notes.contains("a possible toilet") && notes.contains("frontier(s) 2, 3."), "{notes}");
     assert!(notes.contains("frontier 1: bed; frontier 2: sink, cabinet."), "{notes}");
     let planner_t = PromptTemplate::load_named(&default_prompt_dir(), PLANNER_V1, PromptKind::Planner).unwrap();
-    let text = planner_t.fill_planner("toilet", &[1, 2, 3], "Image 1: the composite image X.", &notes).unwrap();
+    let text = planner_t.fill_planner("toilet", &[1, 2, 3], "Image 1: the composite image X.", &notes, "PURPLE").unwrap();
     assert!(text.contains("frontier 2: sink, cabinet") && text.contains("frontier(s) 2, 3"), "{text}");
 }
 
 #[test]
 fn shipped_prompts_load_fill_and_match_the_schemas() {
     let dir = default_prompt_dir();
-    for name in [PLANNER_V1, PLANNER_V2] {
+    for name in [PLANNER_V1, PLANNER_V2, PLANNER_V3] {
         let planner_t = PromptTemplate::load_named(&dir, name, PromptKind::Planner).unwrap();
         let mut used = planner_t.used_placeholders();
         used.sort_unstable();
-        assert_eq!(
-            used,
-            vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"]
-        );
+        let mut expected = vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"];
+        if name == PLANNER_V3 {
+            expected.push("unobserved");
+        }
+        assert_eq!(used, expected, "{name}");
         let text = planner_t
             .fill_planner(
                 "potted plant",
                 &[2, 5, 7],
                 "Image 1: the composite image X.",
                 "Detector note: a possible potted plant was detected too far away to place.",
+                "PURPLE",
             )
             .unwrap();
         for needle in [
@@ -858,28 +861,32 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
             );
         }
         // Version 2 adds the BEV's legend for the rays gsnav draws.
-        assert_eq!(name == PLANNER_V2, text.contains("ORANGE ray") && text.contains("TEAL ray"), "{name}");
+        assert_eq!(name != PLANNER_V1, text.contains("ORANGE ray") && text.contains("TEAL ray"), "{name}");
     }
 
-    let verifier_t = PromptTemplate::load_named(&dir, VERIFIER_V1, PromptKind::Verifier).unwrap();
-    let text = verifier_t
-        .fill_verifier("chair", "chair 0.62", 5, 5, &["forward", "turn_left"])
-        .unwrap();
-    assert!(text.contains("decision 5 of at most 5") && text.contains("forward, turn_left"));
-    let schema = verifier_answer_schema();
-    for token in schema["properties"]["action"]["enum"].as_array().unwrap() {
-        let token = token.as_str().unwrap();
-        assert!(
-            text.contains(token),
-            "the verifier prompt lacks action {token}"
-        );
-        assert!(VerifierAction::from_token(token).is_some());
-    }
-    for key in schema["properties"].as_object().unwrap().keys() {
-        assert!(
-            text.contains(&format!("\"{key}\"")),
-            "the verifier prompt's JSON spec lacks {key}"
-        );
+    for name in [VERIFIER_V1, VERIFIER_V2] {
+        let verifier_t = PromptTemplate::load_named(&dir, name, PromptKind::Verifier).unwrap();
+        // Version 2 names the unobserved colour it is given; version 1 always says purple.
+        let text = verifier_t
+            .fill_verifier("chair", "chair 0.62", 5, 5, &["forward", "turn_left"], "WHITE")
+            .unwrap();
+        assert_eq!(name == VERIFIER_V2, text.contains("WHITE pixels"), "{name}");
+        assert!(text.contains("decision 5 of at most 5") && text.contains("forward, turn_left"));
+        let schema = verifier_answer_schema();
+        for token in schema["properties"]["action"]["enum"].as_array().unwrap() {
+            let token = token.as_str().unwrap();
+            assert!(
+                text.contains(token),
+                "the verifier prompt lacks action {token}"
+            );
+            assert!(VerifierAction::from_token(token).is_some());
+        }
+        for key in schema["properties"].as_object().unwrap().keys() {
+            assert!(
+                text.contains(&format!("\"{key}\"")),
+                "the verifier prompt's JSON spec lacks {key}"
+            );
+        }
     }
 }
 
@@ -977,8 +984,9 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     // The loop is deterministic: a first run with the nearest planner shows which frontiers
     // the first planning step offers; the VLM's scripted answer picks the last of them.
     let start = episode.start_state();
-    let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env| -> Navigator {
-        let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
+    let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env, unobserved_colour: Option<[u8; 3]>| -> Navigator {
+        let annotation = gsnav_core::annotate::AnnotationConfig { unobserved_colour, ..Default::default() };
+        let config = NavigatorConfig { active_perception: false, annotation, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
         let mut obs = env.reset_to(start).unwrap();
         for _ in 0..14 {
@@ -991,11 +999,12 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
         }
         nav
     };
-    let probe = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env);
+    let purple = Some(gsnav_core::annotate::PURPLE);
+    let probe = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env, purple);
     let offered: Vec<usize> = probe.events.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None }).expect("a planning step within 14 steps");
     let pick = *offered.last().unwrap();
     let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
-    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env);
+    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, purple);
     let rec = mock.finish();
     assert!(!rec.is_empty(), "the VLM was asked");
     let body = rec[0].json();
@@ -1018,6 +1027,16 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     assert!(answer.planner.starts_with("vlm:"), "{}", answer.planner);
     assert!(matches!(nav.goal, Some(Goal::Frontier { id, .. }) if id == pick), "{:?}", nav.goal);
     assert!(!format!("{:?}", nav.events).contains(KEY), "the key never reaches an event");
+    // The prompt names the colour the FPVs' unobserved pixels are painted in.
+    assert!(text.contains("PURPLE pixels are space the robot has not observed yet"), "{text}");
+    let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
+    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, Some(gsnav_core::annotate::BLACK));
+    let body = mock.finish()[0].json();
+    let text: String = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).filter_map(|c| c["text"].as_str().map(str::to_owned)).collect();
+    assert!(text.contains("BLACK pixels are space the robot has not observed yet") && text.contains("is BLACK (unexplored)"), "{text}");
+    assert!(!text.contains("PURPLE pixels") && !text.to_lowercase().contains("purple area"), "{text}");
+    assert!(text.contains("PURPLE TRIANGLE"), "the agent marker stays purple");
+    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })));
 }
 
 fn config_for_loop(mock: &Mock) -> VlmConfig {

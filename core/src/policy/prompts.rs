@@ -14,12 +14,18 @@ use std::path::{Path, PathBuf};
 /// The first planner template shipped with gsnav (`core/prompts/planner_v1.txt`), kept so
 /// that recorded runs stay comparable.
 pub const PLANNER_V1: &str = "planner_v1.txt";
-/// The planner template the navigator uses (`core/prompts/planner_v2.txt`): version 1 plus the
-/// BEV's legend for the sighting rays (orange: the target beyond the depth range; teal,
-/// labelled: other objects beyond it).
+/// Version 1 plus the BEV's legend for the sighting rays (orange: the target beyond the depth
+/// range; teal, labelled: other objects beyond it) (`core/prompts/planner_v2.txt`).
 pub const PLANNER_V2: &str = "planner_v2.txt";
-/// The re-verification (action-decision) template (`core/prompts/verifier_v1.txt`).
+/// The planner template the navigator uses (`core/prompts/planner_v3.txt`): version 2 with the
+/// unobserved colour as the `{unobserved}` placeholder (v1 and v2 say purple whatever colour
+/// the FPVs are painted in).
+pub const PLANNER_V3: &str = "planner_v3.txt";
+/// The first re-verification (action-decision) template (`core/prompts/verifier_v1.txt`).
 pub const VERIFIER_V1: &str = "verifier_v1.txt";
+/// The re-verification template gsnav uses (`core/prompts/verifier_v2.txt`): version 1 with the
+/// `{unobserved}` placeholder.
+pub const VERIFIER_V2: &str = "verifier_v2.txt";
 
 /// The folder holding the shipped templates, as found in this source tree.
 #[must_use]
@@ -30,10 +36,11 @@ pub fn default_prompt_dir() -> PathBuf {
 /// What a template is for; fixes its placeholder vocabulary.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PromptKind {
-    /// Frontier selection: `{target}`, `{frontier_ids}`, `{n_frontiers}`, `{image_list}`.
+    /// Frontier selection: `{target}`, `{frontier_ids}`, `{n_frontiers}`, `{image_list}`,
+    /// `{detector_notes}`, `{unobserved}`.
     Planner,
     /// Re-verification: `{target}`, `{detection}`, `{action_index}`, `{max_actions}`,
-    /// `{history}`.
+    /// `{history}`, `{unobserved}`.
     Verifier,
 }
 
@@ -42,13 +49,14 @@ impl PromptKind {
     #[must_use]
     pub fn placeholders(self) -> &'static [&'static str] {
         match self {
-            Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list", "detector_notes"],
+            Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list", "detector_notes", "unobserved"],
             Self::Verifier => &[
                 "target",
                 "detection",
                 "action_index",
                 "max_actions",
                 "history",
+                "unobserved",
             ],
         }
     }
@@ -212,14 +220,16 @@ impl PromptTemplate {
     }
 
     /// Fills a planner template: `target`, the offered ids ("1, 2, 5"), their count, a
-    /// description of the images in the order they are sent and what the detector adds (its
-    /// sightings beyond the depth range; empty when none).
+    /// description of the images in the order they are sent, what the detector adds (its
+    /// sightings beyond the depth range; empty when none) and the name of the FPVs' unobserved
+    /// colour (`annotate::unobserved_colour_name`).
     pub fn fill_planner(
         &self,
         target: &str,
         frontier_ids: &[usize],
         image_list: &str,
         detector_notes: &str,
+        unobserved: &str,
     ) -> Result<String, PromptError> {
         let ids = frontier_ids
             .iter()
@@ -232,12 +242,14 @@ impl PromptTemplate {
             ("n_frontiers", frontier_ids.len().to_string()),
             ("image_list", image_list.to_owned()),
             ("detector_notes", detector_notes.to_owned()),
+            ("unobserved", unobserved.to_owned()),
         ]);
         self.fill(&values)
     }
 
     /// Fills a verifier template. `history` lists the actions taken so far in this cycle
-    /// ("none" when empty); `action_index` is 1-based.
+    /// ("none" when empty); `action_index` is 1-based; `unobserved` names the view's unobserved
+    /// colour.
     pub fn fill_verifier(
         &self,
         target: &str,
@@ -245,6 +257,7 @@ impl PromptTemplate {
         action_index: usize,
         max_actions: usize,
         history: &[&str],
+        unobserved: &str,
     ) -> Result<String, PromptError> {
         let history = if history.is_empty() {
             "none".to_owned()
@@ -257,6 +270,7 @@ impl PromptTemplate {
             ("action_index", action_index.to_string()),
             ("max_actions", max_actions.to_string()),
             ("history", history),
+            ("unobserved", unobserved.to_owned()),
         ]);
         self.fill(&values)
     }
@@ -309,7 +323,7 @@ mod tests {
             t.used_placeholders(),
             vec!["target", "n_frontiers", "frontier_ids"]
         );
-        let filled = t.fill_planner("bed", &[1, 4], "one composite", "").unwrap();
+        let filled = t.fill_planner("bed", &[1, 4], "one composite", "", "PURPLE").unwrap();
         assert_eq!(
             filled,
             "Find a bed among 2: 1, 4.\n{\"chosen_frontier\": <one of 1, 4>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}"
