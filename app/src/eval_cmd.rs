@@ -400,22 +400,38 @@ pub struct MergeArgs {
     /// Shard results (JSON lines from `gsnav eval --out`).
     #[arg(required = true)]
     pub inputs: Vec<PathBuf>,
-    /// Merged JSON lines (sorted by episode id; duplicates are an error).
+    /// Merged JSON lines (sorted by setup, scene and episode id; an episode twice is an error).
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+/// The rows of a `gsnav eval --out` file (blank lines skipped; a bad line is an error naming
+/// the file and line).
+pub fn read_rows(path: &std::path::Path) -> Result<Vec<EvalRow>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        rows.push(serde_json::from_str(line).with_context(|| format!("{}:{}: not an eval result line", path.display(), i + 1))?);
+    }
+    Ok(rows)
+}
+
+/// Sort key of a merged row: the setup, the scene, then the episode id in numeric order where
+/// it is a number ("2" before "10").
+fn merge_key(r: &EvalRow) -> (&str, &str, &str, Option<u64>, &str) {
+    (&r.planner, &r.ablation, &r.scene_id, r.episode_id.parse().ok(), &r.episode_id)
 }
 
 pub fn merge(args: &MergeArgs) -> Result<()> {
     let mut rows: Vec<EvalRow> = Vec::new();
     for p in &args.inputs {
-        let text = std::fs::read_to_string(p).with_context(|| format!("cannot read {}", p.display()))?;
-        for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            rows.push(serde_json::from_str(line).with_context(|| format!("{}:{}: not an eval result line", p.display(), i + 1))?);
-        }
+        rows.extend(read_rows(p)?);
     }
-    rows.sort_by(|a, b| (&a.planner, &a.ablation, &a.episode_id).cmp(&(&b.planner, &b.ablation, &b.episode_id)));
+    rows.sort_by(|a, b| merge_key(a).cmp(&merge_key(b)));
+    // An episode is its scene and id (gsnav datasets number their episodes from 0 each).
     for pair in rows.windows(2) {
-        anyhow::ensure!(!(pair[0].episode_id == pair[1].episode_id && pair[0].planner == pair[1].planner && pair[0].ablation == pair[1].ablation), "episode {} ({}, {}) appears twice", pair[0].episode_id, pair[0].planner, pair[0].ablation);
+        let same = |r: &EvalRow| (r.planner.clone(), r.ablation.clone(), r.scene_id.clone(), r.episode_id.clone());
+        anyhow::ensure!(same(&pair[0]) != same(&pair[1]), "episode {} of {} ({}, {}) appears twice", pair[0].episode_id, pair[0].scene_id, pair[0].planner, pair[0].ablation);
     }
     if let Some(p) = &args.out {
         let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?);
@@ -528,6 +544,39 @@ mod tests {
         let cli = Cli::parse_from(["test", "--planner", "oracle"]);
         let err = cli.nav.navigator(config, "chair", 0, &HashMap::new(), None).err().map(|e| format!("{e:#}")).unwrap_or_default();
         assert!(err.contains("ground truth"), "{err}");
+    }
+
+    /// `gsnav eval-merge` keys an episode by scene and id: shards of two datasets (whose ids
+    /// both start at 0) merge, sorted numerically by id within a scene; the same episode twice
+    /// is an error.
+    #[test]
+    fn merge_pairs_scene_and_episode_ids() {
+        let row = |scene: u64, id: &str| -> EvalRow {
+            serde_json::from_value(serde_json::json!({
+                "episode_id": id, "scene_id": format!("gsnav/house_{scene:08}.house"), "category": "chair",
+                "success": true, "spl": 0.5, "soft_spl": 0.5, "distance_to_goal": 0.5, "steps": 100, "planner": "prior",
+                "ablation": "none", "called_stop": true, "start_distance_m": 5.0, "path_length_m": 6.0, "planning_steps": 3,
+                "verifications": 1, "verifications_confirmed": 1, "planner_failures": 0, "wall_ms": 1.0
+            }))
+            .unwrap()
+        };
+        let dir = std::env::temp_dir().join(format!("gsnav-merge-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let write = |name: &str, rows: &[EvalRow]| {
+            let p = dir.join(name);
+            std::fs::write(&p, rows.iter().map(|r| serde_json::to_string(r).unwrap() + "\n").collect::<String>()).unwrap();
+            p
+        };
+        let a = write("a.jsonl", &[row(2100, "10"), row(2100, "2"), row(2100, "0")]);
+        let b = write("b.jsonl", &[row(2200, "0"), row(2200, "1")]);
+        let out = dir.join("merged.jsonl");
+        merge(&MergeArgs { inputs: vec![a.clone(), b], out: Some(out.clone()) }).unwrap();
+        let merged: Vec<(String, String)> = read_rows(&out).unwrap().into_iter().map(|r| (r.scene_id[16..20].to_owned(), r.episode_id)).collect();
+        let expected: Vec<(String, String)> = [("2100", "0"), ("2100", "2"), ("2100", "10"), ("2200", "0"), ("2200", "1")].iter().map(|(s, e)| ((*s).to_owned(), (*e).to_owned())).collect();
+        assert_eq!(merged, expected);
+        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None }).unwrap_err());
+        assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// Episodes a dataset gets wrong end in an error that names the fault before any step:

@@ -7,6 +7,7 @@ mod bench_perception;
 mod config;
 mod episode;
 mod eval_cmd;
+mod eval_compare;
 mod io;
 mod malloc;
 mod map_cmd;
@@ -33,6 +34,9 @@ enum Command {
     Eval(eval_cmd::EvalArgs),
     /// Merge the JSON lines of `gsnav eval` shards and print their tables.
     EvalMerge(eval_cmd::MergeArgs),
+    /// Compare two `gsnav eval` result files episode by episode: SR and SPL differences with
+    /// standard errors, gains and losses, McNemar's exact test, per category and overall.
+    EvalCompare(eval_compare::CompareArgs),
     /// Render a Gaussian splat PLY file to PNG (and optionally depth/opacity).
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
@@ -74,6 +78,7 @@ fn main() {
         Command::Eval(args) => eval_cmd::run(args),
         Command::Config(args) => config::print(args),
         Command::EvalMerge(args) => eval_cmd::merge(args),
+        Command::EvalCompare(args) => eval_compare::run(args),
         Command::Map(args) => map_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
