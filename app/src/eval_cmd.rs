@@ -275,7 +275,16 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     if let Some(n) = args.limit {
         records.truncate(n);
     }
-    anyhow::ensure!(!records.is_empty(), "no episodes in {} for shard {}", args.episodes.display(), args.shard);
+    if records.is_empty() {
+        let mut why = vec![format!("{} episodes in the file", dataset.episodes.len()), format!("shard {}", args.shard)];
+        if !args.only.is_empty() {
+            why.push(format!("--only {} (no such episode id in the shard)", args.only.join(",")));
+        }
+        if let Some(n) = args.limit {
+            why.push(format!("--limit {n}"));
+        }
+        anyhow::bail!("no episodes of {} to run: {}", args.episodes.display(), why.join(", "));
+    }
     // Scenes: houses rebuilt from their scene ids, with their goals.
     let mut scenes: HashMap<String, (Arc<gsnav_sim::Scene>, SceneGoals)> = HashMap::new();
     for r in &records {
