@@ -7,6 +7,8 @@
 
 use crate::eval_cmd::{EvalRow, read_rows};
 use anyhow::Result;
+use gsnav_core::annotate::{BLACK, BLUE, draw_text, text_size};
+use gsnav_renderer::image::{Image, Rgb8};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
@@ -19,6 +21,10 @@ pub struct CompareArgs {
     /// Print the figures as JSON instead of a markdown table.
     #[arg(long)]
     pub json: bool,
+    /// Also draw SR per category as a bar chart (PNG): A grey, B blue, and on B's bar the 95 %
+    /// interval of the paired difference, placed at A's SR plus the interval.
+    #[arg(long)]
+    pub plot: Option<PathBuf>,
 }
 
 /// One row of the comparison: a category, or "all".
@@ -198,10 +204,98 @@ impl Comparison {
     }
 }
 
+/// Geometry of [`Comparison::plot`] (pixels).
+const PLOT_TOP: usize = 56;
+const PLOT_HEIGHT: usize = 300;
+const PLOT_LEFT: usize = 44;
+const BAR_WIDTH: usize = 30;
+const BAR_GAP: usize = 4;
+const GROUP_WIDTH: usize = 2 * BAR_WIDTH + BAR_GAP + 36;
+const GREY: Rgb8 = [150, 150, 150];
+const GRID: Rgb8 = [225, 225, 225];
+
+fn fill_rect(img: &mut Image<Rgb8>, x0: usize, y0: usize, x1: usize, y1: usize, c: Rgb8) {
+    let (w, h) = (img.width as usize, img.height as usize);
+    for y in y0.min(h)..y1.min(h) {
+        for x in x0.min(w)..x1.min(w) {
+            img.data[y * w + x] = c;
+        }
+    }
+}
+
+impl Comparison {
+    /// The image row of an SR value in percent (0 at the bottom of the plot, 100 at its top).
+    fn plot_y(sr_pct: f64) -> usize {
+        PLOT_TOP + PLOT_HEIGHT - (sr_pct.clamp(0.0, 100.0) / 100.0 * PLOT_HEIGHT as f64).round() as usize
+    }
+
+    /// The left edge of group `i`'s A bar (B's is `BAR_WIDTH + BAR_GAP` to its right).
+    fn plot_bar_x(i: usize) -> usize {
+        PLOT_LEFT + 18 + i * GROUP_WIDTH
+    }
+
+    /// SR per category and overall as grouped bars: A grey, B blue, the values above them; on B's
+    /// bar a black whisker from A + the lower end of the difference's 95 % interval to A + its
+    /// upper end (B's bar top lies inside it; where it clears A's bar top, B differs beyond
+    /// chance). Grid lines every 25 %; the legend names the setups.
+    #[must_use]
+    pub fn plot(&self) -> Image<Rgb8> {
+        let width = Self::plot_bar_x(self.rows.len()) + 10;
+        let height = PLOT_TOP + PLOT_HEIGHT + 40;
+        let mut img = Image { width: width as u32, height: height as u32, data: vec![[255, 255, 255]; width * height] };
+        for level in [0.0, 25.0, 50.0, 75.0, 100.0] {
+            let y = Self::plot_y(level);
+            fill_rect(&mut img, PLOT_LEFT, y, width - 10, y + 1, if level == 0.0 { BLACK } else { GRID });
+            draw_text(&mut img, &format!("{level:.0}"), 8.0, y as f32 - 7.0, 2, BLACK);
+        }
+        let (sx, _) = text_size("SR", 2);
+        draw_text(&mut img, "SR", (PLOT_LEFT - sx) as f32 / 2.0, 4.0, 2, BLACK);
+        // Legend: the planner of each side (the glyphs have letters, digits, _ and - only).
+        let short = |name: &str| name.split(',').next().unwrap_or(name).trim().to_owned();
+        fill_rect(&mut img, PLOT_LEFT + 10, 10, PLOT_LEFT + 24, 24, GREY);
+        draw_text(&mut img, &format!("A {}", short(&self.baseline)), (PLOT_LEFT + 28) as f32, 7.0, 2, BLACK);
+        let (ax, _) = text_size(&format!("A {}", short(&self.baseline)), 2);
+        let bx = PLOT_LEFT + 48 + ax;
+        fill_rect(&mut img, bx, 10, bx + 14, 24, BLUE);
+        draw_text(&mut img, &format!("B {}", short(&self.candidate)), (bx + 18) as f32, 7.0, 2, BLACK);
+        let n = format!("{} episodes - 95 pct interval of B - A", self.rows.last().map_or(0, |r| r.episodes));
+        let (nw, _) = text_size(&n, 2);
+        draw_text(&mut img, &n, width.saturating_sub(nw + 12) as f32, 7.0, 2, BLACK);
+        let base = Self::plot_y(0.0);
+        for (i, r) in self.rows.iter().enumerate() {
+            let xa = Self::plot_bar_x(i);
+            let xb = xa + BAR_WIDTH + BAR_GAP;
+            fill_rect(&mut img, xa, Self::plot_y(r.sr_baseline_pct), xa + BAR_WIDTH, base, GREY);
+            fill_rect(&mut img, xb, Self::plot_y(r.sr_candidate_pct), xb + BAR_WIDTH, base, BLUE);
+            let (lo, hi) = (Self::plot_y(r.sr_baseline_pct + r.sr_diff_ci95_pct[0]), Self::plot_y(r.sr_baseline_pct + r.sr_diff_ci95_pct[1]));
+            let mid = xb + BAR_WIDTH / 2;
+            fill_rect(&mut img, mid - 1, hi, mid + 1, lo + 1, BLACK);
+            fill_rect(&mut img, mid - 6, hi, mid + 6, hi + 2, BLACK);
+            fill_rect(&mut img, mid - 6, lo, mid + 6, lo + 2, BLACK);
+            for (x, v) in [(xa, r.sr_baseline_pct), (xb, r.sr_candidate_pct)] {
+                let label = format!("{v:.0}");
+                let (tw, th) = text_size(&label, 2);
+                let y = Self::plot_y(v).saturating_sub(th + 2).min(if x == xb { hi.saturating_sub(th + 3) } else { usize::MAX });
+                draw_text(&mut img, &label, (x + (BAR_WIDTH - tw.min(BAR_WIDTH)) / 2) as f32, y as f32, 2, BLACK);
+            }
+            let name = if r.category == "tv_monitor" { "tv".to_owned() } else { r.category.clone() };
+            let (tw, _) = text_size(&name, 2);
+            draw_text(&mut img, &name, (xa + BAR_WIDTH + BAR_GAP / 2) as f32 - tw as f32 / 2.0, (base + 8) as f32, 2, BLACK);
+        }
+        img
+    }
+}
+
 pub fn run(args: &CompareArgs) -> Result<()> {
     let baseline = read_rows(&args.baseline)?;
     let candidate = read_rows(&args.candidate)?;
     let c = compare(&baseline, &candidate)?;
+    if let Some(p) = &args.plot {
+        let img = c.plot();
+        let rgb: Vec<u8> = img.data.iter().flatten().copied().collect();
+        crate::io::write_rgb_png(p, img.width, img.height, &rgb)?;
+        eprintln!("SR chart -> {}", p.display());
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&c)?);
     } else {
@@ -286,6 +380,23 @@ mod tests {
         assert_eq!((c.baseline.as_str(), c.candidate.as_str()), ("random, ablation none", "prior, ablation none"));
         let md = c.markdown();
         assert!(md.contains("| **all** | 20 | 35.0 | 65.0 | +30.0 ± 14.7 |"), "{md}");
+        // The chart: each bar reaches its SR (bed, chair, all), the whisker spans A + the interval.
+        let img = c.plot();
+        let px = |x: usize, y: usize| img.data[y * img.width as usize + x];
+        for (i, r) in c.rows.iter().enumerate() {
+            let (xa, xb) = (Comparison::plot_bar_x(i) + 3, Comparison::plot_bar_x(i) + BAR_WIDTH + BAR_GAP + 3);
+            for (x, sr, colour) in [(xa, r.sr_baseline_pct, GREY), (xb, r.sr_candidate_pct, BLUE)] {
+                let top = Comparison::plot_y(sr);
+                assert_eq!(px(x, top + 1), colour, "{} at {sr}", r.category);
+                assert_eq!(px(x, Comparison::plot_y(0.0) - 1), colour, "{}", r.category);
+                assert_ne!(px(x, top.saturating_sub(12)), colour, "{} above {sr}", r.category);
+            }
+        }
+        let mid = Comparison::plot_bar_x(2) + BAR_WIDTH + BAR_GAP + BAR_WIDTH / 2;
+        let hi = Comparison::plot_y(35.0 + all.sr_diff_ci95_pct[1]);
+        let lo = Comparison::plot_y(35.0 + all.sr_diff_ci95_pct[0]);
+        assert_eq!((px(mid, hi), px(mid, lo), px(mid, (hi + lo) / 2)), (BLACK, BLACK, BLACK));
+        assert_ne!(px(mid, hi - 3), BLACK);
     }
 
     /// Episodes pair by scene and episode id, not by position; unpaired ones are counted,
