@@ -235,11 +235,19 @@ mod tests {
         assert_eq!(colour("\"#ff8000\""), Ok(Some([255, 128, 0])));
         assert_eq!(colour("\"none\""), Ok(None));
         assert_eq!(colour("[1, 2, 3]"), Ok(Some([1, 2, 3])));
-        for bad in ["\"pink\"", "\"#ff80\"", "\"#gg0000\"", "[1, 2]", "[1, 2, 3, 4]", "[0, 0, 300]", "7"] {
+        for (bad, why) in [
+            ("\"pink\"", "'pink' is not a colour: use [r, g, b], purple, black, gray"),
+            ("\"#ff80\"", "'#ff80' is not a #rrggbb colour"),
+            ("\"#gg0000\"", "'#gg0000' is not a #rrggbb colour"),
+            ("\"#+f+f+f\"", "is not a #rrggbb colour"),
+            ("[1, 2]", "invalid length 2"),
+            ("[1, 2, 3, 4]", "invalid length 4"),
+            ("[0, 0, 300]", "expected u8"),
+            ("7", "invalid type: integer `7`"),
+        ] {
             let e = colour(bad).unwrap_err();
-            assert!(e.contains("unobserved_colour") || e.contains("colour") || e.contains("array"), "{bad}: {e}");
+            assert!(e.contains(why), "{bad}: {e}");
         }
-        assert!(colour("\"pink\"").unwrap_err().contains("purple, black, gray"), "{}", colour("\"pink\"").unwrap_err());
         // Written and read back: an array, or "none" when the pixels are left as rendered.
         let mut n = NavigatorConfig::default();
         n.annotation.unobserved_colour = None;

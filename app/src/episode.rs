@@ -389,8 +389,11 @@ pub struct EpisodeDiagnostics {
 pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
     let start = Instant::now();
     // Without goal objects there is nothing to find and no distance to the goal to score.
-    if goals.objects.get(&episode.object_category).is_none_or(Vec::is_empty) || !goals.fields.contains_key(&episode.object_category) {
-        anyhow::bail!("episode {}: scene {} has no goal object of category '{}' (known: {})", episode.episode_id, episode.scene_id, episode.object_category, goals.objects.keys().cloned().collect::<Vec<_>>().join(", "));
+    if goals.objects.get(&episode.object_category).is_none_or(Vec::is_empty) {
+        anyhow::bail!("episode {}: scene {} has no goal object of category '{}' (known: {})", episode.episode_id, episode.scene_id, episode.object_category, goals.objects.iter().filter(|(_, o)| !o.is_empty()).map(|(c, _)| c.as_str()).collect::<Vec<_>>().join(", "));
+    }
+    if !goals.fields.contains_key(&episode.object_category) {
+        anyhow::bail!("episode {}: scene {} has '{}' objects but no distance field to them (no view point of them is reachable)", episode.episode_id, episode.scene_id, episode.object_category);
     }
     let mut obs = env.reset_to(episode.start_state())?;
     let mut timing = EpisodeTiming::default();

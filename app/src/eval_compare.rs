@@ -150,6 +150,20 @@ pub fn compare(baseline: &[EvalRow], candidate: &[EvalRow]) -> Result<Comparison
     let b = index(candidate, "candidate")?;
     let pairs: Vec<(&EvalRow, &EvalRow)> = a.iter().filter_map(|(k, &i)| b.get(k).map(|&j| (&baseline[i], &candidate[j]))).collect();
     anyhow::ensure!(!pairs.is_empty(), "the two files have no episode (scene id and episode id) in common");
+    // The same id in the same scene can still be another episode (gsnav datasets number from 0,
+    // so two datasets of one house share ids): the target and the start distance must agree.
+    for (x, y) in &pairs {
+        anyhow::ensure!(
+            x.category == y.category && (x.start_distance_m - y.start_distance_m).abs() <= 1e-3,
+            "episode {} of {} differs between the files ({} from {:.3} m against {} from {:.3} m): results of different datasets?",
+            x.episode_id,
+            x.scene_id,
+            x.category,
+            x.start_distance_m,
+            y.category,
+            y.start_distance_m
+        );
+    }
     let mut by_category: BTreeMap<&str, Vec<(&EvalRow, &EvalRow)>> = BTreeMap::new();
     for p in &pairs {
         by_category.entry(p.0.category.as_str()).or_default().push(*p);
@@ -199,13 +213,13 @@ impl Comparison {
                 r.spl_diff_se_pct
             );
         }
-        s += "\n± is one standard error of the paired difference; the interval is ± 1.96 of them.\n";
+        s += "\n± is one standard error of the paired difference; the interval is ± 1.96 of them (a normal approximation: with few episodes or discordant pairs, read McNemar's p).\n";
         s
     }
 }
 
 /// Geometry of [`Comparison::plot`] (pixels).
-const PLOT_TOP: usize = 56;
+const PLOT_TOP: usize = 70;
 const PLOT_HEIGHT: usize = 300;
 const PLOT_LEFT: usize = 44;
 const BAR_WIDTH: usize = 30;
@@ -240,7 +254,11 @@ impl Comparison {
     /// chance). Grid lines every 25 %; the legend names the setups.
     #[must_use]
     pub fn plot(&self) -> Image<Rgb8> {
-        let width = Self::plot_bar_x(self.rows.len()) + 10;
+        let short = |name: &str| name.split(',').next().unwrap_or(name).trim().to_owned();
+        let (legend_a, legend_b) = (format!("A {}", short(&self.baseline)), format!("B {}", short(&self.candidate)));
+        let note = format!("{} episodes - whisker 95 pct interval of B - A", self.rows.last().map_or(0, |r| r.episodes));
+        let legend_end = PLOT_LEFT + 48 + text_size(&legend_a, 2).0 + 18 + text_size(&legend_b, 2).0;
+        let width = (Self::plot_bar_x(self.rows.len()) + 10).max(legend_end + 10).max(PLOT_LEFT + 10 + text_size(&note, 2).0 + 10);
         let height = PLOT_TOP + PLOT_HEIGHT + 40;
         let mut img = Image { width: width as u32, height: height as u32, data: vec![[255, 255, 255]; width * height] };
         for level in [0.0, 25.0, 50.0, 75.0, 100.0] {
@@ -250,17 +268,14 @@ impl Comparison {
         }
         let (sx, _) = text_size("SR", 2);
         draw_text(&mut img, "SR", (PLOT_LEFT - sx) as f32 / 2.0, 4.0, 2, BLACK);
-        // Legend: the planner of each side (the glyphs have letters, digits, _ and - only).
-        let short = |name: &str| name.split(',').next().unwrap_or(name).trim().to_owned();
+        // Legend (the planner of each side; the glyphs have letters, digits, _ and - only), and
+        // below it the episode count.
         fill_rect(&mut img, PLOT_LEFT + 10, 10, PLOT_LEFT + 24, 24, GREY);
-        draw_text(&mut img, &format!("A {}", short(&self.baseline)), (PLOT_LEFT + 28) as f32, 7.0, 2, BLACK);
-        let (ax, _) = text_size(&format!("A {}", short(&self.baseline)), 2);
-        let bx = PLOT_LEFT + 48 + ax;
+        draw_text(&mut img, &legend_a, (PLOT_LEFT + 28) as f32, 7.0, 2, BLACK);
+        let bx = PLOT_LEFT + 48 + text_size(&legend_a, 2).0;
         fill_rect(&mut img, bx, 10, bx + 14, 24, BLUE);
-        draw_text(&mut img, &format!("B {}", short(&self.candidate)), (bx + 18) as f32, 7.0, 2, BLACK);
-        let n = format!("{} episodes - 95 pct interval of B - A", self.rows.last().map_or(0, |r| r.episodes));
-        let (nw, _) = text_size(&n, 2);
-        draw_text(&mut img, &n, width.saturating_sub(nw + 12) as f32, 7.0, 2, BLACK);
+        draw_text(&mut img, &legend_b, (bx + 18) as f32, 7.0, 2, BLACK);
+        draw_text(&mut img, &note, (PLOT_LEFT + 10) as f32, 29.0, 2, BLACK);
         let base = Self::plot_y(0.0);
         for (i, r) in self.rows.iter().enumerate() {
             let xa = Self::plot_bar_x(i);
@@ -278,7 +293,9 @@ impl Comparison {
                 let y = Self::plot_y(v).saturating_sub(th + 2).min(if x == xb { hi.saturating_sub(th + 3) } else { usize::MAX });
                 draw_text(&mut img, &label, (x + (BAR_WIDTH - tw.min(BAR_WIDTH)) / 2) as f32, y as f32, 2, BLACK);
             }
-            let name = if r.category == "tv_monitor" { "tv".to_owned() } else { r.category.clone() };
+            // A name wider than its group is cut (it would blank its neighbours' labels).
+            let mut name = if r.category == "tv_monitor" { "tv".to_owned() } else { r.category.clone() };
+            while text_size(&name, 2).0 > GROUP_WIDTH - 4 && name.pop().is_some() {}
             let (tw, _) = text_size(&name, 2);
             draw_text(&mut img, &name, (xa + BAR_WIDTH + BAR_GAP / 2) as f32 - tw as f32 / 2.0, (base + 8) as f32, 2, BLACK);
         }
@@ -417,5 +434,15 @@ mod tests {
             r.scene_id = "gsnav/house_99999999.house".into();
         }
         assert!(format!("{:#}", compare(&a, &other).unwrap_err()).contains("no episode"));
+        // Same scene and id, another target: not the same episode.
+        let mut mixed = b.clone();
+        mixed[0].category = "toilet".into();
+        assert!(format!("{:#}", compare(&a, &mixed).unwrap_err()).contains("differs between the files"));
+        // The chart of a small comparison keeps its legend: both swatches are drawn.
+        let img = compare(&a, &b).unwrap().plot();
+        let px = |x: usize, y: usize| img.data[y * img.width as usize + x];
+        assert_eq!(px(PLOT_LEFT + 15, 15), GREY);
+        let bx = PLOT_LEFT + 48 + text_size("A prior", 2).0;
+        assert_eq!(px(bx + 5, 15), BLUE);
     }
 }

@@ -71,7 +71,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let stats = map.stats();
-    ply::write_ply(&args.out, &map.gaussians).with_context(|| format!("writing {}", args.out.display()))?;
+    ply::write_ply(&args.out, &map.gaussians)?;
     println!(
         "map: {} Gaussians from {} frames, bounds [{:.2}, {:.2}, {:.2}] .. [{:.2}, {:.2}, {:.2}] m, mean opacity {:.2} -> {}",
         stats.gaussians,

@@ -40,11 +40,12 @@ pub fn parse_unobserved_colour(name: &str) -> Result<Option<Rgb8>, String> {
         "gray" | "grey" => Ok(Some(GRAY)),
         "white" => Ok(Some(WHITE)),
         "none" => Ok(None),
-        _ => match n.strip_prefix('#').filter(|h| h.len() == 6 && h.is_ascii()) {
-            Some(h) => match (hex(&h[0..2]), hex(&h[2..4]), hex(&h[4..6])) {
+        _ => match n.strip_prefix('#') {
+            Some(h) if h.len() == 6 && h.bytes().all(|b| b.is_ascii_hexdigit()) => match (hex(&h[0..2]), hex(&h[2..4]), hex(&h[4..6])) {
                 (Some(r), Some(g), Some(b)) => Ok(Some([r, g, b])),
                 _ => Err(format!("'{name}' is not a #rrggbb colour")),
             },
+            Some(_) => Err(format!("'{name}' is not a #rrggbb colour (six hex digits)")),
             None => Err(format!("'{name}' is not a colour: use [r, g, b], purple, black, gray, white, #rrggbb or none")),
         },
     }
@@ -90,6 +91,13 @@ mod unobserved_colour_serde {
             }
             fn visit_str<E: Error>(self, v: &str) -> Result<Self::Value, E> {
                 parse_unobserved_colour(v).map_err(E::custom)
+            }
+            // JSON's null (what a derived `Option` wrote before).
+            fn visit_none<E: Error>(self) -> Result<Self::Value, E> {
+                Ok(None)
+            }
+            fn visit_unit<E: Error>(self) -> Result<Self::Value, E> {
+                Ok(None)
             }
             fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
                 let mut rgb = [0u8; 3];

@@ -186,3 +186,27 @@ fn a_cycle_stops_at_the_action_cap_unconfirmed() {
     let bad = VerifyConfig { max_actions: 0, ..cfg };
     assert!(matches!(verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut v, &bad), Err(gsnav_core::verify::VerifyError::Config { field: "max_actions", .. })));
 }
+
+/// A verifier whose backend fails (a VLM that timed out).
+struct TimesOut;
+
+impl Verifier for TimesOut {
+    fn name(&self) -> String {
+        "times-out".into()
+    }
+    fn decide(&mut self, _: &VerifyQuery<'_>) -> Result<VerifierAnswer, PlannerError> {
+        Err(PlannerError::Timeout { url: "http://127.0.0.1:9/v1/chat/completions".into(), timeout_ms: 1500, attempts: 3 })
+    }
+}
+
+/// A failing verifier ends the cycle in an error whose report (the message and every
+/// `source()`, as the CLI prints it) says "verifier failed" and the cause, each once.
+#[test]
+fn a_failing_verifier_is_reported_with_its_cause_once() {
+    let map = room();
+    let start = camera_at([0.0, 0.88, 0.0], [0.0, 0.45, -2.0]);
+    let err = verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut TimesOut, &VerifyConfig::default()).unwrap_err();
+    assert!(matches!(err, gsnav_core::verify::VerifyError::Verifier(PlannerError::Timeout { .. })));
+    let report = std::iter::successors(Some(&err as &dyn std::error::Error), |e| e.source()).map(ToString::to_string).collect::<Vec<_>>().join(": ");
+    assert_eq!(report, "verifier failed: request to http://127.0.0.1:9/v1/chat/completions timed out after 1500 ms (3 attempt(s))");
+}

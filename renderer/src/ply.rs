@@ -14,6 +14,8 @@ use std::path::Path;
 pub enum PlyError {
     #[error("cannot read {path}: {error}")]
     Io { path: String, error: std::io::Error },
+    #[error("cannot write {path}: {error}")]
+    Write { path: String, error: std::io::Error },
     #[error("not a PLY file: {0}")]
     NotPly(String),
     #[error("PLY header line {line}: {why}")]
@@ -405,7 +407,7 @@ pub fn write_ply(path: impl AsRef<Path>, g: &GaussianSet) -> Result<(), PlyError
     let bytes = ply_bytes(g);
     std::fs::File::create(path)
         .and_then(|mut f| f.write_all(&bytes))
-        .map_err(|error| PlyError::Io { path: path.display().to_string(), error })
+        .map_err(|error| PlyError::Write { path: path.display().to_string(), error })
 }
 
 /// The bytes [`write_ply`] writes.

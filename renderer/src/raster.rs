@@ -27,7 +27,8 @@ pub enum RenderError {
     Camera(#[from] crate::camera::CameraError),
     #[error("render option {name} is invalid: {why}")]
     Option { name: &'static str, why: String },
-    #[error("Gaussian set is inconsistent: {0}")]
+    /// The cause is the `source()` (a report prints the chain once).
+    #[error("Gaussian set is inconsistent")]
     Gaussians(#[from] crate::gaussians::GaussianError),
 }
 

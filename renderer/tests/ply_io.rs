@@ -205,4 +205,7 @@ fn missing_properties_and_bad_sh_counts_are_errors() {
     // The message carries the cause; it is not also a source() that a report would print again.
     assert!(missing.to_string().starts_with("cannot read /nonexistent/file.ply: "), "{missing}");
     assert!(std::error::Error::source(&missing).is_none());
+    let g = gsnav_renderer::GaussianSet::with_sh_degree(0);
+    let unwritable = ply::write_ply("/nonexistent/out.ply", &g).unwrap_err();
+    assert!(matches!(unwritable, PlyError::Write { .. }) && unwritable.to_string().starts_with("cannot write /nonexistent/out.ply: "), "{unwritable}");
 }

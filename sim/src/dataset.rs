@@ -221,7 +221,6 @@ pub fn write_dataset(path: &Path, d: &ObjectNavDataset) -> Result<(), DatasetErr
     }
     // Dropping a BufWriter flushes it but drops the error: a full disk must not pass as written.
     w.flush().map_err(io)
-
 }
 
 /// Reads a Habitat split: the top-level file plus every `content/*.json.gz` beside it, merged.
