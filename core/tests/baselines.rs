@@ -171,6 +171,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
         (PriorWeights { room: f32::NAN, ..PriorWeights::default() }, "prior.room"),
         (PriorWeights { near_scale_m: 0.0, ..PriorWeights::default() }, "prior.near_scale_m"),
         (PriorWeights { beyond: f32::NAN, ..PriorWeights::default() }, "prior.beyond"),
+        (PriorWeights { unobserved_cap: 1.5, ..PriorWeights::default() }, "prior.unobserved_cap"),
     ] {
         assert_eq!(weights.first_invalid().map(|(f, _)| f), Some(field));
         let err = PriorPlanner { weights }.choose(&q).unwrap_err();
@@ -203,7 +204,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;
@@ -221,6 +222,11 @@ fn prior_terms_make_the_planners_score() {
     assert!(t.room_log_ratio > 0.0, "a sink makes a toilet likelier");
     let by_hand = 2.0 * presence + 3.0 * t.room_gain + 0.5 * t.room_log_ratio + 0.7 * 0.6 + 0.1 * 10.0 - 0.2 * 3.5 - 0.002 * 90.0;
     assert!((t.score(&weights) - by_hand).abs() < 1e-5);
+    // With the unobserved share capped at 0.4 the 0.6 counts as 0.4; a NaN share stays NaN.
+    let capped = PriorWeights { unobserved_cap: 0.4, ..weights };
+    assert!((t.score(&capped) - (by_hand - 0.7 * 0.2)).abs() < 1e-5, "{} vs {}", t.score(&capped), by_hand - 0.14);
+    let nan = gsnav_core::policy::baselines::PriorTerms { unobserved_share: f32::NAN, ..t.clone() };
+    assert!(nan.score(&capped).is_nan());
     let mut planner = PriorPlanner { weights };
     let a = planner.choose(&query("toilet", vec![f.clone(), facts(5, 1.0, 0.1, &[])])).unwrap();
     assert_eq!(a.per_frontier[0].score, Some(t.score(&weights)));

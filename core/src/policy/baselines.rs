@@ -122,6 +122,11 @@ pub struct PriorWeights {
     pub target_sighted: f32,
     /// Per unit of the FPV's unobserved share.
     pub unobserved: f32,
+    /// The share above which more unobserved pixels earn no more (gsnav's option; 1, the
+    /// default, leaves the share uncapped). The paper's opacity loss says an FPV with too much
+    /// unobserved space hinders analysis: an all-unobserved view shows that the frontier is
+    /// unexplored, not that more lies behind it than behind a half-unobserved one.
+    pub unobserved_cap: f32,
     /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
     pub unknown_area_per_m2: f32,
     /// The most unexplored area a frontier is credited with (m^2).
@@ -144,7 +149,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -166,6 +171,9 @@ impl PriorWeights {
             if !(v.is_finite() && v >= 0.0) {
                 return Some((field, format!("{v} must be finite and >= 0")));
             }
+        }
+        if !(self.unobserved_cap.is_finite() && (0.0..=1.0).contains(&self.unobserved_cap)) {
+            return Some(("prior.unobserved_cap", format!("{} must be in [0, 1] (a share)", self.unobserved_cap)));
         }
         if !(self.beyond.is_finite() && (0.0..=1.0).contains(&self.beyond)) {
             return Some(("prior.beyond", format!("{} must be in [0, 1] (a presence)", self.beyond)));
@@ -224,11 +232,13 @@ pub struct PriorTerms {
 
 impl PriorTerms {
     /// `target_seen * presence + room * gain + room_log_odds * log_ratio + target_sighted *
-    /// sighted + unobserved * share + unknown_area_per_m2 * area - distance_per_m * path -
+    /// sighted + unobserved * min(share, unobserved_cap) + unknown_area_per_m2 * area - distance_per_m * path -
     /// turn_per_deg * turn`.
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
-        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * self.unobserved_share + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg
+        // `>` keeps a NaN share NaN (`f32::min` would turn it into the cap).
+        let unobserved = if self.unobserved_share > w.unobserved_cap { w.unobserved_cap } else { self.unobserved_share };
+        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg
     }
 }
 
