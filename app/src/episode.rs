@@ -8,7 +8,7 @@ use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::navigator::{ActionCause, FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
-use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, VERIFIER_V2, default_prompt_dir};
+use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, default_prompt_dir};
 use gsnav_core::policy::vlm::{VlmPlanner, VlmPreset};
 use gsnav_core::verify::VlmVerifier;
 use gsnav_core::viewpoint::ViewpointMode;
@@ -287,10 +287,11 @@ impl NavArgs {
             DetectorKind::Yolox => self.yolox()?,
         };
         let prompt_dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
+        let verifier_prompt = config.verifier_prompt.clone();
         let annotation = config.annotation;
         let mut nav = Navigator::new(config, target, planner, detector, categories.clone())?;
         if self.verifier == VerifierKind::Vlm {
-            let template = PromptTemplate::load_named(&prompt_dir, VERIFIER_V2, PromptKind::Verifier)?;
+            let template = PromptTemplate::load_named(&prompt_dir, &verifier_prompt, PromptKind::Verifier)?;
             nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.vlm_config()?)?, template, annotation }));
         }
         Ok(nav)

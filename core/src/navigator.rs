@@ -239,6 +239,12 @@ pub struct NavigatorConfig {
     pub keep_images: bool,
     /// Folder with the prompt templates (`None`: the shipped `core/prompts`).
     pub prompt_dir: Option<PathBuf>,
+    /// The VLM planner's template in `prompt_dir` ([`PLANNER_V3`]; `planner_v2.txt` or
+    /// `planner_v1.txt` reproduce runs made with them, or name an edited copy).
+    pub planner_prompt: String,
+    /// The VLM verifier's template in `prompt_dir` (`verifier_v2.txt`; `verifier_v1.txt` for
+    /// runs made with it).
+    pub verifier_prompt: String,
 }
 
 impl Default for NavigatorConfig {
@@ -284,6 +290,8 @@ impl Default for NavigatorConfig {
             prior: crate::policy::baselines::PriorWeights::default(),
             keep_images: true,
             prompt_dir: None,
+            planner_prompt: PLANNER_V3.into(),
+            verifier_prompt: crate::policy::prompts::VERIFIER_V2.into(),
         }
     }
 }
@@ -328,6 +336,11 @@ impl NavigatorConfig {
         }
         if !(self.reverify_pixel_growth.is_finite() && self.reverify_pixel_growth >= 1.0) {
             return bad("reverify_pixel_growth", format!("{} must be finite and >= 1", self.reverify_pixel_growth));
+        }
+        for (field, name) in [("planner_prompt", &self.planner_prompt), ("verifier_prompt", &self.verifier_prompt)] {
+            if name.trim().is_empty() {
+                return bad(field, "must name a template file in prompt_dir (e.g. planner_v3.txt)".into());
+            }
         }
         Ok(())
     }
@@ -565,7 +578,7 @@ impl Navigator {
         config.validate()?;
         let planner_prompt = if planner.wants_images() {
             let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
-            Some(PromptTemplate::load_named(&dir, PLANNER_V3, PromptKind::Planner)?)
+            Some(PromptTemplate::load_named(&dir, &config.planner_prompt, PromptKind::Planner)?)
         } else {
             None
         };

@@ -1044,3 +1044,27 @@ fn config_for_loop(mock: &Mock) -> VlmConfig {
     c.on_invalid_choice = InvalidChoicePolicy::Error;
     c
 }
+
+/// `planner_prompt` picks the VLM planner's template in `prompt_dir`: an older version loads
+/// (to reproduce runs made with it), a missing file is an error naming it, an empty name is a
+/// config error.
+#[test]
+fn the_planner_template_is_a_config_value() {
+    use gsnav_core::detect::{ErrorModel, SemanticDetector};
+    use gsnav_core::navigator::{Navigator, NavigatorConfig};
+    use std::collections::HashMap;
+    let mock = Mock::serve(Vec::new());
+    let nav = |planner_prompt: &str| {
+        let nav_config = NavigatorConfig { planner_prompt: planner_prompt.into(), ..NavigatorConfig::default() };
+        Navigator::new(nav_config, "bed", Box::new(planner(config(&mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), HashMap::new()).map(|_| ()).map_err(|e| e.to_string())
+    };
+    assert_eq!(nav(PLANNER_V2), Ok(()));
+    assert_eq!(nav(PLANNER_V3), Ok(()));
+    let err = nav("planner_v9.txt").unwrap_err();
+    assert!(err.contains("planner_v9.txt"), "{err}");
+    let err = nav(" ").unwrap_err();
+    assert!(err.contains("planner_prompt"), "{err}");
+    assert_eq!(NavigatorConfig::default().planner_prompt, PLANNER_V3);
+    assert_eq!(NavigatorConfig::default().verifier_prompt, VERIFIER_V2);
+    mock.finish();
+}
