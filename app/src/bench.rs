@@ -4,7 +4,7 @@ use anyhow::{Context, Result};
 use gsnav_renderer::camera::{self, OrthographicCamera, PanoramaCamera};
 use gsnav_renderer::raster::{RenderOptions, render, render_into};
 use gsnav_renderer::reference::render_reference;
-use gsnav_renderer::{Camera, GaussianSet, data, ply};
+use gsnav_renderer::{Camera, GaussianSet, data};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Point3, Unit, Vector3};
 use serde::Serialize;
@@ -112,7 +112,7 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
     let mut rows = Vec::new();
     for file in &files {
         let scene = file.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
-        let g = ply::read_ply(file).with_context(|| format!("loading {}", file.display()))?;
+        let g = crate::io::read_ply(file)?;
         for (i, (kind, cam)) in cameras(&g, &scene)?.into_iter().enumerate() {
             if args.camera.as_ref().is_some_and(|c| c != kind) {
                 continue;

@@ -7,7 +7,7 @@ use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
 use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
 use gsnav_renderer::raster::{PreparedGaussians, Rasteriser, RenderOptions, render, render_into};
-use gsnav_renderer::{Camera, data, ply};
+use gsnav_renderer::{Camera, data};
 use gsnav_core::viewpoint::{ViewpointConfig, evaluate_view};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
@@ -55,7 +55,7 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
         if args.scene.as_ref().is_some_and(|s| !scene.contains(s.as_str())) {
             continue;
         }
-        let g = ply::read_ply(dir.join(format!("{scene}.ply"))).with_context(|| format!("loading {scene}"))?;
+        let g = crate::io::read_ply(&dir.join(format!("{scene}.ply")))?;
         for (w, h) in [(160u32, 120u32), (640, 480)] {
             if args.size.as_ref().is_some_and(|s| *s != format!("{w}x{h}")) {
                 continue;

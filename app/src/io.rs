@@ -4,6 +4,15 @@ use anyhow::{Context, Result};
 use std::io::Write;
 use std::path::Path;
 
+/// Reads a splat PLY. A format error is reported as "loading PATH: ..." (the PLY errors do not
+/// name the file); an I/O error already names it.
+pub fn read_ply(path: &Path) -> Result<gsnav_renderer::GaussianSet> {
+    gsnav_renderer::ply::read_ply(path).map_err(|e| match e {
+        gsnav_renderer::ply::PlyError::Io { .. } => anyhow::Error::from(e),
+        other => anyhow::Error::from(other).context(format!("loading {}", path.display())),
+    })
+}
+
 /// Writes 8-bit RGB pixels as PNG.
 pub fn write_rgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     write_png(path, width, height, png::ColorType::Rgb, png::BitDepth::Eight, rgb)

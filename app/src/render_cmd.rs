@@ -5,7 +5,7 @@ use anyhow::{Context, Result};
 use gsnav_renderer::camera::{self, Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera};
 use gsnav_renderer::image::colour_to_rgb8;
 use gsnav_renderer::raster::{RenderOptions, RenderOutput, render};
-use gsnav_renderer::{Camera, GaussianSet, ply};
+use gsnav_renderer::{Camera, GaussianSet};
 use nalgebra::{Point3, Unit, Vector3};
 use std::path::{Path, PathBuf};
 
@@ -141,7 +141,7 @@ fn horizontal_forward(cam: &PinholeCamera, up: &Vector3<f32>) -> Vector3<f32> {
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
-    let g = ply::read_ply(&args.file).with_context(|| format!("loading {}", args.file.display()))?;
+    let g = crate::io::read_ply(&args.file)?;
     let camera = camera_from_args(args, &g)?;
     let opts = RenderOptions {
         background: parse_floats::<3>("--background", &args.background)?,
