@@ -439,8 +439,7 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
     rows.sort_by(|a, b| merge_key(a).cmp(&merge_key(b)));
     // An episode is its scene and id (gsnav datasets number their episodes from 0 each).
     for pair in rows.windows(2) {
-        let same = |r: &EvalRow| (r.planner.clone(), r.ablation.clone(), r.scene_id.clone(), r.episode_id.clone());
-        anyhow::ensure!(same(&pair[0]) != same(&pair[1]), "episode {} of {} ({}, {}) appears twice", pair[0].episode_id, pair[0].scene_id, pair[0].planner, pair[0].ablation);
+        anyhow::ensure!(merge_key(&pair[0]) != merge_key(&pair[1]), "episode {} of {} ({}, {}) appears twice", pair[0].episode_id, pair[0].scene_id, pair[0].planner, pair[0].ablation);
     }
     if let Some(p) = &args.out {
         let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?);

@@ -103,26 +103,29 @@ pub fn mcnemar_exact_p(gains: usize, losses: usize) -> f64 {
 fn row(category: &str, pairs: &[(&EvalRow, &EvalRow)]) -> CompareRow {
     let n = pairs.len();
     let pct = |v: f64| 100.0 * v;
-    let sr = |r: &EvalRow| if r.success { 1.0 } else { 0.0 };
-    let mean = |f: &dyn Fn(&EvalRow) -> f64, pick: usize| if n == 0 { 0.0 } else { pairs.iter().map(|p| f(if pick == 0 { p.0 } else { p.1 })).sum::<f64>() / n as f64 };
-    let spl = |r: &EvalRow| f64::from(r.spl);
-    let (sr_diff, sr_se) = mean_and_se(&pairs.iter().map(|(a, b)| sr(b) - sr(a)).collect::<Vec<_>>());
-    let (spl_diff, spl_se) = mean_and_se(&pairs.iter().map(|(a, b)| spl(b) - spl(a)).collect::<Vec<_>>());
+    // Per pair: (baseline, candidate, candidate - baseline) of a per-episode value.
+    let paired = |f: fn(&EvalRow) -> f64| -> [(f64, f64); 3] {
+        let (a, b): (Vec<f64>, Vec<f64>) = pairs.iter().map(|(x, y)| (f(x), f(y))).unzip();
+        let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+        [mean_and_se(&a), mean_and_se(&b), mean_and_se(&d)]
+    };
+    let [(sr_a, _), (sr_b, _), (sr_diff, sr_se)] = paired(|r| if r.success { 1.0 } else { 0.0 });
+    let [(spl_a, _), (spl_b, _), (spl_diff, spl_se)] = paired(|r| f64::from(r.spl));
     let gains = pairs.iter().filter(|(a, b)| b.success && !a.success).count();
     let losses = pairs.iter().filter(|(a, b)| a.success && !b.success).count();
     CompareRow {
         category: category.to_owned(),
         episodes: n,
-        sr_baseline_pct: pct(mean(&sr, 0)),
-        sr_candidate_pct: pct(mean(&sr, 1)),
+        sr_baseline_pct: pct(sr_a),
+        sr_candidate_pct: pct(sr_b),
         sr_diff_pct: pct(sr_diff),
         sr_diff_se_pct: pct(sr_se),
         sr_diff_ci95_pct: [pct(sr_diff - 1.96 * sr_se), pct(sr_diff + 1.96 * sr_se)],
         gains,
         losses,
         mcnemar_p: mcnemar_exact_p(gains, losses),
-        spl_baseline_pct: pct(mean(&spl, 0)),
-        spl_candidate_pct: pct(mean(&spl, 1)),
+        spl_baseline_pct: pct(spl_a),
+        spl_candidate_pct: pct(spl_b),
         spl_diff_pct: pct(spl_diff),
         spl_diff_se_pct: pct(spl_se),
     }

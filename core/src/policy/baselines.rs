@@ -232,8 +232,8 @@ pub struct PriorTerms {
 
 impl PriorTerms {
     /// `target_seen * presence + room * gain + room_log_odds * log_ratio + target_sighted *
-    /// sighted + unobserved * min(share, unobserved_cap) + unknown_area_per_m2 * area - distance_per_m * path -
-    /// turn_per_deg * turn`.
+    /// sighted + unobserved * min(share, unobserved_cap) + unknown_area_per_m2 * area -
+    /// distance_per_m * path - turn_per_deg * turn`.
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
         // `>` keeps a NaN share NaN (`f32::min` would turn it into the cap).
