@@ -109,6 +109,19 @@ pub struct LocalPlannerConfig {
     /// to 47 of about 100 steps). It is an option, not the default: it helped the random
     /// planner (57 to 65 SR there) and not the prior (75 to 72).
     pub forward_tolerance_deg: f64,
+    /// Plan the next action a few steps ahead (gsnav's option; 0, the default, is SemExp's
+    /// greedy rule above). With `n` > 0 each short plan "turn k times one way (k up to half
+    /// a revolution), then walk m steps straight (1 <= m <= n)" over reached cells of the
+    /// field is costed as its k + m actions, plus the steps the field says remain from where it
+    /// ends (distance / `step_ring_cells`), plus the turns its last heading is off the field's
+    /// descent there; the cheapest plan's first action is taken. A turn costs a step as a
+    /// forward move does, so a path between two headings is walked along one of them until
+    /// the other is cheaper, not by alternating turns. Where no plan walks (the agent hugs an
+    /// obstacle), the greedy rule decides. An option, not the default: with 4 on houses 300-349
+    /// (100 episodes) the turns per episode fell from 52 to 44 and the random planner's SR rose
+    /// from 61 to 65, while the prior's fell from 79 to 77 and its SPL from 54.2 to 50.2 (the
+    /// straight walks are longer than the path).
+    pub lookahead_steps: u32,
 }
 
 impl Default for LocalPlannerConfig {
@@ -128,6 +141,7 @@ impl Default for LocalPlannerConfig {
             target_widen_cells: 18,
             relax_dilation_when_enclosed: true,
             forward_tolerance_deg: 0.0,
+            lookahead_steps: 0,
         }
     }
 }
@@ -483,7 +497,59 @@ impl LocalPlanner {
             let (mid, end) = (at(0.5), at(1.0));
             mid < here && end <= here - 0.9 * error.cos() * ring
         };
-        let action = if error.abs() > half && error.abs() <= tolerance && lands_nearer() {
+        let lookahead = || -> Option<Action> {
+            if cfg.lookahead_steps == 0 {
+                return None;
+            }
+            let turn = cfg.turn_angle_deg.to_radians();
+            let value_at = |r: f64, c: f64| if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] };
+            // Turns from `heading` to the field's steepest descent at (r, c): toward the ring
+            // point of least distance.
+            let turns_off = |r: f64, c: f64, heading: f64| -> f64 {
+                let mut best = (value_at(r, c), None);
+                let samples = 24;
+                for i in 0..samples {
+                    let a = f64::from(i) * std::f64::consts::TAU / f64::from(samples);
+                    let v = value_at(r + ring * a.sin(), c + ring * a.cos());
+                    if v < best.0 {
+                        best = (v, Some(a));
+                    }
+                }
+                best.1.map_or(0.0, |a| wrap_pi(a - heading).abs() / turn)
+            };
+            let max_turns = (std::f64::consts::PI / turn).ceil() as i32;
+            let mut best: Option<(f64, Action)> = None;
+            for k in 0..=max_turns {
+                for side in [1_i32, -1] {
+                    if k == 0 && side == -1 {
+                        continue;
+                    }
+                    let heading = heading_rad + f64::from(side * k) * turn;
+                    let (sr, sc) = (heading.sin(), heading.cos());
+                    for m in 1..=cfg.lookahead_steps {
+                        // The walk so far, sampled every half step, must stay on reached cells.
+                        let clear = (1..=2 * m).all(|j| value_at(pr + f64::from(j) * 0.5 * ring * sr, pc + f64::from(j) * 0.5 * ring * sc) < outside);
+                        if !clear {
+                            break;
+                        }
+                        let (er, ec) = (pr + f64::from(m) * ring * sr, pc + f64::from(m) * ring * sc);
+                        let cost = f64::from(k) + f64::from(m) + value_at(er, ec) / ring + turns_off(er, ec, heading);
+                        let first = match (k, side) {
+                            (0, _) => Action::Forward,
+                            (_, 1) => Action::TurnRight,
+                            _ => Action::TurnLeft,
+                        };
+                        if best.is_none_or(|(b, _)| cost < b - 1e-9) {
+                            best = Some((cost, first));
+                        }
+                    }
+                }
+            }
+            best.map(|(_, a)| a)
+        };
+        let action = if let Some(a) = lookahead() {
+            a
+        } else if error.abs() > half && error.abs() <= tolerance && lands_nearer() {
             Action::Forward
         } else if error > half {
             Action::TurnRight

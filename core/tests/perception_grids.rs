@@ -657,11 +657,17 @@ fn planner_relaxes_the_dilation_when_a_gap_cuts_the_agent_off() {
 /// crosses an obstacle (a collision, counted), turns are 30 deg. Returns where it stopped (none:
 /// not within `steps`), its turns and its collisions.
 fn drive(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, start: [f64; 2], steps: usize) -> (Option<[f64; 2]>, usize, usize) {
+    let (stop, turns, collisions, _) = drive_counted(config, obstacles, goal, start, steps);
+    (stop, turns, collisions)
+}
+
+/// [`drive`], with the number of actions before the stop (or `steps`).
+fn drive_counted(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, start: [f64; 2], steps: usize) -> (Option<[f64; 2]>, usize, usize, usize) {
     let mut planner = LocalPlanner::new(config).unwrap();
     let (mut at, mut heading, mut turns, mut collisions) = (start, 0.0f64, 0, 0);
-    for _ in 0..steps {
+    for step in 0..steps {
         match planner.plan(obstacles, goal, at, heading).unwrap().action {
-            Action::Stop => return (Some(at), turns, collisions),
+            Action::Stop => return (Some(at), turns, collisions, step),
             Action::TurnLeft => (heading, turns) = (heading - 30f64.to_radians(), turns + 1),
             Action::TurnRight => (heading, turns) = (heading + 30f64.to_radians(), turns + 1),
             Action::Forward => {
@@ -679,7 +685,7 @@ fn drive(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, 
             a => panic!("unexpected {a:?}"),
         }
     }
-    (None, turns, collisions)
+    (None, turns, collisions, steps)
 }
 
 /// A corridor 17 deg off the headings the agent can take (0 and 30 deg): SemExp's rule (forward
@@ -734,6 +740,59 @@ fn planner_keeps_walking_within_the_forward_tolerance() {
     // Still within the tolerance: the landing check, not the error, makes it turn.
     assert!(step.heading_error_rad.abs() > 15f64.to_radians() && step.heading_error_rad.abs() <= 30f64.to_radians(), "{}", step.heading_error_rad.to_degrees());
     assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
+}
+
+/// `lookahead_steps`: the corridor 17 deg off the headings is walked with fewer turns than
+/// SemExp's rule and no more steps in all, without a collision; an L-shaped corridor (a
+/// corner the straight line to the goal cuts) is walked round its corner without one, and a
+/// goal behind the agent is turned to.
+#[test]
+fn lookahead_walks_between_headings_without_zig_zag_or_collisions() {
+    let mut corridor = grid(120, 80, true);
+    let (dr, dc) = (31.0f64, 100.0f64);
+    let len = dr.hypot(dc);
+    for r in 0..80 {
+        for c in 0..120 {
+            let (pr, pc) = (r as f64 - 20.0, c as f64 - 5.0);
+            let (along, across) = ((pr * dr + pc * dc) / len, (pr * dc - pc * dr) / len);
+            if across.abs() < 10.0 && (-8.0..len + 8.0).contains(&along) {
+                corridor[(r, c)] = false;
+            }
+        }
+    }
+    let mut goal = grid(120, 80, false);
+    goal[(51, 105)] = true;
+    let goal_m = centre(51, 105);
+    let semexp = LocalPlannerConfig::default();
+    let ahead = LocalPlannerConfig { lookahead_steps: 4, ..semexp };
+    let (greedy_stop, greedy_turns, _, greedy_steps) = drive_counted(semexp, &corridor, &goal, centre(20, 5), 200);
+    let (ahead_stop, ahead_turns, collisions, ahead_steps) = drive_counted(ahead, &corridor, &goal, centre(20, 5), 200);
+    for stop in [greedy_stop, ahead_stop] {
+        let stop = stop.expect("reaches the goal");
+        assert!((stop[0] - goal_m[0]).hypot(stop[1] - goal_m[1]) < 0.8, "{stop:?}");
+    }
+    assert_eq!(collisions, 0);
+    assert!(ahead_turns < greedy_turns && ahead_steps <= greedy_steps, "turns {greedy_turns} -> {ahead_turns}, steps {greedy_steps} -> {ahead_steps}");
+
+    // An L: 1 m wide along row 15 from column 5 to 60, then down column 55-75 to row 70.
+    let mut l_shape = grid(80, 80, true);
+    set_rect(&mut l_shape, 5..25, 5..75, false);
+    set_rect(&mut l_shape, 5..75, 55..75, false);
+    let mut goal = grid(80, 80, false);
+    goal[(68, 65)] = true;
+    let (stop, _, collisions) = drive(ahead, &l_shape, &goal, centre(15, 10), 300);
+    let stop = stop.expect("reaches the goal round the corner");
+    let goal_m = centre(68, 65);
+    assert!((stop[0] - goal_m[0]).hypot(stop[1] - goal_m[1]) < 0.8, "{stop:?}");
+    assert_eq!(collisions, 0);
+
+    // The goal straight behind (heading 0 = +x, goal at -x): a turn, not a step away.
+    let open = grid(60, 60, false);
+    let step = LocalPlanner::new(ahead).unwrap().plan(&open, &goal_at(30, 5), centre(30, 40), 0.0).unwrap();
+    assert!(matches!(step.action, Action::TurnLeft | Action::TurnRight), "{:?}", step.action);
+    // Facing it, forward.
+    let step = LocalPlanner::new(ahead).unwrap().plan(&open, &goal_at(30, 5), centre(30, 40), std::f64::consts::PI).unwrap();
+    assert_eq!(step.action, Action::Forward);
 }
 
 /// The marching box (obstacles, goal and agent grown by `fmm_margin_cells`) changes nothing
