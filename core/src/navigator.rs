@@ -205,6 +205,9 @@ pub struct NavigatorConfig {
     /// How frontier points are grouped into the frontiers offered: the paper's clustering, or
     /// for its "no clustering" ablation discrete frontier points (or L3MVN's connected pieces).
     pub frontier_grouping: FrontierGrouping,
+    /// Where a cluster is offered (with the clusters grouping): the paper's point nearest the
+    /// centroid of its points, or its point nearest the agent.
+    pub cluster_representative: ClusterRepresentative,
     /// At most this many frontiers are offered, the shortest guidance trajectories first.
     pub max_frontiers: usize,
     /// Re-verify detections by rendered view changes (off: a detection with
@@ -279,6 +282,7 @@ impl Default for NavigatorConfig {
             fpv_hfov_deg: 79.0,
             annotation: AnnotationConfig::default(),
             frontier_grouping: FrontierGrouping::Clusters,
+            cluster_representative: ClusterRepresentative::Centroid,
             max_frontiers: 12,
             reverification: true,
             verify: VerifyConfig::default(),
@@ -361,6 +365,28 @@ pub enum FrontierGrouping {
     /// refined frontier points, one every [`POOL_SPACING_M`] so neighbouring cells are not
     /// offered as separate frontiers.
     Points,
+}
+
+/// Where each cluster of frontier points is offered to the planner.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ClusterRepresentative {
+    /// The paper's: the point nearest the centroid of the cluster's points.
+    #[default]
+    Centroid,
+    /// The cluster's point nearest the agent (straight-line distance on the map; gsnav's
+    /// option). A region's centroid can lie far from the doorway the agent would enter by, and
+    /// the FPV is aimed there. On houses 2100-2699 the prior found 76 of 131 toilets with it,
+    /// against 62 with the centroid (72 with discrete points), but 94 of 113 chairs against 100
+    /// and 97 of 140 beds against 102: the trade discrete points make, so not the default.
+    NearestToAgent,
+}
+
+/// The point of `points` nearest `to` (the first of equals); `None` for no points.
+#[must_use]
+pub fn nearest_point(points: &[Cell], to: Cell) -> Option<Cell> {
+    let d2 = |p: &Cell| p.0.abs_diff(to.0).pow(2) + p.1.abs_diff(to.1).pow(2);
+    points.iter().copied().min_by_key(d2)
 }
 
 /// Spacing of the frontier points a frontier's facts are pooled over (`pooled_facts`): about
@@ -1183,7 +1209,14 @@ impl Navigator {
         // Each frontier offered: its representative point and its frontier points.
         let spacing_cells = POOL_SPACING_M / emap.obstacles.cell_size_m();
         let representatives: Vec<(Cell, Vec<Cell>)> = match self.config.frontier_grouping {
-            FrontierGrouping::Clusters => cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?.clusters.into_iter().map(|c| (c.representative, c.points)).collect(),
+            FrontierGrouping::Clusters => cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?
+                .clusters
+                .into_iter()
+                .map(|c| match self.config.cluster_representative {
+                    ClusterRepresentative::Centroid => (c.representative, c.points),
+                    ClusterRepresentative::NearestToAgent => (nearest_point(&c.points, agent_cell).unwrap_or(c.representative), c.points),
+                })
+                .collect(),
             FrontierGrouping::Points => match frontiers.points.split_first() {
                 Some((&first, rest)) => spread_points(first, rest, spacing_cells).into_iter().map(|p| (p, vec![p])).collect(),
                 None => Vec::new(),
@@ -1387,7 +1420,7 @@ impl Navigator {
 
 #[cfg(test)]
 mod tests {
-    use super::spread_points;
+    use super::{nearest_point, spread_points};
 
     /// The kept points start with the representative, lie `spacing` apart, and every point
     /// lies within `spacing` of one of them (checked by brute force on a line and a block).
@@ -1406,4 +1439,14 @@ mod tests {
             assert!(block.iter().all(|p| kept.iter().any(|k| d(*k, *p) < spacing)), "spacing {spacing}: a point is left uncovered");
         }
     }
+
+    #[test]
+    fn nearest_point_is_the_first_of_the_closest() {
+        let points = vec![(10, 10), (4, 7), (6, 3), (3, 6)];
+        assert_eq!(nearest_point(&points, (5, 5)), Some((4, 7)));
+        assert_eq!(nearest_point(&points, (9, 9)), Some((10, 10)));
+        assert_eq!(nearest_point(&points, (6, 0)), Some((6, 3)));
+        assert_eq!(nearest_point(&[], (0, 0)), None);
+    }
+
 }
