@@ -487,13 +487,12 @@ impl LocalPlanner {
         // goal than the agent (so reached, not obstacles; the cells the march stopped at the
         // agent also holds) and the full step must make the progress a step along the error
         // would in open space, less 10 %.
+        // The field at continuous cell coordinates (row, col); off the map reads as unreached.
+        let value_at = |r: f64, c: f64| if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] };
         let lands_nearer = || {
             let here = distance_cells[agent];
             let (sr, sc) = (heading_rad.sin(), heading_rad.cos());
-            let at = |t: f64| {
-                let (r, c) = (pr + t * ring * sr, pc + t * ring * sc);
-                if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] }
-            };
+            let at = |t: f64| value_at(pr + t * ring * sr, pc + t * ring * sc);
             let (mid, end) = (at(0.5), at(1.0));
             mid < here && end <= here - 0.9 * error.cos() * ring
         };
@@ -502,7 +501,6 @@ impl LocalPlanner {
                 return None;
             }
             let turn = cfg.turn_angle_deg.to_radians();
-            let value_at = |r: f64, c: f64| if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] };
             // Turns from `heading` to the field's steepest descent at (r, c): toward the ring
             // point of least distance.
             let turns_off = |r: f64, c: f64, heading: f64| -> f64 {

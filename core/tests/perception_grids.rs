@@ -688,21 +688,16 @@ fn drive_counted(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid
     (None, turns, collisions, steps)
 }
 
-/// A corridor 17 deg off the headings the agent can take (0 and 30 deg): SemExp's rule (forward
-/// only within 15 deg, the default) turns along it; `forward_tolerance_deg = 30` keeps walking
-/// while each step still lands nearer the goal, with at most half the turns, and stops at the
-/// same goal. With an obstacle where the step would land it turns.
-#[test]
-fn planner_keeps_walking_within_the_forward_tolerance() {
-    // A corridor 1 m wide from (20, 5) toward (51, 105), walls elsewhere.
+/// A corridor 1 m wide from cell (20, 5) toward (51, 105), 17 deg off the headings the agent
+/// can take (0 and 30 deg), walls elsewhere: (obstacles, goal grid at (51, 105), goal in m).
+fn skewed_corridor() -> (Grid<bool>, Grid<bool>, [f64; 2]) {
     let mut obstacles = grid(120, 80, true);
     let (dr, dc) = (31.0f64, 100.0f64);
     let len = dr.hypot(dc);
     for r in 0..80 {
         for c in 0..120 {
             let (pr, pc) = (r as f64 - 20.0, c as f64 - 5.0);
-            let along = (pr * dr + pc * dc) / len;
-            let across = (pr * dc - pc * dr) / len;
+            let (along, across) = ((pr * dr + pc * dc) / len, (pr * dc - pc * dr) / len);
             if across.abs() < 10.0 && (-8.0..len + 8.0).contains(&along) {
                 obstacles[(r, c)] = false;
             }
@@ -710,7 +705,16 @@ fn planner_keeps_walking_within_the_forward_tolerance() {
     }
     let mut goal = grid(120, 80, false);
     goal[(51, 105)] = true;
-    let goal_m = centre(51, 105);
+    (obstacles, goal, centre(51, 105))
+}
+
+/// A corridor 17 deg off the headings the agent can take (0 and 30 deg): SemExp's rule (forward
+/// only within 15 deg, the default) turns along it; `forward_tolerance_deg = 30` keeps walking
+/// while each step still lands nearer the goal, with at most half the turns, and stops at the
+/// same goal. With an obstacle where the step would land it turns.
+#[test]
+fn planner_keeps_walking_within_the_forward_tolerance() {
+    let (obstacles, goal, goal_m) = skewed_corridor();
     let semexp = LocalPlannerConfig::default();
     let tolerant = LocalPlannerConfig { forward_tolerance_deg: 30.0, ..semexp };
     let (strict_stop, strict_turns, _) = drive(semexp, &obstacles, &goal, centre(20, 5), 200);
@@ -748,21 +752,7 @@ fn planner_keeps_walking_within_the_forward_tolerance() {
 /// goal behind the agent is turned to.
 #[test]
 fn lookahead_walks_between_headings_without_zig_zag_or_collisions() {
-    let mut corridor = grid(120, 80, true);
-    let (dr, dc) = (31.0f64, 100.0f64);
-    let len = dr.hypot(dc);
-    for r in 0..80 {
-        for c in 0..120 {
-            let (pr, pc) = (r as f64 - 20.0, c as f64 - 5.0);
-            let (along, across) = ((pr * dr + pc * dc) / len, (pr * dc - pc * dr) / len);
-            if across.abs() < 10.0 && (-8.0..len + 8.0).contains(&along) {
-                corridor[(r, c)] = false;
-            }
-        }
-    }
-    let mut goal = grid(120, 80, false);
-    goal[(51, 105)] = true;
-    let goal_m = centre(51, 105);
+    let (corridor, goal, goal_m) = skewed_corridor();
     let semexp = LocalPlannerConfig::default();
     let ahead = LocalPlannerConfig { lookahead_steps: 4, ..semexp };
     let (greedy_stop, greedy_turns, _, greedy_steps) = drive_counted(semexp, &corridor, &goal, centre(20, 5), 200);
