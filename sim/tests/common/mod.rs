@@ -28,9 +28,35 @@ pub fn states(env: &Env, n: usize, seed: u64) -> Vec<AgentState> {
         .collect()
 }
 
+/// A file path in a directory of its own under the system's temp dir, removed with the
+/// directory when this is dropped (a test that fails leaves nothing behind either).
+pub struct TempFile {
+    dir: std::path::PathBuf,
+    path: std::path::PathBuf,
+}
+
+impl std::ops::Deref for TempFile {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl AsRef<std::path::Path> for TempFile {
+    fn as_ref(&self) -> &std::path::Path {
+        &self.path
+    }
+}
+
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.dir);
+    }
+}
+
 #[must_use]
-pub fn temp_path(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("gsnav-sim-tests-{}", std::process::id()));
+pub fn temp_path(name: &str) -> TempFile {
+    let dir = std::env::temp_dir().join(format!("gsnav-sim-tests-{}-{name}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    TempFile { path: dir.join(name), dir }
 }
