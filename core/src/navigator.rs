@@ -566,6 +566,9 @@ pub struct Navigator {
     need_look_around: bool,
     /// Frontiers given up on or reached; not offered again until none is left.
     failed_frontiers: Vec<[f64; 2]>,
+    /// The frontier goal last seen explored on the way, until the next planning step reads it
+    /// (`FrontierFacts::from_explored_goal_m`).
+    explored_goal_xz_m: Option<[f64; 2]>,
     /// Targets given up on (unreachable or no progress); detections near them are ignored.
     failed_targets: Vec<[f64; 2]>,
     /// Centre of the target object being approached, and its instance when known.
@@ -635,6 +638,7 @@ impl Navigator {
             planned_at_step: 0,
             need_look_around: true,
             failed_frontiers: Vec::new(),
+            explored_goal_xz_m: None,
             failed_targets: Vec::new(),
             target_centre_xz_m: None,
             target_instance: None,
@@ -813,6 +817,7 @@ impl Navigator {
                 // Seen on the way: nothing left to explore there; choose again (no look-around:
                 // the agent has not arrived anywhere).
                 self.failed_frontiers.push(xz);
+                self.explored_goal_xz_m = Some(xz);
                 self.events.push(NavEvent::FrontierExplored { step: self.steps, xz_m: xz });
                 self.set_goal(None);
                 continue;
@@ -880,6 +885,10 @@ impl Navigator {
         if goal.is_some() {
             // A new goal ends a turn in place for want of one.
             self.idle_turns = 0;
+        }
+        if matches!(goal, Some(Goal::Target { .. } | Goal::Sighting { .. })) {
+            // The search resumes elsewhere, if at all.
+            self.explored_goal_xz_m = None;
         }
         self.goal = goal;
         self.stalled_steps = 0;
@@ -1189,6 +1198,8 @@ impl Navigator {
     /// Frontiers -> clusters -> trajectories -> virtual viewpoints and FPVs -> visual prompt ->
     /// planner. False when there is nothing to explore.
     fn plan(&mut self, obs: &NavObservation) -> Result<bool, NavError> {
+        // Read by this planning step only.
+        let explored_goal = self.explored_goal_xz_m.take();
         let feet = self.feet_y(obs);
         let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(false) };
         let agent = Self::agent_xz(obs);
@@ -1294,7 +1305,7 @@ impl Navigator {
         let map_facts = |id: usize, xz_m: [f64; 2], traj: &crate::trajectory::Trajectory| {
             let (cells, points) = &fact_points[id - 1];
             let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
-            FrontierFacts { frontier_id: id, xz_m, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting), turn_deg: traj.initial_turn_rad(heading, TURN_LEAD_M / cell_m).to_degrees() as f32 }
+            FrontierFacts { frontier_id: id, xz_m, path_length_m: (traj.length_cells * cell_m) as f32, unobserved_share: 0.0, categories_seen: Vec::new(), categories_near: Vec::new(), unknown_area_m2, target_sightings: self.sightings.pointing_at(points, &self.config.sighting).len() as u32, categories_beyond: self.context_sightings.beyond(points, &self.config.sighting), turn_deg: traj.initial_turn_rad(heading, TURN_LEAD_M / cell_m).to_degrees() as f32, from_explored_goal_m: explored_goal.map(|g| (g[0] - xz_m[0]).hypot(g[1] - xz_m[1]) as f32) }
         };
         for (id, rep, traj) in &reachable {
             let rep_xz = emap.obstacles.cell_centre_m(rep.0, rep.1);

@@ -158,6 +158,41 @@ fn prior_counts_the_turn_to_set_off() {
     assert_eq!(bad.first_invalid().map(|(f, _)| f), Some("prior.turn_per_deg"));
 }
 
+/// Just after the frontier being walked to was seen explored on the way, what is left of
+/// that region (frontiers near it) earns `continuation * exp(-d / continuation_scale_m)`: it
+/// beats an equal frontier elsewhere, but not one that is better by more than the bonus; at 0,
+/// or with no explored goal, nothing changes. Terms, description and reasoning say so.
+#[test]
+fn prior_continues_the_region_just_explored() {
+    use gsnav_core::policy::baselines::PriorWeights;
+    let after = |id: usize, unobserved: f32, d: Option<f32>| FrontierFacts { from_explored_goal_m: d, ..facts(id, 2.0, unobserved, &[]) };
+    let weights = PriorWeights { continuation: 0.3, continuation_scale_m: 1.5, ..PriorWeights::default() };
+    let mut p = PriorPlanner { weights };
+    let q = query("bed", vec![after(1, 0.5, Some(6.0)), after(2, 0.5, Some(0.75))]);
+    let a = p.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2), "{a:?}");
+    let s: Vec<f32> = a.per_frontier.iter().map(|o| o.score.unwrap()).collect();
+    let by_hand = 0.3 * ((-0.75f32 / 1.5).exp() - (-6.0f32 / 1.5).exp());
+    assert!((s[1] - s[0] - by_hand).abs() < 1e-5, "{s:?} differ by {by_hand}");
+    assert!((p.terms("bed", &q.frontiers[1]).continuation - (-0.5f32).exp()).abs() < 1e-6);
+    assert!(a.per_frontier[1].description.contains("0.8 m from the frontier just explored"), "{}", a.per_frontier[1].description);
+    assert!(a.reasoning.contains("just explored"), "{}", a.reasoning);
+    // 0.8 more unobserved share (0.4 of score) outweighs the bonus (at most 0.3).
+    let q = query("bed", vec![after(1, 1.0, Some(6.0)), after(2, 0.2, Some(0.0))]);
+    assert_eq!(p.choose(&q).unwrap().chosen_frontier, Some(1));
+    // No explored goal, a NaN distance or the weight at 0: no bonus.
+    assert_eq!(p.terms("bed", &after(1, 0.5, None)).continuation, 0.0);
+    assert_eq!(p.terms("bed", &after(1, 0.5, Some(f32::NAN))).continuation, 0.0);
+    let mut off = PriorPlanner::default();
+    let q = query("bed", vec![after(1, 0.5, Some(6.0)), after(2, 0.5, Some(0.75))]);
+    let a = off.choose(&q).unwrap();
+    assert_eq!(a.per_frontier[0].score, a.per_frontier[1].score);
+    assert!(!a.reasoning.contains("just explored"));
+    for (bad, field) in [(PriorWeights { continuation: -0.1, ..weights }, "prior.continuation"), (PriorWeights { continuation_scale_m: 0.0, ..weights }, "prior.continuation_scale_m")] {
+        assert_eq!(bad.first_invalid().map(|(f, _)| f), Some(field));
+    }
+}
+
 /// Bad weights are a typed error naming the field, never a panic (the cap once went into
 /// `f32::clamp`, which panics on a negative or NaN bound); NaN facts are no evidence and do not
 /// take the choice.
@@ -204,7 +239,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 #[test]
 fn prior_terms_make_the_planners_score() {
     use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;

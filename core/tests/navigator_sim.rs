@@ -506,3 +506,40 @@ fn clusters_pool_the_facts_of_their_frontier_points() {
     }
     assert!(richer > 0, "pooling changed no frontier's facts: {:?}", clusters.iter().map(|v| &v.facts).collect::<Vec<_>>());
 }
+
+/// The planning step right after the frontier being walked to was seen explored on the way
+/// gives every frontier its distance to that goal (`from_explored_goal_m`); every other
+/// planning step gives none. House 2's toilet episode, walked with the prior planner.
+#[test]
+fn the_frontier_just_explored_reaches_the_next_planning_step_only() {
+    let mut ep = common::house_episode(2, "toilet", 320, 240);
+    let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
+    let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
+    for _ in 0..150 {
+        let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+        obs = ep.env.step(a).unwrap();
+        if a == Action::Stop {
+            break;
+        }
+    }
+    let (mut explored, mut with, mut without) = (None::<[f64; 2]>, 0, 0);
+    for e in &nav.events {
+        match e {
+            NavEvent::FrontierExplored { xz_m, .. } => explored = Some(*xz_m),
+            NavEvent::FrontierViews { step, views } => {
+                for v in views {
+                    let expected = explored.map(|g| (g[0] - v.xz_m[0]).hypot(g[1] - v.xz_m[1]) as f32);
+                    match (v.facts.from_explored_goal_m, expected) {
+                        (Some(d), Some(x)) => assert!((d - x).abs() < 1e-4, "step {step}, frontier {}: {d} m, expected {x}", v.frontier_id),
+                        (got, x) => assert_eq!(got, x, "step {step}, frontier {}", v.frontier_id),
+                    }
+                }
+                if explored.is_some() { with += 1 } else { without += 1 }
+                explored = None;
+            }
+            _ => {}
+        }
+    }
+    eprintln!("{with} planning steps after a frontier explored on the way, {without} others; {} explored", nav.events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count());
+    assert!(with > 0 && without > 0, "{with} planning steps after an explored frontier, {without} others: the episode does not show the rule");
+}

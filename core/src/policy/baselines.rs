@@ -137,6 +137,14 @@ pub struct PriorWeights {
     /// (`FrontierFacts::turn_deg`; gsnav's addition). A turn is a step as a forward move is:
     /// 0.00125 makes a 30 deg turn cost what 0.25 m of path does at `distance_per_m` 0.15.
     pub turn_per_deg: f32,
+    /// For the frontier nearest what was left of the region being explored: `continuation *
+    /// exp(-d / continuation_scale_m)`, d the frontier's distance to the goal just seen
+    /// explored on the way (`FrontierFacts::from_explored_goal_m`; gsnav's addition, 0 leaves
+    /// it out). The planner chose that region on what it knew then; the walk there revealed
+    /// little beyond it, so its remaining frontiers are hopped away from less readily.
+    pub continuation: f32,
+    /// Distance at which the continuation bonus falls to 37 % (metres).
+    pub continuation_scale_m: f32,
     /// FPV pixel share at which a category counts as 63 % present (weight 1 - exp(-share / s)).
     pub share_scale: f32,
     /// Distance at which an object mapped near the frontier counts as 37 % present
@@ -149,7 +157,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -167,6 +175,7 @@ impl PriorWeights {
             ("prior.unknown_area_cap_m2", self.unknown_area_cap_m2),
             ("prior.distance_per_m", self.distance_per_m),
             ("prior.turn_per_deg", self.turn_per_deg),
+            ("prior.continuation", self.continuation),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Some((field, format!("{v} must be finite and >= 0")));
@@ -178,7 +187,7 @@ impl PriorWeights {
         if !(self.beyond.is_finite() && (0.0..=1.0).contains(&self.beyond)) {
             return Some(("prior.beyond", format!("{} must be in [0, 1] (a presence)", self.beyond)));
         }
-        for (field, v) in [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m)] {
+        for (field, v) in [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m), ("prior.continuation_scale_m", self.continuation_scale_m)] {
             if !(v.is_finite() && v > 0.0) {
                 return Some((field, format!("{v} must be finite and > 0")));
             }
@@ -228,17 +237,21 @@ pub struct PriorTerms {
     /// The turn onto the trajectory (degrees).
     #[serde(default)]
     pub turn_deg: f32,
+    /// exp(-d / continuation_scale_m) for d the distance to the goal just seen explored on the
+    /// way; 0 when there is none.
+    #[serde(default)]
+    pub continuation: f32,
 }
 
 impl PriorTerms {
     /// `target_seen * presence + room * gain + room_log_odds * log_ratio + target_sighted *
     /// sighted + unobserved * min(share, unobserved_cap) + unknown_area_per_m2 * area -
-    /// distance_per_m * path - turn_per_deg * turn`.
+    /// distance_per_m * path - turn_per_deg * turn + continuation * continuation`.
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
         // `>` keeps a NaN share NaN (`f32::min` would turn it into the cap).
         let unobserved = if self.unobserved_share > w.unobserved_cap { w.unobserved_cap } else { self.unobserved_share };
-        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg
+        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg + w.continuation * self.continuation
     }
 }
 
@@ -265,6 +278,8 @@ impl PriorPlanner {
             unknown_area_m2: f.unknown_area_m2.max(0.0).min(self.weights.unknown_area_cap_m2),
             path_length_m: f.path_length_m,
             turn_deg: f.turn_deg,
+            // A NaN distance is no continuation.
+            continuation: f.from_explored_goal_m.filter(|d| d.is_finite()).map_or(0.0, |d| (-d.max(0.0) / self.weights.continuation_scale_m.max(1e-6)).exp()),
         }
     }
 
@@ -320,7 +335,7 @@ impl Planner for PriorPlanner {
             let score = t.score(&w);
             let (room, room_p) = t.room_posterior.iter().enumerate().fold((0, 0.0), |acc, (r, p)| if *p > acc.1 { (r, *p) } else { acc });
             let description = format!(
-                "sees [{}]; near [{}]; beyond [{}]; likely {} ({:.0}%); {target} itself {:.2}{}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away, a {:.0} deg turn first",
+                "sees [{}]; near [{}]; beyond [{}]; likely {} ({:.0}%); {target} itself {:.2}{}; P({target} | the other objects) {:.2} (prior {:.2}); {:.0}% unobserved; {:.1} m^2 unexplored beside it; {:.1} m away, a {:.0} deg turn first{}",
                 f.categories_seen.iter().map(|(c, s)| format!("{c} {:.0}%", s * 100.0)).collect::<Vec<_>>().join(", "),
                 f.categories_near.iter().map(|(c, d)| format!("{c} {d:.1} m")).collect::<Vec<_>>().join(", "),
                 f.categories_beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", "),
@@ -334,6 +349,7 @@ impl Planner for PriorPlanner {
                 f.unknown_area_m2,
                 f.path_length_m,
                 f.turn_deg,
+                f.from_explored_goal_m.map_or(String::new(), |d| format!("; {d:.1} m from the frontier just explored on the way")),
             );
             per_frontier.push(FrontierObservation { frontier_id: f.frontier_id, description, score: Some(score) });
             if score.is_finite() && best.is_none_or(|(_, s)| score > s) {
@@ -343,7 +359,7 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}; frontier {id} scores highest ({s:.2}).",
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}{}; frontier {id} scores highest ({s:.2}).",
                 w.target_seen,
                 w.room,
                 if w.room_log_odds > 0.0 { format!(" + {} x ln(that P / prior)", w.room_log_odds) } else { String::new() },
@@ -352,7 +368,8 @@ impl Planner for PriorPlanner {
                 w.unknown_area_per_m2,
                 w.unknown_area_cap_m2,
                 w.distance_per_m,
-                if w.turn_per_deg > 0.0 { format!(" - {} x degrees turned to set off", w.turn_per_deg) } else { String::new() }
+                if w.turn_per_deg > 0.0 { format!(" - {} x degrees turned to set off", w.turn_per_deg) } else { String::new() },
+                if w.continuation > 0.0 { format!(" + {} x exp(-metres from the frontier just explored on the way / {})", w.continuation, w.continuation_scale_m) } else { String::new() }
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };

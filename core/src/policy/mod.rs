@@ -133,6 +133,12 @@ pub struct FrontierFacts {
     /// forward moves are, so a frontier behind the agent costs more than its path length says.
     #[serde(default)]
     pub turn_deg: f32,
+    /// Metres from this frontier's point to the frontier the agent was walking to when the
+    /// map showed it explored on the way (`replan_explored_frontiers`), the planning step
+    /// right after that; `None` otherwise. Small for what is left of the region being
+    /// explored: a planner may finish it rather than hop to another.
+    #[serde(default)]
+    pub from_explored_goal_m: Option<f32>,
 }
 
 /// What a planner is asked: which frontier to explore next in search of `target_category`.
