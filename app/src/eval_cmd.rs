@@ -300,7 +300,19 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         p => format!("{p:?}").to_lowercase(),
     };
     let ablation = args.nav.ablation_label();
-    eprintln!("{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, {w}x{h}, {} at once -> {}", records.len(), args.shard, args.nav.detector_errors, args.jobs, args.out.display());
+    // The agent's actions too: a config file copied from configs/paper.toml keeps `preset =
+    // "paper"` (forward 0.2 m), which changes SR at a step limit more than most options do.
+    eprintln!(
+        "{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, agent forward {} m / turn {} deg / look {} deg, {w}x{h}, {} at once -> {}",
+        records.len(),
+        args.shard,
+        args.nav.detector_errors,
+        agent.forward_step_m,
+        agent.turn_deg,
+        agent.tilt_deg,
+        args.jobs,
+        args.out.display()
+    );
     let out = std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
     let out = Mutex::new(std::io::BufWriter::new(out));
     let decisions = match &args.decisions {
