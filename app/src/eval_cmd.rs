@@ -204,9 +204,29 @@ pub struct EvalRow {
     #[serde(default)]
     pub context_sightings: usize,
     pub wall_ms: f64,
+    /// The agent's actions and the step limit the episode ran under (absent in rows written
+    /// before they were recorded): `eval-compare` names them, since they change SR more than
+    /// most options.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub agent: Option<AgentSetup>,
     /// Set when the episode could not be run to the end (it counts as a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+}
+
+/// The agent an episode ran with: its actions and the step limit.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentSetup {
+    pub forward_step_m: f32,
+    pub turn_deg: f32,
+    pub tilt_deg: f32,
+    pub max_steps: u32,
+}
+
+impl std::fmt::Display for AgentSetup {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "forward {} m / turn {} deg / look {} deg, {} steps", self.forward_step_m, self.turn_deg, self.tilt_deg, self.max_steps)
+    }
 }
 
 /// A dataset scene: the procedural house its id names (seed and scene) and its goals as the
@@ -300,16 +320,14 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         p => format!("{p:?}").to_lowercase(),
     };
     let ablation = args.nav.ablation_label();
+    let setup = AgentSetup { forward_step_m: agent.forward_step_m, turn_deg: agent.turn_deg, tilt_deg: agent.tilt_deg, max_steps: args.max_steps };
     // The agent's actions too: a config file copied from configs/paper.toml keeps `preset =
     // "paper"` (forward 0.2 m), which changes SR at a step limit more than most options do.
     eprintln!(
-        "{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, agent forward {} m / turn {} deg / look {} deg, {w}x{h}, {} at once -> {}",
+        "{} episodes (shard {}), planner {planner_label}, ablation {ablation}, detector errors {:?}, agent {setup}, {w}x{h}, {} at once -> {}",
         records.len(),
         args.shard,
         args.nav.detector_errors,
-        agent.forward_step_m,
-        agent.turn_deg,
-        agent.tilt_deg,
         args.jobs,
         args.out.display()
     );
@@ -388,6 +406,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 true_sightings: actions.true_sightings,
                 context_sightings: counts.context_sightings,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
+                agent: Some(setup),
                 error,
             };
             if let Ok(mut f) = out.lock() {

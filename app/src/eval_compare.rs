@@ -131,9 +131,10 @@ fn row(category: &str, pairs: &[(&EvalRow, &EvalRow)]) -> CompareRow {
     }
 }
 
-/// The setups' names as the rows give them ("prior, ablation none"; several when mixed).
+/// The setups' names as the rows give them ("prior, ablation none, forward 0.25 m / turn 30
+/// deg / look 30 deg, 150 steps"; the agent where the rows record it; several when mixed).
 fn setup_name(rows: &[EvalRow]) -> String {
-    let mut names: Vec<String> = rows.iter().map(|r| format!("{}, ablation {}", r.planner, r.ablation)).collect();
+    let mut names: Vec<String> = rows.iter().map(|r| format!("{}, ablation {}{}", r.planner, r.ablation, r.agent.map_or(String::new(), |a| format!(", {a}")))).collect();
     names.sort();
     names.dedup();
     names.join(" + ")
@@ -421,6 +422,35 @@ mod tests {
 
     /// Episodes pair by scene and episode id, not by position; unpaired ones are counted,
     /// duplicates and disjoint files are errors.
+    #[test]
+    fn setup_names_carry_the_agent_where_rows_record_it() {
+        use crate::eval_cmd::AgentSetup;
+        let mut a = rows("prior", &[("chair", true, 0.5), ("bed", false, 0.0)]);
+        let mut b = rows("prior", &[("chair", true, 0.4), ("bed", true, 0.3)]);
+        // Rows written before the agent was recorded keep the old names.
+        assert_eq!(compare(&a, &b).unwrap().baseline, "prior, ablation none");
+        let habitat = AgentSetup { forward_step_m: 0.25, turn_deg: 30.0, tilt_deg: 30.0, max_steps: 150 };
+        let paper = AgentSetup { forward_step_m: 0.2, tilt_deg: 40.0, ..habitat };
+        for r in &mut a {
+            r.agent = Some(habitat);
+        }
+        for r in &mut b {
+            r.agent = Some(paper);
+        }
+        let c = compare(&a, &b).unwrap();
+        assert_eq!(c.baseline, "prior, ablation none, forward 0.25 m / turn 30 deg / look 30 deg, 150 steps");
+        assert_eq!(c.candidate, "prior, ablation none, forward 0.2 m / turn 30 deg / look 40 deg, 150 steps");
+        assert!(c.markdown().starts_with("A (baseline): prior, ablation none, forward 0.25 m"));
+        // A row goes through its JSON line with the agent.
+        let line = serde_json::to_string(&b[0]).unwrap();
+        assert!(line.contains(r#""agent":{"forward_step_m":0.2,"turn_deg":30.0,"tilt_deg":40.0,"max_steps":150}"#), "{line}");
+        let back: EvalRow = serde_json::from_str(&line).unwrap();
+        assert_eq!(back.agent, Some(paper));
+        // One file of two agents names both.
+        b[1].agent = Some(habitat);
+        assert_eq!(compare(&a, &b).unwrap().candidate.matches(" + ").count(), 1);
+    }
+
     #[test]
     fn episodes_pair_by_scene_and_id() {
         let a = rows("prior", &[("chair", true, 0.5), ("chair", false, 0.0), ("bed", true, 0.4)]);
