@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, ROOM_KINDS, RandomPlanner, room_posterior, target_probability};
+use gsnav_core::policy::baselines::{GSNAV_HOUSES_ROOM_SHARES, GSNAV_HOUSES_SHARES, NearestPlanner, PriorPlanner, PriorWeights, ROOM_KINDS, RandomPlanner, RoomModel, room_posterior, target_probability};
 use gsnav_core::policy::{FrontierFacts, Planner, PlanningQuery};
 
 fn query(target: &str, frontiers: Vec<FrontierFacts>) -> PlanningQuery {
@@ -53,6 +53,63 @@ fn room_posterior_follows_the_objects_seen() {
     let bed = target_probability("toilet", &ev(&[("bed", 1.0)]));
     assert!(sink > 0.4 && sink > weak_sink && weak_sink > base && bed < 0.3 * base, "{base} {weak_sink} {sink} {bed}");
     assert!(target_probability("bed", &ev(&[("nightstand", 1.0)])) > 2.0 * target_probability("bed", &ev(&[("counter", 1.0)])));
+}
+
+/// The counted room model is what gsnav's house generator gives: recounting houses 0-999 with
+/// `gsnav_sim` reproduces every share of the table (to its 3 decimals), the room kinds line up
+/// with the simulator's, and no category the generator places is missing from it.
+#[test]
+fn counted_room_model_is_the_generators_statistics() {
+    let kinds: Vec<&str> = gsnav_sim::scene::RoomKind::ALL.iter().map(|k| k.name()).collect();
+    assert_eq!(kinds, ROOM_KINDS);
+    let counted = gsnav_sim::house::room_object_shares(0..1000, gsnav_sim::house::HouseSize::Standard).unwrap();
+    for (k, (got, want)) in counted.kind_shares().iter().zip(GSNAV_HOUSES_ROOM_SHARES).enumerate() {
+        assert!((got - want).abs() < 6e-4, "{}: counted {got}, table {want}", ROOM_KINDS[k]);
+    }
+    assert_eq!(counted.shares.keys().map(String::as_str).collect::<Vec<_>>(), GSNAV_HOUSES_SHARES.iter().map(|(c, _)| *c).collect::<Vec<_>>());
+    for (category, row) in GSNAV_HOUSES_SHARES {
+        for (k, (got, want)) in counted.shares[category].iter().zip(row).enumerate() {
+            assert!((got - want).abs() < 6e-4, "{category} in {}: counted {got}, table {want}", ROOM_KINDS[k]);
+        }
+    }
+}
+
+/// The two room models differ where the generator's homes differ from common sense: an office
+/// (desk, chair, shelf) makes a TV likely by common sense (monitors) and not in gsnav's houses,
+/// which put TVs in living rooms and a fifth of bedrooms; both agree that a sink and no counter
+/// means a toilet, and the counted model never gives a category zero.
+#[test]
+fn counted_room_model_reads_gsnav_houses() {
+    let office = ev(&[("table", 1.0), ("chair", 1.0), ("shelf", 1.0)]);
+    let sense = RoomModel::CommonSense.target_probability("tv_monitor", &office);
+    let counted = RoomModel::GsnavHouses.target_probability("tv_monitor", &office);
+    assert!(sense > 0.4 && counted < 0.65 * sense, "common sense {sense}, counted {counted}");
+    // A desk's chair and table alone (kitchens, dining rooms, offices) say little for a TV in
+    // gsnav's houses; a bed says a fifth of bedrooms have one.
+    let desk = RoomModel::GsnavHouses.target_probability("tv_monitor", &ev(&[("table", 1.0), ("chair", 1.0), ("counter", 1.0)]));
+    assert!(desk < 0.1, "{desk}");
+    assert!(RoomModel::GsnavHouses.target_probability("tv_monitor", &ev(&[("sofa", 1.0)])) > 0.7);
+    for model in [RoomModel::CommonSense, RoomModel::GsnavHouses] {
+        let sink = model.target_probability("toilet", &ev(&[("sink", 1.0)]));
+        let kitchen = model.target_probability("toilet", &ev(&[("sink", 1.0), ("counter", 1.0)]));
+        assert!(sink > 0.4 && kitchen < 0.5 * sink, "{model:?}: sink {sink}, sink and counter {kitchen}");
+        assert!((model.posterior(&[]).iter().sum::<f32>() - 1.0).abs() < 1e-3, "{model:?}");
+    }
+    for r in 0..ROOM_KINDS.len() {
+        for (c, _) in GSNAV_HOUSES_SHARES {
+            let l = RoomModel::GsnavHouses.likelihood(r, c);
+            assert!((0.02..=0.98).contains(&l), "{c} in {}: {l}", ROOM_KINDS[r]);
+        }
+    }
+    // The planner reads the model it is given, and its reasoning names it.
+    let f = facts(1, 3.0, 0.3, &[("table", 0.05), ("chair", 0.05), ("shelf", 0.05)]);
+    let sense = PriorPlanner::default();
+    let mut counted = PriorPlanner { weights: PriorWeights { room_model: RoomModel::GsnavHouses, ..PriorWeights::default() } };
+    let (t_sense, t_counted) = (sense.terms("tv_monitor", &f), counted.terms("tv_monitor", &f));
+    assert!((t_sense.p_target_from_context - RoomModel::CommonSense.target_probability("tv_monitor", &office)).abs() < 0.01, "{t_sense:?}");
+    assert!((t_counted.p_target_from_context - RoomModel::GsnavHouses.target_probability("tv_monitor", &office)).abs() < 0.01, "{t_counted:?}");
+    let a = counted.choose(&query("tv_monitor", vec![f])).unwrap();
+    assert!(a.reasoning.contains("gsnav-houses-counted"), "{}", a.reasoning);
 }
 
 /// The prior planner reads the room model: for a toilet, a frontier beside a mapped sink beats
@@ -238,8 +295,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 /// for a frontier with the target in view, a mapped sink 1.5 m away and a capped area.
 #[test]
 fn prior_terms_make_the_planners_score() {
-    use gsnav_core::policy::baselines::PriorWeights;
-    let weights = PriorWeights { target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { room_model: RoomModel::CommonSense, target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;

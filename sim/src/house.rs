@@ -965,3 +965,47 @@ fn place_item(b: &mut Builder, space: &mut RoomSpace, ri: usize, item: Item, rng
         }
     }
 }
+
+/// How often each object category stands in each kind of room over a range of houses: the
+/// statistics a learnt room/object prior would take from a training split (as L3MVN and PONI
+/// learn co-occurrence from training scenes). Counted per room: a room holds a category when
+/// at least one object instance of it lies in the room (`Instance::room`), wherever the
+/// generator put it, moved against the prior or not.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RoomObjectShares {
+    /// Rooms of each kind counted, in [`RoomKind::ALL`] order.
+    pub rooms: [usize; 7],
+    /// Per category: the share of the rooms of each kind (in [`RoomKind::ALL`] order) that hold
+    /// it.
+    pub shares: std::collections::BTreeMap<String, [f32; 7]>,
+}
+
+impl RoomObjectShares {
+    /// The share of all rooms counted that are of each kind.
+    #[must_use]
+    pub fn kind_shares(&self) -> [f32; 7] {
+        let total = self.rooms.iter().sum::<usize>().max(1) as f32;
+        self.rooms.map(|n| n as f32 / total)
+    }
+}
+
+/// Counts [`RoomObjectShares`] over the houses of `seeds` of one size.
+pub fn room_object_shares(seeds: std::ops::Range<u64>, size: HouseSize) -> Result<RoomObjectShares, HouseError> {
+    let mut rooms = [0usize; 7];
+    let mut counts: std::collections::BTreeMap<String, [usize; 7]> = std::collections::BTreeMap::new();
+    for seed in seeds {
+        let scene = generate_sized_house(seed, size)?;
+        for (ri, room) in scene.rooms.iter().enumerate() {
+            let Some(kind) = RoomKind::ALL.iter().position(|k| *k == room.kind) else { continue };
+            rooms[kind] += 1;
+            let mut categories: Vec<&str> = scene.instances.iter().filter(|i| i.is_object && i.room == Some(ri)).map(|i| i.category.as_str()).collect();
+            categories.sort_unstable();
+            categories.dedup();
+            for c in categories {
+                counts.entry(c.to_owned()).or_default()[kind] += 1;
+            }
+        }
+    }
+    let shares = counts.into_iter().map(|(c, n)| (c, std::array::from_fn(|k| if rooms[k] == 0 { 0.0 } else { n[k] as f32 / rooms[k] as f32 }))).collect();
+    Ok(RoomObjectShares { rooms, shares })
+}

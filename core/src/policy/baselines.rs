@@ -16,7 +16,7 @@ use crate::detect::objectnav_category;
 pub const ROOM_KINDS: [&str; 7] = ["bedroom", "bathroom", "kitchen", "living_room", "dining_room", "office", "hallway"];
 
 /// How common each room kind is among the rooms a frontier leads into (a prior, sums to 1).
-const ROOM_PRIOR: [f32; 7] = [0.25, 0.15, 0.12, 0.15, 0.10, 0.10, 0.13];
+pub const ROOM_PRIOR: [f32; 7] = [0.25, 0.15, 0.12, 0.15, 0.10, 0.10, 0.13];
 
 /// Likelihood of a category the table does not list, in every room (uninformative: it cancels).
 const UNLISTED: f32 = 0.1;
@@ -69,12 +69,104 @@ pub fn room_likelihood(room: usize, category: &str) -> f32 {
     row.iter().find(|(k, _)| *k == c).map_or(UNLISTED, |(_, v)| *v)
 }
 
-/// The room posterior given soft evidence: `evidence` holds (category, weight in [0, 1]) pairs,
-/// a weight of 1 meaning "certainly present", 0 "not seen". Each category multiplies the prior
-/// by `likelihood^weight` (a tempered naive Bayes); structure categories are ignored.
+/// Which room/object table the prior planner reads (`prior.room_model`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RoomModel {
+    /// The hand-made table of common sense about homes ([`room_likelihood`], [`ROOM_PRIOR`]):
+    /// for any home, and what a VLM would bring.
+    #[default]
+    CommonSense,
+    /// The shares counted on gsnav's procedural houses 0-999 ([`GSNAV_HOUSES_SHARES`]): what
+    /// a prior learnt from a training split of the simulator's homes knows (as L3MVN and PONI
+    /// learn co-occurrence from training scenes). gsnav's evaluations use houses from 1300 up.
+    GsnavHouses,
+}
+
+/// The share of the rooms of each kind that are of that kind, over gsnav's houses 0-999
+/// (`gsnav_sim::house::room_object_shares`; a core test recounts it).
+pub const GSNAV_HOUSES_ROOM_SHARES: [f32; 7] = [0.223, 0.166, 0.166, 0.166, 0.055, 0.058, 0.166];
+
+/// Per category, the share of the rooms of each kind (in [`ROOM_KINDS`] order) that hold at
+/// least one object of it, over gsnav's houses 0-999 (`gsnav_sim::house::room_object_shares`;
+/// a core test recounts it). The generator moves a tenth of its goal objects to rooms where
+/// homes rarely have them, which is why beds turn up in 2-3 % of kitchens.
+pub const GSNAV_HOUSES_SHARES: [(&str, [f32; 7]); 11] = [
+    ("bed", [0.904, 0.032, 0.029, 0.033, 0.018, 0.017, 0.0]),
+    ("cabinet", [1.0, 0.331, 0.407, 0.899, 0.622, 0.540, 0.0]),
+    ("chair", [0.287, 0.009, 0.827, 0.377, 0.901, 0.991, 0.0]),
+    ("counter", [0.0, 0.0, 0.998, 0.0, 0.0, 0.0, 0.0]),
+    ("plant", [0.328, 0.207, 0.296, 0.684, 0.450, 0.509, 0.509]),
+    ("shelf", [0.292, 0.0, 0.0, 0.531, 0.324, 1.0, 0.0]),
+    ("sink", [0.0, 1.0, 0.998, 0.0, 0.0, 0.0, 0.0]),
+    ("sofa", [0.028, 0.025, 0.017, 0.894, 0.027, 0.221, 0.0]),
+    ("table", [0.275, 0.0, 0.825, 1.0, 0.901, 0.991, 0.0]),
+    ("toilet", [0.020, 0.909, 0.025, 0.025, 0.015, 0.026, 0.0]),
+    ("tv_monitor", [0.195, 0.034, 0.039, 0.899, 0.030, 0.023, 0.0]),
+];
+
+/// The least likelihood the counted table gives (a share of 0 over 1000 houses is not
+/// impossibility: the map's labels are noisy and a house from outside the range may differ).
+pub const COUNTED_FLOOR: f32 = 0.02;
+
+impl RoomModel {
+    /// P(room kind) before any evidence, over [`ROOM_KINDS`].
+    #[must_use]
+    pub fn room_prior(self) -> [f32; 7] {
+        match self {
+            Self::CommonSense => ROOM_PRIOR,
+            Self::GsnavHouses => GSNAV_HOUSES_ROOM_SHARES,
+        }
+    }
+
+    /// P(a room of kind `room` holds something of `category`); [`UNLISTED`] for categories
+    /// the table does not list.
+    #[must_use]
+    pub fn likelihood(self, room: usize, category: &str) -> f32 {
+        match self {
+            Self::CommonSense => room_likelihood(room, category),
+            Self::GsnavHouses => {
+                let c = objectnav_category(category);
+                GSNAV_HOUSES_SHARES.iter().find(|(k, _)| *k == c).and_then(|(_, row)| row.get(room)).map_or(UNLISTED, |v| v.clamp(COUNTED_FLOOR, 1.0 - COUNTED_FLOOR))
+            }
+        }
+    }
+
+    /// The room posterior given soft evidence: `evidence` holds (category, weight in [0, 1])
+    /// pairs, a weight of 1 meaning "certainly present", 0 "not seen". Each category multiplies
+    /// the prior by `likelihood^weight` (a tempered naive Bayes); structure categories are
+    /// ignored.
+    #[must_use]
+    pub fn posterior(self, evidence: &[(String, f32)]) -> [f32; 7] {
+        posterior_with(self, evidence)
+    }
+
+    /// P(the region beyond a frontier holds `target`) under the room posterior of `evidence`.
+    #[must_use]
+    pub fn target_probability(self, target: &str, evidence: &[(String, f32)]) -> f32 {
+        let posterior = self.posterior(evidence);
+        posterior.iter().enumerate().map(|(r, p)| p * self.likelihood(r, target)).sum()
+    }
+
+    /// The name a config file uses.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::CommonSense => "common_sense",
+            Self::GsnavHouses => "gsnav_houses",
+        }
+    }
+}
+
+/// [`RoomModel::posterior`] of the common-sense table.
 #[must_use]
 pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
-    let mut log_p: [f32; 7] = std::array::from_fn(|r| ROOM_PRIOR[r].ln());
+    posterior_with(RoomModel::CommonSense, evidence)
+}
+
+fn posterior_with(model: RoomModel, evidence: &[(String, f32)]) -> [f32; 7] {
+    let prior = model.room_prior();
+    let mut log_p: [f32; 7] = std::array::from_fn(|r| prior[r].ln());
     for (category, weight) in evidence {
         let c = objectnav_category(category);
         if is_structure(&c) {
@@ -85,7 +177,7 @@ pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
         }
         let w = weight.min(1.0);
         for (r, lp) in log_p.iter_mut().enumerate() {
-            *lp += w * room_likelihood(r, &c).ln();
+            *lp += w * model.likelihood(r, &c).ln();
         }
     }
     let max = log_p.iter().copied().fold(f32::NEG_INFINITY, f32::max);
@@ -97,17 +189,19 @@ pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
     p
 }
 
-/// P(the region beyond a frontier holds `target`) under the room posterior of `evidence`.
+/// [`RoomModel::target_probability`] of the common-sense table.
 #[must_use]
 pub fn target_probability(target: &str, evidence: &[(String, f32)]) -> f32 {
-    let posterior = room_posterior(evidence);
-    posterior.iter().enumerate().map(|(r, p)| p * room_likelihood(r, target)).sum()
+    RoomModel::CommonSense.target_probability(target, evidence)
 }
 
 /// Weights of the prior planner's score (`[navigator.prior]` in a config file).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct PriorWeights {
+    /// The room/object table behind `room` and `room_log_odds` (gsnav's option: the paper's
+    /// VLM brings its own common sense).
+    pub room_model: RoomModel,
     /// Per unit of the target's own presence (the target seen in the FPV or the map nearby).
     pub target_seen: f32,
     /// Per unit of P(target | room posterior) above the prior's value (room/object evidence).
@@ -157,7 +251,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -263,8 +357,9 @@ impl PriorPlanner {
         let evidence = self.evidence(f);
         let target_presence = evidence.iter().find(|(c, _)| *c == target).map_or(0.0, |(_, v)| *v);
         let context: Vec<(String, f32)> = evidence.iter().filter(|(c, _)| *c != target).cloned().collect();
-        let p_target_from_context = target_probability(&target, &context);
-        let p_target_prior = target_probability(&target, &[]);
+        let model = self.weights.room_model;
+        let p_target_from_context = model.target_probability(&target, &context);
+        let p_target_prior = model.target_probability(&target, &[]);
         // NaN facts count as 0 (`max` / `min` return the number where one side is NaN).
         PriorTerms {
             target_presence,
@@ -273,7 +368,7 @@ impl PriorPlanner {
             room_log_ratio: (p_target_from_context / p_target_prior).ln(),
             target_sighted: if f.target_sightings > 0 { 1.0 } else { 0.0 },
             p_target_from_context,
-            room_posterior: room_posterior(&context),
+            room_posterior: model.posterior(&context),
             unobserved_share: f.unobserved_share,
             unknown_area_m2: f.unknown_area_m2.max(0.0).min(self.weights.unknown_area_cap_m2),
             path_length_m: f.path_length_m,
@@ -359,9 +454,13 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}{}; frontier {id} scores highest ({s:.2}).",
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | {} room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}{}; frontier {id} scores highest ({s:.2}).",
                 w.target_seen,
                 w.room,
+                match w.room_model {
+                    RoomModel::CommonSense => "common-sense",
+                    RoomModel::GsnavHouses => "gsnav-houses-counted",
+                },
                 if w.room_log_odds > 0.0 { format!(" + {} x ln(that P / prior)", w.room_log_odds) } else { String::new() },
                 w.target_sighted,
                 w.unobserved,
