@@ -28,6 +28,24 @@ pub enum SimCommand {
     Episodes(EpisodesArgs),
     /// Run the shortest-path oracle on a gsnav dataset and score it (JSON lines + summary).
     Oracle(OracleArgs),
+    /// Count the share of each kind of room holding each object category over a range of
+    /// houses: the statistics behind the prior's `room_model = "gsnav_houses"` (houses 0-999).
+    RoomTable(RoomTableArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RoomTableArgs {
+    /// Number of houses (seeds first-house .. first-house + houses - 1).
+    #[arg(long, default_value_t = 1000)]
+    pub houses: u64,
+    #[arg(long, default_value_t = 0)]
+    pub first_house: u64,
+    /// Procedural house size: standard or large.
+    #[arg(long, default_value = "standard", value_parser = parse_house_size)]
+    pub house_size: HouseSize,
+    /// Print JSON (`rooms` per kind, `shares` per category and kind) instead of a markdown table.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -429,7 +447,33 @@ pub fn run(cmd: &SimCommand) -> Result<()> {
         SimCommand::Map(a) => map(a),
         SimCommand::Episodes(a) => episodes(a),
         SimCommand::Oracle(a) => oracle(a),
+        SimCommand::RoomTable(a) => room_table(a),
     }
+}
+
+/// `gsnav sim room-table`: the markdown (or JSON) table of `room_object_shares`.
+fn room_table(a: &RoomTableArgs) -> Result<()> {
+    let end = a.first_house.checked_add(a.houses).context("--first-house + --houses overflows")?;
+    let counted = gsnav_sim::house::room_object_shares(a.first_house..end, a.house_size)?;
+    print!("{}", room_table_text(&counted, a, a.json)?);
+    Ok(())
+}
+
+fn room_table_text(counted: &gsnav_sim::house::RoomObjectShares, a: &RoomTableArgs, json: bool) -> Result<String> {
+    let kinds: Vec<&str> = RoomKind::ALL.iter().map(|k| k.name()).collect();
+    if json {
+        let rooms: serde_json::Map<String, serde_json::Value> = kinds.iter().zip(counted.rooms).map(|(k, n)| ((*k).to_owned(), n.into())).collect();
+        let shares: serde_json::Map<String, serde_json::Value> = counted.shares.iter().map(|(c, row)| (c.clone(), kinds.iter().zip(row).map(|(k, v)| ((*k).to_owned(), f64::from(*v).into())).collect::<serde_json::Map<_, _>>().into())).collect();
+        let v = serde_json::json!({ "first_house": a.first_house, "houses": a.houses, "house_size": a.house_size, "rooms": rooms, "room_share": kinds.iter().zip(counted.kind_shares()).map(|(k, v)| ((*k).to_owned(), f64::from(v).into())).collect::<serde_json::Map<_, _>>(), "shares": shares });
+        return Ok(format!("{}\n", serde_json::to_string_pretty(&v)?));
+    }
+    let mut out = format!("Share of the rooms of each kind holding each category, houses {}-{} ({} size):\n\n| category | {} |\n|---|{}\n", a.first_house, a.first_house + a.houses.saturating_sub(1), format!("{:?}", a.house_size).to_lowercase(), kinds.join(" | "), "---:|".repeat(kinds.len()));
+    out += &format!("| (rooms counted) | {} |\n", counted.rooms.iter().map(ToString::to_string).collect::<Vec<_>>().join(" | "));
+    out += &format!("| (share of all rooms) | {} |\n", counted.kind_shares().iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" | "));
+    for (c, row) in &counted.shares {
+        out += &format!("| {c} | {} |\n", row.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" | "));
+    }
+    Ok(out)
 }
 
 
@@ -504,4 +548,29 @@ pub fn bench(json: bool) -> Result<()> {
         _ => {}
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+
+    /// `gsnav sim room-table`: over houses 0-999 it prints the table the prior's default room
+    /// model embeds (`GSNAV_HOUSES_SHARES`, to its 3 decimals), in markdown and as JSON.
+    #[test]
+    fn room_table_prints_the_prior_table() {
+        let a = RoomTableArgs { houses: 1000, first_house: 0, house_size: HouseSize::Standard, json: false };
+        let counted = gsnav_sim::house::room_object_shares(0..1000, HouseSize::Standard).unwrap();
+        let md = room_table_text(&counted, &a, false).unwrap();
+        assert!(md.contains("houses 0-999"), "{md}");
+        for (c, row) in gsnav_core::policy::baselines::GSNAV_HOUSES_SHARES {
+            let want = format!("| {c} | {} |", row.iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" | "));
+            assert!(md.contains(&want), "{want} not in\n{md}");
+        }
+        let v: serde_json::Value = serde_json::from_str(&room_table_text(&counted, &a, true).unwrap()).unwrap();
+        assert_eq!(v["houses"], 1000);
+        let bathroom_toilet = v["shares"]["toilet"]["bathroom"].as_f64().unwrap();
+        assert!((bathroom_toilet - 0.909).abs() < 6e-4, "{bathroom_toilet}");
+        assert_eq!(v["rooms"].as_object().unwrap().len(), 7);
+    }
 }
