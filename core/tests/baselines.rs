@@ -103,9 +103,8 @@ fn counted_room_model_reads_gsnav_houses() {
     }
     // The planner reads the model it is given, and its reasoning names it.
     let f = facts(1, 3.0, 0.3, &[("table", 0.05), ("chair", 0.05), ("shelf", 0.05)]);
-    let sense = PriorPlanner { weights: PriorWeights { room_model: RoomModel::CommonSense, ..PriorWeights::default() } };
-    let mut counted = PriorPlanner::default();
-    assert_eq!(counted.weights.room_model, RoomModel::GsnavHouses);
+    let sense = PriorPlanner::default();
+    let mut counted = PriorPlanner { weights: PriorWeights { room_model: RoomModel::GsnavHouses, ..PriorWeights::default() } };
     let (t_sense, t_counted) = (sense.terms("tv_monitor", &f), counted.terms("tv_monitor", &f));
     assert!((t_sense.p_target_from_context - RoomModel::CommonSense.target_probability("tv_monitor", &office)).abs() < 0.01, "{t_sense:?}");
     assert!((t_counted.p_target_from_context - RoomModel::GsnavHouses.target_probability("tv_monitor", &office)).abs() < 0.01, "{t_counted:?}");

@@ -9,7 +9,7 @@ use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::mapping::MappingConfig;
 use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig};
-use gsnav_core::policy::baselines::{PriorPlanner, PriorWeights, RoomModel};
+use gsnav_core::policy::baselines::PriorPlanner;
 use gsnav_sim::metrics::EpisodeResult;
 use gsnav_sim::Action;
 use std::collections::HashMap;
@@ -22,15 +22,7 @@ fn second_dataset_episode(house: u64) -> common::HouseEpisode {
 
 /// A navigator for `ep`'s target with the prior planner and the perfect semantic detector.
 fn prior_navigator(config: NavigatorConfig, ep: &common::HouseEpisode) -> Navigator {
-    prior_navigator_reading(config, ep, PriorWeights::default().room_model)
-}
-
-/// With the prior's room model pinned: the tests below that follow one episode's course were
-/// made with the common-sense table, before the counted one became the default, and check
-/// what happens on that course (a retry, the sightings), not the room model.
-fn prior_navigator_reading(config: NavigatorConfig, ep: &common::HouseEpisode, room_model: RoomModel) -> Navigator {
-    let planner = PriorPlanner { weights: PriorWeights { room_model, ..PriorWeights::default() } };
-    Navigator::new(config, &ep.episode.object_category, Box::new(planner), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
+    Navigator::new(config, &ep.episode.object_category, Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
 }
 
 #[test]
@@ -262,7 +254,7 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
         let mut ep = second_dataset_episode(1019);
         assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
-        let mut nav = prior_navigator_reading(config, &ep, RoomModel::CommonSense);
+        let mut nav = prior_navigator(config, &ep);
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300);
         let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
         let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
@@ -373,7 +365,7 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
     let run = |context: bool| {
         let mut ep = second_dataset_episode(1110);
         let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { context, ..Default::default() }, ..NavigatorConfig::default() };
-        let mut nav = prior_navigator_reading(config, &ep, RoomModel::CommonSense);
+        let mut nav = prior_navigator(config, &ep);
         common::run_to_stop(&mut nav, &mut ep, 150);
         (ep, nav)
     };

@@ -74,13 +74,12 @@ pub fn room_likelihood(room: usize, category: &str) -> f32 {
 #[serde(rename_all = "snake_case")]
 pub enum RoomModel {
     /// The hand-made table of common sense about homes ([`room_likelihood`], [`ROOM_PRIOR`]):
-    /// for homes other than gsnav's, and what a VLM would bring.
-    CommonSense,
-    /// The default: the shares counted on gsnav's procedural houses 0-999
-    /// ([`GSNAV_HOUSES_SHARES`]), what a prior learnt from a training split of the simulator's
-    /// homes knows (as L3MVN and PONI learn co-occurrence from training scenes). gsnav's
-    /// evaluations use houses from 1300 up.
+    /// for any home, and what a VLM would bring.
     #[default]
+    CommonSense,
+    /// The shares counted on gsnav's procedural houses 0-999 ([`GSNAV_HOUSES_SHARES`]): what
+    /// a prior learnt from a training split of the simulator's homes knows (as L3MVN and PONI
+    /// learn co-occurrence from training scenes). gsnav's evaluations use houses from 1300 up.
     GsnavHouses,
 }
 
@@ -201,8 +200,7 @@ pub fn target_probability(target: &str, evidence: &[(String, f32)]) -> f32 {
 #[serde(default, deny_unknown_fields)]
 pub struct PriorWeights {
     /// The room/object table behind `room` and `room_log_odds` (gsnav's option: the paper's
-    /// VLM brings its own common sense). `gsnav_houses` (the default) is counted on gsnav's
-    /// houses; `common_sense` is the hand-made table for other homes.
+    /// VLM brings its own common sense).
     pub room_model: RoomModel,
     /// Per unit of the target's own presence (the target seen in the FPV or the map nearby).
     pub target_seen: f32,
@@ -253,7 +251,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { room_model: RoomModel::GsnavHouses, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
