@@ -555,7 +555,7 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
 
-    /// `gsnav sim room-table`: over houses 0-999 it prints the table the prior's default room
+    /// `gsnav sim room-table`: over houses 0-999 it prints the table the prior's counted room
     /// model embeds (`GSNAV_HOUSES_SHARES`, to its 3 decimals), in markdown and as JSON.
     #[test]
     fn room_table_prints_the_prior_table() {

@@ -138,7 +138,28 @@ impl RoomModel {
     /// ignored.
     #[must_use]
     pub fn posterior(self, evidence: &[(String, f32)]) -> [f32; 7] {
-        posterior_with(self, evidence)
+        let prior = self.room_prior();
+        let mut log_p: [f32; 7] = std::array::from_fn(|r| prior[r].ln());
+        for (category, weight) in evidence {
+            let c = objectnav_category(category);
+            if is_structure(&c) {
+                continue;
+            }
+            if !(*weight > 0.0) {
+                continue;
+            }
+            let w = weight.min(1.0);
+            for (r, lp) in log_p.iter_mut().enumerate() {
+                *lp += w * self.likelihood(r, &c).ln();
+            }
+        }
+        let max = log_p.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+        let mut p = log_p.map(|l| (l - max).exp());
+        let sum: f32 = p.iter().sum();
+        for v in &mut p {
+            *v /= sum;
+        }
+        p
     }
 
     /// P(the region beyond a frontier holds `target`) under the room posterior of `evidence`.
@@ -147,46 +168,12 @@ impl RoomModel {
         let posterior = self.posterior(evidence);
         posterior.iter().enumerate().map(|(r, p)| p * self.likelihood(r, target)).sum()
     }
-
-    /// The name a config file uses.
-    #[must_use]
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::CommonSense => "common_sense",
-            Self::GsnavHouses => "gsnav_houses",
-        }
-    }
 }
 
 /// [`RoomModel::posterior`] of the common-sense table.
 #[must_use]
 pub fn room_posterior(evidence: &[(String, f32)]) -> [f32; 7] {
-    posterior_with(RoomModel::CommonSense, evidence)
-}
-
-fn posterior_with(model: RoomModel, evidence: &[(String, f32)]) -> [f32; 7] {
-    let prior = model.room_prior();
-    let mut log_p: [f32; 7] = std::array::from_fn(|r| prior[r].ln());
-    for (category, weight) in evidence {
-        let c = objectnav_category(category);
-        if is_structure(&c) {
-            continue;
-        }
-        if !(*weight > 0.0) {
-            continue;
-        }
-        let w = weight.min(1.0);
-        for (r, lp) in log_p.iter_mut().enumerate() {
-            *lp += w * model.likelihood(r, &c).ln();
-        }
-    }
-    let max = log_p.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let mut p = log_p.map(|l| (l - max).exp());
-    let sum: f32 = p.iter().sum();
-    for v in &mut p {
-        *v /= sum;
-    }
-    p
+    RoomModel::CommonSense.posterior(evidence)
 }
 
 /// [`RoomModel::target_probability`] of the common-sense table.
