@@ -398,6 +398,11 @@ pub const POOL_SPACING_M: f64 = 0.5;
 /// over this first stretch of it (metres).
 pub const TURN_LEAD_M: f64 = 0.5;
 
+/// A depthless pixel whose ray meets the floor this much short of the frame's farthest valid
+/// depth is taken as nearer than the sensor's minimum range (`Navigator::may_lie_beyond`; a
+/// margin for rounding, not for noise: the simulator's depth is exact).
+const FLOOR_HIT_TOLERANCE_M: f64 = 0.05;
+
 /// `rep`, then each of `points` (in order) at least `spacing_cells` from every point kept
 /// before it: every point lies within `spacing_cells` of a kept one.
 fn spread_points(rep: (usize, usize), points: &[(usize, usize)], spacing_cells: f64) -> Vec<(usize, usize)> {
@@ -1143,12 +1148,24 @@ impl Navigator {
         f64::from(obs.depth_m.iter().copied().filter(|d| d.is_finite() && *d > 0.0).fold(0.0f32, f32::max))
     }
 
+    /// Whether the depthless pixel (`u`, `v`) can show something beyond `range_m` of depth
+    /// (the farthest valid depth in the frame): its ray must stay above the floor that far.
+    /// The sensor reads 0 nearer than its minimum range as well as beyond its maximum, and
+    /// anything standing on the floor within `range_m` along a ray that meets the floor sooner
+    /// would have read a valid depth; such a pixel is nearer than the minimum range.
+    fn may_lie_beyond(&self, obs: &NavObservation, u: f32, v: f32, range_m: f64) -> bool {
+        // Camera-frame ray with z = 1: depth z reaches height camera + z * ray.y.
+        let ray_y = (obs.world_from_camera.rotation * obs.intrinsics.unproject(u, v)).y;
+        ray_y >= 0.0 || f64::from(self.config.camera_height_m / -ray_y) > range_m - FLOOR_HIT_TOLERANCE_M
+    }
+
     /// A sighting made now: the floor ray from the camera through the median of the object's
-    /// pixel centres (`us`, `vs`), starting at `min_range_m`; `None` with no pixels or a ray
-    /// straight up or down.
+    /// pixel centres (`us`, `vs`), starting at `min_range_m`; `None` with no pixels, a ray
+    /// straight up or down, or a pixel whose ray meets the floor within `min_range_m` (the
+    /// object is nearer than the sensor's minimum range: [`Self::may_lie_beyond`]).
     #[allow(clippy::too_many_arguments)]
     fn ray_sighting(&self, obs: &NavObservation, mut us: Vec<f32>, mut vs: Vec<f32>, min_range_m: f64, category: String, instance: Option<u32>, pixels: u32) -> Option<Sighting> {
-        if us.is_empty() {
+        if us.is_empty() || us.iter().zip(&vs).any(|(&u, &v)| !self.may_lie_beyond(obs, u, v, min_range_m)) {
             return None;
         }
         let mid = us.len() / 2;

@@ -4,6 +4,12 @@
 //! `min_observations` consecutive frames (the same instance, or for a detector without
 //! instances the same bearing) with no valid depth on any of its pixels becomes a [`Sighting`],
 //! a ray on the floor from the camera through the detection, starting at the depth range.
+//! The sensor also reads 0 nearer than its minimum range (0.5 m in Habitat's), so "no valid
+//! depth" alone does not mean far: an object makes no sighting when any of its pixels' rays
+//! meets the floor within the frame's farthest valid depth, where anything standing on the
+//! floor would have read a depth (`Navigator::may_lie_beyond`). Without it, the prior's
+//! episodes in houses 1100-1119 (the second of each) made 4 sightings of objects whose
+//! farthest point was 1.4-2.1 m away (a chair, a shelf, two tables).
 //!
 //! - `approach` (default): the agent walks along the ray (every planner) to the farthest
 //!   traversable point short of the depth range, then looks around as at a reached frontier.

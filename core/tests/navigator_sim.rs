@@ -543,3 +543,39 @@ fn the_frontier_just_explored_reaches_the_next_planning_step_only() {
     eprintln!("{with} planning steps after a frontier explored on the way, {without} others; {} explored", nav.events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count());
     assert!(with > 0 && without > 0, "{with} planning steps after an explored frontier, {without} others: the episode does not show the rule");
 }
+
+/// Every sighting made in a few episodes, of the target and of other objects, checked against
+/// the simulator's ground truth: the instance's box lies (in part) beyond the sighting's
+/// minimum range. The sensor reads 0 nearer than 0.5 m as well as beyond 5 m, so an object
+/// right in front of the agent has no valid depth either; it must not become a ray "beyond".
+#[test]
+fn no_sighting_is_of_an_object_within_the_depth_range() {
+    let mut checked = 0;
+    let mut wrong = Vec::new();
+    for house in [1105, 1107, 1110, 1112] {
+        let mut ep = second_dataset_episode(house);
+        let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
+        common::run_to_stop(&mut nav, &mut ep, 150);
+        let made = nav.events.iter().filter_map(|e| match e {
+            NavEvent::Sighted { sighting, .. } | NavEvent::ContextSighted { sighting, .. } => Some(sighting.clone()),
+            _ => None,
+        });
+        for s in made.chain(nav.context_sightings().sightings.iter().cloned()) {
+            let Some(id) = s.instance else { continue };
+            let inst = ep.env.scene.instances.iter().find(|i| i.id == id).unwrap();
+            let (_, _, far_xz_m) = ray_against_box(&s, [inst.aabb.min.x, inst.aabb.min.z], [inst.aabb.max.x, inst.aabb.max.z]);
+            // The sensor's range is a depth, at most the distance in 3D: add the box's largest
+            // height offset from the camera.
+            let camera_y = ep.episode.start_state().position.y + NavigatorConfig::default().camera_height_m;
+            let dy = f64::from((camera_y - inst.aabb.min.y).abs().max((inst.aabb.max.y - camera_y).abs()));
+            let far_m = far_xz_m.hypot(dy);
+            checked += 1;
+            if far_m < s.min_range_m {
+                wrong.push(format!("house {house}: {} (instance {id}) at step {}: its farthest point {far_m:.2} m away, range {:.2} m", s.category, s.step, s.min_range_m));
+            }
+        }
+    }
+    eprintln!("{checked} sightings checked");
+    assert!(checked >= 10, "only {checked} sightings were made");
+    assert!(wrong.is_empty(), "{} of {checked} sightings were of objects within the range:\n{}", wrong.len(), wrong.join("\n"));
+}
