@@ -479,6 +479,10 @@ pub struct EventCounts {
     pub idle_turns: usize,
     /// The step at which re-verification first confirmed a target.
     pub first_confirmed_step: Option<u32>,
+    /// Frontier FPVs rendered for the planner, and those whose gaze point (the frontier's
+    /// projection) lies inside the image.
+    pub fpvs: usize,
+    pub fpv_gazes_in_view: usize,
 }
 
 /// The episode's actions as one letter each: F forward, L / R turns, U / D looks, S stop; a
@@ -529,6 +533,11 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
             NavEvent::Replanned { .. } => c.replans += 1,
             NavEvent::TargetRetried { .. } => c.targets_retried += 1,
             NavEvent::Unreachable { .. } => c.unreachable += 1,
+            NavEvent::FrontierViews { views, .. } => {
+                let (w, h) = (nav.config.fpv_width as f32, nav.config.fpv_height as f32);
+                c.fpvs += views.len();
+                c.fpv_gazes_in_view += views.iter().filter(|v| v.gaze_px.is_some_and(|(u, y)| (0.0..w).contains(&u) && (0.0..h).contains(&y))).count();
+            }
             NavEvent::Acted { action: CoreAction::TurnLeft | CoreAction::TurnRight, cause, .. } => match cause {
                 ActionCause::LookAround => c.look_around_turns += 1,
                 ActionCause::Frontier | ActionCause::Target | ActionCause::Sighting => c.path_turns += 1,

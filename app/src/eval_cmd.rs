@@ -203,6 +203,12 @@ pub struct EvalRow {
     /// rows written before they were kept).
     #[serde(default)]
     pub context_sightings: usize,
+    /// Frontier FPVs rendered for the planner, and those with the gaze point inside the image
+    /// (absent in rows written before they were counted).
+    #[serde(default)]
+    pub fpvs: usize,
+    #[serde(default)]
+    pub fpv_gazes_in_view: usize,
     pub wall_ms: f64,
     /// The agent's actions and the step limit the episode ran under (absent in rows written
     /// before they were recorded): `eval-compare` names them, since they change SR more than
@@ -405,6 +411,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 sightings: actions.sightings,
                 true_sightings: actions.true_sightings,
                 context_sightings: counts.context_sightings,
+                fpvs: counts.fpvs,
+                fpv_gazes_in_view: counts.fpv_gazes_in_view,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 agent: Some(setup),
                 error,

@@ -14,7 +14,19 @@
 //!   and points on a small disc around it, perpendicular to the camera ray (on a pinhole camera
 //!   every point of the one ray through P projects to P's pixel, so the samples spread around
 //!   it); D~_s is the rendered expected depth at a sample's pixel, z_s the sample's camera depth,
-//!   and k = 1 / m reads the paper's `sigma(D~_s - z_P)` literally;
+//!   and k = 1 / m reads the paper's `sigma(D~_s - z_P)` literally. A frontier borders
+//!   unobserved space, whose pixels render opacity 0 and expected depth 0, and read literally
+//!   `sigmoid(0 - z_s)` counts a sample there as hidden behind a surface at depth 0: the loss
+//!   then falls as z_s falls, by walking onto the frontier or by turning so that it leaves the
+//!   image (z_s is a depth, which shrinks off-axis). In house 1's default episode 7 of the 10
+//!   optimised FPVs lose their gaze point, and on one the loss rises over the 40 iterations
+//!   (0.85 -> 1.04). `occlusion_by_opacity` (gsnav's option, off) weights the occlusion by the
+//!   rendered opacity O~_s at the sample's pixel (the chance that anything blocks the ray),
+//!   `Pr_v = 1 - O~_s (1 - sigmoid(k (D~_s - z_s)))`: there 5 of 10 keep their gaze point and
+//!   that loss falls (0.83 -> 0.73). It is off because the prior planner, whose weights were
+//!   set on the literal views, loses with it: houses 3200-3299, 66.0 SR against 70.0 (10
+//!   episodes gained, 18 lost; plants 84.6 -> 57.7). A VLM, which reads the images, may want it;
+//!   that has not been measured;
 //! - `L_cos = (1 - cos^2 theta) E[Pr_v]`, theta between the camera's forward axis and the
 //!   direction to P;
 //! - `L_traj = -(1 / beta) ln sum_i w exp(-beta d_i)`, `d_i = ||t - p_i||`,
@@ -80,6 +92,11 @@ pub struct ViewpointConfig {
     pub vis_sample_radius_m: f32,
     /// k in `sigmoid(k (D~_s - z_s))` (the paper's formula: 1 / m).
     pub occlusion_sharpness_per_m: f32,
+    /// Weight the occlusion by the rendered opacity at the sample's pixel, `Pr_v = 1 - O~ (1 -
+    /// sigmoid(k (D~_s - z_s)))`, so that unobserved pixels (opacity 0, expected depth 0) do not
+    /// hide the frontier (gsnav's option; off, the default, is the paper's formula read
+    /// literally; see the module doc for what each does and what it did to SR).
+    pub occlusion_by_opacity: bool,
     /// Adam step sizes of the pose.
     pub lr_position_m: f64,
     pub lr_quaternion: f64,
@@ -107,6 +124,7 @@ impl Default for ViewpointConfig {
             vis_samples: 16,
             vis_sample_radius_m: 0.25,
             occlusion_sharpness_per_m: 1.0,
+            occlusion_by_opacity: false,
             lr_position_m: 0.02,
             lr_quaternion: 0.005,
             keep_fpvs: false,
@@ -269,7 +287,7 @@ pub fn evaluate_view(
     let cam_pos = Point3::from(world_from_camera.translation.vector);
     // L_opa.
     let l_opa = frame.opacity.iter().map(|a| 1.0 - a).sum::<f32>() / n_px;
-    let v_opacity = vec![-config.lambda_opa / n_px; w * h];
+    let mut v_opacity = vec![-config.lambda_opa / n_px; w * h];
     // L_vis and E[Pr_v].
     let samples = vis_samples(&cam_pos, frontier, config);
     let k = config.occlusion_sharpness_per_m;
@@ -285,9 +303,14 @@ pub fn evaluate_view(
             continue;
         };
         let p = v as usize * w + u as usize;
-        let pr = sigmoid(k * (frame.depth_expected[p] - pc.z));
+        // `occlusion_by_opacity`: the ray is blocked with probability O (the rendered
+        // opacity), by a surface at the expected depth D~: Pr_v = 1 - O (1 - sigma(D~ - z)).
+        // Where nothing is drawn (O = 0, D~ = 0) the sample is then visible, not hidden behind
+        // a surface at depth 0. Without it (O read as 1) Pr_v = sigma(D~ - z), the paper's.
+        let s_depth = sigmoid(k * (frame.depth_expected[p] - pc.z));
+        let pr = if config.occlusion_by_opacity { 1.0 - frame.opacity[p] * (1.0 - s_depth) } else { s_depth };
         pr_sum += pr;
-        pr_terms.push((Some(p), pr, pc));
+        pr_terms.push((Some(p), s_depth, pc));
     }
     let ns = samples.len() as f32;
     let e_pr = pr_sum / ns;
@@ -303,11 +326,15 @@ pub fn evaluate_view(
     // Direct gradients (camera frame point depth z_s, and the alignment term) w.r.t. the pose.
     let mut v_pos = Vector3::zeros();
     let mut v_rcw = Matrix3::zeros(); // dL/dR_cw (camera_from_world rotation), for the z_s terms
-    for (pixel, pr, pc) in &pr_terms {
+    for (pixel, s_depth, pc) in &pr_terms {
         if let Some(p) = pixel {
-            // g = dL/dD~_s = -dL/dz_s.
-            let g = v_e_pr / ns * pr * (1.0 - pr) * k;
+            let o = if config.occlusion_by_opacity { frame.opacity[*p] } else { 1.0 };
+            // g = dL/dD~_s = -dL/dz_s; dPr/dO = -(1 - sigma).
+            let g = v_e_pr / ns * o * s_depth * (1.0 - s_depth) * k;
             v_depth[*p] += g;
+            if config.occlusion_by_opacity {
+                v_opacity[*p] -= v_e_pr / ns * (1.0 - s_depth);
+            }
             // z_s = e_z . R_cw (s - c): dz/dc = -R_cw^T e_z, dz/dR_cw = e_z (s - c)^T.
             let s_world = world_from_camera * pc;
             let r_cw = camera_from_world.rotation.to_rotation_matrix().into_inner();

@@ -42,7 +42,8 @@ fn pose_at(x: [f64; 7]) -> Isometry3<f32> {
 fn viewpoint_loss_gradient_matches_finite_differences() {
     // An empty map renders depth 0 and opacity 0, so every term is a smooth function of the pose
     // (Pr_v = sigmoid(-z_s) through the samples' camera depths, alignment, trajectory); the
-    // rendered-image terms use the renderer's own backward pass, checked in gsnav-renderer.
+    // rendered-image terms use the renderer's own backward pass, checked in gsnav-renderer, and
+    // the test below checks `occlusion_by_opacity` where something is drawn.
     let g = GaussianSet::with_sh_degree(0);
     let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
     let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
@@ -118,4 +119,91 @@ fn optimisation_clears_an_occluded_view_of_the_frontier() {
     let from_agent = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::FromAgent, ..cfg }).unwrap();
     assert!(from_agent.initial.is_none());
     assert!((from_agent.world_from_camera.translation.vector - agent.coords).norm() < 1e-6);
+}
+
+/// The loss gradient against finite differences where the samples' pixels are partly opaque:
+/// a cloud of very large faint splats around the frontier, so that the rendered opacity and
+/// expected depth vary smoothly with the pose and little from pixel to pixel (a sample reads
+/// the pixel it falls in, and a step that moves it across a pixel edge jumps by the
+/// difference), and both factors of `Pr_v = 1 - O~ (1 - sigmoid(D~ - z))` carry gradient.
+#[test]
+fn viewpoint_loss_gradient_matches_finite_differences_through_a_faint_cloud() {
+    let mut g = GaussianSet::with_sh_degree(0);
+    for (i, c) in [[0.6, 0.9, -4.0], [1.4, 1.1, -5.5], [0.9, 0.6, -6.5], [1.8, 0.8, -4.5]].into_iter().enumerate() {
+        g.push_rgb(c, [1.0, 0.0, 0.0, 0.0], [3.0f32.ln(); 3], -0.5 + 0.3 * i as f32, [0.5, 0.5, 0.5]);
+    }
+    let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
+    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
+    let frontier = Point3::new(1.0, 0.9, -5.0);
+    // No trajectory term: the paper detaches L_opa inside L_traj, so its analytic gradient leaves
+    // out a path that finite differences see wherever something is drawn.
+    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity: true, ..ViewpointConfig::default() };
+    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
+    let mut frame = RenderOutput::default();
+    let (losses, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, &cfg, &mut frame).unwrap();
+    // The samples see through the cloud only in part.
+    assert!(losses.visible_share > 0.05 && losses.visible_share < 0.95, "{losses:?}");
+    let t = start.translation.vector;
+    let q = start.rotation.quaternion();
+    let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
+    let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
+    let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
+    let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // The position only: a rotation moves every sample across the image at once, and a sample
+    // reads the pixel it falls in, so rotation steps jump (the rotation chain of the same
+    // per-sample terms is checked on the empty map above). A position step that moves one
+    // sample across a pixel edge jumps too: each component must agree at one of three step
+    // sizes (a wrong gradient agrees at none).
+    for k in 0..3 {
+        let fds: Vec<f64> = [1e-3, 4e-4, 1.6e-4]
+            .iter()
+            .map(|h| {
+                let (mut a, mut b) = (x0, x0);
+                a[k] += h;
+                b[k] -= h;
+                (f(a) - f(b)) / (2.0 * h)
+            })
+            .collect();
+        eprintln!("component {k}: analytic {:.6} fd {fds:.6?}", analytic[k]);
+        assert!(fds.iter().any(|fd| (analytic[k] - fd).abs() <= 1e-2 * scale.max(1e-3)), "component {k}: analytic {} vs fd {fds:?}", analytic[k]);
+    }
+}
+
+/// A frontier is the edge of what the map holds: past it nothing is drawn (opacity 0, expected
+/// depth 0). Here the post of `occluded_scene` stands in front of the frontier and nothing
+/// stands behind it. Read literally, `sigmoid(0 - z_s)` counts the samples on those empty
+/// pixels as hidden even with nothing between the camera and the frontier. With
+/// `occlusion_by_opacity` they count as visible, the optimisation lowers L and raises the
+/// visible share, and the gaze point stays in the FPV at every iteration.
+#[test]
+fn unobserved_space_past_the_frontier_does_not_hide_it() {
+    let mut g = GaussianSet::with_sh_degree(0);
+    for iy in 0..30 {
+        for ix in 0..6 {
+            g.push_rgb([-0.12 + 0.05 * ix as f32, 0.1 + 0.06 * iy as f32, -2.5], [1.0, 0.0, 0.0, 0.0], [0.035f32.ln(); 3], 3.0, [0.8, 0.2, 0.2]);
+        }
+    }
+    let frontier = Point3::new(0.0, 0.9, -4.5);
+    let traj: Vec<Point3<f32>> = (0..12).map(|i| Point3::new(if i < 4 { 0.0 } else { -0.15 * (i - 3) as f32 }, 0.9, -0.25 * i as f32)).collect();
+    let k = Intrinsics::from_hfov(96, 72, 79f32.to_radians());
+    let agent = Point3::new(0.0, 0.9, 0.0);
+    // From beside the post, with nothing between the camera and the frontier, every sample is
+    // visible.
+    let beside = look_at(&Point3::new(-1.0, 0.9, -2.0), &frontier, &Vector3::y()).unwrap();
+    let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
+    let (literal, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &ViewpointConfig::default(), &mut RenderOutput::default()).unwrap();
+    assert!(literal.visible_share < 0.2, "{literal:?}");
+    let cfg = ViewpointConfig { occlusion_by_opacity: true, ..ViewpointConfig::default() };
+    let (clear, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap();
+    assert!(clear.visible_share > 0.99, "{clear:?}");
+    let result = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &cfg).unwrap();
+    let first = result.iterations.first().unwrap().losses;
+    let last = result.iterations.last().unwrap().losses;
+    eprintln!("start {first:?}\nend   {last:?}");
+    assert!(last.total < first.total, "L {} -> {}", first.total, last.total);
+    assert!(last.visible_share > first.visible_share, "visible share {} -> {}", first.visible_share, last.visible_share);
+    for (i, it) in result.iterations.iter().enumerate() {
+        let (u, v) = k.project(&(it.world_from_camera.inverse() * frontier).coords).unwrap();
+        assert!(u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32, "iteration {i}: the frontier projects to ({u}, {v})");
+    }
 }
