@@ -10,23 +10,28 @@
 //! Optimisation (camera quaternion q and translation t, `iterations` Adam steps):
 //! `L = lo L_opa + lv L_vis + lc L_cos + lt L_traj` with
 //! - `L_opa = E[1 - O~]` over the rendered FPV;
-//! - `L_vis = E[1 - Pr_v]`, `Pr_v = sigmoid(k (D~_s - z_s))` over N samples: the frontier point
-//!   and points on a small disc around it, perpendicular to the camera ray (on a pinhole camera
-//!   every point of the one ray through P projects to P's pixel, so the samples spread around
-//!   it); D~_s is the rendered expected depth at a sample's pixel, z_s the sample's camera depth,
-//!   and k = 1 / m reads the paper's `sigma(D~_s - z_P)` literally. A frontier borders
+//! - `L_vis = E[1 - Pr_v]` over N samples: the frontier point and points on a small disc around
+//!   it, perpendicular to the camera ray (on a pinhole camera every point of the one ray
+//!   through P projects to P's pixel, so the samples spread around it). The paper's `Pr_v =
+//!   sigma(D~_s - z_P)`, with D~_s the rendered expected depth at a sample's projection, z_s
+//!   the sample's camera depth and k = 1 / m, is read in gsnav as `Pr_v = 1 - O~_s (1 -
+//!   sigmoid(k (D~_s - z_s)))` (`occlusion_by_opacity`, the default): the ray is blocked with
+//!   probability O~_s, the rendered opacity there, by a surface at D~_s. A frontier borders
 //!   unobserved space, whose pixels render opacity 0 and expected depth 0, and read literally
-//!   `sigmoid(0 - z_s)` counts a sample there as hidden behind a surface at depth 0: the loss
-//!   then falls as z_s falls, by walking onto the frontier or by turning so that it leaves the
-//!   image (z_s is a depth, which shrinks off-axis). In house 1's default episode 7 of the 10
-//!   optimised FPVs lose their gaze point, and on one the loss rises over the 40 iterations
-//!   (0.85 -> 1.04). `occlusion_by_opacity` (gsnav's option, off) weights the occlusion by the
-//!   rendered opacity O~_s at the sample's pixel (the chance that anything blocks the ray),
-//!   `Pr_v = 1 - O~_s (1 - sigmoid(k (D~_s - z_s)))`: there 5 of 10 keep their gaze point and
-//!   that loss falls (0.83 -> 0.73). It is off because the prior planner, whose weights were
-//!   set on the literal views, loses with it: houses 3200-3299, 66.0 SR against 70.0 (10
-//!   episodes gained, 18 lost; plants 84.6 -> 57.7). A VLM, which reads the images, may want it;
-//!   that has not been measured;
+//!   (`occlusion_by_opacity = false`) `sigmoid(0 - z_s)` counts a sample there as hidden behind
+//!   a surface at depth 0: the loss then falls as z_s falls, by walking onto the frontier or by
+//!   turning so that it leaves the image (z_s is a depth, which shrinks off-axis). Each
+//!   sample's `Pr_v` is interpolated bilinearly between the four pixel centres around its
+//!   projection (`vis_sample_lookup = "bilinear"`, the default), so that L is continuous in the
+//!   pose and the image-space slope of the visibility moves the camera too; `"nearest"` reads
+//!   the pixel a sample falls in, which makes L piecewise constant in where it projects (the
+//!   gradient then sees only the rendered values at fixed pixels and the samples' depths,
+//!   while a rotation carries image and samples across the pixels together). Of the frontier
+//!   FPVs the prior planner's episodes rendered, the gaze point (the frontier's projection)
+//!   stayed in the image in 87 % with both defaults (houses 3400-3499, 3967 of 4571), against
+//!   30 % read literally on the nearest pixel (1315 of 4430), 68 % with the bilinear lookup
+//!   alone and about 50 % with `occlusion_by_opacity` alone (houses 300-349 and 3200-3299); the
+//!   prior planner's SR was the same (65.5 both on 3400-3499, 20 episodes gained and 20 lost);
 //! - `L_cos = (1 - cos^2 theta) E[Pr_v]`, theta between the camera's forward axis and the
 //!   direction to P;
 //! - `L_traj = -(1 / beta) ln sum_i w exp(-beta d_i)`, `d_i = ||t - p_i||`,
@@ -71,6 +76,58 @@ pub enum ViewpointMode {
     FromAgent,
 }
 
+/// How an occlusion-loss sample reads the rendered image at its projection.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SampleLookup {
+    /// The pixel the sample falls in: `Pr_v` is piecewise constant in where the sample
+    /// projects, so only the sample's depth z_s and the rendered values carry gradient, and a
+    /// pose step that moves a sample across a pixel edge jumps by the difference.
+    Nearest,
+    /// `Pr_v` bilinearly interpolated between the four pixel centres around the projection
+    /// (each pixel's own `Pr_v` from its depth and opacity, so that no depth is invented
+    /// between a surface and the empty pixels beside it): continuous in the pose, and the
+    /// image-space slope of the visibility moves the camera too (as a differentiable
+    /// renderer's `grid_sample` lookup does). The default.
+    #[default]
+    Bilinear,
+}
+
+/// The pixels a sample at continuous pixel coordinates (u, v) reads, their weights and the
+/// weights' derivatives d/du and d/dv.
+struct SampleTaps {
+    pixels: [usize; 4],
+    weights: [f32; 4],
+    d_du: [f32; 4],
+    d_dv: [f32; 4],
+    taps: usize,
+}
+
+impl SampleTaps {
+    /// Pixel i covers [i, i + 1) with its centre at i + 0.5; beyond the outer centres the edge
+    /// pixel's value holds (the neighbour index is clamped, so the slope there is 0).
+    fn at(u: f32, v: f32, width: usize, height: usize, lookup: SampleLookup) -> Self {
+        match lookup {
+            SampleLookup::Nearest => Self { pixels: [v as usize * width + u as usize, 0, 0, 0], weights: [1.0, 0.0, 0.0, 0.0], d_du: [0.0; 4], d_dv: [0.0; 4], taps: 1 },
+            SampleLookup::Bilinear => {
+                let (x, y) = (u - 0.5, v - 0.5);
+                let (x0f, y0f) = (x.floor(), y.floor());
+                let (fx, fy) = (x - x0f, y - y0f);
+                let clamp = |i: f32, n: usize| (i.max(0.0) as usize).min(n - 1);
+                let (x0, x1) = (clamp(x0f, width), clamp(x0f + 1.0, width));
+                let (y0, y1) = (clamp(y0f, height), clamp(y0f + 1.0, height));
+                Self {
+                    pixels: [y0 * width + x0, y0 * width + x1, y1 * width + x0, y1 * width + x1],
+                    weights: [(1.0 - fx) * (1.0 - fy), fx * (1.0 - fy), (1.0 - fx) * fy, fx * fy],
+                    d_du: [-(1.0 - fy), 1.0 - fy, -fy, fy],
+                    d_dv: [-(1.0 - fx), -fx, 1.0 - fx, fx],
+                    taps: 4,
+                }
+            }
+        }
+    }
+}
+
 /// Parameters, with the paper's values (sec. 4.1) as defaults.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -94,9 +151,12 @@ pub struct ViewpointConfig {
     pub occlusion_sharpness_per_m: f32,
     /// Weight the occlusion by the rendered opacity at the sample's pixel, `Pr_v = 1 - O~ (1 -
     /// sigmoid(k (D~_s - z_s)))`, so that unobserved pixels (opacity 0, expected depth 0) do not
-    /// hide the frontier (gsnav's option; off, the default, is the paper's formula read
+    /// hide the frontier (gsnav's reading, the default; `false` is the paper's formula read
     /// literally; see the module doc for what each does and what it did to SR).
     pub occlusion_by_opacity: bool,
+    /// How a sample reads the rendered depth and opacity at its projection (gsnav's choice: the
+    /// paper does not say; see [`SampleLookup`]).
+    pub vis_sample_lookup: SampleLookup,
     /// Adam step sizes of the pose.
     pub lr_position_m: f64,
     pub lr_quaternion: f64,
@@ -124,7 +184,8 @@ impl Default for ViewpointConfig {
             vis_samples: 16,
             vis_sample_radius_m: 0.25,
             occlusion_sharpness_per_m: 1.0,
-            occlusion_by_opacity: false,
+            occlusion_by_opacity: true,
+            vis_sample_lookup: SampleLookup::Bilinear,
             lr_position_m: 0.02,
             lr_quaternion: 0.005,
             keep_fpvs: false,
@@ -293,24 +354,33 @@ pub fn evaluate_view(
     let k = config.occlusion_sharpness_per_m;
     let mut v_depth = vec![0.0f32; w * h];
     let mut pr_sum = 0.0f32;
-    let mut pr_terms = Vec::with_capacity(samples.len());
+    let mut pr_terms: Vec<(Option<SampleTaps>, Point3<f32>)> = Vec::with_capacity(samples.len());
+    // Each pixel's Pr_v for a sample at camera depth z, and its derivatives d/dD~, d/dO~.
+    // `occlusion_by_opacity`: the ray is blocked with probability O (the rendered opacity), by
+    // a surface at the expected depth D~: Pr_v = 1 - O (1 - sigma(D~ - z)). Where nothing is
+    // drawn (O = 0, D~ = 0) the sample is then visible, not hidden behind a surface at depth 0.
+    // Without it (O read as 1) Pr_v = sigma(D~ - z), the paper's.
+    let pixel_pr = |p: usize, z: f32| -> (f32, f32, f32) {
+        let s_depth = sigmoid(k * (frame.depth_expected[p] - z));
+        let ds = s_depth * (1.0 - s_depth) * k;
+        if config.occlusion_by_opacity {
+            let o = frame.opacity[p];
+            (1.0 - o * (1.0 - s_depth), o * ds, -(1.0 - s_depth))
+        } else {
+            (s_depth, ds, 0.0)
+        }
+    };
     for s in &samples {
         let pc = camera_from_world * s;
         let pixel = intrinsics.project(&pc.coords).filter(|&(u, v)| u >= 0.0 && v >= 0.0 && u < w as f32 && v < h as f32);
         // Outside the view (or behind) the sample is not seen at all: Pr_v = 0, no gradient.
         let Some((u, v)) = pixel else {
-            pr_terms.push((None, 0.0, pc));
+            pr_terms.push((None, pc));
             continue;
         };
-        let p = v as usize * w + u as usize;
-        // `occlusion_by_opacity`: the ray is blocked with probability O (the rendered
-        // opacity), by a surface at the expected depth D~: Pr_v = 1 - O (1 - sigma(D~ - z)).
-        // Where nothing is drawn (O = 0, D~ = 0) the sample is then visible, not hidden behind
-        // a surface at depth 0. Without it (O read as 1) Pr_v = sigma(D~ - z), the paper's.
-        let s_depth = sigmoid(k * (frame.depth_expected[p] - pc.z));
-        let pr = if config.occlusion_by_opacity { 1.0 - frame.opacity[p] * (1.0 - s_depth) } else { s_depth };
-        pr_sum += pr;
-        pr_terms.push((Some(p), s_depth, pc));
+        let taps = SampleTaps::at(u, v, w, h, config.vis_sample_lookup);
+        pr_sum += (0..taps.taps).map(|i| taps.weights[i] * pixel_pr(taps.pixels[i], pc.z).0).sum::<f32>();
+        pr_terms.push((Some(taps), pc));
     }
     let ns = samples.len() as f32;
     let e_pr = pr_sum / ns;
@@ -326,22 +396,29 @@ pub fn evaluate_view(
     // Direct gradients (camera frame point depth z_s, and the alignment term) w.r.t. the pose.
     let mut v_pos = Vector3::zeros();
     let mut v_rcw = Matrix3::zeros(); // dL/dR_cw (camera_from_world rotation), for the z_s terms
-    for (pixel, s_depth, pc) in &pr_terms {
-        if let Some(p) = pixel {
-            let o = if config.occlusion_by_opacity { frame.opacity[*p] } else { 1.0 };
-            // g = dL/dD~_s = -dL/dz_s; dPr/dO = -(1 - sigma).
-            let g = v_e_pr / ns * o * s_depth * (1.0 - s_depth) * k;
-            v_depth[*p] += g;
-            if config.occlusion_by_opacity {
-                v_opacity[*p] -= v_e_pr / ns * (1.0 - s_depth);
-            }
-            // z_s = e_z . R_cw (s - c): dz/dc = -R_cw^T e_z, dz/dR_cw = e_z (s - c)^T.
-            let s_world = world_from_camera * pc;
-            let r_cw = camera_from_world.rotation.to_rotation_matrix().into_inner();
-            let ez_world: Vector3<f32> = r_cw.row(2).transpose();
-            v_pos += g * ez_world;
-            v_rcw += -g * Vector3::z() * (s_world - cam_pos).transpose();
+    let r_cw = camera_from_world.rotation.to_rotation_matrix().into_inner();
+    for (taps, pc) in &pr_terms {
+        let Some(taps) = taps else { continue };
+        let v_pr = v_e_pr / ns; // dL/dPr_v of this sample
+        // dPr_v/dz_s and dPr_v/d(u, v) (the latter 0 for the nearest pixel).
+        let (mut d_dz, mut d_du, mut d_dv) = (0.0f32, 0.0f32, 0.0f32);
+        for i in 0..taps.taps {
+            let p = taps.pixels[i];
+            let (pr, d_ddepth, d_dopacity) = pixel_pr(p, pc.z);
+            // Pr_v(D~ - z): d/dD~ = -d/dz.
+            v_depth[p] += v_pr * taps.weights[i] * d_ddepth;
+            v_opacity[p] += v_pr * taps.weights[i] * d_dopacity;
+            d_dz -= taps.weights[i] * d_ddepth;
+            d_du += taps.d_du[i] * pr;
+            d_dv += taps.d_dv[i] * pr;
         }
+        // u = fx x / z + cx, v = fy y / z + cy.
+        let z = pc.z.max(1e-6);
+        let v_pc = v_pr * Vector3::new(d_du * intrinsics.fx / z, d_dv * intrinsics.fy / z, d_dz - d_du * intrinsics.fx * pc.x / (z * z) - d_dv * intrinsics.fy * pc.y / (z * z));
+        // pc = R_cw (s - c): dpc/dc = -R_cw, dpc/dR_cw = (.) (s - c)^T.
+        let s_world = world_from_camera * pc;
+        v_pos -= r_cw.transpose() * v_pc;
+        v_rcw += v_pc * (s_world - cam_pos).transpose();
     }
     // L_cos's own dependence on the pose: d(1 - cos^2)/d(...) = -2 cos dcos.
     let v_cos = config.lambda_cos * e_pr * (-2.0 * cos);

@@ -457,7 +457,12 @@ fn the_target_goal_does_not_swing_between_the_objects_points() {
 /// The frontiers offered at the first planning step of house 1's chair episode under each
 /// grouping (the observations up to then are the same whatever the grouping).
 fn first_offer(config: NavigatorConfig) -> Vec<gsnav_core::navigator::FrontierView> {
-    let mut ep = common::house_episode(1, "chair", 320, 240);
+    first_offer_of(common::house_episode(1, "chair", 320, 240), config)
+}
+
+/// The frontiers offered at the first planning step of `ep` (the prior planner, the perfect
+/// semantic detector).
+fn first_offer_of(mut ep: common::HouseEpisode, config: NavigatorConfig) -> Vec<gsnav_core::navigator::FrontierView> {
     let mut nav = prior_navigator(config, &ep);
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     for _ in 0..60 {
@@ -578,4 +583,35 @@ fn no_sighting_is_of_an_object_within_the_depth_range() {
     eprintln!("{checked} sightings checked");
     assert!(checked >= 10, "only {checked} sightings were made");
     assert!(wrong.is_empty(), "{} of {checked} sightings were of objects within the range:\n{}", wrong.len(), wrong.join("\n"));
+}
+
+/// The frontier FPVs of real planning steps keep their gaze point (the frontier's projection,
+/// the red dot the planner is asked about) in the image with gsnav's defaults
+/// (`vis_sample_lookup = "bilinear"` and `occlusion_by_opacity`), and mostly lose it with the
+/// paper's loss read literally on the nearest pixel. The first planning step of house 1's chair episode and of the
+/// second episodes of houses 1105, 1107, 1110 and 1112.
+#[test]
+fn bilinear_lookup_and_occlusion_by_opacity_keep_the_frontier_in_its_fpv() {
+    use gsnav_core::viewpoint::{SampleLookup, ViewpointConfig};
+    let fixed_defaults = ViewpointConfig::default;
+    let episodes = || [common::house_episode(1, "chair", 320, 240), second_dataset_episode(1105), second_dataset_episode(1107), second_dataset_episode(1110), second_dataset_episode(1112)];
+    let share = |viewpoint: ViewpointConfig| -> (usize, usize) {
+        let config = NavigatorConfig { viewpoint, ..NavigatorConfig::default() };
+        let (w, h) = (config.fpv_width as f32, config.fpv_height as f32);
+        let mut counts = (0, 0);
+        for ep in episodes() {
+            let views = first_offer_of(ep, config.clone());
+            counts.0 += views.iter().filter(|v| v.gaze_px.is_some_and(|(u, y)| (0.0..w).contains(&u) && (0.0..h).contains(&y))).count();
+            counts.1 += views.iter().filter(|v| v.viewpoint.is_some()).count();
+        }
+        counts
+    };
+    let literal = share(ViewpointConfig { vis_sample_lookup: SampleLookup::Nearest, occlusion_by_opacity: false, ..ViewpointConfig::default() });
+    let fixed = share(ViewpointConfig::default());
+    assert_eq!((fixed_defaults().vis_sample_lookup, fixed_defaults().occlusion_by_opacity), (SampleLookup::Bilinear, true));
+    eprintln!("gaze point in the FPV: literal nearest {} of {}, bilinear with occlusion by opacity {} of {}", literal.0, literal.1, fixed.0, fixed.1);
+    assert!(literal.1 >= 10 && fixed.1 >= 10, "too few FPVs: {literal:?} {fixed:?}");
+    let (lit, fix) = (literal.0 as f64 / literal.1 as f64, fixed.0 as f64 / fixed.1 as f64);
+    assert!(fix >= 0.7, "bilinear + occlusion by opacity: {fix:.2} of the FPVs show the gaze point");
+    assert!(fix >= lit + 0.25, "bilinear + occlusion by opacity {fix:.2} against literal {lit:.2}");
 }

@@ -3,7 +3,7 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::viewpoint::{ViewpointConfig, ViewpointMode, evaluate_view, initial_viewpoint, select_viewpoint};
+use gsnav_core::viewpoint::{SampleLookup, ViewpointConfig, ViewpointMode, evaluate_view, initial_viewpoint, select_viewpoint};
 use gsnav_renderer::camera::{Intrinsics, look_at};
 use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, RenderOutput};
 use gsnav_renderer::GaussianSet;
@@ -31,6 +31,12 @@ fn initial_viewpoint_prefers_the_turn_closest_to_the_frontier() {
     assert!(initial_viewpoint(&traj[..1], &Point3::new(0.0, 0.88, -10.0), &Vector3::y(), &ViewpointConfig::default()).is_err());
 }
 
+/// The paper's loss read literally, on the nearest pixel (gsnav's defaults read it by opacity
+/// and bilinearly).
+fn literal() -> ViewpointConfig {
+    ViewpointConfig { occlusion_by_opacity: false, vis_sample_lookup: SampleLookup::Nearest, ..ViewpointConfig::default() }
+}
+
 fn pose_at(x: [f64; 7]) -> Isometry3<f32> {
     Isometry3::from_parts(
         Translation3::new(x[0] as f32, x[1] as f32, x[2] as f32),
@@ -48,7 +54,7 @@ fn viewpoint_loss_gradient_matches_finite_differences() {
     let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
     let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
     let frontier = Point3::new(1.0, 0.9, -5.0);
-    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.1, ..ViewpointConfig::default() };
+    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.1, ..literal() };
     let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
     let mut frame = RenderOutput::default();
     let (_, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, &cfg, &mut frame).unwrap();
@@ -93,10 +99,26 @@ fn optimisation_clears_an_occluded_view_of_the_frontier() {
     let frontier = Point3::new(0.0, 0.9, -4.5);
     // Guidance trajectory: straight toward the frontier, then stepping aside around the post.
     let traj: Vec<Point3<f32>> = (0..12).map(|i| Point3::new(if i < 4 { 0.0 } else { -0.15 * (i - 3) as f32 }, 0.9, -0.25 * i as f32)).collect();
-    let cfg = ViewpointConfig { keep_fpvs: true, ..ViewpointConfig::default() };
     let k = Intrinsics::from_hfov(96, 72, 79f32.to_radians());
     let agent = Point3::new(0.0, 0.9, 0.0);
-    let result = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &cfg).unwrap();
+    // The paper's loss read literally on the nearest pixel, with the bilinear lookup, and with
+    // both gsnav defaults (the bilinear lookup and `occlusion_by_opacity`).
+    let base = ViewpointConfig { keep_fpvs: true, ..literal() };
+    for cfg in [base, ViewpointConfig { vis_sample_lookup: SampleLookup::Bilinear, ..base }, ViewpointConfig { keep_fpvs: true, ..ViewpointConfig::default() }] {
+        clears_the_view(&g, &k, &agent, &traj, &frontier, &cfg);
+    }
+    // Ablation modes.
+    let no_opt = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::InitialOnly, ..base }).unwrap();
+    assert_eq!(no_opt.iterations.len(), 1);
+    let from_agent = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::FromAgent, ..base }).unwrap();
+    assert!(from_agent.initial.is_none());
+    assert!((from_agent.world_from_camera.translation.vector - agent.coords).norm() < 1e-6);
+}
+
+fn clears_the_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f32>, traj: &[Point3<f32>], frontier: &Point3<f32>, cfg: &ViewpointConfig) {
+    let (k, frontier) = (*k, *frontier);
+    eprintln!("{:?}, occlusion_by_opacity {}", cfg.vis_sample_lookup, cfg.occlusion_by_opacity);
+    let result = select_viewpoint(g, &k, agent, traj, &frontier, &Vector3::y(), cfg).unwrap();
     let first = result.iterations.first().unwrap().losses;
     let last = result.iterations.last().unwrap().losses;
     eprintln!("initial {:?}\nstart {first:?}\nend   {last:?}", result.initial);
@@ -113,12 +135,6 @@ fn optimisation_clears_an_occluded_view_of_the_frontier() {
     let (u, v) = k.project(&(cam_from_world * frontier).coords).unwrap();
     eprintln!("frontier projects to ({u:.1}, {v:.1}) in the {}x{} FPV", k.width, k.height);
     assert!(u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32, "({u}, {v})");
-    // Ablation modes.
-    let no_opt = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::InitialOnly, ..cfg }).unwrap();
-    assert_eq!(no_opt.iterations.len(), 1);
-    let from_agent = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &ViewpointConfig { mode: ViewpointMode::FromAgent, ..cfg }).unwrap();
-    assert!(from_agent.initial.is_none());
-    assert!((from_agent.world_from_camera.translation.vector - agent.coords).norm() < 1e-6);
 }
 
 /// The loss gradient against finite differences where the samples' pixels are partly opaque:
@@ -137,7 +153,7 @@ fn viewpoint_loss_gradient_matches_finite_differences_through_a_faint_cloud() {
     let frontier = Point3::new(1.0, 0.9, -5.0);
     // No trajectory term: the paper detaches L_opa inside L_traj, so its analytic gradient leaves
     // out a path that finite differences see wherever something is drawn.
-    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity: true, ..ViewpointConfig::default() };
+    let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity: true, ..literal() };
     let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
     let mut frame = RenderOutput::default();
     let (losses, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, &cfg, &mut frame).unwrap();
@@ -191,12 +207,19 @@ fn unobserved_space_past_the_frontier_does_not_hide_it() {
     // visible.
     let beside = look_at(&Point3::new(-1.0, 0.9, -2.0), &frontier, &Vector3::y()).unwrap();
     let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
-    let (literal, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &ViewpointConfig::default(), &mut RenderOutput::default()).unwrap();
-    assert!(literal.visible_share < 0.2, "{literal:?}");
-    let cfg = ViewpointConfig { occlusion_by_opacity: true, ..ViewpointConfig::default() };
-    let (clear, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap();
-    assert!(clear.visible_share > 0.99, "{clear:?}");
-    let result = select_viewpoint(&g, &k, &agent, &traj, &frontier, &Vector3::y(), &cfg).unwrap();
+    let (read_literally, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &literal(), &mut RenderOutput::default()).unwrap();
+    assert!(read_literally.visible_share < 0.2, "{read_literally:?}");
+    // On the nearest pixel and with the bilinear lookup (the defaults).
+    for cfg in [ViewpointConfig { occlusion_by_opacity: true, ..literal() }, ViewpointConfig::default()] {
+        let (clear, _, _) = evaluate_view(&prepared, &k, &beside, &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap();
+        assert!(clear.visible_share > 0.99, "{cfg:?}: {clear:?}");
+        keeps_the_frontier_in_view(&g, &k, &agent, &traj, &frontier, &cfg);
+    }
+}
+
+fn keeps_the_frontier_in_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f32>, traj: &[Point3<f32>], frontier: &Point3<f32>, cfg: &ViewpointConfig) {
+    let (k, frontier) = (*k, *frontier);
+    let result = select_viewpoint(g, &k, agent, traj, &frontier, &Vector3::y(), cfg).unwrap();
     let first = result.iterations.first().unwrap().losses;
     let last = result.iterations.last().unwrap().losses;
     eprintln!("start {first:?}\nend   {last:?}");
@@ -205,5 +228,58 @@ fn unobserved_space_past_the_frontier_does_not_hide_it() {
     for (i, it) in result.iterations.iter().enumerate() {
         let (u, v) = k.project(&(it.world_from_camera.inverse() * frontier).coords).unwrap();
         assert!(u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32, "iteration {i}: the frontier projects to ({u}, {v})");
+    }
+}
+
+/// With `vis_sample_lookup = "bilinear"` the loss is continuous in the pose, and its gradient
+/// (through the rendered depth and opacity, the samples' depths and, new with the lookup, the
+/// image-space slope of the visibility at each sample's projection) matches finite differences
+/// in every component, rotation included, with one step size, through the faint cloud above,
+/// read literally and with `occlusion_by_opacity` (within 0.7 % of the largest component). The
+/// same check on the nearest-pixel lookup is off by 88-139 %: a rotation carries the image and
+/// the samples across the pixels together, so the rendered values at a sample's fixed pixel
+/// change (which the analytic gradient sees) while the sample itself sees much the same ray
+/// (which finite differences see). The interpolation is piecewise linear, with kinks at the
+/// pixel centres, so a scene of sharp small splats, whose value changes steeply between
+/// neighbouring pixels, would need steps smaller than a pixel's share of the kink spacing.
+#[test]
+fn bilinear_sample_lookup_makes_the_loss_gradient_match_finite_differences_in_rotation() {
+    let mut g = GaussianSet::with_sh_degree(0);
+    for (i, c) in [[0.6, 0.9, -4.0], [1.4, 1.1, -5.5], [0.9, 0.6, -6.5], [1.8, 0.8, -4.5]].into_iter().enumerate() {
+        g.push_rgb(c, [1.0, 0.0, 0.0, 0.0], [3.0f32.ln(); 3], -0.5 + 0.3 * i as f32, [0.5, 0.5, 0.5]);
+    }
+    let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
+    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
+    let frontier = Point3::new(1.0, 0.9, -5.0);
+    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
+    let t = start.translation.vector;
+    let q = start.rotation.quaternion();
+    let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
+    // The largest relative disagreement over the seven components, at step h.
+    let worst = |cfg: &ViewpointConfig, h: f64| -> f64 {
+        let (losses, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, cfg, &mut RenderOutput::default()).unwrap();
+        assert!(losses.visible_share > 0.05 && losses.visible_share < 0.95, "{losses:?}");
+        let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, cfg, &mut RenderOutput::default()).unwrap().0.total);
+        let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
+        let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-3);
+        (0..7)
+            .map(|k| {
+                let (mut a, mut b) = (x0, x0);
+                a[k] += h;
+                b[k] -= h;
+                let fd = (f(a) - f(b)) / (2.0 * h);
+                eprintln!("{:?} opacity {}: component {k}: analytic {:.6} fd {fd:.6}", cfg.vis_sample_lookup, cfg.occlusion_by_opacity, analytic[k]);
+                (analytic[k] - fd).abs() / scale
+            })
+            .fold(0.0, f64::max)
+    };
+    // No trajectory term (L_opa is detached inside it, see above).
+    for occlusion_by_opacity in [false, true] {
+        let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity, vis_sample_lookup: SampleLookup::Bilinear, ..literal() };
+        let err = worst(&cfg, 1e-3);
+        assert!(err < 1e-2, "bilinear, occlusion_by_opacity {occlusion_by_opacity}: worst relative error {err}");
+        let nearest = worst(&ViewpointConfig { vis_sample_lookup: SampleLookup::Nearest, ..cfg }, 1e-3);
+        eprintln!("occlusion_by_opacity {occlusion_by_opacity}: worst relative error bilinear {err:.2e}, nearest {nearest:.2e}");
+        assert!(nearest > 5.0 * err.max(1e-3), "the nearest-pixel lookup agrees too ({nearest}): the scene does not test the lookup");
     }
 }
