@@ -317,7 +317,12 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
     let run = |min_observations: u32| {
         let mut ep = second_dataset_episode(1110);
         assert_eq!(ep.episode.object_category, "sofa");
-        let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, ..NavigatorConfig::default() };
+        // The route on which the sofa is seen across the room, beyond the depth range, is the
+        // one the frontier views read literally lead to (with the defaults' views the prior
+        // chooses other frontiers first, first sees the sofa at step 113, within the range, and
+        // stops by it at step 136); sightings do not depend on the views.
+        let viewpoint = gsnav_core::viewpoint::ViewpointConfig { occlusion_by_opacity: false, vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest, ..Default::default() };
+        let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, viewpoint, ..NavigatorConfig::default() };
         let mut nav = prior_navigator(config, &ep);
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
         let sightings: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
