@@ -101,6 +101,9 @@ struct SampleTaps {
     d_du: [f32; 4],
     d_dv: [f32; 4],
     taps: usize,
+    /// Per tap, the pixel's (Pr_v, dPr_v/dD~, dPr_v/dO~) for the sample's depth (filled by
+    /// [`evaluate_view`]).
+    pixel_pr: [(f32, f32, f32); 4],
 }
 
 impl SampleTaps {
@@ -108,7 +111,7 @@ impl SampleTaps {
     /// pixel's value holds (the neighbour index is clamped, so the slope there is 0).
     fn at(u: f32, v: f32, width: usize, height: usize, lookup: SampleLookup) -> Self {
         match lookup {
-            SampleLookup::Nearest => Self { pixels: [v as usize * width + u as usize, 0, 0, 0], weights: [1.0, 0.0, 0.0, 0.0], d_du: [0.0; 4], d_dv: [0.0; 4], taps: 1 },
+            SampleLookup::Nearest => Self { pixels: [v as usize * width + u as usize, 0, 0, 0], weights: [1.0, 0.0, 0.0, 0.0], d_du: [0.0; 4], d_dv: [0.0; 4], taps: 1, pixel_pr: [(0.0, 0.0, 0.0); 4] },
             SampleLookup::Bilinear => {
                 let (x, y) = (u - 0.5, v - 0.5);
                 let (x0f, y0f) = (x.floor(), y.floor());
@@ -122,6 +125,7 @@ impl SampleTaps {
                     d_du: [-(1.0 - fy), 1.0 - fy, -fy, fy],
                     d_dv: [-(1.0 - fx), -fx, 1.0 - fx, fx],
                     taps: 4,
+                    pixel_pr: [(0.0, 0.0, 0.0); 4],
                 }
             }
         }
@@ -378,8 +382,13 @@ pub fn evaluate_view(
             pr_terms.push((None, pc));
             continue;
         };
-        let taps = SampleTaps::at(u, v, w, h, config.vis_sample_lookup);
-        pr_sum += (0..taps.taps).map(|i| taps.weights[i] * pixel_pr(taps.pixels[i], pc.z).0).sum::<f32>();
+        let mut taps = SampleTaps::at(u, v, w, h, config.vis_sample_lookup);
+        let mut pr = 0.0f32;
+        for i in 0..taps.taps {
+            taps.pixel_pr[i] = pixel_pr(taps.pixels[i], pc.z);
+            pr += taps.weights[i] * taps.pixel_pr[i].0;
+        }
+        pr_sum += pr;
         pr_terms.push((Some(taps), pc));
     }
     let ns = samples.len() as f32;
@@ -404,7 +413,7 @@ pub fn evaluate_view(
         let (mut d_dz, mut d_du, mut d_dv) = (0.0f32, 0.0f32, 0.0f32);
         for i in 0..taps.taps {
             let p = taps.pixels[i];
-            let (pr, d_ddepth, d_dopacity) = pixel_pr(p, pc.z);
+            let (pr, d_ddepth, d_dopacity) = taps.pixel_pr[i];
             // Pr_v(D~ - z): d/dD~ = -d/dz.
             v_depth[p] += v_pr * taps.weights[i] * d_ddepth;
             v_opacity[p] += v_pr * taps.weights[i] * d_dopacity;

@@ -137,6 +137,20 @@ fn clears_the_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f32>, traj: &
     assert!(u >= 0.0 && v >= 0.0 && u < k.width as f32 && v < k.height as f32, "({u}, {v})");
 }
 
+/// A cloud of four very large faint splats around the frontier (the rendered opacity and
+/// expected depth vary smoothly with the pose and little from pixel to pixel), a guidance
+/// trajectory, the frontier and a starting pose looking just past it.
+fn faint_cloud() -> (GaussianSet, Vec<Point3<f32>>, Point3<f32>, Isometry3<f32>) {
+    let mut g = GaussianSet::with_sh_degree(0);
+    for (i, c) in [[0.6, 0.9, -4.0], [1.4, 1.1, -5.5], [0.9, 0.6, -6.5], [1.8, 0.8, -4.5]].into_iter().enumerate() {
+        g.push_rgb(c, [1.0, 0.0, 0.0, 0.0], [3.0f32.ln(); 3], -0.5 + 0.3 * i as f32, [0.5, 0.5, 0.5]);
+    }
+    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
+    let frontier = Point3::new(1.0, 0.9, -5.0);
+    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
+    (g, traj, frontier, start)
+}
+
 /// The loss gradient against finite differences where the samples' pixels are partly opaque:
 /// a cloud of very large faint splats around the frontier, so that the rendered opacity and
 /// expected depth vary smoothly with the pose and little from pixel to pixel (a sample reads
@@ -144,17 +158,11 @@ fn clears_the_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f32>, traj: &
 /// difference), and both factors of `Pr_v = 1 - O~ (1 - sigmoid(D~ - z))` carry gradient.
 #[test]
 fn viewpoint_loss_gradient_matches_finite_differences_through_a_faint_cloud() {
-    let mut g = GaussianSet::with_sh_degree(0);
-    for (i, c) in [[0.6, 0.9, -4.0], [1.4, 1.1, -5.5], [0.9, 0.6, -6.5], [1.8, 0.8, -4.5]].into_iter().enumerate() {
-        g.push_rgb(c, [1.0, 0.0, 0.0, 0.0], [3.0f32.ln(); 3], -0.5 + 0.3 * i as f32, [0.5, 0.5, 0.5]);
-    }
+    let (g, traj, frontier, start) = faint_cloud();
     let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
-    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
-    let frontier = Point3::new(1.0, 0.9, -5.0);
     // No trajectory term: the paper detaches L_opa inside L_traj, so its analytic gradient leaves
     // out a path that finite differences see wherever something is drawn.
     let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity: true, ..literal() };
-    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
     let mut frame = RenderOutput::default();
     let (losses, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, &cfg, &mut frame).unwrap();
     // The samples see through the cloud only in part.
@@ -244,14 +252,8 @@ fn keeps_the_frontier_in_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f3
 /// neighbouring pixels, would need steps smaller than a pixel's share of the kink spacing.
 #[test]
 fn bilinear_sample_lookup_makes_the_loss_gradient_match_finite_differences_in_rotation() {
-    let mut g = GaussianSet::with_sh_degree(0);
-    for (i, c) in [[0.6, 0.9, -4.0], [1.4, 1.1, -5.5], [0.9, 0.6, -6.5], [1.8, 0.8, -4.5]].into_iter().enumerate() {
-        g.push_rgb(c, [1.0, 0.0, 0.0, 0.0], [3.0f32.ln(); 3], -0.5 + 0.3 * i as f32, [0.5, 0.5, 0.5]);
-    }
+    let (g, traj, frontier, start) = faint_cloud();
     let prepared = PreparedGaussians::new(&g, &RenderOptions { keep_backward_state: true, ..RenderOptions::default() });
-    let traj: Vec<Point3<f32>> = (0..8).map(|i| Point3::new(0.3 * i as f32, 0.88, -0.5 * i as f32)).collect();
-    let frontier = Point3::new(1.0, 0.9, -5.0);
-    let start = look_at(&Point3::new(0.4, 1.0, -1.5), &(frontier + Vector3::new(0.4, 0.2, 0.0)), &Vector3::y()).unwrap();
     let t = start.translation.vector;
     let q = start.rotation.quaternion();
     let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
