@@ -534,9 +534,8 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
             NavEvent::TargetRetried { .. } => c.targets_retried += 1,
             NavEvent::Unreachable { .. } => c.unreachable += 1,
             NavEvent::FrontierViews { views, .. } => {
-                let (w, h) = (nav.config.fpv_width as f32, nav.config.fpv_height as f32);
                 c.fpvs += views.len();
-                c.fpv_gazes_in_view += views.iter().filter(|v| v.gaze_px.is_some_and(|(u, y)| (0.0..w).contains(&u) && (0.0..h).contains(&y))).count();
+                c.fpv_gazes_in_view += views.iter().filter(|v| v.gaze_in_view(nav.config.fpv_width, nav.config.fpv_height)).count();
             }
             NavEvent::Acted { action: CoreAction::TurnLeft | CoreAction::TurnRight, cause, .. } => match cause {
                 ActionCause::LookAround => c.look_around_turns += 1,

@@ -508,6 +508,14 @@ pub struct FrontierView {
     pub facts: FrontierFacts,
 }
 
+impl FrontierView {
+    /// Whether the gaze point lies inside a `width` x `height` FPV.
+    #[must_use]
+    pub fn gaze_in_view(&self, width: u32, height: u32) -> bool {
+        self.gaze_px.is_some_and(|(u, v)| (0.0..width as f32).contains(&u) && (0.0..height as f32).contains(&v))
+    }
+}
+
 /// What happened, for the viewer and the episode picture.
 #[derive(Clone, Debug)]
 pub enum NavEvent {

@@ -598,22 +598,21 @@ fn no_sighting_is_of_an_object_within_the_depth_range() {
 #[test]
 fn bilinear_lookup_and_occlusion_by_opacity_keep_the_frontier_in_its_fpv() {
     use gsnav_core::viewpoint::{SampleLookup, ViewpointConfig};
-    let fixed_defaults = ViewpointConfig::default;
+    let defaults = ViewpointConfig::default();
+    assert_eq!((defaults.vis_sample_lookup, defaults.occlusion_by_opacity), (SampleLookup::Bilinear, true));
     let episodes = || [common::house_episode(1, "chair", 320, 240), second_dataset_episode(1105), second_dataset_episode(1107), second_dataset_episode(1110), second_dataset_episode(1112)];
     let share = |viewpoint: ViewpointConfig| -> (usize, usize) {
         let config = NavigatorConfig { viewpoint, ..NavigatorConfig::default() };
-        let (w, h) = (config.fpv_width as f32, config.fpv_height as f32);
         let mut counts = (0, 0);
         for ep in episodes() {
             let views = first_offer_of(ep, config.clone());
-            counts.0 += views.iter().filter(|v| v.gaze_px.is_some_and(|(u, y)| (0.0..w).contains(&u) && (0.0..h).contains(&y))).count();
+            counts.0 += views.iter().filter(|v| v.gaze_in_view(config.fpv_width, config.fpv_height)).count();
             counts.1 += views.iter().filter(|v| v.viewpoint.is_some()).count();
         }
         counts
     };
     let literal = share(ViewpointConfig { vis_sample_lookup: SampleLookup::Nearest, occlusion_by_opacity: false, ..ViewpointConfig::default() });
-    let fixed = share(ViewpointConfig::default());
-    assert_eq!((fixed_defaults().vis_sample_lookup, fixed_defaults().occlusion_by_opacity), (SampleLookup::Bilinear, true));
+    let fixed = share(defaults);
     eprintln!("gaze point in the FPV: literal nearest {} of {}, bilinear with occlusion by opacity {} of {}", literal.0, literal.1, fixed.0, fixed.1);
     assert!(literal.1 >= 10 && fixed.1 >= 10, "too few FPVs: {literal:?} {fixed:?}");
     let (lit, fix) = (literal.0 as f64 / literal.1 as f64, fixed.0 as f64 / fixed.1 as f64);
