@@ -250,6 +250,40 @@ fn prior_continues_the_region_just_explored() {
     }
 }
 
+/// Explaining away (`room_full_unknown_m2`): a sink beside a frontier makes a toilet likely in
+/// its room, but when only 1 m^2 of that room is left unexplored the promise shrinks to a
+/// twelfth at 12 m^2 and the frontier with 12 m^2 unexplored wins; with the whole area left,
+/// or the option off (the default), the sink keeps its full weight. Evidence against the
+/// target (a bed for a toilet) is not scaled. The reasoning names the option when it is on.
+#[test]
+fn prior_explains_away_room_evidence_where_little_is_left_unexplored() {
+    let with_area = |id: usize, area: f32, seen: &[(&str, f32)]| FrontierFacts { unknown_area_m2: area, ..facts(id, 2.0, 0.3, seen) };
+    let q = query("toilet", vec![with_area(1, 1.0, &[("sink", 0.05)]), with_area(2, 12.0, &[])]);
+    let mut off = PriorPlanner::default();
+    assert_eq!(PriorWeights::default().room_full_unknown_m2, 0.0);
+    let a = off.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(1), "{a:?}");
+    assert!(!a.reasoning.contains("unexplored m^2 beside the frontier /"), "{}", a.reasoning);
+    let weights = PriorWeights { room_full_unknown_m2: 12.0, ..PriorWeights::default() };
+    let mut on = PriorPlanner { weights };
+    let a = on.choose(&q).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2), "{a:?}");
+    assert!(a.reasoning.contains("unexplored m^2 beside the frontier / 12"), "{}", a.reasoning);
+    let t = on.terms("toilet", &q.frontiers[0]);
+    assert!(t.room_gain > 0.3, "a sink makes a toilet likelier: {t:?}");
+    let by_hand = PriorWeights::default().room * t.room_gain * (1.0 - 1.0 / 12.0);
+    assert!((t.score(&PriorWeights::default()) - t.score(&weights) - by_hand).abs() < 1e-5, "{t:?}");
+    // The whole area left (at or above 12 m^2): the full gain.
+    let full = on.terms("toilet", &with_area(1, 14.0, &[("sink", 0.05)]));
+    assert_eq!(full.score(&weights), full.score(&PriorWeights::default()));
+    // Evidence against the target counts in full.
+    let against = on.terms("toilet", &with_area(1, 1.0, &[("bed", 0.05)]));
+    assert!(against.room_gain < 0.0, "{against:?}");
+    assert_eq!(against.score(&weights), against.score(&PriorWeights::default()));
+    let bad = PriorWeights { room_full_unknown_m2: -1.0, ..PriorWeights::default() };
+    assert_eq!(bad.first_invalid().map(|(f, _)| f), Some("prior.room_full_unknown_m2"));
+}
+
 /// Bad weights are a typed error naming the field, never a panic (the cap once went into
 /// `f32::clamp`, which panics on a negative or NaN bound); NaN facts are no evidence and do not
 /// take the choice.
@@ -295,7 +329,7 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 /// for a frontier with the target in view, a mapped sink 1.5 m away and a capped area.
 #[test]
 fn prior_terms_make_the_planners_score() {
-    let weights = PriorWeights { room_model: RoomModel::CommonSense, target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights { room_model: RoomModel::CommonSense, target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, room_full_unknown_m2: 0.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;
@@ -316,6 +350,9 @@ fn prior_terms_make_the_planners_score() {
     // With the unobserved share capped at 0.4 the 0.6 counts as 0.4; a NaN share stays NaN.
     let capped = PriorWeights { unobserved_cap: 0.4, ..weights };
     assert!((t.score(&capped) - (by_hand - 0.7 * 0.2)).abs() < 1e-5, "{} vs {}", t.score(&capped), by_hand - 0.14);
+    // Explaining away at 20 m^2: the (capped) 10 m^2 left halves the positive room gain.
+    let explained = PriorWeights { room_full_unknown_m2: 20.0, ..weights };
+    assert!((t.score(&explained) - (by_hand - 3.0 * t.room_gain * 0.5)).abs() < 1e-5, "{}", t.score(&explained));
     let nan = gsnav_core::policy::baselines::PriorTerms { unobserved_share: f32::NAN, ..t.clone() };
     assert!(nan.score(&capped).is_nan());
     let mut planner = PriorPlanner { weights };

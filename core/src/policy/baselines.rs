@@ -212,6 +212,12 @@ pub struct PriorWeights {
     pub unknown_area_per_m2: f32,
     /// The most unexplored area a frontier is credited with (m^2).
     pub unknown_area_cap_m2: f32,
+    /// Explaining away (gsnav's option; 0, the default, leaves it out): a positive room gain
+    /// counts in proportion to the unexplored area beside the frontier, fully from this many
+    /// m^2 on. Objects mapped near a frontier say what room it lies in; when most of that
+    /// room is already seen and the target was not in it, little of the room is left to hold
+    /// the target, and the evidence should promise less.
+    pub room_full_unknown_m2: f32,
     /// Per metre of path.
     pub distance_per_m: f32,
     /// Per degree the agent turns to set off along the frontier's trajectory
@@ -238,7 +244,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, room_full_unknown_m2: 0.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
@@ -254,6 +260,7 @@ impl PriorWeights {
             ("prior.unobserved", self.unobserved),
             ("prior.unknown_area_per_m2", self.unknown_area_per_m2),
             ("prior.unknown_area_cap_m2", self.unknown_area_cap_m2),
+            ("prior.room_full_unknown_m2", self.room_full_unknown_m2),
             ("prior.distance_per_m", self.distance_per_m),
             ("prior.turn_per_deg", self.turn_per_deg),
             ("prior.continuation", self.continuation),
@@ -325,14 +332,17 @@ pub struct PriorTerms {
 }
 
 impl PriorTerms {
-    /// `target_seen * presence + room * gain + room_log_odds * log_ratio + target_sighted *
+    /// `target_seen * presence + room * gain' + room_log_odds * log_ratio + target_sighted *
     /// sighted + unobserved * min(share, unobserved_cap) + unknown_area_per_m2 * area -
-    /// distance_per_m * path - turn_per_deg * turn + continuation * continuation`.
+    /// distance_per_m * path - turn_per_deg * turn + continuation * continuation`, where gain'
+    /// is the room gain, a positive one times `min(1, area / room_full_unknown_m2)` when that
+    /// is set (explaining away).
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
+        let room_gain = if w.room_full_unknown_m2 > 0.0 && self.room_gain > 0.0 { self.room_gain * (self.unknown_area_m2 / w.room_full_unknown_m2).clamp(0.0, 1.0) } else { self.room_gain };
         // `>` keeps a NaN share NaN (`f32::min` would turn it into the cap).
         let unobserved = if self.unobserved_share > w.unobserved_cap { w.unobserved_cap } else { self.unobserved_share };
-        w.target_seen * self.target_presence + w.room * self.room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg + w.continuation * self.continuation
+        w.target_seen * self.target_presence + w.room * room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg + w.continuation * self.continuation
     }
 }
 
@@ -441,13 +451,14 @@ impl Planner for PriorPlanner {
         let chosen = best.map(|(id, _)| id).or_else(|| q.frontier_ids.first().copied());
         let reasoning = match best {
             Some((id, s)) => format!(
-                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | {} room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}{}; frontier {id} scores highest ({s:.2}).",
+                "Heuristic (not a VLM): score = {} x presence of the {target} itself + {} x (P({target} | {} room posterior from the objects each FPV shows, the map holds near the frontier and were seen beyond the depth range in its direction) - prior){}{} + {} x (a {target} sighted beyond the depth range in the frontier's direction) + {} x FPV unobserved share + {} x unexplored m^2 beside the frontier (at most {}) - {} x path metres{}{}; frontier {id} scores highest ({s:.2}).",
                 w.target_seen,
                 w.room,
                 match w.room_model {
                     RoomModel::CommonSense => "common-sense",
                     RoomModel::GsnavHouses => "gsnav-houses-counted",
                 },
+                if w.room_full_unknown_m2 > 0.0 { format!(" (a gain times the unexplored m^2 beside the frontier / {}, at most 1)", w.room_full_unknown_m2) } else { String::new() },
                 if w.room_log_odds > 0.0 { format!(" + {} x ln(that P / prior)", w.room_log_odds) } else { String::new() },
                 w.target_sighted,
                 w.unobserved,
