@@ -22,7 +22,18 @@ fn second_dataset_episode(house: u64) -> common::HouseEpisode {
 
 /// A navigator for `ep`'s target with the prior planner and the perfect semantic detector.
 fn prior_navigator(config: NavigatorConfig, ep: &common::HouseEpisode) -> Navigator {
-    Navigator::new(config, &ep.episode.object_category, Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
+    prior_navigator_with(config, ep, PriorPlanner::default())
+}
+
+fn prior_navigator_with(config: NavigatorConfig, ep: &common::HouseEpisode, planner: PriorPlanner) -> Navigator {
+    Navigator::new(config, &ep.episode.object_category, Box::new(planner), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
+}
+
+/// The prior with the 15 m^2 unexplored-area cap it had before 3650-3699 (the default is 30):
+/// the routes of house 1110's second episode that the sighting and target-goal tests were
+/// written on.
+fn prior_with_the_15_m2_cap() -> PriorPlanner {
+    PriorPlanner { weights: gsnav_core::policy::baselines::PriorWeights { unknown_area_cap_m2: 15.0, ..Default::default() } }
 }
 
 #[test]
@@ -323,7 +334,7 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         // stops by it at step 136); sightings do not depend on the views.
         let viewpoint = gsnav_core::viewpoint::ViewpointConfig { occlusion_by_opacity: false, vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest, ..Default::default() };
         let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, viewpoint, ..NavigatorConfig::default() };
-        let mut nav = prior_navigator(config, &ep);
+        let mut nav = prior_navigator_with(config, &ep, prior_with_the_15_m2_cap());
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
         let sightings: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
         let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
@@ -423,7 +434,7 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
 fn the_target_goal_does_not_swing_between_the_objects_points() {
     use gsnav_core::navigator::Goal;
     let mut ep = second_dataset_episode(1110);
-    let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
+    let mut nav = prior_navigator_with(NavigatorConfig::default(), &ep, prior_with_the_15_m2_cap());
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     let (mut alternating, mut longest, mut last_turn) = (0usize, 0usize, None);
     let mut target_steps = 0;

@@ -210,7 +210,8 @@ pub struct PriorWeights {
     pub unobserved_cap: f32,
     /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
     pub unknown_area_per_m2: f32,
-    /// The most unexplored area a frontier is credited with (m^2).
+    /// The most unexplored area a frontier is credited with (m^2). 30 by default; 15 until
+    /// fresh houses 3650-3699 decided it (`docs/evaluation.md`).
     pub unknown_area_cap_m2: f32,
     /// Explaining away (gsnav's option; 0, the default, leaves it out): a positive room gain
     /// counts in proportion to the unexplored area beside the frontier, fully from this many
@@ -244,7 +245,7 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 15.0, room_full_unknown_m2: 0.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 30.0, room_full_unknown_m2: 0.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
     }
 }
 
