@@ -666,8 +666,11 @@ mod tests {
     #[test]
     fn episode_diagnostics_agree_with_the_simulator() {
         // The route the checks were written on: the prior with the 15 m^2 unexplored-area cap
-        // it had before 3650-3699 (with the default 30 one re-verification of this route
-        // rejects a true chair, which is the verifier's business, not the diagnostics').
+        // it had before 3650-3699. With the default 30 (an 84-step route) re-verification
+        // leaves chair 28 at its first sighting (step 30), far off through a doorway: the map
+        // holds a few faint new splats of it, 20 chair-labelled pixels in the 160x120 view, 3
+        // of them at the verifier's 0.5 opacity or more, and the window reads as wall. That is
+        // the verifier's business, not the diagnostics' (docs/evaluation.md, 3700-3799).
         let (_, _, _, _, run) = house_1_chair_configured(&[], 150, |c| c.prior.unknown_area_cap_m2 = 15.0);
         assert!(run.result.success, "the default episode succeeds: {:?}", run.result);
         let d = run.diagnostics;
