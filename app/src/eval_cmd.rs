@@ -663,6 +663,30 @@ mod tests {
     /// the path, and the target is confirmed no earlier than the simulator first showed
     /// enough of it (both in the navigator's step numbers; with a perfect detector the
     /// confirmation comes at the first such view or later).
+    /// `verify.map_opacity_threshold` and `verify.map_last_min_window_share`: on house 1's
+    /// chair route at 640x480 (the default prior) the map verifier leaves the true chair at
+    /// its first sighting, far off through a doorway, where the map holds a few faint new
+    /// splats of it; counting labels from opacity 0.25 and judging at the last action from 4 %
+    /// of the window, the same cycle confirms it.
+    #[test]
+    fn a_faint_far_target_is_confirmed_with_the_map_verifiers_options() {
+        let verified = |run: &crate::episode::EpisodeRun| -> Vec<(u32, Option<u32>, bool, usize)> {
+            run.navigator.events.iter().filter_map(|e| if let NavEvent::Verified { step, detection, verification, .. } = e { Some((*step, detection.instance_id, verification.confirmed, verification.steps.len())) } else { None }).collect()
+        };
+        let (_, _, _, _, default) = house_1_chair_configured(&[], 150, |_| {});
+        let first_seen = default.diagnostics.first_visible_step.unwrap();
+        let first = verified(&default)[0];
+        assert!(first.0 == first_seen && first.1 == Some(28) && !first.2 && first.3 == 1, "the chair is left at its first sighting (step {first_seen}) at once: {first:?}");
+        let (_, _, _, _, options) = house_1_chair_configured(&[], 150, |c| {
+            c.verify.map_opacity_threshold = 0.25;
+            c.verify.map_last_min_window_share = 0.04;
+        });
+        let first = verified(&options)[0];
+        assert!(first.0 == first_seen && first.1 == Some(28) && first.2 && first.3 == 5, "the same cycle confirms it at its fifth action: {first:?}");
+        assert_eq!(options.diagnostics.rejected_true_targets, 0, "{:?}", verified(&options));
+        assert!(options.result.success && options.result.steps < default.result.steps, "{:?} against {:?}", options.result, default.result);
+    }
+
     #[test]
     fn episode_diagnostics_agree_with_the_simulator() {
         // The route the checks were written on: the prior with the 15 m^2 unexplored-area cap

@@ -38,11 +38,26 @@ pub struct VerifyConfig {
     pub height: u32,
     /// Horizontal field of view of the views (Habitat's camera: 79 deg).
     pub hfov_deg: f32,
+    /// The offline map verifier counts a rendered pixel's label only where the rendered
+    /// opacity is at least this (gsnav's value). An object first seen far off, through a
+    /// doorway, is a few small new splats at opacity 0.5 that render fainter: house 1's chair
+    /// at 640x480 (the default prior) shows 20 chair-labelled pixels in the 160x120 view, 3 of
+    /// them at 0.5 or more, and is left as wall.
+    pub map_opacity_threshold: f32,
+    /// ... and judges an object once it covers this share of the window around the candidate;
+    /// at the cycle's last action, this share (gsnav's option; the default is the same 0.1).
+    /// The map's labels name objects as the map holds them, so a target still small after
+    /// the cycle's approach is a target: with 0.25 above, house 1's chair covers 26 of 625
+    /// window pixels after 3 rendered steps toward it, short of 10 %. Both stay at the
+    /// verifier's values: with 0.25 and 0.04, fresh houses 3700-3799 (200 episodes, 320x240)
+    /// lose fewer true targets to re-verification (the prior 53 to 41, random 64 to 54) and
+    /// change one outcome each (docs/evaluation.md).
+    pub map_last_min_window_share: f32,
 }
 
 impl Default for VerifyConfig {
     fn default() -> Self {
-        Self { max_actions: 5, step_m: 0.25, turn_deg: 10.0, width: 160, height: 120, hfov_deg: 79.0 }
+        Self { max_actions: 5, step_m: 0.25, turn_deg: 10.0, width: 160, height: 120, hfov_deg: 79.0, map_opacity_threshold: 0.5, map_last_min_window_share: 0.1 }
     }
 }
 
@@ -71,6 +86,12 @@ impl VerifyConfig {
         }
         if !(self.hfov_deg.is_finite() && self.hfov_deg > 1.0 && self.hfov_deg < 179.0) {
             return bad("hfov_deg", format!("{} must be in (1, 179)", self.hfov_deg));
+        }
+        if !(self.map_opacity_threshold > 0.0 && self.map_opacity_threshold < 1.0) {
+            return bad("map_opacity_threshold", format!("{} must lie in (0, 1)", self.map_opacity_threshold));
+        }
+        if !(self.map_last_min_window_share > 0.0 && self.map_last_min_window_share <= 1.0) {
+            return bad("map_last_min_window_share", format!("{} must lie in (0, 1]", self.map_last_min_window_share));
         }
         if self.width < 8 || self.height < 8 {
             return bad("width", format!("{}x{} is smaller than 8x8", self.width, self.height));
@@ -208,6 +229,8 @@ pub struct MapVerifier {
     pub window_share: f32,
     /// An object needs at least this share of the window's pixels to be judged.
     pub min_window_share: f32,
+    /// ... at the cycle's last action, this share.
+    pub last_min_window_share: f32,
     /// A target smaller than this share of the view is approached (forward) before deciding.
     pub min_view_share: f32,
     /// A target larger than this share of the view is backed away from before deciding.
@@ -222,7 +245,7 @@ pub struct MapVerifier {
 impl MapVerifier {
     #[must_use]
     pub fn new(categories: HashMap<u32, String>) -> Self {
-        Self { categories, window_share: 0.08, min_window_share: 0.1, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: 0.5, centre_share: 0.25 }
+        Self { categories, window_share: 0.08, min_window_share: 0.1, last_min_window_share: 0.1, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: 0.5, centre_share: 0.25 }
     }
 }
 
@@ -274,7 +297,7 @@ impl Verifier for MapVerifier {
         }
         // The target among the window's objects, if it covers enough of it; else the
         // dominant object (floor and walls included: a candidate on the floor is no target).
-        let min_pixels = (self.min_window_share * window as f32).max(4.0) as u32;
+        let min_pixels = ((if last { self.last_min_window_share } else { self.min_window_share }) * window as f32).max(4.0) as u32;
         let is_target = |id: &u32| self.categories.get(id).is_some_and(|c| c == q.target);
         let target_here = counts.iter().filter(|(id, n)| is_target(id) && **n >= min_pixels).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
         let dominant = counts.iter().filter(|(id, _)| **id != 0).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));

@@ -185,6 +185,10 @@ fn a_cycle_stops_at_the_action_cap_unconfirmed() {
     assert!(!r.confirmed);
     let bad = VerifyConfig { max_actions: 0, ..cfg };
     assert!(matches!(verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut v, &bad), Err(gsnav_core::verify::VerifyError::Config { field: "max_actions", .. })));
+    for (bad, field) in [(VerifyConfig { map_opacity_threshold: 0.0, ..cfg }, "map_opacity_threshold"), (VerifyConfig { map_opacity_threshold: 1.0, ..cfg }, "map_opacity_threshold"), (VerifyConfig { map_last_min_window_share: f32::NAN, ..cfg }, "map_last_min_window_share"), (VerifyConfig { map_last_min_window_share: 0.0, ..cfg }, "map_last_min_window_share")] {
+        let err = bad.validate().unwrap_err();
+        assert!(matches!(err, gsnav_core::verify::VerifyError::Config { field: f, .. } if f == field), "{err}");
+    }
 }
 
 /// A verifier whose backend fails (a VLM that timed out).
