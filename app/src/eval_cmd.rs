@@ -658,11 +658,6 @@ mod tests {
         assert!(err.contains("start heading") && err.contains("not finite"), "{err}");
     }
 
-    /// The per-episode diagnostics agree with the episode and with each other on a real run
-    /// (house 1, chair, perfect detector): the actions add up to the steps, forward steps bound
-    /// the path, and the target is confirmed no earlier than the simulator first showed
-    /// enough of it (both in the navigator's step numbers; with a perfect detector the
-    /// confirmation comes at the first such view or later).
     /// `verify.map_opacity_threshold` and `verify.map_last_min_window_share`: on house 1's
     /// chair route at 640x480 (the default prior) the map verifier leaves the true chair at
     /// its first sighting, far off through a doorway, where the map holds a few faint new
@@ -687,6 +682,11 @@ mod tests {
         assert!(options.result.success && options.result.steps < default.result.steps, "{:?} against {:?}", options.result, default.result);
     }
 
+    /// The per-episode diagnostics agree with the episode and with each other on a real run
+    /// (house 1, chair, perfect detector): the actions add up to the steps, forward steps bound
+    /// the path, and the target is confirmed no earlier than the simulator first showed
+    /// enough of it (both in the navigator's step numbers; with a perfect detector the
+    /// confirmation comes at the first such view or later).
     #[test]
     fn episode_diagnostics_agree_with_the_simulator() {
         // The route the checks were written on: the prior with the 15 m^2 unexplored-area cap

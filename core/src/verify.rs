@@ -245,7 +245,9 @@ pub struct MapVerifier {
 impl MapVerifier {
     #[must_use]
     pub fn new(categories: HashMap<u32, String>) -> Self {
-        Self { categories, window_share: 0.08, min_window_share: 0.1, last_min_window_share: 0.1, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: 0.5, centre_share: 0.25 }
+        // The two values the navigator's config sets ([`VerifyConfig`]) come from its defaults.
+        let config = VerifyConfig::default();
+        Self { categories, window_share: 0.08, min_window_share: 0.1, last_min_window_share: config.map_last_min_window_share, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: config.map_opacity_threshold, centre_share: 0.25 }
     }
 }
 
