@@ -1,6 +1,8 @@
 //! `gsnav bench episode`: wall time per episode, per step and per planning step, and the share
-//! of each stage of the loop, for the full method and (as the baseline measured in the same
-//! run) the same episodes without free-viewpoint optimisation.
+//! of each stage of the loop, for the full method, the same episodes with discrete frontier
+//! points in place of the paper's clusters (the cost the clustering saves: one optimised FPV per
+//! region rather than per point), and (the baseline measured in the same run) without
+//! free-viewpoint optimisation.
 
 use crate::episode::{Ablation, NavArgs, run_episode};
 use anyhow::{Context, Result};
@@ -31,6 +33,10 @@ struct Setup {
     episodes: usize,
     steps: usize,
     planning_steps: usize,
+    /// Frontier FPVs rendered for the planner (one optimised viewpoint each), in all and per
+    /// planning step.
+    frontier_views: usize,
+    frontier_views_per_planning_step: f64,
     ms_per_episode: f64,
     ms_per_step: f64,
     ms_per_planning_step_mean: f64,
@@ -80,6 +86,7 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         s.simulator_ms += run.timing.simulator_ms;
         s.navigator_ms += run.timing.navigator_ms;
         total_ms += run.timing.total_ms;
+        s.frontier_views += crate::episode::count_events(&run.navigator).fpvs;
         let t = &run.navigator.timings;
         planning.extend(&t.planning_step_ms);
         for (k, (name, ms)) in t.stages().into_iter().enumerate() {
@@ -90,6 +97,7 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         }
     }
     s.planning_steps = planning.len();
+    s.frontier_views_per_planning_step = s.frontier_views as f64 / s.planning_steps.max(1) as f64;
     s.ms_per_episode = total_ms / s.episodes.max(1) as f64;
     s.ms_per_step = total_ms / s.steps.max(1) as f64;
     s.ms_per_planning_step_mean = planning.iter().sum::<f64>() / planning.len().max(1) as f64;
@@ -103,7 +111,9 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
 
 pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     let full = measure("full method (prior planner, paper defaults)", Ablation::None, args)?;
+    let points = measure("no clustering (discrete frontier points)", Ablation::NoClustering, args)?;
     let base = measure("baseline: no free-viewpoint optimisation", Ablation::NoViewpointOpt, args)?;
+    let per_planning_step = |a: &Setup, b: &Setup| a.ms_per_planning_step_mean / b.ms_per_planning_step_mean.max(1e-9);
     let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
     if args.json {
         let v = serde_json::json!({
@@ -111,23 +121,27 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             "input": input,
             "threads": rayon::current_num_threads(),
             "allocator": crate::malloc::describe(),
-            "setups": [full, base],
-            "ratio_ms_per_planning_step_full_vs_baseline": full.ms_per_planning_step_mean / base.ms_per_planning_step_mean.max(1e-9),
+            "setups": [full, points, base],
+            "ratio_ms_per_planning_step_full_vs_baseline": per_planning_step(&full, &base),
+            "ratio_ms_per_planning_step_no_clustering_vs_full": per_planning_step(&points, &full),
+            "ratio_frontier_views_per_planning_step_no_clustering_vs_full": points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9),
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
     }
+    let setups = [&full, &points, &base];
     println!("episodes: {input}, {} threads; {}\n", rayon::current_num_threads(), crate::malloc::describe());
-    println!("| config | episodes | successes | steps | planning steps | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |");
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
-    for s in [&full, &base] {
+    println!("| config | episodes | successes | steps | planning steps | frontier FPVs / planning step | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for s in setups {
         println!(
-            "| {} | {} | {} | {} | {} | {:.0} | {:.1} | {:.0} | {:.0} | {:.1} % |",
+            "| {} | {} | {} | {} | {} | {:.2} | {:.0} | {:.1} | {:.0} | {:.0} | {:.1} % |",
             s.config,
             s.episodes,
             s.successes,
             s.steps,
             s.planning_steps,
+            s.frontier_views_per_planning_step,
             s.ms_per_episode,
             s.ms_per_step,
             s.ms_per_planning_step_mean,
@@ -135,11 +149,11 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             100.0 * s.simulator_ms / (s.simulator_ms + s.navigator_ms).max(1e-9)
         );
     }
-    println!("\nplanning step, full method vs baseline: {:.2}x\n", full.ms_per_planning_step_mean / base.ms_per_planning_step_mean.max(1e-9));
-    println!("| stage | full: ms (sum) | full: share of navigator time | baseline: ms (sum) | baseline: share |");
-    println!("|---|---:|---:|---:|---:|");
-    for ((name, ms, share), (_, bms, bshare)) in full.stages.iter().zip(&base.stages) {
-        println!("| {name} | {ms:.0} | {share:.1} % | {bms:.0} | {bshare:.1} % |");
+    println!("\nplanning step, full method vs baseline: {:.2}x; no clustering vs full method: {:.2}x ({:.2}x the frontier FPVs)\n", per_planning_step(&full, &base), per_planning_step(&points, &full), points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9));
+    println!("| stage | full: ms (sum) | full: share | no clustering: ms (sum) | no clustering: share | baseline: ms (sum) | baseline: share |");
+    println!("|---|---:|---:|---:|---:|---:|---:|");
+    for (((name, ms, share), (_, pms, pshare)), (_, bms, bshare)) in full.stages.iter().zip(&points.stages).zip(&base.stages) {
+        println!("| {name} | {ms:.0} | {share:.1} % | {pms:.0} | {pshare:.1} % | {bms:.0} | {bshare:.1} % |");
     }
     Ok(())
 }
