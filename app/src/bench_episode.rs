@@ -114,6 +114,7 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     let points = measure("no clustering (discrete frontier points)", Ablation::NoClustering, args)?;
     let base = measure("baseline: no free-viewpoint optimisation", Ablation::NoViewpointOpt, args)?;
     let per_planning_step = |a: &Setup, b: &Setup| a.ms_per_planning_step_mean / b.ms_per_planning_step_mean.max(1e-9);
+    let views_no_clustering_vs_full = points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9);
     let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
     if args.json {
         let v = serde_json::json!({
@@ -124,7 +125,7 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             "setups": [full, points, base],
             "ratio_ms_per_planning_step_full_vs_baseline": per_planning_step(&full, &base),
             "ratio_ms_per_planning_step_no_clustering_vs_full": per_planning_step(&points, &full),
-            "ratio_frontier_views_per_planning_step_no_clustering_vs_full": points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9),
+            "ratio_frontier_views_per_planning_step_no_clustering_vs_full": views_no_clustering_vs_full,
         });
         println!("{}", serde_json::to_string_pretty(&v)?);
         return Ok(());
@@ -149,7 +150,7 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             100.0 * s.simulator_ms / (s.simulator_ms + s.navigator_ms).max(1e-9)
         );
     }
-    println!("\nplanning step, full method vs baseline: {:.2}x; no clustering vs full method: {:.2}x ({:.2}x the frontier FPVs)\n", per_planning_step(&full, &base), per_planning_step(&points, &full), points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9));
+    println!("\nplanning step, full method vs baseline: {:.2}x; no clustering vs full method: {:.2}x ({:.2}x the frontier FPVs)\n", per_planning_step(&full, &base), per_planning_step(&points, &full), views_no_clustering_vs_full);
     println!("| stage | full: ms (sum) | full: share | no clustering: ms (sum) | no clustering: share | baseline: ms (sum) | baseline: share |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
     for (((name, ms, share), (_, pms, pshare)), (_, bms, bshare)) in full.stages.iter().zip(&points.stages).zip(&base.stages) {
