@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
-use gsnav_core::navigator::{ActionCause, FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig};
+use gsnav_core::navigator::{ActionCause, FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig, StepMetrics};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
 use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, default_prompt_dir};
@@ -408,7 +408,8 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     while steps < max_steps {
         // Ground truth, counted in the navigator's step numbers (the observation of step k
         // comes after k - 1 actions).
-        if shows_target(&obs) {
+        let target_in_view = shows_target(&obs);
+        if target_in_view {
             diagnostics.first_visible_step.get_or_insert(steps + 1);
             diagnostics.visible_steps += 1;
         }
@@ -428,6 +429,8 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         obs = env.step(action)?;
         timing.simulator_ms += t.elapsed().as_secs_f64() * 1e3;
         steps += 1;
+        let p = obs.agent.position;
+        nav.record_metrics(StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]), path_length_m: env.path_length_m, target_in_view, navigator_ms: dt });
         on_step(&nav, steps);
         if action == Action::Stop {
             called_stop = true;
@@ -463,6 +466,8 @@ pub struct EventCounts {
     pub verifications: usize,
     pub verifications_confirmed: usize,
     pub planner_failures: usize,
+    /// Frames on which the detector failed (a remote detector's error) and reported nothing.
+    pub detector_failures: usize,
     pub no_frontiers: usize,
     pub unreachable: usize,
     pub frontiers_explored: usize,
@@ -528,6 +533,7 @@ pub fn count_events(nav: &Navigator) -> EventCounts {
                 c.verifications_confirmed += usize::from(verification.confirmed);
             }
             NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
+            NavEvent::DetectorFailed { .. } => c.detector_failures += 1,
             NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
             NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,
             NavEvent::Replanned { .. } => c.replans += 1,

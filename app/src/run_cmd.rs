@@ -151,7 +151,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
             beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", ")
         );
     }
-    println!("re-verification: {} cycles, {} confirmed; planner failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures);
+    println!("re-verification: {} cycles, {} confirmed; planner failures: {}; detector failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures, c.detector_failures);
     let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
     println!(

@@ -33,6 +33,22 @@ pub trait Detector {
     fn name(&self) -> String;
     /// Detections of any of `targets` (all categories when empty).
     fn detect(&mut self, input: &DetectorInput<'_>, targets: &[String]) -> Vec<Detection>;
+    /// Why the last [`Self::detect`] reported nothing because it failed (a remote detector's
+    /// transport, status or format error), once: the navigator records it as an event.
+    fn take_error(&mut self) -> Option<String> {
+        None
+    }
+}
+
+/// `url` as it may be shown: without user info (`user:password@`) and with any query string
+/// replaced, as either may carry a key.
+#[must_use]
+pub fn shown_url(url: &str) -> String {
+    let (scheme, rest) = url.split_once("://").map_or(("", url), |(s, r)| (s, r));
+    let (authority, path) = rest.find('/').map_or((rest, ""), |i| rest.split_at(i));
+    let host = authority.rsplit_once('@').map_or(authority, |(_, h)| h);
+    let path = path.split_once('?').map_or_else(|| path.to_string(), |(p, _)| format!("{p}?<redacted>"));
+    if scheme.is_empty() { format!("{host}{path}") } else { format!("{scheme}://{host}{path}") }
 }
 
 /// The semantic detector's error model.
@@ -176,7 +192,7 @@ pub struct HttpDetector {
 impl HttpDetector {
     pub fn new(url: &str, timeout: std::time::Duration) -> Result<Self, DetectError> {
         if url.trim().to_ascii_lowercase().starts_with("https://") && !cfg!(feature = "tls") {
-            return Err(DetectError::TlsUnavailable { url: url.into() });
+            return Err(DetectError::TlsUnavailable { url: shown_url(url) });
         }
         let agent: ureq::Agent = ureq::Agent::config_builder().timeout_global(Some(timeout)).http_status_as_error(false).user_agent("gsnav-detector/0.1").build().into();
         Ok(Self { url: url.into(), agent, last_error: None })
@@ -192,21 +208,22 @@ impl HttpDetector {
             "targets": targets,
             "image": crate::policy::QueryImage::png("observation", png).data_url(),
         });
-        let transport = |e: ureq::Error| DetectError::Transport { url: self.url.clone(), message: e.to_string() };
+        let shown = shown_url(&self.url);
+        let transport = |e: ureq::Error| DetectError::Transport { url: shown.clone(), message: e.to_string() };
         let mut response = self.agent.post(&self.url).header("Content-Type", "application/json").send(body.to_string().as_bytes()).map_err(transport)?;
         let status = response.status().as_u16();
         let text = response.body_mut().with_config().limit(16 << 20).read_to_string().map_err(transport)?;
         let excerpt = crate::policy::excerpt(&text, 200);
         if status != 200 {
-            return Err(DetectError::HttpStatus { url: self.url.clone(), status, excerpt });
+            return Err(DetectError::HttpStatus { url: shown, status, excerpt });
         }
-        let reply: HttpReply = serde_json::from_str(&text).map_err(|e| DetectError::Malformed { url: self.url.clone(), why: e.to_string(), excerpt: excerpt.clone() })?;
+        let reply: HttpReply = serde_json::from_str(&text).map_err(|e| DetectError::Malformed { url: shown.clone(), why: e.to_string(), excerpt: excerpt.clone() })?;
         let (w, h) = (input.width as f32, input.height as f32);
         reply
             .detections
             .into_iter()
             .map(|d| {
-                let bad = |why: String| DetectError::Malformed { url: self.url.clone(), why, excerpt: excerpt.clone() };
+                let bad = |why: String| DetectError::Malformed { url: shown.clone(), why, excerpt: excerpt.clone() };
                 if !(d.score.is_finite() && (0.0..=1.0).contains(&d.score)) {
                     return Err(bad(format!("score {} is not in [0, 1]", d.score)));
                 }
@@ -225,7 +242,7 @@ impl HttpDetector {
 
 impl Detector for HttpDetector {
     fn name(&self) -> String {
-        format!("http:{}", self.url)
+        format!("http:{}", shown_url(&self.url))
     }
 
     fn detect(&mut self, input: &DetectorInput<'_>, targets: &[String]) -> Vec<Detection> {
@@ -239,6 +256,10 @@ impl Detector for HttpDetector {
                 Vec::new()
             }
         }
+    }
+
+    fn take_error(&mut self) -> Option<String> {
+        self.last_error.take()
     }
 }
 

@@ -141,7 +141,8 @@ pub struct RgbdFrame {
 }
 
 impl RgbdFrame {
-    fn check(&self) -> Result<(), MappingError> {
+    /// Pixel counts against the intrinsics, a finite pose, valid intrinsics.
+    pub fn check(&self) -> Result<(), MappingError> {
         let n = self.intrinsics.width as usize * self.intrinsics.height as usize;
         if self.rgb.len() != n || self.depth_m.len() != n || self.semantic.as_ref().is_some_and(|s| s.len() != n) {
             return Err(MappingError::Frame(format!(

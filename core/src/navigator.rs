@@ -6,21 +6,23 @@
 //! perception first (at the episode start and whenever a frontier goal is reached, in place of a
 //! 360 deg spin), then the exploration map, frontiers, clustering and guidance trajectories, the
 //! FPV of each frontier rendered from its virtual viewpoint, and the planner's choice. Every
-//! decision is kept as a [`NavEvent`] for the viewer.
+//! decision is kept as a [`NavEvent`] for the viewer, and so is every step's observation, map
+//! update, detector output and action (the order is on [`NavEvent`]).
 //!
 //! A new candidate is re-verified by render-only view changes ([`crate::verify`]); one the
 //! verifier left is verified again only once seen with `reverify_pixel_growth` times its pixels
 //! (closer or less occluded). A detection of the target with no depth at all (beyond the
 //! sensor's range) is a glimpse; two in a row make a sighting ([`crate::sighting`]), walked to
-//! along its ray and told to the planner. The events are in memory only (no recording yet).
+//! along its ray and told to the planner. The events are in memory (`Navigator::events`); a
+//! recorder takes them after each step.
 
-use crate::active::{ActiveConfig, plan_view};
+use crate::active::{ActiveConfig, ActivePerception, plan_view};
 use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev, encode_png};
 use crate::detect::{Detection, Detector, DetectorInput};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{Cell, ClusterConfig, FrontierConfig, cluster_frontiers, extract_frontiers, representative_point};
 use crate::local_planner::{Action, LocalPlanner, LocalPlannerConfig};
-use crate::mapping::{GaussianMap, MappingConfig, RgbdFrame};
+use crate::mapping::{GaussianMap, InsertReport, MappingConfig, RgbdFrame};
 use std::borrow::Cow;
 use crate::policy::prompts::{PLANNER_V3, PromptKind, PromptTemplate, default_prompt_dir};
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
@@ -117,7 +119,14 @@ pub enum NavError {
     Config { field: &'static str, why: String },
     #[error("planner failed: {0}")]
     Planner(String),
+    #[error("the detector failed on {frames} frames in a row; the last error: {last}")]
+    Detector { frames: u32, last: String },
 }
+
+/// The episode ends with [`NavError::Detector`] once the detector has failed on this many frames
+/// in a row (a remote detector that is down or answers garbage): searching blind only wastes
+/// the episode's steps (and, with a hung server, its timeout on every one).
+pub const DETECTOR_FAILURES_IN_A_ROW_MAX: u32 = 10;
 
 /// One observation as the navigator sees it.
 #[derive(Clone, Debug)]
@@ -516,10 +525,61 @@ impl FrontierView {
     }
 }
 
-/// What happened, for the viewer and the episode picture.
+/// One frontier offered at a planning step (or left out, having been given up on) and the
+/// frontier points it stands for ([`NavEvent::Frontiers`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct FrontierGroup {
+    /// The id the planner saw it under ([`FrontierView::frontier_id`]); `None` when it was not
+    /// offered (a frontier given up on or reached, within 0.5 m).
+    pub frontier_id: Option<usize>,
+    /// The representative point (x, z) and the group's frontier points (x, z; one for
+    /// discrete frontier points).
+    pub representative_xz_m: [f64; 2],
+    pub points_xz_m: Vec<[f64; 2]>,
+}
+
+/// Ground-truth metrics of one step, from whoever runs the episode (the navigator has no
+/// ground truth): [`Navigator::record_metrics`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct StepMetrics {
+    /// Geodesic distance from the agent to the nearest goal view point after the step's action
+    /// (`None`: not reachable on the simulator's grid).
+    pub distance_to_goal_m: Option<f32>,
+    /// Path walked so far (metres).
+    pub path_length_m: f32,
+    /// Whether the step's observation showed at least `min_target_pixels` of a target object.
+    pub target_in_view: bool,
+    /// The navigator's wall time for the step.
+    pub navigator_ms: f64,
+}
+
+/// What happened, for the viewer and the episode picture. A step's events come in this order:
+/// [`NavEvent::Observed`], [`NavEvent::MapUpdated`], detections and what they led to, active
+/// perception and planning, then [`NavEvent::Acted`], the navigator's last event of the step,
+/// and [`NavEvent::Metrics`] when the runner records them. A recorder that streams events takes
+/// them after every step (`std::mem::take(&mut nav.events)`), so kept images do not pile up.
 #[derive(Clone, Debug)]
 pub enum NavEvent {
+    /// The observation of step `step`: its camera pose and intrinsics always, the images too when
+    /// the navigator keeps observations ([`Navigator::keeping_observations`]).
+    Observed { step: u32, world_from_camera: Isometry3<f32>, intrinsics: Intrinsics, observation: Option<Box<NavObservation>> },
+    /// What inserting the step's frame did to the Gaussian map, and the splats it holds after.
+    MapUpdated { step: u32, report: InsertReport, splats: usize },
+    /// Everything the detector reported on the step's observation (only when it reported
+    /// something), before the pixel threshold and re-verification.
+    Detections { step: u32, detections: Vec<Detection> },
+    /// The detector failed on the step's observation and reported nothing (a remote detector's
+    /// error; the message never contains the URL's credentials or query).
+    DetectorFailed { step: u32, error: String },
+    /// An active-perception decision in full: the panorama's opacity, the clusters of its
+    /// unobserved pixels, the target direction and the adjustment (`None`: the view is complete
+    /// enough, no turn). Only when the navigator keeps observations; the summary of a decision
+    /// that turns is [`NavEvent::ActivePerception`].
+    Panorama { step: u32, perception: Box<ActivePerception> },
     ActivePerception { step: u32, yaw_steps: i32, pitch_steps: i32, unobserved_share: f32 },
+    /// A planning step's frontier points (x, z) and how they were grouped into the frontiers
+    /// offered ([`FrontierGrouping`]): one group per cluster, piece or discrete point.
+    Frontiers { step: u32, grouping: FrontierGrouping, points_xz_m: Vec<[f64; 2]>, groups: Vec<FrontierGroup> },
     /// The frontiers of one planning step with their views (before the planner answered).
     FrontierViews { step: u32, views: Vec<FrontierView> },
     /// The composite image X and the prompt given to the planner.
@@ -551,6 +611,8 @@ pub enum NavEvent {
     /// later frames renew its ray without an event, [`Navigator::context_sightings`] has the
     /// latest).
     ContextSighted { step: u32, sighting: Sighting },
+    /// Ground truth at the end of step `step` from the episode's runner (`gsnav run`, `eval`).
+    Metrics { step: u32, metrics: StepMetrics },
 }
 
 /// The navigator.
@@ -605,6 +667,10 @@ pub struct Navigator {
     /// Instance id -> ObjectNav category of the objects that can be context sightings (not
     /// structure, not the target).
     context_categories: HashMap<u32, String>,
+    /// Keep every observation's images and every panorama in the events.
+    keep_observations: bool,
+    /// Frames in a row on which the detector failed.
+    detector_failures_in_a_row: u32,
 }
 
 impl std::fmt::Debug for Navigator {
@@ -664,7 +730,23 @@ impl Navigator {
             sightings: SightingTracker::default(),
             context_sightings: ContextSightings::default(),
             context_categories,
+            keep_observations: false,
+            detector_failures_in_a_row: 0,
         })
+    }
+
+    /// Keeps each step's observation (RGB, depth, instance labels) in its [`NavEvent::Observed`]
+    /// and each active-perception panorama as a [`NavEvent::Panorama`], for recordings and the
+    /// viewer (off by default: an evaluation needs neither).
+    #[must_use]
+    pub fn keeping_observations(mut self, keep: bool) -> Self {
+        self.keep_observations = keep;
+        self
+    }
+
+    /// Adds the runner's ground truth for the step just taken (after [`Self::step`]).
+    pub fn record_metrics(&mut self, metrics: StepMetrics) {
+        self.events.push(NavEvent::Metrics { step: self.steps, metrics });
     }
 
     /// Replaces the verifier (default: [`MapVerifier`] over the map's semantic channel).
@@ -723,20 +805,27 @@ impl Navigator {
 
     /// Map, detect, decide: the action and its cause.
     fn decide(&mut self, obs: &NavObservation) -> Result<(Action, ActionCause), NavError> {
+        let t_map = std::time::Instant::now();
+        let frame = RgbdFrame {
+            rgb: obs.rgb.iter().map(|p| p.map(|c| f32::from(c) / 255.0)).collect(),
+            depth_m: obs.depth_m.clone(),
+            semantic: obs.semantic.clone(),
+            intrinsics: obs.intrinsics,
+            world_from_camera: obs.world_from_camera,
+        };
+        // A bad observation (NaN pose, wrong pixel count) is refused before it touches any
+        // state: the step is not counted and the map extent is not fixed from it.
+        frame.check()?;
         self.steps += 1;
         let agent = Self::agent_xz(obs);
         if self.extent.is_none() {
             self.extent = Some(MapExtent::centred(agent, self.config.map_size_m, self.config.exploration.cell_size_m));
         }
         self.history_xz_m.push(agent);
-        let t_map = std::time::Instant::now();
-        self.map.insert(RgbdFrame {
-            rgb: obs.rgb.iter().map(|p| p.map(|c| f32::from(c) / 255.0)).collect(),
-            depth_m: obs.depth_m.clone(),
-            semantic: obs.semantic.clone(),
-            intrinsics: obs.intrinsics,
-            world_from_camera: obs.world_from_camera,
-        })?;
+        let observation = self.keep_observations.then(|| Box::new(obs.clone()));
+        self.events.push(NavEvent::Observed { step: self.steps, world_from_camera: obs.world_from_camera, intrinsics: obs.intrinsics, observation });
+        let report = self.map.insert(frame)?;
+        self.events.push(NavEvent::MapUpdated { step: self.steps, report, splats: self.map.gaussians.len() });
         self.timings.mapping_ms += t_map.elapsed().as_secs_f64() * 1e3;
         self.detect_target(obs)?;
         self.observe_context(obs);
@@ -913,8 +1002,13 @@ impl Navigator {
     fn look_around(&mut self, obs: &NavObservation) -> Result<bool, NavError> {
         if self.config.active_perception {
             let r = plan_view(&self.map.gaussians, &obs.world_from_camera, 0.0, &Vector3::y(), &self.config.active)?;
-            let Some(adj) = r.adjustment else { return Ok(false) };
-            self.events.push(NavEvent::ActivePerception { step: self.steps, yaw_steps: adj.yaw_steps, pitch_steps: adj.pitch_steps, unobserved_share: r.unobserved_fraction });
+            let adjustment = r.adjustment;
+            let unobserved_fraction = r.unobserved_fraction;
+            if self.keep_observations {
+                self.events.push(NavEvent::Panorama { step: self.steps, perception: Box::new(r) });
+            }
+            let Some(adj) = adjustment else { return Ok(false) };
+            self.events.push(NavEvent::ActivePerception { step: self.steps, yaw_steps: adj.yaw_steps, pitch_steps: adj.pitch_steps, unobserved_share: unobserved_fraction });
             for _ in 0..adj.yaw_steps.unsigned_abs() {
                 self.pending.push_back(if adj.yaw_steps > 0 { Action::TurnRight } else { Action::TurnLeft });
             }
@@ -995,6 +1089,18 @@ impl Navigator {
         let k = obs.intrinsics;
         let input = DetectorInput { width: k.width, height: k.height, rgb: &obs.rgb, semantic: obs.semantic.as_deref() };
         let dets = timed!(self.timings.detection_ms, self.detector.detect(&input, std::slice::from_ref(&self.target)));
+        if let Some(error) = self.detector.take_error() {
+            self.detector_failures_in_a_row += 1;
+            if self.detector_failures_in_a_row >= DETECTOR_FAILURES_IN_A_ROW_MAX {
+                return Err(NavError::Detector { frames: self.detector_failures_in_a_row, last: error });
+            }
+            self.events.push(NavEvent::DetectorFailed { step: self.steps, error });
+        } else {
+            self.detector_failures_in_a_row = 0;
+        }
+        if !dets.is_empty() {
+            self.events.push(NavEvent::Detections { step: self.steps, detections: dets.clone() });
+        }
         let approaching = matches!(self.goal, Some(Goal::Target { .. }));
         let mut candidates: Vec<&Detection> = dets.iter().filter(|d| d.pixels >= self.config.min_target_pixels).collect();
         candidates.sort_by_key(|d| std::cmp::Reverse(d.pixels));
@@ -1267,9 +1373,13 @@ impl Navigator {
         // The points each frontier's facts are read at (`pooled_facts`): cells and floor
         // points, by id - 1.
         let mut fact_points: Vec<(Vec<Cell>, Vec<[f64; 2]>)> = Vec::new();
+        let centre_m = |c: &Cell| emap.obstacles.cell_centre_m(c.0, c.1);
+        let mut groups = Vec::with_capacity(representatives.len());
         for (rep, points) in representatives {
             let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
-            if self.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5) {
+            let given_up = self.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5);
+            groups.push(FrontierGroup { frontier_id: (!given_up).then_some(reps.len() + 1), representative_xz_m: xz, points_xz_m: points.iter().map(centre_m).collect() });
+            if given_up {
                 continue;
             }
             reps.push((reps.len() + 1, rep));
@@ -1277,6 +1387,7 @@ impl Navigator {
             let xz: Vec<[f64; 2]> = cells.iter().map(|c| emap.obstacles.cell_centre_m(c.0, c.1)).collect();
             fact_points.push((cells, xz));
         }
+        self.events.push(NavEvent::Frontiers { step: self.steps, grouping: self.config.frontier_grouping, points_xz_m: frontiers.points.iter().map(centre_m).collect(), groups });
         if reps.is_empty() {
             self.events.push(NavEvent::NoFrontiers { step: self.steps });
             return Ok(false);

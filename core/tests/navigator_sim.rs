@@ -630,3 +630,138 @@ fn bilinear_lookup_and_occlusion_by_opacity_keep_the_frontier_in_its_fpv() {
     assert!(fix >= 0.7, "bilinear + occlusion by opacity: {fix:.2} of the FPVs show the gaze point");
     assert!(fix >= lit + 0.25, "bilinear + occlusion by opacity {fix:.2} against literal {lit:.2}");
 }
+
+/// The events the viewer and recordings are built from, on house 1's chair episode with
+/// observations kept: every step opens with its observation (the pose and images passed in)
+/// and the map update (splat counts that add up to the map), every detector output is the one
+/// an independent detector gives on the same frame, every panorama labels exactly its
+/// low-opacity pixels, every frontier the planner is offered is one of its planning step's
+/// frontier groups, and each step ends with `Acted` then the runner's `Metrics`.
+#[test]
+fn every_step_emits_what_the_viewer_shows_in_order() {
+    use gsnav_core::detect::{Detector, DetectorInput};
+    use gsnav_core::navigator::{FrontierGrouping, StepMetrics};
+    let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
+    let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
+    let tau = config.active.tau;
+    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories.clone()).unwrap().keeping_observations(true);
+    let mut reference_detector = SemanticDetector::new(categories, ErrorModel::default());
+    let mut obs = env.reset_to(episode.start_state()).unwrap();
+    let mut passed = Vec::new();
+    let mut splats = 0usize;
+    let (mut planning_steps, mut panoramas, mut detection_steps) = (0, 0, 0);
+    for step in 1..=200u32 {
+        let nav_obs = common::nav_observation(&obs);
+        let before = nav.events.len();
+        let a = common::sim_action(nav.step(&nav_obs).unwrap());
+        obs = env.step(a).unwrap();
+        let p = obs.agent.position;
+        nav.record_metrics(StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]), path_length_m: env.path_length_m, target_in_view: false, navigator_ms: 0.0 });
+        let new = &nav.events[before..];
+        assert!(new.iter().all(|e| event_step(e) == step), "step {step}: every event carries its step");
+        // Opens with the observation, then the map update.
+        match &new[0] {
+            NavEvent::Observed { world_from_camera, intrinsics, observation: Some(o), .. } => {
+                assert_eq!(*world_from_camera, nav_obs.world_from_camera);
+                assert_eq!(*intrinsics, nav_obs.intrinsics);
+                assert!(o.rgb == nav_obs.rgb && o.depth_m == nav_obs.depth_m && o.semantic == nav_obs.semantic, "step {step}: the images passed in");
+            }
+            e => panic!("step {step} opens with {e:?}"),
+        }
+        match &new[1] {
+            NavEvent::MapUpdated { report, splats: after, .. } => {
+                assert_eq!(*after, splats + report.added - report.pruned, "step {step}: added - pruned");
+                splats = *after;
+            }
+            e => panic!("step {step}: second event {e:?}"),
+        }
+        assert!(matches!(new[new.len() - 2], NavEvent::Acted { .. }) && matches!(new[new.len() - 1], NavEvent::Metrics { .. }), "step {step} ends with Acted, Metrics");
+        let input = DetectorInput { width: nav_obs.intrinsics.width, height: nav_obs.intrinsics.height, rgb: &nav_obs.rgb, semantic: nav_obs.semantic.as_deref() };
+        let expected = reference_detector.detect(&input, &["chair".to_string()]);
+        let got: Vec<_> = new.iter().filter_map(|e| if let NavEvent::Detections { detections, .. } = e { Some(detections.clone()) } else { None }).collect();
+        assert_eq!(got, if expected.is_empty() { vec![] } else { vec![expected] }, "step {step}: the detector's output");
+        detection_steps += usize::from(!got.is_empty());
+        for e in new {
+            if let NavEvent::Panorama { perception, .. } = e {
+                panoramas += 1;
+                let r = perception.as_ref();
+                assert_eq!(r.opacity.len(), (r.width * r.height) as usize);
+                assert!(r.opacity.iter().zip(&r.cluster_of_pixel).all(|(&o, &c)| (o < tau) == (c != -2)), "step {step}: unobserved pixels are those under tau");
+                let turned = new.iter().find_map(|e| if let NavEvent::ActivePerception { yaw_steps, .. } = e { Some(*yaw_steps) } else { None });
+                assert_eq!(turned, r.adjustment.map(|a| a.yaw_steps), "step {step}: the summary is the panorama's adjustment");
+            }
+        }
+        if let Some(offered) = new.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.clone()) } else { None }) {
+            planning_steps += 1;
+            let Some(NavEvent::Frontiers { grouping, points_xz_m, groups, .. }) = new.iter().find(|e| matches!(e, NavEvent::Frontiers { .. })) else { panic!("step {step}: planned without a Frontiers event") };
+            assert_eq!(*grouping, FrontierGrouping::Clusters);
+            let ids: Vec<(usize, [f64; 2])> = groups.iter().filter_map(|g| Some((g.frontier_id?, g.representative_xz_m))).collect();
+            // Ids 1.. in order; the planner is offered the reachable ones (at most `max_frontiers`).
+            assert!(ids.iter().enumerate().all(|(i, (id, _))| *id == i + 1), "step {step}: {ids:?}");
+            assert!(offered.iter().all(|o| ids.contains(o)), "step {step}: every frontier offered is a group, at its representative");
+            for g in groups {
+                assert!(g.points_xz_m.iter().all(|q| points_xz_m.contains(q)), "step {step}: a group's points are frontier points");
+                assert!(g.points_xz_m.contains(&g.representative_xz_m), "step {step}: a cluster is represented by one of its points");
+            }
+        }
+        passed.push(nav_obs);
+        if a == Action::Stop {
+            break;
+        }
+    }
+    assert_eq!(splats, nav.map.gaussians.len());
+    let observed = nav.events.iter().filter(|e| matches!(e, NavEvent::Observed { .. })).count();
+    assert_eq!(observed, passed.len());
+    eprintln!("{} steps, {planning_steps} planning steps, {panoramas} panoramas, detections on {detection_steps} steps", passed.len());
+    assert!(planning_steps > 0 && panoramas > 0 && detection_steps > 0, "the episode plans, looks around and sees the chair");
+}
+
+/// A NaN pose is refused before it changes anything: no step counted, no event, and the next,
+/// valid observation is step 1.
+#[test]
+fn a_nan_pose_is_refused_without_touching_the_navigator() {
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
+    let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
+    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+    let good = common::nav_observation(&env.reset_to(episode.start_state()).unwrap());
+    let mut bad = good.clone();
+    bad.world_from_camera.translation.vector.x = f32::NAN;
+    let e = nav.step(&bad).unwrap_err().to_string();
+    assert!(e.contains("NaN"), "{e}");
+    assert_eq!((nav.steps(), nav.events.len(), nav.history_xz_m.len()), (0, 0, 0));
+    let mut short = good.clone();
+    short.depth_m.pop();
+    assert!(nav.step(&short).unwrap_err().to_string().contains("pixels"));
+    nav.step(&good).unwrap();
+    assert_eq!(nav.steps(), 1);
+    assert!(matches!(nav.events[0], NavEvent::Observed { step: 1, observation: None, .. }), "images are not kept by default");
+    let pose = nav.history_xz_m[0];
+    assert!(pose[0].is_finite() && pose[1].is_finite());
+}
+
+fn event_step(e: &NavEvent) -> u32 {
+    match e {
+        NavEvent::Observed { step, .. }
+        | NavEvent::MapUpdated { step, .. }
+        | NavEvent::Detections { step, .. }
+        | NavEvent::DetectorFailed { step, .. }
+        | NavEvent::Panorama { step, .. }
+        | NavEvent::ActivePerception { step, .. }
+        | NavEvent::Frontiers { step, .. }
+        | NavEvent::FrontierViews { step, .. }
+        | NavEvent::Composite { step, .. }
+        | NavEvent::Planned { step, .. }
+        | NavEvent::PlannerFailed { step, .. }
+        | NavEvent::Detected { step, .. }
+        | NavEvent::Verified { step, .. }
+        | NavEvent::NoFrontiers { step }
+        | NavEvent::FrontierExplored { step, .. }
+        | NavEvent::TargetRetried { step, .. }
+        | NavEvent::Replanned { step, .. }
+        | NavEvent::Unreachable { step, .. }
+        | NavEvent::Sighted { step, .. }
+        | NavEvent::Acted { step, .. }
+        | NavEvent::ContextSighted { step, .. }
+        | NavEvent::Metrics { step, .. } => *step,
+    }
+}

@@ -961,6 +961,9 @@ mod http_detector {
         // Through the trait: a timeout gives no detections and keeps the error.
         assert!(det.detect(&input, &t).is_empty());
         assert!(det.last_error.as_deref().is_some_and(|e| e.contains("failed")), "{:?}", det.last_error);
+        // The navigator takes it once (a `DetectorFailed` event).
+        assert!(det.take_error().is_some_and(|e| e.contains("failed")));
+        assert_eq!(det.take_error(), None);
         mock.finish();
         if !cfg!(feature = "tls") {
             assert!(matches!(HttpDetector::new("https://example.com/d", Duration::from_secs(1)), Err(DetectError::TlsUnavailable { .. })));
@@ -1067,4 +1070,44 @@ fn the_planner_template_is_a_config_value() {
     assert_eq!(NavigatorConfig::default().planner_prompt, PLANNER_V3);
     assert_eq!(NavigatorConfig::default().verifier_prompt, VERIFIER_V2);
     mock.finish();
+}
+
+/// A remote detector that fails inside the episode loop: every failed frame is a
+/// `DetectorFailed` event (its URL shown without the query that may carry a key), a good answer
+/// resets the count, and after `DETECTOR_FAILURES_IN_A_ROW_MAX` failures in a row the episode
+/// ends with an error that says so, instead of searching blind.
+#[test]
+fn a_failing_http_detector_is_recorded_and_ends_the_episode_after_ten_frames_in_a_row() {
+    use gsnav_core::detect::{HttpDetector, shown_url};
+    use gsnav_core::navigator::{DETECTOR_FAILURES_IN_A_ROW_MAX, NavEvent, Navigator, NavigatorConfig};
+    assert_eq!(shown_url("https://user:pw@example.com:8443/v1/detect?key=abc&x=1"), "https://example.com:8443/v1/detect?<redacted>");
+    assert_eq!(shown_url("http://localhost:9000/detect"), "http://localhost:9000/detect");
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
+    let n = DETECTOR_FAILURES_IN_A_ROW_MAX as usize;
+    let mut replies = vec![Reply::status(200, "not json"), Reply::status(500, "boom"), Reply::status(200, "{\"detections\": []}")];
+    replies.extend((0..n).map(|_| Reply::status(200, "[1, 2")));
+    let mock = Mock::serve(replies);
+    let detector = HttpDetector::new(&format!("{}/detect?key=SECRET", mock.base), Duration::from_secs(5)).unwrap();
+    let mut nav = Navigator::new(NavigatorConfig::default(), "chair", Box::new(gsnav_core::policy::baselines::NearestPlanner), Box::new(detector), categories).unwrap();
+    let mut obs = env.reset_to(episode.start_state()).unwrap();
+    let mut error = None;
+    for step in 1..=2 * n as u32 {
+        match nav.step(&common::nav_observation(&obs)) {
+            Ok(a) => obs = env.step(common::sim_action(a)).unwrap(),
+            Err(e) => {
+                error = Some((step, e.to_string()));
+                break;
+            }
+        }
+    }
+    let recorded = mock.finish();
+    assert_eq!(recorded.len(), 3 + n, "one request per frame");
+    let (step, message) = error.expect("the episode ends");
+    assert_eq!(step as usize, 3 + n, "{message}");
+    assert!(message.contains(&format!("{n} frames in a row")), "{message}");
+    let failed: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::DetectorFailed { step, .. } = e { Some(*step) } else { None }).collect();
+    let expected: Vec<u32> = [1, 2].into_iter().chain(4..3 + n as u32).collect();
+    assert_eq!(failed, expected, "every failure but the last is an event; frame 3 answered");
+    let shown = format!("{:?} {message}", nav.events);
+    assert!(shown.contains("/detect?<redacted>") && !shown.contains("SECRET"), "the query never reaches an event or the error");
 }
