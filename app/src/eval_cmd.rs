@@ -46,9 +46,17 @@ pub struct EvalArgs {
     /// Episodes run at once (each also uses the thread pool for rendering).
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
-    /// Per-episode JSON lines (appended as episodes finish).
+    /// Per-episode JSON lines (written as episodes finish). An existing file with results is
+    /// an error unless `--resume` or `--overwrite` says what to do with it.
     #[arg(long)]
     pub out: PathBuf,
+    /// Keep the results already in `--out` and run only the episodes it lacks (those that
+    /// ended in an error are run again); the table covers them all.
+    #[arg(long, conflicts_with = "overwrite")]
+    pub resume: bool,
+    /// Replace an existing `--out` (and `--decisions`).
+    #[arg(long)]
+    pub overwrite: bool,
     /// Also write every planning decision as a JSON line: the frontiers offered with their facts
     /// and the prior planner's terms, the choice, and the simulator's ground truth (each
     /// frontier's geodesic distance to the nearest goal view point, and the oracle frontier
@@ -141,6 +149,11 @@ fn decision_rows(rec: &Episode, planner: &str, nav: &Navigator, weights: PriorWe
     rows
 }
 
+/// JSON has no infinity: serde_json writes a non-finite float as `null`, read back as infinity.
+fn null_as_infinity<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f32, D::Error> {
+    Ok(Option::<f32>::deserialize(d)?.unwrap_or(f32::INFINITY))
+}
+
 /// One line of `results.jsonl`.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct EvalRow {
@@ -150,7 +163,9 @@ pub struct EvalRow {
     pub success: bool,
     pub spl: f32,
     pub soft_spl: f32,
-    /// Geodesic distance to the nearest view point at the end (metres).
+    /// Geodesic distance to the nearest view point at the end (metres; infinite, written as
+    /// `null`, where the agent ended off the goal's part of the navigable grid).
+    #[serde(deserialize_with = "null_as_infinity")]
     pub distance_to_goal: f32,
     pub steps: u32,
     pub planner: String,
@@ -162,6 +177,10 @@ pub struct EvalRow {
     pub verifications: usize,
     pub verifications_confirmed: usize,
     pub planner_failures: usize,
+    /// Frames on which the detector failed and reported nothing (absent in rows written before
+    /// they were counted).
+    #[serde(default)]
+    pub detector_failures: usize,
     /// How the steps were spent: forward moves, turns, looks up or down (absent in rows
     /// written before these were recorded).
     #[serde(default)]
@@ -337,13 +356,21 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         args.jobs,
         args.out.display()
     );
-    let out = std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+    let kept = prepare_out(args, &planner_label, &ablation)?;
+    if !kept.is_empty() {
+        let done: std::collections::HashSet<(&str, &str)> = kept.iter().map(|r| (r.scene_id.as_str(), r.episode_id.as_str())).collect();
+        records.retain(|r| !done.contains(&(r.scene_id.as_str(), r.episode_id.as_str())));
+        eprintln!("--resume: {} results kept from {}, {} episodes left to run", kept.len(), args.out.display(), records.len());
+    }
+    let out = std::fs::OpenOptions::new().create(true).append(true).open(&args.out).with_context(|| format!("cannot open {}", args.out.display()))?;
     let out = Mutex::new(std::io::BufWriter::new(out));
     let decisions = match &args.decisions {
-        Some(p) => Some(Mutex::new(std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?))),
+        Some(p) => Some(Mutex::new(std::io::BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("cannot open {}", p.display()))?))),
         None => None,
     };
-    let rows = Mutex::new(Vec::new());
+    // Lines that could not be written (a full disk): the run goes on and fails at the end.
+    let write_failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let rows = Mutex::new(kept);
     let bar = ProgressBar::new(records.len() as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} episodes, {elapsed} (eta {eta}) {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.max(1)).build()?;
@@ -351,7 +378,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         records.par_iter().for_each(|rec| {
             let t = std::time::Instant::now();
             let ep = Episode::from_record(rec);
-            let run = || -> Result<(EpisodeResult, EventCounts, EpisodeDiagnostics)> {
+            let run = || -> Result<(EpisodeResult, EventCounts, EpisodeDiagnostics, Vec<String>)> {
                 let (scene, goals) = &scenes[&rec.scene_id];
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
@@ -359,24 +386,34 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories, Some((&env.grid, goals)))?;
                 let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
                 let counts = count_events(&r.navigator);
-                if let Some(file) = &decisions {
-                    let lines: Vec<String> = decision_rows(&ep, &planner_label, &r.navigator, config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect();
-                    if let Ok(mut f) = file.lock() {
-                        for line in lines {
-                            writeln!(f, "{line}").with_context(|| "cannot write a decision line")?;
-                        }
-                        f.flush()?;
+                let decision_lines = if decisions.is_some() { decision_rows(&ep, &planner_label, &r.navigator, config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect() } else { Vec::new() };
+                Ok((r.result, counts, r.diagnostics, decision_lines))
+            };
+            let write_lines = |file: &Mutex<std::io::BufWriter<std::fs::File>>, path: &std::path::Path, lines: &[String]| {
+                let written = file.lock().map_err(|_| std::io::Error::other("a writer panicked")).and_then(|mut f| {
+                    for line in lines {
+                        writeln!(f, "{line}")?;
                     }
+                    f.flush()
+                });
+                if let Err(e) = written
+                    && let Ok(mut failures) = write_failures.lock()
+                {
+                    failures.push(format!("{}: episode {}: {e}", path.display(), rec.episode_id));
                 }
-                Ok((r.result, counts, r.diagnostics))
             };
             let (result, counts, actions, error) = match run() {
-                Ok((r, c, a)) => (r, c, a, None),
+                Ok((r, c, a, decision_lines)) => {
+                    if let (Some(file), Some(path)) = (&decisions, &args.decisions) {
+                        write_lines(file, path, &decision_lines);
+                    }
+                    (r, c, a, None)
+                }
                 // An episode that could not run to the end is a failure that never left the
                 // start (DTG = its start distance).
                 Err(e) => {
                     let d = rec.info.geodesic_distance;
-                    (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), EpisodeDiagnostics::default(), Some(format!("{e:#}")))
+                        (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), EpisodeDiagnostics::default(), Some(format!("{e:#}")))
                 }
             };
             let row = EvalRow {
@@ -397,6 +434,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 verifications: counts.verifications,
                 verifications_confirmed: counts.verifications_confirmed,
                 planner_failures: counts.planner_failures,
+                detector_failures: counts.detector_failures,
                 forward_steps: actions.forward,
                 turn_steps: actions.turn,
                 look_steps: actions.look,
@@ -417,10 +455,13 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 agent: Some(setup),
                 error,
             };
-            if let Ok(mut f) = out.lock() {
-                // A line per finished episode, flushed at once: nothing is lost if the run stops.
-                if let Ok(line) = serde_json::to_string(&row) {
-                    let _ = writeln!(f, "{line}").and_then(|()| f.flush());
+            // A line per finished episode, flushed at once: nothing is lost if the run stops.
+            match serde_json::to_string(&row) {
+                Ok(line) => write_lines(&out, &args.out, &[line]),
+                Err(e) => {
+                    if let Ok(mut failures) = write_failures.lock() {
+                        failures.push(format!("episode {}: {e}", rec.episode_id));
+                    }
                 }
             }
             if let Ok(mut rows) = rows.lock() {
@@ -440,7 +481,44 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     println!("planner {planner_label}, ablation {ablation}\n");
     print!("{}", table(&rows));
+    let failures = write_failures.into_inner().map_err(|_| anyhow::anyhow!("a writer panicked"))?;
+    if let Some(first) = failures.first() {
+        anyhow::bail!("{} result line(s) could not be written (the table above has them all); the first: {first}", failures.len());
+    }
     Ok(())
+}
+
+/// What to do with an existing `--out`: nothing there (or empty) starts afresh; with results it
+/// is an error unless `--overwrite` (truncate it and `--decisions`) or `--resume` (keep its rows
+/// of this setup that did not end in an error, rewriting the file with only those).
+fn prepare_out(args: &EvalArgs, planner: &str, ablation: &str) -> Result<Vec<EvalRow>> {
+    let existing = match std::fs::metadata(&args.out) {
+        Ok(m) if m.len() > 0 => read_rows(&args.out)?,
+        _ => Vec::new(),
+    };
+    if existing.is_empty() || args.overwrite {
+        std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
+        if let Some(p) = &args.decisions {
+            std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
+        }
+        return Ok(Vec::new());
+    }
+    if !args.resume {
+        anyhow::bail!("{} already holds {} results: pass --resume to keep them and run the episodes it lacks, or --overwrite to replace it", args.out.display(), existing.len());
+    }
+    if let Some(other) = existing.iter().find(|r| r.planner != planner || r.ablation != ablation) {
+        anyhow::bail!("--resume: {} holds results of planner {}, ablation {} (episode {}), not of this run's planner {planner}, ablation {ablation}", args.out.display(), other.planner, other.ablation, other.episode_id);
+    }
+    let kept: Vec<EvalRow> = existing.into_iter().filter(|r| r.error.is_none()).collect();
+    let mut text = String::new();
+    for r in &kept {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    let tmp = args.out.with_extension("resume.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, &args.out).with_context(|| format!("cannot replace {}", args.out.display()))?;
+    Ok(kept)
 }
 
 #[derive(Debug, clap::Args)]
@@ -629,6 +707,68 @@ mod tests {
         assert_eq!(merged, expected);
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `--out` keeps what it holds: a second run into it is refused (naming `--resume` and
+    /// `--overwrite`); `--resume` keeps its results and runs only the missing episodes and those
+    /// that ended in an error; `--resume` refuses results of another setup; `--overwrite`
+    /// starts afresh. A `null` distance to goal (infinity, which JSON cannot hold) reads back.
+    #[test]
+    fn eval_out_is_resumed_not_overwritten() {
+        #[derive(Parser)]
+        struct EpisodesCli {
+            #[command(flatten)]
+            a: crate::sim_cli::EpisodesArgs,
+        }
+        #[derive(Parser)]
+        struct EvalCli {
+            #[command(flatten)]
+            a: EvalArgs,
+        }
+        let dir = std::env::temp_dir().join(format!("gsnav-resume-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("d.json.gz");
+        let out = dir.join("r.jsonl");
+        let _ = std::fs::remove_file(&out);
+        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--out", data.to_str().unwrap()]).a).unwrap();
+        let eval = |extra: &[&str]| {
+            let args = ["t", "--episodes", data.to_str().unwrap(), "--max-steps", "3", "--size", "80x60", "--jobs", "1", "--out", out.to_str().unwrap()];
+            run(&EvalCli::parse_from(args.iter().chain(extra)).a)
+        };
+        eval(&[]).unwrap();
+        let first = read_rows(&out).unwrap();
+        assert_eq!(first.len(), 3);
+        let err = format!("{:#}", eval(&[]).unwrap_err());
+        assert!(err.contains("already holds 3 results") && err.contains("--resume") && err.contains("--overwrite"), "{err}");
+        assert_eq!(read_rows(&out).unwrap().len(), 3, "the refused run left the file as it was");
+        // One result lost and one that ended in an error: --resume runs those two only.
+        let mut rows = first.clone();
+        rows.truncate(2);
+        rows[1].error = Some("killed".into());
+        rows[0].wall_ms = -1.0;
+        std::fs::write(&out, rows.iter().map(|r| serde_json::to_string(r).unwrap() + "\n").collect::<String>()).unwrap();
+        eval(&["--resume"]).unwrap();
+        let resumed = read_rows(&out).unwrap();
+        assert_eq!(resumed.len(), 3, "{resumed:?}");
+        assert_eq!(resumed[0].wall_ms, -1.0, "the kept result is not run again");
+        assert!(resumed.iter().all(|r| r.error.is_none()));
+        let mut ids: Vec<&str> = resumed.iter().map(|r| r.episode_id.as_str()).collect();
+        ids.sort_unstable();
+        assert_eq!(ids, ["0", "1", "2"]);
+        let err = format!("{:#}", eval(&["--resume", "--planner", "random"]).unwrap_err());
+        assert!(err.contains("planner prior") && err.contains("planner random"), "{err}");
+        eval(&["--overwrite"]).unwrap();
+        let again = read_rows(&out).unwrap();
+        assert_eq!(again.len(), 3);
+        assert!(again.iter().all(|r| r.wall_ms >= 0.0), "overwritten");
+        // Infinity is written as null and read back as infinity.
+        let mut far = again[0].clone();
+        far.distance_to_goal = f32::INFINITY;
+        let line = serde_json::to_string(&far).unwrap();
+        assert!(line.contains("\"distance_to_goal\":null"), "{line}");
+        std::fs::write(&out, line + "\n").unwrap();
+        assert_eq!(read_rows(&out).unwrap()[0].distance_to_goal, f32::INFINITY);
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -381,7 +381,7 @@ fn house_episodes(seed: u64, size: HouseSize, per_house: usize, sampler_seed: u6
     Ok((eps, goals))
 }
 
-fn episodes(a: &EpisodesArgs) -> Result<()> {
+pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
     anyhow::ensure!(a.houses > 0 && a.per_house > 0, "--houses and --per-house must be positive");
     let mut d = ObjectNavDataset::new_hm3d();
     if let Some(mesh) = &a.mesh {
