@@ -275,8 +275,12 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
     let body = &bytes[header.body_offset.min(bytes.len())..];
     let n = el.count;
     let nprops = el.props.len();
+    // A count no body can hold (sizes that overflow, rows beyond the file) is a truncated file,
+    // found before anything is allocated for it.
+    let impossible = || PlyError::Truncated { declared: n, complete: 0, expected_bytes: usize::MAX, actual_bytes: body.len() };
+    let cells = n.checked_mul(nprops).ok_or_else(impossible)?;
     // Rows of f64 values, one per vertex.
-    let mut values = vec![0.0f64; n * nprops];
+    let mut values;
     match header.format {
         Format::BinaryLe | Format::BinaryBe => {
             let mut skip = 0usize;
@@ -284,10 +288,10 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
                 if e.has_list {
                     return Err(PlyError::Unsupported(format!("element '{}' with list properties before 'vertex'", e.name)));
                 }
-                skip += e.count * e.props.iter().map(|(_, t)| t.size()).sum::<usize>();
+                skip = e.count.checked_mul(e.props.iter().map(|(_, t)| t.size()).sum::<usize>()).and_then(|b| b.checked_add(skip)).ok_or_else(impossible)?;
             }
             let stride: usize = el.props.iter().map(|(_, t)| t.size()).sum();
-            let expected = skip + n * stride;
+            let expected = n.checked_mul(stride).and_then(|b| b.checked_add(skip)).ok_or_else(impossible)?;
             if body.len() < expected {
                 return Err(PlyError::Truncated {
                     declared: n,
@@ -300,6 +304,7 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
             if later_elements.is_empty() && body.len() > expected {
                 return Err(PlyError::TrailingData { declared: n, extra_bytes: body.len() - expected });
             }
+            values = vec![0.0f64; cells];
             let le = header.format == Format::BinaryLe;
             let offsets: Vec<usize> = el.props.iter().scan(0, |o, (_, t)| { let here = *o; *o += t.size(); Some(here) }).collect();
             for (i, row) in values.chunks_mut(nprops).enumerate() {
@@ -313,10 +318,14 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
             let text = std::str::from_utf8(body).map_err(|_| PlyError::Ascii { index: 0, why: "body is not text".into() })?;
             let mut lines = text.lines().filter(|l| !l.trim().is_empty());
             for e in &header.elements[..vertex_pos] {
-                for _ in 0..e.count {
-                    lines.next();
-                }
+                // Stops at the end of the text, whatever the count says.
+                lines.by_ref().take(e.count).for_each(drop);
             }
+            let available = lines.clone().count();
+            if available < n {
+                return Err(PlyError::Truncated { declared: n, complete: available, expected_bytes: 0, actual_bytes: body.len() });
+            }
+            values = vec![0.0f64; cells];
             for (i, row) in values.chunks_mut(nprops).enumerate() {
                 let line = lines.next().ok_or(PlyError::Truncated { declared: n, complete: i, expected_bytes: 0, actual_bytes: body.len() })?;
                 let mut words = line.split_whitespace();

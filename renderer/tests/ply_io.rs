@@ -209,3 +209,31 @@ fn missing_properties_and_bad_sh_counts_are_errors() {
     let unwritable = ply::write_ply("/nonexistent/out.ply", &g).unwrap_err();
     assert!(matches!(unwritable, PlyError::Write { .. }) && unwritable.to_string().starts_with("cannot write /nonexistent/out.ply: "), "{unwritable}");
 }
+
+/// Counts no file can hold are truncated files, found before anything is allocated: a vertex
+/// count whose byte size overflows (2^60 x 56 bytes wraps to 0, which a plain multiplication
+/// would have taken for "fits"), one that would need terabytes, and in ASCII an element before
+/// the vertices that claims more lines than the text has.
+#[test]
+fn impossible_counts_are_errors_not_panics_or_huge_allocations() {
+    let with_header_count = |count: &str| {
+        let bytes = synthetic(2, |_, _| {});
+        let text = String::from_utf8_lossy(&bytes[..bytes.windows(10).position(|w| w == b"end_header").unwrap()]).into_owned();
+        let body_start = text.len() + "end_header\n".len();
+        let mut out = text.replace("element vertex 2", &format!("element vertex {count}")).into_bytes();
+        out.extend_from_slice(b"end_header\n");
+        out.extend_from_slice(&bytes[body_start..]);
+        out
+    };
+    for count in ["1152921504606846976", "1000000000000"] {
+        match ply::parse_ply(&with_header_count(count), InvalidSplats::Error) {
+            Err(e @ PlyError::Truncated { .. }) => assert!(e.to_string().contains("truncated"), "{e}"),
+            other => panic!("vertex count {count}: expected Truncated, got {other:?}"),
+        }
+    }
+    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"].iter().map(|p| format!("property float {p}\n")).collect();
+    let ascii = |camera_count: &str| format!("ply\nformat ascii 1.0\nelement camera {camera_count}\nproperty float a\nelement vertex 1\n{props}end_header\n1\n0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0 0\n");
+    assert_eq!(ply::parse_ply(ascii("1").as_bytes(), InvalidSplats::Error).unwrap().gaussians.len(), 1, "the well-formed file reads");
+    let huge = ascii("18446744073709551615");
+    assert!(matches!(ply::parse_ply(huge.as_bytes(), InvalidSplats::Error), Err(PlyError::Truncated { declared: 1, complete: 0, .. })), "{:?}", ply::parse_ply(huge.as_bytes(), InvalidSplats::Error).err());
+}

@@ -420,10 +420,12 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
         let normalized = jget(a, "normalized").and_then(serde_json::Value::as_bool).unwrap_or(false);
         let vi = jget(a, "bufferView").and_then(serde_json::Value::as_u64).ok_or_else(|| unsup(format!("accessor {ai} without bufferView")))? as usize;
         let v = views.get(vi).ok_or_else(|| e(format!("bufferView {vi} missing")))?;
-        let base = jget(v, "byteOffset").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize + jget(a, "byteOffset").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize;
+        let offset = |j: &serde_json::Value| usize::try_from(jget(j, "byteOffset").and_then(serde_json::Value::as_u64).unwrap_or(0)).unwrap_or(usize::MAX);
+        let base = offset(v).checked_add(offset(a)).ok_or_else(|| e(format!("accessor {ai}: byte offsets overflow")))?;
         let stride = jget(v, "byteStride").and_then(serde_json::Value::as_u64).map_or(size * comps, |s| s as usize);
         // Check the extent before allocating, so a corrupt count cannot ask for terabytes.
-        let end = count.checked_sub(1).and_then(|c| c.checked_mul(stride)).and_then(|x| x.checked_add(base + size * comps)).unwrap_or(base);
+        // (An overflowing extent cannot fit either.)
+        let end = count.checked_sub(1).and_then(|c| c.checked_mul(stride)).and_then(|x| x.checked_add(base)).and_then(|x| x.checked_add(size * comps)).unwrap_or(usize::MAX);
         if count > 0 && end > bin.len() {
             return Err(e(format!("accessor {ai} ({count} x {comps} values) reads past the binary chunk ({} bytes)", bin.len())));
         }
@@ -571,12 +573,30 @@ pub fn load_mesh_scene(path: &Path, objects: Option<&Path>, opts: &MeshSceneOpti
     scene_from_mesh(mesh, &name, &boxes, opts)
 }
 
+/// The most navigable-grid cells a mesh scene may need (about 350 m x 350 m at the default 5 cm).
+pub const MAX_GRID_CELLS: usize = 50_000_000;
+/// The tallest mesh scene (metres).
+pub const MAX_HEIGHT_M: f32 = 1000.0;
+
 /// Builds a scene (floor, obstacles, instances) from a Y-up mesh.
 pub fn scene_from_mesh(mut mesh: TriangleMesh, name: &str, boxes: &[ObjectBox], opts: &MeshSceneOptions) -> Result<Scene, MeshError> {
     let bounds = mesh.bounds();
     let no_floor = |why: String| MeshError::NoFloor { path: name.to_owned(), why };
     if bounds.is_empty() {
         return Err(no_floor("empty mesh".into()));
+    }
+    let span = bounds.max - bounds.min;
+    if !span.iter().all(|v| v.is_finite()) {
+        return Err(no_floor(format!("the mesh's bounds are not finite ({:?} .. {:?})", bounds.min, bounds.max)));
+    }
+    // A scene the grids cannot hold (a stray far vertex, a wrong unit) is refused before they
+    // are allocated.
+    let cells = (f64::from(span.x) / f64::from(opts.cell_m) + 3.0) * (f64::from(span.z) / f64::from(opts.cell_m) + 3.0);
+    if !(cells <= MAX_GRID_CELLS as f64) || span.y > MAX_HEIGHT_M {
+        return Err(no_floor(format!(
+            "the mesh spans {:.1} x {:.1} x {:.1} m (x, y, z): at {} m cells that is over {MAX_GRID_CELLS} grid cells or {MAX_HEIGHT_M} m of height (a stray far vertex, or a unit other than metres?)",
+            span.x, span.y, span.z, opts.cell_m
+        )));
     }
     // Floor height: the 5 cm height bin with the most upward-facing area, in the lower half.
     let bin = 0.05f32;

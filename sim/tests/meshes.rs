@@ -199,6 +199,12 @@ fn bad_mesh_files_give_clear_errors() {
     let objects = write("objs.json", br#"[{"category": "bed", "min": [0, 0, 0], "max": [1, -1, 1]}]"#);
     let e = load_mesh_scene(&ok, Some(&objects), &MeshSceneOptions::default()).unwrap_err().to_string();
     assert!(e.contains("bed"), "{e}");
+    // One stray vertex 10,000 km away: the scene's grids would need 4e17 cells; refused
+    // before they are allocated, naming the span.
+    let far = write("far.ply", b"ply\nformat ascii 1.0\nelement vertex 5\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n1 0 1\n0 0 1\n10000000 0 0\n4 0 1 2 3\n");
+    let e = load_mesh_scene(&far, None, &MeshSceneOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("spans 10000000.0 x 0.0 x 1.0 m") && e.contains("stray far vertex"), "{e}");
+    assert!(load_mesh_scene(&ok, None, &MeshSceneOptions::default()).is_ok(), "the same square without it loads");
 }
 
 #[test]
@@ -324,6 +330,19 @@ fn damaged_real_glb_gives_an_error_not_a_crash() {
     out.extend_from_slice(patched.as_bytes());
     out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
     let p = common::temp_path("huge_count.glb");
+    std::fs::write(&p, &out).unwrap();
+    let e = load_mesh(&p).unwrap_err().to_string();
+    assert!(e.contains("past the binary chunk"), "{e}");
+    // A count whose byte extent overflows (2^62 values): not taken for "fits".
+    let at = json.find("\"count\":").unwrap() + "\"count\":".len();
+    let digits = json[at..].chars().take_while(char::is_ascii_digit).count();
+    let patched = format!("{}4611686018427387904{}", &json[..at], &json[at + digits..]);
+    let patched = format!("{patched:<width$}", width = patched.len().div_ceil(4) * 4);
+    let mut out = bytes[..12].to_vec();
+    out.extend_from_slice(&(patched.len() as u32).to_le_bytes());
+    out.extend_from_slice(b"JSON");
+    out.extend_from_slice(patched.as_bytes());
+    out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
     std::fs::write(&p, &out).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("past the binary chunk"), "{e}");
