@@ -222,6 +222,23 @@ mod tests {
         assert!(err("[navigator.prior]\nunknown_area_cap_m2 = -1.0").contains("prior.unknown_area_cap_m2"), "{}", err("[navigator.prior]\nunknown_area_cap_m2 = -1.0"));
         assert!(err("[navigator]\ncontext_radius_m = 100.0").contains("context_radius_m"), "{}", err("[navigator]\ncontext_radius_m = 100.0"));
         assert!(ConfigFile::parse("[navigator]\ncontext_radius_m = 5.0\nblind_floor_explored = false\n").is_ok());
+        // Values that would ask for absurd allocations or millions of turns, and infinities
+        // that pass a "> 0" check.
+        for (text, key) in [
+            ("[navigator]\nmap_size_m = 1000000.0", "map_size_m"),
+            ("[navigator.annotation]\nbev_scale = 1000", "bev_scale"),
+            ("[navigator]\nfpv_width = 100000", "fpv_width"),
+            ("[navigator.verify]\nheight = 100000", "width"),
+            ("[navigator.active]\nturn_step_deg = 0.000001", "turn_step_deg"),
+            ("[navigator.active]\nturn_step_deg = 10.0", "turn_step_deg"),
+            ("[navigator.viewpoint]\nbeta_per_m = inf", "beta_per_m"),
+            ("[navigator.viewpoint]\nvis_sample_radius_m = -1.0", "vis_sample_radius_m"),
+            ("[navigator.mapping.learning_rates]\nmeans_m = nan", "learning_rates.means_m"),
+            ("[navigator.mapping.loss]\nphotometric = -1.0", "loss.photometric"),
+            ("[navigator.mapping]\ndepth_error_factor = inf", "depth_error_factor"),
+        ] {
+            assert!(err(text).contains(key), "{text}: {}", err(text));
+        }
     }
 
     /// The unobserved colour by name (the purple / black / gray / any RGB, and none),

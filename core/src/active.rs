@@ -72,8 +72,8 @@ impl ActiveConfig {
         if !(self.tau > 0.0 && self.tau < 1.0) {
             return bad("tau", format!("must be in (0, 1), got {}", self.tau));
         }
-        if !(self.eps_deg > 0.0) {
-            return bad("eps_deg", format!("must be positive, got {}", self.eps_deg));
+        if !(self.eps_deg > 0.0 && self.eps_deg.is_finite()) {
+            return bad("eps_deg", format!("must be finite and positive, got {}", self.eps_deg));
         }
         if self.min_samples == 0 {
             return bad("min_samples", "must be at least 1".into());
@@ -81,8 +81,10 @@ impl ActiveConfig {
         if !(self.stop_fraction >= 0.0 && self.stop_fraction < 1.0) {
             return bad("stop_fraction", format!("must be in [0, 1), got {}", self.stop_fraction));
         }
-        if !(self.turn_step_deg > 0.0 && self.look_step_deg > 0.0) {
-            return bad("turn_step_deg/look_step_deg", "must be positive".into());
+        // One turn or look of the agent: at least 1 deg (a tiny step would queue millions of
+        // turns), at most half a turn.
+        if !((1.0..=180.0).contains(&self.turn_step_deg) && (1.0..=180.0).contains(&self.look_step_deg)) {
+            return bad("turn_step_deg/look_step_deg", format!("must be in [1, 180] deg, got {} and {}", self.turn_step_deg, self.look_step_deg));
         }
         if !(self.min_pitch_deg < self.max_pitch_deg) {
             return bad("min_pitch_deg/max_pitch_deg", "need min < max".into());

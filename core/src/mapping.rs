@@ -103,8 +103,28 @@ impl MappingConfig {
         if !(self.silhouette_threshold > 0.0 && self.silhouette_threshold <= 1.0) {
             return bad("silhouette_threshold", format!("must be in (0, 1], got {}", self.silhouette_threshold));
         }
-        if !(self.depth_error_factor > 0.0) {
-            return bad("depth_error_factor", format!("must be positive, got {}", self.depth_error_factor));
+        if !(self.depth_error_factor > 0.0 && self.depth_error_factor.is_finite()) {
+            return bad("depth_error_factor", format!("must be finite and positive, got {}", self.depth_error_factor));
+        }
+        let l = &self.loss;
+        let r = &self.learning_rates;
+        for (name, v) in [
+            ("loss.colour_mse_share", l.colour_mse_share),
+            ("loss.photometric", l.photometric),
+            ("loss.depth_per_m2", l.depth_per_m2),
+            ("learning_rates.means_m", r.means_m),
+            ("learning_rates.log_scales", r.log_scales),
+            ("learning_rates.rotations", r.rotations),
+            ("learning_rates.opacity_logits", r.opacity_logits),
+            ("learning_rates.sh_dc", r.sh_dc),
+            ("learning_rates.sh_rest", r.sh_rest),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, format!("must be finite and >= 0, got {v}"));
+            }
+        }
+        if l.colour_mse_share > 1.0 {
+            return bad("loss.colour_mse_share", format!("must be in [0, 1], got {}", l.colour_mse_share));
         }
         if !(self.relabel_depth_margin_m >= 0.0) {
             return bad("relabel_depth_margin_m", format!("must be >= 0 (inf: off), got {}", self.relabel_depth_margin_m));

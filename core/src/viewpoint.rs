@@ -204,7 +204,7 @@ impl ViewpointConfig {
         if !(0.0..=1.0).contains(&self.alpha) {
             return bad("alpha", format!("must be in [0, 1], got {}", self.alpha));
         }
-        if !(self.r_min_m >= 0.0 && self.r_max_m > self.r_min_m) {
+        if !(self.r_min_m >= 0.0 && self.r_max_m > self.r_min_m && self.r_max_m.is_finite()) {
             return bad("r_min_m/r_max_m", format!("need 0 <= r_min < r_max, got {} and {}", self.r_min_m, self.r_max_m));
         }
         for (name, v) in [("lambda_opa", self.lambda_opa), ("lambda_vis", self.lambda_vis), ("lambda_cos", self.lambda_cos), ("lambda_traj", self.lambda_traj)] {
@@ -212,17 +212,20 @@ impl ViewpointConfig {
                 return bad(name, format!("must be finite and >= 0, got {v}"));
             }
         }
-        if !(self.beta_per_m > 0.0) {
-            return bad("beta_per_m", format!("must be positive, got {}", self.beta_per_m));
+        if !(self.beta_per_m > 0.0 && self.beta_per_m.is_finite()) {
+            return bad("beta_per_m", format!("must be finite and positive, got {}", self.beta_per_m));
+        }
+        if !(self.vis_sample_radius_m >= 0.0 && self.vis_sample_radius_m.is_finite()) {
+            return bad("vis_sample_radius_m", format!("must be finite and >= 0, got {}", self.vis_sample_radius_m));
         }
         if self.vis_samples == 0 {
             return bad("vis_samples", "must be at least 1".into());
         }
-        if !(self.occlusion_sharpness_per_m > 0.0) {
-            return bad("occlusion_sharpness_per_m", format!("must be positive, got {}", self.occlusion_sharpness_per_m));
+        if !(self.occlusion_sharpness_per_m > 0.0 && self.occlusion_sharpness_per_m.is_finite()) {
+            return bad("occlusion_sharpness_per_m", format!("must be finite and positive, got {}", self.occlusion_sharpness_per_m));
         }
-        if !(self.lr_position_m > 0.0 && self.lr_quaternion > 0.0) {
-            return bad("lr_position_m/lr_quaternion", "must be positive".into());
+        if !(self.lr_position_m > 0.0 && self.lr_quaternion > 0.0 && self.lr_position_m.is_finite() && self.lr_quaternion.is_finite()) {
+            return bad("lr_position_m/lr_quaternion", format!("must be finite and positive, got {} and {}", self.lr_position_m, self.lr_quaternion));
         }
         Ok(())
     }

@@ -231,7 +231,7 @@ fn impossible_counts_are_errors_not_panics_or_huge_allocations() {
             other => panic!("vertex count {count}: expected Truncated, got {other:?}"),
         }
     }
-    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"].iter().map(|p| format!("property float {p}\n")).collect();
+    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"].iter().fold(String::new(), |s, p| s + "property float " + p + "\n");
     let ascii = |camera_count: &str| format!("ply\nformat ascii 1.0\nelement camera {camera_count}\nproperty float a\nelement vertex 1\n{props}end_header\n1\n0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0 0\n");
     assert_eq!(ply::parse_ply(ascii("1").as_bytes(), InvalidSplats::Error).unwrap().gaussians.len(), 1, "the well-formed file reads");
     let huge = ascii("18446744073709551615");
