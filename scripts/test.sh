@@ -24,7 +24,8 @@ if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
 fi
 
 # One feature set for clippy, the tests and the app, so nothing is built twice: the `onnx`
-# feature (YOLOX through tract, the slowest dependency to build) is always on here.
+# feature (YOLOX through tract, the slowest dependency to build) is always on here, and the
+# app's default `tls` feature (HTTPS) with it.
 features=(--features gsnav/onnx)
 
 cargo clippy --release --workspace --all-targets --locked "${features[@]}" -- -D warnings

@@ -194,6 +194,17 @@ pub struct NavArgs {
     /// Override the preset's base URL.
     #[arg(long)]
     pub vlm_url: Option<String>,
+    /// The action-decision VLM for `--verifier vlm`, when it is not the planner's: a preset
+    /// (the paper verifies with glm-4.5v and plans with gemini). Without it the verifier uses
+    /// the planner's endpoint (`--vlm-preset`, `--vlm-model`, `--vlm-url`).
+    #[arg(long)]
+    pub verifier_vlm_preset: Option<String>,
+    /// Override the verifier's model name.
+    #[arg(long)]
+    pub verifier_vlm_model: Option<String>,
+    /// Override the verifier's base URL.
+    #[arg(long)]
+    pub verifier_vlm_url: Option<String>,
     /// Ablations (repeatable, e.g. --ablation no-clustering --ablation no-gaze-point).
     #[arg(long, value_enum)]
     pub ablation: Vec<Ablation>,
@@ -222,6 +233,19 @@ pub struct NavArgs {
     pub agent: Option<crate::config::Preset>,
 }
 
+/// A preset's endpoint with the model and base URL overridden where given.
+fn vlm_endpoint(flag: &str, preset: &str, model: Option<&str>, url: Option<&str>) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+    let p = VlmPreset::from_name(preset).with_context(|| format!("unknown {flag} '{preset}' (gemini, glm-4.5v, vllm, ollama)"))?;
+    let mut c = p.config();
+    if let Some(m) = model {
+        m.clone_into(&mut c.model);
+    }
+    if let Some(u) = url {
+        u.clone_into(&mut c.base_url);
+    }
+    Ok(c)
+}
+
 impl NavArgs {
     /// The ablations as one label ("none" when there are none).
     pub fn ablation_label(&self) -> String {
@@ -229,16 +253,36 @@ impl NavArgs {
         if names.is_empty() { "none".into() } else { names.join("+") }
     }
 
-    fn vlm_config(&self) -> Result<gsnav_core::policy::vlm::VlmConfig> {
-        let preset = VlmPreset::from_name(&self.vlm_preset).with_context(|| format!("unknown --vlm-preset '{}' (gemini, glm-4.5v, vllm, ollama)", self.vlm_preset))?;
-        let mut c = preset.config();
-        if let Some(m) = &self.vlm_model {
+    pub(crate) fn vlm_config(&self) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+        vlm_endpoint("--vlm-preset", &self.vlm_preset, self.vlm_model.as_deref(), self.vlm_url.as_deref())
+    }
+
+    /// The verifier's endpoint: its own preset with its overrides, or the planner's endpoint
+    /// with the verifier's overrides laid over it.
+    pub fn verifier_vlm_config(&self) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+        let mut c = match &self.verifier_vlm_preset {
+            Some(p) => vlm_endpoint("--verifier-vlm-preset", p, None, None)?,
+            None => self.vlm_config()?,
+        };
+        if let Some(m) = &self.verifier_vlm_model {
             c.model.clone_from(m);
         }
-        if let Some(u) = &self.vlm_url {
+        if let Some(u) = &self.verifier_vlm_url {
             c.base_url.clone_from(u);
         }
         Ok(c)
+    }
+
+    /// The VLM clients this setup needs, built once (a missing API key or an HTTPS endpoint
+    /// without TLS is reported before any episode runs).
+    pub fn check_endpoints(&self) -> Result<()> {
+        if self.planner == PlannerKind::Vlm {
+            VlmPlanner::from_env(self.vlm_config()?).context("the planner's VLM endpoint")?;
+        }
+        if self.verifier == VerifierKind::Vlm {
+            VlmPlanner::from_env(self.verifier_vlm_config()?).context("the verifier's VLM endpoint")?;
+        }
+        Ok(())
     }
 
     /// The navigator configuration (file or preset, then the ablations) and the agent.
@@ -292,7 +336,7 @@ impl NavArgs {
         let mut nav = Navigator::new(config, target, planner, detector, categories.clone())?;
         if self.verifier == VerifierKind::Vlm {
             let template = PromptTemplate::load_named(&prompt_dir, &verifier_prompt, PromptKind::Verifier)?;
-            nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.vlm_config()?)?, template, annotation }));
+            nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.verifier_vlm_config()?)?, template, annotation }));
         }
         Ok(nav)
     }

@@ -272,7 +272,7 @@ pub fn episode_seed(episode_id: &str) -> u64 {
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32)> {
-    s.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).filter(|(w, h)| *w >= 16 && *h >= 16).with_context(|| format!("--size must look like 320x240 (at least 16x16), got '{s}'"))
+    s.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).filter(|(w, h)| (16..=4096).contains(w) && (16..=4096).contains(h)).with_context(|| format!("--size must look like 320x240 (16x16 to 4096x4096), got '{s}'"))
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize)> {
@@ -310,6 +310,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let (w, h) = parse_size(&args.size)?;
     let (shard, shards) = parse_shard(&args.shard)?;
     let (mut config, agent) = args.nav.navigator_config()?;
+    args.nav.check_endpoints()?;
     // Nothing here looks at the images: keep only what the planner needs.
     config.keep_images = false;
     let dataset = read_dataset(&args.episodes)?;
@@ -708,6 +709,31 @@ mod tests {
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The paper's split: Gemini plans, GLM-4.5V verifies. `--verifier-vlm-preset` gives the
+    /// verifier its own endpoint (its preset's model and URL, not the planner's overrides);
+    /// without it the verifier shares the planner's endpoint with its own overrides on top; a
+    /// missing key is found before any episode runs, naming the endpoint and the variable.
+    #[test]
+    fn the_verifier_can_have_its_own_vlm_endpoint() {
+        use gsnav_core::policy::vlm::VlmPreset;
+        let cli = Cli::parse_from(["t", "--planner", "vlm", "--vlm-preset", "gemini", "--vlm-model", "gemini-x", "--verifier", "vlm", "--verifier-vlm-preset", "glm-4.5v"]);
+        let (planner, verifier) = (cli.nav.vlm_config().unwrap(), cli.nav.verifier_vlm_config().unwrap());
+        let glm = VlmPreset::from_name("glm-4.5v").unwrap().config();
+        assert_eq!((planner.model.as_str(), planner.base_url.as_str()), ("gemini-x", VlmPreset::Gemini.config().base_url.as_str()));
+        assert_eq!((verifier.model.as_str(), verifier.base_url.as_str()), (glm.model.as_str(), glm.base_url.as_str()));
+        let cli = Cli::parse_from(["t", "--vlm-preset", "vllm", "--vlm-model", "Qwen/A", "--vlm-url", "http://gpu:8000/v1", "--verifier-vlm-model", "Qwen/B"]);
+        let v = cli.nav.verifier_vlm_config().unwrap();
+        assert_eq!((v.model.as_str(), v.base_url.as_str()), ("Qwen/B", "http://gpu:8000/v1"));
+        let err = format!("{:#}", Cli::parse_from(["t", "--verifier-vlm-preset", "gpt-9"]).nav.verifier_vlm_config().unwrap_err());
+        assert!(err.contains("--verifier-vlm-preset 'gpt-9'"), "{err}");
+        if std::env::var_os("ZHIPUAI_API_KEY").is_none() {
+            let cli = Cli::parse_from(["t", "--verifier", "vlm", "--verifier-vlm-preset", "glm-4.5v"]);
+            let err = format!("{:#}", cli.nav.check_endpoints().unwrap_err());
+            assert!(err.contains("the verifier's VLM endpoint") && err.contains("ZHIPUAI_API_KEY"), "{err}");
+        }
+        assert!(Cli::parse_from(["t"]).nav.check_endpoints().is_ok(), "the offline setup needs no endpoint");
     }
 
     /// `--out` keeps what it holds: a second run into it is refused (naming `--resume` and

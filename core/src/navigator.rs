@@ -28,7 +28,7 @@ use crate::policy::prompts::{PLANNER_V3, PromptKind, PromptTemplate, default_pro
 use crate::policy::{FrontierFacts, Planner, PlannerAnswer, PlanningQuery, QueryImage};
 use crate::sighting::{ContextSightings, Sighting, SightingConfig, SightingTracker};
 use crate::trajectory::{TrajectoryConfig, clearance_cells, guidance_trajectories};
-use crate::verify::{MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate};
+use crate::verify::{CameraView, MapVerifier, Verification, Verifier, VerifyConfig, verify_candidate_seen};
 use crate::viewpoint::{ViewpointConfig, ViewpointMode, ViewpointResult, select_viewpoint};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
 use gsnav_renderer::image::{Image, Rgb8};
@@ -122,6 +122,9 @@ pub enum NavError {
     #[error("the detector failed on {frames} frames in a row; the last error: {last}")]
     Detector { frames: u32, last: String },
 }
+
+/// The most cells a side of the exploration map may have (`map_size_m / cell_size_m`).
+pub const MAX_MAP_SIDE_CELLS: f64 = 8192.0;
 
 /// The episode ends with [`NavError::Detector`] once the detector has failed on this many frames
 /// in a row (a remote detector that is down or answers garbage): searching blind only wastes
@@ -332,8 +335,18 @@ impl NavigatorConfig {
                 return bad(field, format!("{v} must be finite and > 0"));
             }
         }
-        if self.fpv_width < 8 || self.fpv_height < 8 {
-            return bad("fpv_width", format!("{}x{} is smaller than 8x8", self.fpv_width, self.fpv_height));
+        if self.fpv_width < 8 || self.fpv_height < 8 || self.fpv_width > 4096 || self.fpv_height > 4096 {
+            return bad("fpv_width", format!("{}x{} is not within 8x8 .. 4096x4096", self.fpv_width, self.fpv_height));
+        }
+        let side_cells = self.map_size_m / self.exploration.cell_size_m;
+        if !(side_cells <= MAX_MAP_SIDE_CELLS) {
+            return bad("map_size_m", format!("{} m at exploration.cell_size_m = {} m is {side_cells:.0} cells a side; at most {MAX_MAP_SIDE_CELLS}", self.map_size_m, self.exploration.cell_size_m));
+        }
+        if !(1..=16).contains(&self.annotation.bev_scale) {
+            return bad("annotation.bev_scale", format!("{} must be 1 to 16 pixels per map cell", self.annotation.bev_scale));
+        }
+        if (f64::from(self.active.turn_step_deg) - self.local.turn_angle_deg).abs() > 1e-6 {
+            return bad("active.turn_step_deg", format!("{} deg differs from the agent's turn, local.turn_angle_deg = {} deg: active perception turns the agent", self.active.turn_step_deg, self.local.turn_angle_deg));
         }
         if !(self.fpv_hfov_deg.is_finite() && self.fpv_hfov_deg > 1.0 && self.fpv_hfov_deg < 179.0) {
             return bad("fpv_hfov_deg", format!("{} must be in (1, 179)", self.fpv_hfov_deg));
@@ -1179,7 +1192,7 @@ impl Navigator {
                     continue;
                 }
                 let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
-                let verification = timed!(self.timings.reverification_ms, verify_candidate(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), self.verifier.as_mut(), &self.config.verify))?;
+                let verification = timed!(self.timings.reverification_ms, verify_candidate_seen(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), Some(CameraView { width: k.width, height: k.height, rgb: &obs.rgb }), self.verifier.as_mut(), &self.config.verify))?;
                 let confirmed = verification.confirmed;
                 let verification = if self.config.keep_images {
                     verification

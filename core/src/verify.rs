@@ -8,8 +8,12 @@
 //!   semantic channel in the rendered view around the candidate's projection. Its errors come
 //!   from the map only (holes, occlusion, framing), so it catches detector false positives and
 //!   confusions but not map mistakes. It needs maps built from a source with instance ids.
-//! - [`VlmVerifier`]: the verifier prompt and the rendered view (unobserved pixels in the
-//!   annotation colour) to an OpenAI-compatible endpoint, answers parsed leniently.
+//! - [`VlmVerifier`]: the verifier prompt and one image to an OpenAI-compatible endpoint,
+//!   answers parsed leniently. As in the paper, the first decision sees the camera image the
+//!   detector flagged the candidate in (the box outlined in green, its coordinates in the
+//!   prompt; [`verify_candidate_seen`]); after a view change it sees the render from the map
+//!   (unobserved pixels in the annotation colour, the candidate's centre as the red gaze dot).
+//!   [`MapVerifier`] reads renders only, the first one from the agent's own pose.
 
 use crate::annotate::{AnnotationConfig, annotate_fpv, encode_png};
 use crate::detect::Detection;
@@ -18,6 +22,7 @@ use crate::policy::vlm::{VlmPlanner, verifier_answer_schema};
 use crate::policy::parse::VerifierAnswer;
 use crate::policy::{ParseMethod, PlannerError, QueryImage, VerifierAction, parse_verifier_answer};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
+use gsnav_renderer::image::{Image, Rgb8};
 use gsnav_renderer::raster::{RenderOptions, render};
 use gsnav_renderer::{Camera, GaussianSet};
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
@@ -93,8 +98,8 @@ impl VerifyConfig {
         if !(self.map_last_min_window_share > 0.0 && self.map_last_min_window_share <= 1.0) {
             return bad("map_last_min_window_share", format!("{} must lie in (0, 1]", self.map_last_min_window_share));
         }
-        if self.width < 8 || self.height < 8 {
-            return bad("width", format!("{}x{} is smaller than 8x8", self.width, self.height));
+        if self.width < 8 || self.height < 8 || self.width > 4096 || self.height > 4096 {
+            return bad("width", format!("{}x{} is not within 8x8 .. 4096x4096", self.width, self.height));
         }
         Ok(())
     }
@@ -120,10 +125,22 @@ pub struct VerifyQuery<'a> {
     pub target: &'a str,
     pub detection: &'a Detection,
     pub view: &'a VerifyView,
+    /// At the cycle's first decision, the camera image the detector flagged the candidate in
+    /// (when the caller has it; the paper gives the action-decision VLM that image first and
+    /// renders from the map only after a view change). `detection.bbox` is in its pixels.
+    pub camera: Option<CameraView<'a>>,
     /// 1-based index of this decision in the cycle.
     pub action_index: usize,
     pub max_actions: usize,
     pub history: &'a [VerifierAction],
+}
+
+/// A camera image (row-major RGB).
+#[derive(Clone, Copy, Debug)]
+pub struct CameraView<'a> {
+    pub width: u32,
+    pub height: u32,
+    pub rgb: &'a [[u8; 3]],
 }
 
 /// An action-decision model.
@@ -196,14 +213,32 @@ pub fn verify_candidate(
     verifier: &mut dyn Verifier,
     config: &VerifyConfig,
 ) -> Result<Verification, VerifyError> {
+    verify_candidate_seen(map, start, candidate_world, detection, target, up, None, verifier, config)
+}
+
+/// [`verify_candidate`], the first decision also given `camera`, the image the detector flagged
+/// the candidate in (ignored unless it matches `detection`'s frame: a size of 0 is refused).
+#[allow(clippy::too_many_arguments)]
+pub fn verify_candidate_seen(
+    map: &GaussianSet,
+    start: &Isometry3<f32>,
+    candidate_world: &Point3<f32>,
+    detection: &Detection,
+    target: &str,
+    up: &Vector3<f32>,
+    camera: Option<CameraView<'_>>,
+    verifier: &mut dyn Verifier,
+    config: &VerifyConfig,
+) -> Result<Verification, VerifyError> {
     config.validate()?;
+    let camera = camera.filter(|c| c.width > 0 && c.height > 0 && c.rgb.len() == c.width as usize * c.height as usize);
     let mut pose = *start;
     let mut steps: Vec<VerifyStep> = Vec::new();
     let mut history = Vec::new();
     let mut confirmed = false;
     for index in 1..=config.max_actions {
         let view = render_view(map, &pose, candidate_world, config)?;
-        let query = VerifyQuery { target, detection, view: &view, action_index: index, max_actions: config.max_actions, history: &history };
+        let query = VerifyQuery { target, detection, view: &view, camera: if index == 1 { camera } else { None }, action_index: index, max_actions: config.max_actions, history: &history };
         let answer = verifier.decide(&query)?;
         let action = answer.action;
         steps.push(VerifyStep { view, answer });
@@ -369,6 +404,25 @@ impl VerifyQuery<'_> {
     }
 }
 
+/// The detector's box on the camera image (the paper's figures draw detections in green).
+pub const BOX_GREEN: [u8; 3] = [0, 200, 0];
+
+/// A 2-pixel outline of `bbox` (x0, y0, x1, y1 exclusive), clipped to the image.
+fn outline_box(img: &mut Image<Rgb8>, bbox: [u32; 4], colour: Rgb8) {
+    let (w, h) = (img.width, img.height);
+    let [x0, y0, x1, y1] = [bbox[0].min(w), bbox[1].min(h), bbox[2].min(w), bbox[3].min(h)];
+    if x1 <= x0 || y1 <= y0 {
+        return;
+    }
+    for y in y0..y1 {
+        for x in x0..x1 {
+            if x < x0 + 2 || x + 2 >= x1 || y < y0 + 2 || y + 2 >= y1 {
+                img.data[(y * w + x) as usize] = colour;
+            }
+        }
+    }
+}
+
 /// The action-decision VLM.
 pub struct VlmVerifier {
     pub client: VlmPlanner,
@@ -389,14 +443,27 @@ impl Verifier for VlmVerifier {
 
     fn decide(&mut self, q: &VerifyQuery<'_>) -> Result<VerifierAnswer, PlannerError> {
         let d = q.detection;
-        let detection = format!("{} (confidence {:.2}, box x {}-{}, y {}-{} in the original camera image)", d.category, d.score, d.bbox[0], d.bbox[2], d.bbox[1], d.bbox[3]);
+        let v = q.view;
+        // The first decision sees the camera image with the detector's box (its coordinates
+        // are that image's); later ones a render from the map, the candidate's centre marked
+        // by the gaze dot when it is in view and the dot is on.
+        let (detection, img, label) = if let Some(c) = q.camera {
+            let mut img = Image::from_vec(c.width, c.height, c.rgb.to_vec()).unwrap_or_else(|| Image::new(c.width, c.height, [0, 0, 0]));
+            outline_box(&mut img, d.bbox, BOX_GREEN);
+            (format!("{} (confidence {:.2}), outlined in green in the image, box x {}-{}, y {}-{} of its {}x{} pixels", d.category, d.score, d.bbox[0], d.bbox[2], d.bbox[1], d.bbox[3], c.width, c.height), img, "camera image")
+        } else {
+            let gaze = v.candidate_px.filter(|(u, y)| *u >= 0.0 && *y >= 0.0 && *u < v.width as f32 && *y < v.height as f32);
+            let marked = match (self.annotation.gaze_point, gaze.is_some()) {
+                (true, true) => "; its centre is the red dot in the image",
+                (true, false) => "; its centre is outside this view",
+                (false, _) => "",
+            };
+            (format!("{} (confidence {:.2}){marked}", d.category, d.score), annotate_fpv(v.width, v.height, &v.colour, &v.opacity, gaze, &self.annotation), "rendered candidate view")
+        };
         let history: Vec<&str> = q.history.iter().map(|a| a.token()).collect();
         let prompt = self.template.fill_verifier(q.target, &detection, q.action_index, q.max_actions, &history, &crate::annotate::unobserved_colour_name(self.annotation.unobserved_colour))?;
-        let v = q.view;
-        let gaze = v.candidate_px.filter(|(u, y)| *u >= 0.0 && *y >= 0.0 && *u < v.width as f32 && *y < v.height as f32);
-        let img = annotate_fpv(v.width, v.height, &v.colour, &v.opacity, gaze, &self.annotation);
         let png = encode_png(&img);
-        let reply = self.client.ask(&prompt, &[QueryImage::png("candidate view", png)], Some(("verifier_answer", verifier_answer_schema())))?;
+        let reply = self.client.ask(&prompt, &[QueryImage::png(label, png)], Some(("verifier_answer", verifier_answer_schema())))?;
         match parse_verifier_answer(&reply.content) {
             Some(a) => Ok(a),
             None => Ok(VerifierAnswer {

@@ -1111,3 +1111,100 @@ fn a_failing_http_detector_is_recorded_and_ends_the_episode_after_ten_frames_in_
     let shown = format!("{:?} {message}", nav.events);
     assert!(shown.contains("/detect?<redacted>") && !shown.contains("SECRET"), "the query never reaches an event or the error");
 }
+
+/// The action-decision VLM as the paper feeds it: the first decision gets the camera image the
+/// detector flagged the candidate in, with the detector's box outlined and its coordinates in
+/// that image's pixels; after a view change the next decision gets a render from the map at
+/// the moved viewpoint, the candidate's centre marked by the red dot; the answers drive the
+/// cycle (forward, then confirm) and the key, echoed in the answers, reaches no step.
+#[test]
+fn the_vlm_verifier_sees_the_camera_image_first_then_renders() {
+    use gsnav_core::detect::Detection;
+    use gsnav_core::policy::prompts::{PromptKind, PromptTemplate};
+    use gsnav_core::verify::{BOX_GREEN, CameraView, VerifyConfig, VlmVerifier, verify_candidate_seen};
+    use gsnav_renderer::GaussianSet;
+    use nalgebra::{Point3, Vector3};
+    // A red box of splats 2 m ahead on a grey floor.
+    let mut map = GaussianSet::with_sh_degree(0);
+    for ix in 0..30 {
+        for iz in 0..30 {
+            map.push_rgb([-1.2 + 0.08 * ix as f32, 0.0, -3.2 + 0.08 * iz as f32], [1.0, 0.0, 0.0, 0.0], [0.05f32.ln(); 3], 4.0, [0.5, 0.5, 0.5]);
+        }
+    }
+    for iy in 0..10 {
+        for ix in 0..6 {
+            map.push_rgb([-0.2 + 0.08 * ix as f32, 0.05 + 0.08 * iy as f32, -2.0], [1.0, 0.0, 0.0, 0.0], [0.05f32.ln(); 3], 4.0, [0.9, 0.1, 0.1]);
+        }
+    }
+    let start = gsnav_renderer::camera::look_at(&Point3::new(0.0, 0.88, 0.0), &Point3::new(0.0, 0.45, -2.0), &Vector3::y()).unwrap();
+    let (w, h) = (64u32, 48u32);
+    let camera_rgb: Vec<[u8; 3]> = (0..w * h).map(|p| [(p % w * 4) as u8, (p / w * 5) as u8, 77]).collect();
+    let detection = Detection { category: "chair".into(), score: 0.8, bbox: [20, 10, 44, 40], pixels: 24 * 30, instance_id: None };
+    // The answers echo the key (as a misbehaving server might): it reaches no step.
+    let answer = |action: &str| json!({"observation": "a red box", "reasoning": format!("see {KEY}"), "action": action, "confidence": 0.9}).to_string();
+    let mock = Mock::serve(vec![Reply::content(&answer("forward")), Reply::content(&answer("confirm"))]);
+    let template = PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V2, PromptKind::Verifier).unwrap();
+    let mut verifier = VlmVerifier { client: planner(config(&mock)), template, annotation: gsnav_core::annotate::AnnotationConfig::default() };
+    let cfg = VerifyConfig::default();
+    let camera = CameraView { width: w, height: h, rgb: &camera_rgb };
+    let r = verify_candidate_seen(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection, "chair", &Vector3::y(), Some(camera), &mut verifier, &cfg).unwrap();
+    let rec = mock.finish();
+    assert_eq!(rec.len(), 2, "two decisions");
+    assert!(r.confirmed && r.steps.len() == 2, "{:?}", r.steps.iter().map(|s| s.answer.action).collect::<Vec<_>>());
+    let sent = |i: usize| -> (String, (u32, u32, Vec<u8>)) {
+        let body = rec[i].json();
+        let content: Vec<Value> = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).collect();
+        let text: String = content.iter().filter_map(|c| c["text"].as_str()).collect();
+        let url = content.iter().find_map(|c| c["image_url"]["url"].as_str()).unwrap().to_owned();
+        let png = base64::engine::general_purpose::STANDARD.decode(url.strip_prefix("data:image/png;base64,").unwrap()).unwrap();
+        let mut reader = png::Decoder::new(std::io::Cursor::new(png)).read_info().unwrap();
+        let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+        let info = reader.next_frame(&mut buf).unwrap();
+        (text, (info.width, info.height, buf))
+    };
+    let (text, (iw, ih, pixels)) = sent(0);
+    assert_eq!((iw, ih), (w, h), "the camera image first");
+    let px = |x: u32, y: u32| pixels[(3 * (y * w + x)) as usize..(3 * (y * w + x) + 3) as usize].to_vec();
+    assert_eq!(px(5, 5), camera_rgb[(5 * w + 5) as usize].to_vec(), "outside the box: the camera's pixels");
+    assert_eq!(px(32, 25), camera_rgb[(25 * w + 32) as usize].to_vec(), "inside the box: the camera's pixels");
+    assert_eq!(px(20, 10), BOX_GREEN.to_vec(), "the box's corner is outlined");
+    assert_eq!(px(43, 39), BOX_GREEN.to_vec(), "and its far corner");
+    assert!(text.contains("outlined in green") && text.contains("box x 20-44, y 10-40 of its 64x48 pixels"), "{text}");
+    assert!(text.contains("decision 1 of at most 5"), "{text}");
+    let (text, (iw, ih, _)) = sent(1);
+    assert_eq!((iw, ih), (cfg.width, cfg.height), "then a render from the map");
+    assert!(text.contains("its centre is the red dot in the image") && !text.contains("outlined"), "{text}");
+    assert!(text.contains("Actions taken so far: forward"), "{text}");
+    assert!(!format!("{:?}", r.steps).contains(KEY));
+}
+
+/// With the `tls` feature (on in the `gsnav` binary and the test build), an HTTPS endpoint is
+/// spoken to over TLS: against a plain-HTTP server the handshake fails with a transport error
+/// naming the URL (not "built without tls"), and the key is not in it.
+#[cfg(feature = "tls")]
+#[test]
+fn https_endpoints_go_through_tls() {
+    // A server that answers every connection in plain HTTP, whatever it was sent.
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap();
+    let server = std::thread::spawn(move || {
+        listener.set_nonblocking(false).unwrap();
+        let mut served = 0;
+        while served < 3 {
+            let Ok((mut stream, _)) = listener.accept() else { break };
+            let mut buf = [0u8; 512];
+            let _ = stream.read(&mut buf);
+            let _ = stream.write_all(b"HTTP/1.1 200 OK\r\ncontent-length: 0\r\n\r\n");
+            served += 1;
+        }
+    });
+    let mock = Mock::serve(Vec::new());
+    let mut c = config(&mock);
+    mock.finish();
+    c.base_url = format!("https://{addr}/v1");
+    let err = planner(c).choose(&query()).unwrap_err();
+    drop(server);
+    assert!(matches!(err, PlannerError::Transport { .. }), "{err}");
+    let text = err.to_string();
+    assert!(text.contains("https://127.0.0.1") && !text.contains(KEY), "{text}");
+}

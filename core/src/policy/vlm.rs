@@ -456,14 +456,15 @@ impl VlmPlanner {
     }
 
     /// Sends a prompt with images and returns the reply (for the verifier and other callers
-    /// that parse the answer themselves).
+    /// that parse the answer themselves), the key replaced in its text as everywhere else.
     pub fn ask(
         &self,
         prompt: &str,
         images: &[QueryImage],
         schema: Option<(&str, Value)>,
     ) -> Result<ChatReply, PlannerError> {
-        self.complete(&self.chat_body(prompt, images, schema))
+        let reply = self.complete(&self.chat_body(prompt, images, schema))?;
+        Ok(ChatReply { content: self.redact(&reply.content), reasoning_content: reply.reasoning_content.map(|r| self.redact(&r)), ..reply })
     }
 
     fn attempt(&self, url: &str, payload: &[u8], attempt: u32) -> Attempt {
