@@ -135,6 +135,12 @@ pub enum Ablation {
     NoHistory,
     /// Full turn in place instead of active perception.
     NoActivePerception,
+    /// Re-verification without view changes: the verifier confirms or leaves at its first
+    /// decision (the paper's "no re-verification action" ablation; `verify.max_actions = 1`).
+    NoVerificationActions,
+    /// The planner prompt without chain of thought (the paper's "no planner CoT" ablation;
+    /// `planner_prompt = "planner_v3_no_cot.txt"`): changes only planners that read the prompt.
+    NoCot,
 }
 
 impl Ablation {
@@ -149,6 +155,8 @@ impl Ablation {
             Self::NoGazePoint => "no-gaze-point",
             Self::NoHistory => "no-history",
             Self::NoActivePerception => "no-active-perception",
+            Self::NoVerificationActions => "no-verification-actions",
+            Self::NoCot => "no-cot",
         }
     }
 
@@ -163,6 +171,8 @@ impl Ablation {
             Self::NoGazePoint => c.annotation.gaze_point = false,
             Self::NoHistory => c.annotation.history_trajectory = false,
             Self::NoActivePerception => c.active_perception = false,
+            Self::NoVerificationActions => c.verify.max_actions = 1,
+            Self::NoCot => c.planner_prompt = gsnav_core::policy::prompts::PLANNER_V3_NO_COT.into(),
         }
     }
 }

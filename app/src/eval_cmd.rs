@@ -711,6 +711,20 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// The paper's two other ablations of Table 3 map onto the config: no re-verification
+    /// actions (the verifier decides at its first view) and no planner CoT (the template
+    /// without reasoning steps, which loads).
+    #[test]
+    fn the_verification_action_and_cot_ablations_set_their_config() {
+        let (config, _) = Cli::parse_from(["t", "--ablation", "no-verification-actions", "--ablation", "no-cot"]).nav.navigator_config().unwrap();
+        assert_eq!(config.verify.max_actions, 1);
+        assert_eq!(config.planner_prompt, gsnav_core::policy::prompts::PLANNER_V3_NO_COT);
+        let (full, _) = Cli::parse_from(["t"]).nav.navigator_config().unwrap();
+        assert_eq!((full.verify.max_actions, full.planner_prompt.as_str()), (5, gsnav_core::policy::prompts::PLANNER_V3));
+        config.validate().unwrap();
+        gsnav_core::policy::prompts::PromptTemplate::load_named(&gsnav_core::policy::prompts::default_prompt_dir(), &config.planner_prompt, gsnav_core::policy::prompts::PromptKind::Planner).unwrap();
+    }
+
     /// The paper's split: Gemini plans, GLM-4.5V verifies. `--verifier-vlm-preset` gives the
     /// verifier its own endpoint (its preset's model and URL, not the planner's overrides);
     /// without it the verifier shares the planner's endpoint with its own overrides on top; a

@@ -7,7 +7,7 @@ mod common;
 
 use base64::Engine as _;
 use gsnav_core::policy::parse::parse_verifier_answer;
-use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, PLANNER_V3, VERIFIER_V1, VERIFIER_V2, default_prompt_dir};
+use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, PLANNER_V3, PLANNER_V3_NO_COT, VERIFIER_V1, VERIFIER_V2, default_prompt_dir};
 use gsnav_core::policy::vlm::{planner_answer_schema, verifier_answer_schema};
 use gsnav_core::policy::{
     ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate,
@@ -812,12 +812,12 @@ fn detector_notes_say_what_the_map_cannot_show() {
 #[test]
 fn shipped_prompts_load_fill_and_match_the_schemas() {
     let dir = default_prompt_dir();
-    for name in [PLANNER_V1, PLANNER_V2, PLANNER_V3] {
+    for name in [PLANNER_V1, PLANNER_V2, PLANNER_V3, PLANNER_V3_NO_COT] {
         let planner_t = PromptTemplate::load_named(&dir, name, PromptKind::Planner).unwrap();
         let mut used = planner_t.used_placeholders();
         used.sort_unstable();
         let mut expected = vec!["detector_notes", "frontier_ids", "image_list", "n_frontiers", "target"];
-        if name == PLANNER_V3 {
+        if name == PLANNER_V3 || name == PLANNER_V3_NO_COT {
             expected.push("unobserved");
         }
         assert_eq!(used, expected, "{name}");
@@ -862,7 +862,13 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
         }
         // Version 2 adds the BEV's legend for the rays gsnav draws.
         assert_eq!(name != PLANNER_V1, text.contains("ORANGE ray") && text.contains("TEAL ray"), "{name}");
+        // The no-CoT ablation keeps the input description and drops the reasoning steps.
+        assert_eq!(name == PLANNER_V3_NO_COT, !text.contains("Step 1") && !text.contains("Scoring guide"), "{name}");
     }
+    let cot = PromptTemplate::load_named(&dir, PLANNER_V3, PromptKind::Planner).unwrap().fill_planner("bed", &[1, 2], "Image 1.", "", "PURPLE").unwrap();
+    let no_cot = PromptTemplate::load_named(&dir, PLANNER_V3_NO_COT, PromptKind::Planner).unwrap().fill_planner("bed", &[1, 2], "Image 1.", "", "PURPLE").unwrap();
+    let input = |t: &str| t[..t.find("\n## Reasoning steps").or_else(|| t.find("\n## Task")).unwrap()].to_owned();
+    assert_eq!(input(&cot), input(&no_cot), "the same input description");
 
     for name in [VERIFIER_V1, VERIFIER_V2] {
         let verifier_t = PromptTemplate::load_named(&dir, name, PromptKind::Verifier).unwrap();

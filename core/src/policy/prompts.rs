@@ -21,6 +21,9 @@ pub const PLANNER_V2: &str = "planner_v2.txt";
 /// unobserved colour as the `{unobserved}` placeholder (v1 and v2 say purple whatever colour
 /// the FPVs are painted in).
 pub const PLANNER_V3: &str = "planner_v3.txt";
+/// [`PLANNER_V3`] without its reasoning steps and scoring guide (the paper's "no planner CoT"
+/// ablation; `core/prompts/planner_v3_no_cot.txt`).
+pub const PLANNER_V3_NO_COT: &str = "planner_v3_no_cot.txt";
 /// The first re-verification (action-decision) template (`core/prompts/verifier_v1.txt`).
 pub const VERIFIER_V1: &str = "verifier_v1.txt";
 /// The re-verification template gsnav uses (`core/prompts/verifier_v2.txt`): version 1 with the
