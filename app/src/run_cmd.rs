@@ -57,6 +57,34 @@ pub struct RunArgs {
     pub episode_id: Option<String>,
 }
 
+/// `--record-answers`: the planner's answers appended (and flushed) as they are given.
+struct AnswerLog {
+    file: std::fs::File,
+    events_seen: usize,
+    written: usize,
+    error: Option<std::io::Error>,
+}
+
+impl AnswerLog {
+    /// Writes the answers among the events new since the last call.
+    fn append(&mut self, nav: &gsnav_core::navigator::Navigator) {
+        use std::io::Write as _;
+        for e in nav.events.get(self.events_seen..).unwrap_or_default() {
+            if let NavEvent::Planned { step, frontiers, answer } = e {
+                let record = gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() };
+                let written = serde_json::to_string(&record).map_err(std::io::Error::other).and_then(|line| writeln!(self.file, "{line}")).and_then(|()| self.file.flush());
+                match written {
+                    Ok(()) => self.written += 1,
+                    Err(e) => {
+                        self.error.get_or_insert(e);
+                    }
+                }
+            }
+        }
+        self.events_seen = nav.events.len();
+    }
+}
+
 pub fn run(args: &RunArgs) -> Result<()> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (mut config, agent) = args.nav.navigator_config()?;
@@ -88,11 +116,27 @@ pub fn run(args: &RunArgs) -> Result<()> {
     );
     let bar = ProgressBar::new(u64::from(args.max_steps));
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+    // Planner answers are written as they come (a VLM's answers cost money): an episode that
+    // ends in an error keeps every answer given before it.
+    let mut answers = match &args.record_answers {
+        Some(path) => Some(AnswerLog { file: std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?, events_seen: 0, written: 0, error: None }),
+        None => None,
+    };
     let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |nav, steps| {
         bar.set_position(u64::from(steps));
         bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal.map(|g| format!("{g:?}"))));
-    })?;
+        if let Some(log) = &mut answers {
+            log.append(nav);
+        }
+    });
     bar.finish_and_clear();
+    if let (Some(log), Some(path)) = (&answers, &args.record_answers) {
+        match &log.error {
+            Some(e) => eprintln!("could not write every planner answer to {}: {e}", path.display()),
+            None => println!("{} planner answers -> {}", log.written, path.display()),
+        }
+    }
+    let run = run?;
     let (nav, obs, result) = (&run.navigator, &run.final_observation, &run.result);
     let p = obs.agent.position;
     let c = count_events(nav);
@@ -172,18 +216,6 @@ pub fn run(args: &RunArgs) -> Result<()> {
     );
     println!("actions (F forward, L / R turns, l / r looking around, < / > in place without a goal, S stop): {}", crate::episode::action_string(&run.navigator));
     println!("{}", serde_json::to_string(result)?);
-    if let Some(path) = &args.record_answers {
-        let lines: Vec<String> = nav
-            .events
-            .iter()
-            .filter_map(|e| match e {
-                NavEvent::Planned { step, frontiers, answer } => serde_json::to_string(&gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() }).ok(),
-                _ => None,
-            })
-            .collect();
-        std::fs::write(path, lines.join("\n") + "\n").with_context(|| format!("cannot write {}", path.display()))?;
-        println!("{} planner answers -> {}", lines.len(), path.display());
-    }
     if let Some(dir) = &args.frames {
         write_frames(nav, dir, fpv_size)?;
     }
@@ -319,4 +351,55 @@ fn label_colour(id: u32) -> [u8; 3] {
     x ^= x >> 13;
     let [a, b, c, _] = x.to_le_bytes();
     [64 + a / 2, 64 + b / 2, 64 + c / 2]
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used)]
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        nav: crate::episode::NavArgs,
+    }
+
+    /// `--record-answers` writes each answer during the episode, as a `RecordedAnswer` line the
+    /// replay planner reads: after every step the file holds exactly the decisions made so far
+    /// (so an episode that fails later keeps them), and replaying it gives the same decisions.
+    #[test]
+    fn answers_are_recorded_as_they_are_given_and_replay() {
+        let scene = Arc::new(gsnav_sim::house::generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
+        let mut env = Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), SensorConfig::default()).unwrap();
+        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
+        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let cli = Cli::parse_from(["t"]);
+        let (config, _) = cli.nav.navigator_config().unwrap();
+        let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, None).unwrap();
+        let path = std::env::temp_dir().join(format!("gsnav-answers-{}.jsonl", std::process::id()));
+        let mut log = AnswerLog { file: std::fs::File::create(&path).unwrap(), events_seen: 0, written: 0, error: None };
+        let mut lines_after_step = Vec::new();
+        let run = run_episode(&mut env, &goals, &episode, nav, 60, |nav, _| {
+            log.append(nav);
+            let decided = nav.events.iter().filter(|e| matches!(e, NavEvent::Planned { .. })).count();
+            let on_disk = std::fs::read_to_string(&path).unwrap().lines().count();
+            lines_after_step.push((decided, on_disk));
+        })
+        .unwrap();
+        assert!(lines_after_step.iter().all(|(d, f)| d == f), "the file holds every decision made so far: {lines_after_step:?}");
+        let planned: Vec<(u32, Option<usize>)> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        assert!(!planned.is_empty() && log.written == planned.len() && log.error.is_none());
+        let recorded: Vec<(u32, Option<usize>)> = std::fs::read_to_string(&path).unwrap().lines().map(|l| serde_json::from_str::<gsnav_core::policy::replay::RecordedAnswer>(l).unwrap()).map(|r| (r.step, r.answer.chosen_frontier)).collect();
+        assert_eq!(recorded, planned);
+        // The same episode from the recording makes the same decisions.
+        let replay = Cli::parse_from(["t", "--planner", "replay", "--replay", path.to_str().unwrap()]);
+        let nav = replay.nav.navigator(config, "chair", 0, &categories, None).unwrap();
+        let again = run_episode(&mut env, &goals, &episode, nav, 60, |_, _| {}).unwrap();
+        let replayed: Vec<(u32, Option<usize>)> = again.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        assert_eq!(replayed, planned);
+        let _ = std::fs::remove_file(&path);
+    }
 }

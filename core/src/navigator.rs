@@ -595,6 +595,9 @@ pub enum NavEvent {
     Frontiers { step: u32, grouping: FrontierGrouping, points_xz_m: Vec<[f64; 2]>, groups: Vec<FrontierGroup> },
     /// The frontiers of one planning step with their views (before the planner answered).
     FrontierViews { step: u32, views: Vec<FrontierView> },
+    /// No view of this frontier could be made (its virtual viewpoint failed): it is not offered
+    /// at this planning step.
+    ViewpointFailed { step: u32, frontier_id: usize, error: String },
     /// The composite image X and the prompt given to the planner.
     Composite { step: u32, image: Image<Rgb8>, prompt: String },
     Planned { step: u32, frontiers: Vec<(usize, [f64; 2])>, answer: PlannerAnswer },
@@ -1480,10 +1483,16 @@ impl Navigator {
                     let from_agent = ViewpointConfig { mode: ViewpointMode::FromAgent, ..self.config.viewpoint };
                     match select_viewpoint(&self.map.gaussians, &fpv_k, &agent_eye, &points, &frontier, &Vector3::y(), &from_agent) {
                         Ok(v) => v,
-                        Err(_) => continue,
+                        Err(e) => {
+                            self.events.push(NavEvent::ViewpointFailed { step: self.steps, frontier_id: *id, error: e.to_string() });
+                            continue;
+                        }
                     }
                 }
-                Err(_) => continue,
+                Err(e) => {
+                    self.events.push(NavEvent::ViewpointFailed { step: self.steps, frontier_id: *id, error: e.to_string() });
+                    continue;
+                }
             };
             self.timings.viewpoints_ms += t_view.elapsed().as_secs_f64() * 1e3;
             let t_fpv = std::time::Instant::now();

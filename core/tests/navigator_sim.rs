@@ -749,6 +749,7 @@ fn event_step(e: &NavEvent) -> u32 {
         | NavEvent::ActivePerception { step, .. }
         | NavEvent::Frontiers { step, .. }
         | NavEvent::FrontierViews { step, .. }
+        | NavEvent::ViewpointFailed { step, .. }
         | NavEvent::Composite { step, .. }
         | NavEvent::Planned { step, .. }
         | NavEvent::PlannerFailed { step, .. }
