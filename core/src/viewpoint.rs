@@ -141,6 +141,13 @@ pub struct ViewpointConfig {
     pub alpha: f32,
     pub r_min_m: f32,
     pub r_max_m: f32,
+    /// The arc length on each side of a trajectory point over which its curvature (turning
+    /// angle) is measured. 0 (the default) reads the paper literally, between neighbouring
+    /// points; on a grid path those are map cells, so the angle is the 8-connected staircase's
+    /// (0 or 45 deg kinks along any leg that is not axis-aligned or diagonal), and a real
+    /// corner scores no higher than such a kink. A window of a few cells measures the path's
+    /// own turns (gsnav's option).
+    pub curvature_window_m: f32,
     /// lambda_o, lambda_v, lambda_c, lambda_t, beta.
     pub lambda_opa: f32,
     pub lambda_vis: f32,
@@ -179,6 +186,7 @@ impl Default for ViewpointConfig {
             alpha: 0.7,
             r_min_m: 1.0,
             r_max_m: 4.0,
+            curvature_window_m: 0.0,
             lambda_opa: 0.01,
             lambda_vis: 1.0,
             lambda_cos: 0.01,
@@ -212,6 +220,9 @@ impl ViewpointConfig {
                 return bad(name, format!("must be finite and >= 0, got {v}"));
             }
         }
+        if !(self.curvature_window_m >= 0.0 && self.curvature_window_m <= self.r_max_m) {
+            return bad("curvature_window_m", format!("must be in [0, r_max_m], got {}", self.curvature_window_m));
+        }
         if !(self.beta_per_m > 0.0 && self.beta_per_m.is_finite()) {
             return bad("beta_per_m", format!("must be finite and positive, got {}", self.beta_per_m));
         }
@@ -242,14 +253,25 @@ pub struct InitialViewpoint {
 }
 
 /// Turning angle (radians) of the trajectory at each point (0 at the ends).
-fn turning_angles(trajectory: &[Point3<f32>]) -> Vec<f32> {
-    (0..trajectory.len())
+/// The turning angle at each point: between the directions from the point `window_m` of arc
+/// length back (at least the previous point) and to the point `window_m` ahead (at least the
+/// next); 0 at the ends.
+fn turning_angles(trajectory: &[Point3<f32>], window_m: f32) -> Vec<f32> {
+    let n = trajectory.len();
+    // Arc length at each point.
+    let mut arc = vec![0.0f32; n];
+    for i in 1..n {
+        arc[i] = arc[i - 1] + (trajectory[i] - trajectory[i - 1]).norm();
+    }
+    (0..n)
         .map(|i| {
-            if i == 0 || i + 1 >= trajectory.len() {
+            if i == 0 || i + 1 >= n {
                 return 0.0;
             }
-            let a = trajectory[i] - trajectory[i - 1];
-            let b = trajectory[i + 1] - trajectory[i];
+            let back = (0..i).rev().find(|&j| arc[i] - arc[j] >= window_m).unwrap_or(0);
+            let ahead = (i + 1..n).find(|&k| arc[k] - arc[i] >= window_m).unwrap_or(n - 1);
+            let a = trajectory[i] - trajectory[back];
+            let b = trajectory[ahead] - trajectory[i];
             match (a.try_normalize(1e-9), b.try_normalize(1e-9)) {
                 (Some(a), Some(b)) => a.dot(&b).clamp(-1.0, 1.0).acos(),
                 _ => 0.0,
@@ -261,7 +283,7 @@ fn turning_angles(trajectory: &[Point3<f32>]) -> Vec<f32> {
 /// Picks the initial viewpoint on the guidance trajectory (points at camera height).
 pub fn initial_viewpoint(trajectory: &[Point3<f32>], frontier: &Point3<f32>, up: &Vector3<f32>, config: &ViewpointConfig) -> Result<InitialViewpoint, ViewpointError> {
     config.validate()?;
-    let angles = turning_angles(trajectory);
+    let angles = turning_angles(trajectory, config.curvature_window_m);
     let candidates: Vec<usize> = (0..trajectory.len())
         .filter(|&i| {
             let d = (trajectory[i] - frontier).norm();

@@ -31,6 +31,33 @@ fn initial_viewpoint_prefers_the_turn_closest_to_the_frontier() {
     assert!(initial_viewpoint(&traj[..1], &Point3::new(0.0, 0.88, -10.0), &Vector3::y(), &ViewpointConfig::default()).is_err());
 }
 
+/// On a grid path the literal curvature (between neighbouring cells) is the staircase's: a leg
+/// at 63 deg to the axes is a run of 45 deg kinks, the real 63 deg corner before it is a 45 deg
+/// kink too, and the kink nearest the frontier wins on closeness. Measured over 0.25 m of arc
+/// on each side (`curvature_window_m`), the corner is the only turn and is chosen; and a window
+/// of 0 is the literal reading.
+#[test]
+fn a_curvature_window_finds_the_corner_of_a_staircase_path() {
+    let cell = 0.05f32;
+    let mut traj: Vec<Point3<f32>> = (0..=60).map(|i| Point3::new(i as f32 * cell, 0.88, 0.0)).collect();
+    let corner = traj.len() - 1;
+    for k in 1..=40 {
+        let last = traj[traj.len() - 1];
+        traj.push(Point3::new(last.x + if k % 2 == 1 { cell } else { 0.0 }, 0.88, last.z - cell));
+    }
+    let end = traj[traj.len() - 1];
+    let along = Vector3::new(0.5f32, 0.0, -1.0).normalize();
+    let frontier = end + along * 1.2;
+    let literal = initial_viewpoint(&traj, &frontier, &Vector3::y(), &ViewpointConfig::default()).unwrap();
+    assert!(literal.index > corner + 2, "the literal reading picks a staircase kink on the second leg: {literal:?}");
+    assert!((literal.curvature - 1.0).abs() < 1e-6, "a 45 deg kink is the largest angle: {literal:?}");
+    let windowed = initial_viewpoint(&traj, &frontier, &Vector3::y(), &ViewpointConfig { curvature_window_m: 0.25, ..ViewpointConfig::default() }).unwrap();
+    assert!(windowed.index.abs_diff(corner) <= 1, "the corner, at {corner}: {windowed:?}");
+    let zero = initial_viewpoint(&traj, &frontier, &Vector3::y(), &ViewpointConfig { curvature_window_m: 0.0, ..ViewpointConfig::default() }).unwrap();
+    assert_eq!(zero.index, literal.index);
+    assert!(ViewpointConfig { curvature_window_m: -0.1, ..ViewpointConfig::default() }.validate().is_err());
+}
+
 /// The paper's loss read literally, on the nearest pixel (gsnav's defaults read it by opacity
 /// and bilinearly).
 fn literal() -> ViewpointConfig {
