@@ -440,6 +440,19 @@ pub struct EpisodeDiagnostics {
     pub true_sightings: u32,
 }
 
+/// House 1's chair episode (sampler seed 0) with the default sensor and `agent`, for the app's
+/// tests: the simulator, the goals, the episode and the instance categories.
+#[cfg(test)]
+pub(crate) fn house_1_chair(agent: gsnav_sim::AgentConfig) -> (Env, SceneGoals, Episode, HashMap<u32, String>) {
+    let scene = std::sync::Arc::new(gsnav_sim::house::generate_sized_house(1, gsnav_sim::house::HouseSize::default()).expect("house 1"));
+    let env = Env::new(scene.clone(), agent, gsnav_sim::SensorConfig::default()).expect("a simulator");
+    let ecfg = gsnav_sim::episodes::EpisodeConfig { categories: vec!["chair".into()], ..gsnav_sim::episodes::EpisodeConfig::default() };
+    let goals = SceneGoals::compute(&env, &ecfg);
+    let episode = gsnav_sim::episodes::sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().expect("a chair episode");
+    let categories = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+    (env, goals, episode, categories)
+}
+
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
 pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
     let start = Instant::now();

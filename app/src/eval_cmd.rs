@@ -606,12 +606,7 @@ mod tests {
         let cli = Cli::parse_from(std::iter::once("test").chain(options.iter().copied()));
         let (mut config, agent) = cli.nav.navigator_config().unwrap();
         change(&mut config);
-        let scene = Arc::new(generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
-        let mut env = Env::new(scene.clone(), agent, SensorConfig::default()).unwrap();
-        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
+        let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, Some((&env.grid, &goals))).unwrap();
         let run = run_episode(&mut env, &goals, &episode, nav, max_steps, |_, _| {}).unwrap();
         (config, env, goals, episode, run)

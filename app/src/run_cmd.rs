@@ -370,14 +370,9 @@ mod tests {
     /// (so an episode that fails later keeps them), and replaying it gives the same decisions.
     #[test]
     fn answers_are_recorded_as_they_are_given_and_replay() {
-        let scene = Arc::new(gsnav_sim::house::generate_sized_house(1, gsnav_sim::house::HouseSize::default()).unwrap());
-        let mut env = Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), SensorConfig::default()).unwrap();
-        let ecfg = EpisodeConfig { categories: vec!["chair".into()], ..EpisodeConfig::default() };
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, 0, &ecfg).into_iter().next().unwrap();
-        let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let cli = Cli::parse_from(["t"]);
-        let (config, _) = cli.nav.navigator_config().unwrap();
+        let (config, agent) = cli.nav.navigator_config().unwrap();
+        let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, None).unwrap();
         let path = std::env::temp_dir().join(format!("gsnav-answers-{}.jsonl", std::process::id()));
         let mut log = AnswerLog { file: std::fs::File::create(&path).unwrap(), events_seen: 0, written: 0, error: None };

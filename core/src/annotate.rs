@@ -160,6 +160,22 @@ impl Default for AnnotationConfig {
     }
 }
 
+/// A 2-pixel outline of `bbox` (x0, y0, x1, y1 exclusive), clipped to the image.
+pub fn outline_box(img: &mut Image<Rgb8>, bbox: [u32; 4], colour: Rgb8) {
+    let (w, h) = (img.width, img.height);
+    let [x0, y0, x1, y1] = [bbox[0].min(w), bbox[1].min(h), bbox[2].min(w), bbox[3].min(h)];
+    if x1 <= x0 || y1 <= y0 {
+        return;
+    }
+    for y in y0..y1 {
+        for x in x0..x1 {
+            if x < x0 + 2 || x + 2 >= x1 || y < y0 + 2 || y + 2 >= y1 {
+                img.data[(y * w + x) as usize] = colour;
+            }
+        }
+    }
+}
+
 /// An annotated first-person view of one frontier.
 #[must_use]
 pub fn annotate_fpv(width: u32, height: u32, colour: &[[f32; 3]], opacity: &[f32], gaze_px: Option<(f32, f32)>, config: &AnnotationConfig) -> Image<Rgb8> {

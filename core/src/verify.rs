@@ -15,14 +15,14 @@
 //!   (unobserved pixels in the annotation colour, the candidate's centre as the red gaze dot).
 //!   [`MapVerifier`] reads renders only, the first one from the agent's own pose.
 
-use crate::annotate::{AnnotationConfig, annotate_fpv, encode_png};
+use crate::annotate::{AnnotationConfig, annotate_fpv, encode_png, outline_box};
 use crate::detect::Detection;
 use crate::policy::prompts::PromptTemplate;
 use crate::policy::vlm::{VlmPlanner, verifier_answer_schema};
 use crate::policy::parse::VerifierAnswer;
 use crate::policy::{ParseMethod, PlannerError, QueryImage, VerifierAction, parse_verifier_answer};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
-use gsnav_renderer::image::{Image, Rgb8};
+use gsnav_renderer::image::Image;
 use gsnav_renderer::raster::{RenderOptions, render};
 use gsnav_renderer::{Camera, GaussianSet};
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
@@ -217,7 +217,7 @@ pub fn verify_candidate(
 }
 
 /// [`verify_candidate`], the first decision also given `camera`, the image the detector flagged
-/// the candidate in (ignored unless it matches `detection`'s frame: a size of 0 is refused).
+/// the candidate in (dropped if its pixel count does not match its size).
 #[allow(clippy::too_many_arguments)]
 pub fn verify_candidate_seen(
     map: &GaussianSet,
@@ -406,22 +406,6 @@ impl VerifyQuery<'_> {
 
 /// The detector's box on the camera image (the paper's figures draw detections in green).
 pub const BOX_GREEN: [u8; 3] = [0, 200, 0];
-
-/// A 2-pixel outline of `bbox` (x0, y0, x1, y1 exclusive), clipped to the image.
-fn outline_box(img: &mut Image<Rgb8>, bbox: [u32; 4], colour: Rgb8) {
-    let (w, h) = (img.width, img.height);
-    let [x0, y0, x1, y1] = [bbox[0].min(w), bbox[1].min(h), bbox[2].min(w), bbox[3].min(h)];
-    if x1 <= x0 || y1 <= y0 {
-        return;
-    }
-    for y in y0..y1 {
-        for x in x0..x1 {
-            if x < x0 + 2 || x + 2 >= x1 || y < y0 + 2 || y + 2 >= y1 {
-                img.data[(y * w + x) as usize] = colour;
-            }
-        }
-    }
-}
 
 /// The action-decision VLM.
 pub struct VlmVerifier {

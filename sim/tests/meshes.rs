@@ -322,28 +322,24 @@ fn damaged_real_glb_gives_an_error_not_a_crash() {
     // A count far beyond the buffer: patch the first accessor's count in the JSON chunk.
     let json_len = u32::from_le_bytes([bytes[12], bytes[13], bytes[14], bytes[15]]) as usize;
     let json = std::str::from_utf8(&bytes[20..20 + json_len]).unwrap();
-    let patched = json.replacen("\"count\":", "\"count\":99999999", 1);
-    let patched = format!("{patched:<width$}", width = patched.len().div_ceil(4) * 4);
-    let mut out = bytes[..12].to_vec();
-    out.extend_from_slice(&(patched.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(patched.as_bytes());
-    out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
+    // The file with its JSON chunk replaced (padded with spaces to 4 bytes, as GLB requires).
+    let with_json = |patched: String| {
+        let patched = format!("{patched:<width$}", width = patched.len().div_ceil(4) * 4);
+        let mut out = bytes[..12].to_vec();
+        out.extend_from_slice(&(patched.len() as u32).to_le_bytes());
+        out.extend_from_slice(b"JSON");
+        out.extend_from_slice(patched.as_bytes());
+        out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
+        out
+    };
     let p = common::temp_path("huge_count.glb");
-    std::fs::write(&p, &out).unwrap();
+    std::fs::write(&p, with_json(json.replacen("\"count\":", "\"count\":99999999", 1))).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("past the binary chunk"), "{e}");
     // A count whose byte extent overflows (2^62 values): not taken for "fits".
     let at = json.find("\"count\":").unwrap() + "\"count\":".len();
     let digits = json[at..].chars().take_while(char::is_ascii_digit).count();
-    let patched = format!("{}4611686018427387904{}", &json[..at], &json[at + digits..]);
-    let patched = format!("{patched:<width$}", width = patched.len().div_ceil(4) * 4);
-    let mut out = bytes[..12].to_vec();
-    out.extend_from_slice(&(patched.len() as u32).to_le_bytes());
-    out.extend_from_slice(b"JSON");
-    out.extend_from_slice(patched.as_bytes());
-    out.extend_from_slice(&bytes[20 + json_len.div_ceil(4) * 4..]);
-    std::fs::write(&p, &out).unwrap();
+    std::fs::write(&p, with_json(format!("{}4611686018427387904{}", &json[..at], &json[at + digits..]))).unwrap();
     let e = load_mesh(&p).unwrap_err().to_string();
     assert!(e.contains("past the binary chunk"), "{e}");
 }
