@@ -82,14 +82,14 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         let episode = sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {seed} has no episode"))?;
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let nav = nav_args.navigator(config.clone(), &episode.object_category, seed, &categories, Some((&env.grid, &goals)))?;
-        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |_, _| {})?;
+        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut gsnav_core::navigator::NullSink, |_, _| {})?;
         s.episodes += 1;
         s.steps += run.step_ms.len();
         s.successes += usize::from(run.result.success);
         s.simulator_ms += run.timing.simulator_ms;
         s.navigator_ms += run.timing.navigator_ms;
         total_ms += run.timing.total_ms;
-        s.frontier_views += crate::episode::count_events(&run.navigator).fpvs;
+        s.frontier_views += run.log.counts.fpvs;
         let t = &run.navigator.timings;
         planning.extend(&t.planning_step_ms);
         for (k, (name, ms)) in t.stages().into_iter().enumerate() {

@@ -18,7 +18,7 @@ use gsnav_core::trajectory::{TrajectoryConfig, clearance_cells, guidance_traject
 use gsnav_renderer::data;
 use gsnav_sim::env::AgentState;
 use gsnav_sim::scene::RoomKind;
-use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, Observation, SensorConfig, generate_house};
+use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, SensorConfig, generate_house};
 use serde::Serialize;
 use std::sync::Arc;
 use std::time::Instant;
@@ -44,16 +44,6 @@ struct Row {
     paper_ms: Option<f64>,
 }
 
-
-fn frame(obs: &Observation) -> RgbdFrame {
-    RgbdFrame {
-        rgb: obs.rgb.data.iter().map(|p| p.map(|c| f32::from(c) / 255.0)).collect(),
-        depth_m: obs.depth.data.clone(),
-        semantic: obs.semantic.as_ref().map(|s| s.data.clone()),
-        intrinsics: obs.intrinsics,
-        world_from_camera: obs.world_from_camera,
-    }
-}
 
 /// Times `python3 -c script` printing one number (milliseconds); `None` when python3 or the
 /// module is missing.
@@ -92,7 +82,7 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
                 obs = env.step(Action::LookDown)?;
             }
             for _ in 0..turns {
-                frames.push(frame(&obs));
+                frames.push(RgbdFrame::from(&crate::episode::to_nav(&obs)));
                 obs = env.step(Action::TurnLeft)?;
             }
         }

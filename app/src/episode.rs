@@ -5,7 +5,7 @@
 use anyhow::{Context, Result};
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
-use gsnav_core::navigator::{ActionCause, FrontierGrouping, NavEvent, NavObservation, Navigator, NavigatorConfig, StepMetrics};
+use gsnav_core::navigator::{ActionCause, EventSink, FrontierGrouping, NavEvent, Navigator, NavigatorConfig, StepMetrics, Tee};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
 use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, default_prompt_dir};
@@ -369,14 +369,8 @@ impl NavArgs {
 }
 
 /// The navigator's view of a simulator observation.
-pub fn to_nav(obs: &Observation) -> NavObservation {
-    NavObservation {
-        rgb: obs.rgb.data.clone(),
-        depth_m: obs.depth.data.clone(),
-        semantic: obs.semantic.as_ref().map(|s| s.data.clone()),
-        intrinsics: obs.intrinsics,
-        world_from_camera: obs.world_from_camera,
-    }
+pub fn to_nav(obs: &Observation) -> gsnav_core::Observation {
+    gsnav_core::Observation { rgb: obs.rgb.clone(), depth_m: obs.depth.clone(), semantic: obs.semantic.clone(), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
 }
 
 fn to_sim(a: CoreAction) -> Action {
@@ -414,6 +408,8 @@ pub struct EpisodeRun {
     pub step_ms: Vec<f64>,
     /// How the steps were spent, and what the simulator's ground truth says of the episode.
     pub diagnostics: EpisodeDiagnostics,
+    /// What the episode's events said.
+    pub log: EpisodeLog,
 }
 
 /// How an episode's steps were spent (the actions taken, by kind) and ground truth about it.
@@ -453,8 +449,10 @@ pub(crate) fn house_1_chair(agent: gsnav_sim::AgentConfig) -> (Env, SceneGoals, 
     (env, goals, episode, categories)
 }
 
-/// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`.
-pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
+/// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`. Every
+/// event goes to the episode's [`EpisodeLog`] and to `sink` as it happens (the runner's
+/// ground truth, [`NavEvent::Metrics`], after each step's own).
+pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, sink: &mut dyn EventSink, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
     let start = Instant::now();
     // Without goal objects there is nothing to find and no distance to the goal to score.
     if goals.objects.get(&episode.object_category).is_none_or(Vec::is_empty) {
@@ -472,6 +470,7 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     let min_pixels = nav.config.min_target_pixels;
     let target_ids: std::collections::HashSet<u32> = env.scene.instances.iter().filter(|i| i.category == episode.object_category).map(|i| i.id).collect();
     let shows_target = |o: &Observation| o.semantic.as_ref().is_some_and(|s| s.data.iter().filter(|id| target_ids.contains(id)).count() >= min_pixels as usize);
+    let mut log = EpisodeLog::new(target_ids.clone(), (nav.config.fpv_width, nav.config.fpv_height));
     while steps < max_steps {
         // Ground truth, counted in the navigator's step numbers (the observation of step k
         // comes after k - 1 actions).
@@ -481,7 +480,7 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
             diagnostics.visible_steps += 1;
         }
         let t = Instant::now();
-        let action = to_sim(nav.step(&to_nav(&obs)).with_context(|| format!("navigator step {}", steps + 1))?);
+        let action = to_sim(nav.step(&to_nav(&obs), &mut Tee(vec![&mut log, &mut *sink])).with_context(|| format!("navigator step {}", steps + 1))?);
         let dt = t.elapsed().as_secs_f64() * 1e3;
         step_ms.push(dt);
         timing.navigator_ms += dt;
@@ -497,7 +496,9 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         timing.simulator_ms += t.elapsed().as_secs_f64() * 1e3;
         steps += 1;
         let p = obs.agent.position;
-        nav.record_metrics(StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]), path_length_m: env.path_length_m, target_in_view, navigator_ms: dt });
+        let metrics = NavEvent::Metrics { step: nav.steps(), metrics: StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]), path_length_m: env.path_length_m, target_in_view, navigator_ms: dt } };
+        log.emit(&metrics);
+        sink.emit(&metrics);
         on_step(&nav, steps);
         if action == Action::Stop {
             called_stop = true;
@@ -505,21 +506,13 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         }
     }
     timing.total_ms = start.elapsed().as_secs_f64() * 1e3;
-    diagnostics.rejected_true_targets = nav
-        .events
-        .iter()
-        .filter(|e| matches!(e, NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| target_ids.contains(&id))))
-        .count() as u32;
-    for e in &nav.events {
-        if let NavEvent::Sighted { sighting, .. } = e {
-            diagnostics.sightings += 1;
-            diagnostics.true_sightings += u32::from(sighting.instance.is_some_and(|id| target_ids.contains(&id)));
-        }
-    }
+    diagnostics.rejected_true_targets = log.rejected_true_targets;
+    diagnostics.sightings = log.sightings.len() as u32;
+    diagnostics.true_sightings = log.true_sightings;
     let p = obs.agent.position;
     let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
     let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
-    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, diagnostics })
+    Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, diagnostics, log })
 }
 
 /// Event counts of a finished episode.
@@ -557,66 +550,99 @@ pub struct EventCounts {
     pub fpv_gazes_in_view: usize,
 }
 
-/// The episode's actions as one letter each: F forward, L / R turns, U / D looks, S stop; a
-/// turn looking around is lower case, one in place without a goal is `<` / `>`.
-#[must_use]
-pub fn action_string(nav: &Navigator) -> String {
-    nav.events
-        .iter()
-        .filter_map(|e| match e {
-            NavEvent::Acted { action, cause, .. } => Some(match (action, cause) {
-                (CoreAction::Stop, _) => 'S',
-                (CoreAction::Forward, _) => 'F',
-                (CoreAction::LookUp, _) => 'U',
-                (CoreAction::LookDown, _) => 'D',
-                (CoreAction::TurnLeft, ActionCause::LookAround) => 'l',
-                (CoreAction::TurnRight, ActionCause::LookAround) => 'r',
-                (CoreAction::TurnLeft, ActionCause::NoGoal | ActionCause::NoWay) => '<',
-                (CoreAction::TurnRight, ActionCause::NoGoal | ActionCause::NoWay) => '>',
-                (CoreAction::TurnLeft, _) => 'L',
-                (CoreAction::TurnRight, _) => 'R',
-            }),
-            _ => None,
-        })
-        .collect()
+/// The episode as its events told it, kept as they arrive ([`EventSink`]): the counts, the
+/// actions as letters, the decisions and sightings the episode picture shows, and what the
+/// simulator's ground truth says of verifications and sightings. A runner that needs every
+/// event passes a `Vec<NavEvent>` sink beside it.
+#[derive(Debug, Default)]
+pub struct EpisodeLog {
+    pub counts: EventCounts,
+    /// The actions as one letter each: F forward, L / R turns, U / D looks, S stop; a turn
+    /// looking around is lower case, one in place without a goal is `<` / `>`.
+    pub actions: String,
+    /// The frontier chosen at each planning decision (id, point; a decision naming none of
+    /// the offered frontiers is left out).
+    pub chosen: Vec<(usize, [f64; 2])>,
+    /// Every sighting of the target made (beyond the depth range).
+    pub sightings: Vec<gsnav_core::sighting::Sighting>,
+    /// Re-verifications that left a true object of the target category, and sightings of one.
+    pub rejected_true_targets: u32,
+    pub true_sightings: u32,
+    target_ids: std::collections::HashSet<u32>,
+    fpv_size: (u32, u32),
 }
 
-pub fn count_events(nav: &Navigator) -> EventCounts {
-    let mut c = EventCounts::default();
-    for e in &nav.events {
+impl EpisodeLog {
+    #[must_use]
+    pub fn new(target_ids: std::collections::HashSet<u32>, fpv_size: (u32, u32)) -> Self {
+        Self { target_ids, fpv_size, ..Self::default() }
+    }
+}
+
+impl EventSink for EpisodeLog {
+    fn emit(&mut self, e: &NavEvent) {
+        count_event(&mut self.counts, e, self.fpv_size);
         match e {
-            NavEvent::Planned { .. } => c.planning_steps += 1,
-            NavEvent::ContextSighted { .. } => c.context_sightings += 1,
-            NavEvent::ActivePerception { yaw_steps, .. } => {
-                c.active_perception += 1;
-                c.active_perception_turns += yaw_steps.unsigned_abs() as usize;
+            NavEvent::Acted { action, cause, .. } => self.actions.push(action_letter(*action, *cause)),
+            NavEvent::Planned { frontiers, answer, .. } => self.chosen.extend(answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied()),
+            NavEvent::Sighted { sighting, .. } => {
+                self.true_sightings += u32::from(sighting.instance.is_some_and(|id| self.target_ids.contains(&id)));
+                self.sightings.push(sighting.clone());
             }
-            NavEvent::Detected { .. } => c.detections += 1,
-            NavEvent::Verified { step, verification, .. } => {
-                c.verifications += 1;
-                if verification.confirmed && c.first_confirmed_step.is_none() {
-                    c.first_confirmed_step = Some(*step);
-                }
-                c.verifications_confirmed += usize::from(verification.confirmed);
-            }
-            NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
-            NavEvent::DetectorFailed { .. } => c.detector_failures += 1,
-            NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
-            NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,
-            NavEvent::Replanned { .. } => c.replans += 1,
-            NavEvent::TargetRetried { .. } => c.targets_retried += 1,
-            NavEvent::Unreachable { .. } => c.unreachable += 1,
-            NavEvent::FrontierViews { views, .. } => {
-                c.fpvs += views.len();
-                c.fpv_gazes_in_view += views.iter().filter(|v| v.gaze_in_view(nav.config.fpv_width, nav.config.fpv_height)).count();
-            }
-            NavEvent::Acted { action: CoreAction::TurnLeft | CoreAction::TurnRight, cause, .. } => match cause {
-                ActionCause::LookAround => c.look_around_turns += 1,
-                ActionCause::Frontier | ActionCause::Target | ActionCause::Sighting => c.path_turns += 1,
-                ActionCause::NoGoal | ActionCause::NoWay => c.idle_turns += 1,
-            },
+            NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| self.target_ids.contains(&id)) => self.rejected_true_targets += 1,
             _ => {}
         }
     }
-    c
+}
+
+fn action_letter(action: CoreAction, cause: ActionCause) -> char {
+    match (action, cause) {
+        (CoreAction::Stop, _) => 'S',
+        (CoreAction::Forward, _) => 'F',
+        (CoreAction::LookUp, _) => 'U',
+        (CoreAction::LookDown, _) => 'D',
+        (CoreAction::TurnLeft, ActionCause::LookAround) => 'l',
+        (CoreAction::TurnRight, ActionCause::LookAround) => 'r',
+        (CoreAction::TurnLeft, ActionCause::NoGoal | ActionCause::NoWay) => '<',
+        (CoreAction::TurnRight, ActionCause::NoGoal | ActionCause::NoWay) => '>',
+        (CoreAction::TurnLeft, _) => 'L',
+        (CoreAction::TurnRight, _) => 'R',
+    }
+}
+
+/// Adds one event to the counts (`fpv_size`: the FPVs' width and height, for the gaze test).
+fn count_event(c: &mut EventCounts, e: &NavEvent, (fw, fh): (u32, u32)) {
+    match e {
+        NavEvent::Planned { .. } => c.planning_steps += 1,
+        NavEvent::ContextSighted { .. } => c.context_sightings += 1,
+        NavEvent::ActivePerception { yaw_steps, .. } => {
+            c.active_perception += 1;
+            c.active_perception_turns += yaw_steps.unsigned_abs() as usize;
+        }
+        NavEvent::Detected { .. } => c.detections += 1,
+        NavEvent::Verified { step, verification, .. } => {
+            c.verifications += 1;
+            if verification.confirmed && c.first_confirmed_step.is_none() {
+                c.first_confirmed_step = Some(*step);
+            }
+            c.verifications_confirmed += usize::from(verification.confirmed);
+        }
+        NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
+        NavEvent::DetectorFailed { .. } => c.detector_failures += 1,
+        NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
+        NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,
+        NavEvent::Replanned { .. } => c.replans += 1,
+        NavEvent::TargetRetried { .. } => c.targets_retried += 1,
+        NavEvent::Unreachable { .. } => c.unreachable += 1,
+        NavEvent::FrontierViews { views, .. } => {
+            c.fpvs += views.len();
+            c.fpv_gazes_in_view += views.iter().filter(|v| v.gaze_in_view(fw, fh)).count();
+        }
+        NavEvent::Acted { action: CoreAction::TurnLeft | CoreAction::TurnRight, cause, .. } => match cause {
+            ActionCause::LookAround => c.look_around_turns += 1,
+            ActionCause::Frontier | ActionCause::Target | ActionCause::Sighting => c.path_turns += 1,
+            ActionCause::NoGoal | ActionCause::NoWay => c.idle_turns += 1,
+        },
+        _ => {}
+    }
 }

@@ -2,7 +2,7 @@
 //! episode and a markdown table of SR, SPL, SoftSPL and DTG per category and overall.
 //! `gsnav eval-merge` joins the JSON lines of shards and prints the same table.
 
-use crate::episode::{EpisodeDiagnostics, EventCounts, NavArgs, count_events, run_episode};
+use crate::episode::{EpisodeDiagnostics, EventCounts, NavArgs, run_episode};
 use anyhow::{Context, Result};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, SceneGoals};
@@ -17,7 +17,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use gsnav_core::navigator::{NavEvent, Navigator};
+use gsnav_core::navigator::{NavEvent, NullSink};
 use gsnav_core::policy::FrontierFacts;
 use gsnav_core::policy::baselines::{PriorPlanner, PriorTerms, PriorWeights};
 
@@ -102,13 +102,13 @@ pub struct DecisionRow {
 }
 
 /// The planning decisions of a finished episode with the simulator's ground truth.
-fn decision_rows(rec: &Episode, planner: &str, nav: &Navigator, weights: PriorWeights, env: &Env, goals: &SceneGoals) -> Vec<DecisionRow> {
+fn decision_rows(rec: &Episode, planner: &str, events: &[NavEvent], history_xz_m: &[[f64; 2]], weights: PriorWeights, env: &Env, goals: &SceneGoals) -> Vec<DecisionRow> {
     let prior = PriorPlanner { weights };
     let to_goal = |xz: [f64; 2]| goals.distance_to_goal(&env.grid, &rec.object_category, [xz[0] as f32, xz[1] as f32]);
     let mut rows = Vec::new();
-    for e in &nav.events {
+    for e in events {
         let NavEvent::Planned { step, frontiers: offered, answer } = e else { continue };
-        let Some(views) = nav.events.iter().find_map(|v| match v {
+        let Some(views) = events.iter().find_map(|v| match v {
             NavEvent::FrontierViews { step: s, views } if s == step => Some(views),
             _ => None,
         }) else {
@@ -132,7 +132,7 @@ fn decision_rows(rec: &Episode, planner: &str, nav: &Navigator, weights: PriorWe
             })
             .collect();
         let oracle_frontier = frontiers.iter().filter_map(|f| f.oracle_cost_m.map(|c| (f.frontier_id, c))).min_by(|a, b| a.1.total_cmp(&b.1)).map(|(id, _)| id);
-        let agent_xz_m = nav.history_xz_m.get((*step as usize).saturating_sub(1)).copied().unwrap_or([f64::NAN; 2]);
+        let agent_xz_m = history_xz_m.get((*step as usize).saturating_sub(1)).copied().unwrap_or([f64::NAN; 2]);
         rows.push(DecisionRow {
             episode_id: rec.episode_id.clone(),
             scene_id: rec.scene_id.clone(),
@@ -385,9 +385,11 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
                 let seed = episode_seed(&rec.episode_id);
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories, Some((&env.grid, goals)))?;
-                let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, |_, _| {})?;
-                let counts = count_events(&r.navigator);
-                let decision_lines = if decisions.is_some() { decision_rows(&ep, &planner_label, &r.navigator, config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect() } else { Vec::new() };
+                // Every event is kept only when the decisions are written.
+                let mut events: Vec<NavEvent> = Vec::new();
+                let r = if decisions.is_some() { run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut events, |_, _| {})? } else { run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut NullSink, |_, _| {})? };
+                let counts = r.log.counts;
+                let decision_lines = if decisions.is_some() { decision_rows(&ep, &planner_label, &events, r.navigator.history_xz_m(), config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect() } else { Vec::new() };
                 Ok((r.result, counts, r.diagnostics, decision_lines))
             };
             let write_lines = |file: &Mutex<std::io::BufWriter<std::fs::File>>, path: &std::path::Path, lines: &[String]| {
@@ -592,24 +594,38 @@ mod tests {
 
     /// House 1's chair episode (sampler seed 0) run with the default options for at most
     /// `max_steps`: the config, simulator, goals, episode and the finished run.
-    fn house_1_chair(max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
+    /// An episode run with every event it sent.
+    struct Ran {
+        run: crate::episode::EpisodeRun,
+        events: Vec<NavEvent>,
+    }
+
+    impl std::ops::Deref for Ran {
+        type Target = crate::episode::EpisodeRun;
+        fn deref(&self) -> &Self::Target {
+            &self.run
+        }
+    }
+
+    fn house_1_chair(max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, Ran) {
         house_1_chair_with(&[], max_steps)
     }
 
     /// [`house_1_chair`] with more command-line options.
-    fn house_1_chair_with(options: &[&str], max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
+    fn house_1_chair_with(options: &[&str], max_steps: u32) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, Ran) {
         house_1_chair_configured(options, max_steps, |_| {})
     }
 
     /// [`house_1_chair_with`], the navigator config changed by `change` first.
-    fn house_1_chair_configured(options: &[&str], max_steps: u32, change: impl FnOnce(&mut gsnav_core::navigator::NavigatorConfig)) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, crate::episode::EpisodeRun) {
+    fn house_1_chair_configured(options: &[&str], max_steps: u32, change: impl FnOnce(&mut gsnav_core::navigator::NavigatorConfig)) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, Ran) {
         let cli = Cli::parse_from(std::iter::once("test").chain(options.iter().copied()));
         let (mut config, agent) = cli.nav.navigator_config().unwrap();
         change(&mut config);
         let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, Some((&env.grid, &goals))).unwrap();
-        let run = run_episode(&mut env, &goals, &episode, nav, max_steps, |_, _| {}).unwrap();
-        (config, env, goals, episode, run)
+        let mut events = Vec::new();
+        let run = run_episode(&mut env, &goals, &episode, nav, max_steps, &mut events, |_, _| {}).unwrap();
+        (config, env, goals, episode, Ran { run, events })
     }
 
     /// `--decisions` on a real episode (house 1, chair, the prior planner): the oracle is the
@@ -621,8 +637,8 @@ mod tests {
     #[test]
     fn decisions_carry_the_simulators_ground_truth() {
         let (config, env, goals, episode, run) = house_1_chair(60);
-        let rows = decision_rows(&episode, "prior", &run.navigator, config.prior, &env, &goals);
-        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let rows = decision_rows(&episode, "prior", &run.events, run.navigator.history_xz_m(), config.prior, &env, &goals);
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         assert!(!rows.is_empty() && rows.len() == planned.len(), "{} rows, {} decisions", rows.len(), planned.len());
         let first = &rows[0];
         assert!((first.agent_to_goal_m.unwrap() - episode.geodesic_distance).abs() < 0.05, "{:?} vs {}", first.agent_to_goal_m, episode.geodesic_distance);
@@ -651,9 +667,9 @@ mod tests {
     #[test]
     fn the_oracle_planner_takes_the_ground_truth_frontier() {
         let (config, env, goals, episode, run) = house_1_chair_with(&["--planner", "oracle"], 150);
-        let rows = decision_rows(&episode, "oracle", &run.navigator, config.prior, &env, &goals);
+        let rows = decision_rows(&episode, "oracle", &run.events, run.navigator.history_xz_m(), config.prior, &env, &goals);
         assert!(!rows.is_empty(), "the oracle planned at least once");
-        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         let mut compared = 0;
         for (row, answer) in rows.iter().zip(&planned) {
             for f in &row.frontiers {
@@ -822,7 +838,7 @@ mod tests {
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let mut run = |episode: &Episode| {
             let nav = cli.nav.navigator(config.clone(), &episode.object_category, 0, &categories, Some((&env.grid, &goals))).unwrap();
-            run_episode(&mut env, &goals, episode, nav, 5, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
+            run_episode(&mut env, &goals, episode, nav, 5, &mut NullSink, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
         };
         assert_eq!(run(&good), Ok(5));
         let spoon = Episode { object_category: "spoon".into(), ..good.clone() };
@@ -840,8 +856,8 @@ mod tests {
     /// of the window, the same cycle confirms it.
     #[test]
     fn a_faint_far_target_is_confirmed_with_the_map_verifiers_options() {
-        let verified = |run: &crate::episode::EpisodeRun| -> Vec<(u32, Option<u32>, bool, usize)> {
-            run.navigator.events.iter().filter_map(|e| if let NavEvent::Verified { step, detection, verification, .. } = e { Some((*step, detection.instance_id, verification.confirmed, verification.steps.len())) } else { None }).collect()
+        let verified = |run: &Ran| -> Vec<(u32, Option<u32>, bool, usize)> {
+            run.events.iter().filter_map(|e| if let NavEvent::Verified { step, detection, verification, .. } = e { Some((*step, detection.instance_id, verification.confirmed, verification.steps.len())) } else { None }).collect()
         };
         let (_, _, _, _, default) = house_1_chair_configured(&[], 150, |_| {});
         let first_seen = default.diagnostics.first_visible_step.unwrap();
@@ -875,7 +891,7 @@ mod tests {
         let d = run.diagnostics;
         assert_eq!(d.forward + d.turn + d.look + 1, run.result.steps, "{d:?}");
         assert!(run.result.path_length_m <= 0.25 * d.forward as f32 + 1e-3 && run.result.path_length_m > 0.0);
-        let counts = count_events(&run.navigator);
+        let counts = run.log.counts;
         let (visible, confirmed) = (d.first_visible_step.unwrap(), counts.first_confirmed_step.unwrap());
         assert!(visible <= confirmed && confirmed <= run.result.steps, "visible {visible}, confirmed {confirmed}");
         assert!(d.visible_steps >= 1 && d.visible_steps <= run.result.steps);
@@ -886,7 +902,7 @@ mod tests {
         assert_eq!(counts.look_around_turns + counts.path_turns + counts.idle_turns, d.turn as usize, "{counts:?}");
         assert!(counts.look_around_turns >= 1 && counts.look_around_turns <= counts.active_perception_turns, "{counts:?}");
         assert!(counts.path_turns >= 1, "{counts:?}");
-        let actions = crate::episode::action_string(&run.navigator);
+        let actions = run.log.actions.clone();
         assert_eq!(actions.chars().count(), run.result.steps as usize, "{actions}");
         assert_eq!(actions.matches('F').count(), d.forward as usize, "{actions}");
         assert_eq!(actions.matches(['l', 'r']).count(), counts.look_around_turns, "{actions}");

@@ -3,11 +3,10 @@
 //! detector. Prints the outcome (Habitat's Success / SPL / SoftSPL / DTG) and writes a BEV picture
 //! of the episode (exploration map, history, chosen frontiers).
 
-use crate::episode::{NavArgs, count_events, run_episode};
+use crate::episode::{NavArgs, run_episode};
 use crate::io::write_rgb_png;
 use anyhow::{Context, Result};
-use gsnav_core::annotate::{AnnotationConfig, BevFrontier, annotate_bev};
-use gsnav_core::navigator::NavEvent;
+use gsnav_core::navigator::{EventSink, NavEvent, Tee};
 use gsnav_sim::dataset::read_dataset;
 use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::{Env, SensorConfig};
@@ -60,28 +59,60 @@ pub struct RunArgs {
 /// `--record-answers`: the planner's answers appended (and flushed) as they are given.
 struct AnswerLog {
     file: std::fs::File,
-    events_seen: usize,
     written: usize,
     error: Option<std::io::Error>,
 }
 
-impl AnswerLog {
-    /// Writes the answers among the events new since the last call.
-    fn append(&mut self, nav: &gsnav_core::navigator::Navigator) {
+impl EventSink for AnswerLog {
+    fn emit(&mut self, e: &NavEvent) {
         use std::io::Write as _;
-        for e in nav.events.get(self.events_seen..).unwrap_or_default() {
-            if let NavEvent::Planned { step, frontiers, answer } = e {
-                let record = gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() };
-                let written = serde_json::to_string(&record).map_err(std::io::Error::other).and_then(|line| writeln!(self.file, "{line}")).and_then(|()| self.file.flush());
-                match written {
-                    Ok(()) => self.written += 1,
-                    Err(e) => {
-                        self.error.get_or_insert(e);
-                    }
+        if let NavEvent::Planned { step, frontiers, answer } = e {
+            let record = gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() };
+            let written = serde_json::to_string(&record).map_err(std::io::Error::other).and_then(|line| writeln!(self.file, "{line}")).and_then(|()| self.file.flush());
+            match written {
+                Ok(()) => self.written += 1,
+                Err(e) => {
+                    self.error.get_or_insert(e);
                 }
             }
         }
-        self.events_seen = nav.events.len();
+    }
+}
+
+/// The lines `gsnav run` prints after the outcome, gathered as the events come: each
+/// re-verification cycle, each goal taken or retried, each sighting.
+#[derive(Default)]
+struct RunLines {
+    verified: Vec<String>,
+    goals: Vec<String>,
+    sighted: Vec<String>,
+}
+
+impl EventSink for RunLines {
+    fn emit(&mut self, e: &NavEvent) {
+        match e {
+            NavEvent::Verified { step, detection, verification, .. } => {
+                let actions: Vec<String> = verification.steps.iter().map(|s| format!("{} ({})", s.answer.action.token(), s.answer.reasoning)).collect();
+                self.verified.push(format!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" }));
+            }
+            NavEvent::Detected { step, category, pixels, xz_m } => self.goals.push(format!("step {step}: {category} ({pixels} px) is the goal, its floor point at ({:.2}, {:.2})", xz_m[0], xz_m[1])),
+            NavEvent::TargetRetried { step, xz_m } => self.goals.push(format!("step {step}: nothing left to explore; walking again to the target given up at ({:.2}, {:.2})", xz_m[0], xz_m[1])),
+            NavEvent::Sighted { step, sighting: s, replanned, approach_xz_m } => self.sighted.push(format!(
+                "step {step}: sighted a {} beyond the depth range ({} px, farther than {:.1} m, bearing {:.0} deg from ({:.1}, {:.1})){}",
+                s.category,
+                s.pixels,
+                s.min_range_m,
+                s.direction_xz[1].atan2(s.direction_xz[0]).to_degrees(),
+                s.origin_xz_m[0],
+                s.origin_xz_m[1],
+                match (approach_xz_m, replanned) {
+                    (Some(p), _) => format!(" -> walking along it to ({:.1}, {:.1})", p[0], p[1]),
+                    (None, true) => " -> re-planned".to_string(),
+                    (None, false) => String::new(),
+                }
+            )),
+            _ => {}
+        }
     }
 }
 
@@ -119,15 +150,25 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // Planner answers are written as they come (a VLM's answers cost money): an episode that
     // ends in an error keeps every answer given before it.
     let mut answers = match &args.record_answers {
-        Some(path) => Some(AnswerLog { file: std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?, events_seen: 0, written: 0, error: None }),
+        Some(path) => Some(AnswerLog { file: std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?, written: 0, error: None }),
         None => None,
     };
-    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, |nav, steps| {
+    // The planning and re-verification images are written as they are made.
+    let mut frames = match &args.frames {
+        Some(dir) => Some(FrameWriter::new(dir, fpv_size)?),
+        None => None,
+    };
+    let mut lines = RunLines::default();
+    let mut sinks: Vec<&mut dyn EventSink> = vec![&mut lines];
+    if let Some(a) = &mut answers {
+        sinks.push(a);
+    }
+    if let Some(f) = &mut frames {
+        sinks.push(f);
+    }
+    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut Tee(sinks), |nav, steps| {
         bar.set_position(u64::from(steps));
-        bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal.map(|g| format!("{g:?}"))));
-        if let Some(log) = &mut answers {
-            log.append(nav);
-        }
+        bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal().map(|g| format!("{g:?}"))));
     });
     bar.finish_and_clear();
     if let (Some(log), Some(path)) = (&answers, &args.record_answers) {
@@ -139,7 +180,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let run = run?;
     let (nav, obs, result) = (&run.navigator, &run.final_observation, &run.result);
     let p = obs.agent.position;
-    let c = count_events(nav);
+    let c = run.log.counts;
     println!(
         "{}: success {}, SPL {:.3}, SoftSPL {:.3}, distance to goal {:.2} m, {} steps, path {:.1} m, {} planning decisions, {} Gaussians, {:.1} s",
         if result.success { "SUCCESS" } else { "FAILURE" },
@@ -157,36 +198,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         "events: {} active-perception turns, {} planning decisions ({} re-plans on the way), {} frontier goals explored on the way, {} times no frontier, {} times none reachable, {} detections, {} retries of given-up targets",
         c.active_perception, c.planning_steps, c.replans, c.frontiers_explored, c.no_frontiers, c.unreachable, c.detections, c.targets_retried
     );
-    for e in &nav.events {
-        if let NavEvent::Verified { step, detection, verification, .. } = e {
-            let actions: Vec<String> = verification.steps.iter().map(|s| format!("{} ({})", s.answer.action.token(), s.answer.reasoning)).collect();
-            println!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" });
-        }
-    }
-    for e in &nav.events {
-        match e {
-            NavEvent::Detected { step, category, pixels, xz_m } => println!("step {step}: {category} ({pixels} px) is the goal, its floor point at ({:.2}, {:.2})", xz_m[0], xz_m[1]),
-            NavEvent::TargetRetried { step, xz_m } => println!("step {step}: nothing left to explore; walking again to the target given up at ({:.2}, {:.2})", xz_m[0], xz_m[1]),
-            _ => {}
-        }
-    }
-    for e in &nav.events {
-        if let NavEvent::Sighted { step, sighting: s, replanned, approach_xz_m } = e {
-            println!(
-                "step {step}: sighted a {} beyond the depth range ({} px, farther than {:.1} m, bearing {:.0} deg from ({:.1}, {:.1})){}",
-                s.category,
-                s.pixels,
-                s.min_range_m,
-                s.direction_xz[1].atan2(s.direction_xz[0]).to_degrees(),
-                s.origin_xz_m[0],
-                s.origin_xz_m[1],
-                match (approach_xz_m, replanned) {
-                    (Some(p), _) => format!(" -> walking along it to ({:.1}, {:.1})", p[0], p[1]),
-                    (None, true) => " -> re-planned".to_string(),
-                    (None, false) => String::new(),
-                }
-            );
-        }
+    for line in lines.verified.iter().chain(&lines.goals).chain(&lines.sighted) {
+        println!("{line}");
     }
     let beyond = nav.context_sightings().categories();
     if !beyond.is_empty() {
@@ -214,36 +227,29 @@ pub fn run(args: &RunArgs) -> Result<()> {
         d.sightings,
         d.true_sightings
     );
-    println!("actions (F forward, L / R turns, l / r looking around, < / > in place without a goal, S stop): {}", crate::episode::action_string(&run.navigator));
+    println!("actions (F forward, L / R turns, l / r looking around, < / > in place without a goal, S stop): {}", run.log.actions);
     println!("{}", serde_json::to_string(result)?);
-    if let Some(dir) = &args.frames {
-        write_frames(nav, dir, fpv_size)?;
+    if let (Some(f), Some(dir)) = (&mut frames, &args.frames) {
+        if let Some(e) = f.error.take() {
+            return Err(e.context(format!("writing the planning images into {}", dir.display())));
+        }
+        println!("{} planning and re-verification images -> {}", f.written, dir.display());
     }
-    // The episode picture.
+    // The episode picture: the planner's BEV function, drawn with the run's annotation settings.
     if let Some(emap) = nav.exploration_map(obs.agent.position.y)? {
-        let cell = |xz: [f64; 2]| emap.obstacles.cell_at_m(xz);
-        let history: Vec<(usize, usize)> = nav.history_xz_m.iter().filter_map(|&xz| cell(xz)).collect();
-        let frontiers: Vec<BevFrontier> = nav
-            .events
-            .iter()
-            .filter_map(|e| match e {
-                NavEvent::Planned { answer, frontiers, .. } => answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).and_then(|(id, xz)| cell(*xz).map(|c| BevFrontier { id: *id, cell: c, trajectory: Vec::new() })),
-                _ => None,
-            })
-            .collect();
-        let agent = cell([f64::from(p.x), f64::from(p.z)]).unwrap_or((0, 0));
         let f = obs.agent.forward_xz();
-        let heading = gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]);
-        let mut bev = annotate_bev(&emap, &history, agent, heading, &frontiers, &AnnotationConfig::default());
-        // Every sighting the episode made, as the planner's BEV showed it.
-        let rays: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, .. } = e { Some(sighting.ray_cells(3.0, emap.obstacles.cell_size_m(), cell, |c| emap.obstacles[c])) } else { None }).collect();
-        gsnav_core::annotate::draw_sightings_bev(&mut bev, &rays, &AnnotationConfig::default());
-        // The other objects seen beyond the depth range (the latest ray of each), labelled.
-        let context = nav.context_sightings().rays(emap.obstacles.cell_size_m(), cell);
-        gsnav_core::annotate::draw_context_sightings_bev(&mut bev, &context, &AnnotationConfig::default());
-        let mut extra: Vec<(usize, usize)> = frontiers.iter().map(|f| f.cell).chain(history.iter().copied()).chain(gsnav_core::annotate::context_ray_extent(&context, &AnnotationConfig::default())).collect();
-        extra.push(agent);
-        let (bev, _) = gsnav_core::annotate::crop_bev(&bev, &emap, &extra, 20, &AnnotationConfig::default());
+        let scene = gsnav_core::navigator::seam::BevScene {
+            history_xz_m: nav.history_xz_m(),
+            agent_xz_m: [f64::from(p.x), f64::from(p.z)],
+            heading_rad: gsnav_core::exploration::heading_in_map_rad([f64::from(f[0]), f64::from(f[1])]),
+            frontiers: run.log.chosen.iter().map(|&(id, xz_m)| gsnav_core::navigator::seam::BevMark { id, xz_m, trajectory_cells: Vec::new() }).collect(),
+            // Every sighting the episode made, as the planner's BEV showed it.
+            sightings: &run.log.sightings,
+            // The other objects seen beyond the depth range (the latest ray of each), labelled.
+            context_sightings: &nav.context_sightings().sightings,
+            crop_to_history: true,
+        };
+        let bev = gsnav_core::navigator::seam::bev_image(&emap, &scene, &nav.config.annotation);
         let rgb: Vec<u8> = bev.data.iter().flatten().copied().collect();
         write_rgb_png(&args.out, bev.width, bev.height, &rgb)?;
         println!("episode picture -> {}", args.out.display());
@@ -251,43 +257,64 @@ pub fn run(args: &RunArgs) -> Result<()> {
     Ok(())
 }
 
-/// Per planning step: the composite image X and, per frontier, its FPV before and after the
-/// viewpoint optimisation side by side (`step_NNN_X.png`, `step_NNN_frontier_K.png`); per
-/// re-verification cycle, each rendered view (colour beside the map's instance labels, the
-/// candidate's projection marked: `step_NNN_verify_CATEGORY_{confirmed,left}_K.png`).
-fn write_frames(nav: &gsnav_core::navigator::Navigator, dir: &std::path::Path, (fw, fh): (u32, u32)) -> Result<()> {
-    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    let mut written = 0;
-    for e in &nav.events {
+/// `--frames`: per planning step, the composite image X and, per frontier, its FPV before and
+/// after the viewpoint optimisation side by side (`step_NNN_X.png`, `step_NNN_frontier_K.png`);
+/// per re-verification cycle, each rendered view (colour beside the map's instance labels, the
+/// candidate's projection marked: `step_NNN_verify_CATEGORY_{confirmed,left}_K.png`). Written
+/// as the events come; the first error stops the writing and is reported after the episode.
+struct FrameWriter {
+    dir: PathBuf,
+    fpv_size: (u32, u32),
+    written: usize,
+    error: Option<anyhow::Error>,
+}
+
+impl FrameWriter {
+    fn new(dir: &std::path::Path, fpv_size: (u32, u32)) -> Result<Self> {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        Ok(Self { dir: dir.to_path_buf(), fpv_size, written: 0, error: None })
+    }
+
+    fn write(&mut self, e: &NavEvent) -> Result<()> {
+        let dir = &self.dir;
         match e {
             NavEvent::Composite { step, image, .. } => {
                 let rgb: Vec<u8> = image.data.iter().flatten().copied().collect();
                 write_rgb_png(&dir.join(format!("step_{step:03}_X.png")), image.width, image.height, &rgb)?;
-                written += 1;
+                self.written += 1;
             }
             NavEvent::FrontierViews { step, views } => {
                 for v in views {
                     let Some(vp) = &v.viewpoint else { continue };
                     let (Some(first), Some(last)) = (vp.iterations.first().and_then(|i| i.fpv.as_ref()), vp.iterations.last().and_then(|i| i.fpv.as_ref())) else { continue };
-                    let (w, h) = (fw as usize, fh as usize);
+                    let (w, h) = (self.fpv_size.0 as usize, self.fpv_size.1 as usize);
                     let panels = [first, last];
                     write_two_panels(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), w, h, |k, x, y| gsnav_renderer::image::colour_to_rgb8(panels[k][y * w + x]))?;
-                    written += 1;
+                    self.written += 1;
                 }
             }
             NavEvent::Verified { step, detection, verification, .. } => {
                 for (k, vs) in verification.steps.iter().enumerate() {
                     let name = format!("step_{step:03}_verify_{}_{}_{k}.png", detection.category, verification_tag(verification.confirmed));
                     if write_verify_view(&dir.join(name), &vs.view)? {
-                        written += 1;
+                        self.written += 1;
                     }
                 }
             }
             _ => {}
         }
+        Ok(())
     }
-    println!("{written} planning and re-verification images -> {}", dir.display());
-    Ok(())
+}
+
+impl EventSink for FrameWriter {
+    fn emit(&mut self, e: &NavEvent) {
+        if self.error.is_none()
+            && let Err(err) = self.write(e)
+        {
+            self.error = Some(err);
+        }
+    }
 }
 
 fn verification_tag(confirmed: bool) -> &'static str {
@@ -375,25 +402,26 @@ mod tests {
         let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, None).unwrap();
         let path = std::env::temp_dir().join(format!("gsnav-answers-{}.jsonl", std::process::id()));
-        let mut log = AnswerLog { file: std::fs::File::create(&path).unwrap(), events_seen: 0, written: 0, error: None };
+        let mut log = AnswerLog { file: std::fs::File::create(&path).unwrap(), written: 0, error: None };
         let mut lines_after_step = Vec::new();
-        let run = run_episode(&mut env, &goals, &episode, nav, 60, |nav, _| {
-            log.append(nav);
-            let decided = nav.events.iter().filter(|e| matches!(e, NavEvent::Planned { .. })).count();
+        let mut events = Vec::new();
+        let run = run_episode(&mut env, &goals, &episode, nav, 60, &mut Tee(vec![&mut log, &mut events]), |_, _| {
             let on_disk = std::fs::read_to_string(&path).unwrap().lines().count();
-            lines_after_step.push((decided, on_disk));
+            lines_after_step.push(on_disk);
         })
         .unwrap();
-        assert!(lines_after_step.iter().all(|(d, f)| d == f), "the file holds every decision made so far: {lines_after_step:?}");
-        let planned: Vec<(u32, Option<usize>)> = run.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        let decided_after_step: Vec<usize> = (1..=run.result.steps).map(|s| events.iter().filter(|e| matches!(e, NavEvent::Planned { step, .. } if *step <= s)).count()).collect();
+        assert_eq!(lines_after_step, decided_after_step, "the file holds every decision made so far");
+        let planned: Vec<(u32, Option<usize>)> = events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
         assert!(!planned.is_empty() && log.written == planned.len() && log.error.is_none());
         let recorded: Vec<(u32, Option<usize>)> = std::fs::read_to_string(&path).unwrap().lines().map(|l| serde_json::from_str::<gsnav_core::policy::replay::RecordedAnswer>(l).unwrap()).map(|r| (r.step, r.answer.chosen_frontier)).collect();
         assert_eq!(recorded, planned);
         // The same episode from the recording makes the same decisions.
         let replay = Cli::parse_from(["t", "--planner", "replay", "--replay", path.to_str().unwrap()]);
         let nav = replay.nav.navigator(config, "chair", 0, &categories, None).unwrap();
-        let again = run_episode(&mut env, &goals, &episode, nav, 60, |_, _| {}).unwrap();
-        let replayed: Vec<(u32, Option<usize>)> = again.navigator.events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        let mut again = Vec::new();
+        run_episode(&mut env, &goals, &episode, nav, 60, &mut again, |_, _| {}).unwrap();
+        let replayed: Vec<(u32, Option<usize>)> = again.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
         assert_eq!(replayed, planned);
         let _ = std::fs::remove_file(&path);
     }

@@ -95,14 +95,14 @@ impl ActiveConfig {
 
 /// The discrete camera motion toward the target: `yaw_steps` turns (positive = right), then
 /// `pitch_steps` looks (positive = up).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct ViewAdjustment {
     pub yaw_steps: i32,
     pub pitch_steps: i32,
 }
 
 /// Everything one active-perception decision used, for the viewer.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct ActivePerception {
     /// The concatenated panorama's opacity (width x height, row-major).
     pub opacity: Vec<f32>,

@@ -17,7 +17,7 @@ pub struct DetectorInput<'a> {
 }
 
 /// One detection, in pixel coordinates of the input.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Detection {
     pub category: String,
     pub score: f32,
@@ -263,15 +263,4 @@ impl Detector for HttpDetector {
     }
 }
 
-/// The ObjectNav name of a category or detector class (COCO names and common synonyms):
-/// couch -> sofa, tv / television / monitor -> tv_monitor, potted plant -> plant; others
-/// lower-case with `_` for spaces and dashes. Planners and detectors compare names through it.
-#[must_use]
-pub fn objectnav_category(name: &str) -> String {
-    match name.trim().to_ascii_lowercase().replace([' ', '-'], "_").as_str() {
-        "couch" => "sofa".into(),
-        "tv" | "tvmonitor" | "television" | "monitor" => "tv_monitor".into(),
-        "potted_plant" | "pottedplant" => "plant".into(),
-        other => other.to_string(),
-    }
-}
+pub use crate::categories::objectnav_category;

@@ -112,7 +112,7 @@ pub const MAX_MAP_CELLS: usize = 1 << 26;
 
 /// Where the map lies: world `(x, z)` of the outer corner of cell `(0, 0)` and its size in
 /// cells (the cell size comes from [`ExplorationConfig::cell_size_m`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct MapExtent {
     pub origin_xz_m: [f64; 2],
     pub width_cells: usize,
@@ -126,6 +126,13 @@ impl MapExtent {
         let cells = (size_m / cell_size_m).round().max(1.0) as usize;
         let half = cells as f64 * cell_size_m / 2.0;
         Self { origin_xz_m: [centre_xz_m[0] - half, centre_xz_m[1] - half], width_cells: cells, height_cells: cells }
+    }
+
+    /// World (x, z) of the centre of cell (`row`, `col`) on a map of `cell_size_m` cells (the
+    /// same value as the exploration map's `Grid::cell_centre_m`).
+    #[must_use]
+    pub fn cell_centre_m(&self, cell_size_m: f64, (row, col): (usize, usize)) -> [f64; 2] {
+        [self.origin_xz_m[0] + (col as f64 + 0.5) * cell_size_m, self.origin_xz_m[1] + (row as f64 + 0.5) * cell_size_m]
     }
 }
 

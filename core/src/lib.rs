@@ -28,8 +28,10 @@
 //! - [`detect`]: detectors (the semantic oracle with an error model).
 //! - [`navigator`]: the episode loop, `Navigator::step(observation) -> action`.
 
+pub mod action;
 pub mod active;
 pub mod annotate;
+pub mod categories;
 pub mod dbscan;
 pub mod detect;
 pub mod edt;
@@ -42,6 +44,7 @@ pub mod mapping;
 pub mod morphology;
 pub mod navigator;
 pub mod npy;
+pub mod observation;
 pub mod policy;
 pub mod sighting;
 pub mod trajectory;
@@ -51,4 +54,6 @@ pub mod yolox;
 pub mod verify;
 pub mod viewpoint;
 
+pub use action::Action;
 pub use grid::{Grid, GridError};
+pub use observation::Observation;

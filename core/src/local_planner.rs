@@ -43,16 +43,7 @@ use crate::morphology::dilate_disk;
 /// Growth step of the goal disk in [`LocalPlanner::plan_toward`] (cells).
 pub const WIDEN_STEP_CELLS: usize = 2;
 
-/// The agent's discrete actions (core's own; environments map them to theirs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum Action {
-    Stop,
-    Forward,
-    TurnLeft,
-    TurnRight,
-    LookUp,
-    LookDown,
-}
+pub use crate::action::Action;
 
 /// Local planner parameters (L3MVN / SemExp defaults at 5 cm cells).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]

@@ -187,7 +187,7 @@ impl RgbdFrame {
 }
 
 /// What one [`GaussianMap::insert`] did.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InsertReport {
     pub added: usize,
     pub pruned: usize,
@@ -236,8 +236,18 @@ impl GaussianMap {
 
     /// Adds a frame: densify where the map is empty or wrong, optimise over the window, prune.
     pub fn insert(&mut self, frame: RgbdFrame) -> Result<InsertReport, MappingError> {
+        Ok(self.insert_tracked(frame, false)?.0)
+    }
+
+    /// [`Self::insert`], also returning what changed in the map ([`MapDelta`]).
+    pub fn insert_with_delta(&mut self, frame: RgbdFrame) -> Result<(InsertReport, MapDelta), MappingError> {
+        self.insert_tracked(frame, true)
+    }
+
+    fn insert_tracked(&mut self, frame: RgbdFrame, track: bool) -> Result<(InsertReport, MapDelta), MappingError> {
         frame.check()?;
         let start = Instant::now();
+        let base_len = self.gaussians.len();
         let relabel = frame.semantic.is_some() && self.gaussians.labels.is_some() && self.config.relabel_depth_margin_m.is_finite();
         let before = render(&self.gaussians, &Camera::Pinhole(frame.camera()), &RenderOptions { semantic: relabel, ..RenderOptions::default() })?;
         let added = self.densify(&frame, &before);
@@ -249,10 +259,17 @@ impl GaussianMap {
         let newest = self.keyframes.len() - 1;
         let backend = self.config.iterations > 0 && !self.gaussians.is_empty();
         let loss_before = if backend { Some(self.loss_on(newest)?) } else { None };
+        let before_backend = (track && backend).then(|| self.gaussians.clone());
         let iterations = self.optimise(start)?;
-        let pruned = self.prune();
+        let mut delta = MapDelta::default();
+        if track {
+            delta = MapDelta::between(before_backend.as_ref(), &self.gaussians, base_len);
+        }
+        let pruned = self.prune_indices();
         let loss_after = if backend { Some(self.loss_on(newest)?) } else { None };
-        Ok(InsertReport { added, pruned, iterations, loss_before, loss_after, duration_ms: start.elapsed().as_secs_f64() * 1e3 })
+        let report = InsertReport { added, pruned: pruned.len(), iterations, loss_before, loss_after, duration_ms: start.elapsed().as_secs_f64() * 1e3 };
+        delta.pruned = pruned.into_iter().map(|i| i as u32).collect();
+        Ok((report, delta))
     }
 
     /// SplaTAM densification on the stride grid.
@@ -346,9 +363,15 @@ impl GaussianMap {
 
     /// Removes Gaussians whose opacity fell below `prune_opacity`; returns how many.
     pub fn prune(&mut self) -> usize {
-        let keep: Vec<usize> = (0..self.gaussians.len()).filter(|&i| self.gaussians.opacity(i) >= self.config.prune_opacity).collect();
-        let pruned = self.gaussians.len() - keep.len();
-        if pruned > 0 {
+        self.prune_indices().len()
+    }
+
+    /// Removes Gaussians whose opacity fell below `prune_opacity`; returns their indices
+    /// (ascending, before the removal).
+    fn prune_indices(&mut self) -> Vec<usize> {
+        let n = self.gaussians.len();
+        let (keep, pruned): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| self.gaussians.opacity(i) >= self.config.prune_opacity);
+        if !pruned.is_empty() {
             self.gaussians = self.gaussians.subset(&keep);
         }
         pruned
@@ -378,4 +401,140 @@ impl GaussianMap {
         };
         Ok((psnr, median))
     }
+}
+
+/// What one insertion changed in the map, in the order it happened: splats appended by
+/// densification (with their parameters after the backend), parameters of the splats that were
+/// there before changed by the backend, and splats pruned. [`MapDelta::apply`] to the map
+/// before the step gives the map after it, bit for bit.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct MapDelta {
+    /// The splats the map held before the step.
+    pub base_len: usize,
+    /// The appended splats (`labels` is `Some` when the map holds labels after the step).
+    pub appended: GaussianSet,
+    /// Indices (into the map before the step) of the splats the backend changed, ascending,
+    /// and their new parameters (no labels: the backend does not change them).
+    pub changed_indices: Vec<u32>,
+    pub changed: GaussianSet,
+    /// Indices (into the map after appending) of the pruned splats, ascending.
+    pub pruned: Vec<u32>,
+}
+
+/// Why a [`MapDelta`] does not apply to a map.
+#[derive(Debug, thiserror::Error, PartialEq, Eq)]
+pub enum MapDeltaError {
+    #[error("map delta expects a map of {expected} splats, the map has {actual}")]
+    BaseLength { expected: usize, actual: usize },
+    #[error("map delta is inconsistent: {0}")]
+    Inconsistent(String),
+}
+
+/// Bytes of one splat's parameters in a packed binary layout (f32 values, a u32 label).
+fn splat_bytes(set: &GaussianSet) -> usize {
+    4 * (3 + 4 + 3 + 1 + 3 * set.coeffs_per_splat()) + if set.labels.is_some() { 4 } else { 0 }
+}
+
+impl MapDelta {
+    /// The delta from the map `before` the backend (`None`: no backend ran) to `after`
+    /// (before pruning), whose first `base_len` splats were there before the step.
+    fn between(before: Option<&GaussianSet>, after: &GaussianSet, base_len: usize) -> Self {
+        let tail: Vec<usize> = (base_len..after.len()).collect();
+        let mut appended = after.subset(&tail);
+        if after.labels.is_some() && appended.labels.is_none() {
+            appended.labels = Some(Vec::new());
+        }
+        let changed_idx: Vec<usize> = match before {
+            Some(b) => (0..base_len.min(b.len())).filter(|&i| !same_splat(b, after, i)).collect(),
+            None => Vec::new(),
+        };
+        let mut changed = after.subset(&changed_idx);
+        changed.labels = None;
+        Self { base_len, appended, changed_indices: changed_idx.into_iter().map(|i| i as u32).collect(), changed, pruned: Vec::new() }
+    }
+
+    /// Applies the delta to the map as it was before the step.
+    pub fn apply(&self, map: &mut GaussianSet) -> Result<(), MapDeltaError> {
+        if map.len() != self.base_len {
+            return Err(MapDeltaError::BaseLength { expected: self.base_len, actual: map.len() });
+        }
+        let k = map.coeffs_per_splat();
+        let bad = |why: String| Err(MapDeltaError::Inconsistent(why));
+        if self.appended.coeffs_per_splat() != k || self.appended.sh.len() != self.appended.len() * k {
+            return bad(format!("appended splats have SH degree {}, the map {}", self.appended.sh_degree, map.sh_degree));
+        }
+        if self.changed.len() != self.changed_indices.len() || self.changed.sh.len() != self.changed.len() * k {
+            return bad(format!("{} changed indices for {} changed splats", self.changed_indices.len(), self.changed.len()));
+        }
+        if let Some(&i) = self.changed_indices.iter().find(|&&i| i as usize >= self.base_len) {
+            return bad(format!("changed index {i} is not below {}", self.base_len));
+        }
+        let total = self.base_len + self.appended.len();
+        if !self.pruned.windows(2).all(|w| w[0] < w[1]) || self.pruned.last().is_some_and(|&i| i as usize >= total) {
+            return bad(format!("pruned indices must ascend below {total}"));
+        }
+        if let Some(labels) = &self.appended.labels {
+            if labels.len() != self.appended.len() {
+                return bad(format!("{} labels for {} appended splats", labels.len(), self.appended.len()));
+            }
+            map.labels.get_or_insert_with(|| vec![0; self.base_len]).extend_from_slice(labels);
+        } else if map.labels.is_some() {
+            return bad("the map has labels, the appended splats none".into());
+        }
+        let a = &self.appended;
+        map.means.extend_from_slice(&a.means);
+        map.rotations.extend_from_slice(&a.rotations);
+        map.log_scales.extend_from_slice(&a.log_scales);
+        map.opacity_logits.extend_from_slice(&a.opacity_logits);
+        map.sh.extend_from_slice(&a.sh);
+        for (j, &i) in self.changed_indices.iter().enumerate() {
+            let (i, c) = (i as usize, &self.changed);
+            map.means[i] = c.means[j];
+            map.rotations[i] = c.rotations[j];
+            map.log_scales[i] = c.log_scales[j];
+            map.opacity_logits[i] = c.opacity_logits[j];
+            map.sh[i * k..(i + 1) * k].copy_from_slice(&c.sh[j * k..(j + 1) * k]);
+        }
+        if !self.pruned.is_empty() {
+            let mut pruned = self.pruned.iter().peekable();
+            let keep: Vec<usize> = (0..total)
+                .filter(|&i| {
+                    if pruned.peek().is_some_and(|&&p| p as usize == i) {
+                        pruned.next();
+                        false
+                    } else {
+                        true
+                    }
+                })
+                .collect();
+            *map = map.subset(&keep);
+        }
+        Ok(())
+    }
+
+    /// The delta's size in a packed binary layout: each appended or changed splat's
+    /// parameters, 4 bytes per index (what a recording stores per step, before compression).
+    #[must_use]
+    pub fn payload_bytes(&self) -> usize {
+        self.appended.len() * splat_bytes(&self.appended) + self.changed.len() * (splat_bytes(&self.changed) + 4) + self.pruned.len() * 4
+    }
+
+    /// The size of a whole map of `set`'s shape in the same layout (a keyframe).
+    #[must_use]
+    pub fn full_map_bytes(set: &GaussianSet) -> usize {
+        set.len() * splat_bytes(set)
+    }
+}
+
+/// Whether splat `i` has bit-identical parameters in `a` and `b`.
+fn same_splat(a: &GaussianSet, b: &GaussianSet, i: usize) -> bool {
+    fn same(x: &[f32], y: &[f32]) -> bool {
+        x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
+    }
+    let k = a.coeffs_per_splat();
+    same(&a.means[i], &b.means[i])
+        && same(&a.rotations[i], &b.rotations[i])
+        && same(&a.log_scales[i], &b.log_scales[i])
+        && a.opacity_logits[i].to_bits() == b.opacity_logits[i].to_bits()
+        && a.sh[i * k..(i + 1) * k].iter().zip(&b.sh[i * k..(i + 1) * k]).all(|(x, y)| same(x, y))
 }

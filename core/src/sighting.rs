@@ -165,7 +165,7 @@ pub const CONTEXT_RAY_BEYOND_M: f64 = 1.0;
 
 /// Objects other than the target seen beyond the depth range (`SightingConfig::context`): the
 /// latest sighting of each instance.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct ContextSightings {
     pub sightings: Vec<Sighting>,
 }
@@ -225,7 +225,7 @@ impl ContextSightings {
 
 /// Counts consecutive glimpses of each candidate (a depthless detection in one frame, as a
 /// [`Sighting`] of that step) and keeps the sightings made.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct SightingTracker {
     /// (last glimpse, frames in a row).
     streaks: Vec<(Sighting, u32)>,

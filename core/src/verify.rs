@@ -106,7 +106,7 @@ impl VerifyConfig {
 }
 
 /// One rendered verification view.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct VerifyView {
     pub world_from_camera: Isometry3<f32>,
     pub width: u32,
@@ -150,14 +150,14 @@ pub trait Verifier {
 }
 
 /// One decision of a cycle, with the view it was made on.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct VerifyStep {
     pub view: VerifyView,
     pub answer: VerifierAnswer,
 }
 
 /// A whole cycle.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct Verification {
     pub steps: Vec<VerifyStep>,
     pub confirmed: bool,

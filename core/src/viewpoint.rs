@@ -243,7 +243,7 @@ impl ViewpointConfig {
 }
 
 /// The initial virtual viewpoint: trajectory index, its score parts and the pose.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct InitialViewpoint {
     pub index: usize,
     pub curvature: f32,
@@ -305,7 +305,7 @@ pub fn initial_viewpoint(trajectory: &[Point3<f32>], frontier: &Point3<f32>, up:
 }
 
 /// The loss terms at one pose.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct ViewLosses {
     pub opacity: f32,
     pub visibility: f32,
@@ -317,7 +317,7 @@ pub struct ViewLosses {
 }
 
 /// One optimiser iteration, for the viewer.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct ViewIteration {
     pub world_from_camera: Isometry3<f32>,
     pub losses: ViewLosses,
@@ -326,7 +326,7 @@ pub struct ViewIteration {
 }
 
 /// Result of [`select_viewpoint`].
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct ViewpointResult {
     pub initial: Option<InitialViewpoint>,
     /// Iteration 0 is the starting pose; then one entry per Adam step taken, the last being the

@@ -8,7 +8,7 @@ mod common;
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::mapping::MappingConfig;
-use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig};
+use gsnav_core::navigator::{EventSink, NavEvent, Navigator, NavigatorConfig};
 use gsnav_core::policy::baselines::PriorPlanner;
 use gsnav_sim::metrics::EpisodeResult;
 use gsnav_sim::Action;
@@ -41,11 +41,12 @@ fn navigator_finds_the_chair_in_house_1() {
     let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let (mut steps, mut stopped) = (0u32, false);
     while steps < 500 {
         let nav_obs = common::nav_observation(&obs);
-        let a = common::sim_action(nav.step(&nav_obs).unwrap());
+        let a = common::sim_action(nav.step(&nav_obs, &mut events).unwrap());
         obs = env.step(a).unwrap();
         steps += 1;
         if a == Action::Stop {
@@ -57,9 +58,9 @@ fn navigator_finds_the_chair_in_house_1() {
     let dtg = goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]).unwrap();
     let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, "chair", stopped, steps, episode.geodesic_distance, env.path_length_m, dtg);
     eprintln!("{result:?}");
-    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "active perception at the start");
-    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })), "at least one planning decision");
-    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Detected { category, .. } if category == "chair")));
+    assert!(events.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "active perception at the start");
+    assert!(events.iter().any(|e| matches!(e, NavEvent::Planned { .. })), "at least one planning decision");
+    assert!(events.iter().any(|e| matches!(e, NavEvent::Detected { category, .. } if category == "chair")));
     assert!(result.success, "{result:?}");
     assert!(result.spl > 0.1, "{result:?}");
 }
@@ -109,10 +110,11 @@ fn a_left_candidate_is_reverified_when_seen_much_larger() {
     let detector = GrowingFloorChair { factors: vec![1.0, 1.5, 2.5, 3.0, 4.9, 5.1], calls: 0 };
     let config = NavigatorConfig { keep_images: false, ..NavigatorConfig::default() };
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(detector), categories).unwrap();
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut verified_per_step = Vec::new();
     for _ in 0..6 {
-        nav.step(&nav_obs).unwrap();
-        verified_per_step.push(nav.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count());
+        nav.step(&nav_obs, &mut events).unwrap();
+        verified_per_step.push(events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count());
     }
     // Verified at 1x (left), skipped at 1.5x, verified at 2.5x (left), skipped at 3x and 4.9x
     // (< 2 x 2.5x), verified at 5.1x.
@@ -130,40 +132,42 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
     for reverification in [true, false] {
         let config = NavigatorConfig { reverification, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(FloorChair), categories.clone()).unwrap();
-        nav.step(&nav_obs).unwrap();
-        let verified: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Verified { verification, .. } = e { Some(verification) } else { None }).collect();
+        let mut events: Vec<NavEvent> = Vec::new();
+        nav.step(&nav_obs, &mut events).unwrap();
+        let verified: Vec<_> = events.iter().filter_map(|e| if let NavEvent::Verified { verification, .. } = e { Some(verification) } else { None }).collect();
         if reverification {
             assert_eq!(verified.len(), 1);
             assert!(!verified[0].confirmed, "{:?}", verified[0].steps.iter().map(|s| &s.answer.reasoning).collect::<Vec<_>>());
-            assert!(!matches!(nav.goal, Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal);
+            assert!(!matches!(nav.goal(), Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal());
             // The same false detection is not re-verified on the next frame.
-            nav.step(&nav_obs).unwrap();
-            assert_eq!(nav.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count(), 1);
+            nav.step(&nav_obs, &mut events).unwrap();
+            assert_eq!(events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count(), 1);
         } else {
             assert!(verified.is_empty());
-            assert!(matches!(nav.goal, Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal);
+            assert!(matches!(nav.goal(), Some(gsnav_core::navigator::Goal::Target { .. })), "{:?}", nav.goal());
         }
     }
     // A planning step with the paper's viewpoint optimisation keeps every iteration.
     let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = obs;
     for _ in 0..14 {
         let nav_obs = common::nav_observation(&obs);
-        let a = nav.step(&nav_obs).unwrap();
+        let a = nav.step(&nav_obs, &mut events).unwrap();
         obs = env.step(if a == CoreAction::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
-        if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })) {
+        if events.iter().any(|e| matches!(e, NavEvent::Planned { .. })) {
             break;
         }
     }
-    let views = nav.events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views) } else { None }).expect("a planning step");
+    let views = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views) } else { None }).expect("a planning step");
     assert!(!views.is_empty());
     for v in views {
         let vp = v.viewpoint.as_ref().expect("the prior planner reads views");
         assert!(vp.iterations.len() == 41 || vp.initial.is_none(), "{} iterations", vp.iterations.len());
         assert!(v.fpv.is_some(), "keep_images is on by default");
     }
-    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Composite { .. })));
+    assert!(events.iter().any(|e| matches!(e, NavEvent::Composite { .. })));
     assert!(nav.timings.viewpoints_ms > 0.0 && !nav.timings.planning_step_ms.is_empty());
 }
 
@@ -180,13 +184,14 @@ fn a_frontier_explored_on_the_way_is_replaced_at_once() {
         let config = NavigatorConfig { replan_explored_frontiers: replan, sighting: gsnav_core::sighting::SightingConfig { min_observations: 0, ..Default::default() }, ..NavigatorConfig::default() };
         let radius = config.frontiers.refine_radius_cells + 2;
         let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut events: Vec<NavEvent> = Vec::new();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
         let mut explored_events = 0;
         for _ in 0..200 {
-            let before = nav.events.len();
+            let before = events.len();
             let nav_obs = common::nav_observation(&obs);
-            let a = common::sim_action(nav.step(&nav_obs).unwrap());
-            let new = &nav.events[before..];
+            let a = common::sim_action(nav.step(&nav_obs, &mut events).unwrap());
+            let new = &events[before..];
             if let Some(i) = new.iter().position(|e| matches!(e, NavEvent::FrontierExplored { .. })) {
                 explored_events += 1;
                 let NavEvent::FrontierExplored { step, xz_m } = &new[i] else { unreachable!() };
@@ -222,12 +227,13 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
         let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
         let config = NavigatorConfig { replan_interval_steps: interval, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut events: Vec<NavEvent> = Vec::new();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
         let (mut replans, mut still_offered, mut last_decision) = (0, 0, 0);
         for _ in 0..150 {
-            let before = nav.events.len();
-            let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
-            let new = &nav.events[before..];
+            let before = events.len();
+            let a = common::sim_action(nav.step(&common::nav_observation(&obs), &mut events).unwrap());
+            let new = &events[before..];
             if let Some(i) = new.iter().position(|e| matches!(e, NavEvent::Replanned { .. })) {
                 replans += 1;
                 let NavEvent::Replanned { step, xz_m } = &new[i] else { unreachable!() };
@@ -266,9 +272,10 @@ fn a_target_given_up_on_is_walked_to_again_when_nothing_is_left() {
         assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { target_retries: retries, stall_progress_along_path: false, ..NavigatorConfig::default() };
         let mut nav = prior_navigator(config, &ep);
-        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300);
-        let retried: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
-        let no_frontier_before = |s: u32| nav.events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
+        let mut events: Vec<NavEvent> = Vec::new();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 300, &mut events);
+        let retried: Vec<u32> = events.iter().filter_map(|e| if let NavEvent::TargetRetried { step, .. } = e { Some(*step) } else { None }).collect();
+        let no_frontier_before = |s: u32| events.iter().any(|e| matches!(e, NavEvent::NoFrontiers { step } if *step == s));
         assert!(retried.iter().all(|s| no_frontier_before(*s)), "a retry only when no frontier is left: {retried:?}");
         (stopped, dtg, retried.len())
     };
@@ -291,8 +298,9 @@ fn a_target_behind_a_wall_is_not_given_up_as_stalled() {
         assert_eq!(ep.episode.object_category, "tv_monitor");
         let config = NavigatorConfig { stall_progress_along_path: along_path, ..NavigatorConfig::default() };
         let mut nav = prior_navigator(config, &ep);
-        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
-        let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
+        let mut events: Vec<NavEvent> = Vec::new();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150, &mut events);
+        let confirmed_at = events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
         (stopped, dtg, confirmed_at)
     };
     let (stopped, dtg, confirmed_at) = run(true);
@@ -335,9 +343,10 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         let viewpoint = gsnav_core::viewpoint::ViewpointConfig { occlusion_by_opacity: false, vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest, ..Default::default() };
         let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, viewpoint, ..NavigatorConfig::default() };
         let mut nav = prior_navigator_with(config, &ep, prior_with_the_15_m2_cap());
-        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150);
-        let sightings: Vec<_> = nav.events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
-        let confirmed_at = nav.events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
+        let mut events: Vec<NavEvent> = Vec::new();
+        let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150, &mut events);
+        let sightings: Vec<_> = events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
+        let confirmed_at = events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
         (ep, stopped, dtg, sightings, confirmed_at, nav.steps())
     };
     let (ep, stopped, dtg, sightings, confirmed_at, steps) = run(2);
@@ -382,14 +391,15 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
         let mut ep = second_dataset_episode(1110);
         let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { context, ..Default::default() }, ..NavigatorConfig::default() };
         let mut nav = prior_navigator(config, &ep);
-        common::run_to_stop(&mut nav, &mut ep, 150);
-        (ep, nav)
+        let mut events: Vec<NavEvent> = Vec::new();
+        common::run_to_stop(&mut nav, &mut ep, 150, &mut events);
+        (ep, nav, events)
     };
-    let (ep, nav) = run(true);
+    let (ep, nav, events) = run(true);
     let sightings = &nav.context_sightings().sightings;
     assert!(sightings.len() >= 2, "objects across the living room are seen beyond the range: {sightings:?}");
     // One event per instance, when it is first seen.
-    let mut first: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::ContextSighted { sighting, .. } = e { sighting.instance } else { None }).collect();
+    let mut first: Vec<u32> = events.iter().filter_map(|e| if let NavEvent::ContextSighted { sighting, .. } = e { sighting.instance } else { None }).collect();
     let n_events = first.len();
     first.sort_unstable();
     first.dedup();
@@ -406,22 +416,21 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
     }
     // Some frontier offered to the planner carried a category seen beyond it, and the prior's
     // description of that frontier names it.
-    let beyond: Vec<Beyond> = nav
-        .events
+    let beyond: Vec<Beyond> = events
         .iter()
         .filter_map(|e| if let NavEvent::FrontierViews { step, views } = e { Some((*step, views)) } else { None })
         .flat_map(|(step, views)| views.iter().filter(|v| !v.facts.categories_beyond.is_empty()).map(move |v| (step, v.frontier_id, v.facts.categories_beyond.clone())))
         .collect();
     assert!(!beyond.is_empty(), "no frontier carried a context sighting ({} sightings)", sightings.len());
     let (step, id, cats) = &beyond[0];
-    let described = nav.events.iter().find_map(|e| match e {
+    let described = events.iter().find_map(|e| match e {
         NavEvent::Planned { step: s, answer, .. } if s == step => answer.per_frontier.iter().find(|o| o.frontier_id == *id).map(|o| o.description.clone()),
         _ => None,
     });
     assert!(described.as_deref().is_some_and(|d| d.contains(&format!("beyond [{}", cats[0].0))), "step {step}, frontier {id} ({cats:?}): {described:?}");
-    let (_, off) = run(false);
+    let (_, off, off_events) = run(false);
     assert!(off.context_sightings().sightings.is_empty());
-    assert!(off.events.iter().all(|e| !matches!(e, NavEvent::FrontierViews { views, .. } if views.iter().any(|v| !v.facts.categories_beyond.is_empty()))));
+    assert!(off_events.iter().all(|e| !matches!(e, NavEvent::FrontierViews { views, .. } if views.iter().any(|v| !v.facts.categories_beyond.is_empty()))));
 }
 
 /// While the agent turns in place, the goal on a target being approached moves to the object's
@@ -435,12 +444,13 @@ fn the_target_goal_does_not_swing_between_the_objects_points() {
     use gsnav_core::navigator::Goal;
     let mut ep = second_dataset_episode(1110);
     let mut nav = prior_navigator_with(NavigatorConfig::default(), &ep, prior_with_the_15_m2_cap());
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     let (mut alternating, mut longest, mut last_turn) = (0usize, 0usize, None);
     let mut target_steps = 0;
     for _ in 0..150 {
-        let a = nav.step(&common::nav_observation(&obs)).unwrap();
-        if let Some(Goal::Target { .. }) = nav.goal {
+        let a = nav.step(&common::nav_observation(&obs), &mut events).unwrap();
+        if let Some(Goal::Target { .. }) = nav.goal() {
             target_steps += 1;
             let turn = match a {
                 CoreAction::TurnLeft => Some(true),
@@ -480,10 +490,11 @@ fn first_offer(config: NavigatorConfig) -> Vec<gsnav_core::navigator::FrontierVi
 /// semantic detector).
 fn first_offer_of(mut ep: common::HouseEpisode, config: NavigatorConfig) -> Vec<gsnav_core::navigator::FrontierView> {
     let mut nav = prior_navigator(config, &ep);
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     for _ in 0..60 {
-        let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
-        if let Some(views) = nav.events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }) {
+        let a = common::sim_action(nav.step(&common::nav_observation(&obs), &mut events).unwrap());
+        if let Some(views) = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }) {
             return views;
         }
         obs = ep.env.step(a).unwrap();
@@ -535,16 +546,17 @@ fn clusters_pool_the_facts_of_their_frontier_points() {
 fn the_frontier_just_explored_reaches_the_next_planning_step_only() {
     let mut ep = common::house_episode(2, "toilet", 320, 240);
     let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     for _ in 0..150 {
-        let a = common::sim_action(nav.step(&common::nav_observation(&obs)).unwrap());
+        let a = common::sim_action(nav.step(&common::nav_observation(&obs), &mut events).unwrap());
         obs = ep.env.step(a).unwrap();
         if a == Action::Stop {
             break;
         }
     }
     let (mut explored, mut with, mut without) = (None::<[f64; 2]>, 0, 0);
-    for e in &nav.events {
+    for e in &events {
         match e {
             NavEvent::FrontierExplored { xz_m, .. } => explored = Some(*xz_m),
             NavEvent::FrontierViews { step, views } => {
@@ -561,7 +573,7 @@ fn the_frontier_just_explored_reaches_the_next_planning_step_only() {
             _ => {}
         }
     }
-    eprintln!("{with} planning steps after a frontier explored on the way, {without} others; {} explored", nav.events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count());
+    eprintln!("{with} planning steps after a frontier explored on the way, {without} others; {} explored", events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count());
     assert!(with > 0 && without > 0, "{with} planning steps after an explored frontier, {without} others: the episode does not show the rule");
 }
 
@@ -576,8 +588,9 @@ fn no_sighting_is_of_an_object_within_the_depth_range() {
     for house in [1105, 1107, 1110, 1112] {
         let mut ep = second_dataset_episode(house);
         let mut nav = prior_navigator(NavigatorConfig::default(), &ep);
-        common::run_to_stop(&mut nav, &mut ep, 150);
-        let made = nav.events.iter().filter_map(|e| match e {
+        let mut events: Vec<NavEvent> = Vec::new();
+        common::run_to_stop(&mut nav, &mut ep, 150, &mut events);
+        let made = events.iter().filter_map(|e| match e {
             NavEvent::Sighted { sighting, .. } | NavEvent::ContextSighted { sighting, .. } => Some(sighting.clone()),
             _ => None,
         });
@@ -645,6 +658,7 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
     let tau = config.active.tau;
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories.clone()).unwrap().keeping_observations(true);
+    let mut events: Vec<NavEvent> = Vec::new();
     let mut reference_detector = SemanticDetector::new(categories, ErrorModel::default());
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let mut passed = Vec::new();
@@ -652,12 +666,12 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
     let (mut planning_steps, mut panoramas, mut detection_steps) = (0, 0, 0);
     for step in 1..=200u32 {
         let nav_obs = common::nav_observation(&obs);
-        let before = nav.events.len();
-        let a = common::sim_action(nav.step(&nav_obs).unwrap());
+        let before = events.len();
+        let a = common::sim_action(nav.step(&nav_obs, &mut events).unwrap());
         obs = env.step(a).unwrap();
         let p = obs.agent.position;
-        nav.record_metrics(StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]), path_length_m: env.path_length_m, target_in_view: false, navigator_ms: 0.0 });
-        let new = &nav.events[before..];
+        events.emit(&NavEvent::Metrics { step, metrics: StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]), path_length_m: env.path_length_m, target_in_view: false, navigator_ms: 0.0 } });
+        let new = &events[before..];
         assert!(new.iter().all(|e| event_step(e) == step), "step {step}: every event carries its step");
         // Opens with the observation, then the map update.
         match &new[0] {
@@ -676,7 +690,7 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
             e => panic!("step {step}: second event {e:?}"),
         }
         assert!(matches!(new[new.len() - 2], NavEvent::Acted { .. }) && matches!(new[new.len() - 1], NavEvent::Metrics { .. }), "step {step} ends with Acted, Metrics");
-        let input = DetectorInput { width: nav_obs.intrinsics.width, height: nav_obs.intrinsics.height, rgb: &nav_obs.rgb, semantic: nav_obs.semantic.as_deref() };
+        let input = DetectorInput { width: nav_obs.intrinsics.width, height: nav_obs.intrinsics.height, rgb: &nav_obs.rgb.data, semantic: nav_obs.semantic_data() };
         let expected = reference_detector.detect(&input, &["chair".to_string()]);
         let got: Vec<_> = new.iter().filter_map(|e| if let NavEvent::Detections { detections, .. } = e { Some(detections.clone()) } else { None }).collect();
         assert_eq!(got, if expected.is_empty() { vec![] } else { vec![expected] }, "step {step}: the detector's output");
@@ -710,7 +724,7 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
         }
     }
     assert_eq!(splats, nav.map.gaussians.len());
-    let observed = nav.events.iter().filter(|e| matches!(e, NavEvent::Observed { .. })).count();
+    let observed = events.iter().filter(|e| matches!(e, NavEvent::Observed { .. })).count();
     assert_eq!(observed, passed.len());
     eprintln!("{} steps, {planning_steps} planning steps, {panoramas} panoramas, detections on {detection_steps} steps", passed.len());
     assert!(planning_steps > 0 && panoramas > 0 && detection_steps > 0, "the episode plans, looks around and sees the chair");
@@ -723,46 +737,23 @@ fn a_nan_pose_is_refused_without_touching_the_navigator() {
     let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
     let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+    let mut events: Vec<NavEvent> = Vec::new();
     let good = common::nav_observation(&env.reset_to(episode.start_state()).unwrap());
     let mut bad = good.clone();
     bad.world_from_camera.translation.vector.x = f32::NAN;
-    let e = nav.step(&bad).unwrap_err().to_string();
+    let e = nav.step(&bad, &mut events).unwrap_err().to_string();
     assert!(e.contains("NaN"), "{e}");
-    assert_eq!((nav.steps(), nav.events.len(), nav.history_xz_m.len()), (0, 0, 0));
+    assert_eq!((nav.steps(), events.len(), nav.history_xz_m().len()), (0, 0, 0));
     let mut short = good.clone();
-    short.depth_m.pop();
-    assert!(nav.step(&short).unwrap_err().to_string().contains("pixels"));
-    nav.step(&good).unwrap();
+    short.depth_m.data.pop();
+    assert!(nav.step(&short, &mut events).unwrap_err().to_string().contains("pixels"));
+    nav.step(&good, &mut events).unwrap();
     assert_eq!(nav.steps(), 1);
-    assert!(matches!(nav.events[0], NavEvent::Observed { step: 1, observation: None, .. }), "images are not kept by default");
-    let pose = nav.history_xz_m[0];
+    assert!(matches!(events[0], NavEvent::Observed { step: 1, observation: None, .. }), "images are not kept by default");
+    let pose = nav.history_xz_m()[0];
     assert!(pose[0].is_finite() && pose[1].is_finite());
 }
 
 fn event_step(e: &NavEvent) -> u32 {
-    match e {
-        NavEvent::Observed { step, .. }
-        | NavEvent::MapUpdated { step, .. }
-        | NavEvent::Detections { step, .. }
-        | NavEvent::DetectorFailed { step, .. }
-        | NavEvent::Panorama { step, .. }
-        | NavEvent::ActivePerception { step, .. }
-        | NavEvent::Frontiers { step, .. }
-        | NavEvent::FrontierViews { step, .. }
-        | NavEvent::ViewpointFailed { step, .. }
-        | NavEvent::Composite { step, .. }
-        | NavEvent::Planned { step, .. }
-        | NavEvent::PlannerFailed { step, .. }
-        | NavEvent::Detected { step, .. }
-        | NavEvent::Verified { step, .. }
-        | NavEvent::NoFrontiers { step }
-        | NavEvent::FrontierExplored { step, .. }
-        | NavEvent::TargetRetried { step, .. }
-        | NavEvent::Replanned { step, .. }
-        | NavEvent::Unreachable { step, .. }
-        | NavEvent::Sighted { step, .. }
-        | NavEvent::Acted { step, .. }
-        | NavEvent::ContextSighted { step, .. }
-        | NavEvent::Metrics { step, .. } => *step,
-    }
+    e.step()
 }

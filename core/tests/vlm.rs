@@ -993,27 +993,28 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     // The loop is deterministic: a first run with the nearest planner shows which frontiers
     // the first planning step offers; the VLM's scripted answer picks the last of them.
     let start = episode.start_state();
-    let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env, unobserved_colour: Option<[u8; 3]>| -> Navigator {
+    let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env, unobserved_colour: Option<[u8; 3]>| -> (Navigator, Vec<NavEvent>) {
         let annotation = gsnav_core::annotate::AnnotationConfig { unobserved_colour, ..Default::default() };
         let config = NavigatorConfig { active_perception: false, annotation, ..NavigatorConfig::default() };
         let mut nav = Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
         let mut obs = env.reset_to(start).unwrap();
+        let mut events = Vec::new();
         for _ in 0..14 {
             let nav_obs = common::nav_observation(&obs);
-            let a = nav.step(&nav_obs).unwrap();
-            if nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
+            let a = nav.step(&nav_obs, &mut events).unwrap();
+            if events.iter().any(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::PlannerFailed { .. })) {
                 break;
             }
             obs = env.step(if a == gsnav_core::local_planner::Action::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
         }
-        nav
+        (nav, events)
     };
     let purple = Some(gsnav_core::annotate::PURPLE);
-    let probe = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env, purple);
-    let offered: Vec<usize> = probe.events.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None }).expect("a planning step within 14 steps");
+    let (_, probe_events) = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env, purple);
+    let offered: Vec<usize> = probe_events.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None }).expect("a planning step within 14 steps");
     let pick = *offered.last().unwrap();
     let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
-    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, purple);
+    let (nav, events) = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, purple);
     let rec = mock.finish();
     assert!(!rec.is_empty(), "the VLM was asked");
     let body = rec[0].json();
@@ -1021,31 +1022,31 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let text: String = content.iter().filter_map(|c| c["text"].as_str()).collect();
     let images: Vec<&str> = content.iter().filter_map(|c| c["image_url"]["url"].as_str()).collect();
     assert!(text.contains("bed"), "the prompt names the target");
-    let (ids, answer) = nav.events.iter().find_map(|e| if let NavEvent::Planned { frontiers, answer, .. } = e { Some((frontiers.iter().map(|f| f.0).collect::<Vec<_>>(), answer.clone())) } else { None }).expect("a planning decision");
+    let (ids, answer) = events.iter().find_map(|e| if let NavEvent::Planned { frontiers, answer, .. } = e { Some((frontiers.iter().map(|f| f.0).collect::<Vec<_>>(), answer.clone())) } else { None }).expect("a planning decision");
     let id_list = ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
     assert!(text.contains(&id_list), "the prompt lists the offered ids {id_list}");
     assert_eq!(images.len(), 1, "one composite image X");
     let png = base64::engine::general_purpose::STANDARD.decode(images[0].strip_prefix("data:image/png;base64,").expect("a PNG data URL")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // The composite in the events is the image that was sent.
-    let composite = nav.events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
+    let composite = events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
     assert_eq!(png, gsnav_core::annotate::encode_png(&composite.0));
     assert!(text.contains(composite.1.trim()));
     assert_eq!(ids, offered, "the same frontiers as the probe run");
     assert_eq!(answer.chosen_frontier, Some(pick));
     assert!(answer.planner.starts_with("vlm:"), "{}", answer.planner);
-    assert!(matches!(nav.goal, Some(Goal::Frontier { id, .. }) if id == pick), "{:?}", nav.goal);
-    assert!(!format!("{:?}", nav.events).contains(KEY), "the key never reaches an event");
+    assert!(matches!(nav.goal(), Some(Goal::Frontier { id, .. }) if id == pick), "{:?}", nav.goal());
+    assert!(!format!("{events:?}").contains(KEY), "the key never reaches an event");
     // The prompt names the colour the FPVs' unobserved pixels are painted in.
     assert!(text.contains("PURPLE pixels are space the robot has not observed yet"), "{text}");
     let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
-    let nav = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, Some(gsnav_core::annotate::BLACK));
+    let (_, events) = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, Some(gsnav_core::annotate::BLACK));
     let body = mock.finish()[0].json();
     let text: String = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).filter_map(|c| c["text"].as_str().map(str::to_owned)).collect();
     assert!(text.contains("BLACK pixels are space the robot has not observed yet") && text.contains("is BLACK (unexplored)"), "{text}");
     assert!(!text.contains("PURPLE pixels") && !text.to_lowercase().contains("purple area"), "{text}");
     assert!(text.contains("PURPLE TRIANGLE"), "the agent marker stays purple");
-    assert!(nav.events.iter().any(|e| matches!(e, NavEvent::Planned { .. })));
+    assert!(events.iter().any(|e| matches!(e, NavEvent::Planned { .. })));
 }
 
 fn config_for_loop(mock: &Mock) -> VlmConfig {
@@ -1097,8 +1098,9 @@ fn a_failing_http_detector_is_recorded_and_ends_the_episode_after_ten_frames_in_
     let mut nav = Navigator::new(NavigatorConfig::default(), "chair", Box::new(gsnav_core::policy::baselines::NearestPlanner), Box::new(detector), categories).unwrap();
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let mut error = None;
+    let mut events = Vec::new();
     for step in 1..=2 * n as u32 {
-        match nav.step(&common::nav_observation(&obs)) {
+        match nav.step(&common::nav_observation(&obs), &mut events) {
             Ok(a) => obs = env.step(common::sim_action(a)).unwrap(),
             Err(e) => {
                 error = Some((step, e.to_string()));
@@ -1111,10 +1113,10 @@ fn a_failing_http_detector_is_recorded_and_ends_the_episode_after_ten_frames_in_
     let (step, message) = error.expect("the episode ends");
     assert_eq!(step as usize, 3 + n, "{message}");
     assert!(message.contains(&format!("{n} frames in a row")), "{message}");
-    let failed: Vec<u32> = nav.events.iter().filter_map(|e| if let NavEvent::DetectorFailed { step, .. } = e { Some(*step) } else { None }).collect();
+    let failed: Vec<u32> = events.iter().filter_map(|e| if let NavEvent::DetectorFailed { step, .. } = e { Some(*step) } else { None }).collect();
     let expected: Vec<u32> = [1, 2].into_iter().chain(4..3 + n as u32).collect();
     assert_eq!(failed, expected, "every failure but the last is an event; frame 3 answered");
-    let shown = format!("{:?} {message}", nav.events);
+    let shown = format!("{events:?} {message}");
     assert!(shown.contains("/detect?<redacted>") && !shown.contains("SECRET"), "the query never reaches an event or the error");
 }
 

@@ -15,7 +15,7 @@ pub enum CameraError {
 }
 
 /// Pinhole intrinsics in pixels, with the image size they belong to.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Intrinsics {
     pub fx: f32,
     pub fy: f32,

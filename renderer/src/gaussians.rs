@@ -19,7 +19,7 @@ pub enum GaussianError {
 
 /// A set of 3D Gaussians. Every array has one entry per splat, except `sh`, which has
 /// `sh::coeff_count(sh_degree)` RGB coefficients per splat, splat-major (`sh[i * K + k]`).
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaussianSet {
     pub means: Vec<[f32; 3]>,
     /// Rotation quaternions as (w, x, y, z); normalised on use.

@@ -4,7 +4,7 @@
 pub type Rgb8 = [u8; 3];
 
 /// A row-major image: pixel `(x, y)` lives at `data[y * width + x]`.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Image<T> {
     pub width: u32,
     pub height: u32,

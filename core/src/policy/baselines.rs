@@ -21,11 +21,7 @@ pub const ROOM_PRIOR: [f32; 7] = [0.25, 0.15, 0.12, 0.15, 0.10, 0.10, 0.13];
 /// Likelihood of a category the table does not list, in every room (uninformative: it cancels).
 const UNLISTED: f32 = 0.1;
 
-/// Categories that say nothing about the room (structure, not furniture).
-#[must_use]
-pub fn is_structure(category: &str) -> bool {
-    matches!(category, "wall" | "floor" | "ceiling" | "door" | "window" | "stairs" | "column" | "beam" | "unknown" | "void" | "")
-}
+pub use crate::categories::is_structure;
 
 /// P(a room of kind `room` (index into [`ROOM_KINDS`]) holds something of `category`): a
 /// hand-made table of common sense about homes (beds in bedrooms with nightstands and

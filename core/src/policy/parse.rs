@@ -14,7 +14,7 @@
 use serde_json::{Map, Value};
 
 /// Which rule produced the answer.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum ParseMethod {
     /// The whole text (after stripping wrappers) was a JSON object.
     Json,
@@ -508,7 +508,7 @@ impl VerifierAction {
 }
 
 /// A verifier answer as read from text.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct VerifierAnswer {
     pub action: VerifierAction,
     pub reasoning: String,

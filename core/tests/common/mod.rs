@@ -85,8 +85,8 @@ pub fn resample_nearest(grid: &Grid<bool>, width: usize, height: usize) -> Grid<
 }
 
 /// The navigator's view of a simulator observation (what `gsnav run` passes too).
-pub fn nav_observation(obs: &gsnav_sim::Observation) -> gsnav_core::navigator::NavObservation {
-    gsnav_core::navigator::NavObservation { rgb: obs.rgb.data.clone(), depth_m: obs.depth.data.clone(), semantic: obs.semantic.as_ref().map(|s| s.data.clone()), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
+pub fn nav_observation(obs: &gsnav_sim::Observation) -> gsnav_core::Observation {
+    gsnav_core::Observation { rgb: obs.rgb.clone(), depth_m: obs.depth.clone(), semantic: obs.semantic.clone(), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
 }
 
 /// The simulator's action for a navigator action.
@@ -131,12 +131,12 @@ pub fn sampled_house_episode(house: u64, ecfg: &gsnav_sim::episodes::EpisodeConf
 }
 
 /// Drives `nav` in the episode from its start for at most `max_steps`; returns whether it
-/// called STOP and the simulator's distance to goal where it ended.
-pub fn run_to_stop(nav: &mut gsnav_core::navigator::Navigator, ep: &mut HouseEpisode, max_steps: usize) -> (bool, f32) {
+/// called STOP and the simulator's distance to goal where it ended; the events go to `events`.
+pub fn run_to_stop(nav: &mut gsnav_core::navigator::Navigator, ep: &mut HouseEpisode, max_steps: usize, events: &mut Vec<gsnav_core::navigator::NavEvent>) -> (bool, f32) {
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     let mut stopped = false;
     for _ in 0..max_steps {
-        let a = sim_action(nav.step(&nav_observation(&obs)).unwrap());
+        let a = sim_action(nav.step(&nav_observation(&obs), events).unwrap());
         obs = ep.env.step(a).unwrap();
         if a == gsnav_sim::Action::Stop {
             stopped = true;
