@@ -5,6 +5,7 @@
 //! free-viewpoint optimisation.
 
 use crate::episode::{Ablation, NavArgs, run_episode};
+use gsnav_core::navigator::NavEvent;
 use anyhow::{Context, Result};
 use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
@@ -23,6 +24,10 @@ pub struct BenchEpisodeArgs {
     pub max_steps: u32,
     #[arg(long, default_value = "320x240")]
     pub size: String,
+    /// Backend optimisation iterations per frame (`[navigator.mapping] iterations`; the
+    /// navigator's default is 0, `MappingConfig`'s own 20).
+    #[arg(long)]
+    pub mapping_iterations: Option<u32>,
     #[arg(long)]
     pub json: bool,
 }
@@ -46,6 +51,12 @@ struct Setup {
     /// (stage, ms summed over the episodes, share of the navigator's time in %).
     stages: Vec<(String, f64, f64)>,
     successes: usize,
+    /// What a recording stores for the map: each step's delta and the whole map, in bytes
+    /// (packed f32 parameters, `MapDelta::payload_bytes`), median and largest over the steps.
+    map_delta_bytes_per_step_median: usize,
+    map_delta_bytes_per_step_max: usize,
+    full_map_bytes_median: usize,
+    full_map_bytes_max: usize,
 }
 
 fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<Setup> {
@@ -70,6 +81,10 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
     };
     let (mut config, agent) = nav_args.navigator_config()?;
     config.keep_images = false;
+    if let Some(n) = args.mapping_iterations {
+        config.mapping.iterations = n;
+    }
+    let (mut delta_bytes, mut map_bytes) = (Vec::new(), Vec::new());
     let mut s = Setup { config: label.into(), ..Setup::default() };
     let mut stage_ms: Vec<(String, f64)> = Vec::new();
     let mut planning: Vec<f64> = Vec::new();
@@ -82,7 +97,13 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         let episode = sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {seed} has no episode"))?;
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let nav = nav_args.navigator(config.clone(), &episode.object_category, seed, &categories, Some((&env.grid, &goals)))?;
-        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut gsnav_core::navigator::NullSink, |_, _| {})?;
+        let mut sink = |e: &NavEvent| {
+            if let NavEvent::MapUpdated { delta, splats, .. } = e {
+                delta_bytes.push(delta.payload_bytes());
+                map_bytes.push(splats * delta.bytes_per_splat());
+            }
+        };
+        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut sink, |_, _| {})?;
         s.episodes += 1;
         s.steps += run.step_ms.len();
         s.successes += usize::from(run.result.success);
@@ -100,6 +121,12 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         }
     }
     s.planning_steps = planning.len();
+    let median_max = |v: &mut Vec<usize>| {
+        v.sort_unstable();
+        (v.get(v.len() / 2).copied().unwrap_or(0), v.last().copied().unwrap_or(0))
+    };
+    (s.map_delta_bytes_per_step_median, s.map_delta_bytes_per_step_max) = median_max(&mut delta_bytes);
+    (s.full_map_bytes_median, s.full_map_bytes_max) = median_max(&mut map_bytes);
     s.frontier_views_per_planning_step = s.frontier_views as f64 / s.planning_steps.max(1) as f64;
     s.ms_per_episode = total_ms / s.episodes.max(1) as f64;
     s.ms_per_step = total_ms / s.steps.max(1) as f64;
@@ -118,7 +145,8 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     let base = measure("baseline: no free-viewpoint optimisation", Ablation::NoViewpointOpt, args)?;
     let per_planning_step = |a: &Setup, b: &Setup| a.ms_per_planning_step_mean / b.ms_per_planning_step_mean.max(1e-9);
     let views_no_clustering_vs_full = points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9);
-    let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
+    let backend = args.mapping_iterations.map_or_else(String::new, |n| format!(", {n} backend iterations per frame"));
+    let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps{backend}", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
     if args.json {
         let v = serde_json::json!({
             "bench": "episode",
@@ -158,6 +186,13 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     println!("|---|---:|---:|---:|---:|---:|---:|");
     for (((name, ms, share), (_, pms, pshare)), (_, bms, bshare)) in full.stages.iter().zip(&points.stages).zip(&base.stages) {
         println!("| {name} | {ms:.0} | {share:.1} % | {pms:.0} | {pshare:.1} % | {bms:.0} | {bshare:.1} % |");
+    }
+    println!("\nmap deltas (what a recording stores per step; packed f32 parameters):\n");
+    println!("| config | delta bytes / step (median) | (max) | full map bytes (median) | (max) | median delta / median map |");
+    println!("|---|---:|---:|---:|---:|---:|");
+    for s in setups {
+        let share = 100.0 * s.map_delta_bytes_per_step_median as f64 / s.full_map_bytes_median.max(1) as f64;
+        println!("| {} | {} | {} | {} | {} | {share:.2} % |", s.config, s.map_delta_bytes_per_step_median, s.map_delta_bytes_per_step_max, s.full_map_bytes_median, s.full_map_bytes_max);
     }
     Ok(())
 }

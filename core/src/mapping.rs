@@ -519,6 +519,12 @@ impl MapDelta {
         self.appended.len() * splat_bytes(&self.appended) + self.changed.len() * (splat_bytes(&self.changed) + 4) + self.pruned.len() * 4
     }
 
+    /// Bytes of one splat of the map in the same layout (the appended splats have its shape).
+    #[must_use]
+    pub fn bytes_per_splat(&self) -> usize {
+        splat_bytes(&self.appended)
+    }
+
     /// The size of a whole map of `set`'s shape in the same layout (a keyframe).
     #[must_use]
     pub fn full_map_bytes(set: &GaussianSet) -> usize {

@@ -1049,6 +1049,73 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     assert!(events.iter().any(|e| matches!(e, NavEvent::Planned { .. })));
 }
 
+/// The planning seam reproduces a VLM planning step (the planner against the loopback mock):
+/// the map rebuilt from the recorded deltas and the recorded `PlanningInputs` give the same
+/// frontier views, composite X and prompt, the composite is the PNG the VLM was sent, and a
+/// navigator resumed from the memory snapshot repeats the whole step (the same events, the
+/// mock answering the same way).
+#[test]
+fn the_seam_reproduces_a_vlm_planning_step() {
+    use gsnav_core::detect::{ErrorModel, SemanticDetector};
+    use gsnav_core::navigator::seam::{self, SeamOptions};
+    use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig};
+    use gsnav_sim::Action;
+    use std::collections::HashMap;
+
+    let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "bed", 160, 120);
+    let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
+    let navigator = |mock: &Mock| Navigator::new(config.clone(), "bed", Box::new(planner(config_for_loop(mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
+    // Every answer names frontier 1, which every planning step offers.
+    let mock = Mock::serve((0..8).map(|_| Reply::content(&answer_json(1))).collect());
+    let mut nav = navigator(&mock);
+    let mut obs = env.reset_to(episode.start_state()).unwrap();
+    let mut map = gsnav_renderer::GaussianSet::with_sh_degree(0);
+    let mut step_events = Vec::new();
+    for _ in 0..20 {
+        let mut events = Vec::new();
+        let a = nav.step(&common::nav_observation(&obs), &mut events).unwrap();
+        for e in &events {
+            if let NavEvent::MapUpdated { delta, .. } = e {
+                delta.apply(&mut map).unwrap();
+            }
+        }
+        if events.iter().any(|e| matches!(e, NavEvent::Planned { .. })) {
+            step_events = events;
+            break;
+        }
+        obs = env.step(if a == gsnav_core::local_planner::Action::Forward { Action::MoveForward } else { Action::TurnLeft }).unwrap();
+    }
+    let sent = mock.finish();
+    assert_eq!(sent.len(), 1, "one planning step, one request");
+    let find = |f: &dyn Fn(&NavEvent) -> bool| step_events.iter().find(|e| f(e)).cloned().expect("the planning step's event");
+    let NavEvent::PlanningInputs { inputs, .. } = find(&|e| matches!(e, NavEvent::PlanningInputs { .. })) else { unreachable!() };
+    let NavEvent::FrontierViews { views, .. } = find(&|e| matches!(e, NavEvent::FrontierViews { .. })) else { unreachable!() };
+    let NavEvent::Composite { image, prompt, .. } = find(&|e| matches!(e, NavEvent::Composite { .. })) else { unreachable!() };
+    let out = seam::plan_step(&map, &inputs, SeamOptions { render_views: true, images: true }).unwrap();
+    assert_eq!(out.views.views, views, "the frontier views");
+    assert_eq!(out.composite.as_ref(), Some(&image), "composite X");
+    assert_eq!(out.prompt, prompt, "the prompt");
+    assert!(inputs.settings.planner_prompt.is_some(), "the template in force is in the inputs");
+    let body = sent[0].json();
+    let content = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).collect::<Vec<_>>();
+    let url = content.iter().find_map(|c| c["image_url"]["url"].as_str()).unwrap();
+    let png = base64::engine::general_purpose::STANDARD.decode(url.strip_prefix("data:image/png;base64,").unwrap()).unwrap();
+    assert_eq!(png, gsnav_core::annotate::encode_png(out.composite.as_ref().unwrap()), "the PNG sent is the seam's composite");
+    assert_eq!(out.query.images[0].bytes, png);
+    assert!(content.iter().filter_map(|c| c["text"].as_str()).collect::<String>().contains(out.prompt.trim()));
+    // The whole step again, from the map and the memory snapshot.
+    let NavEvent::MemorySnapshot { memory, .. } = find(&|e| matches!(e, NavEvent::MemorySnapshot { .. })) else { unreachable!() };
+    let NavEvent::Observed { world_from_camera, .. } = find(&|e| matches!(e, NavEvent::Observed { .. })) else { unreachable!() };
+    let mock = Mock::serve(vec![Reply::content(&answer_json(1))]);
+    let mut again = navigator(&mock).resumed(map, *memory);
+    let mut replayed = Vec::new();
+    assert!(again.replan(&world_from_camera, &mut replayed).unwrap());
+    mock.finish();
+    let first = step_events.iter().position(|e| matches!(e, NavEvent::MemorySnapshot { .. })).unwrap();
+    let last = step_events.iter().position(|e| matches!(e, NavEvent::Planned { .. })).unwrap();
+    assert_eq!(replayed, step_events[first..=last].to_vec(), "the replayed step's events");
+}
+
 fn config_for_loop(mock: &Mock) -> VlmConfig {
     let mut c = config(mock);
     c.on_invalid_choice = InvalidChoicePolicy::Error;

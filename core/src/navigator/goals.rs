@@ -98,7 +98,7 @@ impl Navigator {
             return Ok(None);
         }
         let feet = self.feet_y(&obs.world_from_camera);
-        let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(None) };
+        let Some(emap) = self.step_exploration_map(feet)? else { return Ok(None) };
         let mut goal_grid = emap.obstacles.filled_like(false);
         let Some(cell) = emap.obstacles.cell_at_m(xz) else {
             self.set_goal(None);

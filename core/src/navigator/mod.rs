@@ -41,6 +41,7 @@ use crate::verify::{MapVerifier, Verifier};
 use goals::GoalChoice;
 use nalgebra::{Isometry3, Vector3};
 use std::collections::HashMap;
+use std::sync::Arc;
 
 /// Adds the wall time of an expression to a timing slot (milliseconds).
 macro_rules! timed {
@@ -152,6 +153,8 @@ pub struct Navigator {
     local: LocalPlanner,
     /// Keep every observation's images and every panorama in the events.
     keep_observations: bool,
+    /// The exploration map of the current step's map (by floor height), built once a step.
+    step_emap: Option<(u32, Arc<ExplorationMap>)>,
 }
 
 impl std::fmt::Debug for Navigator {
@@ -190,7 +193,7 @@ impl Navigator {
             .map(|(id, c)| (*id, crate::categories::objectnav_category(c)))
             .filter(|(_, c)| !crate::categories::is_structure(c) && *c != target_category)
             .collect();
-        Ok(Self { config, target: target.to_string(), map, timings: StageTimings::default(), mem: NavMemory::default(), planner, detector, verifier, planner_prompt, instance_categories, context_categories, local, keep_observations: false })
+        Ok(Self { config, target: target.to_string(), map, timings: StageTimings::default(), mem: NavMemory::default(), planner, detector, verifier, planner_prompt, instance_categories, context_categories, local, keep_observations: false, step_emap: None })
     }
 
     /// Keeps each step's observation (RGB, depth, instance labels) in its [`NavEvent::Observed`]
@@ -256,6 +259,21 @@ impl Navigator {
         Ok(Some(build_exploration_map(&self.map.gaussians, feet_y_m, extent, &self.config.exploration)?))
     }
 
+    /// The exploration map of this step's map, built at most once a step (planning, following
+    /// the goal and a sighting's approach all read the same one); the time goes to its stage.
+    fn step_exploration_map(&mut self, feet_y_m: f32) -> Result<Option<Arc<ExplorationMap>>, NavError> {
+        if let Some((bits, emap)) = &self.step_emap
+            && *bits == feet_y_m.to_bits()
+        {
+            return Ok(Some(Arc::clone(emap)));
+        }
+        let built = timed!(self.timings.exploration_map_ms, self.exploration_map(feet_y_m))?.map(Arc::new);
+        if let Some(emap) = &built {
+            self.step_emap = Some((feet_y_m.to_bits(), Arc::clone(emap)));
+        }
+        Ok(built)
+    }
+
     /// This navigator resumed at a recorded planning step: the map as it was then (rebuilt from
     /// the [`crate::mapping::MapDelta`]s) and the memory snapshot taken there
     /// ([`NavEvent::MemorySnapshot`]). [`Self::replan`] then repeats that planning step.
@@ -263,6 +281,7 @@ impl Navigator {
     pub fn resumed(mut self, map: gsnav_renderer::GaussianSet, memory: NavMemory) -> Self {
         self.map.gaussians = map;
         self.mem = memory;
+        self.step_emap = None;
         self
     }
 
@@ -298,6 +317,7 @@ impl Navigator {
         let observation = self.keep_observations.then(|| Box::new(obs.clone()));
         out.emit(&NavEvent::Observed { step: self.mem.steps, world_from_camera: obs.world_from_camera, intrinsics: obs.intrinsics, observation });
         let (report, delta) = self.map.insert_with_delta(frame)?;
+        self.step_emap = None;
         out.emit(&NavEvent::MapUpdated { step: self.mem.steps, report, splats: self.map.gaussians.len(), delta: Box::new(delta) });
         self.timings.mapping_ms += t_map.elapsed().as_secs_f64() * 1e3;
         self.detect_target(obs, out)?;

@@ -8,6 +8,7 @@ use super::{ClusterRepresentative, FrontierGrouping, NavError, Navigator, agent_
 use crate::exploration::{ExplorationMap, MapExtent, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{Cell, FrontierConfig, cluster_frontiers, extract_frontiers, representative_point};
 use nalgebra::Isometry3;
+use std::sync::Arc;
 use crate::policy::{FrontierFacts, PlannerAnswer, PlanningQuery};
 use crate::trajectory::{clearance_cells, guidance_trajectories};
 use std::borrow::Cow;
@@ -45,17 +46,17 @@ fn spread_points(rep: (usize, usize), points: &[(usize, usize)], spacing_cells: 
 impl Navigator {
     /// Exploration map -> frontiers -> clusters -> guidance trajectories -> the facts the map
     /// gives of each reachable frontier: the seam's inputs (`None`: nothing to explore).
-    fn gather_frontiers(&mut self, pose: &Isometry3<f32>, out: &mut dyn EventSink) -> Result<Option<(ExplorationMap, PlanningInputs)>, NavError> {
+    fn gather_frontiers(&mut self, pose: &Isometry3<f32>, out: &mut dyn EventSink) -> Result<Option<(Arc<ExplorationMap>, PlanningInputs)>, NavError> {
         // Read by this planning step only.
         let explored_goal = self.mem.explored_goal_xz_m.take();
         let feet = self.feet_y(pose);
-        let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(feet))? else { return Ok(None) };
+        let Some(emap) = self.step_exploration_map(feet)? else { return Ok(None) };
         let agent = agent_xz_of(pose);
         let Some(agent_cell) = emap.obstacles.cell_at_m(agent) else { return Ok(None) };
         // The agent's start and current positions: there the disc was never seen from outside it (on
         // the way along the path, the camera saw the floor ahead before the agent stood on it).
         let stood: Vec<[f64; 2]> = self.mem.history_xz_m.first().into_iter().chain(self.mem.history_xz_m.last()).copied().collect();
-        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &stood, self.config.blind_radius_m)) } else { Cow::Borrowed(&emap) };
+        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &stood, self.config.blind_radius_m)) } else { Cow::Borrowed(&*emap) };
         let explored = seen_map.explored();
         let mut frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
         if frontiers.pieces.is_empty() {

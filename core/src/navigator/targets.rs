@@ -59,7 +59,7 @@ impl Navigator {
     /// (unknown cells are free to the local planner). At least 1 m from the agent (`None`: no
     /// such cell).
     fn sighting_approach_point(&mut self, obs: &Observation, s: &Sighting) -> Result<Option<[f64; 2]>, NavError> {
-        let Some(emap) = timed!(self.timings.exploration_map_ms, self.exploration_map(self.feet_y(&obs.world_from_camera)))? else { return Ok(None) };
+        let Some(emap) = self.step_exploration_map(self.feet_y(&obs.world_from_camera))? else { return Ok(None) };
         let agent = obs.agent_xz_m();
         let cell_m = emap.obstacles.cell_size_m();
         let mut unknown = None;
