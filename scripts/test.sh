@@ -28,7 +28,11 @@ fi
 # app's default `tls` feature (HTTPS) with it.
 features=(--features gsnav/onnx)
 
+# Formatting (rustfmt.toml: the project's line width), then lints with warnings as errors.
+cargo fmt --all --check
 cargo clippy --release --workspace --all-targets --locked "${features[@]}" -- -D warnings
+# The API docs build without broken links (workspace crates only).
+RUSTDOCFLAGS="-D warnings" cargo doc --release --workspace --no-deps --locked "${features[@]}"
 
 # Run every test binary (no fail-fast, so one failure does not hide the others), then print one
 # closing line with the totals: cargo's own last line is the doc-tests', which have none.

@@ -151,7 +151,12 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
     bar.finish_and_clear();
     if args.json {
         let threads = rayon::current_num_threads();
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "render", "threads": threads, "allocator": crate::malloc::describe(), "unit": "ms per frame (median)", "results": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "bench": "render", "threads": threads, "allocator": crate::malloc::describe(), "unit": "ms per frame (median)", "results": rows })
+            )?
+        );
     } else {
         println!("| scene | camera | size | splats | visible | intersections | contributions | ms | ns / (pixel x splat) | plain reference ms | speed-up |");
         println!("|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|");
@@ -171,7 +176,12 @@ pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
                 r.speedup_vs_reference.map_or_else(String::new, |v| format!("{v:.1}x")),
             );
         }
-        println!("\n{} rayon threads; times are medians of {} runs after one warm-up. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
+        println!(
+            "\n{} rayon threads; times are medians of {} runs after one warm-up. {}",
+            rayon::current_num_threads(),
+            args.repeats,
+            crate::malloc::describe()
+        );
     }
     Ok(())
 }

@@ -5,8 +5,8 @@
 //! free-viewpoint optimisation.
 
 use crate::episode::{Ablation, NavArgs, run_episode};
-use gsnav_core::navigator::NavEvent;
 use anyhow::{Context, Result};
+use gsnav_core::navigator::NavEvent;
 use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
 use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
 use std::collections::HashMap;
@@ -146,7 +146,13 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     let per_planning_step = |a: &Setup, b: &Setup| a.ms_per_planning_step_mean / b.ms_per_planning_step_mean.max(1e-9);
     let views_no_clustering_vs_full = points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9);
     let backend = args.mapping_iterations.map_or_else(String::new, |n| format!(", {n} backend iterations per frame"));
-    let input = format!("houses {}..{}, one episode each, {} sensor, <= {} steps{backend}", args.first_house, args.first_house + args.houses - 1, args.size, args.max_steps);
+    let input = format!(
+        "houses {}..{}, one episode each, {} sensor, <= {} steps{backend}",
+        args.first_house,
+        args.first_house + args.houses - 1,
+        args.size,
+        args.max_steps
+    );
     if args.json {
         let v = serde_json::json!({
             "bench": "episode",
@@ -163,7 +169,9 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     }
     let setups = [&full, &points, &base];
     println!("episodes: {input}, {} threads; {}\n", rayon::current_num_threads(), crate::malloc::describe());
-    println!("| config | episodes | successes | steps | planning steps | frontier FPVs / planning step | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |");
+    println!(
+        "| config | episodes | successes | steps | planning steps | frontier FPVs / planning step | ms / episode | ms / step | ms / planning step (mean) | (median) | simulator share |"
+    );
     println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
     for s in setups {
         println!(
@@ -181,7 +189,12 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
             100.0 * s.simulator_ms / (s.simulator_ms + s.navigator_ms).max(1e-9)
         );
     }
-    println!("\nplanning step, full method vs baseline: {:.2}x; no clustering vs full method: {:.2}x ({:.2}x the frontier FPVs)\n", per_planning_step(&full, &base), per_planning_step(&points, &full), views_no_clustering_vs_full);
+    println!(
+        "\nplanning step, full method vs baseline: {:.2}x; no clustering vs full method: {:.2}x ({:.2}x the frontier FPVs)\n",
+        per_planning_step(&full, &base),
+        per_planning_step(&points, &full),
+        views_no_clustering_vs_full
+    );
     println!("| stage | full: ms (sum) | full: share | no clustering: ms (sum) | no clustering: share | baseline: ms (sum) | baseline: share |");
     println!("|---|---:|---:|---:|---:|---:|---:|");
     for (((name, ms, share), (_, pms, pshare)), (_, bms, bshare)) in full.stages.iter().zip(&points.stages).zip(&base.stages) {
@@ -192,7 +205,10 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     println!("|---|---:|---:|---:|---:|---:|");
     for s in setups {
         let share = 100.0 * s.map_delta_bytes_per_step_median as f64 / s.full_map_bytes_median.max(1) as f64;
-        println!("| {} | {} | {} | {} | {} | {share:.2} % |", s.config, s.map_delta_bytes_per_step_median, s.map_delta_bytes_per_step_max, s.full_map_bytes_median, s.full_map_bytes_max);
+        println!(
+            "| {} | {} | {} | {} | {} | {share:.2} % |",
+            s.config, s.map_delta_bytes_per_step_median, s.map_delta_bytes_per_step_max, s.full_map_bytes_median, s.full_map_bytes_max
+        );
     }
     Ok(())
 }

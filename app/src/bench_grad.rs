@@ -3,12 +3,12 @@
 
 use crate::bench::median_ms;
 use anyhow::{Context, Result};
+use gsnav_core::viewpoint::{ViewpointConfig, evaluate_view};
 use gsnav_renderer::backward::{PixelGradients, Wants, backward};
 use gsnav_renderer::camera::frame_all;
 use gsnav_renderer::optim::{AdamConfig, PoseAdam, PoseLearningRates, PoseParams};
 use gsnav_renderer::raster::{PreparedGaussians, Rasteriser, RenderOptions, render, render_into};
 use gsnav_renderer::{Camera, data};
-use gsnav_core::viewpoint::{ViewpointConfig, evaluate_view};
 use nalgebra::{Point3, Vector3};
 use serde::Serialize;
 
@@ -47,7 +47,6 @@ struct Row {
     viewpoint_iteration_vs_tiles: f64,
 }
 
-
 pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
     let dir = data::shared_data_dir().context("shared/data not found: set GSNAV_DATA_DIR")?.join("splats");
     let mut rows = Vec::new();
@@ -72,8 +71,10 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
             let v_a = vec![-0.5f32; n];
             let v_d = vec![0.01f32; n];
             let pg = PixelGradients { colour: Some(&v_c), opacity: Some(&v_a), depth_expected: Some(&v_d), ..PixelGradients::default() };
-            let pose_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: true, gaussians: false }).map(|_| ()).map_err(Into::into))?;
-            let param_backward_ms = median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true }).map(|_| ()).map_err(Into::into))?;
+            let pose_backward_ms =
+                median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: true, gaussians: false }).map(|_| ()).map_err(Into::into))?;
+            let param_backward_ms =
+                median_ms(args.repeats, || backward(&g, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true }).map(|_| ()).map_err(Into::into))?;
             // One free-viewpoint iteration exactly as the optimiser runs it
             // (`gsnav_core::viewpoint::evaluate_view`: render, the paper's L with its weights,
             // the pose backward of the opacity and depth terms; then the Adam step), with the
@@ -115,17 +116,39 @@ pub fn bench_grad(args: &BenchGradArgs) -> Result<()> {
         }
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "bench": "grad", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows })
+            )?
+        );
     } else {
-        println!("| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms | (path) | viewpoint iteration, tiles ms | ratio |");
+        println!(
+            "| scene | size | splats | forward ms | pose backward ms | param backward ms | pose backward / forward | viewpoint iteration ms | (path) | viewpoint iteration, tiles ms | ratio |"
+        );
         println!("|---|---|---:|---:|---:|---:|---:|---:|---|---:|---:|");
         for r in &rows {
             println!(
                 "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.2}x | {:.2} | {} | {:.2} | {:.2}x |",
-                r.scene, r.size, r.splats, r.forward_ms, r.pose_backward_ms, r.param_backward_ms, r.pose_backward_over_forward, r.viewpoint_iteration_ms, r.viewpoint_rasteriser, r.viewpoint_iteration_tiles_ms, r.viewpoint_iteration_vs_tiles
+                r.scene,
+                r.size,
+                r.splats,
+                r.forward_ms,
+                r.pose_backward_ms,
+                r.param_backward_ms,
+                r.pose_backward_over_forward,
+                r.viewpoint_iteration_ms,
+                r.viewpoint_rasteriser,
+                r.viewpoint_iteration_tiles_ms,
+                r.viewpoint_iteration_vs_tiles
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step, from the framing pose on (each repetition is the next optimiser step); (path) = the rasteriser the default chose; tiles = the same steps forced onto the tile path in this run. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
+        println!(
+            "\n{} rayon threads; medians of {} runs after one warm-up. Viewpoint iteration = gsnav_core::viewpoint::evaluate_view (render, the paper's L, pose backward of its opacity and depth terms) + Adam step, from the framing pose on (each repetition is the next optimiser step); (path) = the rasteriser the default chose; tiles = the same steps forced onto the tile path in this run. {}",
+            rayon::current_num_threads(),
+            args.repeats,
+            crate::malloc::describe()
+        );
     }
     Ok(())
 }

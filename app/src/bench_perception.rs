@@ -44,7 +44,6 @@ struct Row {
     paper_ms: Option<f64>,
 }
 
-
 /// Times `python3 -c script` printing one number (milliseconds); `None` when python3 or the
 /// module is missing.
 fn python_ms(script: &str) -> Option<f64> {
@@ -95,7 +94,14 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
         insert_only.insert(f.clone())?;
     }
     let per_frame = start.elapsed().as_secs_f64() * 1e3 / frames.len() as f64;
-    rows.push(Row { what: "mapping: insertion per frame".into(), input: format!("house 7, {} frames 160x120", frames.len()), ms: per_frame, reference: None, reference_ms: None, paper_ms: None });
+    rows.push(Row {
+        what: "mapping: insertion per frame".into(),
+        input: format!("house 7, {} frames 160x120", frames.len()),
+        ms: per_frame,
+        reference: None,
+        reference_ms: None,
+        paper_ms: None,
+    });
     let mut with_backend = GaussianMap::new(MappingConfig::default())?;
     let subset: Vec<&RgbdFrame> = frames.iter().step_by(6).take(6).collect();
     let start = Instant::now();
@@ -115,20 +121,42 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
     let last = frames.last().context("no frames")?;
     let pose = last.world_from_camera;
     let active_ms = median_ms(args.repeats, || plan_view(map, &pose, 0.0, &nalgebra::Vector3::y(), &ActiveConfig::default()).map(|_| ()).map_err(Into::into))?;
-    rows.push(Row { what: "active perception: panorama (3 x 120x150) + DBSCAN".into(), input: format!("{} Gaussians", map.len()), ms: active_ms, reference: None, reference_ms: None, paper_ms: None });
+    rows.push(Row {
+        what: "active perception: panorama (3 x 120x150) + DBSCAN".into(),
+        input: format!("{} Gaussians", map.len()),
+        ms: active_ms,
+        reference: None,
+        reference_ms: None,
+        paper_ms: None,
+    });
     // Exploration map on a 20 m x 20 m extent at 5 cm.
     let centre = [f64::from(agent.position.x), f64::from(agent.position.z)];
     let extent = MapExtent::centred(centre, 20.0, 0.05);
     let ecfg = ExplorationConfig::default();
     let emap_ms = median_ms(args.repeats, || build_exploration_map(map, agent.position.y, &extent, &ecfg).map(|_| ()).map_err(Into::into))?;
     let emap = build_exploration_map(map, agent.position.y, &extent, &ecfg)?;
-    rows.push(Row { what: "exploration map (top-down render + classes)".into(), input: "20 m x 20 m at 5 cm (400x400)".into(), ms: emap_ms, reference: None, reference_ms: None, paper_ms: None });
+    rows.push(Row {
+        what: "exploration map (top-down render + classes)".into(),
+        input: "20 m x 20 m at 5 cm (400x400)".into(),
+        ms: emap_ms,
+        reference: None,
+        reference_ms: None,
+        paper_ms: None,
+    });
     let explored = emap.explored();
     let agent_cell = emap.obstacles.cell_at_m(centre).context("agent outside the map")?;
     let fcfg = FrontierConfig::default();
-    let frontier_ms = median_ms(args.repeats, || extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &fcfg).map(|_| ()).map_err(Into::into))?;
+    let frontier_ms =
+        median_ms(args.repeats, || extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &fcfg).map(|_| ()).map_err(Into::into))?;
     let frontiers = extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &fcfg)?;
-    rows.push(Row { what: "frontier extraction (L3MVN + Chebyshev refinement)".into(), input: format!("400x400, {} pieces", frontiers.pieces.len()), ms: frontier_ms, reference: None, reference_ms: None, paper_ms: None });
+    rows.push(Row {
+        what: "frontier extraction (L3MVN + Chebyshev refinement)".into(),
+        input: format!("400x400, {} pieces", frontiers.pieces.len()),
+        ms: frontier_ms,
+        reference: None,
+        reference_ms: None,
+        paper_ms: None,
+    });
     let ccfg = ClusterConfig::default();
     let cluster_ms = median_ms(args.repeats, || cluster_frontiers(&emap.traversable, &frontiers.pieces, &ccfg).map(|_| ()).map_err(Into::into))?;
     let clustering = cluster_frontiers(&emap.traversable, &frontiers.pieces, &ccfg)?;
@@ -165,7 +193,14 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
             }
             Ok(())
         })? / goals.len() as f64;
-        rows.push(Row { what: "guidance trajectory (per trajectory)".into(), input: format!("400x400, {} goals", goals.len()), ms: traj_ms, reference: None, reference_ms: None, paper_ms: Some(2.4) });
+        rows.push(Row {
+            what: "guidance trajectory (per trajectory)".into(),
+            input: format!("400x400, {} goals", goals.len()),
+            ms: traj_ms,
+            reference: None,
+            reference_ms: None,
+            paper_ms: Some(2.4),
+        });
     }
     // FMM on a real 480x480 navigability grid and DBSCAN of panorama pixels, with the Python
     // references on the same inputs.
@@ -194,7 +229,14 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
         src.1,
         args.repeats.max(3)
     ));
-    rows.push(Row { what: "FMM (second order, masked)".into(), input: "skokloster-castle navigability, 480x480".into(), ms: fmm_ms, reference: Some("scikit-fmm".into()), reference_ms: skfmm_ms, paper_ms: None });
+    rows.push(Row {
+        what: "FMM (second order, masked)".into(),
+        input: "skokloster-castle navigability, 480x480".into(),
+        ms: fmm_ms,
+        reference: Some("scikit-fmm".into()),
+        reference_ms: skfmm_ms,
+        paper_ms: None,
+    });
     let points_npy = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../core/tests/data/dbscan_panorama_points.npy");
     let pts = load_npy(&points_npy)?;
     let gsnav_core::npy::NpyData::F64(v) = pts.data else { anyhow::bail!("{}: expected float64", points_npy.display()) };
@@ -206,11 +248,23 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
         points_npy.display(),
         args.repeats.max(3)
     ));
-    rows.push(Row { what: "DBSCAN of a panorama's low-opacity pixels".into(), input: format!("{} points, eps 2.5 deg, min_samples 10", points.len()), ms: db_ms, reference: Some("scikit-learn".into()), reference_ms: sk_ms, paper_ms: None });
+    rows.push(Row {
+        what: "DBSCAN of a panorama's low-opacity pixels".into(),
+        input: format!("{} points, eps 2.5 deg, min_samples 10", points.len()),
+        ms: db_ms,
+        reference: Some("scikit-learn".into()),
+        reference_ms: sk_ms,
+        paper_ms: None,
+    });
     std::fs::remove_dir_all(&tmp).ok();
 
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "bench": "perception", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows }))?);
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &serde_json::json!({ "bench": "perception", "threads": rayon::current_num_threads(), "allocator": crate::malloc::describe(), "unit": "ms (median)", "results": rows })
+            )?
+        );
     } else {
         println!("| what | input | ms | reference | reference ms | ratio | paper ms (RTX 4060 Ti) |");
         println!("|---|---|---:|---|---:|---:|---:|");
@@ -226,7 +280,12 @@ pub fn bench_perception(args: &BenchPerceptionArgs) -> Result<()> {
                 r.paper_ms.map_or_else(String::new, |v| format!("{v:.1}")),
             );
         }
-        println!("\n{} rayon threads; medians of {} runs after one warm-up (mapping: mean per frame). Ratio = gsnav / reference. {}", rayon::current_num_threads(), args.repeats, crate::malloc::describe());
+        println!(
+            "\n{} rayon threads; medians of {} runs after one warm-up (mapping: mean per frame). Ratio = gsnav / reference. {}",
+            rayon::current_num_threads(),
+            args.repeats,
+            crate::malloc::describe()
+        );
     }
     Ok(())
 }

@@ -62,7 +62,8 @@ impl ConfigFile {
             Some("habitat") => return Ok(Self::preset(Preset::Habitat)),
             _ => {}
         }
-        let text = std::fs::read_to_string(path_or_preset).with_context(|| format!("cannot read config {} (a TOML file, or the preset name paper or habitat)", path_or_preset.display()))?;
+        let text = std::fs::read_to_string(path_or_preset)
+            .with_context(|| format!("cannot read config {} (a TOML file, or the preset name paper or habitat)", path_or_preset.display()))?;
         Self::parse(&text).with_context(|| format!("config {}", path_or_preset.display()))
     }
 
@@ -206,7 +207,8 @@ mod tests {
 
     #[test]
     fn overrides_apply_and_bad_values_name_the_key() {
-        let c = ConfigFile::parse("[navigator.viewpoint]\niterations = 7\nmode = \"initial_only\"\n[navigator.annotation]\nunobserved_colour = [0, 0, 0]\n").unwrap();
+        let c = ConfigFile::parse("[navigator.viewpoint]\niterations = 7\nmode = \"initial_only\"\n[navigator.annotation]\nunobserved_colour = [0, 0, 0]\n")
+            .unwrap();
         assert_eq!(c.navigator.viewpoint.iterations, 7);
         assert_eq!(c.navigator.viewpoint.mode, gsnav_core::viewpoint::ViewpointMode::InitialOnly);
         assert_eq!(c.navigator.annotation.unobserved_colour, Some([0, 0, 0]));
@@ -219,7 +221,11 @@ mod tests {
         assert!(err("[navigator.local]\nturn_angle_deg = 15.0").contains("turn_angle_deg"));
         assert!(err("[navigator.viewpoint]\niterations = \"many\"").contains("iterations"));
         // The prior's section and the context radius (at most the map's side).
-        assert!(err("[navigator.prior]\nunknown_area_cap_m2 = -1.0").contains("prior.unknown_area_cap_m2"), "{}", err("[navigator.prior]\nunknown_area_cap_m2 = -1.0"));
+        assert!(
+            err("[navigator.prior]\nunknown_area_cap_m2 = -1.0").contains("prior.unknown_area_cap_m2"),
+            "{}",
+            err("[navigator.prior]\nunknown_area_cap_m2 = -1.0")
+        );
         assert!(err("[navigator]\ncontext_radius_m = 100.0").contains("context_radius_m"), "{}", err("[navigator]\ncontext_radius_m = 100.0"));
         assert!(ConfigFile::parse("[navigator]\ncontext_radius_m = 5.0\nblind_floor_explored = false\n").is_ok());
         // Values that would ask for absurd allocations or millions of turns, and infinities
@@ -245,7 +251,11 @@ mod tests {
     /// with errors that say what is accepted; "none" survives a write and a read.
     #[test]
     fn unobserved_colours_by_name_array_hex_or_none() {
-        let colour = |v: &str| ConfigFile::parse(&format!("[navigator.annotation]\nunobserved_colour = {v}\n")).map(|c| c.navigator.annotation.unobserved_colour).map_err(|e| format!("{e:#}"));
+        let colour = |v: &str| {
+            ConfigFile::parse(&format!("[navigator.annotation]\nunobserved_colour = {v}\n"))
+                .map(|c| c.navigator.annotation.unobserved_colour)
+                .map_err(|e| format!("{e:#}"))
+        };
         assert_eq!(colour("\"black\""), Ok(Some([0, 0, 0])));
         assert_eq!(colour("\"Grey\""), Ok(Some(gsnav_core::annotate::GRAY)));
         assert_eq!(colour("\"purple\""), Ok(Some(gsnav_core::annotate::PURPLE)));

@@ -313,7 +313,14 @@ impl NavArgs {
 
     /// A navigator for one episode; `truth` (the simulator's grid and goals) is read only by
     /// `--planner oracle`.
-    pub fn navigator(&self, config: NavigatorConfig, target: &str, seed: u64, categories: &HashMap<u32, String>, truth: Option<(&gsnav_sim::nav::NavGrid, &SceneGoals)>) -> Result<Navigator> {
+    pub fn navigator(
+        &self,
+        config: NavigatorConfig,
+        target: &str,
+        seed: u64,
+        categories: &HashMap<u32, String>,
+        truth: Option<(&gsnav_sim::nav::NavGrid, &SceneGoals)>,
+    ) -> Result<Navigator> {
         let planner: Box<dyn Planner> = match self.planner {
             PlannerKind::Prior => Box::new(PriorPlanner { weights: config.prior }),
             PlannerKind::Nearest => Box::new(NearestPlanner),
@@ -370,7 +377,13 @@ impl NavArgs {
 
 /// The navigator's view of a simulator observation.
 pub fn to_nav(obs: &Observation) -> gsnav_core::Observation {
-    gsnav_core::Observation { rgb: obs.rgb.clone(), depth_m: obs.depth.clone(), semantic: obs.semantic.clone(), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
+    gsnav_core::Observation {
+        rgb: obs.rgb.clone(),
+        depth_m: obs.depth.clone(),
+        semantic: obs.semantic.clone(),
+        intrinsics: obs.intrinsics,
+        world_from_camera: obs.world_from_camera,
+    }
 }
 
 fn to_sim(a: CoreAction) -> Action {
@@ -452,14 +465,33 @@ pub(crate) fn house_1_chair(agent: gsnav_sim::AgentConfig) -> (Env, SceneGoals, 
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`. Every
 /// event goes to the episode's [`EpisodeLog`] and to `sink` as it happens (the runner's
 /// ground truth, [`NavEvent::Metrics`], after each step's own).
-pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav: Navigator, max_steps: u32, sink: &mut dyn EventSink, mut on_step: impl FnMut(&Navigator, u32)) -> Result<EpisodeRun> {
+pub fn run_episode(
+    env: &mut Env,
+    goals: &SceneGoals,
+    episode: &Episode,
+    mut nav: Navigator,
+    max_steps: u32,
+    sink: &mut dyn EventSink,
+    mut on_step: impl FnMut(&Navigator, u32),
+) -> Result<EpisodeRun> {
     let start = Instant::now();
     // Without goal objects there is nothing to find and no distance to the goal to score.
     if goals.objects.get(&episode.object_category).is_none_or(Vec::is_empty) {
-        anyhow::bail!("episode {}: scene {} has no goal object of category '{}' (known: {})", episode.episode_id, episode.scene_id, episode.object_category, goals.objects.iter().filter(|(_, o)| !o.is_empty()).map(|(c, _)| c.as_str()).collect::<Vec<_>>().join(", "));
+        anyhow::bail!(
+            "episode {}: scene {} has no goal object of category '{}' (known: {})",
+            episode.episode_id,
+            episode.scene_id,
+            episode.object_category,
+            goals.objects.iter().filter(|(_, o)| !o.is_empty()).map(|(c, _)| c.as_str()).collect::<Vec<_>>().join(", ")
+        );
     }
     if !goals.fields.contains_key(&episode.object_category) {
-        anyhow::bail!("episode {}: scene {} has '{}' objects but no distance field to them (no view point of them is reachable)", episode.episode_id, episode.scene_id, episode.object_category);
+        anyhow::bail!(
+            "episode {}: scene {} has '{}' objects but no distance field to them (no view point of them is reachable)",
+            episode.episode_id,
+            episode.scene_id,
+            episode.object_category
+        );
     }
     let mut obs = env.reset_to(episode.start_state())?;
     let mut timing = EpisodeTiming::default();
@@ -496,7 +528,15 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
         timing.simulator_ms += t.elapsed().as_secs_f64() * 1e3;
         steps += 1;
         let p = obs.agent.position;
-        let metrics = NavEvent::Metrics { step: nav.steps(), metrics: StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]), path_length_m: env.path_length_m, target_in_view, navigator_ms: dt } };
+        let metrics = NavEvent::Metrics {
+            step: nav.steps(),
+            metrics: StepMetrics {
+                distance_to_goal_m: goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]),
+                path_length_m: env.path_length_m,
+                target_in_view,
+                navigator_ms: dt,
+            },
+        };
         log.emit(&metrics);
         sink.emit(&metrics);
         on_step(&nav, steps);
@@ -511,7 +551,16 @@ pub fn run_episode(env: &mut Env, goals: &SceneGoals, episode: &Episode, mut nav
     diagnostics.true_sightings = log.true_sightings;
     let p = obs.agent.position;
     let dtg = goals.distance_to_goal(&env.grid, &episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
-    let result = EpisodeResult::new(&episode.episode_id, &episode.scene_id, &episode.object_category, called_stop, steps, episode.geodesic_distance, env.path_length_m, dtg);
+    let result = EpisodeResult::new(
+        &episode.episode_id,
+        &episode.scene_id,
+        &episode.object_category,
+        called_stop,
+        steps,
+        episode.geodesic_distance,
+        env.path_length_m,
+        dtg,
+    );
     Ok(EpisodeRun { result, navigator: nav, final_observation: obs, timing, step_ms, diagnostics, log })
 }
 
@@ -584,12 +633,18 @@ impl EventSink for EpisodeLog {
         count_event(&mut self.counts, e, self.fpv_size);
         match e {
             NavEvent::Acted { action, cause, .. } => self.actions.push(action_letter(*action, *cause)),
-            NavEvent::Planned { frontiers, answer, .. } => self.chosen.extend(answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied()),
+            NavEvent::Planned { frontiers, answer, .. } => {
+                self.chosen.extend(answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied());
+            }
             NavEvent::Sighted { sighting, .. } => {
                 self.true_sightings += u32::from(sighting.instance.is_some_and(|id| self.target_ids.contains(&id)));
                 self.sightings.push(sighting.clone());
             }
-            NavEvent::Verified { detection, verification, .. } if !verification.confirmed && detection.instance_id.is_some_and(|id| self.target_ids.contains(&id)) => self.rejected_true_targets += 1,
+            NavEvent::Verified { detection, verification, .. }
+                if !verification.confirmed && detection.instance_id.is_some_and(|id| self.target_ids.contains(&id)) =>
+            {
+                self.rejected_true_targets += 1;
+            }
             _ => {}
         }
     }

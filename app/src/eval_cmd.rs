@@ -102,7 +102,15 @@ pub struct DecisionRow {
 }
 
 /// The planning decisions of a finished episode with the simulator's ground truth.
-fn decision_rows(rec: &Episode, planner: &str, events: &[NavEvent], history_xz_m: &[[f64; 2]], weights: PriorWeights, env: &Env, goals: &SceneGoals) -> Vec<DecisionRow> {
+fn decision_rows(
+    rec: &Episode,
+    planner: &str,
+    events: &[NavEvent],
+    history_xz_m: &[[f64; 2]],
+    weights: PriorWeights,
+    env: &Env,
+    goals: &SceneGoals,
+) -> Vec<DecisionRow> {
     let prior = PriorPlanner { weights };
     let to_goal = |xz: [f64; 2]| goals.distance_to_goal(&env.grid, &rec.object_category, [xz[0] as f32, xz[1] as f32]);
     let mut rows = Vec::new();
@@ -256,7 +264,11 @@ impl std::fmt::Display for AgentSetup {
 
 /// A dataset scene: the procedural house its id names (seed and scene) and its goals as the
 /// dataset gives them (shared by `gsnav eval` and `gsnav run --episodes`).
-pub fn dataset_house(dataset: &gsnav_sim::dataset::ObjectNavDataset, scene_id: &str, agent: gsnav_sim::AgentConfig) -> Result<(u64, Arc<gsnav_sim::Scene>, SceneGoals)> {
+pub fn dataset_house(
+    dataset: &gsnav_sim::dataset::ObjectNavDataset,
+    scene_id: &str,
+    agent: gsnav_sim::AgentConfig,
+) -> Result<(u64, Arc<gsnav_sim::Scene>, SceneGoals)> {
     let (size, seed) = house_from_scene_id(scene_id).with_context(|| format!("scene '{scene_id}' is not a gsnav house (gsnav eval runs procedural houses)"))?;
     let scene = Arc::new(generate_sized_house(seed, size)?);
     // The goals need the navigable grid only: a tiny sensor is enough.
@@ -272,11 +284,17 @@ pub fn episode_seed(episode_id: &str) -> u64 {
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32)> {
-    s.split_once('x').and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?))).filter(|(w, h)| (16..=4096).contains(w) && (16..=4096).contains(h)).with_context(|| format!("--size must look like 320x240 (16x16 to 4096x4096), got '{s}'"))
+    s.split_once('x')
+        .and_then(|(a, b)| Some((a.parse::<u32>().ok()?, b.parse::<u32>().ok()?)))
+        .filter(|(w, h)| (16..=4096).contains(w) && (16..=4096).contains(h))
+        .with_context(|| format!("--size must look like 320x240 (16x16 to 4096x4096), got '{s}'"))
 }
 
 fn parse_shard(s: &str) -> Result<(usize, usize)> {
-    let (i, n) = s.split_once('/').and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?))).with_context(|| format!("--shard must look like 0/4, got '{s}'"))?;
+    let (i, n) = s
+        .split_once('/')
+        .and_then(|(a, b)| Some((a.parse::<usize>().ok()?, b.parse::<usize>().ok()?)))
+        .with_context(|| format!("--shard must look like 0/4, got '{s}'"))?;
     anyhow::ensure!(n > 0 && i < n, "--shard {s}: need 0 <= i < n");
     Ok((i, n))
 }
@@ -366,7 +384,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let out = std::fs::OpenOptions::new().create(true).append(true).open(&args.out).with_context(|| format!("cannot open {}", args.out.display()))?;
     let out = Mutex::new(std::io::BufWriter::new(out));
     let decisions = match &args.decisions {
-        Some(p) => Some(Mutex::new(std::io::BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("cannot open {}", p.display()))?))),
+        Some(p) => Some(Mutex::new(std::io::BufWriter::new(
+            std::fs::OpenOptions::new().create(true).append(true).open(p).with_context(|| format!("cannot open {}", p.display()))?,
+        ))),
         None => None,
     };
     // Lines that could not be written (a full disk): the run goes on and fails at the end.
@@ -387,9 +407,20 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories, Some((&env.grid, goals)))?;
                 // Every event is kept only when the decisions are written.
                 let mut events: Vec<NavEvent> = Vec::new();
-                let r = if decisions.is_some() { run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut events, |_, _| {})? } else { run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut NullSink, |_, _| {})? };
+                let r = if decisions.is_some() {
+                    run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut events, |_, _| {})?
+                } else {
+                    run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut NullSink, |_, _| {})?
+                };
                 let counts = r.log.counts;
-                let decision_lines = if decisions.is_some() { decision_rows(&ep, &planner_label, &events, r.navigator.history_xz_m(), config.prior, &env, goals).iter().filter_map(|d| serde_json::to_string(d).ok()).collect() } else { Vec::new() };
+                let decision_lines = if decisions.is_some() {
+                    decision_rows(&ep, &planner_label, &events, r.navigator.history_xz_m(), config.prior, &env, goals)
+                        .iter()
+                        .filter_map(|d| serde_json::to_string(d).ok())
+                        .collect()
+                } else {
+                    Vec::new()
+                };
                 Ok((r.result, counts, r.diagnostics, decision_lines))
             };
             let write_lines = |file: &Mutex<std::io::BufWriter<std::fs::File>>, path: &std::path::Path, lines: &[String]| {
@@ -416,7 +447,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 // start (DTG = its start distance).
                 Err(e) => {
                     let d = rec.info.geodesic_distance;
-                        (EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d), EventCounts::default(), EpisodeDiagnostics::default(), Some(format!("{e:#}")))
+                    (
+                        EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d),
+                        EventCounts::default(),
+                        EpisodeDiagnostics::default(),
+                        Some(format!("{e:#}")),
+                    )
                 }
             };
             let row = EvalRow {
@@ -507,10 +543,20 @@ fn prepare_out(args: &EvalArgs, planner: &str, ablation: &str) -> Result<Vec<Eva
         return Ok(Vec::new());
     }
     if !args.resume {
-        anyhow::bail!("{} already holds {} results: pass --resume to keep them and run the episodes it lacks, or --overwrite to replace it", args.out.display(), existing.len());
+        anyhow::bail!(
+            "{} already holds {} results: pass --resume to keep them and run the episodes it lacks, or --overwrite to replace it",
+            args.out.display(),
+            existing.len()
+        );
     }
     if let Some(other) = existing.iter().find(|r| r.planner != planner || r.ablation != ablation) {
-        anyhow::bail!("--resume: {} holds results of planner {}, ablation {} (episode {}), not of this run's planner {planner}, ablation {ablation}", args.out.display(), other.planner, other.ablation, other.episode_id);
+        anyhow::bail!(
+            "--resume: {} holds results of planner {}, ablation {} (episode {}), not of this run's planner {planner}, ablation {ablation}",
+            args.out.display(),
+            other.planner,
+            other.ablation,
+            other.episode_id
+        );
     }
     let kept: Vec<EvalRow> = existing.into_iter().filter(|r| r.error.is_none()).collect();
     let mut text = String::new();
@@ -559,7 +605,14 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
     rows.sort_by(|a, b| merge_key(a).cmp(&merge_key(b)));
     // An episode is its scene and id (gsnav datasets number their episodes from 0 each).
     for pair in rows.windows(2) {
-        anyhow::ensure!(merge_key(&pair[0]) != merge_key(&pair[1]), "episode {} of {} ({}, {}) appears twice", pair[0].episode_id, pair[0].scene_id, pair[0].planner, pair[0].ablation);
+        anyhow::ensure!(
+            merge_key(&pair[0]) != merge_key(&pair[1]),
+            "episode {} of {} ({}, {}) appears twice",
+            pair[0].episode_id,
+            pair[0].scene_id,
+            pair[0].planner,
+            pair[0].ablation
+        );
     }
     if let Some(p) = &args.out {
         let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?);
@@ -617,7 +670,11 @@ mod tests {
     }
 
     /// [`house_1_chair_with`], the navigator config changed by `change` first.
-    fn house_1_chair_configured(options: &[&str], max_steps: u32, change: impl FnOnce(&mut gsnav_core::navigator::NavigatorConfig)) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, Ran) {
+    fn house_1_chair_configured(
+        options: &[&str],
+        max_steps: u32,
+        change: impl FnOnce(&mut gsnav_core::navigator::NavigatorConfig),
+    ) -> (gsnav_core::navigator::NavigatorConfig, Env, SceneGoals, Episode, Ran) {
         let cli = Cli::parse_from(std::iter::once("test").chain(options.iter().copied()));
         let (mut config, agent) = cli.nav.navigator_config().unwrap();
         change(&mut config);
@@ -638,7 +695,8 @@ mod tests {
     fn decisions_carry_the_simulators_ground_truth() {
         let (config, env, goals, episode, run) = house_1_chair(60);
         let rows = decision_rows(&episode, "prior", &run.events, run.navigator.history_xz_m(), config.prior, &env, &goals);
-        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> =
+            run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         assert!(!rows.is_empty() && rows.len() == planned.len(), "{} rows, {} decisions", rows.len(), planned.len());
         let first = &rows[0];
         assert!((first.agent_to_goal_m.unwrap() - episode.geodesic_distance).abs() < 0.05, "{:?} vs {}", first.agent_to_goal_m, episode.geodesic_distance);
@@ -669,16 +727,29 @@ mod tests {
         let (config, env, goals, episode, run) = house_1_chair_with(&["--planner", "oracle"], 150);
         let rows = decision_rows(&episode, "oracle", &run.events, run.navigator.history_xz_m(), config.prior, &env, &goals);
         assert!(!rows.is_empty(), "the oracle planned at least once");
-        let planned: Vec<&gsnav_core::policy::PlannerAnswer> = run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
+        let planned: Vec<&gsnav_core::policy::PlannerAnswer> =
+            run.events.iter().filter_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).collect();
         let mut compared = 0;
         for (row, answer) in rows.iter().zip(&planned) {
             for f in &row.frontiers {
                 let score = answer.per_frontier.iter().find(|o| o.frontier_id == f.frontier_id).and_then(|o| o.score);
                 let expected = f.oracle_cost_m.map(|c| -c);
-                assert!(score.zip(expected).is_some_and(|(a, b)| (a - b).abs() < 1e-3), "step {} frontier {} at {:?}: the oracle scored {score:?}, the ground truth is {expected:?}", row.step, f.frontier_id, f.xz_m);
+                assert!(
+                    score.zip(expected).is_some_and(|(a, b)| (a - b).abs() < 1e-3),
+                    "step {} frontier {} at {:?}: the oracle scored {score:?}, the ground truth is {expected:?}",
+                    row.step,
+                    f.frontier_id,
+                    f.xz_m
+                );
             }
             if row.frontiers.len() > 1 && row.oracle_frontier.is_some() {
-                assert_eq!(row.chosen_frontier, row.oracle_frontier, "step {}: {:?}", row.step, row.frontiers.iter().map(|f| (f.frontier_id, f.oracle_cost_m)).collect::<Vec<_>>());
+                assert_eq!(
+                    row.chosen_frontier,
+                    row.oracle_frontier,
+                    "step {}: {:?}",
+                    row.step,
+                    row.frontiers.iter().map(|f| (f.frontier_id, f.oracle_cost_m)).collect::<Vec<_>>()
+                );
                 compared += 1;
             }
         }
@@ -715,7 +786,8 @@ mod tests {
         let out = dir.join("merged.jsonl");
         merge(&MergeArgs { inputs: vec![a.clone(), b], out: Some(out.clone()) }).unwrap();
         let merged: Vec<(String, String)> = read_rows(&out).unwrap().into_iter().map(|r| (r.scene_id[16..20].to_owned(), r.episode_id)).collect();
-        let expected: Vec<(String, String)> = [("2100", "0"), ("2100", "2"), ("2100", "10"), ("2200", "0"), ("2200", "1")].iter().map(|(s, e)| ((*s).to_owned(), (*e).to_owned())).collect();
+        let expected: Vec<(String, String)> =
+            [("2100", "0"), ("2100", "2"), ("2100", "10"), ("2200", "0"), ("2200", "1")].iter().map(|(s, e)| ((*s).to_owned(), (*e).to_owned())).collect();
         assert_eq!(merged, expected);
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
@@ -733,7 +805,12 @@ mod tests {
         let (full, _) = Cli::parse_from(["t"]).nav.navigator_config().unwrap();
         assert_eq!((full.verify.max_actions, full.planner_prompt.as_str()), (5, gsnav_core::policy::prompts::PLANNER_V3));
         config.validate().unwrap();
-        gsnav_core::policy::prompts::PromptTemplate::load_named(&gsnav_core::policy::prompts::default_prompt_dir(), &config.planner_prompt, gsnav_core::policy::prompts::PromptKind::Planner).unwrap();
+        gsnav_core::policy::prompts::PromptTemplate::load_named(
+            &gsnav_core::policy::prompts::default_prompt_dir(),
+            &config.planner_prompt,
+            gsnav_core::policy::prompts::PromptKind::Planner,
+        )
+        .unwrap();
     }
 
     /// The paper's split: Gemini plans, GLM-4.5V verifies. `--verifier-vlm-preset` gives the
@@ -743,7 +820,19 @@ mod tests {
     #[test]
     fn the_verifier_can_have_its_own_vlm_endpoint() {
         use gsnav_core::policy::vlm::VlmPreset;
-        let cli = Cli::parse_from(["t", "--planner", "vlm", "--vlm-preset", "gemini", "--vlm-model", "gemini-x", "--verifier", "vlm", "--verifier-vlm-preset", "glm-4.5v"]);
+        let cli = Cli::parse_from([
+            "t",
+            "--planner",
+            "vlm",
+            "--vlm-preset",
+            "gemini",
+            "--vlm-model",
+            "gemini-x",
+            "--verifier",
+            "vlm",
+            "--verifier-vlm-preset",
+            "glm-4.5v",
+        ]);
         let (planner, verifier) = (cli.nav.vlm_config().unwrap(), cli.nav.verifier_vlm_config().unwrap());
         let glm = VlmPreset::from_name("glm-4.5v").unwrap().config();
         assert_eq!((planner.model.as_str(), planner.base_url.as_str()), ("gemini-x", VlmPreset::Gemini.config().base_url.as_str()));
@@ -782,7 +871,8 @@ mod tests {
         let data = dir.join("d.json.gz");
         let out = dir.join("r.jsonl");
         let _ = std::fs::remove_file(&out);
-        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--out", data.to_str().unwrap()]).a).unwrap();
+        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--out", data.to_str().unwrap()]).a)
+            .unwrap();
         let eval = |extra: &[&str]| {
             let args = ["t", "--episodes", data.to_str().unwrap(), "--max-steps", "3", "--size", "80x60", "--jobs", "1", "--out", out.to_str().unwrap()];
             run(&EvalCli::parse_from(args.iter().chain(extra)).a)
@@ -857,12 +947,24 @@ mod tests {
     #[test]
     fn a_faint_far_target_is_confirmed_with_the_map_verifiers_options() {
         let verified = |run: &Ran| -> Vec<(u32, Option<u32>, bool, usize)> {
-            run.events.iter().filter_map(|e| if let NavEvent::Verified { step, detection, verification, .. } = e { Some((*step, detection.instance_id, verification.confirmed, verification.steps.len())) } else { None }).collect()
+            run.events
+                .iter()
+                .filter_map(|e| {
+                    if let NavEvent::Verified { step, detection, verification, .. } = e {
+                        Some((*step, detection.instance_id, verification.confirmed, verification.steps.len()))
+                    } else {
+                        None
+                    }
+                })
+                .collect()
         };
         let (_, _, _, _, default) = house_1_chair_configured(&[], 150, |_| {});
         let first_seen = default.diagnostics.first_visible_step.unwrap();
         let first = verified(&default)[0];
-        assert!(first.0 == first_seen && first.1 == Some(28) && !first.2 && first.3 == 1, "the chair is left at its first sighting (step {first_seen}) at once: {first:?}");
+        assert!(
+            first.0 == first_seen && first.1 == Some(28) && !first.2 && first.3 == 1,
+            "the chair is left at its first sighting (step {first_seen}) at once: {first:?}"
+        );
         let (_, _, _, _, options) = house_1_chair_configured(&[], 150, |c| {
             c.verify.map_opacity_threshold = 0.25;
             c.verify.map_last_min_window_share = 0.04;

@@ -134,7 +134,8 @@ fn row(category: &str, pairs: &[(&EvalRow, &EvalRow)]) -> CompareRow {
 /// The setups' names as the rows give them ("prior, ablation none, forward 0.25 m / turn 30
 /// deg / look 30 deg, 150 steps"; the agent where the rows record it; several when mixed).
 fn setup_name(rows: &[EvalRow]) -> String {
-    let mut names: Vec<String> = rows.iter().map(|r| format!("{}, ablation {}{}", r.planner, r.ablation, r.agent.map_or(String::new(), |a| format!(", {a}")))).collect();
+    let mut names: Vec<String> =
+        rows.iter().map(|r| format!("{}, ablation {}{}", r.planner, r.ablation, r.agent.map_or(String::new(), |a| format!(", {a}")))).collect();
     names.sort();
     names.dedup();
     names.join(" + ")
@@ -146,7 +147,12 @@ pub fn compare(baseline: &[EvalRow], candidate: &[EvalRow]) -> Result<Comparison
     let index = |rows: &[EvalRow], what: &str| -> Result<BTreeMap<(String, String), usize>> {
         let mut m = BTreeMap::new();
         for (i, r) in rows.iter().enumerate() {
-            anyhow::ensure!(m.insert((r.scene_id.clone(), r.episode_id.clone()), i).is_none(), "the {what} has episode {} of {} twice", r.episode_id, r.scene_id);
+            anyhow::ensure!(
+                m.insert((r.scene_id.clone(), r.episode_id.clone()), i).is_none(),
+                "the {what} has episode {} of {} twice",
+                r.episode_id,
+                r.scene_id
+            );
         }
         Ok(m)
     };

@@ -59,9 +59,7 @@ pub fn write_npy_f32(path: &Path, shape: &[usize], values: &[f32]) -> Result<()>
     for v in values {
         out.extend_from_slice(&v.to_le_bytes());
     }
-    std::fs::File::create(path)
-        .and_then(|mut f| f.write_all(&out))
-        .with_context(|| format!("cannot write {}", path.display()))
+    std::fs::File::create(path).and_then(|mut f| f.write_all(&out)).with_context(|| format!("cannot write {}", path.display()))
 }
 
 /// Parses "a,b,c" into floats, naming the flag on error.

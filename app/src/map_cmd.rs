@@ -35,7 +35,9 @@ pub struct MapArgs {
 fn parse_frames(text: &str, len: usize) -> Result<Vec<usize>> {
     let parts: Vec<&str> = text.split(':').collect();
     anyhow::ensure!((1..=3).contains(&parts.len()), "--frames must look like START:END:STEP, got '{text}'");
-    let num = |s: &str, default: usize| -> Result<usize> { if s.is_empty() { Ok(default) } else { s.parse().with_context(|| format!("--frames: '{s}' is not a number")) } };
+    let num = |s: &str, default: usize| -> Result<usize> {
+        if s.is_empty() { Ok(default) } else { s.parse().with_context(|| format!("--frames: '{s}' is not a number")) }
+    };
     let start = num(parts[0], 0)?;
     let end = num(parts.get(1).copied().unwrap_or(""), len)?.min(len);
     let step = num(parts.get(2).copied().unwrap_or(""), 1)?;
@@ -57,7 +59,15 @@ pub fn run(args: &MapArgs) -> Result<()> {
     };
     let config = MappingConfig { iterations: args.iterations, window: args.window, stride: args.stride, ..MappingConfig::default() };
     let mut map = GaussianMap::new(config)?;
-    println!("{}: {:?} layout, {} frames, {}x{}; mapping {} of them", args.from.display(), seq.layout, seq.len(), seq.intrinsics.width, seq.intrinsics.height, frames.len());
+    println!(
+        "{}: {:?} layout, {} frames, {}x{}; mapping {} of them",
+        args.from.display(),
+        seq.layout,
+        seq.len(),
+        seq.intrinsics.width,
+        seq.intrinsics.height,
+        frames.len()
+    );
     let bar = ProgressBar::new(frames.len() as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()));
     for &i in &frames {

@@ -1,6 +1,6 @@
 //! `gsnav render`: one image of a splat file.
 
-use crate::io::{parse_floats, write_grey16_png, write_grey_png, write_npy_f32, write_rgb_png};
+use crate::io::{parse_floats, write_grey_png, write_grey16_png, write_npy_f32, write_rgb_png};
 use anyhow::{Context, Result};
 use gsnav_renderer::camera::{self, Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera};
 use gsnav_renderer::image::colour_to_rgb8;
@@ -143,11 +143,7 @@ fn horizontal_forward(cam: &PinholeCamera, up: &Vector3<f32>) -> Vector3<f32> {
 pub fn run(args: &RenderArgs) -> Result<()> {
     let g = crate::io::read_ply(&args.file)?;
     let camera = camera_from_args(args, &g)?;
-    let opts = RenderOptions {
-        background: parse_floats::<3>("--background", &args.background)?,
-        max_alpha: args.max_alpha,
-        ..RenderOptions::default()
-    };
+    let opts = RenderOptions { background: parse_floats::<3>("--background", &args.background)?, max_alpha: args.max_alpha, ..RenderOptions::default() };
     let start = std::time::Instant::now();
     let out = render(&g, &camera, &opts)?;
     let ms = start.elapsed().as_secs_f64() * 1e3;

@@ -67,8 +67,10 @@ impl EventSink for AnswerLog {
     fn emit(&mut self, e: &NavEvent) {
         use std::io::Write as _;
         if let NavEvent::Planned { step, frontiers, answer } = e {
-            let record = gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() };
-            let written = serde_json::to_string(&record).map_err(std::io::Error::other).and_then(|line| writeln!(self.file, "{line}")).and_then(|()| self.file.flush());
+            let record =
+                gsnav_core::policy::replay::RecordedAnswer { step: *step, frontier_ids: frontiers.iter().map(|(id, _)| *id).collect(), answer: answer.clone() };
+            let written =
+                serde_json::to_string(&record).map_err(std::io::Error::other).and_then(|line| writeln!(self.file, "{line}")).and_then(|()| self.file.flush());
             match written {
                 Ok(()) => self.written += 1,
                 Err(e) => {
@@ -93,10 +95,20 @@ impl EventSink for RunLines {
         match e {
             NavEvent::Verified { step, detection, verification, .. } => {
                 let actions: Vec<String> = verification.steps.iter().map(|s| format!("{} ({})", s.answer.action.token(), s.answer.reasoning)).collect();
-                self.verified.push(format!("step {step}: re-verified {} ({} px): {} -> {}", detection.category, detection.pixels, actions.join("; "), if verification.confirmed { "confirmed" } else { "left" }));
+                self.verified.push(format!(
+                    "step {step}: re-verified {} ({} px): {} -> {}",
+                    detection.category,
+                    detection.pixels,
+                    actions.join("; "),
+                    if verification.confirmed { "confirmed" } else { "left" }
+                ));
             }
-            NavEvent::Detected { step, category, pixels, xz_m } => self.goals.push(format!("step {step}: {category} ({pixels} px) is the goal, its floor point at ({:.2}, {:.2})", xz_m[0], xz_m[1])),
-            NavEvent::TargetRetried { step, xz_m } => self.goals.push(format!("step {step}: nothing left to explore; walking again to the target given up at ({:.2}, {:.2})", xz_m[0], xz_m[1])),
+            NavEvent::Detected { step, category, pixels, xz_m } => {
+                self.goals.push(format!("step {step}: {category} ({pixels} px) is the goal, its floor point at ({:.2}, {:.2})", xz_m[0], xz_m[1]));
+            }
+            NavEvent::TargetRetried { step, xz_m } => {
+                self.goals.push(format!("step {step}: nothing left to explore; walking again to the target given up at ({:.2}, {:.2})", xz_m[0], xz_m[1]));
+            }
             NavEvent::Sighted { step, sighting: s, replanned, approach_xz_m } => self.sighted.push(format!(
                 "step {step}: sighted a {} beyond the depth range ({} px, farther than {:.1} m, bearing {:.0} deg from ({:.1}, {:.1})){}",
                 s.category,
@@ -131,7 +143,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let env = Env::new(scene.clone(), agent, sensor)?;
         let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
         let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg).into_iter().next().with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
+        let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg)
+            .into_iter()
+            .next()
+            .with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
         (args.house, args.target.clone(), args.seed, scene, env, goals, episode)
     };
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
@@ -143,14 +158,24 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?;
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
-        house, target, episode.geodesic_distance, args.nav.planner, args.nav.verifier, args.nav.ablation_label(), args.nav.detector_errors, w, h
+        house,
+        target,
+        episode.geodesic_distance,
+        args.nav.planner,
+        args.nav.verifier,
+        args.nav.ablation_label(),
+        args.nav.detector_errors,
+        w,
+        h
     );
     let bar = ProgressBar::new(u64::from(args.max_steps));
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     // Planner answers are written as they come (a VLM's answers cost money): an episode that
     // ends in an error keeps every answer given before it.
     let mut answers = match &args.record_answers {
-        Some(path) => Some(AnswerLog { file: std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?, written: 0, error: None }),
+        Some(path) => {
+            Some(AnswerLog { file: std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?, written: 0, error: None })
+        }
         None => None,
     };
     // The planning and re-verification images are written as they are made.
@@ -208,7 +233,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
             beyond.iter().map(|(c, n)| if *n > 1 { format!("{c} x{n}") } else { c.clone() }).collect::<Vec<_>>().join(", ")
         );
     }
-    println!("re-verification: {} cycles, {} confirmed; planner failures: {}; detector failures: {}", c.verifications, c.verifications_confirmed, c.planner_failures, c.detector_failures);
+    println!(
+        "re-verification: {} cycles, {} confirmed; planner failures: {}; detector failures: {}",
+        c.verifications, c.verifications_confirmed, c.planner_failures, c.detector_failures
+    );
     let d = &run.diagnostics;
     let step_or_never = |s: Option<u32>| s.map_or_else(|| "never".to_string(), |s| format!("at step {s}"));
     println!(
@@ -286,10 +314,15 @@ impl FrameWriter {
             NavEvent::FrontierViews { step, views } => {
                 for v in views {
                     let Some(vp) = &v.viewpoint else { continue };
-                    let (Some(first), Some(last)) = (vp.iterations.first().and_then(|i| i.fpv.as_ref()), vp.iterations.last().and_then(|i| i.fpv.as_ref())) else { continue };
+                    let (Some(first), Some(last)) = (vp.iterations.first().and_then(|i| i.fpv.as_ref()), vp.iterations.last().and_then(|i| i.fpv.as_ref()))
+                    else {
+                        continue;
+                    };
                     let (w, h) = (self.fpv_size.0 as usize, self.fpv_size.1 as usize);
                     let panels = [first, last];
-                    write_two_panels(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), w, h, |k, x, y| gsnav_renderer::image::colour_to_rgb8(panels[k][y * w + x]))?;
+                    write_two_panels(&dir.join(format!("step_{step:03}_frontier_{}.png", v.frontier_id)), w, h, |k, x, y| {
+                        gsnav_renderer::image::colour_to_rgb8(panels[k][y * w + x])
+                    })?;
                     self.written += 1;
                 }
             }
@@ -410,18 +443,26 @@ mod tests {
             lines_after_step.push(on_disk);
         })
         .unwrap();
-        let decided_after_step: Vec<usize> = (1..=run.result.steps).map(|s| events.iter().filter(|e| matches!(e, NavEvent::Planned { step, .. } if *step <= s)).count()).collect();
+        let decided_after_step: Vec<usize> =
+            (1..=run.result.steps).map(|s| events.iter().filter(|e| matches!(e, NavEvent::Planned { step, .. } if *step <= s)).count()).collect();
         assert_eq!(lines_after_step, decided_after_step, "the file holds every decision made so far");
-        let planned: Vec<(u32, Option<usize>)> = events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        let planned: Vec<(u32, Option<usize>)> =
+            events.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
         assert!(!planned.is_empty() && log.written == planned.len() && log.error.is_none());
-        let recorded: Vec<(u32, Option<usize>)> = std::fs::read_to_string(&path).unwrap().lines().map(|l| serde_json::from_str::<gsnav_core::policy::replay::RecordedAnswer>(l).unwrap()).map(|r| (r.step, r.answer.chosen_frontier)).collect();
+        let recorded: Vec<(u32, Option<usize>)> = std::fs::read_to_string(&path)
+            .unwrap()
+            .lines()
+            .map(|l| serde_json::from_str::<gsnav_core::policy::replay::RecordedAnswer>(l).unwrap())
+            .map(|r| (r.step, r.answer.chosen_frontier))
+            .collect();
         assert_eq!(recorded, planned);
         // The same episode from the recording makes the same decisions.
         let replay = Cli::parse_from(["t", "--planner", "replay", "--replay", path.to_str().unwrap()]);
         let nav = replay.nav.navigator(config, "chair", 0, &categories, None).unwrap();
         let mut again = Vec::new();
         run_episode(&mut env, &goals, &episode, nav, 60, &mut again, |_, _| {}).unwrap();
-        let replayed: Vec<(u32, Option<usize>)> = again.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
+        let replayed: Vec<(u32, Option<usize>)> =
+            again.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
         assert_eq!(replayed, planned);
         let _ = std::fs::remove_file(&path);
     }

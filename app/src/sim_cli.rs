@@ -72,7 +72,7 @@ pub struct SceneArgs {
     /// A mesh scene (PLY, OBJ or GLB) instead of a house.
     #[arg(long)]
     pub mesh: Option<PathBuf>,
-    /// Objects of the mesh scene (JSON: [{"category": "bed", "min": [x,y,z], "max": [x,y,z]}, ...]).
+    /// Objects of the mesh scene (JSON: `[{"category": "bed", "min": [x,y,z], "max": [x,y,z]}, ...]`).
     #[arg(long)]
     pub objects: Option<PathBuf>,
     /// The mesh file's up axis: y, z, or auto (a Habitat stage config beside the file, else z
@@ -186,14 +186,18 @@ fn load_scene(a: &SceneArgs) -> Result<Scene> {
                 other => anyhow::bail!("--up must be y, z or auto, got '{other}'"),
             };
             let opts = gsnav_sim::meshio::MeshSceneOptions { up, ..Default::default() };
-            let scene = gsnav_sim::meshio::load_mesh_scene(path, a.objects.as_deref(), &opts).with_context(|| format!("cannot load mesh scene {}", path.display()))?;
+            let scene =
+                gsnav_sim::meshio::load_mesh_scene(path, a.objects.as_deref(), &opts).with_context(|| format!("cannot load mesh scene {}", path.display()))?;
             Ok(scene)
         }
     }
 }
 
 fn room_kind(name: &str) -> Result<RoomKind> {
-    RoomKind::ALL.into_iter().find(|k| k.name() == name).with_context(|| format!("unknown room '{name}' (one of {})", RoomKind::ALL.map(RoomKind::name).join(", ")))
+    RoomKind::ALL
+        .into_iter()
+        .find(|k| k.name() == name)
+        .with_context(|| format!("unknown room '{name}' (one of {})", RoomKind::ALL.map(RoomKind::name).join(", ")))
 }
 
 /// A pleasant default view: the navigable cell of the room farthest from its centre, looking at the centre.
@@ -251,7 +255,11 @@ fn view(a: &ViewArgs) -> Result<()> {
     } else if let Some(cat) = &a.look_at {
         let cfg = EpisodeConfig { categories: vec![cat.clone()], ..EpisodeConfig::default() };
         let goals = SceneGoals::compute(&env, &cfg);
-        let obj = goals.objects.get(cat).and_then(|o| o.iter().find(|o| !o.view_points.is_empty())).with_context(|| format!("no '{cat}' with a view point in this scene"))?;
+        let obj = goals
+            .objects
+            .get(cat)
+            .and_then(|o| o.iter().find(|o| !o.view_points.is_empty()))
+            .with_context(|| format!("no '{cat}' with a view point in this scene"))?;
         let centre = obj.aabb.centre();
         // Much of the object visible from not too close (a view, not a close-up).
         let vp = obj
@@ -386,7 +394,8 @@ pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
     let mut d = ObjectNavDataset::new_hm3d();
     if let Some(mesh) = &a.mesh {
         anyhow::ensure!(a.objects.is_some(), "--mesh needs --objects (the goal objects' boxes and categories)");
-        let scene = load_scene(&SceneArgs { house: 0, house_size: HouseSize::Standard, mesh: Some(mesh.clone()), objects: a.objects.clone(), up: a.up.clone() })?;
+        let scene =
+            load_scene(&SceneArgs { house: 0, house_size: HouseSize::Standard, mesh: Some(mesh.clone()), objects: a.objects.clone(), up: a.up.clone() })?;
         let env = Env::new(Arc::new(scene), AgentConfig::default(), SensorConfig::default())?;
         let mut cfg = EpisodeConfig::default();
         if let Some(c) = &a.categories {
@@ -463,11 +472,22 @@ fn room_table_text(counted: &gsnav_sim::house::RoomObjectShares, a: &RoomTableAr
     let kinds: Vec<&str> = RoomKind::ALL.iter().map(|k| k.name()).collect();
     if json {
         let rooms: serde_json::Map<String, serde_json::Value> = kinds.iter().zip(counted.rooms).map(|(k, n)| ((*k).to_owned(), n.into())).collect();
-        let shares: serde_json::Map<String, serde_json::Value> = counted.shares.iter().map(|(c, row)| (c.clone(), kinds.iter().zip(row).map(|(k, v)| ((*k).to_owned(), f64::from(*v).into())).collect::<serde_json::Map<_, _>>().into())).collect();
+        let shares: serde_json::Map<String, serde_json::Value> = counted
+            .shares
+            .iter()
+            .map(|(c, row)| (c.clone(), kinds.iter().zip(row).map(|(k, v)| ((*k).to_owned(), f64::from(*v).into())).collect::<serde_json::Map<_, _>>().into()))
+            .collect();
         let v = serde_json::json!({ "first_house": a.first_house, "houses": a.houses, "house_size": a.house_size, "rooms": rooms, "room_share": kinds.iter().zip(counted.kind_shares()).map(|(k, v)| ((*k).to_owned(), f64::from(v).into())).collect::<serde_json::Map<_, _>>(), "shares": shares });
         return Ok(format!("{}\n", serde_json::to_string_pretty(&v)?));
     }
-    let mut out = format!("Share of the rooms of each kind holding each category, houses {}-{} ({} size):\n\n| category | {} |\n|---|{}\n", a.first_house, a.first_house + a.houses.saturating_sub(1), format!("{:?}", a.house_size).to_lowercase(), kinds.join(" | "), "---:|".repeat(kinds.len()));
+    let mut out = format!(
+        "Share of the rooms of each kind holding each category, houses {}-{} ({} size):\n\n| category | {} |\n|---|{}\n",
+        a.first_house,
+        a.first_house + a.houses.saturating_sub(1),
+        format!("{:?}", a.house_size).to_lowercase(),
+        kinds.join(" | "),
+        "---:|".repeat(kinds.len())
+    );
     out += &format!("| (rooms counted) | {} |\n", counted.rooms.iter().map(ToString::to_string).collect::<Vec<_>>().join(" | "));
     out += &format!("| (share of all rooms) | {} |\n", counted.kind_shares().iter().map(|v| format!("{v:.3}")).collect::<Vec<_>>().join(" | "));
     for (c, row) in &counted.shares {
@@ -475,7 +495,6 @@ fn room_table_text(counted: &gsnav_sim::house::RoomObjectShares, a: &RoomTableAr
     }
     Ok(out)
 }
-
 
 /// `gsnav bench sim`: frame time of the sensor at 640x480 and 320x240 in house 0 (the living
 /// room view of `gsnav sim view`), and episode generation throughput.
@@ -536,10 +555,25 @@ pub fn bench(json: bool) -> Result<()> {
     } else {
         out.push_str("| what | input | size | ms per frame (median of 36) |\n|---|---|---|---:|\n");
         for r in &rows {
-            out.push_str(&format!("| {} | {} | {}x{} | {:.2} |\n", r["what"].as_str().unwrap_or(""), r["input"].as_str().unwrap_or(""), r["width"], r["height"], r["ms_per_frame_median"].as_f64().unwrap_or(0.0)));
+            out.push_str(&format!(
+                "| {} | {} | {}x{} | {:.2} |\n",
+                r["what"].as_str().unwrap_or(""),
+                r["input"].as_str().unwrap_or(""),
+                r["width"],
+                r["height"],
+                r["ms_per_frame_median"].as_f64().unwrap_or(0.0)
+            ));
         }
         out.push_str("\n| what | input | episodes | seconds | episodes / s | s per house |\n|---|---|---:|---:|---:|---:|\n");
-        out.push_str(&format!("| {} | {} | {} | {:.2} | {:.1} | {:.2} |\n", ep_row["what"].as_str().unwrap_or(""), ep_row["input"].as_str().unwrap_or(""), n_eps, secs, n_eps as f64 / secs, goal_time / houses as f64));
+        out.push_str(&format!(
+            "| {} | {} | {} | {:.2} | {:.1} | {:.2} |\n",
+            ep_row["what"].as_str().unwrap_or(""),
+            ep_row["input"].as_str().unwrap_or(""),
+            n_eps,
+            secs,
+            n_eps as f64 / secs,
+            goal_time / houses as f64
+        ));
         out.push_str(&format!("\n{threads} rayon threads.\n"));
     }
     // A closed pipe (`| head`) is not an error worth a panic.

@@ -181,7 +181,13 @@ pub fn level_rig(world_from_camera: &Isometry3<f32>, up: &Vector3<f32>) -> Resul
 
 /// Runs one active-perception decision for a camera at `world_from_camera` whose current pitch
 /// (degrees, up positive) is `pitch_deg`, in a world whose up direction is `up`.
-pub fn plan_view(g: &GaussianSet, world_from_camera: &Isometry3<f32>, pitch_deg: f32, up: &Vector3<f32>, config: &ActiveConfig) -> Result<ActivePerception, ActiveError> {
+pub fn plan_view(
+    g: &GaussianSet,
+    world_from_camera: &Isometry3<f32>,
+    pitch_deg: f32,
+    up: &Vector3<f32>,
+    config: &ActiveConfig,
+) -> Result<ActivePerception, ActiveError> {
     config.validate()?;
     let pano = PanoramaCamera::paper(level_rig(world_from_camera, up)?);
     let out = render(g, &Camera::Panorama(pano), &RenderOptions::default())?;
@@ -212,7 +218,16 @@ pub fn plan_view(g: &GaussianSet, world_from_camera: &Isometry3<f32>, pitch_deg:
     let total_weight: f32 = (0..n).map(weight).sum();
     let unobserved_fraction = pixels.iter().map(|&p| weight(p)).sum::<f32>() / total_weight;
     if points.is_empty() {
-        return Ok(ActivePerception { opacity: out.opacity, width, height, cluster_of_pixel, unobserved_fraction, cluster_sizes: Vec::new(), target_deg: None, adjustment: None });
+        return Ok(ActivePerception {
+            opacity: out.opacity,
+            width,
+            height,
+            cluster_of_pixel,
+            unobserved_fraction,
+            cluster_sizes: Vec::new(),
+            target_deg: None,
+            adjustment: None,
+        });
     }
     let mut clusters = dbscan::dbscan(&points, config.eps_deg, config.min_samples)?;
     merge_across_seam(&points, &mut clusters.labels, config.eps_deg);
@@ -227,7 +242,16 @@ pub fn plan_view(g: &GaussianSet, world_from_camera: &Isometry3<f32>, pitch_deg:
         }
     }
     let Some((largest, &area)) = areas.iter().enumerate().filter(|(i, _)| sizes[*i] > 0).max_by(|a, b| a.1.total_cmp(b.1).then(b.0.cmp(&a.0))) else {
-        return Ok(ActivePerception { opacity: out.opacity, width, height, cluster_of_pixel, unobserved_fraction, cluster_sizes: sizes, target_deg: None, adjustment: None });
+        return Ok(ActivePerception {
+            opacity: out.opacity,
+            width,
+            height,
+            cluster_of_pixel,
+            unobserved_fraction,
+            cluster_sizes: sizes,
+            target_deg: None,
+            adjustment: None,
+        });
     };
     // Centroid by solid angle: mean pitch, circular mean yaw (the cluster may cross the seam).
     let (mut pitch_sum, mut sin_sum, mut cos_sum, mut w_sum) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
@@ -249,5 +273,14 @@ pub fn plan_view(g: &GaussianSet, world_from_camera: &Isometry3<f32>, pitch_deg:
         let pitch_steps = ((wanted_pitch - pitch_deg) / config.look_step_deg).round() as i32;
         ViewAdjustment { yaw_steps, pitch_steps }
     });
-    Ok(ActivePerception { opacity: out.opacity, width, height, cluster_of_pixel, unobserved_fraction, cluster_sizes: sizes, target_deg: Some((yaw, pitch)), adjustment })
+    Ok(ActivePerception {
+        opacity: out.opacity,
+        width,
+        height,
+        cluster_of_pixel,
+        unobserved_fraction,
+        cluster_sizes: sizes,
+        target_deg: Some((yaw, pitch)),
+        adjustment,
+    })
 }

@@ -225,7 +225,14 @@ pub struct BevFrontier {
 /// heading is the map angle of its forward direction (radians, atan2(row, col) convention, as
 /// `exploration::heading_in_map_rad` gives it).
 #[must_use]
-pub fn annotate_bev(map: &ExplorationMap, history: &[(usize, usize)], agent: (usize, usize), heading_rad: f64, frontiers: &[BevFrontier], config: &AnnotationConfig) -> Image<Rgb8> {
+pub fn annotate_bev(
+    map: &ExplorationMap,
+    history: &[(usize, usize)],
+    agent: (usize, usize),
+    heading_rad: f64,
+    frontiers: &[BevFrontier],
+    config: &AnnotationConfig,
+) -> Image<Rgb8> {
     let classes: Grid<CellClass> = map.classes();
     let s = config.bev_scale.max(1);
     let (w, h) = (classes.width() * s, classes.height() * s);
@@ -331,7 +338,10 @@ pub fn draw_context_sightings_bev(img: &mut Image<Rgb8>, rays: &[ContextRay], co
         let u = (u + s as f32).min(img.width.saturating_sub(w as u32) as f32).max(0.0);
         let v0 = v - height / 2.0;
         let overlaps = |v: f32| placed.iter().any(|r| u < r[2] && r[0] < u + w as f32 && v < r[3] && r[1] < v + height);
-        let v = (0..12).flat_map(|k| [v0 + k as f32 * height, v0 - k as f32 * height]).find(|&v| v >= 0.0 && v + height <= img.height as f32 && !overlaps(v)).unwrap_or(v0);
+        let v = (0..12)
+            .flat_map(|k| [v0 + k as f32 * height, v0 - k as f32 * height])
+            .find(|&v| v >= 0.0 && v + height <= img.height as f32 && !overlaps(v))
+            .unwrap_or(v0);
         placed.push([u, v, u + w as f32, v + height]);
         draw_text(img, &ray.category, u, v, s, TEAL);
     }
@@ -540,7 +550,13 @@ pub fn encode_png(img: &Image<Rgb8>) -> Vec<u8> {
 /// given extra cells (frontiers, trajectories), grown by `margin_cells`; returns the crop and its
 /// top-left cell (row, col). Planners see the house, not a mostly unknown 30 m square.
 #[must_use]
-pub fn crop_bev(bev: &Image<Rgb8>, map: &ExplorationMap, extra: &[(usize, usize)], margin_cells: usize, config: &AnnotationConfig) -> (Image<Rgb8>, (usize, usize)) {
+pub fn crop_bev(
+    bev: &Image<Rgb8>,
+    map: &ExplorationMap,
+    extra: &[(usize, usize)],
+    margin_cells: usize,
+    config: &AnnotationConfig,
+) -> (Image<Rgb8>, (usize, usize)) {
     let s = config.bev_scale.max(1);
     let explored = map.explored();
     let (w, h) = (explored.width(), explored.height());

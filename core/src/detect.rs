@@ -1,7 +1,8 @@
 //! Detectors behind one trait. `semantic` reads the instance-id image a simulator (or the map's
 //! per-Gaussian labels) provides and maps instances to categories, with a configurable error
 //! model (misses, false positives, confusions) so that an oracle detector can be made
-//! imperfect on purpose. (`yolox` via tract and `http` come later.)
+//! imperfect on purpose; [`HttpDetector`] asks an external detector behind a JSON endpoint.
+//! YOLOX-nano through tract is `crate::yolox` (the `onnx` feature).
 
 use std::collections::HashMap;
 
@@ -194,13 +195,18 @@ impl HttpDetector {
         if url.trim().to_ascii_lowercase().starts_with("https://") && !cfg!(feature = "tls") {
             return Err(DetectError::TlsUnavailable { url: shown_url(url) });
         }
-        let agent: ureq::Agent = ureq::Agent::config_builder().timeout_global(Some(timeout)).http_status_as_error(false).user_agent("gsnav-detector/0.1").build().into();
+        let agent: ureq::Agent =
+            ureq::Agent::config_builder().timeout_global(Some(timeout)).http_status_as_error(false).user_agent("gsnav-detector/0.1").build().into();
         Ok(Self { url: url.into(), agent, last_error: None })
     }
 
     /// One request.
     pub fn request(&self, input: &DetectorInput<'_>, targets: &[String]) -> Result<Vec<Detection>, DetectError> {
-        let img = gsnav_renderer::image::Image::from_vec(input.width, input.height, input.rgb.to_vec()).ok_or_else(|| DetectError::Malformed { url: self.url.clone(), why: "the input image has the wrong pixel count".into(), excerpt: String::new() })?;
+        let img = gsnav_renderer::image::Image::from_vec(input.width, input.height, input.rgb.to_vec()).ok_or_else(|| DetectError::Malformed {
+            url: self.url.clone(),
+            why: "the input image has the wrong pixel count".into(),
+            excerpt: String::new(),
+        })?;
         let png = crate::annotate::encode_png(&img);
         let body = serde_json::json!({
             "width": input.width,
@@ -217,7 +223,8 @@ impl HttpDetector {
         if status != 200 {
             return Err(DetectError::HttpStatus { url: shown, status, excerpt });
         }
-        let reply: HttpReply = serde_json::from_str(&text).map_err(|e| DetectError::Malformed { url: shown.clone(), why: e.to_string(), excerpt: excerpt.clone() })?;
+        let reply: HttpReply =
+            serde_json::from_str(&text).map_err(|e| DetectError::Malformed { url: shown.clone(), why: e.to_string(), excerpt: excerpt.clone() })?;
         let (w, h) = (input.width as f32, input.height as f32);
         reply
             .detections

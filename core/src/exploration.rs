@@ -59,13 +59,7 @@ pub struct ExplorationConfig {
 
 impl Default for ExplorationConfig {
     fn default() -> Self {
-        Self {
-            cell_size_m: 0.05,
-            opacity_threshold: 0.3,
-            floor_band_m: (-0.15, 0.10),
-            obstacle_band_m: (0.10, 1.50),
-            obstacle_rule: ObstacleRule::default(),
-        }
+        Self { cell_size_m: 0.05, opacity_threshold: 0.3, floor_band_m: (-0.15, 0.10), obstacle_band_m: (0.10, 1.50), obstacle_rule: ObstacleRule::default() }
     }
 }
 
@@ -168,7 +162,8 @@ impl ExplorationMap {
     #[must_use]
     pub fn unknown_within(&self, cell: (usize, usize), radius: usize) -> bool {
         let (w, h) = (self.obstacles.width(), self.obstacles.height());
-        (cell.0.saturating_sub(radius)..=(cell.0 + radius).min(h - 1)).any(|r| (cell.1.saturating_sub(radius)..=(cell.1 + radius).min(w - 1)).any(|c| self.is_unknown((r, c))))
+        (cell.0.saturating_sub(radius)..=(cell.0 + radius).min(h - 1))
+            .any(|r| (cell.1.saturating_sub(radius)..=(cell.1 + radius).min(w - 1)).any(|c| self.is_unknown((r, c))))
     }
 
     /// Observed cells: obstacle or traversable.
@@ -186,12 +181,14 @@ impl ExplorationMap {
             .as_slice()
             .iter()
             .zip(self.traversable.as_slice())
-            .map(|(&o, &t)| if o {
-                CellClass::Obstacle
-            } else if t {
-                CellClass::Traversable
-            } else {
-                CellClass::Unknown
+            .map(|(&o, &t)| {
+                if o {
+                    CellClass::Obstacle
+                } else if t {
+                    CellClass::Traversable
+                } else {
+                    CellClass::Unknown
+                }
             })
             .collect();
         self.obstacles.with_cells(cells)
@@ -321,7 +318,12 @@ pub fn heading_in_map_rad(forward_xz: [f64; 2]) -> f64 {
 
 /// Renders the exploration map of `gaussians` over `extent`, with the agent's feet at world
 /// height `agent_feet_y_m` (floor and ceiling are found relative to it).
-pub fn build_exploration_map(gaussians: &GaussianSet, agent_feet_y_m: f32, extent: &MapExtent, config: &ExplorationConfig) -> Result<ExplorationMap, ExplorationError> {
+pub fn build_exploration_map(
+    gaussians: &GaussianSet,
+    agent_feet_y_m: f32,
+    extent: &MapExtent,
+    config: &ExplorationConfig,
+) -> Result<ExplorationMap, ExplorationError> {
     config.validate()?;
     if !agent_feet_y_m.is_finite() {
         return Err(ExplorationError::AgentHeight(agent_feet_y_m));
@@ -331,11 +333,7 @@ pub fn build_exploration_map(gaussians: &GaussianSet, agent_feet_y_m: f32, exten
         return Err(ExplorationError::Extent(format!("{w} x {h} cells (at least 1 x 1, at most {MAX_MAP_CELLS} cells)")));
     }
     let cell = config.cell_size_m;
-    let centre = Point3::new(
-        (extent.origin_xz_m[0] + w as f64 * cell / 2.0) as f32,
-        agent_feet_y_m,
-        (extent.origin_xz_m[1] + h as f64 * cell / 2.0) as f32,
-    );
+    let centre = Point3::new((extent.origin_xz_m[0] + w as f64 * cell / 2.0) as f32, agent_feet_y_m, (extent.origin_xz_m[1] + h as f64 * cell / 2.0) as f32);
     if !(centre.x.is_finite() && centre.z.is_finite()) {
         return Err(ExplorationError::Extent(format!("origin {:?} is not finite", extent.origin_xz_m)));
     }
@@ -343,7 +341,8 @@ pub fn build_exploration_map(gaussians: &GaussianSet, agent_feet_y_m: f32, exten
     let image_down = Vector3::z();
     let options = RenderOptions { background: [0.0; 3], ..RenderOptions::default() };
     let band_render = |band: (f32, f32)| -> Result<Vec<f32>, ExplorationError> {
-        let camera = OrthographicCamera::top_down(&centre, &up, &image_down, w as u32, h as u32, cell as f32, (agent_feet_y_m + band.0, agent_feet_y_m + band.1))?;
+        let camera =
+            OrthographicCamera::top_down(&centre, &up, &image_down, w as u32, h as u32, cell as f32, (agent_feet_y_m + band.0, agent_feet_y_m + band.1))?;
         Ok(render(gaussians, &Camera::Orthographic(camera), &options)?.opacity)
     };
     let floor = band_render(config.floor_band_m)?;

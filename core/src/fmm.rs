@@ -583,11 +583,7 @@ impl Marcher {
     fn solve_quadratic(&self, i: usize, a: f64, b: f64, c: f64) -> Option<f64> {
         let c = c - 1.0;
         let det = b * b - 4.0 * a * c;
-        if det >= 0.0 {
-            if self.phi[i] > f64::EPSILON { Some((-b + det.sqrt()) / 2.0 / a) } else { Some((-b - det.sqrt()) / 2.0 / a) }
-        } else {
-            None
-        }
+        if det >= 0.0 { if self.phi[i] > f64::EPSILON { Some((-b + det.sqrt()) / 2.0 / a) } else { Some((-b - det.sqrt()) / 2.0 / a) } } else { None }
     }
 }
 

@@ -155,7 +155,10 @@ impl ClusterConfig {
             return Err(FrontierError::Config { field: "seed_window_cells", why: format!("{} exceeds {MAX_RADIUS_CELLS}", self.seed_window_cells) });
         }
         if !(self.seed_min_clearance_cells.is_finite() && self.seed_min_clearance_cells > 0.0) {
-            return Err(FrontierError::Config { field: "seed_min_clearance_cells", why: format!("{} must be positive and finite", self.seed_min_clearance_cells) });
+            return Err(FrontierError::Config {
+                field: "seed_min_clearance_cells",
+                why: format!("{} must be positive and finite", self.seed_min_clearance_cells),
+            });
         }
         Ok(())
     }
@@ -343,7 +346,13 @@ fn refine(free: &Grid<bool>, row: usize, col: usize, radius: usize) -> Option<Ce
 /// L3MVN frontiers of an exploration map (see the module docs): `obstacles`, `explored`
 /// (observed cells) and `traversable` (observed free cells) on one grid, the agent at cell
 /// `agent`.
-pub fn extract_frontiers(obstacles: &Grid<bool>, explored: &Grid<bool>, traversable: &Grid<bool>, agent: Cell, config: &FrontierConfig) -> Result<Frontiers, FrontierError> {
+pub fn extract_frontiers(
+    obstacles: &Grid<bool>,
+    explored: &Grid<bool>,
+    traversable: &Grid<bool>,
+    agent: Cell,
+    config: &FrontierConfig,
+) -> Result<Frontiers, FrontierError> {
     config.validate()?;
     obstacles.check_same_shape(explored, "explored")?;
     obstacles.check_same_shape(traversable, "traversable")?;
@@ -735,7 +744,11 @@ mod tests {
             for k in [0, 1, 3, 20] {
                 let mut out = vec![0; w * h];
                 scratch.window_max_columns(&src, w, k, &mut out);
-                let direct: Vec<u32> = (0..w * h).map(|i| (i / w).saturating_sub(k)..=(i / w + k).min(h - 1)).zip(0..).map(|(rows, i)| rows.map(|r| src[r * w + i % w]).max().unwrap()).collect();
+                let direct: Vec<u32> = (0..w * h)
+                    .map(|i| (i / w).saturating_sub(k)..=(i / w + k).min(h - 1))
+                    .zip(0..)
+                    .map(|(rows, i)| rows.map(|r| src[r * w + i % w]).max().unwrap())
+                    .collect();
                 assert_eq!(out, direct, "{w}x{h} k {k}");
             }
         }
@@ -744,7 +757,10 @@ mod tests {
     #[test]
     fn a_map_without_traversable_cells_clusters_every_piece_alone() {
         let traversable = Grid::new(20, 10, 0.05, false).unwrap();
-        let pieces = [FrontierPiece { cells: vec![(2, 2)], points: vec![(2, 2), (2, 3)], distance_m: 1.0 }, FrontierPiece { cells: vec![(5, 5)], points: vec![(5, 5)], distance_m: 2.0 }];
+        let pieces = [
+            FrontierPiece { cells: vec![(2, 2)], points: vec![(2, 2), (2, 3)], distance_m: 1.0 },
+            FrontierPiece { cells: vec![(5, 5)], points: vec![(5, 5)], distance_m: 2.0 },
+        ];
         let clustering = cluster_frontiers(&traversable, &pieces, &ClusterConfig::default()).unwrap();
         assert_eq!(clustering.clusters.iter().map(|c| c.label).collect::<Vec<_>>(), vec![-1, -2]);
         assert!(clustering.regions.as_slice().iter().all(|&l| l == 0));

@@ -64,13 +64,7 @@ impl<T: Clone> Grid<T> {
     /// A grid of the same shape, cell size and origin as `self`, every cell `fill`.
     #[must_use]
     pub fn filled_like<U: Clone>(&self, fill: U) -> Grid<U> {
-        Grid {
-            width: self.width,
-            height: self.height,
-            cell_size_m: self.cell_size_m,
-            origin_m: self.origin_m,
-            cells: vec![fill; self.cells.len()],
-        }
+        Grid { width: self.width, height: self.height, cell_size_m: self.cell_size_m, origin_m: self.origin_m, cells: vec![fill; self.cells.len()] }
     }
 }
 
@@ -203,7 +197,12 @@ impl<T> Grid<T> {
     where
         T: Clone,
     {
-        assert!(window.width > 0 && window.height > 0 && window.col0 + window.width <= self.width && window.row0 + window.height <= self.height, "crop: window {window:?} outside the {} x {} grid", self.width, self.height);
+        assert!(
+            window.width > 0 && window.height > 0 && window.col0 + window.width <= self.width && window.row0 + window.height <= self.height,
+            "crop: window {window:?} outside the {} x {} grid",
+            self.width,
+            self.height
+        );
         let mut cells = Vec::with_capacity(window.width * window.height);
         for row in window.row0..window.row0 + window.height {
             cells.extend_from_slice(&self.cells[row * self.width + window.col0..row * self.width + window.col0 + window.width]);
@@ -225,8 +224,19 @@ impl<T> Grid<T> {
     where
         T: Clone,
     {
-        assert!(self.width == window.width && self.height == window.height && window.col0 + window.width <= full.width && window.row0 + window.height <= full.height, "uncrop: {} x {} grid into window {window:?} of a {} x {} grid", self.width, self.height, full.width, full.height);
-        let mut out = Grid { width: full.width, height: full.height, cell_size_m: full.cell_size_m, origin_m: full.origin_m, cells: vec![fill; full.cells.len()] };
+        assert!(
+            self.width == window.width
+                && self.height == window.height
+                && window.col0 + window.width <= full.width
+                && window.row0 + window.height <= full.height,
+            "uncrop: {} x {} grid into window {window:?} of a {} x {} grid",
+            self.width,
+            self.height,
+            full.width,
+            full.height
+        );
+        let mut out =
+            Grid { width: full.width, height: full.height, cell_size_m: full.cell_size_m, origin_m: full.origin_m, cells: vec![fill; full.cells.len()] };
         for (r, cells) in self.cells.chunks_exact(self.width).enumerate() {
             let start = (window.row0 + r) * full.width + window.col0;
             out.cells[start..start + window.width].clone_from_slice(cells);
@@ -237,13 +247,7 @@ impl<T> Grid<T> {
     /// The same geometry with every cell mapped through `f`.
     #[must_use]
     pub fn map<U>(&self, f: impl FnMut(&T) -> U) -> Grid<U> {
-        Grid {
-            width: self.width,
-            height: self.height,
-            cell_size_m: self.cell_size_m,
-            origin_m: self.origin_m,
-            cells: self.cells.iter().map(f).collect(),
-        }
+        Grid { width: self.width, height: self.height, cell_size_m: self.cell_size_m, origin_m: self.origin_m, cells: self.cells.iter().map(f).collect() }
     }
 
     /// The same geometry with new row-major cells; `cells.len()` must equal `self.len()`.
@@ -263,23 +267,14 @@ impl<T> Grid<T> {
         if self.same_shape(other) {
             Ok(())
         } else {
-            Err(GridError::ShapeMismatch {
-                what,
-                expected_width: self.width,
-                expected_height: self.height,
-                width: other.width,
-                height: other.height,
-            })
+            Err(GridError::ShapeMismatch { what, expected_width: self.width, expected_height: self.height, width: other.width, height: other.height })
         }
     }
 
     /// World `(x, y)` of the centre of cell `(row, col)`.
     #[must_use]
     pub fn cell_centre_m(&self, row: usize, col: usize) -> [f64; 2] {
-        [
-            self.origin_m[0] + (col as f64 + 0.5) * self.cell_size_m,
-            self.origin_m[1] + (row as f64 + 0.5) * self.cell_size_m,
-        ]
+        [self.origin_m[0] + (col as f64 + 0.5) * self.cell_size_m, self.origin_m[1] + (row as f64 + 0.5) * self.cell_size_m]
     }
 
     /// The cell `(row, col)` containing world point `(x, y)`, or `None` outside the grid.
@@ -320,10 +315,7 @@ mod tests {
         assert_eq!(Grid::new(0, 3, 0.05, 0u8), Err(GridError::Empty { width: 0, height: 3 }));
         assert_eq!(Grid::new(2, 3, 0.0, 0u8), Err(GridError::BadCellSize(0.0)));
         assert!(matches!(Grid::new(2, 3, f64::NAN, 0u8), Err(GridError::BadCellSize(_))));
-        assert_eq!(
-            Grid::from_vec(2, 3, 1.0, vec![0u8; 5]),
-            Err(GridError::LengthMismatch { width: 2, height: 3, got: 5 })
-        );
+        assert_eq!(Grid::from_vec(2, 3, 1.0, vec![0u8; 5]), Err(GridError::LengthMismatch { width: 2, height: 3, got: 5 }));
         assert!(Grid::new(2, 3, 1.0, 0u8).and_then(|g| g.with_origin_m([f64::INFINITY, 0.0])).is_err());
     }
 

@@ -93,12 +93,10 @@ pub struct LocalPlannerConfig {
     pub relax_dilation_when_enclosed: bool,
     /// Keep going forward while the heading error is at most this (deg) and a step of
     /// `step_ring_cells` straight ahead lands on a reachable cell at least 0.9 `cos(error)` of
-    /// a step nearer the goal. The default, 0 (anything up to half of `turn_angle_deg`), is
-    /// SemExp's rule: forward only within half a turn. With 30 deg turns the path's direction
-    /// often falls between two headings the agent can take, and SemExp's rule then alternates
-    /// left and right turns; 30 cuts an episode's turns by about an eighth (houses 300-349: 53
-    /// to 47 of about 100 steps). It is an option, not the default: it helped the random
-    /// planner (57 to 65 SR there) and not the prior (75 to 72).
+    /// a step nearer the goal. 0, the default (anything up to half of `turn_angle_deg`), is
+    /// SemExp's rule: forward only within half a turn. With 30 deg turns the path's direction often
+    /// falls between two headings, and SemExp's rule then alternates left and right turns. An
+    /// option, not the default: it helps the random planner, not the prior (docs/configuration.md).
     pub forward_tolerance_deg: f64,
     /// Plan the next action a few steps ahead (gsnav's option; 0, the default, is SemExp's
     /// greedy rule above). With `n` > 0 each short plan "turn k times one way (k up to half
@@ -108,10 +106,8 @@ pub struct LocalPlannerConfig {
     /// descent there; the cheapest plan's first action is taken. A turn costs a step as a
     /// forward move does, so a path between two headings is walked along one of them until
     /// the other is cheaper, not by alternating turns. Where no plan walks (the agent hugs an
-    /// obstacle), the greedy rule decides. An option, not the default: with 4 on houses 300-349
-    /// (100 episodes) the turns per episode fell from 52 to 44 and the random planner's SR rose
-    /// from 61 to 65, while the prior's fell from 79 to 77 and its SPL from 54.2 to 50.2 (the
-    /// straight walks are longer than the path).
+    /// obstacle), the greedy rule decides. An option, not the default: it cuts the turns but not
+    /// the prior's SR or SPL (its straight walks are longer than the path; docs/configuration.md).
     pub lookahead_steps: u32,
 }
 
@@ -163,7 +159,13 @@ pub enum PlannerError {
 impl LocalPlannerConfig {
     pub fn validate(&self) -> Result<(), PlannerError> {
         let bad = |field: &'static str, why: String| Err(PlannerError::Config { field, why });
-        for (field, v) in [("step_ring_cells", self.step_ring_cells), ("turn_angle_deg", self.turn_angle_deg), ("collision_threshold_m", self.collision_threshold_m), ("stop_distance_cells", self.stop_distance_cells), ("forward_tolerance_deg", self.forward_tolerance_deg)] {
+        for (field, v) in [
+            ("step_ring_cells", self.step_ring_cells),
+            ("turn_angle_deg", self.turn_angle_deg),
+            ("collision_threshold_m", self.collision_threshold_m),
+            ("stop_distance_cells", self.stop_distance_cells),
+            ("forward_tolerance_deg", self.forward_tolerance_deg),
+        ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(field, format!("{v} must be finite and >= 0"));
             }
@@ -277,7 +279,11 @@ impl LocalPlanner {
         let in_cells = |g: &Grid<bool>| Grid::from_vec(window.width, window.height, 1.0, g.crop(&window).into_vec());
         let (box_traversable, box_goal) = (in_cells(traversable)?, in_cells(goal_cells)?);
         let box_agent = (agent.0 - window.row0, agent.1 - window.col0);
-        let boxed = if cfg.march_until_agent { distance_from_sources_until(&box_traversable, &box_goal, box_agent)? } else { distance_from_sources(&box_traversable, &box_goal)? };
+        let boxed = if cfg.march_until_agent {
+            distance_from_sources_until(&box_traversable, &box_goal, box_agent)?
+        } else {
+            distance_from_sources(&box_traversable, &box_goal)?
+        };
         let field = boxed.uncrop(all_obstacles, &window, f64::INFINITY);
         let max_reached = field.as_slice().iter().copied().filter(|d| d.is_finite()).fold(0.0, f64::max);
         Ok((field, max_reached))
@@ -320,9 +326,15 @@ impl LocalPlanner {
     /// [`LocalPlanner::plan`] passes) never widens and keeps SemExp's rule: an unreached agent
     /// reads as the largest distance reached + 1, so a goal enclosed by obstacles reads as
     /// reached (the navigator then drops such a frontier and looks around; an error there made
-    /// it re-plan at once, every step, while the chosen frontiers stayed unreachable, up to 10x
-    /// slower episodes).
-    pub fn plan_toward(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize) -> Result<PlanStep, PlannerError> {
+    /// it re-plan at once, every step, while the chosen frontiers stayed unreachable).
+    pub fn plan_toward(
+        &mut self,
+        obstacles: &Grid<bool>,
+        goal: &Grid<bool>,
+        agent_m: [f64; 2],
+        heading_rad: f64,
+        widen_to_cells: usize,
+    ) -> Result<PlanStep, PlannerError> {
         self.plan_toward_on(obstacles, goal, agent_m, heading_rad, widen_to_cells, None)
     }
 
@@ -332,7 +344,15 @@ impl LocalPlanner {
     /// never seen and the planner treats as free, and the way there runs round the house
     /// through the unknown (a TV confirmed 1.9 m away led the agent away for 145 steps, the
     /// path growing with every wall it found). A disk with no such cell is kept whole.
-    pub fn plan_toward_on(&mut self, obstacles: &Grid<bool>, goal: &Grid<bool>, agent_m: [f64; 2], heading_rad: f64, widen_to_cells: usize, stand_on: Option<&Grid<bool>>) -> Result<PlanStep, PlannerError> {
+    pub fn plan_toward_on(
+        &mut self,
+        obstacles: &Grid<bool>,
+        goal: &Grid<bool>,
+        agent_m: [f64; 2],
+        heading_rad: f64,
+        widen_to_cells: usize,
+        stand_on: Option<&Grid<bool>>,
+    ) -> Result<PlanStep, PlannerError> {
         obstacles.check_same_shape(goal, "goal")?;
         if let Some(m) = stand_on {
             obstacles.check_same_shape(m, "stand_on")?;
@@ -479,7 +499,8 @@ impl LocalPlanner {
         // agent also holds) and the full step must make the progress a step along the error
         // would in open space, less 10 %.
         // The field at continuous cell coordinates (row, col); off the map reads as unreached.
-        let value_at = |r: f64, c: f64| if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] };
+        let value_at =
+            |r: f64, c: f64| if r < 0.0 || c < 0.0 || r as usize >= h || c as usize >= w { outside } else { distance_cells[(r as usize, c as usize)] };
         let lands_nearer = || {
             let here = distance_cells[agent];
             let (sr, sc) = (heading_rad.sin(), heading_rad.cos());

@@ -304,7 +304,9 @@ impl GaussianMap {
                 let empty = rendered.opacity[p] < self.config.silhouette_threshold;
                 let behind = rendered.depth_expected[p] - d > self.config.depth_error_factor * median_error;
                 let relabel = match (&rendered.semantic, &frame.semantic) {
-                    (Some(map_label), Some(seen)) => map_label[p] != u32::MAX && map_label[p] != seen[p] && rendered.depth_expected[p] - d > self.config.relabel_depth_margin_m,
+                    (Some(map_label), Some(seen)) => {
+                        map_label[p] != u32::MAX && map_label[p] != seen[p] && rendered.depth_expected[p] - d > self.config.relabel_depth_margin_m
+                    }
                     _ => false,
                 };
                 if !(empty || behind || relabel) {
@@ -355,7 +357,10 @@ impl GaussianMap {
             let Some(g) = backward(&self.gaussians, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true })?.gaussians else {
                 break;
             };
-            adam.step(&mut self.gaussians, &GaussianGradsRef { means: &g.means, log_scales: &g.log_scales, rotations: &g.rotations, opacity_logits: &g.opacity_logits, sh: &g.sh })?;
+            adam.step(
+                &mut self.gaussians,
+                &GaussianGradsRef { means: &g.means, log_scales: &g.log_scales, rotations: &g.rotations, opacity_logits: &g.opacity_logits, sh: &g.sh },
+            )?;
             done += 1;
         }
         Ok(done)

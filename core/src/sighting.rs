@@ -7,19 +7,17 @@
 //! The sensor also reads 0 nearer than its minimum range (0.5 m in Habitat's), so "no valid
 //! depth" alone does not mean far: an object makes no sighting when any of its pixels' rays
 //! meets the floor within the frame's farthest valid depth, where anything standing on the
-//! floor would have read a depth (`Navigator::may_lie_beyond`). Without it, the prior's
-//! episodes in houses 1100-1119 (the second of each) made 4 sightings of objects whose
-//! farthest point was 1.4-2.1 m away (a chair, a shelf, two tables).
+//! floor would have read a depth (`Navigator::may_lie_beyond`); without this rule, near
+//! chairs, shelves and tables made sightings (docs/configuration.md).
 //!
 //! - `approach` (default): the agent walks along the ray (every planner) to the farthest
 //!   traversable point short of the depth range, then looks around as at a reached frontier.
 //!   The target should then be in range, where the usual candidate -> re-verification ->
-//!   approach takes over. Houses 300-349: prior 75 -> 76, random 57 -> 61 SR.
+//!   approach takes over (what it did to SR: docs/configuration.md).
 //! - Always: a frontier the ray points through (within a cone around it) leads toward the
 //!   target, and the planner is told so ([`crate::policy::FrontierFacts::target_sightings`],
 //!   the VLM prompt's detector note, orange rays on the BEV). With `approach` off, a planner
-//!   that reads views is asked again at once instead (`replan`); on houses 300-349 that alone
-//!   changed nothing (prior 75 -> 74 SR).
+//!   that reads views is asked again at once instead (`replan`).
 //!
 //! Other objects seen beyond the depth range say what lies past a frontier (`context`): every
 //! object of a known category other than the target, with no valid depth on any of its pixels,
@@ -65,7 +63,17 @@ pub struct SightingConfig {
 
 impl Default for SightingConfig {
     fn default() -> Self {
-        Self { min_observations: 2, cone_half_angle_deg: 15.0, min_half_width_m: 1.0, max_range_m: 15.0, max_view_share: 0.3, replan: true, approach: true, context: true, context_min_pixels: 50 }
+        Self {
+            min_observations: 2,
+            cone_half_angle_deg: 15.0,
+            min_half_width_m: 1.0,
+            max_range_m: 15.0,
+            max_view_share: 0.3,
+            replan: true,
+            approach: true,
+            context: true,
+            context_min_pixels: 50,
+        }
     }
 }
 
@@ -130,7 +138,13 @@ impl Sighting {
     /// (a wall the map holds now: the ray is not drawn through it), and how many of them lie
     /// before `min_range_m`.
     #[must_use]
-    pub fn ray_cells(&self, beyond_m: f64, cell_m: f64, cell_at: impl Fn([f64; 2]) -> Option<(usize, usize)>, blocked: impl Fn((usize, usize)) -> bool) -> (Vec<(usize, usize)>, usize) {
+    pub fn ray_cells(
+        &self,
+        beyond_m: f64,
+        cell_m: f64,
+        cell_at: impl Fn([f64; 2]) -> Option<(usize, usize)>,
+        blocked: impl Fn((usize, usize)) -> bool,
+    ) -> (Vec<(usize, usize)>, usize) {
         let n = ((self.min_range_m + beyond_m) / cell_m).ceil().max(0.0) as usize;
         let (mut cells, mut near) = (Vec::new(), 0);
         for k in 0..=n {
@@ -265,7 +279,9 @@ impl SightingTracker {
             // The same target seen again replaces its sighting (from where the agent is now).
             let existing = self.sightings.iter().position(|s| match (s.instance, g.instance) {
                 (Some(a), Some(b)) => a == b,
-                (None, None) => s.angle_to(g.direction_xz) <= same_bearing && (s.origin_xz_m[0] - g.origin_xz_m[0]).hypot(s.origin_xz_m[1] - g.origin_xz_m[1]) < 1.0,
+                (None, None) => {
+                    s.angle_to(g.direction_xz) <= same_bearing && (s.origin_xz_m[0] - g.origin_xz_m[0]).hypot(s.origin_xz_m[1] - g.origin_xz_m[1]) < 1.0
+                }
                 _ => false,
             });
             if let Some(i) = existing {
@@ -307,7 +323,16 @@ mod tests {
 
     fn glimpse(instance: Option<u32>, dir_deg: f64) -> Sighting {
         let a = dir_deg.to_radians();
-        Sighting { step: 0, category: "sofa".into(), instance, origin_xz_m: [0.0, 0.0], direction_xz: [a.cos(), a.sin()], min_range_m: 5.0, pixels: 400, followed: false }
+        Sighting {
+            step: 0,
+            category: "sofa".into(),
+            instance,
+            origin_xz_m: [0.0, 0.0],
+            direction_xz: [a.cos(), a.sin()],
+            min_range_m: 5.0,
+            pixels: 400,
+            followed: false,
+        }
     }
 
     #[test]
@@ -383,7 +408,16 @@ mod tests {
     #[test]
     fn the_cone_covers_what_lies_ahead_along_the_ray() {
         let cfg = SightingConfig::default();
-        let s = Sighting { step: 1, category: "tv".into(), instance: None, origin_xz_m: [1.0, 2.0], direction_xz: [0.0, 1.0], min_range_m: 5.0, pixels: 300, followed: false };
+        let s = Sighting {
+            step: 1,
+            category: "tv".into(),
+            instance: None,
+            origin_xz_m: [1.0, 2.0],
+            direction_xz: [0.0, 1.0],
+            min_range_m: 5.0,
+            pixels: 300,
+            followed: false,
+        };
         // Ahead on the ray, near and far.
         assert!(s.covers([1.0, 2.5], &cfg));
         assert!(s.covers([1.0, 16.9], &cfg));

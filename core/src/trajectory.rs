@@ -123,14 +123,27 @@ impl Ord for Node {
 /// Guidance trajectories from `start` to each of `goals` over `passable` cells, with `clearance`
 /// from [`clearance_cells`]: one Dijkstra for all goals. `None` for a goal no path reaches;
 /// an error when the start or a goal is not passable.
-pub fn guidance_trajectories(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goals: &[Cell], config: &TrajectoryConfig) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
+pub fn guidance_trajectories(
+    passable: &Grid<bool>,
+    clearance: &Grid<f64>,
+    start: Cell,
+    goals: &[Cell],
+    config: &TrajectoryConfig,
+) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
     search(passable, clearance, start, goals, config, false)
 }
 
 /// Dijkstra (`guided = false`) or, for a single goal, A* with the admissible and consistent
 /// heuristic `dL` x octile distance to the goal (`Omega >= 0`), which finds a path of the same
 /// (least) cost while expanding far fewer cells.
-fn search(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goals: &[Cell], config: &TrajectoryConfig, guided: bool) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
+fn search(
+    passable: &Grid<bool>,
+    clearance: &Grid<f64>,
+    start: Cell,
+    goals: &[Cell],
+    config: &TrajectoryConfig,
+    guided: bool,
+) -> Result<Vec<Option<Trajectory>>, TrajectoryError> {
     config.validate()?;
     passable.check_same_shape(clearance, "clearance")?;
     let (w, h) = (passable.width(), passable.height());
@@ -226,6 +239,12 @@ fn search(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goals: &[Ce
 
 /// One guidance trajectory (A*, same least cost as Dijkstra); [`TrajectoryError::Unreachable`]
 /// when no path exists.
-pub fn guidance_trajectory(passable: &Grid<bool>, clearance: &Grid<f64>, start: Cell, goal: Cell, config: &TrajectoryConfig) -> Result<Trajectory, TrajectoryError> {
+pub fn guidance_trajectory(
+    passable: &Grid<bool>,
+    clearance: &Grid<f64>,
+    start: Cell,
+    goal: Cell,
+    config: &TrajectoryConfig,
+) -> Result<Trajectory, TrajectoryError> {
     search(passable, clearance, start, &[goal], config, true)?.pop().flatten().ok_or(TrajectoryError::Unreachable { from: start, to: goal })
 }

@@ -17,9 +17,9 @@
 
 use crate::annotate::{AnnotationConfig, annotate_fpv, encode_png, outline_box};
 use crate::detect::Detection;
+use crate::policy::parse::VerifierAnswer;
 use crate::policy::prompts::PromptTemplate;
 use crate::policy::vlm::{VlmPlanner, verifier_answer_schema};
-use crate::policy::parse::VerifierAnswer;
 use crate::policy::{ParseMethod, PlannerError, QueryImage, VerifierAction, parse_verifier_answer};
 use gsnav_renderer::camera::{Intrinsics, PinholeCamera};
 use gsnav_renderer::image::Image;
@@ -45,24 +45,29 @@ pub struct VerifyConfig {
     pub hfov_deg: f32,
     /// The offline map verifier counts a rendered pixel's label only where the rendered
     /// opacity is at least this (gsnav's value). An object first seen far off, through a
-    /// doorway, is a few small new splats at opacity 0.5 that render fainter: house 1's chair
-    /// at 640x480 (the default prior) shows 20 chair-labelled pixels in the 160x120 view, 3 of
-    /// them at 0.5 or more, and is left as wall.
+    /// doorway, is a few small new splats at opacity 0.5 that render fainter, so a lower value
+    /// lets the verifier see it.
     pub map_opacity_threshold: f32,
     /// ... and judges an object once it covers this share of the window around the candidate;
-    /// at the cycle's last action, this share (gsnav's option; the default is the same 0.1).
-    /// The map's labels name objects as the map holds them, so a target still small after
-    /// the cycle's approach is a target: with 0.25 above, house 1's chair covers 26 of 625
-    /// window pixels after 3 rendered steps toward it, short of 10 %. Both stay at the
-    /// verifier's values: with 0.25 and 0.04, fresh houses 3700-3799 (200 episodes, 320x240)
-    /// lose fewer true targets to re-verification (the prior 53 to 41, random 64 to 54) and
-    /// change one outcome each (docs/evaluation.md).
+    /// at the cycle's last action, this share (gsnav's option; the default is the same 0.1). The
+    /// map's labels name objects as the map holds them, so a target still small after the
+    /// cycle's approach is a target. Both stay at the verifier's old values; what lower ones did
+    /// is in docs/configuration.md and docs/evaluation.md.
     pub map_last_min_window_share: f32,
 }
 
 impl Default for VerifyConfig {
     fn default() -> Self {
-        Self { max_actions: 5, step_m: 0.25, turn_deg: 10.0, width: 160, height: 120, hfov_deg: 79.0, map_opacity_threshold: 0.5, map_last_min_window_share: 0.1 }
+        Self {
+            max_actions: 5,
+            step_m: 0.25,
+            turn_deg: 10.0,
+            width: 160,
+            height: 120,
+            hfov_deg: 79.0,
+            map_opacity_threshold: 0.5,
+            map_last_min_window_share: 0.1,
+        }
     }
 }
 
@@ -191,13 +196,26 @@ pub fn apply_view_action(world_from_camera: &Isometry3<f32>, action: VerifierAct
 }
 
 /// Renders a verification view from the map.
-pub fn render_view(map: &GaussianSet, world_from_camera: &Isometry3<f32>, candidate_world: &Point3<f32>, config: &VerifyConfig) -> Result<VerifyView, VerifyError> {
+pub fn render_view(
+    map: &GaussianSet,
+    world_from_camera: &Isometry3<f32>,
+    candidate_world: &Point3<f32>,
+    config: &VerifyConfig,
+) -> Result<VerifyView, VerifyError> {
     let k = Intrinsics::from_hfov(config.width, config.height, config.hfov_deg.to_radians());
     let cam = PinholeCamera { world_from_camera: *world_from_camera, intrinsics: k };
     let out = render(map, &Camera::Pinhole(cam), &RenderOptions { semantic: map.labels.is_some(), ..RenderOptions::default() })?;
     let in_camera = world_from_camera.inverse() * candidate_world;
     let candidate_px = k.project(&in_camera.coords);
-    Ok(VerifyView { world_from_camera: *world_from_camera, width: config.width, height: config.height, colour: out.colour, opacity: out.opacity, semantic: out.semantic, candidate_px })
+    Ok(VerifyView {
+        world_from_camera: *world_from_camera,
+        width: config.width,
+        height: config.height,
+        colour: out.colour,
+        opacity: out.opacity,
+        semantic: out.semantic,
+        candidate_px,
+    })
 }
 
 /// Runs one cycle: render from `start`, ask, move the rendered viewpoint, until the verifier
@@ -238,7 +256,15 @@ pub fn verify_candidate_seen(
     let mut confirmed = false;
     for index in 1..=config.max_actions {
         let view = render_view(map, &pose, candidate_world, config)?;
-        let query = VerifyQuery { target, detection, view: &view, camera: if index == 1 { camera } else { None }, action_index: index, max_actions: config.max_actions, history: &history };
+        let query = VerifyQuery {
+            target,
+            detection,
+            view: &view,
+            camera: if index == 1 { camera } else { None },
+            action_index: index,
+            max_actions: config.max_actions,
+            history: &history,
+        };
         let answer = verifier.decide(&query)?;
         let action = answer.action;
         steps.push(VerifyStep { view, answer });
@@ -282,7 +308,16 @@ impl MapVerifier {
     pub fn new(categories: HashMap<u32, String>) -> Self {
         // The two values the navigator's config sets ([`VerifyConfig`]) come from its defaults.
         let config = VerifyConfig::default();
-        Self { categories, window_share: 0.08, min_window_share: 0.1, last_min_window_share: config.map_last_min_window_share, min_view_share: 0.01, max_view_share: 0.6, opacity_threshold: config.map_opacity_threshold, centre_share: 0.25 }
+        Self {
+            categories,
+            window_share: 0.08,
+            min_window_share: 0.1,
+            last_min_window_share: config.map_last_min_window_share,
+            min_view_share: 0.01,
+            max_view_share: 0.6,
+            opacity_threshold: config.map_opacity_threshold,
+            centre_share: 0.25,
+        }
     }
 }
 
@@ -336,7 +371,8 @@ impl Verifier for MapVerifier {
         // dominant object (floor and walls included: a candidate on the floor is no target).
         let min_pixels = ((if last { self.last_min_window_share } else { self.min_window_share }) * window as f32).max(4.0) as u32;
         let is_target = |id: &u32| self.categories.get(id).is_some_and(|c| c == q.target);
-        let target_here = counts.iter().filter(|(id, n)| is_target(id) && **n >= min_pixels).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
+        let target_here =
+            counts.iter().filter(|(id, n)| is_target(id) && **n >= min_pixels).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
         let dominant = counts.iter().filter(|(id, _)| **id != 0).max_by_key(|(id, n)| (**n, std::cmp::Reverse(**id))).map(|(id, n)| (*id, *n));
         // A target present but small in the window: move closer before judging.
         let target_small = counts.iter().filter(|(id, n)| is_target(id) && **n >= 4).map(|(_, n)| *n).max();
@@ -345,7 +381,10 @@ impl Verifier for MapVerifier {
             && !last
         {
             if centre_first {
-                return Ok(answer(toward, format!("a {} covers only {n} of {window} window pixels, off-centre at x = {u:.0}; turning toward it before moving closer", q.target)));
+                return Ok(answer(
+                    toward,
+                    format!("a {} covers only {n} of {window} window pixels, off-centre at x = {u:.0}; turning toward it before moving closer", q.target),
+                ));
             }
             return Ok(answer(VerifierAction::Forward, format!("a {} covers only {n} of {window} window pixels; moving closer", q.target)));
         }
@@ -363,7 +402,10 @@ impl Verifier for MapVerifier {
         };
         let category = self.categories.get(&id).map_or("unknown", String::as_str);
         if category != q.target {
-            return Ok(answer(VerifierAction::Leave, format!("the map labels the candidate as {category} (instance {id}, {n} of {window} window pixels), not {}", q.target)));
+            return Ok(answer(
+                VerifierAction::Leave,
+                format!("the map labels the candidate as {category} (instance {id}, {n} of {window} window pixels), not {}", q.target),
+            ));
         }
         // The target: check its framing in the whole view before confirming.
         let (mut x0, mut x1, mut pixels) = (w, -1, 0u32);
@@ -378,7 +420,10 @@ impl Verifier for MapVerifier {
         let share = pixels as f32 / (w * h) as f32;
         if !last {
             if share < self.min_view_share && centre_first {
-                return Ok(answer(toward, format!("a {category} ({:.1} % of the view) is off-centre at x = {u:.0}; turning toward it before moving closer", share * 100.0)));
+                return Ok(answer(
+                    toward,
+                    format!("a {category} ({:.1} % of the view) is off-centre at x = {u:.0}; turning toward it before moving closer", share * 100.0),
+                ));
             }
             if share < self.min_view_share && !undo(VerifierAction::Forward, VerifierAction::Backward) {
                 return Ok(answer(VerifierAction::Forward, format!("a {category} ({:.1} % of the view) is too small to judge; moving closer", share * 100.0)));
@@ -394,7 +439,10 @@ impl Verifier for MapVerifier {
                 return Ok(answer(VerifierAction::TurnRight, format!("the {category} is cut off at the right edge")));
             }
         }
-        Ok(answer(VerifierAction::Confirm, format!("the map labels the candidate as {category} (instance {id}, {n} of {window} window pixels, {:.1} % of the view)", share * 100.0)))
+        Ok(answer(
+            VerifierAction::Confirm,
+            format!("the map labels the candidate as {category} (instance {id}, {n} of {window} window pixels, {:.1} % of the view)", share * 100.0),
+        ))
     }
 }
 
@@ -434,7 +482,14 @@ impl Verifier for VlmVerifier {
         let (detection, img, label) = if let Some(c) = q.camera {
             let mut img = Image::from_vec(c.width, c.height, c.rgb.to_vec()).unwrap_or_else(|| Image::new(c.width, c.height, [0, 0, 0]));
             outline_box(&mut img, d.bbox, BOX_GREEN);
-            (format!("{} (confidence {:.2}), outlined in green in the image, box x {}-{}, y {}-{} of its {}x{} pixels", d.category, d.score, d.bbox[0], d.bbox[2], d.bbox[1], d.bbox[3], c.width, c.height), img, "camera image")
+            (
+                format!(
+                    "{} (confidence {:.2}), outlined in green in the image, box x {}-{}, y {}-{} of its {}x{} pixels",
+                    d.category, d.score, d.bbox[0], d.bbox[2], d.bbox[1], d.bbox[3], c.width, c.height
+                ),
+                img,
+                "camera image",
+            )
         } else {
             let gaze = v.candidate_px.filter(|(u, y)| *u >= 0.0 && *y >= 0.0 && *u < v.width as f32 && *y < v.height as f32);
             let marked = match (self.annotation.gaze_point, gaze.is_some()) {
@@ -442,10 +497,21 @@ impl Verifier for VlmVerifier {
                 (true, false) => "; its centre is outside this view",
                 (false, _) => "",
             };
-            (format!("{} (confidence {:.2}){marked}", d.category, d.score), annotate_fpv(v.width, v.height, &v.colour, &v.opacity, gaze, &self.annotation), "rendered candidate view")
+            (
+                format!("{} (confidence {:.2}){marked}", d.category, d.score),
+                annotate_fpv(v.width, v.height, &v.colour, &v.opacity, gaze, &self.annotation),
+                "rendered candidate view",
+            )
         };
         let history: Vec<&str> = q.history.iter().map(|a| a.token()).collect();
-        let prompt = self.template.fill_verifier(q.target, &detection, q.action_index, q.max_actions, &history, &crate::annotate::unobserved_colour_name(self.annotation.unobserved_colour))?;
+        let prompt = self.template.fill_verifier(
+            q.target,
+            &detection,
+            q.action_index,
+            q.max_actions,
+            &history,
+            &crate::annotate::unobserved_colour_name(self.annotation.unobserved_colour),
+        )?;
         let png = encode_png(&img);
         let reply = self.client.ask(&prompt, &[QueryImage::png(label, png)], Some(("verifier_answer", verifier_answer_schema())))?;
         match parse_verifier_answer(&reply.content) {

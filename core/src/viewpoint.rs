@@ -26,12 +26,10 @@
 //!   pose and the image-space slope of the visibility moves the camera too; `"nearest"` reads
 //!   the pixel a sample falls in, which makes L piecewise constant in where it projects (the
 //!   gradient then sees only the rendered values at fixed pixels and the samples' depths,
-//!   while a rotation carries image and samples across the pixels together). Of the frontier
-//!   FPVs the prior planner's episodes rendered, the gaze point (the frontier's projection)
-//!   stayed in the image in 87 % with both defaults (houses 3400-3499, 3967 of 4571), against
-//!   30 % read literally on the nearest pixel (1315 of 4430), 68 % with the bilinear lookup
-//!   alone and about 50 % with `occlusion_by_opacity` alone (houses 300-349 and 3200-3299); the
-//!   prior planner's SR was the same (65.5 both on 3400-3499, 20 episodes gained and 20 lost);
+//!   while a rotation carries image and samples across the pixels together). With both
+//!   defaults the gaze point stays inside far more of the optimised FPVs than with the formula
+//!   read literally, at the same SR for the prior planner (docs/configuration.md,
+//!   docs/evaluation.md);
 //! - `L_cos = (1 - cos^2 theta) E[Pr_v]`, theta between the camera's forward axis and the
 //!   direction to P;
 //! - `L_traj = -(1 / beta) ln sum_i w exp(-beta d_i)`, `d_i = ||t - p_i||`,
@@ -111,7 +109,14 @@ impl SampleTaps {
     /// pixel's value holds (the neighbour index is clamped, so the slope there is 0).
     fn at(u: f32, v: f32, width: usize, height: usize, lookup: SampleLookup) -> Self {
         match lookup {
-            SampleLookup::Nearest => Self { pixels: [v as usize * width + u as usize, 0, 0, 0], weights: [1.0, 0.0, 0.0, 0.0], d_du: [0.0; 4], d_dv: [0.0; 4], taps: 1, pixel_pr: [(0.0, 0.0, 0.0); 4] },
+            SampleLookup::Nearest => Self {
+                pixels: [v as usize * width + u as usize, 0, 0, 0],
+                weights: [1.0, 0.0, 0.0, 0.0],
+                d_du: [0.0; 4],
+                d_dv: [0.0; 4],
+                taps: 1,
+                pixel_pr: [(0.0, 0.0, 0.0); 4],
+            },
             SampleLookup::Bilinear => {
                 let (x, y) = (u - 0.5, v - 0.5);
                 let (x0f, y0f) = (x.floor(), y.floor());
@@ -163,7 +168,7 @@ pub struct ViewpointConfig {
     /// Weight the occlusion by the rendered opacity at the sample's pixel, `Pr_v = 1 - O~ (1 -
     /// sigmoid(k (D~_s - z_s)))`, so that unobserved pixels (opacity 0, expected depth 0) do not
     /// hide the frontier (gsnav's reading, the default; `false` is the paper's formula read
-    /// literally; see the module doc for what each does and what it did to SR).
+    /// literally; see the module doc, and docs/evaluation.md for what each did).
     pub occlusion_by_opacity: bool,
     /// How a sample reads the rendered depth and opacity at its projection (gsnav's choice: the
     /// paper does not say; see [`SampleLookup`]).
@@ -215,7 +220,8 @@ impl ViewpointConfig {
         if !(self.r_min_m >= 0.0 && self.r_max_m > self.r_min_m && self.r_max_m.is_finite()) {
             return bad("r_min_m/r_max_m", format!("need 0 <= r_min < r_max, got {} and {}", self.r_min_m, self.r_max_m));
         }
-        for (name, v) in [("lambda_opa", self.lambda_opa), ("lambda_vis", self.lambda_vis), ("lambda_cos", self.lambda_cos), ("lambda_traj", self.lambda_traj)] {
+        for (name, v) in [("lambda_opa", self.lambda_opa), ("lambda_vis", self.lambda_vis), ("lambda_cos", self.lambda_cos), ("lambda_traj", self.lambda_traj)]
+        {
             if !(v >= 0.0 && v.is_finite()) {
                 return bad(name, format!("must be finite and >= 0, got {v}"));
             }
@@ -281,7 +287,12 @@ fn turning_angles(trajectory: &[Point3<f32>], window_m: f32) -> Vec<f32> {
 }
 
 /// Picks the initial viewpoint on the guidance trajectory (points at camera height).
-pub fn initial_viewpoint(trajectory: &[Point3<f32>], frontier: &Point3<f32>, up: &Vector3<f32>, config: &ViewpointConfig) -> Result<InitialViewpoint, ViewpointError> {
+pub fn initial_viewpoint(
+    trajectory: &[Point3<f32>],
+    frontier: &Point3<f32>,
+    up: &Vector3<f32>,
+    config: &ViewpointConfig,
+) -> Result<InitialViewpoint, ViewpointError> {
     config.validate()?;
     let angles = turning_angles(trajectory, config.curvature_window_m);
     let candidates: Vec<usize> = (0..trajectory.len())
@@ -448,7 +459,12 @@ pub fn evaluate_view(
         }
         // u = fx x / z + cx, v = fy y / z + cy.
         let z = pc.z.max(1e-6);
-        let v_pc = v_pr * Vector3::new(d_du * intrinsics.fx / z, d_dv * intrinsics.fy / z, d_dz - d_du * intrinsics.fx * pc.x / (z * z) - d_dv * intrinsics.fy * pc.y / (z * z));
+        let v_pc = v_pr
+            * Vector3::new(
+                d_du * intrinsics.fx / z,
+                d_dv * intrinsics.fy / z,
+                d_dz - d_du * intrinsics.fx * pc.x / (z * z) - d_dv * intrinsics.fy * pc.y / (z * z),
+            );
         // pc = R_cw (s - c): dpc/dc = -R_cw, dpc/dR_cw = (.) (s - c)^T.
         let s_world = world_from_camera * pc;
         v_pos -= r_cw.transpose() * v_pc;

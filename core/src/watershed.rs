@@ -259,7 +259,6 @@ impl Padded<u64> {
             self.values = values;
         }
     }
-
 }
 
 impl Padded<u32> {

@@ -78,7 +78,8 @@ impl YoloxDetector {
             .map_err(|e| load_err(&e))?
             .into_runnable()
             .map_err(|e| load_err(&e))?;
-        let text = std::fs::read_to_string(&classes_path).map_err(|e| YoloxError::Classes { path: classes_path.display().to_string(), message: e.to_string() })?;
+        let text =
+            std::fs::read_to_string(&classes_path).map_err(|e| YoloxError::Classes { path: classes_path.display().to_string(), message: e.to_string() })?;
         let classes: Vec<String> = text.lines().map(str::trim).filter(|l| !l.is_empty()).map(objectnav_category).collect();
         if classes.is_empty() {
             return Err(YoloxError::Classes { path: classes_path.display().to_string(), message: "no class names".into() });
@@ -113,7 +114,8 @@ impl YoloxDetector {
                 }
             }
         }
-        let tensor = tract_ndarray::Array4::from_shape_vec((1, 3, INPUT_SIZE, INPUT_SIZE), data).map_or_else(|_| Tensor::from(tract_ndarray::Array4::<f32>::zeros((1, 3, INPUT_SIZE, INPUT_SIZE))), Tensor::from);
+        let tensor = tract_ndarray::Array4::from_shape_vec((1, 3, INPUT_SIZE, INPUT_SIZE), data)
+            .map_or_else(|_| Tensor::from(tract_ndarray::Array4::<f32>::zeros((1, 3, INPUT_SIZE, INPUT_SIZE))), Tensor::from);
         (tensor, r)
     }
 
@@ -177,7 +179,13 @@ impl YoloxDetector {
             .filter_map(|(cls, score, b)| {
                 let clamp = |v: f32, hi: u32| v.round().clamp(0.0, hi as f32) as u32;
                 let bbox = [clamp(b[0], width), clamp(b[1], height), clamp(b[2], width), clamp(b[3], height)];
-                (bbox[2] > bbox[0] && bbox[3] > bbox[1]).then(|| Detection { category: self.classes[cls].clone(), score, bbox, pixels: (bbox[2] - bbox[0]) * (bbox[3] - bbox[1]), instance_id: None })
+                (bbox[2] > bbox[0] && bbox[3] > bbox[1]).then(|| Detection {
+                    category: self.classes[cls].clone(),
+                    score,
+                    bbox,
+                    pixels: (bbox[2] - bbox[0]) * (bbox[3] - bbox[1]),
+                    instance_id: None,
+                })
             })
             .collect()
     }
@@ -191,6 +199,8 @@ impl Detector for YoloxDetector {
     fn detect(&mut self, input: &DetectorInput<'_>, targets: &[String]) -> Vec<Detection> {
         // A failed inference reports nothing (the navigator keeps exploring); the error is not
         // recoverable per frame and is caught by the detector's tests.
-        self.run(input.width, input.height, input.rgb).map(|d| d.into_iter().filter(|d| targets.is_empty() || targets.contains(&d.category)).collect()).unwrap_or_default()
+        self.run(input.width, input.height, input.rgb)
+            .map(|d| d.into_iter().filter(|d| targets.is_empty() || targets.contains(&d.category)).collect())
+            .unwrap_or_default()
     }
 }

@@ -50,7 +50,10 @@ fn bev_draws_history_agent_frontiers_and_trajectories() {
     assert_eq!(at(5, 50), [128, 128, 128], "unknown stays gray");
     assert_eq!(at(5, 40), [40, 40, 40], "obstacles dark");
     // Label digits are drawn beside the marker.
-    let label_area: usize = (0..12 * s).flat_map(|dy| (0..12 * s).map(move |dx| (dx, dy))).filter(|&(dx, dy)| *img.get((38 * s + 3 * s + dx) as u32, (10 * s - 4 * s + dy) as u32).unwrap_or(&[0, 0, 0]) == [0, 0, 0]).count();
+    let label_area: usize = (0..12 * s)
+        .flat_map(|dy| (0..12 * s).map(move |dx| (dx, dy)))
+        .filter(|&(dx, dy)| *img.get((38 * s + 3 * s + dx) as u32, (10 * s - 4 * s + dy) as u32).unwrap_or(&[0, 0, 0]) == [0, 0, 0])
+        .count();
     assert!(label_area > 5, "digit pixels: {label_area}");
     let off = AnnotationConfig { history_trajectory: false, agent_marker: false, frontier_labels: false, guidance_trajectories: false, ..cfg };
     let bare = annotate_bev(&map, &history, (20, 25), 0.0, &[frontier], &off);
@@ -98,7 +101,16 @@ fn bev_crop_keeps_the_explored_part() {
 /// (20 cells).
 fn sighting_along_x(map: &ExplorationMap, category: &str) -> gsnav_core::sighting::Sighting {
     let origin = map.obstacles.cell_centre_m(20, 5);
-    gsnav_core::sighting::Sighting { step: 1, category: category.into(), instance: Some(7), origin_xz_m: origin, direction_xz: [1.0, 0.0], min_range_m: 1.0, pixels: 300, followed: false }
+    gsnav_core::sighting::Sighting {
+        step: 1,
+        category: category.into(),
+        instance: Some(7),
+        origin_xz_m: origin,
+        direction_xz: [1.0, 0.0],
+        min_range_m: 1.0,
+        pixels: 300,
+        followed: false,
+    }
 }
 
 /// Sighting rays: a ray from a map point (world x, z) is rasterised cell by cell along its
@@ -122,7 +134,8 @@ fn bev_draws_sighting_rays_dashed_then_solid() {
     let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
     let before = img.clone();
     draw_sightings_bev(&mut img, &[(cells.clone(), near)], &cfg);
-    let at = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
+    let at =
+        |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
     let near_orange = (5..25).filter(|&c| at(&img, 20, c) == ORANGE).count();
     assert!((8..=12).contains(&near_orange), "dashed: {near_orange} of 20 cells");
     assert!((25..36).all(|c| at(&img, 20, c) == ORANGE), "solid beyond the range");
@@ -155,7 +168,8 @@ fn bev_draws_context_rays_with_their_category() {
     let mut img = annotate_bev(&map, &[], (35, 55), 0.0, &[], &AnnotationConfig { agent_marker: false, ..cfg });
     let before = img.clone();
     draw_context_sightings_bev(&mut img, &[ray("bed")], &cfg);
-    let at = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
+    let at =
+        |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, r: usize, c: usize| *img.get((c * s + s / 2) as u32, (r * s + s / 2) as u32).unwrap();
     let dashed = (5..25).filter(|&c| at(&img, 20, c) == TEAL).count();
     assert!((5..=10).contains(&dashed), "dashed: {dashed} of 20 cells");
     assert!((25..35).all(|c| at(&img, 20, c) == TEAL), "solid beyond the range");
@@ -173,7 +187,9 @@ fn bev_draws_context_rays_with_their_category() {
     // Two objects sighted along the same bearing: the second label goes below the first.
     let mut two = before.clone();
     draw_context_sightings_bev(&mut two, &[ray("bed"), ray("sofa")], &cfg);
-    let ink_in = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, v: u32| (v..v + 7 * s as u32).flat_map(|y| (u0..u0 + (4 * 4 * s + s) as u32).map(move |x| (x, y))).filter(|&(x, y)| *img.get(x, y).unwrap() == TEAL).count();
+    let ink_in = |img: &gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>, v: u32| {
+        (v..v + 7 * s as u32).flat_map(|y| (u0..u0 + (4 * 4 * s + s) as u32).map(move |x| (x, y))).filter(|&(x, y)| *img.get(x, y).unwrap() == TEAL).count()
+    };
     assert_eq!(ink_in(&two, v0), 30 * s * s, "the first label as it was");
     assert_eq!(ink_in(&two, v0 + 7 * s as u32), 33 * s * s, "SOFA one label height below");
     // A label at the right edge moves left to fit: all of its ink stays in the image.

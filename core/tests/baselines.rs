@@ -3,15 +3,30 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::policy::baselines::{GSNAV_HOUSES_ROOM_SHARES, GSNAV_HOUSES_SHARES, NearestPlanner, PriorPlanner, PriorWeights, ROOM_KINDS, RandomPlanner, RoomModel, room_posterior, target_probability};
+use gsnav_core::policy::baselines::{
+    GSNAV_HOUSES_ROOM_SHARES, GSNAV_HOUSES_SHARES, NearestPlanner, PriorPlanner, PriorWeights, ROOM_KINDS, RandomPlanner, RoomModel, room_posterior,
+    target_probability,
+};
 use gsnav_core::policy::{FrontierFacts, Planner, PlanningQuery};
 
 fn query(target: &str, frontiers: Vec<FrontierFacts>) -> PlanningQuery {
-    PlanningQuery { target_category: target.into(), frontier_ids: frontiers.iter().map(|f| f.frontier_id).collect(), images: Vec::new(), prompt: String::new(), frontiers }
+    PlanningQuery {
+        target_category: target.into(),
+        frontier_ids: frontiers.iter().map(|f| f.frontier_id).collect(),
+        images: Vec::new(),
+        prompt: String::new(),
+        frontiers,
+    }
 }
 
 fn facts(id: usize, dist: f32, unobserved: f32, seen: &[(&str, f32)]) -> FrontierFacts {
-    FrontierFacts { frontier_id: id, path_length_m: dist, unobserved_share: unobserved, categories_seen: seen.iter().map(|(c, s)| ((*c).to_string(), *s)).collect(), ..FrontierFacts::default() }
+    FrontierFacts {
+        frontier_id: id,
+        path_length_m: dist,
+        unobserved_share: unobserved,
+        categories_seen: seen.iter().map(|(c, s)| ((*c).to_string(), *s)).collect(),
+        ..FrontierFacts::default()
+    }
 }
 
 #[test]
@@ -245,7 +260,10 @@ fn prior_continues_the_region_just_explored() {
     let a = off.choose(&q).unwrap();
     assert_eq!(a.per_frontier[0].score, a.per_frontier[1].score);
     assert!(!a.reasoning.contains("just explored"));
-    for (bad, field) in [(PriorWeights { continuation: -0.1, ..weights }, "prior.continuation"), (PriorWeights { continuation_scale_m: 0.0, ..weights }, "prior.continuation_scale_m")] {
+    for (bad, field) in [
+        (PriorWeights { continuation: -0.1, ..weights }, "prior.continuation"),
+        (PriorWeights { continuation_scale_m: 0.0, ..weights }, "prior.continuation_scale_m"),
+    ] {
         assert_eq!(bad.first_invalid().map(|(f, _)| f), Some(field));
     }
 }
@@ -329,7 +347,25 @@ fn prior_rejects_bad_weights_and_survives_nan_facts() {
 /// for a frontier with the target in view, a mapped sink 1.5 m away and a capped area.
 #[test]
 fn prior_terms_make_the_planners_score() {
-    let weights = PriorWeights { room_model: RoomModel::CommonSense, target_seen: 2.0, room: 3.0, room_log_odds: 0.5, target_sighted: 1.25, unobserved: 0.7, unobserved_cap: 1.0, unknown_area_per_m2: 0.1, unknown_area_cap_m2: 10.0, room_full_unknown_m2: 0.0, distance_per_m: 0.2, turn_per_deg: 0.002, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 };
+    let weights = PriorWeights {
+        room_model: RoomModel::CommonSense,
+        target_seen: 2.0,
+        room: 3.0,
+        room_log_odds: 0.5,
+        target_sighted: 1.25,
+        unobserved: 0.7,
+        unobserved_cap: 1.0,
+        unknown_area_per_m2: 0.1,
+        unknown_area_cap_m2: 10.0,
+        room_full_unknown_m2: 0.0,
+        distance_per_m: 0.2,
+        turn_per_deg: 0.002,
+        continuation: 0.0,
+        continuation_scale_m: 1.5,
+        share_scale: 0.01,
+        near_scale_m: 1.5,
+        beyond: 0.7,
+    };
     let mut f = facts(4, 3.5, 0.6, &[("toilet", 0.01), ("wall", 0.5)]);
     f.categories_near = vec![("sink".into(), 1.5)];
     f.unknown_area_m2 = 25.0;

@@ -11,7 +11,10 @@ use gsnav_core::active::{ActivePerception, ViewAdjustment};
 use gsnav_core::detect::{Detection, ErrorModel, SemanticDetector};
 use gsnav_core::mapping::{InsertReport, MapDelta};
 use gsnav_core::navigator::seam::{OfferedFrontier, PlanningSettings, PromptText};
-use gsnav_core::navigator::{ActionCause, FpvRender, FrontierGroup, FrontierGrouping, FrontierView, Goal, NavEvent, NavMemory, Navigator, NavigatorConfig, PlanningInputs, Rejection, StepMetrics, VersionedEvent};
+use gsnav_core::navigator::{
+    ActionCause, FpvRender, FrontierGroup, FrontierGrouping, FrontierView, Goal, NavEvent, NavMemory, Navigator, NavigatorConfig, PlanningInputs, Rejection,
+    StepMetrics, VersionedEvent,
+};
 use gsnav_core::observation::Observation;
 use gsnav_core::policy::parse::{ParseMethod, VerifierAction, VerifierAnswer};
 use gsnav_core::policy::{FrontierFacts, FrontierObservation, PlannerAnswer};
@@ -99,7 +102,16 @@ fn detection(r: &mut Rng) -> Detection {
 }
 
 fn sighting(r: &mut Rng) -> Sighting {
-    Sighting { step: r.u32(), category: r.string(), instance: r.opt(Rng::u32), origin_xz_m: r.xz(), direction_xz: r.xz(), min_range_m: r.f64(), pixels: r.u32(), followed: r.bool() }
+    Sighting {
+        step: r.u32(),
+        category: r.string(),
+        instance: r.opt(Rng::u32),
+        origin_xz_m: r.xz(),
+        direction_xz: r.xz(),
+        min_range_m: r.f64(),
+        pixels: r.u32(),
+        followed: r.bool(),
+    }
 }
 
 fn facts(r: &mut Rng) -> FrontierFacts {
@@ -156,12 +168,32 @@ fn answer(r: &mut Rng) -> PlannerAnswer {
 }
 
 fn verification(r: &mut Rng) -> Verification {
-    let actions = [VerifierAction::Forward, VerifierAction::Backward, VerifierAction::TurnLeft, VerifierAction::TurnRight, VerifierAction::Confirm, VerifierAction::Leave];
+    let actions = [
+        VerifierAction::Forward,
+        VerifierAction::Backward,
+        VerifierAction::TurnLeft,
+        VerifierAction::TurnRight,
+        VerifierAction::Confirm,
+        VerifierAction::Leave,
+    ];
     let methods = [ParseMethod::Json, ParseMethod::BalancedObject, ParseMethod::Pattern, ParseMethod::Fallback, ParseMethod::Offline];
     Verification {
         steps: r.vec(3, |r| VerifyStep {
-            view: VerifyView { world_from_camera: r.pose(), width: r.u32(), height: r.u32(), colour: r.vec(4, |r| [r.f32(), r.f32(), r.f32()]), opacity: r.vec(4, Rng::f32), semantic: r.opt(|r| r.vec(4, Rng::u32)), candidate_px: r.opt(|r| (r.f32(), r.f32())) },
-            answer: VerifierAnswer { action: actions[r.usize(actions.len())], reasoning: r.string(), confidence: r.opt(Rng::f32), method: methods[r.usize(methods.len())] },
+            view: VerifyView {
+                world_from_camera: r.pose(),
+                width: r.u32(),
+                height: r.u32(),
+                colour: r.vec(4, |r| [r.f32(), r.f32(), r.f32()]),
+                opacity: r.vec(4, Rng::f32),
+                semantic: r.opt(|r| r.vec(4, Rng::u32)),
+                candidate_px: r.opt(|r| (r.f32(), r.f32())),
+            },
+            answer: VerifierAnswer {
+                action: actions[r.usize(actions.len())],
+                reasoning: r.string(),
+                confidence: r.opt(Rng::f32),
+                method: methods[r.usize(methods.len())],
+            },
         }),
         confirmed: r.bool(),
         verifier: r.string(),
@@ -240,7 +272,13 @@ fn inputs(r: &mut Rng) -> PlanningInputs {
         feet_y_m: r.f32(),
         extent: gsnav_core::exploration::MapExtent { origin_xz_m: r.xz(), width_cells: r.usize(10_000), height_cells: r.usize(10_000) },
         history_xz_m: r.vec(4, Rng::xz),
-        frontiers: r.vec(3, |r| OfferedFrontier { frontier_id: r.usize(50), xz_m: r.xz(), trajectory_cells: r.cells(), fact_points_xz_m: r.vec(3, Rng::xz), map_facts: facts(r) }),
+        frontiers: r.vec(3, |r| OfferedFrontier {
+            frontier_id: r.usize(50),
+            xz_m: r.xz(),
+            trajectory_cells: r.cells(),
+            fact_points_xz_m: r.vec(3, Rng::xz),
+            map_facts: facts(r),
+        }),
         open_sightings: r.vec(2, sighting),
         context_sightings: r.vec(2, sighting),
         explored_goal_xz_m: r.opt(Rng::xz),
@@ -257,12 +295,38 @@ fn event(r: &mut Rng, kind: usize) -> NavEvent {
             step,
             world_from_camera: r.pose(),
             intrinsics: r.intrinsics(),
-            observation: r.opt(|r| Box::new(Observation { rgb: r.image(|r| [r.u32() as u8; 3]), depth_m: r.image(Rng::f32), semantic: r.opt(|r| r.image(Rng::u32)), intrinsics: r.intrinsics(), world_from_camera: r.pose() })),
+            observation: r.opt(|r| {
+                Box::new(Observation {
+                    rgb: r.image(|r| [r.u32() as u8; 3]),
+                    depth_m: r.image(Rng::f32),
+                    semantic: r.opt(|r| r.image(Rng::u32)),
+                    intrinsics: r.intrinsics(),
+                    world_from_camera: r.pose(),
+                })
+            }),
         },
         1 => {
             let labels = r.bool();
-            let delta = MapDelta { base_len: r.usize(1000), appended: gaussians(r, labels), changed_indices: r.vec(3, Rng::u32), changed: gaussians(r, false), pruned: r.vec(3, Rng::u32) };
-            NavEvent::MapUpdated { step, report: InsertReport { added: r.usize(1000), pruned: r.usize(1000), iterations: r.u32(), loss_before: r.opt(Rng::f64), loss_after: r.opt(Rng::f64), duration_ms: r.f64() }, splats: r.usize(1 << 20), delta: Box::new(delta) }
+            let delta = MapDelta {
+                base_len: r.usize(1000),
+                appended: gaussians(r, labels),
+                changed_indices: r.vec(3, Rng::u32),
+                changed: gaussians(r, false),
+                pruned: r.vec(3, Rng::u32),
+            };
+            NavEvent::MapUpdated {
+                step,
+                report: InsertReport {
+                    added: r.usize(1000),
+                    pruned: r.usize(1000),
+                    iterations: r.u32(),
+                    loss_before: r.opt(Rng::f64),
+                    loss_after: r.opt(Rng::f64),
+                    duration_ms: r.f64(),
+                },
+                splats: r.usize(1 << 20),
+                delta: Box::new(delta),
+            }
         }
         2 => NavEvent::Detections { step, detections: r.vec(3, detection) },
         3 => NavEvent::DetectorFailed { step, error: r.string() },
@@ -307,7 +371,10 @@ fn event(r: &mut Rng, kind: usize) -> NavEvent {
             NavEvent::Acted { step, action: actions[r.usize(6)], cause: causes[r.usize(6)] }
         }
         23 => NavEvent::ContextSighted { step, sighting: sighting(r) },
-        _ => NavEvent::Metrics { step, metrics: StepMetrics { distance_to_goal_m: r.opt(Rng::f32), path_length_m: r.f32(), target_in_view: r.bool(), navigator_ms: r.f64() } },
+        _ => NavEvent::Metrics {
+            step,
+            metrics: StepMetrics { distance_to_goal_m: r.opt(Rng::f32), path_length_m: r.f32(), target_in_view: r.bool(), navigator_ms: r.f64() },
+        },
     }
 }
 
@@ -336,7 +403,8 @@ fn every_event_variant_round_trips_through_serde() {
     assert!(seen.iter().all(|n| *n == 40));
     // The generator covers every variant: a variant added to NavEvent without a case here
     // lands in the last arm (Metrics) and this count differs.
-    let names: std::collections::BTreeSet<String> = (0..NUM_VARIANTS).map(|k| format!("{:?}", event(&mut r, k)).split([' ', '{', '(']).next().unwrap().to_string()).collect();
+    let names: std::collections::BTreeSet<String> =
+        (0..NUM_VARIANTS).map(|k| format!("{:?}", event(&mut r, k)).split([' ', '{', '(']).next().unwrap().to_string()).collect();
     assert_eq!(names.len(), NUM_VARIANTS, "{names:?}");
 }
 
@@ -344,7 +412,15 @@ fn every_event_variant_round_trips_through_serde() {
 #[test]
 fn every_event_of_a_real_episode_round_trips() {
     let mut ep = common::house_episode(1, "chair", 96, 72);
-    let mut nav = Navigator::new(NavigatorConfig::default(), "chair", Box::new(gsnav_core::policy::baselines::PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap().keeping_observations(true);
+    let mut nav = Navigator::new(
+        NavigatorConfig::default(),
+        "chair",
+        Box::new(gsnav_core::policy::baselines::PriorPlanner::default()),
+        Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())),
+        ep.categories.clone(),
+    )
+    .unwrap()
+    .keeping_observations(true);
     let mut events = Vec::new();
     common::run_to_stop(&mut nav, &mut ep, 40, &mut events);
     let kinds: std::collections::BTreeSet<String> = events.iter().map(|e| format!("{e:?}").split([' ', '{', '(']).next().unwrap().to_string()).collect();

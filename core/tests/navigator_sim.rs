@@ -10,8 +10,8 @@ use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::mapping::MappingConfig;
 use gsnav_core::navigator::{EventSink, NavEvent, Navigator, NavigatorConfig};
 use gsnav_core::policy::baselines::PriorPlanner;
-use gsnav_sim::metrics::EpisodeResult;
 use gsnav_sim::Action;
+use gsnav_sim::metrics::EpisodeResult;
 use std::collections::HashMap;
 
 /// The second of `house`'s two episodes as `gsnav sim episodes --per-house 2` samples them (the
@@ -26,7 +26,14 @@ fn prior_navigator(config: NavigatorConfig, ep: &common::HouseEpisode) -> Naviga
 }
 
 fn prior_navigator_with(config: NavigatorConfig, ep: &common::HouseEpisode, planner: PriorPlanner) -> Navigator {
-    Navigator::new(config, &ep.episode.object_category, Box::new(planner), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap()
+    Navigator::new(
+        config,
+        &ep.episode.object_category,
+        Box::new(planner),
+        Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())),
+        ep.categories.clone(),
+    )
+    .unwrap()
 }
 
 /// The prior with the 15 m^2 unexplored-area cap it had before 3650-3699 (the default is 30):
@@ -40,7 +47,14 @@ fn prior_with_the_15_m2_cap() -> PriorPlanner {
 fn navigator_finds_the_chair_in_house_1() {
     let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
-    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+    let mut nav = Navigator::new(
+        config,
+        "chair",
+        Box::new(PriorPlanner::default()),
+        Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())),
+        categories,
+    )
+    .unwrap();
     let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let (mut steps, mut stopped) = (0u32, false);
@@ -74,7 +88,13 @@ impl gsnav_core::detect::Detector for FloorChair {
     }
     fn detect(&mut self, input: &gsnav_core::detect::DetectorInput<'_>, _targets: &[String]) -> Vec<gsnav_core::detect::Detection> {
         let (w, h) = (input.width, input.height);
-        vec![gsnav_core::detect::Detection { category: "chair".into(), score: 0.9, bbox: [w * 3 / 8, h * 5 / 6, w * 5 / 8, h], pixels: w * h / 24, instance_id: None }]
+        vec![gsnav_core::detect::Detection {
+            category: "chair".into(),
+            score: 0.9,
+            bbox: [w * 3 / 8, h * 5 / 6, w * 5 / 8, h],
+            pixels: w * h / 24,
+            instance_id: None,
+        }]
     }
 }
 
@@ -149,7 +169,9 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
     }
     // A planning step with the paper's viewpoint optimisation keeps every iteration.
     let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
-    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories).unwrap();
+    let mut nav =
+        Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories)
+            .unwrap();
     let mut events: Vec<NavEvent> = Vec::new();
     let mut obs = obs;
     for _ in 0..14 {
@@ -181,9 +203,20 @@ fn reverification_leaves_a_false_detection_that_is_trusted_without_it() {
 fn a_frontier_explored_on_the_way_is_replaced_at_once() {
     let run = |replan: bool| {
         let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
-        let config = NavigatorConfig { replan_explored_frontiers: replan, sighting: gsnav_core::sighting::SightingConfig { min_observations: 0, ..Default::default() }, ..NavigatorConfig::default() };
+        let config = NavigatorConfig {
+            replan_explored_frontiers: replan,
+            sighting: gsnav_core::sighting::SightingConfig { min_observations: 0, ..Default::default() },
+            ..NavigatorConfig::default()
+        };
         let radius = config.frontiers.refine_radius_cells + 2;
-        let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut nav = Navigator::new(
+            config,
+            "chair",
+            Box::new(PriorPlanner::default()),
+            Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())),
+            categories,
+        )
+        .unwrap();
         let mut events: Vec<NavEvent> = Vec::new();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
         let mut explored_events = 0;
@@ -195,7 +228,10 @@ fn a_frontier_explored_on_the_way_is_replaced_at_once() {
             if let Some(i) = new.iter().position(|e| matches!(e, NavEvent::FrontierExplored { .. })) {
                 explored_events += 1;
                 let NavEvent::FrontierExplored { step, xz_m } = &new[i] else { unreachable!() };
-                assert!(new[i + 1..].iter().any(|e| matches!(e, NavEvent::Planned { step: s, .. } | NavEvent::NoFrontiers { step: s } if s == step)), "no new decision after the explored frontier at step {step}");
+                assert!(
+                    new[i + 1..].iter().any(|e| matches!(e, NavEvent::Planned { step: s, .. } | NavEvent::NoFrontiers { step: s } if s == step)),
+                    "no new decision after the explored frontier at step {step}"
+                );
                 assert!(!new.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "no look-around at an explored frontier");
                 let feet = nav_obs.world_from_camera.translation.vector.y - nav.config.camera_height_m;
                 let emap = nav.exploration_map(feet).unwrap().unwrap();
@@ -226,7 +262,14 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
     let run = |interval: u32| {
         let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(3, "chair", 320, 240);
         let config = NavigatorConfig { replan_interval_steps: interval, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+        let mut nav = Navigator::new(
+            config,
+            "chair",
+            Box::new(PriorPlanner::default()),
+            Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())),
+            categories,
+        )
+        .unwrap();
         let mut events: Vec<NavEvent> = Vec::new();
         let mut obs = env.reset_to(episode.start_state()).unwrap();
         let (mut replans, mut still_offered, mut last_decision) = (0, 0, 0);
@@ -239,7 +282,9 @@ fn the_planner_is_asked_again_on_the_way_every_interval() {
                 let NavEvent::Replanned { step, xz_m } = &new[i] else { unreachable!() };
                 assert!(*step >= last_decision + interval, "re-plan at step {step}, last decision at {last_decision}");
                 assert!(!new.iter().any(|e| matches!(e, NavEvent::ActivePerception { .. })), "no look-around on the way");
-                let offered = new[i + 1..].iter().find_map(|e| if let NavEvent::Planned { step: s, frontiers, .. } = e { (s == step).then_some(frontiers) } else { None });
+                let offered = new[i + 1..]
+                    .iter()
+                    .find_map(|e| if let NavEvent::Planned { step: s, frontiers, .. } = e { (s == step).then_some(frontiers) } else { None });
                 let offered = offered.unwrap_or_else(|| panic!("no decision in the step of the re-plan ({step})"));
                 still_offered += usize::from(offered.iter().any(|(_, f)| (f[0] - xz_m[0]).hypot(f[1] - xz_m[1]) < 1.0));
             }
@@ -321,7 +366,8 @@ fn ray_against_box(s: &gsnav_core::sighting::Sighting, min_xz: [f32; 2], max_xz:
     let ([x0, z0], [x1, z1]) = (min_xz, max_xz);
     let corners = [wrap(bearing(x0, z0) - ray), wrap(bearing(x1, z0) - ray), wrap(bearing(x0, z1) - ray), wrap(bearing(x1, z1) - ray)];
     let (lo, hi) = corners.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), c| (l.min(*c), h.max(*c)));
-    let far_m = f64::from(((x0 + x1) / 2.0 - s.origin_xz_m[0] as f32).hypot((z0 + z1) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((x1 - x0).hypot(z1 - z0));
+    let far_m =
+        f64::from(((x0 + x1) / 2.0 - s.origin_xz_m[0] as f32).hypot((z0 + z1) / 2.0 - s.origin_xz_m[1] as f32)) + 0.5 * f64::from((x1 - x0).hypot(z1 - z0));
     (lo, hi, far_m)
 }
 
@@ -340,12 +386,23 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         // one the frontier views read literally lead to (with the defaults' views the prior
         // chooses other frontiers first, first sees the sofa at step 113, within the range, and
         // stops by it at step 136); sightings do not depend on the views.
-        let viewpoint = gsnav_core::viewpoint::ViewpointConfig { occlusion_by_opacity: false, vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest, ..Default::default() };
-        let config = NavigatorConfig { sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() }, viewpoint, ..NavigatorConfig::default() };
+        let viewpoint = gsnav_core::viewpoint::ViewpointConfig {
+            occlusion_by_opacity: false,
+            vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest,
+            ..Default::default()
+        };
+        let config = NavigatorConfig {
+            sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() },
+            viewpoint,
+            ..NavigatorConfig::default()
+        };
         let mut nav = prior_navigator_with(config, &ep, prior_with_the_15_m2_cap());
         let mut events: Vec<NavEvent> = Vec::new();
         let (stopped, dtg) = common::run_to_stop(&mut nav, &mut ep, 150, &mut events);
-        let sightings: Vec<_> = events.iter().filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None }).collect();
+        let sightings: Vec<_> = events
+            .iter()
+            .filter_map(|e| if let NavEvent::Sighted { sighting, approach_xz_m, .. } = e { Some((sighting.clone(), *approach_xz_m)) } else { None })
+            .collect();
         let confirmed_at = events.iter().find_map(|e| if let NavEvent::Detected { step, .. } = e { Some(*step) } else { None });
         (ep, stopped, dtg, sightings, confirmed_at, nav.steps())
     };
@@ -357,8 +414,19 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         assert_eq!(inst.category, "sofa", "sighting of instance {id}");
         let (lo, hi, far_m) = ray_against_box(s, [inst.aabb.min.x, inst.aabb.min.z], [inst.aabb.max.x, inst.aabb.max.z]);
         let tol = 3f64.to_radians();
-        assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "step {}: the ray misses the sofa's box by bearing ({:.1}..{:.1} deg off)", s.step, lo.to_degrees(), hi.to_degrees());
-        assert!(far_m >= s.min_range_m && s.min_range_m > 4.0, "step {}: the sofa ({far_m:.1} m to its far corner) lies beyond the range {:.1} m", s.step, s.min_range_m);
+        assert!(
+            lo - tol <= 0.0 && 0.0 <= hi + tol,
+            "step {}: the ray misses the sofa's box by bearing ({:.1}..{:.1} deg off)",
+            s.step,
+            lo.to_degrees(),
+            hi.to_degrees()
+        );
+        assert!(
+            far_m >= s.min_range_m && s.min_range_m > 4.0,
+            "step {}: the sofa ({far_m:.1} m to its far corner) lies beyond the range {:.1} m",
+            s.step,
+            s.min_range_m
+        );
     }
     let approaches: Vec<_> = sightings.iter().filter_map(|(s, a)| a.map(|p| (s, p))).collect();
     assert!(!approaches.is_empty(), "a sighting is walked to");
@@ -366,13 +434,22 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
         let v = [p[0] - s.origin_xz_m[0], p[1] - s.origin_xz_m[1]];
         let along = v[0] * s.direction_xz[0] + v[1] * s.direction_xz[1];
         let off = (v[0] * s.direction_xz[1] - v[1] * s.direction_xz[0]).abs();
-        assert!(off < 1e-6 && along >= 1.0 && along <= s.min_range_m - 0.5 + 1e-9, "the approach point {p:?} lies on the ray short of its range ({along:.2} m along, {off:.2} m off)");
+        assert!(
+            off < 1e-6 && along >= 1.0 && along <= s.min_range_m - 0.5 + 1e-9,
+            "the approach point {p:?} lies on the ray short of its range ({along:.2} m along, {off:.2} m off)"
+        );
     }
     assert!(stopped && dtg < 0.1, "with sightings: stopped {stopped}, {dtg} m from the sofa's view points, {steps} steps");
     let (_, stopped_off, dtg_off, none, confirmed_off, steps_off) = run(0);
     assert!(none.is_empty());
-    assert!(confirmed_off.is_none_or(|c| confirmed_at.is_some_and(|s| s < c)), "the sofa is placed at step {confirmed_at:?} with sightings, {confirmed_off:?} without");
-    assert!(!(stopped_off && dtg_off < 0.1) || steps_off > steps, "without sightings: stopped {stopped_off} {dtg_off} m away after {steps_off} steps (with: {steps})");
+    assert!(
+        confirmed_off.is_none_or(|c| confirmed_at.is_some_and(|s| s < c)),
+        "the sofa is placed at step {confirmed_at:?} with sightings, {confirmed_off:?} without"
+    );
+    assert!(
+        !(stopped_off && dtg_off < 0.1) || steps_off > steps,
+        "without sightings: stopped {stopped_off} {dtg_off} m away after {steps_off} steps (with: {steps})"
+    );
 }
 
 /// (planning step, frontier id, the categories seen beyond it).
@@ -411,7 +488,14 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
         assert_ne!(s.category, "sofa", "the target is sighted by the detector, not as context");
         let (lo, hi, far_m) = ray_against_box(s, [inst.aabb.min.x, inst.aabb.min.z], [inst.aabb.max.x, inst.aabb.max.z]);
         let tol = 3f64.to_radians();
-        assert!(lo - tol <= 0.0 && 0.0 <= hi + tol, "{} at step {}: the ray misses its box by bearing ({:.1}..{:.1} deg off)", s.category, s.step, lo.to_degrees(), hi.to_degrees());
+        assert!(
+            lo - tol <= 0.0 && 0.0 <= hi + tol,
+            "{} at step {}: the ray misses its box by bearing ({:.1}..{:.1} deg off)",
+            s.category,
+            s.step,
+            lo.to_degrees(),
+            hi.to_degrees()
+        );
         assert!(far_m >= s.min_range_m, "{} at step {}: its far corner ({far_m:.1} m) lies within the range {:.1} m", s.category, s.step, s.min_range_m);
     }
     // Some frontier offered to the planner carried a category seen beyond it, and the prior's
@@ -419,7 +503,9 @@ fn objects_beyond_the_depth_range_tell_the_planner_what_lies_past_a_frontier() {
     let beyond: Vec<Beyond> = events
         .iter()
         .filter_map(|e| if let NavEvent::FrontierViews { step, views } = e { Some((*step, views)) } else { None })
-        .flat_map(|(step, views)| views.iter().filter(|v| !v.facts.categories_beyond.is_empty()).map(move |v| (step, v.frontier_id, v.facts.categories_beyond.clone())))
+        .flat_map(|(step, views)| {
+            views.iter().filter(|v| !v.facts.categories_beyond.is_empty()).map(move |v| (step, v.frontier_id, v.facts.categories_beyond.clone()))
+        })
         .collect();
     assert!(!beyond.is_empty(), "no frontier carried a context sighting ({} sightings)", sightings.len());
     let (step, id, cats) = &beyond[0];
@@ -510,7 +596,8 @@ fn first_offer_of(mut ep: common::HouseEpisode, config: NavigatorConfig) -> Vec<
 #[test]
 fn clusters_pool_the_facts_of_their_frontier_points() {
     use gsnav_core::navigator::{FrontierGrouping, POOL_SPACING_M};
-    let with = |frontier_grouping, pooled_facts| first_offer(NavigatorConfig { frontier_grouping, pooled_facts, max_frontiers: 100, ..NavigatorConfig::default() });
+    let with =
+        |frontier_grouping, pooled_facts| first_offer(NavigatorConfig { frontier_grouping, pooled_facts, max_frontiers: 100, ..NavigatorConfig::default() });
     let clusters = with(FrontierGrouping::Clusters, true);
     let points = with(FrontierGrouping::Points, true);
     let pieces = with(FrontierGrouping::Pieces, true);
@@ -530,7 +617,12 @@ fn clusters_pool_the_facts_of_their_frontier_points() {
         assert_eq!(fp.categories_seen, fa.categories_seen, "frontier {}: the FPV is the same", p.frontier_id);
         assert!(fp.unknown_area_m2 >= fa.unknown_area_m2 - 1e-6, "frontier {}: {} < {}", p.frontier_id, fp.unknown_area_m2, fa.unknown_area_m2);
         for (c, d) in &fa.categories_near {
-            assert!(fp.categories_near.iter().any(|(k, e)| k == c && e <= d), "frontier {}: {c} at {d} m lost when pooled: {:?}", p.frontier_id, fp.categories_near);
+            assert!(
+                fp.categories_near.iter().any(|(k, e)| k == c && e <= d),
+                "frontier {}: {c} at {d} m lost when pooled: {:?}",
+                p.frontier_id,
+                fp.categories_near
+            );
         }
         if fp.unknown_area_m2 > fa.unknown_area_m2 + 1e-6 || fp.categories_near.len() > fa.categories_near.len() {
             richer += 1;
@@ -567,13 +659,20 @@ fn the_frontier_just_explored_reaches_the_next_planning_step_only() {
                         (got, x) => assert_eq!(got, x, "step {step}, frontier {}", v.frontier_id),
                     }
                 }
-                if explored.is_some() { with += 1 } else { without += 1 }
+                if explored.is_some() {
+                    with += 1;
+                } else {
+                    without += 1;
+                }
                 explored = None;
             }
             _ => {}
         }
     }
-    eprintln!("{with} planning steps after a frontier explored on the way, {without} others; {} explored", events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count());
+    eprintln!(
+        "{with} planning steps after a frontier explored on the way, {without} others; {} explored",
+        events.iter().filter(|e| matches!(e, NavEvent::FrontierExplored { .. })).count()
+    );
     assert!(with > 0 && without > 0, "{with} planning steps after an explored frontier, {without} others: the episode does not show the rule");
 }
 
@@ -605,7 +704,10 @@ fn no_sighting_is_of_an_object_within_the_depth_range() {
             let far_m = far_xz_m.hypot(dy);
             checked += 1;
             if far_m < s.min_range_m {
-                wrong.push(format!("house {house}: {} (instance {id}) at step {}: its farthest point {far_m:.2} m away, range {:.2} m", s.category, s.step, s.min_range_m));
+                wrong.push(format!(
+                    "house {house}: {} (instance {id}) at step {}: its farthest point {far_m:.2} m away, range {:.2} m",
+                    s.category, s.step, s.min_range_m
+                ));
             }
         }
     }
@@ -624,7 +726,15 @@ fn bilinear_lookup_and_occlusion_by_opacity_keep_the_frontier_in_its_fpv() {
     use gsnav_core::viewpoint::{SampleLookup, ViewpointConfig};
     let defaults = ViewpointConfig::default();
     assert_eq!((defaults.vis_sample_lookup, defaults.occlusion_by_opacity), (SampleLookup::Bilinear, true));
-    let episodes = || [common::house_episode(1, "chair", 320, 240), second_dataset_episode(1105), second_dataset_episode(1107), second_dataset_episode(1110), second_dataset_episode(1112)];
+    let episodes = || {
+        [
+            common::house_episode(1, "chair", 320, 240),
+            second_dataset_episode(1105),
+            second_dataset_episode(1107),
+            second_dataset_episode(1110),
+            second_dataset_episode(1112),
+        ]
+    };
     let share = |viewpoint: ViewpointConfig| -> (usize, usize) {
         let config = NavigatorConfig { viewpoint, ..NavigatorConfig::default() };
         let mut counts = (0, 0);
@@ -657,7 +767,15 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
     let common::HouseEpisode { mut env, goals, episode, categories } = common::house_episode(1, "chair", 320, 240);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
     let tau = config.active.tau;
-    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories.clone()).unwrap().keeping_observations(true);
+    let mut nav = Navigator::new(
+        config,
+        "chair",
+        Box::new(PriorPlanner::default()),
+        Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())),
+        categories.clone(),
+    )
+    .unwrap()
+    .keeping_observations(true);
     let mut events: Vec<NavEvent> = Vec::new();
     let mut reference_detector = SemanticDetector::new(categories, ErrorModel::default());
     let mut obs = env.reset_to(episode.start_state()).unwrap();
@@ -670,7 +788,15 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
         let a = common::sim_action(nav.step(&nav_obs, &mut events).unwrap());
         obs = env.step(a).unwrap();
         let p = obs.agent.position;
-        events.emit(&NavEvent::Metrics { step, metrics: StepMetrics { distance_to_goal_m: goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]), path_length_m: env.path_length_m, target_in_view: false, navigator_ms: 0.0 } });
+        events.emit(&NavEvent::Metrics {
+            step,
+            metrics: StepMetrics {
+                distance_to_goal_m: goals.distance_to_goal(&env.grid, "chair", [p.x, p.z]),
+                path_length_m: env.path_length_m,
+                target_in_view: false,
+                navigator_ms: 0.0,
+            },
+        });
         let new = &events[before..];
         assert!(new.iter().all(|e| event_step(e) == step), "step {step}: every event carries its step");
         // Opens with the observation, then the map update.
@@ -689,8 +815,12 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
             }
             e => panic!("step {step}: second event {e:?}"),
         }
-        assert!(matches!(new[new.len() - 2], NavEvent::Acted { .. }) && matches!(new[new.len() - 1], NavEvent::Metrics { .. }), "step {step} ends with Acted, Metrics");
-        let input = DetectorInput { width: nav_obs.intrinsics.width, height: nav_obs.intrinsics.height, rgb: &nav_obs.rgb.data, semantic: nav_obs.semantic_data() };
+        assert!(
+            matches!(new[new.len() - 2], NavEvent::Acted { .. }) && matches!(new[new.len() - 1], NavEvent::Metrics { .. }),
+            "step {step} ends with Acted, Metrics"
+        );
+        let input =
+            DetectorInput { width: nav_obs.intrinsics.width, height: nav_obs.intrinsics.height, rgb: &nav_obs.rgb.data, semantic: nav_obs.semantic_data() };
         let expected = reference_detector.detect(&input, &["chair".to_string()]);
         let got: Vec<_> = new.iter().filter_map(|e| if let NavEvent::Detections { detections, .. } = e { Some(detections.clone()) } else { None }).collect();
         assert_eq!(got, if expected.is_empty() { vec![] } else { vec![expected] }, "step {step}: the detector's output");
@@ -707,7 +837,9 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
         }
         if let Some(offered) = new.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.clone()) } else { None }) {
             planning_steps += 1;
-            let Some(NavEvent::Frontiers { grouping, points_xz_m, groups, .. }) = new.iter().find(|e| matches!(e, NavEvent::Frontiers { .. })) else { panic!("step {step}: planned without a Frontiers event") };
+            let Some(NavEvent::Frontiers { grouping, points_xz_m, groups, .. }) = new.iter().find(|e| matches!(e, NavEvent::Frontiers { .. })) else {
+                panic!("step {step}: planned without a Frontiers event")
+            };
             assert_eq!(*grouping, FrontierGrouping::Clusters);
             let ids: Vec<(usize, [f64; 2])> = groups.iter().filter_map(|g| Some((g.frontier_id?, g.representative_xz_m))).collect();
             // Ids 1.. in order; the planner is offered the reachable ones (at most `max_frontiers`).
@@ -736,7 +868,14 @@ fn every_step_emits_what_the_viewer_shows_in_order() {
 fn a_nan_pose_is_refused_without_touching_the_navigator() {
     let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "chair", 160, 120);
     let config = NavigatorConfig { mapping: MappingConfig { iterations: 0, stride: 4, ..MappingConfig::default() }, ..NavigatorConfig::default() };
-    let mut nav = Navigator::new(config, "chair", Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())), categories).unwrap();
+    let mut nav = Navigator::new(
+        config,
+        "chair",
+        Box::new(PriorPlanner::default()),
+        Box::new(SemanticDetector::new(categories.clone(), ErrorModel::default())),
+        categories,
+    )
+    .unwrap();
     let mut events: Vec<NavEvent> = Vec::new();
     let good = common::nav_observation(&env.reset_to(episode.start_state()).unwrap());
     let mut bad = good.clone();

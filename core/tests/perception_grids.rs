@@ -3,12 +3,14 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use gsnav_core::exploration::{ExplorationConfig, ExplorationError, ExplorationMap, MapExtent, ObstacleRule, build_exploration_map, unexplored_area_m2, with_floor_seen_around};
+use gsnav_core::Grid;
+use gsnav_core::exploration::{
+    ExplorationConfig, ExplorationError, ExplorationMap, MapExtent, ObstacleRule, build_exploration_map, unexplored_area_m2, with_floor_seen_around,
+};
 use gsnav_core::fmm::{PlannerFieldConfig, planner_distance_cells};
 use gsnav_core::frontiers::{ClusterConfig, FrontierConfig, FrontierError, cluster_frontiers, extract_frontiers};
 use gsnav_core::local_planner::{Action, LocalPlanner, LocalPlannerConfig, PlannerError};
 use gsnav_core::trajectory::{TrajectoryConfig, TrajectoryError, clearance_cells, guidance_trajectories, guidance_trajectory};
-use gsnav_core::Grid;
 use gsnav_renderer::GaussianSet;
 
 const CELL: f64 = 0.05;
@@ -371,7 +373,8 @@ fn unexplored_area_beside_several_points_is_the_union() {
         let map = exploration_map(obstacles, free);
         let cells: Vec<(usize, usize)> = (0..=next(4)).map(|_| (next(h as u64), next(w as u64))).collect();
         let (seed, r) = (1 + next(3), 2 + next(8) as isize);
-        let in_union = |row: usize, col: usize| cells.iter().any(|&(r0, c0)| (row as isize - r0 as isize).pow(2) + (col as isize - c0 as isize).pow(2) <= r * r);
+        let in_union =
+            |row: usize, col: usize| cells.iter().any(|&(r0, c0)| (row as isize - r0 as isize).pow(2) + (col as isize - c0 as isize).pow(2) <= r * r);
         let open = |i: usize| in_union(i / w, i % w) && map.is_unknown((i / w, i % w));
         let mut parent: Vec<usize> = (0..w * h).collect();
         for i in (0..w * h).filter(|&i| open(i)) {
@@ -504,7 +507,12 @@ fn trajectory_cost_matches_the_formula_in_a_corridor() {
     assert_eq!(here.initial_turn_rad(1.0, 4.0), 0.0);
     // The direction is taken over the lead, not the first cell: a path that steps one cell
     // diagonally and then runs along +col is nearly straight over 10 cells.
-    let jog = gsnav_core::trajectory::Trajectory { cells: std::iter::once((11, 0)).chain((1..=12).map(|c| (10, c))).collect(), cost: 0.0, length_cells: 12.4, min_clearance_cells: 0.0 };
+    let jog = gsnav_core::trajectory::Trajectory {
+        cells: std::iter::once((11, 0)).chain((1..=12).map(|c| (10, c))).collect(),
+        cost: 0.0,
+        length_cells: 12.4,
+        min_clearance_cells: 0.0,
+    };
     assert!(jog.initial_turn_rad(0.0, 1.0) > 0.7, "{}", jog.initial_turn_rad(0.0, 1.0));
     assert!(jog.initial_turn_rad(0.0, 10.0) < 0.11, "{}", jog.initial_turn_rad(0.0, 10.0));
 }
@@ -662,7 +670,13 @@ fn drive(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, 
 }
 
 /// [`drive`], with the number of actions before the stop (or `steps`).
-fn drive_counted(config: LocalPlannerConfig, obstacles: &Grid<bool>, goal: &Grid<bool>, start: [f64; 2], steps: usize) -> (Option<[f64; 2]>, usize, usize, usize) {
+fn drive_counted(
+    config: LocalPlannerConfig,
+    obstacles: &Grid<bool>,
+    goal: &Grid<bool>,
+    start: [f64; 2],
+    steps: usize,
+) -> (Option<[f64; 2]>, usize, usize, usize) {
     let mut planner = LocalPlanner::new(config).unwrap();
     let (mut at, mut heading, mut turns, mut collisions) = (start, 0.0f64, 0, 0);
     for step in 0..steps {
@@ -729,7 +743,9 @@ fn planner_keeps_walking_within_the_forward_tolerance() {
     // Heading 20 deg left of a goal straight along the row: forward in the open (SemExp's rule
     // turns right), a turn with an obstacle where the step would land.
     let heading = -20f64.to_radians();
-    let plan = |obstacles: &Grid<bool>, config: LocalPlannerConfig| LocalPlanner::new(config).unwrap().plan(obstacles, &goal_at(30, 55), centre(30, 30), heading).unwrap();
+    let plan = |obstacles: &Grid<bool>, config: LocalPlannerConfig| {
+        LocalPlanner::new(config).unwrap().plan(obstacles, &goal_at(30, 55), centre(30, 30), heading).unwrap()
+    };
     let open = grid(60, 60, false);
     let step = plan(&open, tolerant);
     assert!((step.heading_error_rad.to_degrees() - 20.0).abs() < 1e-9, "{}", step.heading_error_rad.to_degrees());
@@ -852,7 +868,12 @@ fn planner_march_stopped_at_the_agent_gives_the_same_actions() {
             }
         };
         let heading = next(360) as f64 * std::f64::consts::PI / 180.0;
-        let plan = |until: bool| LocalPlanner::new(LocalPlannerConfig { march_until_agent: until, ..LocalPlannerConfig::default() }).unwrap().plan(&obstacles, &goal, centre(agent.0, agent.1), heading).unwrap();
+        let plan = |until: bool| {
+            LocalPlanner::new(LocalPlannerConfig { march_until_agent: until, ..LocalPlannerConfig::default() })
+                .unwrap()
+                .plan(&obstacles, &goal, centre(agent.0, agent.1), heading)
+                .unwrap()
+        };
         let (full, until) = (plan(false), plan(true));
         assert_eq!(full.action, until.action, "case {case}");
         assert_eq!(full.short_term_goal, until.short_term_goal, "case {case}");

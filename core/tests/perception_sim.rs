@@ -10,8 +10,8 @@
 
 use gsnav_core::Grid;
 use gsnav_core::exploration::{CellClass, ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
-use gsnav_core::local_planner::{Action as CoreAction, LocalPlanner, LocalPlannerConfig};
 use gsnav_core::frontiers::{ClusterConfig, FrontierClustering, FrontierConfig, Frontiers, cluster_frontiers, extract_frontiers};
+use gsnav_core::local_planner::{Action as CoreAction, LocalPlanner, LocalPlannerConfig};
 use gsnav_core::mapping::{GaussianMap, MappingConfig, RgbdFrame};
 use gsnav_core::trajectory::{Trajectory, TrajectoryConfig, clearance_cells, guidance_trajectories};
 use gsnav_sim::env::AgentState;
@@ -66,7 +66,8 @@ fn explore(seed: u64) -> Explored {
         }
         agent = obs.agent;
     }
-    let extent = MapExtent { origin_xz_m: [f64::from(env.grid.origin[0]), f64::from(env.grid.origin[1])], width_cells: env.grid.width, height_cells: env.grid.height };
+    let extent =
+        MapExtent { origin_xz_m: [f64::from(env.grid.origin[0]), f64::from(env.grid.origin[1])], width_cells: env.grid.width, height_cells: env.grid.height };
     let config = ExplorationConfig { cell_size_m: f64::from(env.grid.cell_m), ..ExplorationConfig::default() };
     let map = build_exploration_map(&gmap.gaussians, agent.position.y, &extent, &config).unwrap();
     Explored { env, map, agent, frames }
@@ -153,14 +154,19 @@ fn exploration_map_frontiers_and_trajectories_in_a_simulated_house() {
     for dr in -r_cells..=r_cells {
         for dc in -r_cells..=r_cells {
             let (r, c) = (agent_cell.0 as isize + dr, agent_cell.1 as isize + dc);
-            if dr * dr + dc * dc <= r_cells * r_cells && r >= 0 && c >= 0 && let Some(v) = passable.get_mut(r as usize, c as usize) {
+            if dr * dr + dc * dc <= r_cells * r_cells
+                && r >= 0
+                && c >= 0
+                && let Some(v) = passable.get_mut(r as usize, c as usize)
+            {
                 *v |= !map.obstacles[(r as usize, c as usize)];
             }
         }
     }
     let goals: Vec<_> = clustering.clusters.iter().map(|c| c.representative).collect();
     let t1 = std::time::Instant::now();
-    let trajectories: Vec<Trajectory> = guidance_trajectories(&passable, &clearance, agent_cell, &goals, &TrajectoryConfig::default()).unwrap().into_iter().flatten().collect();
+    let trajectories: Vec<Trajectory> =
+        guidance_trajectories(&passable, &clearance, agent_cell, &goals, &TrajectoryConfig::default()).unwrap().into_iter().flatten().collect();
     let traj_ms = t1.elapsed().as_secs_f64() * 1e3;
     assert!(!trajectories.is_empty());
     let map_clearance_m = trajectories.iter().map(|t| t.min_clearance_cells).fold(f64::INFINITY, f64::min) * cell;
@@ -235,7 +241,10 @@ fn local_planner_drives_the_simulated_agent_to_a_frontier() {
     let end_m = [f64::from(obs.agent.position.x), f64::from(obs.agent.position.z)];
     let start_dist = (start_m[0] - goal_m[0]).hypot(start_m[1] - goal_m[1]);
     let end_dist = (end_m[0] - goal_m[0]).hypot(end_m[1] - goal_m[1]);
-    println!("local planner: goal {start_dist:.2} m away at the start, {end_dist:.2} m at the end; {steps} steps, stopped {stopped}, {collisions} collisions marked, path {:.2} m", env.path_length_m);
+    println!(
+        "local planner: goal {start_dist:.2} m away at the start, {end_dist:.2} m at the end; {steps} steps, stopped {stopped}, {collisions} collisions marked, path {:.2} m",
+        env.path_length_m
+    );
     assert!(stopped, "no stop within 200 steps");
     // Stop rule: within 5 cells of the goal dilated by 10 cells, so within 0.75 m (+ a cell).
     assert!(end_dist <= 0.80, "stopped {end_dist} m from the goal");

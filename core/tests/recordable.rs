@@ -35,7 +35,14 @@ fn same_bits(a: &GaussianSet, b: &GaussianSet) -> bool {
 /// calling `each` after every step with the navigator and that step's events.
 fn run_episode(house: u64, category: &str, size: (u32, u32), config: NavigatorConfig, steps: usize, mut each: impl FnMut(&Navigator, &[NavEvent])) {
     let mut ep = common::house_episode(house, category, size.0, size.1);
-    let mut nav = Navigator::new(config, category, Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+    let mut nav = Navigator::new(
+        config,
+        category,
+        Box::new(PriorPlanner::default()),
+        Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())),
+        ep.categories.clone(),
+    )
+    .unwrap();
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     for _ in 0..steps {
         let mut events = Vec::new();
@@ -63,7 +70,13 @@ fn rebuild_from_deltas(config: NavigatorConfig, steps: usize) -> Vec<(usize, usi
         let deltas: Vec<&MapDelta> = events.iter().filter_map(|e| if let NavEvent::MapUpdated { delta, .. } = e { Some(&**delta) } else { None }).collect();
         assert_eq!(deltas.len(), 1, "one map update per step");
         deltas[0].apply(&mut map).unwrap();
-        assert!(same_bits(&map, &nav.map.gaussians), "step {}: the rebuilt map differs ({} against {} splats)", nav.steps(), map.len(), nav.map.gaussians.len());
+        assert!(
+            same_bits(&map, &nav.map.gaussians),
+            "step {}: the rebuilt map differs ({} against {} splats)",
+            nav.steps(),
+            map.len(),
+            nav.map.gaussians.len()
+        );
         sizes.push((deltas[0].payload_bytes(), MapDelta::full_map_bytes(&map)));
     });
     sizes
@@ -154,7 +167,8 @@ fn recorded_planning_steps(house: u64, category: &str, config: NavigatorConfig) 
 /// The events of a planning step from its memory snapshot on (what a replay emits).
 fn planning_events(events: &[NavEvent]) -> Vec<NavEvent> {
     let first = events.iter().position(|e| matches!(e, NavEvent::MemorySnapshot { .. })).unwrap();
-    let last = events.iter().rposition(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::NoFrontiers { .. } | NavEvent::Unreachable { .. })).unwrap_or(first);
+    let last =
+        events.iter().rposition(|e| matches!(e, NavEvent::Planned { .. } | NavEvent::NoFrontiers { .. } | NavEvent::Unreachable { .. })).unwrap_or(first);
     events[first..=last].to_vec()
 }
 
@@ -165,7 +179,14 @@ fn the_seam_reproduces_every_planning_step_of_the_prior() {
         let ep = common::house_episode(house, category, 160, 120);
         for rec in recorded_planning_steps(house, category, NavigatorConfig::default()) {
             // 1. The map, the memory and the pose give the same planning step (inputs and all).
-            let fresh = Navigator::new(NavigatorConfig::default(), category, Box::new(PriorPlanner::default()), Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())), ep.categories.clone()).unwrap();
+            let fresh = Navigator::new(
+                NavigatorConfig::default(),
+                category,
+                Box::new(PriorPlanner::default()),
+                Box::new(SemanticDetector::new(ep.categories.clone(), ErrorModel::default())),
+                ep.categories.clone(),
+            )
+            .unwrap();
             let mut nav = fresh.resumed(rec.map.clone(), rec.memory.clone().unwrap());
             let mut replayed = Vec::new();
             nav.replan(&rec.pose.unwrap(), &mut replayed).unwrap();
@@ -178,7 +199,8 @@ fn the_seam_reproduces_every_planning_step_of_the_prior() {
             let Some(views) = views else { continue };
             assert_eq!(&out.views.views, views, "house {house} step {}: the frontier views", inputs.step);
             assert!(views.iter().all(|v| v.fpv.is_some() && v.render.is_some() && v.viewpoint.as_ref().is_some_and(|vp| !vp.iterations.is_empty())));
-            let (image, prompt) = rec.events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image, prompt)) } else { None }).unwrap();
+            let (image, prompt) =
+                rec.events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image, prompt)) } else { None }).unwrap();
             assert_eq!(out.composite.as_ref(), Some(image), "house {house} step {}: composite X", inputs.step);
             assert_eq!(&out.prompt, prompt);
             let answer = rec.events.iter().find_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer) } else { None }).unwrap();
@@ -201,11 +223,20 @@ fn the_planning_bev_honours_the_annotation_settings() {
     let bev = seam::planning_bev(&emap, &inputs, &views);
     let (x, _) = seam::visual_prompt(&emap, &inputs, &views).unwrap();
     assert!(x.width >= bev.width && x.height >= bev.height);
-    let right = |img: &gsnav_renderer::image::Image<[u8; 3]>, w: u32, h: u32| -> Vec<[u8; 3]> { (0..h).flat_map(|y| (img.width - w..img.width).map(move |c| (c, y))).map(|(c, y)| *img.get(c, y).unwrap()).collect() };
+    let right = |img: &gsnav_renderer::image::Image<[u8; 3]>, w: u32, h: u32| -> Vec<[u8; 3]> {
+        (0..h).flat_map(|y| (img.width - w..img.width).map(move |c| (c, y))).map(|(c, y)| *img.get(c, y).unwrap()).collect()
+    };
     assert_eq!(right(&x, bev.width, bev.height), bev.data, "the BEV is the composite's right-hand part (top rows)");
     let mut other = inputs.clone();
     other.settings.annotation.gaze_point = !other.settings.annotation.gaze_point;
     other.settings.annotation.bev_scale = inputs.settings.annotation.bev_scale + 1;
     let bigger = seam::planning_bev(&emap, &other, &views);
-    assert!(bigger.width > bev.width && bigger.height > bev.height, "bev_scale is honoured: {}x{} against {}x{}", bigger.width, bigger.height, bev.width, bev.height);
+    assert!(
+        bigger.width > bev.width && bigger.height > bev.height,
+        "bev_scale is honoured: {}x{} against {}x{}",
+        bigger.width,
+        bigger.height,
+        bev.width,
+        bev.height
+    );
 }

@@ -184,8 +184,16 @@ fn a_cycle_stops_at_the_action_cap_unconfirmed() {
     assert_eq!(r.steps.len(), 5);
     assert!(!r.confirmed);
     let bad = VerifyConfig { max_actions: 0, ..cfg };
-    assert!(matches!(verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut v, &bad), Err(gsnav_core::verify::VerifyError::Config { field: "max_actions", .. })));
-    for (bad, field) in [(VerifyConfig { map_opacity_threshold: 0.0, ..cfg }, "map_opacity_threshold"), (VerifyConfig { map_opacity_threshold: 1.0, ..cfg }, "map_opacity_threshold"), (VerifyConfig { map_last_min_window_share: f32::NAN, ..cfg }, "map_last_min_window_share"), (VerifyConfig { map_last_min_window_share: 0.0, ..cfg }, "map_last_min_window_share")] {
+    assert!(matches!(
+        verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut v, &bad),
+        Err(gsnav_core::verify::VerifyError::Config { field: "max_actions", .. })
+    ));
+    for (bad, field) in [
+        (VerifyConfig { map_opacity_threshold: 0.0, ..cfg }, "map_opacity_threshold"),
+        (VerifyConfig { map_opacity_threshold: 1.0, ..cfg }, "map_opacity_threshold"),
+        (VerifyConfig { map_last_min_window_share: f32::NAN, ..cfg }, "map_last_min_window_share"),
+        (VerifyConfig { map_last_min_window_share: 0.0, ..cfg }, "map_last_min_window_share"),
+    ] {
         let err = bad.validate().unwrap_err();
         assert!(matches!(err, gsnav_core::verify::VerifyError::Config { field: f, .. } if f == field), "{err}");
     }
@@ -209,7 +217,8 @@ impl Verifier for TimesOut {
 fn a_failing_verifier_is_reported_with_its_cause_once() {
     let map = room();
     let start = camera_at([0.0, 0.88, 0.0], [0.0, 0.45, -2.0]);
-    let err = verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut TimesOut, &VerifyConfig::default()).unwrap_err();
+    let err = verify_candidate(&map, &start, &Point3::new(0.0, 0.45, -2.0), &detection(), "chair", &Vector3::y(), &mut TimesOut, &VerifyConfig::default())
+        .unwrap_err();
     assert!(matches!(err, gsnav_core::verify::VerifyError::Verifier(PlannerError::Timeout { .. })));
     let report = std::iter::successors(Some(&err as &dyn std::error::Error), |e| e.source()).map(ToString::to_string).collect::<Vec<_>>().join(": ");
     assert_eq!(report, "verifier failed: request to http://127.0.0.1:9/v1/chat/completions timed out after 1500 ms (3 attempt(s))");

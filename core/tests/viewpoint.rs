@@ -4,9 +4,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_core::viewpoint::{SampleLookup, ViewpointConfig, ViewpointMode, evaluate_view, initial_viewpoint, select_viewpoint};
+use gsnav_renderer::GaussianSet;
 use gsnav_renderer::camera::{Intrinsics, look_at};
 use gsnav_renderer::raster::{PreparedGaussians, RenderOptions, RenderOutput};
-use gsnav_renderer::GaussianSet;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 
 fn intrinsics() -> Intrinsics {
@@ -15,10 +15,8 @@ fn intrinsics() -> Intrinsics {
 
 #[test]
 fn initial_viewpoint_prefers_the_turn_closest_to_the_frontier() {
-    let traj: Vec<Point3<f32>> = [(0.0, 0.0), (0.0, -1.0), (0.0, -2.0), (0.0, -3.0), (-1.0, -3.0), (-2.0, -3.0), (-3.0, -3.0)]
-        .iter()
-        .map(|&(x, z)| Point3::new(x, 0.88, z))
-        .collect();
+    let traj: Vec<Point3<f32>> =
+        [(0.0, 0.0), (0.0, -1.0), (0.0, -2.0), (0.0, -3.0), (-1.0, -3.0), (-2.0, -3.0), (-3.0, -3.0)].iter().map(|&(x, z)| Point3::new(x, 0.88, z)).collect();
     let frontier = Point3::new(-4.0, 0.88, -3.0);
     let init = initial_viewpoint(&traj, &frontier, &Vector3::y(), &ViewpointConfig::default()).unwrap();
     // The turn at (0, -3) is 4 m away (inside r_max = 4) with the only non-zero curvature.
@@ -88,7 +86,8 @@ fn viewpoint_loss_gradient_matches_finite_differences() {
     let t = start.translation.vector;
     let q = start.rotation.quaternion();
     let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
-    let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
+    let f =
+        |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
     let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
     let h = 1e-3;
     for k in 0..7 {
@@ -131,7 +130,8 @@ fn optimisation_clears_an_occluded_view_of_the_frontier() {
     // The paper's loss read literally on the nearest pixel, with the bilinear lookup, and with
     // both gsnav defaults (the bilinear lookup and `occlusion_by_opacity`).
     let base = ViewpointConfig { keep_fpvs: true, ..literal() };
-    for cfg in [base, ViewpointConfig { vis_sample_lookup: SampleLookup::Bilinear, ..base }, ViewpointConfig { keep_fpvs: true, ..ViewpointConfig::default() }] {
+    for cfg in [base, ViewpointConfig { vis_sample_lookup: SampleLookup::Bilinear, ..base }, ViewpointConfig { keep_fpvs: true, ..ViewpointConfig::default() }]
+    {
         clears_the_view(&g, &k, &agent, &traj, &frontier, &cfg);
     }
     // Ablation modes.
@@ -150,7 +150,13 @@ fn clears_the_view(g: &GaussianSet, k: &Intrinsics, agent: &Point3<f32>, traj: &
     let last = result.iterations.last().unwrap().losses;
     eprintln!("initial {:?}\nstart {first:?}\nend   {last:?}", result.initial);
     for (i, it) in result.iterations.iter().enumerate().step_by(5) {
-        eprintln!("  {i}: t {:?} L {:.4} vis {:.3} opa {:.3}", it.world_from_camera.translation.vector.as_slice(), it.losses.total, it.losses.visible_share, it.losses.opacity);
+        eprintln!(
+            "  {i}: t {:?} L {:.4} vis {:.3} opa {:.3}",
+            it.world_from_camera.translation.vector.as_slice(),
+            it.losses.total,
+            it.losses.visible_share,
+            it.losses.opacity
+        );
     }
     assert_eq!(result.iterations.len(), 41);
     assert!(result.iterations.iter().all(|i| i.fpv.is_some()));
@@ -197,7 +203,8 @@ fn viewpoint_loss_gradient_matches_finite_differences_through_a_faint_cloud() {
     let t = start.translation.vector;
     let q = start.rotation.quaternion();
     let x0 = [t.x, t.y, t.z, q.w, q.i, q.j, q.k].map(f64::from);
-    let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
+    let f =
+        |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, &cfg, &mut RenderOutput::default()).unwrap().0.total);
     let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
     let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs()));
     // The position only: a rotation moves every sample across the image at once, and a sample
@@ -288,7 +295,8 @@ fn bilinear_sample_lookup_makes_the_loss_gradient_match_finite_differences_in_ro
     let worst = |cfg: &ViewpointConfig, h: f64| -> f64 {
         let (losses, gp, gq) = evaluate_view(&prepared, &intrinsics(), &start, &traj, &frontier, cfg, &mut RenderOutput::default()).unwrap();
         assert!(losses.visible_share > 0.05 && losses.visible_share < 0.95, "{losses:?}");
-        let f = |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, cfg, &mut RenderOutput::default()).unwrap().0.total);
+        let f =
+            |x: [f64; 7]| f64::from(evaluate_view(&prepared, &intrinsics(), &pose_at(x), &traj, &frontier, cfg, &mut RenderOutput::default()).unwrap().0.total);
         let analytic = [gp[0], gp[1], gp[2], gq[0], gq[1], gq[2], gq[3]].map(f64::from);
         let scale = analytic.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-3);
         (0..7)
@@ -304,7 +312,15 @@ fn bilinear_sample_lookup_makes_the_loss_gradient_match_finite_differences_in_ro
     };
     // No trajectory term (L_opa is detached inside it, see above).
     for occlusion_by_opacity in [false, true] {
-        let cfg = ViewpointConfig { lambda_opa: 0.01, lambda_vis: 1.0, lambda_cos: 0.5, lambda_traj: 0.0, occlusion_by_opacity, vis_sample_lookup: SampleLookup::Bilinear, ..literal() };
+        let cfg = ViewpointConfig {
+            lambda_opa: 0.01,
+            lambda_vis: 1.0,
+            lambda_cos: 0.5,
+            lambda_traj: 0.0,
+            occlusion_by_opacity,
+            vis_sample_lookup: SampleLookup::Bilinear,
+            ..literal()
+        };
         let err = worst(&cfg, 1e-3);
         assert!(err < 1e-2, "bilinear, occlusion_by_opacity {occlusion_by_opacity}: worst relative error {err}");
         let nearest = worst(&ViewpointConfig { vis_sample_lookup: SampleLookup::Nearest, ..cfg }, 1e-3);

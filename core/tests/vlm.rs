@@ -10,8 +10,8 @@ use gsnav_core::policy::parse::parse_verifier_answer;
 use gsnav_core::policy::prompts::{PLANNER_V1, PLANNER_V2, PLANNER_V3, PLANNER_V3_NO_COT, VERIFIER_V1, VERIFIER_V2, default_prompt_dir};
 use gsnav_core::policy::vlm::{planner_answer_schema, verifier_answer_schema};
 use gsnav_core::policy::{
-    ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate,
-    QueryImage, RetryPolicy, VerifierAction, VlmConfig, VlmPlanner, VlmPreset,
+    ApiKey, InvalidChoicePolicy, Planner, PlannerError, PlanningQuery, PromptKind, PromptTemplate, QueryImage, RetryPolicy, VerifierAction, VlmConfig,
+    VlmPlanner, VlmPreset,
 };
 use serde_json::{Value, json};
 use std::io::{Read, Write};
@@ -34,12 +34,7 @@ struct Reply {
 
 impl Reply {
     fn status(status: u16, body: &str) -> Self {
-        Self {
-            status,
-            body: body.to_owned(),
-            headers: Vec::new(),
-            delay: Duration::ZERO,
-        }
+        Self { status, body: body.to_owned(), headers: Vec::new(), delay: Duration::ZERO }
     }
     /// A chat completion whose message is `message` (content, reasoning_content, ...).
     fn message(message: &Value) -> Self {
@@ -73,10 +68,7 @@ struct Recorded {
 
 impl Recorded {
     fn header(&self, name: &str) -> Option<&str> {
-        self.headers
-            .iter()
-            .find(|(n, _)| n.eq_ignore_ascii_case(name))
-            .map(|(_, v)| v.as_str())
+        self.headers.iter().find(|(n, _)| n.eq_ignore_ascii_case(name)).map(|(_, v)| v.as_str())
     }
     fn json(&self) -> Value {
         serde_json::from_slice(&self.body).unwrap()
@@ -128,12 +120,7 @@ impl Mock {
                 h.join().unwrap();
             }
         });
-        Self {
-            base,
-            stop,
-            recorded,
-            thread: Some(thread),
-        }
+        Self { base, stop, recorded, thread: Some(thread) }
     }
 
     /// Stops the server and returns the requests it received, in order.
@@ -148,9 +135,7 @@ impl Mock {
 
 fn handle(mut stream: TcpStream, reply: &Reply, recorded: &Mutex<Vec<Recorded>>) {
     stream.set_nonblocking(false).unwrap();
-    stream
-        .set_read_timeout(Some(Duration::from_secs(5)))
-        .unwrap();
+    stream.set_read_timeout(Some(Duration::from_secs(5))).unwrap();
     let mut data = Vec::new();
     let mut buf = [0_u8; 8192];
     let header_end = loop {
@@ -171,21 +156,14 @@ fn handle(mut stream: TcpStream, reply: &Reply, recorded: &Mutex<Vec<Recorded>>)
             (n.trim().to_owned(), v.trim().to_owned())
         })
         .collect();
-    let length: usize = headers
-        .iter()
-        .find(|(n, _)| n.eq_ignore_ascii_case("content-length"))
-        .map_or(0, |(_, v)| v.parse().unwrap());
+    let length: usize = headers.iter().find(|(n, _)| n.eq_ignore_ascii_case("content-length")).map_or(0, |(_, v)| v.parse().unwrap());
     while data.len() < header_end + length {
         let n = stream.read(&mut buf).unwrap();
         assert!(n > 0, "connection closed before the request body ended");
         data.extend_from_slice(&buf[..n]);
     }
     let body = data[header_end..header_end + length].to_vec();
-    recorded.lock().unwrap().push(Recorded {
-        request_line,
-        headers,
-        body,
-    });
+    recorded.lock().unwrap().push(Recorded { request_line, headers, body });
     std::thread::sleep(reply.delay);
     let reason = match reply.status {
         200 => "OK",
@@ -196,11 +174,8 @@ fn handle(mut stream: TcpStream, reply: &Reply, recorded: &Mutex<Vec<Recorded>>)
         503 => "Service Unavailable",
         _ => "Status",
     };
-    let mut response = format!(
-        "HTTP/1.1 {} {reason}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n",
-        reply.status,
-        reply.body.len()
-    );
+    let mut response =
+        format!("HTTP/1.1 {} {reason}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n", reply.status, reply.body.len());
     for (n, v) in &reply.headers {
         response.push_str(&format!("{n}: {v}\r\n"));
     }
@@ -217,12 +192,7 @@ fn config(mock: &Mock) -> VlmConfig {
     c.model = "test-model".into();
     c.api_key_env = None;
     c.timeout = Duration::from_secs(3);
-    c.retry = RetryPolicy {
-        max_attempts: 3,
-        initial_delay: Duration::from_millis(5),
-        max_delay: Duration::from_millis(20),
-        multiplier: 2.0,
-    };
+    c.retry = RetryPolicy { max_attempts: 3, initial_delay: Duration::from_millis(5), max_delay: Duration::from_millis(20), multiplier: 2.0 };
     c.answer_retries = 0;
     c
 }
@@ -239,10 +209,7 @@ fn query() -> PlanningQuery {
         target_category: "bed".into(),
         frontier_ids: vec![1, 2, 3],
         images: vec![
-            QueryImage::png(
-                "composite X: frontier FPVs 1-3 and the BEV",
-                PNG_BYTES.to_vec(),
-            ),
+            QueryImage::png("composite X: frontier FPVs 1-3 and the BEV", PNG_BYTES.to_vec()),
             QueryImage::jpeg("current observation", JPEG_BYTES.to_vec()),
         ],
         prompt: "Find a bed. Frontiers: 1, 2, 3. Answer in JSON.".into(),
@@ -274,25 +241,14 @@ fn request_carries_model_text_images_schema_and_key() {
     assert_eq!(requests.len(), 1);
     let r = &requests[0];
     assert_eq!(r.request_line, "POST /v1/chat/completions HTTP/1.1");
-    assert_eq!(
-        r.header("authorization"),
-        Some(format!("Bearer {KEY}").as_str())
-    );
-    assert!(
-        r.header("content-type")
-            .unwrap()
-            .starts_with("application/json")
-    );
+    assert_eq!(r.header("authorization"), Some(format!("Bearer {KEY}").as_str()));
+    assert!(r.header("content-type").unwrap().starts_with("application/json"));
     let body = r.json();
     assert_eq!(body["model"], "test-model");
     let parts = body["messages"][0]["content"].as_array().unwrap();
     assert_eq!(body["messages"][0]["role"], "user");
     assert_eq!(parts[0], json!({"type": "text", "text": query().prompt}));
-    let urls: Vec<&str> = parts
-        .iter()
-        .filter(|p| p["type"] == "image_url")
-        .map(|p| p["image_url"]["url"].as_str().unwrap())
-        .collect();
+    let urls: Vec<&str> = parts.iter().filter(|p| p["type"] == "image_url").map(|p| p["image_url"]["url"].as_str().unwrap()).collect();
     assert_eq!(urls.len(), 2, "every image is sent");
     let b64 = base64::engine::general_purpose::STANDARD;
     let png = urls[0].strip_prefix("data:image/png;base64,").unwrap();
@@ -300,16 +256,9 @@ fn request_carries_model_text_images_schema_and_key() {
     let jpeg = urls[1].strip_prefix("data:image/jpeg;base64,").unwrap();
     assert_eq!(b64.decode(jpeg).unwrap(), JPEG_BYTES);
     // Each image is preceded by its label.
-    assert!(parts.iter().any(|p| {
-        p["text"]
-            .as_str()
-            .is_some_and(|t| t.contains("composite X"))
-    }));
+    assert!(parts.iter().any(|p| { p["text"].as_str().is_some_and(|t| t.contains("composite X")) }));
     assert_eq!(body["response_format"]["type"], "json_schema");
-    assert_eq!(
-        body["response_format"]["json_schema"]["schema"],
-        planner_answer_schema()
-    );
+    assert_eq!(body["response_format"]["json_schema"]["schema"], planner_answer_schema());
     assert!(body.get("thinking").is_none());
 
     assert_eq!(answer.chosen_frontier, Some(2));
@@ -349,11 +298,7 @@ fn retries_429_and_500_then_succeeds() {
     let answer = planner(c).choose(&query()).unwrap();
     assert_eq!(answer.chosen_frontier, Some(1));
     assert_eq!(mock.finish().len(), 4);
-    assert!(
-        start.elapsed() < Duration::from_secs(2),
-        "tiny backoff delays: {:?}",
-        start.elapsed()
-    );
+    assert!(start.elapsed() < Duration::from_secs(2), "tiny backoff delays: {:?}", start.elapsed());
 }
 
 #[test]
@@ -362,12 +307,7 @@ fn persistent_5xx_ends_in_http_status_error() {
     let err = planner(config(&mock)).choose(&query()).unwrap_err();
     assert_eq!(mock.finish().len(), 3, "max_attempts bounds the requests");
     match &err {
-        PlannerError::HttpStatus {
-            status: 500,
-            attempts: 3,
-            body_excerpt,
-            ..
-        } => {
+        PlannerError::HttpStatus { status: 500, attempts: 3, body_excerpt, .. } => {
             assert!(body_excerpt.contains("upstream overloaded"));
         }
         other => panic!("expected HttpStatus 500, got {other:?}"),
@@ -377,96 +317,43 @@ fn persistent_5xx_ends_in_http_status_error() {
 
 #[test]
 fn client_errors_are_not_retried() {
-    let mock = Mock::serve(vec![
-        Reply::status(400, r#"{"error": "bad schema"}"#),
-        Reply::content(&answer_json(1)),
-    ]);
+    let mock = Mock::serve(vec![Reply::status(400, r#"{"error": "bad schema"}"#), Reply::content(&answer_json(1))]);
     let err = planner(config(&mock)).choose(&query()).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PlannerError::HttpStatus {
-                status: 400,
-                attempts: 1,
-                ..
-            }
-        ),
-        "{err:?}"
-    );
+    assert!(matches!(err, PlannerError::HttpStatus { status: 400, attempts: 1, .. }), "{err:?}");
     assert_eq!(mock.finish().len(), 1);
 }
 
 #[test]
 fn timeout_is_retried_then_succeeds() {
-    let mock = Mock::serve(vec![
-        Reply::content(&answer_json(1)).delayed(Duration::from_millis(800)),
-        Reply::content(&answer_json(2)),
-    ]);
+    let mock = Mock::serve(vec![Reply::content(&answer_json(1)).delayed(Duration::from_millis(800)), Reply::content(&answer_json(2))]);
     let mut c = config(&mock);
     c.timeout = Duration::from_millis(250);
     let answer = planner(c).choose(&query()).unwrap();
-    assert_eq!(
-        answer.chosen_frontier,
-        Some(2),
-        "the late first reply is not used"
-    );
+    assert_eq!(answer.chosen_frontier, Some(2), "the late first reply is not used");
     assert_eq!(mock.finish().len(), 2);
 }
 
 #[test]
 fn timeouts_exhaust_attempts() {
-    let mock = Mock::serve(vec![
-        Reply::content(&answer_json(1))
-            .delayed(Duration::from_millis(600));
-        2
-    ]);
+    let mock = Mock::serve(vec![Reply::content(&answer_json(1)).delayed(Duration::from_millis(600)); 2]);
     let mut c = config(&mock);
     c.timeout = Duration::from_millis(150);
     c.retry.max_attempts = 2;
     let start = Instant::now();
     let err = planner(c).choose(&query()).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PlannerError::Timeout {
-                attempts: 2,
-                timeout_ms: 150,
-                ..
-            }
-        ),
-        "{err:?}"
-    );
-    assert!(
-        start.elapsed() < Duration::from_secs(1),
-        "{:?}",
-        start.elapsed()
-    );
+    assert!(matches!(err, PlannerError::Timeout { attempts: 2, timeout_ms: 150, .. }), "{err:?}");
+    assert!(start.elapsed() < Duration::from_secs(1), "{:?}", start.elapsed());
     assert_eq!(mock.finish().len(), 2);
 }
 
 #[test]
 fn connection_refused_is_a_transport_error() {
-    let port = TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let mut c = VlmPreset::Ollama.config();
     c.base_url = format!("http://127.0.0.1:{port}/v1/");
-    c.retry = RetryPolicy {
-        max_attempts: 2,
-        initial_delay: Duration::from_millis(1),
-        max_delay: Duration::from_millis(2),
-        multiplier: 2.0,
-    };
-    let err = VlmPlanner::with_api_key(c, ApiKey::new(KEY))
-        .unwrap()
-        .choose(&query())
-        .unwrap_err();
-    assert!(
-        matches!(err, PlannerError::Transport { attempts: 2, .. }),
-        "{err:?}"
-    );
+    c.retry = RetryPolicy { max_attempts: 2, initial_delay: Duration::from_millis(1), max_delay: Duration::from_millis(2), multiplier: 2.0 };
+    let err = VlmPlanner::with_api_key(c, ApiKey::new(KEY)).unwrap().choose(&query()).unwrap_err();
+    assert!(matches!(err, PlannerError::Transport { attempts: 2, .. }), "{err:?}");
     assert!(!format!("{err} {err:?}").contains(KEY));
 }
 
@@ -487,31 +374,19 @@ fn non_json_answer_falls_back_to_frontier_pattern() {
 #[test]
 fn unparseable_answer_is_retried_then_errors() {
     // Retried once, then a clear error.
-    let mock = Mock::serve(vec![
-        Reply::content("I cannot decide."),
-        Reply::content("Still no idea, sorry."),
-    ]);
+    let mock = Mock::serve(vec![Reply::content("I cannot decide."), Reply::content("Still no idea, sorry.")]);
     let mut c = config(&mock);
     c.answer_retries = 1;
     let err = planner(c.clone()).choose(&query()).unwrap_err();
     assert_eq!(mock.finish().len(), 2);
     match &err {
-        PlannerError::Unparseable {
-            excerpt,
-            attempts: 2,
-        } => assert!(excerpt.contains("Still no idea")),
+        PlannerError::Unparseable { excerpt, attempts: 2 } => assert!(excerpt.contains("Still no idea")),
         other => panic!("expected Unparseable, got {other:?}"),
     }
     // Retried once, then a good answer.
-    let mock = Mock::serve(vec![
-        Reply::content("I cannot decide."),
-        Reply::content(&answer_json(2)),
-    ]);
+    let mock = Mock::serve(vec![Reply::content("I cannot decide."), Reply::content(&answer_json(2))]);
     c.base_url = format!("{}/v1", mock.base);
-    assert_eq!(
-        planner(c).choose(&query()).unwrap().chosen_frontier,
-        Some(2)
-    );
+    assert_eq!(planner(c).choose(&query()).unwrap().chosen_frontier, Some(2));
     assert_eq!(mock.finish().len(), 2);
 }
 
@@ -524,13 +399,9 @@ fn think_wrappers_box_tokens_and_reasoning_content() {
             json!({"chosen_frontier": 3, "confidence": 0.9})
         )),
         // Reasoning in a separate field, JSON content without reasoning.
-        Reply::message(
-            &json!({"role": "assistant", "content": "{\"chosen_frontier\": 2}", "reasoning_content": "The hallway leads to bedrooms."}),
-        ),
+        Reply::message(&json!({"role": "assistant", "content": "{\"chosen_frontier\": 2}", "reasoning_content": "The hallway leads to bedrooms."})),
         // Everything in reasoning_content, content empty (some servers when the budget ran out).
-        Reply::message(
-            &json!({"role": "assistant", "content": "", "reasoning_content": "... so the answer is Frontier 1."}),
-        ),
+        Reply::message(&json!({"role": "assistant", "content": "", "reasoning_content": "... so the answer is Frontier 1."})),
         // Content as a list of parts, `reasoning` instead of `reasoning_content`.
         Reply::message(
             &json!({"role": "assistant", "content": [{"type": "text", "text": "{\"chosen_frontier\": 2,"}, {"type": "text", "text": "\"reasoning\": \"parts\"}"}], "reasoning": "r"}),
@@ -539,25 +410,15 @@ fn think_wrappers_box_tokens_and_reasoning_content() {
     let mut p = planner(config(&mock));
     let a = p.choose(&query()).unwrap();
     assert_eq!(a.chosen_frontier, Some(3));
-    assert!(
-        a.reasoning.contains("kitchen"),
-        "the thoughts become the reasoning: {}",
-        a.reasoning
-    );
+    assert!(a.reasoning.contains("kitchen"), "the thoughts become the reasoning: {}", a.reasoning);
     assert_eq!(a.confidence, Some(0.9));
     let a = p.choose(&query()).unwrap();
-    assert_eq!(
-        (a.chosen_frontier, a.reasoning.as_str()),
-        (Some(2), "The hallway leads to bedrooms.")
-    );
+    assert_eq!((a.chosen_frontier, a.reasoning.as_str()), (Some(2), "The hallway leads to bedrooms."));
     let a = p.choose(&query()).unwrap();
     assert_eq!(a.chosen_frontier, Some(1));
     assert!(a.raw_text.contains("Frontier 1"));
     let a = p.choose(&query()).unwrap();
-    assert_eq!(
-        (a.chosen_frontier, a.reasoning.as_str()),
-        (Some(2), "parts")
-    );
+    assert_eq!((a.chosen_frontier, a.reasoning.as_str()), (Some(2), "parts"));
     assert_eq!(mock.finish().len(), 4);
 }
 
@@ -592,33 +453,17 @@ fn out_of_range_frontier_ids() {
     assert_eq!(a.chosen_frontier, None);
     assert_eq!(a.per_frontier.len(), 3);
     // Negative and huge ids never wrap into the offered set.
-    for bad in [
-        "{\"chosen_frontier\": -1}",
-        "{\"chosen_frontier\": 18446744073709551617}",
-        "Frontier -2 it is",
-    ] {
+    for bad in ["{\"chosen_frontier\": -1}", "{\"chosen_frontier\": 18446744073709551617}", "Frontier -2 it is"] {
         let mock = Mock::serve(vec![Reply::content(bad)]);
         let err = planner(config(&mock)).choose(&query()).unwrap_err();
         mock.finish();
-        assert!(
-            matches!(
-                err,
-                PlannerError::FrontierOutOfRange { .. } | PlannerError::Unparseable { .. }
-            ),
-            "{bad}: {err:?}"
-        );
+        assert!(matches!(err, PlannerError::FrontierOutOfRange { .. } | PlannerError::Unparseable { .. }), "{bad}: {err:?}");
     }
     // A retry can fix it.
-    let mock = Mock::serve(vec![
-        Reply::content(&answer_json(9)),
-        Reply::content(&answer_json(3)),
-    ]);
+    let mock = Mock::serve(vec![Reply::content(&answer_json(9)), Reply::content(&answer_json(3))]);
     let mut c = config(&mock);
     c.answer_retries = 1;
-    assert_eq!(
-        planner(c).choose(&query()).unwrap().chosen_frontier,
-        Some(3)
-    );
+    assert_eq!(planner(c).choose(&query()).unwrap().chosen_frontier, Some(3));
     assert_eq!(mock.finish().len(), 2);
 }
 
@@ -633,10 +478,7 @@ fn empty_answers_end_in_empty_answer_error() {
     let mut c = config(&mock);
     c.answer_retries = 3;
     let err = planner(c).choose(&query()).unwrap_err();
-    assert!(
-        matches!(err, PlannerError::EmptyAnswer { attempts: 4 }),
-        "{err:?}"
-    );
+    assert!(matches!(err, PlannerError::EmptyAnswer { attempts: 4 }), "{err:?}");
     assert_eq!(mock.finish().len(), 4);
 }
 
@@ -650,10 +492,7 @@ fn malformed_responses_are_errors() {
     let mut p = planner(config(&mock));
     for expected in ["not JSON", "error object", "no `choices`"] {
         let err = p.choose(&query()).unwrap_err();
-        assert!(
-            matches!(&err, PlannerError::MalformedResponse { reason, .. } if reason.contains(expected)),
-            "{expected}: {err:?}"
-        );
+        assert!(matches!(&err, PlannerError::MalformedResponse { reason, .. } if reason.contains(expected)), "{expected}: {err:?}");
     }
     assert_eq!(mock.finish().len(), 3);
 }
@@ -678,18 +517,11 @@ fn api_key_never_appears_in_errors_or_debug() {
         Reply::status(500, &echo),
         Reply::status(200, &format!("not json {KEY}")),
         Reply::content(&format!("I refuse. Your key is {KEY}")),
-        Reply::content(&format!(
-            "{{\"chosen_frontier\": 2, \"reasoning\": \"ok\"}} {KEY}"
-        )),
+        Reply::content(&format!("{{\"chosen_frontier\": 2, \"reasoning\": \"ok\"}} {KEY}")),
     ]);
     let c = config(&mock);
     let mut p = planner(c.clone());
-    let mut texts = vec![
-        format!("{p:?}"),
-        format!("{c:?}"),
-        format!("{:?}", ApiKey::new(KEY)),
-        format!("{}", ApiKey::new(KEY).unwrap()),
-    ];
+    let mut texts = vec![format!("{p:?}"), format!("{c:?}"), format!("{:?}", ApiKey::new(KEY)), format!("{}", ApiKey::new(KEY).unwrap())];
     let mut errors = Vec::new();
     for _ in 0..4 {
         // 401 (no retry), 500 x3 (retried), non-JSON body, an unparseable answer echoing the key.
@@ -698,18 +530,8 @@ fn api_key_never_appears_in_errors_or_debug() {
             Ok(a) => panic!("expected an error, got {a:?}"),
         }
     }
-    assert!(matches!(
-        errors[0],
-        PlannerError::HttpStatus { status: 401, .. }
-    ));
-    assert!(matches!(
-        errors[1],
-        PlannerError::HttpStatus {
-            status: 500,
-            attempts: 3,
-            ..
-        }
-    ));
+    assert!(matches!(errors[0], PlannerError::HttpStatus { status: 401, .. }));
+    assert!(matches!(errors[1], PlannerError::HttpStatus { status: 500, attempts: 3, .. }));
     assert!(matches!(errors[2], PlannerError::MalformedResponse { .. }));
     assert!(matches!(errors[3], PlannerError::Unparseable { .. }));
     for e in &errors {
@@ -729,17 +551,10 @@ fn api_key_never_appears_in_errors_or_debug() {
     texts.push(a.planner.clone());
     let requests = mock.finish();
     assert_eq!(requests.len(), 7);
-    assert!(
-        requests
-            .iter()
-            .all(|r| r.header("authorization") == Some(format!("Bearer {KEY}").as_str()))
-    );
+    assert!(requests.iter().all(|r| r.header("authorization") == Some(format!("Bearer {KEY}").as_str())));
     for t in &texts {
         assert!(!t.contains(KEY), "the key leaked into: {t}");
-        assert!(
-            !t.contains("9f8e7d6c5b4a"),
-            "part of the key leaked into: {t}"
-        );
+        assert!(!t.contains("9f8e7d6c5b4a"), "part of the key leaked into: {t}");
     }
 }
 
@@ -748,11 +563,7 @@ fn missing_key_variable_is_a_clear_error() {
     let mut c = VlmPreset::Gemini.config();
     c.api_key_env = Some("GSNAV_VLM_TEST_UNSET_KEY_VARIABLE".into());
     let err = VlmPlanner::from_env(c).unwrap_err();
-    assert!(
-        err.to_string()
-            .contains("GSNAV_VLM_TEST_UNSET_KEY_VARIABLE"),
-        "{err}"
-    );
+    assert!(err.to_string().contains("GSNAV_VLM_TEST_UNSET_KEY_VARIABLE"), "{err}");
     assert!(matches!(err, PlannerError::MissingApiKey { .. }));
 }
 
@@ -761,36 +572,18 @@ fn verifier_roundtrip_through_ask() {
     let mock = Mock::serve(vec![Reply::content(
         r#"<think>the chair is cut off on the left</think>{"observation": "a chair back at the left edge", "reasoning": "need to see more", "action": "turn_left", "confidence": 0.4}"#,
     )]);
-    let template =
-        PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V2, PromptKind::Verifier)
-            .unwrap();
-    let prompt = template
-        .fill_verifier("chair", "chair 0.62 at (40, 80)-(120, 200)", 1, 5, &[], "GRAY")
-        .unwrap();
+    let template = PromptTemplate::load_named(&default_prompt_dir(), VERIFIER_V2, PromptKind::Verifier).unwrap();
+    let prompt = template.fill_verifier("chair", "chair 0.62 at (40, 80)-(120, 200)", 1, 5, &[], "GRAY").unwrap();
     assert!(prompt.contains("GRAY pixels are space that has not been observed yet") && !prompt.contains("PURPLE"), "{prompt}");
     let p = planner(config(&mock));
     let view = QueryImage::png("candidate view", PNG_BYTES.to_vec());
-    let reply = p
-        .ask(
-            &prompt,
-            std::slice::from_ref(&view),
-            Some(("gsnav_verifier_action", verifier_answer_schema())),
-        )
-        .unwrap();
+    let reply = p.ask(&prompt, std::slice::from_ref(&view), Some(("gsnav_verifier_action", verifier_answer_schema()))).unwrap();
     let parsed = parse_verifier_answer(&reply.content).unwrap();
     assert_eq!(parsed.action, VerifierAction::TurnLeft);
     assert_eq!(parsed.confidence, Some(0.4));
     let body = mock.finish()[0].json();
-    assert_eq!(
-        body["response_format"]["json_schema"]["name"],
-        "gsnav_verifier_action"
-    );
-    assert!(
-        body["messages"][0]["content"][0]["text"]
-            .as_str()
-            .unwrap()
-            .contains("chair 0.62")
-    );
+    assert_eq!(body["response_format"]["json_schema"]["name"], "gsnav_verifier_action");
+    assert!(body["messages"][0]["content"][0]["text"].as_str().unwrap().contains("chair 0.62"));
 }
 
 /// `{detector_notes}`: nothing when the map shows everything; a target sighting names the
@@ -799,7 +592,12 @@ fn verifier_roundtrip_through_ask() {
 #[test]
 fn detector_notes_say_what_the_map_cannot_show() {
     use gsnav_core::policy::FrontierFacts;
-    let f = |id: usize, sightings: u32, beyond: &[&str]| FrontierFacts { frontier_id: id, target_sightings: sightings, categories_beyond: beyond.iter().map(|c| ((*c).to_string(), 1)).collect(), ..FrontierFacts::default() };
+    let f = |id: usize, sightings: u32, beyond: &[&str]| FrontierFacts {
+        frontier_id: id,
+        target_sightings: sightings,
+        categories_beyond: beyond.iter().map(|c| ((*c).to_string(), 1)).collect(),
+        ..FrontierFacts::default()
+    };
     assert_eq!(PromptTemplate::detector_notes("toilet", &[f(1, 0, &[]), f(2, 0, &[])]), "");
     let notes = PromptTemplate::detector_notes("toilet", &[f(1, 0, &["bed"]), f(2, 1, &["sink", "cabinet"]), f(3, 2, &[])]);
     assert!(notes.contains("a possible toilet") && notes.contains("frontier(s) 2, 3."), "{notes}");
@@ -845,20 +643,10 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
         assert!(!text.contains("{target}") && !text.starts_with('%') && !text.contains("\n%"));
         let schema = planner_answer_schema();
         for key in schema["properties"].as_object().unwrap().keys() {
-            assert!(
-                text.contains(&format!("\"{key}\"")),
-                "the planner prompt's JSON spec lacks {key}"
-            );
+            assert!(text.contains(&format!("\"{key}\"")), "the planner prompt's JSON spec lacks {key}");
         }
-        for key in schema["properties"]["frontiers"]["items"]["properties"]
-            .as_object()
-            .unwrap()
-            .keys()
-        {
-            assert!(
-                text.contains(&format!("\"{key}\"")),
-                "the planner prompt's JSON spec lacks {key}"
-            );
+        for key in schema["properties"]["frontiers"]["items"]["properties"].as_object().unwrap().keys() {
+            assert!(text.contains(&format!("\"{key}\"")), "the planner prompt's JSON spec lacks {key}");
         }
         // Version 2 adds the BEV's legend for the rays gsnav draws.
         assert_eq!(name != PLANNER_V1, text.contains("ORANGE ray") && text.contains("TEAL ray"), "{name}");
@@ -866,32 +654,25 @@ fn shipped_prompts_load_fill_and_match_the_schemas() {
         assert_eq!(name == PLANNER_V3_NO_COT, !text.contains("Step 1") && !text.contains("Scoring guide"), "{name}");
     }
     let cot = PromptTemplate::load_named(&dir, PLANNER_V3, PromptKind::Planner).unwrap().fill_planner("bed", &[1, 2], "Image 1.", "", "PURPLE").unwrap();
-    let no_cot = PromptTemplate::load_named(&dir, PLANNER_V3_NO_COT, PromptKind::Planner).unwrap().fill_planner("bed", &[1, 2], "Image 1.", "", "PURPLE").unwrap();
+    let no_cot =
+        PromptTemplate::load_named(&dir, PLANNER_V3_NO_COT, PromptKind::Planner).unwrap().fill_planner("bed", &[1, 2], "Image 1.", "", "PURPLE").unwrap();
     let input = |t: &str| t[..t.find("\n## Reasoning steps").or_else(|| t.find("\n## Task")).unwrap()].to_owned();
     assert_eq!(input(&cot), input(&no_cot), "the same input description");
 
     for name in [VERIFIER_V1, VERIFIER_V2] {
         let verifier_t = PromptTemplate::load_named(&dir, name, PromptKind::Verifier).unwrap();
         // Version 2 names the unobserved colour it is given; version 1 always says purple.
-        let text = verifier_t
-            .fill_verifier("chair", "chair 0.62", 5, 5, &["forward", "turn_left"], "WHITE")
-            .unwrap();
+        let text = verifier_t.fill_verifier("chair", "chair 0.62", 5, 5, &["forward", "turn_left"], "WHITE").unwrap();
         assert_eq!(name == VERIFIER_V2, text.contains("WHITE pixels"), "{name}");
         assert!(text.contains("decision 5 of at most 5") && text.contains("forward, turn_left"));
         let schema = verifier_answer_schema();
         for token in schema["properties"]["action"]["enum"].as_array().unwrap() {
             let token = token.as_str().unwrap();
-            assert!(
-                text.contains(token),
-                "the verifier prompt lacks action {token}"
-            );
+            assert!(text.contains(token), "the verifier prompt lacks action {token}");
             assert!(VerifierAction::from_token(token).is_some());
         }
         for key in schema["properties"].as_object().unwrap().keys() {
-            assert!(
-                text.contains(&format!("\"{key}\"")),
-                "the verifier prompt's JSON spec lacks {key}"
-            );
+            assert!(text.contains(&format!("\"{key}\"")), "the verifier prompt's JSON spec lacks {key}");
         }
     }
 }
@@ -996,7 +777,8 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let run_until_planned = |planner: Box<dyn Planner>, env: &mut Env, unobserved_colour: Option<[u8; 3]>| -> (Navigator, Vec<NavEvent>) {
         let annotation = gsnav_core::annotate::AnnotationConfig { unobserved_colour, ..Default::default() };
         let config = NavigatorConfig { active_perception: false, annotation, ..NavigatorConfig::default() };
-        let mut nav = Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
+        let mut nav =
+            Navigator::new(config, "bed", planner, Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
         let mut obs = env.reset_to(start).unwrap();
         let mut events = Vec::new();
         for _ in 0..14 {
@@ -1011,7 +793,10 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     };
     let purple = Some(gsnav_core::annotate::PURPLE);
     let (_, probe_events) = run_until_planned(Box::new(gsnav_core::policy::baselines::NearestPlanner), &mut env, purple);
-    let offered: Vec<usize> = probe_events.iter().find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None }).expect("a planning step within 14 steps");
+    let offered: Vec<usize> = probe_events
+        .iter()
+        .find_map(|e| if let NavEvent::Planned { frontiers, .. } = e { Some(frontiers.iter().map(|f| f.0).collect()) } else { None })
+        .expect("a planning step within 14 steps");
     let pick = *offered.last().unwrap();
     let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
     let (nav, events) = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, purple);
@@ -1022,14 +807,20 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let text: String = content.iter().filter_map(|c| c["text"].as_str()).collect();
     let images: Vec<&str> = content.iter().filter_map(|c| c["image_url"]["url"].as_str()).collect();
     assert!(text.contains("bed"), "the prompt names the target");
-    let (ids, answer) = events.iter().find_map(|e| if let NavEvent::Planned { frontiers, answer, .. } = e { Some((frontiers.iter().map(|f| f.0).collect::<Vec<_>>(), answer.clone())) } else { None }).expect("a planning decision");
+    let (ids, answer) = events
+        .iter()
+        .find_map(|e| {
+            if let NavEvent::Planned { frontiers, answer, .. } = e { Some((frontiers.iter().map(|f| f.0).collect::<Vec<_>>(), answer.clone())) } else { None }
+        })
+        .expect("a planning decision");
     let id_list = ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
     assert!(text.contains(&id_list), "the prompt lists the offered ids {id_list}");
     assert_eq!(images.len(), 1, "one composite image X");
     let png = base64::engine::general_purpose::STANDARD.decode(images[0].strip_prefix("data:image/png;base64,").expect("a PNG data URL")).unwrap();
     assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
     // The composite in the events is the image that was sent.
-    let composite = events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
+    let composite =
+        events.iter().find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((image.clone(), prompt.clone())) } else { None }).unwrap();
     assert_eq!(png, gsnav_core::annotate::encode_png(&composite.0));
     assert!(text.contains(composite.1.trim()));
     assert_eq!(ids, offered, "the same frontiers as the probe run");
@@ -1042,7 +833,13 @@ fn navigator_sends_the_composite_and_prompt_to_the_vlm_and_follows_its_choice() 
     let mock = Mock::serve((0..4).map(|_| Reply::content(&answer_json(pick as i64))).collect());
     let (_, events) = run_until_planned(Box::new(planner(config_for_loop(&mock))), &mut env, Some(gsnav_core::annotate::BLACK));
     let body = mock.finish()[0].json();
-    let text: String = body["messages"].as_array().unwrap().iter().flat_map(|m| m["content"].as_array().cloned().unwrap_or_default()).filter_map(|c| c["text"].as_str().map(str::to_owned)).collect();
+    let text: String = body["messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|m| m["content"].as_array().cloned().unwrap_or_default())
+        .filter_map(|c| c["text"].as_str().map(str::to_owned))
+        .collect();
     assert!(text.contains("BLACK pixels are space the robot has not observed yet") && text.contains("is BLACK (unexplored)"), "{text}");
     assert!(!text.contains("PURPLE pixels") && !text.to_lowercase().contains("purple area"), "{text}");
     assert!(text.contains("PURPLE TRIANGLE"), "the agent marker stays purple");
@@ -1064,7 +861,16 @@ fn the_seam_reproduces_a_vlm_planning_step() {
 
     let common::HouseEpisode { mut env, episode, categories, .. } = common::house_episode(1, "bed", 160, 120);
     let config = NavigatorConfig { active_perception: false, ..NavigatorConfig::default() };
-    let navigator = |mock: &Mock| Navigator::new(config.clone(), "bed", Box::new(planner(config_for_loop(mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), categories.clone()).unwrap();
+    let navigator = |mock: &Mock| {
+        Navigator::new(
+            config.clone(),
+            "bed",
+            Box::new(planner(config_for_loop(mock))),
+            Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())),
+            categories.clone(),
+        )
+        .unwrap()
+    };
     // Every answer names frontier 1, which every planning step offers.
     let mock = Mock::serve((0..8).map(|_| Reply::content(&answer_json(1))).collect());
     let mut nav = navigator(&mock);
@@ -1133,7 +939,15 @@ fn the_planner_template_is_a_config_value() {
     let mock = Mock::serve(Vec::new());
     let nav = |planner_prompt: &str| {
         let nav_config = NavigatorConfig { planner_prompt: planner_prompt.into(), ..NavigatorConfig::default() };
-        Navigator::new(nav_config, "bed", Box::new(planner(config(&mock))), Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())), HashMap::new()).map(|_| ()).map_err(|e| e.to_string())
+        Navigator::new(
+            nav_config,
+            "bed",
+            Box::new(planner(config(&mock))),
+            Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())),
+            HashMap::new(),
+        )
+        .map(|_| ())
+        .map_err(|e| e.to_string())
     };
     assert_eq!(nav(PLANNER_V2), Ok(()));
     assert_eq!(nav(PLANNER_V3), Ok(()));
@@ -1162,7 +976,8 @@ fn a_failing_http_detector_is_recorded_and_ends_the_episode_after_ten_frames_in_
     replies.extend((0..n).map(|_| Reply::status(200, "[1, 2")));
     let mock = Mock::serve(replies);
     let detector = HttpDetector::new(&format!("{}/detect?key=SECRET", mock.base), Duration::from_secs(5)).unwrap();
-    let mut nav = Navigator::new(NavigatorConfig::default(), "chair", Box::new(gsnav_core::policy::baselines::NearestPlanner), Box::new(detector), categories).unwrap();
+    let mut nav =
+        Navigator::new(NavigatorConfig::default(), "chair", Box::new(gsnav_core::policy::baselines::NearestPlanner), Box::new(detector), categories).unwrap();
     let mut obs = env.reset_to(episode.start_state()).unwrap();
     let mut error = None;
     let mut events = Vec::new();

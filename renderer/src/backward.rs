@@ -167,13 +167,7 @@ fn backward_with(
         }
     }
     let zero_colour = vec![[0.0f32; 3]; 0];
-    let pixel = PixelInputs {
-        v_colour: grads.colour.unwrap_or(&zero_colour),
-        v_a: &v_a,
-        v_d: &v_d,
-        last,
-        transmittance,
-    };
+    let pixel = PixelInputs { v_colour: grads.colour.unwrap_or(&zero_colour), v_a: &v_a, v_d: &v_d, last, transmittance };
 
     // The forward's projected splats in compositing order (recomputed if it did not keep them;
     // projection and ordering are deterministic, so the result is identical).
@@ -339,7 +333,9 @@ fn group_avx2(
     touched: &mut Vec<u32>,
 ) {
     use std::arch::x86_64::{
-        _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps,
+        __m256, _CMP_GE_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps, _mm256_and_ps, _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_cmpgt_epi32,
+        _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_loadu_si256, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps,
+        _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps,
     };
     let splat = _mm256_set1_ps;
     let exp_neg = |x: __m256| raster::exp_neg_avx2(x);
@@ -393,10 +389,7 @@ fn group_avx2(
         let raw = _mm256_mul_ps(splat(s.opacity), vis);
         let alpha = _mm256_min_ps(raw, max_alpha);
         let before_last = _mm256_castsi256_ps(_mm256_cmpgt_epi32(last_v, _mm256_set1_epi32(j as i32)));
-        let mask = _mm256_and_ps(
-            _mm256_and_ps(before_last, _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero)),
-            _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold),
-        );
+        let mask = _mm256_and_ps(_mm256_and_ps(before_last, _mm256_cmp_ps::<_CMP_GE_OQ>(sigma, zero)), _mm256_cmp_ps::<_CMP_GE_OQ>(alpha, threshold));
         if _mm256_movemask_ps(mask) == 0 {
             continue;
         }
@@ -490,11 +483,7 @@ fn group<const FMA: bool>(ctx: &BackwardContext<'_>, local: &[Splat2d], list: &[
         let mut in_range = false;
         for l in 0..LANES {
             let dx = (gx + l as u32) as f32 + 0.5 - s.u;
-            sigma[l] = if FMA {
-                (0.5 * ca).mul_add(dx, cb * dy).mul_add(dx, 0.5 * cc * dy * dy)
-            } else {
-                (0.5 * ca * dx + cb * dy) * dx + 0.5 * cc * dy * dy
-            };
+            sigma[l] = if FMA { (0.5 * ca).mul_add(dx, cb * dy).mul_add(dx, 0.5 * cc * dy * dy) } else { (0.5 * ca * dx + cb * dy) * dx + 0.5 * cc * dy * dy };
             in_range |= sigma[l] <= s.max_sigma;
         }
         if !in_range {
@@ -589,7 +578,16 @@ impl PoseLanes {
     /// lane arrays (the loop over lanes vectorises), without the parameter gradients.
     #[inline(always)]
     #[allow(clippy::too_many_lines, clippy::similar_names)]
-    fn add(&self, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], base: usize, count: usize, acc: &mut PoseAcc) {
+    fn add(
+        &self,
+        g: &GaussianSet,
+        prepared: Option<&[raster::PreparedSplat]>,
+        opts: &RenderOptions,
+        per_splat: &[Record],
+        base: usize,
+        count: usize,
+        acc: &mut PoseAcc,
+    ) {
         let mut mu = [[0.0f32; LANES]; 3];
         let mut cw = [[0.0f32; LANES]; 6];
         let mut rec = [[0.0f32; LANES]; 6];
@@ -692,12 +690,26 @@ impl PoseLanes {
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn pose_chunk_avx2(lanes: &PoseLanes, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], range: std::ops::Range<usize>) -> PoseAcc {
+fn pose_chunk_avx2(
+    lanes: &PoseLanes,
+    g: &GaussianSet,
+    prepared: Option<&[raster::PreparedSplat]>,
+    opts: &RenderOptions,
+    per_splat: &[Record],
+    range: std::ops::Range<usize>,
+) -> PoseAcc {
     pose_chunk_portable(lanes, g, prepared, opts, per_splat, range)
 }
 
 #[inline(always)]
-fn pose_chunk_portable(lanes: &PoseLanes, g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, opts: &RenderOptions, per_splat: &[Record], range: std::ops::Range<usize>) -> PoseAcc {
+fn pose_chunk_portable(
+    lanes: &PoseLanes,
+    g: &GaussianSet,
+    prepared: Option<&[raster::PreparedSplat]>,
+    opts: &RenderOptions,
+    per_splat: &[Record],
+    range: std::ops::Range<usize>,
+) -> PoseAcc {
     let mut acc = PoseAcc { r: [[0.0; LANES]; 9], t: [[0.0; LANES]; 3] };
     for base in range.clone().step_by(LANES) {
         lanes.add(g, prepared, opts, per_splat, base, (range.end - base).min(LANES), &mut acc);
@@ -706,7 +718,14 @@ fn pose_chunk_portable(lanes: &PoseLanes, g: &GaussianSet, prepared: Option<&[ra
 }
 
 /// Chains per-splat image-space gradients to the pose and the Gaussian parameters.
-fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &PinholeCamera, opts: &RenderOptions, per_splat: &[Record], wants: Wants) -> Gradients {
+fn chain(
+    g: &GaussianSet,
+    prepared: Option<&[raster::PreparedSplat]>,
+    camera: &PinholeCamera,
+    opts: &RenderOptions,
+    per_splat: &[Record],
+    wants: Wants,
+) -> Gradients {
     let k_ = camera.intrinsics;
     let (width, height) = (k_.width as f32, k_.height as f32);
     let camera_from_world = camera.world_from_camera.inverse();
@@ -766,15 +785,7 @@ fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &P
             v_p.z += v_j[(1, 2)] * 2.0 * k_.fy * p.y * rz * rz * rz;
         }
         let v_r_cw = v_p * mu.transpose() + 2.0 * v_cov_c * r_cw * cov_w;
-        let mut out = One {
-            v_r_cw,
-            v_t_cw: v_p,
-            mean: [0.0; 3],
-            log_scale: [0.0; 3],
-            rotation: [0.0; 4],
-            opacity_logit: 0.0,
-            sh: Vec::new(),
-        };
+        let mut out = One { v_r_cw, v_t_cw: v_p, mean: [0.0; 3], log_scale: [0.0; 3], rotation: [0.0; 4], opacity_logit: 0.0, sh: Vec::new() };
         if wants.gaussians {
             let v_mu = r_cw.transpose() * v_p;
             out.mean = [v_mu.x, v_mu.y, v_mu.z];
@@ -803,7 +814,9 @@ fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &P
             let basis = sh::basis(degree, [dir.x, dir.y, dir.z]);
             let raw = sh::eval(degree, g.sh_of(i), [dir.x, dir.y, dir.z]);
             let mask = raw.map(|c| if opts.clamp_colours && c + 0.5 < 0.0 { 0.0 } else { 1.0 });
-            out.sh = (0..coeffs).map(|kk| if kk < sh::coeff_count(degree) { std::array::from_fn(|ch| basis[kk] * rec[6 + ch] * mask[ch]) } else { [0.0; 3] }).collect();
+            out.sh = (0..coeffs)
+                .map(|kk| if kk < sh::coeff_count(degree) { std::array::from_fn(|ch| basis[kk] * rec[6 + ch] * mask[ch]) } else { [0.0; 3] })
+                .collect();
         }
         Some(out)
     };
@@ -826,7 +839,11 @@ fn chain(g: &GaussianSet, prepared: Option<&[raster::PreparedSplat]>, camera: &P
                 let range = c * POSE_CHUNK..g.len().min((c + 1) * POSE_CHUNK);
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: taken only when the CPU has AVX2 and FMA.
-                let acc = if simd { unsafe { pose_chunk_avx2(&lanes, g, prepared, opts, per_splat, range) } } else { pose_chunk_portable(&lanes, g, prepared, opts, per_splat, range) };
+                let acc = if simd {
+                    unsafe { pose_chunk_avx2(&lanes, g, prepared, opts, per_splat, range) }
+                } else {
+                    pose_chunk_portable(&lanes, g, prepared, opts, per_splat, range)
+                };
                 #[cfg(not(target_arch = "x86_64"))]
                 let acc = {
                     let _ = simd;

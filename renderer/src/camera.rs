@@ -43,10 +43,7 @@ impl Intrinsics {
             )));
         }
         if self.width == 0 || self.height == 0 {
-            return Err(CameraError::Intrinsics(format!(
-                "image size must be non-zero, got {}x{}",
-                self.width, self.height
-            )));
+            return Err(CameraError::Intrinsics(format!("image size must be non-zero, got {}x{}", self.width, self.height)));
         }
         Ok(())
     }
@@ -60,12 +57,8 @@ impl Intrinsics {
     /// Projects a camera-frame point to continuous pixel coordinates (no bounds check).
     #[must_use]
     pub fn project(&self, point_in_camera: &Vector3<f32>) -> Option<(f32, f32)> {
-        (point_in_camera.z > 0.0).then(|| {
-            (
-                self.fx * point_in_camera.x / point_in_camera.z + self.cx,
-                self.fy * point_in_camera.y / point_in_camera.z + self.cy,
-            )
-        })
+        (point_in_camera.z > 0.0)
+            .then(|| (self.fx * point_in_camera.x / point_in_camera.z + self.cx, self.fy * point_in_camera.y / point_in_camera.z + self.cy))
     }
 
     /// The camera-frame ray direction (z = 1) through continuous pixel coordinates.
@@ -77,23 +70,15 @@ impl Intrinsics {
 
 /// Builds a `world_from_camera` pose looking from `eye` toward `target`, with `up` giving the
 /// world's up direction (the camera's -y). Errors when the view direction is degenerate.
-pub fn look_at(
-    eye: &Point3<f32>,
-    target: &Point3<f32>,
-    up: &Vector3<f32>,
-) -> Result<Isometry3<f32>, CameraError> {
+pub fn look_at(eye: &Point3<f32>, target: &Point3<f32>, up: &Vector3<f32>) -> Result<Isometry3<f32>, CameraError> {
     let forward = target - eye;
     if !(forward.norm() > 1e-9) || !forward.iter().all(|v| v.is_finite()) {
-        return Err(CameraError::Pose(format!(
-            "eye {eye:?} and target {target:?} must differ and be finite"
-        )));
+        return Err(CameraError::Pose(format!("eye {eye:?} and target {target:?} must differ and be finite")));
     }
     let z = forward.normalize();
     let right = z.cross(up);
     if !(right.norm() > 1e-6) {
-        return Err(CameraError::Pose(format!(
-            "up {up:?} is parallel to the view direction {z:?}"
-        )));
+        return Err(CameraError::Pose(format!("up {up:?} is parallel to the view direction {z:?}")));
     }
     let x = right.normalize();
     let y = z.cross(&x);
@@ -110,18 +95,12 @@ pub fn pose_from_row_major(m: &[f32; 16]) -> Result<Isometry3<f32>, CameraError>
     }
     let last_row_ok = m[12].abs() < 1e-6 && m[13].abs() < 1e-6 && m[14].abs() < 1e-6 && (m[15] - 1.0).abs() < 1e-6;
     if !last_row_ok {
-        return Err(CameraError::Pose(format!(
-            "last row must be 0 0 0 1, got {} {} {} {}",
-            m[12], m[13], m[14], m[15]
-        )));
+        return Err(CameraError::Pose(format!("last row must be 0 0 0 1, got {} {} {} {}", m[12], m[13], m[14], m[15])));
     }
     let r = Matrix3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
     let orthonormality = (r.transpose() * r - Matrix3::identity()).abs().max();
     if orthonormality > 1e-3 || (r.determinant() - 1.0).abs() > 1e-3 {
-        return Err(CameraError::Pose(format!(
-            "rotation part is not a rotation (|R^T R - I| = {orthonormality:.2e}, det = {:.4})",
-            r.determinant()
-        )));
+        return Err(CameraError::Pose(format!("rotation part is not a rotation (|R^T R - I| = {orthonormality:.2e}, det = {:.4})", r.determinant())));
     }
     let rotation = UnitQuaternion::from_matrix(&r);
     Ok(Isometry3::from_parts(Translation3::new(m[3], m[7], m[11]), rotation))
@@ -198,22 +177,10 @@ impl PanoramaCamera {
         let (w, h) = (self.view_width as f32, self.view_height as f32);
         let fx = w / (2.0 * (self.hfov_rad / 2.0).tan());
         match self.intrinsics_rule {
-            PanoramaIntrinsics::PerAxisFov => Intrinsics {
-                fx,
-                fy: h / (2.0 * (self.vfov_rad / 2.0).tan()),
-                cx: w / 2.0,
-                cy: h / 2.0,
-                width: self.view_width,
-                height: self.view_height,
-            },
-            PanoramaIntrinsics::PaperLiteral => Intrinsics {
-                fx,
-                fy: fx,
-                cx: w / 2.0,
-                cy: w / 2.0,
-                width: self.view_width,
-                height: self.view_height,
-            },
+            PanoramaIntrinsics::PerAxisFov => {
+                Intrinsics { fx, fy: h / (2.0 * (self.vfov_rad / 2.0).tan()), cx: w / 2.0, cy: h / 2.0, width: self.view_width, height: self.view_height }
+            }
+            PanoramaIntrinsics::PaperLiteral => Intrinsics { fx, fy: fx, cx: w / 2.0, cy: w / 2.0, width: self.view_width, height: self.view_height },
         }
     }
 
@@ -232,10 +199,7 @@ impl PanoramaCamera {
             .map(|i| {
                 // Rotating about the rig's y (down) axis by +yaw turns +z toward +x (right).
                 let rig_from_view = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), self.view_yaw_rad(i));
-                PinholeCamera {
-                    world_from_camera: self.world_from_rig * Isometry3::from_parts(Translation3::identity(), rig_from_view),
-                    intrinsics,
-                }
+                PinholeCamera { world_from_camera: self.world_from_rig * Isometry3::from_parts(Translation3::identity(), rig_from_view), intrinsics }
             })
             .collect()
     }
@@ -333,10 +297,7 @@ impl OrthographicCamera {
     /// Pixel coordinates of a camera-frame point.
     #[must_use]
     pub fn project(&self, point_in_camera: &Vector3<f32>) -> (f32, f32) {
-        (
-            point_in_camera.x / self.metres_per_pixel + self.width as f32 / 2.0,
-            point_in_camera.y / self.metres_per_pixel + self.height as f32 / 2.0,
-        )
+        (point_in_camera.x / self.metres_per_pixel + self.width as f32 / 2.0, point_in_camera.y / self.metres_per_pixel + self.height as f32 / 2.0)
     }
 
     /// Pixel coordinates of a world point.
@@ -349,11 +310,7 @@ impl OrthographicCamera {
     /// The world point on the camera plane (camera z = 0) under continuous pixel `(u, v)`.
     #[must_use]
     pub fn unproject_to_plane(&self, u: f32, v: f32) -> Point3<f32> {
-        let p = Point3::new(
-            (u - self.width as f32 / 2.0) * self.metres_per_pixel,
-            (v - self.height as f32 / 2.0) * self.metres_per_pixel,
-            0.0,
-        );
+        let p = Point3::new((u - self.width as f32 / 2.0) * self.metres_per_pixel, (v - self.height as f32 / 2.0) * self.metres_per_pixel, 0.0);
         self.world_from_camera * p
     }
 }
@@ -396,23 +353,14 @@ impl From<OrthographicCamera> for Camera {
 
 /// A pinhole camera that frames the central 98% of a splat set's means, looking from an
 /// elevation of 25 degrees above the horizon (horizon = plane orthogonal to `up`).
-pub fn frame_all(
-    g: &crate::gaussians::GaussianSet,
-    up: &Vector3<f32>,
-    hfov_rad: f32,
-    width: u32,
-    height: u32,
-) -> Result<PinholeCamera, CameraError> {
+pub fn frame_all(g: &crate::gaussians::GaussianSet, up: &Vector3<f32>, hfov_rad: f32, width: u32, height: u32) -> Result<PinholeCamera, CameraError> {
     let (lo, hi) = g.robust_bounds(0.98).ok_or_else(|| CameraError::Pose("cannot frame an empty splat set".into()))?;
     let up = up.try_normalize(1e-9).ok_or_else(|| CameraError::Pose("up vector is zero".into()))?;
     let centre = Point3::new((lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0, (lo[2] + hi[2]) / 2.0);
     let radius = (Vector3::from(hi) - Vector3::from(lo)).norm().max(1e-6) / 2.0;
     // Forward: the first world axis (z, x, y) that is not close to up, made horizontal.
-    let forward = [Vector3::z(), Vector3::x(), Vector3::y()]
-        .into_iter()
-        .map(|a| a - up * up.dot(&a))
-        .find(|h| h.norm() > 0.5)
-        .map_or_else(Vector3::x, |h| h.normalize());
+    let forward =
+        [Vector3::z(), Vector3::x(), Vector3::y()].into_iter().map(|a| a - up * up.dot(&a)).find(|h| h.norm() > 0.5).map_or_else(Vector3::x, |h| h.normalize());
     let intrinsics = Intrinsics::from_hfov(width, height, hfov_rad);
     let vfov = 2.0 * (height as f32 / (2.0 * intrinsics.fy)).atan();
     let half_fov = (hfov_rad.min(vfov) / 2.0).max(1e-3);

@@ -1,11 +1,17 @@
-//! gsnav-renderer: Gaussian splats in, pixels (and later gradients) out.
+//! gsnav-renderer: Gaussian splats in, pixels and gradients out (CPU; a GPU backend later).
 //!
 //! - [`gaussians`]: the Gaussian set (structure of arrays) and its validation.
 //! - [`camera`]: pinhole, the paper's panorama and orthographic top-down cameras.
 //! - [`raster`]: the tiled, multithreaded CPU rasteriser following gsplat's conventions.
-//! - [`scatter`]: its splat-order path for small images (identical images, no tile lists).
-//! - [`reference`]: a deliberately plain single-threaded renderer used as a speed baseline.
-//! - [`ply`]: INRIA-layout PLY reading and writing.
+//! - [`scatter`]: its splat-order path for small pinhole images (identical images, a tape for
+//!   the backward pass).
+//! - [`backward`]: gradients with respect to the camera pose and the Gaussian parameters.
+//! - [`loss`]: image losses with gradients (SSIM, L1 / L2, PSNR, the paper's backend loss L_g).
+//! - [`optim`]: Adam for camera poses and Gaussians.
+//! - [`reference`](mod@reference): a deliberately plain single-threaded renderer, the speed baseline.
+//! - [`ply`]: INRIA-layout PLY reading and writing; [`sh`]: spherical harmonics;
+//!   [`image`]: shared images; [`math`]: small numeric helpers; [`data`]: locating the
+//!   third-party data.
 
 pub mod backward;
 pub mod camera;

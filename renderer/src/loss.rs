@@ -301,7 +301,8 @@ fn ssim_channel(filter: &Filter, x: &[f64], y: &[f64], want_grad: bool) -> (f64,
     }
     let block = MOMENT_GRADS * w;
     let mut coef = vec![0.0; MOMENT_GRADS * x.len()];
-    let rows: Vec<f64> = coef.par_chunks_mut(block).enumerate().filter(|(row, _)| ys.contains(row)).map_init(new_acc, |acc, (row, c)| row_sum(acc, row, Some(c))).collect();
+    let rows: Vec<f64> =
+        coef.par_chunks_mut(block).enumerate().filter(|(row, _)| ys.contains(row)).map_init(new_acc, |acc, (row, c)| row_sum(acc, row, Some(c))).collect();
     let sum: f64 = rows.iter().sum();
     // Adjoint of the vertical pass (a gather over the transposed row taps) ...
     let mut vertical = vec![0.0; MOMENT_GRADS * x.len()];
@@ -382,7 +383,8 @@ fn ssim_rgb_impl(rendered: &[[f32; 3]], target: &[[f32; 3]], width_px: usize, he
     check_len("target image", n, target.len())?;
     check_ssim_size(width_px, height_px)?;
     let filter = Filter::new(width_px, height_px);
-    let per_channel: Vec<(f64, Option<Vec<f64>>)> = (0..3).into_par_iter().map(|c| ssim_channel(&filter, &channel_f64(rendered, c), &channel_f64(target, c), want_grad)).collect();
+    let per_channel: Vec<(f64, Option<Vec<f64>>)> =
+        (0..3).into_par_iter().map(|c| ssim_channel(&filter, &channel_f64(rendered, c), &channel_f64(target, c), want_grad)).collect();
     let value = per_channel.iter().map(|(v, _)| v).sum::<f64>() / 3.0;
     if !want_grad {
         return Ok(LossGrad { value, grad: Vec::new() });
@@ -587,12 +589,8 @@ pub fn backend_loss(
     let total = w.photometric * (w.colour_mse_share * mse.value + (1.0 - w.colour_mse_share) * (1.0 - ssim.value)) + w.depth_per_m2 * depth.value;
     let k_mse = w.photometric * w.colour_mse_share;
     let k_ssim = -w.photometric * (1.0 - w.colour_mse_share);
-    let grad_colour = mse
-        .grad
-        .iter()
-        .zip(&ssim.grad)
-        .map(|(gm, gs)| std::array::from_fn(|c| (k_mse * f64::from(gm[c]) + k_ssim * f64::from(gs[c])) as f32))
-        .collect();
+    let grad_colour =
+        mse.grad.iter().zip(&ssim.grad).map(|(gm, gs)| std::array::from_fn(|c| (k_mse * f64::from(gm[c]) + k_ssim * f64::from(gs[c])) as f32)).collect();
     let grad_depth_per_m = depth.grad.iter().map(|&g| (w.depth_per_m2 * f64::from(g)) as f32).collect();
     Ok(BackendLoss { total, colour_mse: mse.value, ssim: ssim.value, depth_mse_m2: depth.value, valid_depth_px: depth.valid_px, grad_colour, grad_depth_per_m })
 }

@@ -298,7 +298,14 @@ impl GaussianAdam {
             check_len("SH gradient (one per splat, or shaped like the set's SH)", n, grads.sh.len())?;
         }
         let (cfg, lr) = (self.config, self.learning_rates);
-        for (what, rate) in [("means", lr.means_m), ("log-scales", lr.log_scales), ("rotations", lr.rotations), ("opacity logits", lr.opacity_logits), ("SH dc", lr.sh_dc), ("SH rest", lr.sh_rest)] {
+        for (what, rate) in [
+            ("means", lr.means_m),
+            ("log-scales", lr.log_scales),
+            ("rotations", lr.rotations),
+            ("opacity logits", lr.opacity_logits),
+            ("SH dc", lr.sh_dc),
+            ("SH rest", lr.sh_rest),
+        ] {
             check_learning_rate(what, rate)?;
         }
         check_finite("means", grads.means.as_flattened())?;

@@ -26,7 +26,9 @@ pub enum PlyError {
     MissingProperty(String),
     #[error("PLY has {0} f_rest properties; a Gaussian PLY has 0, 9, 24 or 45 (SH degree 0-3)")]
     BadShCount(usize),
-    #[error("PLY body is truncated: the header declares {declared} vertices ({expected_bytes} bytes) but the file holds {actual_bytes} bytes, enough for {complete} complete vertices")]
+    #[error(
+        "PLY body is truncated: the header declares {declared} vertices ({expected_bytes} bytes) but the file holds {actual_bytes} bytes, enough for {complete} complete vertices"
+    )]
     Truncated { declared: usize, complete: usize, expected_bytes: usize, actual_bytes: usize },
     #[error("PLY body has {extra_bytes} bytes after the {declared} declared vertices: the vertex count in the header is wrong")]
     TrailingData { declared: usize, extra_bytes: usize },
@@ -306,7 +308,15 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
             }
             values = vec![0.0f64; cells];
             let le = header.format == Format::BinaryLe;
-            let offsets: Vec<usize> = el.props.iter().scan(0, |o, (_, t)| { let here = *o; *o += t.size(); Some(here) }).collect();
+            let offsets: Vec<usize> = el
+                .props
+                .iter()
+                .scan(0, |o, (_, t)| {
+                    let here = *o;
+                    *o += t.size();
+                    Some(here)
+                })
+                .collect();
             for (i, row) in values.chunks_mut(nprops).enumerate() {
                 let rec = &body[skip + i * stride..skip + (i + 1) * stride];
                 for (p, v) in row.iter_mut().enumerate() {
@@ -360,11 +370,7 @@ fn build(el: &Element, cols: &Columns, values: &[f64], invalid: InvalidSplats) -
         let get = |c: usize| row[c] as f32;
         let check = |c: usize, allow_inf: bool| -> Result<f32, PlyError> {
             let v = get(c);
-            if v.is_nan() || (!allow_inf && v.is_infinite()) {
-                Err(PlyError::NotFinite { index: i, property: el.props[c].0.clone(), value: v })
-            } else {
-                Ok(v)
-            }
+            if v.is_nan() || (!allow_inf && v.is_infinite()) { Err(PlyError::NotFinite { index: i, property: el.props[c].0.clone(), value: v }) } else { Ok(v) }
         };
         let splat = (|| -> Result<_, PlyError> {
             let mean = [check(cols.mean[0], false)?, check(cols.mean[1], false)?, check(cols.mean[2], false)?];
@@ -414,9 +420,7 @@ fn build(el: &Element, cols: &Columns, values: &[f64], invalid: InvalidSplats) -
 pub fn write_ply(path: impl AsRef<Path>, g: &GaussianSet) -> Result<(), PlyError> {
     let path = path.as_ref();
     let bytes = ply_bytes(g);
-    std::fs::File::create(path)
-        .and_then(|mut f| f.write_all(&bytes))
-        .map_err(|error| PlyError::Write { path: path.display().to_string(), error })
+    std::fs::File::create(path).and_then(|mut f| f.write_all(&bytes)).map_err(|error| PlyError::Write { path: path.display().to_string(), error })
 }
 
 /// The bytes [`write_ply`] writes.

@@ -77,12 +77,10 @@ pub struct RenderOptions {
 /// The rasterisation strategy. Both give identical images; they differ in speed.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum Rasteriser {
-    /// Splat order for pinhole images of at most [`SCATTER_MAX_PIXELS`], tiles otherwise.
-    /// Measured on this project's 2-core machine (`gsnav bench grad`, playbot, guitar and donut,
-    /// same runs): at 160 x 120 and 640 x 480 the splat order's forward is as fast or faster
-    /// (donut 640 x 480: 17-21 ms against 27-39), its backward 1.5-4x faster (it replays its
-    /// tape) and the free-viewpoint iteration 0.45-0.8x the tile path's; at 1280 x 960 its
-    /// forward is mixed (playbot 18-32 ms against 22) and its tape grows with the contributions.
+    /// Splat order for pinhole images of at most [`SCATTER_MAX_PIXELS`], tiles otherwise: up to
+    /// 640 x 480 the splat order is as fast or faster forward and faster backward (it replays its
+    /// tape); above it its forward is mixed and its tape grows with the contributions. Timings:
+    /// docs/benchmarks.md (`gsnav bench grad`).
     #[default]
     Auto,
     /// Bin splats into tiles, then composite each tile's lane groups over its list.
@@ -404,13 +402,7 @@ pub(crate) fn prepare_one(g: &GaussianSet, i: usize, opts: &RenderOptions) -> Pr
     }
     let max_sigma = (opacity / threshold).ln();
     let cap = opts.extent_cap_sigma();
-    PreparedSplat {
-        cov3d: covariance_3d(&r, scale),
-        opacity,
-        radius_m: cap * max_scale,
-        max_sigma,
-        extent_sigma: (2.0 * max_sigma).max(0.0).sqrt().min(cap),
-    }
+    PreparedSplat { cov3d: covariance_3d(&r, scale), opacity, radius_m: cap * max_scale, max_sigma, extent_sigma: (2.0 * max_sigma).max(0.0).sqrt().min(cap) }
 }
 
 pub(crate) fn prepare(g: &GaussianSet, opts: &RenderOptions) -> Vec<PreparedSplat> {
@@ -518,7 +510,10 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
                     y1: y1 as u32,
                 })
             };
-            let blocks = (0..g.len().div_ceil(PROJECTION_BLOCK)).into_par_iter().map(|b| (b * PROJECTION_BLOCK..g.len().min((b + 1) * PROJECTION_BLOCK)).filter_map(one).collect()).collect();
+            let blocks = (0..g.len().div_ceil(PROJECTION_BLOCK))
+                .into_par_iter()
+                .map(|b| (b * PROJECTION_BLOCK..g.len().min((b + 1) * PROJECTION_BLOCK)).filter_map(one).collect())
+                .collect();
             return Projected { blocks };
         }
     };
@@ -537,7 +532,18 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
     let lim_yp = (height as f32 - k_.cy) / k_.fy + 0.3 * tan_y;
     let lim_yn = k_.cy / k_.fy + 0.3 * tan_y;
     let frustum = [lxp, lxn, lyp, lyn, lim_xp, lim_xn, lim_yp, lim_yn];
-    let lanes = PinholeLanes { rot, rot_rows, trans, frustum, intrinsics: cam.intrinsics, width, height, near_m: opts.near_m, far_m: opts.far_m, eps2d_px2: opts.eps2d_px2 };
+    let lanes = PinholeLanes {
+        rot,
+        rot_rows,
+        trans,
+        frustum,
+        intrinsics: cam.intrinsics,
+        width,
+        height,
+        near_m: opts.near_m,
+        far_m: opts.far_m,
+        eps2d_px2: opts.eps2d_px2,
+    };
     let simd = simd_available(opts);
     let blocks = (0..g.len().div_ceil(PROJECTION_BLOCK))
         .into_par_iter()
@@ -971,10 +977,7 @@ fn render_view_ranked(g: &GaussianSet, prep: &[PreparedSplat], view: &View, opts
         tiles_x,
         opts,
     };
-    let (intersections, contributions) = rows
-        .into_par_iter()
-        .map(|row| ctx.rasterise_row(row))
-        .reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+    let (intersections, contributions) = rows.into_par_iter().map(|row| ctx.rasterise_row(row)).reduce(|| (0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
     out.stats.intersections = intersections;
     out.stats.contributions = contributions;
     out.projected = opts.keep_backward_state.then_some(splats);
@@ -1015,12 +1018,23 @@ impl RowOut<'_> {
         let (opacity, opacity_rest) = self.opacity.split_at_mut(n);
         let (depth, depth_rest) = self.depth.split_at_mut(n);
         let (expected, expected_rest) = self.expected.split_at_mut(n);
-        let ((ids, ids_rest), (labels, labels_rest), (last, last_rest)) = (split_optional(self.ids, n), split_optional(self.labels, n), split_optional(self.last, n));
+        let ((ids, ids_rest), (labels, labels_rest), (last, last_rest)) =
+            (split_optional(self.ids, n), split_optional(self.labels, n), split_optional(self.last, n));
         let (transmittance, transmittance_rest) = split_optional(self.transmittance, n);
         let tile_y = self.tile_y;
         (
             Self { tile_y, colour, opacity, depth, expected, ids, labels, last, transmittance },
-            Self { tile_y, colour: colour_rest, opacity: opacity_rest, depth: depth_rest, expected: expected_rest, ids: ids_rest, labels: labels_rest, last: last_rest, transmittance: transmittance_rest },
+            Self {
+                tile_y,
+                colour: colour_rest,
+                opacity: opacity_rest,
+                depth: depth_rest,
+                expected: expected_rest,
+                ids: ids_rest,
+                labels: labels_rest,
+                last: last_rest,
+                transmittance: transmittance_rest,
+            },
         )
     }
 
@@ -1203,12 +1217,21 @@ impl TileContext<'_> {
                         gx += LANES as u32;
                         continue;
                     }
-                    let grp = if track { composite_group_dispatch::<true>(self, &local, group_list, gx, y, lanes) } else { composite_group_dispatch::<false>(self, &local, group_list, gx, y, lanes) };
+                    let grp = if track {
+                        composite_group_dispatch::<true>(self, &local, group_list, gx, y, lanes)
+                    } else {
+                        composite_group_dispatch::<false>(self, &local, group_list, gx, y, lanes)
+                    };
                     for l in 0..lanes {
                         let o = ((y - y0) * self.width + gx) as usize + l;
                         let id = grp.best_id[l];
                         let dominant = if id == u32::MAX { u32::MAX } else { local[id as usize].id };
-                        row.write(o, &Pixel { t: grp.t[l], rgb: [grp.r[l], grp.g[l], grp.b[l]], depth: grp.d[l], dominant, last: grp.last[l] }, self.labels, bg);
+                        row.write(
+                            o,
+                            &Pixel { t: grp.t[l], rgb: [grp.r[l], grp.g[l], grp.b[l]], depth: grp.d[l], dominant, last: grp.last[l] },
+                            self.labels,
+                            bg,
+                        );
                         contributions += u64::from(grp.n[l]);
                     }
                     gx += LANES as u32;
@@ -1285,7 +1308,9 @@ pub(crate) fn exp_neg_avx2(x: std::arch::x86_64::__m256) -> std::arch::x86_64::_
 #[target_feature(enable = "avx2,fma")]
 fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Splat2d], list: &[u32], gx: u32, y: u32, lanes: usize) -> Group {
     use std::arch::x86_64::{
-        _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_sub_epi32, _mm256_sub_ps,
+        __m256, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castps_si256,
+        _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_fmadd_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps,
+        _mm256_setr_ps, _mm256_setzero_ps, _mm256_sub_epi32, _mm256_sub_ps,
     };
     let splat = _mm256_set1_ps;
     let exp_neg = |x: __m256| exp_neg_avx2(x);
@@ -1342,18 +1367,7 @@ fn composite_group_avx2<const TRACK: bool>(ctx: &TileContext<'_>, splats: &[Spla
         // SAFETY: as above, for u32.
         unsafe { std::mem::transmute::<__m256, [u32; LANES]>(v) }
     };
-    Group {
-        t: f(t),
-        live: f(live),
-        r: f(r),
-        g: f(g),
-        b: f(b),
-        d: f(d),
-        best_w: f(best_w),
-        best_id: u(best_id),
-        n: u(_mm256_castsi256_ps(n)),
-        last: u(last),
-    }
+    Group { t: f(t), live: f(live), r: f(r), g: f(g), b: f(b), d: f(d), best_w: f(best_w), best_id: u(best_id), n: u(_mm256_castsi256_ps(n)), last: u(last) }
 }
 
 /// Front-to-back compositing of one lane group (pixels `gx..gx + lanes` of row `y`) over the

@@ -89,14 +89,7 @@ fn project(g: &GaussianSet, i: usize, view: &PlainView, opts: &RenderOptions) ->
     let degree = opts.max_sh_degree.map_or(g.sh_degree, |d| d.min(g.sh_degree));
     let raw = sh::eval(degree, g.sh_of(i), [dir.x, dir.y, dir.z]);
     let colour = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
-    Some(Projected {
-        depth: p.z,
-        mean_px,
-        conic,
-        opacity,
-        colour,
-        extent_px: Vector2::new(extent * cov_px[(0, 0)].sqrt(), extent * cov_px[(1, 1)].sqrt()),
-    })
+    Some(Projected { depth: p.z, mean_px, conic, opacity, colour, extent_px: Vector2::new(extent * cov_px[(0, 0)].sqrt(), extent * cov_px[(1, 1)].sqrt()) })
 }
 
 fn render_one(g: &GaussianSet, view: &PlainView, opts: &RenderOptions) -> RenderOutput {

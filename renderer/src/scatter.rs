@@ -12,7 +12,7 @@
 //! the lane arithmetic is the tile path's instruction for instruction, so each pixel sees the
 //! same splats in the same order with the same skip decisions: the forward images are
 //! identical bit for bit (a test checks it). With `keep_backward_state` the forward also keeps
-//! a tape ([`crate::raster::ScatterTape`]): every (splat, lane group) pair that contributed,
+//! a tape (`ScatterTape`): every (splat, lane group) pair that contributed,
 //! with the lanes' `exp(-sigma)`. The backward pass runs it back to front, with the tile path's
 //! backward arithmetic on the recorded values, so it neither walks footprints nor re-evaluates
 //! a Gaussian; its per-(splat, pixel) terms equal the tile path's, and only the order in which
@@ -30,8 +30,9 @@
 #![cfg(target_arch = "x86_64")]
 
 use std::arch::x86_64::{
-    _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NEQ_OQ, __m256, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castsi256_ps, _mm256_cmp_ps, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps,
-    _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32, _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps, _mm256_xor_ps,
+    __m256, _CMP_GE_OQ, _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_NEQ_OQ, _mm256_add_ps, _mm256_and_ps, _mm256_andnot_ps, _mm256_blendv_ps, _mm256_castsi256_ps,
+    _mm256_cmp_ps, _mm256_div_ps, _mm256_fmadd_ps, _mm256_fnmadd_ps, _mm256_loadu_ps, _mm256_min_ps, _mm256_movemask_ps, _mm256_mul_ps, _mm256_set1_epi32,
+    _mm256_set1_ps, _mm256_setr_ps, _mm256_setzero_ps, _mm256_storeu_ps, _mm256_sub_ps, _mm256_xor_ps,
 };
 
 use rayon::prelude::*;
@@ -135,7 +136,14 @@ impl ForwardBand {
 /// Forward compositing of every splat (in depth order) into one band: the tile path's
 /// `composite_group_avx2` per lane group, with the group's state in memory between splats.
 #[target_feature(enable = "avx2,fma")]
-fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list: &[u32], opts: &RenderOptions, width: u32, band: &mut ForwardBand, mut tape: Option<&mut Vec<TapeEntry>>) {
+fn forward_band<const TRACK: bool, const COLOUR: bool>(
+    splats: &[Splat2d],
+    list: &[u32],
+    opts: &RenderOptions,
+    width: u32,
+    band: &mut ForwardBand,
+    mut tape: Option<&mut Vec<TapeEntry>>,
+) {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);
@@ -231,7 +239,13 @@ fn forward_band<const TRACK: bool, const COLOUR: bool>(splats: &[Splat2d], list:
 /// Renders the depth-ordered `splats` into `out` (already sized by the caller), with the same
 /// outputs and the same values as the tile path, recording `tape` for the backward pass when
 /// given (its allocations are reused). Returns (lane groups evaluated, contributions).
-pub(crate) fn forward(splats: &[Splat2d], labels: Option<&[u32]>, opts: &RenderOptions, out: &mut RenderOutput, mut tape: Option<&mut ScatterTape>) -> (usize, u64) {
+pub(crate) fn forward(
+    splats: &[Splat2d],
+    labels: Option<&[u32]>,
+    opts: &RenderOptions,
+    out: &mut RenderOutput,
+    mut tape: Option<&mut ScatterTape>,
+) -> (usize, u64) {
     let (width, height) = (out.width, out.height);
     let track = opts.dominant_id || opts.semantic;
     let rows = bands(height);
@@ -305,7 +319,12 @@ impl ForwardBand {
                 let (q, o) = (y * stride + x, y * width as usize + x);
                 let best = self.best_id[q].to_bits();
                 let dominant = if best == u32::MAX { u32::MAX } else { splats[best as usize].id };
-                image.write(o, &Pixel { t: self.t[q].abs(), rgb: [self.r[q], self.g[q], self.b[q]], depth: self.d[q], dominant, last: self.last[q].to_bits() }, labels, bg);
+                image.write(
+                    o,
+                    &Pixel { t: self.t[q].abs(), rgb: [self.r[q], self.g[q], self.b[q]], depth: self.d[q], dominant, last: self.last[q].to_bits() },
+                    labels,
+                    bg,
+                );
             }
         }
     }
@@ -376,7 +395,13 @@ impl BackwardBand {
 /// record) for every splat with a non-zero record.
 #[target_feature(enable = "avx2,fma")]
 #[allow(clippy::too_many_lines)]
-fn backward_band<const COLOUR: bool>(splats: &[Splat2d], entries: &[TapeEntry], opts: &RenderOptions, width: u32, band: &mut BackwardBand) -> Vec<(u32, Record)> {
+fn backward_band<const COLOUR: bool>(
+    splats: &[Splat2d],
+    entries: &[TapeEntry],
+    opts: &RenderOptions,
+    width: u32,
+    band: &mut BackwardBand,
+) -> Vec<(u32, Record)> {
     let splat = _mm256_set1_ps;
     let stride = stride(width);
     let lane_index = _mm256_setr_ps(0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0);

@@ -389,7 +389,6 @@ fn backward_needs_the_forward_state() {
     assert!(backward(&g, &cam, &opts(), &fwd2, &bad, Wants { pose: true, gaussians: false }).is_err());
 }
 
-
 #[test]
 fn scatter_and_tile_gradients_agree_on_a_real_scene() {
     // The free-viewpoint optimiser's case: 160 x 120 of a real splat file. Two sets of losses:
@@ -536,7 +535,8 @@ fn the_pose_only_chain_equals_the_full_chain() {
         g.push_rgb([x, y, 3.0], [1.0, 0.1, 0.2, 0.0], [0.9f32, 0.7, 0.5].map(f32::ln), 0.0, [0.6, 0.4, 0.2]);
     }
     let n = (test_intrinsics().width * test_intrinsics().height) as usize;
-    let axis = PinholeCamera { world_from_camera: look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0), &-Vector3::y()).unwrap(), intrinsics: test_intrinsics() };
+    let axis =
+        PinholeCamera { world_from_camera: look_at(&Point3::origin(), &Point3::new(0.0, 0.0, 1.0), &-Vector3::y()).unwrap(), intrinsics: test_intrinsics() };
     for cam in [scene_camera(), axis] {
         for rasteriser in RASTERISERS {
             for simd in [true, false] {

@@ -6,7 +6,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::loss::{
-    BackendLossWeights, backend_loss, l1_loss, l1_loss_rgb, l2_loss, l2_loss_rgb, masked_depth_l2_loss, psnr_db, psnr_rgb_db, ssim_gray, ssim_gray_f64, ssim_gray_with_grad, ssim_rgb, ssim_rgb_with_grad,
+    BackendLossWeights, backend_loss, l1_loss, l1_loss_rgb, l2_loss, l2_loss_rgb, masked_depth_l2_loss, psnr_db, psnr_rgb_db, ssim_gray, ssim_gray_f64,
+    ssim_gray_with_grad, ssim_rgb, ssim_rgb_with_grad,
 };
 
 const MAX_REL_ERR: f64 = 1e-3;
@@ -226,8 +227,16 @@ fn l1_l2_and_masked_depth_gradients_match_finite_differences() {
     for (name, analytic, fd) in [
         ("L1", l1_loss(&r, &t).unwrap().grad, fd_f32(&r, h, |p| l1_loss(p, &t).unwrap().value)),
         ("L2", l2_loss(&r, &t).unwrap().grad, fd_f32(&r, h, |p| l2_loss(p, &t).unwrap().value)),
-        ("L1 rgb", l1_loss_rgb(&to_rgb(&r), &to_rgb(&t)).unwrap().grad.as_flattened().to_vec(), fd_f32(&r, h, |p| l1_loss_rgb(&to_rgb(p), &to_rgb(&t)).unwrap().value)),
-        ("L2 rgb", l2_loss_rgb(&to_rgb(&r), &to_rgb(&t)).unwrap().grad.as_flattened().to_vec(), fd_f32(&r, h, |p| l2_loss_rgb(&to_rgb(p), &to_rgb(&t)).unwrap().value)),
+        (
+            "L1 rgb",
+            l1_loss_rgb(&to_rgb(&r), &to_rgb(&t)).unwrap().grad.as_flattened().to_vec(),
+            fd_f32(&r, h, |p| l1_loss_rgb(&to_rgb(p), &to_rgb(&t)).unwrap().value),
+        ),
+        (
+            "L2 rgb",
+            l2_loss_rgb(&to_rgb(&r), &to_rgb(&t)).unwrap().grad.as_flattened().to_vec(),
+            fd_f32(&r, h, |p| l2_loss_rgb(&to_rgb(p), &to_rgb(&t)).unwrap().value),
+        ),
     ] {
         let err = max_rel_err(&widen(&analytic), &fd);
         println!("{name}: max rel err {err:.2e}");
@@ -237,7 +246,17 @@ fn l1_l2_and_masked_depth_gradients_match_finite_differences() {
     let l1: f64 = r.iter().zip(&t).map(|(&a, &b)| f64::from((a - b).abs())).sum::<f64>() / n as f64;
     assert!((l1_loss(&r, &t).unwrap().value - l1).abs() < 1e-6);
 
-    let measured: Vec<f32> = (0..n).map(|i| if i % 3 == 0 { 0.0 } else if i == 7 { f32::NAN } else { 1.0 + 0.1 * i as f32 }).collect();
+    let measured: Vec<f32> = (0..n)
+        .map(|i| {
+            if i % 3 == 0 {
+                0.0
+            } else if i == 7 {
+                f32::NAN
+            } else {
+                1.0 + 0.1 * i as f32
+            }
+        })
+        .collect();
     let m = masked_depth_l2_loss(&r, &measured).unwrap();
     assert_eq!(m.valid_px, n - n / 3 - 1);
     let fd = fd_f32(&r, h, |p| masked_depth_l2_loss(p, &measured).unwrap().value);

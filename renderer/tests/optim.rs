@@ -3,7 +3,9 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::GaussianSet;
-use gsnav_renderer::optim::{AdamConfig, AdamGroup, GaussianAdam, GaussianGradsRef, GaussianLearningRates, OptimError, PoseAdam, PoseLearningRates, PoseParams};
+use gsnav_renderer::optim::{
+    AdamConfig, AdamGroup, GaussianAdam, GaussianGradsRef, GaussianLearningRates, OptimError, PoseAdam, PoseLearningRates, PoseParams,
+};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 
 #[test]
@@ -181,7 +183,10 @@ fn gaussian_adam_dc_only_gradients_leave_higher_sh_alone_and_shapes_are_checked(
         assert_eq!(dc[2], old[2]);
         assert_eq!(&set.sh[i * k + 1..(i + 1) * k], &before.sh[i * k + 1..(i + 1) * k]);
     }
-    assert_eq!((&set.means, &set.rotations, &set.log_scales, &set.opacity_logits), (&before.means, &before.rotations, &before.log_scales, &before.opacity_logits));
+    assert_eq!(
+        (&set.means, &set.rotations, &set.log_scales, &set.opacity_logits),
+        (&before.means, &before.rotations, &before.log_scales, &before.opacity_logits)
+    );
     // Wrong shapes are refused and nothing moves.
     let snapshot = set.clone();
     let short = vec![[0.0f32; 3]; n - 1];
@@ -191,9 +196,14 @@ fn gaussian_adam_dc_only_gradients_leave_higher_sh_alone_and_shapes_are_checked(
     assert!(adam.step(&mut set, &GaussianGradsRef { means: &zeros3, log_scales: &zeros3, rotations: &zeros4, opacity_logits: &zeros1, sh: &bad_sh }).is_err());
     let mut nan = zeros1.clone();
     nan[2] = f32::INFINITY;
-    assert!(matches!(adam.step(&mut set, &GaussianGradsRef { means: &zeros3, log_scales: &zeros3, rotations: &zeros4, opacity_logits: &nan, sh: &dc_grad }), Err(OptimError::NonFiniteGradient { .. })));
+    assert!(matches!(
+        adam.step(&mut set, &GaussianGradsRef { means: &zeros3, log_scales: &zeros3, rotations: &zeros4, opacity_logits: &nan, sh: &dc_grad }),
+        Err(OptimError::NonFiniteGradient { .. })
+    ));
     assert_eq!(set, snapshot);
     let mut grown = set.clone();
     grown.push_rgb([0.0; 3], [1.0, 0.0, 0.0, 0.0], [0.0; 3], 0.0, [0.5; 3]);
-    assert!(adam.step(&mut grown, &GaussianGradsRef { means: &zeros3, log_scales: &zeros3, rotations: &zeros4, opacity_logits: &zeros1, sh: &dc_grad }).is_err());
+    assert!(
+        adam.step(&mut grown, &GaussianGradsRef { means: &zeros3, log_scales: &zeros3, rotations: &zeros4, opacity_logits: &zeros1, sh: &dc_grad }).is_err()
+    );
 }

@@ -167,7 +167,11 @@ fn nan_values_name_the_splat_and_property() {
     let r = ply::parse_ply(&bytes, InvalidSplats::Drop).unwrap();
     assert_eq!((r.gaussians.len(), r.dropped), (5, 1));
     // Infinite positions are invalid; infinite opacity is not.
-    let inf_pos = synthetic(2, |i, r| if i == 1 { r[0] = f32::INFINITY });
+    let inf_pos = synthetic(2, |i, r| {
+        if i == 1 {
+            r[0] = f32::INFINITY;
+        }
+    });
     assert!(matches!(ply::parse_ply(&inf_pos, InvalidSplats::Error), Err(PlyError::NotFinite { index: 1, .. })));
     let inf_opacity = synthetic(2, |_, r| r[6] = f32::NEG_INFINITY);
     assert_eq!(ply::parse_ply(&inf_opacity, InvalidSplats::Error).unwrap().gaussians.len(), 2);
@@ -194,7 +198,9 @@ fn missing_properties_and_bad_sh_counts_are_errors() {
     let text = "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nproperty float z\nend_header\n1 2 3\n";
     assert!(matches!(ply::parse_ply(text.as_bytes(), InvalidSplats::Error), Err(PlyError::MissingProperty(_))));
     let mut t = String::from("ply\nformat ascii 1.0\nelement vertex 0\n");
-    for p in ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "f_rest_0", "f_rest_1", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"] {
+    for p in
+        ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "f_rest_0", "f_rest_1", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+    {
         t += &format!("property float {p}\n");
     }
     t += "end_header\n";
@@ -231,9 +237,19 @@ fn impossible_counts_are_errors_not_panics_or_huge_allocations() {
             other => panic!("vertex count {count}: expected Truncated, got {other:?}"),
         }
     }
-    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"].iter().fold(String::new(), |s, p| s + "property float " + p + "\n");
-    let ascii = |camera_count: &str| format!("ply\nformat ascii 1.0\nelement camera {camera_count}\nproperty float a\nelement vertex 1\n{props}end_header\n1\n0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0 0\n");
+    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+        .iter()
+        .fold(String::new(), |s, p| s + "property float " + p + "\n");
+    let ascii = |camera_count: &str| {
+        format!(
+            "ply\nformat ascii 1.0\nelement camera {camera_count}\nproperty float a\nelement vertex 1\n{props}end_header\n1\n0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0 0\n"
+        )
+    };
     assert_eq!(ply::parse_ply(ascii("1").as_bytes(), InvalidSplats::Error).unwrap().gaussians.len(), 1, "the well-formed file reads");
     let huge = ascii("18446744073709551615");
-    assert!(matches!(ply::parse_ply(huge.as_bytes(), InvalidSplats::Error), Err(PlyError::Truncated { declared: 1, complete: 0, .. })), "{:?}", ply::parse_ply(huge.as_bytes(), InvalidSplats::Error).err());
+    assert!(
+        matches!(ply::parse_ply(huge.as_bytes(), InvalidSplats::Error), Err(PlyError::Truncated { declared: 1, complete: 0, .. })),
+        "{:?}",
+        ply::parse_ply(huge.as_bytes(), InvalidSplats::Error).err()
+    );
 }

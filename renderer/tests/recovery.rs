@@ -146,9 +146,22 @@ fn map_fitting_raises_psnr_of_a_real_rgbd_frame() {
         let loss = backend_loss(&out.colour, &rgb, &out.depth_expected, &depth, w, h, &weights).unwrap();
         let pg = PixelGradients { colour: Some(&loss.grad_colour), depth_expected: Some(&loss.grad_depth_per_m), ..PixelGradients::default() };
         let grads = backward(&g, &cam, &opts, &out, &pg, Wants { pose: false, gaussians: true }).unwrap().gaussians.unwrap();
-        adam.step(&mut g, &GaussianGradsRef { means: &grads.means, log_scales: &grads.log_scales, rotations: &grads.rotations, opacity_logits: &grads.opacity_logits, sh: &grads.sh }).unwrap();
+        adam.step(
+            &mut g,
+            &GaussianGradsRef {
+                means: &grads.means,
+                log_scales: &grads.log_scales,
+                rotations: &grads.rotations,
+                opacity_logits: &grads.opacity_logits,
+                sh: &grads.sh,
+            },
+        )
+        .unwrap();
         if it % 10 == 0 {
-            eprintln!("iteration {it}: L_g {:.4} (colour MSE {:.5}, SSIM {:.4}, depth MSE {:.5} m^2)", loss.total, loss.colour_mse, loss.ssim, loss.depth_mse_m2);
+            eprintln!(
+                "iteration {it}: L_g {:.4} (colour MSE {:.5}, SSIM {:.4}, depth MSE {:.5} m^2)",
+                loss.total, loss.colour_mse, loss.ssim, loss.depth_mse_m2
+            );
         }
     }
     let after = render(&g, &Camera::Pinhole(cam), &opts).unwrap();

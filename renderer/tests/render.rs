@@ -80,7 +80,6 @@ fn tiled_and_plain_renderers_agree_on_real_splats() {
     }
 }
 
-
 /// Every output but `last_contributor` (whose indexing differs by design) must be identical.
 fn assert_same_render(what: &str, a: &RenderOutput, b: &RenderOutput) {
     assert!(a.colour == b.colour, "{what}: colour");
@@ -104,7 +103,10 @@ fn scatter_renders_equal_tile_renders_bit_for_bit() {
             let g = ply::read_ply(dir.join(format!("splats/{name}.ply"))).unwrap();
             let cam = frame_all(&g, &up, 60f32.to_radians(), 160, 120).unwrap();
             // Also from closer in (larger splats, many terminated pixels) and at an odd width.
-            let near = PinholeCamera { world_from_camera: cam.world_from_camera * Translation3::new(0.0, 0.0, 0.5 * cam.world_from_camera.translation.vector.norm()), intrinsics: Intrinsics::from_hfov(157, 101, 70f32.to_radians()) };
+            let near = PinholeCamera {
+                world_from_camera: cam.world_from_camera * Translation3::new(0.0, 0.0, 0.5 * cam.world_from_camera.translation.vector.norm()),
+                intrinsics: Intrinsics::from_hfov(157, 101, 70f32.to_radians()),
+            };
             cases.push((name.into(), g.clone(), cam));
             cases.push((format!("{name} near, 157x101"), g, near));
         }
@@ -115,7 +117,15 @@ fn scatter_renders_equal_tile_renders_bit_for_bit() {
     }
     for (name, g, cam) in &cases {
         for (max_alpha, background, smooth_cutoff) in [(0.99, [0.0; 3], false), (0.999, [0.25, 0.5, 0.75], false), (0.99, [0.1, 0.2, 0.3], true)] {
-            let opts = RenderOptions { max_alpha, background, smooth_cutoff, dominant_id: true, semantic: true, keep_backward_state: true, ..RenderOptions::default() };
+            let opts = RenderOptions {
+                max_alpha,
+                background,
+                smooth_cutoff,
+                dominant_id: true,
+                semantic: true,
+                keep_backward_state: true,
+                ..RenderOptions::default()
+            };
             let scatter = render(g, &Camera::Pinhole(*cam), &RenderOptions { rasteriser: Rasteriser::Scatter, ..opts }).unwrap();
             assert_eq!(scatter.rasteriser, if scatters { Rasteriser::Scatter } else { Rasteriser::Tiles });
             for tile_size in [Some(8), Some(16)] {
@@ -189,7 +199,10 @@ fn panorama_places_a_point_at_its_pixel() {
         let (u, v) = pano.project_direction(&d_rig).unwrap();
         let (pu, pv, a) = brightest_pixel([point.x, point.y, point.z], &Camera::Panorama(pano));
         assert!(a > 0.1, "yaw {yaw_deg} pitch {pitch_deg}: not drawn");
-        assert!((pu as f32 - u.floor()).abs() <= 1.0 && (pv as f32 - v.floor()).abs() <= 1.0, "yaw {yaw_deg} pitch {pitch_deg}: drawn at ({pu},{pv}), expected ({u},{v})");
+        assert!(
+            (pu as f32 - u.floor()).abs() <= 1.0 && (pv as f32 - v.floor()).abs() <= 1.0,
+            "yaw {yaw_deg} pitch {pitch_deg}: drawn at ({pu},{pv}), expected ({u},{v})"
+        );
         let (_, y2, p2) = pano.pixel_direction(u, v);
         assert!((y2 - yaw).abs() < 1e-3 && (p2 - pitch).abs() < 1e-3);
     }

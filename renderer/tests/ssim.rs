@@ -153,7 +153,8 @@ fn full_ssim_map_matches_a_direct_2d_window_including_reflected_borders() {
             assert!((a - b).abs() < 1e-12, "{w}x{h} pixel {i}: {a} vs {b}");
         }
         // The mean is over the 5-pixel-cropped map.
-        let mean: f64 = (5..h - 5).flat_map(|py| (5..w - 5).map(move |px| (px, py))).map(|(px, py)| naive[py * w + px]).sum::<f64>() / ((w - 10) * (h - 10)) as f64;
+        let mean: f64 =
+            (5..h - 5).flat_map(|py| (5..w - 5).map(move |px| (px, py))).map(|(px, py)| naive[py * w + px]).sum::<f64>() / ((w - 10) * (h - 10)) as f64;
         assert!((ssim_gray(&x, &y, w, h).unwrap() - mean).abs() < 1e-12);
     }
 }

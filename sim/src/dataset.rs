@@ -4,8 +4,8 @@
 //! a file survives a read-write round trip. Habitat splits a dataset into a top-level file
 //! (category maps, often no episodes) and `content/<scene>.json.gz`; [`load_split`] reads both.
 
-use crate::episodes::{Episode, GoalObject, HM3D_CATEGORIES, SceneGoals};
 use crate::env::yaw_to_xyzw;
+use crate::episodes::{Episode, GoalObject, HM3D_CATEGORIES, SceneGoals};
 use serde::{Deserialize, Deserializer, Serialize};
 use serde_json::{Map, Value};
 use std::collections::BTreeMap;
@@ -149,7 +149,12 @@ impl ObjectNavDataset {
                 scene_id: e.scene_id.clone(),
                 start_position: e.start_position,
                 start_rotation: e.start_rotation,
-                info: EpisodeInfo { geodesic_distance: e.geodesic_distance, euclidean_distance: Some(e.euclidean_distance), closest_goal_object_id: Some(Value::from(e.closest_goal_object_id)), extra: info_extra },
+                info: EpisodeInfo {
+                    geodesic_distance: e.geodesic_distance,
+                    euclidean_distance: Some(e.euclidean_distance),
+                    closest_goal_object_id: Some(Value::from(e.closest_goal_object_id)),
+                    extra: info_extra,
+                },
                 object_category: e.object_category.clone(),
                 goals: Vec::new(),
                 start_room: None,
@@ -163,7 +168,10 @@ impl ObjectNavDataset {
     pub fn validate(&self, path: &str) -> Result<(), DatasetError> {
         for e in &self.episodes {
             if !self.goals_by_category.is_empty() {
-                let g = self.goals_of(e).ok_or_else(|| DatasetError::Invalid { path: path.into(), why: format!("episode {} has no goals_by_category entry '{}'", e.episode_id, Self::goal_key(&e.scene_id, &e.object_category)) })?;
+                let g = self.goals_of(e).ok_or_else(|| DatasetError::Invalid {
+                    path: path.into(),
+                    why: format!("episode {} has no goals_by_category entry '{}'", e.episode_id, Self::goal_key(&e.scene_id, &e.object_category)),
+                })?;
                 if g.iter().all(|o| o.view_points.is_empty()) {
                     return Err(DatasetError::Invalid { path: path.into(), why: format!("episode {}: no goal has view points", e.episode_id) });
                 }
@@ -185,7 +193,14 @@ fn goal_record(o: &GoalObject) -> GoalRecord {
         object_category: o.category.clone(),
         room_id: None,
         room_name: None,
-        view_points: o.view_points.iter().map(|v| ViewPointRecord { agent_state: AgentStateRecord { position: [v.position.x, v.position.y, v.position.z], rotation: yaw_to_xyzw(v.yaw_rad) }, iou: v.visible_fraction }).collect(),
+        view_points: o
+            .view_points
+            .iter()
+            .map(|v| ViewPointRecord {
+                agent_state: AgentStateRecord { position: [v.position.x, v.position.y, v.position.z], rotation: yaw_to_xyzw(v.yaw_rad) },
+                iou: v.visible_fraction,
+            })
+            .collect(),
         extra,
     }
 }

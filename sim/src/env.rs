@@ -61,7 +61,17 @@ impl AgentConfig {
     /// The paper's actions: forward 0.2 m, turn 30 deg, look 40 deg.
     #[must_use]
     pub fn paper() -> Self {
-        Self { radius_m: 0.18, height_m: 0.88, camera_height_m: 0.88, forward_step_m: 0.2, turn_deg: 30.0, tilt_deg: 40.0, tilt_min_deg: -80.0, tilt_max_deg: 80.0, max_steps: 500 }
+        Self {
+            radius_m: 0.18,
+            height_m: 0.88,
+            camera_height_m: 0.88,
+            forward_step_m: 0.2,
+            turn_deg: 30.0,
+            tilt_deg: 40.0,
+            tilt_min_deg: -80.0,
+            tilt_max_deg: 80.0,
+            max_steps: 500,
+        }
     }
 
     /// Habitat's ObjectNav task: forward 0.25 m, turn 30 deg, look 30 deg.
@@ -85,7 +95,14 @@ impl AgentConfig {
     /// Positive finite sizes, tilt limits around level, at least one step.
     pub fn validate(&self) -> Result<(), EnvError> {
         let bad = |w: String| Err(EnvError::Agent(w));
-        for (name, v) in [("radius_m", self.radius_m), ("height_m", self.height_m), ("camera_height_m", self.camera_height_m), ("forward_step_m", self.forward_step_m), ("turn_deg", self.turn_deg), ("tilt_deg", self.tilt_deg)] {
+        for (name, v) in [
+            ("radius_m", self.radius_m),
+            ("height_m", self.height_m),
+            ("camera_height_m", self.camera_height_m),
+            ("forward_step_m", self.forward_step_m),
+            ("turn_deg", self.turn_deg),
+            ("tilt_deg", self.tilt_deg),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive and finite"));
             }

@@ -27,7 +27,27 @@ pub const HM3D_CATEGORIES: [&str; 6] = ["chair", "bed", "plant", "toilet", "tv_m
 
 /// MP3D ObjectNav's 21 categories in task-id order.
 pub const MP3D_CATEGORIES: [&str; 21] = [
-    "chair", "table", "picture", "cabinet", "cushion", "sofa", "bed", "chest_of_drawers", "plant", "sink", "toilet", "stool", "towel", "tv_monitor", "shower", "bathtub", "counter", "fireplace", "gym_equipment", "seating", "clothes",
+    "chair",
+    "table",
+    "picture",
+    "cabinet",
+    "cushion",
+    "sofa",
+    "bed",
+    "chest_of_drawers",
+    "plant",
+    "sink",
+    "toilet",
+    "stool",
+    "towel",
+    "tv_monitor",
+    "shower",
+    "bathtub",
+    "counter",
+    "fireplace",
+    "gym_equipment",
+    "seating",
+    "clothes",
 ];
 
 /// View point and episode rules.
@@ -181,7 +201,12 @@ impl SceneGoals {
         let per_object: Vec<Vec<ViewPoint>> = goal_instances.par_iter().map(|inst| view_points(env, &bvh, inst, cfg)).collect();
         let mut objects: BTreeMap<String, Vec<GoalObject>> = BTreeMap::new();
         for (inst, vps) in goal_instances.into_iter().zip(per_object) {
-            objects.entry(inst.category.clone()).or_default().push(GoalObject { instance_id: inst.id, category: inst.category.clone(), aabb: inst.aabb, view_points: vps });
+            objects.entry(inst.category.clone()).or_default().push(GoalObject {
+                instance_id: inst.id,
+                category: inst.category.clone(),
+                aabb: inst.aabb,
+                view_points: vps,
+            });
         }
         Self::with_objects(env, objects)
     }
@@ -213,7 +238,11 @@ impl SceneGoals {
                 let view_points = g
                     .view_points
                     .iter()
-                    .map(|v| ViewPoint { position: Point3::from(v.agent_state.position), yaw_rad: crate::env::xyzw_to_yaw(v.agent_state.rotation), visible_fraction: v.iou })
+                    .map(|v| ViewPoint {
+                        position: Point3::from(v.agent_state.position),
+                        yaw_rad: crate::env::xyzw_to_yaw(v.agent_state.rotation),
+                        visible_fraction: v.iou,
+                    })
                     .collect();
                 objects.entry(cat.to_owned()).or_default().push(GoalObject { instance_id: id, category: cat.to_owned(), aabb, view_points });
             }
@@ -380,7 +409,12 @@ pub fn oracle_action(env: &Env, goals: &SceneGoals, category: &str) -> crate::en
 
 /// Runs one episode without rendering (policies that only need the state), scoring it with
 /// Habitat's metrics.
-pub fn run_episode(env: &mut Env, goals: &SceneGoals, ep: &Episode, mut policy: impl FnMut(&Env) -> crate::env::Action) -> Result<crate::metrics::EpisodeResult, crate::env::EnvError> {
+pub fn run_episode(
+    env: &mut Env,
+    goals: &SceneGoals,
+    ep: &Episode,
+    mut policy: impl FnMut(&Env) -> crate::env::Action,
+) -> Result<crate::metrics::EpisodeResult, crate::env::EnvError> {
     use crate::env::Action;
     let start = ep.start_state();
     if !env.collider.disc_free([start.position.x, start.position.z], env.agent_cfg.radius_m) {

@@ -50,12 +50,21 @@ impl HouseConfig {
             }
         }
         if !(self.room_width_m.0 >= self.door_width_m + 2.0 * self.wall_thickness_m + 0.6 && self.room_depth_m.0 >= 2.5) {
-            return bad(format!("rooms must be at least door width + 0.6 m wide and 2.5 m deep, got width {:?} depth {:?}", self.room_width_m, self.room_depth_m));
+            return bad(format!(
+                "rooms must be at least door width + 0.6 m wide and 2.5 m deep, got width {:?} depth {:?}",
+                self.room_width_m, self.room_depth_m
+            ));
         }
         if !(self.hallway_width_m.0 >= 1.0) {
             return bad(format!("hallway_width_m {:?} must be at least 1 m", self.hallway_width_m));
         }
-        for (name, v) in [("wall_height_m", self.wall_height_m), ("wall_thickness_m", self.wall_thickness_m), ("door_width_m", self.door_width_m), ("door_height_m", self.door_height_m), ("agent_height_m", self.agent_height_m)] {
+        for (name, v) in [
+            ("wall_height_m", self.wall_height_m),
+            ("wall_thickness_m", self.wall_thickness_m),
+            ("door_width_m", self.door_width_m),
+            ("door_height_m", self.door_height_m),
+            ("agent_height_m", self.agent_height_m),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(format!("{name} = {v} must be positive"));
             }
@@ -111,7 +120,9 @@ struct Door {
 enum Shape {
     Box,
     /// Vertical cylinder/cone: radius at the bottom and the top are the box's half-width and `top_scale` times it.
-    Cylinder { top_scale: f32 },
+    Cylinder {
+        top_scale: f32,
+    },
     Ellipsoid,
 }
 
@@ -292,7 +303,12 @@ fn table(rng: &mut SplitMix64, half_w: f32, half_d: f32, height: f32) -> Piece {
     let mut p = Piece::new("table", half_w, half_d);
     p.part(bx(-half_w, height - 0.04, -half_d, half_w, height, half_d), m);
     let leg = 0.05;
-    for (x, z) in [(-half_w + 0.04, -half_d + 0.04), (half_w - 0.04 - leg, -half_d + 0.04), (-half_w + 0.04, half_d - 0.04 - leg), (half_w - 0.04 - leg, half_d - 0.04 - leg)] {
+    for (x, z) in [
+        (-half_w + 0.04, -half_d + 0.04),
+        (half_w - 0.04 - leg, -half_d + 0.04),
+        (-half_w + 0.04, half_d - 0.04 - leg),
+        (half_w - 0.04 - leg, half_d - 0.04 - leg),
+    ] {
         p.part(bx(x, 0.0, z, x + leg, height - 0.04, z + leg), m);
     }
     p
@@ -768,7 +784,12 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
         let floor_id = b.new_instance("floor", Some(ri), false);
         let fm = b.mesh.add_material(floor_m);
         b.mesh.add_quad(
-            [Point3::new(r.min[0], 0.0, r.min[1]), Point3::new(r.min[0], 0.0, r.max[1]), Point3::new(r.max[0], 0.0, r.max[1]), Point3::new(r.max[0], 0.0, r.min[1])],
+            [
+                Point3::new(r.min[0], 0.0, r.min[1]),
+                Point3::new(r.min[0], 0.0, r.max[1]),
+                Point3::new(r.max[0], 0.0, r.max[1]),
+                Point3::new(r.max[0], 0.0, r.min[1]),
+            ],
             fm,
             floor_id,
         );
@@ -783,9 +804,15 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
         b.grow(ceiling_id, &Aabb::new(Point3::new(r.min[0], h, r.min[1]), Point3::new(r.max[0], h, r.max[1])), false);
         let wall_id = b.new_instance("wall", Some(ri), false);
         // Four sides: (along_z, line, range, inward offset sign).
-        let sides = [(false, r.min[1], (r.min[0], r.max[0]), 1.0), (false, r.max[1], (r.min[0], r.max[0]), -1.0), (true, r.min[0], (r.min[1], r.max[1]), 1.0), (true, r.max[0], (r.min[1], r.max[1]), -1.0)];
+        let sides = [
+            (false, r.min[1], (r.min[0], r.max[0]), 1.0),
+            (false, r.max[1], (r.min[0], r.max[0]), -1.0),
+            (true, r.min[0], (r.min[1], r.max[1]), 1.0),
+            (true, r.max[0], (r.min[1], r.max[1]), -1.0),
+        ];
         for (along_z, line, (s0, s1), inward) in sides {
-            let mut cuts: Vec<(f32, f32)> = doors.iter().filter(|d| d.along_z == along_z && (d.line - line).abs() < 1e-4 && d.b > s0 && d.a < s1).map(|d| (d.a, d.b)).collect();
+            let mut cuts: Vec<(f32, f32)> =
+                doors.iter().filter(|d| d.along_z == along_z && (d.line - line).abs() < 1e-4 && d.b > s0 && d.a < s1).map(|d| (d.a, d.b)).collect();
             cuts.sort_by(|a, b| a.0.total_cmp(&b.0));
             let mut pieces = Vec::new();
             let mut cur = s0;
@@ -801,7 +828,8 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
             }
             let (w0, w1) = if inward > 0.0 { (line, line + half_t) } else { (line - half_t, line) };
             for (a, bb, y0) in pieces {
-                let bxx = if along_z { Aabb::new(Point3::new(w0, y0, a), Point3::new(w1, h, bb)) } else { Aabb::new(Point3::new(a, y0, w0), Point3::new(bb, h, w1)) };
+                let bxx =
+                    if along_z { Aabb::new(Point3::new(w0, y0, a), Point3::new(w1, h, bb)) } else { Aabb::new(Point3::new(a, y0, w0), Point3::new(bb, h, w1)) };
                 b.add_box(&bxx, wall_m, wall_id, true);
             }
         }
@@ -811,7 +839,11 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
     let mut spaces: Vec<RoomSpace> = rooms.iter().map(|r| RoomSpace { inner: r.rect.inflate(-half_t - 0.02), taken: Vec::new() }).collect();
     for d in &doors {
         // Keep 1 m in front of every door free on both sides.
-        let zone = if d.along_z { Rect::new(d.line - 1.0, d.a - 0.15, d.line + 1.0, d.b + 0.15) } else { Rect::new(d.a - 0.15, d.line - 1.0, d.b + 0.15, d.line + 1.0) };
+        let zone = if d.along_z {
+            Rect::new(d.line - 1.0, d.a - 0.15, d.line + 1.0, d.b + 0.15)
+        } else {
+            Rect::new(d.a - 0.15, d.line - 1.0, d.b + 0.15, d.line + 1.0)
+        };
         for s in &mut spaces {
             s.taken.push(zone);
         }

@@ -3,11 +3,14 @@
 //! - [`house`]: procedural houses from a seed; [`meshio`]: PLY / OBJ / GLB mesh scenes.
 //! - [`scene`], [`mesh`]: triangle meshes with materials and semantic instances, rooms, obstacles.
 //! - [`raster`]: the RGB-D + semantic sensor (multithreaded CPU z-buffer rasteriser).
-//! - [`env`]: Habitat's actions, the cylinder agent, [`env::Env`] with `reset` / `step`.
+//! - [`env`](mod@env): Habitat's actions, the cylinder agent, [`env::Env`] with `reset` / `step`.
 //! - [`nav`]: collisions, the 5 cm navigability grid and geodesic distances.
 //! - [`bvh`]: ray casting (visibility of goal objects).
 //! - [`episodes`], [`dataset`], [`metrics`]: view points, episode sampling, ObjectNav v1 JSON,
 //!   Success / SPL / SoftSPL / DTG.
+//! - [`rgbd`]: real RGB-D sequence readers (Open3D / ICL log, Replica / NICE-SLAM, 7-Scenes /
+//!   3DMatch).
+//! - [`rng`]: the seeded PRNG that keeps houses, episodes and tests byte-identical.
 //!
 //! An episode loop as a navigator would run it:
 //!

@@ -62,15 +62,30 @@ impl Aabb {
 pub enum Pattern {
     Plain,
     /// Square tiles of two colours.
-    Checker { cell_m: f32, other: [f32; 3] },
+    Checker {
+        cell_m: f32,
+        other: [f32; 3],
+    },
     /// Tiles of the base colour separated by grout lines.
-    Tiles { cell_m: f32, grout: [f32; 3] },
+    Tiles {
+        cell_m: f32,
+        grout: [f32; 3],
+    },
     /// Wooden planks along one axis with per-plank brightness and thin gaps.
-    Planks { width_m: f32, length_m: f32 },
+    Planks {
+        width_m: f32,
+        length_m: f32,
+    },
     /// Stripes (wallpaper), alternating base and `other`.
-    Stripes { width_m: f32, other: [f32; 3] },
+    Stripes {
+        width_m: f32,
+        other: [f32; 3],
+    },
     /// Value noise (carpet, plaster) with the given amplitude.
-    Noise { scale_m: f32, amplitude: f32 },
+    Noise {
+        scale_m: f32,
+        amplitude: f32,
+    },
 }
 
 /// A surface material: base colour (linear 0-1) and pattern.
@@ -233,11 +248,7 @@ impl TriangleMesh {
         let point = |i: u32, j: u32| {
             let theta = std::f32::consts::PI * i as f32 / stacks as f32; // 0 at the top
             let phi = std::f32::consts::TAU * j as f32 / slices as f32;
-            Point3::new(
-                centre.x + radii.x * theta.sin() * phi.cos(),
-                centre.y + radii.y * theta.cos(),
-                centre.z - radii.z * theta.sin() * phi.sin(),
-            )
+            Point3::new(centre.x + radii.x * theta.sin() * phi.cos(), centre.y + radii.y * theta.cos(), centre.z - radii.z * theta.sin() * phi.sin())
         };
         for i in 0..stacks {
             for j in 0..slices {

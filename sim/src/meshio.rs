@@ -219,10 +219,18 @@ pub fn read_ply(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
                     other => return Err(e(&format!("unknown format '{other}'"))),
                 });
             }
-            ["element", name, count] => elements.push(Element { name: (*name).to_owned(), count: count.parse().map_err(|_| e(&format!("bad element count '{count}'")))?, props: Vec::new() }),
+            ["element", name, count] => elements.push(Element {
+                name: (*name).to_owned(),
+                count: count.parse().map_err(|_| e(&format!("bad element count '{count}'")))?,
+                props: Vec::new(),
+            }),
             ["property", "list", c, s, name] => {
                 let el = elements.last_mut().ok_or_else(|| e("property before any element"))?;
-                el.props.push(Prop { name: (*name).to_owned(), scalar: Scalar::parse(s).ok_or_else(|| e(&format!("unknown type '{s}'")))?, list: Some(Scalar::parse(c).ok_or_else(|| e(&format!("unknown type '{c}'")))?) });
+                el.props.push(Prop {
+                    name: (*name).to_owned(),
+                    scalar: Scalar::parse(s).ok_or_else(|| e(&format!("unknown type '{s}'")))?,
+                    list: Some(Scalar::parse(c).ok_or_else(|| e(&format!("unknown type '{c}'")))?),
+                });
             }
             ["property", s, name] => {
                 let el = elements.last_mut().ok_or_else(|| e("property before any element"))?;
@@ -275,7 +283,8 @@ pub fn read_ply(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
                 let (x, y, z) = (vals[xi.unwrap_or(0)], vals[yi.unwrap_or(0)], vals[zi.unwrap_or(0)]);
                 mesh.positions.push(Point3::new(x as f32, y as f32, z as f32));
                 if has_colour {
-                    let scale = |k: usize| if el.props[k].scalar == Scalar::F32 || el.props[k].scalar == Scalar::F64 { vals[k] as f32 } else { vals[k] as f32 / 255.0 };
+                    let scale =
+                        |k: usize| if el.props[k].scalar == Scalar::F32 || el.props[k].scalar == Scalar::F64 { vals[k] as f32 } else { vals[k] as f32 / 255.0 };
                     colours.push([scale(ri.unwrap_or(0)), scale(gi.unwrap_or(0)), scale(bi.unwrap_or(0))]);
                 }
             } else if el.name == "face" {
@@ -311,7 +320,8 @@ pub fn read_obj(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
         let mut t = line.split_whitespace();
         match t.next() {
             Some("v") => {
-                let v: Vec<f32> = t.map(str::parse::<f32>).collect::<Result<_, _>>().map_err(|_| fmt_err(path, "OBJ", format!("line {}: bad number", ln + 1)))?;
+                let v: Vec<f32> =
+                    t.map(str::parse::<f32>).collect::<Result<_, _>>().map_err(|_| fmt_err(path, "OBJ", format!("line {}: bad number", ln + 1)))?;
                 if v.len() < 3 {
                     return Err(fmt_err(path, "OBJ", format!("line {}: a vertex needs 3 coordinates", ln + 1)));
                 }
@@ -393,7 +403,8 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
         }
     }
     let arr = |k: &str| jget(&g, k).and_then(|v| v.as_array()).cloned().unwrap_or_default();
-    let (accessors, views, meshes, nodes, materials, buffers) = (arr("accessors"), arr("bufferViews"), arr("meshes"), arr("nodes"), arr("materials"), arr("buffers"));
+    let (accessors, views, meshes, nodes, materials, buffers) =
+        (arr("accessors"), arr("bufferViews"), arr("meshes"), arr("nodes"), arr("materials"), arr("buffers"));
     if buffers.iter().any(|b| jget(b, "uri").is_some()) {
         return Err(unsup("external buffers (uri)".into()));
     }
@@ -425,7 +436,12 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
         let stride = jget(v, "byteStride").and_then(serde_json::Value::as_u64).map_or(size * comps, |s| s as usize);
         // Check the extent before allocating, so a corrupt count cannot ask for terabytes.
         // (An overflowing extent cannot fit either.)
-        let end = count.checked_sub(1).and_then(|c| c.checked_mul(stride)).and_then(|x| x.checked_add(base)).and_then(|x| x.checked_add(size * comps)).unwrap_or(usize::MAX);
+        let end = count
+            .checked_sub(1)
+            .and_then(|c| c.checked_mul(stride))
+            .and_then(|x| x.checked_add(base))
+            .and_then(|x| x.checked_add(size * comps))
+            .unwrap_or(usize::MAX);
         if count > 0 && end > bin.len() {
             return Err(e(format!("accessor {ai} ({count} x {comps} values) reads past the binary chunk ({} bytes)", bin.len())));
         }
@@ -450,7 +466,13 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
     let mut mesh = TriangleMesh::default();
     let mut colours: Vec<[f32; 3]> = Vec::new();
     // Traverse the node graph from the default scene's roots (or all roots).
-    let mut roots: Vec<usize> = jget(&g, "scenes").and_then(|s| s.as_array()).and_then(|s| s.get(jget(&g, "scene").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize)).and_then(|s| jget(s, "nodes")).and_then(|n| n.as_array()).map(|n| n.iter().filter_map(|x| x.as_u64().map(|x| x as usize)).collect()).unwrap_or_default();
+    let mut roots: Vec<usize> = jget(&g, "scenes")
+        .and_then(|s| s.as_array())
+        .and_then(|s| s.get(jget(&g, "scene").and_then(serde_json::Value::as_u64).unwrap_or(0) as usize))
+        .and_then(|s| jget(s, "nodes"))
+        .and_then(|n| n.as_array())
+        .map(|n| n.iter().filter_map(|x| x.as_u64().map(|x| x as usize)).collect())
+        .unwrap_or_default();
     if roots.is_empty() {
         let mut child = vec![false; nodes.len()];
         for n in &nodes {
@@ -468,7 +490,8 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
             return Err(e("node hierarchy deeper than 64 (a cycle?)".into()));
         }
         let n = nodes.get(ni).ok_or_else(|| e(format!("node {ni} missing")))?;
-        let nums = |k: &str| -> Option<Vec<f32>> { jget(n, k).and_then(|v| v.as_array()).map(|a| a.iter().filter_map(|x| x.as_f64().map(|x| x as f32)).collect()) };
+        let nums =
+            |k: &str| -> Option<Vec<f32>> { jget(n, k).and_then(|v| v.as_array()).map(|a| a.iter().filter_map(|x| x.as_f64().map(|x| x as f32)).collect()) };
         let local = if let Some(m) = nums("matrix").filter(|m| m.len() == 16) {
             Matrix4::from_column_slice(&m)
         } else {
@@ -521,7 +544,11 @@ pub fn read_glb(bytes: &[u8], path: &str) -> Result<TriangleMesh, MeshError> {
             } else {
                 colours.extend(std::iter::repeat_n(factor, nv));
             }
-            let idx: Vec<u32> = if let Some(ii) = jget(prim, "indices").and_then(serde_json::Value::as_u64) { read_acc(ii as usize)?.0.iter().map(|&x| x as u32).collect() } else { (0..nv as u32).collect() };
+            let idx: Vec<u32> = if let Some(ii) = jget(prim, "indices").and_then(serde_json::Value::as_u64) {
+                read_acc(ii as usize)?.0.iter().map(|&x| x as u32).collect()
+            } else {
+                (0..nv as u32).collect()
+            };
             if let Some(bad) = idx.iter().find(|&&i| i as usize >= nv) {
                 return Err(e(format!("index {bad} out of range ({nv} vertices)")));
             }
@@ -670,7 +697,12 @@ pub fn scene_from_mesh(mut mesh: TriangleMesh, name: &str, boxes: &[ObjectBox], 
                 while i < width && blocked[j * width + i] {
                     i += 1;
                 }
-                obstacles.push(Rect::new(origin[0] + s as f32 * cell, origin[1] + j as f32 * cell, origin[0] + i as f32 * cell, origin[1] + (j + 1) as f32 * cell));
+                obstacles.push(Rect::new(
+                    origin[0] + s as f32 * cell,
+                    origin[1] + j as f32 * cell,
+                    origin[0] + i as f32 * cell,
+                    origin[1] + (j + 1) as f32 * cell,
+                ));
             } else {
                 i += 1;
             }
@@ -679,7 +711,14 @@ pub fn scene_from_mesh(mut mesh: TriangleMesh, name: &str, boxes: &[ObjectBox], 
     // Instances: 1 = the mesh itself; objects from 2 on.
     let mut instances = vec![Instance { id: 1, category: "structure".into(), aabb: bounds, room: None, is_object: false, breaks_prior: false }];
     for (k, b) in boxes.iter().enumerate() {
-        instances.push(Instance { id: k as u32 + 2, category: b.category.clone(), aabb: Aabb::new(Point3::from(b.min), Point3::from(b.max)), room: None, is_object: true, breaks_prior: false });
+        instances.push(Instance {
+            id: k as u32 + 2,
+            category: b.category.clone(),
+            aabb: Aabb::new(Point3::from(b.min), Point3::from(b.max)),
+            room: None,
+            is_object: true,
+            breaks_prior: false,
+        });
     }
     for t in 0..mesh.triangles.len() {
         let [a, b, c] = mesh.corners(t);

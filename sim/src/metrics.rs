@@ -47,9 +47,30 @@ pub fn score(called_stop: bool, start_distance_m: f32, path_length_m: f32, dista
 impl EpisodeResult {
     /// Scores an episode with Habitat's rules.
     #[must_use]
-    pub fn new(episode_id: &str, scene_id: &str, category: &str, called_stop: bool, steps: u32, start_distance_m: f32, path_length_m: f32, distance_to_goal_m: f32) -> Self {
+    pub fn new(
+        episode_id: &str,
+        scene_id: &str,
+        category: &str,
+        called_stop: bool,
+        steps: u32,
+        start_distance_m: f32,
+        path_length_m: f32,
+        distance_to_goal_m: f32,
+    ) -> Self {
         let (success, spl, soft_spl) = score(called_stop, start_distance_m, path_length_m, distance_to_goal_m, SUCCESS_DISTANCE_M);
-        Self { episode_id: episode_id.into(), scene_id: scene_id.into(), object_category: category.into(), called_stop, steps, start_distance_m, path_length_m, distance_to_goal_m, success, spl, soft_spl }
+        Self {
+            episode_id: episode_id.into(),
+            scene_id: scene_id.into(),
+            object_category: category.into(),
+            called_stop,
+            steps,
+            start_distance_m,
+            path_length_m,
+            distance_to_goal_m,
+            success,
+            spl,
+            soft_spl,
+        }
     }
 }
 
@@ -98,7 +119,14 @@ impl Summary {
     pub fn markdown_table(&self) -> String {
         let mut out = String::from("| category | episodes | SR (%) | SPL (%) | SoftSPL (%) | DTG (m) |\n|---|---:|---:|---:|---:|---:|\n");
         for (c, m) in self.per_category.iter().chain(std::iter::once((&"**all**".to_owned(), &self.overall))) {
-            out.push_str(&format!("| {c} | {} | {:.1} | {:.1} | {:.1} | {:.2} |\n", m.episodes, 100.0 * m.success, 100.0 * m.spl, 100.0 * m.soft_spl, m.distance_to_goal_m));
+            out.push_str(&format!(
+                "| {c} | {} | {:.1} | {:.1} | {:.1} | {:.2} |\n",
+                m.episodes,
+                100.0 * m.success,
+                100.0 * m.spl,
+                100.0 * m.soft_spl,
+                m.distance_to_goal_m
+            ));
         }
         out
     }
@@ -109,7 +137,10 @@ pub fn summarize(results: &[EpisodeResult]) -> Summary {
     let mut cats: Vec<&str> = results.iter().map(|r| r.object_category.as_str()).collect();
     cats.sort_unstable();
     cats.dedup();
-    Summary { overall: Means::of(results.iter()), per_category: cats.into_iter().map(|c| (c.to_owned(), Means::of(results.iter().filter(|r| r.object_category == c)))).collect() }
+    Summary {
+        overall: Means::of(results.iter()),
+        per_category: cats.into_iter().map(|c| (c.to_owned(), Means::of(results.iter().filter(|r| r.object_category == c)))).collect(),
+    }
 }
 
 /// Writes results as JSON lines.

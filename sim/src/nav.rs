@@ -38,7 +38,9 @@ impl Collider {
     #[must_use]
     pub fn new(obstacles: &[Rect], floor: &Floor) -> Self {
         let fb = floor.bounds();
-        let mut b = obstacles.iter().fold(fb, |a, r| Rect { min: [a.min[0].min(r.min[0]), a.min[1].min(r.min[1])], max: [a.max[0].max(r.max[0]), a.max[1].max(r.max[1])] });
+        let mut b = obstacles
+            .iter()
+            .fold(fb, |a, r| Rect { min: [a.min[0].min(r.min[0]), a.min[1].min(r.min[1])], max: [a.max[0].max(r.max[0]), a.max[1].max(r.max[1])] });
         if !(b.min[0].is_finite() && b.max[0].is_finite()) {
             b = Rect::new(0.0, 0.0, 1.0, 1.0);
         }
@@ -223,7 +225,7 @@ pub struct NavGrid {
 /// How geodesic distance fields are computed on the grid.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
 pub enum GeodesicMethod {
-    /// Any-angle paths (Lazy Theta*, 8-neighbour expansion with line-of-sight shortcuts).
+    /// Any-angle paths (Basic Theta*, 8-neighbour expansion with line-of-sight shortcuts).
     #[default]
     AnyAngle,
     /// Dijkstra over king + knight moves (16 neighbours); up to 2.7% longer than Euclidean in open space.
@@ -270,7 +272,17 @@ impl NavGrid {
                 collider.disc_free(p, radius_m)
             })
             .collect();
-        let mut g = Self { origin, cell_m, width, height, navigable, island: Vec::new(), island_sizes: Vec::new(), method: GeodesicMethod::default(), collider: Some((collider.clone(), radius_m)) };
+        let mut g = Self {
+            origin,
+            cell_m,
+            width,
+            height,
+            navigable,
+            island: Vec::new(),
+            island_sizes: Vec::new(),
+            method: GeodesicMethod::default(),
+            collider: Some((collider.clone(), radius_m)),
+        };
         g.label_islands();
         g
     }

@@ -43,7 +43,16 @@ pub struct SensorConfig {
 
 impl Default for SensorConfig {
     fn default() -> Self {
-        Self { width: 640, height: 480, hfov_deg: 79.0, min_depth_m: 0.5, max_depth_m: 5.0, depth_out_of_range: DepthOutOfRange::Zero, near_clip_m: 0.01, ambient: 0.5 }
+        Self {
+            width: 640,
+            height: 480,
+            hfov_deg: 79.0,
+            min_depth_m: 0.5,
+            max_depth_m: 5.0,
+            depth_out_of_range: DepthOutOfRange::Zero,
+            near_clip_m: 0.01,
+            ambient: 0.5,
+        }
     }
 }
 
@@ -127,7 +136,11 @@ impl Rasteriser {
 
     /// Renders the scene from a camera into new images.
     pub fn render(&self, scene: &Scene, camera: &PinholeCamera, cfg: &SensorConfig) -> Result<Frame, SensorError> {
-        let mut f = Frame { rgb: Image { width: 0, height: 0, data: Vec::new() }, depth_m: Image { width: 0, height: 0, data: Vec::new() }, semantic: Image { width: 0, height: 0, data: Vec::new() } };
+        let mut f = Frame {
+            rgb: Image { width: 0, height: 0, data: Vec::new() },
+            depth_m: Image { width: 0, height: 0, data: Vec::new() },
+            semantic: Image { width: 0, height: 0, data: Vec::new() },
+        };
         self.render_into(scene, camera, cfg, &mut f)?;
         Ok(f)
     }
@@ -193,13 +206,15 @@ impl Rasteriser {
         inv_z.resize(w * h, 0.0);
         tri_id.clear();
         tri_id.resize(w * h, NO_TRI);
-        inv_z.par_chunks_mut(STRIP_ROWS * w).zip(tri_id.par_chunks_mut(STRIP_ROWS * w)).zip(bins.par_iter()).enumerate().for_each(|(si, ((iz_buf, id_buf), bin))| {
-            let y_lo = (si * STRIP_ROWS) as i32;
-            let y_hi = y_lo + (iz_buf.len() / w) as i32 - 1;
-            for &k in bin {
-                raster_strip(&setups[k as usize], y_lo, y_hi, w, iz_buf, id_buf);
-            }
-        });
+        inv_z.par_chunks_mut(STRIP_ROWS * w).zip(tri_id.par_chunks_mut(STRIP_ROWS * w)).zip(bins.par_iter()).enumerate().for_each(
+            |(si, ((iz_buf, id_buf), bin))| {
+                let y_lo = (si * STRIP_ROWS) as i32;
+                let y_hi = y_lo + (iz_buf.len() / w) as i32 - 1;
+                for &k in bin {
+                    raster_strip(&setups[k as usize], y_lo, y_hi, w, iz_buf, id_buf);
+                }
+            },
+        );
         // Shading.
         let rot = camera.world_from_camera.rotation.to_rotation_matrix();
         let origin = Point3::from(camera.world_from_camera.translation.vector);
@@ -462,7 +477,11 @@ pub fn pattern_colour(m: &Material, p: &Point3<f32>, n: &Vector3<f32>) -> [f32; 
             scale3(base, k * grain * gap)
         }
         Pattern::Stripes { width_m, other } => {
-            if (ffloor(s / width_m) as i64) & 1 == 0 { base } else { other }
+            if (ffloor(s / width_m) as i64) & 1 == 0 {
+                base
+            } else {
+                other
+            }
         }
         Pattern::Noise { scale_m, amplitude } => {
             let n1 = value_noise(s / scale_m, t / scale_m, 1);

@@ -164,8 +164,13 @@ impl RgbdSequence {
     }
 
     fn open_open3d(root: PathBuf) -> Result<Self, RgbdError> {
-        let log = ["test_scene/trajectory.log", "trajectory.log", "odometry.log"].iter().map(|p| root.join(p)).find(|p| p.is_file()).ok_or_else(|| RgbdError::UnknownLayout(root.display().to_string()))?;
-        let colour_dir = ["image", "color", "rgb"].iter().map(|d| root.join(d)).find(|p| p.is_dir()).ok_or_else(|| RgbdError::UnknownLayout(root.display().to_string()))?;
+        let log = ["test_scene/trajectory.log", "trajectory.log", "odometry.log"]
+            .iter()
+            .map(|p| root.join(p))
+            .find(|p| p.is_file())
+            .ok_or_else(|| RgbdError::UnknownLayout(root.display().to_string()))?;
+        let colour_dir =
+            ["image", "color", "rgb"].iter().map(|d| root.join(d)).find(|p| p.is_dir()).ok_or_else(|| RgbdError::UnknownLayout(root.display().to_string()))?;
         let depth_dir = root.join("depth");
         let colours = sorted_files(&colour_dir, is_image)?;
         let depths = sorted_files(&depth_dir, |n| has_ext(n, &["png"]))?;
@@ -185,14 +190,16 @@ impl RgbdSequence {
         if let Some(json) = sorted_files(&root, |n| n.starts_with("camera") && has_ext(n, &["json"]))?.first() {
             let text = std::fs::read_to_string(json).map_err(io_err(json))?;
             let v: serde_json::Value = serde_json::from_str(&text).map_err(|e| parse_err(json, e.to_string()))?;
-            let k: Vec<f32> = v["intrinsic_matrix"].as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).map(|x| x as f32).collect()).unwrap_or_default();
+            let k: Vec<f32> =
+                v["intrinsic_matrix"].as_array().map(|a| a.iter().filter_map(serde_json::Value::as_f64).map(|x| x as f32).collect()).unwrap_or_default();
             let (w, h) = (v["width"].as_u64(), v["height"].as_u64());
             if let (9, Some(w), Some(h)) = (k.len(), w, h) {
                 // Column-major 3x3.
                 intrinsics = Intrinsics { fx: k[0], fy: k[4], cx: k[6], cy: k[7], width: w as u32, height: h as u32 };
             }
         }
-        let frames = colours.into_iter().zip(depths).zip(poses).map(|((colour, depth), world_from_camera)| FrameFiles { colour, depth, world_from_camera }).collect();
+        let frames =
+            colours.into_iter().zip(depths).zip(poses).map(|((colour, depth), world_from_camera)| FrameFiles { colour, depth, world_from_camera }).collect();
         let intrinsics = opencv_to_gsnav(intrinsics);
         Ok(Self { root, layout: RgbdLayout::Open3dLog, intrinsics, depth_units_per_m: 1000.0, invalid_depth: None, frames })
     }
@@ -245,7 +252,11 @@ impl RgbdSequence {
             for pose_file in sorted_files(dir, |n| n.starts_with("frame-") && n.ends_with(".pose.txt"))? {
                 let name = pose_file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
                 let stem = name.trim_end_matches(".pose.txt");
-                let colour = ["png", "jpg"].iter().map(|e| dir.join(format!("{stem}.color.{e}"))).find(|p| p.is_file()).ok_or_else(|| parse_err(&pose_file, "no colour image beside it"))?;
+                let colour = ["png", "jpg"]
+                    .iter()
+                    .map(|e| dir.join(format!("{stem}.color.{e}")))
+                    .find(|p| p.is_file())
+                    .ok_or_else(|| parse_err(&pose_file, "no colour image beside it"))?;
                 frames.push(FrameFiles { colour, depth: dir.join(format!("{stem}.depth.png")), world_from_camera: pose(&pose_file, &numbers(&pose_file)?)? });
             }
         }
@@ -288,7 +299,8 @@ fn opencv_to_gsnav(k: Intrinsics) -> Intrinsics {
 
 fn png_size(path: &Path) -> Result<(u32, u32), RgbdError> {
     let file = std::fs::File::open(path).map_err(io_err(path))?;
-    let reader = png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| RgbdError::Image { path: path.display().to_string(), why: e.to_string() })?;
+    let reader =
+        png::Decoder::new(std::io::BufReader::new(file)).read_info().map_err(|e| RgbdError::Image { path: path.display().to_string(), why: e.to_string() })?;
     let info = reader.info();
     Ok((info.width, info.height))
 }
@@ -307,7 +319,10 @@ fn read_png(path: &Path) -> Result<(png::OutputInfo, Vec<u8>), RgbdError> {
 fn read_depth_u16(path: &Path) -> Result<(u32, u32, Vec<u16>), RgbdError> {
     let (info, buf) = read_png(path)?;
     if info.bit_depth != png::BitDepth::Sixteen || info.color_type != png::ColorType::Grayscale {
-        return Err(RgbdError::Image { path: path.display().to_string(), why: format!("depth must be 16-bit grey, got {:?} {:?}", info.bit_depth, info.color_type) });
+        return Err(RgbdError::Image {
+            path: path.display().to_string(),
+            why: format!("depth must be 16-bit grey, got {:?} {:?}", info.bit_depth, info.color_type),
+        });
     }
     Ok((info.width, info.height, buf.chunks_exact(2).map(|c| u16::from_be_bytes([c[0], c[1]])).collect()))
 }

@@ -138,7 +138,9 @@ impl Floor {
                 min: [a.min[0].min(b.min[0]), a.min[1].min(b.min[1])],
                 max: [a.max[0].max(b.max[0]), a.max[1].max(b.max[1])],
             }),
-            Self::Grid { origin, cell_m, width, height, .. } => Rect::new(origin[0], origin[1], origin[0] + *width as f32 * cell_m, origin[1] + *height as f32 * cell_m),
+            Self::Grid { origin, cell_m, width, height, .. } => {
+                Rect::new(origin[0], origin[1], origin[0] + *width as f32 * cell_m, origin[1] + *height as f32 * cell_m)
+            }
         }
     }
 }

@@ -25,7 +25,8 @@ fn frames_are_byte_identical() {
     let e1 = common::house_env(5, 320, 240);
     let e2 = common::house_env(5, 320, 240);
     for s in common::states(&e1, 5, 1) {
-        let cam = gsnav_renderer::camera::PinholeCamera { world_from_camera: gsnav_sim::env::world_from_camera(&s, 0.88), intrinsics: e1.sensor_cfg.intrinsics() };
+        let cam =
+            gsnav_renderer::camera::PinholeCamera { world_from_camera: gsnav_sim::env::world_from_camera(&s, 0.88), intrinsics: e1.sensor_cfg.intrinsics() };
         let f1 = e1.render(&cam).unwrap();
         let f2 = e2.render(&cam).unwrap();
         assert_eq!(f1, f2);
@@ -64,7 +65,10 @@ fn frames_do_not_depend_on_the_thread_count() {
         pool.install(|| {
             s.iter()
                 .map(|st| {
-                    let cam = gsnav_renderer::camera::PinholeCamera { world_from_camera: gsnav_sim::env::world_from_camera(st, 0.88), intrinsics: env.sensor_cfg.intrinsics() };
+                    let cam = gsnav_renderer::camera::PinholeCamera {
+                        world_from_camera: gsnav_sim::env::world_from_camera(st, 0.88),
+                        intrinsics: env.sensor_cfg.intrinsics(),
+                    };
                     env.render(&cam).unwrap()
                 })
                 .collect::<Vec<_>>()

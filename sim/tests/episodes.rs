@@ -149,15 +149,104 @@ fn real_objectnav_files_load_with_the_right_contents() {
     let Some(root) = data_dir_or_skip("real ObjectNav episode files") else { return };
     // Counts from the files themselves (python3 json + gzip, independently of this reader).
     let expect = [
-        Expect { path: "objectnav/habitat-challenge_2020/objectgoal_mp3d/val_mini/val_mini.json.gz", episodes: 30, goal_keys: 8, goal_objects: 27, view_points: 5932, categories: &["bed", "cabinet", "chair", "counter", "plant", "seating", "table", "towel"], task_ids: 21 },
-        Expect { path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/content/TEEsavR23oF.json.gz", episodes: 15, goal_keys: 5, goal_objects: 21, view_points: 4675, categories: &["bed", "chair", "plant", "sofa", "toilet"], task_ids: 6 },
-        Expect { path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/content/wcojb4TFT35.json.gz", episodes: 15, goal_keys: 5, goal_objects: 19, view_points: 4976, categories: &["bed", "chair", "sofa", "toilet", "tv_monitor"], task_ids: 6 },
-        Expect { path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/val_mini.json.gz", episodes: 0, goal_keys: 0, goal_objects: 0, view_points: 0, categories: &[], task_ids: 6 },
-        Expect { path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/content/TEEsavR23oF.json.gz", episodes: 15, goal_keys: 6, goal_objects: 31, view_points: 6330, categories: &["bed", "chair", "plant", "sofa", "tv_monitor"], task_ids: 6 },
-        Expect { path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/content/wcojb4TFT35.json.gz", episodes: 15, goal_keys: 6, goal_objects: 27, view_points: 6117, categories: &["bed", "chair", "plant", "sofa", "toilet", "tv_monitor"], task_ids: 6 },
-        Expect { path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/val_mini.json.gz", episodes: 0, goal_keys: 0, goal_objects: 0, view_points: 0, categories: &[], task_ids: 6 },
-        Expect { path: "objectnav/home-robot_mp3d_example/train/content/17DRP5sb8fy.json.gz", episodes: 50_000, goal_keys: 16, goal_objects: 66, view_points: 10_571, categories: &["bed", "cabinet", "chair", "chest_of_drawers", "clothes", "counter", "cushion", "picture", "shower", "sink", "sofa", "stool", "table", "toilet", "towel", "tv_monitor"], task_ids: 21 },
-        Expect { path: "objectnav/home-robot_mp3d_example/train/train.json.gz", episodes: 0, goal_keys: 0, goal_objects: 0, view_points: 0, categories: &[], task_ids: 21 },
+        Expect {
+            path: "objectnav/habitat-challenge_2020/objectgoal_mp3d/val_mini/val_mini.json.gz",
+            episodes: 30,
+            goal_keys: 8,
+            goal_objects: 27,
+            view_points: 5932,
+            categories: &["bed", "cabinet", "chair", "counter", "plant", "seating", "table", "towel"],
+            task_ids: 21,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/content/TEEsavR23oF.json.gz",
+            episodes: 15,
+            goal_keys: 5,
+            goal_objects: 21,
+            view_points: 4675,
+            categories: &["bed", "chair", "plant", "sofa", "toilet"],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/content/wcojb4TFT35.json.gz",
+            episodes: 15,
+            goal_keys: 5,
+            goal_objects: 19,
+            view_points: 4976,
+            categories: &["bed", "chair", "sofa", "toilet", "tv_monitor"],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2022/objectgoal_hm3d/val_mini/val_mini.json.gz",
+            episodes: 0,
+            goal_keys: 0,
+            goal_objects: 0,
+            view_points: 0,
+            categories: &[],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/content/TEEsavR23oF.json.gz",
+            episodes: 15,
+            goal_keys: 6,
+            goal_objects: 31,
+            view_points: 6330,
+            categories: &["bed", "chair", "plant", "sofa", "tv_monitor"],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/content/wcojb4TFT35.json.gz",
+            episodes: 15,
+            goal_keys: 6,
+            goal_objects: 27,
+            view_points: 6117,
+            categories: &["bed", "chair", "plant", "sofa", "toilet", "tv_monitor"],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/habitat-challenge_2023/objectnav/hm3d/v2/val_mini/val_mini.json.gz",
+            episodes: 0,
+            goal_keys: 0,
+            goal_objects: 0,
+            view_points: 0,
+            categories: &[],
+            task_ids: 6,
+        },
+        Expect {
+            path: "objectnav/home-robot_mp3d_example/train/content/17DRP5sb8fy.json.gz",
+            episodes: 50_000,
+            goal_keys: 16,
+            goal_objects: 66,
+            view_points: 10_571,
+            categories: &[
+                "bed",
+                "cabinet",
+                "chair",
+                "chest_of_drawers",
+                "clothes",
+                "counter",
+                "cushion",
+                "picture",
+                "shower",
+                "sink",
+                "sofa",
+                "stool",
+                "table",
+                "toilet",
+                "towel",
+                "tv_monitor",
+            ],
+            task_ids: 21,
+        },
+        Expect {
+            path: "objectnav/home-robot_mp3d_example/train/train.json.gz",
+            episodes: 0,
+            goal_keys: 0,
+            goal_objects: 0,
+            view_points: 0,
+            categories: &[],
+            task_ids: 21,
+        },
     ];
     // Every .json.gz under objectnav/ is covered.
     let mut found = Vec::new();
@@ -237,7 +326,10 @@ fn oracle_follower_succeeds_and_metrics_are_consistent() {
         results.push(r);
     }
     let s = summarize(&results);
-    eprintln!("oracle on house 1: success {:.2}, SPL {:.3}, SoftSPL {:.3}, DTG {:.3} m", s.overall.success, s.overall.spl, s.overall.soft_spl, s.overall.distance_to_goal_m);
+    eprintln!(
+        "oracle on house 1: success {:.2}, SPL {:.3}, SoftSPL {:.3}, DTG {:.3} m",
+        s.overall.success, s.overall.spl, s.overall.soft_spl, s.overall.distance_to_goal_m
+    );
     for (c, m) in &s.per_category {
         eprintln!("  {c}: {} episodes, success {:.2}, SPL {:.3}", m.episodes, m.success, m.spl);
     }

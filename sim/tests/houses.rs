@@ -116,7 +116,11 @@ fn large_houses_have_more_rooms_and_name_their_size() {
         let g = NavGrid::build(&c, 0.18, 0.05);
         let island = g.largest_island().unwrap();
         for (ri, room) in s.rooms.iter().enumerate() {
-            assert!((0..g.navigable.len()).any(|k| g.island[k] == island && s.room_at(g.centre(k)) == Some(ri)), "seed {seed}: {} unreachable", room.kind.name());
+            assert!(
+                (0..g.navigable.len()).any(|k| g.island[k] == island && s.room_at(g.centre(k)) == Some(ri)),
+                "seed {seed}: {} unreachable",
+                room.kind.name()
+            );
         }
     }
     let standard = generate_sized_house(7, HouseSize::Standard).unwrap();

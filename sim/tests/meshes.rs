@@ -272,7 +272,8 @@ fn van_gogh_geodesics_match_habitats_golden_values() {
     // gsnav walks the floor only) must be unreachable from the floor in both.
     let Some(root) = data_dir_or_skip("van-gogh geodesics vs Habitat") else { return };
     let scene = load_mesh_scene(&root.join("meshes/habitat_sim/van-gogh-room.mesh.ply"), None, &z_up()).unwrap();
-    let text = std::fs::read_to_string(root.join("habitat/habitat_lab_test_data/test-sim-geodesic-distance-test-golden.json")).unwrap().replace("Infinity", "null");
+    let text =
+        std::fs::read_to_string(root.join("habitat/habitat_lab_test_data/test-sim-geodesic-distance-test-golden.json")).unwrap().replace("Infinity", "null");
     let golden: serde_json::Value = serde_json::from_str(&text).unwrap();
     let grid = NavGrid::build(&Collider::from_scene(&scene), 0.1, 0.05);
     let xz = |v: &serde_json::Value| [v[0].as_f64().unwrap() as f32, v[2].as_f64().unwrap() as f32];

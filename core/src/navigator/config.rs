@@ -24,7 +24,6 @@ pub const MAX_MAP_SIDE_CELLS: f64 = 8192.0;
 /// the episode's steps (and, with a hung server, its timeout on every one).
 pub const DETECTOR_FAILURES_IN_A_ROW_MAX: u32 = 10;
 
-
 /// Navigator parameters.
 #[allow(clippy::struct_excessive_bools)] // one switch per paper ablation
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
@@ -77,11 +76,10 @@ pub struct NavigatorConfig {
     /// (a TV seen through a doorway from the start, whose way round leads away from it first)
     /// was given up after `stall_steps` of walking the right way.
     pub stall_progress_along_path: bool,
-    /// Approach an object target to floor the map has observed: its goal disk (widened or not)
-    /// is kept to observed floor cells when it holds any (gsnav's choice). The disk of an object
-    /// against an outer wall otherwise reaches past the wall into unseen space, which the
-    /// planner treats as free, and the way there runs round the house (house 1821's TV,
-    /// confirmed 1.9 m away at step 5, was walked away from for the other 145 steps).
+    /// Approach an object target on floor the map has observed: its goal disk (widened or not)
+    /// is kept to observed floor cells when it holds any (gsnav's choice). Otherwise the disk of an
+    /// object against an outer wall reaches past the wall into unseen space, which the planner
+    /// treats as free, and the way there runs round the house (example: docs/configuration.md).
     pub target_goal_on_seen_floor: bool,
     /// A stalled target goal ends the episode with STOP when this close (metres).
     pub stall_stop_distance_m: f32,
@@ -124,12 +122,11 @@ pub struct NavigatorConfig {
     /// distance (metres; 0 switches both off).
     pub context_radius_m: f32,
     /// Pool what the offline planners read about a frontier (the objects mapped near it, the
-    /// unexplored area beside it, the sightings through it) over its frontier points: a
-    /// cluster's (a piece's, a discrete point alone), one every [`super::POOL_SPACING_M`]. The
-    /// paper's clustering models the frontiers of one region jointly; off (the default: the
-    /// prior measured no gain from it, 78 -> 78 and 70 -> 68 SR on two ranges of 100 episodes),
-    /// each is read at its representative point alone. The FPV is rendered toward the
-    /// representative either way.
+    /// unexplored area beside it, the sightings through it) over its frontier points, one every
+    /// [`super::POOL_SPACING_M`], instead of reading them at its representative point. The
+    /// paper's clustering models the frontiers of one region jointly. Off by default: the prior
+    /// gained nothing from it (docs/configuration.md, docs/evaluation.md). The FPV is rendered
+    /// toward the representative either way.
     pub pooled_facts: bool,
     /// The `prior` planner's score weights.
     pub prior: crate::policy::baselines::PriorWeights,
@@ -213,7 +210,12 @@ impl NavigatorConfig {
                 return bad(field, format!("{v} must be finite and > 0"));
             }
         }
-        for (field, v) in [("camera_height_m", self.camera_height_m), ("stop_distance_m", self.stop_distance_m), ("stall_stop_distance_m", self.stall_stop_distance_m), ("gaze_sigma_share", self.gaze_sigma_share)] {
+        for (field, v) in [
+            ("camera_height_m", self.camera_height_m),
+            ("stop_distance_m", self.stop_distance_m),
+            ("stall_stop_distance_m", self.stall_stop_distance_m),
+            ("gaze_sigma_share", self.gaze_sigma_share),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return bad(field, format!("{v} must be finite and > 0"));
             }
@@ -223,13 +225,25 @@ impl NavigatorConfig {
         }
         let side_cells = self.map_size_m / self.exploration.cell_size_m;
         if !(side_cells <= MAX_MAP_SIDE_CELLS) {
-            return bad("map_size_m", format!("{} m at exploration.cell_size_m = {} m is {side_cells:.0} cells a side; at most {MAX_MAP_SIDE_CELLS}", self.map_size_m, self.exploration.cell_size_m));
+            return bad(
+                "map_size_m",
+                format!(
+                    "{} m at exploration.cell_size_m = {} m is {side_cells:.0} cells a side; at most {MAX_MAP_SIDE_CELLS}",
+                    self.map_size_m, self.exploration.cell_size_m
+                ),
+            );
         }
         if !(1..=16).contains(&self.annotation.bev_scale) {
             return bad("annotation.bev_scale", format!("{} must be 1 to 16 pixels per map cell", self.annotation.bev_scale));
         }
         if (f64::from(self.active.turn_step_deg) - self.local.turn_angle_deg).abs() > 1e-6 {
-            return bad("active.turn_step_deg", format!("{} deg differs from the agent's turn, local.turn_angle_deg = {} deg: active perception turns the agent", self.active.turn_step_deg, self.local.turn_angle_deg));
+            return bad(
+                "active.turn_step_deg",
+                format!(
+                    "{} deg differs from the agent's turn, local.turn_angle_deg = {} deg: active perception turns the agent",
+                    self.active.turn_step_deg, self.local.turn_angle_deg
+                ),
+            );
         }
         if !(self.fpv_hfov_deg.is_finite() && self.fpv_hfov_deg > 1.0 && self.fpv_hfov_deg < 179.0) {
             return bad("fpv_hfov_deg", format!("{} must be in (1, 179)", self.fpv_hfov_deg));
@@ -281,8 +295,7 @@ pub enum ClusterRepresentative {
     Centroid,
     /// The cluster's point nearest the agent (straight-line distance on the map; gsnav's
     /// option). A region's centroid can lie far from the doorway the agent would enter by, and
-    /// the FPV is aimed there. On houses 2100-2699 the prior found 76 of 131 toilets with it,
-    /// against 62 with the centroid (72 with discrete points), but 94 of 113 chairs against 100
-    /// and 97 of 140 beds against 102: the trade discrete points make, so not the default.
+    /// the FPV is aimed there. It finds more toilets but fewer chairs and beds, the trade that
+    /// discrete points make, so it is not the default (docs/configuration.md).
     NearestToAgent,
 }

@@ -2,9 +2,9 @@
 //! serialisable (serde), so a recorder, a live channel and the viewer's store read the same
 //! values; [`EVENT_SCHEMA_VERSION`] names the shape.
 
+use super::FrontierGrouping;
 use super::memory::{Goal, NavMemory};
 use super::seam::PlanningInputs;
-use super::FrontierGrouping;
 use crate::action::Action;
 use crate::active::ActivePerception;
 use crate::detect::Detection;
@@ -111,7 +111,6 @@ impl ActionCause {
     }
 }
 
-
 /// An FPV as the renderer produced it (row-major, `width` x `height`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct FpvRender {
@@ -164,7 +163,8 @@ pub struct FrontierGroup {
 }
 
 /// Ground-truth metrics of one step, from whoever runs the episode (the navigator has no
-/// ground truth): [`Navigator::record_metrics`].
+/// ground truth), sent by the runner to the sink after the step's own events
+/// ([`NavEvent::Metrics`]).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct StepMetrics {
     /// Geodesic distance from the agent to the nearest goal view point after the step's action
@@ -181,74 +181,166 @@ pub struct StepMetrics {
 /// What happened, for the viewer and the episode picture. A step's events come in this order:
 /// [`NavEvent::Observed`], [`NavEvent::MapUpdated`], detections and what they led to, active
 /// perception and planning, then [`NavEvent::Acted`], the navigator's last event of the step,
-/// and [`NavEvent::Metrics`] when the runner records them. A recorder that streams events takes
-/// them after every step (`std::mem::take(&mut nav.events)`), so kept images do not pile up.
+/// and [`NavEvent::Metrics`] when the runner records them. Each goes to the step's
+/// [`EventSink`] as it happens, so a recorder streams them and nothing piles up in the navigator.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum NavEvent {
     /// The observation of step `step`: its camera pose and intrinsics always, the images too when
-    /// the navigator keeps observations ([`Navigator::keeping_observations`]).
-    Observed { step: u32, world_from_camera: Isometry3<f32>, intrinsics: Intrinsics, observation: Option<Box<Observation>> },
+    /// the navigator keeps observations ([`super::Navigator::keeping_observations`]).
+    Observed {
+        step: u32,
+        world_from_camera: Isometry3<f32>,
+        intrinsics: Intrinsics,
+        observation: Option<Box<Observation>>,
+    },
     /// What inserting the step's frame did to the Gaussian map, and the splats it holds after.
     /// `delta` is what changed, so that applying the deltas from step 1 on to an empty map
     /// rebuilds the map bit for bit ([`crate::mapping::MapDelta::apply`]).
-    MapUpdated { step: u32, report: InsertReport, splats: usize, delta: Box<MapDelta> },
+    MapUpdated {
+        step: u32,
+        report: InsertReport,
+        splats: usize,
+        delta: Box<MapDelta>,
+    },
     /// Everything the detector reported on the step's observation (only when it reported
     /// something), before the pixel threshold and re-verification.
-    Detections { step: u32, detections: Vec<Detection> },
+    Detections {
+        step: u32,
+        detections: Vec<Detection>,
+    },
     /// The detector failed on the step's observation and reported nothing (a remote detector's
     /// error; the message never contains the URL's credentials or query).
-    DetectorFailed { step: u32, error: String },
+    DetectorFailed {
+        step: u32,
+        error: String,
+    },
     /// An active-perception decision in full: the panorama's opacity, the clusters of its
     /// unobserved pixels, the target direction and the adjustment (`None`: the view is complete
     /// enough, no turn). Only when the navigator keeps observations; the summary of a decision
     /// that turns is [`NavEvent::ActivePerception`].
-    Panorama { step: u32, perception: Box<ActivePerception> },
-    ActivePerception { step: u32, yaw_steps: i32, pitch_steps: i32, unobserved_share: f32 },
+    Panorama {
+        step: u32,
+        perception: Box<ActivePerception>,
+    },
+    ActivePerception {
+        step: u32,
+        yaw_steps: i32,
+        pitch_steps: i32,
+        unobserved_share: f32,
+    },
     /// A planning step's frontier points (x, z) and how they were grouped into the frontiers
     /// offered ([`FrontierGrouping`]): one group per cluster, piece or discrete point.
-    Frontiers { step: u32, grouping: FrontierGrouping, points_xz_m: Vec<[f64; 2]>, groups: Vec<FrontierGroup> },
+    Frontiers {
+        step: u32,
+        grouping: FrontierGrouping,
+        points_xz_m: Vec<[f64; 2]>,
+        groups: Vec<FrontierGroup>,
+    },
     /// What the navigator remembers at a planning step, before it plans (with the map at the
     /// step and [`NavEvent::PlanningInputs`], what a replay of the step needs).
-    MemorySnapshot { step: u32, memory: Box<NavMemory> },
+    MemorySnapshot {
+        step: u32,
+        memory: Box<NavMemory>,
+    },
     /// Everything a planning step reads besides the map and the memory, before the views: the
     /// input of the planning seam ([`super::seam`]).
-    PlanningInputs { step: u32, inputs: Box<PlanningInputs> },
+    PlanningInputs {
+        step: u32,
+        inputs: Box<PlanningInputs>,
+    },
     /// The frontiers of one planning step with their views (before the planner answered).
-    FrontierViews { step: u32, views: Vec<FrontierView> },
+    FrontierViews {
+        step: u32,
+        views: Vec<FrontierView>,
+    },
     /// No view of this frontier could be made (its virtual viewpoint failed): it is not offered
     /// at this planning step.
-    ViewpointFailed { step: u32, frontier_id: usize, error: String },
+    ViewpointFailed {
+        step: u32,
+        frontier_id: usize,
+        error: String,
+    },
     /// The composite image X and the prompt given to the planner.
-    Composite { step: u32, image: Image<Rgb8>, prompt: String },
-    Planned { step: u32, frontiers: Vec<(usize, [f64; 2])>, answer: PlannerAnswer },
+    Composite {
+        step: u32,
+        image: Image<Rgb8>,
+        prompt: String,
+    },
+    Planned {
+        step: u32,
+        frontiers: Vec<(usize, [f64; 2])>,
+        answer: PlannerAnswer,
+    },
     /// The planner gave no answer (the message never contains API keys); the nearest frontier
     /// was taken instead.
-    PlannerFailed { step: u32, error: String },
+    PlannerFailed {
+        step: u32,
+        error: String,
+    },
     /// A detection that became (or, re-verified, was considered for) the target goal.
-    Detected { step: u32, category: String, pixels: u32, xz_m: [f64; 2] },
+    Detected {
+        step: u32,
+        category: String,
+        pixels: u32,
+        xz_m: [f64; 2],
+    },
     /// A re-verification cycle on a candidate.
-    Verified { step: u32, detection: Detection, centre_m: [f32; 3], verification: Verification },
-    NoFrontiers { step: u32 },
+    Verified {
+        step: u32,
+        detection: Detection,
+        centre_m: [f32; 3],
+        verification: Verification,
+    },
+    NoFrontiers {
+        step: u32,
+    },
     /// The frontier being walked to was explored on the way (`replan_explored_frontiers`).
-    FrontierExplored { step: u32, xz_m: [f64; 2] },
+    FrontierExplored {
+        step: u32,
+        xz_m: [f64; 2],
+    },
     /// Nothing left to explore: the agent walks again to a target it gave up on.
-    TargetRetried { step: u32, xz_m: [f64; 2] },
+    TargetRetried {
+        step: u32,
+        xz_m: [f64; 2],
+    },
     /// The planner is asked again on the way to this frontier (`replan_interval_steps`).
-    Replanned { step: u32, xz_m: [f64; 2] },
+    Replanned {
+        step: u32,
+        xz_m: [f64; 2],
+    },
     /// Frontiers exist but no guidance trajectory reaches any of them.
-    Unreachable { step: u32, frontiers: usize },
+    Unreachable {
+        step: u32,
+        frontiers: usize,
+    },
     /// The target detected beyond the depth range in consecutive frames ([`crate::sighting`]);
     /// `replanned`: the planner is asked again at once.
     /// `approach_xz_m`: the point on its ray walked to (`sighting.approach`).
-    Sighted { step: u32, sighting: Sighting, replanned: bool, approach_xz_m: Option<[f64; 2]> },
+    Sighted {
+        step: u32,
+        sighting: Sighting,
+        replanned: bool,
+        approach_xz_m: Option<[f64; 2]>,
+    },
     /// The action of step `step` and why it was taken (one per step, the last event of it).
-    Acted { step: u32, action: Action, cause: ActionCause },
+    Acted {
+        step: u32,
+        action: Action,
+        cause: ActionCause,
+    },
     /// An object other than the target first seen beyond the depth range (`sighting.context`;
-    /// later frames renew its ray without an event, [`Navigator::context_sightings`] has the
+    /// later frames renew its ray without an event, [`super::Navigator::context_sightings`] has the
     /// latest).
-    ContextSighted { step: u32, sighting: Sighting },
+    ContextSighted {
+        step: u32,
+        sighting: Sighting,
+    },
     /// Ground truth at the end of step `step` from the episode's runner (`gsnav run`, `eval`).
-    Metrics { step: u32, metrics: StepMetrics },
+    Metrics {
+        step: u32,
+        metrics: StepMetrics,
+    },
 }
 
 impl NavEvent {

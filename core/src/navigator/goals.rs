@@ -69,7 +69,13 @@ impl Navigator {
 
     /// One try at following `goal` (the agent at `agent`): the action toward it, or `None`
     /// when it was dropped (reached, explored, stalled, unreachable) and another is needed.
-    pub(super) fn follow_goal(&mut self, obs: &Observation, goal: Goal, agent: [f64; 2], out: &mut dyn EventSink) -> Result<Option<(Action, ActionCause)>, NavError> {
+    pub(super) fn follow_goal(
+        &mut self,
+        obs: &Observation,
+        goal: Goal,
+        agent: [f64; 2],
+        out: &mut dyn EventSink,
+    ) -> Result<Option<(Action, ActionCause)>, NavError> {
         let xz = match goal {
             Goal::Frontier { xz_m, .. } | Goal::Target { xz_m } | Goal::Sighting { xz_m } => xz_m,
         };
@@ -104,13 +110,19 @@ impl Navigator {
             self.set_goal(None);
             return Ok(None);
         };
-        if self.config.replan_interval_steps > 0 && matches!(goal, Goal::Frontier { .. }) && self.mem.steps >= self.mem.planned_at_step + self.config.replan_interval_steps {
+        if self.config.replan_interval_steps > 0
+            && matches!(goal, Goal::Frontier { .. })
+            && self.mem.steps >= self.mem.planned_at_step + self.config.replan_interval_steps
+        {
             // Ask again on the way; the frontier is not given up, so it stays on offer.
             out.emit(&NavEvent::Replanned { step: self.mem.steps, xz_m: xz });
             self.set_goal(None);
             return Ok(None);
         }
-        if self.config.replan_explored_frontiers && matches!(goal, Goal::Frontier { .. }) && !emap.unknown_within(cell, self.config.frontiers.refine_radius_cells + 2) {
+        if self.config.replan_explored_frontiers
+            && matches!(goal, Goal::Frontier { .. })
+            && !emap.unknown_within(cell, self.config.frontiers.refine_radius_cells + 2)
+        {
             // Seen on the way: nothing left to explore there; choose again (no look-around:
             // the agent has not arrived anywhere).
             self.mem.failed_frontiers.push(xz);
@@ -126,7 +138,10 @@ impl Navigator {
         // An object target is approached to floor the map has seen (not to disk cells
         // beyond the wall it stands against): `target_goal_on_seen_floor`.
         let stand_on = (matches!(goal, Goal::Target { .. }) && self.config.target_goal_on_seen_floor).then_some(&emap.traversable);
-        match timed!(self.timings.local_planner_ms, self.local.plan_toward_on(&emap.obstacles, &goal_grid, agent, heading_of(&obs.world_from_camera), widen, stand_on)) {
+        match timed!(
+            self.timings.local_planner_ms,
+            self.local.plan_toward_on(&emap.obstacles, &goal_grid, agent, heading_of(&obs.world_from_camera), widen, stand_on)
+        ) {
             Ok(step) if step.action == Action::Stop => {
                 if matches!(goal, Goal::Target { .. }) {
                     return Ok(Some((Action::Stop, ActionCause::Target)));
@@ -202,7 +217,12 @@ impl Navigator {
                 out.emit(&NavEvent::Panorama { step: self.mem.steps, perception: Box::new(r) });
             }
             let Some(adj) = adjustment else { return Ok(false) };
-            out.emit(&NavEvent::ActivePerception { step: self.mem.steps, yaw_steps: adj.yaw_steps, pitch_steps: adj.pitch_steps, unobserved_share: unobserved_fraction });
+            out.emit(&NavEvent::ActivePerception {
+                step: self.mem.steps,
+                yaw_steps: adj.yaw_steps,
+                pitch_steps: adj.pitch_steps,
+                unobserved_share: unobserved_fraction,
+            });
             for _ in 0..adj.yaw_steps.unsigned_abs() {
                 self.mem.pending.push_back(if adj.yaw_steps > 0 { Action::TurnRight } else { Action::TurnLeft });
             }
@@ -213,5 +233,4 @@ impl Navigator {
             Ok(true)
         }
     }
-
 }

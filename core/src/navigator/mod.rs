@@ -131,7 +131,6 @@ pub enum NavError {
     Detector { frames: u32, last: String },
 }
 
-
 /// The navigator.
 pub struct Navigator {
     pub config: NavigatorConfig,
@@ -176,7 +175,13 @@ pub(crate) fn agent_xz_of(world_from_camera: &Isometry3<f32>) -> [f64; 2] {
 }
 
 impl Navigator {
-    pub fn new(config: NavigatorConfig, target: &str, planner: Box<dyn Planner>, detector: Box<dyn Detector>, instance_categories: HashMap<u32, String>) -> Result<Self, NavError> {
+    pub fn new(
+        config: NavigatorConfig,
+        target: &str,
+        planner: Box<dyn Planner>,
+        detector: Box<dyn Detector>,
+        instance_categories: HashMap<u32, String>,
+    ) -> Result<Self, NavError> {
         let map = GaussianMap::new(config.mapping)?;
         let local = LocalPlanner::new(config.local)?;
         config.validate()?;
@@ -186,14 +191,33 @@ impl Navigator {
         } else {
             None
         };
-        let verifier: Box<dyn Verifier> = Box::new(MapVerifier { opacity_threshold: config.verify.map_opacity_threshold, last_min_window_share: config.verify.map_last_min_window_share, ..MapVerifier::new(instance_categories.clone()) });
+        let verifier: Box<dyn Verifier> = Box::new(MapVerifier {
+            opacity_threshold: config.verify.map_opacity_threshold,
+            last_min_window_share: config.verify.map_last_min_window_share,
+            ..MapVerifier::new(instance_categories.clone())
+        });
         let target_category = crate::categories::objectnav_category(target);
         let context_categories = instance_categories
             .iter()
             .map(|(id, c)| (*id, crate::categories::objectnav_category(c)))
             .filter(|(_, c)| !crate::categories::is_structure(c) && *c != target_category)
             .collect();
-        Ok(Self { config, target: target.to_string(), map, timings: StageTimings::default(), mem: NavMemory::default(), planner, detector, verifier, planner_prompt, instance_categories, context_categories, local, keep_observations: false, step_emap: None })
+        Ok(Self {
+            config,
+            target: target.to_string(),
+            map,
+            timings: StageTimings::default(),
+            mem: NavMemory::default(),
+            planner,
+            detector,
+            verifier,
+            planner_prompt,
+            instance_categories,
+            context_categories,
+            local,
+            keep_observations: false,
+            step_emap: None,
+        })
     }
 
     /// Keeps each step's observation (RGB, depth, instance labels) in its [`NavEvent::Observed`]

@@ -7,12 +7,12 @@ use super::seam::{self, OfferedFrontier, PlanningInputs, PlanningSettings, Promp
 use super::{ClusterRepresentative, FrontierGrouping, NavError, Navigator, agent_xz_of, heading_of, timed};
 use crate::exploration::{ExplorationMap, MapExtent, open_disc, unexplored_area_m2, with_floor_seen_around};
 use crate::frontiers::{Cell, FrontierConfig, cluster_frontiers, extract_frontiers, representative_point};
-use nalgebra::Isometry3;
-use std::sync::Arc;
+use crate::grid::Grid;
 use crate::policy::{FrontierFacts, PlannerAnswer, PlanningQuery};
-use crate::trajectory::{clearance_cells, guidance_trajectories};
+use crate::trajectory::{Trajectory, clearance_cells, guidance_trajectories};
+use nalgebra::Isometry3;
 use std::borrow::Cow;
-
+use std::sync::Arc;
 
 /// The point of `points` nearest `to` (the first of equals); `None` for no points.
 #[must_use]
@@ -43,6 +43,9 @@ fn spread_points(rep: (usize, usize), points: &[(usize, usize)], spacing_cells: 
     kept
 }
 
+/// One frontier offered: its representative point and its frontier points.
+type Group = (Cell, Vec<Cell>);
+
 impl Navigator {
     /// Exploration map -> frontiers -> clusters -> guidance trajectories -> the facts the map
     /// gives of each reachable frontier: the seam's inputs (`None`: nothing to explore).
@@ -56,19 +59,78 @@ impl Navigator {
         // The agent's start and current positions: there the disc was never seen from outside it (on
         // the way along the path, the camera saw the floor ahead before the agent stood on it).
         let stood: Vec<[f64; 2]> = self.mem.history_xz_m.first().into_iter().chain(self.mem.history_xz_m.last()).copied().collect();
-        let seen_map = if self.config.blind_floor_explored { Cow::Owned(with_floor_seen_around(&emap, &stood, self.config.blind_radius_m)) } else { Cow::Borrowed(&*emap) };
-        let explored = seen_map.explored();
-        let mut frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
+        let seen_map = if self.config.blind_floor_explored {
+            Cow::Owned(with_floor_seen_around(&emap, &stood, self.config.blind_radius_m))
+        } else {
+            Cow::Borrowed(&*emap)
+        };
+        let (frontier_points, representatives) = self.group_frontiers(&emap, &seen_map.explored(), agent_cell)?;
+        let spacing_cells = POOL_SPACING_M / emap.obstacles.cell_size_m();
+        let t_traj = std::time::Instant::now();
+        let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
+        // The points each frontier's facts are read at (`pooled_facts`): cells and floor
+        // points, by id - 1.
+        let mut fact_points: Vec<(Vec<Cell>, Vec<[f64; 2]>)> = Vec::new();
+        let centre_m = |c: &Cell| emap.obstacles.cell_centre_m(c.0, c.1);
+        let mut groups = Vec::with_capacity(representatives.len());
+        for (rep, points) in representatives {
+            let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
+            let given_up = self.mem.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5);
+            groups.push(FrontierGroup {
+                frontier_id: (!given_up).then_some(reps.len() + 1),
+                representative_xz_m: xz,
+                points_xz_m: points.iter().map(centre_m).collect(),
+            });
+            if given_up {
+                continue;
+            }
+            reps.push((reps.len() + 1, rep));
+            let cells = if self.config.pooled_facts { spread_points(rep, &points, spacing_cells) } else { vec![rep] };
+            let xz: Vec<[f64; 2]> = cells.iter().map(|c| emap.obstacles.cell_centre_m(c.0, c.1)).collect();
+            fact_points.push((cells, xz));
+        }
+        out.emit(&NavEvent::Frontiers {
+            step: self.mem.steps,
+            grouping: self.config.frontier_grouping,
+            points_xz_m: frontier_points.iter().map(centre_m).collect(),
+            groups,
+        });
+        if reps.is_empty() {
+            out.emit(&NavEvent::NoFrontiers { step: self.mem.steps });
+            return Ok(None);
+        }
+        let goals: Vec<_> = reps.iter().map(|(_, c)| *c).collect();
+        let trajectories = self.trajectories_to(&emap, agent_cell, &goals)?;
+        self.timings.trajectories_ms += t_traj.elapsed().as_secs_f64() * 1e3;
+        // The reachable frontiers, shortest trajectories first, at most `max_frontiers`.
+        let mut reachable: Vec<(usize, Cell, Trajectory)> = reps.iter().zip(trajectories).filter_map(|((id, rep), t)| t.map(|t| (*id, *rep, t))).collect();
+        if reachable.is_empty() {
+            out.emit(&NavEvent::Unreachable { step: self.mem.steps, frontiers: reps.len() });
+            return Ok(None);
+        }
+        reachable.sort_by(|a, b| a.2.length_cells.total_cmp(&b.2.length_cells));
+        reachable.truncate(self.config.max_frontiers.max(1));
+        reachable.sort_by_key(|r| r.0);
+        let frontiers = self.offered_frontiers(&emap, &seen_map, &reachable, &fact_points, heading_of(pose), explored_goal);
+        let inputs = self.planning_inputs(pose, feet, frontiers, explored_goal);
+        Ok(Some((emap, inputs)))
+    }
+
+    /// The frontier points of the map (at any distance when none lie within L3MVN's range) and
+    /// their grouping into the frontiers offered: each one's representative and its points.
+    fn group_frontiers(&mut self, emap: &ExplorationMap, explored: &Grid<bool>, agent_cell: Cell) -> Result<(Vec<Cell>, Vec<Group>), NavError> {
+        let mut frontiers =
+            timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, explored, &emap.traversable, agent_cell, &self.config.frontiers))?;
         if frontiers.pieces.is_empty() {
             // Nothing within L3MVN's distance range: look for frontiers at any distance before
             // concluding that nothing is left to explore.
             let far = FrontierConfig { distance_range_m: (self.config.frontiers.distance_range_m.0, 2.0 * self.config.map_size_m), ..self.config.frontiers };
-            frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, &explored, &emap.traversable, agent_cell, &far))?;
+            frontiers = timed!(self.timings.frontiers_ms, extract_frontiers(&emap.obstacles, explored, &emap.traversable, agent_cell, &far))?;
         }
         let t_cluster = std::time::Instant::now();
         // Each frontier offered: its representative point and its frontier points.
         let spacing_cells = POOL_SPACING_M / emap.obstacles.cell_size_m();
-        let representatives: Vec<(Cell, Vec<Cell>)> = match self.config.frontier_grouping {
+        let representatives: Vec<Group> = match self.config.frontier_grouping {
             FrontierGrouping::Clusters => cluster_frontiers(&emap.traversable, &frontiers.pieces, &self.config.clusters)?
                 .clusters
                 .into_iter()
@@ -85,31 +147,12 @@ impl Navigator {
             FrontierGrouping::Pieces => frontiers.pieces.iter().filter_map(|p| Some((representative_point(&p.points)?.1, p.points.clone()))).collect(),
         };
         self.timings.clustering_ms += t_cluster.elapsed().as_secs_f64() * 1e3;
-        let cell_m = emap.obstacles.cell_size_m();
-        let t_traj = std::time::Instant::now();
-        let mut reps: Vec<(usize, (usize, usize))> = Vec::new();
-        // The points each frontier's facts are read at (`pooled_facts`): cells and floor
-        // points, by id - 1.
-        let mut fact_points: Vec<(Vec<Cell>, Vec<[f64; 2]>)> = Vec::new();
-        let centre_m = |c: &Cell| emap.obstacles.cell_centre_m(c.0, c.1);
-        let mut groups = Vec::with_capacity(representatives.len());
-        for (rep, points) in representatives {
-            let xz = emap.obstacles.cell_centre_m(rep.0, rep.1);
-            let given_up = self.mem.failed_frontiers.iter().any(|f| (f[0] - xz[0]).hypot(f[1] - xz[1]) < 0.5);
-            groups.push(FrontierGroup { frontier_id: (!given_up).then_some(reps.len() + 1), representative_xz_m: xz, points_xz_m: points.iter().map(centre_m).collect() });
-            if given_up {
-                continue;
-            }
-            reps.push((reps.len() + 1, rep));
-            let cells = if self.config.pooled_facts { spread_points(rep, &points, spacing_cells) } else { vec![rep] };
-            let xz: Vec<[f64; 2]> = cells.iter().map(|c| emap.obstacles.cell_centre_m(c.0, c.1)).collect();
-            fact_points.push((cells, xz));
-        }
-        out.emit(&NavEvent::Frontiers { step: self.mem.steps, grouping: self.config.frontier_grouping, points_xz_m: frontiers.points.iter().map(centre_m).collect(), groups });
-        if reps.is_empty() {
-            out.emit(&NavEvent::NoFrontiers { step: self.mem.steps });
-            return Ok(None);
-        }
+        Ok((frontiers.points, representatives))
+    }
+
+    /// The guidance trajectory from the agent to each of `goals` (`None`: unreachable), over
+    /// the floor the agent can pass, or over every non-obstacle cell when none is reachable so.
+    fn trajectories_to(&self, emap: &ExplorationMap, agent_cell: Cell, goals: &[Cell]) -> Result<Vec<Option<Trajectory>>, NavError> {
         // Passable: traversable floor, plus what the camera cannot see but the agent has stood on
         // or stands beside: non-obstacle cells within `blind_radius_m` of the agent (the floor
         // closer than camera_height / tan(vFoV / 2) is out of view) and along its history.
@@ -125,32 +168,35 @@ impl Navigator {
         let footprint = self.config.frontiers.agent_clear_radius_cells;
         passable.fill_square(agent_cell, footprint, true);
         let clearance = clearance_cells(&emap.obstacles);
-        let goals: Vec<_> = reps.iter().map(|(_, c)| *c).collect();
-        let mut trajectories = guidance_trajectories(&passable, &clearance, agent_cell, &goals, &self.config.trajectory)?;
+        let trajectories = guidance_trajectories(&passable, &clearance, agent_cell, goals, &self.config.trajectory)?;
         if trajectories.iter().all(Option::is_none) {
             // Nothing reachable over observed floor: allow unobserved cells that are not
             // obstacles (the local planner treats them as passable too).
             let mut open = emap.obstacles.map(|&o| !o);
             open.fill_square(agent_cell, footprint, true);
-            trajectories = guidance_trajectories(&open, &clearance, agent_cell, &goals, &self.config.trajectory)?;
+            return Ok(guidance_trajectories(&open, &clearance, agent_cell, goals, &self.config.trajectory)?);
         }
-        self.timings.trajectories_ms += t_traj.elapsed().as_secs_f64() * 1e3;
-        // The reachable frontiers, shortest trajectories first, at most `max_frontiers`.
-        let mut reachable: Vec<(usize, (usize, usize), crate::trajectory::Trajectory)> = reps.iter().zip(trajectories).filter_map(|((id, rep), t)| t.map(|t| (*id, *rep, t))).collect();
-        if reachable.is_empty() {
-            out.emit(&NavEvent::Unreachable { step: self.mem.steps, frontiers: reps.len() });
-            return Ok(None);
-        }
-        reachable.sort_by(|a, b| a.2.length_cells.total_cmp(&b.2.length_cells));
-        reachable.truncate(self.config.max_frontiers.max(1));
-        reachable.sort_by_key(|r| r.0);
-        let heading = heading_of(pose);
-        let frontiers: Vec<OfferedFrontier> = reachable
+        Ok(trajectories)
+    }
+
+    /// The offered frontiers with the facts the map, the sightings and the trajectories give.
+    fn offered_frontiers(
+        &self,
+        emap: &ExplorationMap,
+        seen_map: &ExplorationMap,
+        reachable: &[(usize, Cell, Trajectory)],
+        fact_points: &[(Vec<Cell>, Vec<[f64; 2]>)],
+        heading: f64,
+        explored_goal: Option<[f64; 2]>,
+    ) -> Vec<OfferedFrontier> {
+        let cell_m = emap.obstacles.cell_size_m();
+        reachable
             .iter()
             .map(|(id, rep, traj)| {
                 let xz_m = emap.obstacles.cell_centre_m(rep.0, rep.1);
                 let (cells, points) = &fact_points[id - 1];
-                let unknown_area_m2 = unexplored_area_m2(&seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
+                let unknown_area_m2 =
+                    unexplored_area_m2(seen_map, cells, self.config.frontiers.refine_radius_cells + 1, f64::from(self.config.context_radius_m)) as f32;
                 let map_facts = FrontierFacts {
                     frontier_id: *id,
                     xz_m,
@@ -166,9 +212,7 @@ impl Navigator {
                 };
                 OfferedFrontier { frontier_id: *id, xz_m, trajectory_cells: traj.cells.clone(), fact_points_xz_m: points.clone(), map_facts }
             })
-            .collect();
-        let inputs = self.planning_inputs(pose, feet, frontiers, explored_goal);
-        Ok(Some((emap, inputs)))
+            .collect()
     }
 
     /// The seam's inputs at this step around the offered `frontiers`.
@@ -257,7 +301,14 @@ impl Navigator {
             Err(e) => {
                 let nearest = query.frontiers.iter().min_by(|a, b| a.path_length_m.total_cmp(&b.path_length_m)).map(|f| f.frontier_id);
                 out.emit(&NavEvent::PlannerFailed { step: self.mem.steps, error: e.to_string() });
-                PlannerAnswer { per_frontier: Vec::new(), reasoning: format!("planner failed ({e}); fell back to the nearest frontier"), chosen_frontier: nearest, confidence: None, raw_text: String::new(), planner: format!("{} (failed, nearest fallback)", self.planner.name()) }
+                PlannerAnswer {
+                    per_frontier: Vec::new(),
+                    reasoning: format!("planner failed ({e}); fell back to the nearest frontier"),
+                    chosen_frontier: nearest,
+                    confidence: None,
+                    raw_text: String::new(),
+                    planner: format!("{} (failed, nearest fallback)", self.planner.name()),
+                }
             }
         }
     }
@@ -293,5 +344,4 @@ mod tests {
         assert_eq!(nearest_point(&points, (6, 0)), Some((6, 3)));
         assert_eq!(nearest_point(&[], (0, 0)), None);
     }
-
 }

@@ -8,7 +8,10 @@
 
 use super::NavError;
 use super::events::{FpvRender, FrontierView};
-use crate::annotate::{AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev, encode_png, unobserved_colour_name};
+use crate::annotate::{
+    AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev,
+    encode_png, unobserved_colour_name,
+};
 use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
 use crate::policy::prompts::{PromptKind, PromptTemplate};
 use crate::policy::{FrontierFacts, PlanningQuery, QueryImage};
@@ -180,7 +183,11 @@ pub fn frontier_views(gaussians: &GaussianSet, inputs: &PlanningInputs, options:
     let mut out = FrontierViews::default();
     let s = &inputs.settings;
     let t_objects = std::time::Instant::now();
-    let objects = if options.render_views { ObjectSplats::of(gaussians, &inputs.instance_categories, s.context_radius_m, s.unobserved_tau) } else { ObjectSplats::default() };
+    let objects = if options.render_views {
+        ObjectSplats::of(gaussians, &inputs.instance_categories, s.context_radius_m, s.unobserved_tau)
+    } else {
+        ObjectSplats::default()
+    };
     out.fpv_ms += t_objects.elapsed().as_secs_f64() * 1e3;
     let fpv_k = inputs.fpv_intrinsics();
     let cam_y = inputs.world_from_camera.translation.vector.y;
@@ -189,7 +196,17 @@ pub fn frontier_views(gaussians: &GaussianSet, inputs: &PlanningInputs, options:
     let cell_m = s.exploration.cell_size_m;
     for f in &inputs.frontiers {
         if !options.render_views {
-            out.views.push(FrontierView { frontier_id: f.frontier_id, xz_m: f.xz_m, trajectory_cells: f.trajectory_cells.clone(), path_length_m: f.map_facts.path_length_m, viewpoint: None, gaze_px: None, fpv: None, render: None, facts: f.map_facts.clone() });
+            out.views.push(FrontierView {
+                frontier_id: f.frontier_id,
+                xz_m: f.xz_m,
+                trajectory_cells: f.trajectory_cells.clone(),
+                path_length_m: f.map_facts.path_length_m,
+                viewpoint: None,
+                gaze_px: None,
+                fpv: None,
+                render: None,
+                facts: f.map_facts.clone(),
+            });
             continue;
         }
         let frontier = Point3::new(f.xz_m[0] as f32, cam_y, f.xz_m[1] as f32);
@@ -219,7 +236,14 @@ pub fn frontier_views(gaussians: &GaussianSet, inputs: &PlanningInputs, options:
 
 /// The virtual viewpoint of one frontier; with no trajectory point in (r_min, r_max] (the
 /// frontier is close), the view from the agent.
-fn viewpoint_for(gaussians: &GaussianSet, k: &Intrinsics, agent_eye: &Point3<f32>, points: &[Point3<f32>], frontier: &Point3<f32>, config: &ViewpointConfig) -> Result<ViewpointResult, ViewpointError> {
+fn viewpoint_for(
+    gaussians: &GaussianSet,
+    k: &Intrinsics,
+    agent_eye: &Point3<f32>,
+    points: &[Point3<f32>],
+    frontier: &Point3<f32>,
+    config: &ViewpointConfig,
+) -> Result<ViewpointResult, ViewpointError> {
     match select_viewpoint(gaussians, k, agent_eye, points, frontier, &Vector3::y(), config) {
         Err(ViewpointError::NoCandidate) => {
             let from_agent = ViewpointConfig { mode: ViewpointMode::FromAgent, ..*config };
@@ -231,13 +255,24 @@ fn viewpoint_for(gaussians: &GaussianSet, k: &Intrinsics, agent_eye: &Point3<f32
 
 /// Renders a frontier's FPV from its viewpoint and reads its facts: the unobserved share and
 /// the categories seen (weighted toward the gaze point when it is drawn) and mapped nearby.
-fn frontier_view(gaussians: &GaussianSet, inputs: &PlanningInputs, f: &OfferedFrontier, viewpoint: ViewpointResult, objects: &ObjectSplats, images: bool) -> Result<FrontierView, NavError> {
+fn frontier_view(
+    gaussians: &GaussianSet,
+    inputs: &PlanningInputs,
+    f: &OfferedFrontier,
+    viewpoint: ViewpointResult,
+    objects: &ObjectSplats,
+    images: bool,
+) -> Result<FrontierView, NavError> {
     let s = &inputs.settings;
     let fpv_k = inputs.fpv_intrinsics();
     let cam_y = inputs.world_from_camera.translation.vector.y;
     let frontier = Point3::new(f.xz_m[0] as f32, cam_y, f.xz_m[1] as f32);
     let pose = viewpoint.world_from_camera;
-    let fpv = render(gaussians, &Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: fpv_k }), &RenderOptions { semantic: gaussians.labels.is_some(), ..RenderOptions::default() })?;
+    let fpv = render(
+        gaussians,
+        &Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: fpv_k }),
+        &RenderOptions { semantic: gaussians.labels.is_some(), ..RenderOptions::default() },
+    )?;
     let gaze_px = fpv_k.project(&(pose.inverse() * frontier).coords);
     let (w, h) = (fpv_k.width as usize, fpv_k.height as usize);
     let n = (w * h) as f32;
@@ -267,7 +302,17 @@ fn frontier_view(gaussians: &GaussianSet, inputs: &PlanningInputs, f: &OfferedFr
     let facts = FrontierFacts { unobserved_share: unobserved, categories_seen: seen, categories_near, ..f.map_facts.clone() };
     let image = images.then(|| annotate_fpv(fpv_k.width, fpv_k.height, &fpv.colour, &fpv.opacity, gaze_px, &s.annotation));
     let raw = images.then_some(FpvRender { width: fpv_k.width, height: fpv_k.height, colour: fpv.colour, opacity: fpv.opacity });
-    Ok(FrontierView { frontier_id: f.frontier_id, xz_m: f.xz_m, trajectory_cells: f.trajectory_cells.clone(), path_length_m: facts.path_length_m, viewpoint: Some(viewpoint), gaze_px, fpv: image, render: raw, facts })
+    Ok(FrontierView {
+        frontier_id: f.frontier_id,
+        xz_m: f.xz_m,
+        trajectory_cells: f.trajectory_cells.clone(),
+        path_length_m: facts.path_length_m,
+        viewpoint: Some(viewpoint),
+        gaze_px,
+        fpv: image,
+        render: raw,
+        facts,
+    })
 }
 
 /// A frontier marked on the BEV: its id, point and (optionally) its guidance trajectory.
@@ -303,7 +348,8 @@ pub fn bev_image(emap: &ExplorationMap, scene: &BevScene<'_>, annotation: &Annot
     let cell_m = emap.obstacles.cell_size_m();
     let history: Vec<(usize, usize)> = scene.history_xz_m.iter().filter_map(|&xz| cell_at(xz)).collect();
     let agent_cell = cell_at(scene.agent_xz_m).unwrap_or((0, 0));
-    let frontiers: Vec<BevFrontier> = scene.frontiers.iter().filter_map(|f| cell_at(f.xz_m).map(|cell| BevFrontier { id: f.id, cell, trajectory: f.trajectory_cells.clone() })).collect();
+    let frontiers: Vec<BevFrontier> =
+        scene.frontiers.iter().filter_map(|f| cell_at(f.xz_m).map(|cell| BevFrontier { id: f.id, cell, trajectory: f.trajectory_cells.clone() })).collect();
     let mut bev = annotate_bev(emap, &history, agent_cell, scene.heading_rad, &frontiers, annotation);
     let rays: Vec<_> = scene.sightings.iter().map(|s| s.ray_cells(SIGHTING_RAY_BEYOND_M, cell_m, cell_at, |c| emap.obstacles[c])).collect();
     draw_sightings_bev(&mut bev, &rays, annotation);
@@ -351,7 +397,10 @@ pub fn fill_planner_prompt(inputs: &PlanningInputs, views: &[FrontierView], temp
     let template = PromptTemplate::from_text(template.name.clone(), &template.text, PromptKind::Planner)?;
     let ids: Vec<usize> = views.iter().map(|v| v.frontier_id).collect();
     let facts: Vec<FrontierFacts> = views.iter().map(|v| v.facts.clone()).collect();
-    let image_list = format!("one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right", ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", "));
+    let image_list = format!(
+        "one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right",
+        ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
+    );
     let notes = PromptTemplate::detector_notes(&inputs.target, &facts);
     Ok(template.fill_planner(&inputs.target, &ids, &image_list, &notes, &unobserved_colour_name(inputs.settings.annotation.unobserved_colour))?)
 }
@@ -364,7 +413,13 @@ pub fn planning_query(inputs: &PlanningInputs, views: &[FrontierView], composite
         Some(x) if inputs.settings.planner_prompt.is_some() => vec![QueryImage::png("composite X", encode_png(x))],
         _ => Vec::new(),
     };
-    PlanningQuery { target_category: inputs.target.clone(), frontier_ids: views.iter().map(|v| v.frontier_id).collect(), images, prompt: prompt.to_string(), frontiers: views.iter().map(|v| v.facts.clone()).collect() }
+    PlanningQuery {
+        target_category: inputs.target.clone(),
+        frontier_ids: views.iter().map(|v| v.frontier_id).collect(),
+        images,
+        prompt: prompt.to_string(),
+        frontiers: views.iter().map(|v| v.facts.clone()).collect(),
+    }
 }
 
 /// Object splats of the map on the floor plane: (x, z) and an index into `names`.
@@ -379,7 +434,8 @@ impl ObjectSplats {
     /// at least `tau`; none when `context_radius_m` is 0.
     fn of(g: &GaussianSet, instance_categories: &BTreeMap<u32, String>, context_radius_m: f32, tau: f32) -> Self {
         let Some(labels) = g.labels.as_ref().filter(|_| context_radius_m > 0.0) else { return Self::default() };
-        let mut names: Vec<String> = instance_categories.values().filter(|c| !crate::categories::is_structure(&crate::categories::objectnav_category(c))).cloned().collect();
+        let mut names: Vec<String> =
+            instance_categories.values().filter(|c| !crate::categories::is_structure(&crate::categories::objectnav_category(c))).cloned().collect();
         names.sort();
         names.dedup();
         let logit_tau = (tau / (1.0 - tau)).ln();

@@ -37,7 +37,9 @@ impl Navigator {
                         self.mem.pending.clear();
                         self.set_goal(Some(Goal::Sighting { xz_m }));
                     }
-                } else if self.config.sighting.replan && self.planner.reads_views() && self.mem.pending.is_empty()
+                } else if self.config.sighting.replan
+                    && self.planner.reads_views()
+                    && self.mem.pending.is_empty()
                     && let Some(Goal::Frontier { xz_m, .. }) = self.mem.goal
                 {
                     // Only a planner that reads the views can use a sighting: ask it again at
@@ -177,12 +179,37 @@ impl Navigator {
                     continue;
                 }
                 let centre_point = Point3::new(centre_m[0], centre_m[1], centre_m[2]);
-                let verification = timed!(self.timings.reverification_ms, verify_candidate_seen(&self.map.gaussians, &obs.world_from_camera, &centre_point, best, &self.target, &Vector3::y(), Some(CameraView { width: k.width, height: k.height, rgb: &obs.rgb.data }), self.verifier.as_mut(), &self.config.verify))?;
+                let verification = timed!(
+                    self.timings.reverification_ms,
+                    verify_candidate_seen(
+                        &self.map.gaussians,
+                        &obs.world_from_camera,
+                        &centre_point,
+                        best,
+                        &self.target,
+                        &Vector3::y(),
+                        Some(CameraView { width: k.width, height: k.height, rgb: &obs.rgb.data }),
+                        self.verifier.as_mut(),
+                        &self.config.verify
+                    )
+                )?;
                 let confirmed = verification.confirmed;
                 let verification = if self.config.keep_images {
                     verification
                 } else {
-                    Verification { steps: verification.steps.into_iter().map(|mut s| { s.view.colour.clear(); s.view.opacity.clear(); s.view.semantic = None; s }).collect(), ..verification }
+                    Verification {
+                        steps: verification
+                            .steps
+                            .into_iter()
+                            .map(|mut s| {
+                                s.view.colour.clear();
+                                s.view.opacity.clear();
+                                s.view.semantic = None;
+                                s
+                            })
+                            .collect(),
+                        ..verification
+                    }
                 };
                 out.emit(&NavEvent::Verified { step: self.mem.steps, detection: best.clone(), centre_m, verification });
                 if !confirmed {
@@ -276,7 +303,16 @@ impl Navigator {
     /// straight up or down, or a pixel whose ray meets the floor within `min_range_m` (the
     /// object is nearer than the sensor's minimum range: [`Self::may_lie_beyond`]).
     #[allow(clippy::too_many_arguments)]
-    fn ray_sighting(&self, obs: &Observation, mut us: Vec<f32>, mut vs: Vec<f32>, min_range_m: f64, category: String, instance: Option<u32>, pixels: u32) -> Option<Sighting> {
+    fn ray_sighting(
+        &self,
+        obs: &Observation,
+        mut us: Vec<f32>,
+        mut vs: Vec<f32>,
+        min_range_m: f64,
+        category: String,
+        instance: Option<u32>,
+        pixels: u32,
+    ) -> Option<Sighting> {
         if us.is_empty() || us.iter().zip(&vs).any(|(&u, &v)| !self.may_lie_beyond(obs, u, v, min_range_m)) {
             return None;
         }
@@ -288,7 +324,16 @@ impl Navigator {
         if !(norm > 1e-6) {
             return None;
         }
-        Some(Sighting { step: self.mem.steps, category, instance, origin_xz_m: obs.agent_xz_m(), direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm], min_range_m, pixels, followed: false })
+        Some(Sighting {
+            step: self.mem.steps,
+            category,
+            instance,
+            origin_xz_m: obs.agent_xz_m(),
+            direction_xz: [f64::from(ray.x) / norm, f64::from(ray.z) / norm],
+            min_range_m,
+            pixels,
+            followed: false,
+        })
     }
 
     /// A detection's pixels (x, y, index): those of its instance mask inside its box when the
@@ -296,10 +341,11 @@ impl Navigator {
     fn object_pixels<'a>(obs: &'a Observation, det: &'a Detection) -> impl Iterator<Item = (u32, u32, usize)> + 'a {
         let k = obs.intrinsics;
         let [x0, y0, x1, y1] = det.bbox;
-        (y0..y1.min(k.height)).flat_map(move |y| (x0..x1.min(k.width)).map(move |x| (x, y, (y * k.width + x) as usize))).filter(move |&(_, _, p)| match (det.instance_id, obs.semantic_data()) {
-            (Some(id), Some(sem)) => sem[p] == id,
-            _ => true,
+        (y0..y1.min(k.height)).flat_map(move |y| (x0..x1.min(k.width)).map(move |x| (x, y, (y * k.width + x) as usize))).filter(move |&(_, _, p)| {
+            match (det.instance_id, obs.semantic_data()) {
+                (Some(id), Some(sem)) => sem[p] == id,
+                _ => true,
+            }
         })
     }
-
 }

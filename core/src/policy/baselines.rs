@@ -27,38 +27,115 @@ pub use crate::categories::is_structure;
 /// hand-made table of common sense about homes (beds in bedrooms with nightstands and
 /// wardrobes; toilets in bathrooms with sinks and bathtubs; TVs and sofas in living rooms;
 /// tables and chairs in dining rooms, kitchens and offices). A heuristic, not learnt;
-/// categories it does not list get [`UNLISTED`] everywhere.
+/// categories it does not list get `UNLISTED` everywhere.
 #[must_use]
 pub fn room_likelihood(room: usize, category: &str) -> f32 {
     let c = objectnav_category(category);
     let row: &[(&str, f32)] = match ROOM_KINDS.get(room) {
         Some(&"bedroom") => &[
-            ("bed", 0.95), ("pillow", 0.9), ("nightstand", 0.8), ("cabinet", 0.7), ("wardrobe", 0.6), ("chest_of_drawers", 0.5), ("lamp", 0.5),
-            ("table", 0.3), ("chair", 0.3), ("shelf", 0.3), ("plant", 0.3), ("tv_monitor", 0.25), ("sofa", 0.1), ("counter", 0.02), ("sink", 0.02), ("toilet", 0.01), ("bathtub", 0.01),
+            ("bed", 0.95),
+            ("pillow", 0.9),
+            ("nightstand", 0.8),
+            ("cabinet", 0.7),
+            ("wardrobe", 0.6),
+            ("chest_of_drawers", 0.5),
+            ("lamp", 0.5),
+            ("table", 0.3),
+            ("chair", 0.3),
+            ("shelf", 0.3),
+            ("plant", 0.3),
+            ("tv_monitor", 0.25),
+            ("sofa", 0.1),
+            ("counter", 0.02),
+            ("sink", 0.02),
+            ("toilet", 0.01),
+            ("bathtub", 0.01),
         ],
         Some(&"bathroom") => &[
-            ("toilet", 0.95), ("sink", 0.9), ("towel", 0.7), ("mirror", 0.6), ("bathtub", 0.5), ("shower", 0.5), ("cabinet", 0.4), ("counter", 0.2),
-            ("shelf", 0.2), ("plant", 0.15), ("chair", 0.03), ("table", 0.03), ("tv_monitor", 0.02), ("sofa", 0.01), ("bed", 0.01),
+            ("toilet", 0.95),
+            ("sink", 0.9),
+            ("towel", 0.7),
+            ("mirror", 0.6),
+            ("bathtub", 0.5),
+            ("shower", 0.5),
+            ("cabinet", 0.4),
+            ("counter", 0.2),
+            ("shelf", 0.2),
+            ("plant", 0.15),
+            ("chair", 0.03),
+            ("table", 0.03),
+            ("tv_monitor", 0.02),
+            ("sofa", 0.01),
+            ("bed", 0.01),
         ],
         Some(&"kitchen") => &[
-            ("counter", 0.95), ("refrigerator", 0.9), ("oven", 0.8), ("sink", 0.8), ("cabinet", 0.7), ("table", 0.6), ("chair", 0.6), ("plant", 0.3),
-            ("shelf", 0.3), ("tv_monitor", 0.1), ("sofa", 0.03), ("bed", 0.01), ("toilet", 0.01),
+            ("counter", 0.95),
+            ("refrigerator", 0.9),
+            ("oven", 0.8),
+            ("sink", 0.8),
+            ("cabinet", 0.7),
+            ("table", 0.6),
+            ("chair", 0.6),
+            ("plant", 0.3),
+            ("shelf", 0.3),
+            ("tv_monitor", 0.1),
+            ("sofa", 0.03),
+            ("bed", 0.01),
+            ("toilet", 0.01),
         ],
         Some(&"living_room") => &[
-            ("sofa", 0.95), ("tv_monitor", 0.8), ("table", 0.8), ("cushion", 0.7), ("plant", 0.6), ("chair", 0.5), ("shelf", 0.5), ("lamp", 0.5),
-            ("cabinet", 0.4), ("counter", 0.05), ("bed", 0.03), ("sink", 0.02), ("toilet", 0.01),
+            ("sofa", 0.95),
+            ("tv_monitor", 0.8),
+            ("table", 0.8),
+            ("cushion", 0.7),
+            ("plant", 0.6),
+            ("chair", 0.5),
+            ("shelf", 0.5),
+            ("lamp", 0.5),
+            ("cabinet", 0.4),
+            ("counter", 0.05),
+            ("bed", 0.03),
+            ("sink", 0.02),
+            ("toilet", 0.01),
         ],
         Some(&"dining_room") => &[
-            ("table", 0.95), ("chair", 0.95), ("cabinet", 0.5), ("plant", 0.5), ("shelf", 0.3), ("counter", 0.1), ("tv_monitor", 0.1), ("sofa", 0.1),
-            ("sink", 0.05), ("bed", 0.01), ("toilet", 0.01),
+            ("table", 0.95),
+            ("chair", 0.95),
+            ("cabinet", 0.5),
+            ("plant", 0.5),
+            ("shelf", 0.3),
+            ("counter", 0.1),
+            ("tv_monitor", 0.1),
+            ("sofa", 0.1),
+            ("sink", 0.05),
+            ("bed", 0.01),
+            ("toilet", 0.01),
         ],
         Some(&"office") => &[
-            ("desk", 0.9), ("table", 0.9), ("chair", 0.9), ("shelf", 0.7), ("tv_monitor", 0.6), ("cabinet", 0.5), ("plant", 0.4), ("sofa", 0.2),
-            ("bed", 0.05), ("sink", 0.02), ("toilet", 0.01),
+            ("desk", 0.9),
+            ("table", 0.9),
+            ("chair", 0.9),
+            ("shelf", 0.7),
+            ("tv_monitor", 0.6),
+            ("cabinet", 0.5),
+            ("plant", 0.4),
+            ("sofa", 0.2),
+            ("bed", 0.05),
+            ("sink", 0.02),
+            ("toilet", 0.01),
         ],
         Some(&"hallway") => &[
-            ("plant", 0.3), ("cabinet", 0.2), ("shelf", 0.2), ("table", 0.1), ("chair", 0.1), ("sofa", 0.05), ("counter", 0.02), ("sink", 0.02),
-            ("tv_monitor", 0.02), ("bed", 0.01), ("toilet", 0.01),
+            ("plant", 0.3),
+            ("cabinet", 0.2),
+            ("shelf", 0.2),
+            ("table", 0.1),
+            ("chair", 0.1),
+            ("sofa", 0.05),
+            ("counter", 0.02),
+            ("sink", 0.02),
+            ("tv_monitor", 0.02),
+            ("bed", 0.01),
+            ("toilet", 0.01),
         ],
         _ => &[],
     };
@@ -75,7 +152,7 @@ pub enum RoomModel {
     CommonSense,
     /// The shares counted on gsnav's procedural houses 0-999 ([`GSNAV_HOUSES_SHARES`]): what
     /// a prior learnt from a training split of the simulator's homes knows (as L3MVN and PONI
-    /// learn co-occurrence from training scenes). gsnav's evaluations use houses from 1300 up.
+    /// learn co-occurrence from training scenes). Evaluations use other houses (docs/evaluation.md).
     GsnavHouses,
 }
 
@@ -115,7 +192,7 @@ impl RoomModel {
         }
     }
 
-    /// P(a room of kind `room` holds something of `category`); [`UNLISTED`] for categories
+    /// P(a room of kind `room` holds something of `category`); `UNLISTED` for categories
     /// the table does not list.
     #[must_use]
     pub fn likelihood(self, room: usize, category: &str) -> f32 {
@@ -123,7 +200,11 @@ impl RoomModel {
             Self::CommonSense => room_likelihood(room, category),
             Self::GsnavHouses => {
                 let c = objectnav_category(category);
-                GSNAV_HOUSES_SHARES.iter().find(|(k, _)| *k == c).and_then(|(_, row)| row.get(room)).map_or(UNLISTED, |v| v.clamp(COUNTED_FLOOR, 1.0 - COUNTED_FLOOR))
+                GSNAV_HOUSES_SHARES
+                    .iter()
+                    .find(|(k, _)| *k == c)
+                    .and_then(|(_, row)| row.get(room))
+                    .map_or(UNLISTED, |v| v.clamp(COUNTED_FLOOR, 1.0 - COUNTED_FLOOR))
             }
         }
     }
@@ -206,8 +287,7 @@ pub struct PriorWeights {
     pub unobserved_cap: f32,
     /// Per m^2 of unexplored area next to the frontier, up to `unknown_area_cap_m2`.
     pub unknown_area_per_m2: f32,
-    /// The most unexplored area a frontier is credited with (m^2). 30 by default; 15 until
-    /// fresh houses 3650-3699 decided it (`docs/evaluation.md`).
+    /// The most unexplored area a frontier is credited with (m^2); why 30: docs/configuration.md.
     pub unknown_area_cap_m2: f32,
     /// Explaining away (gsnav's option; 0, the default, leaves it out): a positive room gain
     /// counts in proportion to the unexplored area beside the frontier, fully from this many
@@ -241,7 +321,25 @@ pub struct PriorWeights {
 
 impl Default for PriorWeights {
     fn default() -> Self {
-        Self { room_model: RoomModel::CommonSense, target_seen: 4.0, room: 1.5, room_log_odds: 0.0, target_sighted: 3.0, unobserved: 0.5, unobserved_cap: 1.0, unknown_area_per_m2: 0.04, unknown_area_cap_m2: 30.0, room_full_unknown_m2: 0.0, distance_per_m: 0.15, turn_per_deg: 0.0, continuation: 0.0, continuation_scale_m: 1.5, share_scale: 0.01, near_scale_m: 1.5, beyond: 0.7 }
+        Self {
+            room_model: RoomModel::CommonSense,
+            target_seen: 4.0,
+            room: 1.5,
+            room_log_odds: 0.0,
+            target_sighted: 3.0,
+            unobserved: 0.5,
+            unobserved_cap: 1.0,
+            unknown_area_per_m2: 0.04,
+            unknown_area_cap_m2: 30.0,
+            room_full_unknown_m2: 0.0,
+            distance_per_m: 0.15,
+            turn_per_deg: 0.0,
+            continuation: 0.0,
+            continuation_scale_m: 1.5,
+            share_scale: 0.01,
+            near_scale_m: 1.5,
+            beyond: 0.7,
+        }
     }
 }
 
@@ -272,7 +370,9 @@ impl PriorWeights {
         if !(self.beyond.is_finite() && (0.0..=1.0).contains(&self.beyond)) {
             return Some(("prior.beyond", format!("{} must be in [0, 1] (a presence)", self.beyond)));
         }
-        for (field, v) in [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m), ("prior.continuation_scale_m", self.continuation_scale_m)] {
+        for (field, v) in
+            [("prior.share_scale", self.share_scale), ("prior.near_scale_m", self.near_scale_m), ("prior.continuation_scale_m", self.continuation_scale_m)]
+        {
             if !(v.is_finite() && v > 0.0) {
                 return Some((field, format!("{v} must be finite and > 0")));
             }
@@ -336,10 +436,22 @@ impl PriorTerms {
     /// is set (explaining away).
     #[must_use]
     pub fn score(&self, w: &PriorWeights) -> f32 {
-        let room_gain = if w.room_full_unknown_m2 > 0.0 && self.room_gain > 0.0 { self.room_gain * (self.unknown_area_m2 / w.room_full_unknown_m2).clamp(0.0, 1.0) } else { self.room_gain };
+        let room_gain = if w.room_full_unknown_m2 > 0.0 && self.room_gain > 0.0 {
+            self.room_gain * (self.unknown_area_m2 / w.room_full_unknown_m2).clamp(0.0, 1.0)
+        } else {
+            self.room_gain
+        };
         // `>` keeps a NaN share NaN (`f32::min` would turn it into the cap).
         let unobserved = if self.unobserved_share > w.unobserved_cap { w.unobserved_cap } else { self.unobserved_share };
-        w.target_seen * self.target_presence + w.room * room_gain + w.room_log_odds * self.room_log_ratio + w.target_sighted * self.target_sighted + w.unobserved * unobserved + w.unknown_area_per_m2 * self.unknown_area_m2 - w.distance_per_m * self.path_length_m - w.turn_per_deg * self.turn_deg + w.continuation * self.continuation
+        w.target_seen * self.target_presence
+            + w.room * room_gain
+            + w.room_log_odds * self.room_log_ratio
+            + w.target_sighted * self.target_sighted
+            + w.unobserved * unobserved
+            + w.unknown_area_per_m2 * self.unknown_area_m2
+            - w.distance_per_m * self.path_length_m
+            - w.turn_per_deg * self.turn_deg
+            + w.continuation * self.continuation
     }
 }
 
@@ -431,7 +543,11 @@ impl Planner for PriorPlanner {
                 ROOM_KINDS[room],
                 room_p * 100.0,
                 t.target_presence,
-                if f.target_sightings > 0 { format!(" (and sighted beyond the depth range in its direction {} time(s))", f.target_sightings) } else { String::new() },
+                if f.target_sightings > 0 {
+                    format!(" (and sighted beyond the depth range in its direction {} time(s))", f.target_sightings)
+                } else {
+                    String::new()
+                },
                 t.p_target_from_context,
                 t.p_target_from_context - t.room_gain,
                 f.unobserved_share * 100.0,
@@ -455,7 +571,11 @@ impl Planner for PriorPlanner {
                     RoomModel::CommonSense => "common-sense",
                     RoomModel::GsnavHouses => "gsnav-houses-counted",
                 },
-                if w.room_full_unknown_m2 > 0.0 { format!(" (a gain times the unexplored m^2 beside the frontier / {}, at most 1)", w.room_full_unknown_m2) } else { String::new() },
+                if w.room_full_unknown_m2 > 0.0 {
+                    format!(" (a gain times the unexplored m^2 beside the frontier / {}, at most 1)", w.room_full_unknown_m2)
+                } else {
+                    String::new()
+                },
                 if w.room_log_odds > 0.0 { format!(" + {} x ln(that P / prior)", w.room_log_odds) } else { String::new() },
                 w.target_sighted,
                 w.unobserved,
@@ -463,7 +583,11 @@ impl Planner for PriorPlanner {
                 w.unknown_area_cap_m2,
                 w.distance_per_m,
                 if w.turn_per_deg > 0.0 { format!(" - {} x degrees turned to set off", w.turn_per_deg) } else { String::new() },
-                if w.continuation > 0.0 { format!(" + {} x exp(-metres from the frontier just explored on the way / {})", w.continuation, w.continuation_scale_m) } else { String::new() }
+                if w.continuation > 0.0 {
+                    format!(" + {} x exp(-metres from the frontier just explored on the way / {})", w.continuation, w.continuation_scale_m)
+                } else {
+                    String::new()
+                }
             ),
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };

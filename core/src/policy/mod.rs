@@ -1,25 +1,25 @@
 //! Policy: the planners that pick the next frontier, behind one trait with one answer type.
 //!
-//! Every planner (the VLM client, and later `replay`, `prior`, `nearest`, `random`) takes a
+//! Every planner (the VLM client, `replay`, `prior`, `nearest`, `random`) takes a
 //! [`PlanningQuery`] and returns a [`PlannerAnswer`], so the viewer can compare any two answers
 //! side by side (DESIGN.md, "Planners").
 //!
 //! - [`vlm`]: an OpenAI-compatible chat-completions client (Gemini, GLM-4.5V, vLLM, Ollama presets).
 //! - [`parse`]: the lenient answer parser (REFERENCE.md section 5).
 //! - [`prompts`]: the versioned prompt templates in `core/prompts/`, loaded at run time.
+//! - [`baselines`]: the offline planners `prior` (room/object co-occurrence), `nearest`, `random`.
+//! - [`replay`]: answers recorded by `gsnav run --record-answers`, given back in order.
 
 pub mod baselines;
-pub mod replay;
 pub mod parse;
 pub mod prompts;
+pub mod replay;
 pub mod vlm;
 
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
-pub use parse::{
-    ParseMethod, ParsedAnswer, VerifierAction, parse_planner_answer, parse_verifier_answer,
-};
+pub use parse::{ParseMethod, ParsedAnswer, VerifierAction, parse_planner_answer, parse_verifier_answer};
 pub use prompts::{PromptError, PromptKind, PromptTemplate};
 pub use vlm::{ApiKey, InvalidChoicePolicy, RetryPolicy, VlmConfig, VlmPlanner, VlmPreset};
 
@@ -54,31 +54,19 @@ pub struct QueryImage {
 impl QueryImage {
     #[must_use]
     pub fn png(label: impl Into<String>, bytes: Vec<u8>) -> Self {
-        Self {
-            label: label.into(),
-            bytes,
-            mime: ImageMime::Png,
-        }
+        Self { label: label.into(), bytes, mime: ImageMime::Png }
     }
 
     #[must_use]
     pub fn jpeg(label: impl Into<String>, bytes: Vec<u8>) -> Self {
-        Self {
-            label: label.into(),
-            bytes,
-            mime: ImageMime::Jpeg,
-        }
+        Self { label: label.into(), bytes, mime: ImageMime::Jpeg }
     }
 
     /// The image as a `data:image/...;base64,...` URL.
     #[must_use]
     pub fn data_url(&self) -> String {
         use base64::Engine as _;
-        format!(
-            "data:{};base64,{}",
-            self.mime.as_str(),
-            base64::engine::general_purpose::STANDARD.encode(&self.bytes)
-        )
+        format!("data:{};base64,{}", self.mime.as_str(), base64::engine::general_purpose::STANDARD.encode(&self.bytes))
     }
 }
 
@@ -216,29 +204,14 @@ pub enum PlannerError {
     NoFrontiers,
     #[error("API key missing: environment variable {var} is not set or empty")]
     MissingApiKey { var: String },
-    #[error(
-        "{url} needs HTTPS, but gsnav-core was built without the `tls` feature (plain HTTP only)"
-    )]
+    #[error("{url} needs HTTPS, but gsnav-core was built without the `tls` feature (plain HTTP only)")]
     TlsUnavailable { url: String },
     #[error("request to {url} timed out after {timeout_ms} ms ({attempts} attempt(s))")]
-    Timeout {
-        url: String,
-        timeout_ms: u128,
-        attempts: u32,
-    },
+    Timeout { url: String, timeout_ms: u128, attempts: u32 },
     #[error("HTTP {status} from {url} after {attempts} attempt(s): {body_excerpt}")]
-    HttpStatus {
-        url: String,
-        status: u16,
-        body_excerpt: String,
-        attempts: u32,
-    },
+    HttpStatus { url: String, status: u16, body_excerpt: String, attempts: u32 },
     #[error("transport error talking to {url} after {attempts} attempt(s): {message}")]
-    Transport {
-        url: String,
-        message: String,
-        attempts: u32,
-    },
+    Transport { url: String, message: String, attempts: u32 },
     #[error("the response is not a chat completion: {reason}: {excerpt}")]
     MalformedResponse { reason: String, excerpt: String },
     #[error("the model returned an empty answer ({attempts} attempt(s))")]

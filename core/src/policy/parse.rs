@@ -113,9 +113,7 @@ fn parse_json_like<T>(text: &str, read: impl Fn(&Value, ParseMethod) -> Option<T
     }
     balanced_objects(text).into_iter().rev().find_map(|span| {
         let candidate = &text[span.0..span.1];
-        let value = serde_json::from_str::<Value>(candidate)
-            .ok()
-            .or_else(|| serde_json::from_str::<Value>(&remove_trailing_commas(candidate)).ok())?;
+        let value = serde_json::from_str::<Value>(candidate).ok().or_else(|| serde_json::from_str::<Value>(&remove_trailing_commas(candidate)).ok())?;
         read(&value, ParseMethod::BalancedObject)
     })
 }
@@ -129,13 +127,7 @@ fn parse_section(text: &str) -> Option<ParsedAnswer> {
         return Some(parsed);
     }
     let chosen = chosen_from_prose(text)?;
-    Some(ParsedAnswer {
-        per_frontier: Vec::new(),
-        reasoning: text.to_owned(),
-        chosen: Some(chosen),
-        confidence: None,
-        method: ParseMethod::Pattern,
-    })
+    Some(ParsedAnswer { per_frontier: Vec::new(), reasoning: text.to_owned(), chosen: Some(chosen), confidence: None, method: ParseMethod::Pattern })
 }
 
 /// Byte spans of the top-level balanced `{...}` in `text`, in order. Braces inside JSON strings
@@ -210,99 +202,35 @@ fn remove_trailing_commas(text: &str) -> String {
     out
 }
 
-const CHOICE_KEYS: &[&str] = &[
-    "chosen_frontier",
-    "chosen_frontier_id",
-    "selected_frontier",
-    "best_frontier",
-    "next_frontier",
-    "choice",
-    "chosen",
-    "frontier_id",
-    "frontier",
-    "answer",
-];
-const LIST_KEYS: &[&str] = &[
-    "frontiers",
-    "per_frontier",
-    "frontier_analysis",
-    "frontier_scores",
-    "scores",
-    "observations",
-    "analysis",
-];
+const CHOICE_KEYS: &[&str] =
+    &["chosen_frontier", "chosen_frontier_id", "selected_frontier", "best_frontier", "next_frontier", "choice", "chosen", "frontier_id", "frontier", "answer"];
+const LIST_KEYS: &[&str] = &["frontiers", "per_frontier", "frontier_analysis", "frontier_scores", "scores", "observations", "analysis"];
 const ID_KEYS: &[&str] = &["frontier_id", "id", "frontier", "index"];
-const DESCRIPTION_KEYS: &[&str] = &[
-    "description",
-    "observation",
-    "analysis",
-    "reason",
-    "reasoning",
-    "notes",
-];
+const DESCRIPTION_KEYS: &[&str] = &["description", "observation", "analysis", "reason", "reasoning", "notes"];
 const SCORE_KEYS: &[&str] = &["score", "rating", "likelihood", "probability"];
-const REASONING_KEYS: &[&str] = &[
-    "reasoning",
-    "rationale",
-    "explanation",
-    "thought",
-    "thoughts",
-];
+const REASONING_KEYS: &[&str] = &["reasoning", "rationale", "explanation", "thought", "thoughts"];
 
 /// Reads an answer from a JSON value; `None` when it names neither a choice nor any frontier.
 fn answer_from_json(value: &Value, method: ParseMethod) -> Option<ParsedAnswer> {
     let object = value.as_object()?;
-    let chosen = CHOICE_KEYS
-        .iter()
-        .find_map(|k| object.get(*k).and_then(integer_of))
-        .or_else(|| {
-            // One level down, e.g. {"decision": {"chosen_frontier": 2}}.
-            object
-                .values()
-                .filter_map(Value::as_object)
-                .find_map(|inner| {
-                    CHOICE_KEYS
-                        .iter()
-                        .take(5)
-                        .find_map(|k| inner.get(*k).and_then(integer_of))
-                })
-        });
-    let per_frontier = LIST_KEYS
-        .iter()
-        .find_map(|k| object.get(*k).and_then(frontier_list))
-        .unwrap_or_default();
+    let chosen = CHOICE_KEYS.iter().find_map(|k| object.get(*k).and_then(integer_of)).or_else(|| {
+        // One level down, e.g. {"decision": {"chosen_frontier": 2}}.
+        object.values().filter_map(Value::as_object).find_map(|inner| CHOICE_KEYS.iter().take(5).find_map(|k| inner.get(*k).and_then(integer_of)))
+    });
+    let per_frontier = LIST_KEYS.iter().find_map(|k| object.get(*k).and_then(frontier_list)).unwrap_or_default();
     if chosen.is_none() && per_frontier.is_empty() {
         return None;
     }
-    let reasoning = REASONING_KEYS
-        .iter()
-        .find_map(|k| object.get(*k).and_then(Value::as_str))
-        .unwrap_or_default()
-        .to_owned();
-    let confidence = object
-        .get("confidence")
-        .and_then(number_of)
-        .and_then(unit_interval);
-    Some(ParsedAnswer {
-        per_frontier,
-        reasoning,
-        chosen,
-        confidence,
-        method,
-    })
+    let reasoning = REASONING_KEYS.iter().find_map(|k| object.get(*k).and_then(Value::as_str)).unwrap_or_default().to_owned();
+    let confidence = object.get("confidence").and_then(number_of).and_then(unit_interval);
+    Some(ParsedAnswer { per_frontier, reasoning, chosen, confidence, method })
 }
 
 fn frontier_list(value: &Value) -> Option<Vec<RawFrontierObservation>> {
     let list: Vec<RawFrontierObservation> = match value {
-        Value::Array(items) => items
-            .iter()
-            .filter_map(|item| frontier_entry(item, None))
-            .collect(),
+        Value::Array(items) => items.iter().filter_map(|item| frontier_entry(item, None)).collect(),
         // {"1": {...}} or {"Frontier 1": 7.5}
-        Value::Object(map) => map
-            .iter()
-            .filter_map(|(key, item)| frontier_entry(item, integer_in_text(key)))
-            .collect(),
+        Value::Object(map) => map.iter().filter_map(|(key, item)| frontier_entry(item, integer_in_text(key))).collect(),
         _ => return None,
     };
     (!list.is_empty()).then_some(list)
@@ -311,42 +239,28 @@ fn frontier_list(value: &Value) -> Option<Vec<RawFrontierObservation>> {
 fn frontier_entry(item: &Value, key_id: Option<i64>) -> Option<RawFrontierObservation> {
     match item {
         Value::Object(map) => {
-            let frontier_id = ID_KEYS
-                .iter()
-                .find_map(|k| map.get(*k).and_then(integer_of))
-                .or(key_id)?;
+            let frontier_id = ID_KEYS.iter().find_map(|k| map.get(*k).and_then(integer_of)).or(key_id)?;
             Some(RawFrontierObservation {
                 frontier_id,
                 description: first_string(map, DESCRIPTION_KEYS),
-                score: SCORE_KEYS
-                    .iter()
-                    .find_map(|k| map.get(*k).and_then(number_of)),
+                score: SCORE_KEYS.iter().find_map(|k| map.get(*k).and_then(number_of)),
             })
         }
-        Value::Number(_) | Value::String(_) => Some(RawFrontierObservation {
-            frontier_id: key_id?,
-            description: item.as_str().unwrap_or_default().to_owned(),
-            score: number_of(item),
-        }),
+        Value::Number(_) | Value::String(_) => {
+            Some(RawFrontierObservation { frontier_id: key_id?, description: item.as_str().unwrap_or_default().to_owned(), score: number_of(item) })
+        }
         _ => None,
     }
 }
 
 fn first_string(map: &Map<String, Value>, keys: &[&str]) -> String {
-    keys.iter()
-        .find_map(|k| map.get(*k).and_then(Value::as_str))
-        .unwrap_or_default()
-        .to_owned()
+    keys.iter().find_map(|k| map.get(*k).and_then(Value::as_str)).unwrap_or_default().to_owned()
 }
 
 /// An integer from a JSON number (integral floats too) or a string such as "3" / "Frontier 3".
 fn integer_of(value: &Value) -> Option<i64> {
     match value {
-        Value::Number(n) => n.as_i64().or_else(|| {
-            n.as_f64()
-                .filter(|f| f.fract() == 0.0 && f.abs() < 1e15)
-                .map(|f| f as i64)
-        }),
+        Value::Number(n) => n.as_i64().or_else(|| n.as_f64().filter(|f| f.fract() == 0.0 && f.abs() < 1e15).map(|f| f as i64)),
         Value::String(s) => integer_in_text(s),
         _ => None,
     }
@@ -381,10 +295,7 @@ fn integer_in_text(text: &str) -> Option<i64> {
 fn first_integer(text: &str) -> Option<(i64, usize)> {
     let bytes = text.as_bytes();
     let start = bytes.iter().position(u8::is_ascii_digit)?;
-    let end = bytes[start..]
-        .iter()
-        .position(|b| !b.is_ascii_digit())
-        .map_or(bytes.len(), |n| start + n);
+    let end = bytes[start..].iter().position(|b| !b.is_ascii_digit()).map_or(bytes.len(), |n| start + n);
     // "1.5" is not an integer: refuse rather than read 1.
     if bytes.get(end) == Some(&b'.') && bytes.get(end + 1).is_some_and(u8::is_ascii_digit) {
         return None;
@@ -431,20 +342,14 @@ fn last_frontier_mention(lower: &str) -> Option<i64> {
     while let Some(rel) = lower[from..].find("frontier") {
         let after_word = from + rel + "frontier".len();
         let rest = &lower[after_word..];
-        let skipped = rest.len()
-            - rest
-                .trim_start_matches(|c: char| {
-                    c.is_whitespace() || matches!(c, '#' | '_' | ':' | '-')
-                })
-                .len();
+        let skipped = rest.len() - rest.trim_start_matches(|c: char| c.is_whitespace() || matches!(c, '#' | '_' | ':' | '-')).len();
         let digits = &rest[skipped..];
         let n_digits = digits.bytes().take_while(u8::is_ascii_digit).count();
         if n_digits > 0
             && let Ok(n) = digits[..n_digits].parse::<i64>()
         {
             // "frontier -1" reads as -1 (an invalid id the caller rejects), "frontier_1" as 1.
-            let negative =
-                rest[..skipped].trim_end().ends_with('-') && !rest[..skipped].contains('_');
+            let negative = rest[..skipped].trim_end().ends_with('-') && !rest[..skipped].contains('_');
             found = Some(if negative { -n } else { n });
         }
         from = after_word;
@@ -535,19 +440,11 @@ fn verifier_section(text: &str) -> Option<VerifierAnswer> {
     }
     let from_json = |value: &Value, method| {
         let object = value.as_object()?;
-        let action = ["action", "decision", "next_action"].iter().find_map(|k| {
-            object
-                .get(*k)
-                .and_then(Value::as_str)
-                .and_then(VerifierAction::from_token)
-        })?;
+        let action = ["action", "decision", "next_action"].iter().find_map(|k| object.get(*k).and_then(Value::as_str).and_then(VerifierAction::from_token))?;
         Some(VerifierAnswer {
             action,
             reasoning: first_string(object, REASONING_KEYS),
-            confidence: object
-                .get("confidence")
-                .and_then(number_of)
-                .and_then(unit_interval),
+            confidence: object.get("confidence").and_then(number_of).and_then(unit_interval),
             method,
         })
     };
@@ -555,24 +452,9 @@ fn verifier_section(text: &str) -> Option<VerifierAnswer> {
         return Some(parsed);
     }
     let lower = text.to_ascii_lowercase();
-    let tokens = [
-        "turn_left",
-        "turn_right",
-        "forward",
-        "backward",
-        "confirm",
-        "leave",
-    ];
-    let (_, action) = tokens
-        .iter()
-        .filter_map(|t| whole_word_rfind(&lower, t).map(|at| (at, VerifierAction::from_token(t))))
-        .max_by_key(|(at, _)| *at)?;
-    Some(VerifierAnswer {
-        action: action?,
-        reasoning: text.to_owned(),
-        confidence: None,
-        method: ParseMethod::Pattern,
-    })
+    let tokens = ["turn_left", "turn_right", "forward", "backward", "confirm", "leave"];
+    let (_, action) = tokens.iter().filter_map(|t| whole_word_rfind(&lower, t).map(|at| (at, VerifierAction::from_token(t)))).max_by_key(|(at, _)| *at)?;
+    Some(VerifierAnswer { action: action?, reasoning: text.to_owned(), confidence: None, method: ParseMethod::Pattern })
 }
 
 /// The byte offset of the last whole-word occurrence of `word` in `text`.
@@ -621,26 +503,17 @@ mod tests {
         assert_eq!(p.chosen, Some(3));
         assert_eq!(p.method, ParseMethod::Json);
         let (answer, thoughts) = strip_wrappers(text);
-        assert!(
-            !answer.contains("think") && !answer.contains("box"),
-            "{answer}"
-        );
+        assert!(!answer.contains("think") && !answer.contains("box"), "{answer}");
         assert!(thoughts.contains("kitchen"));
     }
 
     #[test]
     fn close_tag_without_open_and_unterminated_think() {
-        assert_eq!(
-            chosen("thinking about frontier 9 </think> {\"chosen_frontier\": 2}"),
-            Some(2)
-        );
+        assert_eq!(chosen("thinking about frontier 9 </think> {\"chosen_frontier\": 2}"), Some(2));
         let (answer, thoughts) = strip_wrappers("Answer: Frontier 5 <think> frontier 7 maybe");
         assert_eq!(answer, "Answer: Frontier 5");
         assert_eq!(thoughts, "frontier 7 maybe");
-        assert_eq!(
-            chosen("Answer: Frontier 5 <think> frontier 7 maybe"),
-            Some(5)
-        );
+        assert_eq!(chosen("Answer: Frontier 5 <think> frontier 7 maybe"), Some(5));
         // Only thoughts: the choice comes from them, the reasoning is the thoughts.
         let p = parse_planner_answer("<think>I pick Frontier 6.</think>").unwrap();
         assert_eq!(p.chosen, Some(6));
@@ -649,7 +522,8 @@ mod tests {
 
     #[test]
     fn last_balanced_object_in_prose_with_fences() {
-        let text = "Step 1: {\"chosen_frontier\": 1} was my first idea.\n```json\n{\"reasoning\": \"a brace } in a string {\", \"chosen_frontier\": 4,}\n```\nDone.";
+        let text =
+            "Step 1: {\"chosen_frontier\": 1} was my first idea.\n```json\n{\"reasoning\": \"a brace } in a string {\", \"chosen_frontier\": 4,}\n```\nDone.";
         let p = parse_planner_answer(text).unwrap();
         assert_eq!(p.method, ParseMethod::BalancedObject);
         assert_eq!(p.chosen, Some(4));
@@ -667,17 +541,11 @@ mod tests {
 
     #[test]
     fn prose_patterns() {
-        assert_eq!(
-            chosen("Frontier 2 shows a sofa; Frontier 3 leads to a hallway. I choose Frontier 3."),
-            Some(3)
-        );
+        assert_eq!(chosen("Frontier 2 shows a sofa; Frontier 3 leads to a hallway. I choose Frontier 3."), Some(3));
         assert_eq!(chosen("Final answer: **Frontier #12**"), Some(12));
         assert_eq!(chosen("frontier_7 is best"), Some(7));
         assert_eq!(chosen("chosen_frontier = 5 (because of the bed)"), Some(5));
-        assert_eq!(
-            chosen("Python-ish {'chosen_frontier': 8, 'reasoning': 'x'}"),
-            Some(8)
-        );
+        assert_eq!(chosen("Python-ish {'chosen_frontier': 8, 'reasoning': 'x'}"), Some(8));
         assert_eq!(chosen("I would go to frontier -1"), Some(-1));
         assert_eq!(chosen("I can't tell from these images."), None);
         assert_eq!(chosen(""), None);
@@ -703,10 +571,7 @@ mod tests {
         assert_eq!((p.chosen, p.per_frontier.len()), (None, 1));
         // A JSON object that is not an answer falls through to the prose pattern.
         assert_eq!(chosen(r#"{"status": "ok"} so Frontier 2"#), Some(2));
-        assert_eq!(
-            chosen(r#"{"confidence": 2.5e9, "chosen_frontier": 1.5}"#),
-            None
-        );
+        assert_eq!(chosen(r#"{"confidence": 2.5e9, "chosen_frontier": 1.5}"#), None);
     }
 
     #[test]
@@ -719,45 +584,22 @@ mod tests {
 
     #[test]
     fn unicode_does_not_split_chars() {
-        assert_eq!(
-            chosen("Ich wähle Frontier 4 — sie führt ins Schlafzimmer 🛏️"),
-            Some(4)
-        );
-        assert_eq!(
-            chosen("选择 frontier：2"),
-            None,
-            "full-width colon is not skipped"
-        );
-        assert_eq!(
-            chosen("final answer — ünïcödé ünïcödé ünïcödé ünïcödé ünïcödé 3"),
-            None
-        );
+        assert_eq!(chosen("Ich wähle Frontier 4 — sie führt ins Schlafzimmer 🛏️"), Some(4));
+        assert_eq!(chosen("选择 frontier：2"), None, "full-width colon is not skipped");
+        assert_eq!(chosen("final answer — ünïcödé ünïcödé ünïcödé ünïcödé ünïcödé 3"), None);
     }
 
     #[test]
     fn verifier_answers() {
         let a = parse_verifier_answer(r#"{"action": "turn_left", "reasoning": "chair cut off at the left edge", "confidence": 0.6}"#).unwrap();
-        assert_eq!(
-            (a.action, a.method),
-            (VerifierAction::TurnLeft, ParseMethod::Json)
-        );
-        let a =
-            parse_verifier_answer("<think>maybe forward</think>{\"action\": \"Confirm\"}").unwrap();
+        assert_eq!((a.action, a.method), (VerifierAction::TurnLeft, ParseMethod::Json));
+        let a = parse_verifier_answer("<think>maybe forward</think>{\"action\": \"Confirm\"}").unwrap();
         assert_eq!(a.action, VerifierAction::Confirm);
         assert_eq!(a.reasoning, "maybe forward");
         let a = parse_verifier_answer("The object is a stool, not a chair. Action: leave").unwrap();
-        assert_eq!(
-            (a.action, a.method),
-            (VerifierAction::Leave, ParseMethod::Pattern)
-        );
-        assert_eq!(
-            parse_verifier_answer("Move to the leftmost part").map(|a| a.action),
-            None
-        );
-        assert_eq!(
-            VerifierAction::from_token("Turn Right (10 deg)"),
-            Some(VerifierAction::TurnRight)
-        );
+        assert_eq!((a.action, a.method), (VerifierAction::Leave, ParseMethod::Pattern));
+        assert_eq!(parse_verifier_answer("Move to the leftmost part").map(|a| a.action), None);
+        assert_eq!(VerifierAction::from_token("Turn Right (10 deg)"), Some(VerifierAction::TurnRight));
         for a in [
             VerifierAction::Forward,
             VerifierAction::Backward,

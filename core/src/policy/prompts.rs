@@ -53,14 +53,7 @@ impl PromptKind {
     pub fn placeholders(self) -> &'static [&'static str] {
         match self {
             Self::Planner => &["target", "frontier_ids", "n_frontiers", "image_list", "detector_notes", "unobserved"],
-            Self::Verifier => &[
-                "target",
-                "detection",
-                "action_index",
-                "max_actions",
-                "history",
-                "unobserved",
-            ],
+            Self::Verifier => &["target", "detection", "action_index", "max_actions", "history", "unobserved"],
         }
     }
 }
@@ -69,19 +62,9 @@ impl PromptKind {
 #[derive(Debug, thiserror::Error)]
 pub enum PromptError {
     #[error("cannot read prompt template {path}: {error}")]
-    Io {
-        path: PathBuf,
-        error: std::io::Error,
-    },
-    #[error(
-        "prompt template {template}, line {line}: unknown placeholder {{{name}}} (known: {known})"
-    )]
-    UnknownPlaceholder {
-        template: String,
-        line: usize,
-        name: String,
-        known: String,
-    },
+    Io { path: PathBuf, error: std::io::Error },
+    #[error("prompt template {template}, line {line}: unknown placeholder {{{name}}} (known: {known})")]
+    UnknownPlaceholder { template: String, line: usize, name: String, known: String },
     #[error("prompt template {template}: no value for placeholder {{{name}}}")]
     MissingValue { template: String, name: String },
     #[error("prompt template {template} is empty")]
@@ -100,10 +83,7 @@ pub struct PromptTemplate {
 impl PromptTemplate {
     /// Loads a template file and checks its placeholders against `kind`.
     pub fn load(path: &Path, kind: PromptKind) -> Result<Self, PromptError> {
-        let text = std::fs::read_to_string(path).map_err(|error| PromptError::Io {
-            path: path.to_owned(),
-            error,
-        })?;
+        let text = std::fs::read_to_string(path).map_err(|error| PromptError::Io { path: path.to_owned(), error })?;
         Self::from_text(path.display().to_string(), &text, kind)
     }
 
@@ -113,11 +93,7 @@ impl PromptTemplate {
     }
 
     /// A template from text; `name` is used in error messages.
-    pub fn from_text(
-        name: impl Into<String>,
-        text: &str,
-        kind: PromptKind,
-    ) -> Result<Self, PromptError> {
+    pub fn from_text(name: impl Into<String>, text: &str, kind: PromptKind) -> Result<Self, PromptError> {
         let name = name.into();
         let known = kind.placeholders();
         let mut kept = String::with_capacity(text.len());
@@ -131,11 +107,7 @@ impl PromptTemplate {
                         template: name,
                         line: i + 1,
                         name: placeholder.to_owned(),
-                        known: known
-                            .iter()
-                            .map(|k| format!("{{{k}}}"))
-                            .collect::<Vec<_>>()
-                            .join(", "),
+                        known: known.iter().map(|k| format!("{{{k}}}")).collect::<Vec<_>>().join(", "),
                     });
                 }
             }
@@ -182,10 +154,7 @@ impl PromptTemplate {
         let mut out = String::with_capacity(self.text.len() + 256);
         let mut rest = self.text.as_str();
         while let Some((start, name, end)) = next_placeholder(rest) {
-            let value = values.get(name).ok_or_else(|| PromptError::MissingValue {
-                template: self.name.clone(),
-                name: name.to_owned(),
-            })?;
+            let value = values.get(name).ok_or_else(|| PromptError::MissingValue { template: self.name.clone(), name: name.to_owned() })?;
             out.push_str(&rest[..start]);
             out.push_str(value);
             rest = &rest[end..];
@@ -226,19 +195,8 @@ impl PromptTemplate {
     /// description of the images in the order they are sent, what the detector adds (its
     /// sightings beyond the depth range; empty when none) and the name of the FPVs' unobserved
     /// colour (`annotate::unobserved_colour_name`).
-    pub fn fill_planner(
-        &self,
-        target: &str,
-        frontier_ids: &[usize],
-        image_list: &str,
-        detector_notes: &str,
-        unobserved: &str,
-    ) -> Result<String, PromptError> {
-        let ids = frontier_ids
-            .iter()
-            .map(ToString::to_string)
-            .collect::<Vec<_>>()
-            .join(", ");
+    pub fn fill_planner(&self, target: &str, frontier_ids: &[usize], image_list: &str, detector_notes: &str, unobserved: &str) -> Result<String, PromptError> {
+        let ids = frontier_ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ");
         let values = BTreeMap::from([
             ("target", target.to_owned()),
             ("frontier_ids", ids),
@@ -262,11 +220,7 @@ impl PromptTemplate {
         history: &[&str],
         unobserved: &str,
     ) -> Result<String, PromptError> {
-        let history = if history.is_empty() {
-            "none".to_owned()
-        } else {
-            history.join(", ")
-        };
+        let history = if history.is_empty() { "none".to_owned() } else { history.join(", ") };
         let values = BTreeMap::from([
             ("target", target.to_owned()),
             ("detection", detection.to_owned()),
@@ -285,14 +239,8 @@ fn next_placeholder(text: &str) -> Option<(usize, &str, usize)> {
     while let Some(rel) = text[from..].find('{') {
         let start = from + rel;
         let after = &text[start + 1..];
-        let len = after
-            .bytes()
-            .take_while(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || *b == b'_')
-            .count();
-        if len > 0
-            && after.as_bytes()[0].is_ascii_lowercase()
-            && after.as_bytes().get(len) == Some(&b'}')
-        {
+        let len = after.bytes().take_while(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || *b == b'_').count();
+        if len > 0 && after.as_bytes()[0].is_ascii_lowercase() && after.as_bytes().get(len) == Some(&b'}') {
             return Some((start, &after[..len], start + 1 + len + 1));
         }
         from = start + 1;
@@ -322,36 +270,17 @@ mod tests {
             PromptKind::Planner,
         )
         .unwrap();
-        assert_eq!(
-            t.used_placeholders(),
-            vec!["target", "n_frontiers", "frontier_ids"]
-        );
+        assert_eq!(t.used_placeholders(), vec!["target", "n_frontiers", "frontier_ids"]);
         let filled = t.fill_planner("bed", &[1, 4], "one composite", "", "PURPLE").unwrap();
-        assert_eq!(
-            filled,
-            "Find a bed among 2: 1, 4.\n{\"chosen_frontier\": <one of 1, 4>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}"
-        );
+        assert_eq!(filled, "Find a bed among 2: 1, 4.\n{\"chosen_frontier\": <one of 1, 4>, \"x\": {\"y\": 1}}\n{Target} {a-b} {}");
     }
 
     #[test]
     fn unknown_placeholder_names_line() {
-        let err = PromptTemplate::from_text(
-            "p.txt",
-            "ok {target}\n\nbad {frontier_id}",
-            PromptKind::Planner,
-        )
-        .unwrap_err();
+        let err = PromptTemplate::from_text("p.txt", "ok {target}\n\nbad {frontier_id}", PromptKind::Planner).unwrap_err();
         let msg = err.to_string();
-        assert!(
-            matches!(err, PromptError::UnknownPlaceholder { line: 3, .. }),
-            "{msg}"
-        );
-        assert!(
-            msg.contains("{frontier_id}")
-                && msg.contains("{frontier_ids}")
-                && msg.contains("p.txt"),
-            "{msg}"
-        );
+        assert!(matches!(err, PromptError::UnknownPlaceholder { line: 3, .. }), "{msg}");
+        assert!(msg.contains("{frontier_id}") && msg.contains("{frontier_ids}") && msg.contains("p.txt"), "{msg}");
         // A verifier placeholder in a planner template is unknown too.
         assert!(PromptTemplate::from_text("p", "{detection}", PromptKind::Planner).is_err());
     }
@@ -359,19 +288,10 @@ mod tests {
     #[test]
     fn missing_value_and_empty() {
         let t = PromptTemplate::from_text("v", "{target} {history}", PromptKind::Verifier).unwrap();
-        let err = t
-            .fill(&BTreeMap::from([("target", "chair".to_owned())]))
-            .unwrap_err();
-        assert!(
-            matches!(&err, PromptError::MissingValue { name, .. } if name == "history"),
-            "{err}"
-        );
-        assert!(matches!(
-            PromptTemplate::from_text("e", "% only a comment\n\n", PromptKind::Verifier),
-            Err(PromptError::Empty { .. })
-        ));
-        let err = PromptTemplate::load(Path::new("/nonexistent/prompt.txt"), PromptKind::Planner)
-            .unwrap_err();
+        let err = t.fill(&BTreeMap::from([("target", "chair".to_owned())])).unwrap_err();
+        assert!(matches!(&err, PromptError::MissingValue { name, .. } if name == "history"), "{err}");
+        assert!(matches!(PromptTemplate::from_text("e", "% only a comment\n\n", PromptKind::Verifier), Err(PromptError::Empty { .. })));
+        let err = PromptTemplate::load(Path::new("/nonexistent/prompt.txt"), PromptKind::Planner).unwrap_err();
         assert!(err.to_string().contains("/nonexistent/prompt.txt"));
     }
 }

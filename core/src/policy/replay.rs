@@ -44,7 +44,11 @@ impl ReplayPlanner {
         let text = std::fs::read_to_string(path).map_err(|e| ReplayError::Read { path: path.display().to_string(), message: e.to_string() })?;
         let mut answers = Vec::new();
         for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
-            answers.push(serde_json::from_str(line).map_err(|e| ReplayError::Parse { path: path.display().to_string(), line: i + 1, message: e.to_string() })?);
+            answers.push(serde_json::from_str(line).map_err(|e| ReplayError::Parse {
+                path: path.display().to_string(),
+                line: i + 1,
+                message: e.to_string(),
+            })?);
         }
         Ok(Self::new(answers))
     }
@@ -63,7 +67,10 @@ impl Planner for ReplayPlanner {
 
     fn choose(&mut self, query: &PlanningQuery) -> Result<PlannerAnswer, PlannerError> {
         let Some(rec) = self.answers.get(self.next) else {
-            return Err(PlannerError::Unparseable { excerpt: format!("the recording has no answer for planning step {} (it holds {})", self.next + 1, self.answers.len()), attempts: 0 });
+            return Err(PlannerError::Unparseable {
+                excerpt: format!("the recording has no answer for planning step {} (it holds {})", self.next + 1, self.answers.len()),
+                attempts: 0,
+            });
         };
         self.next += 1;
         let mut answer = rec.answer.clone();
@@ -88,7 +95,18 @@ mod tests {
     use super::*;
 
     fn rec(step: u32, ids: Vec<usize>, chosen: usize) -> RecordedAnswer {
-        RecordedAnswer { step, frontier_ids: ids, answer: PlannerAnswer { per_frontier: Vec::new(), reasoning: "r".into(), chosen_frontier: Some(chosen), confidence: Some(0.5), raw_text: "{}".into(), planner: "vlm:x".into() } }
+        RecordedAnswer {
+            step,
+            frontier_ids: ids,
+            answer: PlannerAnswer {
+                per_frontier: Vec::new(),
+                reasoning: "r".into(),
+                chosen_frontier: Some(chosen),
+                confidence: Some(0.5),
+                raw_text: "{}".into(),
+                planner: "vlm:x".into(),
+            },
+        }
     }
 
     fn query(ids: Vec<usize>) -> PlanningQuery {
@@ -100,7 +118,8 @@ mod tests {
         let dir = std::env::temp_dir().join(format!("gsnav-replay-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("answers.jsonl");
-        let lines: Vec<String> = [rec(3, vec![1, 2], 2), rec(9, vec![1, 2, 3], 3), rec(20, vec![1], 1)].iter().map(|r| serde_json::to_string(r).unwrap()).collect();
+        let lines: Vec<String> =
+            [rec(3, vec![1, 2], 2), rec(9, vec![1, 2, 3], 3), rec(20, vec![1], 1)].iter().map(|r| serde_json::to_string(r).unwrap()).collect();
         std::fs::write(&path, lines.join("\n\n")).unwrap();
         let mut p = ReplayPlanner::load(&path).unwrap();
         assert_eq!(p.remaining(), 3);

@@ -17,9 +17,7 @@
 //! feature; without it only `http://` endpoints (local vLLM / Ollama, tests) can be reached.
 
 use super::parse::{ParsedAnswer, parse_planner_answer, strip_wrappers};
-use super::{
-    FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQuery, QueryImage, excerpt,
-};
+use super::{FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQuery, QueryImage, excerpt};
 use serde_json::{Value, json};
 use std::fmt;
 use std::time::Duration;
@@ -38,12 +36,7 @@ impl ApiKey {
 
     /// Reads the key from the environment variable `var`.
     pub fn from_env(var: &str) -> Result<Self, PlannerError> {
-        std::env::var(var)
-            .ok()
-            .and_then(Self::new)
-            .ok_or_else(|| PlannerError::MissingApiKey {
-                var: var.to_owned(),
-            })
+        std::env::var(var).ok().and_then(Self::new).ok_or_else(|| PlannerError::MissingApiKey { var: var.to_owned() })
     }
 }
 
@@ -71,12 +64,7 @@ pub struct RetryPolicy {
 
 impl Default for RetryPolicy {
     fn default() -> Self {
-        Self {
-            max_attempts: 4,
-            initial_delay: Duration::from_secs(1),
-            max_delay: Duration::from_secs(30),
-            multiplier: 2.0,
-        }
+        Self { max_attempts: 4, initial_delay: Duration::from_secs(1), max_delay: Duration::from_secs(30), multiplier: 2.0 }
     }
 }
 
@@ -84,16 +72,9 @@ impl RetryPolicy {
     /// The wait before retry `retry` (1 = the first retry).
     #[must_use]
     pub fn delay_before(&self, retry: u32) -> Duration {
-        let factor = self
-            .multiplier
-            .max(1.0)
-            .powi(retry.saturating_sub(1).min(64) as i32);
+        let factor = self.multiplier.max(1.0).powi(retry.saturating_sub(1).min(64) as i32);
         let secs = self.initial_delay.as_secs_f64() * factor;
-        if secs.is_finite() && secs < self.max_delay.as_secs_f64() {
-            Duration::from_secs_f64(secs)
-        } else {
-            self.max_delay
-        }
+        if secs.is_finite() && secs < self.max_delay.as_secs_f64() { Duration::from_secs_f64(secs) } else { self.max_delay }
     }
 }
 
@@ -194,12 +175,7 @@ impl VlmPreset {
                 temperature: Some(0.0),
                 ..base
             },
-            Self::Ollama => VlmConfig {
-                base_url: "http://localhost:11434/v1/".into(),
-                model: "qwen2.5vl:7b".into(),
-                temperature: Some(0.0),
-                ..base
-            },
+            Self::Ollama => VlmConfig { base_url: "http://localhost:11434/v1/".into(), model: "qwen2.5vl:7b".into(), temperature: Some(0.0), ..base },
         }
     }
 }
@@ -254,10 +230,7 @@ pub struct VlmPlanner {
 
 impl fmt::Debug for VlmPlanner {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.debug_struct("VlmPlanner")
-            .field("config", &self.config)
-            .field("key", &self.key)
-            .finish_non_exhaustive()
+        f.debug_struct("VlmPlanner").field("config", &self.config).field("key", &self.key).finish_non_exhaustive()
     }
 }
 
@@ -311,10 +284,7 @@ pub fn verifier_answer_schema() -> Value {
 
 enum Attempt {
     Done(Result<ChatReply, PlannerError>),
-    Retry {
-        error: PlannerError,
-        wait_hint: Option<Duration>,
-    },
+    Retry { error: PlannerError, wait_hint: Option<Duration> },
 }
 
 /// How one reply reads for a query.
@@ -322,11 +292,7 @@ enum Reading {
     Good(PlannerAnswer),
     Empty,
     Unparseable(String),
-    Invalid {
-        parsed: ParsedAnswer,
-        raw: String,
-        reasoning_content: Option<String>,
-    },
+    Invalid { parsed: ParsedAnswer, raw: String, reasoning_content: Option<String> },
 }
 
 impl VlmPlanner {
@@ -347,30 +313,13 @@ impl VlmPlanner {
     /// or the base URL is HTTPS and the `tls` feature is off.
     pub fn with_api_key(config: VlmConfig, key: Option<ApiKey>) -> Result<Self, PlannerError> {
         if key.is_none() && config.api_key_required {
-            return Err(PlannerError::MissingApiKey {
-                var: config
-                    .api_key_env
-                    .clone()
-                    .unwrap_or_else(|| "(none configured)".into()),
-            });
+            return Err(PlannerError::MissingApiKey { var: config.api_key_env.clone().unwrap_or_else(|| "(none configured)".into()) });
         }
-        if !cfg!(feature = "tls")
-            && config
-                .base_url
-                .trim()
-                .to_ascii_lowercase()
-                .starts_with("https://")
-        {
-            return Err(PlannerError::TlsUnavailable {
-                url: config.chat_url(),
-            });
+        if !cfg!(feature = "tls") && config.base_url.trim().to_ascii_lowercase().starts_with("https://") {
+            return Err(PlannerError::TlsUnavailable { url: config.chat_url() });
         }
-        let agent: ureq::Agent = ureq::Agent::config_builder()
-            .timeout_global(Some(config.timeout))
-            .http_status_as_error(false)
-            .user_agent("gsnav-vlm/0.1")
-            .build()
-            .into();
+        let agent: ureq::Agent =
+            ureq::Agent::config_builder().timeout_global(Some(config.timeout)).http_status_as_error(false).user_agent("gsnav-vlm/0.1").build().into();
         Ok(Self { config, key, agent })
     }
 
@@ -382,12 +331,7 @@ impl VlmPlanner {
     /// The chat-completions request body for a prompt and images; `schema` (name, JSON schema)
     /// is sent as `response_format` when the config enables structured output.
     #[must_use]
-    pub fn chat_body(
-        &self,
-        prompt: &str,
-        images: &[QueryImage],
-        schema: Option<(&str, Value)>,
-    ) -> Value {
+    pub fn chat_body(&self, prompt: &str, images: &[QueryImage], schema: Option<(&str, Value)>) -> Value {
         let mut parts = vec![json!({"type": "text", "text": prompt})];
         for image in images {
             parts.push(json!({"type": "text", "text": format!("Image: {}", image.label)}));
@@ -421,20 +365,14 @@ impl VlmPlanner {
     /// The request body for a planning query.
     #[must_use]
     pub fn request_body(&self, query: &PlanningQuery) -> Value {
-        self.chat_body(
-            &query.prompt,
-            &query.images,
-            Some(("gsnav_frontier_choice", planner_answer_schema())),
-        )
+        self.chat_body(&query.prompt, &query.images, Some(("gsnav_frontier_choice", planner_answer_schema())))
     }
 
     /// Sends one request body, retrying per [`VlmConfig::retry`].
     pub fn complete(&self, body: &Value) -> Result<ChatReply, PlannerError> {
         let url = self.config.chat_url();
-        let payload = serde_json::to_vec(body).map_err(|e| PlannerError::MalformedResponse {
-            reason: "cannot encode the request".into(),
-            excerpt: e.to_string(),
-        })?;
+        let payload =
+            serde_json::to_vec(body).map_err(|e| PlannerError::MalformedResponse { reason: "cannot encode the request".into(), excerpt: e.to_string() })?;
         let max_attempts = self.config.retry.max_attempts.max(1);
         let mut attempt = 1;
         loop {
@@ -445,9 +383,7 @@ impl VlmPlanner {
                         return Err(error);
                     }
                     let backoff = self.config.retry.delay_before(attempt);
-                    let wait = wait_hint.map_or(backoff, |hint| {
-                        hint.max(backoff).min(self.config.retry.max_delay)
-                    });
+                    let wait = wait_hint.map_or(backoff, |hint| hint.max(backoff).min(self.config.retry.max_delay));
                     std::thread::sleep(wait);
                     attempt += 1;
                 }
@@ -457,55 +393,26 @@ impl VlmPlanner {
 
     /// Sends a prompt with images and returns the reply (for the verifier and other callers
     /// that parse the answer themselves), the key replaced in its text as everywhere else.
-    pub fn ask(
-        &self,
-        prompt: &str,
-        images: &[QueryImage],
-        schema: Option<(&str, Value)>,
-    ) -> Result<ChatReply, PlannerError> {
+    pub fn ask(&self, prompt: &str, images: &[QueryImage], schema: Option<(&str, Value)>) -> Result<ChatReply, PlannerError> {
         let reply = self.complete(&self.chat_body(prompt, images, schema))?;
         Ok(ChatReply { content: self.redact(&reply.content), reasoning_content: reply.reasoning_content.map(|r| self.redact(&r)), ..reply })
     }
 
     fn attempt(&self, url: &str, payload: &[u8], attempt: u32) -> Attempt {
-        let mut request = self
-            .agent
-            .post(url)
-            .header("Content-Type", "application/json");
+        let mut request = self.agent.post(url).header("Content-Type", "application/json");
         if let Some(key) = &self.key {
             request = request.header("Authorization", format!("Bearer {}", key.0));
         }
-        let timeout = |attempts| PlannerError::Timeout {
-            url: url.to_owned(),
-            timeout_ms: self.config.timeout.as_millis(),
-            attempts,
-        };
+        let timeout = |attempts| PlannerError::Timeout { url: url.to_owned(), timeout_ms: self.config.timeout.as_millis(), attempts };
         let mut response = match request.send(payload) {
             Ok(response) => response,
             Err(ureq::Error::Timeout(_)) => {
-                return Attempt::Retry {
-                    error: timeout(attempt),
-                    wait_hint: None,
-                };
+                return Attempt::Retry { error: timeout(attempt), wait_hint: None };
             }
             Err(e) => {
-                let retryable = matches!(
-                    e,
-                    ureq::Error::Io(_) | ureq::Error::ConnectionFailed | ureq::Error::Protocol(_)
-                );
-                let error = PlannerError::Transport {
-                    url: url.to_owned(),
-                    message: self.redact(&e.to_string()),
-                    attempts: attempt,
-                };
-                return if retryable {
-                    Attempt::Retry {
-                        error,
-                        wait_hint: None,
-                    }
-                } else {
-                    Attempt::Done(Err(error))
-                };
+                let retryable = matches!(e, ureq::Error::Io(_) | ureq::Error::ConnectionFailed | ureq::Error::Protocol(_));
+                let error = PlannerError::Transport { url: url.to_owned(), message: self.redact(&e.to_string()), attempts: attempt };
+                return if retryable { Attempt::Retry { error, wait_hint: None } } else { Attempt::Done(Err(error)) };
             }
         };
         let status = response.status().as_u16();
@@ -516,27 +423,16 @@ impl VlmPlanner {
             .and_then(|v| v.trim().parse::<f64>().ok())
             .filter(|s| s.is_finite() && *s >= 0.0)
             .map(|s| Duration::from_secs_f64(s.min(3600.0)));
-        let body = match response
-            .body_mut()
-            .with_config()
-            .limit(64 << 20)
-            .read_to_string()
-        {
+        let body = match response.body_mut().with_config().limit(64 << 20).read_to_string() {
             Ok(body) => body,
             Err(ureq::Error::Timeout(_)) => {
-                return Attempt::Retry {
-                    error: timeout(attempt),
-                    wait_hint: None,
-                };
+                return Attempt::Retry { error: timeout(attempt), wait_hint: None };
             }
             Err(e) => {
                 return Attempt::Retry {
                     error: PlannerError::Transport {
                         url: url.to_owned(),
-                        message: format!(
-                            "reading the body of an HTTP {status} response: {}",
-                            self.redact(&e.to_string())
-                        ),
+                        message: format!("reading the body of an HTTP {status} response: {}", self.redact(&e.to_string())),
                         attempts: attempt,
                     },
                     wait_hint: None,
@@ -546,45 +442,23 @@ impl VlmPlanner {
         if (200..300).contains(&status) {
             return Attempt::Done(self.read_completion(&body, attempt));
         }
-        let error = PlannerError::HttpStatus {
-            url: url.to_owned(),
-            status,
-            body_excerpt: excerpt(&self.redact(&body), 300),
-            attempts: attempt,
-        };
-        if status == 429 || status >= 500 {
-            Attempt::Retry { error, wait_hint }
-        } else {
-            Attempt::Done(Err(error))
-        }
+        let error = PlannerError::HttpStatus { url: url.to_owned(), status, body_excerpt: excerpt(&self.redact(&body), 300), attempts: attempt };
+        if status == 429 || status >= 500 { Attempt::Retry { error, wait_hint } } else { Attempt::Done(Err(error)) }
     }
 
     fn read_completion(&self, body: &str, attempts: u32) -> Result<ChatReply, PlannerError> {
-        let malformed = |reason: &str| PlannerError::MalformedResponse {
-            reason: reason.to_owned(),
-            excerpt: excerpt(&self.redact(body), 300),
-        };
-        let value: Value =
-            serde_json::from_str(body).map_err(|_| malformed("the body is not JSON"))?;
+        let malformed = |reason: &str| PlannerError::MalformedResponse { reason: reason.to_owned(), excerpt: excerpt(&self.redact(body), 300) };
+        let value: Value = serde_json::from_str(body).map_err(|_| malformed("the body is not JSON"))?;
         if value.get("error").is_some_and(|e| !e.is_null()) {
             return Err(malformed("the server returned an error object"));
         }
-        let choices = value
-            .get("choices")
-            .and_then(Value::as_array)
-            .ok_or_else(|| malformed("no `choices` array"))?;
+        let choices = value.get("choices").and_then(Value::as_array).ok_or_else(|| malformed("no `choices` array"))?;
         let message = choices.first().and_then(|c| c.get("message"));
         let text_of = |v: Option<&Value>| -> Option<String> {
             match v? {
                 Value::String(s) => Some(s.clone()),
                 // Content as parts: [{"type": "text", "text": "..."}].
-                Value::Array(parts) => Some(
-                    parts
-                        .iter()
-                        .filter_map(|p| p.get("text").and_then(Value::as_str))
-                        .collect::<Vec<_>>()
-                        .join("\n"),
-                ),
+                Value::Array(parts) => Some(parts.iter().filter_map(|p| p.get("text").and_then(Value::as_str)).collect::<Vec<_>>().join("\n")),
                 _ => None,
             }
         };
@@ -592,11 +466,7 @@ impl VlmPlanner {
         let reasoning_content = text_of(message.and_then(|m| m.get("reasoning_content")))
             .or_else(|| text_of(message.and_then(|m| m.get("reasoning"))))
             .filter(|r| !r.trim().is_empty());
-        Ok(ChatReply {
-            content,
-            reasoning_content,
-            attempts,
-        })
+        Ok(ChatReply { content, reasoning_content, attempts })
     }
 
     /// Replaces every occurrence of the key in `text`.
@@ -619,55 +489,26 @@ impl VlmPlanner {
                 if let Some(parsed) = reasoning_content.as_deref().and_then(parse_planner_answer) {
                     (parsed, reasoning_content.clone().unwrap_or_default())
                 } else {
-                    let text = if reply.content.trim().is_empty() {
-                        reasoning_content.as_deref().unwrap_or_default()
-                    } else {
-                        &reply.content
-                    };
+                    let text = if reply.content.trim().is_empty() { reasoning_content.as_deref().unwrap_or_default() } else { &reply.content };
                     return Reading::Unparseable(excerpt(&self.redact(text), 300));
                 }
             }
         };
-        let valid = parsed
-            .chosen
-            .and_then(|n| usize::try_from(n).ok())
-            .filter(|n| query.frontier_ids.contains(n));
+        let valid = parsed.chosen.and_then(|n| usize::try_from(n).ok()).filter(|n| query.frontier_ids.contains(n));
         match valid {
-            Some(chosen) => Reading::Good(self.answer(
-                &parsed,
-                Some(chosen),
-                &raw,
-                reasoning_content.as_deref(),
-                query,
-            )),
-            None => Reading::Invalid {
-                parsed,
-                raw,
-                reasoning_content,
-            },
+            Some(chosen) => Reading::Good(self.answer(&parsed, Some(chosen), &raw, reasoning_content.as_deref(), query)),
+            None => Reading::Invalid { parsed, raw, reasoning_content },
         }
     }
 
-    fn answer(
-        &self,
-        parsed: &ParsedAnswer,
-        chosen: Option<usize>,
-        raw_text: &str,
-        reasoning_content: Option<&str>,
-        query: &PlanningQuery,
-    ) -> PlannerAnswer {
+    fn answer(&self, parsed: &ParsedAnswer, chosen: Option<usize>, raw_text: &str, reasoning_content: Option<&str>, query: &PlanningQuery) -> PlannerAnswer {
         let mut per_frontier: Vec<FrontierObservation> = Vec::new();
         for entry in &parsed.per_frontier {
             let Ok(id) = usize::try_from(entry.frontier_id) else {
                 continue;
             };
-            if query.frontier_ids.contains(&id) && !per_frontier.iter().any(|f| f.frontier_id == id)
-            {
-                per_frontier.push(FrontierObservation {
-                    frontier_id: id,
-                    description: self.redact(&entry.description),
-                    score: entry.score,
-                });
+            if query.frontier_ids.contains(&id) && !per_frontier.iter().any(|f| f.frontier_id == id) {
+                per_frontier.push(FrontierObservation { frontier_id: id, description: self.redact(&entry.description), score: entry.score });
             }
         }
         let mut reasoning = parsed.reasoning.clone();
@@ -698,14 +539,8 @@ impl VlmPlanner {
     ) -> Result<PlannerAnswer, PlannerError> {
         let raw_excerpt = excerpt(&self.redact(raw), 300);
         let error = || match parsed.chosen {
-            Some(chosen) => PlannerError::FrontierOutOfRange {
-                chosen,
-                offered: query.frontier_ids.clone(),
-            },
-            None => PlannerError::Unparseable {
-                excerpt: format!("no chosen frontier in: {raw_excerpt}"),
-                attempts,
-            },
+            Some(chosen) => PlannerError::FrontierOutOfRange { chosen, offered: query.frontier_ids.clone() },
+            None => PlannerError::Unparseable { excerpt: format!("no chosen frontier in: {raw_excerpt}"), attempts },
         };
         let note = match parsed.chosen {
             Some(n) => format!("[gsnav: the answer chose frontier {n}, which was not offered]"),
@@ -718,18 +553,11 @@ impl VlmPlanner {
                 let best = answer
                     .per_frontier
                     .iter()
-                    .filter_map(|f| {
-                        f.score
-                            .filter(|s| s.is_finite())
-                            .map(|s| (f.frontier_id, s))
-                    })
+                    .filter_map(|f| f.score.filter(|s| s.is_finite()).map(|s| (f.frontier_id, s)))
                     .max_by(|a, b| a.1.total_cmp(&b.1))
                     .ok_or_else(error)?;
                 answer.chosen_frontier = Some(best.0);
-                answer.reasoning = format!(
-                    "{}\n{note}; took the best-scored offered frontier {}",
-                    answer.reasoning, best.0
-                );
+                answer.reasoning = format!("{}\n{note}; took the best-scored offered frontier {}", answer.reasoning, best.0);
                 Ok(answer)
             }
             InvalidChoicePolicy::Unchosen => {
@@ -769,11 +597,7 @@ impl Planner for VlmPlanner {
             Reading::Good(answer) => Ok(answer),
             Reading::Empty => Err(PlannerError::EmptyAnswer { attempts }),
             Reading::Unparseable(excerpt) => Err(PlannerError::Unparseable { excerpt, attempts }),
-            Reading::Invalid {
-                parsed,
-                raw,
-                reasoning_content,
-            } => self.settle_invalid(&parsed, &raw, reasoning_content.as_deref(), query, attempts),
+            Reading::Invalid { parsed, raw, reasoning_content } => self.settle_invalid(&parsed, &raw, reasoning_content.as_deref(), query, attempts),
         }
     }
 }
@@ -784,12 +608,7 @@ mod tests {
 
     #[test]
     fn backoff_grows_and_caps() {
-        let r = RetryPolicy {
-            max_attempts: 5,
-            initial_delay: Duration::from_millis(100),
-            max_delay: Duration::from_millis(350),
-            multiplier: 2.0,
-        };
+        let r = RetryPolicy { max_attempts: 5, initial_delay: Duration::from_millis(100), max_delay: Duration::from_millis(350), multiplier: 2.0 };
         assert_eq!(r.delay_before(1), Duration::from_millis(100));
         assert_eq!(r.delay_before(2), Duration::from_millis(200));
         assert_eq!(r.delay_before(3), Duration::from_millis(350));
@@ -801,20 +620,10 @@ mod tests {
         for p in VlmPreset::ALL {
             assert_eq!(VlmPreset::from_name(p.name()), Some(p));
             let c = p.config();
-            assert!(
-                c.chat_url().ends_with("/chat/completions") && !c.chat_url().contains("//chat"),
-                "{}",
-                c.chat_url()
-            );
+            assert!(c.chat_url().ends_with("/chat/completions") && !c.chat_url().contains("//chat"), "{}", c.chat_url());
         }
-        assert_eq!(
-            VlmPreset::Gemini.config().chat_url(),
-            "https://generativelanguage.googleapis.com/v1beta/openai/chat/completions"
-        );
-        assert_eq!(
-            VlmPreset::Ollama.config().chat_url(),
-            "http://localhost:11434/v1/chat/completions"
-        );
+        assert_eq!(VlmPreset::Gemini.config().chat_url(), "https://generativelanguage.googleapis.com/v1beta/openai/chat/completions");
+        assert_eq!(VlmPreset::Ollama.config().chat_url(), "http://localhost:11434/v1/chat/completions");
         assert_eq!(VlmPreset::Glm45v.config().model, "glm-4.5v");
         assert_eq!(VlmPreset::Glm45v.config().thinking, Some(true));
         assert!(VlmPreset::Gemini.config().structured_output);
@@ -827,10 +636,7 @@ mod tests {
         let mut c = VlmPreset::Gemini.config();
         c.api_key_env = Some("GSNAV_TEST_SURELY_UNSET_VARIABLE_4711".into());
         let err = VlmPlanner::from_env(c.clone()).unwrap_err();
-        assert!(
-            matches!(&err, PlannerError::MissingApiKey { var } if var == "GSNAV_TEST_SURELY_UNSET_VARIABLE_4711"),
-            "{err}"
-        );
+        assert!(matches!(&err, PlannerError::MissingApiKey { var } if var == "GSNAV_TEST_SURELY_UNSET_VARIABLE_4711"), "{err}");
         let with_key = VlmPlanner::with_api_key(c, ApiKey::new("k-123"));
         if cfg!(feature = "tls") {
             assert!(with_key.is_ok());
@@ -850,25 +656,14 @@ mod tests {
         c.thinking = Some(false);
         c.max_tokens = Some(512);
         let p = VlmPlanner::with_api_key(c.clone(), None).unwrap();
-        let body = p.chat_body(
-            "hi",
-            &[QueryImage::jpeg("x", vec![1, 2, 3])],
-            Some(("s", json!({"type": "object"}))),
-        );
+        let body = p.chat_body("hi", &[QueryImage::jpeg("x", vec![1, 2, 3])], Some(("s", json!({"type": "object"}))));
         assert_eq!(body["response_format"]["type"], "json_schema");
         assert_eq!(body["response_format"]["json_schema"]["name"], "s");
         assert_eq!(body["thinking"]["type"], "disabled");
         assert_eq!(body["max_tokens"], 512);
-        assert_eq!(
-            body["messages"][0]["content"][2]["image_url"]["url"],
-            "data:image/jpeg;base64,AQID"
-        );
+        assert_eq!(body["messages"][0]["content"][2]["image_url"]["url"], "data:image/jpeg;base64,AQID");
         c.structured_output = false;
         let p = VlmPlanner::with_api_key(c, None).unwrap();
-        assert!(
-            p.chat_body("hi", &[], Some(("s", json!({}))))
-                .get("response_format")
-                .is_none()
-        );
+        assert!(p.chat_body("hi", &[], Some(("s", json!({})))).get("response_format").is_none());
     }
 }

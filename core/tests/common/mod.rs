@@ -77,16 +77,19 @@ pub fn source_cell(navigable: &Grid<bool>) -> (usize, usize) {
 
 /// The script's `resample_nearest`: `out[r, c] = grid[r * H / height, c * W / width]`.
 pub fn resample_nearest(grid: &Grid<bool>, width: usize, height: usize) -> Grid<bool> {
-    let cells = (0..height)
-        .flat_map(|r| (0..width).map(move |c| (r, c)))
-        .map(|(r, c)| grid[(r * grid.height() / height, c * grid.width() / width)])
-        .collect();
+    let cells = (0..height).flat_map(|r| (0..width).map(move |c| (r, c))).map(|(r, c)| grid[(r * grid.height() / height, c * grid.width() / width)]).collect();
     Grid::from_vec(width, height, grid.cell_size_m(), cells).unwrap()
 }
 
 /// The navigator's view of a simulator observation (what `gsnav run` passes too).
 pub fn nav_observation(obs: &gsnav_sim::Observation) -> gsnav_core::Observation {
-    gsnav_core::Observation { rgb: obs.rgb.clone(), depth_m: obs.depth.clone(), semantic: obs.semantic.clone(), intrinsics: obs.intrinsics, world_from_camera: obs.world_from_camera }
+    gsnav_core::Observation {
+        rgb: obs.rgb.clone(),
+        depth_m: obs.depth.clone(),
+        semantic: obs.semantic.clone(),
+        intrinsics: obs.intrinsics,
+        world_from_camera: obs.world_from_camera,
+    }
 }
 
 /// The simulator's action for a navigator action.
@@ -120,10 +123,20 @@ pub fn house_episode(house: u64, category: &str, width: u32, height: u32) -> Hou
 
 /// Episode `index` of `count` sampled with `sampler_seed` under `ecfg` in house `house` (e.g.
 /// as `gsnav bench episode` or `gsnav sim episodes` sample them), sensor `width` x `height`.
-pub fn sampled_house_episode(house: u64, ecfg: &gsnav_sim::episodes::EpisodeConfig, count: usize, sampler_seed: u64, index: usize, width: u32, height: u32) -> HouseEpisode {
+pub fn sampled_house_episode(
+    house: u64,
+    ecfg: &gsnav_sim::episodes::EpisodeConfig,
+    count: usize,
+    sampler_seed: u64,
+    index: usize,
+    width: u32,
+    height: u32,
+) -> HouseEpisode {
     use gsnav_sim::episodes::{SceneGoals, sample_episodes};
     let scene = std::sync::Arc::new(gsnav_sim::generate_house(house, &gsnav_sim::HouseConfig::default()).unwrap());
-    let env = gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width, height, ..gsnav_sim::SensorConfig::default() }).unwrap();
+    let env =
+        gsnav_sim::Env::new(scene.clone(), gsnav_sim::AgentConfig::habitat(), gsnav_sim::SensorConfig { width, height, ..gsnav_sim::SensorConfig::default() })
+            .unwrap();
     let goals = SceneGoals::compute(&env, ecfg);
     let episode = sample_episodes(&env, &goals, count, sampler_seed, ecfg).swap_remove(index);
     let categories = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
@@ -132,7 +145,12 @@ pub fn sampled_house_episode(house: u64, ecfg: &gsnav_sim::episodes::EpisodeConf
 
 /// Drives `nav` in the episode from its start for at most `max_steps`; returns whether it
 /// called STOP and the simulator's distance to goal where it ended; the events go to `events`.
-pub fn run_to_stop(nav: &mut gsnav_core::navigator::Navigator, ep: &mut HouseEpisode, max_steps: usize, events: &mut Vec<gsnav_core::navigator::NavEvent>) -> (bool, f32) {
+pub fn run_to_stop(
+    nav: &mut gsnav_core::navigator::Navigator,
+    ep: &mut HouseEpisode,
+    max_steps: usize,
+    events: &mut Vec<gsnav_core::navigator::NavEvent>,
+) -> (bool, f32) {
     let mut obs = ep.env.reset_to(ep.episode.start_state()).unwrap();
     let mut stopped = false;
     for _ in 0..max_steps {
