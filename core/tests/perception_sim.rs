@@ -8,6 +8,8 @@
 
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
+mod common;
+
 use gsnav_core::Grid;
 use gsnav_core::exploration::{CellClass, ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
 use gsnav_core::frontiers::{ClusterConfig, FrontierClustering, FrontierConfig, Frontiers, cluster_frontiers, extract_frontiers};
@@ -20,14 +22,10 @@ use gsnav_sim::scene::RoomKind;
 use gsnav_sim::{Action, AgentConfig, Env, HouseConfig, Observation, SensorConfig, generate_house};
 use std::sync::Arc;
 
+/// The mapper's frame for a simulator observation (through the navigator's observation type,
+/// whose `From` holds the one u8 -> f32 conversion).
 fn frame(obs: &Observation) -> RgbdFrame {
-    RgbdFrame {
-        rgb: obs.rgb.data.iter().map(|p| p.map(|c| f32::from(c) / 255.0)).collect(),
-        depth_m: obs.depth.data.clone(),
-        semantic: obs.semantic.as_ref().map(|s| s.data.clone()),
-        intrinsics: obs.intrinsics,
-        world_from_camera: obs.world_from_camera,
-    }
+    RgbdFrame::from(&common::nav_observation(obs))
 }
 
 struct Explored {
