@@ -284,4 +284,114 @@ mod tests {
         assert_eq!(back, n.annotation);
         assert!(toml::to_string(&NavigatorConfig::default().annotation).unwrap().contains("unobserved_colour = [150, 40, 190]"));
     }
+
+    /// Every numeric value of both presets mutated to NaN, the infinities, 0, -1, tiny and huge
+    /// numbers, one at a time: each mutation is refused with an error naming its key, or it
+    /// loads with every float finite (infinity only where it means "off") and a short episode
+    /// runs with it without a panic or an abort (an allocation it cannot make).
+    #[test]
+    fn every_config_key_mutated_is_refused_by_name_or_runs() {
+        use gsnav_core::detect::{ErrorModel, SemanticDetector};
+        use gsnav_core::navigator::{Navigator, NullSink};
+        /// Keys where infinity is a documented value ("off" / no budget).
+        const INFINITE_OK: [&str; 1] = ["relabel_depth_margin_m"];
+        fn leaves(table: &toml::Table, path: &mut Vec<String>, out: &mut Vec<(Vec<String>, toml::Value)>) {
+            for (k, v) in table {
+                path.push(k.clone());
+                match v {
+                    toml::Value::Table(t) => leaves(t, path, out),
+                    toml::Value::Integer(_) | toml::Value::Float(_) => out.push((path.clone(), v.clone())),
+                    toml::Value::Array(a) if a.iter().all(|x| matches!(x, toml::Value::Integer(_) | toml::Value::Float(_))) => {
+                        out.push((path.clone(), v.clone()))
+                    }
+                    _ => {}
+                }
+                path.pop();
+            }
+        }
+        fn non_finite(v: &toml::Value, path: &mut Vec<String>, out: &mut Vec<String>) {
+            match v {
+                toml::Value::Float(f) if !f.is_finite() => out.push(path.join(".")),
+                toml::Value::Table(t) => {
+                    for (k, x) in t {
+                        path.push(k.clone());
+                        non_finite(x, path, out);
+                        path.pop();
+                    }
+                }
+                toml::Value::Array(a) => a.iter().for_each(|x| non_finite(x, path, out)),
+                _ => {}
+            }
+        }
+        let floats = ["nan", "inf", "-inf", "0.0", "-1.0", "1e-300", "1e300"];
+        let ints = ["0", "-1", "1000000000", "4294967296", "9223372036854775807"];
+        let (mut refused, mut ran, mut problems) = (0, 0, Vec::new());
+        for preset in [Preset::Paper, Preset::Habitat] {
+            let base: toml::Table = toml::from_str(&ConfigFile::preset(preset).to_toml().unwrap()).unwrap();
+            let mut keys = Vec::new();
+            leaves(&base, &mut Vec::new(), &mut keys);
+            assert!(keys.len() > 100, "{} numeric keys", keys.len());
+            let (env, _, episode, categories) = crate::episode::house_1_chair(preset.agent());
+            // A small sensor keeps the few hundred short episodes quick.
+            let mut env =
+                gsnav_sim::Env::new(env.scene.clone(), preset.agent(), gsnav_sim::SensorConfig { width: 64, height: 48, ..gsnav_sim::SensorConfig::default() })
+                    .unwrap();
+            for (path, value) in &keys {
+                let key = path.last().unwrap().clone();
+                let section = path[..path.len() - 1].join(".");
+                let mutations: Vec<String> = match value {
+                    toml::Value::Float(_) => floats.iter().map(|m| (*m).to_string()).collect(),
+                    toml::Value::Integer(_) => ints.iter().map(|m| (*m).to_string()).collect(),
+                    toml::Value::Array(a) => (0..a.len())
+                        .flat_map(|i| floats.iter().map(move |m| (i, *m)))
+                        .map(|(i, m)| {
+                            let items: Vec<String> = a.iter().enumerate().map(|(j, x)| if j == i { m.to_string() } else { x.to_string() }).collect();
+                            format!("[{}]", items.join(", "))
+                        })
+                        .collect(),
+                    _ => Vec::new(),
+                };
+                for m in mutations {
+                    let text = format!("preset = \"{}\"\n[{section}]\n{key} = {m}\n", if preset == Preset::Paper { "paper" } else { "habitat" });
+                    let c = match ConfigFile::parse(&text) {
+                        Err(e) => {
+                            let msg = format!("{e:#}");
+                            if !msg.contains(&key) && !msg.contains(&section.replace("navigator.", "")) {
+                                problems.push(format!("{section}.{key} = {m}: the error names neither the key nor its section: {msg}"));
+                            }
+                            refused += 1;
+                            continue;
+                        }
+                        Ok(c) => c,
+                    };
+                    let mut bad = Vec::new();
+                    non_finite(&toml::Value::Table(toml::from_str(&c.to_toml().unwrap()).unwrap()), &mut Vec::new(), &mut bad);
+                    bad.retain(|k| !INFINITE_OK.iter().any(|ok| k.ends_with(ok)));
+                    if !bad.is_empty() {
+                        problems.push(format!("{section}.{key} = {m}: accepted with non-finite {bad:?}"));
+                        continue;
+                    }
+                    // A few steps with it: no panic, no abort.
+                    let detector = SemanticDetector::new(categories.clone(), ErrorModel::default());
+                    let planner = gsnav_core::policy::baselines::PriorPlanner { weights: c.navigator.prior };
+                    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| -> Result<(), String> {
+                        let mut nav = Navigator::new(c.navigator.clone(), "chair", Box::new(planner), Box::new(detector), categories.clone())
+                            .map_err(|e| e.to_string())?;
+                        let mut obs = env.reset_to(episode.start_state()).map_err(|e| e.to_string())?;
+                        for _ in 0..3 {
+                            let a = nav.step(&crate::episode::to_nav(&obs), &mut NullSink).map_err(|e| e.to_string())?;
+                            obs = env.step(crate::episode::to_sim(a)).map_err(|e| e.to_string())?;
+                        }
+                        Ok(())
+                    }));
+                    match outcome {
+                        Ok(_) => ran += 1,
+                        Err(_) => problems.push(format!("{section}.{key} = {m}: accepted, then the navigator panicked")),
+                    }
+                }
+            }
+        }
+        assert!(problems.is_empty(), "{} problems ({refused} refused, {ran} ran):\n{}", problems.len(), problems.join("\n"));
+        assert!(refused > 300 && ran > 100, "{refused} refused, {ran} ran");
+    }
 }

@@ -306,8 +306,17 @@ impl NavArgs {
             a.apply(&mut config);
         }
         let agent = self.agent.unwrap_or(file.preset).agent();
+        // The camera's height is the simulated agent's: a file that says otherwise would be
+        // overridden without a word.
+        anyhow::ensure!(
+            self.config.is_none() || (config.camera_height_m - agent.camera_height_m).abs() < 1e-6,
+            "[navigator] camera_height_m = {} differs from the agent's camera height, {} m: the simulator's camera is where it is (leave the key out)",
+            config.camera_height_m,
+            agent.camera_height_m
+        );
         config.local.turn_angle_deg = f64::from(agent.turn_deg);
         config.camera_height_m = agent.camera_height_m;
+        config.validate().context("the navigator configuration after the ablations and the agent")?;
         Ok((config, agent))
     }
 
@@ -386,7 +395,7 @@ pub fn to_nav(obs: &Observation) -> gsnav_core::Observation {
     }
 }
 
-fn to_sim(a: CoreAction) -> Action {
+pub(crate) fn to_sim(a: CoreAction) -> Action {
     match a {
         CoreAction::Stop => Action::Stop,
         CoreAction::Forward => Action::MoveForward,

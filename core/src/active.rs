@@ -86,6 +86,11 @@ impl ActiveConfig {
         if !((1.0..=180.0).contains(&self.turn_step_deg) && (1.0..=180.0).contains(&self.look_step_deg)) {
             return bad("turn_step_deg/look_step_deg", format!("must be in [1, 180] deg, got {} and {}", self.turn_step_deg, self.look_step_deg));
         }
+        for (name, v) in [("min_pitch_deg", self.min_pitch_deg), ("max_pitch_deg", self.max_pitch_deg)] {
+            if !(v.is_finite() && (-90.0..=90.0).contains(&v)) {
+                return bad(name, format!("must be finite, -90 to 90 deg, got {v}"));
+            }
+        }
         if !(self.min_pitch_deg < self.max_pitch_deg) {
             return bad("min_pitch_deg/max_pitch_deg", "need min < max".into());
         }

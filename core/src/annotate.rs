@@ -160,6 +160,27 @@ impl Default for AnnotationConfig {
     }
 }
 
+/// The largest gaze-point radius a config may ask for (FPV pixels).
+pub const MAX_GAZE_RADIUS_PX: f32 = 64.0;
+
+impl AnnotationConfig {
+    /// The first value out of range, as (key, why): `unobserved_below` is an opacity in [0, 1],
+    /// the gaze radius finite within [0, 64] px, `bev_scale` 1 to 16.
+    #[must_use]
+    pub fn first_invalid(&self) -> Option<(&'static str, String)> {
+        if !(self.unobserved_below.is_finite() && (0.0..=1.0).contains(&self.unobserved_below)) {
+            return Some(("annotation.unobserved_below", format!("{} must be an opacity in [0, 1]", self.unobserved_below)));
+        }
+        if !(self.gaze_radius_px.is_finite() && (0.0..=MAX_GAZE_RADIUS_PX).contains(&self.gaze_radius_px)) {
+            return Some(("annotation.gaze_radius_px", format!("{} must be finite, 0 to {MAX_GAZE_RADIUS_PX} px", self.gaze_radius_px)));
+        }
+        if !(1..=16).contains(&self.bev_scale) {
+            return Some(("annotation.bev_scale", format!("{} must be 1 to 16 pixels per map cell", self.bev_scale)));
+        }
+        None
+    }
+}
+
 /// A 2-pixel outline of `bbox` (x0, y0, x1, y1 exclusive), clipped to the image.
 pub fn outline_box(img: &mut Image<Rgb8>, bbox: [u32; 4], colour: Rgb8) {
     let (w, h) = (img.width, img.height);

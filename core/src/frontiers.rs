@@ -133,6 +133,7 @@ impl FrontierConfig {
             ("closing_half_cells", self.closing_half_cells),
             ("border_cells", self.border_cells),
             ("refine_radius_cells", self.refine_radius_cells),
+            ("agent_clear_radius_cells", self.agent_clear_radius_cells),
         ] {
             if v > MAX_RADIUS_CELLS {
                 return Err(FrontierError::Config { field, why: format!("{v} exceeds {MAX_RADIUS_CELLS}") });
@@ -144,6 +145,12 @@ impl FrontierConfig {
         }
         if !(self.min_hole_area_m2.is_finite() && self.min_hole_area_m2 >= 0.0) {
             return Err(FrontierError::Config { field: "min_hole_area_m2", why: format!("{} must be finite and >= 0", self.min_hole_area_m2) });
+        }
+        if self.min_piece_cells > crate::exploration::MAX_MAP_CELLS {
+            return Err(FrontierError::Config {
+                field: "min_piece_cells",
+                why: format!("{} exceeds a whole map's {} cells", self.min_piece_cells, crate::exploration::MAX_MAP_CELLS),
+            });
         }
         Ok(())
     }

@@ -40,6 +40,9 @@ use crate::frontiers::{Cell, MAX_RADIUS_CELLS};
 use crate::grid::{CellWindow, Grid, GridError};
 use crate::morphology::dilate_disk;
 
+/// The longest straight walk `lookahead_steps` may plan (each plan is costed per step).
+pub const MAX_LOOKAHEAD_STEPS: u32 = 64;
+
 /// Growth step of the goal disk in [`LocalPlanner::plan_toward`] (cells).
 pub const WIDEN_STEP_CELLS: usize = 2;
 
@@ -193,6 +196,14 @@ impl LocalPlannerConfig {
         }
         if self.collision_max_width_cells == 0 {
             return bad("collision_max_width_cells", "must be at least 1".into());
+        }
+        if let Some(m) = self.fmm_margin_cells
+            && m > MAX_RADIUS_CELLS
+        {
+            return bad("fmm_margin_cells", format!("{m} exceeds {MAX_RADIUS_CELLS}"));
+        }
+        if self.lookahead_steps > MAX_LOOKAHEAD_STEPS {
+            return bad("lookahead_steps", format!("{} exceeds {MAX_LOOKAHEAD_STEPS}", self.lookahead_steps));
         }
         Ok(())
     }

@@ -46,6 +46,13 @@ pub enum MappingError {
     Optim(#[from] gsnav_renderer::optim::OptimError),
 }
 
+/// The largest candidate stride a config may ask for (pixels).
+pub const MAX_STRIDE: u32 = 64;
+/// The most backend iterations per frame a config may ask for (SplaTAM: 20 to 60).
+pub const MAX_BACKEND_ITERATIONS: u32 = 1000;
+/// The most keyframes the backend may keep (each is a whole frame in memory).
+pub const MAX_WINDOW: usize = 1000;
+
 /// Mapping parameters; the defaults are SplaTAM's and the paper's.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -97,8 +104,11 @@ impl MappingConfig {
     /// Checks every value, naming the bad one.
     pub fn validate(&self) -> Result<(), MappingError> {
         let bad = |name, why: String| Err(MappingError::Config { name, why });
-        if self.stride == 0 {
-            return bad("stride", "must be at least 1".into());
+        if !(1..=MAX_STRIDE).contains(&self.stride) {
+            return bad("stride", format!("must be 1 to {MAX_STRIDE} pixels, got {}", self.stride));
+        }
+        if self.iterations > MAX_BACKEND_ITERATIONS {
+            return bad("iterations", format!("must be at most {MAX_BACKEND_ITERATIONS} per frame, got {}", self.iterations));
         }
         if !(self.silhouette_threshold > 0.0 && self.silhouette_threshold <= 1.0) {
             return bad("silhouette_threshold", format!("must be in (0, 1], got {}", self.silhouette_threshold));
@@ -135,8 +145,8 @@ impl MappingConfig {
         if !(self.prune_opacity >= 0.0 && self.prune_opacity < self.new_opacity) {
             return bad("prune_opacity", format!("must be in [0, new_opacity), got {}", self.prune_opacity));
         }
-        if self.window == 0 {
-            return bad("window", "must be at least 1".into());
+        if !(1..=MAX_WINDOW).contains(&self.window) {
+            return bad("window", format!("must be 1 to {MAX_WINDOW} keyframes (each is kept in memory), got {}", self.window));
         }
         if let Some(ms) = self.time_budget_ms
             && !(ms >= 0.0)

@@ -28,6 +28,9 @@ use gsnav_renderer::{Camera, GaussianSet};
 use nalgebra::{Isometry3, Point3, Rotation3, UnitQuaternion, Vector3};
 use std::collections::HashMap;
 
+/// The most view actions one verification cycle may take (the paper: 5).
+pub const MAX_ACTIONS: usize = 32;
+
 /// Re-verification parameters (the paper's values as defaults).
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -86,8 +89,8 @@ pub enum VerifyError {
 impl VerifyConfig {
     pub fn validate(&self) -> Result<(), VerifyError> {
         let bad = |field: &'static str, why: String| Err(VerifyError::Config { field, why });
-        if self.max_actions == 0 {
-            return bad("max_actions", "must be at least 1".into());
+        if !(1..=MAX_ACTIONS).contains(&self.max_actions) {
+            return bad("max_actions", format!("must be 1 to {MAX_ACTIONS} (each is a rendered view and a verifier call), got {}", self.max_actions));
         }
         for (field, v) in [("step_m", self.step_m), ("turn_deg", self.turn_deg)] {
             if !(v.is_finite() && v > 0.0) {

@@ -235,8 +235,11 @@ impl ViewpointConfig {
         if !(self.vis_sample_radius_m >= 0.0 && self.vis_sample_radius_m.is_finite()) {
             return bad("vis_sample_radius_m", format!("must be finite and >= 0, got {}", self.vis_sample_radius_m));
         }
-        if self.vis_samples == 0 {
-            return bad("vis_samples", "must be at least 1".into());
+        if !(1..=MAX_VIS_SAMPLES).contains(&self.vis_samples) {
+            return bad("vis_samples", format!("must be 1 to {MAX_VIS_SAMPLES}, got {}", self.vis_samples));
+        }
+        if self.iterations > MAX_ITERATIONS {
+            return bad("iterations", format!("must be at most {MAX_ITERATIONS} Adam steps, got {}", self.iterations));
         }
         if !(self.occlusion_sharpness_per_m > 0.0 && self.occlusion_sharpness_per_m.is_finite()) {
             return bad("occlusion_sharpness_per_m", format!("must be finite and positive, got {}", self.occlusion_sharpness_per_m));
@@ -335,6 +338,13 @@ pub struct ViewIteration {
     /// The FPV colour, when `keep_fpvs`.
     pub fpv: Option<Vec<[f32; 3]>>,
 }
+
+/// The most ray-occlusion samples a config may ask for (each is a projection and a lookup per
+/// iteration; the paper uses 16).
+pub const MAX_VIS_SAMPLES: usize = 256;
+
+/// The most Adam steps of the free-viewpoint optimisation a config may ask for (the paper: 40).
+pub const MAX_ITERATIONS: u32 = 1000;
 
 /// Result of [`select_viewpoint`].
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]

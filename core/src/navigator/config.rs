@@ -19,6 +19,12 @@ use std::path::PathBuf;
 /// The most cells a side of the exploration map may have (`map_size_m / cell_size_m`).
 pub const MAX_MAP_SIDE_CELLS: f64 = 8192.0;
 
+/// The fewest cells a side of the exploration map may have: a smaller map cannot hold a room.
+pub const MIN_MAP_SIDE_CELLS: f64 = 16.0;
+
+/// The most frontiers a planning step may offer.
+pub const MAX_FRONTIERS: usize = 64;
+
 /// The episode ends with [`NavError::Detector`] once the detector has failed on this many frames
 /// in a row (a remote detector that is down or answers garbage): searching blind only wastes
 /// the episode's steps (and, with a hung server, its timeout on every one).
@@ -224,6 +230,15 @@ impl NavigatorConfig {
             return bad("fpv_width", format!("{}x{} is not within 8x8 .. 4096x4096", self.fpv_width, self.fpv_height));
         }
         let side_cells = self.map_size_m / self.exploration.cell_size_m;
+        if !(side_cells >= MIN_MAP_SIDE_CELLS) {
+            return bad(
+                "exploration.cell_size_m",
+                format!(
+                    "{} m cells make a map of {} m only {side_cells:.1} cells a side; at least {MIN_MAP_SIDE_CELLS}",
+                    self.exploration.cell_size_m, self.map_size_m
+                ),
+            );
+        }
         if !(side_cells <= MAX_MAP_SIDE_CELLS) {
             return bad(
                 "map_size_m",
@@ -233,8 +248,14 @@ impl NavigatorConfig {
                 ),
             );
         }
-        if !(1..=16).contains(&self.annotation.bev_scale) {
-            return bad("annotation.bev_scale", format!("{} must be 1 to 16 pixels per map cell", self.annotation.bev_scale));
+        if let Some((field, why)) = self.annotation.first_invalid() {
+            return bad(field, why);
+        }
+        if self.blind_radius_m > self.map_size_m {
+            return bad("blind_radius_m", format!("{} must be at most map_size_m ({})", self.blind_radius_m, self.map_size_m));
+        }
+        if self.stall_steps == 0 {
+            return bad("stall_steps", "must be at least 1 (0 gives every goal up at once)".into());
         }
         if (f64::from(self.active.turn_step_deg) - self.local.turn_angle_deg).abs() > 1e-6 {
             return bad(
@@ -254,8 +275,8 @@ impl NavigatorConfig {
         if let Some((field, why)) = self.prior.first_invalid().or_else(|| self.sighting.first_invalid()) {
             return bad(field, why);
         }
-        if self.max_frontiers == 0 {
-            return bad("max_frontiers", "must be at least 1".into());
+        if !(1..=MAX_FRONTIERS).contains(&self.max_frontiers) {
+            return bad("max_frontiers", format!("must be 1 to {MAX_FRONTIERS} (each is an optimised viewpoint and an FPV), got {}", self.max_frontiers));
         }
         if !(self.reverify_pixel_growth.is_finite() && self.reverify_pixel_growth >= 1.0) {
             return bad("reverify_pixel_growth", format!("{} must be finite and >= 1", self.reverify_pixel_growth));

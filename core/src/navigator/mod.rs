@@ -22,7 +22,9 @@ mod planning;
 pub mod seam;
 mod targets;
 
-pub use config::{ClusterRepresentative, DETECTOR_FAILURES_IN_A_ROW_MAX, FrontierGrouping, MAX_MAP_SIDE_CELLS, NavigatorConfig};
+pub use config::{
+    ClusterRepresentative, DETECTOR_FAILURES_IN_A_ROW_MAX, FrontierGrouping, MAX_FRONTIERS, MAX_MAP_SIDE_CELLS, MIN_MAP_SIDE_CELLS, NavigatorConfig,
+};
 pub use events::{ActionCause, EVENT_SCHEMA_VERSION, EventSink, FpvRender, FrontierGroup, FrontierView, NavEvent, NullSink, StepMetrics, Tee, VersionedEvent};
 pub use memory::{Goal, NavMemory, Rejection, nonfinite_f64};
 pub use planning::{POOL_SPACING_M, TURN_LEAD_M, nearest_point};
