@@ -343,6 +343,18 @@ pub fn parse_ply(bytes: &[u8], invalid: InvalidSplats) -> Result<PlyRead, PlyErr
                     let w = words.next().ok_or_else(|| PlyError::Ascii { index: i, why: format!("expected {nprops} values in '{line}'") })?;
                     *v = w.parse::<f64>().map_err(|_| PlyError::Ascii { index: i, why: format!("'{w}' is not a number") })?;
                 }
+                // A longer row means the header and the body disagree on the properties.
+                if words.next().is_some() {
+                    return Err(PlyError::Ascii { index: i, why: format!("more than the {nprops} declared values in '{line}'") });
+                }
+            }
+            // As in binary: text after the last vertex, when no element follows, means the count is wrong.
+            // Blank lines were filtered out above, so a final newline or empty line is fine.
+            if header.elements[vertex_pos + 1..].is_empty()
+                && let Some(first) = lines.next()
+            {
+                let start = first.as_ptr().addr() - text.as_ptr().addr();
+                return Err(PlyError::TrailingData { declared: n, extra_bytes: text[start..].trim_end().len() });
             }
         }
     }

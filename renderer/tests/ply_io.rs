@@ -216,6 +216,50 @@ fn missing_properties_and_bad_sh_counts_are_errors() {
     assert!(matches!(unwritable, PlyError::Write { .. }) && unwritable.to_string().starts_with("cannot write /nonexistent/out.ply: "), "{unwritable}");
 }
 
+/// An ASCII splat file declaring `count` vertices with the INRIA properties, then `body` verbatim.
+fn ascii_splats(count: usize, body: &str) -> String {
+    let props: String = ["x", "y", "z", "f_dc_0", "f_dc_1", "f_dc_2", "opacity", "scale_0", "scale_1", "scale_2", "rot_0", "rot_1", "rot_2", "rot_3"]
+        .iter()
+        .fold(String::new(), |s, p| s + "property float " + p + "\n");
+    format!("ply\nformat ascii 1.0\nelement vertex {count}\n{props}end_header\n{body}")
+}
+
+/// One ASCII row with the 14 values [`ascii_splats`] declares.
+const ASCII_ROW: &str = "0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0 0";
+
+/// A row with more values than properties is an error naming the row, like one with fewer.
+#[test]
+fn ascii_row_with_an_extra_value_is_an_error_naming_the_row() {
+    let text = ascii_splats(2, &format!("{ASCII_ROW}\n{ASCII_ROW} 9\n"));
+    match ply::parse_ply(text.as_bytes(), InvalidSplats::Error) {
+        Err(e @ PlyError::Ascii { index: 1, .. }) => assert!(e.to_string().contains("vertex 1: more than the 14 declared values"), "{e}"),
+        other => panic!("expected Ascii {{ index: 1 }}, got {other:?}"),
+    }
+    let short = ascii_splats(1, "0 0 1 0.1 0.2 0.3 0 -2 -2 -2 1 0 0\n");
+    assert!(matches!(ply::parse_ply(short.as_bytes(), InvalidSplats::Error), Err(PlyError::Ascii { index: 0, .. })), "too few is still refused");
+}
+
+/// Rows beyond the declared count, with no element after the vertices, are trailing data as in
+/// binary; a final newline, blank or whitespace-only lines (or none at all) are not.
+#[test]
+fn ascii_rows_beyond_the_vertex_count_are_trailing_data() {
+    let text = ascii_splats(1, &format!("{ASCII_ROW}\n{ASCII_ROW}\n"));
+    match ply::parse_ply(text.as_bytes(), InvalidSplats::Error) {
+        Err(e @ PlyError::TrailingData { declared: 1, extra_bytes }) => {
+            assert_eq!(extra_bytes, ASCII_ROW.len());
+            assert!(e.to_string().contains("after the 1 declared vertices"), "{e}");
+        }
+        other => panic!("expected TrailingData, got {other:?}"),
+    }
+    let junk = ascii_splats(1, &format!("{ASCII_ROW}\n\nend\n"));
+    assert!(matches!(ply::parse_ply(junk.as_bytes(), InvalidSplats::Error), Err(PlyError::TrailingData { declared: 1, extra_bytes: 3 })));
+    for ending in ["", "\n", "\r\n", "\n\n", "\n  \n\t\n", "\n \n"] {
+        let ok = ascii_splats(1, &format!("{ASCII_ROW}{ending}"));
+        let r = ply::parse_ply(ok.as_bytes(), InvalidSplats::Error).unwrap_or_else(|e| panic!("ending {ending:?}: {e}"));
+        assert_eq!(r.gaussians.len(), 1, "ending {ending:?}");
+    }
+}
+
 /// Counts no file can hold are truncated files, found before anything is allocated: a vertex
 /// count whose byte size overflows (2^60 x 56 bytes wraps to 0, which a plain multiplication
 /// would have taken for "fits"), one that would need terabytes, and in ASCII an element before

@@ -143,13 +143,14 @@ pub fn summarize(results: &[EpisodeResult]) -> Summary {
     }
 }
 
-/// Writes results as JSON lines.
+/// Writes results as JSON lines, then flushes `w`: a `BufWriter` passed by value would
+/// otherwise flush on drop and lose the error, so a full disk would pass as written.
 pub fn write_jsonl<W: std::io::Write>(mut w: W, results: &[EpisodeResult]) -> std::io::Result<()> {
     for r in results {
         serde_json::to_writer(&mut w, r)?;
         w.write_all(b"\n")?;
     }
-    Ok(())
+    w.flush()
 }
 
 /// Reads JSON lines written by [`write_jsonl`].
@@ -197,5 +198,31 @@ mod tests {
         let mut buf = Vec::new();
         write_jsonl(&mut buf, &r).unwrap();
         assert_eq!(read_jsonl(std::str::from_utf8(&buf).unwrap()).unwrap(), r);
+    }
+
+    /// Accepts every write and fails the flush, as a buffered file on a full disk does.
+    struct FailingFlush;
+
+    impl std::io::Write for FailingFlush {
+        fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+            Ok(buf.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Err(std::io::Error::other("no space left on device"))
+        }
+    }
+
+    #[test]
+    fn write_jsonl_flushes_and_returns_the_flush_error() {
+        let r = vec![EpisodeResult::new("0", "s", "bed", true, 10, 2.0, 4.0, 0.0)];
+        let e = write_jsonl(FailingFlush, &r).unwrap_err();
+        assert_eq!(e.to_string(), "no space left on device");
+        // A real full disk: the few bytes sit in the BufWriter until the flush, which must fail.
+        if cfg!(target_os = "linux")
+            && let Ok(f) = std::fs::OpenOptions::new().write(true).open("/dev/full")
+        {
+            let e = write_jsonl(std::io::BufWriter::new(f), &r).unwrap_err();
+            assert_eq!(e.raw_os_error(), Some(28), "ENOSPC, got {e}");
+        }
     }
 }

@@ -30,8 +30,8 @@ pub enum RgbdError {
     Parse { path: String, why: String },
     #[error("{path}: cannot decode image: {why}")]
     Image { path: String, why: String },
-    #[error("sequence has {frames} frames but {poses} poses")]
-    PoseCount { frames: usize, poses: usize },
+    #[error("{path}: {poses} poses for {frames} frames; the trajectory needs exactly one pose per colour/depth pair, in order")]
+    PoseCount { path: String, frames: usize, poses: usize },
     #[error("frame {0} is out of range")]
     NoFrame(usize),
 }
@@ -183,8 +183,10 @@ impl RgbdSequence {
             return Err(parse_err(&log, format!("{} numbers is not a whole number of 19-number pose blocks", values.len())));
         }
         let poses: Vec<Isometry3<f32>> = values.chunks(19).map(|b| pose(&log, &b[3..])).collect::<Result<_, _>>()?;
-        if poses.len() < colours.len() {
-            return Err(RgbdError::PoseCount { frames: colours.len(), poses: poses.len() });
+        // Poses pair with frames by position, so any other count (a frame missing from the folders,
+        // a trajectory for a longer run) would give every later frame the wrong pose.
+        if poses.len() != colours.len() {
+            return Err(RgbdError::PoseCount { path: log.display().to_string(), frames: colours.len(), poses: poses.len() });
         }
         let mut intrinsics = Intrinsics { fx: 525.0, fy: 525.0, cx: 319.5, cy: 239.5, width: 640, height: 480 };
         if let Some(json) = sorted_files(&root, |n| n.starts_with("camera") && has_ext(n, &["json"]))?.first() {
@@ -228,10 +230,18 @@ impl RgbdSequence {
             return Err(parse_err(&results, format!("{} colour images but {} depth images", colours.len(), depths.len())));
         }
         let mut frames = Vec::with_capacity(colours.len());
-        for (colour, depth) in colours.into_iter().zip(depths) {
-            let stem = colour.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-            let index: usize = stem.trim_start_matches("frame").parse().map_err(|_| parse_err(&colour, "no frame number in the name"))?;
-            let m = values.get(index * 16..index * 16 + 16).ok_or(RgbdError::PoseCount { frames: index + 1, poses: values.len() / 16 })?;
+        // Depth and pose are found by the colour image's frame number, not by position, so a
+        // missing file is an error naming the frame rather than a shift of every later frame.
+        for colour in colours {
+            let number = colour.file_stem().and_then(|s| s.to_str()).unwrap_or_default().trim_start_matches("frame").to_string();
+            let index: usize = number.parse().map_err(|_| parse_err(&colour, "no frame number in the name"))?;
+            let depth = results.join(format!("depth{number}.png"));
+            if !depth.is_file() {
+                return Err(parse_err(&colour, format!("no depth image depth{number}.png beside it")));
+            }
+            let m = values
+                .get(index * 16..index * 16 + 16)
+                .ok_or_else(|| parse_err(&colour, format!("frame {index} has no pose: {} holds {} poses", traj.display(), values.len() / 16)))?;
             frames.push(FrameFiles { colour, depth, world_from_camera: pose(&traj, m)? });
         }
         let intrinsics = opencv_to_gsnav(intrinsics);
@@ -249,15 +259,17 @@ impl RgbdSequence {
         dirs.extend(sorted_files(&root, |n| n.starts_with("seq-"))?);
         let mut frames = Vec::new();
         for dir in dirs.iter().filter(|d| d.is_dir()) {
-            for pose_file in sorted_files(dir, |n| n.starts_with("frame-") && n.ends_with(".pose.txt"))? {
-                let name = pose_file.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-                let stem = name.trim_end_matches(".pose.txt");
-                let colour = ["png", "jpg"]
-                    .iter()
-                    .map(|e| dir.join(format!("{stem}.color.{e}")))
-                    .find(|p| p.is_file())
-                    .ok_or_else(|| parse_err(&pose_file, "no colour image beside it"))?;
-                frames.push(FrameFiles { colour, depth: dir.join(format!("{stem}.depth.png")), world_from_camera: pose(&pose_file, &numbers(&pose_file)?)? });
+            // Every frame any of the three files names, so that one lacking a file is an error, not dropped.
+            let mut stems: Vec<String> = sorted_files(dir, |n| n.starts_with("frame-") && SEVEN_SCENES_SUFFIXES.iter().any(|s| n.ends_with(s)))?
+                .iter()
+                .filter_map(|p| p.file_name().and_then(|n| n.to_str()))
+                .filter_map(|n| SEVEN_SCENES_SUFFIXES.iter().find_map(|s| n.strip_suffix(s)))
+                .map(str::to_string)
+                .collect();
+            stems.sort();
+            stems.dedup();
+            for stem in &stems {
+                frames.push(seven_scenes_frame(dir, stem)?);
             }
         }
         if frames.is_empty() {
@@ -289,6 +301,29 @@ impl RgbdSequence {
         }
         let depth_m = raw.iter().map(|&d| if d == 0 || Some(d) == self.invalid_depth { 0.0 } else { f32::from(d) / self.depth_units_per_m }).collect();
         Ok(RgbdObservation { index: k, rgb, depth_m, intrinsics: self.intrinsics, world_from_camera: f.world_from_camera })
+    }
+}
+
+/// The endings of a 7-Scenes / 3DMatch frame's files after `frame-NNNNNN`.
+const SEVEN_SCENES_SUFFIXES: [&str; 4] = [".color.png", ".color.jpg", ".depth.png", ".pose.txt"];
+
+/// The colour, depth and pose files of 7-Scenes frame `stem` in `dir`, or an error naming the
+/// frame and the files it lacks.
+fn seven_scenes_frame(dir: &Path, stem: &str) -> Result<FrameFiles, RgbdError> {
+    let colour = ["png", "jpg"].iter().map(|e| dir.join(format!("{stem}.color.{e}"))).find(|p| p.is_file());
+    let depth = dir.join(format!("{stem}.depth.png"));
+    let pose_file = dir.join(format!("{stem}.pose.txt"));
+    let missing: Vec<String> = [
+        (colour.is_none(), format!("colour image {stem}.color.png or .jpg")),
+        (!depth.is_file(), format!("depth image {stem}.depth.png")),
+        (!pose_file.is_file(), format!("pose file {stem}.pose.txt")),
+    ]
+    .into_iter()
+    .filter_map(|(lacks, what)| lacks.then_some(what))
+    .collect();
+    match colour {
+        Some(colour) if missing.is_empty() => Ok(FrameFiles { colour, depth, world_from_camera: pose(&pose_file, &numbers(&pose_file)?)? }),
+        _ => Err(parse_err(dir, format!("{stem} has no {} (each frame needs a colour image, a depth image and a pose)", missing.join(" and no ")))),
     }
 }
 

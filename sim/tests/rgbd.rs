@@ -5,7 +5,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::data;
-use gsnav_sim::rgbd::{RgbdLayout, RgbdObservation, RgbdSequence};
+use gsnav_sim::rgbd::{RgbdError, RgbdLayout, RgbdObservation, RgbdSequence};
 use nalgebra::Point3;
 
 /// Median |z_a(projected) - z_b->a| over pixels that land in frame a with valid depth, metres.
@@ -107,6 +107,111 @@ fn unknown_or_damaged_folders_give_errors() {
     std::fs::write(tmp.join("camera-intrinsics.txt"), "585 0 320\n0 585").unwrap();
     assert!(RgbdSequence::open(&tmp).is_err(), "short intrinsics");
     std::fs::remove_dir_all(&tmp).ok();
+}
+
+/// A fresh, empty folder for one test (tests run in parallel in one process).
+fn fresh_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("gsnav-rgbd-{}-{name}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A 4x2 PNG: 16-bit grey depth (1 m in mm) when `depth`, else 8-bit RGB grey.
+fn write_tiny_png(path: &std::path::Path, depth: bool) {
+    let mut enc = png::Encoder::new(std::io::BufWriter::new(std::fs::File::create(path).unwrap()), 4, 2);
+    let data: Vec<u8> = if depth {
+        enc.set_color(png::ColorType::Grayscale);
+        enc.set_depth(png::BitDepth::Sixteen);
+        [1000u16; 8].iter().flat_map(|v| v.to_be_bytes()).collect()
+    } else {
+        enc.set_color(png::ColorType::Rgb);
+        vec![128; 4 * 2 * 3]
+    };
+    let mut w = enc.write_header().unwrap();
+    w.write_image_data(&data).unwrap();
+    w.finish().unwrap();
+}
+
+const IDENTITY_POSE: &str = "1 0 0 0\n0 1 0 0\n0 0 1 0\n0 0 0 1\n";
+
+/// 7-Scenes: a frame with colour and depth but no pose file (or no depth) is an error naming the
+/// frame, not a frame silently left out of the sequence.
+#[test]
+fn seven_scenes_frame_without_its_pose_or_depth_is_an_error_naming_it() {
+    let dir = fresh_dir("7scenes-missing");
+    std::fs::write(dir.join("camera-intrinsics.txt"), "585 0 2\n0 585 1\n0 0 1\n").unwrap();
+    for stem in ["frame-000000", "frame-000001"] {
+        write_tiny_png(&dir.join(format!("{stem}.color.png")), false);
+        write_tiny_png(&dir.join(format!("{stem}.depth.png")), true);
+    }
+    std::fs::write(dir.join("frame-000000.pose.txt"), IDENTITY_POSE).unwrap();
+    let e = RgbdSequence::open(&dir).unwrap_err().to_string();
+    assert!(e.contains("frame-000001 has no pose file frame-000001.pose.txt"), "{e}");
+    std::fs::write(dir.join("frame-000001.pose.txt"), IDENTITY_POSE).unwrap();
+    let seq = RgbdSequence::open(&dir).unwrap();
+    assert_eq!((seq.layout, seq.len()), (RgbdLayout::SevenScenes, 2), "with every file present both frames read");
+    assert_eq!(seq.load(1).unwrap().depth_m, vec![1.0; 8]);
+    std::fs::remove_file(dir.join("frame-000001.depth.png")).unwrap();
+    let e = RgbdSequence::open(&dir).unwrap_err().to_string();
+    assert!(e.contains("frame-000001 has no depth image frame-000001.depth.png"), "{e}");
+    write_tiny_png(&dir.join("frame-000001.depth.png"), true);
+    std::fs::write(dir.join("frame-000002.pose.txt"), IDENTITY_POSE).unwrap();
+    let e = RgbdSequence::open(&dir).unwrap_err().to_string();
+    assert!(e.contains("frame-000002 has no colour image"), "a pose without images: {e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Open3D/ICL: poses pair with frames by position, so a trajectory with more poses than frames
+/// (one colour/depth pair missing) is an error, as one with fewer already was.
+#[test]
+fn open3d_log_with_another_pose_count_than_frames_is_an_error() {
+    let dir = fresh_dir("open3d-count");
+    std::fs::create_dir_all(dir.join("image")).unwrap();
+    std::fs::create_dir_all(dir.join("depth")).unwrap();
+    for i in 0..2 {
+        write_tiny_png(&dir.join(format!("image/{i:05}.png")), false);
+        write_tiny_png(&dir.join(format!("depth/{i:05}.png")), true);
+    }
+    let log = |n: usize| (0..n).map(|i| format!("{i} {i} {n}\n{IDENTITY_POSE}")).collect::<String>();
+    for poses in [3, 1] {
+        std::fs::write(dir.join("trajectory.log"), log(poses)).unwrap();
+        match RgbdSequence::open(&dir) {
+            Err(e @ RgbdError::PoseCount { frames: 2, .. }) => {
+                assert!(e.to_string().contains("trajectory.log") && e.to_string().contains(&format!("{poses} poses for 2 frames")), "{e}")
+            }
+            other => panic!("{poses} poses for 2 frames: expected PoseCount, got {other:?}"),
+        }
+    }
+    std::fs::write(dir.join("trajectory.log"), log(2)).unwrap();
+    let seq = RgbdSequence::open(&dir).unwrap();
+    assert_eq!((seq.layout, seq.len()), (RgbdLayout::Open3dLog, 2));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Replica/NICE-SLAM: depth is found by the colour image's frame number, so a gap in the depth
+/// images is an error naming the frame rather than each later colour image getting the next depth.
+#[test]
+fn nice_slam_colour_without_its_numbered_depth_is_an_error() {
+    let dir = fresh_dir("niceslam-gap");
+    std::fs::create_dir_all(dir.join("results")).unwrap();
+    std::fs::write(dir.join("cam_params.json"), r#"{"camera": {"w": 4, "h": 2, "fx": 4.0, "fy": 4.0, "cx": 1.5, "cy": 0.5, "scale": 1000.0}}"#).unwrap();
+    std::fs::write(dir.join("traj.txt"), "1 0 0 0 0 1 0 0 0 0 1 0 0 0 0 1\n".repeat(3)).unwrap();
+    for (colour, depth) in [(0, 0), (1, 2)] {
+        write_tiny_png(&dir.join(format!("results/frame{colour:06}.png")), false);
+        write_tiny_png(&dir.join(format!("results/depth{depth:06}.png")), true);
+    }
+    let e = RgbdSequence::open(&dir).unwrap_err().to_string();
+    assert!(e.contains("frame000001") && e.contains("depth000001.png"), "{e}");
+    std::fs::rename(dir.join("results/depth000002.png"), dir.join("results/depth000001.png")).unwrap();
+    let seq = RgbdSequence::open(&dir).unwrap();
+    assert_eq!((seq.layout, seq.len()), (RgbdLayout::NiceSlam, 2));
+    // A frame numbered past the trajectory names the frame too.
+    write_tiny_png(&dir.join("results/frame000005.png"), false);
+    write_tiny_png(&dir.join("results/depth000005.png"), true);
+    let e = RgbdSequence::open(&dir).unwrap_err().to_string();
+    assert!(e.contains("frame000005") && e.contains("3 poses"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]
