@@ -41,16 +41,7 @@ pub trait Detector {
     }
 }
 
-/// `url` as it may be shown: without user info (`user:password@`) and with any query string
-/// replaced, as either may carry a key.
-#[must_use]
-pub fn shown_url(url: &str) -> String {
-    let (scheme, rest) = url.split_once("://").map_or(("", url), |(s, r)| (s, r));
-    let (authority, path) = rest.find('/').map_or((rest, ""), |i| rest.split_at(i));
-    let host = authority.rsplit_once('@').map_or(authority, |(_, h)| h);
-    let path = path.split_once('?').map_or_else(|| path.to_string(), |(p, _)| format!("{p}?<redacted>"));
-    if scheme.is_empty() { format!("{host}{path}") } else { format!("{scheme}://{host}{path}") }
-}
+pub use crate::redact::shown_url;
 
 /// The semantic detector's error model.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -182,7 +173,7 @@ struct HttpDetection {
 /// `POST {url}` with `{"width", "height", "targets": [...], "image": "data:image/png;base64,..."}`;
 /// answer: `{"detections": [{"category" (or "label"), "score", "bbox": [x0, y0, x1, y1]}]}` in
 /// pixels. Boxes are clamped to the image; a score outside [0, 1] or a bad box is an error.
-#[derive(Debug)]
+/// The URL's credentials (user info, query) never reach an error, a reply excerpt or `Debug`.
 pub struct HttpDetector {
     pub url: String,
     agent: ureq::Agent,
@@ -200,10 +191,16 @@ impl HttpDetector {
         Ok(Self { url: url.into(), agent, last_error: None })
     }
 
+    /// Any text for an error: every URL in it shown without credentials, and this URL's
+    /// password replaced (a server may echo it).
+    fn redact(&self, text: &str) -> String {
+        crate::redact::redact_secrets(&crate::redact::redact_urls(text), &crate::redact::url_secrets(&self.url))
+    }
+
     /// One request.
     pub fn request(&self, input: &DetectorInput<'_>, targets: &[String]) -> Result<Vec<Detection>, DetectError> {
         let img = gsnav_renderer::image::Image::from_vec(input.width, input.height, input.rgb.to_vec()).ok_or_else(|| DetectError::Malformed {
-            url: self.url.clone(),
+            url: shown_url(&self.url),
             why: "the input image has the wrong pixel count".into(),
             excerpt: String::new(),
         })?;
@@ -215,11 +212,11 @@ impl HttpDetector {
             "image": crate::policy::QueryImage::png("observation", png).data_url(),
         });
         let shown = shown_url(&self.url);
-        let transport = |e: ureq::Error| DetectError::Transport { url: shown.clone(), message: e.to_string() };
+        let transport = |e: ureq::Error| DetectError::Transport { url: shown.clone(), message: self.redact(&e.to_string()) };
         let mut response = self.agent.post(&self.url).header("Content-Type", "application/json").send(body.to_string().as_bytes()).map_err(transport)?;
         let status = response.status().as_u16();
         let text = response.body_mut().with_config().limit(16 << 20).read_to_string().map_err(transport)?;
-        let excerpt = crate::policy::excerpt(&text, 200);
+        let excerpt = crate::policy::excerpt(&self.redact(&text), 200);
         if status != 200 {
             return Err(DetectError::HttpStatus { url: shown, status, excerpt });
         }
@@ -244,6 +241,13 @@ impl HttpDetector {
             })
             .filter(|d| d.as_ref().map_or(true, |d| d.pixels > 0 && (targets.is_empty() || targets.contains(&d.category))))
             .collect()
+    }
+}
+
+/// Shows the URL as [`shown_url`] does.
+impl std::fmt::Debug for HttpDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("HttpDetector").field("url", &shown_url(&self.url)).field("last_error", &self.last_error).finish_non_exhaustive()
     }
 }
 

@@ -46,6 +46,7 @@ pub mod navigator;
 pub mod npy;
 pub mod observation;
 pub mod policy;
+pub mod redact;
 pub mod sighting;
 pub mod trajectory;
 pub mod verify;

@@ -1098,3 +1098,237 @@ fn https_endpoints_go_through_tls() {
     let text = err.to_string();
     assert!(text.contains("https://127.0.0.1") && !text.contains(KEY), "{text}");
 }
+
+// ---------------------------------------------------------------- built-in prompts, template names, URL credentials, Ollama
+
+/// The shipped templates are built in, the same text as the files of `core/prompts/`: without
+/// `prompt_dir` the navigator uses them; a `prompt_dir` overrides them (its file is read, so an
+/// edited copy or a new name works, and a file it lacks is an error naming the path, not a
+/// quiet fallback); a name that is not shipped, without `prompt_dir`, says to set it.
+#[test]
+fn shipped_prompts_are_built_in_and_prompt_dir_overrides_them() {
+    use gsnav_core::detect::{ErrorModel, SemanticDetector};
+    use gsnav_core::navigator::{Navigator, NavigatorConfig};
+    use gsnav_core::policy::PromptError;
+    use gsnav_core::policy::prompts::SHIPPED;
+    use std::collections::HashMap;
+    let names: Vec<&str> = SHIPPED.iter().map(|(n, _)| *n).collect();
+    assert_eq!(names, [PLANNER_V1, PLANNER_V2, PLANNER_V3, PLANNER_V3_NO_COT, VERIFIER_V1, VERIFIER_V2]);
+    let shipped_dir = default_prompt_dir();
+    for (name, text) in SHIPPED {
+        assert_eq!(text, std::fs::read_to_string(shipped_dir.join(name)).unwrap(), "{name}");
+        let kind = if name.starts_with("planner") { PromptKind::Planner } else { PromptKind::Verifier };
+        let built_in = PromptTemplate::load_configured(None, name, kind).unwrap();
+        let from_file = PromptTemplate::load_configured(Some(shipped_dir.as_path()), name, kind).unwrap();
+        assert_eq!(built_in.text(), from_file.text(), "{name}");
+    }
+    let dir = std::env::temp_dir().join(format!("gsnav-prompt-override-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join(PLANNER_V3), "% edited\nEDITED: find a {target} among {frontier_ids}.").unwrap();
+    std::fs::write(dir.join("my_planner.txt"), "MINE: {target} {frontier_ids}").unwrap();
+    let t = PromptTemplate::load_configured(Some(dir.as_path()), PLANNER_V3, PromptKind::Planner).unwrap();
+    assert_eq!(t.text(), "EDITED: find a {target} among {frontier_ids}.");
+    let err = PromptTemplate::load_configured(Some(dir.as_path()), VERIFIER_V2, PromptKind::Verifier).unwrap_err();
+    assert!(matches!(err, PromptError::Io { .. }) && err.to_string().contains(&dir.join(VERIFIER_V2).display().to_string()), "{err}");
+    let err = PromptTemplate::load_configured(None, "my_planner.txt", PromptKind::Planner).unwrap_err();
+    assert!(matches!(err, PromptError::NotShipped { .. }), "{err}");
+    assert!(err.to_string().contains("my_planner.txt") && err.to_string().contains("prompt_dir"), "{err}");
+    // The navigator: None is the built-in set, a prompt_dir its own files.
+    let mock = Mock::serve(Vec::new());
+    let nav = |prompt_dir: Option<std::path::PathBuf>, planner_prompt: &str| {
+        let nav_config = NavigatorConfig { prompt_dir, planner_prompt: planner_prompt.into(), ..NavigatorConfig::default() };
+        Navigator::new(
+            nav_config,
+            "bed",
+            Box::new(planner(config(&mock))),
+            Box::new(SemanticDetector::new(HashMap::new(), ErrorModel::default())),
+            HashMap::new(),
+        )
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+    };
+    assert_eq!(nav(None, PLANNER_V3), Ok(()));
+    assert_eq!(nav(Some(dir.clone()), "my_planner.txt"), Ok(()));
+    let err = nav(None, "my_planner.txt").unwrap_err();
+    assert!(err.contains("my_planner.txt") && err.contains("prompt_dir"), "{err}");
+    mock.finish();
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A template name resolves inside the prompt folder: `..`, `/` and absolute names are refused
+/// when loading, even where the file exists and would load as a template (its text would be
+/// sent to the VLM), and by the config check, naming the field.
+#[test]
+fn template_names_cannot_leave_the_prompt_folder() {
+    use gsnav_core::navigator::NavigatorConfig;
+    use gsnav_core::policy::PromptError;
+    let root = std::env::temp_dir().join(format!("gsnav-prompt-escape-{}", std::process::id()));
+    let dir = root.join("prompts");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(root.join("outside.txt"), "PRIVATE TEXT, NO PLACEHOLDERS").unwrap();
+    let outside = root.join("outside.txt").display().to_string();
+    for name in ["../outside.txt", outside.as_str(), "sub/../../outside.txt", "/etc/passwd", "../../../../etc/passwd"] {
+        let err = PromptTemplate::load_configured(Some(dir.as_path()), name, PromptKind::Planner).unwrap_err();
+        assert!(matches!(&err, PromptError::BadName { name: n } if n == name), "{name}: {err}");
+        assert!(err.to_string().contains(name), "{err}");
+        let err = PromptTemplate::load_named(&dir, name, PromptKind::Verifier).unwrap_err();
+        assert!(matches!(err, PromptError::BadName { .. }), "{name}: {err}");
+        assert!(matches!(PromptTemplate::load_configured(None, name, PromptKind::Planner), Err(PromptError::BadName { .. })), "{name}");
+    }
+    for (field, bad) in [
+        ("planner_prompt", "../../../../etc/passwd"),
+        ("verifier_prompt", "/etc/passwd"),
+        ("planner_prompt", "sub/planner_v3.txt"),
+        ("verifier_prompt", "verifier_v2"),
+        ("planner_prompt", " "),
+    ] {
+        let mut c = NavigatorConfig::default();
+        if field == "planner_prompt" {
+            c.planner_prompt = bad.into();
+        } else {
+            c.verifier_prompt = bad.into();
+        }
+        let err = c.validate().unwrap_err().to_string();
+        assert!(err.contains(field) && err.contains(&format!("{bad:?}")), "{err}");
+    }
+    NavigatorConfig::default().validate().unwrap();
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// A base URL with credentials (`http://alice:s3cr3t@host/v1`, which the client sends as Basic
+/// auth): the requests carry them, and no error (a 401 echoing the password, 5xx, a non-JSON
+/// body, an unparseable answer, a timeout, a refused connection, HTTPS), no answer and no `Debug`
+/// of a planner or a config shows the password, as written or percent-decoded.
+#[test]
+fn url_credentials_never_appear_in_errors_answers_or_debug() {
+    let echo = "bad credentials alice:s3cr3t (password s3cr3t) at http://alice:s3cr3t@gpu:8000/v1";
+    let good = json!({"frontiers": [{"frontier_id": 2, "description": "s3cr3t", "score": 5}], "reasoning": "ok s3cr3t", "chosen_frontier": 2});
+    let mock = Mock::serve(vec![
+        Reply::status(401, echo),
+        Reply::status(500, echo),
+        Reply::status(500, echo),
+        Reply::status(500, echo),
+        Reply::status(200, &format!("not json {echo}")),
+        Reply::content("I refuse: s3cr3t"),
+        Reply::content(&good.to_string()),
+        Reply::content("{\"action\": \"forward\"} s3cr3t"),
+        Reply::status(401, "wrong password s3cr3t%21x / s3cr3t!x"),
+        Reply::content(&answer_json(1)).delayed(Duration::from_millis(600)),
+    ]);
+    let host = mock.base.trim_start_matches("http://").to_owned();
+    let shown = format!("{}/v1/chat/completions", mock.base);
+    let mut c = config(&mock);
+    c.base_url = format!("http://alice:s3cr3t@{host}/v1");
+    let mut p = VlmPlanner::with_api_key(c.clone(), None).unwrap();
+    let mut texts = vec![format!("{p:?}"), format!("{c:?}")];
+    let mut errors = Vec::new();
+    for _ in 0..4 {
+        errors.push(p.choose(&query()).unwrap_err());
+    }
+    assert!(matches!(errors[0], PlannerError::HttpStatus { status: 401, attempts: 1, .. }), "{:?}", errors[0]);
+    assert!(matches!(errors[1], PlannerError::HttpStatus { status: 500, attempts: 3, .. }), "{:?}", errors[1]);
+    assert!(matches!(errors[2], PlannerError::MalformedResponse { .. }), "{:?}", errors[2]);
+    assert!(matches!(errors[3], PlannerError::Unparseable { .. }), "{:?}", errors[3]);
+    let first = errors[0].to_string();
+    assert!(first.contains(&shown) && first.contains("<redacted>"), "the error names the endpoint, the echo is redacted: {first}");
+    let a = p.choose(&query()).unwrap();
+    assert_eq!(a.chosen_frontier, Some(2));
+    texts.extend([a.raw_text.clone(), a.reasoning.clone(), format!("{a:?}")]);
+    texts.push(p.ask("decide", &[], None).unwrap().content);
+    // The password percent-encoded in the URL: neither form is shown.
+    let mut c2 = c.clone();
+    c2.base_url = format!("http://alice:s3cr3t%21x@{host}/v1");
+    let mut p2 = VlmPlanner::with_api_key(c2.clone(), None).unwrap();
+    texts.extend([format!("{p2:?}"), format!("{c2:?}")]);
+    errors.push(p2.choose(&query()).unwrap_err());
+    // A timeout.
+    let mut c3 = c.clone();
+    c3.timeout = Duration::from_millis(150);
+    c3.retry.max_attempts = 1;
+    errors.push(VlmPlanner::with_api_key(c3, None).unwrap().choose(&query()).unwrap_err());
+    assert!(matches!(errors.last(), Some(PlannerError::Timeout { .. })), "{:?}", errors.last());
+    let requests = mock.finish();
+    // A refused connection, then HTTPS (refused at construction without `tls`, a failed
+    // connection with it).
+    let closed = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let mut c4 = c.clone();
+    c4.base_url = format!("http://alice:s3cr3t@127.0.0.1:{closed}/v1");
+    c4.retry.max_attempts = 1;
+    errors.push(VlmPlanner::with_api_key(c4.clone(), None).unwrap().choose(&query()).unwrap_err());
+    assert!(matches!(errors.last(), Some(PlannerError::Transport { .. })), "{:?}", errors.last());
+    c4.base_url = format!("https://alice:s3cr3t@127.0.0.1:{closed}/v1");
+    texts.push(format!("{c4:?}"));
+    match VlmPlanner::with_api_key(c4, None) {
+        Err(e) => errors.push(e),
+        Ok(mut p4) => {
+            texts.push(format!("{p4:?}"));
+            errors.push(p4.choose(&query()).unwrap_err());
+        }
+    }
+    // The requests did carry the credentials, so the redaction is doing the work.
+    let b64 = base64::engine::general_purpose::STANDARD;
+    let (plain, encoded) = (format!("Basic {}", b64.encode("alice:s3cr3t")), format!("Basic {}", b64.encode("alice:s3cr3t%21x")));
+    let auth: Vec<Option<&str>> = requests.iter().map(|r| r.header("authorization")).collect();
+    assert_eq!(auth.len(), 10);
+    assert_eq!(auth.iter().filter(|h| **h == Some(plain.as_str())).count(), 9, "{auth:?}");
+    assert_eq!(auth.iter().filter(|h| **h == Some(encoded.as_str())).count(), 1, "{auth:?}");
+    for e in &errors {
+        texts.push(format!("{e}"));
+        texts.push(format!("{e:?}"));
+    }
+    for t in &texts {
+        assert!(!t.contains("s3cr3t"), "the URL's password leaked into: {t}");
+    }
+}
+
+/// The Ollama preset asks for structured output: `response_format` with the planner's JSON
+/// schema, as the vLLM and Gemini presets do.
+#[test]
+fn ollama_preset_sends_the_json_schema() {
+    let mock = Mock::serve(vec![Reply::content(&answer_json(2))]);
+    let mut c = VlmPreset::Ollama.config();
+    c.base_url = format!("{}/v1/", mock.base);
+    let answer = VlmPlanner::with_api_key(c, None).unwrap().choose(&query()).unwrap();
+    let requests = mock.finish();
+    let body = requests[0].json();
+    assert_eq!(requests[0].request_line, "POST /v1/chat/completions HTTP/1.1");
+    assert_eq!(body["model"], "qwen2.5vl:7b");
+    assert_eq!(body["response_format"]["type"], "json_schema");
+    assert_eq!(body["response_format"]["json_schema"]["schema"], planner_answer_schema());
+    assert_eq!(answer.chosen_frontier, Some(2));
+}
+
+/// The HTTP detector's URL credentials (user info, query) reach neither its `Debug` nor an
+/// error, nor the excerpt of a reply that echoes them; the request carried them.
+#[test]
+fn http_detector_hides_url_credentials() {
+    use gsnav_core::detect::{DetectError, Detector, DetectorInput, HttpDetector};
+    let mock = Mock::serve(vec![Reply::status(401, "bad password s3cr3t for http://alice:s3cr3t@gpu/detect")]);
+    let url = format!("http://alice:s3cr3t@{}/detect?key=K3Y", mock.base.trim_start_matches("http://"));
+    let mut d = HttpDetector::new(&url, Duration::from_secs(5)).unwrap();
+    let rgb = vec![[0u8; 3]; 16 * 16];
+    let err = d.request(&DetectorInput { width: 16, height: 16, rgb: &rgb, semantic: None }, &[]).unwrap_err();
+    assert!(matches!(err, DetectError::HttpStatus { status: 401, .. }), "{err}");
+    // A wrong pixel count fails before any request.
+    let short = DetectorInput { width: 16, height: 16, rgb: &rgb[..10], semantic: None };
+    let malformed = d.request(&short, &[]).unwrap_err();
+    assert!(matches!(malformed, DetectError::Malformed { .. }), "{malformed}");
+    assert!(d.detect(&short, &[]).is_empty());
+    let texts = [
+        format!("{err}"),
+        format!("{err:?}"),
+        format!("{malformed}"),
+        format!("{malformed:?}"),
+        format!("{d:?}"),
+        d.name(),
+        d.take_error().unwrap_or_default(),
+    ];
+    let requests = mock.finish();
+    assert_eq!(requests.len(), 1);
+    let basic = format!("Basic {}", base64::engine::general_purpose::STANDARD.encode("alice:s3cr3t"));
+    assert_eq!(requests[0].header("authorization"), Some(basic.as_str()));
+    assert!(texts[4].contains("/detect?<redacted>") && texts[6].contains("pixel count"), "{texts:?}");
+    for t in &texts {
+        assert!(!t.contains("s3cr3t") && !t.contains("K3Y"), "leaked into: {t}");
+    }
+}

@@ -37,7 +37,7 @@ use crate::local_planner::LocalPlanner;
 use crate::mapping::{GaussianMap, RgbdFrame};
 use crate::observation::Observation;
 use crate::policy::Planner;
-use crate::policy::prompts::{PromptKind, PromptTemplate, default_prompt_dir};
+use crate::policy::prompts::{PromptKind, PromptTemplate};
 use crate::sighting::ContextSightings;
 use crate::verify::{MapVerifier, Verifier};
 use goals::GoalChoice;
@@ -188,8 +188,8 @@ impl Navigator {
         let local = LocalPlanner::new(config.local)?;
         config.validate()?;
         let planner_prompt = if planner.wants_images() {
-            let dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
-            Some(PromptTemplate::load_named(&dir, &config.planner_prompt, PromptKind::Planner)?)
+            // The built-in template unless `prompt_dir` overrides it.
+            Some(PromptTemplate::load_configured(config.prompt_dir.as_deref(), &config.planner_prompt, PromptKind::Planner)?)
         } else {
             None
         };

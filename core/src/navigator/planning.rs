@@ -300,10 +300,12 @@ impl Navigator {
             Ok(a) => a,
             Err(e) => {
                 let nearest = query.frontiers.iter().min_by(|a, b| a.path_length_m.total_cmp(&b.path_length_m)).map(|f| f.frontier_id);
-                out.emit(&NavEvent::PlannerFailed { step: self.mem.steps, error: e.to_string() });
+                // The message reaches events, recordings and logs: no URL keeps its credentials.
+                let error = crate::redact::redact_urls(&e.to_string());
+                out.emit(&NavEvent::PlannerFailed { step: self.mem.steps, error: error.clone() });
                 PlannerAnswer {
                     per_frontier: Vec::new(),
-                    reasoning: format!("planner failed ({e}); fell back to the nearest frontier"),
+                    reasoning: format!("planner failed ({error}); fell back to the nearest frontier"),
                     chosen_frontier: nearest,
                     confidence: None,
                     raw_text: String::new(),

@@ -6,7 +6,8 @@
 //!
 //! - [`vlm`]: an OpenAI-compatible chat-completions client (Gemini, GLM-4.5V, vLLM, Ollama presets).
 //! - [`parse`]: the lenient answer parser (REFERENCE.md section 5).
-//! - [`prompts`]: the versioned prompt templates in `core/prompts/`, loaded at run time.
+//! - [`prompts`]: the versioned prompt templates of `core/prompts/`, built in; a configured
+//!   `prompt_dir` overrides them at run time.
 //! - [`baselines`]: the offline planners `prior` (room/object co-occurrence), `nearest`, `random`.
 //! - [`replay`]: answers recorded by `gsnav run --record-answers`, given back in order.
 
@@ -196,7 +197,9 @@ pub trait Planner {
     }
 }
 
-/// Why a planner gave no answer. Messages never contain API keys.
+/// Why a planner gave no answer. Messages never contain API keys or URL credentials: URLs are
+/// shown without user info and query ([`crate::redact::shown_url`]), and the key and the URL's
+/// password are replaced in the server texts they quote.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
 pub enum PlannerError {
@@ -222,6 +225,12 @@ pub enum PlannerError {
     FrontierOutOfRange { chosen: i64, offered: Vec<usize> },
     #[error("planner setting {field}: {why}")]
     Config { field: &'static str, why: String },
+    #[error(
+        "the run diverged from the answer recording at planning step {index} (recorded at step {recorded_step}): it offers frontiers {offered:?}, the recording {recorded:?}"
+    )]
+    ReplayDiverged { index: usize, recorded_step: u32, recorded: Vec<usize>, offered: Vec<usize> },
+    #[error("the answer recording holds {held} answer(s) and this run asks for planning step {index}")]
+    ReplayExhausted { index: usize, held: usize },
     #[error(transparent)]
     Prompt(#[from] PromptError),
 }

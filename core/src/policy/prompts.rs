@@ -1,5 +1,8 @@
-//! Prompt templates: versioned text files in `core/prompts/`, loaded at run time so they can be
-//! edited without rebuilding.
+//! Prompt templates: versioned text files in `core/prompts/`, built into the binary
+//! ([`SHIPPED`]) so that an installed `gsnav` needs no source tree. A configured prompt folder
+//! (`NavigatorConfig::prompt_dir`) overrides them: its files are read at run time, so they can
+//! be edited without rebuilding ([`PromptTemplate::load_configured`]). A template name is one
+//! file name ending in `.txt`, resolved inside that folder ([`check_template_name`]).
 //!
 //! Syntax: `{name}` (a lower-case identifier in braces) is a placeholder; every other brace is
 //! literal, so JSON examples can be written as they are. Lines starting with `%` are comments for
@@ -9,7 +12,7 @@
 //! not use are fine (a prompt editor may drop a placeholder).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::{Component, Path, PathBuf};
 
 /// The first planner template shipped with gsnav (`core/prompts/planner_v1.txt`), kept so
 /// that recorded runs stay comparable.
@@ -30,10 +33,35 @@ pub const VERIFIER_V1: &str = "verifier_v1.txt";
 /// `{unobserved}` placeholder.
 pub const VERIFIER_V2: &str = "verifier_v2.txt";
 
-/// The folder holding the shipped templates, as found in this source tree.
+/// The shipped templates, built in: (file name, text), the same as the files in
+/// [`default_prompt_dir`] when this binary was built.
+pub const SHIPPED: [(&str, &str); 6] = [
+    (PLANNER_V1, include_str!("../../prompts/planner_v1.txt")),
+    (PLANNER_V2, include_str!("../../prompts/planner_v2.txt")),
+    (PLANNER_V3, include_str!("../../prompts/planner_v3.txt")),
+    (PLANNER_V3_NO_COT, include_str!("../../prompts/planner_v3_no_cot.txt")),
+    (VERIFIER_V1, include_str!("../../prompts/verifier_v1.txt")),
+    (VERIFIER_V2, include_str!("../../prompts/verifier_v2.txt")),
+];
+
+/// The folder holding the shipped templates, as found in the source tree this binary was built
+/// from (for tests and docs; an installed binary uses the built-in [`SHIPPED`] copies).
 #[must_use]
 pub fn default_prompt_dir() -> PathBuf {
     PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/prompts"))
+}
+
+/// Checks that `name` names a template file inside the prompt folder: one plain file name
+/// ending in `.txt`, so that no name (`../x.txt`, `/etc/passwd`, `sub/x.txt`) reads a file
+/// outside the folder and sends it to a VLM.
+pub fn check_template_name(name: &str) -> Result<(), PromptError> {
+    let mut components = Path::new(name).components();
+    let one_file = matches!((components.next(), components.next()), (Some(Component::Normal(_)), None));
+    if one_file && !name.contains(['/', '\\']) && name.strip_suffix(".txt").is_some_and(|stem| !stem.is_empty()) {
+        Ok(())
+    } else {
+        Err(PromptError::BadName { name: name.to_owned() })
+    }
 }
 
 /// What a template is for; fixes its placeholder vocabulary.
@@ -69,6 +97,10 @@ pub enum PromptError {
     MissingValue { template: String, name: String },
     #[error("prompt template {template} is empty")]
     Empty { template: String },
+    #[error("prompt template name {name:?} is not a file name in the prompt folder: it must be one file name ending in .txt, without `/`, `\\` or `..`")]
+    BadName { name: String },
+    #[error("prompt template {name} is not built into gsnav (built in: {shipped}); set prompt_dir to the folder that holds it")]
+    NotShipped { name: String, shipped: String },
 }
 
 /// One loaded template.
@@ -87,9 +119,29 @@ impl PromptTemplate {
         Self::from_text(path.display().to_string(), &text, kind)
     }
 
-    /// Loads one of the shipped templates (e.g. [`PLANNER_V1`]) from `dir`.
+    /// Loads the template file `file_name` (e.g. [`PLANNER_V1`]) from `dir`; the name must pass
+    /// [`check_template_name`].
     pub fn load_named(dir: &Path, file_name: &str, kind: PromptKind) -> Result<Self, PromptError> {
+        check_template_name(file_name)?;
         Self::load(&dir.join(file_name), kind)
+    }
+
+    /// The built-in copy of a shipped template ([`SHIPPED`]).
+    pub fn built_in(name: &str, kind: PromptKind) -> Result<Self, PromptError> {
+        check_template_name(name)?;
+        match SHIPPED.iter().find(|(n, _)| *n == name) {
+            Some((_, text)) => Self::from_text(format!("{name} (built in)"), text, kind),
+            None => Err(PromptError::NotShipped { name: name.to_owned(), shipped: SHIPPED.iter().map(|(n, _)| *n).collect::<Vec<_>>().join(", ") }),
+        }
+    }
+
+    /// The template `name` as configured: from the folder `prompt_dir` when one is set (the
+    /// override, read at run time), else the built-in copy ([`Self::built_in`]).
+    pub fn load_configured(prompt_dir: Option<&Path>, name: &str, kind: PromptKind) -> Result<Self, PromptError> {
+        match prompt_dir {
+            Some(dir) => Self::load_named(dir, name, kind),
+            None => Self::built_in(name, kind),
+        }
     }
 
     /// A template from text; `name` is used in error messages.
@@ -293,5 +345,52 @@ mod tests {
         assert!(matches!(PromptTemplate::from_text("e", "% only a comment\n\n", PromptKind::Verifier), Err(PromptError::Empty { .. })));
         let err = PromptTemplate::load(Path::new("/nonexistent/prompt.txt"), PromptKind::Planner).unwrap_err();
         assert!(err.to_string().contains("/nonexistent/prompt.txt"));
+    }
+
+    #[test]
+    fn template_names_stay_inside_the_folder() {
+        for good in [PLANNER_V3, "my planner (edited).txt", "..x.txt"] {
+            assert!(check_template_name(good).is_ok(), "{good}");
+        }
+        for bad in [
+            "../x.txt",
+            "../../../../etc/passwd",
+            "/etc/passwd",
+            "/tmp/x.txt",
+            "sub/x.txt",
+            "./x.txt",
+            "x.txt/",
+            "..",
+            ".txt",
+            "",
+            " ",
+            "planner_v3",
+            "a\\b.txt",
+        ] {
+            let err = check_template_name(bad).unwrap_err();
+            assert!(matches!(&err, PromptError::BadName { name } if name == bad), "{bad}: {err}");
+            assert!(err.to_string().contains(&format!("{bad:?}")), "{err}");
+            assert!(matches!(PromptTemplate::load_named(&default_prompt_dir(), bad, PromptKind::Planner), Err(PromptError::BadName { .. })), "{bad}");
+            assert!(matches!(PromptTemplate::load_configured(None, bad, PromptKind::Planner), Err(PromptError::BadName { .. })), "{bad}");
+        }
+        // The shipped folder seen from inside itself: an escape is refused even where it would resolve.
+        assert!(matches!(
+            PromptTemplate::load_named(&default_prompt_dir(), "../prompts/planner_v3.txt", PromptKind::Planner),
+            Err(PromptError::BadName { .. })
+        ));
+    }
+
+    #[test]
+    fn built_in_templates_need_no_files() {
+        for (name, text) in SHIPPED {
+            let kind = if name.starts_with("planner") { PromptKind::Planner } else { PromptKind::Verifier };
+            let t = PromptTemplate::load_configured(None, name, kind).unwrap();
+            assert_eq!(t.text(), PromptTemplate::from_text(name, text, kind).unwrap().text(), "{name}");
+            assert!(t.name().contains(name), "{}", t.name());
+        }
+        let err = PromptTemplate::load_configured(None, "planner_v9.txt", PromptKind::Planner).unwrap_err();
+        assert!(matches!(err, PromptError::NotShipped { .. }), "{err}");
+        let msg = err.to_string();
+        assert!(msg.contains("planner_v9.txt") && msg.contains("prompt_dir") && msg.contains(PLANNER_V3), "{msg}");
     }
 }

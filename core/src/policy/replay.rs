@@ -24,6 +24,8 @@ pub enum ReplayError {
     Read { path: String, message: String },
     #[error("{path}:{line}: not a recorded answer: {message}")]
     Parse { path: String, line: usize, message: String },
+    #[error("the answer recording {path} holds no answers")]
+    Empty { path: String },
 }
 
 /// Replays recorded answers.
@@ -50,6 +52,9 @@ impl ReplayPlanner {
                 message: e.to_string(),
             })?);
         }
+        if answers.is_empty() {
+            return Err(ReplayError::Empty { path: path.display().to_string() });
+        }
         Ok(Self::new(answers))
     }
 
@@ -67,11 +72,18 @@ impl Planner for ReplayPlanner {
 
     fn choose(&mut self, query: &PlanningQuery) -> Result<PlannerAnswer, PlannerError> {
         let Some(rec) = self.answers.get(self.next) else {
-            return Err(PlannerError::Unparseable {
-                excerpt: format!("the recording has no answer for planning step {} (it holds {})", self.next + 1, self.answers.len()),
-                attempts: 0,
-            });
+            return Err(PlannerError::ReplayExhausted { index: self.next + 1, held: self.answers.len() });
         };
+        // The same frontiers must be on offer: ids are small integers, so another episode's
+        // recording (or a run that went another way) would otherwise replay as if it fitted.
+        if rec.frontier_ids != query.frontier_ids {
+            return Err(PlannerError::ReplayDiverged {
+                index: self.next + 1,
+                recorded_step: rec.step,
+                recorded: rec.frontier_ids.clone(),
+                offered: query.frontier_ids.clone(),
+            });
+        }
         self.next += 1;
         let mut answer = rec.answer.clone();
         if let Some(chosen) = answer.chosen_frontier
@@ -126,8 +138,15 @@ mod tests {
         assert_eq!(p.choose(&query(vec![1, 2])).unwrap().chosen_frontier, Some(2));
         let a = p.choose(&query(vec![1, 2, 3])).unwrap();
         assert_eq!((a.chosen_frontier, a.planner.as_str()), (Some(3), "replay of vlm:x"));
-        assert!(matches!(p.choose(&query(vec![4, 5])), Err(PlannerError::FrontierOutOfRange { chosen: 1, .. })));
-        assert!(matches!(p.choose(&query(vec![1])), Err(PlannerError::Unparseable { .. })));
+        // Another set of frontiers than recorded: the run diverged (not replayed as if it fitted).
+        assert!(matches!(p.choose(&query(vec![4, 5])), Err(PlannerError::ReplayDiverged { index: 3, recorded_step: 20, .. })));
+        assert_eq!(p.choose(&query(vec![1])).unwrap().chosen_frontier, Some(1));
+        assert!(matches!(p.choose(&query(vec![1])), Err(PlannerError::ReplayExhausted { index: 4, held: 3 })));
+        // A recorded choice that is not among the (same) offered ids is refused too.
+        let mut bad = ReplayPlanner::new(vec![rec(1, vec![1, 2], 7)]);
+        assert!(matches!(bad.choose(&query(vec![1, 2])), Err(PlannerError::FrontierOutOfRange { chosen: 7, .. })));
+        std::fs::write(&path, "\n\n").unwrap();
+        assert!(matches!(ReplayPlanner::load(&path), Err(ReplayError::Empty { .. })));
         std::fs::write(&path, "{not json").unwrap();
         assert!(matches!(ReplayPlanner::load(&path), Err(ReplayError::Parse { line: 1, .. })));
         assert!(matches!(ReplayPlanner::load(&dir.join("missing.jsonl")), Err(ReplayError::Read { .. })));

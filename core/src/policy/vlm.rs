@@ -13,11 +13,15 @@
 //!
 //! The API key comes from the environment variable the config names and is held in an
 //! [`ApiKey`], whose `Debug` and `Display` print `<redacted>`; response bodies and transport
-//! messages that go into errors have any occurrence of the key replaced. HTTPS needs the `tls`
-//! feature; without it only `http://` endpoints (local vLLM / Ollama, tests) can be reached.
+//! messages that go into errors have any occurrence of the key replaced. A base URL may carry
+//! credentials too (`http://user:password@host/v1`, sent as Basic auth when there is no key):
+//! errors and `Debug` show it without them ([`crate::redact::shown_url`]), and its password, as
+//! written and percent-decoded, is replaced like the key. HTTPS needs the `tls` feature; without
+//! it only `http://` endpoints (local vLLM / Ollama, tests) can be reached.
 
 use super::parse::{ParsedAnswer, parse_planner_answer, strip_wrappers};
 use super::{FrontierObservation, Planner, PlannerAnswer, PlannerError, PlanningQuery, QueryImage, excerpt};
+use crate::redact::{REDACTED, redact_secrets, redact_urls, shown_url, url_secrets};
 use serde_json::{Value, json};
 use std::fmt;
 use std::time::Duration;
@@ -103,7 +107,9 @@ pub enum VlmPreset {
     /// A local vLLM server (`vllm serve <model>`); key from `VLLM_API_KEY` if set; structured
     /// output via `response_format` (vLLM >= 0.12 has no `guided_json`).
     Vllm,
-    /// A local Ollama server; no key; lenient parsing.
+    /// A local Ollama server; no key; structured output via `response_format` (Ollama >= 0.5
+    /// constrains the answer to the schema; older versions ignore it, and lenient parsing
+    /// still applies).
     Ollama,
 }
 
@@ -175,15 +181,23 @@ impl VlmPreset {
                 temperature: Some(0.0),
                 ..base
             },
-            Self::Ollama => VlmConfig { base_url: "http://localhost:11434/v1/".into(), model: "qwen2.5vl:7b".into(), temperature: Some(0.0), ..base },
+            Self::Ollama => VlmConfig {
+                base_url: "http://localhost:11434/v1/".into(),
+                model: "qwen2.5vl:7b".into(),
+                structured_output: true,
+                temperature: Some(0.0),
+                ..base
+            },
         }
     }
 }
 
-/// Everything the client needs; start from [`VlmPreset::config`].
-#[derive(Clone, Debug, PartialEq)]
+/// Everything the client needs; start from [`VlmPreset::config`]. `Debug` shows the base URL
+/// without credentials.
+#[derive(Clone, PartialEq)]
 pub struct VlmConfig {
-    /// The API base, e.g. `http://localhost:8000/v1`; `/chat/completions` is appended.
+    /// The API base, e.g. `http://localhost:8000/v1`; `/chat/completions` is appended. It may
+    /// carry `user:password@` (Basic auth), which is never shown.
     pub base_url: String,
     pub model: String,
     /// The environment variable holding the key (the key itself is never stored in a config).
@@ -210,6 +224,46 @@ impl VlmConfig {
     pub fn chat_url(&self) -> String {
         format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
     }
+
+    /// [`Self::chat_url`] as it may be shown (no user info, no query).
+    #[must_use]
+    pub fn shown_chat_url(&self) -> String {
+        shown_url(&self.chat_url())
+    }
+}
+
+/// Every field, the base URL as [`shown_url`] shows it.
+impl fmt::Debug for VlmConfig {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let Self {
+            base_url,
+            model,
+            api_key_env,
+            api_key_required,
+            structured_output,
+            thinking,
+            temperature,
+            max_tokens,
+            timeout,
+            retry,
+            answer_retries,
+            on_invalid_choice,
+        } = self;
+        f.debug_struct("VlmConfig")
+            .field("base_url", &shown_url(base_url))
+            .field("model", model)
+            .field("api_key_env", api_key_env)
+            .field("api_key_required", api_key_required)
+            .field("structured_output", structured_output)
+            .field("thinking", thinking)
+            .field("temperature", temperature)
+            .field("max_tokens", max_tokens)
+            .field("timeout", timeout)
+            .field("retry", retry)
+            .field("answer_retries", answer_retries)
+            .field("on_invalid_choice", on_invalid_choice)
+            .finish()
+    }
 }
 
 /// One chat reply: the message content and, where the server sends it, the reasoning.
@@ -225,9 +279,13 @@ pub struct ChatReply {
 pub struct VlmPlanner {
     config: VlmConfig,
     key: Option<ApiKey>,
+    /// The base URL's password, as written and percent-decoded ([`url_secrets`]): replaced in
+    /// every text like the key, as a server may echo it.
+    url_secrets: Vec<String>,
     agent: ureq::Agent,
 }
 
+/// The config (its URL without credentials) and `<redacted>` for the key.
 impl fmt::Debug for VlmPlanner {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.debug_struct("VlmPlanner").field("config", &self.config).field("key", &self.key).finish_non_exhaustive()
@@ -316,11 +374,12 @@ impl VlmPlanner {
             return Err(PlannerError::MissingApiKey { var: config.api_key_env.clone().unwrap_or_else(|| "(none configured)".into()) });
         }
         if !cfg!(feature = "tls") && config.base_url.trim().to_ascii_lowercase().starts_with("https://") {
-            return Err(PlannerError::TlsUnavailable { url: config.chat_url() });
+            return Err(PlannerError::TlsUnavailable { url: config.shown_chat_url() });
         }
         let agent: ureq::Agent =
             ureq::Agent::config_builder().timeout_global(Some(config.timeout)).http_status_as_error(false).user_agent("gsnav-vlm/0.1").build().into();
-        Ok(Self { config, key, agent })
+        let url_secrets = url_secrets(config.base_url.trim());
+        Ok(Self { config, key, url_secrets, agent })
     }
 
     #[must_use]
@@ -370,13 +429,15 @@ impl VlmPlanner {
 
     /// Sends one request body, retrying per [`VlmConfig::retry`].
     pub fn complete(&self, body: &Value) -> Result<ChatReply, PlannerError> {
+        // The real URL only for the request; errors name the shown one.
         let url = self.config.chat_url();
+        let shown = shown_url(&url);
         let payload =
             serde_json::to_vec(body).map_err(|e| PlannerError::MalformedResponse { reason: "cannot encode the request".into(), excerpt: e.to_string() })?;
         let max_attempts = self.config.retry.max_attempts.max(1);
         let mut attempt = 1;
         loop {
-            match self.attempt(&url, &payload, attempt) {
+            match self.attempt(&url, &shown, &payload, attempt) {
                 Attempt::Done(result) => return result,
                 Attempt::Retry { error, wait_hint } => {
                     if attempt >= max_attempts {
@@ -391,6 +452,23 @@ impl VlmPlanner {
         }
     }
 
+    /// One short request, without retries: whether the endpoint answers a chat completion at
+    /// all (a run checks its endpoints with it before the first episode, so a dead server or a
+    /// wrong key fails the run at once instead of every decision falling back).
+    pub fn probe(&self) -> Result<(), PlannerError> {
+        let mut body = self.chat_body("Reply with the word OK.", &[], None);
+        if let Some(o) = body.as_object_mut() {
+            o.insert("max_tokens".into(), Value::from(8));
+        }
+        let url = self.config.chat_url();
+        let payload =
+            serde_json::to_vec(&body).map_err(|e| PlannerError::MalformedResponse { reason: "cannot encode the request".into(), excerpt: e.to_string() })?;
+        match self.attempt(&url, &shown_url(&url), &payload, 1) {
+            Attempt::Done(result) => result.map(|_| ()),
+            Attempt::Retry { error, .. } => Err(error),
+        }
+    }
+
     /// Sends a prompt with images and returns the reply (for the verifier and other callers
     /// that parse the answer themselves), the key replaced in its text as everywhere else.
     pub fn ask(&self, prompt: &str, images: &[QueryImage], schema: Option<(&str, Value)>) -> Result<ChatReply, PlannerError> {
@@ -398,12 +476,13 @@ impl VlmPlanner {
         Ok(ChatReply { content: self.redact(&reply.content), reasoning_content: reply.reasoning_content.map(|r| self.redact(&r)), ..reply })
     }
 
-    fn attempt(&self, url: &str, payload: &[u8], attempt: u32) -> Attempt {
+    /// One HTTP request to `url`; errors name `shown` (the URL without credentials).
+    fn attempt(&self, url: &str, shown: &str, payload: &[u8], attempt: u32) -> Attempt {
         let mut request = self.agent.post(url).header("Content-Type", "application/json");
         if let Some(key) = &self.key {
             request = request.header("Authorization", format!("Bearer {}", key.0));
         }
-        let timeout = |attempts| PlannerError::Timeout { url: url.to_owned(), timeout_ms: self.config.timeout.as_millis(), attempts };
+        let timeout = |attempts| PlannerError::Timeout { url: shown.to_owned(), timeout_ms: self.config.timeout.as_millis(), attempts };
         let mut response = match request.send(payload) {
             Ok(response) => response,
             Err(ureq::Error::Timeout(_)) => {
@@ -411,7 +490,7 @@ impl VlmPlanner {
             }
             Err(e) => {
                 let retryable = matches!(e, ureq::Error::Io(_) | ureq::Error::ConnectionFailed | ureq::Error::Protocol(_));
-                let error = PlannerError::Transport { url: url.to_owned(), message: self.redact(&e.to_string()), attempts: attempt };
+                let error = PlannerError::Transport { url: shown.to_owned(), message: self.redact_error(&e.to_string()), attempts: attempt };
                 return if retryable { Attempt::Retry { error, wait_hint: None } } else { Attempt::Done(Err(error)) };
             }
         };
@@ -431,8 +510,8 @@ impl VlmPlanner {
             Err(e) => {
                 return Attempt::Retry {
                     error: PlannerError::Transport {
-                        url: url.to_owned(),
-                        message: format!("reading the body of an HTTP {status} response: {}", self.redact(&e.to_string())),
+                        url: shown.to_owned(),
+                        message: format!("reading the body of an HTTP {status} response: {}", self.redact_error(&e.to_string())),
                         attempts: attempt,
                     },
                     wait_hint: None,
@@ -442,12 +521,12 @@ impl VlmPlanner {
         if (200..300).contains(&status) {
             return Attempt::Done(self.read_completion(&body, attempt));
         }
-        let error = PlannerError::HttpStatus { url: url.to_owned(), status, body_excerpt: excerpt(&self.redact(&body), 300), attempts: attempt };
+        let error = PlannerError::HttpStatus { url: shown.to_owned(), status, body_excerpt: excerpt(&self.redact_error(&body), 300), attempts: attempt };
         if status == 429 || status >= 500 { Attempt::Retry { error, wait_hint } } else { Attempt::Done(Err(error)) }
     }
 
     fn read_completion(&self, body: &str, attempts: u32) -> Result<ChatReply, PlannerError> {
-        let malformed = |reason: &str| PlannerError::MalformedResponse { reason: reason.to_owned(), excerpt: excerpt(&self.redact(body), 300) };
+        let malformed = |reason: &str| PlannerError::MalformedResponse { reason: reason.to_owned(), excerpt: excerpt(&self.redact_error(body), 300) };
         let value: Value = serde_json::from_str(body).map_err(|_| malformed("the body is not JSON"))?;
         if value.get("error").is_some_and(|e| !e.is_null()) {
             return Err(malformed("the server returned an error object"));
@@ -469,12 +548,19 @@ impl VlmPlanner {
         Ok(ChatReply { content, reasoning_content, attempts })
     }
 
-    /// Replaces every occurrence of the key in `text`.
+    /// Replaces every occurrence of the key and of the base URL's password in `text`.
     fn redact(&self, text: &str) -> String {
-        match &self.key {
-            Some(key) => text.replace(&key.0, "<redacted>"),
+        let text = match &self.key {
+            Some(key) => text.replace(&key.0, REDACTED),
             None => text.to_owned(),
-        }
+        };
+        redact_secrets(&text, &self.url_secrets)
+    }
+
+    /// Every URL in `text` shown without credentials, then [`Self::redact`] (for the texts of
+    /// errors: a server's body, a transport message).
+    fn redact_error(&self, text: &str) -> String {
+        self.redact(&redact_urls(text))
     }
 
     fn read(&self, reply: &ChatReply, query: &PlanningQuery) -> Reading {
@@ -629,6 +715,39 @@ mod tests {
         assert!(VlmPreset::Gemini.config().structured_output);
         assert!(VlmPreset::Gemini.config().api_key_required);
         assert!(!VlmPreset::Ollama.config().api_key_required);
+        // Structured output everywhere but GLM-4.5V (thinking, lenient parsing).
+        for p in VlmPreset::ALL {
+            assert_eq!(p.config().structured_output, p != VlmPreset::Glm45v, "{}", p.name());
+        }
+        let ollama = VlmPlanner::with_api_key(VlmPreset::Ollama.config(), None).unwrap();
+        let body = ollama.request_body(&PlanningQuery {
+            target_category: "bed".into(),
+            frontier_ids: vec![1],
+            images: Vec::new(),
+            prompt: "p".into(),
+            frontiers: Vec::new(),
+        });
+        assert_eq!(body["response_format"]["type"], "json_schema");
+        assert_eq!(body["response_format"]["json_schema"]["schema"], planner_answer_schema());
+        assert_eq!(body["temperature"], 0.0);
+    }
+
+    #[test]
+    fn base_url_credentials_are_not_shown() {
+        let mut c = VlmPreset::Vllm.config();
+        c.base_url = "http://alice:s3cr3t%21@gpu:8000/v1?token=T0KEN".into();
+        let shown = format!("{c:?}");
+        assert!(shown.contains("base_url: \"http://gpu:8000/v1?<redacted>\"") && !shown.contains("s3cr3t") && !shown.contains("T0KEN"), "{shown}");
+        assert_eq!(c.shown_chat_url(), "http://gpu:8000/v1?<redacted>");
+        let p = VlmPlanner::with_api_key(c, ApiKey::new("k-123")).unwrap();
+        assert!(!format!("{p:?}").contains("s3cr3t"));
+        assert_eq!(p.redact("the password s3cr3t%21 (s3cr3t!) and the key k-123"), "the password <redacted> (<redacted>) and the key <redacted>");
+        assert_eq!(p.redact_error("see http://alice:other@gpu:8000/v1"), "see http://gpu:8000/v1");
+        let mut c = VlmPreset::Gemini.config();
+        c.base_url = "https://alice:s3cr3t@gemini.example/v1".into();
+        if let Err(e) = VlmPlanner::with_api_key(c, ApiKey::new("k-123")) {
+            assert!(!format!("{e} {e:?}").contains("s3cr3t"), "{e}");
+        }
     }
 
     #[test]
