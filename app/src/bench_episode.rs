@@ -78,6 +78,11 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         replay: None,
         config: None,
         agent: None,
+        vlm_timeout_s: 25.0,
+        vlm_attempts: 2,
+        detector_timeout_s: 10.0,
+        allow_fallback: false,
+        no_probe: true,
     };
     let (mut config, agent) = nav_args.navigator_config()?;
     config.keep_images = false;
@@ -103,7 +108,7 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
                 map_bytes.push(splats * delta.bytes_per_splat());
             }
         };
-        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut sink, |_, _| {})?;
+        let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, false, &mut sink, |_, _| {})?;
         s.episodes += 1;
         s.steps += run.step_ms.len();
         s.successes += usize::from(run.result.success);

@@ -302,7 +302,7 @@ mod tests {
                     toml::Value::Table(t) => leaves(t, path, out),
                     toml::Value::Integer(_) | toml::Value::Float(_) => out.push((path.clone(), v.clone())),
                     toml::Value::Array(a) if a.iter().all(|x| matches!(x, toml::Value::Integer(_) | toml::Value::Float(_))) => {
-                        out.push((path.clone(), v.clone()))
+                        out.push((path.clone(), v.clone()));
                     }
                     _ => {}
                 }

@@ -8,7 +8,7 @@ use gsnav_core::local_planner::Action as CoreAction;
 use gsnav_core::navigator::{ActionCause, EventSink, FrontierGrouping, NavEvent, Navigator, NavigatorConfig, StepMetrics, Tee};
 use gsnav_core::policy::Planner;
 use gsnav_core::policy::baselines::{NearestPlanner, PriorPlanner, RandomPlanner};
-use gsnav_core::policy::prompts::{PromptKind, PromptTemplate, default_prompt_dir};
+use gsnav_core::policy::prompts::{PromptKind, PromptTemplate};
 use gsnav_core::policy::vlm::{VlmPlanner, VlmPreset};
 use gsnav_core::verify::VlmVerifier;
 use gsnav_core::viewpoint::ViewpointMode;
@@ -241,6 +241,30 @@ pub struct NavArgs {
     /// (forward 0.2 m, look 40 deg).
     #[arg(long, value_enum)]
     pub agent: Option<crate::config::Preset>,
+    /// Whole-request timeout of one VLM request (seconds; planner and verifier).
+    #[arg(long, default_value_t = 25.0, value_parser = parse_timeout_s)]
+    pub vlm_timeout_s: f64,
+    /// HTTP attempts per VLM request (1: no retry). With the default timeout a dead endpoint
+    /// costs at most about 2 x 25 s + 1 s per decision.
+    #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=10))]
+    pub vlm_attempts: u32,
+    /// Whole-request timeout of one HTTP detector request (seconds).
+    #[arg(long, default_value_t = 10.0, value_parser = parse_timeout_s)]
+    pub detector_timeout_s: f64,
+    /// Let a planner that gives no usable answer fall back to the nearest frontier and the
+    /// episode go on (counted as fallback decisions). Off: the episode ends with the planner's
+    /// error, and `eval` starts no further episodes.
+    #[arg(long)]
+    pub allow_fallback: bool,
+    /// Skip the one test request sent to each VLM endpoint before the first episode.
+    #[arg(long)]
+    pub no_probe: bool,
+}
+
+/// A timeout in seconds: finite, above 0 and at most 600.
+fn parse_timeout_s(s: &str) -> std::result::Result<f64, String> {
+    let v: f64 = s.parse().map_err(|_| format!("'{s}' is not a number of seconds"))?;
+    if v.is_finite() && v > 0.0 && v <= 600.0 { Ok(v) } else { Err(format!("{v} s must be above 0 and at most 600")) }
 }
 
 /// A preset's endpoint with the model and base URL overridden where given.
@@ -264,7 +288,37 @@ impl NavArgs {
     }
 
     pub(crate) fn vlm_config(&self) -> Result<gsnav_core::policy::vlm::VlmConfig> {
-        vlm_endpoint("--vlm-preset", &self.vlm_preset, self.vlm_model.as_deref(), self.vlm_url.as_deref())
+        let c = vlm_endpoint("--vlm-preset", &self.vlm_preset, self.vlm_model.as_deref(), self.vlm_url.as_deref())?;
+        Ok(self.with_limits(c))
+    }
+
+    /// The request timeout and attempts of the flags (`--vlm-timeout-s`, `--vlm-attempts`).
+    fn with_limits(&self, mut c: gsnav_core::policy::vlm::VlmConfig) -> gsnav_core::policy::vlm::VlmConfig {
+        c.timeout = std::time::Duration::from_secs_f64(self.vlm_timeout_s);
+        c.retry.max_attempts = self.vlm_attempts;
+        c.retry.max_delay = c.retry.max_delay.min(std::time::Duration::from_secs(10));
+        c
+    }
+
+    /// What this setup runs, as `(planner, verifier, detector)` labels for a result row's
+    /// setup: VLM endpoints by preset, model and URL (without credentials or query).
+    pub fn setup_labels(&self) -> Result<(String, String, String)> {
+        let vlm = |c: &gsnav_core::policy::vlm::VlmConfig| format!("{}@{}", c.model, gsnav_core::detect::shown_url(&c.base_url));
+        let planner = match self.planner {
+            PlannerKind::Vlm => format!("vlm:{}:{}", self.vlm_preset, vlm(&self.vlm_config()?)),
+            PlannerKind::Replay => format!("replay:{}", self.replay.as_ref().map(|p| p.display().to_string()).unwrap_or_default()),
+            p => format!("{p:?}").to_lowercase(),
+        };
+        let verifier = match self.verifier {
+            VerifierKind::Vlm => format!("vlm:{}", vlm(&self.verifier_vlm_config()?)),
+            VerifierKind::Map => "map".into(),
+        };
+        let detector = match self.detector {
+            DetectorKind::Semantic => format!("semantic:{:?}", self.detector_errors).to_lowercase(),
+            DetectorKind::Http => format!("http:{}", self.detector_url.as_deref().map(gsnav_core::detect::shown_url).unwrap_or_default()),
+            DetectorKind::Yolox => "yolox".into(),
+        };
+        Ok((planner, verifier, detector))
     }
 
     /// The verifier's endpoint: its own preset with its overrides, or the planner's endpoint
@@ -280,17 +334,28 @@ impl NavArgs {
         if let Some(u) = &self.verifier_vlm_url {
             c.base_url.clone_from(u);
         }
-        Ok(c)
+        Ok(self.with_limits(c))
     }
 
     /// The VLM clients this setup needs, built once (a missing API key or an HTTPS endpoint
-    /// without TLS is reported before any episode runs).
+    /// without TLS is reported before any episode runs), then each sent one short request
+    /// (unless `--no-probe`): a dead server or a refused key fails the run at once.
     pub fn check_endpoints(&self) -> Result<()> {
+        let mut endpoints = Vec::new();
         if self.planner == PlannerKind::Vlm {
-            VlmPlanner::from_env(self.vlm_config()?).context("the planner's VLM endpoint")?;
+            endpoints.push(("planner", self.vlm_config()?));
         }
         if self.verifier == VerifierKind::Vlm {
-            VlmPlanner::from_env(self.verifier_vlm_config()?).context("the verifier's VLM endpoint")?;
+            endpoints.push(("verifier", self.verifier_vlm_config()?));
+        }
+        for (role, c) in endpoints {
+            let (model, shown) = (c.model.clone(), c.shown_chat_url());
+            let client = VlmPlanner::from_env(c).with_context(|| format!("the {role}'s VLM endpoint"))?;
+            if !self.no_probe {
+                client.probe().with_context(|| {
+                    format!("the {role}'s VLM endpoint {shown} (model {model}) does not answer; start the server, fix the URL or key, or pass --no-probe")
+                })?;
+            }
         }
         Ok(())
     }
@@ -352,16 +417,16 @@ impl NavArgs {
             DetectorKind::Semantic => Box::new(SemanticDetector::new(categories.clone(), errors)),
             DetectorKind::Http => {
                 let url = self.detector_url.as_deref().context("--detector http needs --detector-url")?;
-                Box::new(gsnav_core::detect::HttpDetector::new(url, std::time::Duration::from_secs(30))?)
+                Box::new(gsnav_core::detect::HttpDetector::new(url, std::time::Duration::from_secs_f64(self.detector_timeout_s))?)
             }
             DetectorKind::Yolox => self.yolox()?,
         };
-        let prompt_dir = config.prompt_dir.clone().unwrap_or_else(default_prompt_dir);
+        let prompt_dir = config.prompt_dir.clone();
         let verifier_prompt = config.verifier_prompt.clone();
         let annotation = config.annotation;
         let mut nav = Navigator::new(config, target, planner, detector, categories.clone())?;
         if self.verifier == VerifierKind::Vlm {
-            let template = PromptTemplate::load_named(&prompt_dir, &verifier_prompt, PromptKind::Verifier)?;
+            let template = PromptTemplate::load_configured(prompt_dir.as_deref(), &verifier_prompt, PromptKind::Verifier)?;
             nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.verifier_vlm_config()?)?, template, annotation }));
         }
         Ok(nav)
@@ -419,6 +484,27 @@ pub struct EpisodeTiming {
     pub slowest_step_ms: f64,
 }
 
+/// The planner gave no usable answer (without `--allow-fallback`): the episode stops, and an
+/// evaluation starts no further episodes.
+#[derive(Debug)]
+pub struct NoPlannerAnswer {
+    pub planner: String,
+    pub step: u32,
+    pub why: String,
+}
+
+impl std::fmt::Display for NoPlannerAnswer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "the planner {} gave no usable answer at step {}: {} (pass --allow-fallback to take the nearest frontier instead and go on)",
+            self.planner, self.step, self.why
+        )
+    }
+}
+
+impl std::error::Error for NoPlannerAnswer {}
+
 /// How one episode ended.
 #[derive(Debug)]
 pub struct EpisodeRun {
@@ -474,12 +560,17 @@ pub(crate) fn house_1_chair(agent: gsnav_sim::AgentConfig) -> (Env, SceneGoals, 
 /// Drives one episode: navigator step -> simulator step, until STOP or `max_steps`. Every
 /// event goes to the episode's [`EpisodeLog`] and to `sink` as it happens (the runner's
 /// ground truth, [`NavEvent::Metrics`], after each step's own).
+///
+/// Without `allow_fallback` the episode ends with an error at the first decision the planner
+/// did not make (it failed, or named no offered frontier): a run is never reported as the
+/// planner's when another rule chose.
 pub fn run_episode(
     env: &mut Env,
     goals: &SceneGoals,
     episode: &Episode,
     mut nav: Navigator,
     max_steps: u32,
+    allow_fallback: bool,
     sink: &mut dyn EventSink,
     mut on_step: impl FnMut(&Navigator, u32),
 ) -> Result<EpisodeRun> {
@@ -548,6 +639,9 @@ pub fn run_episode(
         };
         log.emit(&metrics);
         sink.emit(&metrics);
+        if !allow_fallback && let Some((step, why)) = &log.first_fallback {
+            return Err(NoPlannerAnswer { planner: nav.planner_name(), step: *step, why: why.clone() }.into());
+        }
         on_step(&nav, steps);
         if action == Action::Stop {
             called_stop = true;
@@ -584,6 +678,9 @@ pub struct EventCounts {
     pub verifications: usize,
     pub verifications_confirmed: usize,
     pub planner_failures: usize,
+    /// Decisions the planner did not make: it failed (the nearest frontier was taken) or named
+    /// no offered frontier (the first was taken).
+    pub fallback_decisions: usize,
     /// Frames on which the detector failed (a remote detector's error) and reported nothing.
     pub detector_failures: usize,
     pub no_frontiers: usize,
@@ -626,6 +723,8 @@ pub struct EpisodeLog {
     /// Re-verifications that left a true object of the target category, and sightings of one.
     pub rejected_true_targets: u32,
     pub true_sightings: u32,
+    /// The first decision the planner did not make (step, why).
+    pub first_fallback: Option<(u32, String)>,
     target_ids: std::collections::HashSet<u32>,
     fpv_size: (u32, u32),
 }
@@ -642,9 +741,21 @@ impl EventSink for EpisodeLog {
         count_event(&mut self.counts, e, self.fpv_size);
         match e {
             NavEvent::Acted { action, cause, .. } => self.actions.push(action_letter(*action, *cause)),
-            NavEvent::Planned { frontiers, answer, .. } => {
-                self.chosen.extend(answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied());
+            NavEvent::Planned { step, frontiers, answer } => {
+                let chosen = answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied();
+                if chosen.is_none() && self.first_fallback.is_none() {
+                    self.first_fallback = Some((
+                        *step,
+                        format!(
+                            "the answer chose {:?}, not one of the offered frontiers {:?}",
+                            answer.chosen_frontier,
+                            frontiers.iter().map(|f| f.0).collect::<Vec<_>>()
+                        ),
+                    ));
+                }
+                self.chosen.extend(chosen);
             }
+            NavEvent::PlannerFailed { step, error } if self.first_fallback.is_none() => self.first_fallback = Some((*step, error.clone())),
             NavEvent::Sighted { sighting, .. } => {
                 self.true_sightings += u32::from(sighting.instance.is_some_and(|id| self.target_ids.contains(&id)));
                 self.sightings.push(sighting.clone());
@@ -677,7 +788,14 @@ fn action_letter(action: CoreAction, cause: ActionCause) -> char {
 /// Adds one event to the counts (`fpv_size`: the FPVs' width and height, for the gaze test).
 fn count_event(c: &mut EventCounts, e: &NavEvent, (fw, fh): (u32, u32)) {
     match e {
-        NavEvent::Planned { .. } => c.planning_steps += 1,
+        NavEvent::Planned { frontiers, answer, .. } => {
+            c.planning_steps += 1;
+            // A failed planner's fallback is counted at its PlannerFailed; an answer that names
+            // no offered frontier is one too (the first frontier is taken).
+            if answer.chosen_frontier.is_none_or(|id| !frontiers.iter().any(|(i, _)| *i == id)) {
+                c.fallback_decisions += 1;
+            }
+        }
         NavEvent::ContextSighted { .. } => c.context_sightings += 1,
         NavEvent::ActivePerception { yaw_steps, .. } => {
             c.active_perception += 1;
@@ -691,7 +809,11 @@ fn count_event(c: &mut EventCounts, e: &NavEvent, (fw, fh): (u32, u32)) {
             }
             c.verifications_confirmed += usize::from(verification.confirmed);
         }
-        NavEvent::PlannerFailed { .. } => c.planner_failures += 1,
+        NavEvent::PlannerFailed { .. } => {
+            c.planner_failures += 1;
+            c.fallback_decisions += 1;
+        }
+
         NavEvent::DetectorFailed { .. } => c.detector_failures += 1,
         NavEvent::NoFrontiers { .. } => c.no_frontiers += 1,
         NavEvent::FrontierExplored { .. } => c.frontiers_explored += 1,

@@ -242,9 +242,58 @@ pub struct EvalRow {
     /// most options.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub agent: Option<AgentSetup>,
+    /// Decisions the planner did not make (it failed and the nearest frontier was taken, or it
+    /// named no offered frontier), with `--allow-fallback` (absent in rows written before).
+    #[serde(default)]
+    pub fallback_decisions: usize,
+    /// What ran: `--resume` refuses to mix rows of another setup (absent in rows written
+    /// before setups were recorded).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setup: Option<EvalSetup>,
     /// Set when the episode could not be run to the end (it counts as a failure).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
+}
+
+/// Everything an evaluation's rows depend on besides the episode: the dataset (by content),
+/// the step limit and agent, the sensor, the planner, verifier and detector (VLMs by model and
+/// endpoint, without credentials), the navigator configuration (by hash) and the ablations.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EvalSetup {
+    pub dataset: String,
+    pub dataset_fnv1a: String,
+    pub max_steps: u32,
+    pub agent: String,
+    pub size: String,
+    pub planner: String,
+    pub verifier: String,
+    pub detector: String,
+    pub config_fnv1a: String,
+    pub ablation: String,
+}
+
+impl EvalSetup {
+    /// What differs from `other`, one "field: this run's value, the other's" per field.
+    #[must_use]
+    pub fn differences(&self, other: &Self) -> Vec<String> {
+        let a = serde_json::to_value(self).unwrap_or_default();
+        let b = serde_json::to_value(other).unwrap_or_default();
+        let (Some(a), Some(b)) = (a.as_object(), b.as_object()) else { return vec!["the setup".into()] };
+        a.iter()
+            .filter(|(k, v)| b.get(*k) != Some(*v))
+            .map(|(k, v)| format!("{k}: {v} in this run, {} there", b.get(k).unwrap_or(&serde_json::Value::Null)))
+            .collect()
+    }
+}
+
+/// FNV-1a (64-bit) of `bytes`, hex: a content identity without a hashing dependency.
+fn fnv1a_hex(bytes: &[u8]) -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("{h:016x}")
 }
 
 /// The agent an episode ran with: its actions and the step limit.
@@ -325,6 +374,10 @@ impl EvalRow {
 }
 
 pub fn run(args: &EvalArgs) -> Result<()> {
+    // The outputs first: distinct files in writable folders, and --out locked against a second
+    // gsnav writing it (existing contents are prepare_out's to judge).
+    crate::io::check_outputs(&[("--out", Some(&args.out)), ("--decisions", args.decisions.as_deref())], true)?;
+    let _lock = crate::io::lock_output("--out", &args.out)?;
     let (w, h) = parse_size(&args.size)?;
     let (shard, shards) = parse_shard(&args.shard)?;
     let (mut config, agent) = args.nav.navigator_config()?;
@@ -375,7 +428,22 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         args.jobs,
         args.out.display()
     );
-    let kept = prepare_out(args, &planner_label, &ablation)?;
+    let (planner_desc, verifier_desc, detector_desc) = args.nav.setup_labels()?;
+    let dataset_bytes = std::fs::read(&args.episodes).with_context(|| format!("cannot read {}", args.episodes.display()))?;
+    let eval_setup = EvalSetup {
+        dataset: args.episodes.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default(),
+        dataset_fnv1a: fnv1a_hex(&dataset_bytes),
+        max_steps: args.max_steps,
+        agent: setup.to_string(),
+        size: format!("{w}x{h}"),
+        planner: planner_desc,
+        verifier: verifier_desc,
+        detector: detector_desc,
+        config_fnv1a: fnv1a_hex(toml::to_string(&config)?.as_bytes()),
+        ablation: ablation.clone(),
+    };
+    let kept = prepare_out(args, &eval_setup, &records)?;
+    let kept_count = kept.len();
     if !kept.is_empty() {
         let done: std::collections::HashSet<(&str, &str)> = kept.iter().map(|r| (r.scene_id.as_str(), r.episode_id.as_str())).collect();
         records.retain(|r| !done.contains(&(r.scene_id.as_str(), r.episode_id.as_str())));
@@ -389,6 +457,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         ))),
         None => None,
     };
+    // The first episode whose planner gave no answer (without --allow-fallback).
+    let stopped: Mutex<Option<String>> = Mutex::new(None);
     // Lines that could not be written (a full disk): the run goes on and fails at the end.
     let write_failures: Mutex<Vec<String>> = Mutex::new(Vec::new());
     let rows = Mutex::new(kept);
@@ -397,6 +467,11 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     let pool = rayon::ThreadPoolBuilder::new().num_threads(args.jobs.max(1)).build()?;
     pool.install(|| {
         records.par_iter().for_each(|rec| {
+            // After a planner that gave no answer (no --allow-fallback) no episode starts: each
+            // would fail the same way, and --resume runs them later.
+            if stopped.lock().is_ok_and(|s| s.is_some()) {
+                return;
+            }
             let t = std::time::Instant::now();
             let ep = Episode::from_record(rec);
             let run = || -> Result<(EpisodeResult, EventCounts, EpisodeDiagnostics, Vec<String>)> {
@@ -408,9 +483,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 // Every event is kept only when the decisions are written.
                 let mut events: Vec<NavEvent> = Vec::new();
                 let r = if decisions.is_some() {
-                    run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut events, |_, _| {})?
+                    run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut events, |_, _| {})?
                 } else {
-                    run_episode(&mut env, goals, &ep, nav, args.max_steps, &mut NullSink, |_, _| {})?
+                    run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut NullSink, |_, _| {})?
                 };
                 let counts = r.log.counts;
                 let decision_lines = if decisions.is_some() {
@@ -446,12 +521,17 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 // An episode that could not run to the end is a failure that never left the
                 // start (DTG = its start distance).
                 Err(e) => {
+                    if let Some(no) = e.downcast_ref::<crate::episode::NoPlannerAnswer>()
+                        && let Ok(mut s) = stopped.lock()
+                    {
+                        s.get_or_insert_with(|| format!("episode {}: {no}", rec.episode_id));
+                    }
                     let d = rec.info.geodesic_distance;
                     (
                         EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d),
                         EventCounts::default(),
                         EpisodeDiagnostics::default(),
-                        Some(format!("{e:#}")),
+                        Some(gsnav_core::redact::redact_urls(&format!("{e:#}"))),
                     )
                 }
             };
@@ -492,6 +572,8 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 fpv_gazes_in_view: counts.fpv_gazes_in_view,
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 agent: Some(setup),
+                fallback_decisions: counts.fallback_decisions,
+                setup: Some(eval_setup.clone()),
                 error,
             };
             // A line per finished episode, flushed at once: nothing is lost if the run stops.
@@ -520,9 +602,21 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     }
     println!("planner {planner_label}, ablation {ablation}\n");
     print!("{}", table(&rows));
+    let fallbacks: usize = rows.iter().map(|r| r.fallback_decisions).sum();
+    let decisions: usize = rows.iter().map(|r| r.planning_steps).sum();
+    if fallbacks > 0 {
+        println!(
+            "\nthe planner made {} of {decisions} decisions; {fallbacks} fell back to the nearest (or first) frontier (--allow-fallback)",
+            decisions - fallbacks
+        );
+    }
     let failures = write_failures.into_inner().map_err(|_| anyhow::anyhow!("a writer panicked"))?;
     if let Some(first) = failures.first() {
         anyhow::bail!("{} result line(s) could not be written (the table above has them all); the first: {first}", failures.len());
+    }
+    if let Some(why) = stopped.into_inner().map_err(|_| anyhow::anyhow!("a worker panicked"))? {
+        let not_run = records.len().saturating_sub(rows.len().saturating_sub(kept_count));
+        anyhow::bail!("{why}; {not_run} episode(s) not run (gsnav eval --resume runs them and the failed one)");
     }
     Ok(())
 }
@@ -530,12 +624,16 @@ pub fn run(args: &EvalArgs) -> Result<()> {
 /// What to do with an existing `--out`: nothing there (or empty) starts afresh; with results it
 /// is an error unless `--overwrite` (truncate it and `--decisions`) or `--resume` (keep its rows
 /// of this setup that did not end in an error, rewriting the file with only those).
-fn prepare_out(args: &EvalArgs, planner: &str, ablation: &str) -> Result<Vec<EvalRow>> {
+fn prepare_out(args: &EvalArgs, setup: &EvalSetup, records: &[&gsnav_sim::dataset::EpisodeRecord]) -> Result<Vec<EvalRow>> {
     let existing = match std::fs::metadata(&args.out) {
         Ok(m) if m.len() > 0 => read_rows(&args.out)?,
         _ => Vec::new(),
     };
     if existing.is_empty() || args.overwrite {
+        // --decisions is a file of its own: it is not truncated unless --overwrite says so.
+        if let Some(p) = &args.decisions {
+            crate::io::check_output("--decisions", p, args.overwrite)?;
+        }
         std::fs::File::create(&args.out).with_context(|| format!("cannot create {}", args.out.display()))?;
         if let Some(p) = &args.decisions {
             std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
@@ -549,13 +647,31 @@ fn prepare_out(args: &EvalArgs, planner: &str, ablation: &str) -> Result<Vec<Eva
             existing.len()
         );
     }
-    if let Some(other) = existing.iter().find(|r| r.planner != planner || r.ablation != ablation) {
-        anyhow::bail!(
-            "--resume: {} holds results of planner {}, ablation {} (episode {}), not of this run's planner {planner}, ablation {ablation}",
+    let wanted: std::collections::HashSet<(&str, &str)> = records.iter().map(|r| (r.scene_id.as_str(), r.episode_id.as_str())).collect();
+    let mut seen = std::collections::HashSet::new();
+    for r in &existing {
+        let Some(theirs) = &r.setup else {
+            anyhow::bail!(
+                "--resume: {} holds rows written before gsnav recorded each row's setup (episode {}): start afresh with --overwrite, or write to a new --out",
+                args.out.display(),
+                r.episode_id
+            );
+        };
+        let diff = setup.differences(theirs);
+        anyhow::ensure!(diff.is_empty(), "--resume: {} episode {} was run with another setup: {}", args.out.display(), r.episode_id, diff.join("; "));
+        anyhow::ensure!(
+            seen.insert((r.scene_id.as_str(), r.episode_id.as_str())),
+            "--resume: episode {} of {} appears twice in {}",
+            r.episode_id,
+            r.scene_id,
+            args.out.display()
+        );
+        anyhow::ensure!(
+            wanted.contains(&(r.scene_id.as_str(), r.episode_id.as_str())),
+            "--resume: {} holds episode {} of {}, which this run (dataset, --shard, --only, --limit) does not have",
             args.out.display(),
-            other.planner,
-            other.ablation,
-            other.episode_id
+            r.episode_id,
+            r.scene_id
         );
     }
     let kept: Vec<EvalRow> = existing.into_iter().filter(|r| r.error.is_none()).collect();
@@ -578,6 +694,9 @@ pub struct MergeArgs {
     /// Merged JSON lines (sorted by setup, scene and episode id; an episode twice is an error).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replace --out if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// The rows of a `gsnav eval --out` file (blank lines skipped; a bad line is an error naming
@@ -593,14 +712,28 @@ pub fn read_rows(path: &std::path::Path) -> Result<Vec<EvalRow>> {
 
 /// Sort key of a merged row: the setup, the scene, then the episode id in numeric order where
 /// it is a number ("2" before "10").
-fn merge_key(r: &EvalRow) -> (&str, &str, &str, Option<u64>, &str) {
-    (&r.planner, &r.ablation, &r.scene_id, r.episode_id.parse().ok(), &r.episode_id)
+fn merge_key(r: &EvalRow) -> (&str, &str, String, &str, Option<u64>, &str) {
+    (&r.planner, &r.ablation, setup_key(r), &r.scene_id, r.episode_id.parse().ok(), &r.episode_id)
+}
+
+/// A row's recorded setup as one comparable string ("" for rows written before setups).
+fn setup_key(r: &EvalRow) -> String {
+    r.setup.as_ref().and_then(|s| serde_json::to_string(s).ok()).unwrap_or_default()
 }
 
 pub fn merge(args: &MergeArgs) -> Result<()> {
+    if let Some(out) = &args.out {
+        // --out may not be one of the inputs, and is not replaced without --overwrite.
+        for p in &args.inputs {
+            anyhow::ensure!(!crate::io::same_file(out, p), "--out {} is one of the inputs", out.display());
+        }
+        crate::io::check_output("--out", out, args.overwrite)?;
+    }
     let mut rows: Vec<EvalRow> = Vec::new();
     for p in &args.inputs {
-        rows.extend(read_rows(p)?);
+        let r = read_rows(p)?;
+        anyhow::ensure!(!r.is_empty(), "{} holds no eval result lines", p.display());
+        rows.extend(r);
     }
     rows.sort_by(|a, b| merge_key(a).cmp(&merge_key(b)));
     // An episode is its scene and id (gsnav datasets number their episodes from 0 each).
@@ -617,16 +750,19 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
     if let Some(p) = &args.out {
         let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?);
         for r in &rows {
-            writeln!(f, "{}", serde_json::to_string(r)?)?;
+            writeln!(f, "{}", serde_json::to_string(r)?).with_context(|| format!("cannot write {}", p.display()))?;
         }
-        f.flush()?;
+        f.flush().with_context(|| format!("cannot write {}", p.display()))?;
     }
-    let mut by_setup: BTreeMap<(String, String), Vec<EvalRow>> = BTreeMap::new();
+    // One table per setup: rows of one planner and ablation run with different step limits,
+    // sensors or datasets are not pooled.
+    let mut by_setup: BTreeMap<(String, String, String), Vec<EvalRow>> = BTreeMap::new();
     for r in rows {
-        by_setup.entry((r.planner.clone(), r.ablation.clone())).or_default().push(r);
+        by_setup.entry((r.planner.clone(), r.ablation.clone(), setup_key(&r))).or_default().push(r);
     }
-    for ((planner, ablation), rs) in &by_setup {
-        println!("planner {planner}, ablation {ablation}\n");
+    for ((planner, ablation, _), rs) in &by_setup {
+        let detail = rs[0].setup.as_ref().map_or_else(String::new, |s| format!(", {} steps, {}, {}, detector {}", s.max_steps, s.size, s.dataset, s.detector));
+        println!("planner {planner}, ablation {ablation}{detail}\n");
         println!("{}", table(rs));
     }
     Ok(())
@@ -681,7 +817,7 @@ mod tests {
         let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
         let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, Some((&env.grid, &goals))).unwrap();
         let mut events = Vec::new();
-        let run = run_episode(&mut env, &goals, &episode, nav, max_steps, &mut events, |_, _| {}).unwrap();
+        let run = run_episode(&mut env, &goals, &episode, nav, max_steps, cli.nav.allow_fallback, &mut events, |_, _| {}).unwrap();
         (config, env, goals, episode, Ran { run, events })
     }
 
@@ -784,12 +920,12 @@ mod tests {
         let a = write("a.jsonl", &[row(2100, "10"), row(2100, "2"), row(2100, "0")]);
         let b = write("b.jsonl", &[row(2200, "0"), row(2200, "1")]);
         let out = dir.join("merged.jsonl");
-        merge(&MergeArgs { inputs: vec![a.clone(), b], out: Some(out.clone()) }).unwrap();
+        merge(&MergeArgs { inputs: vec![a.clone(), b], out: Some(out.clone()), overwrite: false }).unwrap();
         let merged: Vec<(String, String)> = read_rows(&out).unwrap().into_iter().map(|r| (r.scene_id[16..20].to_owned(), r.episode_id)).collect();
         let expected: Vec<(String, String)> =
             [("2100", "0"), ("2100", "2"), ("2100", "10"), ("2200", "0"), ("2200", "1")].iter().map(|(s, e)| ((*s).to_owned(), (*e).to_owned())).collect();
         assert_eq!(merged, expected);
-        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None }).unwrap_err());
+        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None, overwrite: false }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
@@ -874,7 +1010,13 @@ mod tests {
         crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--out", data.to_str().unwrap()]).a)
             .unwrap();
         let eval = |extra: &[&str]| {
-            let args = ["t", "--episodes", data.to_str().unwrap(), "--max-steps", "3", "--size", "80x60", "--jobs", "1", "--out", out.to_str().unwrap()];
+            // The defaults of this test, unless `extra` gives its own.
+            let mut args = vec!["t", "--episodes", data.to_str().unwrap(), "--jobs", "1", "--out", out.to_str().unwrap()];
+            for (flag, value) in [("--max-steps", "3"), ("--size", "80x60")] {
+                if !extra.contains(&flag) {
+                    args.extend([flag, value]);
+                }
+            }
             run(&EvalCli::parse_from(args.iter().chain(extra)).a)
         };
         eval(&[]).unwrap();
@@ -897,8 +1039,46 @@ mod tests {
         let mut ids: Vec<&str> = resumed.iter().map(|r| r.episode_id.as_str()).collect();
         ids.sort_unstable();
         assert_eq!(ids, ["0", "1", "2"]);
-        let err = format!("{:#}", eval(&["--resume", "--planner", "random"]).unwrap_err());
-        assert!(err.contains("planner prior") && err.contains("planner random"), "{err}");
+        // --resume refuses rows of another setup, naming what differs.
+        for (extra, field) in [
+            (&["--planner", "random"][..], "planner: \"random\" in this run, \"prior\" there"),
+            (&["--max-steps", "4"][..], "max_steps"),
+            (&["--size", "96x72"][..], "size"),
+            (&["--detector-errors", "noisy"][..], "detector"),
+            (&["--ablation", "no-gaze-point"][..], "ablation"),
+        ] {
+            let args: Vec<&str> = std::iter::once("--resume").chain(extra.iter().copied()).collect();
+            let err = format!("{:#}", eval(&args).unwrap_err());
+            assert!(err.contains("another setup") && err.contains(field), "{extra:?}: {err}");
+        }
+        let config = dir.join("c.toml");
+        std::fs::write(&config, "[navigator]\nstall_steps = 24\n").unwrap();
+        let err = format!("{:#}", eval(&["--resume", "--config", config.to_str().unwrap()]).unwrap_err());
+        assert!(err.contains("config_fnv1a"), "{err}");
+        // A duplicated row, and a row of an episode this run does not have.
+        let text = std::fs::read_to_string(&out).unwrap();
+        std::fs::write(&out, format!("{text}{}", text.lines().next().unwrap()) + "\n").unwrap();
+        assert!(format!("{:#}", eval(&["--resume"]).unwrap_err()).contains("appears twice"));
+        std::fs::write(&out, &text).unwrap();
+        assert!(format!("{:#}", eval(&["--resume", "--only", "0"]).unwrap_err()).contains("does not have"));
+        // --decisions is not truncated without --overwrite, and may not be --out itself.
+        let decisions = dir.join("dec.jsonl");
+        std::fs::write(&decisions, "keep\n").unwrap();
+        let fresh = dir.join("fresh.jsonl");
+        let run_to = |o: &std::path::Path, extra: &[&str]| {
+            let args =
+                ["t", "--episodes", data.to_str().unwrap(), "--max-steps", "3", "--size", "80x60", "--jobs", "1", "--limit", "1", "--out", o.to_str().unwrap()];
+            run(&EvalCli::parse_from(args.iter().chain(extra)).a)
+        };
+        let err = format!("{:#}", run_to(&fresh, &["--decisions", decisions.to_str().unwrap()]).unwrap_err());
+        assert!(err.contains("--decisions") && err.contains("--overwrite"), "{err}");
+        assert_eq!(std::fs::read_to_string(&decisions).unwrap(), "keep\n");
+        let same = format!("{}/./fresh.jsonl", dir.display());
+        assert!(format!("{:#}", run_to(&fresh, &["--decisions", &same]).unwrap_err()).contains("same file"));
+        // A second gsnav writing the same --out is refused while the first holds it.
+        let held = crate::io::lock_output("--out", &fresh).unwrap();
+        assert!(format!("{:#}", run_to(&fresh, &[]).unwrap_err()).contains("another gsnav"));
+        drop(held);
         eval(&["--overwrite"]).unwrap();
         let again = read_rows(&out).unwrap();
         assert_eq!(again.len(), 3);
@@ -928,7 +1108,7 @@ mod tests {
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let mut run = |episode: &Episode| {
             let nav = cli.nav.navigator(config.clone(), &episode.object_category, 0, &categories, Some((&env.grid, &goals))).unwrap();
-            run_episode(&mut env, &goals, episode, nav, 5, &mut NullSink, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
+            run_episode(&mut env, &goals, episode, nav, 5, false, &mut NullSink, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
         };
         assert_eq!(run(&good), Ok(5));
         let spoon = Episode { object_category: "spoon".into(), ..good.clone() };
@@ -1010,5 +1190,72 @@ mod tests {
         assert_eq!(actions.matches(['l', 'r']).count(), counts.look_around_turns, "{actions}");
         assert!(actions.ends_with('S') && actions.starts_with(['l', 'r']), "{actions}");
         assert_eq!(d.rejected_true_targets, 0, "a perfect detector and the map verifier reject no true chair here");
+    }
+
+    /// A planner endpoint that is down: the probe fails the evaluation before any episode;
+    /// without the probe the first episode's planner failure ends the run (non-zero, the rest
+    /// not started) instead of every decision silently falling back; with --allow-fallback the
+    /// rows count the fallbacks. The URL's password and query reach no result line and no
+    /// error.
+    #[test]
+    fn a_dead_planner_endpoint_fails_the_evaluation_and_leaks_nothing() {
+        #[derive(Parser)]
+        struct EpisodesCli {
+            #[command(flatten)]
+            a: crate::sim_cli::EpisodesArgs,
+        }
+        #[derive(Parser)]
+        struct EvalCli {
+            #[command(flatten)]
+            a: EvalArgs,
+        }
+        let dir = std::env::temp_dir().join(format!("gsnav-dead-vlm-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("d.json.gz");
+        let out = dir.join("r.jsonl");
+        crate::sim_cli::episodes(
+            &EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--overwrite", "--out", data.to_str().unwrap()]).a,
+        )
+        .unwrap();
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let url = format!("http://alice:s3cr3t-pw@127.0.0.1:{port}/v1?key=qu3ry");
+        let eval = |extra: &[&str]| {
+            let args = [
+                "t",
+                "--episodes",
+                data.to_str().unwrap(),
+                "--max-steps",
+                "30",
+                "--size",
+                "80x60",
+                "--jobs",
+                "1",
+                "--planner",
+                "vlm",
+                "--vlm-url",
+                &url,
+                "--vlm-attempts",
+                "1",
+                "--overwrite",
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            run(&EvalCli::parse_from(args.iter().chain(extra)).a).map_err(|e| format!("{e:#}"))
+        };
+        let clean = |text: &str| !text.contains("s3cr3t") && !text.contains("qu3ry");
+        let err = eval(&[]).unwrap_err();
+        assert!(err.contains("does not answer") && clean(&err), "{err}");
+        assert_eq!(std::fs::read_to_string(&out).unwrap_or_default(), "", "no episode ran");
+        let err = eval(&["--no-probe"]).unwrap_err();
+        assert!(err.contains("gave no usable answer") && err.contains("--resume") && clean(&err), "{err}");
+        let rows = read_rows(&out).unwrap();
+        assert_eq!(rows.len(), 1, "the first episode failed and no other started");
+        assert!(rows[0].error.as_deref().is_some_and(|e| e.contains("gave no usable answer")));
+        assert!(clean(&std::fs::read_to_string(&out).unwrap()));
+        eval(&["--no-probe", "--allow-fallback"]).unwrap();
+        let rows = read_rows(&out).unwrap();
+        assert!(rows.len() == 3 && rows.iter().all(|r| r.error.is_none() && r.fallback_decisions == r.planning_steps && r.planning_steps > 0), "{rows:?}");
+        assert!(clean(&std::fs::read_to_string(&out).unwrap()));
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

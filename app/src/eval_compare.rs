@@ -25,6 +25,9 @@ pub struct CompareArgs {
     /// interval of the paired difference, placed at A's SR plus the interval.
     #[arg(long)]
     pub plot: Option<PathBuf>,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// One row of the comparison: a category, or "all".
@@ -314,6 +317,7 @@ impl Comparison {
 }
 
 pub fn run(args: &CompareArgs) -> Result<()> {
+    crate::io::check_outputs(&[("--plot", args.plot.as_deref())], args.overwrite)?;
     let baseline = read_rows(&args.baseline)?;
     let candidate = read_rows(&args.candidate)?;
     let c = compare(&baseline, &candidate)?;

@@ -88,7 +88,8 @@ fn main() {
         Command::Sim(cmd) => sim_cli::run(cmd),
     };
     if let Err(e) = result {
-        eprintln!("error: {e:#}");
+        // Every URL shown without its credentials or query, whatever produced the message.
+        eprintln!("error: {}", gsnav_core::redact::redact_urls(&format!("{e:#}")));
         std::process::exit(1);
     }
 }

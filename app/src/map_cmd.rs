@@ -30,6 +30,9 @@ pub struct MapArgs {
     /// Output PLY (INRIA layout; opens with `gsnav render`).
     #[arg(long)]
     pub out: PathBuf,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 fn parse_frames(text: &str, len: usize) -> Result<Vec<usize>> {
@@ -51,8 +54,19 @@ fn frame(o: RgbdObservation) -> RgbdFrame {
 }
 
 pub fn run(args: &MapArgs) -> Result<()> {
+    crate::io::check_outputs(&[("--out", Some(&args.out))], args.overwrite)?;
     anyhow::ensure!(args.downsample >= 1, "--downsample must be at least 1");
     let seq = RgbdSequence::open(&args.from).with_context(|| format!("opening {}", args.from.display()))?;
+    let k = seq.intrinsics;
+    let (w, h) = (k.width / args.downsample, k.height / args.downsample);
+    anyhow::ensure!(
+        w >= 8 && h >= 8,
+        "--downsample {} leaves {w}x{h} pixels of the {}x{} frames; at most {}",
+        args.downsample,
+        k.width,
+        k.height,
+        (k.width.min(k.height) / 8).max(1)
+    );
     let frames = match &args.frames {
         Some(text) => parse_frames(text, seq.len())?,
         None => (0..seq.len()).collect(),

@@ -72,6 +72,9 @@ pub struct RenderArgs {
     /// Top-down camera: metres per pixel (default: fit the bounds).
     #[arg(long)]
     pub metres_per_pixel: Option<f32>,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 fn parse_size(text: &str) -> Result<(u32, u32)> {
@@ -141,6 +144,16 @@ fn horizontal_forward(cam: &PinholeCamera, up: &Vector3<f32>) -> Vector3<f32> {
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
+    crate::io::check_outputs(
+        &[
+            ("--out", Some(&args.out)),
+            ("--depth", args.depth.as_deref()),
+            ("--opacity", args.opacity.as_deref()),
+            ("--depth-npy", args.depth_npy.as_deref()),
+            ("--opacity-npy", args.opacity_npy.as_deref()),
+        ],
+        args.overwrite,
+    )?;
     let g = crate::io::read_ply(&args.file)?;
     let camera = camera_from_args(args, &g)?;
     let opts = RenderOptions { background: parse_floats::<3>("--background", &args.background)?, max_alpha: args.max_alpha, ..RenderOptions::default() };

@@ -54,6 +54,9 @@ pub struct RunArgs {
     pub episodes: Option<PathBuf>,
     #[arg(long, requires = "episodes")]
     pub episode_id: Option<String>,
+    /// Replace output files that exist already (--out, --record-answers, --frames images).
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// `--record-answers`: the planner's answers appended (and flushed) as they are given.
@@ -129,6 +132,12 @@ impl EventSink for RunLines {
 }
 
 pub fn run(args: &RunArgs) -> Result<()> {
+    // Every output is checked before the episode: none is replaced without --overwrite, no two
+    // flags name one file, and each folder can be written.
+    crate::io::check_outputs(&[("--out", Some(&args.out)), ("--record-answers", args.record_answers.as_deref())], args.overwrite)?;
+    if let Some(dir) = &args.frames {
+        crate::io::check_output_dir("--frames", dir, "step_", args.overwrite)?;
+    }
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (mut config, agent) = args.nav.navigator_config()?;
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
@@ -139,15 +148,29 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let env = Env::new(scene.clone(), agent, sensor)?;
         (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
     } else {
+        // The target by its ObjectNav name (couch -> sofa); an unknown one is named, not
+        // reported as "no reachable episode".
+        let target = gsnav_core::categories::objectnav_category(&args.target);
+        anyhow::ensure!(
+            gsnav_core::categories::OBJECTNAV_CATEGORIES.contains(&target.as_str()),
+            "unknown --target '{}' (one of {})",
+            args.target,
+            gsnav_core::categories::OBJECTNAV_CATEGORIES.join(", ")
+        );
         let scene = Arc::new(gsnav_sim::house::generate_sized_house(args.house, args.house_size)?);
+        anyhow::ensure!(
+            scene.instances.iter().any(|i| gsnav_core::categories::objectnav_category(&i.category) == target),
+            "house {} has no {target} (try another --house)",
+            args.house
+        );
         let env = Env::new(scene.clone(), agent, sensor)?;
-        let ecfg = EpisodeConfig { categories: vec![args.target.clone()], ..EpisodeConfig::default() };
+        let ecfg = EpisodeConfig { categories: vec![target.clone()], ..EpisodeConfig::default() };
         let goals = SceneGoals::compute(&env, &ecfg);
         let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg)
             .into_iter()
             .next()
-            .with_context(|| format!("house {} has no reachable {} episode", args.house, args.target))?;
-        (args.house, args.target.clone(), args.seed, scene, env, goals, episode)
+            .with_context(|| format!("house {} has a {target}, but no start 1-30 m from a view point of one is reachable", args.house))?;
+        (args.house, target, args.seed, scene, env, goals, episode)
     };
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     if args.frames.is_some() {
@@ -155,6 +178,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
         config.viewpoint.keep_fpvs = true;
     }
     let fpv_size = (config.fpv_width, config.fpv_height);
+    // A dead VLM endpoint or a refused key fails the run here, before the episode.
+    args.nav.check_endpoints()?;
     let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?;
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
@@ -191,14 +216,16 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(f) = &mut frames {
         sinks.push(f);
     }
-    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, &mut Tee(sinks), |nav, steps| {
+    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, args.nav.allow_fallback, &mut Tee(sinks), |nav, steps| {
         bar.set_position(u64::from(steps));
         bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal().map(|g| format!("{g:?}"))));
     });
     bar.finish_and_clear();
     if let (Some(log), Some(path)) = (&answers, &args.record_answers) {
         match &log.error {
-            Some(e) => eprintln!("could not write every planner answer to {}: {e}", path.display()),
+            // A failed write loses answers that cost money: the run fails (after what it can
+            // still report), not a warning.
+            Some(e) => eprintln!("error: could not write every planner answer to {}: {e}", path.display()),
             None => println!("{} planner answers -> {}", log.written, path.display()),
         }
     }
@@ -281,6 +308,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
         let rgb: Vec<u8> = bev.data.iter().flatten().copied().collect();
         write_rgb_png(&args.out, bev.width, bev.height, &rgb)?;
         println!("episode picture -> {}", args.out.display());
+    }
+    if let (Some(AnswerLog { error: Some(e), written, .. }), Some(path)) = (&answers, &args.record_answers) {
+        anyhow::bail!("could not write every planner answer to {} ({written} written): {e}", path.display());
     }
     Ok(())
 }
@@ -438,7 +468,7 @@ mod tests {
         let mut log = AnswerLog { file: std::fs::File::create(&path).unwrap(), written: 0, error: None };
         let mut lines_after_step = Vec::new();
         let mut events = Vec::new();
-        let run = run_episode(&mut env, &goals, &episode, nav, 60, &mut Tee(vec![&mut log, &mut events]), |_, _| {
+        let run = run_episode(&mut env, &goals, &episode, nav, 60, false, &mut Tee(vec![&mut log, &mut events]), |_, _| {
             let on_disk = std::fs::read_to_string(&path).unwrap().lines().count();
             lines_after_step.push(on_disk);
         })
@@ -460,10 +490,137 @@ mod tests {
         let replay = Cli::parse_from(["t", "--planner", "replay", "--replay", path.to_str().unwrap()]);
         let nav = replay.nav.navigator(config, "chair", 0, &categories, None).unwrap();
         let mut again = Vec::new();
-        run_episode(&mut env, &goals, &episode, nav, 60, &mut again, |_, _| {}).unwrap();
+        run_episode(&mut env, &goals, &episode, nav, 60, false, &mut again, |_, _| {}).unwrap();
         let replayed: Vec<(u32, Option<usize>)> =
             again.iter().filter_map(|e| if let NavEvent::Planned { step, answer, .. } = e { Some((*step, answer.chosen_frontier)) } else { None }).collect();
         assert_eq!(replayed, planned);
         let _ = std::fs::remove_file(&path);
+    }
+
+    /// `gsnav run` as a user types it (house 1, chair), small and short.
+    #[derive(Parser)]
+    struct RunCli {
+        #[command(flatten)]
+        a: RunArgs,
+    }
+
+    fn run_with(dir: &std::path::Path, extra: &[&str]) -> Result<()> {
+        let out = dir.join("episode.png");
+        let mut args = vec!["t", "--size", "96x72", "--out", out.to_str().unwrap()];
+        if !extra.contains(&"--max-steps") {
+            args.extend(["--max-steps", "40"]);
+        }
+        run(&RunCli::parse_from(args.iter().chain(extra)).a)
+    }
+
+    fn temp(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("gsnav-run-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    /// No output is replaced without --overwrite (the recorded answers and the picture), a
+    /// folder that cannot be written is refused before the episode, and answers that could not
+    /// all be written fail the run.
+    #[test]
+    fn run_outputs_are_never_replaced_silently() {
+        let d = temp("outputs");
+        let answers = d.join("answers.jsonl");
+        std::fs::write(&answers, "paid for\n").unwrap();
+        let err = format!("{:#}", run_with(&d, &["--record-answers", answers.to_str().unwrap()]).unwrap_err());
+        assert!(err.contains("--record-answers") && err.contains("--overwrite"), "{err}");
+        assert_eq!(std::fs::read_to_string(&answers).unwrap(), "paid for\n");
+        run_with(&d, &["--record-answers", answers.to_str().unwrap(), "--overwrite"]).unwrap();
+        assert!(std::fs::read_to_string(&answers).unwrap().contains("\"frontier_ids\""));
+        let err = format!("{:#}", run_with(&d, &[]).unwrap_err());
+        assert!(err.contains("episode.png") && err.contains("--overwrite"), "the picture exists now: {err}");
+        let err = format!("{:#}", run(&RunCli::parse_from(["t", "--max-steps", "2", "--out", "/proc/x.png"]).a).unwrap_err());
+        assert!(err.contains("cannot write into /proc"), "{err}");
+        for (target, want) in [("", "unknown --target ''"), ("unicorn", "unknown --target 'unicorn'")] {
+            let err = format!("{:#}", run_with(&d, &["--overwrite", "--target", target]).unwrap_err());
+            assert!(err.contains(want) && err.contains("tv_monitor"), "{err}");
+        }
+        if std::path::Path::new("/dev/full").exists() {
+            let err = format!("{:#}", run_with(&d, &["--overwrite", "--record-answers", "/dev/full"]).unwrap_err());
+            assert!(err.contains("/dev/full") && err.contains("could not write every planner answer"), "{err}");
+        }
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A replay of an empty recording is refused, and one of another episode diverges: without
+    /// --allow-fallback the run fails at the first decision the recording cannot make, with
+    /// it every such decision is a counted fallback, never the replay's.
+    #[test]
+    fn a_planner_that_never_answered_is_not_reported_as_that_planner() {
+        let d = temp("replay");
+        let empty = d.join("empty.jsonl");
+        std::fs::write(&empty, "").unwrap();
+        let err = format!("{:#}", run_with(&d, &["--planner", "replay", "--replay", empty.to_str().unwrap()]).unwrap_err());
+        assert!(err.contains("holds no answers"), "{err}");
+        // Answers recorded in house 3 replayed in house 1.
+        let other = d.join("house3.jsonl");
+        let out3 = d.join("h3.png");
+        run(&RunCli::parse_from([
+            "t",
+            "--house",
+            "3",
+            "--target",
+            "bed",
+            "--size",
+            "96x72",
+            "--max-steps",
+            "40",
+            "--out",
+            out3.to_str().unwrap(),
+            "--record-answers",
+            other.to_str().unwrap(),
+        ])
+        .a)
+        .unwrap();
+        let cli = Cli::parse_from(["t", "--planner", "replay", "--replay", other.to_str().unwrap()]);
+        let (config, agent) = cli.nav.navigator_config().unwrap();
+        let (mut env, goals, episode, categories) = crate::episode::house_1_chair(agent);
+        let nav = cli.nav.navigator(config.clone(), "chair", 0, &categories, None).unwrap();
+        let err = run_episode(&mut env, &goals, &episode, nav, 60, false, &mut gsnav_core::navigator::NullSink, |_, _| {}).unwrap_err();
+        let no = err.downcast_ref::<crate::episode::NoPlannerAnswer>().expect("the planner's failure ends the episode");
+        assert!(no.why.contains("diverged"), "{no}");
+        let nav = cli.nav.navigator(config, "chair", 0, &categories, None).unwrap();
+        let run = run_episode(&mut env, &goals, &episode, nav, 60, true, &mut gsnav_core::navigator::NullSink, |_, _| {}).unwrap();
+        let c = run.log.counts;
+        assert!(c.planning_steps > 0 && c.fallback_decisions > 0 && c.fallback_decisions <= c.planning_steps, "{c:?}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// A VLM URL with a password: a dead endpoint fails the run before the episode (the probe),
+    /// and neither the error nor, with fallbacks allowed, the recorded answers or the events
+    /// hold the password.
+    #[test]
+    fn url_credentials_reach_no_output() {
+        let d = temp("creds");
+        let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let url = format!("http://alice:s3cr3t-pw@127.0.0.1:{port}/v1?token=t0ken-q");
+        let err = format!("{:#}", run_with(&d, &["--planner", "vlm", "--vlm-url", &url, "--vlm-attempts", "1"]).unwrap_err());
+        assert!(err.contains("does not answer") && err.contains("--no-probe"), "{err}");
+        assert!(!err.contains("s3cr3t") && !err.contains("t0ken"), "{err}");
+        let answers = d.join("answers.jsonl");
+        let with_fallback = [
+            "--planner",
+            "vlm",
+            "--vlm-url",
+            &url,
+            "--vlm-attempts",
+            "1",
+            "--no-probe",
+            "--allow-fallback",
+            "--record-answers",
+            answers.to_str().unwrap(),
+            "--max-steps",
+            "15",
+        ];
+        run_with(&d, &with_fallback).unwrap();
+        let recorded = std::fs::read_to_string(&answers).unwrap();
+        assert!(recorded.contains("fell back") && !recorded.contains("s3cr3t") && !recorded.contains("t0ken"), "{recorded}");
+        let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -59,6 +59,9 @@ pub struct OracleArgs {
     /// Action preset: paper or habitat.
     #[arg(long, default_value = "habitat")]
     pub preset: String,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -124,6 +127,9 @@ pub struct ViewArgs {
     /// Action preset: paper or habitat.
     #[arg(long, default_value = "habitat")]
     pub preset: String,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -135,6 +141,9 @@ pub struct MapArgs {
     /// Pixels per 5 cm grid cell.
     #[arg(long, default_value_t = 2)]
     pub scale: u32,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -165,9 +174,13 @@ pub struct EpisodesArgs {
     /// Up axis of the mesh file (y, z or auto).
     #[arg(long, default_value = "auto")]
     pub up: String,
-    /// Goal categories (comma-separated; default: HM3D's six).
+    /// Goal categories (comma-separated ObjectNav names, synonyms such as couch and tv allowed;
+    /// default: HM3D's six; for --mesh, those of its objects).
     #[arg(long)]
     pub categories: Option<String>,
+    /// Replace output files that exist already.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 /// `--house-size` values.
@@ -231,6 +244,10 @@ fn palette(id: u32) -> [u8; 3] {
 }
 
 fn view(a: &ViewArgs) -> Result<()> {
+    crate::io::check_outputs(
+        &[("--out", Some(&a.out)), ("--depth", a.depth.as_deref()), ("--depth-vis", a.depth_vis.as_deref()), ("--semantic", a.semantic.as_deref())],
+        a.overwrite,
+    )?;
     let episode = match (&a.episode, &a.dataset) {
         (Some(id), Some(path)) => {
             let d = read_dataset(path)?;
@@ -371,6 +388,7 @@ pub fn draw_map(env: &Env, scale: u32) -> (u32, u32, Vec<u8>) {
 }
 
 fn map(a: &MapArgs) -> Result<()> {
+    crate::io::check_outputs(&[("--out", Some(&a.out))], a.overwrite)?;
     let scene = Arc::new(load_scene(&a.scene)?);
     let env = Env::new(scene, AgentConfig::default(), SensorConfig { width: 8, height: 6, ..SensorConfig::default() })?;
     let (w, h, img) = draw_map(&env, a.scale);
@@ -380,16 +398,27 @@ fn map(a: &MapArgs) -> Result<()> {
 }
 
 /// Episodes of one house: (episodes, goals).
-fn house_episodes(seed: u64, size: HouseSize, per_house: usize, sampler_seed: u64) -> Result<(Vec<Episode>, SceneGoals)> {
+fn house_episodes(seed: u64, size: HouseSize, per_house: usize, sampler_seed: u64, cfg: &EpisodeConfig) -> Result<(Vec<Episode>, SceneGoals)> {
     let scene = Arc::new(generate_sized_house(seed, size)?);
     let env = Env::new(scene, AgentConfig::default(), SensorConfig::default())?;
-    let cfg = EpisodeConfig::default();
-    let goals = SceneGoals::compute(&env, &cfg);
-    let eps = sample_episodes(&env, &goals, per_house, sampler_seed ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15), &cfg);
+    let goals = SceneGoals::compute(&env, cfg);
+    let eps = sample_episodes(&env, &goals, per_house, sampler_seed ^ seed.wrapping_mul(0x9E37_79B9_7F4A_7C15), cfg);
     Ok((eps, goals))
 }
 
+/// `--categories`: comma-separated names, canonicalised (couch -> sofa, tv -> tv_monitor), each
+/// one of `known`.
+fn parse_categories(text: &str, known: &[String]) -> Result<Vec<String>> {
+    let cats: Vec<String> = text.split(',').map(str::trim).filter(|s| !s.is_empty()).map(gsnav_core::categories::objectnav_category).collect();
+    anyhow::ensure!(!cats.is_empty(), "--categories names no category");
+    for c in &cats {
+        anyhow::ensure!(known.contains(c), "unknown category '{c}' in --categories (one of {})", known.join(", "));
+    }
+    Ok(cats)
+}
+
 pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
+    crate::io::check_outputs(&[("--out", Some(&a.out))], a.overwrite)?;
     anyhow::ensure!(a.houses > 0 && a.per_house > 0, "--houses and --per-house must be positive");
     let mut d = ObjectNavDataset::new_hm3d();
     if let Some(mesh) = &a.mesh {
@@ -399,7 +428,10 @@ pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
         let env = Env::new(Arc::new(scene), AgentConfig::default(), SensorConfig::default())?;
         let mut cfg = EpisodeConfig::default();
         if let Some(c) = &a.categories {
-            cfg.categories = c.split(',').map(|s| s.trim().to_owned()).filter(|s| !s.is_empty()).collect();
+            let mut known: Vec<String> = env.scene.instances.iter().map(|i| gsnav_core::categories::objectnav_category(&i.category)).collect();
+            known.sort();
+            known.dedup();
+            cfg.categories = parse_categories(c, &known)?;
         }
         let goals = SceneGoals::compute(&env, &cfg);
         let eps = sample_episodes(&env, &goals, a.per_house, a.seed, &cfg);
@@ -409,8 +441,13 @@ pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
         eprintln!("wrote {} episodes of {} to {}", d.episodes.len(), mesh.display(), a.out.display());
         return Ok(());
     }
+    let mut cfg = EpisodeConfig::default();
+    if let Some(c) = &a.categories {
+        let known: Vec<String> = gsnav_core::categories::OBJECTNAV_CATEGORIES.iter().map(|c| (*c).to_string()).collect();
+        cfg.categories = parse_categories(c, &known)?;
+    }
     for seed in a.first_house..a.first_house + a.houses {
-        let (eps, goals) = house_episodes(seed, a.house_size, a.per_house, a.seed)?;
+        let (eps, goals) = house_episodes(seed, a.house_size, a.per_house, a.seed, &cfg)?;
         if eps.len() < a.per_house {
             eprintln!("house {seed}: only {} of {} episodes could be sampled", eps.len(), a.per_house);
         }
@@ -426,6 +463,7 @@ pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
 }
 
 fn oracle(a: &OracleArgs) -> Result<()> {
+    crate::io::check_outputs(&[("--out", a.out.as_deref())], a.overwrite)?;
     let d = read_dataset(&a.dataset)?;
     let agent = AgentConfig::preset(&a.preset).with_context(|| format!("unknown preset '{}' (paper or habitat)", a.preset))?;
     let mut scenes: Vec<&str> = d.episodes.iter().map(|e| e.scene_id.as_str()).collect();
@@ -444,7 +482,7 @@ fn oracle(a: &OracleArgs) -> Result<()> {
     }
     if let Some(p) = &a.out {
         let f = std::fs::File::create(p).with_context(|| format!("cannot create {}", p.display()))?;
-        write_jsonl(std::io::BufWriter::new(f), &results)?;
+        write_jsonl(std::io::BufWriter::new(f), &results).with_context(|| format!("cannot write {}", p.display()))?;
     }
     print!("{}", summarize(&results).markdown_table());
     Ok(())
@@ -541,7 +579,7 @@ pub fn bench(json: bool) -> Result<()> {
     let mut goal_time = 0.0;
     for seed in 0..houses {
         let t0 = Instant::now();
-        let (eps, _) = house_episodes(seed, HouseSize::Standard, per_house, 0)?;
+        let (eps, _) = house_episodes(seed, HouseSize::Standard, per_house, 0, &EpisodeConfig::default())?;
         goal_time += t0.elapsed().as_secs_f64();
         n_eps += eps.len();
     }
@@ -606,5 +644,35 @@ mod tests {
         let bathroom_toilet = v["shares"]["toilet"]["bathroom"].as_f64().unwrap();
         assert!((bathroom_toilet - 0.909).abs() < 6e-4, "{bathroom_toilet}");
         assert_eq!(v["rooms"].as_object().unwrap().len(), 7);
+    }
+
+    /// `--categories` applies to procedural houses too (it was read only for meshes), takes
+    /// synonyms, and refuses a name that is no ObjectNav category.
+    #[test]
+    fn episode_categories_apply_to_houses_and_unknown_ones_are_refused() {
+        #[derive(clap::Parser)]
+        struct Cli {
+            #[command(flatten)]
+            a: EpisodesArgs,
+        }
+        use clap::Parser as _;
+        let dir = std::env::temp_dir().join(format!("gsnav-cats-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let out = dir.join("d.json.gz");
+        let make = |cats: &str| {
+            episodes(&Cli::parse_from(["t", "--houses", "2", "--per-house", "3", "--categories", cats, "--overwrite", "--out", out.to_str().unwrap()]).a)
+        };
+        make("bed").unwrap();
+        let d = read_dataset(&out).unwrap();
+        assert!(
+            d.episodes.len() >= 3 && d.episodes.iter().all(|e| e.object_category == "bed"),
+            "{:?}",
+            d.episodes.iter().map(|e| &e.object_category).collect::<Vec<_>>()
+        );
+        make("couch").unwrap();
+        assert!(read_dataset(&out).unwrap().episodes.iter().all(|e| e.object_category == "sofa"));
+        let err = format!("{:#}", make("unicorn").unwrap_err());
+        assert!(err.contains("unknown category 'unicorn'") && err.contains("tv_monitor"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -173,12 +173,18 @@ fn open3d_log_with_another_pose_count_than_frames_is_an_error() {
         write_tiny_png(&dir.join(format!("image/{i:05}.png")), false);
         write_tiny_png(&dir.join(format!("depth/{i:05}.png")), true);
     }
-    let log = |n: usize| (0..n).map(|i| format!("{i} {i} {n}\n{IDENTITY_POSE}")).collect::<String>();
+    let log = |n: usize| {
+        use std::fmt::Write as _;
+        (0..n).fold(String::new(), |mut s, i| {
+            let _ = write!(s, "{i} {i} {n}\n{IDENTITY_POSE}");
+            s
+        })
+    };
     for poses in [3, 1] {
         std::fs::write(dir.join("trajectory.log"), log(poses)).unwrap();
         match RgbdSequence::open(&dir) {
             Err(e @ RgbdError::PoseCount { frames: 2, .. }) => {
-                assert!(e.to_string().contains("trajectory.log") && e.to_string().contains(&format!("{poses} poses for 2 frames")), "{e}")
+                assert!(e.to_string().contains("trajectory.log") && e.to_string().contains(&format!("{poses} poses for 2 frames")), "{e}");
             }
             other => panic!("{poses} poses for 2 frames: expected PoseCount, got {other:?}"),
         }

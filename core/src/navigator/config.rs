@@ -23,7 +23,7 @@ pub const MAX_MAP_SIDE_CELLS: f64 = 8192.0;
 pub const MIN_MAP_SIDE_CELLS: f64 = 16.0;
 
 /// The most frontiers a planning step may offer.
-pub const MAX_FRONTIERS: usize = 64;
+pub const MAX_FRONTIERS: usize = 256;
 
 /// The episode ends with [`NavError::Detector`] once the detector has failed on this many frames
 /// in a row (a remote detector that is down or answers garbage): searching blind only wastes
@@ -138,7 +138,8 @@ pub struct NavigatorConfig {
     pub prior: crate::policy::baselines::PriorWeights,
     /// Keep the annotated FPVs and the composite image in the events (for the viewer).
     pub keep_images: bool,
-    /// Folder with the prompt templates (`None`: the shipped `core/prompts`).
+    /// Folder with the prompt templates (`None`: the copies of `core/prompts` built into the
+    /// binary).
     pub prompt_dir: Option<PathBuf>,
     /// The VLM planner's template in `prompt_dir` ([`PLANNER_V3`]; `planner_v2.txt` or
     /// `planner_v1.txt` reproduce runs made with them, or name an edited copy).
@@ -281,9 +282,10 @@ impl NavigatorConfig {
         if !(self.reverify_pixel_growth.is_finite() && self.reverify_pixel_growth >= 1.0) {
             return bad("reverify_pixel_growth", format!("{} must be finite and >= 1", self.reverify_pixel_growth));
         }
+        // A name resolves inside prompt_dir (or the built-in set): no `..`, `/` or absolute path.
         for (field, name) in [("planner_prompt", &self.planner_prompt), ("verifier_prompt", &self.verifier_prompt)] {
-            if name.trim().is_empty() {
-                return bad(field, "must name a template file in prompt_dir (e.g. planner_v3.txt)".into());
+            if let Err(e) = crate::policy::prompts::check_template_name(name) {
+                return bad(field, format!("{e} (e.g. planner_v3.txt)"));
             }
         }
         Ok(())
