@@ -78,9 +78,10 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
         replay: None,
         config: None,
         agent: None,
-        vlm_timeout_s: 25.0,
+        vlm_timeout_s: 30.0,
         vlm_attempts: 2,
         detector_timeout_s: 10.0,
+        detector_attempts: 1,
         allow_fallback: false,
         no_probe: true,
     };

@@ -242,15 +242,19 @@ pub struct NavArgs {
     #[arg(long, value_enum)]
     pub agent: Option<crate::config::Preset>,
     /// Whole-request timeout of one VLM request (seconds; planner and verifier).
-    #[arg(long, default_value_t = 25.0, value_parser = parse_timeout_s)]
+    #[arg(long, default_value_t = 30.0, value_parser = parse_timeout_s)]
     pub vlm_timeout_s: f64,
     /// HTTP attempts per VLM request (1: no retry). With the default timeout a dead endpoint
-    /// costs at most about 2 x 25 s + 1 s per decision.
+    /// costs at most about 2 x 30 s + 1 s per decision.
     #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=10))]
     pub vlm_attempts: u32,
     /// Whole-request timeout of one HTTP detector request (seconds).
     #[arg(long, default_value_t = 10.0, value_parser = parse_timeout_s)]
     pub detector_timeout_s: f64,
+    /// HTTP detector requests per frame before the frame counts as failed (10 failed frames
+    /// in a row end the episode).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=10))]
+    pub detector_attempts: u32,
     /// Let a planner that gives no usable answer fall back to the nearest frontier and the
     /// episode go on (counted as fallback decisions). Off: the episode ends with the planner's
     /// error, and `eval` starts no further episodes.
@@ -417,7 +421,10 @@ impl NavArgs {
             DetectorKind::Semantic => Box::new(SemanticDetector::new(categories.clone(), errors)),
             DetectorKind::Http => {
                 let url = self.detector_url.as_deref().context("--detector http needs --detector-url")?;
-                Box::new(gsnav_core::detect::HttpDetector::new(url, std::time::Duration::from_secs_f64(self.detector_timeout_s))?)
+                Box::new(
+                    gsnav_core::detect::HttpDetector::new(url, std::time::Duration::from_secs_f64(self.detector_timeout_s))?
+                        .with_attempts(self.detector_attempts),
+                )
             }
             DetectorKind::Yolox => self.yolox()?,
         };

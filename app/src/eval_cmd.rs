@@ -925,6 +925,15 @@ mod tests {
         let expected: Vec<(String, String)> =
             [("2100", "0"), ("2100", "2"), ("2100", "10"), ("2200", "0"), ("2200", "1")].iter().map(|(s, e)| ((*s).to_owned(), (*e).to_owned())).collect();
         assert_eq!(merged, expected);
+        // An empty input is an error, not an empty table; --out is not replaced without
+        // --overwrite and may not be an input.
+        let empty = write("empty.jsonl", &[]);
+        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), empty], out: None, overwrite: false }).unwrap_err());
+        assert!(err.contains("holds no eval result lines"), "{err}");
+        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone()], out: Some(out.clone()), overwrite: false }).unwrap_err());
+        assert!(err.contains("--overwrite"), "{err}");
+        let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone()], out: Some(a.clone()), overwrite: true }).unwrap_err());
+        assert!(err.contains("is one of the inputs"), "{err}");
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None, overwrite: false }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
@@ -984,6 +993,17 @@ mod tests {
             assert!(err.contains("the verifier's VLM endpoint") && err.contains("ZHIPUAI_API_KEY"), "{err}");
         }
         assert!(Cli::parse_from(["t"]).nav.check_endpoints().is_ok(), "the offline setup needs no endpoint");
+        // The request limits: the defaults bound a dead endpoint to about a minute a decision,
+        // the flags set both endpoints', and a timeout must be a positive number of seconds.
+        let c = Cli::parse_from(["t"]).nav.vlm_config().unwrap();
+        assert!(c.timeout.as_secs_f64() * f64::from(c.retry.max_attempts) + c.retry.max_delay.as_secs_f64() <= 75.0, "{c:?}");
+        let cli = Cli::parse_from(["t", "--vlm-timeout-s", "5", "--vlm-attempts", "1", "--verifier", "vlm"]);
+        for c in [cli.nav.vlm_config().unwrap(), cli.nav.verifier_vlm_config().unwrap()] {
+            assert_eq!((c.timeout, c.retry.max_attempts), (std::time::Duration::from_secs(5), 1));
+        }
+        for bad in ["nan", "0", "-1", "inf", "601"] {
+            assert!(Cli::try_parse_from(["t", "--vlm-timeout-s", bad]).is_err(), "{bad}");
+        }
     }
 
     /// `--out` keeps what it holds: a second run into it is refused (naming `--resume` and

@@ -111,3 +111,34 @@ pub fn run(args: &MapArgs) -> Result<()> {
     );
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        a: MapArgs,
+    }
+
+    /// A --downsample that leaves no image says so (it used to fail at the first frame with
+    /// "image size must be non-zero, got 0x0"), and an existing --out is kept.
+    #[test]
+    fn a_downsample_too_large_for_the_frames_is_refused_by_name() {
+        let Some(data) = gsnav_renderer::data::data_dir_or_skip("gsnav map --downsample") else { return };
+        let from = data.join("rgbd/open3d_rgbd");
+        let out = std::env::temp_dir().join(format!("gsnav-map-{}.ply", std::process::id()));
+        let _ = std::fs::remove_file(&out);
+        let args = |d: &str| Cli::parse_from(["t", "--from", from.to_str().unwrap(), "--downsample", d, "--frames", "0:1", "--out", out.to_str().unwrap()]).a;
+        let err = format!("{:#}", run(&args("1000")).unwrap_err());
+        assert!(err.contains("--downsample 1000 leaves 0x0 pixels"), "{err}");
+        std::fs::write(&out, "keep").unwrap();
+        let err = format!("{:#}", run(&args("4")).unwrap_err());
+        assert!(err.contains("--overwrite"), "{err}");
+        assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep");
+        let _ = std::fs::remove_file(&out);
+    }
+}

@@ -179,6 +179,8 @@ pub struct HttpDetector {
     agent: ureq::Agent,
     /// The last failure (a frame with a failed request reports no detections).
     pub last_error: Option<String>,
+    /// Requests per frame before the frame counts as failed (1: no retry).
+    pub attempts: u32,
 }
 
 impl HttpDetector {
@@ -188,7 +190,14 @@ impl HttpDetector {
         }
         let agent: ureq::Agent =
             ureq::Agent::config_builder().timeout_global(Some(timeout)).http_status_as_error(false).user_agent("gsnav-detector/0.1").build().into();
-        Ok(Self { url: url.into(), agent, last_error: None })
+        Ok(Self { url: url.into(), agent, last_error: None, attempts: 1 })
+    }
+
+    /// Up to `attempts` requests per frame (at least 1) before the frame counts as failed.
+    #[must_use]
+    pub fn with_attempts(mut self, attempts: u32) -> Self {
+        self.attempts = attempts.max(1);
+        self
     }
 
     /// Any text for an error: every URL in it shown without credentials, and this URL's
@@ -257,16 +266,18 @@ impl Detector for HttpDetector {
     }
 
     fn detect(&mut self, input: &DetectorInput<'_>, targets: &[String]) -> Vec<Detection> {
-        match self.request(input, targets) {
-            Ok(d) => {
-                self.last_error = None;
-                d
-            }
-            Err(e) => {
-                self.last_error = Some(e.to_string());
-                Vec::new()
+        let mut last = None;
+        for _ in 0..self.attempts.max(1) {
+            match self.request(input, targets) {
+                Ok(d) => {
+                    self.last_error = None;
+                    return d;
+                }
+                Err(e) => last = Some(e.to_string()),
             }
         }
+        self.last_error = last;
+        Vec::new()
     }
 
     fn take_error(&mut self) -> Option<String> {

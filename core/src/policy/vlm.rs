@@ -68,7 +68,7 @@ pub struct RetryPolicy {
 
 impl Default for RetryPolicy {
     fn default() -> Self {
-        Self { max_attempts: 4, initial_delay: Duration::from_secs(1), max_delay: Duration::from_secs(30), multiplier: 2.0 }
+        Self { max_attempts: 2, initial_delay: Duration::from_secs(1), max_delay: Duration::from_secs(10), multiplier: 2.0 }
     }
 }
 
@@ -151,7 +151,7 @@ impl VlmPreset {
             thinking: None,
             temperature: None,
             max_tokens: None,
-            timeout: Duration::from_mins(2),
+            timeout: Duration::from_secs(30),
             retry: RetryPolicy::default(),
             answer_retries: 1,
             on_invalid_choice: InvalidChoicePolicy::Error,
