@@ -934,6 +934,12 @@ mod tests {
         assert!(err.contains("--overwrite"), "{err}");
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone()], out: Some(a.clone()), overwrite: true }).unwrap_err());
         assert!(err.contains("is one of the inputs"), "{err}");
+        // A full disk names the file it could not write.
+        if std::path::Path::new("/dev/full").exists() {
+            let full = std::path::PathBuf::from("/dev/full");
+            let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone()], out: Some(full), overwrite: true }).unwrap_err());
+            assert!(err.contains("cannot write /dev/full"), "{err}");
+        }
         let err = format!("{:#}", merge(&MergeArgs { inputs: vec![a.clone(), a], out: None, overwrite: false }).unwrap_err());
         assert!(err.contains("episode 0 of gsnav/house_00002100.house") && err.contains("twice"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
