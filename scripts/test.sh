@@ -19,6 +19,14 @@ if [ ${#need_apt[@]} -gt 0 ]; then
   apt-get update -qq && apt-get install -y -qq "${need_apt[@]}"
 fi
 
+# Independent readers in a virtual environment (pinned): Python's mcap reads gsnav recordings.
+venv="$HOME/.cache/gsnav/venv"
+if ! "$venv/bin/python" -c "import mcap, zstandard" >/dev/null 2>&1; then
+  python3 -m venv "$venv"
+  "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0"
+fi
+export GSNAV_PYTHON="$venv/bin/python"
+
 if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
   echo "note: ../shared/data not found; tests that need real data will say SKIPPED (CI fails them)" >&2
 fi

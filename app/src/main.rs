@@ -8,6 +8,7 @@ mod config;
 mod episode;
 mod eval_cmd;
 mod eval_compare;
+mod info_cmd;
 mod io;
 mod malloc;
 mod map_cmd;
@@ -41,6 +42,9 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
     Map(map_cmd::MapArgs),
+    /// What a recording (`gsnav run --record`) holds: steps, planning steps, channels, the
+    /// map's size; for a damaged file what was recovered (exit 2) or that nothing was (exit 1).
+    Info(info_cmd::InfoArgs),
     /// Print a complete navigator configuration (a preset, or a file's resolved values) as TOML.
     Config(config::ConfigArgs),
     /// Benchmarks: each prints a markdown table, or JSON with --json.
@@ -86,6 +90,11 @@ fn main() {
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
+        Command::Info(args) => match info_cmd::run(args) {
+            Ok(0) => Ok(()),
+            Ok(code) => std::process::exit(code),
+            Err(e) => Err(e),
+        },
     };
     if let Err(e) = result {
         // Every URL shown without its credentials or query, whatever produced the message.

@@ -54,7 +54,14 @@ pub struct RunArgs {
     pub episodes: Option<PathBuf>,
     #[arg(long, requires = "episodes")]
     pub episode_id: Option<String>,
-    /// Replace output files that exist already (--out, --record-answers, --frames images).
+    /// Record every event of the episode into this MCAP file (read it with `gsnav info`).
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// With --record: also record each observation's images and each panorama.
+    #[arg(long, requires = "record")]
+    pub record_observations: bool,
+    /// Replace output files that exist already (--out, --record, --record-answers, --frames
+    /// images).
     #[arg(long)]
     pub overwrite: bool,
 }
@@ -134,7 +141,10 @@ impl EventSink for RunLines {
 pub fn run(args: &RunArgs) -> Result<()> {
     // Every output is checked before the episode: none is replaced without --overwrite, no two
     // flags name one file, and each folder can be written.
-    crate::io::check_outputs(&[("--out", Some(&args.out)), ("--record-answers", args.record_answers.as_deref())], args.overwrite)?;
+    crate::io::check_outputs(
+        &[("--out", Some(&args.out)), ("--record-answers", args.record_answers.as_deref()), ("--record", args.record.as_deref())],
+        args.overwrite,
+    )?;
     if let Some(dir) = &args.frames {
         crate::io::check_output_dir("--frames", dir, "step_", args.overwrite)?;
     }
@@ -180,7 +190,8 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let fpv_size = (config.fpv_width, config.fpv_height);
     // A dead VLM endpoint or a refused key fails the run here, before the episode.
     args.nav.check_endpoints()?;
-    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?;
+    let config_toml = toml::to_string(&config)?;
+    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(args.record_observations);
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
         house,
@@ -208,8 +219,29 @@ pub fn run(args: &RunArgs) -> Result<()> {
         Some(dir) => Some(FrameWriter::new(dir, fpv_size)?),
         None => None,
     };
+    // The recording: every event as it comes, each step's chunk closed at the next.
+    let mut recorder = match &args.record {
+        Some(path) => {
+            let (planner, _, detector) = args.nav.setup_labels()?;
+            let meta = gsnav_recordings::RecordMeta {
+                gsnav_version: env!("CARGO_PKG_VERSION").into(),
+                scene_id: episode.scene_id.clone(),
+                episode_id: episode.episode_id.clone(),
+                target: target.clone(),
+                planner,
+                detector,
+                config_toml,
+                ..gsnav_recordings::RecordMeta::default()
+            };
+            Some(gsnav_recordings::Recorder::create(path, meta)?)
+        }
+        None => None,
+    };
     let mut lines = RunLines::default();
     let mut sinks: Vec<&mut dyn EventSink> = vec![&mut lines];
+    if let Some(r) = &mut recorder {
+        sinks.push(r);
+    }
     if let Some(a) = &mut answers {
         sinks.push(a);
     }
@@ -221,6 +253,10 @@ pub fn run(args: &RunArgs) -> Result<()> {
         bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal().map(|g| format!("{g:?}"))));
     });
     bar.finish_and_clear();
+    if let (Some(r), Some(path)) = (recorder, &args.record) {
+        let messages = r.finish().with_context(|| format!("recording into {}", path.display()))?;
+        println!("{messages} messages recorded -> {} (gsnav info {})", path.display(), path.display());
+    }
     if let (Some(log), Some(path)) = (&answers, &args.record_answers) {
         match &log.error {
             // A failed write loses answers that cost money: the run fails (after what it can
@@ -621,6 +657,30 @@ mod tests {
         run_with(&d, &with_fallback).unwrap();
         let recorded = std::fs::read_to_string(&answers).unwrap();
         assert!(recorded.contains("fell back") && !recorded.contains("s3cr3t") && !recorded.contains("t0ken"), "{recorded}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    /// `gsnav run --record` writes a recording that `gsnav info` reads whole (exit 0); cut, it
+    /// reads the complete prefix (exit 2); a file that is no recording is an error.
+    #[test]
+    fn run_records_and_info_reads_it() {
+        let d = temp("record");
+        let rec = d.join("ep.mcap");
+        run_with(&d, &["--record", rec.to_str().unwrap()]).unwrap();
+        let info = |p: &std::path::Path| crate::info_cmd::run(&crate::info_cmd::InfoArgs { recording: p.to_path_buf(), json: true });
+        assert_eq!(info(&rec).unwrap(), 0);
+        let r = gsnav_recordings::Recording::open(&rec).unwrap();
+        assert!(r.last_step() > 10 && !r.planning_steps().is_empty() && r.meta.target == "chair" && r.meta.config_toml.contains("[mapping]"), "{:?}", r.meta);
+        let bytes = std::fs::read(&rec).unwrap();
+        let cut = d.join("cut.mcap");
+        std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+        assert_eq!(info(&cut).unwrap(), 2);
+        let junk = d.join("junk.mcap");
+        std::fs::write(&junk, b"not an mcap").unwrap();
+        assert!(format!("{:#}", info(&junk).unwrap_err()).contains("not a gsnav recording"));
+        let same = d.join("episode.png");
+        let err = format!("{:#}", run_with(&d, &["--overwrite", "--record", same.to_str().unwrap()]).unwrap_err());
+        assert!(err.contains("same file"), "{err}");
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -344,6 +344,67 @@ pub enum NavEvent {
 }
 
 impl NavEvent {
+    /// Every variant's name, in declaration order ([`Self::kind`]).
+    pub const KINDS: [&'static str; 25] = [
+        "Observed",
+        "MapUpdated",
+        "Detections",
+        "DetectorFailed",
+        "Panorama",
+        "ActivePerception",
+        "Frontiers",
+        "MemorySnapshot",
+        "PlanningInputs",
+        "FrontierViews",
+        "ViewpointFailed",
+        "Composite",
+        "Planned",
+        "PlannerFailed",
+        "Detected",
+        "Verified",
+        "NoFrontiers",
+        "FrontierExplored",
+        "TargetRetried",
+        "Replanned",
+        "Unreachable",
+        "Sighted",
+        "Acted",
+        "ContextSighted",
+        "Metrics",
+    ];
+
+    /// The variant's name (a recording's channel per kind).
+    #[must_use]
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Self::Observed { .. } => "Observed",
+            Self::MapUpdated { .. } => "MapUpdated",
+            Self::Detections { .. } => "Detections",
+            Self::DetectorFailed { .. } => "DetectorFailed",
+            Self::Panorama { .. } => "Panorama",
+            Self::ActivePerception { .. } => "ActivePerception",
+            Self::Frontiers { .. } => "Frontiers",
+            Self::MemorySnapshot { .. } => "MemorySnapshot",
+            Self::PlanningInputs { .. } => "PlanningInputs",
+            Self::FrontierViews { .. } => "FrontierViews",
+            Self::ViewpointFailed { .. } => "ViewpointFailed",
+            Self::Composite { .. } => "Composite",
+            Self::Planned { .. } => "Planned",
+            Self::PlannerFailed { .. } => "PlannerFailed",
+            Self::Detected { .. } => "Detected",
+            Self::Verified { .. } => "Verified",
+            Self::NoFrontiers { .. } => "NoFrontiers",
+            Self::FrontierExplored { .. } => "FrontierExplored",
+            Self::TargetRetried { .. } => "TargetRetried",
+            Self::Replanned { .. } => "Replanned",
+            Self::Unreachable { .. } => "Unreachable",
+            Self::Sighted { .. } => "Sighted",
+            Self::Acted { .. } => "Acted",
+            Self::ContextSighted { .. } => "ContextSighted",
+            Self::Metrics { .. } => "Metrics",
+        }
+    }
+
     /// The step the event belongs to (every event carries one).
     #[must_use]
     pub fn step(&self) -> u32 {

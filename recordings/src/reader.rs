@@ -1,0 +1,150 @@
+//! The reader: a recording's events by step, its planning steps and the map at any step.
+
+use crate::writer::{Keyframe, RecordMeta};
+use crate::{KEYFRAME_TOPIC, META_TOPIC, RecordError};
+use gsnav_core::navigator::{EVENT_SCHEMA_VERSION, NavEvent, VersionedEvent};
+use gsnav_renderer::GaussianSet;
+use std::collections::BTreeMap;
+
+/// A recording read into memory: every event (in the order written), the keyframes and the
+/// description; for a cut or damaged file, what could be read and where it stopped.
+#[derive(Debug)]
+pub struct Recording {
+    pub meta: RecordMeta,
+    pub events: Vec<NavEvent>,
+    /// Index into `events` of each step's first event, by step.
+    steps: BTreeMap<u32, usize>,
+    /// The keyframes by step.
+    keyframes: BTreeMap<u32, GaussianSet>,
+    /// Per channel: messages and bytes.
+    pub channels: BTreeMap<String, (usize, usize)>,
+    /// Why reading stopped early (`None`: the file is complete, with its footer).
+    pub cut: Option<String>,
+}
+
+/// What `gsnav info` prints.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct RecordingInfo {
+    pub steps: u32,
+    pub planning_steps: Vec<u32>,
+    pub verification_steps: Vec<u32>,
+    pub events: usize,
+    pub keyframes: usize,
+    pub final_splats: usize,
+    pub complete: bool,
+}
+
+impl Recording {
+    /// Reads a recording file.
+    pub fn open(path: &std::path::Path) -> Result<Self, RecordError> {
+        let bytes = std::fs::read(path).map_err(|e| RecordError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        Self::from_bytes(&bytes, &path.display().to_string())
+    }
+
+    /// Reads a recording from its bytes (`name` for messages). A file cut short or damaged
+    /// after its description yields the messages before the damage, with [`Self::cut`] set; one
+    /// that is no gsnav recording, or of another event schema, is an error.
+    pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self, RecordError> {
+        let not_gsnav = |why: String| RecordError::NotGsnav { path: name.to_string(), why };
+        let options = mcap::read::Options::IgnoreEndMagic.into();
+        let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(|e| not_gsnav(e.to_string()))?;
+        let mut meta = None;
+        let mut rec =
+            Self { meta: RecordMeta::default(), events: Vec::new(), steps: BTreeMap::new(), keyframes: BTreeMap::new(), channels: BTreeMap::new(), cut: None };
+        for (index, message) in stream.enumerate() {
+            let message = match message {
+                Ok(m) => m,
+                Err(e) => {
+                    rec.cut = Some(format!("after {index} messages: {e}"));
+                    break;
+                }
+            };
+            let topic = message.channel.topic.clone();
+            let entry = rec.channels.entry(topic.clone()).or_default();
+            entry.0 += 1;
+            entry.1 += message.data.len();
+            let decode = |m: String| RecordError::Decode { path: name.to_string(), index, topic: topic.clone(), message: m };
+            if topic == META_TOPIC {
+                let m: RecordMeta = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
+                if m.event_schema != EVENT_SCHEMA_VERSION {
+                    return Err(RecordError::Schema { path: name.to_string(), found: m.event_schema, expected: EVENT_SCHEMA_VERSION });
+                }
+                meta = Some(m);
+            } else if meta.is_none() {
+                return Err(not_gsnav(format!("its first message is on {topic}, not {META_TOPIC}")));
+            } else if topic == KEYFRAME_TOPIC {
+                let k: Keyframe = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
+                rec.keyframes.insert(k.step, k.map);
+            } else if topic.starts_with("/gsnav/event/") {
+                let v: VersionedEvent = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
+                if v.schema != EVENT_SCHEMA_VERSION {
+                    return Err(RecordError::Schema { path: name.to_string(), found: v.schema, expected: EVENT_SCHEMA_VERSION });
+                }
+                rec.steps.entry(v.event.step()).or_insert(rec.events.len());
+                rec.events.push(v.event);
+            }
+        }
+        rec.meta =
+            meta.ok_or_else(|| not_gsnav(format!("no {META_TOPIC} message{}", rec.cut.as_ref().map_or(String::new(), |c| format!(" (read stopped {c})")))))?;
+        if rec.cut.is_none() && mcap::read::footer(bytes).is_err() {
+            rec.cut = Some("the file ends without its footer (the writer did not finish)".into());
+        }
+        Ok(rec)
+    }
+
+    /// The last step recorded (0: none).
+    #[must_use]
+    pub fn last_step(&self) -> u32 {
+        self.steps.keys().next_back().copied().unwrap_or(0)
+    }
+
+    /// The events of step `step`, in order.
+    #[must_use]
+    pub fn events_at(&self, step: u32) -> &[NavEvent] {
+        let Some(&start) = self.steps.get(&step) else { return &[] };
+        let end = self.steps.range(step + 1..).next().map_or(self.events.len(), |(_, &i)| i);
+        &self.events[start..end]
+    }
+
+    /// The steps with a planning decision.
+    #[must_use]
+    pub fn planning_steps(&self) -> Vec<u32> {
+        self.events.iter().filter(|e| matches!(e, NavEvent::Planned { .. })).map(NavEvent::step).collect()
+    }
+
+    /// The Gaussian map after step `step`'s update: the last keyframe at or before it, then the
+    /// deltas of the steps after the keyframe.
+    pub fn map_at(&self, step: u32) -> Result<GaussianSet, RecordError> {
+        if !self.steps.contains_key(&step) {
+            return Err(RecordError::NoStep { step, last: self.last_step() });
+        }
+        let (from, mut map) = match self.keyframes.range(..=step).next_back() {
+            Some((&k, map)) => (k + 1, map.clone()),
+            None => (1, GaussianSet::with_sh_degree(0)),
+        };
+        for s in from..=step {
+            for e in self.events_at(s) {
+                if let NavEvent::MapUpdated { delta, .. } = e {
+                    delta.apply(&mut map)?;
+                }
+            }
+        }
+        Ok(map)
+    }
+
+    /// A summary for `gsnav info`.
+    pub fn info(&self) -> Result<RecordingInfo, RecordError> {
+        let last = self.last_step();
+        let final_splats = if last == 0 { 0 } else { self.map_at(last)?.len() };
+        let verification_steps = self.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).map(NavEvent::step).collect();
+        Ok(RecordingInfo {
+            steps: last,
+            planning_steps: self.planning_steps(),
+            verification_steps,
+            events: self.events.len(),
+            keyframes: self.keyframes.len(),
+            final_splats,
+            complete: self.cut.is_none(),
+        })
+    }
+}

@@ -1,0 +1,67 @@
+//! An independent reader: Python's `mcap` package (installed by `scripts/test.sh` into
+//! `~/.cache/gsnav/venv`, or `$GSNAV_PYTHON`) reads a recording made by `gsnav run --record`
+//! and decodes every message of every channel as JSON; its counts per channel and its steps
+//! equal gsnav's reader's. A recording cut in the middle reads in Python's streaming reader up
+//! to the cut.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use std::path::PathBuf;
+
+/// The Python with `mcap`, or `None` after saying why the test is skipped (CI must have it).
+fn python() -> Option<PathBuf> {
+    let p = std::env::var_os("GSNAV_PYTHON")
+        .map(PathBuf::from)
+        .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/gsnav/venv/bin/python")))?;
+    let ok = std::process::Command::new(&p).args(["-c", "import mcap, zstandard"]).output().is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(p);
+    }
+    assert!(std::env::var_os("CI").is_none(), "{}: no Python with mcap and zstandard; scripts/test.sh installs them", p.display());
+    eprintln!("SKIPPED the Python mcap reader: {} has no mcap (scripts/test.sh installs it)", p.display());
+    None
+}
+
+fn read_with_python(python: &PathBuf, path: &std::path::Path, stream: bool) -> serde_json::Value {
+    let script = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scripts/read_recording.py");
+    let mut cmd = std::process::Command::new(python);
+    cmd.arg(&script).arg(path);
+    if stream {
+        cmd.arg("--stream");
+    }
+    let out = cmd.output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn pythons_mcap_reads_every_channel_of_a_recording() {
+    let Some(python) = python() else { return };
+    let dir = std::env::temp_dir().join(format!("gsnav-rec-py-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("ep.mcap");
+    // The recording: a short episode written by the library exactly as `gsnav run --record` does.
+    common::record_episode(&path, 40);
+    let rec = gsnav_recordings::Recording::open(&path).unwrap();
+    assert!(rec.cut.is_none());
+    let py = read_with_python(&python, &path, false);
+    assert_eq!(py["steps"].as_u64().unwrap(), u64::from(rec.last_step()));
+    let channels = py["channels"].as_object().unwrap();
+    for (topic, (n, _)) in &rec.channels {
+        let c = &channels[topic];
+        assert_eq!(c["messages"].as_u64().unwrap() as usize, *n, "{topic}");
+        assert_eq!((c["schema_encoding"].as_str().unwrap(), c["message_encoding"].as_str().unwrap()), ("jsonschema", "json"), "{topic}");
+    }
+    assert_eq!(channels.len(), rec.channels.len());
+    // Cut in the middle: Python's streaming reader reads the complete part.
+    let bytes = std::fs::read(&path).unwrap();
+    let cut = dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let py = read_with_python(&python, &cut, true);
+    let ours = gsnav_recordings::Recording::open(&cut).unwrap();
+    assert!(ours.cut.is_some() && ours.last_step() > 5);
+    assert!(py["steps"].as_u64().unwrap() + 1 >= u64::from(ours.last_step()) && py["steps"].as_u64().unwrap() > 5, "{py}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

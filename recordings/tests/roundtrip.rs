@@ -1,0 +1,95 @@
+//! Recordings against the navigator: every event of an episode reads back equal to what the
+//! navigator emitted, the map at every step equals the navigator's, and a file cut anywhere or
+//! with flipped bytes never panics the reader and yields its complete prefix.
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+mod common;
+
+use common::record;
+use gsnav_core::navigator::NavEvent;
+use gsnav_recordings::Recording;
+use gsnav_renderer::GaussianSet;
+
+fn same_bits(a: &GaussianSet, b: &GaussianSet) -> bool {
+    let bits = |g: &GaussianSet| -> Vec<u32> {
+        g.means
+            .iter()
+            .flatten()
+            .chain(g.rotations.iter().flatten())
+            .chain(g.log_scales.iter().flatten())
+            .chain(&g.opacity_logits)
+            .chain(g.sh.iter().flatten())
+            .map(|v| v.to_bits())
+            .collect()
+    };
+    a.len() == b.len() && bits(a) == bits(b) && a.labels == b.labels
+}
+
+#[test]
+fn every_event_reads_back_and_the_map_at_every_step_is_the_navigators() {
+    for (house, category, keyframe_every) in [(1, "chair", 7), (3, "bed", 50)] {
+        let (bytes, events, maps) = record(house, category, 80, keyframe_every, false);
+        let rec = Recording::from_bytes(&bytes, "memory").unwrap();
+        assert!(rec.cut.is_none(), "{:?}", rec.cut);
+        assert_eq!(rec.meta.target, category);
+        assert_eq!(rec.events.len(), events.len());
+        assert!(rec.events == events, "house {house}: the events read back differ");
+        assert_eq!(rec.last_step() as usize, maps.len());
+        for (i, map) in maps.iter().enumerate() {
+            let step = i as u32 + 1;
+            assert!(same_bits(&rec.map_at(step).unwrap(), map), "house {house} step {step}: map_at differs from the navigator's map");
+            assert!(rec.events_at(step).iter().all(|e| e.step() == step) && !rec.events_at(step).is_empty());
+        }
+        assert!(!rec.planning_steps().is_empty());
+        let info = rec.info().unwrap();
+        assert_eq!((info.steps as usize, info.final_splats, info.keyframes), (maps.len(), maps.last().unwrap().len(), maps.len() / keyframe_every as usize));
+        eprintln!("house {house}: {} steps, {} events, {} bytes ({} per step)", maps.len(), events.len(), bytes.len(), bytes.len() / maps.len());
+    }
+}
+
+/// Observations kept (the images in `Observed`, the panoramas) read back too.
+#[test]
+fn observations_and_panoramas_read_back() {
+    let (bytes, events, _) = record(1, "chair", 12, 50, true);
+    let rec = Recording::from_bytes(&bytes, "memory").unwrap();
+    assert!(events.iter().any(|e| matches!(e, NavEvent::Observed { observation: Some(_), .. })));
+    assert!(rec.events == events);
+}
+
+/// A file cut at any of 200 offsets or with random bytes flipped: the reader never panics, and
+/// a cut file yields the events of its complete chunks (a prefix of what was written), saying
+/// that it was cut.
+#[test]
+fn a_cut_or_damaged_file_yields_its_complete_prefix() {
+    let (bytes, events, _) = record(1, "chair", 40, 10, false);
+    let mut state = 0x9E37_79B9_7F4A_7C15_u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let mut prefixes = 0;
+    for _ in 0..200 {
+        let cut = (next() % bytes.len() as u64) as usize;
+        match Recording::from_bytes(&bytes[..cut], "cut") {
+            Ok(rec) => {
+                assert!(rec.cut.is_some(), "a file cut at {cut} of {} says so", bytes.len());
+                assert!(rec.events.len() <= events.len() && rec.events[..] == events[..rec.events.len()], "cut at {cut}: not a prefix");
+                prefixes += usize::from(!rec.events.is_empty());
+            }
+            Err(e) => assert!(!e.to_string().is_empty()),
+        }
+    }
+    assert!(prefixes > 100, "{prefixes} cuts gave a non-empty prefix");
+    for _ in 0..200 {
+        let mut damaged = bytes.clone();
+        for _ in 0..=(next() % 8) {
+            let i = (next() % damaged.len() as u64) as usize;
+            damaged[i] ^= 1 << (next() % 8);
+        }
+        // Any outcome but a panic: an error, a prefix, or (a flip in padding) the whole.
+        let _ = Recording::from_bytes(&damaged, "damaged").map(|r| r.info());
+    }
+}
