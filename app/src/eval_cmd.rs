@@ -17,7 +17,7 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use gsnav_core::navigator::{NavEvent, NullSink};
+use gsnav_core::navigator::NavEvent;
 use gsnav_core::policy::FrontierFacts;
 use gsnav_core::policy::baselines::{PriorPlanner, PriorTerms, PriorWeights};
 
@@ -64,6 +64,10 @@ pub struct EvalArgs {
     /// (`scripts/fit_prior.py`).
     #[arg(long)]
     pub decisions: Option<PathBuf>,
+    /// Record every episode into this folder, one MCAP file each, named by scene and episode id
+    /// (the result line names it; `gsnav info` reads it).
+    #[arg(long)]
+    pub record_dir: Option<PathBuf>,
 }
 
 /// One frontier of a [`DecisionRow`].
@@ -246,6 +250,9 @@ pub struct EvalRow {
     /// named no offered frontier), with `--allow-fallback` (absent in rows written before).
     #[serde(default)]
     pub fallback_decisions: usize,
+    /// The episode's recording (`--record-dir`), by file name.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<String>,
     /// What ran: `--resume` refuses to mix rows of another setup (absent in rows written
     /// before setups were recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -284,6 +291,13 @@ impl EvalSetup {
             .map(|(k, v)| format!("{k}: {v} in this run, {} there", b.get(k).unwrap_or(&serde_json::Value::Null)))
             .collect()
     }
+}
+
+/// The recording file of an episode in `--record-dir`: `gsnav_<scene>_<episode>.mcap`, with
+/// every character of the ids that is not alphanumeric, `-` or `.` written as `_`.
+fn recording_name(scene_id: &str, episode_id: &str) -> String {
+    let clean = |s: &str| s.chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '.' { c } else { '_' }).collect::<String>();
+    format!("gsnav_{}_{}.mcap", clean(scene_id), clean(episode_id))
 }
 
 /// FNV-1a (64-bit) of `bytes`, hex: a content identity without a hashing dependency.
@@ -377,6 +391,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     // The outputs first: distinct files in writable folders, and --out locked against a second
     // gsnav writing it (existing contents are prepare_out's to judge).
     crate::io::check_outputs(&[("--out", Some(&args.out)), ("--decisions", args.decisions.as_deref())], true)?;
+    if let Some(dir) = &args.record_dir {
+        crate::io::check_output_dir("--record-dir", dir, "gsnav_", args.overwrite || args.resume)?;
+    }
     let _lock = crate::io::lock_output("--out", &args.out)?;
     let (w, h) = parse_size(&args.size)?;
     let (shard, shards) = parse_shard(&args.shard)?;
@@ -442,6 +459,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         config_fnv1a: fnv1a_hex(toml::to_string(&config)?.as_bytes()),
         ablation: ablation.clone(),
     };
+    let config_toml = toml::to_string(&config)?;
     let kept = prepare_out(args, &eval_setup, &records)?;
     let kept_count = kept.len();
     if !kept.is_empty() {
@@ -482,11 +500,35 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 let nav = args.nav.navigator(config.clone(), &ep.object_category, seed, &categories, Some((&env.grid, goals)))?;
                 // Every event is kept only when the decisions are written.
                 let mut events: Vec<NavEvent> = Vec::new();
-                let r = if decisions.is_some() {
-                    run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut events, |_, _| {})?
-                } else {
-                    run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut NullSink, |_, _| {})?
+                let mut recorder = match &args.record_dir {
+                    Some(dir) => {
+                        let path = dir.join(recording_name(&rec.scene_id, &rec.episode_id));
+                        let meta = gsnav_recordings::RecordMeta {
+                            gsnav_version: env!("CARGO_PKG_VERSION").into(),
+                            scene_id: rec.scene_id.clone(),
+                            episode_id: rec.episode_id.clone(),
+                            target: ep.object_category.clone(),
+                            planner: eval_setup.planner.clone(),
+                            detector: eval_setup.detector.clone(),
+                            config_toml: config_toml.clone(),
+                            ..gsnav_recordings::RecordMeta::default()
+                        };
+                        Some(gsnav_recordings::Recorder::create(&path, meta)?)
+                    }
+                    None => None,
                 };
+                let mut sinks: Vec<&mut dyn gsnav_core::navigator::EventSink> = Vec::new();
+                if decisions.is_some() {
+                    sinks.push(&mut events);
+                }
+                if let Some(r) = &mut recorder {
+                    sinks.push(r);
+                }
+                let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut gsnav_core::navigator::Tee(sinks), |_, _| {});
+                if let Some(rec) = recorder {
+                    rec.finish()?;
+                }
+                let r = r?;
                 let counts = r.log.counts;
                 let decision_lines = if decisions.is_some() {
                     decision_rows(&ep, &planner_label, &events, r.navigator.history_xz_m(), config.prior, &env, goals)
@@ -573,6 +615,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 wall_ms: t.elapsed().as_secs_f64() * 1e3,
                 agent: Some(setup),
                 fallback_decisions: counts.fallback_decisions,
+                recording: args.record_dir.as_ref().map(|_| recording_name(&rec.scene_id, &rec.episode_id)),
                 setup: Some(eval_setup.clone()),
                 error,
             };
@@ -1134,7 +1177,9 @@ mod tests {
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
         let mut run = |episode: &Episode| {
             let nav = cli.nav.navigator(config.clone(), &episode.object_category, 0, &categories, Some((&env.grid, &goals))).unwrap();
-            run_episode(&mut env, &goals, episode, nav, 5, false, &mut NullSink, |_, _| {}).map(|r| r.result.steps).map_err(|e| format!("{e:#}"))
+            run_episode(&mut env, &goals, episode, nav, 5, false, &mut gsnav_core::navigator::NullSink, |_, _| {})
+                .map(|r| r.result.steps)
+                .map_err(|e| format!("{e:#}"))
         };
         assert_eq!(run(&good), Ok(5));
         let spoon = Episode { object_category: "spoon".into(), ..good.clone() };
@@ -1282,6 +1327,64 @@ mod tests {
         let rows = read_rows(&out).unwrap();
         assert!(rows.len() == 3 && rows.iter().all(|r| r.error.is_none() && r.fallback_decisions == r.planning_steps && r.planning_steps > 0), "{rows:?}");
         assert!(clean(&std::fs::read_to_string(&out).unwrap()));
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// `--record-dir`: one recording per episode, named in its result line, holding the
+    /// episode's steps; a second run into the same folder needs --overwrite.
+    #[test]
+    fn eval_records_each_episode() {
+        #[derive(Parser)]
+        struct EpisodesCli {
+            #[command(flatten)]
+            a: crate::sim_cli::EpisodesArgs,
+        }
+        #[derive(Parser)]
+        struct EvalCli {
+            #[command(flatten)]
+            a: EvalArgs,
+        }
+        let dir = std::env::temp_dir().join(format!("gsnav-eval-rec-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let data = dir.join("d.json.gz");
+        let out = dir.join("r.jsonl");
+        let recs = dir.join("recs");
+        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "2", "--out", data.to_str().unwrap()]).a)
+            .unwrap();
+        let eval = |extra: &[&str]| {
+            let args = [
+                "t",
+                "--episodes",
+                data.to_str().unwrap(),
+                "--max-steps",
+                "12",
+                "--size",
+                "80x60",
+                "--jobs",
+                "1",
+                "--record-dir",
+                recs.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ];
+            run(&EvalCli::parse_from(args.iter().chain(extra)).a).map_err(|e| format!("{e:#}"))
+        };
+        eval(&[]).unwrap();
+        let rows = read_rows(&out).unwrap();
+        assert_eq!(rows.len(), 2);
+        for r in &rows {
+            let name = r.recording.as_deref().unwrap();
+            let rec = gsnav_recordings::Recording::open(&recs.join(name)).unwrap();
+            assert!(
+                rec.cut.is_none() && rec.meta.episode_id == r.episode_id && rec.last_step() == r.steps,
+                "{name}: {} steps, row {}",
+                rec.last_step(),
+                r.steps
+            );
+        }
+        let err = eval(&["--limit", "1"]).unwrap_err();
+        assert!(err.contains("--overwrite"), "{err}");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
