@@ -815,6 +815,27 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
 mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used)]
     use super::*;
+
+    /// The flags of `gsnav eval`, as the tests type them.
+    #[derive(Parser)]
+    struct EvalCli {
+        #[command(flatten)]
+        a: EvalArgs,
+    }
+
+    /// `per_house` episodes of house 2 written to `data` (`gsnav sim episodes`).
+    fn write_dataset(data: &std::path::Path, per_house: usize) {
+        #[derive(Parser)]
+        struct EpisodesCli {
+            #[command(flatten)]
+            a: crate::sim_cli::EpisodesArgs,
+        }
+        let n = per_house.to_string();
+        crate::sim_cli::episodes(
+            &EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", &n, "--overwrite", "--out", data.to_str().unwrap()]).a,
+        )
+        .unwrap();
+    }
     use clap::Parser;
     use gsnav_sim::episodes::{EpisodeConfig, sample_episodes};
 
@@ -1061,23 +1082,12 @@ mod tests {
     /// starts afresh. A `null` distance to goal (infinity, which JSON cannot hold) reads back.
     #[test]
     fn eval_out_is_resumed_not_overwritten() {
-        #[derive(Parser)]
-        struct EpisodesCli {
-            #[command(flatten)]
-            a: crate::sim_cli::EpisodesArgs,
-        }
-        #[derive(Parser)]
-        struct EvalCli {
-            #[command(flatten)]
-            a: EvalArgs,
-        }
         let dir = std::env::temp_dir().join(format!("gsnav-resume-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("d.json.gz");
         let out = dir.join("r.jsonl");
         let _ = std::fs::remove_file(&out);
-        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--out", data.to_str().unwrap()]).a)
-            .unwrap();
+        write_dataset(&data, 3);
         let eval = |extra: &[&str]| {
             // The defaults of this test, unless `extra` gives its own.
             let mut args = vec!["t", "--episodes", data.to_str().unwrap(), "--jobs", "1", "--out", out.to_str().unwrap()];
@@ -1270,24 +1280,11 @@ mod tests {
     /// error.
     #[test]
     fn a_dead_planner_endpoint_fails_the_evaluation_and_leaks_nothing() {
-        #[derive(Parser)]
-        struct EpisodesCli {
-            #[command(flatten)]
-            a: crate::sim_cli::EpisodesArgs,
-        }
-        #[derive(Parser)]
-        struct EvalCli {
-            #[command(flatten)]
-            a: EvalArgs,
-        }
         let dir = std::env::temp_dir().join(format!("gsnav-dead-vlm-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("d.json.gz");
         let out = dir.join("r.jsonl");
-        crate::sim_cli::episodes(
-            &EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "3", "--overwrite", "--out", data.to_str().unwrap()]).a,
-        )
-        .unwrap();
+        write_dataset(&data, 3);
         let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
         let url = format!("http://alice:s3cr3t-pw@127.0.0.1:{port}/v1?key=qu3ry");
         let eval = |extra: &[&str]| {
@@ -1334,24 +1331,13 @@ mod tests {
     /// episode's steps; a second run into the same folder needs --overwrite.
     #[test]
     fn eval_records_each_episode() {
-        #[derive(Parser)]
-        struct EpisodesCli {
-            #[command(flatten)]
-            a: crate::sim_cli::EpisodesArgs,
-        }
-        #[derive(Parser)]
-        struct EvalCli {
-            #[command(flatten)]
-            a: EvalArgs,
-        }
         let dir = std::env::temp_dir().join(format!("gsnav-eval-rec-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("d.json.gz");
         let out = dir.join("r.jsonl");
         let recs = dir.join("recs");
-        crate::sim_cli::episodes(&EpisodesCli::parse_from(["t", "--houses", "1", "--first-house", "2", "--per-house", "2", "--out", data.to_str().unwrap()]).a)
-            .unwrap();
+        write_dataset(&data, 2);
         let eval = |extra: &[&str]| {
             let args = [
                 "t",
