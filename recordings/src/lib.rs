@@ -45,7 +45,9 @@ pub enum RecordError {
     Encode { kind: &'static str, message: String },
     #[error("{path}: not a gsnav recording: {why}")]
     NotGsnav { path: String, why: String },
-    #[error("{path}: written with event schema {found}, this gsnav reads schema {expected}: regenerate it with this gsnav")]
+    #[error(
+        "{path}: written with event schema {found}, this gsnav reads event schema {expected}: regenerate it with this gsnav (scripts/make_samples.sh for the samples)"
+    )]
     Schema { path: String, found: u32, expected: u32 },
     #[error("{path}: message {index} on {topic}: {message}")]
     Decode { path: String, index: usize, topic: String, message: String },
