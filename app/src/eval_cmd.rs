@@ -807,6 +807,13 @@ pub fn merge(args: &MergeArgs) -> Result<()> {
         let detail = rs[0].setup.as_ref().map_or_else(String::new, |s| format!(", {} steps, {}, {}, detector {}", s.max_steps, s.size, s.dataset, s.detector));
         println!("planner {planner}, ablation {ablation}{detail}\n");
         println!("{}", table(rs));
+        let (fallbacks, decisions): (usize, usize) = rs.iter().map(|r| (r.fallback_decisions, r.planning_steps)).fold((0, 0), |a, b| (a.0 + b.0, a.1 + b.1));
+        if fallbacks > 0 {
+            println!(
+                "the planner made {} of {decisions} decisions; {fallbacks} fell back to the nearest (or first) frontier (--allow-fallback)\n",
+                decisions - fallbacks
+            );
+        }
     }
     Ok(())
 }
