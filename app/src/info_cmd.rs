@@ -13,9 +13,14 @@ pub struct InfoArgs {
     pub json: bool,
 }
 
-/// Prints the summary; `Ok(2)` when only a prefix could be read.
+/// Prints the summary; `Ok(2)` when only a prefix could be read. An MCAP file that is no gsnav
+/// recording (a ROS 2 bag, say) gets its channels listed.
 pub fn run(args: &InfoArgs) -> Result<i32> {
-    let rec = gsnav_recordings::Recording::open(&args.recording)?;
+    let rec = match gsnav_recordings::Recording::open(&args.recording) {
+        Ok(rec) => rec,
+        Err(gsnav_recordings::RecordError::NotGsnav { .. }) => return foreign(args),
+        Err(e) => return Err(e.into()),
+    };
     let info = rec.info()?;
     if args.json {
         let v =
@@ -56,6 +61,29 @@ pub fn run(args: &InfoArgs) -> Result<i32> {
         None => Ok(0),
         Some(why) => {
             eprintln!("{}: cut or damaged, read {} steps: {why}", args.recording.display(), info.steps);
+            Ok(2)
+        }
+    }
+}
+
+/// `gsnav info` on an MCAP file written by another tool: its profile, library and channels.
+fn foreign(args: &InfoArgs) -> Result<i32> {
+    let path = args.recording.display().to_string();
+    let bytes = std::fs::read(&args.recording).map_err(|e| anyhow::anyhow!("cannot read {path}: {e}"))?;
+    let s = gsnav_recordings::summarize_mcap(&bytes, &path)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&serde_json::json!({ "recording": path, "gsnav": false, "mcap": s }))?);
+    } else {
+        println!("{path}: an MCAP file, not a gsnav recording (profile '{}', written by '{}'), {} channels:", s.profile, s.library, s.channels.len());
+        println!("\n| topic | schema | schema encoding | message encoding | messages | bytes |\n|---|---|---|---|---:|---:|");
+        for c in &s.channels {
+            println!("| {} | {} | {} | {} | {} | {} |", c.topic, c.schema, c.schema_encoding, c.message_encoding, c.messages, c.bytes);
+        }
+    }
+    match &s.cut {
+        None => Ok(0),
+        Some(why) => {
+            eprintln!("{path}: cut or damaged: {why}");
             Ok(2)
         }
     }

@@ -15,7 +15,7 @@
 pub mod reader;
 pub mod writer;
 
-pub use reader::{Recording, RecordingInfo};
+pub use reader::{ChannelSummary, McapSummary, Recording, RecordingInfo, summarize_mcap};
 pub use writer::{RecordMeta, Recorder};
 
 /// The channel of each event kind: `/gsnav/event/<Kind>`.
@@ -39,6 +39,8 @@ pub const STEP_NS: u64 = 100_000_000;
 pub enum RecordError {
     #[error("cannot write {path}: {message}")]
     Io { path: String, message: String },
+    #[error("cannot read {path}: {message}")]
+    Read { path: String, message: String },
     #[error("MCAP: {0}")]
     Mcap(#[from] mcap::McapError),
     #[error("cannot encode a {kind} event: {message}")]

@@ -37,7 +37,7 @@ pub struct RecordingInfo {
 impl Recording {
     /// Reads a recording file.
     pub fn open(path: &std::path::Path) -> Result<Self, RecordError> {
-        let bytes = std::fs::read(path).map_err(|e| RecordError::Io { path: path.display().to_string(), message: e.to_string() })?;
+        let bytes = std::fs::read(path).map_err(|e| RecordError::Read { path: path.display().to_string(), message: e.to_string() })?;
         Self::from_bytes(&bytes, &path.display().to_string())
     }
 
@@ -147,4 +147,64 @@ impl Recording {
             complete: self.cut.is_none(),
         })
     }
+}
+
+/// One channel of any MCAP file ([`summarize_mcap`]).
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct ChannelSummary {
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub messages: usize,
+    pub bytes: usize,
+}
+
+/// What any MCAP file holds, gsnav's or not (a ROS 2 bag, say): its channels with their
+/// schemas and message counts, and where reading stopped when the file is damaged.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+pub struct McapSummary {
+    pub profile: String,
+    pub library: String,
+    pub channels: Vec<ChannelSummary>,
+    pub cut: Option<String>,
+}
+
+/// Reads every message of an MCAP file and counts them per channel; an error only when the
+/// file is no MCAP at all.
+pub fn summarize_mcap(bytes: &[u8], name: &str) -> Result<McapSummary, RecordError> {
+    let not_mcap = |why: String| RecordError::NotGsnav { path: name.to_string(), why: format!("not an MCAP file: {why}") };
+    let (mut profile, mut library) = (String::new(), String::new());
+    let mut records = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).map_err(|e| not_mcap(e.to_string()))?;
+    if let Some(Ok(mcap::records::Record::Header(h))) = records.next() {
+        profile = h.profile;
+        library = h.library;
+    }
+    let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).map_err(|e| not_mcap(e.to_string()))?;
+    let mut channels: BTreeMap<u16, ChannelSummary> = BTreeMap::new();
+    let mut cut = None;
+    for (index, m) in stream.enumerate() {
+        match m {
+            Ok(m) => {
+                let c = channels.entry(m.channel.id).or_insert_with(|| ChannelSummary {
+                    topic: m.channel.topic.clone(),
+                    schema: m.channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+                    schema_encoding: m.channel.schema.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
+                    message_encoding: m.channel.message_encoding.clone(),
+                    messages: 0,
+                    bytes: 0,
+                });
+                c.messages += 1;
+                c.bytes += m.data.len();
+            }
+            Err(e) => {
+                cut = Some(format!("after {index} messages: {e}"));
+                break;
+            }
+        }
+    }
+    if cut.is_none() && mcap::read::footer(bytes).is_err() {
+        cut = Some("the file ends without its footer".into());
+    }
+    Ok(McapSummary { profile, library, channels: channels.into_values().collect(), cut })
 }
