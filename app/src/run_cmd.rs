@@ -677,7 +677,7 @@ mod tests {
         assert_eq!(info(&cut).unwrap(), 2);
         let junk = d.join("junk.mcap");
         std::fs::write(&junk, b"not an mcap").unwrap();
-        assert!(format!("{:#}", info(&junk).unwrap_err()).contains("not a gsnav recording"));
+        assert!(format!("{:#}", info(&junk).unwrap_err()).contains("not an MCAP file"));
         let same = d.join("episode.png");
         let err = format!("{:#}", run_with(&d, &["--overwrite", "--record", same.to_str().unwrap()]).unwrap_err());
         assert!(err.contains("same file"), "{err}");

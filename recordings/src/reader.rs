@@ -45,9 +45,17 @@ impl Recording {
     /// after its description yields the messages before the damage, with [`Self::cut`] set; one
     /// that is no gsnav recording, or of another event schema, is an error.
     pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self, RecordError> {
+        let (readable, damaged) = readable_prefix(bytes);
+        let mut rec = guarded(name, || Self::read_prefix(readable, name))?;
+        if let Some(why) = damaged {
+            rec.cut = Some(why);
+        }
+        Ok(rec)
+    }
+
+    fn read_prefix(bytes: &[u8], name: &str) -> Result<Self, RecordError> {
         let not_gsnav = |why: String| RecordError::NotGsnav { path: name.to_string(), why };
-        let options = mcap::read::Options::IgnoreEndMagic.into();
-        let stream = mcap::MessageStream::new_with_options(bytes, options).map_err(|e| not_gsnav(e.to_string()))?;
+        let stream = bounded_messages(bytes);
         let mut meta = None;
         let mut rec =
             Self { meta: RecordMeta::default(), events: Vec::new(), steps: BTreeMap::new(), keyframes: BTreeMap::new(), channels: BTreeMap::new(), cut: None };
@@ -173,6 +181,18 @@ pub struct McapSummary {
 /// Reads every message of an MCAP file and counts them per channel; an error only when the
 /// file is no MCAP at all.
 pub fn summarize_mcap(bytes: &[u8], name: &str) -> Result<McapSummary, RecordError> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(RecordError::NotGsnav { path: name.to_string(), why: "not an MCAP file: it does not start with the MCAP magic".into() });
+    }
+    let (readable, damaged) = readable_prefix(bytes);
+    let mut s = guarded(name, || summarize_prefix(readable, name))?;
+    if let Some(why) = damaged {
+        s.cut = Some(why);
+    }
+    Ok(s)
+}
+
+fn summarize_prefix(bytes: &[u8], name: &str) -> Result<McapSummary, RecordError> {
     let not_mcap = |why: String| RecordError::NotGsnav { path: name.to_string(), why: format!("not an MCAP file: {why}") };
     let (mut profile, mut library) = (String::new(), String::new());
     let mut records = mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).map_err(|e| not_mcap(e.to_string()))?;
@@ -180,7 +200,7 @@ pub fn summarize_mcap(bytes: &[u8], name: &str) -> Result<McapSummary, RecordErr
         profile = h.profile;
         library = h.library;
     }
-    let stream = mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into()).map_err(|e| not_mcap(e.to_string()))?;
+    let stream = bounded_messages(bytes);
     let mut channels: BTreeMap<u16, ChannelSummary> = BTreeMap::new();
     let mut cut = None;
     for (index, m) in stream.enumerate() {
@@ -207,4 +227,50 @@ pub fn summarize_mcap(bytes: &[u8], name: &str) -> Result<McapSummary, RecordErr
         cut = Some("the file ends without its footer".into());
     }
     Ok(McapSummary { profile, library, channels: channels.into_values().collect(), cut })
+}
+
+/// The opcode of an MCAP chunk record.
+const OP_CHUNK: u8 = 0x06;
+
+/// The most a chunk may claim to decompress to, absolutely and per compressed byte: a damaged
+/// size field would otherwise make the decompressor allocate it (and abort the process).
+const MAX_CHUNK_BYTES: u64 = 1 << 30;
+const MAX_CHUNK_RATIO: u64 = 2000;
+
+/// The part of `bytes` that can be read safely: every record up to the first whose length runs
+/// past the end or whose chunk claims an implausible uncompressed size (a damaged field), and
+/// why it stopped there (`None`: nothing implausible).
+fn readable_prefix(bytes: &[u8]) -> (&[u8], Option<String>) {
+    let u64_at = |i: usize| bytes.get(i..i + 8).and_then(|b| b.try_into().ok()).map(u64::from_le_bytes);
+    let mut pos = mcap::MAGIC.len();
+    while pos + 9 <= bytes.len() {
+        let op = bytes[pos];
+        let Some(len) = u64_at(pos + 1) else { break };
+        let body = pos + 9;
+        if len > (bytes.len() - body) as u64 {
+            break;
+        }
+        if op == OP_CHUNK {
+            let claimed = u64_at(body + 16).unwrap_or(u64::MAX);
+            if claimed > MAX_CHUNK_BYTES || claimed > len.saturating_mul(MAX_CHUNK_RATIO).saturating_add(1 << 16) {
+                return (&bytes[..pos], Some(format!("a chunk at byte {pos} claims {claimed} uncompressed bytes from {len} (a damaged record)")));
+            }
+        }
+        pos = body + len as usize;
+    }
+    (bytes, None)
+}
+
+/// Runs a reading pass over damaged input: a panic inside the MCAP reader (a corrupt field it
+/// does not check) becomes an error instead of ending the process.
+fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, RecordError>) -> Result<T, RecordError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
+        .unwrap_or_else(|_| Err(RecordError::NotGsnav { path: what.to_string(), why: "the MCAP reader failed on a damaged record".into() }))
+}
+
+/// The messages of `bytes` in file order, no record (inside a chunk too) longer than
+/// [`MAX_CHUNK_BYTES`]: a damaged length field is an error, not an allocation of its size.
+fn bounded_messages(bytes: &[u8]) -> mcap::io::MessageReader<std::io::Cursor<&[u8]>> {
+    let options = mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true).with_record_length_limit(MAX_CHUNK_BYTES as usize);
+    mcap::io::MessageReader::new_with_options(std::io::Cursor::new(bytes), options)
 }

@@ -83,7 +83,8 @@ fn a_cut_or_damaged_file_yields_its_complete_prefix() {
         }
     }
     assert!(prefixes > 100, "{prefixes} cuts gave a non-empty prefix");
-    for _ in 0..200 {
+    let flips: usize = std::env::var("GSNAV_FLIPS").ok().and_then(|v| v.parse().ok()).unwrap_or(200);
+    for _ in 0..flips {
         let mut damaged = bytes.clone();
         for _ in 0..=(next() % 8) {
             let i = (next() % damaged.len() as u64) as usize;
