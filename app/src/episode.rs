@@ -749,7 +749,7 @@ impl EventSink for EpisodeLog {
         match e {
             NavEvent::Acted { action, cause, .. } => self.actions.push(action_letter(*action, *cause)),
             NavEvent::Planned { step, frontiers, answer } => {
-                let chosen = answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied();
+                let chosen = chosen_offered(frontiers, answer);
                 if chosen.is_none() && self.first_fallback.is_none() {
                     self.first_fallback = Some((
                         *step,
@@ -793,13 +793,19 @@ fn action_letter(action: CoreAction, cause: ActionCause) -> char {
 }
 
 /// Adds one event to the counts (`fpv_size`: the FPVs' width and height, for the gaze test).
+/// The offered frontier (id, point) a decision chose; `None` when it named none of them (the
+/// navigator then takes the first: a fallback).
+fn chosen_offered(frontiers: &[(usize, [f64; 2])], answer: &gsnav_core::policy::PlannerAnswer) -> Option<(usize, [f64; 2])> {
+    answer.chosen_frontier.and_then(|id| frontiers.iter().find(|(i, _)| *i == id)).copied()
+}
+
 fn count_event(c: &mut EventCounts, e: &NavEvent, (fw, fh): (u32, u32)) {
     match e {
         NavEvent::Planned { frontiers, answer, .. } => {
             c.planning_steps += 1;
             // A failed planner's fallback is counted at its PlannerFailed; an answer that names
             // no offered frontier is one too (the first frontier is taken).
-            if answer.chosen_frontier.is_none_or(|id| !frontiers.iter().any(|(i, _)| *i == id)) {
+            if chosen_offered(frontiers, answer).is_none() {
                 c.fallback_decisions += 1;
             }
         }

@@ -300,14 +300,9 @@ fn recording_name(scene_id: &str, episode_id: &str) -> String {
     format!("gsnav_{}_{}.mcap", clean(scene_id), clean(episode_id))
 }
 
-/// FNV-1a (64-bit) of `bytes`, hex: a content identity without a hashing dependency.
+/// [`fnv1a`] in hex: a content identity without a hashing dependency.
 fn fnv1a_hex(bytes: &[u8]) -> String {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    format!("{h:016x}")
+    format!("{:016x}", fnv1a(bytes))
 }
 
 /// The agent an episode ran with: its actions and the step limit.
@@ -343,7 +338,12 @@ pub fn dataset_house(
 /// The random planner's seed for an episode (FNV-1a of its id), shared with `gsnav run
 /// --episodes` so a rerun makes the same choices.
 pub fn episode_seed(episode_id: &str) -> u64 {
-    episode_id.bytes().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(b)).wrapping_mul(0x100_0000_01b3))
+    fnv1a(episode_id.as_bytes())
+}
+
+/// FNV-1a (64-bit) of `bytes`: the episodes' seeds and the setups' content identities.
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |a, b| (a ^ u64::from(*b)).wrapping_mul(0x100_0000_01b3))
 }
 
 pub fn parse_size(s: &str) -> Result<(u32, u32)> {

@@ -28,8 +28,7 @@ impl Observation {
     /// The camera's floor position (x, z) in metres.
     #[must_use]
     pub fn agent_xz_m(&self) -> [f64; 2] {
-        let t = self.world_from_camera.translation.vector;
-        [f64::from(t.x), f64::from(t.z)]
+        crate::navigator::agent_xz_of(&self.world_from_camera)
     }
 }
 

@@ -47,6 +47,8 @@ pub enum RecordError {
     Encode { kind: &'static str, message: String },
     #[error("{path}: not a gsnav recording: {why}")]
     NotGsnav { path: String, why: String },
+    #[error("{path}: damaged: {why}")]
+    Damaged { path: String, why: String },
     #[error(
         "{path}: written with event schema {found}, this gsnav reads event schema {expected}: regenerate it with this gsnav (scripts/make_samples.sh for the samples)"
     )]

@@ -265,7 +265,7 @@ fn readable_prefix(bytes: &[u8]) -> (&[u8], Option<String>) {
 /// does not check) becomes an error instead of ending the process.
 fn guarded<T>(what: &str, f: impl FnOnce() -> Result<T, RecordError>) -> Result<T, RecordError> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f))
-        .unwrap_or_else(|_| Err(RecordError::NotGsnav { path: what.to_string(), why: "the MCAP reader failed on a damaged record".into() }))
+        .unwrap_or_else(|_| Err(RecordError::Damaged { path: what.to_string(), why: "the MCAP reader failed on a damaged record".into() }))
 }
 
 /// The messages of `bytes` in file order, no record (inside a chunk too) longer than

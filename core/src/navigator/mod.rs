@@ -165,13 +165,15 @@ impl std::fmt::Debug for Navigator {
 }
 
 /// The agent's heading on the map (radians) from the camera pose.
-pub(crate) fn heading_of(world_from_camera: &Isometry3<f32>) -> f64 {
+#[must_use]
+pub fn heading_of(world_from_camera: &Isometry3<f32>) -> f64 {
     let f = world_from_camera.rotation * Vector3::z();
     heading_in_map_rad([f64::from(f.x), f64::from(f.z)])
 }
 
 /// The agent's floor position (x, z) from the camera pose.
-pub(crate) fn agent_xz_of(world_from_camera: &Isometry3<f32>) -> [f64; 2] {
+#[must_use]
+pub fn agent_xz_of(world_from_camera: &Isometry3<f32>) -> [f64; 2] {
     let t = world_from_camera.translation.vector;
     [f64::from(t.x), f64::from(t.z)]
 }

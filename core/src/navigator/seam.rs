@@ -12,7 +12,7 @@ use crate::annotate::{
     AnnotationConfig, BevFrontier, annotate_bev, annotate_fpv, composite, context_ray_extent, crop_bev, draw_context_sightings_bev, draw_sightings_bev,
     encode_png, unobserved_colour_name,
 };
-use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map, heading_in_map_rad};
+use crate::exploration::{ExplorationConfig, ExplorationMap, MapExtent, build_exploration_map};
 use crate::policy::prompts::{PromptKind, PromptTemplate};
 use crate::policy::{FrontierFacts, PlanningQuery, QueryImage};
 use crate::sighting::{ContextSightings, Sighting};
@@ -108,15 +108,13 @@ impl PlanningInputs {
     /// The agent's floor position (x, z).
     #[must_use]
     pub fn agent_xz_m(&self) -> [f64; 2] {
-        let t = self.world_from_camera.translation.vector;
-        [f64::from(t.x), f64::from(t.z)]
+        super::agent_xz_of(&self.world_from_camera)
     }
 
     /// The agent's heading on the map (radians).
     #[must_use]
     pub fn heading_rad(&self) -> f64 {
-        let f = self.world_from_camera.rotation * Vector3::z();
-        heading_in_map_rad([f64::from(f.x), f64::from(f.z)])
+        super::heading_of(&self.world_from_camera)
     }
 
     /// The FPVs' intrinsics.
