@@ -65,7 +65,8 @@ pub struct EvalArgs {
     #[arg(long)]
     pub decisions: Option<PathBuf>,
     /// Record every episode into this folder, one MCAP file each, named by scene and episode id
-    /// (the result line names it; `gsnav info` reads it).
+    /// (the result line names it; `gsnav info` reads it). An evaluation keeps no images
+    /// (`--record-images none`): the replay re-renders the views from the recorded map.
     #[arg(long)]
     pub record_dir: Option<PathBuf>,
 }
@@ -511,6 +512,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                             planner: eval_setup.planner.clone(),
                             detector: eval_setup.detector.clone(),
                             config_toml: config_toml.clone(),
+                            images: gsnav_recordings::ImageMode::None,
                             ..gsnav_recordings::RecordMeta::default()
                         };
                         Some(gsnav_recordings::Recorder::create(&path, meta)?)

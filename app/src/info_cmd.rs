@@ -22,9 +22,12 @@ pub fn run(args: &InfoArgs) -> Result<i32> {
         Err(e) => return Err(e.into()),
     };
     let info = rec.info()?;
+    let channels = rec.channel_stats()?;
+    let schemas = rec.channel_schemas();
     if args.json {
-        let v =
-            serde_json::json!({ "recording": args.recording.display().to_string(), "meta": rec.meta, "info": info, "channels": rec.channels, "cut": rec.cut });
+        let channels: Vec<_> =
+            channels.iter().map(|(t, (n, b))| serde_json::json!({"topic": t, "schema": schemas.get(t), "messages": n, "bytes": b})).collect();
+        let v = serde_json::json!({ "recording": args.recording.display().to_string(), "meta": rec.meta, "info": info, "channels": channels, "cut": rec.cut });
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         let m = &rec.meta;
@@ -40,22 +43,23 @@ pub fn run(args: &InfoArgs) -> Result<i32> {
             m.detector
         );
         println!(
-            "{} steps, {} events, {} planning steps {:?}, {} verification cycles, {} map keyframes (every {} steps), {} splats at the end",
+            "{} steps ({:.1} s simulated), {} events, {} planning steps {:?}, {} verification cycles, {} map keyframes (every {} steps), {} splats at the end, images: {:?}",
             info.steps,
+            info.duration_s,
             info.events,
             info.planning_steps.len(),
             info.planning_steps,
             info.verification_steps.len(),
             info.keyframes,
             m.keyframe_every,
-            info.final_splats
+            info.final_splats,
+            m.images
         );
-        println!("\n| channel | messages | bytes |\n|---|---:|---:|");
-        for (topic, (n, bytes)) in &rec.channels {
-            println!("| {topic} | {n} | {bytes} |");
+        println!("\n| channel | schema | messages | bytes |\n|---|---|---:|---:|");
+        for (topic, (n, bytes)) in &channels {
+            println!("| {topic} | {} | {n} | {bytes} |", schemas.get(topic).map_or("", String::as_str));
         }
-        let config_lines = m.config_toml.lines().count();
-        println!("\nconfig: {config_lines} lines of TOML (gsnav info --json prints it)");
+        println!("\nconfig: {} (gsnav info --json prints the whole TOML)", config_summary(&m.config_toml));
     }
     match &rec.cut {
         None => Ok(0),
@@ -64,6 +68,20 @@ pub fn run(args: &InfoArgs) -> Result<i32> {
             Ok(2)
         }
     }
+}
+
+/// The configuration's sections and a few of the settings that matter most when comparing runs.
+fn config_summary(toml_text: &str) -> String {
+    let Ok(value) = toml_text.parse::<toml::Table>() else { return format!("{} lines of TOML", toml_text.lines().count()) };
+    let root = value.get("navigator").and_then(toml::Value::as_table).unwrap_or(&value);
+    let get = |section: &str, key: &str| root.get(section).and_then(|s| s.get(key)).map(ToString::to_string);
+    let mut parts = vec![format!("{} lines, sections {}", toml_text.lines().count(), root.keys().cloned().collect::<Vec<_>>().join(", "))];
+    for (section, key) in [("mapping", "iterations"), ("viewpoint", "iterations"), ("annotation", "unobserved_colour"), ("verify", "max_actions")] {
+        if let Some(v) = get(section, key) {
+            parts.push(format!("{section}.{key} = {v}"));
+        }
+    }
+    parts.join("; ")
 }
 
 /// `gsnav info` on an MCAP file written by another tool: its profile, library and channels.

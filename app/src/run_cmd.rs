@@ -57,9 +57,12 @@ pub struct RunArgs {
     /// Record every event of the episode into this MCAP file (read it with `gsnav info`).
     #[arg(long)]
     pub record: Option<PathBuf>,
-    /// With --record: also record each observation's images and each panorama.
-    #[arg(long, requires = "record")]
-    pub record_observations: bool,
+    /// With --record or --foxglove: the images kept. `none`: no camera images, and the
+    /// navigator keeps no planning images (unless --frames asks for them); `rgb`: the camera's
+    /// RGB and the planning images (FPVs, BEV, composite, verification views); `all`: also
+    /// depth, and whole observations in the `Observed` events.
+    #[arg(long, default_value = "rgb", value_parser = clap::value_parser!(gsnav_recordings::ImageMode))]
+    pub record_images: gsnav_recordings::ImageMode,
     /// Replace output files that exist already (--out, --record, --record-answers, --frames
     /// images).
     #[arg(long)]
@@ -190,8 +193,13 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let fpv_size = (config.fpv_width, config.fpv_height);
     // A dead VLM endpoint or a refused key fails the run here, before the episode.
     args.nav.check_endpoints()?;
+    let recording = args.record.is_some();
+    if recording && args.record_images == gsnav_recordings::ImageMode::None && args.frames.is_none() {
+        config.keep_images = false;
+    }
     let config_toml = toml::to_string(&config)?;
-    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(args.record_observations);
+    let keep_observations = recording && args.record_images != gsnav_recordings::ImageMode::None;
+    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(keep_observations);
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
         house,
@@ -231,6 +239,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
                 planner,
                 detector,
                 config_toml,
+                images: args.record_images,
                 ..gsnav_recordings::RecordMeta::default()
             };
             Some(gsnav_recordings::Recorder::create(path, meta)?)

@@ -40,7 +40,7 @@ fn a_killed_recording_keeps_every_step_but_the_last() {
     eprintln!("killed: {killed}, {last} steps read, cut: {:?}", r.cut);
     assert!(last >= 3, "{last} steps read");
     for step in 1..last {
-        let events = r.events_at(step);
+        let events = r.events_at(step).unwrap();
         assert!(events.iter().any(|e| matches!(e, gsnav_core::navigator::NavEvent::Acted { .. })), "step {step} of {last} is complete");
     }
     r.map_at(last.saturating_sub(1).max(1)).unwrap();

@@ -110,10 +110,12 @@ pub struct ViewAdjustment {
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct ActivePerception {
     /// The concatenated panorama's opacity (width x height, row-major).
+    #[serde(with = "gsnav_renderer::pixels")]
     pub opacity: Vec<f32>,
     pub width: u32,
     pub height: u32,
     /// Per pixel: DBSCAN cluster of the unobserved pixel, -1 for noise, -2 for observed.
+    #[serde(with = "gsnav_renderer::pixels")]
     pub cluster_of_pixel: Vec<i32>,
     /// Share of unobserved pixels.
     pub unobserved_fraction: f32,

@@ -430,9 +430,11 @@ pub struct MapDelta {
     pub appended: GaussianSet,
     /// Indices (into the map before the step) of the splats the backend changed, ascending,
     /// and their new parameters (no labels: the backend does not change them).
+    #[serde(with = "gsnav_renderer::pixels")]
     pub changed_indices: Vec<u32>,
     pub changed: GaussianSet,
     /// Indices (into the map after appending) of the pruned splats, ascending.
+    #[serde(with = "gsnav_renderer::pixels")]
     pub pruned: Vec<u32>,
 }
 

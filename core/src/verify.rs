@@ -119,9 +119,12 @@ pub struct VerifyView {
     pub world_from_camera: Isometry3<f32>,
     pub width: u32,
     pub height: u32,
+    #[serde(with = "gsnav_renderer::pixels")]
     pub colour: Vec<[f32; 3]>,
+    #[serde(with = "gsnav_renderer::pixels")]
     pub opacity: Vec<f32>,
     /// The map's label per pixel (when the map has labels).
+    #[serde(with = "gsnav_renderer::pixels::option")]
     pub semantic: Option<Vec<u32>>,
     /// The candidate's centre projected into the view (pixels), when in front of the camera.
     pub candidate_px: Option<(f32, f32)>,

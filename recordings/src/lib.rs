@@ -12,11 +12,17 @@
 //!   (the last keyframe at or before it plus the deltas after it); a cut or damaged file gives
 //!   its complete prefix and says where it was cut.
 
+pub mod encode;
+pub mod fox;
+pub mod mcapio;
 pub mod reader;
+pub mod source;
 pub mod writer;
 
+pub use encode::{ChannelSchema, ImageMode, Message, MessageEncoder};
 pub use reader::{ChannelSummary, McapSummary, Recording, RecordingInfo, summarize_mcap};
-pub use writer::{RecordMeta, Recorder};
+pub use source::{ByteSource, CountingSource, FileSource};
+pub use writer::{MessageTap, RecordMeta, Recorder};
 
 /// The channel of each event kind: `/gsnav/event/<Kind>`.
 #[must_use]

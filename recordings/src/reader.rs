@@ -1,29 +1,45 @@
-//! The reader: a recording's events by step, its planning steps and the map at any step.
+//! The reader: a recording's events by step, its planning steps and the map at any step,
+//! read by byte ranges through its index (the summary's chunk indexes), so a step is a seek,
+//! not a scan. A file without its summary (cut by a crash) is walked record by record and its
+//! complete prefix read.
 
-use crate::writer::{Keyframe, RecordMeta};
-use crate::{KEYFRAME_TOPIC, META_TOPIC, RecordError};
+use crate::encode::Keyframe;
+use crate::mcapio::{self, ChannelRec, ChunkRef, RawMessage, SchemaRec};
+use crate::source::{ByteSource, FileSource};
+use crate::writer::RecordMeta;
+use crate::{KEYFRAME_TOPIC, META_TOPIC, RecordError, STEP_NS, event_topic};
 use gsnav_core::navigator::{EVENT_SCHEMA_VERSION, NavEvent, VersionedEvent};
 use gsnav_renderer::GaussianSet;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::{Arc, Mutex};
 
-/// A recording read into memory: every event (in the order written), the keyframes and the
-/// description; for a cut or damaged file, what could be read and where it stopped.
-#[derive(Debug)]
+/// Decoded chunks kept for scrubbing back and forth.
+const CACHED_CHUNKS: usize = 24;
+
+/// An open recording: its description, index and source. Events, messages and maps are read
+/// on demand; a cut or damaged file gives its complete prefix and says where it stopped.
 pub struct Recording {
+    source: Box<dyn ByteSource>,
+    name: String,
     pub meta: RecordMeta,
-    pub events: Vec<NavEvent>,
-    /// Index into `events` of each step's first event, by step.
-    steps: BTreeMap<u32, usize>,
-    /// The keyframes by step.
-    keyframes: BTreeMap<u32, GaussianSet>,
-    /// Per channel: messages and bytes.
-    pub channels: BTreeMap<String, (usize, usize)>,
-    /// Why reading stopped early (`None`: the file is complete, with its footer).
+    chunks: Vec<ChunkRef>,
+    channels: BTreeMap<u16, ChannelRec>,
+    schemas: BTreeMap<u16, SchemaRec>,
+    /// The chunks holding each step's messages.
+    steps: BTreeMap<u32, Vec<usize>>,
+    /// Why reading stopped early (`None`: the file is complete, with its summary).
     pub cut: Option<String>,
+    cache: Mutex<VecDeque<(usize, Arc<Vec<RawMessage>>)>>,
+}
+
+impl std::fmt::Debug for Recording {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Recording").field("name", &self.name).field("chunks", &self.chunks.len()).field("cut", &self.cut).finish_non_exhaustive()
+    }
 }
 
 /// What `gsnav info` prints.
-#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct RecordingInfo {
     pub steps: u32,
     pub planning_steps: Vec<u32>,
@@ -32,72 +48,208 @@ pub struct RecordingInfo {
     pub keyframes: usize,
     pub final_splats: usize,
     pub complete: bool,
+    /// Simulated duration: steps at 10 a second.
+    pub duration_s: f64,
 }
 
 impl Recording {
-    /// Reads a recording file.
+    /// Opens a recording file (read by ranges, not loaded whole).
     pub fn open(path: &std::path::Path) -> Result<Self, RecordError> {
-        let bytes = std::fs::read(path).map_err(|e| RecordError::Read { path: path.display().to_string(), message: e.to_string() })?;
-        Self::from_bytes(&bytes, &path.display().to_string())
+        let name = path.display().to_string();
+        let source = FileSource::open(path).map_err(|e| RecordError::Read { path: name.clone(), message: e.to_string() })?;
+        Self::from_source(Box::new(source), &name)
     }
 
-    /// Reads a recording from its bytes (`name` for messages). A file cut short or damaged
-    /// after its description yields the messages before the damage, with [`Self::cut`] set; one
-    /// that is no gsnav recording, or of another event schema, is an error.
+    /// Reads a recording from its bytes (`name` for messages).
     pub fn from_bytes(bytes: &[u8], name: &str) -> Result<Self, RecordError> {
-        let (readable, damaged) = readable_prefix(bytes);
-        let mut rec = guarded(name, || Self::read_prefix(readable, name))?;
-        if let Some(why) = damaged {
-            rec.cut = Some(why);
-        }
-        Ok(rec)
+        Self::from_source(Box::new(bytes.to_vec()), name)
     }
 
-    fn read_prefix(bytes: &[u8], name: &str) -> Result<Self, RecordError> {
+    /// Opens a recording on any byte source: reads the header, the footer and the summary
+    /// (three ranges), or walks a file without summary. One that is no gsnav recording, or of
+    /// another event schema, is an error.
+    pub fn from_source(source: Box<dyn ByteSource>, name: &str) -> Result<Self, RecordError> {
+        let read = |offset: u64, len: usize| source.read_at(offset, len).map_err(|message| RecordError::Read { path: name.to_string(), message });
         let not_gsnav = |why: String| RecordError::NotGsnav { path: name.to_string(), why };
-        let stream = bounded_messages(bytes);
-        let mut meta = None;
-        let mut rec =
-            Self { meta: RecordMeta::default(), events: Vec::new(), steps: BTreeMap::new(), keyframes: BTreeMap::new(), channels: BTreeMap::new(), cut: None };
-        for (index, message) in stream.enumerate() {
-            let message = match message {
-                Ok(m) => m,
-                Err(e) => {
-                    rec.cut = Some(format!("after {index} messages: {e}"));
-                    break;
-                }
-            };
-            let topic = message.channel.topic.clone();
-            let entry = rec.channels.entry(topic.clone()).or_default();
-            entry.0 += 1;
-            entry.1 += message.data.len();
-            let decode = |m: String| RecordError::Decode { path: name.to_string(), index, topic: topic.clone(), message: m };
-            if topic == META_TOPIC {
-                let m: RecordMeta = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
-                if m.event_schema != EVENT_SCHEMA_VERSION {
-                    return Err(RecordError::Schema { path: name.to_string(), found: m.event_schema, expected: EVENT_SCHEMA_VERSION });
-                }
-                meta = Some(m);
-            } else if meta.is_none() {
-                return Err(not_gsnav(format!("its first message is on {topic}, not {META_TOPIC}")));
-            } else if topic == KEYFRAME_TOPIC {
-                let k: Keyframe = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
-                rec.keyframes.insert(k.step, k.map);
-            } else if topic.starts_with("/gsnav/event/") {
-                let v: VersionedEvent = serde_json::from_slice(&message.data).map_err(|e| decode(e.to_string()))?;
-                if v.schema != EVENT_SCHEMA_VERSION {
-                    return Err(RecordError::Schema { path: name.to_string(), found: v.schema, expected: EVENT_SCHEMA_VERSION });
-                }
-                rec.steps.entry(v.event.step()).or_insert(rec.events.len());
-                rec.events.push(v.event);
+        let len = source.len();
+        if read(0, 8)? != mcap::MAGIC {
+            return Err(not_gsnav("not an MCAP file: it does not start with the MCAP magic".into()));
+        }
+        let tail_len = len.min(64);
+        let tail = read(len - tail_len, tail_len as usize)?;
+        let mut rec = Self {
+            source,
+            name: name.to_string(),
+            meta: RecordMeta::default(),
+            chunks: Vec::new(),
+            channels: BTreeMap::new(),
+            schemas: BTreeMap::new(),
+            steps: BTreeMap::new(),
+            cut: None,
+            cache: Mutex::new(VecDeque::new()),
+        };
+        let indexed = mcapio::summary_start(&tail, len).map(|start| rec.read_summary(start, len - 37)).transpose()?.unwrap_or(false);
+        if !indexed {
+            rec.walk(len);
+        }
+        for (i, c) in rec.chunks.iter().enumerate() {
+            for s in c.start_ns / STEP_NS..=c.end_ns / STEP_NS {
+                rec.steps.entry(s as u32).or_default().push(i);
             }
         }
-        rec.meta =
-            meta.ok_or_else(|| not_gsnav(format!("no {META_TOPIC} message{}", rec.cut.as_ref().map_or(String::new(), |c| format!(" (read stopped {c})")))))?;
-        if rec.cut.is_none() && mcap::read::footer(bytes).is_err() {
-            rec.cut = Some("the file ends without its footer (the writer did not finish)".into());
-        }
+        rec.meta = rec.read_meta()?;
         Ok(rec)
+    }
+
+    /// The summary's schemas, channels and chunk indexes; `false` when they do not describe a
+    /// well-formed file (a damaged summary: the file is walked instead).
+    fn read_summary(&mut self, start: u64, end: u64) -> Result<bool, RecordError> {
+        let bytes =
+            self.source.read_at(start, (end.saturating_sub(start)) as usize).map_err(|message| RecordError::Read { path: self.name.clone(), message })?;
+        let mut chunks = Vec::new();
+        for (op, body) in mcapio::records(&bytes) {
+            let ok = match op {
+                mcapio::OP_SCHEMA => mcapio::parse_schema(body).map(|s| drop(self.schemas.insert(s.id, s))),
+                mcapio::OP_CHANNEL => mcapio::parse_channel(body).map(|c| drop(self.channels.insert(c.id, c))),
+                mcapio::OP_CHUNK_INDEX => mcapio::parse_chunk_index(body).map(|c| chunks.push(c)),
+                _ => Ok(()),
+            };
+            if ok.is_err() {
+                return Ok(false);
+            }
+        }
+        chunks.sort_by_key(|c| c.offset);
+        let sane = chunks.windows(2).all(|w| w[0].offset + w[0].record_len <= w[1].offset) && chunks.last().is_none_or(|c| c.offset + c.record_len <= start);
+        if !sane || chunks.is_empty() {
+            self.channels.clear();
+            self.schemas.clear();
+            return Ok(false);
+        }
+        self.chunks = chunks;
+        Ok(true)
+    }
+
+    /// Walks the records of a file without (usable) summary, keeping every complete chunk up
+    /// to the first that is cut or damaged, and decodes them to learn their channels.
+    fn walk(&mut self, len: u64) {
+        let mut pos = mcap::MAGIC.len() as u64;
+        let mut cut = None;
+        while let Ok(head) = self.source.read_at(pos, 9 + 24) {
+            if head.len() < 9 {
+                if pos < len {
+                    cut = Some(format!("the file ends inside a record header at byte {pos}"));
+                }
+                break;
+            }
+            let op = head[0];
+            let record_len = u64::from_le_bytes(head[1..9].try_into().unwrap_or([0xff; 8]));
+            if record_len > len - pos - 9 {
+                cut = Some(format!("the record at byte {pos} runs past the end of the file (it was cut)"));
+                break;
+            }
+            if op == mcapio::OP_CHUNK {
+                match mcapio::chunk_header(&head[9..], record_len) {
+                    Ok((start_ns, end_ns)) => self.chunks.push(ChunkRef { offset: pos, record_len: 9 + record_len, start_ns, end_ns, channels: None }),
+                    Err(why) => {
+                        cut = Some(format!("the chunk at byte {pos} {why} (a damaged record)"));
+                        break;
+                    }
+                }
+            } else if op == mcapio::OP_DATA_END || op == mcapio::OP_FOOTER {
+                break;
+            }
+            pos += 9 + record_len;
+        }
+        for i in 0..self.chunks.len() {
+            match self.decode_chunk_uncached(i) {
+                Ok(messages) => {
+                    let mut ids: Vec<u16> = messages.iter().map(|m| m.channel_id).collect();
+                    ids.sort_unstable();
+                    ids.dedup();
+                    self.chunks[i].channels = Some(ids);
+                }
+                Err(why) => {
+                    cut = Some(format!("the chunk at byte {} cannot be read: {why}", self.chunks[i].offset));
+                    self.chunks.truncate(i);
+                    break;
+                }
+            }
+        }
+        self.cut = Some(cut.unwrap_or_else(|| "the file ends without its summary (the writer did not finish)".into()));
+    }
+
+    fn decode_chunk_uncached(&mut self, i: usize) -> Result<Vec<RawMessage>, String> {
+        let c = &self.chunks[i];
+        let record = self.source.read_at(c.offset, c.record_len as usize)?;
+        let body = record.get(9..).ok_or("a chunk record without body")?;
+        let records = mcapio::chunk_records(body)?;
+        mcapio::chunk_messages(&records, &mut self.channels, &mut self.schemas)
+    }
+
+    /// Chunk `i`'s messages (decoded once, then cached).
+    fn chunk(&self, i: usize) -> Result<Arc<Vec<RawMessage>>, RecordError> {
+        let damaged = |why: String| RecordError::Damaged { path: self.name.clone(), why };
+        if let Ok(cache) = self.cache.lock()
+            && let Some((_, m)) = cache.iter().find(|(j, _)| *j == i)
+        {
+            return Ok(Arc::clone(m));
+        }
+        let c = self.chunks.get(i).ok_or_else(|| damaged(format!("no chunk {i}")))?;
+        let record = self.source.read_at(c.offset, c.record_len as usize).map_err(|message| RecordError::Read { path: self.name.clone(), message })?;
+        let body = record.get(9..).filter(|_| record.first() == Some(&mcapio::OP_CHUNK)).ok_or_else(|| damaged(format!("no chunk at byte {}", c.offset)))?;
+        let records = mcapio::chunk_records(body).map_err(|w| damaged(format!("the chunk at byte {}: {w}", c.offset)))?;
+        // Channels are all known (summary, or the walk); the records' copies are not needed.
+        let (mut ch, mut sc) = (BTreeMap::new(), BTreeMap::new());
+        let messages = Arc::new(mcapio::chunk_messages(&records, &mut ch, &mut sc).map_err(|w| damaged(format!("the chunk at byte {}: {w}", c.offset)))?);
+        if let Ok(mut cache) = self.cache.lock() {
+            cache.push_front((i, Arc::clone(&messages)));
+            cache.truncate(CACHED_CHUNKS);
+        }
+        Ok(messages)
+    }
+
+    fn read_meta(&self) -> Result<RecordMeta, RecordError> {
+        let not_gsnav = |why: String| RecordError::NotGsnav { path: self.name.clone(), why };
+        let first = match self.chunks.first() {
+            Some(_) => self.chunk(0)?,
+            None => return Err(not_gsnav(format!("no {META_TOPIC} message{}", self.cut.as_ref().map_or(String::new(), |c| format!(" ({c})"))))),
+        };
+        let m = first.first().ok_or_else(|| not_gsnav("its first chunk is empty".into()))?;
+        let topic = self.topic(m.channel_id);
+        if topic != META_TOPIC {
+            return Err(not_gsnav(format!("its first message is on {topic}, not {META_TOPIC}")));
+        }
+        let meta: RecordMeta = serde_json::from_slice(&m.data).map_err(|e| self.decode_error(0, META_TOPIC, &e.to_string()))?;
+        if meta.event_schema != EVENT_SCHEMA_VERSION {
+            return Err(RecordError::Schema { path: self.name.clone(), found: meta.event_schema, expected: EVENT_SCHEMA_VERSION });
+        }
+        Ok(meta)
+    }
+
+    fn decode_error(&self, index: usize, topic: &str, message: &str) -> RecordError {
+        RecordError::Decode { path: self.name.clone(), index, topic: topic.to_string(), message: message.to_string() }
+    }
+
+    /// The topic of a channel id ("" when unknown).
+    fn topic(&self, id: u16) -> &str {
+        self.channels.get(&id).map_or("", |c| c.topic.as_str())
+    }
+
+    fn channel_id(&self, topic: &str) -> Option<u16> {
+        self.channels.values().find(|c| c.topic == topic).map(|c| c.id)
+    }
+
+    /// The steps whose chunks hold a message on `topic` (from the index: nothing decoded).
+    fn steps_with(&self, topic: &str) -> Vec<u32> {
+        let Some(id) = self.channel_id(topic) else { return Vec::new() };
+        let mut out: Vec<u32> = self
+            .chunks
+            .iter()
+            .filter(|c| c.channels.as_ref().is_none_or(|ids| ids.contains(&id)))
+            .flat_map(|c| (c.start_ns / STEP_NS) as u32..=(c.end_ns / STEP_NS) as u32)
+            .collect();
+        out.dedup();
+        out
     }
 
     /// The last step recorded (0: none).
@@ -106,33 +258,92 @@ impl Recording {
         self.steps.keys().next_back().copied().unwrap_or(0)
     }
 
-    /// The events of step `step`, in order.
-    #[must_use]
-    pub fn events_at(&self, step: u32) -> &[NavEvent] {
-        let Some(&start) = self.steps.get(&step) else { return &[] };
-        let end = self.steps.range(step + 1..).next().map_or(self.events.len(), |(_, &i)| i);
-        &self.events[start..end]
+    /// The steps recorded (1 to [`Self::last_step`] for a navigator's recording).
+    pub fn steps(&self) -> impl Iterator<Item = u32> + '_ {
+        self.steps.keys().copied().filter(|&s| s > 0)
+    }
+
+    /// Every message of step `step` (gsnav's and Foxglove's channels), in order: topic, log
+    /// time and bytes.
+    pub fn messages_at(&self, step: u32) -> Result<Vec<(String, RawMessage)>, RecordError> {
+        self.messages_where(step, |_| true)
+    }
+
+    fn messages_where(&self, step: u32, want: impl Fn(&str) -> bool) -> Result<Vec<(String, RawMessage)>, RecordError> {
+        let range = u64::from(step) * STEP_NS..u64::from(step + 1) * STEP_NS;
+        let mut out = Vec::new();
+        for &i in self.steps.get(&step).map_or(&[][..], Vec::as_slice) {
+            for m in self.chunk(i)?.iter().filter(|m| range.contains(&m.log_time_ns)) {
+                let topic = self.topic(m.channel_id);
+                if want(topic) {
+                    out.push((topic.to_string(), m.clone()));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The navigator's events of step `step`, in order.
+    pub fn events_at(&self, step: u32) -> Result<Vec<NavEvent>, RecordError> {
+        self.messages_where(step, |t| t.starts_with("/gsnav/event/"))?.iter().enumerate().map(|(i, (t, m))| self.event(i, t, &m.data)).collect()
+    }
+
+    fn event(&self, index: usize, topic: &str, data: &[u8]) -> Result<NavEvent, RecordError> {
+        let v: VersionedEvent = serde_json::from_slice(data).map_err(|e| self.decode_error(index, topic, &e.to_string()))?;
+        if v.schema != EVENT_SCHEMA_VERSION {
+            return Err(RecordError::Schema { path: self.name.clone(), found: v.schema, expected: EVENT_SCHEMA_VERSION });
+        }
+        Ok(v.event)
+    }
+
+    /// Every event of the recording, in order.
+    pub fn events(&self) -> Result<Vec<NavEvent>, RecordError> {
+        let mut out = Vec::new();
+        for s in self.steps() {
+            out.extend(self.events_at(s)?);
+        }
+        Ok(out)
     }
 
     /// The steps with a planning decision.
     #[must_use]
     pub fn planning_steps(&self) -> Vec<u32> {
-        self.events.iter().filter(|e| matches!(e, NavEvent::Planned { .. })).map(NavEvent::step).collect()
+        self.steps_with(&event_topic("Planned"))
+    }
+
+    /// The steps with a re-verification cycle.
+    #[must_use]
+    pub fn verification_steps(&self) -> Vec<u32> {
+        self.steps_with(&event_topic("Verified"))
+    }
+
+    /// The steps with a map keyframe.
+    #[must_use]
+    pub fn keyframe_steps(&self) -> Vec<u32> {
+        self.steps_with(KEYFRAME_TOPIC)
     }
 
     /// The Gaussian map after step `step`'s update: the last keyframe at or before it, then the
-    /// deltas of the steps after the keyframe.
+    /// deltas of the steps after the keyframe (each step's map messages have their own chunk,
+    /// so this reads one keyframe and small deltas).
     pub fn map_at(&self, step: u32) -> Result<GaussianSet, RecordError> {
-        if !self.steps.contains_key(&step) {
+        if step == 0 || !self.steps.contains_key(&step) {
             return Err(RecordError::NoStep { step, last: self.last_step() });
         }
-        let (from, mut map) = match self.keyframes.range(..=step).next_back() {
-            Some((&k, map)) => (k + 1, map.clone()),
+        let keyframe = self.keyframe_steps().into_iter().rfind(|&k| k <= step);
+        let (from, mut map) = match keyframe {
+            Some(k) => {
+                let msgs = self.messages_where(k, |t| t == KEYFRAME_TOPIC)?;
+                let (_, m) = msgs.first().ok_or_else(|| RecordError::Damaged { path: self.name.clone(), why: format!("no keyframe at step {k}") })?;
+                let kf: Keyframe = serde_json::from_slice(&m.data).map_err(|e| self.decode_error(0, KEYFRAME_TOPIC, &e.to_string()))?;
+                (k + 1, kf.map)
+            }
             None => (1, GaussianSet::with_sh_degree(0)),
         };
+        let topic = event_topic("MapUpdated");
         for s in from..=step {
-            for e in self.events_at(s) {
-                if let NavEvent::MapUpdated { delta, .. } = e {
+            for (i, (t, m)) in self.messages_where(s, |t| t == topic)?.iter().enumerate() {
+                if let NavEvent::MapUpdated { delta, .. } = self.event(i, t, &m.data)? {
                     delta.apply(&mut map)?;
                 }
             }
@@ -140,19 +351,39 @@ impl Recording {
         Ok(map)
     }
 
+    /// Messages and bytes per channel (reads every chunk).
+    pub fn channel_stats(&self) -> Result<BTreeMap<String, (usize, usize)>, RecordError> {
+        let mut out: BTreeMap<String, (usize, usize)> = BTreeMap::new();
+        for i in 0..self.chunks.len() {
+            for m in self.chunk(i)?.iter() {
+                let e = out.entry(self.topic(m.channel_id).to_string()).or_default();
+                e.0 += 1;
+                e.1 += m.data.len();
+            }
+        }
+        Ok(out)
+    }
+
+    /// The schema name of each channel, by topic.
+    #[must_use]
+    pub fn channel_schemas(&self) -> BTreeMap<String, String> {
+        self.channels.values().map(|c| (c.topic.clone(), self.schemas.get(&c.schema_id).map(|s| s.name.clone()).unwrap_or_default())).collect()
+    }
+
     /// A summary for `gsnav info`.
     pub fn info(&self) -> Result<RecordingInfo, RecordError> {
         let last = self.last_step();
         let final_splats = if last == 0 { 0 } else { self.map_at(last)?.len() };
-        let verification_steps = self.events.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).map(NavEvent::step).collect();
+        let events = self.channel_stats()?.iter().filter(|(t, _)| t.starts_with("/gsnav/event/")).map(|(_, (n, _))| n).sum();
         Ok(RecordingInfo {
             steps: last,
             planning_steps: self.planning_steps(),
-            verification_steps,
-            events: self.events.len(),
-            keyframes: self.keyframes.len(),
+            verification_steps: self.verification_steps(),
+            events,
+            keyframes: self.keyframe_steps().len(),
             final_splats,
             complete: self.cut.is_none(),
+            duration_s: f64::from(last) * STEP_NS as f64 * 1e-9,
         })
     }
 }

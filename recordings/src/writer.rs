@@ -1,8 +1,8 @@
 //! The MCAP writer: a sink of the navigator's events ([`Recorder`]).
 
-use crate::{KEYFRAME_TOPIC, META_TOPIC, RecordError, STEP_NS, event_topic};
-use gsnav_core::navigator::{EVENT_SCHEMA_VERSION, EventSink, NavEvent, VersionedEvent};
-use gsnav_renderer::GaussianSet;
+use crate::encode::{ImageMode, Message, MessageEncoder, gsnav_schema};
+use crate::{META_TOPIC, RecordError};
+use gsnav_core::navigator::{EVENT_SCHEMA_VERSION, EventSink, NavEvent};
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
@@ -29,48 +29,35 @@ pub struct RecordMeta {
     pub config_toml: String,
     /// Steps between map keyframes.
     pub keyframe_every: u32,
+    /// The images kept.
+    #[serde(default)]
+    pub images: ImageMode,
 }
 
-/// A keyframe message: the map after step `step`'s update.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Keyframe {
-    pub step: u32,
-    pub map: GaussianSet,
+pub use crate::encode::Keyframe;
+
+/// Where a recorder's messages also go while it writes the file: a live server.
+pub trait MessageTap: Send {
+    fn publish(&mut self, message: &Message);
 }
 
-/// Writes the navigator's events into an MCAP file as they come ([`EventSink`]). A write error
-/// is kept (the episode goes on; nothing more is written) and returned by [`Recorder::finish`].
+/// Writes the navigator's events into an MCAP file as they come ([`EventSink`]), through a
+/// [`MessageEncoder`]. A write error is kept (the episode goes on; nothing more is written)
+/// and returned by [`Recorder::finish`].
 pub struct Recorder<W: Write + Seek> {
     writer: Option<mcap::Writer<W>>,
-    channels: HashMap<&'static str, u16>,
-    keyframe_channel: u16,
-    /// The map as the deltas build it, for the keyframes.
-    map: GaussianSet,
-    keyframe_every: u32,
-    step: u32,
-    /// Messages within the current step (their log-time offset).
-    in_step: u64,
+    encoder: MessageEncoder,
+    /// Channel ids by topic, added as topics first appear.
+    channels: HashMap<String, u16>,
     sequence: u32,
+    tap: Option<Box<dyn MessageTap>>,
     error: Option<RecordError>,
 }
 
 impl<W: Write + Seek> std::fmt::Debug for Recorder<W> {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Recorder").field("step", &self.step).field("messages", &self.sequence).field("error", &self.error).finish_non_exhaustive()
+        f.debug_struct("Recorder").field("step", &self.encoder.step()).field("messages", &self.sequence).field("error", &self.error).finish_non_exhaustive()
     }
-}
-
-/// The JSON schema of a channel: self-describing enough for generic readers (Foxglove shows
-/// the JSON; the title and version say what it is).
-fn schema(title: &str) -> Vec<u8> {
-    serde_json::json!({
-        "$schema": "https://json-schema.org/draft/2020-12/schema",
-        "title": title,
-        "type": "object",
-        "x-gsnav-event-schema": EVENT_SCHEMA_VERSION,
-    })
-    .to_string()
-    .into_bytes()
 }
 
 impl<W: Write + Seek> Recorder<W> {
@@ -86,18 +73,6 @@ impl<W: Write + Seek> Recorder<W> {
             .library(format!("gsnav {}", meta.gsnav_version))
             .chunk_size(None);
         let mut writer = mcap::Writer::with_options(w, options)?;
-        let none = BTreeMap::new();
-        let mut channels = HashMap::new();
-        for kind in NavEvent::KINDS {
-            let sid = writer.add_schema(&format!("gsnav.{kind}"), "jsonschema", &schema(&format!("gsnav navigator event {kind}")))?;
-            channels.insert(kind, writer.add_channel(sid, &event_topic(kind), "json", &none)?);
-        }
-        let sid = writer.add_schema("gsnav.MapKeyframe", "jsonschema", &schema("gsnav Gaussian map keyframe (the map after the step's update)"))?;
-        let keyframe_channel = writer.add_channel(sid, KEYFRAME_TOPIC, "json", &none)?;
-        let sid = writer.add_schema("gsnav.RecordMeta", "jsonschema", &schema("gsnav recording description"))?;
-        let meta_channel = writer.add_channel(sid, META_TOPIC, "json", &none)?;
-        let text = serde_json::to_vec(&meta).map_err(|e| RecordError::Encode { kind: "meta", message: e.to_string() })?;
-        writer.write_to_known_channel(&mcap::records::MessageHeader { channel_id: meta_channel, sequence: 0, log_time: 0, publish_time: 0 }, &text)?;
         let mut record = BTreeMap::new();
         record.insert("gsnav_version".to_string(), meta.gsnav_version.clone());
         record.insert("event_schema".to_string(), meta.event_schema.to_string());
@@ -106,19 +81,34 @@ impl<W: Write + Seek> Recorder<W> {
         record.insert("target".to_string(), meta.target.clone());
         record.insert("planner".to_string(), meta.planner.clone());
         record.insert("detector".to_string(), meta.detector.clone());
+        record.insert("images".to_string(), format!("{:?}", meta.images).to_lowercase());
         writer.write_metadata(&mcap::records::Metadata { name: "gsnav".into(), metadata: record })?;
-        writer.flush()?;
-        Ok(Self {
+        let mut rec = Self {
             writer: Some(writer),
-            channels,
-            keyframe_channel,
-            map: GaussianSet::with_sh_degree(0),
-            keyframe_every: meta.keyframe_every,
-            step: 0,
-            in_step: 1,
-            sequence: 1,
+            encoder: MessageEncoder::new(meta.images, meta.keyframe_every),
+            channels: HashMap::new(),
+            sequence: 0,
+            tap: None,
             error: None,
-        })
+        };
+        let text = serde_json::to_vec(&meta).map_err(|e| RecordError::Encode { kind: "meta", message: e.to_string() })?;
+        rec.write_message(&Message {
+            topic: META_TOPIC.into(),
+            schema: gsnav_schema("gsnav.RecordMeta", "gsnav recording description"),
+            log_time_ns: 0,
+            data: text,
+        })?;
+        if let Some(w) = rec.writer.as_mut() {
+            w.flush()?;
+        }
+        Ok(rec)
+    }
+
+    /// Also sends every message to `tap` (a live server) as it is written.
+    #[must_use]
+    pub fn with_tap(mut self, tap: Box<dyn MessageTap>) -> Self {
+        self.tap = Some(tap);
+        self
     }
 
     /// Closes the file (summary, indexes): the messages written, or the first error met while
@@ -149,35 +139,41 @@ impl<W: Write + Seek> Recorder<W> {
         self.error.as_ref()
     }
 
-    fn write(&mut self, event: &NavEvent) -> Result<(), RecordError> {
+    fn write_message(&mut self, m: &Message) -> Result<(), RecordError> {
         let Some(writer) = self.writer.as_mut() else { return Ok(()) };
-        let step = event.step();
-        if step != self.step {
-            // The previous step is complete: close its chunk, so a kill loses at most this one.
-            writer.flush()?;
-            self.step = step;
-            self.in_step = 0;
-        }
-        let kind = event.kind();
-        let channel_id = self.channels[kind];
-        let text = serde_json::to_vec(&VersionedEvent::new(event.clone())).map_err(|e| RecordError::Encode { kind, message: e.to_string() })?;
-        let log_time = u64::from(step) * STEP_NS + self.in_step;
-        writer.write_to_known_channel(&mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time, publish_time: log_time }, &text)?;
+        let channel_id = if let Some(&id) = self.channels.get(&m.topic) {
+            id
+        } else {
+            let s = &m.schema;
+            let sid = writer.add_schema(&s.name, &s.encoding, &s.data)?;
+            let id = writer.add_channel(sid, &m.topic, &s.message_encoding, &BTreeMap::new())?;
+            self.channels.insert(m.topic.clone(), id);
+            id
+        };
+        let header = mcap::records::MessageHeader { channel_id, sequence: self.sequence, log_time: m.log_time_ns, publish_time: m.log_time_ns };
+        writer.write_to_known_channel(&header, &m.data)?;
         self.sequence += 1;
-        self.in_step += 1;
-        if let NavEvent::MapUpdated { delta, .. } = event {
-            delta.apply(&mut self.map)?;
-            if step.is_multiple_of(self.keyframe_every) {
-                let text = serde_json::to_vec(&Keyframe { step, map: self.map.clone() })
-                    .map_err(|e| RecordError::Encode { kind: "keyframe", message: e.to_string() })?;
-                let log_time = u64::from(step) * STEP_NS + self.in_step;
-                writer.write_to_known_channel(
-                    &mcap::records::MessageHeader { channel_id: self.keyframe_channel, sequence: self.sequence, log_time, publish_time: log_time },
-                    &text,
-                )?;
-                self.sequence += 1;
-                self.in_step += 1;
-            }
+        if let Some(tap) = self.tap.as_mut() {
+            tap.publish(m);
+        }
+        Ok(())
+    }
+
+    fn write(&mut self, event: &NavEvent) -> Result<(), RecordError> {
+        // The previous step is complete: close its chunk, so a kill loses at most this one.
+        // The map's messages get a chunk of their own, so `map_at` reads deltas without the
+        // step's images.
+        let map = matches!(event, NavEvent::MapUpdated { .. });
+        if (map || self.encoder.starts_step(event))
+            && let Some(w) = self.writer.as_mut()
+        {
+            w.flush()?;
+        }
+        for m in self.encoder.encode(event)? {
+            self.write_message(&m)?;
+        }
+        if map && let Some(w) = self.writer.as_mut() {
+            w.flush()?;
         }
         Ok(())
     }

@@ -15,11 +15,11 @@ fn python() -> Option<PathBuf> {
     let p = std::env::var_os("GSNAV_PYTHON")
         .map(PathBuf::from)
         .or_else(|| std::env::var_os("HOME").map(|h| PathBuf::from(h).join(".cache/gsnav/venv/bin/python")))?;
-    let ok = std::process::Command::new(&p).args(["-c", "import mcap, zstandard"]).output().is_ok_and(|o| o.status.success());
+    let ok = std::process::Command::new(&p).args(["-c", "import mcap, zstandard, foxglove_schemas_protobuf"]).output().is_ok_and(|o| o.status.success());
     if ok {
         return Some(p);
     }
-    assert!(std::env::var_os("CI").is_none(), "{}: no Python with mcap and zstandard; scripts/test.sh installs them", p.display());
+    assert!(std::env::var_os("CI").is_none(), "{}: no Python with mcap, zstandard and foxglove-schemas-protobuf; scripts/test.sh installs them", p.display());
     eprintln!("SKIPPED the Python mcap reader: {} has no mcap (scripts/test.sh installs it)", p.display());
     None
 }
@@ -49,12 +49,22 @@ fn pythons_mcap_reads_every_channel_of_a_recording() {
     let py = read_with_python(&python, &path, false);
     assert_eq!(py["steps"].as_u64().unwrap(), u64::from(rec.last_step()));
     let channels = py["channels"].as_object().unwrap();
-    for (topic, (n, _)) in &rec.channels {
+    let ours = rec.channel_stats().unwrap();
+    for (topic, (n, _)) in &ours {
         let c = &channels[topic];
         assert_eq!(c["messages"].as_u64().unwrap() as usize, *n, "{topic}");
-        assert_eq!((c["schema_encoding"].as_str().unwrap(), c["message_encoding"].as_str().unwrap()), ("jsonschema", "json"), "{topic}");
+        let encodings = (c["schema_encoding"].as_str().unwrap(), c["message_encoding"].as_str().unwrap());
+        let expected = if topic.starts_with("/gsnav/") { ("jsonschema", "json") } else { ("protobuf", "protobuf") };
+        assert_eq!(encodings, expected, "{topic}");
     }
-    assert_eq!(channels.len(), rec.channels.len());
+    assert_eq!(channels.len(), ours.len());
+    let total: usize = ours.values().map(|c| c.0).sum();
+    assert_eq!(py["decoded"].as_u64().unwrap() as usize, total, "Python decodes every message");
+    // Foxglove's schemas are there, decoded by Foxglove's published classes.
+    for topic in ["/camera/rgb", "/camera/calibration", "/tf", "/scene/trajectory", "/scene/frontiers", "/map/splats", "/log", "/planning/composite"] {
+        assert!(channels.contains_key(topic), "{topic} missing: {:?}", channels.keys());
+    }
+    assert!(py["images"].as_u64().unwrap() > 0, "the events' images were checked");
     // Cut in the middle: Python's streaming reader reads the complete part.
     let bytes = std::fs::read(&path).unwrap();
     let cut = dir.join("cut.mcap");

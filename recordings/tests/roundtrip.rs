@@ -8,7 +8,7 @@ mod common;
 
 use common::record;
 use gsnav_core::navigator::NavEvent;
-use gsnav_recordings::Recording;
+use gsnav_recordings::{ImageMode, Recording};
 use gsnav_renderer::GaussianSet;
 
 fn same_bits(a: &GaussianSet, b: &GaussianSet) -> bool {
@@ -29,17 +29,20 @@ fn same_bits(a: &GaussianSet, b: &GaussianSet) -> bool {
 #[test]
 fn every_event_reads_back_and_the_map_at_every_step_is_the_navigators() {
     for (house, category, keyframe_every) in [(1, "chair", 7), (3, "bed", 50)] {
-        let (bytes, events, maps) = record(house, category, 80, keyframe_every, false);
+        let (bytes, events, maps) = record(house, category, 80, keyframe_every, ImageMode::All);
         let rec = Recording::from_bytes(&bytes, "memory").unwrap();
         assert!(rec.cut.is_none(), "{:?}", rec.cut);
         assert_eq!(rec.meta.target, category);
-        assert_eq!(rec.events.len(), events.len());
-        assert!(rec.events == events, "house {house}: the events read back differ");
+        let read = rec.events().unwrap();
+        assert_eq!(read.len(), events.len());
+        assert!(read == events, "house {house}: the events read back differ");
+        assert!(events.iter().any(|e| matches!(e, NavEvent::Observed { observation: Some(_), .. })));
         assert_eq!(rec.last_step() as usize, maps.len());
         for (i, map) in maps.iter().enumerate() {
             let step = i as u32 + 1;
             assert!(same_bits(&rec.map_at(step).unwrap(), map), "house {house} step {step}: map_at differs from the navigator's map");
-            assert!(rec.events_at(step).iter().all(|e| e.step() == step) && !rec.events_at(step).is_empty());
+            let at = rec.events_at(step).unwrap();
+            assert!(at.iter().all(|e| e.step() == step) && !at.is_empty());
         }
         assert!(!rec.planning_steps().is_empty());
         let info = rec.info().unwrap();
@@ -48,13 +51,24 @@ fn every_event_reads_back_and_the_map_at_every_step_is_the_navigators() {
     }
 }
 
-/// Observations kept (the images in `Observed`, the panoramas) read back too.
+/// With `--record-images rgb` the observation leaves `Observed` (its RGB is on `/camera/rgb`);
+/// with `none` no camera image is written.
 #[test]
-fn observations_and_panoramas_read_back() {
-    let (bytes, events, _) = record(1, "chair", 12, 50, true);
-    let rec = Recording::from_bytes(&bytes, "memory").unwrap();
-    assert!(events.iter().any(|e| matches!(e, NavEvent::Observed { observation: Some(_), .. })));
-    assert!(rec.events == events);
+fn image_modes_keep_what_they_say() {
+    for mode in [ImageMode::Rgb, ImageMode::None] {
+        let (bytes, events, _) = record(1, "chair", 12, 50, mode);
+        let rec = Recording::from_bytes(&bytes, "memory").unwrap();
+        let stripped: Vec<NavEvent> = events
+            .into_iter()
+            .map(|e| match e {
+                NavEvent::Observed { step, world_from_camera, intrinsics, .. } => NavEvent::Observed { step, world_from_camera, intrinsics, observation: None },
+                e => e,
+            })
+            .collect();
+        assert!(rec.events().unwrap() == stripped, "{mode:?}");
+        let rgb = rec.channel_stats().unwrap().get("/camera/rgb").map_or(0, |c| c.0);
+        assert_eq!(rgb, if mode == ImageMode::Rgb { 12 } else { 0 }, "{mode:?}");
+    }
 }
 
 /// A file cut at any of 200 offsets or with random bytes flipped: the reader never panics, and
@@ -62,7 +76,7 @@ fn observations_and_panoramas_read_back() {
 /// that it was cut.
 #[test]
 fn a_cut_or_damaged_file_yields_its_complete_prefix() {
-    let (bytes, events, _) = record(1, "chair", 40, 10, false);
+    let (bytes, events, _) = record(1, "chair", 40, 10, ImageMode::Rgb);
     let mut state = 0x9E37_79B9_7F4A_7C15_u64;
     let mut next = move || {
         state ^= state << 13;
@@ -70,14 +84,24 @@ fn a_cut_or_damaged_file_yields_its_complete_prefix() {
         state ^= state << 17;
         state
     };
+    let stripped: Vec<NavEvent> = events
+        .iter()
+        .map(|e| match e {
+            NavEvent::Observed { step, world_from_camera, intrinsics, .. } => {
+                NavEvent::Observed { step: *step, world_from_camera: *world_from_camera, intrinsics: *intrinsics, observation: None }
+            }
+            e => e.clone(),
+        })
+        .collect();
     let mut prefixes = 0;
     for _ in 0..200 {
         let cut = (next() % bytes.len() as u64) as usize;
         match Recording::from_bytes(&bytes[..cut], "cut") {
             Ok(rec) => {
                 assert!(rec.cut.is_some(), "a file cut at {cut} of {} says so", bytes.len());
-                assert!(rec.events.len() <= events.len() && rec.events[..] == events[..rec.events.len()], "cut at {cut}: not a prefix");
-                prefixes += usize::from(!rec.events.is_empty());
+                let read = rec.events().unwrap();
+                assert!(read.len() <= events.len() && read[..] == stripped[..read.len()], "cut at {cut}: not a prefix");
+                prefixes += usize::from(!read.is_empty());
             }
             Err(e) => assert!(!e.to_string().is_empty()),
         }
@@ -91,6 +115,6 @@ fn a_cut_or_damaged_file_yields_its_complete_prefix() {
             damaged[i] ^= 1 << (next() % 8);
         }
         // Any outcome but a panic: an error, a prefix, or (a flip in padding) the whole.
-        let _ = Recording::from_bytes(&damaged, "damaged").map(|r| r.info());
+        let _ = Recording::from_bytes(&damaged, "damaged").map(|r| (r.info(), r.events(), r.map_at(r.last_step())));
     }
 }

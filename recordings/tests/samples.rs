@@ -21,14 +21,16 @@ fn the_samples_open_with_the_current_reader() {
         assert!(rec.cut.is_none() && rec.meta.target == target, "{:?}", rec.meta);
         assert!(!rec.planning_steps().is_empty());
         for step in 1..=rec.last_step() {
-            let splats = rec.events_at(step).iter().find_map(|e| if let NavEvent::MapUpdated { splats, .. } = e { Some(*splats) } else { None }).unwrap();
+            let splats =
+                rec.events_at(step).unwrap().iter().find_map(|e| if let NavEvent::MapUpdated { splats, .. } = e { Some(*splats) } else { None }).unwrap();
             assert_eq!(rec.map_at(step).unwrap().len(), splats, "{target} step {step}");
         }
     }
-    let stopped = |rec: &Recording| rec.events.iter().any(|e| matches!(e, NavEvent::Acted { action: gsnav_core::Action::Stop, .. }));
-    assert!(stopped(&success) && success.events.iter().any(|e| matches!(e, NavEvent::Verified { verification, .. } if verification.confirmed)));
+    let (success, noisy) = (success.events().unwrap(), noisy.events().unwrap());
+    let stopped = |events: &[NavEvent]| events.iter().any(|e| matches!(e, NavEvent::Acted { action: gsnav_core::Action::Stop, .. }));
+    assert!(stopped(&success) && success.iter().any(|e| matches!(e, NavEvent::Verified { verification, .. } if verification.confirmed)));
     assert!(
-        noisy.events.iter().any(|e| matches!(e, NavEvent::Verified { verification, .. } if !verification.confirmed)),
+        noisy.iter().any(|e| matches!(e, NavEvent::Verified { verification, .. } if !verification.confirmed)),
         "the noisy sample holds a rejected re-verification"
     );
 }

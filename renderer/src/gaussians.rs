@@ -19,18 +19,26 @@ pub enum GaussianError {
 
 /// A set of 3D Gaussians. Every array has one entry per splat, except `sh`, which has
 /// `sh::coeff_count(sh_degree)` RGB coefficients per splat, splat-major (`sh[i * K + k]`).
+/// Serialised with each array as base64 little-endian bytes ([`crate::pixels`]): exact, and
+/// `+inf` logits survive (JSON numbers cannot hold them).
 #[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GaussianSet {
+    #[serde(with = "crate::pixels")]
     pub means: Vec<[f32; 3]>,
     /// Rotation quaternions as (w, x, y, z); normalised on use.
+    #[serde(with = "crate::pixels")]
     pub rotations: Vec<[f32; 4]>,
     /// Natural log of the per-axis standard deviations.
+    #[serde(with = "crate::pixels")]
     pub log_scales: Vec<[f32; 3]>,
     /// Opacity before the sigmoid; `+inf` (opacity 1) occurs in real files.
+    #[serde(with = "crate::pixels")]
     pub opacity_logits: Vec<f32>,
     pub sh_degree: u32,
+    #[serde(with = "crate::pixels")]
     pub sh: Vec<[f32; 3]>,
     /// Optional semantic label per splat.
+    #[serde(with = "crate::pixels::option")]
     pub labels: Option<Vec<u32>>,
 }
 

@@ -3,8 +3,10 @@
 /// An 8-bit RGB pixel.
 pub type Rgb8 = [u8; 3];
 
-/// A row-major image: pixel `(x, y)` lives at `data[y * width + x]`.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+/// A row-major image: pixel `(x, y)` lives at `data[y * width + x]`. Serialised as
+/// `{width, height, pixel, data}` with the pixels' little-endian bytes in base64
+/// ([`crate::pixels`]): exact, and a fraction of the size of a JSON array of numbers.
+#[derive(Clone, Debug, PartialEq)]
 pub struct Image<T> {
     pub width: u32,
     pub height: u32,

@@ -21,6 +21,7 @@ pub mod image;
 pub mod loss;
 pub mod math;
 pub mod optim;
+pub mod pixels;
 pub mod ply;
 pub mod raster;
 pub mod reference;

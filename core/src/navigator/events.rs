@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 /// The version of the event schema: bumped whenever an event's serialised shape changes, so a
 /// reader can refuse (or convert) a recording written by another version.
-pub const EVENT_SCHEMA_VERSION: u32 = 1;
+pub const EVENT_SCHEMA_VERSION: u32 = 2;
 
 /// An event with the schema version it was written in (the unit a recording stores).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -116,7 +116,9 @@ impl ActionCause {
 pub struct FpvRender {
     pub width: u32,
     pub height: u32,
+    #[serde(with = "gsnav_renderer::pixels")]
     pub colour: Vec<[f32; 3]>,
+    #[serde(with = "gsnav_renderer::pixels")]
     pub opacity: Vec<f32>,
 }
 

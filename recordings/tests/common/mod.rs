@@ -5,7 +5,7 @@
 use gsnav_core::detect::{ErrorModel, SemanticDetector};
 use gsnav_core::navigator::{NavEvent, Navigator, NavigatorConfig, Tee};
 use gsnav_core::policy::baselines::PriorPlanner;
-use gsnav_recordings::{RecordMeta, Recorder};
+use gsnav_recordings::{ImageMode, RecordMeta, Recorder};
 use gsnav_renderer::GaussianSet;
 
 pub fn observation(obs: &gsnav_sim::Observation) -> gsnav_core::Observation {
@@ -30,8 +30,9 @@ pub fn sim_action(a: gsnav_core::Action) -> gsnav_sim::Action {
 }
 
 /// An episode of house `house` toward `category` recorded into memory: the recording's bytes,
-/// every event the navigator emitted and its map after every step.
-pub fn record(house: u64, category: &str, steps: usize, keyframe_every: u32, keep_observations: bool) -> (Vec<u8>, Vec<NavEvent>, Vec<GaussianSet>) {
+/// every event the navigator emitted and its map after every step. The navigator keeps its
+/// observations unless `images` is [`ImageMode::None`].
+pub fn record(house: u64, category: &str, steps: usize, keyframe_every: u32, images: ImageMode) -> (Vec<u8>, Vec<NavEvent>, Vec<GaussianSet>) {
     let scene = std::sync::Arc::new(gsnav_sim::generate_house(house, &gsnav_sim::HouseConfig::default()).unwrap());
     let mut env = gsnav_sim::Env::new(
         scene.clone(),
@@ -51,13 +52,14 @@ pub fn record(house: u64, category: &str, steps: usize, keyframe_every: u32, kee
         categories,
     )
     .unwrap()
-    .keeping_observations(keep_observations);
+    .keeping_observations(images != ImageMode::None);
     let meta = RecordMeta {
         gsnav_version: "test".into(),
         scene_id: episode.scene_id.clone(),
         episode_id: episode.episode_id.clone(),
         target: category.into(),
         keyframe_every,
+        images,
         ..RecordMeta::default()
     };
     let mut recorder = Recorder::new(std::io::Cursor::new(Vec::new()), meta).unwrap();
@@ -78,6 +80,6 @@ pub fn record(house: u64, category: &str, steps: usize, keyframe_every: u32, kee
 
 /// House 1's chair episode, `steps` steps, recorded into the file `path`.
 pub fn record_episode(path: &std::path::Path, steps: usize) {
-    let (bytes, _, _) = record(1, "chair", steps, 10, false);
+    let (bytes, _, _) = record(1, "chair", steps, 10, ImageMode::Rgb);
     std::fs::write(path, bytes).unwrap();
 }
