@@ -10,6 +10,7 @@ mod eval_cmd;
 mod eval_compare;
 mod info_cmd;
 mod io;
+mod live;
 mod malloc;
 mod map_cmd;
 mod render_cmd;

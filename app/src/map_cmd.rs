@@ -30,6 +30,14 @@ pub struct MapArgs {
     /// Output PLY (INRIA layout; opens with `gsnav render`).
     #[arg(long)]
     pub out: PathBuf,
+    /// Also record the mapping into this MCAP file: one step per frame, with the camera (per
+    /// --record-images), its pose and the map's delta, so `gsnav info` and the viewer show the
+    /// map at any frame.
+    #[arg(long)]
+    pub record: Option<PathBuf>,
+    /// With --record: the camera images kept (none, rgb, all: also depth).
+    #[arg(long, default_value = "rgb")]
+    pub record_images: gsnav_recordings::ImageMode,
     /// Replace output files that exist already.
     #[arg(long)]
     pub overwrite: bool,
@@ -53,8 +61,38 @@ fn frame(o: RgbdObservation) -> RgbdFrame {
     RgbdFrame { rgb: o.rgb, depth_m: o.depth_m, semantic: None, intrinsics: o.intrinsics, world_from_camera: o.world_from_camera }
 }
 
+/// The frame as the navigator's observation (8-bit colour), for the recording.
+fn observation(f: &RgbdFrame) -> Option<gsnav_core::Observation> {
+    let (w, h) = (f.intrinsics.width, f.intrinsics.height);
+    Some(gsnav_core::Observation {
+        rgb: gsnav_renderer::image::Image::from_vec(w, h, f.rgb.iter().map(|&c| gsnav_renderer::image::colour_to_rgb8(c)).collect())?,
+        depth_m: gsnav_renderer::image::Image::from_vec(w, h, f.depth_m.clone())?,
+        semantic: None,
+        intrinsics: f.intrinsics,
+        world_from_camera: f.world_from_camera,
+    })
+}
+
+fn recorder(args: &MapArgs, path: &std::path::Path, config: &MappingConfig) -> Result<gsnav_recordings::Recorder<std::io::BufWriter<std::fs::File>>> {
+    let meta = gsnav_recordings::RecordMeta {
+        gsnav_version: env!("CARGO_PKG_VERSION").into(),
+        scene_id: args.from.display().to_string(),
+        episode_id: args.frames.clone().unwrap_or_else(|| "all".into()),
+        planner: "none (gsnav map)".into(),
+        detector: "none".into(),
+        config_toml: {
+            let mut t = toml::Table::new();
+            t.insert("mapping".into(), toml::Value::try_from(config)?);
+            toml::to_string(&t)?
+        },
+        images: args.record_images,
+        ..gsnav_recordings::RecordMeta::default()
+    };
+    Ok(gsnav_recordings::Recorder::create(path, meta)?)
+}
+
 pub fn run(args: &MapArgs) -> Result<()> {
-    crate::io::check_outputs(&[("--out", Some(&args.out))], args.overwrite)?;
+    crate::io::check_outputs(&[("--out", Some(&args.out)), ("--record", args.record.as_deref())], args.overwrite)?;
     anyhow::ensure!(args.downsample >= 1, "--downsample must be at least 1");
     let seq = RgbdSequence::open(&args.from).with_context(|| format!("opening {}", args.from.display()))?;
     let k = seq.intrinsics;
@@ -72,6 +110,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
         None => (0..seq.len()).collect(),
     };
     let config = MappingConfig { iterations: args.iterations, window: args.window, stride: args.stride, ..MappingConfig::default() };
+    let mut rec = args.record.as_deref().map(|p| recorder(args, p, &config)).transpose()?;
     let mut map = GaussianMap::new(config)?;
     println!(
         "{}: {:?} layout, {} frames, {}x{}; mapping {} of them",
@@ -84,9 +123,21 @@ pub fn run(args: &MapArgs) -> Result<()> {
     );
     let bar = ProgressBar::new(frames.len() as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()));
-    for &i in &frames {
+    for (n, &i) in frames.iter().enumerate() {
         let obs = seq.load(i).with_context(|| format!("loading frame {i}"))?;
-        let report = map.insert(frame(obs.downsampled(args.downsample))).with_context(|| format!("mapping frame {i}"))?;
+        let f = frame(obs.downsampled(args.downsample));
+        let report = match &mut rec {
+            Some(r) => {
+                use gsnav_core::navigator::{EventSink, NavEvent};
+                let step = n as u32 + 1;
+                let observation = if args.record_images == gsnav_recordings::ImageMode::None { None } else { observation(&f).map(Box::new) };
+                r.emit(&NavEvent::Observed { step, world_from_camera: f.world_from_camera, intrinsics: f.intrinsics, observation });
+                let (report, delta) = map.insert_with_delta(f).with_context(|| format!("mapping frame {i}"))?;
+                r.emit(&NavEvent::MapUpdated { step, report: report.clone(), splats: map.gaussians.len(), delta: Box::new(delta) });
+                report
+            }
+            None => map.insert(f).with_context(|| format!("mapping frame {i}"))?,
+        };
         bar.set_message(match report.loss_after {
             Some(l) => format!("{} Gaussians, L_g {l:.3}", map.gaussians.len()),
             None => format!("{} Gaussians", map.gaussians.len()),
@@ -94,6 +145,10 @@ pub fn run(args: &MapArgs) -> Result<()> {
         bar.inc(1);
     }
     bar.finish_and_clear();
+    if let (Some(r), Some(path)) = (rec, &args.record) {
+        let messages = r.finish().with_context(|| format!("recording into {}", path.display()))?;
+        println!("{messages} messages recorded -> {} (gsnav info {})", path.display(), path.display());
+    }
     let stats = map.stats();
     ply::write_ply(&args.out, &map.gaussians)?;
     println!(
@@ -140,5 +195,40 @@ mod tests {
         assert!(err.contains("--overwrite"), "{err}");
         assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep");
         let _ = std::fs::remove_file(&out);
+    }
+
+    /// `gsnav map --record`: one step per frame; the recorded map at the last frame is the PLY
+    /// written, and the camera is on Foxglove's channels.
+    #[test]
+    fn map_records_each_frame() {
+        let Some(data) = gsnav_renderer::data::data_dir_or_skip("gsnav map --record") else { return };
+        let dir = std::env::temp_dir().join(format!("gsnav-map-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (out, rec) = (dir.join("map.ply"), dir.join("map.mcap"));
+        let from = data.join("rgbd/open3d_rgbd");
+        let args = Cli::parse_from([
+            "t",
+            "--from",
+            from.to_str().unwrap(),
+            "--downsample",
+            "4",
+            "--frames",
+            "0:3",
+            "--iterations",
+            "2",
+            "--out",
+            out.to_str().unwrap(),
+            "--record",
+            rec.to_str().unwrap(),
+        ])
+        .a;
+        run(&args).unwrap();
+        let r = gsnav_recordings::Recording::open(&rec).unwrap();
+        assert!(r.cut.is_none());
+        assert_eq!(r.last_step(), 3);
+        let ply = gsnav_renderer::ply::read_ply(&out).unwrap();
+        assert_eq!(r.map_at(3).unwrap().len(), ply.len());
+        assert_eq!(r.channel_stats().unwrap()["/camera/rgb"].0, 3);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -63,6 +63,14 @@ pub struct RunArgs {
     /// depth, and whole observations in the `Observed` events.
     #[arg(long, default_value = "rgb", value_parser = clap::value_parser!(gsnav_recordings::ImageMode))]
     pub record_images: gsnav_recordings::ImageMode,
+    /// Serve the recording's channels live over Foxglove's WebSocket protocol while the
+    /// episode runs (default address 127.0.0.1:8765; port 0 picks a free one), for the
+    /// Foxglove app (Open connection > Foxglove WebSocket).
+    #[arg(long, num_args = 0..=1, default_missing_value = crate::live::DEFAULT_ADDR, value_name = "ADDR")]
+    pub foxglove: Option<String>,
+    /// With --foxglove: wait for a client to connect before the first step.
+    #[arg(long, requires = "foxglove")]
+    pub foxglove_wait: bool,
     /// Replace output files that exist already (--out, --record, --record-answers, --frames
     /// images).
     #[arg(long)]
@@ -193,7 +201,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let fpv_size = (config.fpv_width, config.fpv_height);
     // A dead VLM endpoint or a refused key fails the run here, before the episode.
     args.nav.check_endpoints()?;
-    let recording = args.record.is_some();
+    let recording = args.record.is_some() || args.foxglove.is_some();
     if recording && args.record_images == gsnav_recordings::ImageMode::None && args.frames.is_none() {
         config.keep_images = false;
     }
@@ -246,10 +254,27 @@ pub fn run(args: &RunArgs) -> Result<()> {
         }
         None => None,
     };
+    // Live: the same messages to Foxglove's WebSocket server (through the recorder when there
+    // is one, so each message is encoded once).
+    let mut streamer = None;
+    if let Some(addr) = &args.foxglove {
+        let live = crate::live::FoxgloveLive::start(addr)?;
+        println!("serving the episode live on ws://{}:{} (Foxglove WebSocket)", addr.rsplit_once(':').map_or("127.0.0.1", |(h, _)| h), live.port());
+        if args.foxglove_wait {
+            live.wait_for_client();
+        }
+        match recorder.take() {
+            Some(r) => recorder = Some(r.with_tap(Box::new(live))),
+            None => streamer = Some(gsnav_recordings::Streamer::new(Box::new(live), args.record_images, 0)),
+        }
+    }
     let mut lines = RunLines::default();
     let mut sinks: Vec<&mut dyn EventSink> = vec![&mut lines];
     if let Some(r) = &mut recorder {
         sinks.push(r);
+    }
+    if let Some(s) = &mut streamer {
+        sinks.push(s);
     }
     if let Some(a) = &mut answers {
         sinks.push(a);

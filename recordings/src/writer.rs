@@ -198,3 +198,43 @@ impl Recorder<std::io::BufWriter<std::fs::File>> {
         Self::new(std::io::BufWriter::new(file), meta)
     }
 }
+
+/// Sends the navigator's events, encoded as a recording's messages, to a tap (a live server)
+/// without writing a file.
+pub struct Streamer {
+    encoder: MessageEncoder,
+    tap: Box<dyn MessageTap>,
+    error: Option<RecordError>,
+}
+
+impl std::fmt::Debug for Streamer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Streamer").field("step", &self.encoder.step()).field("error", &self.error).finish_non_exhaustive()
+    }
+}
+
+impl Streamer {
+    #[must_use]
+    pub fn new(tap: Box<dyn MessageTap>, images: ImageMode, keyframe_every: u32) -> Self {
+        let every = if keyframe_every == 0 { DEFAULT_KEYFRAME_EVERY } else { keyframe_every };
+        Self { encoder: MessageEncoder::new(images, every), tap, error: None }
+    }
+
+    /// The first error met encoding an event (streaming stopped there).
+    #[must_use]
+    pub fn error(&self) -> Option<&RecordError> {
+        self.error.as_ref()
+    }
+}
+
+impl EventSink for Streamer {
+    fn emit(&mut self, event: &NavEvent) {
+        if self.error.is_some() {
+            return;
+        }
+        match self.encoder.encode(event) {
+            Ok(messages) => messages.iter().for_each(|m| self.tap.publish(m)),
+            Err(e) => self.error = Some(e),
+        }
+    }
+}
