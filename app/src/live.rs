@@ -65,20 +65,19 @@ impl Drop for FoxgloveLive {
 
 impl MessageTap for FoxgloveLive {
     fn publish(&mut self, m: &Message) {
-        let channel = match self.channels.get(&m.topic) {
-            Some(c) => Arc::clone(c),
-            None => {
-                let s = &m.schema;
-                let built = ChannelBuilder::new(m.topic.clone())
-                    .message_encoding(s.message_encoding.clone())
-                    .schema(Schema::new(s.name.clone(), s.encoding.clone(), s.data.clone()))
-                    .context(&self.context)
-                    .build_raw();
-                // A channel the server refuses (a duplicate topic cannot happen here) is skipped.
-                let Ok(c) = built else { return };
-                self.channels.insert(m.topic.clone(), Arc::clone(&c));
-                c
-            }
+        let channel = if let Some(c) = self.channels.get(&m.topic) {
+            Arc::clone(c)
+        } else {
+            let s = &m.schema;
+            let built = ChannelBuilder::new(m.topic.clone())
+                .message_encoding(s.message_encoding.clone())
+                .schema(Schema::new(s.name.clone(), s.encoding.clone(), s.data.clone()))
+                .context(&self.context)
+                .build_raw();
+            // A channel the server refuses (a duplicate topic cannot happen here) is skipped.
+            let Ok(c) = built else { return };
+            self.channels.insert(m.topic.clone(), Arc::clone(&c));
+            c
         };
         channel.log_with_meta(&m.data, PartialMetadata { log_time: Some(m.log_time_ns) });
     }

@@ -4,6 +4,7 @@ mod bench;
 mod bench_episode;
 mod bench_grad;
 mod bench_perception;
+mod bench_recordings;
 mod config;
 mod episode;
 mod eval_cmd;
@@ -67,6 +68,9 @@ enum BenchCommand {
     Perception(bench_perception::BenchPerceptionArgs),
     /// Wall time per episode and planning step, and each stage's share.
     Episode(bench_episode::BenchEpisodeArgs),
+    /// Recording size by channel group, the writer's share of episode time, and open + seek +
+    /// map_at against the keyframe interval, from memory, a file and byte ranges.
+    Recordings(bench_recordings::BenchRecordingsArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -74,8 +78,22 @@ enum BenchCommand {
     },
 }
 
+/// Output piped into a program that stops reading (`gsnav info rec.mcap | head`) ends gsnav
+/// quietly, as it does other command-line tools, instead of panicking in `println!`.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+fn default_sigpipe() {
+    // SAFETY: restores the default disposition of one signal, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn default_sigpipe() {}
+
 fn main() {
     malloc::keep_freed_memory();
+    default_sigpipe();
     let cli = Cli::parse();
     let result: Result<()> = match &cli.command {
         Command::Render(args) => render_cmd::run(args),
@@ -90,6 +108,7 @@ fn main() {
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
+        Command::Bench(BenchCommand::Recordings(args)) => bench_recordings::bench_recordings(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
         Command::Info(args) => match info_cmd::run(args) {
             Ok(0) => Ok(()),

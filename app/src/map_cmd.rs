@@ -133,7 +133,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
                 let observation = if args.record_images == gsnav_recordings::ImageMode::None { None } else { observation(&f).map(Box::new) };
                 r.emit(&NavEvent::Observed { step, world_from_camera: f.world_from_camera, intrinsics: f.intrinsics, observation });
                 let (report, delta) = map.insert_with_delta(f).with_context(|| format!("mapping frame {i}"))?;
-                r.emit(&NavEvent::MapUpdated { step, report: report.clone(), splats: map.gaussians.len(), delta: Box::new(delta) });
+                r.emit(&NavEvent::MapUpdated { step, report, splats: map.gaussians.len(), delta: Box::new(delta) });
                 report
             }
             None => map.insert(f).with_context(|| format!("mapping frame {i}"))?,

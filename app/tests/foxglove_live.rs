@@ -42,7 +42,7 @@ fn a_client_subscribes_during_a_run_and_receives_the_camera_and_the_events() {
     let mut next_subscription = 1u32;
     let start = Instant::now();
     let wanted = ["/camera/rgb", "/gsnav/event/Acted", "/gsnav/event/Observed", "/tf"];
-    while start.elapsed() < Duration::from_secs(60) && !wanted.iter().all(|t| received.contains(*t)) {
+    while start.elapsed() < Duration::from_mins(1) && !wanted.iter().all(|t| received.contains(*t)) {
         match ws.read() {
             Ok(Message::Text(text)) => {
                 let v: serde_json::Value = serde_json::from_str(&text).unwrap();

@@ -269,10 +269,16 @@ impl Recording {
         self.messages_where(step, |_| true)
     }
 
+    /// The messages of `step` on the topics `want` accepts, reading only the chunks the index
+    /// says hold such a topic.
     fn messages_where(&self, step: u32, want: impl Fn(&str) -> bool) -> Result<Vec<(String, RawMessage)>, RecordError> {
         let range = u64::from(step) * STEP_NS..u64::from(step + 1) * STEP_NS;
+        let wanted: Vec<u16> = self.channels.values().filter(|c| want(&c.topic)).map(|c| c.id).collect();
         let mut out = Vec::new();
         for &i in self.steps.get(&step).map_or(&[][..], Vec::as_slice) {
+            if self.chunks[i].channels.as_ref().is_some_and(|ids| !ids.iter().any(|id| wanted.contains(id))) {
+                continue;
+            }
             for m in self.chunk(i)?.iter().filter(|m| range.contains(&m.log_time_ns)) {
                 let topic = self.topic(m.channel_id);
                 if want(topic) {

@@ -69,6 +69,10 @@ impl<W: Write + Seek> Recorder<W> {
         }
         let options = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
+            // Level 1, on the navigator's thread: a step's chunk is small, and zstd's worker
+            // threads cost more than they save there (`gsnav bench recordings`).
+            .compression_level(1)
+            .compression_threads(0)
             .profile("gsnav")
             .library(format!("gsnav {}", meta.gsnav_version))
             .chunk_size(None);

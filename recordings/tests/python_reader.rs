@@ -75,3 +75,25 @@ fn pythons_mcap_reads_every_channel_of_a_recording() {
     assert!(py["steps"].as_u64().unwrap() + 1 >= u64::from(ours.last_step()) && py["steps"].as_u64().unwrap() > 5, "{py}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Every channel of every sample decodes in Python, the Foxglove ones with Foxglove's
+/// published classes.
+#[test]
+fn python_decodes_every_channel_of_every_sample() {
+    let Some(python) = python() else { return };
+    let samples = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("samples");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&samples).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_none_or(|e| e != "mcap") {
+            continue;
+        }
+        let rec = gsnav_recordings::Recording::open(&path).unwrap();
+        let total: usize = rec.channel_stats().unwrap().values().map(|c| c.0).sum();
+        let py = read_with_python(&python, &path, false);
+        assert_eq!(py["decoded"].as_u64().unwrap() as usize, total, "{}", path.display());
+        assert!(py["channels"].as_object().unwrap().values().any(|c| c["schema"].as_str().unwrap().starts_with("foxglove.")), "{}", path.display());
+        n += 1;
+    }
+    assert!(n >= 3, "{n} samples");
+}

@@ -17,7 +17,8 @@ fn sample(name: &str) -> Recording {
 fn the_samples_open_with_the_current_reader() {
     let success = sample("house1_chair_success.mcap");
     let noisy = sample("house4_toilet_noisy.mcap");
-    for (rec, target) in [(&success, "chair"), (&noisy, "toilet")] {
+    let vlm = sample("house2_bed_vlm_mock.mcap");
+    for (rec, target) in [(&success, "chair"), (&noisy, "toilet"), (&vlm, "bed")] {
         assert!(rec.cut.is_none() && rec.meta.target == target, "{:?}", rec.meta);
         assert!(!rec.planning_steps().is_empty());
         for step in 1..=rec.last_step() {
@@ -26,6 +27,12 @@ fn the_samples_open_with_the_current_reader() {
             assert_eq!(rec.map_at(step).unwrap().len(), splats, "{target} step {step}");
         }
     }
+    assert!(vlm.meta.planner.contains("mock"), "{}", vlm.meta.planner);
+    let vlm = vlm.events().unwrap();
+    assert!(
+        vlm.iter().any(|e| matches!(e, NavEvent::Planned { answer, .. } if !answer.reasoning.is_empty() && !answer.per_frontier.is_empty())),
+        "the VLM sample's answers carry reasoning"
+    );
     let (success, noisy) = (success.events().unwrap(), noisy.events().unwrap());
     let stopped = |events: &[NavEvent]| events.iter().any(|e| matches!(e, NavEvent::Acted { action: gsnav_core::Action::Stop, .. }));
     assert!(stopped(&success) && success.iter().any(|e| matches!(e, NavEvent::Verified { verification, .. } if verification.confirmed)));
