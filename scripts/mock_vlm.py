@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """A loopback stand-in for an OpenAI-compatible VLM (chat completions), for making the VLM
 sample recording without a model or a key. It reads the offered frontier ids from the prompt
-("with ids: 1, 2, 5"), scores them by a fixed rule (the highest id scores best, so the answers
-differ from the offline planners'), and answers in the planner's JSON with per-frontier
+("with ids: 1, 2, 5"), scores them by a fixed rule on the prompt (the highest id scores best, so
+the answers differ from the offline planners'; a prompt saying "prefer the lowest id" makes the
+lowest best, so a prompt edit changes the answer), and answers in the planner's JSON with per-frontier
 descriptions, reasoning and a confidence, reporting token usage as real endpoints do.
 
 Usage: mock_vlm.py PORT   (serves until killed; prints "ready" when listening)
@@ -29,7 +30,7 @@ def answer(text):
     if not m:
         return "OK"
     ids = [int(i) for i in m.group(1).replace(" ", "").split(",") if i]
-    best = max(ids)
+    best = min(ids) if "prefer the lowest id" in text.lower() else max(ids)
     frontiers = [
         {"frontier_id": i, "description": f"frontier {i}: {'a doorway into unexplored space' if i == best else 'an area mostly explored'}", "score": 8 if i == best else 3}
         for i in ids

@@ -47,6 +47,7 @@ pub mod npy;
 pub mod observation;
 pub mod policy;
 pub mod redact;
+pub mod replay;
 pub mod sighting;
 pub mod trajectory;
 pub mod verify;

@@ -278,6 +278,8 @@ fn inputs(r: &mut Rng) -> PlanningInputs {
             trajectory_cells: r.cells(),
             fact_points_xz_m: r.vec(3, Rng::xz),
             map_facts: facts(r),
+            gaze_xz_m: r.opt(Rng::xz),
+            viewpoint: None,
         }),
         open_sightings: r.vec(2, sighting),
         context_sightings: r.vec(2, sighting),

@@ -357,6 +357,24 @@ impl Recording {
         Ok(map)
     }
 
+    /// A planning step as the replay service takes it: the map at t, the planning inputs and
+    /// memory, and the views, composite, prompt and answer recorded at it.
+    pub fn planning_step(&self, step: u32) -> Result<gsnav_core::replay::RecordedStep, RecordError> {
+        let events = self.events_at(step)?;
+        let Some(inputs) = events.iter().find_map(|e| if let NavEvent::PlanningInputs { inputs, .. } = e { Some(inputs.as_ref().clone()) } else { None })
+        else {
+            return Err(RecordError::NotPlanningStep { step, planning_steps: self.planning_steps() });
+        };
+        let memory = events.iter().find_map(|e| if let NavEvent::MemorySnapshot { memory, .. } = e { Some(memory.as_ref().clone()) } else { None });
+        let views = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }).unwrap_or_default();
+        let (composite, prompt) = events
+            .iter()
+            .find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((Some(image.clone()), Some(prompt.clone()))) } else { None })
+            .unwrap_or((None, None));
+        let answer = events.iter().find_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer.clone()) } else { None });
+        Ok(gsnav_core::replay::RecordedStep { step, map: self.map_at(step)?, inputs, memory, views, composite, prompt, answer })
+    }
+
     /// Messages and bytes per channel (reads every chunk).
     pub fn channel_stats(&self) -> Result<BTreeMap<String, (usize, usize)>, RecordError> {
         let mut out: BTreeMap<String, (usize, usize)> = BTreeMap::new();

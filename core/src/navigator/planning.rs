@@ -210,7 +210,15 @@ impl Navigator {
                     turn_deg: traj.initial_turn_rad(heading, TURN_LEAD_M / cell_m).to_degrees() as f32,
                     from_explored_goal_m: explored_goal.map(|g| (g[0] - xz_m[0]).hypot(g[1] - xz_m[1]) as f32),
                 };
-                OfferedFrontier { frontier_id: *id, xz_m, trajectory_cells: traj.cells.clone(), fact_points_xz_m: points.clone(), map_facts }
+                OfferedFrontier {
+                    frontier_id: *id,
+                    xz_m,
+                    trajectory_cells: traj.cells.clone(),
+                    fact_points_xz_m: points.clone(),
+                    map_facts,
+                    gaze_xz_m: None,
+                    viewpoint: None,
+                }
             })
             .collect()
     }

@@ -77,6 +77,21 @@ pub struct OfferedFrontier {
     /// The facts read from the exploration map, the sightings and the trajectory; the FPV's
     /// facts (unobserved share, categories seen and near) are left empty here.
     pub map_facts: FrontierFacts,
+    /// A replay's edits of this frontier (the navigator sets neither): the point the virtual
+    /// camera looks at and the gaze point marks, in place of `xz_m`, and the viewpoint
+    /// settings in place of the step's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gaze_xz_m: Option<[f64; 2]>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub viewpoint: Option<ViewpointConfig>,
+}
+
+impl OfferedFrontier {
+    /// The point its view looks at (the gaze point): the representative point unless edited.
+    #[must_use]
+    pub fn gaze_target_xz_m(&self) -> [f64; 2] {
+        self.gaze_xz_m.unwrap_or(self.xz_m)
+    }
 }
 
 /// Everything a planning step reads besides the map ([`super::NavEvent::PlanningInputs`]).
@@ -207,7 +222,8 @@ pub fn frontier_views(gaussians: &GaussianSet, inputs: &PlanningInputs, options:
             });
             continue;
         }
-        let frontier = Point3::new(f.xz_m[0] as f32, cam_y, f.xz_m[1] as f32);
+        let [gx, gz] = f.gaze_target_xz_m();
+        let frontier = Point3::new(gx as f32, cam_y, gz as f32);
         let points: Vec<Point3<f32>> = f
             .trajectory_cells
             .iter()
@@ -217,7 +233,7 @@ pub fn frontier_views(gaussians: &GaussianSet, inputs: &PlanningInputs, options:
             })
             .collect();
         let t_view = std::time::Instant::now();
-        let viewpoint = match viewpoint_for(gaussians, &fpv_k, &agent_eye, &points, &frontier, &s.viewpoint) {
+        let viewpoint = match viewpoint_for(gaussians, &fpv_k, &agent_eye, &points, &frontier, f.viewpoint.as_ref().unwrap_or(&s.viewpoint)) {
             Ok(v) => v,
             Err(e) => {
                 out.failed.push((f.frontier_id, e.to_string()));
@@ -264,7 +280,8 @@ fn frontier_view(
     let s = &inputs.settings;
     let fpv_k = inputs.fpv_intrinsics();
     let cam_y = inputs.world_from_camera.translation.vector.y;
-    let frontier = Point3::new(f.xz_m[0] as f32, cam_y, f.xz_m[1] as f32);
+    let [gx, gz] = f.gaze_target_xz_m();
+    let frontier = Point3::new(gx as f32, cam_y, gz as f32);
     let pose = viewpoint.world_from_camera;
     let fpv = render(
         gaussians,
