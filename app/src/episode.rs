@@ -92,6 +92,7 @@ impl Planner for OraclePlanner {
             confidence: None,
             raw_text: String::new(),
             planner: self.name(),
+            usage: None,
         })
     }
 }

@@ -15,6 +15,7 @@ use gsnav_renderer::raster::{RenderOptions, render};
 use gsnav_renderer::{Camera, GaussianSet};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 
 mod compare;
 pub use compare::{Comparison, FrontierRow, WordDiff, choice_distribution, word_diff};
@@ -93,6 +94,8 @@ pub enum ReplayError {
     Seam(#[from] NavError),
     #[error("the planner {planner}: {error}")]
     Planner { planner: String, error: PlannerError },
+    #[error("cancelled")]
+    Cancelled,
 }
 
 /// A replayed step: the edited inputs, the views (every optimiser iteration kept), the BEV, the
@@ -176,15 +179,66 @@ fn pixel_to_floor(step: &RecordedStep, id: usize, u: f32, v: f32) -> Result<[f64
     Ok([f64::from(p.x), f64::from(p.z)])
 }
 
+/// Where a replay is, for a UI's progress bar.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    /// `done` of `of` frontier views rendered (viewpoint optimised, FPV annotated).
+    Views { done: usize, of: usize },
+    /// The BEV, composite X and prompt are made.
+    Composed,
+    /// `done` of `of` answers received.
+    Answers { done: usize, of: usize },
+}
+
+/// A replay's progress callback and cancellation flag (checked between frontiers and between
+/// answers; a cancelled replay returns [`ReplayError::Cancelled`] and keeps nothing).
+#[derive(Default)]
+pub struct Control<'a> {
+    pub cancel: Option<&'a AtomicBool>,
+    pub progress: Option<&'a mut dyn FnMut(Progress)>,
+}
+
+impl std::fmt::Debug for Control<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Control").field("cancel", &self.cancel).field("progress", &self.progress.is_some()).finish()
+    }
+}
+
+impl Control<'_> {
+    fn report(&mut self, p: Progress) -> Result<(), ReplayError> {
+        if let Some(f) = self.progress.as_mut() {
+            f(p);
+        }
+        if self.cancel.is_some_and(|c| c.load(Ordering::Relaxed)) { Err(ReplayError::Cancelled) } else { Ok(()) }
+    }
+}
+
 /// Re-renders the step through the seam with the edits: views, BEV, composite X and prompt.
 pub fn replay(step: &RecordedStep, edits: &ReplayEdits) -> Result<ReplayOutput, ReplayError> {
+    replay_with(step, edits, &mut Control::default())
+}
+
+/// [`replay`] with progress and cancellation: the frontiers are rendered one at a time (each
+/// frontier's view depends on nothing but itself, so the result is the same).
+pub fn replay_with(step: &RecordedStep, edits: &ReplayEdits, control: &mut Control<'_>) -> Result<ReplayOutput, ReplayError> {
     let inputs = edited_inputs(step, edits)?;
-    let views = seam::frontier_views(&step.map, &inputs, SeamOptions { render_views: true, images: true })?;
+    let options = SeamOptions { render_views: true, images: true };
+    let (mut views, mut failed) = (Vec::new(), Vec::new());
+    let of = inputs.frontiers.len();
+    control.report(Progress::Views { done: 0, of })?;
+    for (i, f) in inputs.frontiers.iter().enumerate() {
+        let one = PlanningInputs { frontiers: vec![f.clone()], ..inputs.clone() };
+        let v = seam::frontier_views(&step.map, &one, options)?;
+        views.extend(v.views);
+        failed.extend(v.failed);
+        control.report(Progress::Views { done: i + 1, of })?;
+    }
     let emap = seam::exploration_map(&step.map, &inputs)?;
-    let bev = seam::planning_bev(&emap, &inputs, &views.views);
-    let (composite, prompt) = if views.views.is_empty() { (bev.clone(), String::new()) } else { seam::visual_prompt(&emap, &inputs, &views.views)? };
-    let query = seam::planning_query(&inputs, &views.views, Some(&composite), &prompt);
-    Ok(ReplayOutput { inputs, views: views.views, failed: views.failed, bev, composite, prompt, query })
+    let bev = seam::planning_bev(&emap, &inputs, &views);
+    let (composite, prompt) = if views.is_empty() { (bev.clone(), String::new()) } else { seam::visual_prompt(&emap, &inputs, &views)? };
+    let query = seam::planning_query(&inputs, &views, Some(&composite), &prompt);
+    control.report(Progress::Composed)?;
+    Ok(ReplayOutput { inputs, views, failed, bev, composite, prompt, query })
 }
 
 /// An answer and how long it took.
@@ -195,14 +249,16 @@ pub struct TimedAnswer {
 }
 
 /// Asks `planner` the query `times` times (a VLM's answers vary): every answer, or the first
-/// error.
-pub fn ask(planner: &mut dyn Planner, query: &PlanningQuery, times: usize, mut progress: impl FnMut(usize)) -> Result<Vec<TimedAnswer>, ReplayError> {
-    let mut out = Vec::with_capacity(times);
-    for k in 0..times.max(1) {
+/// error (or [`ReplayError::Cancelled`] between answers).
+pub fn ask(planner: &mut dyn Planner, query: &PlanningQuery, times: usize, control: &mut Control<'_>) -> Result<Vec<TimedAnswer>, ReplayError> {
+    let of = times.max(1);
+    let mut out = Vec::with_capacity(of);
+    control.report(Progress::Answers { done: 0, of })?;
+    for k in 0..of {
         let t = std::time::Instant::now();
         let answer = planner.choose(query).map_err(|error| ReplayError::Planner { planner: planner.name(), error })?;
         out.push(TimedAnswer { answer, latency_ms: t.elapsed().as_secs_f64() * 1e3 });
-        progress(k + 1);
+        control.report(Progress::Answers { done: k + 1, of })?;
     }
     Ok(out)
 }

@@ -164,6 +164,7 @@ fn answer(r: &mut Rng) -> PlannerAnswer {
         confidence: r.opt(Rng::f32),
         raw_text: r.string(),
         planner: r.string(),
+        usage: None,
     }
 }
 

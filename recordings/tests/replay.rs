@@ -44,7 +44,7 @@ fn a_replay_without_edits_reproduces_every_planning_step_of_the_samples() {
             } else {
                 Box::new(gsnav_core::policy::baselines::PriorPlanner::default())
             };
-            let again = replay::ask(planner.as_mut(), &out.query, 1, |_| {}).unwrap().remove(0).answer;
+            let again = replay::ask(planner.as_mut(), &out.query, 1, &mut replay::Control::default()).unwrap().remove(0).answer;
             assert_eq!(again.chosen_frontier, recorded.chosen_frontier, "{name} step {t}");
             assert_eq!((&again.reasoning, &again.per_frontier), (&recorded.reasoning, &recorded.per_frontier), "{name} step {t}");
             let c = Comparison::new("recorded", recorded, None, "replayed", &again, Some(1.0));
@@ -139,7 +139,7 @@ fn a_prompt_edit_changes_the_answer_and_the_comparison_says_so() {
     let out = replay::replay(&step, &ReplayEdits { prompt: Some(edited), ..ReplayEdits::default() }).unwrap();
     assert_ne!(out.prompt, step.prompt.clone().unwrap());
     let mut vlm = mock_planner(mock.port);
-    let answers = replay::ask(&mut vlm, &out.query, 3, |_| {}).unwrap();
+    let answers = replay::ask(&mut vlm, &out.query, 3, &mut replay::Control::default()).unwrap();
     let recorded = step.answer.as_ref().unwrap();
     let c = Comparison::new("recorded", recorded, None, "edited prompt", &answers[0].answer, Some(answers[0].latency_ms));
     assert_ne!(c.a_chosen, c.b_chosen);
@@ -147,6 +147,33 @@ fn a_prompt_edit_changes_the_answer_and_the_comparison_says_so() {
     assert!(c.markdown().contains("| chosen frontier |"));
     let d = replay::choice_distribution(&answers.iter().map(|a| a.answer.clone()).collect::<Vec<_>>());
     assert_eq!(d.values().sum::<usize>(), 3);
+}
+
+/// Progress comes per frontier, then the composition; a cancel stops the replay with nothing.
+#[test]
+fn a_replay_reports_progress_and_can_be_cancelled() {
+    let rec = sample("house1_chair_success.mcap");
+    let step = rec.planning_step(rec.planning_steps()[0]).unwrap();
+    let mut seen = Vec::new();
+    let mut progress = |p: replay::Progress| seen.push(p);
+    replay::replay_with(&step, &ReplayEdits::default(), &mut replay::Control { cancel: None, progress: Some(&mut progress) }).unwrap();
+    let n = step.inputs.frontiers.len();
+    assert_eq!(seen.first(), Some(&replay::Progress::Views { done: 0, of: n }));
+    assert_eq!(seen.last(), Some(&replay::Progress::Composed));
+    assert_eq!(seen.len(), n + 2);
+    let cancel = std::sync::atomic::AtomicBool::new(false);
+    let mut frontiers_done = 0;
+    let mut stop_after_one = |p: replay::Progress| {
+        if let replay::Progress::Views { done, .. } = p {
+            frontiers_done = done;
+            if done == 1 {
+                cancel.store(true, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    };
+    let err =
+        replay::replay_with(&step, &ReplayEdits::default(), &mut replay::Control { cancel: Some(&cancel), progress: Some(&mut stop_after_one) }).unwrap_err();
+    assert!(matches!(err, ReplayError::Cancelled) && frontiers_done == 1, "{err}");
 }
 
 #[test]
@@ -172,7 +199,7 @@ fn bad_edits_get_clear_errors() {
     // An unreachable VLM: a closed port.
     let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
     let out = replay::replay(&step, &ReplayEdits::default()).unwrap();
-    let err = replay::ask(&mut mock_planner(port), &out.query, 1, |_| {}).unwrap_err().to_string();
+    let err = replay::ask(&mut mock_planner(port), &out.query, 1, &mut replay::Control::default()).unwrap_err().to_string();
     assert!(err.contains("the planner vlm"), "{err}");
     // A step recorded without views (a planner that reads none): a pixel cannot be placed.
     let mut bare = step.clone();

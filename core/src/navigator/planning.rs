@@ -318,6 +318,7 @@ impl Navigator {
                     confidence: None,
                     raw_text: String::new(),
                     planner: format!("{} (failed, nearest fallback)", self.planner.name()),
+                    usage: None,
                 }
             }
         }

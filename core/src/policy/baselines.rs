@@ -592,7 +592,7 @@ impl Planner for PriorPlanner {
             None => "Heuristic (not a VLM): no facts were given for the offered frontiers; taking the first.".into(),
         };
         let raw_text = serde_json::to_string(&per_frontier).unwrap_or_default();
-        Ok(PlannerAnswer { per_frontier, reasoning, chosen_frontier: chosen, confidence: None, raw_text, planner: self.name() })
+        Ok(PlannerAnswer { per_frontier, reasoning, chosen_frontier: chosen, confidence: None, raw_text, planner: self.name(), usage: None })
     }
 }
 
@@ -624,6 +624,7 @@ impl Planner for NearestPlanner {
             confidence: None,
             raw_text: String::new(),
             planner: self.name(),
+            usage: None,
         })
     }
 }
@@ -670,6 +671,7 @@ impl Planner for RandomPlanner {
             confidence: None,
             raw_text: String::new(),
             planner: self.name(),
+            usage: None,
         })
     }
 }

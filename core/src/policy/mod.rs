@@ -173,6 +173,42 @@ pub struct PlannerAnswer {
     pub raw_text: String,
     /// Which planner answered, e.g. "vlm:gemini-3-pro", "prior", "nearest".
     pub planner: String,
+    /// The tokens the endpoint reports it used (VLMs that say; summed over answer retries).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub usage: Option<TokenUsage>,
+}
+
+/// Token counts as OpenAI-compatible endpoints report them (`usage`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TokenUsage {
+    pub prompt_tokens: u64,
+    pub completion_tokens: u64,
+    pub total_tokens: u64,
+}
+
+impl TokenUsage {
+    /// `usage` of a chat completion body, when it has one.
+    #[must_use]
+    pub fn of(body: &serde_json::Value) -> Option<Self> {
+        let u = body.get("usage")?;
+        let n = |k: &str| u.get(k).and_then(serde_json::Value::as_u64);
+        let (p, c) = (n("prompt_tokens"), n("completion_tokens"));
+        (p.is_some() || c.is_some()).then(|| Self {
+            prompt_tokens: p.unwrap_or(0),
+            completion_tokens: c.unwrap_or(0),
+            total_tokens: n("total_tokens").unwrap_or(p.unwrap_or(0) + c.unwrap_or(0)),
+        })
+    }
+
+    /// The sum of two counts.
+    #[must_use]
+    pub fn plus(self, o: Self) -> Self {
+        Self {
+            prompt_tokens: self.prompt_tokens + o.prompt_tokens,
+            completion_tokens: self.completion_tokens + o.completion_tokens,
+            total_tokens: self.total_tokens + o.total_tokens,
+        }
+    }
 }
 
 /// A planner: picks the next frontier for a query.

@@ -117,6 +117,7 @@ mod tests {
                 confidence: Some(0.5),
                 raw_text: "{}".into(),
                 planner: "vlm:x".into(),
+                usage: None,
             },
         }
     }

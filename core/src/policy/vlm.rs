@@ -273,6 +273,8 @@ pub struct ChatReply {
     pub reasoning_content: Option<String>,
     /// HTTP attempts this reply took.
     pub attempts: u32,
+    /// The tokens the endpoint reports.
+    pub usage: Option<super::TokenUsage>,
 }
 
 /// The `vlm` planner.
@@ -545,7 +547,7 @@ impl VlmPlanner {
         let reasoning_content = text_of(message.and_then(|m| m.get("reasoning_content")))
             .or_else(|| text_of(message.and_then(|m| m.get("reasoning"))))
             .filter(|r| !r.trim().is_empty());
-        Ok(ChatReply { content, reasoning_content, attempts })
+        Ok(ChatReply { content, reasoning_content, attempts, usage: super::TokenUsage::of(&value) })
     }
 
     /// Replaces every occurrence of the key and of the base URL's password in `text`.
@@ -611,6 +613,7 @@ impl VlmPlanner {
             confidence: parsed.confidence,
             raw_text: self.redact(raw_text),
             planner: self.name(),
+            usage: None,
         }
     }
 
@@ -671,11 +674,16 @@ impl Planner for VlmPlanner {
         let body = self.request_body(query);
         let mut attempts = 0;
         let mut last = Reading::Empty;
+        let mut usage: Option<super::TokenUsage> = None;
         for _ in 0..=self.config.answer_retries {
             let reply = self.complete(&body)?;
             attempts += reply.attempts;
+            if let Some(u) = reply.usage {
+                usage = Some(usage.map_or(u, |t| t.plus(u)));
+            }
             last = self.read(&reply, query);
-            if let Reading::Good(answer) = last {
+            if let Reading::Good(mut answer) = last {
+                answer.usage = usage;
                 return Ok(answer);
             }
         }

@@ -1,7 +1,7 @@
 //! Two planner answers side by side: the choice, each frontier's words and score aligned by
 //! id, the confidence, the reasoning as a word-level diff, the latency.
 
-use crate::policy::PlannerAnswer;
+use crate::policy::{PlannerAnswer, TokenUsage};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -34,6 +34,9 @@ pub struct Comparison {
     pub b_confidence: Option<f32>,
     pub a_latency_ms: Option<f64>,
     pub b_latency_ms: Option<f64>,
+    /// Token counts, where the endpoint reported them.
+    pub a_usage: Option<TokenUsage>,
+    pub b_usage: Option<TokenUsage>,
     pub frontiers: Vec<FrontierRow>,
     pub reasoning_diff: Vec<WordDiff>,
     /// Each difference in a line ("the choice: 3 -> 5", "frontier 2's score: 4 -> 7", ...).
@@ -141,6 +144,8 @@ impl Comparison {
             b_confidence: b.confidence,
             a_latency_ms,
             b_latency_ms,
+            a_usage: a.usage,
+            b_usage: b.usage,
             frontiers,
             reasoning_diff: word_diff(&a.reasoning, &b.reasoning),
             differences,
@@ -152,8 +157,9 @@ impl Comparison {
     #[must_use]
     pub fn markdown(&self) -> String {
         let ms = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.0} ms"));
+        let tokens = |u: Option<TokenUsage>| u.map_or("-".into(), |u| format!("{} in, {} out", u.prompt_tokens, u.completion_tokens));
         let mut s = format!(
-            "| | {} | {} |\n|---|---|---|\n| planner | {} | {} |\n| chosen frontier | {} | {} |\n| confidence | {:?} | {:?} |\n| latency | {} | {} |\n\n",
+            "| | {} | {} |\n|---|---|---|\n| planner | {} | {} |\n| chosen frontier | {} | {} |\n| confidence | {:?} | {:?} |\n| latency | {} | {} |\n| tokens | {} | {} |\n\n",
             self.a_label,
             self.b_label,
             self.a_planner,
@@ -163,7 +169,9 @@ impl Comparison {
             self.a_confidence,
             self.b_confidence,
             ms(self.a_latency_ms),
-            ms(self.b_latency_ms)
+            ms(self.b_latency_ms),
+            tokens(self.a_usage),
+            tokens(self.b_usage)
         );
         s.push_str(&format!("| frontier | {} | {} |\n|---:|---|---|\n", self.a_label, self.b_label));
         let cell = |c: &Option<(String, Option<f32>)>| {
