@@ -273,7 +273,7 @@ fn parse_timeout_s(s: &str) -> std::result::Result<f64, String> {
 }
 
 /// A preset's endpoint with the model and base URL overridden where given.
-fn vlm_endpoint(flag: &str, preset: &str, model: Option<&str>, url: Option<&str>) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+pub(crate) fn vlm_endpoint(flag: &str, preset: &str, model: Option<&str>, url: Option<&str>) -> Result<gsnav_core::policy::vlm::VlmConfig> {
     let p = VlmPreset::from_name(preset).with_context(|| format!("unknown {flag} '{preset}' (gemini, glm-4.5v, vllm, ollama)"))?;
     let mut c = p.config();
     if let Some(m) = model {

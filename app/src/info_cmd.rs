@@ -42,6 +42,9 @@ pub fn run(args: &InfoArgs) -> Result<i32> {
             m.planner,
             m.detector
         );
+        if let Some(b) = &m.branch {
+            println!("a branch of {} at planning step {} (edits: {})", b.parent, b.step, b.edits);
+        }
         println!(
             "{} steps ({:.1} s simulated), {} events, {} planning steps {:?}, {} verification cycles, {} map keyframes (every {} steps), {} splats at the end, images: {:?}",
             info.steps,

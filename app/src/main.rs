@@ -15,6 +15,7 @@ mod live;
 mod malloc;
 mod map_cmd;
 mod render_cmd;
+mod replay_cmd;
 mod run_cmd;
 mod sim_cli;
 
@@ -44,6 +45,10 @@ enum Command {
     Render(render_cmd::RenderArgs),
     /// Build a Gaussian map from a real RGB-D sequence folder and write it as PLY.
     Map(map_cmd::MapArgs),
+    /// Re-render a recorded planning step with edits (gaze points, unobserved colour,
+    /// annotations, FPV size, prompt), re-ask planners and compare the answers; --list lists
+    /// the planning steps.
+    Replay(replay_cmd::ReplayArgs),
     /// What a recording (`gsnav run --record`) holds: steps, planning steps, channels, the
     /// map's size; for a damaged file what was recovered (exit 2) or that nothing was (exit 1).
     Info(info_cmd::InfoArgs),
@@ -103,6 +108,7 @@ fn main() {
         Command::EvalMerge(args) => eval_cmd::merge(args),
         Command::EvalCompare(args) => eval_compare::run(args),
         Command::Map(args) => map_cmd::run(args),
+        Command::Replay(args) => replay_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),

@@ -22,7 +22,7 @@ pub mod writer;
 pub use encode::{ChannelSchema, ImageMode, Message, MessageEncoder};
 pub use reader::{ChannelSummary, McapSummary, Recording, RecordingInfo, summarize_mcap};
 pub use source::{ByteSource, CountingSource, FileSource};
-pub use writer::{MessageTap, RecordMeta, Recorder, Streamer};
+pub use writer::{Branch, MessageTap, RecordMeta, Recorder, Streamer};
 
 /// The channel of each event kind: `/gsnav/event/<Kind>`.
 #[must_use]

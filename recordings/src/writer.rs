@@ -32,6 +32,20 @@ pub struct RecordMeta {
     /// The images kept.
     #[serde(default)]
     pub images: ImageMode,
+    /// For a branch (`gsnav replay --branch`): the parent recording, the edited planning step
+    /// and the edits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub branch: Option<Branch>,
+}
+
+/// What a branch recording was made from; the parent is never rewritten.
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Branch {
+    /// The parent recording, as it was named.
+    pub parent: String,
+    pub step: u32,
+    /// The edits (`gsnav_core::replay::ReplayEdits` as JSON).
+    pub edits: String,
 }
 
 pub use crate::encode::Keyframe;
