@@ -19,7 +19,7 @@ port=18931
 python3 scripts/mock_vlm.py "$port" > "$tmp/mock.log" 2>&1 &
 mock=$!
 trap 'kill $mock 2>/dev/null || true' EXIT
-for _ in $(seq 50); do grep -q ready "$tmp/mock.log" 2>/dev/null && break; sleep 0.1; done
+for _ in $(seq 50); do grep -q "ready on" "$tmp/mock.log" 2>/dev/null && break; sleep 0.1; done
 VLLM_API_KEY=none "$gsnav" run --house 2 --target bed --size 96x72 --max-steps 60 --planner vlm --vlm-preset vllm --vlm-url "http://127.0.0.1:$port/v1" --vlm-model mock \
   --out "$tmp/c.png" --record "$out/house2_bed_vlm_mock.mcap" --overwrite
 rm -rf "$tmp"

@@ -4,9 +4,11 @@ sample recording without a model or a key. It reads the offered frontier ids fro
 ("with ids: 1, 2, 5"), scores them by a fixed rule on the prompt (the highest id scores best, so
 the answers differ from the offline planners'; a prompt saying "prefer the lowest id" makes the
 lowest best, so a prompt edit changes the answer), and answers in the planner's JSON with per-frontier
-descriptions, reasoning and a confidence, reporting token usage as real endpoints do.
+descriptions, reasoning and a confidence, reporting token usage as real endpoints do. A
+re-verification prompt (the verifier's action list) is answered "confirm".
 
-Usage: mock_vlm.py PORT   (serves until killed; prints "ready" when listening)
+Usage: mock_vlm.py PORT   (serves until killed; prints "ready on <port>" when listening; port 0
+picks a free one)
 """
 import json
 import re
@@ -26,6 +28,9 @@ def prompt_text(body):
 
 
 def answer(text):
+    if "one of: forward, backward, turn_left, turn_right, confirm, leave" in text:
+        # The re-verification's action decision: confirm what the view shows.
+        return json.dumps({"observation": "the candidate is in the middle of the view", "reasoning": "it looks like the target", "action": "confirm", "confidence": 0.8})
     m = re.search(r"with ids: ([0-9, ]+)", text)
     if not m:
         return "OK"
@@ -63,7 +68,7 @@ class Handler(BaseHTTPRequestHandler):
 
 def main():
     server = HTTPServer(("127.0.0.1", int(sys.argv[1])), Handler)
-    print("ready", flush=True)
+    print(f"ready on {server.server_address[1]}", flush=True)
     server.serve_forever()
 
 

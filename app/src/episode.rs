@@ -113,6 +113,9 @@ pub enum VerifierKind {
     Map,
     /// The action-decision VLM (same endpoint options as the planner).
     Vlm,
+    /// The decisions of a recording's re-verification cycles, in order (--replay rec.mcap): a
+    /// recorded VLM episode runs again without calls.
+    Replay,
 }
 
 /// The paper's ablations (Table 3), plus the viewpoint variants.
@@ -228,7 +231,8 @@ pub struct NavArgs {
     /// The HTTP detector's endpoint.
     #[arg(long)]
     pub detector_url: Option<String>,
-    /// The answer recording for --planner replay.
+    /// The answer recording for --planner replay: JSON lines (`--record-answers`) or a
+    /// recording (`--record`, which also feeds --verifier replay).
     #[arg(long)]
     pub replay: Option<std::path::PathBuf>,
     /// The semantic detector's error model.
@@ -317,6 +321,7 @@ impl NavArgs {
         let verifier = match self.verifier {
             VerifierKind::Vlm => format!("vlm:{}", vlm(&self.verifier_vlm_config()?)),
             VerifierKind::Map => "map".into(),
+            VerifierKind::Replay => format!("replay:{}", self.replay.as_ref().map(|p| p.display().to_string()).unwrap_or_default()),
         };
         let detector = match self.detector {
             DetectorKind::Semantic => format!("semantic:{:?}", self.detector_errors).to_lowercase(),
@@ -406,8 +411,14 @@ impl NavArgs {
             PlannerKind::Random => Box::new(RandomPlanner::new(seed)),
             PlannerKind::Vlm => Box::new(VlmPlanner::from_env(self.vlm_config()?)?),
             PlannerKind::Replay => {
-                let path = self.replay.as_ref().context("--planner replay needs --replay answers.jsonl")?;
-                Box::new(gsnav_core::policy::replay::ReplayPlanner::load(path)?)
+                let path = self.replay.as_ref().context("--planner replay needs --replay answers.jsonl (or a recording, rec.mcap)")?;
+                if path.extension().is_some_and(|e| e == "mcap") {
+                    let answers = gsnav_recordings::Recording::open(path)?.recorded_answers()?;
+                    anyhow::ensure!(!answers.is_empty(), "--replay {}: the recording holds no planner answers", path.display());
+                    Box::new(gsnav_core::policy::replay::ReplayPlanner::new(answers))
+                } else {
+                    Box::new(gsnav_core::policy::replay::ReplayPlanner::load(path)?)
+                }
             }
             PlannerKind::Oracle => {
                 let (grid, goals) = truth.context("--planner oracle reads the simulator's ground truth and runs only on a simulator episode")?;
@@ -436,6 +447,15 @@ impl NavArgs {
         if self.verifier == VerifierKind::Vlm {
             let template = PromptTemplate::load_configured(prompt_dir.as_deref(), &verifier_prompt, PromptKind::Verifier)?;
             nav = nav.with_verifier(Box::new(VlmVerifier { client: VlmPlanner::from_env(self.verifier_vlm_config()?)?, template, annotation }));
+        }
+        if self.verifier == VerifierKind::Replay {
+            let path = self
+                .replay
+                .as_ref()
+                .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+                .context("--verifier replay needs --replay rec.mcap (a recording)")?;
+            let (answers, who) = gsnav_recordings::Recording::open(path)?.recorded_verifier_answers()?;
+            nav = nav.with_verifier(Box::new(gsnav_core::verify::ReplayVerifier::new(answers, &who)));
         }
         Ok(nav)
     }

@@ -96,6 +96,8 @@ pub enum ReplayError {
     Planner { planner: String, error: PlannerError },
     #[error("cancelled")]
     Cancelled,
+    #[error("the verification cycle: {0}")]
+    Verify(String),
 }
 
 /// A replayed step: the edited inputs, the views (every optimiser iteration kept), the BEV, the
@@ -261,6 +263,32 @@ pub fn ask(planner: &mut dyn Planner, query: &PlanningQuery, times: usize, contr
         control.report(Progress::Answers { done: k + 1, of })?;
     }
     Ok(out)
+}
+
+/// A recorded re-verification cycle: the map at its step, where it started, the candidate,
+/// and what the verifier saw and decided.
+#[derive(Clone, Debug)]
+pub struct RecordedVerification {
+    pub step: u32,
+    pub map: GaussianSet,
+    pub target: String,
+    /// The camera pose of the step (the cycle's first view).
+    pub start: nalgebra::Isometry3<f32>,
+    pub detection: crate::detect::Detection,
+    pub centre_m: [f32; 3],
+    /// The camera image the detection was made in, when recorded.
+    pub camera: Option<Image<Rgb8>>,
+    pub config: crate::verify::VerifyConfig,
+    pub recorded: crate::verify::Verification,
+}
+
+/// Runs the cycle again from the map at its step with `verifier` (the recorded one, an edited
+/// prompt, another model): views rendered as the navigator did, decisions asked anew.
+pub fn replay_verification(v: &RecordedVerification, verifier: &mut dyn crate::verify::Verifier) -> Result<crate::verify::Verification, ReplayError> {
+    let camera = v.camera.as_ref().map(|c| crate::verify::CameraView { width: c.width, height: c.height, rgb: &c.data });
+    let centre = nalgebra::Point3::new(v.centre_m[0], v.centre_m[1], v.centre_m[2]);
+    crate::verify::verify_candidate_seen(&v.map, &v.start, &centre, &v.detection, &v.target, &nalgebra::Vector3::y(), camera, verifier, &v.config)
+        .map_err(|e| ReplayError::Verify(e.to_string()))
 }
 
 /// How a replay without edits matches what was recorded.

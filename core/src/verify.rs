@@ -531,3 +531,32 @@ impl Verifier for VlmVerifier {
         }
     }
 }
+
+/// The `replay` verifier: the decisions of a recording's verification cycles, in order, so a
+/// recorded VLM episode runs again without calls.
+#[derive(Clone, Debug)]
+pub struct ReplayVerifier {
+    answers: Vec<VerifierAnswer>,
+    next: usize,
+    name: String,
+}
+
+impl ReplayVerifier {
+    /// The decisions, in the order they were made; `name` says whose they were.
+    #[must_use]
+    pub fn new(answers: Vec<VerifierAnswer>, name: &str) -> Self {
+        Self { answers, next: 0, name: format!("replay of {name}") }
+    }
+}
+
+impl Verifier for ReplayVerifier {
+    fn name(&self) -> String {
+        self.name.clone()
+    }
+
+    fn decide(&mut self, _query: &VerifyQuery<'_>) -> Result<VerifierAnswer, PlannerError> {
+        let answer = self.answers.get(self.next).cloned().ok_or(PlannerError::ReplayExhausted { index: self.next, held: self.answers.len() })?;
+        self.next += 1;
+        Ok(answer)
+    }
+}

@@ -65,6 +65,8 @@ pub enum RecordError {
     Map(#[from] gsnav_core::mapping::MapDeltaError),
     #[error("step {step} is not in the recording (it holds steps 1 to {last})")]
     NoStep { step: u32, last: u32 },
+    #[error("step {step} has no re-verification cycle {index} (the cycles, as (step, index): {cycles:?})")]
+    NotVerificationStep { step: u32, index: usize, cycles: Vec<(u32, usize)> },
     #[error("step {step} is not a planning step (the planning steps: {planning_steps:?})")]
     NotPlanningStep { step: u32, planning_steps: Vec<u32> },
 }

@@ -375,6 +375,97 @@ impl Recording {
         Ok(gsnav_core::replay::RecordedStep { step, map: self.map_at(step)?, inputs, memory, views, composite, prompt, answer })
     }
 
+    /// The navigator configuration the run used (`/gsnav/meta`'s TOML).
+    pub fn navigator_config(&self) -> Result<gsnav_core::navigator::NavigatorConfig, RecordError> {
+        let bad = |why: String| RecordError::Damaged { path: self.name.clone(), why: format!("the recorded configuration: {why}") };
+        let table: toml::Table = toml::from_str(&self.meta.config_toml).map_err(|e| bad(e.to_string()))?;
+        toml::Value::Table(table).try_into().map_err(|e: toml::de::Error| bad(e.to_string()))
+    }
+
+    /// The camera's RGB at `step`: the whole observation when recorded, else `/camera/rgb`.
+    pub fn camera_rgb_at(&self, step: u32) -> Result<Option<gsnav_renderer::image::Image<gsnav_renderer::image::Rgb8>>, RecordError> {
+        for e in self.events_at(step)? {
+            if let NavEvent::Observed { observation: Some(o), .. } = e {
+                return Ok(Some(o.rgb));
+            }
+        }
+        let Some((_, m)) = self.messages_where(step, |t| t == crate::fox::RGB_TOPIC)?.into_iter().next() else { return Ok(None) };
+        let damaged = |why: String| RecordError::Damaged { path: self.name.clone(), why: format!("/camera/rgb at step {step}: {why}") };
+        let image = <foxglove::messages::CompressedImage as foxglove::Decode>::decode(m.data.as_slice()).map_err(|e| damaged(e.to_string()))?;
+        let (w, h, bytes) = gsnav_renderer::pixels::rgb8_from_png(&image.data).map_err(damaged)?;
+        let pixels = gsnav_renderer::pixels::from_bytes(&bytes).ok_or_else(|| damaged("the PNG's pixels".into()))?;
+        Ok(gsnav_renderer::image::Image::from_vec(w, h, pixels))
+    }
+
+    /// The re-verification cycles: (step, index among the step's cycles).
+    pub fn verification_cycles(&self) -> Result<Vec<(u32, usize)>, RecordError> {
+        let mut out = Vec::new();
+        for t in self.verification_steps() {
+            let n = self.events_at(t)?.iter().filter(|e| matches!(e, NavEvent::Verified { .. })).count();
+            out.extend((0..n).map(|i| (t, i)));
+        }
+        Ok(out)
+    }
+
+    /// A re-verification cycle as the replay service takes it.
+    pub fn verification(&self, step: u32, index: usize) -> Result<gsnav_core::replay::RecordedVerification, RecordError> {
+        let events = self.events_at(step)?;
+        let no_cycle = || RecordError::NotVerificationStep { step, index, cycles: self.verification_cycles().unwrap_or_default() };
+        let (detection, centre_m, recorded) = events
+            .iter()
+            .filter_map(|e| {
+                if let NavEvent::Verified { detection, centre_m, verification, .. } = e {
+                    Some((detection.clone(), *centre_m, verification.clone()))
+                } else {
+                    None
+                }
+            })
+            .nth(index)
+            .ok_or_else(no_cycle)?;
+        let start = events
+            .iter()
+            .find_map(|e| if let NavEvent::Observed { world_from_camera, .. } = e { Some(*world_from_camera) } else { None })
+            .ok_or_else(no_cycle)?;
+        Ok(gsnav_core::replay::RecordedVerification {
+            step,
+            map: self.map_at(step)?,
+            target: self.meta.target.clone(),
+            start,
+            detection,
+            centre_m,
+            camera: self.camera_rgb_at(step)?,
+            config: self.navigator_config()?.verify,
+            recorded,
+        })
+    }
+
+    /// Every planner answer, as `--planner replay` takes them.
+    pub fn recorded_answers(&self) -> Result<Vec<gsnav_core::policy::replay::RecordedAnswer>, RecordError> {
+        let mut out = Vec::new();
+        for t in self.planning_steps() {
+            for e in self.events_at(t)? {
+                if let NavEvent::Planned { step, frontiers, answer } = e {
+                    out.push(gsnav_core::policy::replay::RecordedAnswer { step, frontier_ids: frontiers.iter().map(|f| f.0).collect(), answer });
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Every verifier decision in order, and whose they were, as `--verifier replay` takes them.
+    pub fn recorded_verifier_answers(&self) -> Result<(Vec<gsnav_core::policy::parse::VerifierAnswer>, String), RecordError> {
+        let (mut out, mut name) = (Vec::new(), String::new());
+        for t in self.verification_steps() {
+            for e in self.events_at(t)? {
+                if let NavEvent::Verified { verification, .. } = e {
+                    name.clone_from(&verification.verifier);
+                    out.extend(verification.steps.into_iter().map(|s| s.answer));
+                }
+            }
+        }
+        Ok((out, name))
+    }
+
     /// Messages and bytes per channel (reads every chunk).
     pub fn channel_stats(&self) -> Result<BTreeMap<String, (usize, usize)>, RecordError> {
         let mut out: BTreeMap<String, (usize, usize)> = BTreeMap::new();

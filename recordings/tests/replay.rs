@@ -207,3 +207,35 @@ fn bad_edits_get_clear_errors() {
     let err = replay::replay(&bare, &edit(id, GazeEdit::Pixel { u: 1.0, v: 1.0 })).unwrap_err();
     assert!(matches!(err, ReplayError::NoView { .. }), "{err}");
 }
+
+/// Every recorded re-verification cycle of the samples runs again from the map at its step
+/// with the offline verifier and gives the same views and decisions; a replay verifier fed the
+/// recorded decisions reproduces them with no model at all.
+#[test]
+fn recorded_verification_cycles_replay_exactly() {
+    let mut cycles = 0;
+    for name in ["house1_chair_success.mcap", "house4_toilet_noisy.mcap"] {
+        let rec = sample(name);
+        let config = rec.navigator_config().unwrap();
+        let categories = rec.planning_step(rec.planning_steps()[0]).unwrap().inputs.instance_categories;
+        let (answers, who) = rec.recorded_verifier_answers().unwrap();
+        let mut replayer = gsnav_core::verify::ReplayVerifier::new(answers, &who);
+        for (t, i) in rec.verification_cycles().unwrap() {
+            let v = rec.verification(t, i).unwrap();
+            assert!(v.camera.is_some(), "{name} step {t}: the camera image is recorded");
+            let mut map_verifier = gsnav_core::verify::MapVerifier {
+                opacity_threshold: config.verify.map_opacity_threshold,
+                last_min_window_share: config.verify.map_last_min_window_share,
+                ..gsnav_core::verify::MapVerifier::new(categories.clone().into_iter().collect())
+            };
+            let again = replay::replay_verification(&v, &mut map_verifier).unwrap();
+            assert!(again == v.recorded, "{name} step {t} cycle {i}: the replayed cycle differs");
+            let replayed = replay::replay_verification(&v, &mut replayer).unwrap();
+            assert_eq!((replayed.steps, replayed.confirmed), (v.recorded.steps.clone(), v.recorded.confirmed), "{name} step {t}");
+            cycles += 1;
+        }
+    }
+    assert!(cycles >= 5, "{cycles} cycles");
+    let err = sample("house1_chair_success.mcap").verification(3, 0).unwrap_err().to_string();
+    assert!(err.contains("no re-verification cycle"), "{err}");
+}

@@ -111,16 +111,15 @@ pub struct MockVlm {
 
 impl MockVlm {
     pub fn start() -> Option<Self> {
-        let port = std::net::TcpListener::bind("127.0.0.1:0").ok()?.local_addr().ok()?.port();
         let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../scripts/mock_vlm.py");
-        let Ok(mut child) = std::process::Command::new("python3").arg(script).arg(port.to_string()).stdout(std::process::Stdio::piped()).spawn() else {
+        let Ok(mut child) = std::process::Command::new("python3").arg(script).arg("0").stdout(std::process::Stdio::piped()).spawn() else {
             assert!(std::env::var_os("CI").is_none(), "python3 is needed for the VLM mock");
             eprintln!("SKIPPED: no python3 for scripts/mock_vlm.py");
             return None;
         };
         let mut line = String::new();
         std::io::BufRead::read_line(&mut std::io::BufReader::new(child.stdout.take()?), &mut line).ok()?;
-        assert_eq!(line.trim(), "ready", "the mock VLM did not start");
+        let port = line.trim().strip_prefix("ready on ").and_then(|p| p.parse().ok()).expect("the mock VLM says its port");
         Some(Self { port, child })
     }
 }
