@@ -21,6 +21,12 @@ pub enum ReplayPlanner {
     Vlm,
 }
 
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ReplayVerifierKind {
+    Map,
+    Vlm,
+}
+
 #[derive(Debug, clap::Args)]
 pub struct ReplayArgs {
     /// The recording (`gsnav run --record`).
@@ -29,8 +35,18 @@ pub struct ReplayArgs {
     #[arg(long)]
     pub list: bool,
     /// The planning step to replay.
-    #[arg(long, required_unless_present = "list")]
+    #[arg(long, required_unless_present_any = ["list", "verification"])]
     pub step: Option<u32>,
+    /// Replay a re-verification cycle instead: STEP or STEP:INDEX (the INDEX-th cycle of STEP).
+    #[arg(long, conflicts_with = "step", value_name = "STEP[:INDEX]")]
+    pub verification: Option<String>,
+    /// The verifier to run the cycle with: the offline map verifier or a VLM (the --vlm-*
+    /// endpoint flags).
+    #[arg(long, value_enum, default_value_t = ReplayVerifierKind::Map)]
+    pub verifier: ReplayVerifierKind,
+    /// The verifier prompt template as a file (with --verifier vlm).
+    #[arg(long)]
+    pub verifier_prompt_file: Option<PathBuf>,
     /// Move frontier F's gaze point to pixel (U, V) of its recorded FPV: `F=U,V` (repeatable).
     #[arg(long, value_name = "F=U,V")]
     pub gaze: Vec<String>,
@@ -235,6 +251,10 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
     if args.list {
         return list(&rec, args.json);
     }
+    if let Some(v) = &args.verification {
+        let out = args.out.as_deref().context("--verification needs --out")?;
+        return verification(args, &rec, v, out);
+    }
     let (Some(t), Some(out)) = (args.step, args.out.as_deref()) else { anyhow::bail!("--step and --out are needed (or --list)") };
     crate::io::check_output_dir("--out", out, "", args.overwrite)?;
     if let Some(b) = &args.branch {
@@ -272,6 +292,74 @@ pub fn run(args: &ReplayArgs) -> Result<()> {
         None => None,
     };
     write_outputs(args, out, &rec, &step, &edits, &replayed, a.as_deref(), b.as_deref())
+}
+
+/// `--verification STEP[:INDEX]`: the cycle run again with the chosen verifier; its views and
+/// decisions written beside the recorded ones, and the decisions compared.
+fn verification(args: &ReplayArgs, rec: &Recording, which: &str, out: &Path) -> Result<()> {
+    let (t, i) = match which.split_once(':') {
+        Some((t, i)) => (t.parse::<u32>().ok(), i.parse::<usize>().ok()),
+        None => (which.parse().ok(), Some(0)),
+    };
+    let (Some(t), Some(i)) = (t, i) else { anyhow::bail!("--verification {which}: expected STEP or STEP:INDEX") };
+    crate::io::check_output_dir("--out", out, "", args.overwrite)?;
+    let v = rec.verification(t, i)?;
+    let mut verifier: Box<dyn gsnav_core::verify::Verifier> = match args.verifier {
+        ReplayVerifierKind::Map => {
+            let config = rec.navigator_config()?;
+            let categories = match rec.planning_steps().first() {
+                Some(&p) => rec.planning_step(p)?.inputs.instance_categories.into_iter().collect(),
+                None => std::collections::HashMap::new(),
+            };
+            Box::new(gsnav_core::verify::MapVerifier {
+                opacity_threshold: config.verify.map_opacity_threshold,
+                last_min_window_share: config.verify.map_last_min_window_share,
+                ..gsnav_core::verify::MapVerifier::new(categories)
+            })
+        }
+        ReplayVerifierKind::Vlm => {
+            let config = rec.navigator_config()?;
+            let template = match &args.verifier_prompt_file {
+                Some(p) => gsnav_core::policy::PromptTemplate::load(p, gsnav_core::policy::PromptKind::Verifier)?,
+                None => gsnav_core::policy::PromptTemplate::load_configured(None, &config.verifier_prompt, gsnav_core::policy::PromptKind::Verifier)?,
+            };
+            let mut c = crate::episode::vlm_endpoint("--vlm-preset", &args.vlm_preset, args.vlm_model.as_deref(), args.vlm_url.as_deref())?;
+            c.timeout = std::time::Duration::from_secs_f64(args.vlm_timeout_s);
+            Box::new(gsnav_core::verify::VlmVerifier { client: VlmPlanner::from_env(c)?, template, annotation: config.annotation })
+        }
+    };
+    let again = replay::replay_verification(&v, verifier.as_mut())?;
+    for (k, s) in again.steps.iter().enumerate() {
+        if let Some(img) = gsnav_recordings::fox::verify_view_image(&s.view) {
+            crate::io::write_rgb_png(&out.join(format!("view_{}.png", k + 1)), img.width, img.height, img.data.as_flattened())?;
+        }
+    }
+    let rows: Vec<_> = (0..v.recorded.steps.len().max(again.steps.len()))
+        .map(|k| {
+            let (a, b) = (v.recorded.steps.get(k).map(|s| &s.answer), again.steps.get(k).map(|s| &s.answer));
+            serde_json::json!({"decision": k + 1, "recorded": a.map(|a| format!("{:?}", a.action)), "replayed": b.map(|b| format!("{:?}", b.action)),
+                "recorded_reasoning": a.map(|a| a.reasoning.clone()), "replayed_reasoning": b.map(|b| b.reasoning.clone())})
+        })
+        .collect();
+    let mut md = format!(
+        "Re-verification at step {t} (cycle {i}) of a {} (candidate at {:?}): recorded by {} ({}), replayed by {} ({})\n\n| decision | recorded | replayed |\n|---:|---|---|\n",
+        v.detection.category,
+        v.centre_m,
+        v.recorded.verifier,
+        if v.recorded.confirmed { "confirmed" } else { "rejected" },
+        again.verifier,
+        if again.confirmed { "confirmed" } else { "rejected" }
+    );
+    for r in &rows {
+        md.push_str(&format!("| {} | {} | {} |\n", r["decision"], r["recorded"].as_str().unwrap_or("-"), r["replayed"].as_str().unwrap_or("-")));
+    }
+    std::fs::write(
+        out.join("verification.json"),
+        serde_json::to_string_pretty(&serde_json::json!({"step": t, "index": i, "recorded": v.recorded, "replayed": again, "decisions": rows}))?,
+    )?;
+    std::fs::write(out.join("verification.md"), &md)?;
+    println!("{md}");
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -447,6 +535,13 @@ mod tests {
                 .unwrap_or_default();
             assert!(files.is_empty(), "{extra:?} left {files:?}");
         }
+        // A re-verification cycle, again with the offline verifier: the same decisions.
+        let (t, i) = Recording::open(&sample()).unwrap().verification_cycles().unwrap()[0];
+        let vdir = dir.join("v");
+        run(&args(&["--verification", &format!("{t}:{i}"), "--out", vdir.to_str().unwrap()])).unwrap();
+        let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(vdir.join("verification.json")).unwrap()).unwrap();
+        assert_eq!(v["recorded"]["steps"], v["replayed"]["steps"]);
+        assert!(vdir.join("view_1.png").exists());
         // The parent is never rewritten.
         let err =
             format!("{:#}", run(&args(&["--step", "7", "--out", empty.to_str().unwrap(), "--branch", sample().to_str().unwrap(), "--overwrite"])).unwrap_err());
