@@ -5,6 +5,7 @@ mod bench_episode;
 mod bench_grad;
 mod bench_perception;
 mod bench_recordings;
+mod bench_replay;
 mod config;
 mod episode;
 mod eval_cmd;
@@ -76,6 +77,9 @@ enum BenchCommand {
     /// Recording size by channel group, the writer's share of episode time, and open + seek +
     /// map_at against the keyframe interval, from memory, a file and byte ranges.
     Recordings(bench_recordings::BenchRecordingsArgs),
+    /// The replay service per planning step: open, rebuild, re-render every FPV with 40
+    /// optimiser iterations, against the same without optimisation.
+    Replay(bench_replay::BenchReplayArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -115,6 +119,7 @@ fn main() {
         Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Bench(BenchCommand::Recordings(args)) => bench_recordings::bench_recordings(args),
+        Command::Bench(BenchCommand::Replay(args)) => bench_replay::bench_replay(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
         Command::Info(args) => match info_cmd::run(args) {
             Ok(0) => Ok(()),

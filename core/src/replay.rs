@@ -112,6 +112,11 @@ pub struct ReplayOutput {
     pub composite: Image<Rgb8>,
     pub prompt: String,
     pub query: PlanningQuery,
+    /// Wall time of the viewpoints (initialisation and optimisation), of the FPVs with their
+    /// facts, and of the BEV, composite and prompt (milliseconds).
+    pub viewpoints_ms: f64,
+    pub fpv_ms: f64,
+    pub compose_ms: f64,
 }
 
 /// The step's inputs with the edits applied.
@@ -226,21 +231,26 @@ pub fn replay_with(step: &RecordedStep, edits: &ReplayEdits, control: &mut Contr
     let inputs = edited_inputs(step, edits)?;
     let options = SeamOptions { render_views: true, images: true };
     let (mut views, mut failed) = (Vec::new(), Vec::new());
+    let (mut viewpoints_ms, mut fpv_ms) = (0.0, 0.0);
     let of = inputs.frontiers.len();
     control.report(Progress::Views { done: 0, of })?;
     for (i, f) in inputs.frontiers.iter().enumerate() {
         let one = PlanningInputs { frontiers: vec![f.clone()], ..inputs.clone() };
         let v = seam::frontier_views(&step.map, &one, options)?;
+        viewpoints_ms += v.viewpoints_ms;
+        fpv_ms += v.fpv_ms;
         views.extend(v.views);
         failed.extend(v.failed);
         control.report(Progress::Views { done: i + 1, of })?;
     }
+    let t = std::time::Instant::now();
     let emap = seam::exploration_map(&step.map, &inputs)?;
     let bev = seam::planning_bev(&emap, &inputs, &views);
     let (composite, prompt) = if views.is_empty() { (bev.clone(), String::new()) } else { seam::visual_prompt(&emap, &inputs, &views)? };
     let query = seam::planning_query(&inputs, &views, Some(&composite), &prompt);
+    let compose_ms = t.elapsed().as_secs_f64() * 1e3;
     control.report(Progress::Composed)?;
-    Ok(ReplayOutput { inputs, views, failed, bev, composite, prompt, query })
+    Ok(ReplayOutput { inputs, views, failed, bev, composite, prompt, query, viewpoints_ms, fpv_ms, compose_ms })
 }
 
 /// An answer and how long it took.
