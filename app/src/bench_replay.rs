@@ -45,20 +45,19 @@ fn edits(step: &replay::RecordedStep, iterations: u32) -> ReplayEdits {
 
 pub fn bench_replay(args: &BenchReplayArgs) -> Result<()> {
     let tmp = std::env::temp_dir().join(format!("gsnav-bench-replay-{}.mcap", std::process::id()));
-    let path = match &args.recording {
-        Some(p) => p.clone(),
-        None => {
-            let rec_args = crate::bench_recordings::BenchRecordingsArgs {
-                steps: 120,
-                house: 1,
-                size: "320x240".into(),
-                seeks: 1,
-                images: gsnav_recordings::ImageMode::Rgb,
-                json: false,
-            };
-            crate::bench_recordings::record_run(&rec_args, &tmp)?;
-            tmp.clone()
-        }
+    let path = if let Some(p) = &args.recording {
+        p.clone()
+    } else {
+        let rec_args = crate::bench_recordings::BenchRecordingsArgs {
+            steps: 120,
+            house: 1,
+            size: "320x240".into(),
+            seeks: 1,
+            images: gsnav_recordings::ImageMode::Rgb,
+            json: false,
+        };
+        crate::bench_recordings::record_run(&rec_args, &tmp)?;
+        tmp.clone()
     };
     let steps = Recording::open(&path)?.planning_steps();
     anyhow::ensure!(!steps.is_empty(), "{}: no planning step to replay", path.display());

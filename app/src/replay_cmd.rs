@@ -72,6 +72,9 @@ pub struct ReplayArgs {
     /// The planner prompt template as a file (placeholders as in core/prompts/planner_v3.txt).
     #[arg(long)]
     pub prompt_file: Option<PathBuf>,
+    /// The prompt's detector notes as a file, in place of the recorded sightings' notes.
+    #[arg(long)]
+    pub detector_notes_file: Option<PathBuf>,
     /// Re-ask this planner (without it the step is only re-rendered).
     #[arg(long, value_enum)]
     pub planner: Option<ReplayPlanner>,
@@ -166,7 +169,7 @@ fn edits(args: &ReplayArgs, step: &replay::RecordedStep) -> Result<ReplayEdits> 
         e.unobserved_colour = Some(colour(c)?);
     }
     if let Some(list) = &args.annotation {
-        let mut a = step.inputs.settings.annotation.clone();
+        let mut a = step.inputs.settings.annotation;
         for t in list.split(',').map(str::trim).filter(|t| !t.is_empty()) {
             let (on, name) = t.strip_prefix("no-").map_or((true, t), |n| (false, n));
             match name {
@@ -183,6 +186,9 @@ fn edits(args: &ReplayArgs, step: &replay::RecordedStep) -> Result<ReplayEdits> 
     }
     if let Some(size) = &args.fpv_size {
         e.fpv_size = Some(crate::eval_cmd::parse_size(size).with_context(|| format!("--fpv-size {size}"))?);
+    }
+    if let Some(p) = &args.detector_notes_file {
+        e.detector_notes = Some(std::fs::read_to_string(p).with_context(|| format!("--detector-notes-file: cannot read {}", p.display()))?);
     }
     if let Some(p) = &args.prompt_file {
         let text = std::fs::read_to_string(p).with_context(|| format!("--prompt-file: cannot read {}", p.display()))?;

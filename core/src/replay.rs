@@ -65,6 +65,9 @@ pub struct ReplayEdits {
     pub fpv_size: Option<(u32, u32)>,
     /// The planner's prompt template, as text.
     pub prompt: Option<PromptText>,
+    /// The text for the prompt's `{detector_notes}` (what the detector saw that the map
+    /// cannot show), in place of the recorded sightings' notes.
+    pub detector_notes: Option<String>,
 }
 
 impl ReplayEdits {
@@ -125,7 +128,7 @@ pub fn edited_inputs(step: &RecordedStep, edits: &ReplayEdits) -> Result<Plannin
     let offered: Vec<usize> = inputs.frontiers.iter().map(|f| f.frontier_id).collect();
     let s = &mut inputs.settings;
     if let Some(a) = &edits.annotation {
-        s.annotation = a.clone();
+        s.annotation = *a;
     }
     if let Some(c) = edits.unobserved_colour {
         s.annotation.unobserved_colour = c;
@@ -140,6 +143,9 @@ pub fn edited_inputs(step: &RecordedStep, edits: &ReplayEdits) -> Result<Plannin
         crate::policy::prompts::PromptTemplate::from_text(p.name.clone(), &p.text, crate::policy::prompts::PromptKind::Planner)
             .map_err(|e| ReplayError::Prompt(e.to_string()))?;
         s.planner_prompt = Some(p.clone());
+    }
+    if let Some(n) = &edits.detector_notes {
+        s.detector_notes = Some(n.clone());
     }
     let settings = s.clone();
     for (&id, edit) in &edits.frontiers {

@@ -261,6 +261,7 @@ fn inputs(r: &mut Rng) -> PlanningInputs {
         gaze_sigma_share: r.f32(),
         context_radius_m: r.f32(),
         planner_prompt: r.opt(|r| PromptText { name: r.string(), text: r.string() }),
+        detector_notes: r.opt(Rng::string),
     };
     settings.viewpoint.lambda_vis = r.f32();
     settings.annotation.gaze_point = r.bool();

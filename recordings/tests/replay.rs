@@ -239,3 +239,15 @@ fn recorded_verification_cycles_replay_exactly() {
     let err = sample("house1_chair_success.mcap").verification(3, 0).unwrap_err().to_string();
     assert!(err.contains("no re-verification cycle"), "{err}");
 }
+
+/// Edited detector notes reach the prompt and nothing else.
+#[test]
+fn edited_detector_notes_reach_the_prompt() {
+    let rec = sample("house2_bed_vlm_mock.mcap");
+    let step = rec.planning_step(rec.planning_steps()[0]).unwrap();
+    let base = replay::replay(&step, &ReplayEdits::default()).unwrap();
+    let notes = "A bed was glimpsed far beyond frontier 3.";
+    let out = replay::replay(&step, &ReplayEdits { detector_notes: Some(notes.into()), ..ReplayEdits::default() }).unwrap();
+    assert!(out.prompt.contains(notes) && !base.prompt.contains(notes));
+    assert_eq!(out.composite, base.composite);
+}

@@ -237,6 +237,7 @@ impl Navigator {
             gaze_sigma_share: c.gaze_sigma_share,
             context_radius_m: c.context_radius_m,
             planner_prompt: self.planner_prompt.as_ref().map(PromptText::from),
+            detector_notes: None,
         };
         PlanningInputs {
             step: self.mem.steps,

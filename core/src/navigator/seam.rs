@@ -49,6 +49,10 @@ pub struct PlanningSettings {
     pub context_radius_m: f32,
     /// The planner's prompt template (name and text), when the planner reads images.
     pub planner_prompt: Option<PromptText>,
+    /// A replay's text for the prompt's `{detector_notes}` in place of the notes made from the
+    /// frontiers' facts (the navigator never sets it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector_notes: Option<String>,
 }
 
 /// A prompt template as text (it is checked again when the seam fills it).
@@ -416,7 +420,7 @@ pub fn fill_planner_prompt(inputs: &PlanningInputs, views: &[FrontierView], temp
         "one composite image: the FPVs of frontiers {} (labelled in their top-left corners) on the left, the bird's-eye map on the right",
         ids.iter().map(ToString::to_string).collect::<Vec<_>>().join(", ")
     );
-    let notes = PromptTemplate::detector_notes(&inputs.target, &facts);
+    let notes = inputs.settings.detector_notes.clone().unwrap_or_else(|| PromptTemplate::detector_notes(&inputs.target, &facts));
     Ok(template.fill_planner(&inputs.target, &ids, &image_list, &notes, &unobserved_colour_name(inputs.settings.annotation.unobserved_colour))?)
 }
 
