@@ -16,6 +16,14 @@ use std::sync::{Arc, Mutex};
 /// Decoded chunks kept for scrubbing back and forth.
 const CACHED_CHUNKS: usize = 24;
 
+/// The most steps one chunk may span: gsnav writes a chunk per step (or less), so a chunk
+/// claiming more is damaged, and indexing its claimed span would exhaust memory.
+const MAX_STEPS_PER_CHUNK: u64 = 1000;
+
+fn plausible_span(start_ns: u64, end_ns: u64) -> bool {
+    end_ns >= start_ns && (end_ns - start_ns) / STEP_NS <= MAX_STEPS_PER_CHUNK && end_ns / STEP_NS <= u64::from(u32::MAX)
+}
+
 /// An open recording: its description, index and source. Events, messages and maps are read
 /// on demand; a cut or damaged file gives its complete prefix and says where it stopped.
 pub struct Recording {
@@ -94,7 +102,7 @@ impl Recording {
         }
         for (i, c) in rec.chunks.iter().enumerate() {
             for s in c.start_ns / STEP_NS..=c.end_ns / STEP_NS {
-                rec.steps.entry(s as u32).or_default().push(i);
+                rec.steps.entry(u32::try_from(s).unwrap_or(u32::MAX)).or_default().push(i);
             }
         }
         rec.meta = rec.read_meta()?;
@@ -119,7 +127,9 @@ impl Recording {
             }
         }
         chunks.sort_by_key(|c| c.offset);
-        let sane = chunks.windows(2).all(|w| w[0].offset + w[0].record_len <= w[1].offset) && chunks.last().is_none_or(|c| c.offset + c.record_len <= start);
+        let sane = chunks.windows(2).all(|w| w[0].offset.saturating_add(w[0].record_len) <= w[1].offset)
+            && chunks.last().is_none_or(|c| c.offset.saturating_add(c.record_len) <= start)
+            && chunks.iter().all(|c| plausible_span(c.start_ns, c.end_ns));
         if !sane || chunks.is_empty() {
             self.channels.clear();
             self.schemas.clear();
@@ -149,6 +159,10 @@ impl Recording {
             }
             if op == mcapio::OP_CHUNK {
                 match mcapio::chunk_header(&head[9..], record_len) {
+                    Ok((start_ns, end_ns)) if !plausible_span(start_ns, end_ns) => {
+                        cut = Some(format!("the chunk at byte {pos} claims the times {start_ns}..{end_ns} ns (a damaged record)"));
+                        break;
+                    }
                     Ok((start_ns, end_ns)) => self.chunks.push(ChunkRef { offset: pos, record_len: 9 + record_len, start_ns, end_ns, channels: None }),
                     Err(why) => {
                         cut = Some(format!("the chunk at byte {pos} {why} (a damaged record)"));
@@ -347,7 +361,8 @@ impl Recording {
             None => (1, GaussianSet::with_sh_degree(0)),
         };
         let topic = event_topic("MapUpdated");
-        for s in from..=step {
+        let steps: Vec<u32> = if from <= step { self.steps.range(from..=step).map(|(&s, _)| s).collect() } else { Vec::new() };
+        for s in steps {
             for (i, (t, m)) in self.messages_where(s, |t| t == topic)?.iter().enumerate() {
                 if let NavEvent::MapUpdated { delta, .. } = self.event(i, t, &m.data)? {
                     delta.apply(&mut map)?;
