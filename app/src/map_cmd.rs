@@ -9,9 +9,28 @@ use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct MapArgs {
-    /// RGB-D sequence folder (Open3D/ICL-NUIM log, Replica/NICE-SLAM, 7-Scenes/3DMatch layouts).
+    /// RGB-D sequence folder (Open3D/ICL-NUIM log, Replica/NICE-SLAM, 7-Scenes/3DMatch
+    /// layouts), or a ROS 2 bag in MCAP (`.mcap`: colour, depth, CameraInfo, and odometry or tf).
     #[arg(long)]
     pub from: PathBuf,
+    /// In a bag: the colour topic (sensor_msgs/Image rgb8/bgr8 or CompressedImage; default the
+    /// first such topic without "depth" in its name).
+    #[arg(long)]
+    pub rgb_topic: Option<String>,
+    /// In a bag: the depth topic (Image 16UC1 mm or 32FC1 m, registered to the colour camera;
+    /// default the first Image topic with "depth" in its name).
+    #[arg(long)]
+    pub depth_topic: Option<String>,
+    /// In a bag: the CameraInfo topic (default the first).
+    #[arg(long)]
+    pub camera_info_topic: Option<String>,
+    /// In a bag: the odometry topic for --pose-source odom (default the first).
+    #[arg(long)]
+    pub odom_topic: Option<String>,
+    /// In a bag: the camera's pose from nav_msgs/Odometry (then /tf_static to the camera's
+    /// frame) or from the /tf tree.
+    #[arg(long, value_enum, default_value_t = PoseFrom::Odom)]
+    pub pose_source: PoseFrom,
     /// Frames to map, START:END:STEP over the sequence's frames (END exclusive; default all).
     #[arg(long)]
     pub frames: Option<String>,
@@ -41,6 +60,73 @@ pub struct MapArgs {
     /// Replace output files that exist already.
     #[arg(long)]
     pub overwrite: bool,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PoseFrom {
+    Odom,
+    Tf,
+}
+
+/// The frames of `--from`: a sequence folder's, or a bag's matched by time.
+enum Source {
+    Folder(RgbdSequence),
+    Bag(Vec<gsnav_recordings::ros2::BagFrame>),
+}
+
+impl Source {
+    fn open(args: &MapArgs) -> Result<Self> {
+        if args.from.is_file() && args.from.extension().is_some_and(|e| e == "mcap") {
+            let bytes = std::fs::read(&args.from).with_context(|| format!("cannot read {}", args.from.display()))?;
+            let topics = gsnav_recordings::ros2::BagTopics {
+                rgb: args.rgb_topic.clone(),
+                depth: args.depth_topic.clone(),
+                camera_info: args.camera_info_topic.clone(),
+                odom: args.odom_topic.clone(),
+                pose_source: if args.pose_source == PoseFrom::Tf { gsnav_recordings::ros2::PoseSource::Tf } else { gsnav_recordings::ros2::PoseSource::Odom },
+                tolerance_ns: 0,
+            };
+            return Ok(Self::Bag(gsnav_recordings::ros2::read_bag(&bytes, &args.from.display().to_string(), &topics)?));
+        }
+        Ok(Self::Folder(RgbdSequence::open(&args.from).with_context(|| format!("opening {}", args.from.display()))?))
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Self::Folder(s) => s.len(),
+            Self::Bag(f) => f.len(),
+        }
+    }
+
+    fn intrinsics(&self) -> gsnav_renderer::camera::Intrinsics {
+        match self {
+            Self::Folder(s) => s.intrinsics,
+            Self::Bag(f) => f[0].intrinsics,
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Self::Folder(s) => format!("{:?} layout", s.layout),
+            Self::Bag(_) => "a ROS 2 bag".into(),
+        }
+    }
+
+    fn load(&self, i: usize) -> Result<RgbdObservation> {
+        match self {
+            Self::Folder(s) => Ok(s.load(i)?),
+            Self::Bag(f) => {
+                let b = f.get(i).with_context(|| format!("the bag has {} frames", f.len()))?;
+                Ok(RgbdObservation {
+                    index: i,
+                    rgb: b.rgb.clone(),
+                    depth_m: b.depth_m.clone(),
+                    intrinsics: b.intrinsics,
+                    world_from_camera: b.world_from_camera,
+                })
+            }
+        }
+    }
 }
 
 fn parse_frames(text: &str, len: usize) -> Result<Vec<usize>> {
@@ -94,8 +180,8 @@ fn recorder(args: &MapArgs, path: &std::path::Path, config: &MappingConfig) -> R
 pub fn run(args: &MapArgs) -> Result<()> {
     crate::io::check_outputs(&[("--out", Some(&args.out)), ("--record", args.record.as_deref())], args.overwrite)?;
     anyhow::ensure!(args.downsample >= 1, "--downsample must be at least 1");
-    let seq = RgbdSequence::open(&args.from).with_context(|| format!("opening {}", args.from.display()))?;
-    let k = seq.intrinsics;
+    let seq = Source::open(args)?;
+    let k = seq.intrinsics();
     let (w, h) = (k.width / args.downsample, k.height / args.downsample);
     anyhow::ensure!(
         w >= 8 && h >= 8,
@@ -112,15 +198,7 @@ pub fn run(args: &MapArgs) -> Result<()> {
     let config = MappingConfig { iterations: args.iterations, window: args.window, stride: args.stride, ..MappingConfig::default() };
     let mut rec = args.record.as_deref().map(|p| recorder(args, p, &config)).transpose()?;
     let mut map = GaussianMap::new(config)?;
-    println!(
-        "{}: {:?} layout, {} frames, {}x{}; mapping {} of them",
-        args.from.display(),
-        seq.layout,
-        seq.len(),
-        seq.intrinsics.width,
-        seq.intrinsics.height,
-        frames.len()
-    );
+    println!("{}: {}, {} frames, {}x{}; mapping {} of them", args.from.display(), seq.describe(), seq.len(), k.width, k.height, frames.len());
     let bar = ProgressBar::new(frames.len() as u64);
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} frames {msg} [{elapsed_precise}]").unwrap_or_else(|_| ProgressStyle::default_bar()));
     for (n, &i) in frames.iter().enumerate() {
@@ -195,6 +273,34 @@ mod tests {
         assert!(err.contains("--overwrite"), "{err}");
         assert_eq!(std::fs::read_to_string(&out).unwrap(), "keep");
         let _ = std::fs::remove_file(&out);
+    }
+
+    /// `gsnav map --from bag.mcap`: a real robot's ROS 2 bag (ICL frames written by rosbags)
+    /// builds the same map as the same frames from the sequence folder, and records.
+    #[test]
+    fn a_ros2_bag_maps_like_its_sequence_folder() {
+        let Some(data) = gsnav_renderer::data::data_dir_or_skip("gsnav map --from bag.mcap") else { return };
+        let dir = std::env::temp_dir().join(format!("gsnav-map-bag-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let (bag_ply, rec) = (dir.join("bag.ply"), dir.join("bag.mcap"));
+        let bag = data.join("mcap/generated_from_real/icl_livingroom1_10frames_ros2.mcap");
+        let a = |from: &std::path::Path, out: &std::path::Path, extra: &[&str]| {
+            let mut v =
+                vec!["t", "--from", from.to_str().unwrap(), "--downsample", "4", "--frames", "0:10:3", "--iterations", "0", "--out", out.to_str().unwrap()];
+            v.extend_from_slice(extra);
+            Cli::parse_from(v).a
+        };
+        run(&a(&bag, &bag_ply, &["--record", rec.to_str().unwrap(), "--pose-source", "tf"])).unwrap();
+        let from_bag = gsnav_renderer::ply::read_ply(&bag_ply).unwrap();
+        let r = gsnav_recordings::Recording::open(&rec).unwrap();
+        assert_eq!((r.last_step(), r.map_at(4).unwrap().len()), (4, from_bag.len()));
+        // The folder's frames, moved into the bag's frame (its first pose is the identity).
+        let folder_ply = dir.join("folder.ply");
+        run(&a(&data.join("rgbd/icl_livingroom1"), &folder_ply, &[])).unwrap();
+        let from_folder = gsnav_renderer::ply::read_ply(&folder_ply).unwrap();
+        let n = from_bag.len() as f32;
+        assert!((from_bag.len() as f32 - from_folder.len() as f32).abs() / n < 0.05, "{} vs {} splats", from_bag.len(), from_folder.len());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     /// `gsnav map --record`: one step per frame; the recorded map at the last frame is the PLY

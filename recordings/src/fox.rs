@@ -111,7 +111,8 @@ pub fn camera(world_from_camera: &Isometry3<f32>, k: &Intrinsics, stamp: fm::Tim
             },
         ],
     };
-    let (fx, fy, cx, cy) = (f64::from(k.fx), f64::from(k.fy), f64::from(k.cx), f64::from(k.cy));
+    // Foxglove (as ROS) puts pixel centres at integers, gsnav at x + 0.5.
+    let (fx, fy, cx, cy) = (f64::from(k.fx), f64::from(k.fy), f64::from(k.cx) - 0.5, f64::from(k.cy) - 0.5);
     let calibration = fm::CameraCalibration {
         timestamp: Some(stamp),
         frame_id: "camera".into(),

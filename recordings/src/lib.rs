@@ -16,6 +16,7 @@ pub mod encode;
 pub mod fox;
 pub mod mcapio;
 pub mod reader;
+pub mod ros2;
 pub mod source;
 pub mod writer;
 

@@ -21,7 +21,7 @@ const CACHED_CHUNKS: usize = 24;
 const MAX_STEPS_PER_CHUNK: u64 = 1000;
 
 fn plausible_span(start_ns: u64, end_ns: u64) -> bool {
-    end_ns >= start_ns && (end_ns - start_ns) / STEP_NS <= MAX_STEPS_PER_CHUNK && end_ns / STEP_NS <= u64::from(u32::MAX)
+    end_ns >= start_ns && (end_ns - start_ns) / STEP_NS <= MAX_STEPS_PER_CHUNK && u32::try_from(end_ns / STEP_NS).is_ok()
 }
 
 /// An open recording: its description, index and source. Events, messages and maps are read
