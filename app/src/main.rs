@@ -18,6 +18,7 @@ mod map_cmd;
 mod render_cmd;
 mod replay_cmd;
 mod run_cmd;
+mod serve_cmd;
 mod sim_cli;
 
 use anyhow::Result;
@@ -50,6 +51,9 @@ enum Command {
     /// annotations, FPV size, prompt), re-ask planners and compare the answers; --list lists
     /// the planning steps.
     Replay(replay_cmd::ReplayArgs),
+    /// Serve the navigator (or, with --sim, the simulator) over a small JSON protocol on
+    /// localhost, for Python programs, habitat-lab and robots (docs/interop.md).
+    Serve(serve_cmd::ServeArgs),
     /// What a recording (`gsnav run --record`) holds: steps, planning steps, channels, the
     /// map's size; for a damaged file what was recovered (exit 2) or that nothing was (exit 1).
     Info(info_cmd::InfoArgs),
@@ -113,6 +117,7 @@ fn main() {
         Command::EvalCompare(args) => eval_compare::run(args),
         Command::Map(args) => map_cmd::run(args),
         Command::Replay(args) => replay_cmd::run(args),
+        Command::Serve(args) => serve_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),

@@ -1,0 +1,107 @@
+//! The navigator as a service: `gsnav serve --sim` (the environment) and `gsnav serve` (the
+//! navigator) in two processes, driven by the Python client (`python/examples/sim_episode.py`),
+//! run house 1's episode exactly as `gsnav run` does in one: the same actions, the same result.
+//! Also the Python adapter's tests (`python/tests`: the Habitat pose convention).
+
+#![allow(clippy::unwrap_used, clippy::expect_used)]
+
+use std::io::BufRead;
+use std::process::{Child, Command, Stdio};
+
+struct Server(Child);
+
+impl Drop for Server {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+fn serve(extra: &[&str]) -> (Server, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_gsnav")).args(["serve", "--addr", "127.0.0.1:0"]).args(extra).stdout(Stdio::piped()).spawn().unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(child.stdout.take().unwrap()).read_line(&mut line).unwrap();
+    let url = line.trim().strip_prefix("serving on ").expect("gsnav serve says where").to_string();
+    (Server(child), url)
+}
+
+fn python_ok() -> bool {
+    let ok = Command::new("python3").arg("--version").output().is_ok_and(|o| o.status.success());
+    if !ok {
+        assert!(std::env::var_os("CI").is_none(), "python3 is needed");
+        eprintln!("SKIPPED: no python3");
+    }
+    ok
+}
+
+#[test]
+fn the_loop_across_processes_acts_as_gsnav_run() {
+    if !python_ok() {
+        return;
+    }
+    let root = concat!(env!("CARGO_MANIFEST_DIR"), "/..");
+    let (_nav, nav_url) = serve(&[]);
+    let (_sim, sim_url) = serve(&["--sim"]);
+    let out = Command::new("python3")
+        .arg(format!("{root}/python/examples/sim_episode.py"))
+        .args([&nav_url, &sim_url, "--house", "1", "--target", "chair", "--size", "96x72", "--max-steps", "120"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let served: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let png = std::env::temp_dir().join(format!("gsnav-serve-{}.png", std::process::id()));
+    let run = Command::new(env!("CARGO_BIN_EXE_gsnav"))
+        .args(["run", "--house", "1", "--target", "chair", "--size", "96x72", "--max-steps", "120", "--overwrite", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(run.status.success());
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let result: serde_json::Value = serde_json::from_str(stdout.lines().find(|l| l.starts_with("{\"episode_id\"")).unwrap()).unwrap();
+    // `gsnav run` tells turns apart by why they were made (l/r looking around, </> in place).
+    let letters: String = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("actions ").and_then(|l| l.rsplit_once(": ")).map(|(_, a)| a.to_string()))
+        .unwrap()
+        .chars()
+        .map(|c| match c {
+            'l' | '<' => 'L',
+            'r' | '>' => 'R',
+            c => c,
+        })
+        .collect();
+    assert_eq!(served["actions"].as_str().unwrap(), letters);
+    assert_eq!(served["result"], result);
+    let _ = std::fs::remove_file(&png);
+}
+
+#[test]
+fn the_python_adapter_tests_pass() {
+    if !python_ok() {
+        return;
+    }
+    let out = Command::new("python3").args(["-m", "unittest", "discover", "-s", concat!(env!("CARGO_MANIFEST_DIR"), "/../python/tests")]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+}
+
+/// Bad requests get an error naming the problem, and the server keeps serving.
+#[test]
+fn bad_requests_are_named() {
+    let (_nav, url) = serve(&[]);
+    let post = |path: &str, body: &str| {
+        use std::io::{Read, Write};
+        let addr = url.strip_prefix("http://").unwrap();
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        write!(s, "POST {path} HTTP/1.1\r\nHost: x\r\nContent-Length: {}\r\n\r\n{body}", body.len()).unwrap();
+        let mut reply = String::new();
+        s.read_to_string(&mut reply).unwrap();
+        reply
+    };
+    assert!(post("/step", "{}").contains("step before reset"));
+    assert!(post("/reset", "{}").contains("target"));
+    assert!(post("/reset", "not json").contains("not JSON"));
+    assert!(post("/nope", "{}").contains("serves POST /reset"));
+    let ok = post("/reset", r#"{"target": "chair"}"#);
+    assert!(ok.starts_with("HTTP/1.1 200") && ok.contains("prior"), "{ok}");
+    assert!(post("/step", r#"{"observation": {"rgb": 1}}"#).contains("observation"));
+}
