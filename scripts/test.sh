@@ -21,9 +21,9 @@ fi
 
 # Independent readers in a virtual environment (pinned): Python's mcap reads gsnav recordings.
 venv="$HOME/.cache/gsnav/venv"
-if ! "$venv/bin/python" -c "import mcap, zstandard, mcap_protobuf, foxglove_schemas_protobuf" >/dev/null 2>&1; then
+if ! "$venv/bin/python" -c "import mcap, zstandard, mcap_protobuf, foxglove_schemas_protobuf, viser, numpy" >/dev/null 2>&1; then
   python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0" "mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.1"
+  "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0" "mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.1" "viser==1.1.1" "numpy==2.4.6"
 fi
 export GSNAV_PYTHON="$venv/bin/python"
 

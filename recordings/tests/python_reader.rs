@@ -97,3 +97,32 @@ fn python_decodes_every_channel_of_every_sample() {
     }
     assert!(n >= 3, "{n} samples");
 }
+
+/// `tools/viser_replay.py --check` rebuilds the map at every step of every sample on its own
+/// (numpy, from the keyframes and the per-step deltas in the JSON): its splat counts are
+/// gsnav's `map_at`.
+#[test]
+fn the_viser_tool_rebuilds_the_map_at_every_step() {
+    let Some(python) = python() else { return };
+    let has_numpy = std::process::Command::new(&python).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success());
+    assert!(has_numpy || std::env::var_os("CI").is_none(), "numpy: scripts/test.sh installs it");
+    if !has_numpy {
+        eprintln!("SKIPPED the viser tool: no numpy");
+        return;
+    }
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    for name in ["house1_chair_success.mcap", "house4_toilet_noisy.mcap"] {
+        let path = root.join("samples").join(name);
+        let out = std::process::Command::new(&python).arg(root.join("../tools/viser_replay.py")).arg(&path).arg("--check").output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let rec = gsnav_recordings::Recording::open(&path).unwrap();
+        let counts = v["splats"].as_object().unwrap();
+        assert_eq!(counts.len() as u32, rec.last_step(), "{name}");
+        for (step, n) in counts {
+            let step: u32 = step.parse().unwrap();
+            assert_eq!(n.as_u64().unwrap() as usize, rec.map_at(step).unwrap().len(), "{name} step {step}");
+        }
+        assert_eq!(v["planning_steps"].as_array().unwrap().len(), rec.planning_steps().len());
+    }
+}
