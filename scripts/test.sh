@@ -21,9 +21,9 @@ fi
 
 # Independent readers in a virtual environment (pinned): Python's mcap reads gsnav recordings.
 venv="$HOME/.cache/gsnav/venv"
-if ! "$venv/bin/python" -c "import mcap, zstandard, mcap_protobuf, foxglove_schemas_protobuf, viser, numpy" >/dev/null 2>&1; then
+if ! "$venv/bin/python" -c "import mcap, zstandard, mcap_protobuf, foxglove_schemas_protobuf, viser, numpy, rerun" >/dev/null 2>&1; then
   python3 -m venv "$venv"
-  "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0" "mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.1" "viser==1.1.1" "numpy==2.4.6"
+  "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0" "mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.1" "viser==1.1.1" "numpy==2.4.6" "rerun-sdk==0.36.3"
 fi
 export GSNAV_PYTHON="$venv/bin/python"
 
@@ -31,10 +31,10 @@ if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
   echo "note: ../shared/data not found; tests that need real data will say SKIPPED (CI fails them)" >&2
 fi
 
-# One feature set for clippy, the tests and the app, so nothing is built twice: the `onnx`
-# feature (YOLOX through tract, the slowest dependency to build) is always on here, and the
-# app's default `tls` feature (HTTPS) with it.
-features=(--features gsnav/onnx)
+# One feature set for clippy, the tests and the app, so nothing is built twice: the heavy
+# optional features, `onnx` (YOLOX through tract) and `rerun` (`gsnav export rrd`), are always
+# on here, and the app's default `tls` feature (HTTPS) with them.
+features=(--features gsnav/onnx,gsnav/rerun)
 
 # Formatting (rustfmt.toml: the project's line width), then lints with warnings as errors.
 cargo fmt --all --check

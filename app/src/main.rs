@@ -10,6 +10,7 @@ mod config;
 mod episode;
 mod eval_cmd;
 mod eval_compare;
+mod export_cmd;
 mod info_cmd;
 mod io;
 mod live;
@@ -54,6 +55,9 @@ enum Command {
     /// Serve the navigator (or, with --sim, the simulator) over a small JSON protocol on
     /// localhost, for Python programs, habitat-lab and robots (docs/interop.md).
     Serve(serve_cmd::ServeArgs),
+    /// Export a recording for another tool: `gsnav export rrd in.mcap out.rrd` (Rerun; a build
+    /// with --features rerun).
+    Export(export_cmd::ExportArgs),
     /// What a recording (`gsnav run --record`) holds: steps, planning steps, channels, the
     /// map's size; for a damaged file what was recovered (exit 2) or that nothing was (exit 1).
     Info(info_cmd::InfoArgs),
@@ -118,6 +122,7 @@ fn main() {
         Command::Map(args) => map_cmd::run(args),
         Command::Replay(args) => replay_cmd::run(args),
         Command::Serve(args) => serve_cmd::run(args),
+        Command::Export(args) => export_cmd::run(args),
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),
