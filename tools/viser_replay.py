@@ -4,8 +4,10 @@ camera with its image, the trajectory so far, the frontiers and clusters, the pl
 answer. Reads the MCAP with the Python `mcap` package and Foxglove's published schemas; no
 gsnav code: the map at a step is rebuilt here from the last keyframe and the per-step deltas.
 
-Usage: tools/viser_replay.py REC.mcap [--port 8080] [--check]
+Usage: tools/viser_replay.py REC.mcap [--port 8080] [--check | --selftest]
   --check: build every step's scene without serving, print a JSON summary and exit.
+  --selftest: serve, move the step slider through every step (through viser's API, as a user's
+  drag does), stop the server, print a JSON summary and exit.
 Needs: pip install viser mcap zstandard foxglove-schemas-protobuf
 """
 import argparse
@@ -132,6 +134,7 @@ def main():
     p.add_argument("recording")
     p.add_argument("--port", type=int, default=8080)
     p.add_argument("--check", action="store_true")
+    p.add_argument("--selftest", action="store_true")
     a = p.parse_args()
     steps, keyframes, deltas, poses, images, frontiers, answers = read(a.recording)
     if not steps:
@@ -180,7 +183,13 @@ def main():
             ans = answers[planned]
             answer_md.content = f"**step {planned}**: {ans['planner']} chose frontier {ans['chosen_frontier']}\n\n{ans['reasoning'][:600]}"
 
-    slider.on_update(lambda _: show(int(slider.value)))
+    shown = []
+
+    def on_step(_):
+        show(int(slider.value))
+        shown.append(int(slider.value))
+
+    slider.on_update(on_step)
     show(steps[-1])
     # Look down on the whole map at the start (viser's frame: gsnav's (x, y, z) is (x, -z, y)).
     means = maps.at(steps[-1])["means"]
@@ -189,6 +198,12 @@ def main():
         extent = float(np.percentile(np.linalg.norm(means - [cx, cy, cz], axis=1), 90))
         server.initial_camera.look_at = (cx, -cz, cy)
         server.initial_camera.position = (cx, -cz - 1.2 * extent, cy + 1.6 * extent)
+    if a.selftest:
+        for s in steps:
+            slider.value = s
+        server.stop()
+        print(json.dumps({"steps": len(steps), "shown": len(set(shown))}))
+        return 0 if set(shown) >= set(steps) - {steps[-1]} else 1
     print(f"viser on http://localhost:{a.port} ({len(steps)} steps); Ctrl-C to stop")
     try:
         while True:

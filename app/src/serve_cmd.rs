@@ -116,6 +116,7 @@ fn navigator(args: &ServeArgs) -> Result<()> {
         ("POST", "/step") => {
             let n = nav.as_mut().context("step before reset")?;
             let obs: gsnav_core::Observation = serde_json::from_value(body["observation"].clone()).context("step: the \"observation\"")?;
+            obs.check().map_err(|e| anyhow::anyhow!("step: the observation: {e}"))?;
             let mut events: Vec<NavEvent> = Vec::new();
             let action = n.step(&obs, &mut events)?;
             let mut reply = json!({"step": n.steps(), "action": format!("{action:?}"), "habitat_action": habitat_action(action)});

@@ -21,19 +21,28 @@ fn rerun_cli() -> Option<PathBuf> {
 #[test]
 fn a_recording_exports_to_rerun_and_rerun_reads_it() {
     let Some(rerun) = rerun_cli() else { return };
-    let sample = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../recordings/samples/house1_chair_success.mcap");
-    let out = std::env::temp_dir().join(format!("gsnav-export-{}.rrd", std::process::id()));
-    let run = std::process::Command::new(env!("CARGO_BIN_EXE_gsnav")).args(["export", "rrd"]).arg(&sample).arg(&out).arg("--overwrite").output().unwrap();
+    let samples = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../recordings/samples");
+    for entry in std::fs::read_dir(&samples).unwrap() {
+        let sample = entry.unwrap().path();
+        if sample.extension().is_some_and(|e| e == "mcap") {
+            check_export(&rerun, &sample);
+        }
+    }
+}
+
+fn check_export(rerun: &std::path::Path, sample: &std::path::Path) {
+    let out = std::env::temp_dir().join(format!("gsnav-export-{}-{}.rrd", std::process::id(), sample.file_stem().unwrap().to_string_lossy()));
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_gsnav")).args(["export", "rrd"]).arg(sample).arg(&out).arg("--overwrite").output().unwrap();
     assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
-    let verify = std::process::Command::new(&rerun).args(["rrd", "verify"]).arg(&out).output().unwrap();
+    let verify = std::process::Command::new(rerun).args(["rrd", "verify"]).arg(&out).output().unwrap();
     assert!(verify.status.success(), "rerun rrd verify: {}{}", String::from_utf8_lossy(&verify.stdout), String::from_utf8_lossy(&verify.stderr));
-    let print = std::process::Command::new(&rerun).args(["rrd", "print"]).arg(&out).output().unwrap();
+    let print = std::process::Command::new(rerun).args(["rrd", "print"]).arg(&out).output().unwrap();
     assert!(print.status.success());
     let text = String::from_utf8_lossy(&print.stdout);
     for needle in
         ["/world/map", "GaussianSplats3D", "/world/camera", "Pinhole", "/world/trajectory", "/planning/composite", "/planning/answer", "/metrics/path_length_m"]
     {
-        assert!(text.contains(needle), "rerun rrd print shows no {needle}");
+        assert!(text.contains(needle), "{}: rerun rrd print shows no {needle}", sample.display());
     }
     let _ = std::fs::remove_file(&out);
 }

@@ -104,4 +104,31 @@ fn bad_requests_are_named() {
     let ok = post("/reset", r#"{"target": "chair"}"#);
     assert!(ok.starts_with("HTTP/1.1 200") && ok.contains("prior"), "{ok}");
     assert!(post("/step", r#"{"observation": {"rgb": 1}}"#).contains("observation"));
+    // A real observation (from the simulator's side), then damaged: a wrong image size, a NaN
+    // pose; each is refused by name and the service goes on.
+    let (_sim, sim_url) = serve(&["--sim"]);
+    let addr = sim_url.strip_prefix("http://").unwrap().to_string();
+    let sim_post = |path: &str, body: &str| {
+        use std::io::{Read, Write};
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        write!(s, "POST {path} HTTP/1.1\r\nContent-Length: {}\r\n\r\n{body}", body.len()).unwrap();
+        let mut reply = String::new();
+        s.read_to_string(&mut reply).unwrap();
+        reply
+    };
+    let reply = sim_post("/reset", r#"{"house": 1, "target": "chair", "size": "64x48"}"#);
+    let body: serde_json::Value = serde_json::from_str(reply.split("\r\n\r\n").nth(1).unwrap()).unwrap();
+    let mut obs = body["observation"].clone();
+    obs["intrinsics"]["width"] = 80.into();
+    let err = post("/step", &serde_json::json!({"observation": obs}).to_string());
+    assert!(err.contains("rgb is 64x48, the intrinsics 80x48"), "{err}");
+    let mut obs = body["observation"].clone();
+    obs["world_from_camera"]["translation"][0] = serde_json::Value::Null;
+    let err = post("/step", &serde_json::json!({"observation": obs}).to_string());
+    assert!(err.contains("HTTP/1.1 400"), "{err}");
+    // A connection closed mid-request does not stop the service.
+    drop(std::net::TcpStream::connect(url.strip_prefix("http://").unwrap()).unwrap());
+    let ok = post("/step", &serde_json::json!({"observation": body["observation"]}).to_string());
+    assert!(ok.starts_with("HTTP/1.1 200") && ok.contains("habitat_action"), "{ok}");
+    assert!(sim_post("/step", r#"{"action": "jump"}"#).contains("none of Stop"));
 }

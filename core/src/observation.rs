@@ -25,6 +25,28 @@ impl Observation {
         self.semantic.as_ref().map(|s| s.data.as_slice())
     }
 
+    /// What is wrong with an observation from outside (a service's client, a bag): images of
+    /// other sizes than the intrinsics, non-positive focal lengths, a pose that is not finite.
+    pub fn check(&self) -> Result<(), String> {
+        let k = &self.intrinsics;
+        if k.width == 0 || k.height == 0 || !(k.fx > 0.0 && k.fy > 0.0 && k.fx.is_finite() && k.fy.is_finite() && k.cx.is_finite() && k.cy.is_finite()) {
+            return Err(format!("intrinsics {k:?}: a positive size and finite positive focal lengths are needed"));
+        }
+        let sizes = [("rgb", self.rgb.width, self.rgb.height), ("depth_m", self.depth_m.width, self.depth_m.height)]
+            .into_iter()
+            .chain(self.semantic.as_ref().map(|s| ("semantic", s.width, s.height)));
+        for (name, w, h) in sizes {
+            if (w, h) != (k.width, k.height) {
+                return Err(format!("{name} is {w}x{h}, the intrinsics {}x{}", k.width, k.height));
+            }
+        }
+        let p = &self.world_from_camera;
+        if !p.translation.vector.iter().chain(p.rotation.coords.iter()).all(|v| v.is_finite()) {
+            return Err("world_from_camera is not finite".into());
+        }
+        Ok(())
+    }
+
     /// The camera's floor position (x, z) in metres.
     #[must_use]
     pub fn agent_xz_m(&self) -> [f64; 2] {

@@ -125,4 +125,17 @@ fn the_viser_tool_rebuilds_the_map_at_every_step() {
         }
         assert_eq!(v["planning_steps"].as_array().unwrap().len(), rec.planning_steps().len());
     }
+    // Served: the step slider moved through every step through viser's API, then stopped.
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let path = root.join("samples/house4_toilet_noisy.mcap");
+    let out = std::process::Command::new(&python)
+        .arg(root.join("../tools/viser_replay.py"))
+        .arg(&path)
+        .args(["--selftest", "--port", &port.to_string()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let last = String::from_utf8_lossy(&out.stdout).lines().last().unwrap_or_default().to_string();
+    let v: serde_json::Value = serde_json::from_str(&last).unwrap();
+    assert_eq!(v["shown"], v["steps"], "{v}");
 }

@@ -36,9 +36,57 @@ fn the_icl_bag_reads_as_the_icl_frames() {
         let (a, b) = (f.world_from_camera, by_tf[i].world_from_camera);
         assert!((a.translation.vector - b.translation.vector).norm() < 1e-6 && a.rotation.angle_to(&b.rotation) < 1e-6, "frame {i}: odom and tf differ");
     }
-    // A ROS 2 bag without cameras says what is missing.
-    let dir = data.join("mcap/rosbag2");
-    let other = std::fs::read_dir(&dir).unwrap().filter_map(Result::ok).map(|e| e.path()).find(|p| p.extension().is_some_and(|e| e == "mcap")).unwrap();
-    let err = read_bag(&std::fs::read(&other).unwrap(), "other", &BagTopics::default()).unwrap_err().to_string();
-    assert!(err.contains("no colour image topic"), "{err}");
+    // Every rosbag2 test bag (strings, logs, arrays, services, a wrong encoding) has no camera:
+    // each says what it lacks, none panics.
+    let mut n = 0;
+    for p in
+        std::fs::read_dir(data.join("mcap/rosbag2")).unwrap().filter_map(Result::ok).map(|e| e.path()).filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+    {
+        let err = read_bag(&std::fs::read(&p).unwrap(), "bag", &BagTopics::default()).unwrap_err().to_string();
+        assert!(err.contains("no colour image topic") || err.contains("no depth") || err.contains("MCAP"), "{}: {err}", p.display());
+        n += 1;
+    }
+    assert!(n >= 10, "{n} bags");
+}
+
+/// A map built from the bag's even frames, rendered at the odd frames' poses (frames it never
+/// saw), against those frames' colour: the PSNR of held-out views.
+#[test]
+fn the_bag_map_renders_the_frames_it_did_not_see() {
+    let Some(data) = gsnav_renderer::data::data_dir_or_skip("the ROS 2 bag map") else { return };
+    let bag = std::fs::read(data.join("mcap/generated_from_real/icl_livingroom1_10frames_ros2.mcap")).unwrap();
+    let frames = read_bag(&bag, "icl bag", &BagTopics::default()).unwrap();
+    let config = gsnav_core::mapping::MappingConfig { stride: 2, ..gsnav_core::mapping::MappingConfig::default() };
+    let mut map = gsnav_core::mapping::GaussianMap::new(config).unwrap();
+    let down = |f: &gsnav_recordings::ros2::BagFrame| {
+        gsnav_sim::rgbd::RgbdObservation {
+            index: 0,
+            rgb: f.rgb.clone(),
+            depth_m: f.depth_m.clone(),
+            intrinsics: f.intrinsics,
+            world_from_camera: f.world_from_camera,
+        }
+        .downsampled(4)
+    };
+    for f in frames.iter().step_by(2) {
+        let o = down(f);
+        map.insert(gsnav_core::mapping::RgbdFrame {
+            rgb: o.rgb,
+            depth_m: o.depth_m,
+            semantic: None,
+            intrinsics: o.intrinsics,
+            world_from_camera: o.world_from_camera,
+        })
+        .unwrap();
+    }
+    let mut psnrs = Vec::new();
+    for f in frames.iter().skip(1).step_by(2) {
+        let o = down(f);
+        let cam = gsnav_renderer::Camera::Pinhole(gsnav_renderer::camera::PinholeCamera { world_from_camera: o.world_from_camera, intrinsics: o.intrinsics });
+        let r = gsnav_renderer::raster::render(&map.gaussians, &cam, &gsnav_renderer::raster::RenderOptions::default()).unwrap();
+        let mse = r.colour.iter().zip(&o.rgb).map(|(a, b)| (0..3).map(|c| (a[c] - b[c]).powi(2)).sum::<f32>() / 3.0).sum::<f32>() / o.rgb.len() as f32;
+        psnrs.push(-10.0 * mse.log10());
+    }
+    eprintln!("held-out PSNR of the bag's odd frames: {psnrs:.1?} dB");
+    assert!(psnrs.iter().all(|&p| p > 18.0), "{psnrs:?}");
 }
