@@ -137,7 +137,12 @@ struct SimEpisode {
     steps: u32,
     max_steps: u32,
     done: bool,
+    /// Also give each observation as habitat-lab's ObjectNav sensors would.
+    habitat: bool,
 }
+
+/// HM3D ObjectNav v1's goal categories, in `objectgoal` order.
+const HM3D_CATEGORIES: [&str; 6] = ["chair", "bed", "plant", "toilet", "tv_monitor", "sofa"];
 
 /// An observation as the navigator's JSON.
 fn observation(obs: &gsnav_sim::Observation) -> Result<Value> {
@@ -145,6 +150,28 @@ fn observation(obs: &gsnav_sim::Observation) -> Result<Value> {
 }
 
 impl SimEpisode {
+    /// habitat-lab's ObjectNav sensors for an observation: `rgb` (HxWx3 bytes) and `depth` (HxW
+    /// f32 metres, not normalised) in base64, `gps` (the agent's position in the episode's start
+    /// frame, as [-z, x]), `compass` (the heading about +y since the start) and `objectgoal`.
+    fn habitat_view(&self, obs: &gsnav_sim::Observation) -> Value {
+        use base64::Engine as _;
+        let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
+        let start = self.episode.start_state();
+        let now = self.env.state();
+        let (dx, dz) = (now.position.x - start.position.x, now.position.z - start.position.z);
+        let (sin, cos) = start.yaw_rad.sin_cos();
+        // The offset in the start frame: rotated by -yaw0 about +y.
+        let (x, z) = (cos * dx - sin * dz, sin * dx + cos * dz);
+        let compass = (now.yaw_rad - start.yaw_rad + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let goal = HM3D_CATEGORIES.iter().position(|c| gsnav_core::categories::objectnav_category(c) == self.episode.object_category);
+        json!({
+            "width": obs.rgb.width, "height": obs.rgb.height,
+            "rgb": b64(obs.rgb.data.as_flattened()),
+            "depth": b64(&gsnav_renderer::pixels::to_bytes(&obs.depth.data)),
+            "gps": [-z, x], "compass": [compass], "objectgoal": goal.map(|g| vec![g]),
+        })
+    }
+
     fn result(&self, called_stop: bool) -> gsnav_sim::metrics::EpisodeResult {
         let p = self.env.state().position;
         let dtg = self.goals.distance_to_goal(&self.env.grid, &self.episode.object_category, [p.x, p.z]).unwrap_or(f32::INFINITY);
@@ -194,10 +221,13 @@ fn simulator(args: &ServeArgs) -> Result<()> {
                 sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {house} has no reachable {target}"))?;
             let obs = env.reset_to(episode.start_state())?;
             let categories: HashMap<String, String> = scene.instances.iter().map(|i| (i.id.to_string(), i.category.clone())).collect();
-            let e = SimEpisode { env, goals, episode, steps: 0, max_steps, done: false };
-            let reply = json!({"observation": observation(&obs)?, "target": target, "instance_categories": categories,
+            let e = SimEpisode { env, goals, episode, steps: 0, max_steps, done: false, habitat: body["habitat"].as_bool() == Some(true) };
+            let mut reply = json!({"observation": observation(&obs)?, "target": target, "instance_categories": categories,
                 "episode": {"episode_id": e.episode.episode_id, "scene_id": e.episode.scene_id, "start_position": e.episode.start_position,
                     "start_rotation": e.episode.start_rotation, "geodesic_distance_m": e.episode.geodesic_distance}});
+            if e.habitat {
+                reply["habitat"] = e.habitat_view(&obs);
+            }
             ep = Some(e);
             Ok(reply)
         }
@@ -213,6 +243,9 @@ fn simulator(args: &ServeArgs) -> Result<()> {
             e.steps += 1;
             e.done = action == gsnav_sim::Action::Stop || e.steps >= e.max_steps;
             let mut reply = json!({"observation": observation(&obs)?, "steps": e.steps, "done": e.done});
+            if e.habitat {
+                reply["habitat"] = e.habitat_view(&obs);
+            }
             if e.done {
                 // Through text, so the f32 figures read as `gsnav run` prints them.
                 reply["result"] = serde_json::from_str(&serde_json::to_string(&e.result(action == gsnav_sim::Action::Stop))?)?;

@@ -132,3 +132,29 @@ fn bad_requests_are_named() {
     assert!(ok.starts_with("HTTP/1.1 200") && ok.contains("habitat_action"), "{ok}");
     assert!(sim_post("/step", r#"{"action": "jump"}"#).contains("none of Stop"));
 }
+
+/// Through the Habitat adapter: gsnav's simulator seen as habitat-lab's sensors (rgb, depth,
+/// gps, compass, objectgoal), driven by `GsnavHabitatAgent`; at every step the pose the adapter
+/// builds from GPS, compass and its tilt count is the simulator's camera pose in the episode's
+/// start frame. (The episode's outcome is not `gsnav run`'s: the navigator sees the start
+/// frame, not the world, and no semantic sensor.)
+#[test]
+fn the_habitat_adapter_rebuilds_the_simulators_poses() {
+    let python = std::env::var_os("GSNAV_PYTHON").map(std::path::PathBuf::from).filter(|p| p.exists());
+    let Some(python) = python.filter(|p| Command::new(p).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success())) else {
+        assert!(std::env::var_os("CI").is_none(), "the test venv's Python with numpy is needed");
+        eprintln!("SKIPPED: no Python with numpy ($GSNAV_PYTHON)");
+        return;
+    };
+    let (_nav, nav_url) = serve(&[]);
+    let (_sim, sim_url) = serve(&["--sim"]);
+    let out = Command::new(python)
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../python/examples/habitat_sim_episode.py"))
+        .args([&nav_url, &sim_url, "--size", "96x72", "--max-steps", "60", "--check-poses"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["worst_pose_error"].as_f64().unwrap() < 1e-4, "{v}");
+    assert!(v["result"]["steps"].as_u64().unwrap() >= 10, "{v}");
+}

@@ -55,8 +55,11 @@ class SimulatorClient:
     def __init__(self, url="http://127.0.0.1:8091", timeout_s=600.0):
         self.url, self.timeout_s = url, timeout_s
 
-    def reset(self, house=1, target="chair", seed=0, size="320x240", max_steps=500):
-        return _post(self.url, "/reset", {"house": house, "target": target, "seed": seed, "size": size, "max_steps": max_steps}, self.timeout_s)
+    def reset(self, house=1, target="chair", seed=0, size="320x240", max_steps=500, habitat=False):
+        """The episode; with `habitat`, every reply also carries the observation as habitat-lab's
+        ObjectNav sensors give it (`habitat`: rgb, depth, gps, compass, objectgoal)."""
+        body = {"house": house, "target": target, "seed": seed, "size": size, "max_steps": max_steps, "habitat": habitat}
+        return _post(self.url, "/reset", body, self.timeout_s)
 
     def step(self, action):
         return _post(self.url, "/step", {"action": action}, self.timeout_s)

@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""gsnav's simulator (`gsnav serve --sim`) seen as habitat-lab sees an environment (rgb, depth,
+gps, compass, objectgoal), driven by `GsnavHabitatAgent` over `gsnav serve`: the agent never
+sees gsnav's world frame, only the episode's start frame, as under habitat-lab.
+
+Usage: habitat_sim_episode.py NAV_URL SIM_URL [--house 1] [--target chair] [--size 96x72] [--max-steps 500] [--check-poses]
+Prints the actions and the result JSON. --check-poses: at every step, the camera pose the
+adapter builds from GPS, compass and its tilt count must be the simulator's camera pose moved
+into the episode's start frame (within 1e-4).
+"""
+import argparse
+import base64
+import json
+import math
+import os
+import sys
+
+import numpy as np
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from gsnav_client import SimulatorClient  # noqa: E402
+from gsnav_client.habitat import GsnavHabitatAgent  # noqa: E402
+
+LETTERS = "SFLRUD"
+
+
+def observations(h):
+    w, hh = h["width"], h["height"]
+    return {
+        "rgb": np.frombuffer(base64.b64decode(h["rgb"]), np.uint8).reshape(hh, w, 3),
+        "depth": np.frombuffer(base64.b64decode(h["depth"]), "<f4").reshape(hh, w, 1),
+        "gps": np.array(h["gps"], np.float32),
+        "compass": np.array(h["compass"], np.float32),
+        "objectgoal": np.array(h["objectgoal"]),
+    }
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("nav")
+    p.add_argument("sim")
+    p.add_argument("--house", type=int, default=1)
+    p.add_argument("--target", default="chair")
+    p.add_argument("--size", default="320x240")
+    p.add_argument("--max-steps", type=int, default=500)
+    p.add_argument("--hfov-deg", type=float, default=79.0)
+    p.add_argument("--check-poses", action="store_true")
+    a = p.parse_args()
+    sim = SimulatorClient(a.sim)
+    r = sim.reset(house=a.house, target=a.target, size=a.size, max_steps=a.max_steps, habitat=True)
+    agent = GsnavHabitatAgent(a.nav, hfov_deg=a.hfov_deg, normalized_depth=False)
+    agent.reset()
+    start_p = np.array(r["episode"]["start_position"], np.float64)
+    start_q = r["episode"]["start_rotation"]  # x, y, z, w: a rotation about +y
+    yaw0 = 2 * math.atan2(start_q[1], start_q[3])
+    obs, actions, worst = observations(r["habitat"]), [], 0.0
+    world = r["observation"]["world_from_camera"]
+    while True:
+        if a.check_poses:
+            worst = max(worst, pose_error(agent, obs, world, start_p, yaw0))
+        act = agent.act(obs)["action"]
+        actions.append(act)
+        s = sim.step(act)
+        obs, world = observations(s["habitat"]), s["observation"]["world_from_camera"]
+        if s["done"]:
+            print(json.dumps({"actions": "".join(LETTERS[x] for x in actions), "result": s["result"], "worst_pose_error": worst}))
+            return 0 if worst < 1e-4 else 1
+
+
+def quat_mul(a, b):
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def pose_error(agent, obs, world, start_p, yaw0):
+    """The adapter's pose against the simulator's, moved into the start frame."""
+    from gsnav_client.habitat import camera_pose
+
+    mine = camera_pose(obs["gps"], float(obs["compass"][0]), agent.tilt, agent.camera_height_m)
+    inv = (0.0, -math.sin(yaw0 / 2), 0.0, math.cos(yaw0 / 2))
+    d = np.array(world["translation"], np.float64) - start_p
+    c, s_ = math.cos(-yaw0), math.sin(-yaw0)
+    expected_t = (c * d[0] + s_ * d[2], d[1], -s_ * d[0] + c * d[2])
+    expected_q = quat_mul(inv, world["rotation"])
+    dq = min(sum((x - y) ** 2 for x, y in zip(mine["rotation"], expected_q)), sum((x + y) ** 2 for x, y in zip(mine["rotation"], expected_q)))
+    dt = sum((x - y) ** 2 for x, y in zip(mine["translation"], expected_t))
+    return math.sqrt(dq) + math.sqrt(dt)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
