@@ -317,11 +317,7 @@ fn verification(args: &ReplayArgs, rec: &Recording, which: &str, out: &Path) -> 
                 Some(&p) => rec.planning_step(p)?.inputs.instance_categories.into_iter().collect(),
                 None => std::collections::HashMap::new(),
             };
-            Box::new(gsnav_core::verify::MapVerifier {
-                opacity_threshold: config.verify.map_opacity_threshold,
-                last_min_window_share: config.verify.map_last_min_window_share,
-                ..gsnav_core::verify::MapVerifier::new(categories)
-            })
+            Box::new(gsnav_core::verify::MapVerifier::configured(categories, &config.verify))
         }
         ReplayVerifierKind::Vlm => {
             let config = rec.navigator_config()?;

@@ -310,6 +310,13 @@ pub struct MapVerifier {
 }
 
 impl MapVerifier {
+    /// The verifier with the two values the navigator's `[verify]` settings give it: the one
+    /// the navigator runs, and the one a replay of its cycles must run.
+    #[must_use]
+    pub fn configured(categories: HashMap<u32, String>, config: &VerifyConfig) -> Self {
+        Self { opacity_threshold: config.map_opacity_threshold, last_min_window_share: config.map_last_min_window_share, ..Self::new(categories) }
+    }
+
     #[must_use]
     pub fn new(categories: HashMap<u32, String>) -> Self {
         // The two values the navigator's config sets ([`VerifyConfig`]) come from its defaults.

@@ -174,8 +174,9 @@ impl Recording {
             }
             pos += 9 + record_len;
         }
+        let (mut channels, mut schemas) = (BTreeMap::new(), BTreeMap::new());
         for i in 0..self.chunks.len() {
-            match self.decode_chunk_uncached(i) {
+            match self.decode_chunk(i, &mut channels, &mut schemas) {
                 Ok(messages) => {
                     let mut ids: Vec<u16> = messages.iter().map(|m| m.channel_id).collect();
                     ids.sort_unstable();
@@ -189,15 +190,18 @@ impl Recording {
                 }
             }
         }
+        self.channels = channels;
+        self.schemas = schemas;
         self.cut = Some(cut.unwrap_or_else(|| "the file ends without its summary (the writer did not finish)".into()));
     }
 
-    fn decode_chunk_uncached(&mut self, i: usize) -> Result<Vec<RawMessage>, String> {
-        let c = &self.chunks[i];
+    /// Reads and decodes chunk `i`: its messages, and the schemas and channels it defines.
+    fn decode_chunk(&self, i: usize, channels: &mut BTreeMap<u16, ChannelRec>, schemas: &mut BTreeMap<u16, SchemaRec>) -> Result<Vec<RawMessage>, String> {
+        let c = self.chunks.get(i).ok_or_else(|| format!("no chunk {i}"))?;
         let record = self.source.read_at(c.offset, c.record_len as usize)?;
-        let body = record.get(9..).ok_or("a chunk record without body")?;
-        let records = mcapio::chunk_records(body)?;
-        mcapio::chunk_messages(&records, &mut self.channels, &mut self.schemas)
+        let body = record.get(9..).filter(|_| record.first() == Some(&mcapio::OP_CHUNK)).ok_or_else(|| format!("no chunk at byte {}", c.offset))?;
+        let records = mcapio::chunk_records(body).map_err(|w| format!("the chunk at byte {}: {w}", c.offset))?;
+        mcapio::chunk_messages(&records, channels, schemas).map_err(|w| format!("the chunk at byte {}: {w}", c.offset))
     }
 
     /// Chunk `i`'s messages (decoded once, then cached).
@@ -208,13 +212,9 @@ impl Recording {
         {
             return Ok(Arc::clone(m));
         }
-        let c = self.chunks.get(i).ok_or_else(|| damaged(format!("no chunk {i}")))?;
-        let record = self.source.read_at(c.offset, c.record_len as usize).map_err(|message| RecordError::Read { path: self.name.clone(), message })?;
-        let body = record.get(9..).filter(|_| record.first() == Some(&mcapio::OP_CHUNK)).ok_or_else(|| damaged(format!("no chunk at byte {}", c.offset)))?;
-        let records = mcapio::chunk_records(body).map_err(|w| damaged(format!("the chunk at byte {}: {w}", c.offset)))?;
         // Channels are all known (summary, or the walk); the records' copies are not needed.
         let (mut ch, mut sc) = (BTreeMap::new(), BTreeMap::new());
-        let messages = Arc::new(mcapio::chunk_messages(&records, &mut ch, &mut sc).map_err(|w| damaged(format!("the chunk at byte {}: {w}", c.offset)))?);
+        let messages = Arc::new(self.decode_chunk(i, &mut ch, &mut sc).map_err(damaged)?);
         if let Ok(mut cache) = self.cache.lock() {
             cache.push_front((i, Arc::clone(&messages)));
             cache.truncate(CACHED_CHUNKS);

@@ -223,11 +223,7 @@ fn recorded_verification_cycles_replay_exactly() {
         for (t, i) in rec.verification_cycles().unwrap() {
             let v = rec.verification(t, i).unwrap();
             assert!(v.camera.is_some(), "{name} step {t}: the camera image is recorded");
-            let mut map_verifier = gsnav_core::verify::MapVerifier {
-                opacity_threshold: config.verify.map_opacity_threshold,
-                last_min_window_share: config.verify.map_last_min_window_share,
-                ..gsnav_core::verify::MapVerifier::new(categories.clone().into_iter().collect())
-            };
+            let mut map_verifier = gsnav_core::verify::MapVerifier::configured(categories.clone().into_iter().collect(), &config.verify);
             let again = replay::replay_verification(&v, &mut map_verifier).unwrap();
             assert!(again == v.recorded, "{name} step {t} cycle {i}: the replayed cycle differs");
             let replayed = replay::replay_verification(&v, &mut replayer).unwrap();

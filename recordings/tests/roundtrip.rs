@@ -137,15 +137,7 @@ fn a_cut_or_damaged_file_yields_its_complete_prefix() {
         state ^= state << 17;
         state
     };
-    let stripped: Vec<NavEvent> = events
-        .iter()
-        .map(|e| match e {
-            NavEvent::Observed { step, world_from_camera, intrinsics, .. } => {
-                NavEvent::Observed { step: *step, world_from_camera: *world_from_camera, intrinsics: *intrinsics, observation: None }
-            }
-            e => e.clone(),
-        })
-        .collect();
+    let stripped = strip_observations(&events);
     let mut prefixes = 0;
     for _ in 0..200 {
         let cut = (next() % bytes.len() as u64) as usize;

@@ -195,11 +195,7 @@ impl Navigator {
         } else {
             None
         };
-        let verifier: Box<dyn Verifier> = Box::new(MapVerifier {
-            opacity_threshold: config.verify.map_opacity_threshold,
-            last_min_window_share: config.verify.map_last_min_window_share,
-            ..MapVerifier::new(instance_categories.clone())
-        });
+        let verifier: Box<dyn Verifier> = Box::new(MapVerifier::configured(instance_categories.clone(), &config.verify));
         let target_category = crate::categories::objectnav_category(target);
         let context_categories = instance_categories
             .iter()
