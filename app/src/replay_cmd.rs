@@ -254,6 +254,9 @@ fn ask_bar(label: &str, planner: &mut dyn Planner, query: &gsnav_core::policy::P
 
 pub fn run(args: &ReplayArgs) -> Result<()> {
     let rec = Recording::open(&args.recording)?;
+    if let Some(why) = &rec.cut {
+        eprintln!("warning: {} is cut or damaged ({why}): only its complete steps (1 to {}) replay", args.recording.display(), rec.last_step());
+    }
     if args.list {
         return list(&rec, args.json);
     }
