@@ -152,7 +152,9 @@ fn observation(obs: &gsnav_sim::Observation) -> Result<Value> {
 impl SimEpisode {
     /// habitat-lab's ObjectNav sensors for an observation: `rgb` (HxWx3 bytes) and `depth` (HxW
     /// f32 metres, not normalised) in base64, `gps` (the agent's position in the episode's start
-    /// frame, as [-z, x]), `compass` (the heading about +y since the start) and `objectgoal`.
+    /// frame, as [-z, x]), `compass` (the heading about +y since the start), `objectgoal`, and
+    /// the two habitat-lab sensors an ObjectNav config may add: `heading` (`HeadingSensor`: the
+    /// heading in the scene's frame) and `semantic` (HxW u32 instance ids in base64).
     fn habitat_view(&self, obs: &gsnav_sim::Observation) -> Value {
         use base64::Engine as _;
         let b64 = |b: &[u8]| base64::engine::general_purpose::STANDARD.encode(b);
@@ -162,13 +164,16 @@ impl SimEpisode {
         let (sin, cos) = start.yaw_rad.sin_cos();
         // The offset in the start frame: rotated by -yaw0 about +y.
         let (x, z) = (cos * dx - sin * dz, sin * dx + cos * dz);
-        let compass = (now.yaw_rad - start.yaw_rad + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let wrap = |a: f32| (a + std::f32::consts::PI).rem_euclid(std::f32::consts::TAU) - std::f32::consts::PI;
+        let compass = wrap(now.yaw_rad - start.yaw_rad);
         let goal = HM3D_CATEGORIES.iter().position(|c| gsnav_core::categories::objectnav_category(c) == self.episode.object_category);
         json!({
             "width": obs.rgb.width, "height": obs.rgb.height,
             "rgb": b64(obs.rgb.data.as_flattened()),
             "depth": b64(&gsnav_renderer::pixels::to_bytes(&obs.depth.data)),
             "gps": [-z, x], "compass": [compass], "objectgoal": goal.map(|g| vec![g]),
+            "heading": [wrap(now.yaw_rad)],
+            "semantic": obs.semantic.as_ref().map(|s| b64(&s.data.iter().flat_map(|id| id.to_le_bytes()).collect::<Vec<u8>>())),
         })
     }
 

@@ -34,6 +34,34 @@ fn python_ok() -> bool {
     ok
 }
 
+/// `gsnav run`'s actions (in the service's letters: turns are L and R whatever their cause) and
+/// its result line, for one episode.
+fn gsnav_run(house: &str, target: &str, size: &str, max_steps: &str) -> (String, serde_json::Value) {
+    let png = std::env::temp_dir().join(format!("gsnav-serve-{}-{house}.png", std::process::id()));
+    let run = Command::new(env!("CARGO_BIN_EXE_gsnav"))
+        .args(["run", "--house", house, "--target", target, "--size", size, "--max-steps", max_steps, "--overwrite", "--out"])
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let _ = std::fs::remove_file(&png);
+    let stdout = String::from_utf8(run.stdout).unwrap();
+    let result: serde_json::Value = serde_json::from_str(stdout.lines().find(|l| l.starts_with("{\"episode_id\"")).unwrap()).unwrap();
+    // `gsnav run` tells turns apart by why they were made (l/r looking around, </> in place).
+    let letters: String = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("actions ").and_then(|l| l.rsplit_once(": ")).map(|(_, a)| a.to_string()))
+        .unwrap()
+        .chars()
+        .map(|c| match c {
+            'l' | '<' => 'L',
+            'r' | '>' => 'R',
+            c => c,
+        })
+        .collect();
+    (letters, result)
+}
+
 #[test]
 fn the_loop_across_processes_acts_as_gsnav_run() {
     if !python_ok() {
@@ -49,30 +77,9 @@ fn the_loop_across_processes_acts_as_gsnav_run() {
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     let served: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    let png = std::env::temp_dir().join(format!("gsnav-serve-{}.png", std::process::id()));
-    let run = Command::new(env!("CARGO_BIN_EXE_gsnav"))
-        .args(["run", "--house", "1", "--target", "chair", "--size", "96x72", "--max-steps", "120", "--overwrite", "--out"])
-        .arg(&png)
-        .output()
-        .unwrap();
-    assert!(run.status.success());
-    let stdout = String::from_utf8(run.stdout).unwrap();
-    let result: serde_json::Value = serde_json::from_str(stdout.lines().find(|l| l.starts_with("{\"episode_id\"")).unwrap()).unwrap();
-    // `gsnav run` tells turns apart by why they were made (l/r looking around, </> in place).
-    let letters: String = stdout
-        .lines()
-        .find_map(|l| l.strip_prefix("actions ").and_then(|l| l.rsplit_once(": ")).map(|(_, a)| a.to_string()))
-        .unwrap()
-        .chars()
-        .map(|c| match c {
-            'l' | '<' => 'L',
-            'r' | '>' => 'R',
-            c => c,
-        })
-        .collect();
+    let (letters, result) = gsnav_run("1", "chair", "96x72", "120");
     assert_eq!(served["actions"].as_str().unwrap(), letters);
     assert_eq!(served["result"], result);
-    let _ = std::fs::remove_file(&png);
 }
 
 #[test]
@@ -133,28 +140,54 @@ fn bad_requests_are_named() {
     assert!(sim_post("/step", r#"{"action": "jump"}"#).contains("none of Stop"));
 }
 
-/// Through the Habitat adapter: gsnav's simulator seen as habitat-lab's sensors (rgb, depth,
-/// gps, compass, objectgoal), driven by `GsnavHabitatAgent`; at every step the pose the adapter
-/// builds from GPS, compass and its tilt count is the simulator's camera pose in the episode's
-/// start frame. (The episode's outcome is not `gsnav run`'s: the navigator sees the start
-/// frame, not the world, and no semantic sensor.)
-#[test]
-fn the_habitat_adapter_rebuilds_the_simulators_poses() {
+/// The test venv's Python with numpy, or None (a skip outside CI).
+fn numpy_python() -> Option<std::path::PathBuf> {
     let python = std::env::var_os("GSNAV_PYTHON").map(std::path::PathBuf::from).filter(|p| p.exists());
-    let Some(python) = python.filter(|p| Command::new(p).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success())) else {
+    let python = python.filter(|p| Command::new(p).args(["-c", "import numpy"]).output().is_ok_and(|o| o.status.success()));
+    if python.is_none() {
         assert!(std::env::var_os("CI").is_none(), "the test venv's Python with numpy is needed");
         eprintln!("SKIPPED: no Python with numpy ($GSNAV_PYTHON)");
-        return;
-    };
+    }
+    python
+}
+
+/// `python/examples/habitat_sim_episode.py` against a fresh pair of services: its JSON line.
+fn habitat_episode(python: &std::path::Path, args: &[&str]) -> serde_json::Value {
     let (_nav, nav_url) = serve(&[]);
     let (_sim, sim_url) = serve(&["--sim"]);
     let out = Command::new(python)
         .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/../python/examples/habitat_sim_episode.py"))
-        .args([&nav_url, &sim_url, "--size", "96x72", "--max-steps", "60", "--check-poses"])
+        .args([&nav_url, &sim_url, "--check-poses"])
+        .args(args)
         .output()
         .unwrap();
     assert!(out.status.success(), "{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Through the Habitat adapter: gsnav's simulator seen as habitat-lab's sensors (rgb, depth,
+/// gps, compass, objectgoal, with habitat-lab's HeadingSensor and a semantic sensor), driven by
+/// `GsnavHabitatAgent`, runs each episode to `gsnav run`'s outcome: the same actions and the
+/// same result line. At every step the pose the adapter builds from GPS, compass, heading and
+/// its tilt count is the simulator's camera pose in the adapter's frame.
+#[test]
+fn the_habitat_adapter_runs_episodes_as_gsnav_run() {
+    let Some(python) = numpy_python() else { return };
+    for (house, target, size, max_steps) in [("1", "chair", "96x72", "120"), ("3", "toilet", "128x96", "200")] {
+        let v = habitat_episode(&python, &["--house", house, "--target", target, "--size", size, "--max-steps", max_steps, "--sensors", "heading,semantic"]);
+        assert!(v["worst_pose_error"].as_f64().unwrap() < 1e-4, "{v}");
+        let (letters, result) = gsnav_run(house, target, size, max_steps);
+        assert_eq!(v["actions"].as_str().unwrap(), letters, "house {house}");
+        assert_eq!(v["result"], result, "house {house}");
+    }
+}
+
+/// Without the optional sensors the adapter's frame is habitat's start frame: its poses are the
+/// simulator's moved into that frame.
+#[test]
+fn the_habitat_adapter_rebuilds_start_frame_poses() {
+    let Some(python) = numpy_python() else { return };
+    let v = habitat_episode(&python, &["--size", "96x72", "--max-steps", "40"]);
     assert!(v["worst_pose_error"].as_f64().unwrap() < 1e-4, "{v}");
-    assert!(v["result"]["steps"].as_u64().unwrap() >= 10, "{v}");
+    assert_eq!(v["result"]["steps"].as_u64().unwrap(), 40, "{v}");
 }

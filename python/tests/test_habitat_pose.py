@@ -34,6 +34,19 @@ class PoseTest(unittest.TestCase):
                 # GPS [-z, x]: forward 2 m and 0.5 m to the left of the start.
                 self.assertEqual(p["translation"], [-0.5, 0.88, -2.0])
 
+    def test_scene_axes_with_the_heading_sensor(self):
+        # A start heading of phi in the scene's frame: the start frame turned by phi about +y.
+        for phi in (0.3, -2.0):
+            for theta in (0.0, 0.7):
+                p = camera_pose([2.0, -0.5], theta, 0.0, 0.88, phi)
+                forward = rotate(p["rotation"], (0, 0, 1))
+                expected = (-math.sin(theta + phi), 0.0, -math.cos(theta + phi))
+                for a, b in zip(forward, expected):
+                    self.assertAlmostEqual(a, b, places=6)
+                turn = (0.0, math.sin(phi / 2), 0.0, math.cos(phi / 2))
+                for a, b in zip(p["translation"], rotate(turn, (-0.5, 0.88, -2.0))):
+                    self.assertAlmostEqual(a, b, places=6)
+
     def test_imports_without_habitat_and_names_hm3d_goals(self):
         agent = GsnavHabitatAgent(url="http://127.0.0.1:9")
         agent.reset()
