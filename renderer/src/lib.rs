@@ -17,6 +17,8 @@ pub mod backward;
 pub mod camera;
 pub mod data;
 pub mod gaussians;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 pub mod image;
 pub mod loss;
 pub mod math;
