@@ -87,8 +87,9 @@ impl GaussianSet {
         }
     }
 
-    /// Checks array lengths, finiteness (opacity logits may be +/-inf) and quaternions.
-    pub fn validate(&self) -> Result<(), GaussianError> {
+    /// Checks the array lengths and the SH degree only (the renderers skip splats with NaN or
+    /// infinite parameters, so they need no more).
+    pub fn validate_layout(&self) -> Result<(), GaussianError> {
         let n = self.len();
         if self.sh_degree > 3 {
             return Err(GaussianError::UnsupportedShDegree(self.sh_degree));
@@ -106,6 +107,13 @@ impl GaussianSet {
         if self.sh.len() != n * k {
             return Err(GaussianError::LengthMismatch { field: "sh", expected: n * k, actual: self.sh.len() });
         }
+        Ok(())
+    }
+
+    /// Checks array lengths, finiteness (opacity logits may be +/-inf) and quaternions.
+    pub fn validate(&self) -> Result<(), GaussianError> {
+        self.validate_layout()?;
+        let n = self.len();
         for i in 0..n {
             let finite = |field: &'static str, values: &[f32]| {
                 values.iter().find(|v| !v.is_finite()).map_or(Ok(()), |&value| Err(GaussianError::NotFinite { index: i, field, value }))

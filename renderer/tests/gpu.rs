@@ -4,7 +4,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
 use gsnav_renderer::camera::{Camera, Intrinsics, OrthographicCamera, PanoramaCamera, PinholeCamera, frame_all};
-use gsnav_renderer::gpu::{ComputeRenderer, GpuContext, GpuGaussians, GpuLimits};
+use gsnav_renderer::gpu::{ComputeRenderer, GpuContext, GpuGaussians, GpuLimits, QuadRenderer, QuadScene};
 use gsnav_renderer::loss::psnr_rgb_db;
 use gsnav_renderer::{GaussianSet, RenderOptions, ply, render};
 use nalgebra::{Isometry3, Point3, Translation3, Unit, Vector3};
@@ -143,4 +143,228 @@ fn dump(name: &str, cam: &str, cpu: &gsnav_renderer::RenderOutput, gpu: &gsnav_r
     let mut enc = png::Encoder::new(std::fs::File::create(path).unwrap(), 2 * w as u32, h as u32);
     enc.set_color(png::ColorType::Rgb);
     enc.write_header().unwrap().write_image_data(&bytes).unwrap();
+}
+
+/// The compute path within WebGPU's default limits (what every browser grants): the device
+/// is created with exactly `wgpu::Limits::default()` and every pass validates and renders.
+#[test]
+fn compute_runs_within_webgpu_default_limits() {
+    let Some(ctx) = context(GpuLimits::WebGpuDefault) else { return };
+    assert_eq!(ctx.limits, gsnav_renderer::gpu::wgpu::Limits::default());
+    let mut renderer = ComputeRenderer::new(&ctx).unwrap();
+    let Some(g) = splats("donut") else { return };
+    let opts = RenderOptions::default();
+    let gg = GpuGaussians::upload(&ctx, &g, &opts).unwrap();
+    for (cam_name, cam) in cameras(&g, Vector3::z()) {
+        let cpu = render(&g, &cam, &opts).unwrap();
+        let gpu = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
+        let (psnr, depth, _) = compare(&cpu, &gpu);
+        assert!(psnr >= 40.0 && depth <= 0.01, "{cam_name}: {psnr} dB, depth {depth}");
+    }
+    // 1920x1080 needs more tile intersections than the first frame's buffers hold: the frame
+    // is drawn again with room for them, still within the limits.
+    let big = frame_all(&g, &Vector3::z(), 60f32.to_radians(), 1920, 1080).unwrap();
+    let cpu = render(&g, &Camera::Pinhole(big), &opts).unwrap();
+    let gpu = renderer.render(&ctx, &gg, &Camera::Pinhole(big), &opts).unwrap();
+    assert!(gpu.stats.intersections > 1 << 16, "{}", gpu.stats.intersections);
+    assert!(compare(&cpu, &gpu).0 >= 40.0);
+}
+
+/// A set of `n` small splats in a box in front of a camera at the origin looking along +z.
+fn random_splats(n: usize, seed: u64) -> GaussianSet {
+    let mut g = GaussianSet::with_sh_degree(0);
+    let mut state = seed;
+    let mut next = move || {
+        state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+        ((state >> 40) as f32) / (1u64 << 24) as f32
+    };
+    for _ in 0..n {
+        let mean = [next() * 4.0 - 2.0, next() * 3.0 - 1.5, 2.0 + next() * 6.0];
+        let rotation = [next() - 0.5, next() - 0.5, next() - 0.5, next() - 0.5];
+        let s = -4.5 + next() * 1.5;
+        g.push_rgb(mean, rotation, [s, s + next() - 0.5, s], next() * 6.0 - 2.0, [next(), next(), next()]);
+    }
+    g
+}
+
+fn origin_camera(width: u32, height: u32) -> Camera {
+    Camera::Pinhole(PinholeCamera { world_from_camera: Isometry3::identity(), intrinsics: Intrinsics::from_hfov(width, height, 70f32.to_radians()) })
+}
+
+/// NaN and infinite parameters, zero quaternions, splats at and behind the camera, and an
+/// empty set neither crash nor hang, and render as the CPU renders them.
+#[test]
+fn degenerate_inputs_render_as_on_the_cpu() {
+    let Some(ctx) = context(GpuLimits::Adapter) else { return };
+    let mut renderer = ComputeRenderer::new(&ctx).unwrap();
+    let opts = RenderOptions { background: [0.1, 0.2, 0.3], ..RenderOptions::default() };
+    let cam = origin_camera(160, 120);
+    let mut g = random_splats(2000, 7);
+    let nan = f32::NAN;
+    for (k, i) in (0..2000).step_by(7).enumerate() {
+        match k % 8 {
+            0 => g.means[i][0] = nan,
+            1 => g.rotations[i] = [0.0; 4],
+            2 => g.log_scales[i][1] = nan,
+            3 => g.opacity_logits[i] = nan,
+            4 => g.opacity_logits[i] = f32::INFINITY,
+            5 => g.log_scales[i] = [90.0; 3],
+            6 => g.means[i] = [0.0, 0.0, 0.0],
+            _ => g.means[i][2] = -3.0,
+        }
+    }
+    let empty = GaussianSet::with_sh_degree(0);
+    for (what, set) in [("damaged", &g), ("empty", &empty)] {
+        let cpu = render(set, &cam, &opts).unwrap();
+        let gg = GpuGaussians::upload(&ctx, set, &opts).unwrap();
+        let gpu = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
+        assert!(gpu.colour.iter().flatten().chain(&gpu.opacity).chain(&gpu.depth_expected).all(|v| v.is_finite()), "{what}: non-finite output");
+        let (psnr, depth, _) = compare(&cpu, &gpu);
+        assert!(psnr >= 40.0 && depth <= 0.01, "{what}: {psnr} dB, depth {depth}");
+        assert_eq!(gpu.stats.splats_visible, cpu.stats.splats_visible, "{what}");
+    }
+}
+
+/// Five million splats: with the adapter's limits they render (as the CPU does); within
+/// WebGPU's defaults the upload is refused by name, without a crash.
+#[test]
+fn five_million_splats_render_or_are_refused_by_name() {
+    let Some(ctx) = context(GpuLimits::Adapter) else { return };
+    let g = random_splats(5_000_000, 11);
+    let opts = RenderOptions::default();
+    let cam = origin_camera(320, 240);
+    match GpuGaussians::upload(&ctx, &g, &opts) {
+        Ok(gg) => {
+            let mut renderer = ComputeRenderer::new(&ctx).unwrap();
+            let gpu = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
+            let cpu = render(&g, &cam, &opts).unwrap();
+            let (psnr, depth, covered) = compare(&cpu, &gpu);
+            eprintln!("5M splats: {psnr:.1} dB, depth {depth}, {covered} px covered, {} intersections", gpu.stats.intersections);
+            assert!(psnr >= 40.0 && depth <= 0.01 && covered > 1000, "{psnr} dB, depth {depth}, {covered}");
+        }
+        Err(e) => assert!(e.to_string().contains("max_storage_buffer_binding_size"), "{e}"),
+    }
+    let Some(small) = context(GpuLimits::WebGpuDefault) else { return };
+    let err = GpuGaussians::upload(&small, &g, &opts).unwrap_err().to_string();
+    assert!(err.contains("splats' geometry") && err.contains("134217728"), "{err}");
+}
+
+/// A growing map updates the device copy in place: appended and changed splats are written,
+/// the rest is not, and the render equals one from a fresh upload bit for bit.
+#[test]
+fn incremental_updates_equal_a_fresh_upload() {
+    let Some(ctx) = context(GpuLimits::Adapter) else { return };
+    let Some(full) = splats("donut") else { return };
+    let opts = RenderOptions::default();
+    let cam = Camera::Pinhole(frame_all(&full, &Vector3::z(), 60f32.to_radians(), 200, 150).unwrap());
+    let mut renderer = ComputeRenderer::new(&ctx).unwrap();
+    // Start with the first 40 %, then grow step by step, changing a few old splats each time.
+    let mut map = full.clone();
+    let keep = full.len() * 2 / 5;
+    truncate(&mut map, keep);
+    let mut gg = GpuGaussians::upload(&ctx, &map, &opts).unwrap();
+    let first_bytes = gg.stats.bytes_written;
+    let mut len = keep;
+    let mut changed_total = 0;
+    while len < full.len() {
+        let next = (len + 5000).min(full.len());
+        let mut grown = full.clone();
+        truncate(&mut grown, next);
+        let changed: Vec<u32> = (0..len as u32).step_by(997).collect();
+        for &i in &changed {
+            grown.opacity_logits[i as usize] -= 1.0;
+            grown.means[i as usize][2] += 0.01;
+        }
+        changed_total += changed.len();
+        map = grown;
+        gg.update(&ctx, &map, &changed, &opts).unwrap();
+        len = next;
+    }
+    let incremental = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
+    let fresh = renderer.render(&ctx, &GpuGaussians::upload(&ctx, &map, &opts).unwrap(), &cam, &opts).unwrap();
+    assert!(incremental.colour == fresh.colour && incremental.depth_expected == fresh.depth_expected);
+    // Written: the first upload, then only the appended and the changed splats (growing the
+    // buffers copies on the device).
+    let per_splat = first_bytes / keep as u64;
+    assert_eq!(gg.stats.bytes_written, first_bytes + per_splat * ((full.len() - keep) as u64 + changed_total as u64), "{:?}", gg.stats);
+    assert_eq!(gg.stats.full_uploads, 1, "{:?}", gg.stats);
+    assert!(gg.stats.regrowths >= 2, "{:?}", gg.stats);
+    // A set that shrank (pruning renumbers the splats) goes up whole.
+    truncate(&mut map, keep);
+    let before = gg.stats.full_uploads;
+    gg.update(&ctx, &map, &[], &opts).unwrap();
+    assert_eq!(gg.stats.full_uploads, before + 1);
+    assert_eq!(gg.len(), keep);
+}
+
+fn truncate(g: &mut GaussianSet, n: usize) {
+    let k = g.coeffs_per_splat();
+    g.means.truncate(n);
+    g.rotations.truncate(n);
+    g.log_scales.truncate(n);
+    g.opacity_logits.truncate(n);
+    g.sh.truncate(n * k);
+    if let Some(l) = &mut g.labels {
+        l.truncate(n);
+    }
+}
+
+/// The WebGL2-style path (instanced quads, fixed-function blending) against the CPU: at least
+/// 30 dB of colour PSNR and 5 % of expected depth on covered pixels, for every real splat file
+/// and camera model.
+#[test]
+fn quads_match_cpu_within_their_precision() {
+    let Some(ctx) = context(GpuLimits::WebGpuDefault) else { return };
+    let full = QuadRenderer::new(&ctx).unwrap();
+    let half = QuadRenderer::half_precision(&ctx).unwrap();
+    eprintln!("quad targets in f32: {}", full.full_precision());
+    for quads in [full, half] {
+        quads_against_cpu(&ctx, &quads);
+    }
+}
+
+fn quads_against_cpu(ctx: &GpuContext, quads: &QuadRenderer) {
+    // No transmittance stop: splats behind a pixel's stop still add their last ~1e-3 of
+    // weight, which small depths (the top-down view's, from 1 cm above the band; a panorama
+    // inside the scene) magnify at a few pixels: the bound is on the 99th percentile.
+    let depth_tolerance = if quads.full_precision() { 0.01 } else { 0.03 };
+    let mut worst = f64::INFINITY;
+    for (name, up) in SCENES {
+        let Some(g) = splats(name) else { return };
+        for opts in [RenderOptions::default(), RenderOptions { background: [0.25, 0.5, 0.75], max_alpha: 0.999, ..RenderOptions::default() }] {
+            let scene = QuadScene::upload(ctx, &g, &opts).unwrap();
+            for (cam_name, cam) in cameras(&g, Vector3::from(up)) {
+                let cpu = render(&g, &cam, &opts).unwrap();
+                let gpu = quads.render(ctx, &scene, &cam, &opts).unwrap();
+                let (psnr, worst_depth, covered) = compare(&cpu, &gpu);
+                let depth = depth_percentile(&cpu, &gpu, 0.99);
+                eprintln!(
+                    "quads (f32 {}) {name} {cam_name}: PSNR {psnr:.1} dB, depth p99 {:.3} % (worst {:.3} %), {covered} px",
+                    quads.full_precision(),
+                    depth * 100.0,
+                    worst_depth * 100.0
+                );
+                if opts.background == [0.0; 3] && quads.full_precision() {
+                    dump(&format!("quads_{name}"), cam_name, &cpu, &gpu);
+                }
+                assert!(psnr >= 30.0, "{name} {cam_name}: {psnr} dB");
+                assert!(depth <= depth_tolerance, "{name} {cam_name}: depth {depth}");
+                worst = worst.min(psnr);
+            }
+        }
+    }
+    eprintln!("quads (f32 {}): worst colour PSNR {worst:.1} dB", quads.full_precision());
+}
+
+/// The `q` quantile of the relative expected-depth error over pixels both cover.
+fn depth_percentile(cpu: &gsnav_renderer::RenderOutput, gpu: &gsnav_renderer::RenderOutput, q: f64) -> f64 {
+    let mut e: Vec<f64> = (0..cpu.opacity.len())
+        .filter(|&p| cpu.opacity[p] > 0.5 && gpu.opacity[p] > 0.5)
+        .map(|p| f64::from((gpu.depth_expected[p] - cpu.depth_expected[p]).abs() / cpu.depth_expected[p].max(1e-6)))
+        .collect();
+    if e.is_empty() {
+        return 0.0;
+    }
+    e.sort_by(f64::total_cmp);
+    e[((e.len() - 1) as f64 * q) as usize]
 }

@@ -42,9 +42,12 @@ impl GpuContext {
             GpuLimits::WebGpuDefault => wgpu::Limits::default(),
             GpuLimits::Adapter => adapter.limits(),
         };
+        // Blending into f32 targets (WebGL2's EXT_float_blend) where the adapter has it: the
+        // quad path then sums in full precision.
+        let required_features = adapter.features() & wgpu::Features::FLOAT32_BLENDABLE;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gsnav"),
-            required_features: wgpu::Features::empty(),
+            required_features,
             required_limits: required_limits.clone(),
             ..Default::default()
         }))

@@ -13,11 +13,16 @@
 mod compute;
 mod context;
 mod frame;
+mod quads;
 mod readback;
 mod upload;
 
+/// The wgpu this backend is built on (for callers that share its device or types).
+pub use wgpu;
+
 pub use compute::ComputeRenderer;
 pub use context::{GpuContext, GpuLimits};
+pub use quads::{QuadRenderer, QuadScene};
 pub use upload::{GpuGaussians, UploadStats};
 
 /// What went wrong on the GPU path.

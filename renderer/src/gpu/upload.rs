@@ -17,8 +17,10 @@ const GEOMETRY_FLOATS: usize = 12;
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct UploadStats {
     pub bytes_written: u64,
-    /// Times the buffers were (re)created and filled whole.
+    /// Times the buffers were (re)created and filled whole from the host.
     pub full_uploads: u32,
+    /// Times the buffers grew, keeping their contents (copied on the device).
+    pub regrowths: u32,
 }
 
 /// Gaussians resident on a device.
@@ -49,7 +51,7 @@ fn finite_or_zero(v: f32) -> f32 {
 impl GpuGaussians {
     /// Uploads `g` whole (the cutoff mode of `opts` is baked into the preparation).
     pub fn upload(ctx: &GpuContext, g: &GaussianSet, opts: &RenderOptions) -> Result<Self, GpuError> {
-        g.validate().map_err(crate::raster::RenderError::from)?;
+        g.validate_layout().map_err(crate::raster::RenderError::from)?;
         let coeffs = g.coeffs_per_splat() as u32;
         let capacity = (g.len() as u32).max(1);
         let (geometry, sh) = Self::buffers(ctx, capacity, coeffs)?;
@@ -95,16 +97,14 @@ impl GpuGaussians {
 
     /// Brings the device copy up to `g` after a map update: splats from the device's length on
     /// are appended, those in `changed` rewritten (runs of neighbours in one write). A set
-    /// that shrank (pruning renumbers), changed its SH degree or outgrew the buffers is
-    /// uploaded whole.
+    /// that shrank (pruning renumbers) or changed its SH degree is uploaded whole.
     pub fn update(&mut self, ctx: &GpuContext, g: &GaussianSet, changed: &[u32], opts: &RenderOptions) -> Result<(), GpuError> {
-        g.validate().map_err(crate::raster::RenderError::from)?;
+        g.validate_layout().map_err(crate::raster::RenderError::from)?;
         let n = g.len();
         let reshaped = g.coeffs_per_splat() as u32 != self.coeffs || opts.smooth_cutoff != self.smooth_cutoff;
-        if reshaped || n < self.len as usize || n > self.capacity as usize {
-            // Grow by half again, so a growing map reallocates rarely.
-            let capacity = if reshaped || n < self.len as usize { n as u32 } else { (n as u32).max(self.capacity + self.capacity / 2) }.max(1);
+        if reshaped || n < self.len as usize {
             let coeffs = g.coeffs_per_splat() as u32;
+            let capacity = (n as u32).max(1);
             let (geometry, sh) = Self::buffers(ctx, capacity, coeffs)?;
             (self.geometry, self.sh, self.capacity, self.coeffs, self.sh_degree, self.smooth_cutoff) =
                 (geometry, sh, capacity, coeffs, g.sh_degree, opts.smooth_cutoff);
@@ -112,6 +112,18 @@ impl GpuGaussians {
             self.len = n as u32;
             self.stats.full_uploads += 1;
             return Ok(());
+        }
+        if n > self.capacity as usize {
+            // Grow by half again (a growing map reallocates rarely); what is on the device
+            // already is copied there, not sent again.
+            let capacity = (n as u32).max(self.capacity + self.capacity / 2);
+            let (geometry, sh) = Self::buffers(ctx, capacity, self.coeffs)?;
+            let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gsnav grow splats") });
+            enc.copy_buffer_to_buffer(&self.geometry, 0, &geometry, 0, Some(u64::from(self.len) * (GEOMETRY_FLOATS * 4) as u64));
+            enc.copy_buffer_to_buffer(&self.sh, 0, &sh, 0, Some(u64::from(self.len) * u64::from(self.coeffs) * 12));
+            ctx.queue.submit([enc.finish()]);
+            (self.geometry, self.sh, self.capacity) = (geometry, sh, capacity);
+            self.stats.regrowths += 1;
         }
         let old = self.len as usize;
         let mut sorted: Vec<usize> = changed.iter().map(|&i| i as usize).filter(|&i| i < old).collect();
