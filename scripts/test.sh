@@ -8,9 +8,9 @@ cd "$(dirname "$0")/.."
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$HOME/.cache/gsnav/target}"
 mkdir -p "$CARGO_TARGET_DIR"
 
-# System packages the tests need, installed only when missing so reruns stay fast. None yet for
-# the CPU-only crates; the GPU renderer's tests will add mesa-vulkan-drivers here.
-apt_packages=()
+# System packages the tests need, installed only when missing so reruns stay fast: Mesa's
+# lavapipe (software Vulkan) runs the GPU renderer's tests on machines without a GPU.
+apt_packages=(mesa-vulkan-drivers libvulkan1)
 need_apt=()
 for pkg in "${apt_packages[@]}"; do
   dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
@@ -26,6 +26,11 @@ if ! "$venv/bin/python" -c "import mcap, zstandard, mcap_protobuf, foxglove_sche
   "$venv/bin/pip" install -q "mcap==1.6.0" "zstandard==0.26.0" "mcap-protobuf-support==0.6.0" "foxglove-schemas-protobuf==0.4.0" "protobuf==7.37.1" "viser==1.1.1" "numpy==2.4.6" "rerun-sdk==0.36.3"
 fi
 export GSNAV_PYTHON="$venv/bin/python"
+# The Vulkan loader wants a runtime directory (it only warns without one).
+if [ -z "${XDG_RUNTIME_DIR:-}" ]; then
+  export XDG_RUNTIME_DIR="$HOME/.cache/gsnav/xdg"
+  mkdir -p -m 700 "$XDG_RUNTIME_DIR"
+fi
 
 if [ ! -d ../shared/data ] && [ -z "${GSNAV_DATA_DIR:-}" ]; then
   echo "note: ../shared/data not found; tests that need real data will say SKIPPED (CI fails them)" >&2
@@ -33,8 +38,9 @@ fi
 
 # One feature set for clippy, the tests and the app, so nothing is built twice: the heavy
 # optional features, `onnx` (YOLOX through tract) and `rerun` (`gsnav export rrd`), are always
-# on here, and the app's default `tls` feature (HTTPS) with them.
-features=(--features gsnav/onnx,gsnav/rerun)
+# on here, with the app's default `tls` (HTTPS) and `gpu` (wgpu) features; the renderer's `egui`
+# feature (the paint callback, which implies `gpu`) is named so its tests build too.
+features=(--features gsnav/onnx,gsnav/rerun,gsnav-renderer/egui)
 
 # Formatting (rustfmt.toml: the project's line width), then lints with warnings as errors.
 cargo fmt --all --check

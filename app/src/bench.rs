@@ -31,6 +31,16 @@ pub struct BenchRenderArgs {
     /// Skip the plain reference renderer (no speed-up column).
     #[arg(long)]
     pub no_reference: bool,
+    /// The GPU renderer instead: frame time against splat count (10k to 2M synthetic splats)
+    /// on the GPU's paths and on the CPU in the same run.
+    #[arg(long)]
+    pub gpu: bool,
+    /// With --gpu: the largest splat count.
+    #[arg(long, default_value_t = 2_000_000, requires = "gpu")]
+    pub max_splats: usize,
+    /// With --gpu: image sizes, comma-separated.
+    #[arg(long, default_value = "640x480,1920x1080", requires = "gpu")]
+    pub sizes: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -94,6 +104,13 @@ fn cameras(g: &GaussianSet, scene: &str) -> Result<Vec<(&'static str, Camera)>> 
 }
 
 pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
+    if args.gpu {
+        let sizes = args.sizes.split(',').map(crate::eval_cmd::parse_size).collect::<Result<Vec<_>>>()?;
+        #[cfg(feature = "gpu")]
+        return crate::bench_gpu::bench(args.json, args.repeats, args.max_splats, &sizes);
+        #[cfg(not(feature = "gpu"))]
+        anyhow::bail!("--gpu: this gsnav was built without the `gpu` feature ({} sizes asked)", sizes.len());
+    }
     let dir = match &args.splats {
         Some(d) => d.clone(),
         None => data::shared_data_dir().context("shared/data not found: pass --splats DIR or set GSNAV_DATA_DIR")?.join("splats"),

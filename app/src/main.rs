@@ -2,6 +2,8 @@
 
 mod bench;
 mod bench_episode;
+#[cfg(feature = "gpu")]
+mod bench_gpu;
 mod bench_grad;
 mod bench_perception;
 mod bench_recordings;
@@ -11,6 +13,7 @@ mod episode;
 mod eval_cmd;
 mod eval_compare;
 mod export_cmd;
+mod gpu_cli;
 mod info_cmd;
 mod io;
 mod live;

@@ -75,6 +75,12 @@ pub struct RenderArgs {
     /// Replace output files that exist already.
     #[arg(long)]
     pub overwrite: bool,
+    /// Render on the GPU (wgpu; lavapipe where there is no GPU) instead of the CPU.
+    #[arg(long)]
+    pub gpu: bool,
+    /// The GPU path: the compute rasteriser, or the instanced quads of devices without compute.
+    #[arg(long, value_enum, default_value_t = crate::gpu_cli::GpuPath::Compute, requires = "gpu")]
+    pub gpu_path: crate::gpu_cli::GpuPath,
 }
 
 fn parse_size(text: &str) -> Result<(u32, u32)> {
@@ -158,11 +164,16 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let camera = camera_from_args(args, &g)?;
     let opts = RenderOptions { background: parse_floats::<3>("--background", &args.background)?, max_alpha: args.max_alpha, ..RenderOptions::default() };
     let start = std::time::Instant::now();
-    let out = render(&g, &camera, &opts)?;
+    let (out, on) = if args.gpu {
+        let (out, device) = crate::gpu_cli::render(&g, &camera, &opts, args.gpu_path)?;
+        (out, format!(" on {device}"))
+    } else {
+        (render(&g, &camera, &opts)?, String::new())
+    };
     let ms = start.elapsed().as_secs_f64() * 1e3;
     write_outputs(args, &out)?;
     println!(
-        "rendered {} splats ({} visible, {} tile intersections) at {}x{} in {ms:.1} ms -> {}",
+        "rendered {} splats ({} visible, {} tile intersections) at {}x{}{on} in {ms:.1} ms -> {}",
         out.stats.splats_total,
         out.stats.splats_visible,
         out.stats.intersections,

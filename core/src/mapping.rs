@@ -453,6 +453,14 @@ fn splat_bytes(set: &GaussianSet) -> usize {
 }
 
 impl MapDelta {
+    /// The first index of the map after this step whose splat is not the one that index held
+    /// before (pruning shifts the rest down): a device copy of the map rewrites from here on
+    /// (`gsnav_renderer::gpu::GpuGaussians::update`). `None` when nothing was pruned.
+    #[must_use]
+    pub fn renumbered_from(&self) -> Option<usize> {
+        self.pruned.first().map(|&i| i as usize)
+    }
+
     /// The delta from the map `before` the backend (`None`: no backend ran) to `after`
     /// (before pruning), whose first `base_len` splats were there before the step.
     fn between(before: Option<&GaussianSet>, after: &GaussianSet, base_len: usize) -> Self {

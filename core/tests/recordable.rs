@@ -69,7 +69,18 @@ fn rebuild_from_deltas(config: NavigatorConfig, steps: usize) -> Vec<(usize, usi
     run_episode(1, "chair", (160, 120), config, steps, |nav, events| {
         let deltas: Vec<&MapDelta> = events.iter().filter_map(|e| if let NavEvent::MapUpdated { delta, .. } = e { Some(&**delta) } else { None }).collect();
         assert_eq!(deltas.len(), 1, "one map update per step");
+        let before = map.clone();
         deltas[0].apply(&mut map).unwrap();
+        // Below `renumbered_from`, every splat the delta did not change is the one the map held
+        // there before (what a device copy of the map relies on to rewrite only the rest).
+        let kept = before.len().min(deltas[0].renumbered_from().unwrap_or(usize::MAX)).min(map.len());
+        for i in (0..kept).filter(|i| deltas[0].changed_indices.binary_search(&(*i as u32)).is_err()) {
+            assert!(
+                map.means[i] == before.means[i] && map.opacity_logits[i].to_bits() == before.opacity_logits[i].to_bits(),
+                "step {}: splat {i} moved",
+                nav.steps()
+            );
+        }
         assert!(
             same_bits(&map, &nav.map.gaussians),
             "step {}: the rebuilt map differs ({} against {} splats)",

@@ -277,7 +277,7 @@ fn incremental_updates_equal_a_fresh_upload() {
         }
         changed_total += changed.len();
         map = grown;
-        gg.update(&ctx, &map, &changed, &opts).unwrap();
+        gg.update(&ctx, &map, &changed, None, &opts).unwrap();
         len = next;
     }
     let incremental = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
@@ -289,12 +289,45 @@ fn incremental_updates_equal_a_fresh_upload() {
     assert_eq!(gg.stats.bytes_written, first_bytes + per_splat * ((full.len() - keep) as u64 + changed_total as u64), "{:?}", gg.stats);
     assert_eq!(gg.stats.full_uploads, 1, "{:?}", gg.stats);
     assert!(gg.stats.regrowths >= 2, "{:?}", gg.stats);
-    // A set that shrank (pruning renumbers the splats) goes up whole.
-    truncate(&mut map, keep);
-    let before = gg.stats.full_uploads;
-    gg.update(&ctx, &map, &[], &opts).unwrap();
-    assert_eq!(gg.stats.full_uploads, before + 1);
-    assert_eq!(gg.len(), keep);
+    // Pruning renumbers the splats after the first pruned one: with splats 1000..3000 pruned
+    // and 500 appended, only those from index 1000 on are written again.
+    let pruned: GaussianSet = {
+        let mut p = map.clone();
+        let keep_idx: Vec<usize> = (0..map.len()).filter(|i| !(1000..3000).contains(i)).collect();
+        select(&mut p, &keep_idx);
+        let extra: Vec<usize> = (0..500).collect();
+        let mut appended = full.clone();
+        select(&mut appended, &extra);
+        append(&mut p, &appended);
+        p
+    };
+    let before = gg.stats;
+    gg.update(&ctx, &pruned, &[10, 20], Some(1000), &opts).unwrap();
+    assert_eq!(gg.stats.full_uploads, before.full_uploads);
+    assert_eq!(gg.stats.bytes_written - before.bytes_written, per_splat * (pruned.len() - 1000 + 2) as u64);
+    let incremental = renderer.render(&ctx, &gg, &cam, &opts).unwrap();
+    let fresh = renderer.render(&ctx, &GpuGaussians::upload(&ctx, &pruned, &opts).unwrap(), &cam, &opts).unwrap();
+    assert!(incremental.colour == fresh.colour && incremental.depth_expected == fresh.depth_expected);
+    assert_eq!(gg.len(), pruned.len());
+}
+
+/// Keeps the splats at `idx`, in that order.
+fn select(g: &mut GaussianSet, idx: &[usize]) {
+    let k = g.coeffs_per_splat();
+    g.means = idx.iter().map(|&i| g.means[i]).collect();
+    g.rotations = idx.iter().map(|&i| g.rotations[i]).collect();
+    g.log_scales = idx.iter().map(|&i| g.log_scales[i]).collect();
+    g.opacity_logits = idx.iter().map(|&i| g.opacity_logits[i]).collect();
+    g.sh = idx.iter().flat_map(|&i| g.sh[i * k..(i + 1) * k].to_vec()).collect();
+    g.labels = g.labels.as_ref().map(|l| idx.iter().map(|&i| l[i]).collect());
+}
+
+fn append(g: &mut GaussianSet, a: &GaussianSet) {
+    g.means.extend_from_slice(&a.means);
+    g.rotations.extend_from_slice(&a.rotations);
+    g.log_scales.extend_from_slice(&a.log_scales);
+    g.opacity_logits.extend_from_slice(&a.opacity_logits);
+    g.sh.extend_from_slice(&a.sh);
 }
 
 fn truncate(g: &mut GaussianSet, n: usize) {

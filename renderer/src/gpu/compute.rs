@@ -243,7 +243,8 @@ impl ComputeRenderer {
         }
         let (views, width, height) = views_of(camera)?;
         for _attempt in 0..4 {
-            self.encode(ctx, g, &views, width, opts)?;
+            let cmd = self.encode(ctx, g, &views, width, opts)?;
+            ctx.queue.submit([cmd]);
             let (out, needed) = self.read(ctx, g, width, height, opts)?;
             if needed <= self.cap {
                 return Ok(out);
@@ -252,6 +253,36 @@ impl ComputeRenderer {
             self.cap = needed.saturating_add(needed / 4);
         }
         Err(GpuError::Readback("the tile intersections kept outgrowing their buffers".into()))
+    }
+
+    /// Draws a frame into the renderer's output buffers and submits it, without reading
+    /// anything back (a viewer's frame, a benchmark). The intersection buffers keep the
+    /// capacity the last [`Self::render`] needed (or grow to `capacity` here); a frame that
+    /// needs more loses its farthest splats in the fullest tiles, and
+    /// [`Self::render`] notices and draws again.
+    pub fn draw(&mut self, ctx: &GpuContext, g: &GpuGaussians, camera: &Camera, opts: &RenderOptions) -> Result<(u32, u32), GpuError> {
+        opts.validate()?;
+        let (views, width, height) = views_of(camera)?;
+        let cmd = self.encode(ctx, g, &views, width, opts)?;
+        ctx.queue.submit([cmd]);
+        Ok((width, height))
+    }
+
+    /// Waits until every submitted frame has finished on the device.
+    pub fn finish(ctx: &GpuContext) -> Result<(), GpuError> {
+        ctx.device.poll(wgpu::PollType::wait_indefinitely()).map(|_| ()).map_err(|e| GpuError::Readback(e.to_string()))
+    }
+
+    /// The intersection capacity frames are drawn with.
+    #[must_use]
+    pub fn capacity(&self) -> u32 {
+        self.cap
+    }
+
+    /// Grows the intersection buffers for frames with up to `intersections` (a viewer that
+    /// knows its scene reserves once instead of growing on the first frames).
+    pub fn reserve(&mut self, intersections: u32) {
+        self.cap = self.cap.max(intersections);
     }
 
     fn ensure_work(&mut self, ctx: &GpuContext, splats: u32, pixels: u32, tiles: u32) -> Result<(), GpuError> {
@@ -272,7 +303,22 @@ impl ComputeRenderer {
         Ok(())
     }
 
-    fn encode(&mut self, ctx: &GpuContext, g: &GpuGaussians, views: &[GpuView], stride: u32, opts: &RenderOptions) -> Result<(), GpuError> {
+    /// The commands of one frame (for a caller that submits them with its own, as egui's
+    /// paint callback does); the output stays in [`Self::colour_buffer`].
+    pub fn encode_commands(&mut self, ctx: &GpuContext, g: &GpuGaussians, camera: &Camera, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
+        opts.validate()?;
+        let (views, width, _) = views_of(camera)?;
+        self.encode(ctx, g, &views, width, opts)
+    }
+
+    /// The colour output of the last frame encoded: per pixel, row-major, colour with the
+    /// background and the opacity (`vec4<f32>`).
+    #[must_use]
+    pub fn colour_buffer(&self) -> Option<&wgpu::Buffer> {
+        self.work.as_ref().map(|w| &w.out_colour)
+    }
+
+    fn encode(&mut self, ctx: &GpuContext, g: &GpuGaussians, views: &[GpuView], stride: u32, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
         let n = g.len;
         let (vw, vh) = views.first().map_or((0, 0), GpuView::size);
         let tiles_x = vw.div_ceil(TILE);
@@ -453,9 +499,8 @@ impl ComputeRenderer {
                 pass.dispatch_workgroups(tiles_x, vh.div_ceil(TILE), 1);
                 drop(pass);
             }
-            ctx.queue.submit([enc.finish()]);
-        })?;
-        Ok(())
+            enc.finish()
+        })
     }
 
     fn param(&self, slot: u64) -> wgpu::BindingResource<'_> {

@@ -55,6 +55,14 @@ impl GpuContext {
         Ok(Self { device, queue, adapter_info: adapter.get_info(), limits: required_limits })
     }
 
+    /// A context on a device someone else made (egui's, a viewer's), with that device's limits.
+    #[must_use]
+    pub fn from_device(device: wgpu::Device, queue: wgpu::Queue) -> Self {
+        let limits = device.limits();
+        let adapter_info = device.adapter_info();
+        Self { device, queue, adapter_info, limits }
+    }
+
     /// The adapter in a few words ("llvmpipe (LLVM 15.0.6, 256 bits) on Vulkan").
     #[must_use]
     pub fn describe(&self) -> String {

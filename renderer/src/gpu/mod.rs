@@ -9,9 +9,13 @@
 //!   limits and with no read-back inside a frame.
 //! - [`QuadRenderer`]: the path for where compute is unavailable (WebGL2): depth-sorted
 //!   instanced quads with fixed-function blending.
+//! - `SplatPainter` and `SplatPaintCallback` (feature `egui`): an egui paint callback that
+//!   draws straight from the compute rasteriser's buffers, with no read-back.
 
 mod compute;
 mod context;
+#[cfg(feature = "egui")]
+mod egui;
 mod frame;
 mod quads;
 mod readback;
@@ -22,6 +26,8 @@ pub use wgpu;
 
 pub use compute::ComputeRenderer;
 pub use context::{GpuContext, GpuLimits};
+#[cfg(feature = "egui")]
+pub use egui::{SplatPaintCallback, SplatPainter};
 pub use quads::{QuadRenderer, QuadScene};
 pub use upload::{GpuGaussians, UploadStats};
 

@@ -2,8 +2,8 @@
 //! rasteriser's [`crate::raster::PreparedSplat`]: mean, activated opacity, 3D covariance,
 //! bounding radius, extent) in 48 bytes, and its SH coefficients. Invalid splats (NaN, zero
 //! quaternions, infinite scales, opacity below 1/255) go up with a negative radius, so no NaN
-//! or infinity ever reaches a shader. A growing map is updated in place: appended splats and
-//! changed ones are written, the rest stays.
+//! or infinity ever reaches a shader. A growing map is updated in place from its deltas:
+//! appended, changed and renumbered (after pruning) splats are written, the rest stays.
 
 use super::{GpuContext, GpuError};
 use crate::gaussians::GaussianSet;
@@ -95,14 +95,16 @@ impl GpuGaussians {
         self.stats.bytes_written += (geometry.len() * 4 + sh.len() * 4) as u64;
     }
 
-    /// Brings the device copy up to `g` after a map update: splats from the device's length on
-    /// are appended, those in `changed` rewritten (runs of neighbours in one write). A set
-    /// that shrank (pruning renumbers) or changed its SH degree is uploaded whole.
-    pub fn update(&mut self, ctx: &GpuContext, g: &GaussianSet, changed: &[u32], opts: &RenderOptions) -> Result<(), GpuError> {
+    /// Brings the device copy up to `g` after a map update: the splats in `changed`
+    /// (indices below the device's length) are rewritten, runs of neighbours in one write;
+    /// every splat from `renumbered_from` on (pruning shifted them; the first pruned index of
+    /// a map delta) and past the device's length is written. Growing past the buffers'
+    /// capacity copies what is there on the device; only a change of SH degree or cutoff mode
+    /// uploads everything again.
+    pub fn update(&mut self, ctx: &GpuContext, g: &GaussianSet, changed: &[u32], renumbered_from: Option<usize>, opts: &RenderOptions) -> Result<(), GpuError> {
         g.validate_layout().map_err(crate::raster::RenderError::from)?;
         let n = g.len();
-        let reshaped = g.coeffs_per_splat() as u32 != self.coeffs || opts.smooth_cutoff != self.smooth_cutoff;
-        if reshaped || n < self.len as usize {
+        if g.coeffs_per_splat() as u32 != self.coeffs || opts.smooth_cutoff != self.smooth_cutoff {
             let coeffs = g.coeffs_per_splat() as u32;
             let capacity = (n as u32).max(1);
             let (geometry, sh) = Self::buffers(ctx, capacity, coeffs)?;
@@ -113,20 +115,21 @@ impl GpuGaussians {
             self.stats.full_uploads += 1;
             return Ok(());
         }
+        // Splats below this index are where they were on the device.
+        let kept = (self.len as usize).min(renumbered_from.unwrap_or(usize::MAX)).min(n);
         if n > self.capacity as usize {
-            // Grow by half again (a growing map reallocates rarely); what is on the device
-            // already is copied there, not sent again.
+            // Grow by half again (a growing map reallocates rarely); the kept splats are
+            // copied on the device, not sent again.
             let capacity = (n as u32).max(self.capacity + self.capacity / 2);
             let (geometry, sh) = Self::buffers(ctx, capacity, self.coeffs)?;
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gsnav grow splats") });
-            enc.copy_buffer_to_buffer(&self.geometry, 0, &geometry, 0, Some(u64::from(self.len) * (GEOMETRY_FLOATS * 4) as u64));
-            enc.copy_buffer_to_buffer(&self.sh, 0, &sh, 0, Some(u64::from(self.len) * u64::from(self.coeffs) * 12));
+            enc.copy_buffer_to_buffer(&self.geometry, 0, &geometry, 0, Some(kept as u64 * (GEOMETRY_FLOATS * 4) as u64));
+            enc.copy_buffer_to_buffer(&self.sh, 0, &sh, 0, Some(kept as u64 * u64::from(self.coeffs) * 12));
             ctx.queue.submit([enc.finish()]);
             (self.geometry, self.sh, self.capacity) = (geometry, sh, capacity);
             self.stats.regrowths += 1;
         }
-        let old = self.len as usize;
-        let mut sorted: Vec<usize> = changed.iter().map(|&i| i as usize).filter(|&i| i < old).collect();
+        let mut sorted: Vec<usize> = changed.iter().map(|&i| i as usize).filter(|&i| i < kept).collect();
         sorted.sort_unstable();
         sorted.dedup();
         let mut k = 0;
@@ -138,7 +141,7 @@ impl GpuGaussians {
             self.write_range(ctx, g, sorted[k], sorted[e - 1] + 1, opts);
             k = e;
         }
-        self.write_range(ctx, g, old, n, opts);
+        self.write_range(ctx, g, kept, n, opts);
         self.len = n as u32;
         Ok(())
     }
