@@ -112,9 +112,11 @@ fn compute_matches_cpu_on_real_splats() {
                 assert!(depth <= 0.01, "{name} {cam_name} {what}: depth {depth}");
                 let opacity_err = cpu.opacity.iter().zip(&gpu.opacity).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
                 assert!(opacity_err < 1e-3, "{name} {cam_name} {what}: opacity {opacity_err}");
-                // Pinhole and top-down counters: the same splats survive the culling.
+                // Pinhole and top-down counters: the same splats survive the culling (within a
+                // few on the frustum's edge, where a GPU's fused multiply-adds may differ).
                 if cam_name != "panorama" {
-                    assert_eq!(gpu.stats.splats_visible, cpu.stats.splats_visible, "{name} {cam_name}");
+                    let (a, b) = (gpu.stats.splats_visible, cpu.stats.splats_visible);
+                    assert!(a.abs_diff(b) <= 2 + b / 1000, "{name} {cam_name}: {a} visible against {b}");
                 }
                 worst_psnr = worst_psnr.min(psnr);
             }
@@ -161,13 +163,33 @@ fn compute_runs_within_webgpu_default_limits() {
         let (psnr, depth, _) = compare(&cpu, &gpu);
         assert!(psnr >= 40.0 && depth <= 0.01, "{cam_name}: {psnr} dB, depth {depth}");
     }
-    // 1920x1080 needs more tile intersections than the first frame's buffers hold: the frame
+    // 1920x1080 needs more tile intersections than a new renderer's buffers hold: the frame
     // is drawn again with room for them, still within the limits.
+    let mut fresh = ComputeRenderer::new(&ctx).unwrap();
+    let first_capacity = fresh.capacity();
     let big = frame_all(&g, &Vector3::z(), 60f32.to_radians(), 1920, 1080).unwrap();
     let cpu = render(&g, &Camera::Pinhole(big), &opts).unwrap();
-    let gpu = renderer.render(&ctx, &gg, &Camera::Pinhole(big), &opts).unwrap();
-    assert!(gpu.stats.intersections > 1 << 16, "{}", gpu.stats.intersections);
+    let gpu = fresh.render(&ctx, &gg, &Camera::Pinhole(big), &opts).unwrap();
+    assert!(
+        gpu.stats.intersections as u32 > first_capacity && fresh.capacity() >= gpu.stats.intersections as u32,
+        "{} intersections, capacity {first_capacity} -> {}",
+        gpu.stats.intersections,
+        fresh.capacity()
+    );
     assert!(compare(&cpu, &gpu).0 >= 40.0);
+    // Frames drawn without read-back grow the buffers too, from counters that come back
+    // without waiting: the first frames lose splats, later ones are whole.
+    let mut viewer = ComputeRenderer::new(&ctx).unwrap();
+    for _ in 0..4 {
+        viewer.draw(&ctx, &gg, &Camera::Pinhole(big), &opts).unwrap();
+        ComputeRenderer::finish(&ctx).unwrap();
+    }
+    assert!(
+        viewer.last_needed() as usize == gpu.stats.intersections && viewer.capacity() >= viewer.last_needed(),
+        "{} {}",
+        viewer.last_needed(),
+        viewer.capacity()
+    );
 }
 
 /// A set of `n` small splats in a box in front of a camera at the origin looking along +z.
@@ -221,7 +243,7 @@ fn degenerate_inputs_render_as_on_the_cpu() {
         assert!(gpu.colour.iter().flatten().chain(&gpu.opacity).chain(&gpu.depth_expected).all(|v| v.is_finite()), "{what}: non-finite output");
         let (psnr, depth, _) = compare(&cpu, &gpu);
         assert!(psnr >= 40.0 && depth <= 0.01, "{what}: {psnr} dB, depth {depth}");
-        assert_eq!(gpu.stats.splats_visible, cpu.stats.splats_visible, "{what}");
+        assert!(gpu.stats.splats_visible.abs_diff(cpu.stats.splats_visible) <= 2, "{what}: {} against {}", gpu.stats.splats_visible, cpu.stats.splats_visible);
     }
 }
 

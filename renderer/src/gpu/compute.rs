@@ -19,6 +19,8 @@ use super::upload::GpuGaussians;
 use super::{GpuContext, GpuError};
 use crate::camera::Camera;
 use crate::raster::{RenderOptions, RenderOutput, RenderStats};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU8, Ordering};
 use wgpu::util::DeviceExt as _;
 
 const PARAMS_SLOT: u64 = 256;
@@ -192,6 +194,24 @@ enum Groups {
     Indirect(u64),
 }
 
+/// The largest intersection capacity: three scan levels of 512 cover the tile sort's
+/// histogram (256 digits per 1024 intersections) up to 2^29 intersections.
+const MAX_CAP: u32 = 1 << 29;
+
+// States of a frame's counters on their way back to the host.
+const IDLE: u8 = 0;
+const COPIED: u8 = 1;
+const MAPPING: u8 = 2;
+const MAPPED: u8 = 3;
+
+/// A staging buffer that brings one frame's counters back without anyone waiting: the copy
+/// is encoded with the frame, the mapping asked for at the next frame (after the caller has
+/// submitted this one), and read whenever it has completed.
+struct Feedback {
+    buffer: wgpu::Buffer,
+    state: Arc<AtomicU8>,
+}
+
 /// The compute rasteriser with its pipelines and reusable buffers.
 pub struct ComputeRenderer {
     pipelines: Pipelines,
@@ -200,8 +220,11 @@ pub struct ComputeRenderer {
     count: wgpu::Buffer,
     args: wgpu::Buffer,
     stats: wgpu::Buffer,
+    feedback: Vec<Feedback>,
     /// Intersection capacity for the next frame (grown from what frames needed).
     cap: u32,
+    /// The most intersections a frame drawn without read-back reported needing.
+    last_needed: u32,
 }
 
 impl std::fmt::Debug for ComputeRenderer {
@@ -224,47 +247,82 @@ impl ComputeRenderer {
             count: buffer("count", 16, wgpu::BufferUsages::STORAGE | copy),
             args: buffer("args", 128, wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT | copy),
             stats: buffer("stats", 16, wgpu::BufferUsages::STORAGE | copy),
+            feedback: (0..3).map(|_| Feedback { buffer: staging(ctx, "frame counters", 16), state: Arc::new(AtomicU8::new(IDLE)) }).collect(),
             cap: 1 << 16,
+            last_needed: 0,
         })
+    }
+
+    /// The largest intersection capacity this device's bindings allow.
+    fn max_cap(ctx: &GpuContext) -> u32 {
+        (ctx.max_binding_bytes() / 4).min(u64::from(MAX_CAP)) as u32
+    }
+
+    /// Reads the counters of earlier frames that have come back (never waits), and grows the
+    /// intersection capacity when one of them needed more than it had.
+    fn collect_feedback(&mut self, ctx: &GpuContext) {
+        for fb in &self.feedback {
+            if fb.state.load(Ordering::Acquire) == COPIED {
+                fb.state.store(MAPPING, Ordering::Release);
+                let state = Arc::clone(&fb.state);
+                fb.buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| state.store(if r.is_ok() { MAPPED } else { IDLE }, Ordering::Release));
+            }
+        }
+        let _ = ctx.device.poll(wgpu::PollType::Poll);
+        for fb in &self.feedback {
+            if fb.state.load(Ordering::Acquire) == MAPPED {
+                let needed = fb.buffer.slice(..).get_mapped_range().ok().and_then(|b| b.get(8..12).map(|w| u32::from_le_bytes([w[0], w[1], w[2], w[3]])));
+                fb.buffer.unmap();
+                fb.state.store(IDLE, Ordering::Release);
+                if let Some(needed) = needed {
+                    self.last_needed = self.last_needed.max(needed);
+                    if needed > self.cap {
+                        self.cap = needed.saturating_add(needed / 4).min(Self::max_cap(ctx));
+                    }
+                }
+            }
+        }
+    }
+
+    /// The most intersections a frame drawn without read-back ([`Self::draw`],
+    /// [`Self::encode_commands`]) has been seen to need; above [`Self::capacity`], those
+    /// frames lost splats until the buffers grew (the frame after next).
+    #[must_use]
+    pub fn last_needed(&self) -> u32 {
+        self.last_needed
     }
 
     /// Renders `g` through `camera` and reads the outputs back: the CPU renderer's colour,
     /// opacity, accumulated and expected depth for the same inputs (not its optional outputs:
     /// dominant ids, labels, backward state).
     pub fn render(&mut self, ctx: &GpuContext, g: &GpuGaussians, camera: &Camera, opts: &RenderOptions) -> Result<RenderOutput, GpuError> {
-        opts.validate()?;
-        if opts.dominant_id || opts.semantic || opts.keep_backward_state {
-            return Err(GpuError::Unsupported("dominant ids, labels or backward state (use the CPU renderer)"));
-        }
-        if opts.smooth_cutoff != g.smooth_cutoff {
-            return Err(
-                crate::raster::RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were uploaded with".into() }.into()
-            );
-        }
         let (views, width, height) = views_of(camera)?;
-        for _attempt in 0..4 {
+        for _attempt in 0..3 {
             let cmd = self.encode(ctx, g, &views, width, opts)?;
-            ctx.queue.submit([cmd]);
+            ctx.checked(|| ctx.queue.submit([cmd]))?;
             let (out, needed) = self.read(ctx, g, width, height, opts)?;
             if needed <= self.cap {
                 return Ok(out);
             }
-            // The tile lists did not fit: draw again with room for them.
-            self.cap = needed.saturating_add(needed / 4);
+            // The tile lists did not fit: draw again with room for them, if the device allows.
+            let max_cap = Self::max_cap(ctx);
+            if needed > max_cap {
+                return Err(GpuError::TooLarge { what: "the tile intersections", needed_bytes: u64::from(needed) * 4, limit_bytes: u64::from(max_cap) * 4 });
+            }
+            self.cap = needed.saturating_add(needed / 4).min(max_cap);
         }
         Err(GpuError::Readback("the tile intersections kept outgrowing their buffers".into()))
     }
 
     /// Draws a frame into the renderer's output buffers and submits it, without reading
-    /// anything back (a viewer's frame, a benchmark). The intersection buffers keep the
-    /// capacity the last [`Self::render`] needed (or grow to `capacity` here); a frame that
-    /// needs more loses its farthest splats in the fullest tiles, and
-    /// [`Self::render`] notices and draws again.
+    /// anything back (a viewer's frame, a benchmark). A frame that needs more tile
+    /// intersections than the buffers hold loses the farthest ones (in depth order over the
+    /// whole image); its counters come back without waiting and the buffers grow for the
+    /// frames after ([`Self::last_needed`]; [`Self::reserve`] avoids it).
     pub fn draw(&mut self, ctx: &GpuContext, g: &GpuGaussians, camera: &Camera, opts: &RenderOptions) -> Result<(u32, u32), GpuError> {
-        opts.validate()?;
         let (views, width, height) = views_of(camera)?;
         let cmd = self.encode(ctx, g, &views, width, opts)?;
-        ctx.queue.submit([cmd]);
+        ctx.checked(|| ctx.queue.submit([cmd]))?;
         Ok((width, height))
     }
 
@@ -282,12 +340,11 @@ impl ComputeRenderer {
     /// Grows the intersection buffers for frames with up to `intersections` (a viewer that
     /// knows its scene reserves once instead of growing on the first frames).
     pub fn reserve(&mut self, intersections: u32) {
-        self.cap = self.cap.max(intersections);
+        self.cap = self.cap.max(intersections.min(MAX_CAP));
     }
 
     fn ensure_work(&mut self, ctx: &GpuContext, splats: u32, pixels: u32, tiles: u32) -> Result<(), GpuError> {
-        let max_cap = (ctx.max_binding_bytes() / 4).min(u64::from(u32::MAX / 2)) as u32;
-        self.cap = self.cap.min(max_cap);
+        self.cap = self.cap.min(Self::max_cap(ctx));
         if self.work.as_ref().is_some_and(|w| w.fits(splats, self.cap, pixels, tiles)) {
             return Ok(());
         }
@@ -306,7 +363,6 @@ impl ComputeRenderer {
     /// The commands of one frame (for a caller that submits them with its own, as egui's
     /// paint callback does); the output stays in [`Self::colour_buffer`].
     pub fn encode_commands(&mut self, ctx: &GpuContext, g: &GpuGaussians, camera: &Camera, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
-        opts.validate()?;
         let (views, width, _) = views_of(camera)?;
         self.encode(ctx, g, &views, width, opts)
     }
@@ -319,11 +375,23 @@ impl ComputeRenderer {
     }
 
     fn encode(&mut self, ctx: &GpuContext, g: &GpuGaussians, views: &[GpuView], stride: u32, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
+        opts.validate()?;
+        if opts.dominant_id || opts.semantic || opts.keep_backward_state {
+            return Err(GpuError::Unsupported("dominant ids, labels or backward state (use the CPU renderer)"));
+        }
+        if opts.smooth_cutoff != g.smooth_cutoff {
+            return Err(
+                crate::raster::RenderError::Option { name: "smooth_cutoff", why: "differs from the options the Gaussians were uploaded with".into() }.into()
+            );
+        }
+        self.collect_feedback(ctx);
         let n = g.len;
         let (vw, vh) = views.first().map_or((0, 0), GpuView::size);
         let tiles_x = vw.div_ceil(TILE);
-        let tiles = tiles_x * vh.div_ceil(TILE);
-        self.ensure_work(ctx, n, stride * vh, tiles)?;
+        let too_large = |what| GpuError::TooLarge { what, needed_bytes: u64::from(stride) * u64::from(vh) * 16, limit_bytes: u64::from(u32::MAX) };
+        let tiles = tiles_x.checked_mul(vh.div_ceil(TILE)).ok_or_else(|| too_large("the tile ranges"))?;
+        let pixels = stride.checked_mul(vh).ok_or_else(|| too_large("the image"))?;
+        self.ensure_work(ctx, n, pixels, tiles)?;
         let cap = self.cap;
         let Some(w) = self.work.as_ref() else { return Err(GpuError::Readback("no work buffers".into())) };
         // Parameters of every pass of this frame.
@@ -345,9 +413,11 @@ impl ComputeRenderer {
             let at = k * PARAMS_SLOT as usize;
             bytes[at..at + 32].copy_from_slice(bytemuck::bytes_of(p));
         }
-        ctx.queue.write_buffer(&self.params, 0, &bytes);
-        ctx.queue.write_buffer(&self.count, 0, bytemuck::cast_slice(&[n, 0u32, 0, 0]));
-        ctx.queue.write_buffer(&self.stats, 0, bytemuck::cast_slice(&[0u32; 4]));
+        ctx.checked(|| {
+            ctx.queue.write_buffer(&self.params, 0, &bytes);
+            ctx.queue.write_buffer(&self.count, 0, bytemuck::cast_slice(&[n, 0u32, 0, 0]));
+            ctx.queue.write_buffer(&self.stats, 0, bytemuck::cast_slice(&[0u32; 4]));
+        })?;
         let frames: Vec<u8> = views
             .iter()
             .enumerate()
@@ -358,8 +428,14 @@ impl ComputeRenderer {
                 slot
             })
             .collect();
-        let frame_buf =
-            ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("frames"), contents: &frames, usage: wgpu::BufferUsages::UNIFORM });
+        let frame_buf = ctx.checked(|| {
+            ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor { label: Some("frames"), contents: &frames, usage: wgpu::BufferUsages::UNIFORM })
+        })?;
+        // This frame's counters come back through an idle staging buffer, if one is free.
+        let feedback = self.feedback.iter().find(|f| f.state.load(Ordering::Acquire) == IDLE).map(|f| {
+            f.state.store(COPIED, Ordering::Release);
+            &f.buffer
+        });
         let tile_passes = {
             let bits = if tiles <= 1 { 0 } else { 32 - (tiles - 1).leading_zeros() };
             bits.div_ceil(8)
@@ -499,6 +575,9 @@ impl ComputeRenderer {
                 pass.dispatch_workgroups(tiles_x, vh.div_ceil(TILE), 1);
                 drop(pass);
             }
+            if let Some(f) = feedback {
+                enc.copy_buffer_to_buffer(&self.stats, 0, f, 0, Some(16));
+            }
             enc.finish()
         })
     }
@@ -620,9 +699,8 @@ impl ComputeRenderer {
     fn read(&self, ctx: &GpuContext, g: &GpuGaussians, width: u32, height: u32, opts: &RenderOptions) -> Result<(RenderOutput, u32), GpuError> {
         let Some(w) = self.work.as_ref() else { return Err(GpuError::Readback("no work buffers".into())) };
         let pixels = u64::from(width) * u64::from(height);
-        let colour = staging(ctx, "read colour", pixels * 16);
-        let depth = staging(ctx, "read depth", pixels * 8);
-        let stats = staging(ctx, "read stats", 16);
+        let (colour, depth, stats) =
+            ctx.checked(|| (staging(ctx, "read colour", pixels * 16), staging(ctx, "read depth", pixels * 8), staging(ctx, "read stats", 16)))?;
         ctx.checked(|| {
             let mut enc = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some("gsnav read") });
             enc.copy_buffer_to_buffer(&w.out_colour, 0, &colour, 0, Some(pixels * 16));
@@ -645,6 +723,13 @@ impl ComputeRenderer {
         // Visible splats are the last view's; intersections are summed over the views, and the
         // largest view's count sizes the buffers.
         let (visible, needed, intersections) = (s[1], s[2], s[3]);
+        if needed == u32::MAX {
+            return Err(GpuError::TooLarge {
+                what: "the tile intersections (more than 2^32)",
+                needed_bytes: u64::from(u32::MAX) * 4,
+                limit_bytes: u64::from(Self::max_cap(ctx)) * 4,
+            });
+        }
         out.stats = RenderStats { splats_total: g.len(), splats_visible: visible as usize, intersections: intersections as usize, contributions: 0 };
         Ok((out, needed))
     }
@@ -665,14 +750,19 @@ fn add_sizes(len: u32) -> [u32; 2] {
 
 /// The views of a camera with the output's width and height.
 pub(crate) fn views_of(camera: &Camera) -> Result<(Vec<GpuView>, u32, u32), GpuError> {
-    Ok(match camera {
+    let out = match camera {
         Camera::Pinhole(c) => {
             c.intrinsics.validate().map_err(crate::raster::RenderError::from)?;
             (vec![GpuView::Pinhole(*c)], c.intrinsics.width, c.intrinsics.height)
         }
         Camera::Orthographic(o) => (vec![GpuView::Orthographic(*o)], o.width, o.height),
         Camera::Panorama(p) => (p.views().into_iter().map(GpuView::Pinhole).collect(), p.width(), p.height()),
-    })
+    };
+    // Footprints are packed as 16-bit pixel coordinates.
+    if out.1 >= 1 << 16 || out.2 >= 1 << 16 {
+        return Err(GpuError::Unsupported("images 65,536 pixels or more wide or high"));
+    }
+    Ok(out)
 }
 
 #[cfg(test)]

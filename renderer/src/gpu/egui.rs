@@ -98,6 +98,18 @@ impl SplatPainter {
         self.gaussians = Some(gaussians);
     }
 
+    /// Reserves tile-intersection buffers for frames with up to `intersections` (frames that
+    /// need more than the buffers hold lose splats until they grow, the frame after next).
+    pub fn reserve(&mut self, intersections: u32) {
+        self.renderer.reserve(intersections);
+    }
+
+    /// The compute rasteriser (its capacity and what frames needed).
+    #[must_use]
+    pub fn renderer(&self) -> &ComputeRenderer {
+        &self.renderer
+    }
+
     /// The Gaussians drawn, with the device, for in-place updates ([`GpuGaussians::update`]).
     pub fn gaussians_mut(&mut self) -> (&GpuContext, Option<&mut GpuGaussians>) {
         (&self.ctx, self.gaussians.as_mut())

@@ -41,7 +41,11 @@ fn make_args() {
     var total = 0u;
     var visible = 0u;
     if (n > 0u) {
-        total = offsets[n - 1u] + counts[vals_sorted[n - 1u]];
+        let last = counts[vals_sorted[n - 1u]];
+        total = offsets[n - 1u] + last;
+        if (total < last) {
+            total = 0xffffffffu;
+        }
         // Culled splats carry the largest key and sort last: the first of them is the count.
         var lo = 0u;
         var hi = n;
@@ -59,7 +63,7 @@ fn make_args() {
     stats[0] = total;
     stats[1] = visible;
     stats[2] = max(stats[2], total);
-    stats[3] = stats[3] + total;
+    stats[3] = max(stats[3], stats[3] + total);
     let m = min(total, params.cap);
     count[1] = m;
     let l0 = 256u * ceil_div(m, 1024u);

@@ -117,7 +117,8 @@ fn project(@builtin(workgroup_id) wid: vec3u, @builtin(num_workgroups) nwg: vec3
         v = p.y / frame.intr.y + frame.intr.w;
     } else {
         let z = p.z;
-        if (!(z >= frame.band.x && z <= frame.band.y)) {
+        // z > 0 explicitly: WGSL may assume no infinities, so 1 / 0 must not be relied on.
+        if (!(z >= frame.band.x && z <= frame.band.y && z > 0.0)) {
             return;
         }
         let zr = z + radius;

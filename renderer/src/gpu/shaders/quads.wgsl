@@ -68,7 +68,7 @@ fn vs(@builtin(vertex_index) corner: u32, @location(0) splat: u32) -> VertexOut 
     var j1: vec3f;
     var u: f32;
     var v: f32;
-    if (!(p.z >= frame.band.x && p.z <= frame.band.y)) {
+    if (!(p.z >= frame.band.x && p.z <= frame.band.y && (ortho || p.z > 0.0))) {
         return culled();
     }
     if (ortho) {

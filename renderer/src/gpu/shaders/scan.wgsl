@@ -8,6 +8,13 @@
 
 const SCAN_BLOCK: u32 = 512u;
 
+// Sums saturate at u32::MAX (still associative over counts): a total past 2^32 tile
+// intersections reads as "too many", never as a small wrapped number.
+fn sat_add(a: u32, b: u32) -> u32 {
+    let s = a + b;
+    return select(s, 0xffffffffu, s < a);
+}
+
 var<workgroup> temp: array<u32, 512>;
 var<workgroup> wg_len: u32;
 
@@ -51,7 +58,7 @@ fn scan_blocks(@builtin(workgroup_id) wid: vec3u, @builtin(num_workgroups) nwg: 
         if (lid < d) {
             let ai = offset * (2u * lid + 1u) - 1u;
             let bi = offset * (2u * lid + 2u) - 1u;
-            temp[bi] += temp[ai];
+            temp[bi] = sat_add(temp[bi], temp[ai]);
         }
         offset <<= 1u;
     }
@@ -68,7 +75,7 @@ fn scan_blocks(@builtin(workgroup_id) wid: vec3u, @builtin(num_workgroups) nwg: 
             let bi = offset * (2u * lid + 2u) - 1u;
             let t = temp[ai];
             temp[ai] = temp[bi];
-            temp[bi] += t;
+            temp[bi] = sat_add(temp[bi], t);
         }
     }
     workgroupBarrier();
@@ -84,6 +91,6 @@ fn scan_blocks(@builtin(workgroup_id) wid: vec3u, @builtin(num_workgroups) nwg: 
 fn add_sums(@builtin(workgroup_id) wid: vec3u, @builtin(num_workgroups) nwg: vec3u, @builtin(local_invocation_index) lid: u32) {
     let i = (wid.x + wid.y * nwg.x) * 256u + lid;
     if (i < level_len()) {
-        data[i] += sums[i / SCAN_BLOCK];
+        data[i] = sat_add(data[i], sums[i / SCAN_BLOCK]);
     }
 }
