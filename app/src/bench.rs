@@ -11,6 +11,7 @@ use serde::Serialize;
 use std::path::PathBuf;
 use std::time::Instant;
 
+#[allow(clippy::struct_excessive_bools)] // independent command-line switches
 #[derive(Debug, clap::Args)]
 pub struct BenchRenderArgs {
     /// Print JSON instead of the markdown table.
@@ -41,6 +42,12 @@ pub struct BenchRenderArgs {
     /// With --gpu: image sizes, comma-separated.
     #[arg(long, default_value = "640x480,1920x1080", requires = "gpu")]
     pub sizes: String,
+    /// With --gpu: also draw the frame times against splat count (log-log) into this PNG.
+    #[arg(long, requires = "gpu")]
+    pub plot: Option<PathBuf>,
+    /// Replace the --plot file if it exists.
+    #[arg(long)]
+    pub overwrite: bool,
 }
 
 #[derive(Debug, Serialize)]
@@ -106,8 +113,9 @@ fn cameras(g: &GaussianSet, scene: &str) -> Result<Vec<(&'static str, Camera)>> 
 pub fn bench_render(args: &BenchRenderArgs) -> Result<()> {
     if args.gpu {
         let sizes = args.sizes.split(',').map(crate::eval_cmd::parse_size).collect::<Result<Vec<_>>>()?;
+        crate::io::check_outputs(&[("--plot", args.plot.as_deref())], args.overwrite)?;
         #[cfg(feature = "gpu")]
-        return crate::bench_gpu::bench(args.json, args.repeats, args.max_splats, &sizes);
+        return crate::bench_gpu::bench(args.json, args.repeats, args.max_splats, &sizes, args.plot.as_deref());
         #[cfg(not(feature = "gpu"))]
         anyhow::bail!("--gpu: this gsnav was built without the `gpu` feature ({} sizes asked)", sizes.len());
     }

@@ -45,7 +45,92 @@ pub fn synthetic_scene(n: usize, seed: u64) -> GaussianSet {
     g
 }
 
-pub fn bench(json: bool, repeats: usize, max_splats: usize, sizes: &[(u32, u32)]) -> Result<()> {
+/// Frame time against splat count on log-log axes, one panel per image size: the CPU renderer
+/// (grey), the GPU compute path without read-back (blue) and the quad path with read-back
+/// (orange), with the decades labelled.
+fn plot(rows: &[Row], sizes: &[(u32, u32)]) -> gsnav_renderer::Image<gsnav_renderer::image::Rgb8> {
+    use gsnav_core::annotate::{BLACK, draw_text};
+    const W: usize = 360;
+    const H: usize = 280;
+    const L: usize = 56;
+    const T: usize = 40;
+    const PW: usize = W - L - 16;
+    const PH: usize = H - T - 60;
+    let (width, height) = (W * sizes.len().max(1), H);
+    let mut img = gsnav_renderer::Image { width: width as u32, height: height as u32, data: vec![[255, 255, 255]; width * height] };
+    let ms_all = rows.iter().flat_map(|r| [r.cpu_ms, r.gpu_compute_ms, r.gpu_quads_readback_ms]).filter(|v| *v > 0.0);
+    let (lo_ms, hi_ms) = ms_all.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let (y_lo, y_hi) = (lo_ms.max(1e-3).log10().floor(), hi_ms.max(1e-3).log10().ceil().max(lo_ms.max(1e-3).log10().floor() + 1.0));
+    let (x_lo, x_hi) = (4.0f64, 6.5f64);
+    let set = |img: &mut gsnav_renderer::Image<gsnav_renderer::image::Rgb8>, x: usize, y: usize, c: [u8; 3]| {
+        if x < width && y < height {
+            img.data[y * width + x] = c;
+        }
+    };
+    for (k, &(w, h)) in sizes.iter().enumerate() {
+        let ox = k * W + L;
+        let px = |n: f64| ox + (((n.log10() - x_lo) / (x_hi - x_lo)).clamp(0.0, 1.0) * PW as f64) as usize;
+        let py = |ms: f64| T + PH - (((ms.max(1e-3).log10() - y_lo) / (y_hi - y_lo)).clamp(0.0, 1.0) * PH as f64) as usize;
+        draw_text(&mut img, &format!("{w}x{h}"), ox as f32, 8.0, 2, BLACK);
+        for d in (y_lo as i32)..=(y_hi as i32) {
+            let y = py(10f64.powi(d));
+            for x in ox..ox + PW {
+                set(&mut img, x, y, [225, 225, 225]);
+            }
+            draw_text(&mut img, &format!("{}", 10f64.powi(d)), (k * W + 4) as f32, y as f32 - 5.0, 2, BLACK);
+        }
+        for (n, label) in [(1e4, "10k"), (1e5, "100k"), (1e6, "1M")] {
+            let x = px(n);
+            for y in T..T + PH {
+                set(&mut img, x, y, [225, 225, 225]);
+            }
+            draw_text(&mut img, label, x as f32 - 8.0, (T + PH + 6) as f32, 2, BLACK);
+        }
+        let size = format!("{w}x{h}");
+        let series: [Series; 3] = [(|r| r.cpu_ms, [120, 120, 120]), (|r| r.gpu_compute_ms, [40, 90, 200]), (|r| r.gpu_quads_readback_ms, [230, 130, 30])];
+        for (value, colour) in series {
+            let pts: Vec<(usize, usize)> = rows.iter().filter(|r| r.size == size).map(|r| (px(r.splats as f64), py(value(r)))).collect();
+            for pair in pts.windows(2) {
+                let ((x0, y0), (x1, y1)) = (pair[0], pair[1]);
+                let steps = x1.abs_diff(x0).max(y1.abs_diff(y0)).max(1);
+                for s in 0..=steps {
+                    let t = s as f64 / steps as f64;
+                    let (x, y) = ((x0 as f64 + t * (x1 as f64 - x0 as f64)) as usize, (y0 as f64 + t * (y1 as f64 - y0 as f64)) as usize);
+                    for (dx, dy) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
+                        set(&mut img, x + dx, y + dy, colour);
+                    }
+                }
+            }
+            for &(x, y) in &pts {
+                for dy in 0..5 {
+                    for dx in 0..5 {
+                        set(&mut img, (x + dx).saturating_sub(2), (y + dy).saturating_sub(2), colour);
+                    }
+                }
+            }
+        }
+    }
+    // The bottom row: what the axes are, then the legend.
+    let title = "ms per frame vs splats";
+    draw_text(&mut img, title, 8.0, (H - 16) as f32, 2, BLACK);
+    let legend = [("cpu", [120, 120, 120]), ("gpu compute", [40, 90, 200]), ("gpu quads", [230, 130, 30])];
+    let mut x = 8 + gsnav_core::annotate::text_size(title, 2).0 + 24;
+    for (name, c) in legend {
+        for dy in 0..10 {
+            for dx in 0..10 {
+                set(&mut img, x + dx, H - 16 + dy, c);
+            }
+        }
+        draw_text(&mut img, name, (x + 14) as f32, (H - 16) as f32, 2, BLACK);
+        x += 14 + gsnav_core::annotate::text_size(name, 2).0 + 16;
+    }
+    img
+}
+
+/// One plotted series: the value of a row, and its colour.
+type Series = (fn(&Row) -> f64, [u8; 3]);
+
+pub fn bench(json: bool, repeats: usize, max_splats: usize, sizes: &[(u32, u32)], plot_to: Option<&std::path::Path>) -> Result<()> {
     let ctx = GpuContext::new(GpuLimits::Adapter)?;
     let device = ctx.describe();
     let mut compute = ComputeRenderer::new(&ctx)?;
@@ -89,6 +174,12 @@ pub fn bench(json: bool, repeats: usize, max_splats: usize, sizes: &[(u32, u32)]
         }
     }
     bar.finish_and_clear();
+    if let Some(path) = plot_to {
+        let img = plot(&rows, sizes);
+        let rgb: Vec<u8> = img.data.iter().flatten().copied().collect();
+        crate::io::write_rgb_png(path, img.width, img.height, &rgb)?;
+        eprintln!("frame times -> {}", path.display());
+    }
     if json {
         let v = serde_json::json!({
             "bench": "render-gpu", "device": device, "cpu_threads": rayon::current_num_threads(),
