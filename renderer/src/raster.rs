@@ -425,7 +425,7 @@ impl View {
             Self::Orthographic(c) => (c.width, c.height),
         }
     }
-    fn world_from_camera(&self) -> Isometry3<f32> {
+    pub(crate) fn world_from_camera(&self) -> Isometry3<f32> {
         match self {
             Self::Pinhole(c) => c.world_from_camera,
             Self::Orthographic(c) => c.world_from_camera,
@@ -447,25 +447,8 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
     let k = g.coeffs_per_splat();
     // The splat's colour: its SH seen along the view direction (pinhole: from the camera to the
     // mean; orthographic: the viewing axis), or nothing without `opts.colour`.
-    let colour_of = |i: usize| -> [f32; 3] {
-        let raw = if !opts.colour {
-            [-0.5; 3]
-        } else if degree == 0 {
-            // Degree 0 does not depend on the view direction.
-            g.sh[i * k].map(|c| sh::C0 * c)
-        } else {
-            let dir = match view {
-                View::Pinhole(_) => {
-                    let d = Vector3::from(g.means[i]) - cam_pos.coords;
-                    let n = d.norm();
-                    if n > 0.0 { d / n } else { cam_forward }
-                }
-                View::Orthographic(_) => cam_forward,
-            };
-            sh::eval(degree, &g.sh[i * k..(i + 1) * k], [dir.x, dir.y, dir.z])
-        };
-        raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 })
-    };
+    let colour_of =
+        |i: usize| splat_colour(&g.sh[i * k..(i + 1) * k], degree, g.means[i], &cam_pos.coords, &cam_forward, matches!(view, View::Orthographic(_)), opts);
     let cam = match view {
         View::Pinhole(cam) => cam,
         View::Orthographic(ortho) => {
@@ -575,6 +558,32 @@ pub(crate) fn project_all(g: &GaussianSet, prep: &[PreparedSplat], view: &View, 
         })
         .collect();
     Projected { blocks }
+}
+
+/// A splat's colour as a camera sees it: its SH `coeffs` up to `degree` along the view
+/// direction (from the camera centre to the mean; an orthographic camera's axis), plus 0.5,
+/// clamped at 0 with `clamp_colours`; without `opts.colour`, 0 (the backward's convention).
+pub(crate) fn splat_colour(
+    coeffs: &[[f32; 3]],
+    degree: u32,
+    mean: [f32; 3],
+    cam_pos: &Vector3<f32>,
+    cam_forward: &Vector3<f32>,
+    orthographic: bool,
+    opts: &RenderOptions,
+) -> [f32; 3] {
+    let raw = if !opts.colour {
+        [-0.5; 3]
+    } else if degree == 0 {
+        // Degree 0 does not depend on the view direction.
+        coeffs[0].map(|c| sh::C0 * c)
+    } else {
+        let d = Vector3::from(mean) - cam_pos;
+        let n = d.norm();
+        let dir = if orthographic || !(n > 0.0) { *cam_forward } else { d / n };
+        sh::eval(degree, coeffs, [dir.x, dir.y, dir.z])
+    };
+    raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 })
 }
 
 /// Gaussians per block of the parallel projection. Its output stays in blocks (concatenating

@@ -13,11 +13,12 @@
 //! The intersection buffers have a capacity; a frame that needs more is drawn again with
 //! buffers sized from the total it reported (read back with the images).
 
-use super::frame::{FrameUniform, GpuView, TILE};
+use super::frame::{FrameUniform, TILE};
 use super::readback::{read_buffers, staging};
 use super::upload::GpuGaussians;
 use super::{GpuContext, GpuError};
 use crate::camera::Camera;
+use crate::raster::View;
 use crate::raster::{RenderOptions, RenderOutput, RenderStats};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU8, Ordering};
@@ -84,7 +85,8 @@ impl Pipelines {
             ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor { label: Some(label), source: wgpu::ShaderSource::Wgsl(src.into()) })
         };
         ctx.checked(|| {
-            let project = module("gsnav project", concat!(include_str!("shaders/frame.wgsl"), include_str!("shaders/project.wgsl")));
+            let project =
+                module("gsnav project", concat!(include_str!("shaders/frame.wgsl"), include_str!("shaders/splat.wgsl"), include_str!("shaders/project.wgsl")));
             let sort = module("gsnav sort", concat!(include_str!("shaders/params.wgsl"), include_str!("shaders/sort.wgsl")));
             let scan = module("gsnav scan", concat!(include_str!("shaders/params.wgsl"), include_str!("shaders/scan.wgsl")));
             let bin = module("gsnav bin", concat!(include_str!("shaders/params.wgsl"), include_str!("shaders/bin.wgsl")));
@@ -374,7 +376,7 @@ impl ComputeRenderer {
         self.work.as_ref().map(|w| &w.out_colour)
     }
 
-    fn encode(&mut self, ctx: &GpuContext, g: &GpuGaussians, views: &[GpuView], stride: u32, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
+    fn encode(&mut self, ctx: &GpuContext, g: &GpuGaussians, views: &[View], stride: u32, opts: &RenderOptions) -> Result<wgpu::CommandBuffer, GpuError> {
         opts.validate()?;
         if opts.dominant_id || opts.semantic || opts.keep_backward_state {
             return Err(GpuError::Unsupported("dominant ids, labels or backward state (use the CPU renderer)"));
@@ -386,7 +388,7 @@ impl ComputeRenderer {
         }
         self.collect_feedback(ctx);
         let n = g.len;
-        let (vw, vh) = views.first().map_or((0, 0), GpuView::size);
+        let (vw, vh) = views.first().map_or((0, 0), View::size);
         let tiles_x = vw.div_ceil(TILE);
         let too_large = |what| GpuError::TooLarge { what, needed_bytes: u64::from(stride) * u64::from(vh) * 16, limit_bytes: u64::from(u32::MAX) };
         let tiles = tiles_x.checked_mul(vh.div_ceil(TILE)).ok_or_else(|| too_large("the tile ranges"))?;
@@ -749,14 +751,14 @@ fn add_sizes(len: u32) -> [u32; 2] {
 }
 
 /// The views of a camera with the output's width and height.
-pub(crate) fn views_of(camera: &Camera) -> Result<(Vec<GpuView>, u32, u32), GpuError> {
+pub(crate) fn views_of(camera: &Camera) -> Result<(Vec<View>, u32, u32), GpuError> {
     let out = match camera {
         Camera::Pinhole(c) => {
             c.intrinsics.validate().map_err(crate::raster::RenderError::from)?;
-            (vec![GpuView::Pinhole(*c)], c.intrinsics.width, c.intrinsics.height)
+            (vec![View::Pinhole(*c)], c.intrinsics.width, c.intrinsics.height)
         }
-        Camera::Orthographic(o) => (vec![GpuView::Orthographic(*o)], o.width, o.height),
-        Camera::Panorama(p) => (p.views().into_iter().map(GpuView::Pinhole).collect(), p.width(), p.height()),
+        Camera::Orthographic(o) => (vec![View::Orthographic(*o)], o.width, o.height),
+        Camera::Panorama(p) => (p.views().into_iter().map(View::Pinhole).collect(), p.width(), p.height()),
     };
     // Footprints are packed as 16-bit pixel coordinates.
     if out.1 >= 1 << 16 || out.2 >= 1 << 16 {

@@ -1,33 +1,8 @@
 //! One view's uniform block (`shaders/frame.wgsl`'s `Frame`), built from a camera and the
 //! render options exactly as the CPU projection builds its per-view constants.
 
-use crate::camera::{OrthographicCamera, PinholeCamera};
-use crate::raster::RenderOptions;
-use nalgebra::{Isometry3, Vector3};
-
-/// A view the GPU projects: the pinhole and orthographic models (a panorama is several
-/// pinhole views side by side).
-#[derive(Clone, Copy, Debug)]
-pub(crate) enum GpuView {
-    Pinhole(PinholeCamera),
-    Orthographic(OrthographicCamera),
-}
-
-impl GpuView {
-    pub(crate) fn size(&self) -> (u32, u32) {
-        match self {
-            Self::Pinhole(c) => (c.intrinsics.width, c.intrinsics.height),
-            Self::Orthographic(c) => (c.width, c.height),
-        }
-    }
-
-    fn world_from_camera(&self) -> Isometry3<f32> {
-        match self {
-            Self::Pinhole(c) => c.world_from_camera,
-            Self::Orthographic(c) => c.world_from_camera,
-        }
-    }
-}
+use crate::raster::{RenderOptions, View};
+use nalgebra::Vector3;
 
 #[repr(C)]
 #[derive(Clone, Copy, Debug, bytemuck::Pod, bytemuck::Zeroable)]
@@ -53,7 +28,7 @@ pub(crate) const TILE: u32 = 16;
 impl FrameUniform {
     /// The block for `view` drawn at column `x_offset` of an output `stride` pixels wide, for
     /// `splats` splats of SH degree `sh_degree` (`coeffs` per channel).
-    pub(crate) fn new(view: &GpuView, opts: &RenderOptions, splats: u32, sh_degree: u32, coeffs: u32, x_offset: u32, stride: u32) -> Self {
+    pub(crate) fn new(view: &View, opts: &RenderOptions, splats: u32, sh_degree: u32, coeffs: u32, x_offset: u32, stride: u32) -> Self {
         let world_from_camera = view.world_from_camera();
         let camera_from_world = world_from_camera.inverse();
         let rot = camera_from_world.rotation.to_rotation_matrix();
@@ -65,7 +40,7 @@ impl FrameUniform {
         let degree = opts.max_sh_degree.map_or(sh_degree, |d| d.min(sh_degree));
         let mut flags = 0;
         let (intr, frustum0, frustum1, band) = match view {
-            GpuView::Pinhole(c) => {
+            View::Pinhole(c) => {
                 let k = &c.intrinsics;
                 let margin_px = 2.0;
                 let (w, h) = (width as f32, height as f32);
@@ -78,7 +53,7 @@ impl FrameUniform {
                     [opts.near_m, opts.far_m, opts.eps2d_px2, opts.max_alpha],
                 )
             }
-            GpuView::Orthographic(o) => {
+            View::Orthographic(o) => {
                 flags |= 1;
                 let mpp = o.metres_per_pixel;
                 ([mpp, mpp, width as f32 / 2.0, height as f32 / 2.0], [0.0; 4], [0.0; 4], [o.depth_band_m.0, o.depth_band_m.1, opts.eps2d_px2, opts.max_alpha])

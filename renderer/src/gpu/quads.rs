@@ -6,13 +6,13 @@
 //! close to the compute path, not equal (tests: at least 30 dB against the CPU).
 
 use super::compute::views_of;
-use super::frame::{FrameUniform, GpuView};
+use super::frame::FrameUniform;
 use super::readback::{read_buffers, staging};
 use super::{GpuContext, GpuError};
 use crate::camera::Camera;
 use crate::gaussians::GaussianSet;
-use crate::raster::{RenderOptions, RenderOutput, RenderStats, prepare_one};
-use crate::sh;
+use crate::raster::View;
+use crate::raster::{RenderOptions, RenderOutput, RenderStats, prepare_one, splat_colour};
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use wgpu::util::DeviceExt as _;
@@ -100,17 +100,7 @@ impl QuadScene {
         (0..self.means.len())
             .into_par_iter()
             .map(|i| {
-                let raw = if !opts.colour {
-                    [-0.5; 3]
-                } else if degree == 0 {
-                    self.sh[i * self.coeffs].map(|c| sh::C0 * c)
-                } else {
-                    let d = Vector3::from(self.means[i]) - pos;
-                    let n = d.norm();
-                    let dir = if ortho || !(n > 0.0) { fwd } else { d / n };
-                    sh::eval(degree, &self.sh[i * self.coeffs..(i + 1) * self.coeffs], [dir.x, dir.y, dir.z])
-                };
-                let c = raw.map(|c| if opts.clamp_colours { (c + 0.5).max(0.0) } else { c + 0.5 });
+                let c = splat_colour(&self.sh[i * self.coeffs..(i + 1) * self.coeffs], degree, self.means[i], &pos, &fwd, ortho, opts);
                 [c[0], c[1], c[2], 0.0]
             })
             .collect()
@@ -118,10 +108,10 @@ impl QuadScene {
 
     /// Back-to-front order of the splats that can show in `view`: by camera depth of the
     /// mean, ties by index, reversed (the compute path's front-to-back order, reversed).
-    fn back_to_front(&self, view: &GpuView, opts: &RenderOptions) -> Vec<u32> {
+    fn back_to_front(&self, view: &View, opts: &RenderOptions) -> Vec<u32> {
         let (world_from_camera, band) = match view {
-            GpuView::Pinhole(c) => (c.world_from_camera, (opts.near_m, opts.far_m)),
-            GpuView::Orthographic(o) => (o.world_from_camera, o.depth_band_m),
+            View::Pinhole(c) => (c.world_from_camera, (opts.near_m, opts.far_m)),
+            View::Orthographic(o) => (o.world_from_camera, o.depth_band_m),
         };
         let camera_from_world = world_from_camera.inverse();
         let mut keyed: Vec<(u32, u32)> = (0..self.means.len())
@@ -168,7 +158,9 @@ impl QuadRenderer {
         let pipeline = ctx.checked(|| {
             let module = ctx.device.create_shader_module(wgpu::ShaderModuleDescriptor {
                 label: Some("gsnav quads"),
-                source: wgpu::ShaderSource::Wgsl(concat!(include_str!("shaders/frame.wgsl"), include_str!("shaders/quads.wgsl")).into()),
+                source: wgpu::ShaderSource::Wgsl(
+                    concat!(include_str!("shaders/frame.wgsl"), include_str!("shaders/splat.wgsl"), include_str!("shaders/quads.wgsl")).into(),
+                ),
             });
             ctx.device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
                 label: Some("gsnav quads"),
@@ -224,7 +216,7 @@ impl QuadRenderer {
         if indices.is_empty() {
             indices.push(0);
         }
-        let (vw, _) = views.first().map_or((0, 0), GpuView::size);
+        let (vw, _) = views.first().map_or((0, 0), View::size);
         let frames: Vec<u8> = views
             .iter()
             .enumerate()
