@@ -84,7 +84,7 @@ fn group(topic: &str) -> &'static str {
 
 /// Runs the navigator for `steps` steps, recording into `path`; the events, the episode's
 /// wall time and the time spent in the recorder (ms).
-pub(crate) fn record_run(args: &BenchRecordingsArgs, path: &std::path::Path) -> Result<(Vec<NavEvent>, f64, f64)> {
+pub fn record_run(args: &BenchRecordingsArgs, path: &std::path::Path) -> Result<(Vec<NavEvent>, f64, f64)> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let scene = Arc::new(generate_house(args.house, &HouseConfig::default())?);
     let agent = gsnav_sim::AgentConfig::habitat();

@@ -39,6 +39,7 @@ pub enum PlannerKind {
 /// the frontier's representative point to the nearest view point of the target; a frontier
 /// off the navigable floor costs infinity, and when every one does it takes the nearest.
 /// A reference for how much a planner's choice can matter, never a result of gsnav's method.
+#[allow(missing_debug_implementations)]
 pub struct OraclePlanner {
     grid: gsnav_sim::nav::NavGrid,
     field: Option<gsnav_sim::nav::DistanceField>,
@@ -277,7 +278,7 @@ fn parse_timeout_s(s: &str) -> std::result::Result<f64, String> {
 }
 
 /// A preset's endpoint with the model and base URL overridden where given.
-pub(crate) fn vlm_endpoint(flag: &str, preset: &str, model: Option<&str>, url: Option<&str>) -> Result<gsnav_core::policy::vlm::VlmConfig> {
+pub fn vlm_endpoint(flag: &str, preset: &str, model: Option<&str>, url: Option<&str>) -> Result<gsnav_core::policy::vlm::VlmConfig> {
     let p = VlmPreset::from_name(preset).with_context(|| format!("unknown {flag} '{preset}' (gemini, glm-4.5v, vllm, ollama)"))?;
     let mut c = p.config();
     if let Some(m) = model {
@@ -596,11 +597,29 @@ pub fn run_episode(
     env: &mut Env,
     goals: &SceneGoals,
     episode: &Episode,
-    mut nav: Navigator,
+    nav: Navigator,
     max_steps: u32,
     allow_fallback: bool,
     sink: &mut dyn EventSink,
     mut on_step: impl FnMut(&Navigator, u32),
+) -> Result<EpisodeRun> {
+    run_episode_while(env, goals, episode, nav, max_steps, allow_fallback, sink, |nav, steps| {
+        on_step(nav, steps);
+        true
+    })
+}
+
+/// [`run_episode`] whose `on_step` may end the episode early by returning false (the viewer's
+/// live episode, stopped by the user: the run then did not call STOP, and says so).
+pub fn run_episode_while(
+    env: &mut Env,
+    goals: &SceneGoals,
+    episode: &Episode,
+    mut nav: Navigator,
+    max_steps: u32,
+    allow_fallback: bool,
+    sink: &mut dyn EventSink,
+    mut on_step: impl FnMut(&Navigator, u32) -> bool,
 ) -> Result<EpisodeRun> {
     let start = Instant::now();
     // Without goal objects there is nothing to find and no distance to the goal to score.
@@ -670,9 +689,12 @@ pub fn run_episode(
         if !allow_fallback && let Some((step, why)) = &log.first_fallback {
             return Err(NoPlannerAnswer { planner: nav.planner_name(), step: *step, why: why.clone() }.into());
         }
-        on_step(&nav, steps);
+        let go_on = on_step(&nav, steps);
         if action == Action::Stop {
             called_stop = true;
+            break;
+        }
+        if !go_on {
             break;
         }
     }

@@ -11,6 +11,7 @@ use std::sync::Arc;
 pub const DEFAULT_ADDR: &str = "127.0.0.1:8765";
 
 /// A running server and the channels advertised on it (one per topic, as topics appear).
+#[allow(missing_debug_implementations)]
 pub struct FoxgloveLive {
     context: Arc<Context>,
     server: Option<WebSocketServerHandle>,

@@ -1,29 +1,9 @@
 //! The `gsnav` command line.
 
-mod bench;
-mod bench_episode;
-#[cfg(feature = "gpu")]
-mod bench_gpu;
-mod bench_grad;
-mod bench_perception;
-mod bench_recordings;
-mod bench_replay;
-mod config;
-mod episode;
-mod eval_cmd;
-mod eval_compare;
-mod export_cmd;
-mod gpu_cli;
-mod info_cmd;
-mod io;
-mod live;
-mod malloc;
-mod map_cmd;
-mod render_cmd;
-mod replay_cmd;
-mod run_cmd;
-mod serve_cmd;
-mod sim_cli;
+use gsnav_app::{
+    bench, bench_episode, bench_grad, bench_perception, bench_recordings, bench_replay, bench_viewer, config, eval_cmd, eval_compare, export_cmd, info_cmd,
+    malloc, map_cmd, render_cmd, replay_cmd, run_cmd, serve_cmd, sim_cli, view,
+};
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -37,6 +17,9 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// The viewer: a live default episode (house 1, chair, prior planner, semantic detector),
+    /// or a recording (`gsnav view rec.mcap`) stepped frame by frame, with edits re-rendered.
+    View(Box<view::ViewArgs>),
     /// Run one ObjectNav episode headless (default: house 1, chair, prior planner).
     Run(run_cmd::RunArgs),
     /// Run many ObjectNav episodes from a dataset: JSON lines per episode and a table of SR,
@@ -91,6 +74,9 @@ enum BenchCommand {
     /// The replay service per planning step: open, rebuild, re-render every FPV with 40
     /// optimiser iterations, against the same without optimisation.
     Replay(bench_replay::BenchReplayArgs),
+    /// The viewer's frame time with the full layout (navigator map, 500k splats), and the time
+    /// to open a 500-step recording.
+    Viewer(bench_viewer::BenchViewerArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -116,6 +102,7 @@ fn main() {
     default_sigpipe();
     let cli = Cli::parse();
     let result: Result<()> = match &cli.command {
+        Command::View(args) => view::run(args),
         Command::Render(args) => render_cmd::run(args),
         Command::Run(args) => run_cmd::run(args),
         Command::Eval(args) => eval_cmd::run(args),
@@ -133,6 +120,7 @@ fn main() {
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Bench(BenchCommand::Recordings(args)) => bench_recordings::bench_recordings(args),
         Command::Bench(BenchCommand::Replay(args)) => bench_replay::bench_replay(args),
+        Command::Bench(BenchCommand::Viewer(args)) => bench_viewer::bench_viewer(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
         Command::Info(args) => match info_cmd::run(args) {
             Ok(0) => Ok(()),

@@ -447,7 +447,7 @@ fn write_outputs(
 
 /// The branch recording: the parent's steps before the edited one as they were, then the edited
 /// step with its inputs, views, composite and (when re-asked) answer replaced.
-fn branch(
+pub fn branch(
     path: &Path,
     parent: &Path,
     rec: &Recording,

@@ -149,6 +149,52 @@ impl EventSink for RunLines {
     }
 }
 
+/// The episode a run or the viewer's live mode plays: a dataset's episode (`episodes`: the
+/// file and the id) or one sampled in procedural house `house` for `target_name`. Returns the
+/// house, the target category, the planner's seed, the scene, the simulator, the goals and
+/// the episode.
+#[allow(clippy::type_complexity)]
+pub fn episode_setup(
+    house: u64,
+    house_size: gsnav_sim::house::HouseSize,
+    target_name: &str,
+    seed: u64,
+    episodes: Option<(&std::path::Path, &str)>,
+    agent: gsnav_sim::AgentConfig,
+    sensor: SensorConfig,
+) -> Result<(u64, String, u64, Arc<gsnav_sim::scene::Scene>, Env, SceneGoals, Episode)> {
+    Ok(if let Some((path, id)) = episodes {
+        let dataset = read_dataset(path)?;
+        let rec = dataset.episodes.iter().find(|e| e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
+        let (house, scene, goals) = crate::eval_cmd::dataset_house(&dataset, &rec.scene_id, agent)?;
+        let env = Env::new(scene.clone(), agent, sensor)?;
+        (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
+    } else {
+        // The target by its ObjectNav name (couch -> sofa); an unknown one is named, not
+        // reported as "no reachable episode".
+        let target = gsnav_core::categories::objectnav_category(target_name);
+        anyhow::ensure!(
+            gsnav_core::categories::OBJECTNAV_CATEGORIES.contains(&target.as_str()),
+            "unknown --target '{}' (one of {})",
+            target_name,
+            gsnav_core::categories::OBJECTNAV_CATEGORIES.join(", ")
+        );
+        let scene = Arc::new(gsnav_sim::house::generate_sized_house(house, house_size)?);
+        anyhow::ensure!(
+            scene.instances.iter().any(|i| gsnav_core::categories::objectnav_category(&i.category) == target),
+            "house {house} has no {target} (try another --house)"
+        );
+        let env = Env::new(scene.clone(), agent, sensor)?;
+        let ecfg = EpisodeConfig { categories: vec![target.clone()], ..EpisodeConfig::default() };
+        let goals = SceneGoals::compute(&env, &ecfg);
+        let episode = sample_episodes(&env, &goals, 1, seed, &ecfg)
+            .into_iter()
+            .next()
+            .with_context(|| format!("house {house} has a {target}, but no start 1-30 m from a view point of one is reachable"))?;
+        (house, target, seed, scene, env, goals, episode)
+    })
+}
+
 pub fn run(args: &RunArgs) -> Result<()> {
     // Every output is checked before the episode: none is replaced without --overwrite, no two
     // flags name one file, and each folder can be written.
@@ -162,37 +208,9 @@ pub fn run(args: &RunArgs) -> Result<()> {
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (mut config, agent) = args.nav.navigator_config()?;
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
-    let (house, target, planner_seed, scene, mut env, goals, episode) = if let (Some(path), Some(id)) = (&args.episodes, &args.episode_id) {
-        let dataset = read_dataset(path)?;
-        let rec = dataset.episodes.iter().find(|e| &e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
-        let (house, scene, goals) = crate::eval_cmd::dataset_house(&dataset, &rec.scene_id, agent)?;
-        let env = Env::new(scene.clone(), agent, sensor)?;
-        (house, rec.object_category.clone(), crate::eval_cmd::episode_seed(&rec.episode_id), scene, env, goals, Episode::from_record(rec))
-    } else {
-        // The target by its ObjectNav name (couch -> sofa); an unknown one is named, not
-        // reported as "no reachable episode".
-        let target = gsnav_core::categories::objectnav_category(&args.target);
-        anyhow::ensure!(
-            gsnav_core::categories::OBJECTNAV_CATEGORIES.contains(&target.as_str()),
-            "unknown --target '{}' (one of {})",
-            args.target,
-            gsnav_core::categories::OBJECTNAV_CATEGORIES.join(", ")
-        );
-        let scene = Arc::new(gsnav_sim::house::generate_sized_house(args.house, args.house_size)?);
-        anyhow::ensure!(
-            scene.instances.iter().any(|i| gsnav_core::categories::objectnav_category(&i.category) == target),
-            "house {} has no {target} (try another --house)",
-            args.house
-        );
-        let env = Env::new(scene.clone(), agent, sensor)?;
-        let ecfg = EpisodeConfig { categories: vec![target.clone()], ..EpisodeConfig::default() };
-        let goals = SceneGoals::compute(&env, &ecfg);
-        let episode = sample_episodes(&env, &goals, 1, args.seed, &ecfg)
-            .into_iter()
-            .next()
-            .with_context(|| format!("house {} has a {target}, but no start 1-30 m from a view point of one is reachable", args.house))?;
-        (args.house, target, args.seed, scene, env, goals, episode)
-    };
+    let episodes = args.episodes.as_deref().zip(args.episode_id.as_deref());
+    let (house, target, planner_seed, scene, mut env, goals, episode) =
+        episode_setup(args.house, args.house_size, &args.target, args.seed, episodes, agent, sensor)?;
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     if args.frames.is_some() {
         // Keep every optimiser iteration's FPV, to write the views before and after.
