@@ -38,3 +38,35 @@ fn a_recordings_timeline_is_the_readers_index() {
         assert!(metrics.is_some_and(|s| s <= last), "{name}: {metrics:?}");
     }
 }
+
+/// The map cache against the recording reader's own `map_at` (keyframe + deltas): at every
+/// tenth step, going forward and back, and when events arrive as a live episode sends them
+/// (a step shown before its map delta came).
+#[test]
+fn the_map_at_a_step_is_the_readers() {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../recordings/samples/house1_chair_success.mcap");
+    let rec = Recording::open(std::path::Path::new(path)).unwrap();
+    let events = rec.events().unwrap();
+    let store = EpisodeStore::from_events(events.clone());
+    let mut cache = gsnav_panels::map_cache::MapCache::default();
+    let last = rec.last_step();
+    let mut steps: Vec<u32> = (1..=last).step_by(10).collect();
+    steps.extend((1..=last).rev().step_by(7));
+    for s in steps {
+        let ours = cache.map_at(&store, s).unwrap().unwrap();
+        let theirs = rec.map_at(s).unwrap();
+        assert_eq!(ours.means, theirs.means, "step {s}");
+        assert_eq!(ours.opacity_logits, theirs.opacity_logits, "step {s}");
+    }
+    // Live: every event appended one at a time, the map asked for after each.
+    let mut live = EpisodeStore::default();
+    let mut cache = gsnav_panels::map_cache::MapCache::default();
+    for e in events {
+        let s = e.step();
+        live.append(e);
+        cache.map_at(&live, s).unwrap();
+    }
+    let ours = cache.map_at(&live, last).unwrap().unwrap();
+    assert_eq!(ours.means, rec.map_at(last).unwrap().means, "the live episode's map");
+    assert!(matches!(live.events_at(1).first(), Some(NavEvent::Observed { .. })));
+}
