@@ -1,7 +1,8 @@
 //! `gsnav bench viewer`: the viewer's frame time with the full layout (every panel, the 3D
-//! view re-rendered each frame as the camera orbits, the frame drawn by egui-wgpu and read
-//! back), on a navigator map and on a 500k-splat map (that map tiled); against the same layout
-//! with the camera still (the 3D view's texture reused) in the same run. Then the time to
+//! view re-rendered each frame as the camera orbits, by the CPU renderer or on the GPU in
+//! egui's pass, the frame drawn by egui-wgpu and read back), on a navigator map and on a
+//! 500k-splat map (that map tiled); against the same layout with the camera still (the 3D
+//! view's texture reused) in the same run. Then the time to
 //! open a 500-step recording and show its first frame, and the memory the viewer holds. The UI
 //! time (what the CPU spends per frame) is reported apart from drawing and reading back.
 
@@ -39,6 +40,8 @@ struct FrameRow {
     splats: usize,
     size: String,
     camera: &'static str,
+    /// What draws the 3D view.
+    view: String,
     frames: usize,
     /// The UI's time per frame (layout, panels, the 3D view's CPU render, tessellation).
     ui_ms_mean: f64,
@@ -61,6 +64,20 @@ fn rss_bytes() -> Option<u64> {
 
 fn harness(app: ViewerApp, w: u32, h: u32) -> Harness<'static, ViewerApp> {
     Harness::builder().with_size(egui::vec2(w as f32, h as f32)).wgpu().build_ui_state(|ui, app: &mut ViewerApp| app.frame_ui(ui), app)
+}
+
+/// A harness whose device also draws the 3D view (the splat painter installed), and the
+/// adapter's name.
+fn gpu_harness(mut app: ViewerApp, w: u32, h: u32) -> Result<(Harness<'static, ViewerApp>, String)> {
+    let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::default());
+    let g = gsnav_panels::views::splat_gpu::GpuSplats::install(&rs).map_err(|e| anyhow::anyhow!("the GPU splat view: {e}"))?;
+    let adapter = g.adapter.clone();
+    app.viewer.gpu = Some(g);
+    let h = Harness::builder()
+        .with_size(egui::vec2(w as f32, h as f32))
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(|ui, app: &mut ViewerApp| app.frame_ui(ui), app);
+    Ok((h, adapter))
 }
 
 fn wait_loaded(h: &mut Harness<'_, ViewerApp>) -> Result<()> {
@@ -104,17 +121,18 @@ fn stats(ms: &[f64]) -> (f64, f64) {
     (mean, s.get(((s.len() as f64 * 0.95) as usize).min(s.len().saturating_sub(1))).copied().unwrap_or(0.0))
 }
 
-/// The viewer on `events`, at their last planning step.
-fn viewer_on(events: Vec<NavEvent>, name: &str, w: u32, h: u32) -> Result<Harness<'static, ViewerApp>> {
+/// The viewer on `events`, at their last planning step (on a harness whose device draws the
+/// 3D view too).
+fn viewer_on(events: Vec<NavEvent>, name: &str, w: u32, h: u32) -> Result<(Harness<'static, ViewerApp>, String)> {
     let ctx = egui::Context::default();
     let mut app = ViewerApp::new(&ctx);
     app.viewer.receive(gsnav_panels::Reply::Opened { name: name.into(), events, note: None, meta: Vec::new() });
-    let mut hs = harness(app, w, h);
+    let (mut hs, adapter) = gpu_harness(app, w, h)?;
     hs.step();
     let last = hs.state().viewer.store.timeline().planning.last().copied().context("no planning step")?;
     hs.state_mut().viewer.time.push(gsnav_panels::time::TimeCommand::Seek(last));
     hs.run_steps(3);
-    Ok(hs)
+    Ok((hs, adapter))
 }
 
 /// The map tiled side by side until it holds `n` splats: one `MapUpdated` at the last step.
@@ -178,14 +196,15 @@ fn bench_with(args: &BenchViewerArgs, recorded: &std::path::Path, w: u32, h: u32
         (format!("{name}: the navigator map at step {last_planning}"), events.clone()),
         (format!("that map tiled to {}k splats", args.large_splats / 1000), tiled(&events, &map, args.large_splats)),
     ] {
-        let mut hs = viewer_on(evs, &label, w, h)?;
+        let (mut hs, adapter) = viewer_on(evs, &label, w, h)?;
         let splats = {
             let v = &mut hs.state_mut().viewer;
             let step = v.time.step();
             v.maps.map_at(&v.store, step).ok().flatten().map_or(0, |m| m.len())
         };
         let mut still_ui = 0.0;
-        for orbit in [false, true] {
+        for (orbit, gpu) in [(false, false), (true, false), (true, true)] {
+            hs.state_mut().viewer.splat.use_gpu = gpu;
             let (ui, draw, render_ms) = time_frames(&mut hs, args.frames, orbit)?;
             let (ui_mean, ui_p95) = stats(&ui);
             let (draw_mean, _) = stats(&draw);
@@ -197,6 +216,7 @@ fn bench_with(args: &BenchViewerArgs, recorded: &std::path::Path, w: u32, h: u32
                 splats,
                 size: size.to_string(),
                 camera: if orbit { "orbiting" } else { "still" },
+                view: if gpu { format!("GPU: {adapter}") } else { "CPU renderer".into() },
                 frames: args.frames,
                 ui_ms_mean: ui_mean,
                 ui_ms_p95: ui_p95,
@@ -232,15 +252,16 @@ fn bench_with(args: &BenchViewerArgs, recorded: &std::path::Path, w: u32, h: u32
         return Ok(());
     }
     println!(
-        "| map | splats | size | camera | frames | UI ms mean | UI ms p95 | of it, 3D render ms | draw + read back ms | frame ms | UI ratio vs still |\n|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|"
+        "| map | splats | size | camera | 3D view | frames | UI ms mean | UI ms p95 | of it, 3D render ms | draw + read back ms | frame ms | UI ratio vs still |\n|---|---:|---|---|---|---:|---:|---:|---:|---:|---:|---:|"
     );
     for r in &rows {
         println!(
-            "| {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} |",
+            "| {} | {} | {} | {} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1} | {:.1} | {:.2} |",
             r.map,
             r.splats,
             r.size,
             r.camera,
+            r.view,
             r.frames,
             r.ui_ms_mean,
             r.ui_ms_p95,

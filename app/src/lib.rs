@@ -12,6 +12,7 @@ pub mod bench_grad;
 pub mod bench_perception;
 pub mod bench_recordings;
 pub mod bench_replay;
+#[cfg(feature = "gpu")]
 pub mod bench_viewer;
 pub mod config;
 pub mod episode;

@@ -1,8 +1,8 @@
 //! The `gsnav` command line.
 
 use gsnav_app::{
-    bench, bench_episode, bench_grad, bench_perception, bench_recordings, bench_replay, bench_viewer, config, eval_cmd, eval_compare, export_cmd, info_cmd,
-    malloc, map_cmd, render_cmd, replay_cmd, run_cmd, serve_cmd, sim_cli, view,
+    bench, bench_episode, bench_grad, bench_perception, bench_recordings, bench_replay, config, eval_cmd, eval_compare, export_cmd, info_cmd, malloc, map_cmd,
+    render_cmd, replay_cmd, run_cmd, serve_cmd, sim_cli, view,
 };
 
 use anyhow::Result;
@@ -76,7 +76,8 @@ enum BenchCommand {
     Replay(bench_replay::BenchReplayArgs),
     /// The viewer's frame time with the full layout (navigator map, 500k splats), and the time
     /// to open a 500-step recording.
-    Viewer(bench_viewer::BenchViewerArgs),
+    #[cfg(feature = "gpu")]
+    Viewer(gsnav_app::bench_viewer::BenchViewerArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
         #[arg(long)]
@@ -120,7 +121,8 @@ fn main() {
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Bench(BenchCommand::Recordings(args)) => bench_recordings::bench_recordings(args),
         Command::Bench(BenchCommand::Replay(args)) => bench_replay::bench_replay(args),
-        Command::Bench(BenchCommand::Viewer(args)) => bench_viewer::bench_viewer(args),
+        #[cfg(feature = "gpu")]
+        Command::Bench(BenchCommand::Viewer(args)) => gsnav_app::bench_viewer::bench_viewer(args),
         Command::Sim(cmd) => sim_cli::run(cmd),
         Command::Info(args) => match info_cmd::run(args) {
             Ok(0) => Ok(()),

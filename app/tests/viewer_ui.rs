@@ -312,3 +312,56 @@ fn bad_input_gives_a_message_and_the_app_stays_usable() {
     assert!(h.state().viewer.time.step() > before);
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// The 3D view on the GPU (the renderer's paint callback inside egui's pass, on lavapipe here)
+/// draws the picture the CPU renderer draws, within 8-bit rounding.
+#[test]
+fn the_gpu_3d_view_draws_what_the_cpu_renders() {
+    let rs = egui_kittest::wgpu::create_render_state(egui_kittest::wgpu::default_wgpu_setup(), egui_wgpu::RendererOptions::default());
+    let ctx = egui::Context::default();
+    let mut app = ViewerApp::new(&ctx);
+    app.viewer.gpu = Some(gsnav_panels::views::splat_gpu::GpuSplats::install(&rs).expect("the painter installs"));
+    app.services.open(&sample("house1_chair_success.mcap"));
+    let mut h = Harness::builder()
+        .with_size(egui::vec2(1000.0, 700.0))
+        .renderer(egui_kittest::wgpu::WgpuTestRenderer::from_render_state(rs))
+        .build_ui_state(|ui, app: &mut ViewerApp| app.frame_ui(ui), app);
+    wait_for(&mut h, 60, "the recording", |a| !a.viewer.store.is_empty());
+    h.key_press(Key::End);
+    h.run_steps(3);
+    {
+        let v = &mut h.state_mut().viewer;
+        v.splat.show_stats = false;
+        v.splat.layers = gsnav_panels::views::splat_view::Layers {
+            map: true,
+            agent: false,
+            trajectory: false,
+            frontiers: false,
+            clusters: false,
+            guidance: false,
+            cameras: false,
+        };
+    }
+    h.run_steps(3);
+    let rect = h.get_by_label("3D map view").rect();
+    let cpu = h.render().unwrap();
+    h.state_mut().viewer.splat.use_gpu = true;
+    h.run_steps(3);
+    let gpu = h.render().unwrap();
+    assert!(h.state().viewer.splat.error.is_none(), "{:?}", h.state().viewer.splat.error);
+    let (mut se, mut n, mut lit) = (0.0f64, 0usize, 0usize);
+    for y in rect.top() as u32 + 2..rect.bottom() as u32 - 2 {
+        for x in rect.left() as u32 + 2..rect.right() as u32 - 2 {
+            let (a, b) = (cpu.get_pixel(x, y).0, gpu.get_pixel(x, y).0);
+            for c in 0..3 {
+                se += (f64::from(a[c]) - f64::from(b[c])).powi(2);
+            }
+            n += 3;
+            lit += usize::from(a[0].max(a[1]).max(a[2]) > 60);
+        }
+    }
+    let psnr = 10.0 * (255.0f64.powi(2) / (se / n as f64).max(1e-12)).log10();
+    eprintln!("the 3D view, GPU against CPU: {psnr:.1} dB over {} pixels", n / 3);
+    assert!(lit > n / 3 / 10, "the view shows the map ({lit} lit pixels)");
+    assert!(psnr > 35.0, "GPU against CPU: {psnr:.1} dB");
+}

@@ -103,6 +103,9 @@ pub struct Viewer {
     pub maps: MapCache,
     pub textures: Textures,
     pub splat: views::splat_view::SplatViewState,
+    /// The window's GPU for the 3D view, when it runs on wgpu (feature `gpu`).
+    #[cfg(feature = "gpu")]
+    pub gpu: Option<views::splat_gpu::GpuSplats>,
     pub bev: views::bev::BevState,
     pub optimiser: views::optimiser::OptimiserState,
     pub observations: views::observations::ObservationsState,
@@ -143,6 +146,8 @@ impl Viewer {
             maps: MapCache::default(),
             textures: Textures::default(),
             splat: views::splat_view::SplatViewState::default(),
+            #[cfg(feature = "gpu")]
+            gpu: None,
             bev: views::bev::BevState::default(),
             optimiser: views::optimiser::OptimiserState::default(),
             observations: views::observations::ObservationsState::default(),

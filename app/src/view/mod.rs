@@ -35,6 +35,9 @@ pub struct ViewArgs {
     pub screenshot: Option<PathBuf>,
     #[arg(long, default_value_t = 4.0)]
     pub screenshot_after_s: f64,
+    /// Draw the 3D view with the CPU renderer even on a real GPU.
+    #[arg(long)]
+    pub cpu_view: bool,
     /// Replace the screenshot file if it exists.
     #[arg(long)]
     pub overwrite: bool,
@@ -191,7 +194,7 @@ pub fn run(args: &ViewArgs) -> Result<()> {
     };
     let result = std::sync::Arc::new(std::sync::Mutex::new(None));
     let result_out = result.clone();
-    let (file, live, step, frontier) = (args.file.clone(), args.live.clone(), args.step, args.frontier);
+    let (file, live, step, frontier, cpu_view) = (args.file.clone(), args.live.clone(), args.step, args.frontier, args.cpu_view);
     let screenshot = args.screenshot.clone().map(|p| (p, Instant::now() + Duration::from_secs_f64(args.screenshot_after_s.max(0.5))));
     eframe::run_native(
         "gsnav",
@@ -204,6 +207,18 @@ pub fn run(args: &ViewArgs) -> Result<()> {
                 app.viewer.set_layout_json(&json);
             }
             app.screenshot = screenshot;
+            // The 3D view on the window's GPU when it is a real one (lavapipe is slower than
+            // the CPU renderer, docs/benchmarks.md); the toolbar's GPU box switches.
+            #[cfg(feature = "gpu")]
+            if let Some(rs) = cc.wgpu_render_state.as_ref() {
+                match gsnav_panels::views::splat_gpu::GpuSplats::install(rs) {
+                    Ok(g) => {
+                        app.viewer.splat.use_gpu = !g.software && !cpu_view;
+                        app.viewer.gpu = Some(g);
+                    }
+                    Err(e) => app.viewer.error(format!("the GPU splat view is off: {e}")),
+                }
+            }
             app.start(file.as_deref(), live, step, frontier);
             Ok(Box::new(ShotWatcher { app, out: result_out }))
         }),

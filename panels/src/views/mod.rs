@@ -9,6 +9,8 @@ pub mod metrics;
 pub mod observations;
 pub mod optimiser;
 pub mod prompt;
+#[cfg(feature = "gpu")]
+pub mod splat_gpu;
 pub mod splat_view;
 pub mod timeline;
 pub mod verify;

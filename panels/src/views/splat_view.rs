@@ -33,8 +33,9 @@ impl Default for Layers {
     }
 }
 
-/// The camera of the 3D view and what was last rendered.
+/// The camera of the 3D view and what was last rendered (its switches are independent).
 #[derive(Debug)]
+#[allow(clippy::struct_excessive_bools)]
 pub struct SplatViewState {
     pub target_m: [f32; 3],
     pub yaw_rad: f32,
@@ -50,6 +51,8 @@ pub struct SplatViewState {
     pub last_render_ms: f64,
     /// Show the splat count, render size and time over the view (off for pixel snapshots).
     pub show_stats: bool,
+    /// Draw the map on the GPU when the window has one (`Viewer::gpu`).
+    pub use_gpu: bool,
     pub error: Option<String>,
 }
 
@@ -67,6 +70,7 @@ impl Default for SplatViewState {
             rendered: None,
             last_render_ms: 0.0,
             show_stats: true,
+            use_gpu: false,
             error: None,
         }
     }
@@ -247,6 +251,11 @@ pub fn splat_view_ui(ui: &mut egui::Ui, v: &mut Viewer) {
         if ui.button("frame").on_hover_text("Centre the view on the map").clicked() {
             v.splat.reset_camera();
         }
+        #[cfg(feature = "gpu")]
+        if let Some(g) = &v.gpu {
+            let tip = if g.software { format!("{}: a software GPU, slower than the CPU renderer here", g.adapter) } else { g.adapter.clone() };
+            ui.checkbox(&mut v.splat.use_gpu, "GPU").on_hover_text(tip);
+        }
     });
     let step = v.time.step();
     let map = match v.maps.map_at(&v.store, step) {
@@ -261,6 +270,7 @@ pub fn splat_view_ui(ui: &mut egui::Ui, v: &mut Viewer) {
         return;
     }
     let (rect, response) = ui.allocate_exact_size(avail, egui::Sense::click_and_drag());
+    response.widget_info(|| egui::WidgetInfo::labeled(egui::Role::Image, true, "3D map view"));
     v.splat.orbit_input(&response, ui);
     let painter = ui.painter_at(rect);
     painter.rect_filled(rect, 0.0, Color32::from_gray(24));
@@ -281,15 +291,38 @@ pub fn splat_view_ui(ui: &mut egui::Ui, v: &mut Viewer) {
     let side = if moving { v.splat.max_side_px / 2 } else { v.splat.max_side_px };
     let scale = (side as f32 / rect.width().max(rect.height())).min(ui.ctx().pixels_per_point());
     let size = (((rect.width() * scale).round() as u32).max(16), ((rect.height() * scale).round() as u32).max(16));
-    let k = Intrinsics::from_hfov(size.0, size.1, 60f32.to_radians());
+    let mut k = Intrinsics::from_hfov(size.0, size.1, 60f32.to_radians());
     let pose = v.splat.world_from_camera();
-    if v.splat.layers.map {
+    let opts = RenderOptions { background: [0.09, 0.09, 0.1], ..RenderOptions::default() };
+    let mut on_gpu = false;
+    #[cfg(feature = "gpu")]
+    if v.splat.layers.map
+        && v.splat.use_gpu
+        && let Some(g) = &mut v.gpu
+    {
+        let ppp = ui.ctx().pixels_per_point();
+        let phys = (((rect.width() * ppp).round() as u32).max(16), ((rect.height() * ppp).round() as u32).max(16));
+        let kg = Intrinsics::from_hfov(phys.0, phys.1, 60f32.to_radians());
+        let t0 = std::time::Instant::now();
+        match g.paint(&painter, rect, &map, PinholeCamera { world_from_camera: pose, intrinsics: kg }, opts) {
+            Ok(()) => {
+                on_gpu = true;
+                k = kg;
+                v.splat.error = None;
+            }
+            Err(e) => {
+                v.splat.error = Some(format!("{e} (drawn by the CPU renderer instead)"));
+                v.splat.use_gpu = false;
+            }
+        }
+        v.splat.last_render_ms = t0.elapsed().as_secs_f64() * 1e3;
+    }
+    if v.splat.layers.map && !on_gpu {
         let q = pose.rotation.coords;
         let t = pose.translation.vector;
         let key = RenderKey { map: Arc::as_ptr(&map) as usize, splats: map.len(), pose: [q.x, q.y, q.z, q.w, t.x, t.y, t.z], size };
         if v.splat.rendered.as_ref().is_none_or(|(k0, _)| *k0 != key) {
             let camera = Camera::Pinhole(PinholeCamera { world_from_camera: pose, intrinsics: k });
-            let opts = RenderOptions { background: [0.09, 0.09, 0.1], ..RenderOptions::default() };
             let t0 = std::time::Instant::now();
             match render(&map, &camera, &opts) {
                 Ok(out) => {
@@ -316,7 +349,11 @@ pub fn splat_view_ui(ui: &mut egui::Ui, v: &mut Viewer) {
         painter.text(
             rect.left_bottom() + egui::vec2(6.0, -6.0),
             egui::Align2::LEFT_BOTTOM,
-            format!("{} splats · {}x{} · {:.0} ms", map.len(), size.0, size.1, v.splat.last_render_ms),
+            if on_gpu {
+                format!("{} splats · GPU {}x{}", map.len(), k.width, k.height)
+            } else {
+                format!("{} splats · {}x{} · {:.0} ms", map.len(), size.0, size.1, v.splat.last_render_ms)
+            },
             egui::FontId::monospace(11.0),
             Color32::from_gray(180),
         );
