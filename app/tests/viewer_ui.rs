@@ -73,18 +73,18 @@ fn wait_for(h: &mut Harness<'_, ViewerApp>, secs: u64, what: &str, mut done: imp
 /// Clicks the widget labelled `label` as a user would: scrolled into view first.
 fn click(h: &mut Harness<'_, ViewerApp>, label: &str) {
     h.get_by_label(label).scroll_to_me();
-    // Scrolling animates: wait until the widget stays put.
+    // Scrolling animates: wait until the widget is in the window and stays put.
+    let screen = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1400.0, 900.0));
     let mut last = egui::Rect::NOTHING;
-    for _ in 0..60 {
+    for _ in 0..120 {
         h.step();
         let r = h.get_by_label(label).rect();
-        if r == last {
+        if r == last && screen.contains_rect(r) {
             break;
         }
         last = r;
     }
     let node = h.get_by_label(label);
-    let screen = egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1400.0, 900.0));
     assert!(screen.contains_rect(node.rect()), "'{label}' lies off the window at {:?}", node.rect());
     // Through AccessKit (as assistive technology clicks): the widget's own click, wherever
     // a text field's growth has moved it this frame.
@@ -167,6 +167,24 @@ fn a_prompt_edit_reasks_the_vlm_and_both_answers_show_side_by_side() {
     h.get_by_label(&format!("{recorded} (differs)"));
     h.get_by_label(&format!("{new} (differs)"));
     h.get_by_label_contains(&format!("the choice: {recorded} -> {new}"));
+    // The edit saved as a branch recording, which names its parent and holds the new answer.
+    let dir = std::env::temp_dir().join(format!("gsnav_viewer_branch_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("branch.mcap");
+    h.state_mut().viewer.branch_path = path.display().to_string();
+    click(&mut h, "Save branch");
+    wait_for(&mut h, 60, "the branch", |a| a.viewer.messages.iter().any(|m| m.text.contains("branch of step")));
+    let rec = gsnav_recordings::Recording::open(&path).unwrap();
+    let b = rec.meta.branch.as_ref().expect("the branch names its parent");
+    assert_eq!(b.step, step);
+    assert!(b.parent.ends_with("house2_bed_vlm_mock.mcap"));
+    let branched = rec.planning_step(step).unwrap();
+    assert_eq!(branched.answer.unwrap().chosen_frontier, Some(new));
+    assert!(branched.prompt.unwrap().contains("Prefer the lowest id."));
+    // Never over an existing file.
+    click(&mut h, "Save branch");
+    wait_for(&mut h, 60, "the refusal", |a| a.viewer.messages.iter().any(|m| m.error && m.text.contains("exists already")));
+    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -115,6 +115,8 @@ pub struct Viewer {
     pub messages: Vec<Message>,
     pub open_path: String,
     pub save_path: String,
+    /// Where "Save branch" writes.
+    pub branch_path: String,
     /// A live episode's view follows its newest step until the user moves in time.
     pub follow_live: bool,
     requests: Vec<Request>,
@@ -158,6 +160,7 @@ impl Viewer {
             open_path: String::new(),
             follow_live: true,
             save_path: "live_episode.mcap".into(),
+            branch_path: "branch.mcap".into(),
             requests: Vec::new(),
             next_job: 1,
             tree: default_layout(),

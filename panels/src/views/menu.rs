@@ -13,8 +13,8 @@ pub fn menu_bar_ui(ui: &mut egui::Ui, v: &mut Viewer) {
                 ui.close();
             }
             ui.horizontal(|ui| {
-                ui.label("path");
-                let edit = ui.add(egui::TextEdit::singleline(&mut v.open_path).hint_text("rec.mcap or a folder").desired_width(220.0));
+                let label = ui.label("path");
+                let edit = ui.add(egui::TextEdit::singleline(&mut v.open_path).hint_text("rec.mcap or a folder").desired_width(220.0)).labelled_by(label.id);
                 let enter = edit.lost_focus() && ui.input(|i| i.key_pressed(egui::Key::Enter));
                 if (ui.button("Open").clicked() || enter) && !v.open_path.trim().is_empty() {
                     v.request(Request::Open(v.open_path.trim().to_string()));
@@ -24,8 +24,8 @@ pub fn menu_bar_ui(ui: &mut egui::Ui, v: &mut Viewer) {
             ui.separator();
             ui.add_enabled_ui(!v.store.is_empty(), |ui| {
                 ui.horizontal(|ui| {
-                    ui.label("save as");
-                    ui.add(egui::TextEdit::singleline(&mut v.save_path).desired_width(220.0));
+                    let label = ui.label("save as");
+                    ui.add(egui::TextEdit::singleline(&mut v.save_path).desired_width(220.0)).labelled_by(label.id);
                     if ui.button("Save recording").on_hover_text("Write the episode in view as an MCAP recording (never over an existing file)").clicked() {
                         v.request(Request::SaveRecording(v.save_path.trim().to_string()));
                         ui.close();

@@ -70,6 +70,29 @@ pub fn prompt_ui(ui: &mut egui::Ui, v: &mut Viewer) {
             ui.colored_label(Color32::from_rgb(230, 80, 80), format!("the planner failed at this step (the nearest frontier was taken): {f}"));
         }
         compare_ui(ui, v, recorded.as_ref());
+        branch_ui(ui, v);
+    });
+}
+
+/// Saves the edited step as a branch recording of the open file (the parent's steps up to it,
+/// this step's inputs, views, X and, when asked, the newest answer replaced).
+fn branch_ui(ui: &mut egui::Ui, v: &mut Viewer) {
+    let Some(e) = v.edits.as_ref() else { return };
+    let Some(output) = e.current_replay().cloned() else { return };
+    let (step, edits) = (e.step, e.replay_edits());
+    let answer = [Slot::B, Slot::A].iter().find_map(|s| e.answers.get(s).and_then(|(_, r)| r.as_ref().ok().cloned()));
+    ui.separator();
+    ui.horizontal(|ui| {
+        let label = ui.label("branch file");
+        ui.add(egui::TextEdit::singleline(&mut v.branch_path).desired_width(200.0).id_salt("branch_path")).labelled_by(label.id);
+        if ui
+            .button("Save branch")
+            .on_hover_text("A recording of the parent's steps up to this one, with this step as edited (never over an existing file)")
+            .clicked()
+        {
+            let path = v.branch_path.trim().to_string();
+            v.request(crate::requests::Request::SaveBranch { path, step, edits, output, answer });
+        }
     });
 }
 
