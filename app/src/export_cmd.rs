@@ -2,8 +2,12 @@
 //! `step` timeline: the camera (pose, pinhole, RGB), the Gaussian map as splats, the
 //! trajectory, the frontiers, the planning images, the prompt and the answer, the metrics.
 
-use anyhow::{Context, Result};
+#[cfg(feature = "rerun")]
+use anyhow::Context;
+use anyhow::Result;
+#[cfg(feature = "rerun")]
 use gsnav_core::navigator::NavEvent;
+#[cfg(feature = "rerun")]
 use gsnav_recordings::Recording;
 use std::path::PathBuf;
 

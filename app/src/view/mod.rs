@@ -194,7 +194,9 @@ pub fn run(args: &ViewArgs) -> Result<()> {
     };
     let result = std::sync::Arc::new(std::sync::Mutex::new(None));
     let result_out = result.clone();
-    let (file, live, step, frontier, cpu_view) = (args.file.clone(), args.live.clone(), args.step, args.frontier, args.cpu_view);
+    let (file, live, step, frontier) = (args.file.clone(), args.live.clone(), args.step, args.frontier);
+    #[cfg(feature = "gpu")]
+    let cpu_view = args.cpu_view;
     let screenshot = args.screenshot.clone().map(|p| (p, Instant::now() + Duration::from_secs_f64(args.screenshot_after_s.max(0.5))));
     eframe::run_native(
         "gsnav",

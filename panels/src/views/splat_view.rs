@@ -291,9 +291,11 @@ pub fn splat_view_ui(ui: &mut egui::Ui, v: &mut Viewer) {
     let side = if moving { v.splat.max_side_px / 2 } else { v.splat.max_side_px };
     let scale = (side as f32 / rect.width().max(rect.height())).min(ui.ctx().pixels_per_point());
     let size = (((rect.width() * scale).round() as u32).max(16), ((rect.height() * scale).round() as u32).max(16));
+    #[cfg_attr(not(feature = "gpu"), allow(unused_mut))]
     let mut k = Intrinsics::from_hfov(size.0, size.1, 60f32.to_radians());
     let pose = v.splat.world_from_camera();
     let opts = RenderOptions { background: [0.09, 0.09, 0.1], ..RenderOptions::default() };
+    #[cfg_attr(not(feature = "gpu"), allow(unused_mut))]
     let mut on_gpu = false;
     #[cfg(feature = "gpu")]
     if v.splat.layers.map
