@@ -82,6 +82,13 @@ fn group(topic: &str) -> &'static str {
     }
 }
 
+/// House 1's episode of `steps` steps at 320x240 with RGB images, recorded into `path`: the
+/// recording the replay and viewer benches read.
+pub fn record_house1(steps: u32, path: &std::path::Path) -> Result<()> {
+    let args = BenchRecordingsArgs { steps, house: 1, size: "320x240".into(), seeks: 1, images: ImageMode::Rgb, json: false };
+    record_run(&args, path).map(|_| ())
+}
+
 /// Runs the navigator for `steps` steps, recording into `path`; the events, the episode's
 /// wall time and the time spent in the recorder (ms).
 pub fn record_run(args: &BenchRecordingsArgs, path: &std::path::Path) -> Result<(Vec<NavEvent>, f64, f64)> {

@@ -48,15 +48,7 @@ pub fn bench_replay(args: &BenchReplayArgs) -> Result<()> {
     let path = if let Some(p) = &args.recording {
         p.clone()
     } else {
-        let rec_args = crate::bench_recordings::BenchRecordingsArgs {
-            steps: 120,
-            house: 1,
-            size: "320x240".into(),
-            seeks: 1,
-            images: gsnav_recordings::ImageMode::Rgb,
-            json: false,
-        };
-        crate::bench_recordings::record_run(&rec_args, &tmp)?;
+        crate::bench_recordings::record_house1(120, &tmp)?;
         tmp.clone()
     };
     let steps = Recording::open(&path)?.planning_steps();

@@ -170,15 +170,7 @@ pub fn bench_viewer(args: &BenchViewerArgs) -> Result<()> {
     // The long recording: a 500-step episode of house 1 at 320x240 (its map is the navigator
     // map of the frame times, unless --recording names another).
     let tmp = std::env::temp_dir().join(format!("gsnav-bench-viewer-{}.mcap", std::process::id()));
-    let rec_args = crate::bench_recordings::BenchRecordingsArgs {
-        steps: args.open_steps,
-        house: 1,
-        size: "320x240".into(),
-        seeks: 1,
-        images: gsnav_recordings::ImageMode::Rgb,
-        json: false,
-    };
-    crate::bench_recordings::record_run(&rec_args, &tmp)?;
+    crate::bench_recordings::record_house1(args.open_steps, &tmp)?;
     let result = bench_with(args, &tmp, w, h, &size);
     std::fs::remove_file(&tmp).ok();
     result

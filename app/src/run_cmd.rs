@@ -15,8 +15,10 @@ use std::collections::HashMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 
-#[derive(Debug, clap::Args)]
-pub struct RunArgs {
+/// The episode a run plays in a procedural house and the navigator's options: `gsnav run`'s
+/// and the viewer's live episode.
+#[derive(Debug, Clone, clap::Args)]
+pub struct EpisodeArgs {
     /// Procedural house seed.
     #[arg(long, default_value_t = 1)]
     pub house: u64,
@@ -37,6 +39,12 @@ pub struct RunArgs {
     /// Sensor size WxH given to the navigator.
     #[arg(long, default_value = "320x240")]
     pub size: String,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub episode: EpisodeArgs,
     /// Episode picture (BEV with the trajectory and chosen frontiers).
     #[arg(long, default_value = "episode.png")]
     pub out: PathBuf,
@@ -150,19 +158,17 @@ impl EventSink for RunLines {
 }
 
 /// The episode a run or the viewer's live mode plays: a dataset's episode (`episodes`: the
-/// file and the id) or one sampled in procedural house `house` for `target_name`. Returns the
+/// file and the id) or one sampled in procedural house `args.house` for `args.target`. Returns the
 /// house, the target category, the planner's seed, the scene, the simulator, the goals and
 /// the episode.
 #[allow(clippy::type_complexity)]
 pub fn episode_setup(
-    house: u64,
-    house_size: gsnav_sim::house::HouseSize,
-    target_name: &str,
-    seed: u64,
+    args: &EpisodeArgs,
     episodes: Option<(&std::path::Path, &str)>,
     agent: gsnav_sim::AgentConfig,
     sensor: SensorConfig,
 ) -> Result<(u64, String, u64, Arc<gsnav_sim::scene::Scene>, Env, SceneGoals, Episode)> {
+    let (house, house_size, target_name, seed) = (args.house, args.house_size, args.target.as_str(), args.seed);
     Ok(if let Some((path, id)) = episodes {
         let dataset = read_dataset(path)?;
         let rec = dataset.episodes.iter().find(|e| e.episode_id == id).with_context(|| format!("{} has no episode '{id}'", path.display()))?;
@@ -205,12 +211,12 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(dir) = &args.frames {
         crate::io::check_output_dir("--frames", dir, "step_", args.overwrite)?;
     }
-    let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
-    let (mut config, agent) = args.nav.navigator_config()?;
+    let e = &args.episode;
+    let (w, h) = crate::eval_cmd::parse_size(&e.size)?;
+    let (mut config, agent) = e.nav.navigator_config()?;
     let sensor = SensorConfig { width: w, height: h, ..SensorConfig::default() };
     let episodes = args.episodes.as_deref().zip(args.episode_id.as_deref());
-    let (house, target, planner_seed, scene, mut env, goals, episode) =
-        episode_setup(args.house, args.house_size, &args.target, args.seed, episodes, agent, sensor)?;
+    let (house, target, planner_seed, scene, mut env, goals, episode) = episode_setup(e, episodes, agent, sensor)?;
     let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     if args.frames.is_some() {
         // Keep every optimiser iteration's FPV, to write the views before and after.
@@ -218,27 +224,27 @@ pub fn run(args: &RunArgs) -> Result<()> {
     }
     let fpv_size = (config.fpv_width, config.fpv_height);
     // A dead VLM endpoint or a refused key fails the run here, before the episode.
-    args.nav.check_endpoints()?;
+    e.nav.check_endpoints()?;
     let recording = args.record.is_some() || args.foxglove.is_some();
     if recording && args.record_images == gsnav_recordings::ImageMode::None && args.frames.is_none() {
         config.keep_images = false;
     }
     let config_toml = toml::to_string(&config)?;
     let keep_observations = recording && args.record_images != gsnav_recordings::ImageMode::None;
-    let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(keep_observations);
+    let nav = e.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(keep_observations);
     println!(
         "house {}: find a {} ({:.1} m geodesic from the start), planner {:?}, verifier {:?}, ablation {}, semantic detector ({:?}), {}x{} sensor",
         house,
         target,
         episode.geodesic_distance,
-        args.nav.planner,
-        args.nav.verifier,
-        args.nav.ablation_label(),
-        args.nav.detector_errors,
+        e.nav.planner,
+        e.nav.verifier,
+        e.nav.ablation_label(),
+        e.nav.detector_errors,
         w,
         h
     );
-    let bar = ProgressBar::new(u64::from(args.max_steps));
+    let bar = ProgressBar::new(u64::from(e.max_steps));
     bar.set_style(ProgressStyle::with_template("{bar:30} {pos}/{len} steps {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     // Planner answers are written as they come (a VLM's answers cost money): an episode that
     // ends in an error keeps every answer given before it.
@@ -256,7 +262,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     // The recording: every event as it comes, each step's chunk closed at the next.
     let mut recorder = match &args.record {
         Some(path) => {
-            let (planner, _, detector) = args.nav.setup_labels()?;
+            let (planner, _, detector) = e.nav.setup_labels()?;
             let meta = gsnav_recordings::RecordMeta {
                 gsnav_version: env!("CARGO_PKG_VERSION").into(),
                 scene_id: episode.scene_id.clone(),
@@ -300,7 +306,7 @@ pub fn run(args: &RunArgs) -> Result<()> {
     if let Some(f) = &mut frames {
         sinks.push(f);
     }
-    let run = run_episode(&mut env, &goals, &episode, nav, args.max_steps, args.nav.allow_fallback, &mut Tee(sinks), |nav, steps| {
+    let run = run_episode(&mut env, &goals, &episode, nav, e.max_steps, e.nav.allow_fallback, &mut Tee(sinks), |nav, steps| {
         bar.set_position(u64::from(steps));
         bar.set_message(format!("{} Gaussians, goal {:?}", nav.map.gaussians.len(), nav.goal().map(|g| format!("{g:?}"))));
     });
@@ -496,7 +502,7 @@ fn write_verify_view(path: &std::path::Path, view: &gsnav_core::verify::VerifyVi
         } else if view.opacity[p] < 0.5 {
             [0, 0, 0]
         } else {
-            label_colour(view.semantic.as_ref().map_or(0, |s| s[p]))
+            gsnav_renderer::image::label_colour(view.semantic.as_ref().map_or(0, |s| s[p]))
         }
     })?;
     Ok(true)
@@ -516,19 +522,6 @@ fn write_two_panels(path: &std::path::Path, w: usize, h: usize, pixel: impl Fn(u
         }
     }
     write_rgb_png(path, out_w as u32, h as u32, &rgb)
-}
-
-/// A stable, well-spread colour per instance id (0, no label: gray).
-fn label_colour(id: u32) -> [u8; 3] {
-    if id == 0 {
-        return [128, 128, 128];
-    }
-    let mut x = id.wrapping_mul(0x9E37_79B9);
-    x ^= x >> 15;
-    x = x.wrapping_mul(0x85EB_CA6B);
-    x ^= x >> 13;
-    let [a, b, c, _] = x.to_le_bytes();
-    [64 + a / 2, 64 + b / 2, 64 + c / 2]
 }
 
 #[cfg(test)]

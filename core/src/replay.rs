@@ -6,7 +6,7 @@
 
 use crate::annotate::AnnotationConfig;
 use crate::navigator::seam::{self, PlanningInputs, PromptText, SeamOptions};
-use crate::navigator::{FrontierView, NavError, NavMemory};
+use crate::navigator::{FrontierView, NavError, NavEvent, NavMemory};
 use crate::policy::{Planner, PlannerAnswer, PlannerError, PlanningQuery};
 use crate::viewpoint::ViewpointMode;
 use gsnav_renderer::camera::PinholeCamera;
@@ -33,6 +33,26 @@ pub struct RecordedStep {
     pub composite: Option<Image<Rgb8>>,
     pub prompt: Option<String>,
     pub answer: Option<PlannerAnswer>,
+}
+
+impl RecordedStep {
+    /// The planning step `step` from its events (a recording's, or the viewer's store) and the
+    /// map after its update, which `map` makes only when the events hold `PlanningInputs`
+    /// (`Ok(None)` otherwise: not a planning step).
+    pub fn from_events<E>(step: u32, events: &[NavEvent], map: impl FnOnce() -> Result<GaussianSet, E>) -> Result<Option<Self>, E> {
+        let Some(inputs) = events.iter().find_map(|e| if let NavEvent::PlanningInputs { inputs, .. } = e { Some(inputs.as_ref().clone()) } else { None })
+        else {
+            return Ok(None);
+        };
+        let memory = events.iter().find_map(|e| if let NavEvent::MemorySnapshot { memory, .. } = e { Some(memory.as_ref().clone()) } else { None });
+        let views = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }).unwrap_or_default();
+        let (composite, prompt) = events
+            .iter()
+            .find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((Some(image.clone()), Some(prompt.clone()))) } else { None })
+            .unwrap_or((None, None));
+        let answer = events.iter().find_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer.clone()) } else { None });
+        Ok(Some(Self { step, map: map()?, inputs, memory, views, composite, prompt, answer }))
+    }
 }
 
 /// Where a frontier's gaze point goes: a pixel of its FPV as recorded (the surface seen there),

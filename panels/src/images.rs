@@ -55,7 +55,7 @@ pub fn rgb8(image: &Image<Rgb8>) -> ColorImage {
 /// Colours in [0, 1] (a render's output) as an egui image.
 #[must_use]
 pub fn colour(width: u32, height: u32, colour: &[[f32; 3]]) -> ColorImage {
-    let bytes: Vec<u8> = colour.iter().flat_map(|c| c.map(|v| (v.clamp(0.0, 1.0) * 255.0).round() as u8)).collect();
+    let bytes: Vec<u8> = colour.iter().flat_map(|&c| gsnav_renderer::image::colour_to_rgb8(c)).collect();
     ColorImage::from_rgb([width as usize, height as usize], &bytes)
 }
 
@@ -76,21 +76,11 @@ pub fn depth(width: u32, height: u32, depth_m: &[f32], far_m: f32) -> ColorImage
     ColorImage::from_rgb([width as usize, height as usize], &bytes)
 }
 
-/// Instance ids as distinct colours (0 black).
+/// Instance ids as distinct colours (the renderer's `label_colour`; 0 gray).
 #[must_use]
 pub fn labels(width: u32, height: u32, ids: &[u32]) -> ColorImage {
-    let bytes: Vec<u8> = ids.iter().flat_map(|&id| label_colour(id)).collect();
+    let bytes: Vec<u8> = ids.iter().flat_map(|&id| gsnav_renderer::image::label_colour(id)).collect();
     ColorImage::from_rgb([width as usize, height as usize], &bytes)
-}
-
-/// A stable colour per instance id (a hash), black for 0 (nothing).
-#[must_use]
-pub fn label_colour(id: u32) -> [u8; 3] {
-    if id == 0 {
-        return [0, 0, 0];
-    }
-    let h = id.wrapping_mul(2_654_435_761);
-    [(h >> 24) as u8 | 0x40, (h >> 16) as u8 | 0x40, (h >> 8) as u8 | 0x40]
 }
 
 /// The scale that fits `size` into `avail` keeping its aspect ratio (never above `max_scale`).

@@ -284,20 +284,9 @@ impl Viewer {
 
     /// The planning step at `step` as the replay service takes it, from the store.
     pub fn recorded_step(&mut self, step: u32) -> Result<RecordedStep, String> {
-        let events = self.store.events_at(step);
-        let inputs = events
-            .iter()
-            .find_map(|e| if let NavEvent::PlanningInputs { inputs, .. } = e { Some(inputs.as_ref().clone()) } else { None })
-            .ok_or_else(|| format!("step {step} is not a planning step"))?;
-        let memory = events.iter().find_map(|e| if let NavEvent::MemorySnapshot { memory, .. } = e { Some(memory.as_ref().clone()) } else { None });
-        let views = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }).unwrap_or_default();
-        let (composite, prompt) = events
-            .iter()
-            .find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((Some(image.clone()), Some(prompt.clone()))) } else { None })
-            .unwrap_or((None, None));
-        let answer = events.iter().find_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer.clone()) } else { None });
-        let map = self.maps.map_at(&self.store, step)?.ok_or_else(|| format!("no map at step {step}"))?;
-        Ok(RecordedStep { step, map: (*map).clone(), inputs, memory, views, composite, prompt, answer })
+        let (store, maps) = (&self.store, &mut self.maps);
+        let map = || maps.map_at(store, step)?.map(|m| (*m).clone()).ok_or_else(|| format!("no map at step {step}"));
+        RecordedStep::from_events(step, store.events_at(step), map)?.ok_or_else(|| format!("step {step} is not a planning step"))
     }
 
     /// The planning step in force at the current step (the latest at or before it).

@@ -376,18 +376,8 @@ impl Recording {
     /// memory, and the views, composite, prompt and answer recorded at it.
     pub fn planning_step(&self, step: u32) -> Result<gsnav_core::replay::RecordedStep, RecordError> {
         let events = self.events_at(step)?;
-        let Some(inputs) = events.iter().find_map(|e| if let NavEvent::PlanningInputs { inputs, .. } = e { Some(inputs.as_ref().clone()) } else { None })
-        else {
-            return Err(RecordError::NotPlanningStep { step, planning_steps: self.planning_steps() });
-        };
-        let memory = events.iter().find_map(|e| if let NavEvent::MemorySnapshot { memory, .. } = e { Some(memory.as_ref().clone()) } else { None });
-        let views = events.iter().find_map(|e| if let NavEvent::FrontierViews { views, .. } = e { Some(views.clone()) } else { None }).unwrap_or_default();
-        let (composite, prompt) = events
-            .iter()
-            .find_map(|e| if let NavEvent::Composite { image, prompt, .. } = e { Some((Some(image.clone()), Some(prompt.clone()))) } else { None })
-            .unwrap_or((None, None));
-        let answer = events.iter().find_map(|e| if let NavEvent::Planned { answer, .. } = e { Some(answer.clone()) } else { None });
-        Ok(gsnav_core::replay::RecordedStep { step, map: self.map_at(step)?, inputs, memory, views, composite, prompt, answer })
+        gsnav_core::replay::RecordedStep::from_events(step, &events, || self.map_at(step))?
+            .ok_or_else(|| RecordError::NotPlanningStep { step, planning_steps: self.planning_steps() })
     }
 
     /// The navigator configuration the run used (`/gsnav/meta`'s TOML).

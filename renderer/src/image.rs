@@ -67,6 +67,21 @@ impl<T> Image<T> {
     }
 }
 
+/// A stable, well-spread colour per instance or label id (0, no label: gray), for pictures of
+/// semantic images (`gsnav run --frames`, the viewer).
+#[must_use]
+pub fn label_colour(id: u32) -> Rgb8 {
+    if id == 0 {
+        return [128, 128, 128];
+    }
+    let mut x = id.wrapping_mul(0x9E37_79B9);
+    x ^= x >> 15;
+    x = x.wrapping_mul(0x85EB_CA6B);
+    x ^= x >> 13;
+    let [a, b, c, _] = x.to_le_bytes();
+    [64 + a / 2, 64 + b / 2, 64 + c / 2]
+}
+
 /// Converts a linear [0, 1] colour to 8 bits (clamped, rounded).
 #[must_use]
 pub fn colour_to_rgb8(c: [f32; 3]) -> Rgb8 {

@@ -2,33 +2,19 @@
 //! as `gsnav run`) and streams every event to the viewer; the viewer pauses, steps, resumes or
 //! stops it between steps.
 
-use crate::episode::{NavArgs, run_episode_while};
+use crate::episode::run_episode_while;
 use gsnav_core::navigator::NavEvent;
 use gsnav_panels::Reply;
 use gsnav_panels::requests::LiveCommand;
 use std::sync::mpsc::Sender;
 use std::sync::{Arc, Condvar, Mutex, PoisonError};
 
-/// The live episode to run (the `gsnav view` flags without a file).
+/// The live episode to run (the `gsnav view` flags without a file): `gsnav run`'s episode
+/// flags, and whether it starts paused.
 #[derive(Clone, Debug, clap::Args)]
 pub struct LiveArgs {
-    /// Procedural house seed of the live episode.
-    #[arg(long, default_value_t = 1)]
-    pub house: u64,
-    #[arg(long, default_value = "standard", value_parser = crate::sim_cli::parse_house_size)]
-    pub house_size: gsnav_sim::house::HouseSize,
-    /// ObjectNav category to find.
-    #[arg(long, default_value = "chair")]
-    pub target: String,
     #[command(flatten)]
-    pub nav: NavArgs,
-    #[arg(long, default_value_t = 500)]
-    pub max_steps: u32,
-    #[arg(long, default_value_t = 0)]
-    pub seed: u64,
-    /// Sensor size, WxH.
-    #[arg(long, default_value = "320x240")]
-    pub size: String,
+    pub episode: crate::run_cmd::EpisodeArgs,
     /// Start with the navigator paused (step it from the timeline).
     #[arg(long)]
     pub paused: bool,
@@ -73,9 +59,9 @@ impl LiveHandle {
 /// The setup of the live episode as the recording's meta would name it.
 pub fn meta_lines(args: &LiveArgs) -> Vec<(String, String)> {
     vec![
-        ("house".into(), args.house.to_string()),
-        ("target".into(), args.target.clone()),
-        ("planner".into(), format!("{:?}", args.nav.planner).to_lowercase()),
+        ("house".into(), args.episode.house.to_string()),
+        ("target".into(), args.episode.target.clone()),
+        ("planner".into(), format!("{:?}", args.episode.nav.planner).to_lowercase()),
         ("detector".into(), "semantic".into()),
     ]
 }
@@ -85,7 +71,7 @@ pub fn meta_lines(args: &LiveArgs) -> Vec<(String, String)> {
 pub fn start(args: LiveArgs, replies: Sender<Reply>, wake: impl Fn() + Send + 'static) -> LiveHandle {
     let handle = LiveHandle { flags: Arc::new((Mutex::new(Flags { paused: args.paused, ..Flags::default() }), Condvar::new())), replies: replies.clone() };
     let flags = handle.flags.clone();
-    let _ = replies.send(Reply::LiveStarted { name: format!("live: house {}, {}", args.house, args.target), meta: meta_lines(&args) });
+    let _ = replies.send(Reply::LiveStarted { name: format!("live: house {}, {}", args.episode.house, args.episode.target), meta: meta_lines(&args) });
     let _ = replies.send(Reply::LivePaused(args.paused));
     std::thread::Builder::new()
         .name("gsnav-live".into())
@@ -103,12 +89,12 @@ pub fn start(args: LiveArgs, replies: Sender<Reply>, wake: impl Fn() + Send + 's
     handle
 }
 
-fn run(args: &LiveArgs, replies: &Sender<Reply>, flags: &Arc<(Mutex<Flags>, Condvar)>, wake: &dyn Fn()) -> anyhow::Result<String> {
+fn run(live: &LiveArgs, replies: &Sender<Reply>, flags: &Arc<(Mutex<Flags>, Condvar)>, wake: &dyn Fn()) -> anyhow::Result<String> {
+    let args = &live.episode;
     let (w, h) = crate::eval_cmd::parse_size(&args.size)?;
     let (config, agent) = args.nav.navigator_config()?;
     let sensor = gsnav_sim::SensorConfig { width: w, height: h, ..gsnav_sim::SensorConfig::default() };
-    let (_, target, planner_seed, scene, mut env, goals, episode) =
-        crate::run_cmd::episode_setup(args.house, args.house_size, &args.target, args.seed, None, agent, sensor)?;
+    let (_, target, planner_seed, scene, mut env, goals, episode) = crate::run_cmd::episode_setup(args, None, agent, sensor)?;
     let categories: std::collections::HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
     args.nav.check_endpoints()?;
     let nav = args.nav.navigator(config, &target, planner_seed, &categories, Some((&env.grid, &goals)))?.keeping_observations(true);

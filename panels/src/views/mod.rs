@@ -15,8 +15,6 @@ pub mod splat_view;
 pub mod timeline;
 pub mod verify;
 
-use gsnav_core::navigator::NavEvent;
-
 /// The colour of frontier `id` in every panel (the selected one is drawn brighter).
 #[must_use]
 pub fn frontier_colour(id: usize, selected: bool) -> egui::Color32 {
@@ -28,9 +26,4 @@ pub fn frontier_colour(id: usize, selected: bool) -> egui::Color32 {
 /// A line of placeholder text for a panel that has nothing at this step.
 pub fn empty_ui(ui: &mut egui::Ui, text: &str) {
     ui.centered_and_justified(|ui| ui.weak(text));
-}
-
-/// The events of one kind at `step`, by a picking closure.
-pub fn at_step<'a, T>(events: &'a [NavEvent], pick: impl FnMut(&'a NavEvent) -> Option<T>) -> Option<T> {
-    events.iter().find_map(pick)
 }
