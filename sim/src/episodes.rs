@@ -65,6 +65,53 @@ pub struct EpisodeConfig {
     pub straight_ratio: f32,
     /// Tries per episode before giving up on a scene.
     pub max_tries: usize,
+    /// Relative frequency of each of `categories` (same order); empty: all alike.
+    pub category_weights: Vec<f32>,
+    /// A start-distance distribution to reproduce: geodesic distances (m) at equally spaced
+    /// quantiles from 0 to 1 (at least two, ascending). Each episode draws a distance from it
+    /// (linear between quantiles) and a start within 0.25 m of it, under the rules above.
+    /// Empty: starts uniform over the navigable cells (Habitat's generator).
+    pub geodesic_quantiles_m: Vec<f32>,
+}
+
+/// Deciles (0, 10, ... 100 %) of the geodesic start-to-goal distance of HM3D v1 ObjectNav
+/// (the benchmark of the paper's Table 1 and of its Random row): all 30 val_mini episodes, the
+/// 8 whose goals are all on another floor included (docs/hm3d.md, measured from
+/// `../shared/data/objectnav`). gsnav houses have one floor, so their far starts stand in for
+/// the stairs.
+pub const HM3D_V1_GEODESIC_DECILES_M: [f32; 11] = [3.02, 3.67, 4.05, 4.56, 5.82, 6.53, 7.96, 10.66, 12.76, 17.3, 26.25];
+
+/// The same for the 52 same-floor episodes of v1 and v2 val_mini pooled (v2 has no cross-floor
+/// episode).
+pub const HM3D_SAME_FLOOR_GEODESIC_DECILES_M: [f32; 11] = [1.05, 2.5, 3.43, 3.69, 4.05, 4.64, 5.76, 6.01, 7.64, 8.39, 12.5];
+
+/// Episodes per goal category in HM3D v1 val_mini (chair, bed, plant, toilet, tv_monitor, sofa,
+/// as [`HM3D_CATEGORIES`]).
+pub const HM3D_V1_CATEGORY_EPISODES: [f32; 6] = [7.0, 7.0, 5.0, 5.0, 3.0, 3.0];
+
+impl EpisodeConfig {
+    /// HM3D v1's episode statistics on top of Habitat's rules: the start-distance deciles and
+    /// the category frequencies of its val_mini episodes.
+    #[must_use]
+    pub fn hm3d() -> Self {
+        Self { category_weights: HM3D_V1_CATEGORY_EPISODES.to_vec(), geodesic_quantiles_m: HM3D_V1_GEODESIC_DECILES_M.to_vec(), ..Self::default() }
+    }
+
+    /// The weight of `category` ([`Self::category_weights`]; 1 when none are given).
+    fn weight_of(&self, category: &str) -> f32 {
+        if self.category_weights.is_empty() {
+            return 1.0;
+        }
+        self.categories.iter().position(|c| c == category).and_then(|i| self.category_weights.get(i)).copied().unwrap_or(0.0)
+    }
+
+    /// A distance drawn from [`Self::geodesic_quantiles_m`] for `u` in [0, 1).
+    fn quantile_distance(&self, u: f32) -> f32 {
+        let q = &self.geodesic_quantiles_m;
+        let x = u * (q.len() - 1) as f32;
+        let i = (x.floor() as usize).min(q.len() - 2);
+        q[i] + (x - i as f32) * (q[i + 1] - q[i])
+    }
 }
 
 impl Default for EpisodeConfig {
@@ -78,6 +125,8 @@ impl Default for EpisodeConfig {
             max_geodesic_m: 30.0,
             straight_ratio: 1.05,
             max_tries: 5000,
+            category_weights: Vec::new(),
+            geodesic_quantiles_m: Vec::new(),
         }
     }
 }
@@ -325,6 +374,9 @@ impl Episode {
 /// Samples up to `n` episodes (fewer when the scene cannot provide them within the tries).
 #[must_use]
 pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &EpisodeConfig) -> Vec<Episode> {
+    if cfg.geodesic_quantiles_m.len() >= 2 || !cfg.category_weights.is_empty() {
+        return sample_matched(env, goals, n, seed, cfg);
+    }
     let mut rng = SplitMix64::new(seed ^ 0x000b_1ec7_a5e9);
     let cats = goals.reachable_categories();
     let mut out = Vec::new();
@@ -354,6 +406,87 @@ pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: 
         let ratio = d_geo / d_euc.max(1e-6);
         let u = rng.f32();
         if ratio < cfg.straight_ratio && u > 20.0 * (ratio - 0.98).powi(2) {
+            continue;
+        }
+        let yaw = rng.range(0.0, std::f32::consts::TAU);
+        out.push(Episode {
+            episode_id: out.len().to_string(),
+            scene_id: env.scene.name.clone(),
+            start_position: [p[0], env.scene.floor_y_m, p[1]],
+            start_rotation: yaw_to_xyzw(yaw),
+            object_category: cat.clone(),
+            geodesic_distance: d_geo,
+            euclidean_distance: d_euc,
+            closest_goal_object_id: obj.instance_id,
+        });
+    }
+    out
+}
+
+/// Habitat's rule for near-straight episodes: one with geodesic / Euclidean `ratio` below
+/// `straight_ratio` is kept only when `u` < 20 (ratio - 0.98)^2.
+fn keeps_ratio(ratio: f32, straight_ratio: f32, u: f32) -> bool {
+    ratio >= straight_ratio || u <= 20.0 * (ratio - 0.98).powi(2)
+}
+
+/// A category, its weight and its (distance, cell) pairs sorted by distance.
+type CategoryCells = (String, f32, Vec<(f32, usize)>);
+
+/// [`sample_episodes`] with category weights and a start-distance distribution: per episode a
+/// category by weight and a distance from the quantiles, then a start among the cells whose
+/// geodesic distance lies within 0.25 m of it, under the same limits and ratio rule. A distance
+/// the scene cannot give is drawn again (the distribution is then cut to the scene's range).
+fn sample_matched(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &EpisodeConfig) -> Vec<Episode> {
+    const WINDOW_M: f32 = 0.25;
+    let mut rng = SplitMix64::new(seed ^ 0x000b_1ec7_a5e9 ^ 0x006d_6174_6368_6564);
+    let g = &env.grid;
+    // Per category: (distance, cell) of every navigable cell within the limits, by distance.
+    let mut by_cat: Vec<CategoryCells> = Vec::new();
+    for cat in goals.reachable_categories() {
+        let w = cfg.weight_of(&cat);
+        let field = &goals.fields[&cat];
+        let mut cells: Vec<(f32, usize)> = (0..g.navigable.len())
+            .filter(|&k| g.navigable[k])
+            .map(|k| (field.distance_m[k], k))
+            .filter(|(d, _)| d.is_finite() && *d >= cfg.min_geodesic_m && *d <= cfg.max_geodesic_m)
+            .collect();
+        cells.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        if w > 0.0 && !cells.is_empty() {
+            by_cat.push((cat, w, cells));
+        }
+    }
+    let total_w: f32 = by_cat.iter().map(|(_, w, _)| w).sum();
+    let mut out = Vec::new();
+    if by_cat.is_empty() {
+        return out;
+    }
+    let mut tries = 0;
+    while out.len() < n && tries < cfg.max_tries * n.max(1) {
+        tries += 1;
+        let mut u = rng.f32() * total_w;
+        let mut ci = by_cat.len() - 1;
+        for (i, (_, w, _)) in by_cat.iter().enumerate() {
+            if u < *w {
+                ci = i;
+                break;
+            }
+            u -= w;
+        }
+        let (cat, _, cells) = &by_cat[ci];
+        let (lo, hi) = if cfg.geodesic_quantiles_m.len() >= 2 {
+            let d = cfg.quantile_distance(rng.f32());
+            (cells.partition_point(|c| c.0 < d - WINDOW_M), cells.partition_point(|c| c.0 <= d + WINDOW_M))
+        } else {
+            (0, cells.len())
+        };
+        if lo >= hi {
+            continue;
+        }
+        let (d_geo, k) = cells[lo + rng.below(hi - lo)];
+        let obj = &goals.objects[cat.as_str()][goals.nearest_object[cat.as_str()][k] as usize];
+        let p = g.centre(k);
+        let d_euc = obj.view_points.iter().map(|v| (v.position.x - p[0]).hypot(v.position.z - p[1])).fold(f32::INFINITY, f32::min);
+        if !keeps_ratio(d_geo / d_euc.max(1e-6), cfg.straight_ratio, rng.f32()) {
             continue;
         }
         let yaw = rng.range(0.0, std::f32::consts::TAU);

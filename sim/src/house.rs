@@ -6,9 +6,11 @@
 //! tables) plus a configurable share of prior-breaking placements. Every object is its own
 //! semantic instance with a category and box. The same seed always gives the same house.
 
+pub use crate::floorplan::NestedPlan;
+use crate::floorplan::{self, Plan};
 use crate::mesh::{Aabb, Material, Pattern, TriangleMesh};
 use crate::rng::SplitMix64;
-use crate::scene::{Floor, Instance, Rect, Room, RoomKind, Scene};
+use crate::scene::{Floor, Instance, Rect, RoomKind, Scene};
 use nalgebra::{Point3, Vector3};
 
 /// Parameters of the house generator.
@@ -31,6 +33,24 @@ pub struct HouseConfig {
     /// Parts of furniture count as obstacles when they reach into [max_climb, agent height].
     pub max_climb_m: f32,
     pub agent_height_m: f32,
+    /// Where rooms, hallways and doors are (see [`crate::floorplan`]).
+    pub layout: Layout,
+    /// Distractor pieces per room (boxes, stools, floor lamps, baskets; none of them a goal
+    /// category), free-standing or against a wall: clutter that narrows passages and hides
+    /// objects behind it.
+    pub clutter_per_room: (usize, usize),
+}
+
+/// The floor plan a house is built on.
+#[derive(Clone, Debug, PartialEq, Default)]
+pub enum Layout {
+    /// A hallway with a row of rooms on each side (`rooms_per_side`, `room_width_m`,
+    /// `room_depth_m`).
+    #[default]
+    Corridor,
+    /// HM3D-like: hallways cut a footprint, rooms split from the rest, doors a random tree over
+    /// room adjacency, so rooms open onto rooms.
+    Nested(NestedPlan),
 }
 
 /// A house configuration that cannot give a house.
@@ -83,6 +103,12 @@ impl HouseConfig {
         if !(self.max_climb_m.is_finite() && self.max_climb_m >= 0.0 && self.max_climb_m < self.agent_height_m) {
             return bad(format!("max_climb_m {} must be in [0, agent height)", self.max_climb_m));
         }
+        if !(self.clutter_per_room.0 <= self.clutter_per_room.1 && self.clutter_per_room.1 <= 12) {
+            return bad(format!("clutter_per_room {:?} must satisfy min <= max <= 12", self.clutter_per_room));
+        }
+        if let Layout::Nested(plan) = &self.layout {
+            plan.validate(self.door_width_m, self.wall_thickness_m).map_err(HouseError)?;
+        }
         Ok(())
     }
 }
@@ -102,18 +128,10 @@ impl Default for HouseConfig {
             prior_break_share: 0.1,
             max_climb_m: 0.2,
             agent_height_m: 0.88,
+            layout: Layout::Corridor,
+            clutter_per_room: (0, 0),
         }
     }
-}
-
-/// A door: an opening in the boundary line `axis_coord` (x = const when `along_z`, else z = const),
-/// spanning `[a, b]` along the other axis.
-#[derive(Clone, Copy, Debug, PartialEq)]
-struct Door {
-    along_z: bool,
-    line: f32,
-    a: f32,
-    b: f32,
 }
 
 #[derive(Clone, Copy, Debug)]
@@ -628,6 +646,11 @@ pub enum HouseSize {
     /// of HM3D, where a single floor takes a navigator's whole step budget to explore;
     /// `gsnav/house_large_<seed>.house`.
     Large,
+    /// HM3D-like ([`HouseSize::config`], `docs/hm3d.md`): a 16-20 m x 12-15 m footprint cut by
+    /// a hallway spine and usually a branch, 14-24 rooms of 7-18 m^2 with many reached only
+    /// through another room, 1-3 clutter pieces per room;
+    /// `gsnav/house_hm3d_<seed>.house`.
+    Hm3d,
 }
 
 impl std::str::FromStr for HouseSize {
@@ -637,7 +660,8 @@ impl std::str::FromStr for HouseSize {
         match s {
             "standard" => Ok(Self::Standard),
             "large" => Ok(Self::Large),
-            other => Err(HouseError(format!("house size '{other}' is not one of: standard, large"))),
+            "hm3d" => Ok(Self::Hm3d),
+            other => Err(HouseError(format!("house size '{other}' is not one of: standard, large, hm3d"))),
         }
     }
 }
@@ -649,6 +673,13 @@ impl HouseSize {
         match self {
             Self::Standard => HouseConfig::default(),
             Self::Large => HouseConfig { rooms_per_side: (4, 5), ..HouseConfig::default() },
+            Self::Hm3d => HouseConfig {
+                layout: Layout::Nested(NestedPlan::default()),
+                hallway_width_m: (1.1, 1.4),
+                extra_door_probability: 0.15,
+                clutter_per_room: (1, 3),
+                ..HouseConfig::default()
+            },
         }
     }
 
@@ -658,6 +689,7 @@ impl HouseSize {
         match self {
             Self::Standard => format!("gsnav/house_{seed:08}.house"),
             Self::Large => format!("gsnav/house_large_{seed:08}.house"),
+            Self::Hm3d => format!("gsnav/house_hm3d_{seed:08}.house"),
         }
     }
 }
@@ -669,6 +701,9 @@ pub fn house_from_scene_id(scene_id: &str) -> Option<(HouseSize, u64)> {
     let base = scene_id.rsplit('/').next()?.strip_suffix(".house")?;
     if let Some(seed) = base.strip_prefix("house_large_") {
         return Some((HouseSize::Large, seed.parse().ok()?));
+    }
+    if let Some(seed) = base.strip_prefix("house_hm3d_") {
+        return Some((HouseSize::Hm3d, seed.parse().ok()?));
     }
     Some((HouseSize::Standard, base.strip_prefix("house_")?.parse().ok()?))
 }
@@ -687,11 +722,38 @@ pub fn house_of_scene_id(scene_id: &str) -> Option<Result<Scene, HouseError>> {
     house_from_scene_id(scene_id).map(|(size, seed)| generate_sized_house(seed, size))
 }
 
-/// House `seed` of `size`, named with [`HouseSize::scene_id`].
+/// House `seed` of `size`, named with [`HouseSize::scene_id`]. An `hm3d` house whose furniture
+/// or clutter cuts a small room off is furnished again from another furniture seed (the same
+/// floor plan), up to 8 times, so that every room can be entered.
 pub fn generate_sized_house(seed: u64, size: HouseSize) -> Result<Scene, HouseError> {
-    let mut scene = generate_house(seed, &size.config())?;
+    let cfg = size.config();
+    let mut scene = generate_house(seed, &cfg)?;
+    if size == HouseSize::Hm3d {
+        for attempt in 1..=8u64 {
+            if every_room_reachable(&scene) {
+                break;
+            }
+            scene = generate_furnished(seed, attempt, &cfg)?;
+        }
+    }
     scene.name = size.scene_id(seed);
     Ok(scene)
+}
+
+/// Whether every room has floor on the largest navigable island (agent radius 0.18 m, the 5 cm
+/// grid).
+fn every_room_reachable(scene: &Scene) -> bool {
+    let grid = crate::nav::NavGrid::build(&crate::nav::Collider::from_scene(scene), 0.18, 0.05);
+    let Some(island) = grid.largest_island() else { return false };
+    let mut reached = vec![false; scene.rooms.len()];
+    for k in 0..grid.navigable.len() {
+        if grid.island[k] == island
+            && let Some(r) = scene.room_at(grid.centre(k))
+        {
+            reached[r] = true;
+        }
+    }
+    reached.iter().all(|r| *r)
 }
 
 /// Generates the house for `seed` (an error only for an invalid config).
@@ -699,80 +761,21 @@ pub fn generate_sized_house(seed: u64, size: HouseSize) -> Result<Scene, HouseEr
 /// Layout: a hallway along +x with `rooms_per_side` rooms to its north (-z) and south (+z);
 /// every room has a door to the hallway, neighbours sometimes share a door.
 pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError> {
+    generate_furnished(seed, 0, cfg)
+}
+
+/// [`generate_house`] with furniture and clutter from variant `attempt` of the seed's
+/// furniture streams (0: the house's own); the floor plan and materials do not change.
+fn generate_furnished(seed: u64, attempt: u64, cfg: &HouseConfig) -> Result<Scene, HouseError> {
     cfg.validate()?;
     let root = SplitMix64::new(seed ^ 0x6773_6E61_765F_686F);
+    let furnish = if attempt == 0 { root.clone() } else { SplitMix64::new(seed ^ 0x6773_6E61_765F_686F ^ attempt.wrapping_mul(0x9E37_79B9_7F4A_7C15)) };
     let mut rng = root.fork(1);
-    let hall_w = rng.range(cfg.hallway_width_m.0, cfg.hallway_width_m.1);
-    let span = cfg.rooms_per_side.1.saturating_sub(cfg.rooms_per_side.0) + 1;
-    let n_north = cfg.rooms_per_side.0.max(1) + rng.below(span);
-    let n_south = cfg.rooms_per_side.0.max(1) + rng.below(span);
-    let depth_n = rng.range(cfg.room_depth_m.0, cfg.room_depth_m.1);
-    let depth_s = rng.range(cfg.room_depth_m.0, cfg.room_depth_m.1);
-    let mut widths_n: Vec<f32> = (0..n_north).map(|_| rng.range(cfg.room_width_m.0, cfg.room_width_m.1)).collect();
-    let mut widths_s: Vec<f32> = (0..n_south).map(|_| rng.range(cfg.room_width_m.0, cfg.room_width_m.1)).collect();
-    let (sum_n, sum_s): (f32, f32) = (widths_n.iter().sum(), widths_s.iter().sum());
-    let length = sum_n.max(sum_s);
-    if let Some(w) = if sum_n < sum_s { widths_n.last_mut() } else { widths_s.last_mut() } {
-        *w += (sum_n - sum_s).abs();
-    }
-    // Rooms: north row z in [0, depth_n], hallway, south row.
-    let z_hall0 = depth_n;
-    let z_hall1 = depth_n + hall_w;
-    let z_south1 = z_hall1 + depth_s;
-    let mut rects = Vec::new();
-    let mut x = 0.0;
-    for w in &widths_n {
-        rects.push((Rect::new(x, 0.0, x + w, z_hall0), true));
-        x += w;
-    }
-    x = 0.0;
-    for w in &widths_s {
-        rects.push((Rect::new(x, z_hall1, x + w, z_south1), false));
-        x += w;
-    }
-    // Room kinds: the largest room is the living room, the smallest a bathroom; then a kitchen
-    // and a bedroom; the rest from bedroom / dining room / office.
-    let mut order: Vec<usize> = (0..rects.len()).collect();
-    order.sort_by(|&a, &b| rects[b].0.area().total_cmp(&rects[a].0.area()).then(a.cmp(&b)));
-    // The smallest room is a bathroom; the kitchen and a bedroom go to random others.
-    let mut kinds = vec![RoomKind::Bedroom; rects.len()];
-    let mut required = vec![RoomKind::Kitchen, RoomKind::Bedroom];
-    rng.shuffle(&mut required);
-    let optional = [RoomKind::Bedroom, RoomKind::DiningRoom, RoomKind::Office];
-    let last = order.len() - 1;
-    let mut middle: Vec<usize> = order[1..last].to_vec();
-    rng.shuffle(&mut middle);
-    kinds[order[0]] = RoomKind::LivingRoom;
-    kinds[order[last]] = RoomKind::Bathroom;
-    for (rank, &room) in middle.iter().enumerate() {
-        kinds[room] = if rank < required.len() { required[rank] } else { pick(&mut rng, &optional) };
-    }
-    let mut rooms: Vec<Room> = rects.iter().zip(&kinds).map(|((r, _), k)| Room { kind: *k, rect: *r }).collect();
-    rooms.push(Room { kind: RoomKind::Hallway, rect: Rect::new(0.0, z_hall0, length, z_hall1) });
-    let hall_index = rooms.len() - 1;
-
-    // Doors.
-    let dw = cfg.door_width_m;
+    let Plan { rooms, doors } = match &cfg.layout {
+        Layout::Corridor => floorplan::corridor(cfg, &mut rng),
+        Layout::Nested(plan) => floorplan::nested(cfg, plan, &mut rng),
+    };
     let t = cfg.wall_thickness_m;
-    let mut doors = Vec::new();
-    for (r, north) in &rects {
-        let lo = r.min[0] + t + 0.1;
-        let hi = (r.max[0] - t - 0.1 - dw).max(lo);
-        let a = rng.range(lo, hi);
-        doors.push(Door { along_z: false, line: if *north { z_hall0 } else { z_hall1 }, a, b: a + dw });
-    }
-    for row in [true, false] {
-        let row_rects: Vec<&Rect> = rects.iter().filter(|(_, n)| *n == row).map(|(r, _)| r).collect();
-        for pair in row_rects.windows(2) {
-            if rng.chance(cfg.extra_door_probability) {
-                let (z0, z1) = (pair[0].min[1], pair[0].max[1]);
-                let lo = z0 + t + 0.3;
-                let hi = (z1 - t - 0.3 - dw).max(lo);
-                let a = rng.range(lo, hi);
-                doors.push(Door { along_z: true, line: pair[0].max[0], a, b: a + dw });
-            }
-        }
-    }
 
     let mut b = Builder { cfg, mesh: TriangleMesh::default(), instances: Vec::new(), obstacles: Vec::new(), next_id: 1 };
     let mut mat_rng = root.fork(2);
@@ -848,12 +851,12 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
             s.taken.push(zone);
         }
     }
-    let mut frng = root.fork(3);
+    let mut frng = furnish.fork(3);
     let mut plan: Vec<(usize, Item, bool)> = Vec::new();
     for (ri, room) in rooms.iter().enumerate() {
         for item in items_for(room.kind, &mut frng) {
-            if is_goal_item(item) && ri != hall_index && frng.chance(cfg.prior_break_share) {
-                let others: Vec<usize> = (0..rooms.len()).filter(|&o| o != ri && o != hall_index && rooms[o].kind != room.kind).collect();
+            if is_goal_item(item) && room.kind != RoomKind::Hallway && frng.chance(cfg.prior_break_share) {
+                let others: Vec<usize> = (0..rooms.len()).filter(|&o| o != ri && rooms[o].kind != RoomKind::Hallway && rooms[o].kind != room.kind).collect();
                 if !others.is_empty() {
                     plan.push((others[frng.below(others.len())], item, true));
                     continue;
@@ -870,6 +873,16 @@ pub fn generate_house(seed: u64, cfg: &HouseConfig) -> Result<Scene, HouseError>
                 if crate::episodes::HM3D_CATEGORIES.contains(&inst.category.as_str()) {
                     inst.breaks_prior = true;
                 }
+            }
+        }
+    }
+
+    if cfg.clutter_per_room.1 > 0 {
+        let mut crng = furnish.fork(4);
+        let (lo, hi) = cfg.clutter_per_room;
+        for (ri, room) in rooms.iter().enumerate() {
+            for _ in 0..lo + crng.below(hi - lo + 1) {
+                place_clutter(&mut b, &mut spaces[ri], ri, room.kind == RoomKind::Hallway, &mut crng);
             }
         }
     }
@@ -903,6 +916,75 @@ fn rotate(turns: u32, x: f32, z: f32) -> [f32; 2] {
         2 => [-x, -z],
         _ => [-z, x],
     }
+}
+
+/// One distractor piece: against a wall (always in hallways, so they stay passable) or
+/// free-standing with 0.45 m around it.
+fn place_clutter(b: &mut Builder, space: &mut RoomSpace, ri: usize, hallway: bool, rng: &mut SplitMix64) {
+    let piece = match rng.below(4) {
+        0 => boxes(rng),
+        1 => stool(rng),
+        2 => floor_lamp(rng),
+        _ => basket(rng),
+    };
+    if hallway || rng.chance(0.5) {
+        let _ = place_against(b, space, ri, &piece, rng, 0.02);
+    } else if let Some(at) = space.anywhere([piece.half_w, piece.half_d], rng, 0.45) {
+        let turns = rng.below(4) as u32;
+        space.taken.push(footprint(&piece, at, turns).inflate(0.2));
+        b.place(&piece, at, turns, Some(ri));
+    }
+}
+
+/// One to three stacked cardboard boxes.
+fn boxes(rng: &mut SplitMix64) -> Piece {
+    let (hw, hd) = (rng.range(0.18, 0.32), rng.range(0.15, 0.28));
+    let mut p = Piece::new("box", hw, hd);
+    let mut y = 0.0;
+    for i in 0..=rng.below(3) {
+        let shrink = 1.0 - 0.15 * i as f32;
+        let h = rng.range(0.2, 0.4);
+        let m = Material::with(jitter(rng, [0.66, 0.50, 0.32], 0.08), Pattern::Noise { scale_m: 0.1, amplitude: 0.04 });
+        p.part(bx(-hw * shrink, y, -hd * shrink, hw * shrink, y + h, hd * shrink), m);
+        y += h;
+    }
+    p
+}
+
+/// A bar or kitchen stool: a round seat on four legs.
+fn stool(rng: &mut SplitMix64) -> Piece {
+    let r = rng.range(0.15, 0.2);
+    let h = rng.range(0.45, 0.75);
+    let m = wood(rng);
+    let mut p = Piece::new("stool", r, r);
+    let leg = 0.03;
+    for (x, z) in [(-r * 0.7, -r * 0.7), (r * 0.7 - leg, -r * 0.7), (-r * 0.7, r * 0.7 - leg), (r * 0.7 - leg, r * 0.7 - leg)] {
+        p.part(bx(x, 0.0, z, x + leg, h - 0.04, z + leg), m);
+    }
+    p.cyl(bx(-r, h - 0.04, -r, r, h, r), m, 1.0);
+    p
+}
+
+/// A floor lamp: a base, a pole and a shade.
+fn floor_lamp(rng: &mut SplitMix64) -> Piece {
+    let h = rng.range(1.3, 1.7);
+    let mut p = Piece::new("lamp", 0.2, 0.2);
+    let metal = Material::plain(jitter(rng, [0.25, 0.25, 0.27], 0.2));
+    p.cyl(bx(-0.15, 0.0, -0.15, 0.15, 0.03, 0.15), metal, 1.0);
+    p.part(bx(-0.015, 0.03, -0.015, 0.015, h - 0.3, 0.015), metal);
+    let shade = Material::plain(jitter(rng, [0.92, 0.86, 0.70], 0.06));
+    p.cyl(bx(-0.2, h - 0.32, -0.2, 0.2, h, 0.2), shade, 0.6);
+    p
+}
+
+/// A laundry basket.
+fn basket(rng: &mut SplitMix64) -> Piece {
+    let r = rng.range(0.18, 0.25);
+    let h = rng.range(0.3, 0.5);
+    let mut p = Piece::new("basket", r, r);
+    let m = Material::with(jitter(rng, [0.72, 0.60, 0.38], 0.1), Pattern::Stripes { width_m: 0.03, other: [0.58, 0.47, 0.28] });
+    p.cyl(bx(-r * 0.85, 0.0, -r * 0.85, r * 0.85, h, r * 0.85), m, 1.0 / 0.85);
+    p
 }
 
 fn place_item(b: &mut Builder, space: &mut RoomSpace, ri: usize, item: Item, rng: &mut SplitMix64) {

@@ -1,6 +1,6 @@
 //! gsnav-sim: the environments the navigator runs in and is scored in.
 //!
-//! - [`house`]: procedural houses from a seed; [`meshio`]: PLY / OBJ / GLB mesh scenes.
+//! - [`house`]: procedural houses from a seed, on a [`floorplan`]; [`meshio`]: PLY / OBJ / GLB mesh scenes.
 //! - [`scene`], [`mesh`]: triangle meshes with materials and semantic instances, rooms, obstacles.
 //! - [`raster`]: the RGB-D + semantic sensor (multithreaded CPU z-buffer rasteriser).
 //! - [`env`](mod@env): Habitat's actions, the cylinder agent, [`env::Env`] with `reset` / `step`.
@@ -42,6 +42,7 @@ pub mod bvh;
 pub mod dataset;
 pub mod env;
 pub mod episodes;
+pub mod floorplan;
 pub mod house;
 pub mod mesh;
 pub mod meshio;
