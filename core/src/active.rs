@@ -47,6 +47,12 @@ pub struct ActiveConfig {
     /// Camera tilt limits relative to level (degrees, up positive).
     pub min_pitch_deg: f32,
     pub max_pitch_deg: f32,
+    /// Execute the pitch steps too (look up / look down, then back to level before moving on),
+    /// as the paper's active perception moves the camera in pitch and yaw; false turns in yaw
+    /// only. A config without the key (a recording made before it existed) reads false, so
+    /// such recordings replay as they ran; the presets and `Default` have true.
+    #[serde(default)]
+    pub execute_pitch: bool,
 }
 
 impl Default for ActiveConfig {
@@ -62,6 +68,7 @@ impl Default for ActiveConfig {
             look_step_deg: 40.0,
             min_pitch_deg: -80.0,
             max_pitch_deg: 80.0,
+            execute_pitch: true,
         }
     }
 }

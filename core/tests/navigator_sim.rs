@@ -391,9 +391,12 @@ fn a_target_beyond_the_depth_range_is_sighted_along_its_true_bearing() {
             vis_sample_lookup: gsnav_core::viewpoint::SampleLookup::Nearest,
             ..Default::default()
         };
+        // Yaw-only active perception keeps the route these 150 steps were sized for (the looks up
+        // and down of `execute_pitch` take two steps each; sightings do not depend on them).
         let config = NavigatorConfig {
             sighting: gsnav_core::sighting::SightingConfig { min_observations, ..Default::default() },
             viewpoint,
+            active: gsnav_core::active::ActiveConfig { execute_pitch: false, ..Default::default() },
             ..NavigatorConfig::default()
         };
         let mut nav = prior_navigator_with(config, &ep, prior_with_the_15_m2_cap());

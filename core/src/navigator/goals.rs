@@ -226,6 +226,13 @@ impl Navigator {
             for _ in 0..adj.yaw_steps.unsigned_abs() {
                 self.mem.pending.push_back(if adj.yaw_steps > 0 { Action::TurnRight } else { Action::TurnLeft });
             }
+            if self.config.active.execute_pitch && adj.pitch_steps != 0 {
+                // Look toward the region, then back to level: the map keeps what the tilted
+                // views saw, and the navigator moves and plans with a level camera.
+                let (toward, back) = if adj.pitch_steps > 0 { (Action::LookUp, Action::LookDown) } else { (Action::LookDown, Action::LookUp) };
+                let n = adj.pitch_steps.unsigned_abs() as usize;
+                self.mem.pending.extend(std::iter::repeat_n(toward, n).chain(std::iter::repeat_n(back, n)));
+            }
             Ok(!self.mem.pending.is_empty())
         } else {
             let turns = (360.0 / self.config.local.turn_angle_deg).round() as usize;
