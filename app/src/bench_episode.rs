@@ -7,8 +7,8 @@
 use crate::episode::{Ablation, NavArgs, run_episode};
 use anyhow::{Context, Result};
 use gsnav_core::navigator::NavEvent;
-use gsnav_sim::episodes::{EpisodeConfig, SceneGoals, sample_episodes};
-use gsnav_sim::{Env, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::episodes::{SceneGoals, sample_episodes};
+use gsnav_sim::{Env, SensorConfig};
 use std::collections::HashMap;
 use std::sync::Arc;
 
@@ -28,6 +28,10 @@ pub struct BenchEpisodeArgs {
     /// navigator's default is 0, `MappingConfig`'s own 20).
     #[arg(long)]
     pub mapping_iterations: Option<u32>,
+    /// Procedural house size (hm3d: its start rules, and the 36 m map of
+    /// `configs/hm3d-houses.toml`).
+    #[arg(long, default_value = "standard", value_parser = crate::sim_cli::parse_house_size)]
+    pub house_size: gsnav_sim::house::HouseSize,
     #[arg(long)]
     pub json: bool,
 }
@@ -90,15 +94,18 @@ fn measure(label: &str, ablation: Ablation, args: &BenchEpisodeArgs) -> Result<S
     if let Some(n) = args.mapping_iterations {
         config.mapping.iterations = n;
     }
+    if args.house_size == gsnav_sim::house::HouseSize::Hm3d {
+        config.map_size_m = config.map_size_m.max(48.0);
+    }
     let (mut delta_bytes, mut map_bytes) = (Vec::new(), Vec::new());
     let mut s = Setup { config: label.into(), ..Setup::default() };
     let mut stage_ms: Vec<(String, f64)> = Vec::new();
     let mut planning: Vec<f64> = Vec::new();
     let mut total_ms = 0.0;
     for seed in args.first_house..args.first_house + args.houses {
-        let scene = Arc::new(generate_house(seed, &HouseConfig::default())?);
+        let scene = Arc::new(gsnav_sim::house::generate_sized_house(seed, args.house_size)?);
         let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
-        let ecfg = EpisodeConfig::default();
+        let ecfg = crate::sim_cli::default_episode_config(args.house_size);
         let goals = SceneGoals::compute(&env, &ecfg);
         let episode = sample_episodes(&env, &goals, 1, seed, &ecfg).into_iter().next().with_context(|| format!("house {seed} has no episode"))?;
         let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
@@ -153,7 +160,8 @@ pub fn bench_episode(args: &BenchEpisodeArgs) -> Result<()> {
     let views_no_clustering_vs_full = points.frontier_views_per_planning_step / full.frontier_views_per_planning_step.max(1e-9);
     let backend = args.mapping_iterations.map_or_else(String::new, |n| format!(", {n} backend iterations per frame"));
     let input = format!(
-        "houses {}..{}, one episode each, {} sensor, <= {} steps{backend}",
+        "{} houses {}..{}, one episode each, {} sensor, <= {} steps{backend}",
+        format!("{:?}", args.house_size).to_lowercase(),
         args.first_house,
         args.first_house + args.houses - 1,
         args.size,

@@ -69,7 +69,15 @@ pub struct EvalArgs {
     /// (`--record-images none`): the replay re-renders the views from the recorded map.
     #[arg(long)]
     pub record_dir: Option<PathBuf>,
+    /// Measure every frontier FPV against the simulator's render from the same virtual
+    /// viewpoint (PSNR, per planning step; `fpv_fidelity` in each line; docs/hm3d.md).
+    #[arg(long)]
+    pub fpv_fidelity: bool,
 }
+
+/// What one episode of `gsnav eval` gives: its result, event counts, ground truth, decision
+/// lines and FPV fidelity.
+type Ran = (EpisodeResult, EventCounts, EpisodeDiagnostics, Vec<String>, Option<crate::fidelity::FidelitySummary>);
 
 /// One frontier of a [`DecisionRow`].
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -254,6 +262,9 @@ pub struct EvalRow {
     /// The episode's recording (`--record-dir`), by file name.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub recording: Option<String>,
+    /// The FPVs against the simulator's ground truth (`--fpv-fidelity`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fpv_fidelity: Option<crate::fidelity::FidelitySummary>,
     /// What ran: `--resume` refuses to mix rows of another setup (absent in rows written
     /// before setups were recorded).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -493,7 +504,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
             }
             let t = std::time::Instant::now();
             let ep = Episode::from_record(rec);
-            let run = || -> Result<(EpisodeResult, EventCounts, EpisodeDiagnostics, Vec<String>)> {
+            let run = || -> Result<Ran> {
                 let (scene, goals) = &scenes[&rec.scene_id];
                 let categories: HashMap<u32, String> = scene.instances.iter().map(|i| (i.id, i.category.clone())).collect();
                 let mut env = Env::new(scene.clone(), agent, SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
@@ -526,7 +537,25 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 if let Some(r) = &mut recorder {
                     sinks.push(r);
                 }
-                let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut gsnav_core::navigator::Tee(sinks), |_, _| {});
+                let pending = crate::fidelity::PendingViews::default();
+                let mut pending_sink = &pending;
+                let mut meter = args
+                    .fpv_fidelity
+                    .then(|| crate::fidelity::FidelityMeter::new(scene.clone(), SensorConfig { width: w, height: h, ..SensorConfig::default() }));
+                if meter.is_some() {
+                    sinks.push(&mut pending_sink);
+                }
+                let mut meter_error = None;
+                let r = run_episode(&mut env, goals, &ep, nav, args.max_steps, args.nav.allow_fallback, &mut gsnav_core::navigator::Tee(sinks), |nav, _| {
+                    if let Some(m) = &mut meter
+                        && let Err(e) = m.measure(nav, &pending)
+                    {
+                        meter_error.get_or_insert(e);
+                    }
+                });
+                if let Some(e) = meter_error {
+                    return Err(e.context("measuring FPV fidelity"));
+                }
                 if let Some(rec) = recorder {
                     rec.finish()?;
                 }
@@ -540,7 +569,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 } else {
                     Vec::new()
                 };
-                Ok((r.result, counts, r.diagnostics, decision_lines))
+                Ok((r.result, counts, r.diagnostics, decision_lines, meter.and_then(|m| m.summary())))
             };
             let write_lines = |file: &Mutex<std::io::BufWriter<std::fs::File>>, path: &std::path::Path, lines: &[String]| {
                 let written = file.lock().map_err(|_| std::io::Error::other("a writer panicked")).and_then(|mut f| {
@@ -555,12 +584,12 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                     failures.push(format!("{}: episode {}: {e}", path.display(), rec.episode_id));
                 }
             };
-            let (result, counts, actions, error) = match run() {
-                Ok((r, c, a, decision_lines)) => {
+            let (result, counts, actions, fidelity, error) = match run() {
+                Ok((r, c, a, decision_lines, fidelity)) => {
                     if let (Some(file), Some(path)) = (&decisions, &args.decisions) {
                         write_lines(file, path, &decision_lines);
                     }
-                    (r, c, a, None)
+                    (r, c, a, fidelity, None)
                 }
                 // An episode that could not run to the end is a failure that never left the
                 // start (DTG = its start distance).
@@ -575,6 +604,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                         EpisodeResult::new(&rec.episode_id, &rec.scene_id, &rec.object_category, false, 0, d, 0.0, d),
                         EventCounts::default(),
                         EpisodeDiagnostics::default(),
+                        None,
                         Some(gsnav_core::redact::redact_urls(&format!("{e:#}"))),
                     )
                 }
@@ -618,6 +648,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
                 agent: Some(setup),
                 fallback_decisions: counts.fallback_decisions,
                 recording: args.record_dir.as_ref().map(|_| recording_name(&rec.scene_id, &rec.episode_id)),
+                fpv_fidelity: fidelity,
                 setup: Some(eval_setup.clone()),
                 error,
             };

@@ -86,6 +86,10 @@ enum BenchCommand {
     Web(bench_web::BenchWebArgs),
     /// Simulator frame time and episode generation rate.
     Sim {
+        /// Also measure this house size (frame time in its living room, episode generation with
+        /// its start rules) beside the standard house, the baseline.
+        #[arg(long, default_value = "standard", value_parser = sim_cli::parse_house_size)]
+        house_size: gsnav_sim::house::HouseSize,
         #[arg(long)]
         json: bool,
     },
@@ -124,7 +128,7 @@ fn main() {
         Command::Bench(BenchCommand::Render(args)) => bench::bench_render(args),
         Command::Bench(BenchCommand::Grad(args)) => bench_grad::bench_grad(args),
         Command::Bench(BenchCommand::Perception(args)) => bench_perception::bench_perception(args),
-        Command::Bench(BenchCommand::Sim { json }) => sim_cli::bench(*json),
+        Command::Bench(BenchCommand::Sim { house_size, json }) => sim_cli::bench(*house_size, *json),
         Command::Bench(BenchCommand::Episode(args)) => bench_episode::bench_episode(args),
         Command::Bench(BenchCommand::Recordings(args)) => bench_recordings::bench_recordings(args),
         Command::Bench(BenchCommand::Replay(args)) => bench_replay::bench_replay(args),

@@ -11,7 +11,7 @@ use gsnav_sim::episodes::{Episode, EpisodeConfig, SceneGoals, oracle_action, run
 use gsnav_sim::house::{HouseSize, generate_sized_house, house_of_scene_id};
 use gsnav_sim::metrics::{summarize, write_jsonl};
 use gsnav_sim::scene::{RoomKind, Scene};
-use gsnav_sim::{AgentConfig, HouseConfig, SensorConfig, generate_house};
+use gsnav_sim::{AgentConfig, SensorConfig};
 use nalgebra::Point3;
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -31,6 +31,9 @@ pub enum SimCommand {
     /// Count the share of each kind of room holding each object category over a range of
     /// houses: the statistics behind the prior's `room_model = "gsnav_houses"` (houses 0-999).
     RoomTable(RoomTableArgs),
+    /// Statistics of a dataset of gsnav houses, set beside HM3D's in docs/hm3d.md: start
+    /// distances, geodesic / Euclidean ratios, target instances, rooms, area, objects.
+    Stats(crate::sim_stats::StatsArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -40,7 +43,7 @@ pub struct RoomTableArgs {
     pub houses: u64,
     #[arg(long, default_value_t = 0)]
     pub first_house: u64,
-    /// Procedural house size: standard or large.
+    /// Procedural house size: standard, large or hm3d.
     #[arg(long, default_value = "standard", value_parser = parse_house_size)]
     pub house_size: HouseSize,
     /// Print JSON (`rooms` per kind, `shares` per category and kind) instead of a markdown table.
@@ -69,7 +72,7 @@ pub struct SceneArgs {
     /// Procedural house seed.
     #[arg(long, default_value_t = 0)]
     pub house: u64,
-    /// Procedural house size: standard (4-6 rooms) or large (8-10 rooms).
+    /// Procedural house size: standard (4-6 rooms), large (8-10 rooms) or hm3d (14-24 nested rooms).
     #[arg(long, default_value = "standard", value_parser = parse_house_size)]
     pub house_size: HouseSize,
     /// A mesh scene (PLY, OBJ or GLB) instead of a house.
@@ -159,9 +162,16 @@ pub struct EpisodesArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Procedural house size: standard (4-6 rooms, `gsnav/house_<seed>.house`) or large
-    /// (8-10 rooms, `gsnav/house_large_<seed>.house`).
+    /// (8-10 rooms, `gsnav/house_large_<seed>.house`) or hm3d (14-24 rooms, many behind rooms, HM3D's
+    /// statistics, `gsnav/house_hm3d_<seed>.house`; docs/hm3d.md).
     #[arg(long, default_value = "standard", value_parser = parse_house_size)]
     pub house_size: HouseSize,
+    /// Start rules: habitat (starts uniform over navigable cells under Habitat's limits, all
+    /// categories alike) or hm3d (the same limits, with HM3D v1 val's start-distance deciles
+    /// and category frequencies; docs/hm3d.md). Default: hm3d for `--house-size hm3d`,
+    /// else habitat.
+    #[arg(long, value_parser = ["habitat", "hm3d"])]
+    pub starts: Option<String>,
     /// Seed of the episode sampler (per house it is combined with the house seed).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -441,10 +451,17 @@ pub(crate) fn episodes(a: &EpisodesArgs) -> Result<()> {
         eprintln!("wrote {} episodes of {} to {}", d.episodes.len(), mesh.display(), a.out.display());
         return Ok(());
     }
-    let mut cfg = EpisodeConfig::default();
+    let hm3d_starts = a.starts.as_deref().map_or(a.house_size == HouseSize::Hm3d, |s| s == "hm3d");
+    let mut cfg = if hm3d_starts { EpisodeConfig::hm3d() } else { EpisodeConfig::default() };
     if let Some(c) = &a.categories {
         let known: Vec<String> = gsnav_core::categories::OBJECTNAV_CATEGORIES.iter().map(|c| (*c).to_string()).collect();
         cfg.categories = parse_categories(c, &known)?;
+        if hm3d_starts {
+            // HM3D's frequency for its six categories, 1 episode's worth for others.
+            let hm3d = gsnav_sim::episodes::HM3D_CATEGORIES;
+            let w = gsnav_sim::episodes::HM3D_V1_CATEGORY_EPISODES;
+            cfg.category_weights = cfg.categories.iter().map(|c| hm3d.iter().position(|h| h == c).map_or(1.0, |i| w[i])).collect();
+        }
     }
     for seed in a.first_house..a.first_house + a.houses {
         let (eps, goals) = house_episodes(seed, a.house_size, a.per_house, a.seed, &cfg)?;
@@ -495,6 +512,7 @@ pub fn run(cmd: &SimCommand) -> Result<()> {
         SimCommand::Episodes(a) => episodes(a),
         SimCommand::Oracle(a) => oracle(a),
         SimCommand::RoomTable(a) => room_table(a),
+        SimCommand::Stats(a) => crate::sim_stats::stats(a),
     }
 }
 
@@ -534,84 +552,108 @@ fn room_table_text(counted: &gsnav_sim::house::RoomObjectShares, a: &RoomTableAr
     Ok(out)
 }
 
-/// `gsnav bench sim`: frame time of the sensor at 640x480 and 320x240 in house 0 (the living
-/// room view of `gsnav sim view`), and episode generation throughput.
-pub fn bench(json: bool) -> Result<()> {
+/// The episode rules a house size samples with by default (`--starts`): HM3D's for `hm3d`.
+#[must_use]
+pub fn default_episode_config(size: HouseSize) -> EpisodeConfig {
+    if size == HouseSize::Hm3d { EpisodeConfig::hm3d() } else { EpisodeConfig::default() }
+}
+
+/// `gsnav bench sim`: frame time of the sensor at 640x480 and 320x240 in house 0 of each size
+/// (the living room view of `gsnav sim view`), and episode generation throughput; the standard
+/// house first, as the baseline, then `size` when it is another.
+pub fn bench(size: HouseSize, json: bool) -> Result<()> {
     let house_seed = 0;
-    let scene = Arc::new(generate_house(house_seed, &HouseConfig::default())?);
-    let triangles = scene.mesh.triangles.len();
+    let mut sizes = vec![HouseSize::Standard];
+    if size != HouseSize::Standard {
+        sizes.push(size);
+    }
     let mut rows = Vec::new();
-    for (w, h) in [(640u32, 480u32), (320, 240)] {
-        let mut env = Env::new(scene.clone(), AgentConfig::default(), SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
-        let state = default_view(&env, RoomKind::LivingRoom).context("no view")?;
-        env.reset_to(state)?;
-        let views: Vec<_> = (0..12)
-            .map(|k| {
-                let mut s = state;
-                s.yaw_rad += k as f32 * 30f32.to_radians();
-                s
-            })
-            .collect();
-        let mut i = 0;
-        let mut frame = env.render(&env.camera())?;
-        let ms = median_ms(36, || {
-            let s = views[i % views.len()];
-            i += 1;
-            let cam = PinholeCamera { world_from_camera: world_from_camera(&s, env.agent_cfg.camera_height_m), intrinsics: env.sensor_cfg.intrinsics() };
-            env.render_into(&cam, &mut frame)?;
-            Ok(())
-        })?;
-        let input = format!("house {house_seed}, {triangles} triangles, 12 yaws in the living room");
-        rows.push(serde_json::json!({ "what": "sensor frame into reused buffers (rgb + depth + semantic)", "input": input, "width": w, "height": h, "ms_per_frame_median": ms }));
-        let mut i = 0;
-        let ms_obs = median_ms(36, || {
-            let s = views[i % views.len()];
-            i += 1;
-            env.reset_to(s)?;
-            Ok(())
-        })?;
-        rows.push(serde_json::json!({ "what": "Env observation (new image buffers each step)", "input": input, "width": w, "height": h, "ms_per_frame_median": ms_obs }));
+    let mut ep_rows = Vec::new();
+    for size in sizes {
+        let name = format!("{size:?}").to_lowercase();
+        let scene = Arc::new(generate_sized_house(house_seed, size)?);
+        let triangles = scene.mesh.triangles.len();
+        for (w, h) in [(640u32, 480u32), (320, 240)] {
+            let mut env = Env::new(scene.clone(), AgentConfig::default(), SensorConfig { width: w, height: h, ..SensorConfig::default() })?;
+            let state = default_view(&env, RoomKind::LivingRoom).context("no view")?;
+            env.reset_to(state)?;
+            let views: Vec<_> = (0..12)
+                .map(|k| {
+                    let mut s = state;
+                    s.yaw_rad += k as f32 * 30f32.to_radians();
+                    s
+                })
+                .collect();
+            let mut i = 0;
+            let mut frame = env.render(&env.camera())?;
+            let ms = median_ms(36, || {
+                let s = views[i % views.len()];
+                i += 1;
+                let cam = PinholeCamera { world_from_camera: world_from_camera(&s, env.agent_cfg.camera_height_m), intrinsics: env.sensor_cfg.intrinsics() };
+                env.render_into(&cam, &mut frame)?;
+                Ok(())
+            })?;
+            let input = format!("{name} house {house_seed}, {triangles} triangles, 12 yaws in the living room");
+            rows.push(serde_json::json!({ "what": "sensor frame into reused buffers (rgb + depth + semantic)", "house_size": name, "input": input, "width": w, "height": h, "ms_per_frame_median": ms }));
+            let mut i = 0;
+            let ms_obs = median_ms(36, || {
+                let s = views[i % views.len()];
+                i += 1;
+                env.reset_to(s)?;
+                Ok(())
+            })?;
+            rows.push(serde_json::json!({ "what": "Env observation (new image buffers each step)", "house_size": name, "input": input, "width": w, "height": h, "ms_per_frame_median": ms_obs }));
+        }
+        let houses = 3u64;
+        let per_house = 20usize;
+        let start = Instant::now();
+        let mut n_eps = 0usize;
+        let mut goal_time = 0.0;
+        for seed in 0..houses {
+            let t0 = Instant::now();
+            let (eps, _) = house_episodes(seed, size, per_house, 0, &default_episode_config(size))?;
+            goal_time += t0.elapsed().as_secs_f64();
+            n_eps += eps.len();
+        }
+        let secs = start.elapsed().as_secs_f64();
+        ep_rows.push(serde_json::json!({ "what": "episode generation (house + grid + view points + sampling)", "house_size": name, "input": format!("{name} houses 0..{houses}, {per_house} episodes each"), "episodes": n_eps, "seconds": secs, "episodes_per_second": n_eps as f64 / secs, "seconds_per_house": goal_time / houses as f64 }));
     }
-    let houses = 3u64;
-    let per_house = 20usize;
-    let start = Instant::now();
-    let mut n_eps = 0usize;
-    let mut goal_time = 0.0;
-    for seed in 0..houses {
-        let t0 = Instant::now();
-        let (eps, _) = house_episodes(seed, HouseSize::Standard, per_house, 0, &EpisodeConfig::default())?;
-        goal_time += t0.elapsed().as_secs_f64();
-        n_eps += eps.len();
-    }
-    let secs = start.elapsed().as_secs_f64();
-    let ep_row = serde_json::json!({ "what": "episode generation (house + grid + view points + sampling)", "input": format!("houses 0..{houses}, {per_house} episodes each"), "episodes": n_eps, "seconds": secs, "episodes_per_second": n_eps as f64 / secs, "seconds_per_house": goal_time / houses as f64 });
     let threads = rayon::current_num_threads();
     let mut out = String::new();
     if json {
-        out = serde_json::to_string_pretty(&serde_json::json!({ "bench": "sim", "threads": threads, "frames": rows, "episodes": ep_row }))?;
+        out = serde_json::to_string_pretty(&serde_json::json!({ "bench": "sim", "threads": threads, "frames": rows, "episodes": ep_rows }))?;
         out.push('\n');
     } else {
-        out.push_str("| what | input | size | ms per frame (median of 36) |\n|---|---|---|---:|\n");
+        let base = |r: &serde_json::Value| {
+            rows.iter()
+                .find(|b| b["house_size"] == "standard" && b["what"] == r["what"] && b["width"] == r["width"])
+                .and_then(|b| b["ms_per_frame_median"].as_f64())
+                .unwrap_or(f64::NAN)
+        };
+        out.push_str("| what | input | size | ms per frame (median of 36) | vs standard |\n|---|---|---|---:|---:|\n");
         for r in &rows {
+            let ms = r["ms_per_frame_median"].as_f64().unwrap_or(0.0);
             out.push_str(&format!(
-                "| {} | {} | {}x{} | {:.2} |\n",
+                "| {} | {} | {}x{} | {ms:.2} | {:.2} |\n",
                 r["what"].as_str().unwrap_or(""),
                 r["input"].as_str().unwrap_or(""),
                 r["width"],
                 r["height"],
-                r["ms_per_frame_median"].as_f64().unwrap_or(0.0)
+                ms / base(r)
             ));
         }
         out.push_str("\n| what | input | episodes | seconds | episodes / s | s per house |\n|---|---|---:|---:|---:|---:|\n");
-        out.push_str(&format!(
-            "| {} | {} | {} | {:.2} | {:.1} | {:.2} |\n",
-            ep_row["what"].as_str().unwrap_or(""),
-            ep_row["input"].as_str().unwrap_or(""),
-            n_eps,
-            secs,
-            n_eps as f64 / secs,
-            goal_time / houses as f64
-        ));
+        for e in &ep_rows {
+            out.push_str(&format!(
+                "| {} | {} | {} | {:.2} | {:.1} | {:.2} |\n",
+                e["what"].as_str().unwrap_or(""),
+                e["input"].as_str().unwrap_or(""),
+                e["episodes"],
+                e["seconds"].as_f64().unwrap_or(0.0),
+                e["episodes_per_second"].as_f64().unwrap_or(0.0),
+                e["seconds_per_house"].as_f64().unwrap_or(0.0)
+            ));
+        }
         out.push_str(&format!("\n{threads} rayon threads.\n"));
     }
     // A closed pipe (`| head`) is not an error worth a panic.
