@@ -398,29 +398,35 @@ pub fn sample_episodes(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: 
         if !d_geo.is_finite() || d_geo < cfg.min_geodesic_m || d_geo > cfg.max_geodesic_m {
             continue;
         }
-        let oi = goals.nearest_object[cat][k] as usize;
-        let obj = &goals.objects[cat][oi];
-        let p = g.centre(k);
-        // Euclidean distance to the nearest view point of that object.
-        let d_euc = obj.view_points.iter().map(|v| (v.position.x - p[0]).hypot(v.position.z - p[1])).fold(f32::INFINITY, f32::min);
-        let ratio = d_geo / d_euc.max(1e-6);
-        let u = rng.f32();
-        if ratio < cfg.straight_ratio && u > 20.0 * (ratio - 0.98).powi(2) {
-            continue;
+        if let Some(e) = start_at(env, goals, cat, k, d_geo, out.len(), cfg, &mut rng) {
+            out.push(e);
         }
-        let yaw = rng.range(0.0, std::f32::consts::TAU);
-        out.push(Episode {
-            episode_id: out.len().to_string(),
-            scene_id: env.scene.name.clone(),
-            start_position: [p[0], env.scene.floor_y_m, p[1]],
-            start_rotation: yaw_to_xyzw(yaw),
-            object_category: cat.clone(),
-            geodesic_distance: d_geo,
-            euclidean_distance: d_euc,
-            closest_goal_object_id: obj.instance_id,
-        });
     }
     out
+}
+
+/// The episode starting at cell `k` (geodesic `d_geo` to the nearest `cat` view point), or
+/// `None` when Habitat's ratio rule drops it: the Euclidean distance is to the nearest view point
+/// of the closest object, and the start's yaw is random. Draws the rule's number, then the yaw.
+#[allow(clippy::too_many_arguments)] // the sampler's state, passed as it is
+fn start_at(env: &Env, goals: &SceneGoals, cat: &str, k: usize, d_geo: f32, index: usize, cfg: &EpisodeConfig, rng: &mut SplitMix64) -> Option<Episode> {
+    let obj = &goals.objects[cat][goals.nearest_object[cat][k] as usize];
+    let p = env.grid.centre(k);
+    let d_euc = obj.view_points.iter().map(|v| (v.position.x - p[0]).hypot(v.position.z - p[1])).fold(f32::INFINITY, f32::min);
+    if !keeps_ratio(d_geo / d_euc.max(1e-6), cfg.straight_ratio, rng.f32()) {
+        return None;
+    }
+    let yaw = rng.range(0.0, std::f32::consts::TAU);
+    Some(Episode {
+        episode_id: index.to_string(),
+        scene_id: env.scene.name.clone(),
+        start_position: [p[0], env.scene.floor_y_m, p[1]],
+        start_rotation: yaw_to_xyzw(yaw),
+        object_category: cat.to_owned(),
+        geodesic_distance: d_geo,
+        euclidean_distance: d_euc,
+        closest_goal_object_id: obj.instance_id,
+    })
 }
 
 /// Habitat's rule for near-straight episodes: one with geodesic / Euclidean `ratio` below
@@ -483,23 +489,9 @@ fn sample_matched(env: &Env, goals: &SceneGoals, n: usize, seed: u64, cfg: &Epis
             continue;
         }
         let (d_geo, k) = cells[lo + rng.below(hi - lo)];
-        let obj = &goals.objects[cat.as_str()][goals.nearest_object[cat.as_str()][k] as usize];
-        let p = g.centre(k);
-        let d_euc = obj.view_points.iter().map(|v| (v.position.x - p[0]).hypot(v.position.z - p[1])).fold(f32::INFINITY, f32::min);
-        if !keeps_ratio(d_geo / d_euc.max(1e-6), cfg.straight_ratio, rng.f32()) {
-            continue;
+        if let Some(e) = start_at(env, goals, cat, k, d_geo, out.len(), cfg, &mut rng) {
+            out.push(e);
         }
-        let yaw = rng.range(0.0, std::f32::consts::TAU);
-        out.push(Episode {
-            episode_id: out.len().to_string(),
-            scene_id: env.scene.name.clone(),
-            start_position: [p[0], env.scene.floor_y_m, p[1]],
-            start_rotation: yaw_to_xyzw(yaw),
-            object_category: cat.clone(),
-            geodesic_distance: d_geo,
-            euclidean_distance: d_euc,
-            closest_goal_object_id: obj.instance_id,
-        });
     }
     out
 }
